@@ -1,0 +1,194 @@
+"""Algorithm 1 of the paper: the object path cut into the largest steps whose MICaDs overlap
+(MaxDelta, Sec. III-B) and whose motions are CLEAR of obstacles (Sec. IV), each robot moving
+to the point of its disc overlap closest to its edge (Closest, Sec. III-A, Fig. 11).
+
+Targets are chosen in the discs shrunk by the safety `margin_m`, so a robot that misses its
+target by up to the margin is still inside its true disc; the runtime relies on that.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plans.envelope import ObstacleIndex, clear
+from plans.geometry import grown_edges, inward_normals, rotation, to_world
+from plans.micad import Micads
+from plans.path import ObjectPath, PlanningError
+from plans.scene import Scene
+
+#: Relative resolution of the MaxDelta scan: a disc centre moves at most this fraction of the
+#: disc radius between two samples, so no early crossing of the helicoid is stepped over.
+SCAN_FRACTION = 0.02
+#: Bisection rounds for the largest CLEAR step.
+BISECTION_ROUNDS = 14
+#: Steps shorter than this (in t) mean CLEAR cannot make progress.
+MIN_STEP_T = 1e-7
+
+
+@dataclass(frozen=True)
+class PushStep:
+    """One Algorithm 1 step: at parameter t the robots are sent to `robots` (world, m)."""
+
+    t: float
+    robots: np.ndarray  # (3, 2)
+
+
+class Stepper:
+    """MaxDelta, Closest and the Algorithm 1 loop for one path and one set of MICaDs."""
+
+    def __init__(self, scene: Scene, micads: Micads, path: ObjectPath, margin_m: float):
+        if not 0 <= margin_m < micads.radius_m:
+            raise PlanningError(f"margin {margin_m} m must be >= 0 and below the MICaD radius "
+                                f"{micads.radius_m:.4f} m")
+        self.scene, self.micads, self.path = scene, micads, path
+        self.margin_m = margin_m
+        self.r = micads.radius_m - margin_m  # radius of the shrunk discs targets are chosen in
+        self.centers = np.array(micads.centers)
+        self.contacts = np.array(micads.contacts)
+        v = scene.object.array()
+        self.edge_lines = grown_edges(v, scene.robot_radius_m)[list(micads.edges)]
+        self.edge_normals = inward_normals(v)[list(micads.edges)]
+        self.obstacles = ObstacleIndex(scene)
+        w = path.waypoints
+        # bound on |d u_i / d t| for the piecewise linear path: per segment, translation speed
+        # plus the largest disc-centre lever arm times the rotation speed
+        dt = np.diff(path.params)
+        dw = np.diff(w, axis=0)
+        arm = float(np.max(np.hypot(*self.centers.T)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            speed = np.where(dt > 0, (np.hypot(dw[:, 0], dw[:, 1]) + arm * np.abs(dw[:, 2])) / dt, 0.0)
+        self.center_speed = float(np.max(speed)) if len(speed) else 0.0
+
+    def disc_centers(self, t: float) -> np.ndarray:
+        """u_i(p(t)), (3, 2) world."""
+        return to_world(self.path.pose(t), self.centers)
+
+    def grasp(self, t: float) -> np.ndarray:
+        """g(p(t)): the immobilizing robot positions, (3, 2) world."""
+        return to_world(self.path.pose(t), self.contacts)
+
+    def max_delta(self, t: float) -> float:
+        """MaxDelta(t): the largest delta with every shrunk disc at p(t) still overlapping itself
+        at p(t + delta): the first crossing of a helicoid (centre moved 2 r) along the path.
+
+        The scan step keeps every centre's motion between samples below SCAN_FRACTION * r, and
+        a sample counts as crossed as soon as the bound allows a crossing inside its interval,
+        so an early crossing is never stepped over; the crossing is then bisected."""
+        if t >= 1.0:
+            return 0.0
+        u0 = self.disc_centers(t)
+        limit = 2 * self.r
+        if self.center_speed == 0:
+            return 1.0 - t
+        h = SCAN_FRACTION * self.r / self.center_speed
+        grid = np.minimum(t + h * np.arange(1, int(np.ceil((1.0 - t) / h)) + 1), 1.0)
+        poses = self.path.pose(grid)
+        moved = np.max(np.linalg.norm(
+            np.einsum("mij,kj->mki", _rotations(poses[:, 2]), self.centers) + poses[:, None, :2] - u0[None],
+            axis=2), axis=1)
+        slack = SCAN_FRACTION * self.r
+        bad = np.nonzero(moved > limit - slack)[0]
+        if len(bad) == 0:
+            return 1.0 - t
+        lo = t if bad[0] == 0 else grid[bad[0] - 1]
+        hi = grid[bad[0]]
+
+        def ok(x: float) -> bool:
+            return bool(np.max(np.linalg.norm(self.disc_centers(x) - u0, axis=1)) <= limit - slack)
+
+        if not ok(lo):
+            return max(lo - t, 0.0)
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+        return lo - t
+
+    def closest(self, t: float, delta: float) -> np.ndarray:
+        """Closest(t, delta): for each robot the point of Omega_i(t) ∩ Omega_i(t + delta) (shrunk
+        discs) closest to the line E_i(t + delta): one of the four points of Fig. 11 (each disc's
+        point nearest the line, the two circle intersections) that lies in both discs."""
+        a, b = self.disc_centers(t), self.disc_centers(t + delta)
+        pose = self.path.pose(t + delta)
+        normals = self.edge_normals @ rotation(pose[2]).T  # inward, world
+        line_pts = to_world(pose, self.edge_lines[:, 0])
+        out = np.empty((3, 2))
+        for i in range(3):
+            cands = [a[i] + self.r * normals[i], b[i] + self.r * normals[i], *_circle_pair(a[i], b[i], self.r)]
+            inside = [c for c in cands if np.linalg.norm(c - a[i]) <= self.r * (1 + 1e-9) + 1e-12
+                      and np.linalg.norm(c - b[i]) <= self.r * (1 + 1e-9) + 1e-12]
+            if not inside:
+                raise PlanningError(f"discs of robot {i} no longer overlap at t = {t:.6f} + {delta:.3g}")
+            dist = [float(np.dot(c - line_pts[i], normals[i])) for c in inside]  # signed, outside < 0
+            out[i] = inside[int(np.argmax(dist))]
+        return out
+
+    def is_clear(self, q: np.ndarray, t: float, delta: float) -> bool:
+        """CLEAR(q, t, delta): the move from q to Closest(t, delta) cannot bring the object or
+        the robots into an obstacle."""
+        target = self.closest(t, delta)
+        theta = float(self.path.pose(t)[2])
+        return clear(self.obstacles, self.scene.object.array(), self.scene.robot_radius_m,
+                     self.micads.edges, q, target, theta)
+
+    def run(self, progress=None) -> list[PushStep]:
+        """Algorithm 1 from q = g(0) to t = 1, then the final grasp g(1)."""
+        q = self.grasp(0.0)
+        t = 0.0
+        steps: list[PushStep] = []
+        while t < 1.0:
+            d_max = self.max_delta(t)
+            if d_max < MIN_STEP_T:
+                raise PlanningError(f"MaxDelta vanishes at t = {t:.6f}: the discs cannot move on")
+            if self.is_clear(q, t, d_max):
+                delta = d_max
+            else:
+                lo, hi = 0.0, d_max
+                for _ in range(BISECTION_ROUNDS):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if self.is_clear(q, t, mid) else (lo, mid)
+                delta = lo
+                if delta < MIN_STEP_T:
+                    pose = self.path.pose(t)
+                    raise PlanningError(
+                        f"CLEAR fails for every step at t = {t:.4f} (object at {pose[0]:.3f}, {pose[1]:.3f}, "
+                        f"{pose[2]:.3f}): the path passes too close to an obstacle for the robots' discs; "
+                        "raise the clearance of the modified object")
+            t_next = 1.0 if t + delta >= 1.0 - 1e-12 else t + delta
+            q = self.closest(t, t_next - t)
+            steps.append(PushStep(t_next, q))
+            t = t_next
+            if progress:
+                progress(t, len(steps))
+        final = self.grasp(1.0)
+        if not clear(self.obstacles, self.scene.object.array(), self.scene.robot_radius_m,
+                     self.micads.edges, q, final, float(self.path.pose(1.0)[2])):
+            raise PlanningError("the final grasp g(1) is not clear of obstacles")
+        return steps
+
+    def free_steps_bound(self) -> int:
+        """Steps MaxDelta alone would need (no obstacles): the obstacle-free bound."""
+        t, n = 0.0, 0
+        while t < 1.0:
+            d = self.max_delta(t)
+            if d < MIN_STEP_T:
+                break
+            t = min(1.0, t + d)
+            n += 1
+        return n
+
+
+def _rotations(thetas: np.ndarray) -> np.ndarray:
+    c, s = np.cos(thetas), np.sin(thetas)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def _circle_pair(a: np.ndarray, b: np.ndarray, r: float) -> list[np.ndarray]:
+    """The intersection points of two circles of equal radius r centred at a and b."""
+    d = float(np.linalg.norm(b - a))
+    if d == 0 or d > 2 * r:
+        return []
+    mid = 0.5 * (a + b)
+    h = np.sqrt(max(r * r - 0.25 * d * d, 0.0))
+    perp = np.array([-(b - a)[1], (b - a)[0]]) / d
+    return [mid + h * perp, mid - h * perp]

@@ -1,0 +1,1 @@
+"""Sub-commands of `micad`; each module here is discovered by `runtime.cli`."""

@@ -1,0 +1,350 @@
+"""The fleet file (`micad-fleet/1`): which robots to drive, how, and how far to trust odometry.
+
+A fleet has exactly three robots; robot i drives the plan's `robots[i]` targets. Only `format`,
+`robots` and each robot's `id` and `url` are required; everything else has the defaults of
+`DEFAULT_FLEET_YAML` (the fleet `micad run PLAN` uses without `--fleet`).
+`docs/operator-guide.md` describes every key. Units: metres, radians, seconds.
+
+To add a section (the cameras of the localizer stage), add its key to `_OPTIONAL_KEYS`, a reader
+`_read_<section>` and a field of `Fleet`.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
+
+from plans.fields import DataFileError, FieldReader, key_path, load_yaml, parse_yaml
+from runtime.uncertainty import OdometryErrorModel
+
+FLEET_FORMAT = "micad-fleet/1"
+ROBOT_COUNT = 3
+SIM_URL = "sim"
+WHEEL_ORDERS = ("right-first", "left-first")
+#: Baud rates a Scout accepts (scout-protocol.md: any other falls back to 38400).
+BAUD_RATES = (4800, 9600, 19200, 38400)
+#: Wheel speed limit of a Scout (lab-facts.md); a faster setting is a unit mistake.
+MAX_WHEEL_SPEED_MPS = 1.0
+#: Plausible range of a wheel track (m): a Scout's is 0.345 m; 345 would be millimetres.
+MAX_TRACK_WIDTH_M = 2.0
+#: conf_tm takes whole seconds in one byte (0 would disable the watchdog, which we never want).
+WATCHDOG_RANGE_S = (1, 255)
+BUDGET_FROM_PLAN = "plan"
+_ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
+_SERIAL_PATTERN = re.compile(r"^(/dev/\S+|COM[0-9]+)$")
+
+DEFAULT_FLEET_YAML = """\
+# The built-in fleet: three simulated Scouts (micad run PLAN without --fleet).
+format: micad-fleet/1
+robots:
+  - {id: scout-1, url: sim}
+  - {id: scout-2, url: sim}
+  - {id: scout-3, url: sim}
+defaults:                      # every robot's settings unless the robot says otherwise
+  wheel_order: right-first     # vm/pr wheel order (Nomadic's header: right wheel first)
+  track_width_m: 0.345         # distance between the wheels (ROTATION_CONSTANT 0.118597 in/deg)
+  limits: {speed_mps: 0.3, accel_mps2: 0.3, turn_speed_radps: 1.0, turn_accel_radps2: 1.0}
+odometry:                      # uncertainty-disc growth per step (runtime/uncertainty.py)
+  growth_per_m: 0.02           # m of error per m driven
+  growth_per_rad: 0.005        # m of error per rad turned
+  growth_per_step_m: 0.0       # m per step
+  initial_m: 0.0               # placement error at the first step
+gating:
+  budget_m: plan               # ask for a fix past this radius; `plan` = the plan's margin_m
+  hard_cap_m: 0.1              # pause the run past this radius
+  fix_timeout_s: 1.0           # how long to wait for the localizer
+timeouts:
+  reply_s: 1.0                 # deadline of each request to a robot
+  connect_s: 5.0               # deadline to open a robot's link
+  motion_slack_s: 2.0          # extra time a motion may take beyond its speed profile
+  heartbeat_s: 0.2             # state polled this often during motions
+  watchdog_s: 2                # Scout watchdog (conf_tm, whole seconds): stops a robot we lost
+"""
+
+
+class FleetError(DataFileError):
+    """A fleet file that cannot be used; the message names file, key path and expectation."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Motion limits of one robot: straight-line speed (m/s) and acceleration (m/s^2), in-place
+    turn rate (rad/s) and angular acceleration (rad/s^2)."""
+
+    speed_mps: float
+    accel_mps2: float
+    turn_speed_radps: float
+    turn_accel_radps2: float
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """One robot: `url` is `sim`, a serial device (`/dev/ttyUSB0`, `COM3`) or `socket://host:port`;
+    `baud` applies to serial devices only."""
+
+    id: str
+    url: str
+    wheel_order: str
+    track_width_m: float
+    limits: Limits
+    odometry: OdometryErrorModel
+    baud: int = 38400
+
+    @property
+    def is_sim(self) -> bool:
+        return self.url == SIM_URL
+
+    @property
+    def is_serial(self) -> bool:
+        return bool(_SERIAL_PATTERN.match(self.url))
+
+
+@dataclass(frozen=True)
+class GatingConfig:
+    """Fix gating: `budget_m` None means "the plan's margin" (`budget_m: plan` in the file)."""
+
+    budget_m: float | None
+    hard_cap_m: float
+    fix_timeout_s: float
+
+    def budget_for(self, plan_margin_m: float, source: str = "<fleet>") -> float:
+        """The budget (m) for a plan with safety margin `plan_margin_m`; FleetError when the hard
+        cap is below it (the run would pause at the first fix request)."""
+        budget = plan_margin_m if self.budget_m is None else self.budget_m
+        if self.hard_cap_m < budget:
+            raise FleetError(f"{source}: gating.hard_cap_m: {self.hard_cap_m} m is below the budget "
+                             f"{budget} m (budget_m: {'plan margin' if self.budget_m is None else budget}); "
+                             f"expected hard_cap_m >= budget")
+        return budget
+
+
+@dataclass(frozen=True)
+class Timeouts:
+    """Deadlines (s): per request, per connection, slack per motion, heartbeat period, and the
+    Scout watchdog (whole seconds)."""
+
+    reply_s: float
+    connect_s: float
+    motion_slack_s: float
+    heartbeat_s: float
+    watchdog_s: int
+
+
+@dataclass(frozen=True)
+class Fleet:
+    robots: tuple[RobotConfig, ...]
+    gating: GatingConfig
+    timeouts: Timeouts
+    source: str = field(default="<fleet>", compare=False)
+
+    @property
+    def ids(self) -> tuple[str, ...]:
+        return tuple(r.id for r in self.robots)
+
+    @property
+    def is_sim(self) -> bool:
+        """True when every robot is simulated (a fleet is all-sim or all-hardware)."""
+        return all(r.is_sim for r in self.robots)
+
+    def robot(self, robot_id: str) -> RobotConfig:
+        for r in self.robots:
+            if r.id == robot_id:
+                return r
+        raise KeyError(robot_id)
+
+    def budget_for(self, plan_margin_m: float) -> float:
+        return self.gating.budget_for(plan_margin_m, self.source)
+
+
+def load_fleet(path: str | Path) -> Fleet:
+    """Read and validate a fleet file; raises FleetError naming file, key path and expectation."""
+    return fleet_from_dict(load_yaml(path, FleetError), str(path))
+
+
+def default_fleet() -> Fleet:
+    """Three simulated Scouts with the default settings."""
+    return fleet_from_dict(parse_yaml(DEFAULT_FLEET_YAML, "<default fleet>", FleetError), "<default fleet>")
+
+
+_DEFAULTS: dict[str, Any] = parse_yaml(DEFAULT_FLEET_YAML, "<default fleet>", FleetError)
+_REQUIRED_KEYS = ("format", "robots")
+_OPTIONAL_KEYS = ("defaults", "odometry", "gating", "timeouts")
+_ROBOT_SETTINGS = ("wheel_order", "track_width_m", "limits", "baud", "odometry")
+
+
+def fleet_from_dict(data: Any, source: str) -> Fleet:
+    r = FieldReader(source, FleetError)
+    if data is None:
+        r.fail("", f"empty; expected a {FLEET_FORMAT} mapping")
+    d = r.mapping(data, "", required=_REQUIRED_KEYS, optional=_OPTIONAL_KEYS)
+    if d["format"] != FLEET_FORMAT:
+        r.fail("format", f"expected {FLEET_FORMAT!r}, got {d['format']!r}")
+
+    odometry = _read_odometry(r, d.get("odometry"), "odometry", _DEFAULTS["odometry"])
+    defaults = r.mapping(d.get("defaults") or {}, "defaults", required=(), optional=_ROBOT_SETTINGS)
+    if "odometry" in defaults:
+        r.fail("defaults.odometry", "set the fleet-wide error model in the top-level `odometry` section")
+    items = r.sequence(d["robots"], "robots", length=ROBOT_COUNT)
+    robots = tuple(_read_robot(r, item, key_path("robots", i), defaults, odometry) for i, item in enumerate(items))
+    _check_robots(r, robots)
+    gating = _read_gating(r, d.get("gating"), "gating")
+    timeouts = _read_timeouts(r, d.get("timeouts"), "timeouts")
+    return Fleet(robots=robots, gating=gating, timeouts=timeouts, source=source)
+
+
+def _section(r: FieldReader, value: Any, path: str, defaults: dict[str, Any]) -> dict[str, Any]:
+    """An optional section whose keys default to `defaults`."""
+    given = r.mapping(value if value is not None else {}, path, required=(), optional=list(defaults))
+    return {**defaults, **given}
+
+
+def _read_odometry(r: FieldReader, value: Any, path: str, base: dict[str, Any]) -> OdometryErrorModel:
+    s = _section(r, value, path, base)
+    return OdometryErrorModel(**{k: r.number(s[k], key_path(path, k), non_negative=True) for k in base})
+
+
+def _read_robot(r: FieldReader, value: Any, path: str, defaults: dict[str, Any],
+                odometry: OdometryErrorModel) -> RobotConfig:
+    d = r.mapping(value, path, required=("id", "url"), optional=_ROBOT_SETTINGS)
+    # A setting the robot leaves out comes from `defaults`; its key path then names where it came from.
+    def setting(key: str) -> tuple[Any, str]:
+        if key in d:
+            return d[key], key_path(path, key)
+        if key in defaults:
+            return defaults[key], key_path("defaults", key)
+        return _DEFAULTS["defaults"].get(key), key_path(path, key)
+
+    rid = r.string(d["id"], key_path(path, "id"))
+    if not _ID_PATTERN.match(rid):
+        r.fail(key_path(path, "id"), f"expected letters, digits, '-' or '_' (it names files and "
+                                     f"recording entities), got {rid!r}")
+    url = _read_url(r, d["url"], key_path(path, "url"))
+    wheel_order = r.string(*setting("wheel_order"), choices=WHEEL_ORDERS)
+    track_value, track_path = setting("track_width_m")
+    track = r.number(track_value, track_path, positive=True)
+    if track > MAX_TRACK_WIDTH_M:
+        r.fail(track_path, f"expected a wheel track in metres (a Scout's is 0.345), got {track}")
+    layers = [(defaults.get("limits"), "defaults.limits"), (d.get("limits"), key_path(path, "limits"))]
+    limits = _read_limits(r, layers, track)
+
+    baud_value, baud_path = setting("baud")
+    baud = 38400
+    if baud_value is not None:
+        if not _SERIAL_PATTERN.match(url) and "baud" in d:
+            r.fail(key_path(path, "baud"), f"applies to serial devices only, not to {url!r}")
+        baud = r.integer(baud_value, baud_path)
+        if baud not in BAUD_RATES:
+            r.fail(baud_path, f"expected one of {list(BAUD_RATES)} (a Scout's rates), got {baud}")
+
+    model = odometry
+    if "odometry" in d:
+        model = _read_odometry(r, d["odometry"], key_path(path, "odometry"), odometry.__dict__)
+    return RobotConfig(id=rid, url=url, wheel_order=wheel_order, track_width_m=track, limits=limits,
+                       odometry=model, baud=baud)
+
+
+def _read_url(r: FieldReader, value: Any, path: str) -> str:
+    url = r.string(value, path)
+    expected = "expected `sim`, a serial device (/dev/ttyUSB0, COM3) or socket://host:port"
+    if url == SIM_URL or _SERIAL_PATTERN.match(url):
+        return url
+    if url.startswith("socket://"):
+        parts = urlsplit(url)
+        try:
+            port = parts.port
+        except ValueError:
+            port = None
+        if not parts.hostname or port is None or not 1 <= port <= 65535:
+            r.fail(path, f"expected socket://host:port with a port in 1..65535, got {url!r}")
+        if parts.path or parts.query or parts.fragment or parts.username:
+            r.fail(path, f"expected socket://host:port and nothing else, got {url!r}")
+        return url
+    r.fail(path, f"{expected}, got {url!r}")
+
+
+def _read_limits(r: FieldReader, layers: list[tuple[Any, str]], track_width_m: float) -> Limits:
+    """Limits from the built-in defaults, overridden key by key by each (mapping, path) layer."""
+    keys = list(_DEFAULTS["defaults"]["limits"])
+    chosen = {k: (v, "limits") for k, v in _DEFAULTS["defaults"]["limits"].items()}
+    for value, path in layers:
+        if value is not None:
+            for k, v in r.mapping(value, path, required=(), optional=keys).items():
+                chosen[k] = (v, key_path(path, k))
+    v = {k: r.number(value, path, positive=True) for k, (value, path) in chosen.items()}
+    speed_path, turn_path = chosen["speed_mps"][1], chosen["turn_speed_radps"][1]
+    if v["speed_mps"] > MAX_WHEEL_SPEED_MPS:
+        r.fail(speed_path, f"expected at most {MAX_WHEEL_SPEED_MPS} m/s (a Scout's wheel speed limit), "
+                           f"got {v['speed_mps']}")
+    max_turn = 2 * MAX_WHEEL_SPEED_MPS / track_width_m
+    if v["turn_speed_radps"] > max_turn:
+        r.fail(turn_path, f"expected at most {max_turn:.2f} rad/s (both wheels at {MAX_WHEEL_SPEED_MPS} m/s "
+                          f"on a {track_width_m} m track; is it in degrees?), got {v['turn_speed_radps']}")
+    return Limits(**v)
+
+
+def _check_robots(r: FieldReader, robots: tuple[RobotConfig, ...]) -> None:
+    for i, robot in enumerate(robots):
+        for j in range(i):
+            if robots[j].id == robot.id:
+                r.fail(key_path(key_path("robots", i), "id"), f"id {robot.id!r} is used by robots[{j}] too")
+            if not robot.is_sim and robots[j].url == robot.url:
+                r.fail(key_path(key_path("robots", i), "url"), f"{robot.url!r} is used by robots[{j}] too")
+    sims = [r_.is_sim for r_ in robots]
+    if any(sims) and not all(sims):
+        i = sims.index(not sims[0], 1)
+        r.fail(key_path(key_path("robots", i), "url"),
+               "expected all robots `sim` or none (a simulated robot cannot push a real object)")
+
+
+def _read_gating(r: FieldReader, value: Any, path: str) -> GatingConfig:
+    s = _section(r, value, path, _DEFAULTS["gating"])
+    budget: float | None = None
+    if s["budget_m"] != BUDGET_FROM_PLAN:
+        if isinstance(s["budget_m"], str):
+            r.fail(key_path(path, "budget_m"), f"expected a number of metres or {BUDGET_FROM_PLAN!r}, "
+                                              f"got {s['budget_m']!r}")
+        budget = r.number(s["budget_m"], key_path(path, "budget_m"), positive=True)
+    cap = r.number(s["hard_cap_m"], key_path(path, "hard_cap_m"), positive=True)
+    if budget is not None and cap < budget:
+        r.fail(key_path(path, "hard_cap_m"), f"expected at least budget_m ({budget} m), got {cap}")
+    timeout = r.number(s["fix_timeout_s"], key_path(path, "fix_timeout_s"), positive=True)
+    return GatingConfig(budget_m=budget, hard_cap_m=cap, fix_timeout_s=timeout)
+
+
+def _read_timeouts(r: FieldReader, value: Any, path: str) -> Timeouts:
+    s = _section(r, value, path, _DEFAULTS["timeouts"])
+    v = {k: r.number(s[k], key_path(path, k), positive=True)
+         for k in ("reply_s", "connect_s", "motion_slack_s", "heartbeat_s")}
+    wd_path = key_path(path, "watchdog_s")
+    watchdog = r.integer(s["watchdog_s"], wd_path)
+    lo, hi = WATCHDOG_RANGE_S
+    if not lo <= watchdog <= hi:
+        r.fail(wd_path, f"expected whole seconds in {lo}..{hi} (conf_tm), got {watchdog}")
+    # The heartbeat (one request, answered within reply_s) is what keeps the watchdog from firing
+    # during a motion: a watchdog that can expire between two heartbeats stops the robot mid-step.
+    if watchdog <= v["heartbeat_s"] + v["reply_s"]:
+        r.fail(wd_path, f"expected more than heartbeat_s + reply_s ({v['heartbeat_s'] + v['reply_s']:g} s), "
+                        f"or the watchdog stops robots between heartbeats; got {watchdog}")
+    return Timeouts(**v, watchdog_s=watchdog)
+
+
+def fleet_to_dict(fleet: Fleet) -> dict[str, Any]:
+    """The fleet in `micad-fleet/1` form with every setting explicit (for the run folder)."""
+    return {
+        "format": FLEET_FORMAT,
+        "robots": [_robot_dict(x) for x in fleet.robots],
+        "gating": {"budget_m": BUDGET_FROM_PLAN if fleet.gating.budget_m is None else fleet.gating.budget_m,
+                   "hard_cap_m": fleet.gating.hard_cap_m, "fix_timeout_s": fleet.gating.fix_timeout_s},
+        "timeouts": dict(fleet.timeouts.__dict__),
+    }
+
+
+def _robot_dict(robot: RobotConfig) -> dict[str, Any]:
+    out = {"id": robot.id, "url": robot.url, "wheel_order": robot.wheel_order,
+           "track_width_m": robot.track_width_m, "limits": dict(robot.limits.__dict__),
+           "odometry": dict(robot.odometry.__dict__)}
+    if robot.is_serial:
+        out["baud"] = robot.baud
+    return out

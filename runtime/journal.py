@@ -1,0 +1,398 @@
+"""The run folder and its journal: what lets an interrupted run resume at the last completed step.
+
+Each run gets a folder `<root>/<UTC timestamp>-<plan name>/` (root `runs/` by default) holding
+
+- `journal.jsonl`: JSON lines (format `micad-journal/1`). Line 1 is the header (plan name and
+  hash, robot ids, creation time); then per step a `start` record when its motions are sent and a
+  `step` record when it is completed (step index, time, each robot's belief: pose and disc
+  radius), and a `resume` record each time the run is resumed. A `start` without its `step`
+  says the robots may have moved part or all of that step when the run stopped.
+  Every record is flushed and fsync'ed before `record_step` returns, so a record that exists was
+  completed; a process killed mid-write leaves at most a torn last line, which is ignored.
+- `plan.yaml`: a copy of the plan file the run was started with.
+- `recording.rrd`: the rerun recording (written by `runtime/recorder.py`; `Journal` only names it).
+  Each resume records to a new file (`recording-2.rrd`, `recording-3.rrd`, ...) so that nothing
+  recorded before is overwritten; `recording_files(run_dir)` lists them in order.
+
+One process at a time may hold a journal open (an advisory lock on POSIX).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from plans.fields import DataFileError, FieldReader, key_path, write_atomic
+from runtime.uncertainty import Belief
+
+try:  # POSIX only; on other systems two processes are not kept from sharing a run folder
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None  # type: ignore[assignment]
+
+JOURNAL_FORMAT = "micad-journal/1"
+JOURNAL_NAME = "journal.jsonl"
+PLAN_COPY_NAME = "plan.yaml"
+RECORDING_NAME = "recording.rrd"
+DEFAULT_ROOT = "runs"
+_UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_RECORDING_FILE = re.compile(r"^recording(?:-([0-9]+))?\.rrd$")
+
+
+class JournalError(DataFileError):
+    """A run folder that cannot be resumed; the message names the file, line and problem."""
+
+
+@dataclass(frozen=True)
+class JournalHeader:
+    plan_name: str
+    plan_hash: str
+    robots: tuple[str, ...]
+    created: str  # ISO-8601, UTC
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One completed step: `step` is the plan's step index, `time_s` seconds since the run began
+    (executive clock), `beliefs` one per robot in the header's order, `extra` whatever else the
+    executive saved (JSON values)."""
+
+    step: int
+    time_s: float
+    beliefs: tuple[Belief, ...]
+    wall_time: str = ""
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def belief(self, robot_id: str) -> Belief:
+        for b in self.beliefs:
+            if b.robot_id == robot_id:
+                return b
+        raise KeyError(robot_id)
+
+
+@dataclass(frozen=True)
+class JournalContents:
+    """What a journal file holds. `torn_bytes` > 0 when the last line was cut short (ignored);
+    `good_length` is the byte length of the complete lines."""
+
+    path: Path
+    header: JournalHeader
+    steps: tuple[StepRecord, ...]
+    resumes: int
+    good_length: int
+    torn_bytes: int
+    in_progress: int | None = None  # a step started and not completed (the last `start`)
+
+    @property
+    def last(self) -> StepRecord | None:
+        return self.steps[-1] if self.steps else None
+
+
+def run_dir_name(plan_name: str, now: datetime) -> str:
+    """`20250101T120000Z-open`: UTC timestamp, then the plan name made safe for file names."""
+    stamp = now.astimezone(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    safe = _UNSAFE.sub("-", plan_name).strip("-.") or "plan"
+    return f"{stamp}-{safe}"
+
+
+class Journal:
+    """An open run folder; `create` starts a run, `open_resume` continues one.
+
+    `last` is the last completed step (None before the first); `in_progress` a step whose motions
+    were sent but which was not completed (after a resume: the robots may be anywhere along it).
+    `record_start` / `record_step` append the next records.
+    """
+
+    def __init__(self, run_dir: Path, header: JournalHeader, last: StepRecord | None, fd: int,
+                 session: int = 1, in_progress: int | None = None) -> None:
+        self.run_dir = run_dir
+        self.header = header
+        self.last = last
+        self.in_progress = in_progress
+        self.session = session  # 1 for the first run, k + 1 after the k-th resume
+        self._fd: int | None = fd
+
+    # -- paths ---------------------------------------------------------------------------------
+    @property
+    def path(self) -> Path:
+        return self.run_dir / JOURNAL_NAME
+
+    @property
+    def plan_copy(self) -> Path:
+        return self.run_dir / PLAN_COPY_NAME
+
+    @property
+    def recording_path(self) -> Path:
+        """Where this session records: `recording.rrd`, then `recording-2.rrd` after a resume..."""
+        return self.run_dir / recording_name(self.session)
+
+    # -- opening -------------------------------------------------------------------------------
+    @classmethod
+    def create(cls, plan_file: str | os.PathLike, *, plan_name: str, plan_hash: str,
+               robot_ids: Iterable[str], root: str | os.PathLike = DEFAULT_ROOT,
+               now: datetime | None = None) -> "Journal":
+        """Make a new run folder under `root` with a copy of `plan_file` and the journal header."""
+        now = now or datetime.now(timezone.utc)
+        header = JournalHeader(plan_name=plan_name, plan_hash=plan_hash, robots=tuple(robot_ids),
+                               created=now.astimezone(timezone.utc).isoformat())
+        if len(set(header.robots)) != len(header.robots) or not header.robots:
+            raise ValueError(f"robot ids must be distinct and non-empty, got {header.robots}")
+        try:
+            with open(plan_file, encoding="utf-8", newline="") as f:  # verbatim, line endings included
+                plan_text = f.read()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise JournalError(f"{plan_file}: cannot copy the plan into the run folder ({exc})") from None
+        run_dir = _new_dir(Path(root), run_dir_name(plan_name, now))
+        write_atomic(run_dir / PLAN_COPY_NAME, plan_text)
+        fd = os.open(run_dir / JOURNAL_NAME, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o644)
+        journal = cls(run_dir, header, None, fd)
+        journal._lock()
+        journal._append({"kind": "run", "format": JOURNAL_FORMAT, "plan_name": plan_name,
+                         "plan_hash": plan_hash, "robots": list(header.robots), "created": header.created,
+                         "plan_file": PLAN_COPY_NAME})
+        _fsync_dir(run_dir)
+        return journal
+
+    @classmethod
+    def open_resume(cls, run_dir: str | os.PathLike, *, plan_hash: str,
+                    robot_ids: Iterable[str] | None = None) -> "Journal":
+        """Reopen `run_dir` to continue it. `last` is the last completed step and its beliefs.
+
+        Raises JournalError when the journal is missing, corrupt before its last line, made for a
+        plan with another hash, or (when `robot_ids` is given) for other robots. A torn last line is
+        cut off so that the next record starts on a line of its own.
+        """
+        contents = read_journal(run_dir)
+        h = contents.header
+        if h.plan_hash != plan_hash:
+            raise JournalError(
+                f"{contents.path}: the run was made for plan {h.plan_name!r} with hash {h.plan_hash[:16]}..., "
+                f"not for this plan (hash {plan_hash[:16]}...); resume with the plan it was started with "
+                f"({Path(run_dir) / PLAN_COPY_NAME})")
+        if robot_ids is not None and tuple(robot_ids) != h.robots:
+            raise JournalError(f"{contents.path}: the run was made for robots {list(h.robots)}, "
+                               f"not {list(robot_ids)}; use the fleet it was started with")
+        fd = os.open(contents.path, os.O_WRONLY | os.O_APPEND)
+        journal = cls(Path(run_dir), h, contents.last, fd, session=contents.resumes + 2,
+                      in_progress=contents.in_progress)
+        try:
+            journal._lock()
+            if contents.torn_bytes:
+                os.ftruncate(fd, contents.good_length)
+                os.fsync(fd)
+            journal._append({"kind": "resume", "after_step": None if contents.last is None else contents.last.step,
+                             "in_progress": contents.in_progress, "wall_time": _now_iso(),
+                             "torn_bytes_dropped": contents.torn_bytes})
+        except BaseException:
+            journal.close()
+            raise
+        return journal
+
+    # -- writing -------------------------------------------------------------------------------
+    def next_step(self, first: int = 0) -> int:
+        """The step to do next: the one after the last completed, or `first`."""
+        return first if self.last is None else self.last.step + 1
+
+    def record_start(self, step: int, time_s: float) -> None:
+        """Step `step`'s motions are about to be sent (durable before returning)."""
+        if self.last is not None and step != self.last.step + 1:
+            raise ValueError(f"step {step} does not follow the last completed step {self.last.step}")
+        if not math.isfinite(time_s):
+            raise ValueError(f"non-finite time {time_s}")
+        self._append({"kind": "start", "step": int(step), "time_s": float(time_s), "wall_time": _now_iso()})
+        self.in_progress = int(step)
+
+    def record_step(self, step: int, beliefs: Iterable[Belief], time_s: float,
+                    extra: Mapping[str, Any] | None = None) -> StepRecord:
+        """Append the record of completed step `step` and make it durable (flush + fsync) before
+        returning. Steps must follow each other (`last.step + 1`)."""
+        beliefs = tuple(beliefs)
+        ids = tuple(b.robot_id for b in beliefs)
+        if ids != self.header.robots:
+            raise ValueError(f"beliefs are for robots {ids}, the journal is for {self.header.robots}")
+        if self.last is not None and step != self.last.step + 1:
+            raise ValueError(f"step {step} does not follow the last completed step {self.last.step}")
+        values = [time_s] + [v for b in beliefs for v in (b.x_m, b.y_m, b.heading_rad, b.radius_m)]
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"non-finite value in step {step}: {beliefs}, time {time_s}")
+        record = StepRecord(step=int(step), time_s=float(time_s), beliefs=beliefs, wall_time=_now_iso(),
+                            extra=dict(extra or {}))
+        line: dict[str, Any] = {
+            "kind": "step", "step": record.step, "time_s": record.time_s, "wall_time": record.wall_time,
+            "beliefs": {b.robot_id: {"x_m": b.x_m, "y_m": b.y_m, "heading_rad": b.heading_rad,
+                                     "radius_m": b.radius_m} for b in beliefs},
+        }
+        if record.extra:
+            line["extra"] = record.extra
+        self._append(line)
+        self.last = record
+        self.in_progress = None
+        return record
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # also releases the lock
+            self._fd = None
+
+    def __enter__(self) -> "Journal":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _append(self, obj: Mapping[str, Any]) -> None:
+        if self._fd is None:
+            raise ValueError("journal is closed")
+        data = (json.dumps(obj, allow_nan=False, separators=(",", ":")) + "\n").encode("utf-8")
+        view = memoryview(data)
+        while view:  # O_APPEND: each write lands at the end; a short write continues the same line
+            n = os.write(self._fd, view)
+            view = view[n:]
+        os.fsync(self._fd)
+
+    def _lock(self) -> None:
+        if fcntl is None or self._fd is None:
+            return
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.close()
+            raise JournalError(f"{self.path}: in use by another micad run; stop it first") from None
+
+
+def read_journal(run_dir: str | os.PathLike) -> JournalContents:
+    """Read and validate a run folder's journal without changing it."""
+    path = Path(run_dir) / JOURNAL_NAME
+    if not Path(run_dir).is_dir():
+        raise JournalError(f"{run_dir}: no such run folder")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise JournalError(f"{path}: no journal in this folder; expected a run folder made by micad run") from None
+    except OSError as exc:
+        raise JournalError(f"{path}: cannot read ({exc.strerror})") from None
+    good_length = data.rfind(b"\n") + 1
+    torn = len(data) - good_length
+    lines = data[:good_length].split(b"\n")[:-1]
+    if not lines:
+        raise JournalError(f"{path}: no complete header line (the run was stopped before it began); "
+                           f"start a new run instead")
+    header = _read_header(path, lines[0])
+    steps: list[StepRecord] = []
+    resumes = 0
+    in_progress: int | None = None
+    for n, raw in enumerate(lines[1:], start=2):
+        r = FieldReader(f"{path}: line {n}", JournalError)
+        obj = _parse_line(r, raw)
+        kind = r.string(obj.get("kind"), "kind", choices=("start", "step", "resume"))
+        if kind == "resume":
+            resumes += 1
+            continue
+        if kind == "start":
+            r.mapping(obj, "", required=("kind", "step", "time_s"), optional=("wall_time",))
+            step = r.integer(obj["step"], "step", minimum=0)
+            r.number(obj["time_s"], "time_s")
+            if steps and step != steps[-1].step + 1:
+                r.fail("step", f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {step}")
+            in_progress = step
+            continue
+        rec = _read_step(r, obj, header)
+        if steps and rec.step != steps[-1].step + 1:
+            r.fail("step", f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {rec.step}")
+        steps.append(rec)
+        in_progress = None
+    return JournalContents(path=path, header=header, steps=tuple(steps), resumes=resumes,
+                           good_length=good_length, torn_bytes=torn, in_progress=in_progress)
+
+
+def recording_name(session: int) -> str:
+    return RECORDING_NAME if session == 1 else f"{Path(RECORDING_NAME).stem}-{session}{Path(RECORDING_NAME).suffix}"
+
+
+def recording_files(run_dir: str | os.PathLike) -> list[Path]:
+    """The run folder's recordings in the order they were made (first run, then each resume)."""
+    sessions = []
+    for p in Path(run_dir).glob("recording*.rrd"):
+        m = _RECORDING_FILE.match(p.name)
+        if m:
+            sessions.append((int(m.group(1) or 1), p))
+    return [p for _, p in sorted(sessions)]
+
+
+def _parse_line(r: FieldReader, raw: bytes) -> dict:
+    try:
+        obj = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        r.fail("", f"not a JSON record ({exc}); the journal is damaged")
+    if not isinstance(obj, dict):
+        r.fail("", "expected a JSON object")
+    return obj
+
+
+def _read_header(path: Path, raw: bytes) -> JournalHeader:
+    r = FieldReader(f"{path}: line 1", JournalError)
+    obj = _parse_line(r, raw)
+    d = r.mapping(obj, "", required=("kind", "format", "plan_name", "plan_hash", "robots", "created"),
+                  optional=("plan_file",))
+    if d["kind"] != "run" or d["format"] != JOURNAL_FORMAT:
+        r.fail("format", f"expected a {JOURNAL_FORMAT} header, got kind {d['kind']!r}, format {d['format']!r}")
+    robots = tuple(r.string(x, key_path("robots", i)) for i, x in enumerate(r.sequence(d["robots"], "robots", min_length=1)))
+    if not isinstance(d["plan_hash"], str):
+        r.fail("plan_hash", "expected a string")
+    return JournalHeader(plan_name=r.string(d["plan_name"], "plan_name"), plan_hash=d["plan_hash"],
+                         robots=robots, created=r.string(d["created"], "created"))
+
+
+def _read_step(r: FieldReader, obj: dict, header: JournalHeader) -> StepRecord:
+    d = r.mapping(obj, "", required=("kind", "step", "time_s", "beliefs"), optional=("wall_time", "extra"))
+    step = r.integer(d["step"], "step", minimum=0)
+    time_s = r.number(d["time_s"], "time_s")
+    bd = r.mapping(d["beliefs"], "beliefs", required=header.robots)
+    beliefs = []
+    for rid in header.robots:
+        p = key_path("beliefs", rid)
+        b = r.mapping(bd[rid], p, required=("x_m", "y_m", "heading_rad", "radius_m"))
+        beliefs.append(Belief(rid, r.number(b["x_m"], key_path(p, "x_m")), r.number(b["y_m"], key_path(p, "y_m")),
+                              r.number(b["heading_rad"], key_path(p, "heading_rad")),
+                              r.number(b["radius_m"], key_path(p, "radius_m"), non_negative=True)))
+    extra = d.get("extra") or {}
+    if not isinstance(extra, dict):
+        r.fail("extra", "expected a mapping")
+    wall = d.get("wall_time") or ""
+    return StepRecord(step=step, time_s=time_s, beliefs=tuple(beliefs), wall_time=str(wall), extra=extra)
+
+
+def _new_dir(root: Path, name: str) -> Path:
+    root.mkdir(parents=True, exist_ok=True)
+    for n in range(1, 1000):  # two runs started in the same second get -2, -3, ...
+        candidate = root / (name if n == 1 else f"{name}-{n}")
+        try:
+            candidate.mkdir()
+        except FileExistsError:
+            continue
+        _fsync_dir(root)
+        return candidate
+    raise JournalError(f"{root}: cannot make a run folder named {name} (too many runs this second)")
+
+
+def _fsync_dir(path: Path) -> None:
+    # Makes the new directory entries themselves durable (not only the files' contents).
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. Windows cannot open directories
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def _now_iso() -> str:
+    return datetime.now(timezone.utc).isoformat()

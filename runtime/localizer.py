@@ -1,0 +1,55 @@
+"""The localizer seam: where the executive gets an independent position fix for a robot.
+
+The executive only ever calls ``await localizer.fix(robot_id, since_s)``. The method is a
+coroutine because a real localizer waits for camera frames taken after `since_s` (the moment the
+robot stopped); the executive bounds that wait with `gating.fix_timeout_s`. A localizer that has
+nothing (no camera sees the robot, no frame new enough) returns None; it raises only for faults
+the operator must fix (a missing calibration, a camera that cannot be opened).
+
+Times (`since_s`, `Fix.time_s`) are seconds on the executive's clock (`time.monotonic()` unless
+the executive injects another clock); a localizer converts its frame timestamps to that clock.
+
+This issue ships `NullLocalizer` (open loop); the IR-LED localizer of the next stage plugs in here.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+
+@dataclass(frozen=True)
+class Fix:
+    """A localizer's estimate of one robot's pose (world frame) and a bound on its error.
+
+    `bound_m` bounds the position error of (x_m, y_m); `leds_used` and `cameras_used` say what
+    the estimate was made from (for the recording and for judging fixes afterwards).
+    """
+
+    robot_id: str
+    x_m: float
+    y_m: float
+    heading_rad: float
+    bound_m: float
+    time_s: float
+    leds_used: int = 0
+    cameras_used: tuple[str, ...] = ()
+
+    def is_valid(self) -> bool:
+        """Finite numbers and a non-negative bound (a localizer bug otherwise)."""
+        values = (self.x_m, self.y_m, self.heading_rad, self.bound_m, self.time_s)
+        return all(math.isfinite(v) for v in values) and self.bound_m >= 0
+
+
+@runtime_checkable
+class Localizer(Protocol):
+    async def fix(self, robot_id: str, since_s: float) -> Fix | None:
+        """A fix of `robot_id` from measurements taken at or after `since_s`, or None."""
+        ...
+
+
+class NullLocalizer:
+    """No localizer (open loop): never has a fix."""
+
+    async def fix(self, robot_id: str, since_s: float) -> Fix | None:
+        return None

@@ -1,0 +1,350 @@
+"""The rerun recording of a run: one `.rrd` file, written as the run goes.
+
+Entity paths (DESIGN.md; `micad review` reads them back, so they are a contract):
+
+    world/workspace, world/obstacles           static outlines
+    world/plan/path                            static: the object's planned path (x, y)
+    world/plan/micads                          static: the MICaDs at every step's object pose
+    world/object/nominal, world/object/micads  the object and its MICaDs at the current step
+    world/robots/<id>/believed                 believed pose (arrow) and uncertainty disc;
+                                               AnyValues x_m, y_m, heading_rad, radius_m (float64)
+    world/robots/<id>/target                   the step's target
+    world/robots/<id>/fix                      the last fix asked for (accepted or not) and its bound
+    robots/<id>/commands, robots/<id>/replies  TextLog (+ AnyValues of decoded replies)
+    events                                     TextLog + AnyValues kind (event, state, step,
+                                               fix-accepted, fix-rejected, fix-none, summary, ...)
+    state                                      StateChange: the task state (queued, underway, ...)
+    plots/disc_radius/<id>, plots/progress     Scalars (progress = steps done / steps;
+                                               AnyValues steps_done, steps beside it)
+    sim/object, sim/robots/<id>                simulated ground truth (never read by the executive)
+    summary                                    static AnyValues of the run's end (when it ended)
+
+Recording properties: `micad` (plan_name, plan_hash, scene, steps, robots, run_name).
+
+Timelines: `step` (sequence, the plan step being executed) and `time` (duration in seconds
+since the run began, on the recorder's clock). rerun keeps the current time per thread, so every
+method sets both timelines right before it logs: any thread (the simulated world's ground-truth
+logger, say) may call any method; it logs at the step set last with `set_step`.
+
+Units: metres and radians, as everywhere; the 2D view shows rerun's screen axes (y down).
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+import uuid
+from datetime import timedelta
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from plans.geometry import to_world
+
+if TYPE_CHECKING:
+    from plans.plan import Plan
+
+APPLICATION_ID = "micad"
+PROPERTIES = "micad"
+#: rerun's batcher writes at least this often (s). Completed steps and state changes are flushed
+#: at once anyway; a longer tick makes fewer, larger chunks: 1.6 MB/min at 2 s against 5.5 MB/min
+#: at rerun's default 0.2 s for three robots polled at 5 Hz.
+FLUSH_TICK_S = 2.0
+#: Longest wait (s) for the recording to reach the file on flush and close.
+FLUSH_TIMEOUT_S = 10.0
+#: Text log levels rerun knows.
+LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
+_ROBOT_COLORS = ((230, 85, 60), (60, 150, 230), (90, 190, 80))
+_OBSTACLE_COLOR = (140, 140, 140)
+_OBJECT_COLOR = (240, 200, 40)
+_SIM_COLOR = (200, 80, 200)
+
+Pose = Sequence[float]  # (x_m, y_m, theta_rad)
+Point = Sequence[float]  # (x_m, y_m)
+
+
+def closed(vertices: np.ndarray) -> np.ndarray:
+    """A polygon's outline as a line strip that returns to its first vertex."""
+    return np.vstack([vertices, vertices[:1]])
+
+
+def blueprint(robot_ids: Sequence[str]) -> rrb.Blueprint:
+    """The layout the viewer opens on: the world, the disc radii and progress, the event log."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="/", contents=["+ /world/**", "+ /sim/**"], name="World"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/plots/disc_radius", name="Uncertainty disc radius (m)"),
+                rrb.TimeSeriesView(origin="/plots/progress", name="Progress"),
+                rrb.StateTimelineView(origin="/state", name="Task state"),
+                rrb.Tabs(
+                    rrb.TextLogView(origin="/events", name="Events"),
+                    *[rrb.TextLogView(origin=f"/robots/{rid}", name=rid) for rid in robot_ids],
+                ),
+                row_shares=[3, 1, 1, 4],
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+class Recorder:
+    """Writes one run to `path` (`.rrd`). Call `close()` on every exit path (or use `with`).
+
+    `clock` gives seconds (monotonic); the `time` timeline is `clock() - start_s`. A resumed run
+    passes `start_s = clock() - last_time_s` so that its time line continues.
+    """
+
+    def __init__(self, path: str | Path, *, run_name: str, robot_ids: Sequence[str],
+                 clock: Callable[[], float] = time.monotonic, start_s: float | None = None,
+                 application_id: str = APPLICATION_ID, flush_tick_s: float = FLUSH_TICK_S) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.robot_ids = tuple(robot_ids)
+        self.run_name = run_name
+        self.clock = clock
+        self.start_s = clock() if start_s is None else float(start_s)
+        self._lock = threading.Lock()
+        self._step = 0
+        self._closed = False
+        self._object: np.ndarray | None = None  # object polygon (object frame), from log_plan
+        self._micads: tuple[np.ndarray, float] | None = None  # centres (object frame), radius
+        self._robot_radius_m = 0.2
+        self._rec = rr.RecordingStream(
+            application_id, recording_id=uuid.uuid4(),
+            batcher_config=rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=flush_tick_s)))
+        self._rec.save(self.path)
+        self._rec.send_recording_name(run_name)
+        self._blueprint_sent = False
+
+    # -- time ----------------------------------------------------------------------------------
+    @property
+    def step(self) -> int:
+        return self._step
+
+    def set_step(self, step: int) -> None:
+        """Every later log call (from any thread) lands on timeline `step` = `step`."""
+        self._step = int(step)
+
+    def time_s(self) -> float:
+        """Seconds since the run began (recorder clock)."""
+        return self.clock() - self.start_s
+
+    def _log(self, path: str, *archetypes: Any, time_s: float | None = None) -> None:
+        with self._lock:
+            if self._closed:
+                return  # a late log from another thread after close: nothing to write to
+            self._rec.set_time("step", sequence=self._step)
+            self._rec.set_time("time", duration=self.time_s() if time_s is None else float(time_s))
+            self._rec.log(path, *archetypes)
+
+    def _log_static(self, path: str, *archetypes: Any) -> None:
+        with self._lock:
+            if not self._closed:
+                self._rec.log(path, *archetypes, static=True)
+
+    # -- the plan (static) ---------------------------------------------------------------------
+    def log_plan(self, plan: "Plan", *, plan_name: str) -> None:
+        """Workspace, obstacles, planned path and the MICaDs along it; the recording properties."""
+        scene = plan.scene
+        self._object = np.asarray(scene.object.vertices, dtype=float)
+        self._micads = (np.asarray(plan.micads.centers, dtype=float), float(plan.micads.radius_m))
+        self._robot_radius_m = float(scene.robot_radius_m)
+        with self._lock:
+            self._rec.send_property(PROPERTIES, rr.AnyValues(
+                plan_name=plan_name, plan_hash=plan.hash, scene=scene.name, steps=len(plan.steps),
+                robots=list(self.robot_ids), run_name=self.run_name, margin_m=float(plan.margin_m),
+                micad_radius_m=float(plan.micads.radius_m), robot_radius_m=self._robot_radius_m))
+        x0, y0, x1, y1 = scene.workspace
+        self._log_static("world/workspace", rr.LineStrips2D(
+            [closed(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float))], colors=[(90, 90, 90)]))
+        if scene.obstacles:
+            self._log_static("world/obstacles", rr.LineStrips2D(
+                [closed(o.array()) for o in scene.obstacles], labels=[o.name for o in scene.obstacles],
+                colors=[_OBSTACLE_COLOR]))
+        if plan.path:
+            self._log_static("world/plan/path", rr.LineStrips2D(
+                [np.asarray([(p[0], p[1]) for p in plan.path], dtype=float)], colors=[(120, 120, 220)]))
+        centres = np.vstack([to_world(s.object, self._micads[0]) for s in plan.steps]) if plan.steps else np.zeros((0, 2))
+        r = self._micads[1]
+        self._log_static("world/plan/micads", rr.Ellipses2D(
+            centers=centres, half_sizes=np.full((len(centres), 2), r),
+            colors=[_ROBOT_COLORS[i % 3] + (60,) for i in range(len(centres))], line_radii=0.002))
+        self._send_blueprint()
+
+    def _send_blueprint(self) -> None:
+        # Sent after the plan, not when the file is opened: the blueprint is ~30 kB, and a file cut
+        # short (SIGKILL) should hold the recording's properties and plan first.
+        with self._lock:
+            if not self._blueprint_sent and not self._closed:
+                self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+                self._rec.send_blueprint(blueprint(self.robot_ids), make_active=False, make_default=True)
+                self._blueprint_sent = True
+
+    # -- per step ------------------------------------------------------------------------------
+    def log_step(self, step: int, *, object_pose: Pose, targets: Sequence[Point], kind: str = "push",
+                 steps: int | None = None) -> None:
+        """Step `step` begins: the nominal object pose, its MICaDs and each robot's target
+        (`targets[i]` for `robot_ids[i]`)."""
+        self.set_step(step)
+        pose = tuple(float(v) for v in object_pose)
+        parts: list[Any] = [rr.AnyValues(x_m=pose[0], y_m=pose[1], theta_rad=pose[2])]
+        if self._object is not None:
+            parts.append(rr.LineStrips2D([closed(to_world(pose, self._object))], colors=[_OBJECT_COLOR]))
+        self._log("world/object/nominal", *parts)
+        if self._micads is not None:
+            c = to_world(pose, self._micads[0])
+            self._log("world/object/micads", rr.Ellipses2D(
+                centers=c, half_sizes=np.full((len(c), 2), self._micads[1]), colors=list(_ROBOT_COLORS[:len(c)])))
+        if len(targets) != len(self.robot_ids):
+            raise ValueError(f"{len(targets)} targets for {len(self.robot_ids)} robots")
+        for rid, t in zip(self.robot_ids, targets):
+            self.log_target(rid, t)
+        of = f"/{steps}" if steps is not None else ""
+        self.log_event(f"step {step}{of} ({kind}) begins", kind="step", step_kind=kind)
+
+    def log_progress(self, steps_done: int, steps: int, *, flush: bool = True) -> None:
+        """`steps_done` of `steps` completed (after the barrier); flushes to the file by default so
+        a killed run keeps every completed step in its recording."""
+        self._log("plots/progress", rr.Scalars(steps_done / steps if steps else 0.0),
+                  rr.AnyValues(steps_done=int(steps_done), steps=int(steps)))
+        if flush:
+            self.flush()
+
+    def log_target(self, robot_id: str, target: Point) -> None:
+        x, y = (float(v) for v in target)
+        self._log(f"world/robots/{robot_id}/target",
+                  rr.Points2D([[x, y]], radii=0.01, colors=[self._color(robot_id)], labels=[robot_id]),
+                  rr.AnyValues(x_m=x, y_m=y))
+
+    def log_belief(self, robot_id: str, pose: Pose, radius_m: float) -> None:
+        """The believed pose (x_m, y_m, heading_rad) and uncertainty disc of one robot."""
+        x, y, th = (float(v) for v in pose)
+        r = float(radius_m)
+        arrow = self._robot_radius_m
+        color = self._color(robot_id)
+        self._log(f"world/robots/{robot_id}/believed",
+                  rr.Ellipses2D(centers=[[x, y]], half_sizes=[[r, r]], colors=[color]),
+                  rr.Arrows2D(origins=[[x, y]], vectors=[[arrow * math.cos(th), arrow * math.sin(th)]],
+                              colors=[color]),
+                  rr.AnyValues(x_m=x, y_m=y, heading_rad=th, radius_m=r))
+        self._log(f"plots/disc_radius/{robot_id}", rr.Scalars(r))
+
+    def log_fix(self, robot_id: str, status: str, reason: str, *, fix_xy: Point | None = None,
+                bound_m: float | None = None) -> None:
+        """What became of a fix request (`status`: accepted, rejected, none, held, pause) and why.
+        Rejections are warnings in the event log."""
+        level = {"accepted": "INFO", "rejected": "WARN", "pause": "ERROR"}.get(status, "DEBUG")
+        fields: dict[str, Any] = {"robot_id": robot_id}
+        if fix_xy is not None:
+            x, y = (float(v) for v in fix_xy)
+            b = float(bound_m or 0.0)
+            self._log(f"world/robots/{robot_id}/fix",
+                      rr.Points2D([[x, y]], radii=0.008, colors=[self._color(robot_id)]),
+                      rr.Ellipses2D(centers=[[x, y]], half_sizes=[[b, b]], colors=[self._color(robot_id)]),
+                      rr.AnyValues(x_m=x, y_m=y, bound_m=b, status=status))
+            fields.update(fix_x_m=x, fix_y_m=y, fix_bound_m=b)
+        self.log_event(f"{robot_id}: fix {status}: {reason}", level=level, kind=f"fix-{status}", **fields)
+
+    # -- robots' traffic -----------------------------------------------------------------------
+    def log_command(self, robot_id: str, text: str, *, raw: bytes | None = None) -> None:
+        """A command sent to a robot, as text (`turn(0.5236 rad)`) and optionally its bytes."""
+        self._log(f"robots/{robot_id}/commands", rr.TextLog(_with_raw(text, raw), level="DEBUG"))
+
+    def log_reply(self, robot_id: str, text: str, *, fields: Mapping[str, Any] | None = None,
+                  raw: bytes | None = None) -> None:
+        """A reply from a robot; `fields` (numbers, strings, booleans) are stored as values too."""
+        parts: list[Any] = [rr.TextLog(_with_raw(text, raw), level="DEBUG")]
+        values = {k: v for k, v in (fields or {}).items() if isinstance(v, (bool, int, float, str))}
+        if values:
+            parts.append(rr.AnyValues(**values))
+        self._log(f"robots/{robot_id}/replies", *parts)
+
+    # -- events --------------------------------------------------------------------------------
+    def log_event(self, text: str, *, level: str = "INFO", kind: str = "event", **fields: Any) -> None:
+        """A line of the event log; `kind` and `fields` (plain values) are stored for review."""
+        if level not in LEVELS:
+            raise ValueError(f"level {level!r} is not one of {LEVELS}")
+        values = {k: v for k, v in fields.items() if v is not None}
+        self._log("events", rr.TextLog(text, level=level), rr.AnyValues(kind=kind, **values))
+
+    def log_state(self, from_state: str | None, to_state: str, reason: str) -> None:
+        """A task state change (Open-RMF-like: queued, underway, paused, completed, failed,
+        canceled) with its reason; flushed to the file at once."""
+        level = {"failed": "ERROR", "paused": "WARN", "canceled": "WARN"}.get(to_state, "INFO")
+        self._log("state", rr.StateChange(state=to_state))
+        self.log_event(f"state {from_state or '-'} -> {to_state}: {reason}", level=level, kind="state",
+                       from_state=from_state or "", to_state=to_state, reason=reason)
+        self.flush()  # the reason for a pause or failure must survive whatever happens next
+
+    def log_summary(self, summary: Mapping[str, Any]) -> None:
+        """The run's end (state, steps done, errors...): static values under `summary` and an event.
+        Nested mappings are flattened with dots (`sim.object_final_error_m`)."""
+        flat = {k: v for k, v in _flatten(summary).items() if isinstance(v, (bool, int, float, str))}
+        self._log_static("summary", rr.AnyValues(**flat))
+        self.log_event("summary: " + ", ".join(f"{k}={v}" for k, v in flat.items()), kind="summary")
+
+    # -- simulated ground truth ----------------------------------------------------------------
+    def log_sim_object(self, pose: Pose, *, time_s: float | None = None) -> None:
+        x, y, th = (float(v) for v in pose)
+        parts: list[Any] = [rr.AnyValues(x_m=x, y_m=y, theta_rad=th)]
+        if self._object is not None:
+            parts.append(rr.LineStrips2D([closed(to_world((x, y, th), self._object))], colors=[_SIM_COLOR]))
+        self._log("sim/object", *parts, time_s=time_s)
+
+    def log_sim_robot(self, robot_id: str, pose: Pose, *, time_s: float | None = None) -> None:
+        x, y, th = (float(v) for v in pose)
+        r = self._robot_radius_m
+        self._log(f"sim/robots/{robot_id}",
+                  rr.Ellipses2D(centers=[[x, y]], half_sizes=[[r, r]], colors=[_SIM_COLOR]),
+                  rr.Arrows2D(origins=[[x, y]], vectors=[[r * math.cos(th), r * math.sin(th)]], colors=[_SIM_COLOR]),
+                  rr.AnyValues(x_m=x, y_m=y, heading_rad=th), time_s=time_s)
+
+    # -- closing -------------------------------------------------------------------------------
+    def flush(self, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
+        """Push everything logged so far to the file (blocks until written, at most `timeout_s`;
+        rerun raises past it)."""
+        with self._lock:
+            if not self._closed:
+                self._rec.flush(timeout_sec=timeout_s)
+
+    def close(self) -> None:
+        """Flush and close the file (writes rerun's footer). Idempotent; safe on every exit path."""
+        self._send_blueprint()
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            finally:
+                self._rec.disconnect()
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _color(self, robot_id: str) -> tuple[int, int, int]:
+        i = self.robot_ids.index(robot_id) if robot_id in self.robot_ids else 0
+        return _ROBOT_COLORS[i % len(_ROBOT_COLORS)]
+
+
+def _with_raw(text: str, raw: bytes | None) -> str:
+    return text if raw is None else f"{text}  [{raw.hex(' ')}]"
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out

@@ -1,0 +1,305 @@
+"""Reading a run's recording back: what happened, from the `.rrd` alone.
+
+The recording is read with `rerun.chunk.RrdReader` (entity paths: see `runtime/recorder.py`).
+A run killed with SIGKILL leaves a file without rerun's footer, possibly with a torn last
+message; such a file is first salvaged with the rerun CLI shipped with rerun-sdk
+(`rerun rrd merge --continue-on-error`) into a temporary copy, and the review says it was cut short.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import pyarrow as pa
+
+from plans.fields import DataFileError
+from runtime.journal import recording_files
+from runtime.recorder import PROPERTIES
+
+#: Seconds the salvage of a cut-short recording may take.
+SALVAGE_TIMEOUT_S = 120.0
+_NS = 1e-9
+
+
+class ReviewError(DataFileError):
+    """A recording that cannot be read; the CLI prints it in one line and exits 2."""
+
+
+@dataclass(frozen=True)
+class Row:
+    """One logged row of one entity: its timelines (step, time_s; None when static) and values."""
+
+    entity: str
+    step: int | None
+    time_s: float | None
+    values: Mapping[str, Any]
+    order: bytes = b""  # rerun's row id: log order
+
+
+@dataclass(frozen=True)
+class RunReview:
+    """What a recording says about a run (units: seconds, metres, radians)."""
+
+    path: str
+    run_name: str | None
+    plan_name: str | None
+    plan_hash: str | None
+    scene: str | None
+    robots: tuple[str, ...]
+    steps: int | None
+    steps_done: int
+    duration_s: float
+    state: str | None
+    state_changes: tuple[dict[str, Any], ...]
+    rejected_fixes: tuple[dict[str, Any], ...]
+    warnings: tuple[str, ...]
+    max_disc_radius_m: dict[str, float]
+    final: dict[str, Any]
+    sim_final: dict[str, Any]
+    truncated: bool
+    entities: tuple[str, ...] = field(default=(), repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("entities")
+        d["robots"] = list(self.robots)
+        d["state_changes"] = list(self.state_changes)
+        d["rejected_fixes"] = list(self.rejected_fixes)
+        d["warnings"] = list(self.warnings)
+        return d
+
+
+def recording_paths(path: str | os.PathLike) -> list[Path]:
+    """The recordings `path` names: the file itself, or every recording of a run folder in order."""
+    path = Path(path)
+    if path.is_dir():
+        found = recording_files(path)
+        if not found:
+            raise ReviewError(f"{path}: no recording in this folder; expected recording.rrd")
+        return found
+    if not path.is_file():
+        raise ReviewError(f"{path}: no such recording")
+    return [path]
+
+
+def read_rows(path: str | os.PathLike) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
+    """Every row of the recording(s) at `path` in log order, the recording properties by name,
+    and whether a file was cut short (never closed: the run was killed)."""
+    rows: list[Row] = []
+    props: dict[str, dict[str, Any]] = {}
+    truncated = False
+    for p in recording_paths(path):
+        r, pr, cut = _read_one(p)
+        rows.extend(r)
+        for name, values in pr.items():
+            props.setdefault(name, {}).update(values)
+        truncated = truncated or cut
+    return rows, props, truncated
+
+
+def _read_one(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
+    try:
+        rows, props, complete = _read(path)
+        return rows, props, not complete
+    except (RuntimeError, ValueError, OSError) as first:
+        with tempfile.TemporaryDirectory(prefix="micad-review-") as tmp:
+            salvaged = Path(tmp) / "salvaged.rrd"
+            if not _salvage(path, salvaged):
+                raise ReviewError(f"{path}: not a readable rerun recording ({_one_line(first)})") from None
+            try:
+                rows, props, _ = _read(salvaged)
+            except (RuntimeError, ValueError, OSError):
+                raise ReviewError(f"{path}: not a readable rerun recording ({_one_line(first)})") from None
+            return rows, props, True
+
+
+def review_recording(path: str | os.PathLike) -> RunReview:
+    """Summarise the run recorded at `path` (a `.rrd` file, or a run folder: all its recordings)."""
+    rows, props, truncated = read_rows(path)
+    meta = props.get(PROPERTIES)
+    if meta is None:
+        raise ReviewError(f"{path}: not a micad run recording (no `{PROPERTIES}` properties: the plan "
+                          f"was never logged)")
+    info = props.get("", {})
+    times = [r.time_s for r in rows if r.time_s is not None]
+    events = [r for r in rows if r.entity == "events"]
+    state_changes = tuple(
+        {"step": r.step, "time_s": r.time_s, "from": r.values.get("from_state") or None,
+         "to": r.values.get("to_state"), "reason": r.values.get("reason")}
+        for r in events if r.values.get("kind") == "state")
+    rejected = tuple(
+        {"step": r.step, "time_s": r.time_s, "robot_id": r.values.get("robot_id"),
+         "reason": r.values.get("TextLog:text")}
+        for r in events if r.values.get("kind") == "fix-rejected")
+    warns = tuple(f"step {r.step}: {r.values.get('TextLog:text')}" for r in events
+                  if r.values.get("TextLog:level") in ("WARN", "ERROR", "CRITICAL")
+                  and r.values.get("kind") not in ("fix-rejected", "state"))
+    done = [r.values["steps_done"] for r in rows if r.entity == "plots/progress" and "steps_done" in r.values]
+    radii: dict[str, float] = {}
+    for r in rows:
+        if r.entity.startswith("plots/disc_radius/") and "Scalars:scalars" in r.values:
+            rid = r.entity.rsplit("/", 1)[1]
+            radii[rid] = max(radii.get(rid, 0.0), float(r.values["Scalars:scalars"]))
+    summary: dict[str, Any] = {}
+    for r in rows:  # the last session's summary wins
+        if r.entity == "summary":
+            summary = dict(r.values)
+    sim_final = {k.split(".", 1)[1]: v for k, v in summary.items() if k.startswith("sim.")}
+    final = {k: v for k, v in summary.items() if not k.startswith("sim.")}
+    state = state_changes[-1]["to"] if state_changes else final.get("state")
+    return RunReview(
+        path=str(path), run_name=info.get("RecordingInfo:name"), plan_name=meta.get("plan_name"),
+        plan_hash=meta.get("plan_hash"), scene=meta.get("scene"), robots=tuple(meta.get("robots") or ()),
+        steps=meta.get("steps"), steps_done=int(max(done)) if done else 0,
+        duration_s=max(times) if times else 0.0, state=state, state_changes=state_changes,
+        rejected_fixes=rejected, warnings=warns, max_disc_radius_m=radii, final=final, sim_final=sim_final,
+        truncated=truncated, entities=tuple(sorted({r.entity for r in rows})))
+
+
+def format_review(rv: RunReview) -> str:
+    """The review as text for a person."""
+    lines = [f"recording: {rv.path}" + ("  (cut short: the run was killed; showing what was saved)"
+                                        if rv.truncated else "")]
+    lines.append(f"run:       {rv.run_name or '?'}")
+    lines.append(f"plan:      {rv.plan_name or '?'} (scene {rv.scene or '?'}, hash {(rv.plan_hash or '?')[:12]})")
+    lines.append(f"robots:    {', '.join(rv.robots) or '?'}")
+    of = f"/{rv.steps}" if rv.steps is not None else ""
+    lines.append(f"steps:     {rv.steps_done}{of} done")
+    lines.append(f"duration:  {rv.duration_s:.1f} s")
+    lines.append(f"state:     {rv.state or 'unknown (no state logged)'}")
+    if rv.max_disc_radius_m:
+        lines.append("max disc:  " + ", ".join(f"{k} {v:.4f} m" for k, v in rv.max_disc_radius_m.items()))
+    if rv.state_changes:
+        lines.append("state changes:")
+        for c in rv.state_changes:
+            lines.append(f"  {c['time_s']:8.2f} s  step {c['step']:>4}  {c['from'] or '-'} -> {c['to']}: {c['reason']}")
+    lines.append(f"rejected fixes: {len(rv.rejected_fixes)}")
+    for f in rv.rejected_fixes:
+        lines.append(f"  {f['time_s']:8.2f} s  step {f['step']:>4}  {f['reason']}")
+    if rv.warnings:
+        lines.append(f"warnings: {len(rv.warnings)}")
+        lines.extend(f"  {w}" for w in rv.warnings[:20])
+        if len(rv.warnings) > 20:
+            lines.append(f"  ... and {len(rv.warnings) - 20} more")
+    if rv.sim_final:
+        lines.append("simulation (ground truth): " + ", ".join(f"{k} = {_fmt(v)}" for k, v in rv.sim_final.items()))
+    elif not rv.final:
+        lines.append("final errors: not recorded (the run did not finish)")
+    return "\n".join(lines)
+
+
+def display_available(env: Mapping[str, str] | None = None, platform: str | None = None) -> tuple[bool, str]:
+    """(True, "") when a viewer window can be shown here, else (False, why not)."""
+    env = os.environ if env is None else env
+    platform = sys.platform if platform is None else platform
+    if platform.startswith(("win", "darwin")):
+        return True, ""
+    if env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"):
+        return True, ""
+    return False, ("no display (DISPLAY and WAYLAND_DISPLAY are unset); copy the recording to a machine "
+                   "with a screen and run `rerun FILE`")
+
+
+def viewer_command(path: str | os.PathLike) -> list[str]:
+    """The command that opens the rerun viewer (shipped with rerun-sdk) on a recording."""
+    return [sys.executable, "-m", "rerun_cli", str(path)]
+
+
+def open_viewer(path: str | os.PathLike) -> subprocess.Popen:
+    """Start the viewer on `path`, detached from this process."""
+    return subprocess.Popen(viewer_command(path), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+# -- reading ------------------------------------------------------------------------------------
+def _read(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
+    """Rows, properties, and whether the file is complete (rerun writes its footer on close; a
+    killed run leaves none)."""
+    from rerun.chunk import RrdReader  # imported here: the CLI starts faster without rerun
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no footer" on a cut-short file: we say so ourselves
+        reader = RrdReader(path)
+        try:
+            reader.store()  # needs the footer's manifest
+            complete = True
+        except (RuntimeError, ValueError):
+            complete = False
+        rows: list[Row] = []
+        props: dict[str, dict[str, Any]] = {}
+        for chunk in reader.stream():
+            entity = chunk.entity_path.lstrip("/")
+            for row in _chunk_rows(entity, chunk.to_record_batch()):
+                if entity == "__properties" or entity.startswith("__properties/"):
+                    name = entity.partition("/")[2]
+                    props.setdefault(name, {}).update(row.values)
+                else:
+                    rows.append(row)
+    rows.sort(key=lambda r: r.order)
+    return rows, props, complete
+
+
+def _chunk_rows(entity: str, batch: pa.RecordBatch) -> Iterator[Row]:
+    names = batch.schema.names
+    cols: dict[str, list[Any]] = {}
+    for name, col in zip(names, batch.columns):
+        if pa.types.is_timestamp(col.type) or pa.types.is_duration(col.type):
+            col = col.cast(pa.int64())
+        cols[name] = col.to_pylist()
+    row_ids = cols.pop("rerun.controls.RowId", [b""] * batch.num_rows)
+    steps = cols.pop("step", None)
+    times = cols.pop("time", None)
+    cols.pop("log_time", None)
+    cols.pop("log_tick", None)
+    for i in range(batch.num_rows):
+        values = {}
+        for name, data in cols.items():
+            v = data[i]
+            if v is None:
+                continue
+            # A batch of one plain value (a number, a text) is that value; batches of points,
+            # vectors or strips stay lists.
+            single = isinstance(v, list) and len(v) == 1 and not isinstance(v[0], (list, dict))
+            values[name] = v[0] if single and name not in _LIST_COMPONENTS else v
+        if not values:
+            continue
+        step = steps[i] if steps is not None else None
+        t = times[i] * _NS if times is not None and times[i] is not None else None
+        yield Row(entity=entity, step=step, time_s=t, values=values, order=_order(row_ids[i]))
+
+
+#: Components that stay lists even with one element (they are lists by meaning).
+_LIST_COMPONENTS = frozenset({"robots"})
+
+
+def _order(row_id: Any) -> bytes:
+    if isinstance(row_id, (bytes, bytearray)):
+        return bytes(row_id)
+    if isinstance(row_id, dict):  # older layouts: {time_ns, inc}
+        return b"".join(int(v).to_bytes(8, "big") for v in row_id.values())
+    return b""
+
+
+def _salvage(src: Path, dst: Path) -> bool:
+    cmd = [sys.executable, "-m", "rerun_cli", "rrd", "merge", "--continue-on-error", str(src), "-o", str(dst)]
+    try:
+        done = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              timeout=SALVAGE_TIMEOUT_S, check=False)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return done.returncode == 0 and dst.is_file()
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
