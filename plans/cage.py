@@ -30,6 +30,9 @@ from shapely.geometry import MultiPolygon, Point, Polygon
 DEFAULT_STEP_RAD = np.deg2rad(0.5)
 #: Area (m^2) below which a slice region counts as empty (numerical dust of polygon booleans).
 EMPTY_AREA_M2 = 1e-12
+#: Robots this close to the object (m) touch it: the object's pose may sit on the boundary of
+#: its free space (a grasp), and the followed region starts as this small disc around it.
+TOUCH_M = 1e-7
 
 
 @dataclass(frozen=True)
@@ -89,13 +92,21 @@ def judge_capture(
     sl = _Slicer(object_vertices, robot_radius_m, robots, quad_segs)
     theta0 = float(pose[2])
     p0 = Point(float(pose[0]), float(pose[1]))
-    holes, shells, union = sl.slice(theta0)
-    if union.buffer(-1e-9).contains(p0):
-        return CageVerdict(False, "the robots overlap the object at the given pose", (theta0, theta0))
-    start = [h for h in holes if h.buffer(1e-9).covers(p0)]
-    if not start:
-        return CageVerdict(False, "the object is in the unbounded free region: it escapes at once",
+    placed = Polygon(np.asarray(object_vertices, dtype=float) @ _rot(theta0).T + np.array(pose[:2], dtype=float))
+    depth = max(robot_radius_m - placed.distance(Point(q)) for q in sl.robots)
+    if depth > TOUCH_M:
+        return CageVerdict(False, f"the robots overlap the object at the given pose (by {depth:.2e} m)",
                            (theta0, theta0))
+    holes, shells, _ = sl.slice(theta0)
+    start = [h for h in holes if h.distance(p0) <= TOUCH_M]
+    if not start:
+        seed = p0.buffer(TOUCH_M, quad_segs=2)
+        if not shells.covers(seed):
+            return CageVerdict(False, "the object is in the unbounded free region: it escapes at once",
+                               (theta0, theta0))
+        # no free area around p0 and enclosed: robots touch the object there (an immobilizing
+        # grasp is an isolated free point); follow the point itself
+        start = [seed]
     region = shapely.union_all(start)
     # any c-obstacle boundary point moves at most arm * step between two slices
     slack = sl.arm * step_rad

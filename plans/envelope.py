@@ -68,13 +68,17 @@ from plans.geometry import grown_edges, inward_normals, rotation
 CONTACT_TOL_M = 1e-9
 #: Corners of T(theta): where the lines of robots (0, 1), (1, 2) and (2, 0) meet.
 PAIRS = ((0, 1), (1, 2), (2, 0))
-#: Orientation samples for the bounding box of one corner's envelope (Lipschitz-inflated).
-BOX_SAMPLES = 9
+#: Orientations at which each corner's K(theta) is sampled for its bounding box and the coarse
+#: (Lipschitz-certified) pass that spares the exact test for segments far from the envelope.
+SAMPLES = 17
 #: Shapely buffers in `envelope_polygon`: segments per quarter circle and the factor that puts
 #: the chords outside the true arc (GEOS may stretch a chord over 1.5 quanta).
 _QUAD_SEGS = 8
 _OUTER = 1.0 / math.cos(1.5 * (math.pi / 2 / _QUAD_SEGS) / 2)
 _TWO_PI = 2.0 * math.pi
+#: (corner of T, robot) pairs of the enclosure test: robot r's contact at each corner it makes.
+_COMBOS = (np.array([p for p, pair in enumerate(PAIRS) for _ in pair]),
+           np.array([r for pair in PAIRS for r in pair]))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -203,17 +207,15 @@ def _corners(m: _Model, q: np.ndarray, theta_ref: float, tol_m: float) -> _Corne
     ysin = np.einsum("pab,cpb->cpa", m.minv, beta[:, pa])
     # enclosure: at corner (i, j) of T, robot r in {i, j} sits at p_r = R^T q_r - Y_ij, which must
     # stay on grown edge r: s = tangent_r . (p_r - start_r) in [tol, length_r - tol] over the arc
-    enclosed = np.ones(len(q), dtype=bool)
-    for p, (i, j) in enumerate(PAIRS):
-        for r in (i, j):
-            t = m.tangent[r]
-            qr = q[:, r]
-            jq = np.stack([qr[:, 1], -qr[:, 0]], axis=1)  # R^T q = cos q + sin (q_y, -q_x)
-            sc = qr @ t - ycos[:, p] @ t
-            ss = jq @ t - ysin[:, p] @ t
-            s0 = -float(m.y0[p] @ t) - float(m.start[r] @ t)
-            mn, mx = _sinusoid_range(sc, ss, s0, lo, hi, full)
-            enclosed &= (mn >= tol_m) & (mx <= m.length[r] - tol_m)
+    pr, rr = _COMBOS
+    t = m.tangent[rr]                                               # (6, 2)
+    qr = q[:, rr]                                                   # (C, 6, 2)
+    jq = np.stack([qr[..., 1], -qr[..., 0]], axis=-1)               # R^T q = cos q + sin (q_y, -q_x)
+    sc = np.einsum("cki,ki->ck", qr - ycos[:, pr], t)
+    ss = np.einsum("cki,ki->ck", jq - ysin[:, pr], t)
+    s0 = -np.einsum("ki,ki->k", m.y0[pr] + m.start[rr], t)
+    mn, mx = _sinusoid_range(sc, ss, s0, lo[:, None], hi[:, None], full[:, None])
+    enclosed = np.all((mn >= tol_m) & (mx <= m.length[rr] - tol_m), axis=1)
     why = []
     for ne, en in zip(nonempty, enclosed):
         why.append(None if (ne and en) else
@@ -504,23 +506,54 @@ def _touching(m: _Model, v: np.ndarray, cor: _Corners, ci: np.ndarray, p1: np.nd
     return np.any(gap <= 1e-12, axis=1) | deg_v.any(axis=1) | deg_e[0] | deg_e[1]
 
 
-def _envelope_boxes(m: _Model, v: np.ndarray, cor: _Corners, tol_m: float) -> np.ndarray:
-    """(C, 4) boxes containing each corner's envelope: K(theta) at BOX_SAMPLES orientations,
-    grown by (vertex speed bound) x (half the sample spacing)."""
+@dataclass(frozen=True, eq=False)
+class _Samples:
+    """K(theta) of every corner at SAMPLES orientations spanning its arc."""
+
+    w: np.ndarray      # (C, S, n, 2) world vertices
+    band: np.ndarray   # (C,) no point of K moves farther between a sample and the orientations
+                       # nearest to it (vertex speed bound x half the sample spacing)
+    box: np.ndarray    # (C, 4) xmin, ymin, xmax, ymax of the corner's envelope
+
+
+def _samples(m: _Model, v: np.ndarray, cor: _Corners) -> _Samples:
     pov = m.pair_of_vertex
     zc, zs = cor.ycos[:, pov], cor.ysin[:, pov]     # (C, n, 2)
-    z0 = m.y0[pov] + v
-    f = np.linspace(0.0, 1.0, BOX_SAMPLES)
+    z0 = m.y0[pov] + v                              # (n, 2)
+    # W = R Z = (zc + J zs)/2 + cos z0 + sin J z0 + cos 2t (zc - J zs)/2 + sin 2t (zs + J zc)/2
+    # (J: quarter turn); these coefficients do not depend on where the world origin is, so
+    # |W'| <= sqrt2 |z0| + 2 sqrt(|c2|^2 + |d2|^2) is a fair speed bound
+    jzs = np.stack([-zs[..., 1], zs[..., 0]], axis=-1)
+    jzc = np.stack([-zc[..., 1], zc[..., 0]], axis=-1)
+    c2 = np.sum((zc - jzs) ** 2, axis=-1) + np.sum((zs + jzc) ** 2, axis=-1)
+    speed = np.max(math.sqrt(2.0) * np.hypot(*z0.T) + np.sqrt(c2), axis=1)   # 2 * |.|/2
+    f = np.linspace(0.0, 1.0, SAMPLES)
     th = cor.lo[:, None] + (cor.hi - cor.lo)[:, None] * f              # (C, S)
     c, s = np.cos(th)[..., None], np.sin(th)[..., None]
     zx = zc[:, None, :, 0] * c + zs[:, None, :, 0] * s + z0[:, 0]     # (C, S, n)
     zy = zc[:, None, :, 1] * c + zs[:, None, :, 1] * s + z0[:, 1]
-    wx, wy = zx * c - zy * s, zx * s + zy * c
-    # |dW/dtheta| = |d/dtheta R Z| <= |Z| + |Z'| <= 2 sqrt(|zc|^2 + |zs|^2) + |z0|
-    speed = np.max(2 * np.sqrt(np.sum(zc ** 2 + zs ** 2, axis=-1)) + np.hypot(*z0.T), axis=1)
-    grow = speed * (cor.hi - cor.lo) / (BOX_SAMPLES - 1) / 2 + 2 * tol_m
-    return np.stack([wx.min(axis=(1, 2)) - grow, wy.min(axis=(1, 2)) - grow,
-                     wx.max(axis=(1, 2)) + grow, wy.max(axis=(1, 2)) + grow], axis=1)
+    w = np.stack([zx * c - zy * s, zx * s + zy * c], axis=-1)
+    band = speed * (cor.hi - cor.lo) / (SAMPLES - 1) / 2 * (1 + 1e-9) + 1e-12
+    box = np.stack([w[..., 0].min(axis=(1, 2)) - band, w[..., 1].min(axis=(1, 2)) - band,
+                    w[..., 0].max(axis=(1, 2)) + band, w[..., 1].max(axis=(1, 2)) + band], axis=1)
+    return _Samples(w=w, band=band, box=box)
+
+
+def _coarse(smp: _Samples, ci: np.ndarray, p1: np.ndarray, p2: np.ndarray):
+    """For segment [p1, p2] (P, 2) against corner ci (P,): (certain contact at a sample, certainly
+    clear everywhere) from the distances to K at the samples and the Lipschitz band."""
+    w = smp.w[ci]                                   # (P, S, n, 2)
+    wn = np.roll(w, -1, axis=2)
+    a, b = p1[:, None, None], p2[:, None, None]
+    dist = _segment_distances(a, b, w, wn).min(axis=-1)            # (P, S)
+    e = wn - w
+    inside = np.all(_cross(e, a - w) > 0, axis=-1)                  # p1 strictly inside K
+    o1, o2 = _cross(b - a, w - a), _cross(b - a, wn - a)
+    o3, o4 = _cross(e, a - w), _cross(e, b - w)
+    proper = np.any((o1 * o2 < 0) & (o3 * o4 < 0), axis=-1)         # a transversal crossing
+    certain = np.any(inside | proper, axis=1)
+    free = np.all(dist > smp.band[ci][:, None], axis=1)
+    return certain, free & ~certain
 
 
 def envelope_blocked(obstacles: ObstacleIndex, object_vertices, robot_radius_m: float, edges,
@@ -534,17 +567,14 @@ def envelope_blocked(obstacles: ObstacleIndex, object_vertices, robot_radius_m: 
         k = int(np.argmin(cor.ok))
         return f"corner configuration {k}: {cor.why[k]}"
     v = m.vertices + tol_m * m.miter
-    # the envelope is connected: one point tells inside/outside when no boundary touches it
-    lo = cor.lo
-    y = cor.ycos[:, m.pair_of_vertex[0]] * np.cos(lo)[:, None] + \
-        cor.ysin[:, m.pair_of_vertex[0]] * np.sin(lo)[:, None] + m.y0[m.pair_of_vertex[0]] + v[0]
-    pts = np.stack([y[:, 0] * np.cos(lo) - y[:, 1] * np.sin(lo), y[:, 0] * np.sin(lo) + y[:, 1] * np.cos(lo)], 1)
-    blocked = obstacles.blocked(pts)
+    smp = _samples(m, v, cor)
+    # the envelope is connected: one point tells inside / outside when no boundary touches it
+    blocked = obstacles.blocked(smp.w[:, 0, 0])
     if np.any(blocked):
-        return f"corner configuration {int(np.argmax(blocked))}: the object is inside an obstacle or outside the workspace"
-    boxes = _envelope_boxes(m, v, cor, tol_m)
-    union = (boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max())
-    idx = obstacles.near(union)
+        return (f"corner configuration {int(np.argmax(blocked))}: the object is inside an obstacle "
+                "or outside the workspace")
+    boxes = smp.box
+    idx = obstacles.near((boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max()))
     if len(idx) == 0:
         return None
     sb = obstacles.boxes[idx]                                           # (k, 4)
@@ -554,7 +584,12 @@ def envelope_blocked(obstacles: ObstacleIndex, object_vertices, robot_radius_m: 
     if len(ci) == 0:
         return None
     seg = obstacles.segments[idx[si]]
-    touch = _touching(m, v, cor, ci, seg[:, 0], seg[:, 1], float(theta_ref))
+    certain, free = _coarse(smp, ci, seg[:, 0], seg[:, 1])
+    touch = certain.copy()
+    if not np.any(certain):
+        rest = np.nonzero(~free)[0]
+        if len(rest):
+            touch[rest] = _touching(m, v, cor, ci[rest], seg[rest, 0], seg[rest, 1], float(theta_ref))
     if np.any(touch):
         k = int(np.argmax(touch))
         a, b = seg[k]

@@ -1,0 +1,91 @@
+"""The planner pipeline: scene -> MICaDs -> modified object -> object path -> Algorithm 1 steps
+-> Plan (with timings per phase). `micad plan` is a thin wrapper around `make_plan`."""
+from __future__ import annotations
+
+import time
+from datetime import datetime, timezone
+from importlib.metadata import PackageNotFoundError, version
+from typing import Callable
+
+import numpy as np
+
+from plans.approach import approach_paths
+from plans.micad import scene_micads
+from plans.modified import modified_object, resolve_clearance
+from plans.path import plan_object_path
+from plans.plan import Plan, Step
+from plans.scene import Scene
+from plans.stepping import Stepper
+
+DEFAULT_MARGIN_M = 0.01
+
+
+def planner_version() -> str:
+    try:
+        return version("micad")
+    except PackageNotFoundError:
+        return "0+unknown"
+
+
+def make_plan(scene: Scene, *, seed: int = 0, margin_m: float = DEFAULT_MARGIN_M,
+              clearance_m: float | None = None, form: str = "discs", time_limit_s: float = 5.0,
+              log: Callable[[str], None] = lambda s: None) -> tuple[Plan, dict]:
+    """A plan for `scene` and a report dict (steps, path length, free-space bound, timings)."""
+    timings = {}
+    t0 = time.perf_counter()
+    micads = scene_micads(scene)
+    timings["micads"] = time.perf_counter() - t0
+    log(f"MICaDs: edges {list(micads.edges)}, r = {micads.radius_m:.4f} m ({micads.method})")
+
+    t0 = time.perf_counter()
+    eps = resolve_clearance(scene, clearance_m)
+    modified = modified_object(scene, micads, clearance_m=eps, form=form)
+    timings["modified_object"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    path = plan_object_path(scene, modified, seed=seed, time_limit_s=time_limit_s)
+    timings["path"] = time.perf_counter() - t0
+    log(f"object path: {len(path.waypoints)} waypoints, {path.length_m:.3f} m")
+
+    t0 = time.perf_counter()
+    stepper = Stepper(scene, micads, path, margin_m)
+    push = stepper.run(progress=lambda t, n: log(f"\rAlgorithm 1: step {n}, t = {t:.3f}") if n % 10 == 0 else None)
+    steps: list[Step] = []
+    g0 = stepper.grasp(0.0)
+    p0 = tuple(float(x) for x in path.pose(0.0))
+    if scene.robots_start is not None:
+        where = np.array(scene.robots_start, dtype=float)
+        steps.append(Step(0.0, p0, _robots(where), "approach"))
+        for i, way in approach_paths(scene, where, stepper.disc_centers(0.0), g0, seed=seed):
+            for point in way[1:]:
+                where = where.copy()
+                where[i] = point
+                steps.append(Step(0.0, p0, _robots(where), "approach"))
+    else:
+        steps.append(Step(0.0, p0, _robots(g0), "approach"))
+    for s in push:
+        steps.append(Step(float(s.t), tuple(float(x) for x in path.pose(s.t)), _robots(s.robots), "push"))
+    steps.append(Step(1.0, tuple(float(x) for x in path.pose(1.0)), _robots(stepper.grasp(1.0)), "grasp"))
+    timings["algorithm1"] = time.perf_counter() - t0
+
+    plan = Plan(
+        scene=scene, micads=micads, margin_m=float(margin_m),
+        path=tuple(tuple(float(x) for x in w) for w in path.waypoints), steps=tuple(steps),
+        planner={"version": planner_version(), "seed": int(seed),
+                 "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                 "timings_s": {k: round(v, 6) for k, v in timings.items()},
+                 "options": {"clearance_m": float(eps), "form": form}},
+    )
+    report = {
+        "steps": len(push),
+        "path_length_m": path.length_m,
+        "efficiency_m_per_step": path.length_m / max(len(push), 1),
+        "radius_m": micads.radius_m,
+        "free_steps_bound": stepper.free_steps_bound(),
+        "timings_s": timings,
+    }
+    return plan, report
+
+
+def _robots(q: np.ndarray):
+    return tuple((float(x), float(y)) for x, y in np.asarray(q))
