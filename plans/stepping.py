@@ -11,11 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plans.envelope import ObstacleIndex, clear
+from plans.envelope import CONTACT_TOL_M, ObstacleIndex, clear
 from plans.geometry import grown_edges, inward_normals, rotation, to_world
 from plans.micad import Micads
 from plans.path import ObjectPath, PlanningError
 from plans.scene import Scene
+from plans.verify import certificate_slack_m
 
 #: Relative resolution of the MaxDelta scan: a disc centre moves at most this fraction of the
 #: disc radius between two samples, so no early crossing of the helicoid is stepped over.
@@ -50,6 +51,9 @@ class Stepper:
         self.edge_lines = grown_edges(v, scene.robot_radius_m)[list(micads.edges)]
         self.edge_normals = inward_normals(v)[list(micads.edges)]
         self.obstacles = ObstacleIndex(scene)
+        # CLEAR keeps more distance than the certificate's between-slice slack (x 1.25), so that
+        # every plan made here passes `micad verify`
+        self.clear_tol_m = CONTACT_TOL_M + 1.25 * certificate_slack_m(scene.object.array())
         w = path.waypoints
         # bound on |d u_i / d t| for the piecewise linear path: per segment, translation speed
         # plus the largest disc-centre lever arm times the rotation speed
@@ -129,7 +133,7 @@ class Stepper:
         target = self.closest(t, delta)
         theta = float(self.path.pose(t)[2])
         return clear(self.obstacles, self.scene.object.array(), self.scene.robot_radius_m,
-                     self.micads.edges, q, target, theta)
+                     self.micads.edges, q, target, theta, tol_m=self.clear_tol_m)
 
     def run(self, progress=None) -> list[PushStep]:
         """Algorithm 1 from q = g(0) to t = 1, then the final grasp g(1)."""
@@ -162,7 +166,7 @@ class Stepper:
                 progress(t, len(steps))
         final = self.grasp(1.0)
         if not clear(self.obstacles, self.scene.object.array(), self.scene.robot_radius_m,
-                     self.micads.edges, q, final, float(self.path.pose(1.0)[2])):
+                     self.micads.edges, q, final, float(self.path.pose(1.0)[2]), tol_m=self.clear_tol_m):
             raise PlanningError("the final grasp g(1) is not clear of obstacles")
         return steps
 

@@ -93,10 +93,17 @@ def verify_plan(plan: Plan, progress=None) -> Certificate:
     return Certificate(True, checked)
 
 
+def certificate_slack_m(object_vertices, step_rad: float = VERIFY_STEP_RAD) -> float:
+    """How far (m) the certificate grows the envelope for the motion between two judge slices:
+    an object point moves at most its distance from the reference point times the step. The
+    planner keeps at least this much more clearance, so a plan it makes can be certified."""
+    v = np.asarray(object_vertices, dtype=float)
+    return float(np.max(np.hypot(*v.T))) * step_rad + TOLERANCE_M
+
+
 def envelope_hit(v: np.ndarray, slices, scene, obstacles, step_rad: float) -> str | None:
     """Why the envelope of the judge's slices is not clear, or None when it is."""
-    arm = float(np.max(np.hypot(*v.T)))
-    slack = arm * step_rad + TOLERANCE_M  # an object point moves at most this between slices
+    slack = certificate_slack_m(v, step_rad)
     xmin, ymin, xmax, ymax = scene.workspace
     for theta, region in slices:
         o = to_world((0.0, 0.0, theta), v)

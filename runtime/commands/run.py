@@ -1,0 +1,322 @@
+"""`micad run PLAN.yaml`: drive three Scouts (simulated by default) through a plan and record it.
+
+    micad run plans/examples/open.yaml --speed max
+    micad run PLAN.yaml --fleet lab-fleet.yaml --wait-reconnect 10
+    micad run PLAN.yaml --resume runs/20250304T050607Z-open
+
+Without `--fleet` (or with a fleet whose robots are all `sim`) the simulated world of the plan's
+scene is started in this process: three simulated Scouts on loopback TCP, robots at
+`steps[0].robots` facing +x, the object at the scene's start; the executive drives them through
+the real driver, exactly as it would drive hardware. When resuming such a run, the new simulated
+robots are placed at the beliefs saved by the journal and the object at the nominal pose of the
+last completed step. Only this command layer reads the simulator's ground truth: to record it
+under `sim/` and to report the object's final error.
+
+Exit status: 0 completed; 1 paused (gating hard cap; resumable) or failed (a robot fault);
+2 bad input (plan, fleet, journal, arguments), nothing connected; 128 + signal number when
+canceled by Ctrl-C (130) or SIGTERM (143), every robot stopped.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+EXIT_OK, EXIT_STOPPED, EXIT_INPUT = 0, 1, 2
+#: Ground truth is logged every this many seconds of simulated time.
+GROUND_TRUTH_EVERY_S = 0.2
+#: Poll period (wall s) during motions when the simulator runs as fast as it can.
+MAX_SPEED_POLL_S = 0.005
+#: The object counts as at rest when nothing moved by more than this (m, rad) over REST_SIM_S.
+REST_TOLERANCE = 1e-4
+REST_SIM_S = 0.2
+REST_TIMEOUT_S = 5.0
+
+
+class RunArgumentError(ValueError):
+    """A command-line argument that cannot be used (exit 2)."""
+
+    exit_code = 2
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "run", help="drive three Scouts through a plan (simulated unless --fleet says otherwise)",
+        description="Execute a plan: each step, every robot turns toward its target and drives straight to "
+                    "it, the three at once; the next step starts when all three have arrived. Keeps an "
+                    "uncertainty disc per robot and pauses past the fleet's hard cap. Records the run to "
+                    "rerun and journals every completed step so that --resume continues it. Exit status: "
+                    "0 completed, 1 paused or failed, 2 bad input, 130/143 canceled (Ctrl-C/SIGTERM).")
+    p.add_argument("plan", metavar="PLAN.yaml", help="plan file (micad-plan/1)")
+    p.add_argument("--fleet", metavar="FLEET.yaml",
+                   help="fleet file (micad-fleet/1); default: three simulated Scouts")
+    p.add_argument("--speed", default=None, metavar="K|max",
+                   help="simulation only: simulated seconds per wall second (default 1), or 'max'")
+    p.add_argument("--seed", type=int, default=0, help="simulation only: seed of the odometry errors (default 0)")
+    p.add_argument("--rrd", metavar="FILE", help="write the recording here instead of RUN_DIR/recording.rrd")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR after its last completed step")
+    p.add_argument("--runs-dir", default="runs", metavar="DIR", help="where run folders are made (default runs/)")
+    p.add_argument("--wait-reconnect", type=float, default=None, metavar="S",
+                   help="on a robot that stops answering, pause and try to reconnect for S seconds "
+                        "(default: fail at once)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    speed = 1.0 if args.speed is None else _parse_speed(args.speed)
+    if args.wait_reconnect is not None and not (args.wait_reconnect >= 0 and math.isfinite(args.wait_reconnect)):
+        raise RunArgumentError(f"--wait-reconnect {args.wait_reconnect}: expected seconds >= 0")
+    progress = ProgressBar(sys.stderr)
+    outcome = execute_plan(args.plan, fleet_path=args.fleet, speed=speed, speed_given=args.speed is not None,
+                           seed=args.seed, rrd=args.rrd, resume=args.resume, runs_dir=args.runs_dir,
+                           wait_reconnect_s=args.wait_reconnect, on_progress=progress.update)
+    progress.finish()
+    if args.json:
+        print(json.dumps(outcome.summary, indent=2))
+    else:
+        print(format_summary(outcome))
+    return outcome.exit_code
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What `execute_plan` did: the printed summary, the executive's result, the exit status."""
+
+    summary: dict[str, Any]
+    result: Any  # runtime.executive.RunResult
+    exit_code: int
+    run_dir: Path
+    rrd: Path
+
+
+def execute_plan(plan_path: str | Path, *, fleet_path: str | Path | None = None, speed: float | None = 1.0,
+                 speed_given: bool = False, seed: int = 0, rrd: str | Path | None = None,
+                 resume: str | Path | None = None, runs_dir: str | Path = "runs",
+                 wait_reconnect_s: float | None = None, on_progress: Callable | None = None,
+                 localizer=None, fleet=None, on_started: Callable[[Any, Any], None] | None = None) -> RunOutcome:
+    """Load, check, run and summarise a plan (what `micad run` does, for the demo and benchmarks).
+
+    Input errors (plan, fleet, journal) raise before any robot or simulator is started.
+    `fleet` (a Fleet) overrides `fleet_path`; `on_started(executive, sim_fleet_or_None)` is called
+    when everything is set up, just before the executive runs (tests inject faults through it).
+    """
+    from plans.plan import load_plan
+    from runtime.config import default_fleet, load_fleet
+    from runtime.journal import Journal
+
+    plan = load_plan(plan_path)  # PlanError: one line, exit 2, nothing connected
+    if fleet is None:
+        fleet = load_fleet(fleet_path) if fleet_path is not None else default_fleet()
+    fleet.budget_for(plan.margin_m)  # FleetError when the hard cap is below the plan's margin
+    if not fleet.is_sim and speed_given:
+        raise RunArgumentError(f"--speed applies to the simulator only; {fleet.source} drives real robots")
+    plan_name = Path(plan_path).stem
+    if resume is not None:
+        journal = Journal.open_resume(resume, plan_hash=plan.hash, robot_ids=fleet.ids)
+    else:
+        journal = Journal.create(plan_path, plan_name=plan_name, plan_hash=plan.hash, robot_ids=fleet.ids,
+                                 root=runs_dir)
+    previous_term = signal.getsignal(signal.SIGTERM)
+    if sys_main_thread():  # SIGTERM outside the executive's own handling still unwinds (closes files)
+        signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        return _execute(plan, fleet, journal, plan_name=plan_name, speed=speed, seed=seed, rrd=rrd,
+                        wait_reconnect_s=wait_reconnect_s, on_progress=on_progress, localizer=localizer,
+                        on_started=on_started)
+    finally:
+        journal.close()
+        if sys_main_thread():
+            signal.signal(signal.SIGTERM, previous_term if previous_term is not None else signal.SIG_DFL)
+
+
+def _execute(plan, fleet, journal, *, plan_name, speed, seed, rrd, wait_reconnect_s, on_progress, localizer,
+             on_started) -> RunOutcome:
+    from runtime.executive import Executive
+    from runtime.recorder import Recorder
+
+    last = journal.last
+    rrd_path = Path(rrd) if rrd is not None else journal.recording_path
+    start_s = None if last is None else time.monotonic() - last.time_s
+    recorder = Recorder(rrd_path, run_name=journal.run_dir.name, robot_ids=fleet.ids, start_s=start_s)
+    sim = None
+    try:
+        if fleet.is_sim:
+            sim = _start_sim(plan, fleet, last, speed=speed, seed=seed, recorder=recorder)
+            urls = sim.urls
+            poll_s = (MAX_SPEED_POLL_S if speed is None
+                      else min(fleet.timeouts.heartbeat_s, max(MAX_SPEED_POLL_S, fleet.timeouts.heartbeat_s / speed)))
+            time_scale = 1.0 if speed is None else max(1.0, 1.0 / speed)
+        else:
+            urls = [r.url for r in fleet.robots]
+            poll_s, time_scale = None, 1.0
+        executive = Executive(plan, fleet, urls, journal=journal, recorder=recorder, localizer=localizer,
+                              plan_name=plan_name, wait_reconnect_s=wait_reconnect_s, poll_s=poll_s,
+                              time_scale=time_scale, on_progress=on_progress)
+        if on_started is not None:
+            on_started(executive, sim)
+        result = asyncio.run(executive.run())
+        summary: dict[str, Any] = {
+            "state": result.state, "steps_done": result.steps_done, "steps": result.steps,
+            "duration_s": round(result.duration_s, 3), "run_dir": str(journal.run_dir), "rrd": str(rrd_path),
+            "max_disc_radius_m": round(result.max_disc_radius_m, 6),
+        }
+        if sim is not None:
+            truth = wait_for_rest(sim)
+            for rid, pose in zip(fleet.ids, truth.robot_poses):  # the resting truth, for the recording
+                recorder.log_sim_robot(rid, pose)
+            recorder.log_sim_object(truth.object_pose)
+            summary["sim"] = object_final_error(truth.object_pose, plan.scene.goal)
+        recorder.log_summary({**summary, "reason": result.reason, "first_step": result.first_step,
+                              "session_s": round(result.session_s, 3),
+                              **({"stop_latency_s": result.stop_latency_s} if result.stop_latency_s is not None else {})})
+    finally:
+        try:
+            if sim is not None:
+                sim.close()
+        finally:
+            recorder.close()
+    return RunOutcome(summary=summary, result=result, exit_code=exit_code(result), run_dir=journal.run_dir,
+                      rrd=rrd_path)
+
+
+def _start_sim(plan, fleet, last, *, speed, seed, recorder):
+    """The simulated world of the plan's scene: robots at steps[0] facing +x (or at the saved
+    beliefs when resuming, the object at the last completed step's nominal pose)."""
+    from drivers.sim.fleet import SimulatedFleet
+    from runtime.executive import START_HEADING_RAD
+
+    if last is None:
+        starts = [tuple(p) for p in plan.steps[0].robots]
+        headings = [START_HEADING_RAD] * 3
+        object_pose = None  # the scene's start
+    else:
+        starts = [(b.x_m, b.y_m) for b in last.beliefs]
+        headings = [b.heading_rad for b in last.beliefs]
+        object_pose = plan.steps[last.step].object
+    sim = SimulatedFleet(plan.scene, starts, robot_headings_rad=headings, speed=speed, seed=seed,
+                         object_pose=object_pose)
+    ids = fleet.ids
+
+    def log_truth(truth) -> None:  # on the simulator's thread; the recorder is thread-safe
+        recorder.log_sim_object(truth.object_pose)
+        for rid, pose in zip(ids, truth.robot_poses):
+            recorder.log_sim_robot(rid, pose)
+    sim.on_ground_truth(log_truth, GROUND_TRUTH_EVERY_S)
+    return sim.start()
+
+
+def wait_for_rest(sim, timeout_s: float = REST_TIMEOUT_S):
+    """The ground truth once nothing has moved for REST_SIM_S of simulated time (the object may
+    still slide after the robots stop), or the latest after `timeout_s` of wall time."""
+    deadline = time.monotonic() + timeout_s
+    ref = sim.ground_truth()
+    while time.monotonic() < deadline:
+        time.sleep(0.01)  # polling the simulator's published snapshot
+        now = sim.ground_truth()
+        if now.sim_time_s - ref.sim_time_s >= REST_SIM_S:
+            if _max_change(ref, now) <= REST_TOLERANCE:
+                return now
+            ref = now
+    return sim.ground_truth()
+
+
+def _max_change(a, b) -> float:
+    poses = [(a.object_pose, b.object_pose)] + list(zip(a.robot_poses, b.robot_poses))
+    return max(max(abs(p[0] - q[0]), abs(p[1] - q[1]), abs(math.remainder(p[2] - q[2], 2 * math.pi)))
+               for p, q in poses)
+
+
+def object_final_error(object_pose, goal) -> dict[str, float]:
+    """Distance (m) and absolute angle (rad, wrapped) from the object's true pose to the goal."""
+    dx, dy = object_pose[0] - goal[0], object_pose[1] - goal[1]
+    return {"object_final_error_m": round(math.hypot(dx, dy), 6),
+            "object_final_error_rad": round(abs(math.remainder(object_pose[2] - goal[2], 2 * math.pi)), 6)}
+
+
+def exit_code(result) -> int:
+    if result.state == "completed":
+        return EXIT_OK
+    if result.state == "canceled" and result.signal is not None:
+        return 128 + int(result.signal)
+    return EXIT_STOPPED
+
+
+def format_summary(outcome: RunOutcome) -> str:
+    s, r = outcome.summary, outcome.result
+    lines = [f"state:      {s['state']}: {r.reason}",
+             f"steps:      {s['steps_done']}/{s['steps']} done" +
+             (f" (this session from step {r.first_step})" if r.first_step else ""),
+             f"duration:   {s['duration_s']:.1f} s (this session {r.session_s:.1f} s of wall time)",
+             f"max disc:   {s['max_disc_radius_m']:.4f} m",
+             f"run folder: {s['run_dir']}",
+             f"recording:  {s['rrd']}"]
+    if "sim" in s:
+        e = s["sim"]
+        lines.append(f"simulation: object final error {e['object_final_error_m']:.4f} m, "
+                     f"{e['object_final_error_rad']:.4f} rad ({math.degrees(e['object_final_error_rad']):.2f} deg)")
+    if s["state"] in ("paused", "failed", "canceled"):
+        lines.append(f"resume:     micad run PLAN.yaml --resume {s['run_dir']}")
+    lines.append(f"review:     micad review {s['rrd']}   (viewer: rerun {s['rrd']})")
+    return "\n".join(lines)
+
+
+class ProgressBar:
+    """`step k/n [#####.....] elapsed 12.3 s ETA 4.5 s` on a terminal (redrawn in place), or a
+    line every few seconds into a file or pipe."""
+
+    WIDTH = 24
+    EVERY_S = 2.0
+
+    def __init__(self, stream: TextIO):
+        self.stream = stream
+        self.tty = bool(getattr(stream, "isatty", lambda: False)())
+        self._last_print = -math.inf
+        self._shown = False
+        self._line = ""
+
+    def update(self, done: int, steps: int, first: int, elapsed_s: float) -> None:
+        rate_steps = done - first
+        eta = elapsed_s / rate_steps * (steps - done) if rate_steps > 0 else float("nan")
+        filled = int(self.WIDTH * done / steps) if steps else self.WIDTH
+        eta_text = f"{eta:.1f} s" if math.isfinite(eta) else "?"
+        self._line = (f"step {done}/{steps} [{'#' * filled}{'.' * (self.WIDTH - filled)}] "
+                      f"elapsed {elapsed_s:.1f} s ETA {eta_text}")
+        now = time.monotonic()
+        if self.tty:
+            self.stream.write("\r" + self._line)
+            self.stream.flush()
+            self._shown = True
+        elif now - self._last_print >= self.EVERY_S or done == steps:
+            self.stream.write(self._line + "\n")
+            self.stream.flush()
+            self._last_print = now
+
+    def finish(self) -> None:
+        if self.tty and self._shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _parse_speed(text: str) -> float | None:
+    from runtime.commands.sim import SimArgumentError, parse_speed
+    try:
+        return parse_speed(text)
+    except SimArgumentError as exc:
+        raise RunArgumentError(str(exc)) from None
+
+
+def _raise_terminated(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+def sys_main_thread() -> bool:
+    import threading
+    return threading.current_thread() is threading.main_thread()

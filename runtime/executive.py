@@ -1,0 +1,508 @@
+"""The fleet executive: drives three Scouts through a plan, open loop, one barrier step at a time.
+
+    executive = Executive(plan, fleet, urls, journal=journal, recorder=recorder)
+    result = asyncio.run(executive.run())       # RunResult: state, steps done, why
+
+Structure (asyncio, one event loop): one worker task per robot (`_Worker`) and the supervisor
+(`Executive._supervise`). A worker owns its robot's motions and heartbeat: it executes the target
+it is given (turn in place toward it, wait until stopped, drive straight, wait until stopped:
+`RobotLink.move_to`) and, whenever it has nothing to do, polls the robot's state every
+`timeouts.heartbeat_s`, so a robot that stops answering is noticed at any time, not only while it
+moves. The supervisor runs the plan:
+
+1. queued: connect the three robots, arm their watchdogs (`timeouts.watchdog_s`), send the motion
+   limits, and define each robot's odometry origin: position = `steps[0].robots[i]` (or the belief
+   saved by the journal when resuming), heading `START_HEADING_RAD` = 0: **the robots are placed
+   facing the world's +x axis** (the simulated ones start so). Everything after that is computed
+   from the believed pose, i.e. the odometry the robot reports.
+2. underway, for each step k: log the step (object nominal pose, targets), journal `start`, give
+   every worker its target (the three move at once, independently), wait for all three (the
+   barrier), grow each uncertainty disc by the fleet's error model for the path the robot
+   reported, apply the gating rule (`Gate.check`, budget `fleet.budget_for(plan.margin_m)`; the
+   localizer is the constructor's, `NullLocalizer` by default: open loop), journal the step
+   (fsync), log beliefs and progress.
+3. completed after the last step; paused when a disc passes `gating.hard_cap_m` (the step is
+   journalled first, so `--resume` goes on with the next one); failed on a robot fault.
+
+Faults: a request without an answer, a lost link or garbled replies (`RobotFault` LINK), or a
+motion that does not end in time (MOTION) stop every robot at once. LINK faults with
+`wait_reconnect_s` pause the run and try `reconnect()` for that long; on success the interrupted
+step is done again from the believed poses (robots already at their targets do not move; the
+path already driven still counts toward the disc), else the run fails.
+
+Every exit path (completed, paused, failed, Ctrl-C / SIGTERM, an exception) cancels the workers
+and sends `st` to every connected robot, then closes the links and flushes the recording. The
+signal handlers (installed while `run` runs on the main thread) start the stop at once, before
+the supervisor has unwound; `RunResult.stop_latency_s` is the time from the signal to the last
+robot's acknowledgement of `st`.
+
+The executive never reads the simulator's ground truth: it only talks to robots through their
+links (real bytes over TCP or serial) and to the localizer through the `Localizer` seam.
+"""
+from __future__ import annotations
+
+import asyncio
+import math
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+from drivers.scout.client import ScoutState
+from plans.plan import Plan
+from runtime.config import Fleet
+from runtime.fleet_link import LINK, MotionTiming, RobotFault, RobotLink
+from runtime.gating import ACCEPTED, NOT_NEEDED, PAUSE, Gate, GateDecision
+from runtime.journal import Journal
+from runtime.localizer import Localizer, NullLocalizer
+from runtime.recorder import Recorder
+from runtime.task_state import CANCELED, COMPLETED, FAILED, PAUSED, QUEUED, UNDERWAY, TaskState
+from runtime.uncertainty import Belief, initial_belief
+
+#: Heading (rad) every robot's odometry is defined with at the start of a run: robots are placed
+#: facing the world's +x axis (simulated robots start that way).
+START_HEADING_RAD = 0.0
+#: Pause between reconnection attempts (s).
+RECONNECT_RETRY_S = 0.2
+SIGNAL_NAMES = {signal.SIGINT: "SIGINT (Ctrl-C)", signal.SIGTERM: "SIGTERM"}
+
+Progress = Callable[[int, int, int, float], None]  # (steps_done, steps, first_step, session_elapsed_s)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """How a run (this session of it) ended.
+
+    `steps_done`: completed steps in all (a resumed run counts the earlier sessions' steps);
+    `first_step`: where this session began; `duration_s`: time since the run began (the recording's
+    `time` line, continued across resumes); `session_s`: wall time of this session;
+    `max_disc_radius_m`: largest uncertainty disc of any robot; `stop_latency_s`: signal to
+    every robot's `st` acknowledged (Ctrl-C / SIGTERM only); `signal`: the signal number that
+    canceled the run; `step_overhead_s`: per step of this session, wall time not spent waiting
+    for the robots' motions (the executive's own work: gating, journal, recording).
+    """
+
+    state: str
+    reason: str
+    steps_done: int
+    steps: int
+    first_step: int
+    duration_s: float
+    session_s: float
+    max_disc_radius_m: float
+    beliefs: tuple[Belief, ...]
+    stop_latency_s: float | None = None
+    signal: int | None = None
+    step_overhead_s: tuple[float, ...] = field(default=(), repr=False)
+
+
+class _Worker:
+    """One robot's task: executes targets given by the supervisor, heartbeats in between."""
+
+    def __init__(self, link: RobotLink, on_fault: Callable[[RobotFault], None]):
+        self.link = link
+        self._on_fault = on_fault
+        self._jobs: asyncio.Queue[tuple[tuple[float, float], asyncio.Future]] = asyncio.Queue()
+        self.task = asyncio.get_running_loop().create_task(self._run(), name=f"robot-{link.id}")
+
+    def submit(self, target: tuple[float, float]) -> asyncio.Future:
+        fut = asyncio.get_running_loop().create_future()
+        self._jobs.put_nowait((target, fut))
+        return fut
+
+    async def _run(self) -> None:
+        link = self.link
+        while True:
+            try:
+                try:
+                    target, fut = await asyncio.wait_for(self._jobs.get(), link.heartbeat_s)
+                except asyncio.TimeoutError:
+                    await link.poll()
+                    continue
+                try:
+                    await link.move_to(target)
+                except BaseException as exc:
+                    if not fut.done():
+                        if isinstance(exc, asyncio.CancelledError):
+                            fut.cancel()
+                        else:
+                            fut.set_exception(exc)
+                    raise
+                if not fut.done():
+                    fut.set_result(None)
+            except RobotFault as fault:
+                self._on_fault(fault)
+                return
+            except Exception as exc:  # noqa: BLE001 - a bug here must still stop the run, not hang it
+                self._on_fault(RobotFault(link.id, "internal", f"{type(exc).__name__}: {exc}"))
+                return
+
+    def cancel(self) -> None:
+        self.task.cancel()
+        while not self._jobs.empty():
+            _, fut = self._jobs.get_nowait()
+            fut.cancel()
+
+
+class Executive:
+    """Runs `plan` with `fleet` on the robots at `urls` (robot i at urls[i]), recording to
+    `recorder` and journalling to `journal` (a new run, or one opened with `open_resume`).
+
+    `localizer`: the seam for closed loop (`runtime/localizer.py`), `NullLocalizer()` by default.
+    `poll_s`: state poll period during motions (wall s; default the fleet's heartbeat);
+    `time_scale`: wall seconds per second of robot time for motion deadlines (> 1 for a simulator
+    slower than real time); `wait_reconnect_s`: on a lost robot, pause and try to reconnect this
+    long instead of failing; `on_progress(done, steps, first, elapsed_s)` after every step;
+    `handle_signals`: stop on SIGINT / SIGTERM (only when `run` is on the main thread).
+    """
+
+    def __init__(self, plan: Plan, fleet: Fleet, urls: Sequence[str], *, journal: Journal, recorder: Recorder,
+                 localizer: Localizer | None = None, plan_name: str | None = None,
+                 wait_reconnect_s: float | None = None, poll_s: float | None = None, time_scale: float = 1.0,
+                 on_progress: Progress | None = None, handle_signals: bool = True,
+                 clock: Callable[[], float] = time.monotonic):
+        if len(urls) != len(fleet.robots):
+            raise ValueError(f"{len(urls)} urls for {len(fleet.robots)} robots")
+        self.plan = plan
+        self.fleet = fleet
+        self.journal = journal
+        self.recorder = recorder
+        self.plan_name = plan_name or plan.scene.name
+        self.localizer = localizer if localizer is not None else NullLocalizer()
+        self.gate = Gate(self.localizer, hard_cap_m=fleet.gating.hard_cap_m, fix_timeout_s=fleet.gating.fix_timeout_s)
+        self.budget_m = fleet.budget_for(plan.margin_m)
+        self.wait_reconnect_s = wait_reconnect_s if wait_reconnect_s and wait_reconnect_s > 0 else None
+        self.on_progress = on_progress
+        self.handle_signals = handle_signals
+        self.clock = clock
+        t = fleet.timeouts
+        timing = MotionTiming(time_scale=max(1e-6, float(time_scale)), slack_s=t.motion_slack_s)
+        poll = t.heartbeat_s if poll_s is None else min(float(poll_s), t.heartbeat_s)
+        self.links = [RobotLink(r, url, t, poll_s=poll, timing=timing, recorder=recorder, on_state=self._on_state)
+                      for r, url in zip(fleet.robots, urls)]
+        self.state = TaskState(recorder.log_state, clock=clock)
+        self.beliefs: list[Belief] = []
+        self.max_radius_m = 0.0
+        self._in_step = False
+        self._workers: list[_Worker] = []
+        self._fault: RobotFault | None = None
+        self._fault_event: asyncio.Event | None = None
+        self._main: asyncio.Task | None = None
+        self._signal: int | None = None
+        self._signal_t = 0.0
+        self._stop_task: asyncio.Task | None = None
+        self._stop_latency_s: float | None = None
+        self._overheads: list[float] = []
+        self._closing = False
+
+    # -- entry point ---------------------------------------------------------------------------
+    async def run(self) -> RunResult:
+        loop = asyncio.get_running_loop()
+        self._main = asyncio.current_task()
+        self._fault_event = asyncio.Event()
+        session_t0 = time.perf_counter()
+        first = self.journal.next_step()
+        restore = self._install_signals(loop)
+        try:
+            try:
+                await self._supervise(first)
+            except asyncio.CancelledError:
+                if self._signal is None:
+                    raise
+                self._main.uncancel()
+            except _Ended:
+                pass  # the final state is recorded already
+            except RobotFault as fault:
+                await self._stop_all()
+                self._change(FAILED, f"{fault}; all robots stopped")
+            except BaseException as exc:
+                await self._stop_all()
+                self._change(FAILED, f"internal error: {type(exc).__name__}: {exc}; all robots stopped")
+                raise
+            if self._signal is not None:
+                await self._finish_stop()
+                name = SIGNAL_NAMES.get(self._signal, f"signal {self._signal}")
+                self._change(CANCELED, f"interrupted by {name}; every robot acknowledged st "
+                                       f"{1000 * (self._stop_latency_s or 0.0):.1f} ms after the signal")
+        finally:
+            self._closing = True  # a signal from here on changes nothing: the robots are being stopped
+            try:
+                if self._stop_task is None:
+                    await self._stop_all()
+                else:
+                    await self._finish_stop()
+                for link in self.links:
+                    await link.close()
+            finally:
+                for undo in restore:
+                    undo()
+                self.recorder.flush()
+        last = self.journal.last
+        return RunResult(
+            state=self.state.state or QUEUED, reason=self.state.reason,
+            steps_done=0 if last is None else last.step + 1, steps=len(self.plan.steps), first_step=first,
+            duration_s=self.recorder.time_s(), session_s=time.perf_counter() - session_t0,
+            max_disc_radius_m=self.max_radius_m, beliefs=tuple(self.beliefs),
+            stop_latency_s=self._stop_latency_s, signal=self._signal, step_overhead_s=tuple(self._overheads))
+
+    def interrupt(self, signum: int = signal.SIGINT) -> None:
+        """Stop the run as Ctrl-C does (call on the executive's loop)."""
+        if self._signal is not None or self._closing or self._main is None or self._main.done():
+            return
+        self._signal = signum
+        self._signal_t = time.perf_counter()
+        self._stop_task = asyncio.get_running_loop().create_task(self._stop_all())
+        self._main.cancel()
+
+    def _install_signals(self, loop: asyncio.AbstractEventLoop) -> list[Callable[[], None]]:
+        if not self.handle_signals or threading.current_thread() is not threading.main_thread():
+            return []
+        undo = []
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous = signal.getsignal(sig)
+            loop.add_signal_handler(sig, self.interrupt, sig)
+
+            def restore(sig=sig, previous=previous):
+                loop.remove_signal_handler(sig)
+                signal.signal(sig, previous if previous is not None else signal.SIG_DFL)
+            undo.append(restore)
+        return undo
+
+    # -- the plan ------------------------------------------------------------------------------
+    async def _supervise(self, first: int) -> None:
+        plan, rec, journal = self.plan, self.recorder, self.journal
+        n = len(plan.steps)
+        rec.log_plan(plan, plan_name=self.plan_name)
+        last = journal.last
+        if last is not None:
+            self.beliefs = list(last.beliefs)
+            where = f"resuming after step {last.step} from the saved beliefs"
+        else:
+            models = [r.odometry for r in self.fleet.robots]
+            self.beliefs = [initial_belief(r.id, *plan.steps[0].robots[i], START_HEADING_RAD, models[i])
+                            for i, r in enumerate(self.fleet.robots)]
+            where = "starting at step 0"
+        self.max_radius_m = max(b.radius_m for b in self.beliefs)
+        self._change(QUEUED, f"plan {self.plan_name} ({n} steps, hash {plan.hash[:12]}): {where}")
+        if first >= n:
+            self._change(COMPLETED, f"nothing to do: all {n} steps were completed before")
+            return
+        await self._start_robots()
+        self._change(UNDERWAY, f"robots connected, watchdogs armed ({self.fleet.timeouts.watchdog_s} s), "
+                               f"odometry defined at the {'saved beliefs' if last else 'first step'}, "
+                               f"heading {START_HEADING_RAD} rad (+x); budget {self.budget_m:.4f} m, "
+                               f"hard cap {self.fleet.gating.hard_cap_m:.4f} m")
+        session_t0 = time.perf_counter()
+        for k in range(first, n):
+            redo = False
+            while True:
+                try:
+                    decisions = await self._step(k, redo=redo)
+                    break
+                except RobotFault as fault:
+                    await self._stop_all()
+                    if fault.kind != LINK or self.wait_reconnect_s is None:
+                        raise
+                    await self._reconnect(fault, k)
+                    redo = True
+            if self.on_progress is not None:
+                self.on_progress(k + 1, n, first, time.perf_counter() - session_t0)
+            paused = [d for d in decisions if d.pause]
+            if paused:
+                await self._stop_all()
+                self._change(PAUSED, "; ".join(d.reason for d in paused) +
+                             f"; all robots stopped after step {k}; raise gating.hard_cap_m or add a "
+                             f"localizer, then resume with --resume {journal.run_dir}")
+                return
+        self._change(COMPLETED, f"all {n} steps done")
+
+    async def _start_robots(self) -> None:
+        t = self.fleet.timeouts
+        await asyncio.gather(*(link.connect() for link in self.links))
+        await asyncio.gather(*(link.configure(t.watchdog_s) for link in self.links))
+        await asyncio.gather(*(link.define_pose(b.x_m, b.y_m, b.heading_rad)
+                               for link, b in zip(self.links, self.beliefs)))
+        self._start_workers()
+
+    def _start_workers(self) -> None:
+        self._fault = None
+        self._fault_event = asyncio.Event()
+        self._workers = [_Worker(link, self._on_fault) for link in self.links]
+
+    async def _step(self, k: int, *, redo: bool) -> list[GateDecision]:
+        plan, rec, journal = self.plan, self.recorder, self.journal
+        step = plan.steps[k]
+        t_step = time.perf_counter()
+        rec.log_step(k, object_pose=step.object, targets=step.robots, kind=step.kind, steps=len(plan.steps))
+        if redo:
+            rec.log_event(f"step {k}: done again from the believed poses after the reconnection", kind="redo")
+        journal.record_start(k, rec.time_s())
+        if not redo:
+            for link in self.links:
+                link.begin_step()
+        self._in_step = True
+        t_wait = time.perf_counter()
+        await self._guarded(asyncio.gather(*(w.submit(t) for w, t in zip(self._workers, step.robots))))
+        waited = time.perf_counter() - t_wait
+        self._in_step = False
+        since = self.clock()
+        moved = [b.moved(*link.pose, distance_m=link.moved_m, angle_rad=link.turned_rad, model=link.robot.odometry)
+                 for b, link in zip(self.beliefs, self.links)]
+        decisions = list(await self._guarded(asyncio.gather(
+            *(self.gate.check(b, step=k, budget_m=self.budget_m, since_s=since) for b in moved))))
+        for link, d in zip(self.links, decisions):
+            self._log_decision(d)
+            if d.fix_status == ACCEPTED:  # odometry follows the fix from now on
+                await self._guarded(link.define_pose(d.belief.x_m, d.belief.y_m, d.belief.heading_rad))
+        self.beliefs = [d.belief for d in decisions]
+        journal.record_step(k, self.beliefs, rec.time_s(), extra={
+            "gate": {d.robot_id: d.kind for d in decisions},
+            "moved_m": {link.id: round(link.moved_m, 6) for link in self.links},
+            "turned_rad": {link.id: round(link.turned_rad, 6) for link in self.links}})
+        for b in self.beliefs:
+            rec.log_belief(b.robot_id, (b.x_m, b.y_m, b.heading_rad), b.radius_m)
+            self.max_radius_m = max(self.max_radius_m, b.radius_m)
+        rec.log_progress(k + 1, len(plan.steps))
+        self._overheads.append(time.perf_counter() - t_step - waited)
+        return decisions
+
+    def _log_decision(self, d: GateDecision) -> None:
+        if d.kind == NOT_NEEDED:
+            return
+        status = PAUSE if d.pause else (d.fix_status or d.kind)
+        fix = d.fix
+        self.recorder.log_fix(d.robot_id, status, d.reason, fix_xy=None if fix is None else (fix.x_m, fix.y_m),
+                              bound_m=None if fix is None else fix.bound_m)
+
+    # -- state updates -------------------------------------------------------------------------
+    def _on_state(self, link: RobotLink, state: ScoutState) -> None:
+        """Every reported state: the believed pose and the disc grown by the path so far."""
+        i = self.links.index(link)
+        if i >= len(self.beliefs) or link.pose is None:
+            return
+        radius = self.beliefs[i].radius_m
+        if self._in_step:
+            radius += link.robot.odometry.growth_m(link.moved_m, link.turned_rad)
+        self.max_radius_m = max(self.max_radius_m, radius)
+        self.recorder.log_belief(link.id, link.pose, radius)
+
+    def _change(self, to_state: str, reason: str) -> None:
+        if self.state.final:  # e.g. a fault while stopping after the run had failed already
+            self.recorder.log_event(f"after {self.state.state}: {reason}", level="WARN", kind="late")
+            return
+        if self.state.state is None and to_state != QUEUED:
+            self.state.change(QUEUED, "run started")
+        self.state.change(to_state, reason)
+
+    # -- faults, stopping, reconnecting --------------------------------------------------------
+    def _on_fault(self, fault: RobotFault) -> None:
+        if self._fault is None:
+            self._fault = fault
+        if self._fault_event is not None:
+            self._fault_event.set()
+
+    async def _guarded(self, aw):
+        """Await `aw` unless a worker reports a fault first (then raise it)."""
+        task = asyncio.ensure_future(aw)
+        assert self._fault_event is not None
+        fault_wait = asyncio.get_running_loop().create_task(self._fault_event.wait())
+        try:
+            await asyncio.wait({task, fault_wait}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            fault_wait.cancel()
+            if not task.done():
+                task.cancel()
+            task.add_done_callback(_retrieve)  # its outcome is handled here, or not wanted
+        if task.done() and not task.cancelled() and task.exception() is None:
+            return task.result()
+        if task.done() and not task.cancelled() and isinstance(task.exception(), RobotFault):
+            raise task.exception()  # type: ignore[misc]
+        if self._fault is not None:
+            raise self._fault
+        return task.result()  # cancelled or another error: re-raise it
+
+    async def _stop_all(self) -> None:
+        """Cancel the workers and send st to every connected robot at once."""
+        workers, self._workers = self._workers, []
+        for w in workers:
+            w.cancel()
+        if workers:
+            await asyncio.gather(*(w.task for w in workers), return_exceptions=True)
+        links = [link for link in self.links if link.connected]
+        results = await asyncio.gather(*(link.stop() for link in links), return_exceptions=True)
+        if self._signal is not None and self._stop_latency_s is None:
+            self._stop_latency_s = time.perf_counter() - self._signal_t
+        for link, res in zip(links, results):
+            if isinstance(res, BaseException):
+                self.recorder.log_event(f"{link.id}: could not send st ({res}); its watchdog "
+                                        f"({self.fleet.timeouts.watchdog_s} s) stops it", level="ERROR",
+                                        kind="stop-failed", robot_id=link.id)
+        for link in self.links:
+            if not link.connected:
+                self.recorder.log_event(f"{link.id}: not connected; its watchdog "
+                                        f"({self.fleet.timeouts.watchdog_s} s) stops it", level="WARN",
+                                        kind="stop-failed", robot_id=link.id)
+        if links:
+            self.recorder.log_event(f"st sent to {', '.join(link.id for link in links)}", kind="stopped",
+                                    latency_s=self._stop_latency_s)
+
+    async def _finish_stop(self) -> None:
+        if self._stop_task is not None:
+            try:
+                await self._stop_task
+            except Exception as exc:  # noqa: BLE001 - recorded; the run ends anyway
+                self.recorder.log_event(f"stopping failed: {exc}", level="ERROR", kind="stop-failed")
+
+    async def _reconnect(self, fault: RobotFault, k: int) -> None:
+        """Pause, reconnect the lost robots within `wait_reconnect_s`, then go on (or raise)."""
+        assert self.wait_reconnect_s is not None
+        s = self.wait_reconnect_s
+        self._change(PAUSED, f"{fault}; all robots stopped at step {k}; trying to reconnect for {s:g} s")
+        lost = [link for link in self.links if link.id == fault.robot_id or not link.connected]
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + s
+        t0 = loop.time()
+        for link in lost:
+            while True:
+                remaining = deadline - loop.time()
+                if remaining <= 0:
+                    self._change(FAILED, f"{link.id} did not come back within {s:g} s ({fault}); "
+                                         f"all robots stopped")
+                    raise _Ended()
+                try:
+                    state = await link.reconnect(remaining)
+                    break
+                except RobotFault as exc:
+                    self.recorder.log_event(f"{link.id}: reconnection failed: {exc}", level="WARN",
+                                            kind="reconnect-failed", robot_id=link.id)
+                    await asyncio.sleep(min(RECONNECT_RETRY_S, max(0.0, deadline - loop.time())))
+            self._check_jump(link, state)
+            link._took(state)  # what it drove until its watchdog stopped it counts toward the disc
+            await link.stop()
+        self._start_workers()
+        self._change(UNDERWAY, f"{', '.join(l.id for l in lost)} reconnected after {loop.time() - t0:.2f} s; "
+                               f"step {k} is done again from the believed poses")
+
+    def _check_jump(self, link: RobotLink, state: ScoutState) -> None:
+        """A robot whose odometry moved farther than it can have driven before its watchdog
+        stopped it was probably power-cycled: its odometry no longer means anything."""
+        if link.pose is None:
+            return
+        t = self.fleet.timeouts
+        reach = link.robot.limits.speed_mps * (t.watchdog_s + t.reply_s + t.heartbeat_s) + 0.05
+        jump = math.hypot(state.x_m - link.pose[0], state.y_m - link.pose[1])
+        if jump > reach:
+            self._change(FAILED, f"{link.id}: odometry jumped {jump:.3f} m across the reconnection (more "
+                                 f"than the {reach:.2f} m it can have driven): power-cycled? Put it back "
+                                 f"and resume with --resume {self.journal.run_dir}")
+            raise _Ended()
+
+
+def _retrieve(fut: asyncio.Future) -> None:
+    if not fut.cancelled():
+        fut.exception()
+
+
+class _Ended(Exception):
+    """The run has reached a final state already (recorded); unwind."""

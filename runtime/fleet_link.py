@@ -1,0 +1,239 @@
+"""One robot as the executive drives it: its Scout link, its odometry pose, its straight-segment motions.
+
+`RobotLink` wraps a `ScoutClient` with what the executive needs and nothing else:
+
+- every request has a deadline (the client's own, and an outer `asyncio.wait_for` on top), and
+  every driver error becomes a `RobotFault` naming the robot and what went wrong;
+- `move_to(target)` is one step's motion: turn in place toward the target, poll until the base
+  reports it stopped, drive the straight segment (recomputed from the pose after the turn), poll
+  until stopped. `pr` is relative and replaces an unfinished `pr`, so the two motions never
+  overlap (docs/protocol.md). The polls are the heartbeat: a robot that stops answering is
+  noticed within one poll period plus one reply deadline;
+- `pose` is the latest odometry the robot reported (world frame, because the executive defined
+  the odometry origin with `define_pose`); `moved_m` / `turned_rad` add up the path it reported
+  since `begin_step()` (position and heading increments between successive states), which is
+  what the uncertainty disc grows by, including motions that were interrupted and redone.
+
+Every command sent and every reply decoded goes to the recorder (`robots/<id>/commands`,
+`robots/<id>/replies`), with the command's real bytes.
+"""
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from dataclasses import dataclass
+from typing import Awaitable, Callable, TypeVar
+
+from drivers.scout.client import (CommandRejected, LinkLost, MotionTimeout, ProtocolError, ReplyTimeout,
+                                  ScoutClient, ScoutError, ScoutState)
+from drivers.scout.protocol import TENTH_INCH_M, Command
+from drivers.scout.state import wrap_angle
+from runtime.config import Limits, RobotConfig, Timeouts
+
+T = TypeVar("T")
+
+#: Segments shorter than this are not driven: the wire's resolution is 1/10 in (2.54 mm), so a
+#: shorter `pr` would round to nothing or to one tick of noise.
+MIN_DRIVE_M = 0.5 * TENTH_INCH_M
+#: Extra time (s) on top of the client's own deadline for the outer timeout of each request.
+OUTER_DEADLINE_MARGIN_S = 0.5
+
+LINK, MOTION = "link", "motion"
+
+
+class RobotFault(Exception):
+    """A robot that cannot go on. `kind` is LINK (lost, silent, garbled, NAK) or MOTION (a motion
+    that did not end within its deadline: stalled or blocked)."""
+
+    def __init__(self, robot_id: str, kind: str, message: str):
+        super().__init__(f"{robot_id}: {message}")
+        self.robot_id = robot_id
+        self.kind = kind
+
+
+def profile_time_s(distance: float, speed: float, accel: float) -> float:
+    """Duration of a trapezoidal (or triangular) speed profile covering `distance` (robot time)."""
+    d = abs(distance)
+    if d >= speed * speed / accel:
+        return d / speed + speed / accel
+    return 2.0 * math.sqrt(d / accel)
+
+
+@dataclass(frozen=True)
+class MotionTiming:
+    """How long motions may take: `time_scale` wall seconds per second of robot time (1 for real
+    robots; more for a simulator slower than real time), plus `slack_s` of wall time each."""
+
+    time_scale: float = 1.0
+    slack_s: float = 2.0
+
+    def turn_deadline_s(self, angle_rad: float, limits: Limits) -> float:
+        t = profile_time_s(angle_rad, limits.turn_speed_radps, limits.turn_accel_radps2)
+        return t * self.time_scale + self.slack_s
+
+    def drive_deadline_s(self, distance_m: float, limits: Limits) -> float:
+        t = profile_time_s(distance_m, limits.speed_mps, limits.accel_mps2)
+        return t * self.time_scale + self.slack_s
+
+
+class RobotLink:
+    """One robot: connection, set-up, motions, heartbeat, stop. Lives on the executive's loop.
+
+    `poll_s` is the period (wall s) of state polls while a motion runs; `heartbeat_s` the period
+    of polls while the robot waits (at the barrier, during gating). `on_state(link, state)` is
+    called for every state the robot reports (the executive logs beliefs from it).
+    """
+
+    def __init__(self, robot: RobotConfig, url: str, timeouts: Timeouts, *, poll_s: float,
+                 timing: MotionTiming, recorder=None,
+                 on_state: Callable[["RobotLink", ScoutState], None] | None = None,
+                 client: ScoutClient | None = None):
+        self.robot = robot
+        self.id = robot.id
+        self.url = url
+        self.timeouts = timeouts
+        self.poll_s = float(poll_s)
+        self.heartbeat_s = float(timeouts.heartbeat_s)
+        self.timing = timing
+        self.recorder = recorder
+        self.on_state = on_state
+        self.client = client or ScoutClient(
+            url, wheel_order=robot.wheel_order, track_width_m=robot.track_width_m, baud=robot.baud,
+            reply_timeout_s=timeouts.reply_s, connect_timeout_s=timeouts.connect_s,
+            on_traffic=self._traffic, name=robot.id)
+        self.pose: tuple[float, float, float] | None = None
+        self.moving = False
+        self.moved_m = 0.0
+        self.turned_rad = 0.0
+        self.request_s = 0.0  # wall time spent waiting on this robot's replies (for the overhead figure)
+
+    # -- requests ------------------------------------------------------------------------------
+    async def _call(self, what: str, coro: Awaitable[T], timeout_s: float) -> T:
+        t0 = time.perf_counter()
+        try:
+            return await asyncio.wait_for(coro, timeout_s + OUTER_DEADLINE_MARGIN_S)
+        except asyncio.TimeoutError:
+            raise RobotFault(self.id, LINK, f"no answer to {what} within {timeout_s + OUTER_DEADLINE_MARGIN_S:g} s") from None
+        except MotionTimeout as exc:
+            raise RobotFault(self.id, MOTION, str(exc)) from None
+        except (LinkLost, ReplyTimeout, ProtocolError, CommandRejected) as exc:
+            raise RobotFault(self.id, LINK, f"{what}: {_strip(exc, self.id)}") from None
+        except ScoutError as exc:  # a setting or range the robot cannot take: a fault all the same
+            raise RobotFault(self.id, LINK, f"{what}: {_strip(exc, self.id)}") from None
+        finally:
+            self.request_s += time.perf_counter() - t0
+
+    def _took(self, state: ScoutState) -> ScoutState:
+        """Take a reported state: move the pose and add up the path since the last one."""
+        pose = (state.x_m, state.y_m, state.heading_rad)
+        if self.pose is not None:
+            self.moved_m += math.hypot(pose[0] - self.pose[0], pose[1] - self.pose[1])
+            self.turned_rad += abs(wrap_angle(pose[2] - self.pose[2]))
+        self.pose = pose
+        self.moving = state.moving
+        if self.on_state is not None:
+            self.on_state(self, state)
+        return state
+
+    # -- set-up --------------------------------------------------------------------------------
+    async def connect(self) -> None:
+        await self._call("connect", self.client.connect(), self.timeouts.connect_s)
+
+    async def configure(self, watchdog_s: int) -> None:
+        """Arm the watchdog and send the motion limits (drive and in-place turn)."""
+        r = self.timeouts.reply_s
+        await self._call("set_watchdog", self.client.set_watchdog(watchdog_s), r)
+        lim = self.robot.limits
+        await self._call("set_limits", self.client.set_limits(
+            lim.speed_mps, lim.accel_mps2, lim.turn_speed_radps, lim.turn_accel_radps2), 2 * r)
+
+    async def define_pose(self, x_m: float, y_m: float, heading_rad: float) -> ScoutState:
+        """Make the robot's odometry read this world pose. The path counters are not touched: a
+        redefinition is not a motion."""
+        state = await self._call("define_pose", self.client.define_pose(x_m, y_m, heading_rad),
+                                 2 * self.timeouts.reply_s)
+        self.pose = None  # the jump is not a motion
+        return self._took(state)
+
+    # -- motions -------------------------------------------------------------------------------
+    def begin_step(self) -> None:
+        self.moved_m = 0.0
+        self.turned_rad = 0.0
+
+    async def poll(self) -> ScoutState:
+        """One heartbeat: the robot's state."""
+        return self._took(await self._call("state", self.client.state(), self.timeouts.reply_s))
+
+    async def move_to(self, target: tuple[float, float]) -> None:
+        """Turn in place toward `target`, then drive straight to it (waiting for each to end)."""
+        if self.pose is None:
+            await self.poll()
+        tx, ty = float(target[0]), float(target[1])
+        x, y, h = self.pose  # type: ignore[misc]
+        if math.hypot(tx - x, ty - y) < MIN_DRIVE_M:
+            return
+        angle = wrap_angle(math.atan2(ty - y, tx - x) - h)
+        arc_m = 0.5 * self.robot.track_width_m * abs(angle)
+        if arc_m >= 0.5 * TENTH_INCH_M:  # a smaller turn rounds to pr(0, 0) on the wire
+            await self._motion("turn", self.client.turn(angle), self.timing.turn_deadline_s(angle, self.robot.limits))
+        x, y, h = self.pose  # type: ignore[misc]
+        distance = math.hypot(tx - x, ty - y)
+        if distance >= MIN_DRIVE_M:
+            await self._motion("drive", self.client.drive(distance),
+                               self.timing.drive_deadline_s(distance, self.robot.limits))
+
+    async def _motion(self, what: str, start: Awaitable[ScoutState], deadline_s: float) -> None:
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        state = self._took(await self._call(what, start, 2 * self.timeouts.reply_s))
+        while state.moving:
+            if loop.time() - t0 > deadline_s:
+                raise RobotFault(self.id, MOTION, f"{what} still moving after {deadline_s:.1f} s "
+                                                  f"(blocked or stalled?); last odometry "
+                                                  f"({state.x_m:.3f}, {state.y_m:.3f}) m")
+            await asyncio.sleep(self.poll_s)  # the poll period: the state request is the heartbeat
+            state = await self.poll()
+
+    async def stop(self) -> ScoutState:
+        """st(): decelerate to rest and drop any unfinished motion."""
+        return self._took(await self._call("stop", self.client.stop(), self.timeouts.reply_s))
+
+    async def reconnect(self, timeout_s: float) -> ScoutState:
+        """Reopen the link (re-arms the watchdog and limits); the robot's state after it."""
+        state = await self._call("reconnect", self.client.reconnect(),
+                                 min(timeout_s, self.timeouts.connect_s + 4 * self.timeouts.reply_s))
+        self.moving = state.moving
+        return state
+
+    async def close(self) -> None:
+        await self.client.close()
+
+    @property
+    def connected(self) -> bool:
+        return self.client.connected
+
+    # -- recording -----------------------------------------------------------------------------
+    def _traffic(self, direction: str, name: str, value: object) -> None:
+        rec = self.recorder
+        if rec is None:
+            return
+        if direction == "tx" and isinstance(value, Command):
+            rec.log_command(self.id, str(value), raw=value.encode())
+        elif isinstance(value, ScoutState):
+            rec.log_reply(self.id, f"{name}: ({value.x_m:.4f}, {value.y_m:.4f}) m {value.heading_rad:.4f} rad "
+                                   f"v {value.v_mps:.3f} m/s w {value.omega_radps:.3f} rad/s"
+                                   f"{' moving' if value.moving else ''}",
+                          fields={"command": name, "x_m": value.x_m, "y_m": value.y_m,
+                                  "heading_rad": value.heading_rad, "v_mps": value.v_mps,
+                                  "omega_radps": value.omega_radps, "moving": value.moving,
+                                  "bumpers": value.bumpers, "robot_time_ms": value.robot_time_ms,
+                                  "battery_v": value.battery_v})
+        else:
+            rec.log_reply(self.id, f"{name}: {value}", fields={"command": name})
+
+
+def _strip(exc: BaseException, robot_id: str) -> str:
+    """The driver's message without its own `robot_id: ` prefix (RobotFault adds it)."""
+    text = str(exc)
+    return text[len(robot_id) + 2:] if text.startswith(f"{robot_id}: ") else text

@@ -1,0 +1,70 @@
+"""The run's task state, after Open-RMF's task states, with the reason for every change.
+
+    queued -> underway -> completed
+                 |  ^
+                 v  |
+               paused          (a hard-cap pause ends the process; a lost robot may come back)
+
+    any non-final state -> failed | canceled
+
+`queued`: the plan is loaded, robots not yet driven. `underway`: steps are being executed.
+`paused`: the robots are stopped and the run can go on (with `--resume` after a gating pause, or
+in-process when a lost robot reconnects). `completed`: every step done. `failed`: a robot or link
+fault the run cannot recover from. `canceled`: stopped by the operator (Ctrl-C, SIGTERM).
+Every change is recorded (`Recorder.log_state`) with its reason.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+QUEUED, UNDERWAY, PAUSED, COMPLETED, FAILED, CANCELED = (
+    "queued", "underway", "paused", "completed", "failed", "canceled")
+STATES = (QUEUED, UNDERWAY, PAUSED, COMPLETED, FAILED, CANCELED)
+FINAL = (COMPLETED, FAILED, CANCELED)
+_ALLOWED = {
+    None: (QUEUED,),
+    QUEUED: (UNDERWAY, COMPLETED, FAILED, CANCELED),  # completed: a resumed run with nothing left
+    UNDERWAY: (PAUSED, COMPLETED, FAILED, CANCELED),
+    PAUSED: (UNDERWAY, FAILED, CANCELED),
+}
+
+
+@dataclass(frozen=True)
+class StateChange:
+    from_state: str | None
+    to_state: str
+    reason: str
+    time_s: float
+
+
+class TaskState:
+    """The current state and its history; `change` checks the transition and records it.
+
+    `on_change(from_state, to_state, reason)` is the recorder's `log_state` (or None).
+    """
+
+    def __init__(self, on_change: Callable[[str | None, str, str], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.state: str | None = None
+        self.reason = ""
+        self.history: list[StateChange] = []
+        self._on_change = on_change
+        self._clock = clock
+
+    @property
+    def final(self) -> bool:
+        return self.state in FINAL
+
+    def change(self, to_state: str, reason: str) -> None:
+        """Move to `to_state` because of `reason`. A change to the current state is ignored; a
+        transition the diagram does not have is a bug (ValueError)."""
+        if to_state == self.state:
+            return
+        if to_state not in _ALLOWED.get(self.state, ()):
+            raise ValueError(f"task state {self.state} -> {to_state} is not allowed ({reason})")
+        self.history.append(StateChange(self.state, to_state, reason, self._clock()))
+        previous, self.state, self.reason = self.state, to_state, reason
+        if self._on_change is not None:
+            self._on_change(previous, to_state, reason)
