@@ -8,9 +8,10 @@ needlessly cautious against the brute-force judge.
   to a point of Omega_i(t) n Omega_i(t + delta) near the edge line (a stand-in for the planner's
   Closest). Per-call times are reported as median / p90 / mean over all calls, median of runs.
 * caution: the random cases of tests/plans/test_envelope.py (robot segments in the MICaDs, random
-  obstacles near the judge's envelope) with the judge at a finer orientation step; prints
-  contradictions (must be 0), needless caution (not clear, judge envelope farther than the
-  judge's between-slice delta) and the ambiguous remainder.
+  obstacles near the judge's envelope) with the judge at 0.5 degrees, the ambiguous answers judged
+  again at 0.05 degrees; prints contradictions (must be 0), needless caution (not clear, judge
+  envelope farther than the judge's between-slice delta), contacts the finer judge finds and the
+  ambiguous remainder.
 """
 from __future__ import annotations
 
@@ -67,7 +68,11 @@ def walk(scene, micads, path, index):
 
     def max_delta(t1):
         c0 = to_world(path.pose(t1), centers)
-        ok = lambda d: np.all(np.linalg.norm(to_world(path.pose(min(t1 + d, 1.0)), centers) - c0, axis=1) < 2 * r)  # noqa: E731
+
+        def ok(d):
+            moved = to_world(path.pose(min(t1 + d, 1.0)), centers) - c0
+            return bool(np.all(np.linalg.norm(moved, axis=1) < 2 * r))
+
         d = 1e-3
         while t1 + d < 1.0 and ok(2 * d):
             d *= 2
@@ -129,17 +134,19 @@ def timing(runs: int) -> None:
           f"p90 {statistics.median(p90):.3f}  mean {statistics.median(mean):.3f}")
 
 
-def caution(configs: int, obstacles: int, step_deg: float) -> None:
+def caution(configs: int, obstacles: int, step_deg: float, refine_deg: float) -> None:
     from tests.plans.test_envelope import Stats, example_objects, run_cases  # the test's cases
 
     rng = np.random.default_rng(99)
     total = Stats()
     t0 = time.perf_counter()
     for obj in example_objects():
-        st = run_cases(obj, rng, configs, obstacles, step=np.deg2rad(step_deg))
+        st = run_cases(obj, rng, configs, obstacles, step=np.deg2rad(step_deg),
+                       refine_step=np.deg2rad(refine_deg))
         print(f"  {obj.name}: {st.summary()}")
         total.add(st)
-    print(f"caution (judge step {step_deg} deg, {time.perf_counter() - t0:.0f} s): {total.summary()}")
+    print(f"caution (judge step {step_deg} deg, ambiguous ones judged again at {refine_deg} deg; "
+          f"{time.perf_counter() - t0:.0f} s): {total.summary()}")
 
 
 def main() -> int:
@@ -149,9 +156,9 @@ def main() -> int:
     a = ap.parse_args()
     timing(a.runs or (1 if a.quick else 5))
     if a.quick:
-        caution(configs=3, obstacles=100, step_deg=0.5)
+        caution(configs=3, obstacles=100, step_deg=0.5, refine_deg=0.1)
     else:
-        caution(configs=8, obstacles=150, step_deg=0.25)
+        caution(configs=8, obstacles=150, step_deg=0.5, refine_deg=0.05)
     return 0
 
 

@@ -16,9 +16,8 @@ sum_r w_r (n_r . Y - c_r) = -sum_r w_r c_r, so T(theta) is non-empty iff
 
     lambda(theta) = sum_r w_r (b_r - n_r(theta) . q_r) = C - A cos theta - B sin theta >= 0
 
-(the opposite sign of the form first suggested in the brief: robots far outside their edges make
-lambda large). That is one arc of orientations (or all of them when C >= hypot(A, B)), bounded by
-the triple contacts theta_L, theta_H in closed form. T(theta)'s corner where the lines of robots
+(robots far outside their edges make lambda large). That is one arc of orientations (or all of
+them when C >= hypot(A, B)), bounded by the triple contacts theta_L, theta_H in closed form. T(theta)'s corner where the lines of robots
 i and j meet is the double contact Y_ij(theta) = M_ij^-1 (c_i, c_j): linear in cos, sin.
 
 The captured object at theta occupies K(theta) = T(theta) + R(theta) B (Minkowski sum). T's edge
@@ -40,6 +39,14 @@ gap between S and the polygon K(theta) (never larger than their distance), so an
 spurious root can only add work, never a wrong "clear". Containment the other way (the envelope
 inside an obstacle, or outside the workspace) is one point-in-polygon test: the envelope is
 connected, so if no boundary segment touches it, it is wholly inside or wholly outside.
+
+Pruning (Sec. IV-C): instead of Fig. 17's box (stated without proof in the paper) each corner's
+K(theta) is sampled at SAMPLES orientations; no point of K moves farther between samples than a
+speed bound of its vertices times half the spacing (the band), so the samples' box grown by the
+band contains the envelope. The union of the 8 boxes queries an STRtree of obstacle edges and
+workspace walls; each candidate segment first gets a coarse pass on the same samples (a gap <= 0
+at a sample is a contact; gaps above the band at every sample mean clear) and only the rest the
+exact test above.
 
 Tolerance: the object is grown by `tol_m` (mitred, so it contains B + disc(tol_m)) in every test,
 so any approach closer than tol_m counts as contact; the robot discs use radius rho + tol_m; the
@@ -441,7 +448,7 @@ def _quartic_candidates(coef: np.ndarray):
     g1 = (a1 - 1j * b1) * e1            # f(s + phi) = a0 + Re(g1 e^{i phi}) + Re(g2 e^{2 i phi})
     g2 = (a2 - 1j * b2) * e2
     A1, B1, A2, B2 = g1.real, -g1.imag, g2.real, -g2.imag
-    lead = np.where(degenerate, 1.0, lead)          # = a0 - A1 + A2
+    lead = np.where(degenerate, 1.0, a0 - A1 + A2)  # = f(s + pi), the largest sample
     comp = np.zeros(a0.shape + (4, 4))
     comp[..., 0, 0] = -(2 * B1 - 4 * B2) / lead
     comp[..., 0, 1] = -(2 * a0 - 6 * A2) / lead

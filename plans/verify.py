@@ -12,6 +12,9 @@ q', with p, p' the object configurations of the two steps:
 3. each robot's disc of real radius swept along its segment is inside the workspace and clear of
    every obstacle.
 
+Approach steps (robots driving from their start to the grasp at p(0)) are checked for the same
+clearance of the robots, for robots not meeting each other, and for none driving into the object.
+
 The envelope of slice theta is R_theta ⊕ O_theta (R_theta: the reference-point region); it meets
 an obstacle K iff R_theta meets K ⊕ (-O_theta), computed exactly for convex O as the union of K
 and the hulls of its edges swept by -O_theta; it is then grown by the largest distance an object
@@ -30,6 +33,8 @@ from plans.geometry import to_world
 from plans.plan import Plan
 
 TOLERANCE_M = 1e-7
+#: Overlap area (m^2) of polygonised discs that still counts as touching, not colliding.
+APPROACH_OVERLAP_M2 = 1e-6
 #: The judge's orientation step for the certificate (rad).
 VERIFY_STEP_RAD = DEFAULT_STEP_RAD
 
@@ -56,6 +61,13 @@ def verify_plan(plan: Plan, progress=None) -> Certificate:
     obstacles = [Polygon(o.vertices) for o in scene.obstacles]
     checked = 0
     first_push = next((k for k, s in enumerate(plan.steps) if s.kind != "approach"), len(plan.steps))
+    placed0 = Polygon(to_world(plan.steps[0].object, v))
+    for k in range(1, first_push):
+        reason = approach_problem(np.array(plan.steps[k - 1].robots), np.array(plan.steps[k].robots),
+                                  rho, ws, scene, obstacles, placed0)
+        if reason:
+            return Certificate(False, checked, k, reason)
+        checked += 1
     for k in range(first_push, len(plan.steps)):
         prev, step = plan.steps[k - 1], plan.steps[k]
         q, q2 = np.array(prev.robots), np.array(step.robots)
@@ -73,13 +85,9 @@ def verify_plan(plan: Plan, progress=None) -> Certificate:
                     i = int(np.argmax(d))
                     return Certificate(False, checked, k, f"robot {i}'s target is {d[i] - shrunk + TOLERANCE_M:.2e} m "
                                                           f"outside its margin-shrunk disc at {name} configuration")
-        for i in range(3):
-            swept = LineString([q[i], q2[i]]).buffer(rho) if np.any(q[i] != q2[i]) else shapely.Point(q[i]).buffer(rho)
-            if not ws.covers(swept):
-                return Certificate(False, checked, k, f"robot {i} leaves the workspace")
-            for o, poly in zip(scene.obstacles, obstacles):
-                if swept.intersects(poly):
-                    return Certificate(False, checked, k, f"robot {i} touches obstacle {o.name}")
+        reason = robots_problem(q, q2, rho, ws, scene, obstacles)
+        if reason:
+            return Certificate(False, checked, k, reason)
         for corner in corner_configurations(q, q2):
             verdict = judge_capture(v, rho, corner, p, step_rad=VERIFY_STEP_RAD, keep_slices=True)
             if not verdict.caged:
@@ -93,6 +101,38 @@ def verify_plan(plan: Plan, progress=None) -> Certificate:
     return Certificate(True, checked)
 
 
+def swept_discs(q: np.ndarray, q2: np.ndarray, rho: float) -> list:
+    """Each robot's body (radius rho) swept along its straight segment."""
+    return [LineString([a, b]).buffer(rho) if np.any(a != b) else shapely.Point(a).buffer(rho)
+            for a, b in zip(q, q2)]
+
+
+def robots_problem(q, q2, rho, ws, scene, obstacles) -> str | None:
+    for i, swept in enumerate(swept_discs(q, q2, rho)):
+        if not ws.covers(swept):
+            return f"robot {i} leaves the workspace"
+        for o, poly in zip(scene.obstacles, obstacles):
+            if swept.intersects(poly):
+                return f"robot {i} touches obstacle {o.name}"
+    return None
+
+
+def approach_problem(q, q2, rho, ws, scene, obstacles, placed_object) -> str | None:
+    """An approach step: robots clear of obstacles and walls, of each other, and never inside
+    the object at p(0) (touching it at the grasp is the point of the approach)."""
+    reason = robots_problem(q, q2, rho, ws, scene, obstacles)
+    if reason:
+        return "approach: " + reason
+    swept = swept_discs(q, q2, rho)
+    for i in range(3):
+        if swept[i].intersection(placed_object).area > APPROACH_OVERLAP_M2:
+            return f"approach: robot {i} drives into the object"
+        for j in range(i):
+            if swept[i].intersection(swept[j]).area > APPROACH_OVERLAP_M2:
+                return f"approach: robots {j} and {i} may collide"
+    return None
+
+
 def certificate_slack_m(object_vertices, step_rad: float = VERIFY_STEP_RAD) -> float:
     """How far (m) the certificate grows the envelope for the motion between two judge slices:
     an object point moves at most its distance from the reference point times the step. The
@@ -104,26 +144,38 @@ def certificate_slack_m(object_vertices, step_rad: float = VERIFY_STEP_RAD) -> f
 def envelope_hit(v: np.ndarray, slices, scene, obstacles, step_rad: float) -> str | None:
     """Why the envelope of the judge's slices is not clear, or None when it is."""
     slack = certificate_slack_m(v, step_rad)
+    reach = float(np.max(np.hypot(*v.T))) + slack  # no object point is farther from the reference point
     xmin, ymin, xmax, ymax = scene.workspace
+    convex = [is_convex_polygon(p) for p in obstacles]
     for theta, region in slices:
         o = to_world((0.0, 0.0, theta), v)
         lo, hi = o.min(axis=0), o.max(axis=0)
         inner = box(xmin - lo[0] + slack, ymin - lo[1] + slack, xmax - hi[0] - slack, ymax - hi[1] - slack)
         if not inner.covers(region):
             return f"leaves the workspace near theta = {theta:.4f} rad"
-        reflected = -o
-        for obs, poly in zip(scene.obstacles, obstacles):
-            grown = minkowski_convex(poly, reflected).buffer(slack, quad_segs=2)
+        rx0, ry0, rx1, ry1 = region.bounds
+        for obs, poly, cvx in zip(scene.obstacles, obstacles, convex):
+            ox0, oy0, ox1, oy1 = poly.bounds
+            if ox0 > rx1 + reach or ox1 < rx0 - reach or oy0 > ry1 + reach or oy1 < ry0 - reach:
+                continue  # farther than any object point can reach
+            grown = minkowski_convex(poly, -o, poly_is_convex=cvx).buffer(slack, quad_segs=2)
             if grown.intersects(region):
                 return f"touches obstacle {obs.name} near theta = {theta:.4f} rad"
     return None
 
 
-def minkowski_convex(poly: Polygon, convex: np.ndarray):
-    """poly ⊕ convex for a simple polygon and a convex point set: the polygon shifted by one point
-    of the convex set, united with the hulls of every boundary edge swept by the convex set."""
-    ring = np.asarray(poly.exterior.coords)
+def is_convex_polygon(poly: Polygon) -> bool:
+    return abs(poly.convex_hull.area - poly.area) <= 1e-12 * max(poly.area, 1e-12)
+
+
+def minkowski_convex(poly: Polygon, convex: np.ndarray, *, poly_is_convex: bool = False):
+    """poly ⊕ convex for a simple polygon and a convex point set. For a convex polygon it is the
+    hull of all pairwise sums; otherwise the polygon shifted by one point of the convex set,
+    united with the hulls of every boundary edge swept by the convex set."""
+    ring = np.asarray(poly.exterior.coords)[:-1]
+    if poly_is_convex:
+        return MultiPoint((ring[:, None, :] + convex[None, :, :]).reshape(-1, 2)).convex_hull
     parts = [shapely.affinity.translate(poly, *convex[0])]
-    for a, b in zip(ring[:-1], ring[1:]):
+    for a, b in zip(ring, np.roll(ring, -1, axis=0)):
         parts.append(MultiPoint(np.vstack([convex + a, convex + b])).convex_hull)
     return shapely.union_all(parts)

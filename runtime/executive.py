@@ -103,12 +103,13 @@ class _Worker:
     def __init__(self, link: RobotLink, on_fault: Callable[[RobotFault], None]):
         self.link = link
         self._on_fault = on_fault
-        self._jobs: asyncio.Queue[tuple[tuple[float, float], asyncio.Future]] = asyncio.Queue()
+        self._jobs: asyncio.Queue[tuple[tuple[float, float], bool, asyncio.Future]] = asyncio.Queue()
         self.task = asyncio.get_running_loop().create_task(self._run(), name=f"robot-{link.id}")
 
-    def submit(self, target: tuple[float, float]) -> asyncio.Future:
+    def submit(self, target: tuple[float, float], contact_ok: bool = False) -> asyncio.Future:
+        """Drive to `target`; the future's result is None or why the robot stopped short."""
         fut = asyncio.get_running_loop().create_future()
-        self._jobs.put_nowait((target, fut))
+        self._jobs.put_nowait((target, contact_ok, fut))
         return fut
 
     async def _run(self) -> None:
@@ -116,12 +117,12 @@ class _Worker:
         while True:
             try:
                 try:
-                    target, fut = await asyncio.wait_for(self._jobs.get(), link.heartbeat_s)
+                    target, contact_ok, fut = await asyncio.wait_for(self._jobs.get(), link.heartbeat_s)
                 except asyncio.TimeoutError:
                     await link.poll()
                     continue
                 try:
-                    await link.move_to(target)
+                    short = await link.move_to(target, contact_ok=contact_ok)
                 except BaseException as exc:
                     if not fut.done():
                         if isinstance(exc, asyncio.CancelledError):
@@ -130,7 +131,7 @@ class _Worker:
                             fut.set_exception(exc)
                     raise
                 if not fut.done():
-                    fut.set_result(None)
+                    fut.set_result(short)
             except RobotFault as fault:
                 self._on_fault(fault)
                 return
@@ -141,7 +142,7 @@ class _Worker:
     def cancel(self) -> None:
         self.task.cancel()
         while not self._jobs.empty():
-            _, fut = self._jobs.get_nowait()
+            *_, fut = self._jobs.get_nowait()
             fut.cancel()
 
 
@@ -343,8 +344,13 @@ class Executive:
                 link.begin_step()
         self._in_step = True
         t_wait = time.perf_counter()
-        await self._guarded(asyncio.gather(*(w.submit(t) for w, t in zip(self._workers, step.robots))))
+        # the closing grasp presses on the object: a robot that stalls against it has arrived
+        contact_ok = step.kind == "grasp"
+        shorts = await self._guarded(asyncio.gather(*(w.submit(t, contact_ok) for w, t in zip(self._workers, step.robots))))
         waited = time.perf_counter() - t_wait
+        for link, short in zip(self.links, shorts):
+            if short:
+                rec.log_event(f"{link.id}: {short}", level="WARN", kind="contact", robot_id=link.id)
         self._in_step = False
         since = self.clock()
         moved = [b.moved(*link.pose, distance_m=link.moved_m, angle_rad=link.turned_rad, model=link.robot.odometry)

@@ -39,6 +39,17 @@ MIN_DRIVE_M = 0.5 * TENTH_INCH_M
 #: Extra time (s) on top of the client's own deadline for the outer timeout of each request.
 OUTER_DEADLINE_MARGIN_S = 0.5
 
+#: A motion whose odometry has not progressed by STALL_PROGRESS_M / STALL_PROGRESS_RAD over this
+#: much robot time (the state packet's clock: simulated time in the simulator) is stalled: the
+#: wheels push against something they cannot move (a Scout's position loop never gives up).
+STALL_S = 1.0
+STALL_PROGRESS_M = 0.001
+STALL_PROGRESS_RAD = 0.005
+#: A stalled motion this close to its end is settled, not blocked: the wheels' position loop is
+#: held off its last half millimetre by a contact (one wire tick of 1/10 in; 0.01 rad of turn).
+SETTLED_M = TENTH_INCH_M
+SETTLED_RAD = 0.01
+
 LINK, MOTION = "link", "motion"
 
 
@@ -165,35 +176,68 @@ class RobotLink:
         """One heartbeat: the robot's state."""
         return self._took(await self._call("state", self.client.state(), self.timeouts.reply_s))
 
-    async def move_to(self, target: tuple[float, float]) -> None:
-        """Turn in place toward `target`, then drive straight to it (waiting for each to end)."""
+    async def move_to(self, target: tuple[float, float], *, contact_ok: bool = False) -> str | None:
+        """Turn in place toward `target`, then drive straight to it (waiting for each to end).
+
+        A stalled motion (pressing on something it cannot move) is a MOTION fault, unless
+        `contact_ok` (the closing grasp, where touching the object is the point): then the robot
+        is stopped where it pressed and the rest of the motion is dropped. Returns None, or the
+        reason the robot stopped short of the target.
+        """
         if self.pose is None:
             await self.poll()
         tx, ty = float(target[0]), float(target[1])
         x, y, h = self.pose  # type: ignore[misc]
         if math.hypot(tx - x, ty - y) < MIN_DRIVE_M:
-            return
+            return None
         angle = wrap_angle(math.atan2(ty - y, tx - x) - h)
         arc_m = 0.5 * self.robot.track_width_m * abs(angle)
         if arc_m >= 0.5 * TENTH_INCH_M:  # a smaller turn rounds to pr(0, 0) on the wire
-            await self._motion("turn", self.client.turn(angle), self.timing.turn_deadline_s(angle, self.robot.limits))
+            goal_h = h + angle
+            stalled = await self._motion(
+                "turn", self.client.turn(angle), self.timing.turn_deadline_s(angle, self.robot.limits),
+                contact_ok, lambda st: abs(wrap_angle(goal_h - st.heading_rad)) <= SETTLED_RAD)
+            if stalled:
+                return stalled
         x, y, h = self.pose  # type: ignore[misc]
         distance = math.hypot(tx - x, ty - y)
         if distance >= MIN_DRIVE_M:
-            await self._motion("drive", self.client.drive(distance),
-                               self.timing.drive_deadline_s(distance, self.robot.limits))
+            gx, gy = x + distance * math.cos(h), y + distance * math.sin(h)
+            return await self._motion(
+                "drive", self.client.drive(distance), self.timing.drive_deadline_s(distance, self.robot.limits),
+                contact_ok, lambda st: math.hypot(gx - st.x_m, gy - st.y_m) <= SETTLED_M)
+        return None
 
-    async def _motion(self, what: str, start: Awaitable[ScoutState], deadline_s: float) -> None:
+    async def _motion(self, what: str, start: Awaitable[ScoutState], deadline_s: float, contact_ok: bool,
+                      settled: Callable[[ScoutState], bool]) -> str | None:
+        """Start a motion and poll until the base reports it ended (None), or it stalls:
+        settled (`settled(state)`: at its end but for the last half millimetre) -> stopped, None;
+        else stopped and the reason returned when `contact_ok`, else a MOTION fault."""
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         state = self._took(await self._call(what, start, 2 * self.timeouts.reply_s))
+        ref = state  # the last state that showed progress
         while state.moving:
             if loop.time() - t0 > deadline_s:
                 raise RobotFault(self.id, MOTION, f"{what} still moving after {deadline_s:.1f} s "
-                                                  f"(blocked or stalled?); last odometry "
+                                                  f"(too slow?); last odometry "
                                                   f"({state.x_m:.3f}, {state.y_m:.3f}) m")
             await asyncio.sleep(self.poll_s)  # the poll period: the state request is the heartbeat
             state = await self.poll()
+            if (math.hypot(state.x_m - ref.x_m, state.y_m - ref.y_m) > STALL_PROGRESS_M
+                    or abs(wrap_angle(state.heading_rad - ref.heading_rad)) > STALL_PROGRESS_RAD):
+                ref = state
+            elif state.moving and _elapsed_ms(ref, state) > 1000 * STALL_S:
+                where = f"({state.x_m:.3f}, {state.y_m:.3f}) m"
+                if settled(state):
+                    await self.stop()
+                    return None
+                if not contact_ok:
+                    raise RobotFault(self.id, MOTION, f"{what} stalled at {where}: pressing on something "
+                                                      f"it cannot move for {STALL_S:g} s")
+                await self.stop()
+                return f"{what} stalled at {where} against the object: in contact, stopped there"
+        return None
 
     async def stop(self) -> ScoutState:
         """st(): decelerate to rest and drop any unfinished motion."""
@@ -231,6 +275,11 @@ class RobotLink:
                                   "battery_v": value.battery_v})
         else:
             rec.log_reply(self.id, f"{name}: {value}", fields={"command": name})
+
+
+def _elapsed_ms(a: ScoutState, b: ScoutState) -> int:
+    """Robot-clock milliseconds from state `a` to state `b` (the clock wraps at 2^32 ms)."""
+    return (b.robot_time_ms - a.robot_time_ms) % (1 << 32)
 
 
 def _strip(exc: BaseException, robot_id: str) -> str:

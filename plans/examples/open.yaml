@@ -4,9 +4,9 @@ units: {length: m, angle: rad}
 planner:
   version: 0.1.0
   seed: 0
-  created: '2026-12-14T17:56:29+00:00'
-  timings_s: {micads: 0.108223, modified_object: 0.001025, path: 0.000555, algorithm1: 0.127557}
-  options: {clearance_m: 0.05, form: discs}
+  created: '2026-12-14T18:11:31+00:00'
+  timings_s: {micads: 0.068673, modified_object: 0.000702, path: 0.000438, algorithm1: 0.081936}
+  options: {clearance_m: 0.1, form: discs}
 scene:
   format: micad-scene/1
   name: open
@@ -235,4 +235,4 @@ steps:
   - [4.255660973786211, 2.4232041995935374]
   - [4.255664082824456, 1.5767940054031664]
   kind: grasp
-hash: 57a0bede619087fe9441dc9b71ce1ed0cc3246726398a1e6b5485078abcdada4
+hash: a4b66ceaf478f86afc8ec9373045fcbc41596d3b546e8876e7930cb899a735e8

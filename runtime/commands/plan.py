@@ -22,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--margin", type=float, default=DEFAULT_MARGIN_M,
                    help=f"safety margin in metres: targets lie this far inside their discs (default {DEFAULT_MARGIN_M})")
     p.add_argument("--clearance", type=float, default=None,
-                   help="clearance epsilon of the modified object in metres (default: the scene's, else 0.05)")
+                   help="clearance epsilon of the modified object in metres (default: the scene's, else 0.1)")
     p.add_argument("--form", choices=["discs", "grown"], default="discs",
                    help="modified object: object + robots swept in their MICaDs (default), or object grown by 2 rho + eps")
     p.add_argument("--time-limit", type=float, default=5.0, help="path planner time limit in seconds")

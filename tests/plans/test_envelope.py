@@ -159,11 +159,15 @@ class Stats:
     cautious: int = 0                 # not clear, judge envelope farther than delta
     ambiguous: int = 0                # not clear, judge envelope within delta (may be right)
     clear_true: int = 0
+    resolved_contacts: int = 0        # ambiguous at first, the finer judge finds the contact
+    deltas: list = field(default_factory=list)   # the judge's between-slice delta per configuration
 
     def add(self, other: "Stats") -> None:
-        for k in ("cases", "judge_contacts", "near", "cautious", "ambiguous", "clear_true"):
+        for k in ("cases", "judge_contacts", "near", "cautious", "ambiguous", "clear_true",
+                  "resolved_contacts"):
             setattr(self, k, getattr(self, k) + getattr(other, k))
         self.contradictions += other.contradictions
+        self.deltas += other.deltas
 
     def summary(self) -> str:
         not_clear = self.cases - self.clear_true
@@ -172,13 +176,18 @@ class Stats:
                 f"{len(self.contradictions)}; needlessly cautious {self.cautious} "
                 f"({100.0 * self.cautious / max(self.cases, 1):.2f}% of cases, "
                 f"{100.0 * self.cautious / max(not_clear - self.judge_contacts, 1):.2f}% of the not-clear "
-                f"answers without a judge contact); ambiguous (within the judge's between-slice "
-                f"delta) {self.ambiguous}")
+                f"answers without a judge contact); ambiguous (not clear, judge envelope within the "
+                f"judge's between-slice delta, median {1e3 * float(np.median(self.deltas or [0])):.2f} mm) "
+                f"{self.ambiguous}" + (f"; contacts found by the finer judge {self.resolved_contacts}"
+                                       if self.resolved_contacts else ""))
 
 
-def run_cases(obj: Obj, rng, configs: int, obstacles: int, step: float = JUDGE_STEP) -> Stats:
+def run_cases(obj: Obj, rng, configs: int, obstacles: int, step: float = JUDGE_STEP,
+              refine_step: float | None = None) -> Stats:
     """Random robot segments in the MICaDs at random poses, random obstacles near the judge's
-    envelope; compares envelope_clear with the judge."""
+    envelope; compares envelope_clear with the judge. With `refine_step`, a configuration with
+    ambiguous answers is judged again at that finer step and those answers re-classified (a
+    contact then found means CLEAR was right: counted in `resolved_contacts`)."""
     st = Stats()
     for c in range(configs):
         pose = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-np.pi, np.pi)])
@@ -186,8 +195,10 @@ def run_cases(obj: Obj, rng, configs: int, obstacles: int, step: float = JUDGE_S
         q_to = q_from if c % 4 == 1 else disc_points(rng, obj.micads, pose)
         corners = corner_configurations(q_from, q_to)
         pieces, delta = judge_envelope(obj.vertices, obj.rho, corners, pose, step)
+        st.deltas.append(delta)
         tree = shapely.STRtree(pieces)
         boundary = orient(shapely.union_all(pieces)).exterior  # CCW: the outside is on the right
+        unsure = []
         for _ in range(obstacles):
             at = rng.uniform(0, boundary.length)
             anchor, ahead = (np.asarray(boundary.interpolate(x).coords[0]) for x in (at, at + 1e-4))
@@ -203,13 +214,27 @@ def run_cases(obj: Obj, rng, configs: int, obstacles: int, step: float = JUDGE_S
             st.clear_true += ok
             st.judge_contacts += touching
             if touching and ok:
-                st.contradictions.append((obj.name, pose.tolist(), q_from.tolist(), q_to.tolist(), ob.tolist()))
+                st.contradictions.append((obj.name, pose.tolist(), q_from.tolist(), q_to.tolist(),
+                                          ob.tolist()))
             if not touching:
                 d = float(tree.query_nearest(shape, return_distance=True)[1][0])
                 st.near += d < 0.01
                 if not ok:
                     st.cautious += d > delta
-                    st.ambiguous += d <= delta
+                    if d <= delta:
+                        unsure.append(shape)
+        if unsure and refine_step is not None:
+            fine, fine_delta = judge_envelope(obj.vertices, obj.rho, corners, pose, refine_step)
+            fine_tree = shapely.STRtree(fine)
+            for shape in unsure:
+                if len(fine_tree.query(shape, predicate="intersects")):
+                    st.resolved_contacts += 1
+                elif float(fine_tree.query_nearest(shape, return_distance=True)[1][0]) > fine_delta:
+                    st.cautious += 1
+                else:
+                    st.ambiguous += 1
+        else:
+            st.ambiguous += len(unsure)
     return st
 
 
@@ -238,7 +263,8 @@ def test_closed_form_ics_has_the_judges_orientation_range_and_triangles(objects)
 def test_the_immobilizing_grasp_has_a_point_ics_at_its_orientation(objects):
     for obj in objects:
         pose = (1.0, -2.0, 0.7)
-        mine = ics(obj.vertices, obj.rho, obj.micads.edges, to_world(pose, np.array(obj.micads.contacts)), pose[2])
+        grasp = to_world(pose, np.array(obj.micads.contacts))
+        mine = ics(obj.vertices, obj.rho, obj.micads.edges, grasp, pose[2])
         assert mine is not None and mine.contains(pose[2])
         lo, hi = mine.theta_range
         assert hi - lo < 1e-3
@@ -252,7 +278,8 @@ def test_object_region_is_the_convex_sum_of_the_triangle_and_the_object(objects)
         mine = ics(obj.vertices, obj.rho, obj.micads.edges, q, pose[2])
         theta = sum(mine.theta_range) / 2
         region = Polygon(mine.object_region(theta))
-        hull = MultiPoint((mine.triangle(theta)[:, None] + (obj.vertices @ rotation(theta).T)[None]).reshape(-1, 2)).convex_hull
+        sums = mine.triangle(theta)[:, None] + (obj.vertices @ rotation(theta).T)[None]
+        hull = MultiPoint(sums.reshape(-1, 2)).convex_hull
         assert region.is_valid and region.exterior.is_ccw
         assert region.symmetric_difference(hull).area < 1e-12
 
@@ -291,7 +318,8 @@ def test_clear_is_exact_against_dense_sampling_of_the_closed_form_envelope(objec
                 side = np.array([-u[1], u[0]])
                 for eps, expect in ((-1e-6, False), (-1e-4, False), (1e-6, True), (1e-4, True)):
                     c = top + eps * u
-                    long_seg = np.array([c - 0.3 * side, c + 0.3 * side, c + 0.3 * side + 1e-5 * u, c - 0.3 * side + 1e-5 * u])
+                    a, b = c - 0.3 * side, c + 0.3 * side  # a sliver along the support line
+                    long_seg = np.array([a, b, b + 1e-5 * u, a + 1e-5 * u])
                     poke = np.array([c + 0.2 * u, c + 1e-7 * side, c - 1e-7 * side])  # a spike ending at c
                     for ob in (long_seg, poke):
                         got = envelope_clear(ObstacleIndex.from_polygons([ob], FAR), obj.vertices, obj.rho,
@@ -353,7 +381,8 @@ def test_an_obstacle_enclosing_everything_is_not_clear(lab_case):
     big = [square(pose[:2], 3.0)]
     assert not call(obj, big, a, b, pose)
     assert not call(obj, big, a, b, pose, fn=envelope_clear)  # the object alone, too
-    assert not call(obj, [], a, b, pose, workspace=(50, 50, 60, 60), fn=envelope_clear)  # outside the workspace
+    outside = (50.0, 50.0, 60.0, 60.0)  # a workspace that holds nothing of the step
+    assert not call(obj, [], a, b, pose, workspace=outside, fn=envelope_clear)
 
 
 def test_robot_discs_are_checked_along_their_segments(lab_case):
@@ -377,8 +406,9 @@ def test_obstacle_index_is_built_from_a_scene():
     idx = ObstacleIndex(s)
     assert len(idx.segments) == 4 + sum(len(o.vertices) for o in s.obstacles)
     assert list(idx.blocked([[4.0, 2.3], [2.0, 2.0], [-1.0, 1.0]])) == [True, False, True]
-    sc = Scene(name="t", robot_radius_m=0.2, object=s.object, workspace=(0, 0, 4, 4),
-               obstacles=(ScenePolygon("o", ((1.0, 1.0), (2.0, 1.0), (2.0, 2.0))),), start=(0.5, 0.5, 0), goal=(3, 3, 0))
+    tri = ScenePolygon("o", ((1.0, 1.0), (2.0, 1.0), (2.0, 2.0)))
+    sc = Scene(name="t", robot_radius_m=0.2, object=s.object, workspace=(0, 0, 4, 4), obstacles=(tri,),
+               start=(0.5, 0.5, 0), goal=(3, 3, 0))
     assert len(ObstacleIndex(sc).segments) == 7
 
 

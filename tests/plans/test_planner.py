@@ -146,3 +146,37 @@ def test_plan_cli_exits_3_when_no_path_exists(tmp_path):
                            "--time-limit", "0.5"], capture_output=True, text=True)
     assert proc.returncode == 3, proc.stderr
     assert not (tmp_path / "p.yaml").exists()
+
+
+def test_minkowski_sum_of_convex_and_general_forms_agree_with_sampling():
+    from shapely.geometry import Point, Polygon as SPolygon
+
+    from plans.verify import minkowski_convex
+
+    square = SPolygon([(0, 0), (1, 0), (1, 1), (0, 1)])
+    tri = np.array([[0.0, 0.0], [0.3, 0.0], [0.0, 0.2]])
+    a = minkowski_convex(square, tri, poly_is_convex=True)
+    b = minkowski_convex(square, tri)
+    assert a.symmetric_difference(b).area < 1e-12
+    rng = np.random.default_rng(0)
+    for _ in range(300):  # sums of random points of each lie in the sum
+        s = rng.uniform(0, 1, 2)
+        w = rng.dirichlet([1, 1, 1]) @ tri
+        assert a.buffer(1e-12).covers(Point(s + w))
+    assert not a.covers(Point(1.31, 0.0)) and not a.covers(Point(-0.01, 0.5))
+
+
+def test_certificate_checks_the_approach_through_obstacles():
+    plan = load_plan(ROOT / "plans" / "examples" / "lab.yaml")
+    n = sum(s.kind == "approach" for s in plan.steps)
+    assert n >= 2  # lab has robots_start: the robots drive to the object first
+    first = plan.steps[0]
+    pillar = plan.scene.obstacles[0]
+    cx = float(np.mean([p[0] for p in pillar.vertices]))
+    cy = float(np.mean([p[1] for p in pillar.vertices]))
+    # teleport robot 0's first approach target into the first pillar
+    s1 = plan.steps[1]
+    bad1 = dataclasses.replace(s1, robots=((cx, cy), s1.robots[1], s1.robots[2]))
+    bad = dataclasses.replace(plan, steps=(first, bad1) + plan.steps[2:n + 1])
+    cert = verify_plan(bad)
+    assert not cert.certified and cert.first_failure == 1 and "approach" in cert.reason
