@@ -47,7 +47,7 @@ defaults:                      # every robot's settings unless the robot says ot
   track_width_m: 0.345         # distance between the wheels (ROTATION_CONSTANT 0.118597 in/deg)
   limits: {speed_mps: 0.3, accel_mps2: 0.3, turn_speed_radps: 1.0, turn_accel_radps2: 1.0}
 odometry:                      # uncertainty-disc growth per step (runtime/uncertainty.py)
-  growth_per_m: 0.02           # m of error per m driven
+  growth_per_m: 0.015          # m of error per m driven
   growth_per_rad: 0.005        # m of error per rad turned
   growth_per_step_m: 0.0       # m per step
   initial_m: 0.0               # placement error at the first step

@@ -36,9 +36,12 @@ class OdometryErrors:
         return cls()
 
     @classmethod
-    def sample(cls, rng: np.random.Generator, *, radius_std: float = 0.004, track_std: float = 0.01,
-               slip_std_m_per_sqrt_m: float = 0.002) -> "OdometryErrors":
-        """Draw a robot's errors: radius and track errors ~ N(0, std) (0.4 % and 1 % by default)."""
+    def sample(cls, rng: np.random.Generator, *, radius_std: float = 0.001, track_std: float = 0.005,
+               slip_std_m_per_sqrt_m: float = 0.001) -> "OdometryErrors":
+        """Draw a robot's errors: radius and track errors ~ N(0, std) (0.1 % and 0.5 % by default:
+        a Scout whose wheel radii and track were calibrated; slip 1 mm per sqrt(m)). Chosen with
+        the fleet's default disc growth (runtime/config.py, docs/operator-guide.md) so that the
+        uncertainty disc bounds the drift on plans of a few metres."""
         return cls(right_radius_error=float(rng.normal(0.0, radius_std)),
                    left_radius_error=float(rng.normal(0.0, radius_std)),
                    track_error=float(rng.normal(0.0, track_std)),
