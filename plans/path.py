@@ -27,6 +27,7 @@ objects live inside `plan_object_path` (nothing at module level, nothing leaks a
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -105,6 +106,15 @@ class ObjectPath:
 
     def pose(self, t: float | np.ndarray) -> np.ndarray:
         """p(t): shape (3,) for a scalar t, (m, 3) for an array of m values, all in [0, 1]."""
+        if isinstance(t, (float, int)):  # scalar fast path: Algorithm 1 calls this thousands of times
+            if not -1e-12 <= t <= 1.0 + 1e-12:
+                raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
+            tc = min(max(float(t), 0.0), 1.0)
+            params = self.params
+            i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
+            span = params[i + 1] - params[i]
+            f = (tc - params[i]) / span if span > 0 else 0.0
+            return self.waypoints[i] + f * (self.waypoints[i + 1] - self.waypoints[i])
         ts = np.asarray(t, dtype=float)
         if not np.all((ts >= -1e-12) & (ts <= 1.0 + 1e-12)):
             raise ValueError(f"path parameter t must lie in [0, 1], got {t}")

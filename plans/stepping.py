@@ -21,6 +21,8 @@ from plans.verify import certificate_slack_m
 #: Relative resolution of the MaxDelta scan: a disc centre moves at most this fraction of the
 #: disc radius between two samples, so no early crossing of the helicoid is stepped over.
 SCAN_FRACTION = 0.02
+#: Samples per chunk of the MaxDelta scan.
+SCAN_CHUNK = 64
 #: Bisection rounds for the largest CLEAR step.
 BISECTION_ROUNDS = 14
 #: Steps shorter than this (in t) mean CLEAR cannot make progress.
@@ -86,24 +88,30 @@ class Stepper:
         if self.center_speed == 0:
             return 1.0 - t
         h = SCAN_FRACTION * self.r / self.center_speed
-        grid = np.minimum(t + h * np.arange(1, int(np.ceil((1.0 - t) / h)) + 1), 1.0)
-        poses = self.path.pose(grid)
-        moved = np.max(np.linalg.norm(
-            np.einsum("mij,kj->mki", _rotations(poses[:, 2]), self.centers) + poses[:, None, :2] - u0[None],
-            axis=2), axis=1)
         slack = SCAN_FRACTION * self.r
-        bad = np.nonzero(moved > limit - slack)[0]
-        if len(bad) == 0:
+        # scan in chunks from t on: the first crossing is usually within a few chunks
+        lo = hi = None
+        start = t
+        while start < 1.0 and hi is None:
+            grid = np.minimum(start + h * np.arange(1, SCAN_CHUNK + 1), 1.0)
+            poses = self.path.pose(grid)
+            moved = np.max(np.linalg.norm(
+                np.einsum("mij,kj->mki", _rotations(poses[:, 2]), self.centers) + poses[:, None, :2] - u0[None],
+                axis=2), axis=1)
+            bad = np.nonzero(moved > limit - slack)[0]
+            if len(bad):
+                lo = start if bad[0] == 0 else grid[bad[0] - 1]
+                hi = grid[bad[0]]
+            start = grid[-1]
+        if hi is None:
             return 1.0 - t
-        lo = t if bad[0] == 0 else grid[bad[0] - 1]
-        hi = grid[bad[0]]
 
         def ok(x: float) -> bool:
             return bool(np.max(np.linalg.norm(self.disc_centers(x) - u0, axis=1)) <= limit - slack)
 
         if not ok(lo):
             return max(lo - t, 0.0)
-        for _ in range(40):
+        for _ in range(30):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if ok(mid) else (lo, mid)
         return lo - t

@@ -28,7 +28,7 @@ def lab():
 
 @pytest.fixture(scope="module")
 def lab_grown(lab):
-    return modified_object(lab, None, form="grown")
+    return modified_object(lab, None, clearance_m=0.05, form="grown")
 
 
 @pytest.fixture(scope="module")
