@@ -3,10 +3,9 @@ needlessly cautious against the brute-force judge.
 
     .venv/bin/python benchmarks/clear_caution.py [--quick] [--runs N]
 
-* time: the lab scene's object path (OMPL, seed 0) walked with an Algorithm-1-like loop: each step
-  bisects (up to 12 halvings) for the largest delta <= MaxDelta whose CLEAR holds, robots moving
-  to a point of Omega_i(t) n Omega_i(t + delta) near the edge line (a stand-in for the planner's
-  Closest). Per-call times are reported as median / p90 / mean over all calls, median of runs.
+* time: the lab scene's object path (OMPL, seed 0) walked with the planner's own Algorithm 1
+  (plans/stepping.py), every CLEAR call timed. Per-call times are reported as median / p90 /
+  mean over all calls, median of runs.
 * caution: the random cases of tests/plans/test_envelope.py (robot segments in the MICaDs, random
   obstacles near the judge's envelope) with the judge at 0.5 degrees, the ambiguous answers judged
   again at 0.05 degrees; prints contradictions (must be 0), needless caution (not clear, judge
@@ -27,89 +26,40 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from plans.envelope import ObstacleIndex, clear  # noqa: E402
-from plans.geometry import grown_edges, inward_normals, to_world  # noqa: E402
 from plans.micad import scene_micads  # noqa: E402
 from plans.modified import modified_object  # noqa: E402
 from plans.path import plan_object_path  # noqa: E402
+from plans.planner import DEFAULT_MARGIN_M  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
+from plans.stepping import Stepper  # noqa: E402
 
 SCENE = ROOT / "plans" / "scenes" / "lab.yaml"
-HALVINGS = 12
 
 
-def lens_point_near_line(c0, c1, r, line_pt, line_n, k=48):
-    """A point of disc(c0, r) n disc(c1, r) close to the line {x: n . (x - line_pt) = 0}."""
-    ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
-    ring = np.stack([np.cos(ang), np.sin(ang)], axis=1) * r * (1 - 1e-9)
-    cand = np.concatenate([c0 + ring, c1 + ring, [(c0 + c1) / 2]])
-    ok = (np.linalg.norm(cand - c0, axis=1) <= r) & (np.linalg.norm(cand - c1, axis=1) <= r)
-    cand = cand[ok]
-    return cand[np.argmin(np.abs((cand - line_pt) @ line_n))]
+class TimedStepper(Stepper):
+    """The planner's own Algorithm 1, with every CLEAR call timed."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.times: list[float] = []
+        self.outcomes: list[bool] = []
+
+    def is_clear(self, q, t, delta):
+        target = self.closest(t, delta)
+        theta = float(self.path.pose(t)[2])
+        t0 = time.perf_counter()
+        ok = clear(self.obstacles, self.scene.object.array(), self.scene.robot_radius_m,
+                   self.micads.edges, q, target, theta, tol_m=self.clear_tol_m)
+        self.times.append(time.perf_counter() - t0)
+        self.outcomes.append(ok)
+        return ok
 
 
-def walk(scene, micads, path, index):
-    """One Algorithm-1-like pass; returns (per-call seconds, outcomes, steps)."""
-    v, rho, r = scene.object.array(), scene.robot_radius_m, micads.radius_m
-    centers = np.array(micads.centers)
-    g_lines = grown_edges(v, rho)[list(micads.edges)]
-    g_norm = inward_normals(v)[list(micads.edges)]
-    q = to_world(path.pose(0.0), np.array(micads.contacts))
-    t, steps, times, outcomes = 0.0, 0, [], []
-
-    def target(t1, d):
-        p0, p1 = path.pose(t1), path.pose(min(t1 + d, 1.0))
-        c0, c1 = to_world(p0, centers), to_world(p1, centers)
-        pts = []
-        for i in range(3):
-            lp = to_world(p1, g_lines[i, 0])
-            ln = to_world((0, 0, p1[2]), g_norm[i])
-            pts.append(lens_point_near_line(c0[i], c1[i], r, lp, ln))
-        return np.array(pts)
-
-    def max_delta(t1):
-        c0 = to_world(path.pose(t1), centers)
-
-        def ok(d):
-            moved = to_world(path.pose(min(t1 + d, 1.0)), centers) - c0
-            return bool(np.all(np.linalg.norm(moved, axis=1) < 2 * r))
-
-        d = 1e-3
-        while t1 + d < 1.0 and ok(2 * d):
-            d *= 2
-        lo, hi = d, min(2 * d, 1.0 - t1)
-        for _ in range(30):
-            mid = (lo + hi) / 2
-            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-        return min(lo, 1.0 - t1)
-
-    while t < 1.0 - 1e-12 and steps < 2000:
-        dmax = max_delta(t)
-        theta = float(path.pose(t)[2])
-
-        def test(d):
-            q_to = target(t, d)
-            t0 = time.perf_counter()
-            ok = clear(index, v, rho, micads.edges, q, q_to, theta)
-            times.append(time.perf_counter() - t0)
-            outcomes.append(ok)
-            return ok, q_to
-
-        ok, q_to = test(dmax)
-        best, best_q = (dmax, q_to) if ok else (0.0, None)
-        if not ok:
-            lo, hi = 0.0, dmax
-            for _ in range(HALVINGS):
-                mid = (lo + hi) / 2
-                ok, q_mid = test(mid)
-                if ok:
-                    lo, best, best_q = mid, mid, q_mid
-                else:
-                    hi = mid
-        if best_q is None:
-            print(f"  stuck at t = {t:.4f}: no clear step", file=sys.stderr)
-            break
-        q, t, steps = best_q, t + best, steps + 1
-    return times, outcomes, steps
+def walk(scene, micads, path):
+    """One Algorithm 1 pass; returns (per-call seconds, outcomes, steps)."""
+    stepper = TimedStepper(scene, micads, path, DEFAULT_MARGIN_M)
+    steps = stepper.run()
+    return stepper.times, stepper.outcomes, len(steps)
 
 
 def timing(runs: int) -> None:
@@ -121,7 +71,7 @@ def timing(runs: int) -> None:
     build = time.perf_counter() - t0
     med, p90, mean, n, steps, share = [], [], [], 0, 0, 0.0
     for _ in range(runs):
-        times, outcomes, steps = walk(scene, micads, path, index)
+        times, outcomes, steps = walk(scene, micads, path)
         ms = np.array(times) * 1e3
         med.append(float(np.median(ms)))
         p90.append(float(np.percentile(ms, 90)))
