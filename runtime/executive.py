@@ -52,7 +52,7 @@ from typing import Callable, Sequence
 from drivers.scout.client import ScoutState
 from plans.plan import Plan
 from runtime.config import Fleet
-from runtime.fleet_link import LINK, MotionTiming, RobotFault, RobotLink
+from runtime.fleet_link import LINK, Halted, MotionTiming, RobotFault, RobotLink
 from runtime.gating import ACCEPTED, NOT_NEEDED, PAUSE, Gate, GateDecision
 from runtime.journal import Journal
 from runtime.localizer import Localizer, NullLocalizer
@@ -79,8 +79,9 @@ class RunResult:
     `time` line, continued across resumes); `session_s`: wall time of this session;
     `max_disc_radius_m`: largest uncertainty disc of any robot; `stop_latency_s`: signal to
     every robot's `st` acknowledged (Ctrl-C / SIGTERM only); `signal`: the signal number that
-    canceled the run; `step_overhead_s`: per step of this session, wall time not spent waiting
-    for the robots' motions (the executive's own work: gating, journal, recording).
+    canceled the run, `signal_received_perf_s` when its handler ran (`time.perf_counter()`);
+    `step_overhead_s`: per step of this session, wall time not spent waiting for the robots'
+    motions (the executive's own work: gating, journal, recording).
     """
 
     state: str
@@ -94,52 +95,74 @@ class RunResult:
     beliefs: tuple[Belief, ...]
     stop_latency_s: float | None = None
     signal: int | None = None
+    signal_received_perf_s: float | None = None
     step_overhead_s: tuple[float, ...] = field(default=(), repr=False)
 
 
 class _Worker:
-    """One robot's task: executes targets given by the supervisor, heartbeats in between."""
+    """One robot's task: executes targets given by the supervisor, heartbeats in between.
+
+    Stopping does not rely on task cancellation alone (Python 3.11's `wait_for` can swallow a
+    cancellation that coincides with its result): `cancel()` also halts the link, which refuses
+    every motion command from then on, and the loop checks the flag at each turn.
+    """
 
     def __init__(self, link: RobotLink, on_fault: Callable[[RobotFault], None]):
         self.link = link
         self._on_fault = on_fault
+        self._stopped = False
         self._jobs: asyncio.Queue[tuple[tuple[float, float], bool, asyncio.Future]] = asyncio.Queue()
         self.task = asyncio.get_running_loop().create_task(self._run(), name=f"robot-{link.id}")
 
     def submit(self, target: tuple[float, float], contact_ok: bool = False) -> asyncio.Future:
         """Drive to `target`; the future's result is None or why the robot stopped short."""
         fut = asyncio.get_running_loop().create_future()
-        self._jobs.put_nowait((target, contact_ok, fut))
+        if self._stopped:
+            fut.cancel()
+        else:
+            self._jobs.put_nowait((target, contact_ok, fut))
         return fut
 
     async def _run(self) -> None:
         link = self.link
-        while True:
+        while not self._stopped:
+            fut: asyncio.Future | None = None
             try:
                 try:
                     target, contact_ok, fut = await asyncio.wait_for(self._jobs.get(), link.heartbeat_s)
                 except asyncio.TimeoutError:
-                    await link.poll()
+                    if not self._stopped:
+                        await link.poll()
                     continue
-                try:
-                    short = await link.move_to(target, contact_ok=contact_ok)
-                except BaseException as exc:
-                    if not fut.done():
-                        if isinstance(exc, asyncio.CancelledError):
-                            fut.cancel()
-                        else:
-                            fut.set_exception(exc)
-                    raise
+                if self._stopped:
+                    fut.cancel()
+                    return
+                short = await link.move_to(target, contact_ok=contact_ok)
                 if not fut.done():
                     fut.set_result(short)
+            except Halted:
+                if fut is not None and not fut.done():
+                    fut.cancel()
+                return
+            except asyncio.CancelledError:
+                if fut is not None and not fut.done():
+                    fut.cancel()
+                raise
             except RobotFault as fault:
+                if fut is not None and not fut.done():
+                    fut.set_exception(fault)
                 self._on_fault(fault)
                 return
             except Exception as exc:  # noqa: BLE001 - a bug here must still stop the run, not hang it
-                self._on_fault(RobotFault(link.id, "internal", f"{type(exc).__name__}: {exc}"))
+                fault = RobotFault(link.id, "internal", f"{type(exc).__name__}: {exc}")
+                if fut is not None and not fut.done():
+                    fut.set_exception(fault)
+                self._on_fault(fault)
                 return
 
     def cancel(self) -> None:
+        self._stopped = True
+        self.link.halt()
         self.task.cancel()
         while not self._jobs.empty():
             *_, fut = self._jobs.get_nowait()
@@ -229,10 +252,9 @@ class Executive:
         finally:
             self._closing = True  # a signal from here on changes nothing: the robots are being stopped
             try:
-                if self._stop_task is None:
+                await self._finish_stop()
+                if self._stop_task is None or self._workers:
                     await self._stop_all()
-                else:
-                    await self._finish_stop()
                 for link in self.links:
                     await link.close()
             finally:
@@ -245,7 +267,9 @@ class Executive:
             steps_done=0 if last is None else last.step + 1, steps=len(self.plan.steps), first_step=first,
             duration_s=self.recorder.time_s(), session_s=time.perf_counter() - session_t0,
             max_disc_radius_m=self.max_radius_m, beliefs=tuple(self.beliefs),
-            stop_latency_s=self._stop_latency_s, signal=self._signal, step_overhead_s=tuple(self._overheads))
+            stop_latency_s=self._stop_latency_s, signal=self._signal,
+            signal_received_perf_s=self._signal_t if self._signal is not None else None,
+            step_overhead_s=tuple(self._overheads))
 
     def interrupt(self, signum: int = signal.SIGINT) -> None:
         """Stop the run as Ctrl-C does (call on the executive's loop)."""
@@ -290,9 +314,10 @@ class Executive:
             self._change(COMPLETED, f"nothing to do: all {n} steps were completed before")
             return
         await self._start_robots()
+        origin = ("the saved beliefs" if last else
+                  f"the first step's positions, heading {START_HEADING_RAD} rad (facing +x)")
         self._change(UNDERWAY, f"robots connected, watchdogs armed ({self.fleet.timeouts.watchdog_s} s), "
-                               f"odometry defined at the {'saved beliefs' if last else 'first step'}, "
-                               f"heading {START_HEADING_RAD} rad (+x); budget {self.budget_m:.4f} m, "
+                               f"odometry defined at {origin}; budget {self.budget_m:.4f} m, "
                                f"hard cap {self.fleet.gating.hard_cap_m:.4f} m")
         session_t0 = time.perf_counter()
         for k in range(first, n):
@@ -320,13 +345,15 @@ class Executive:
 
     async def _start_robots(self) -> None:
         t = self.fleet.timeouts
-        await asyncio.gather(*(link.connect() for link in self.links))
-        await asyncio.gather(*(link.configure(t.watchdog_s) for link in self.links))
-        await asyncio.gather(*(link.define_pose(b.x_m, b.y_m, b.heading_rad)
-                               for link, b in zip(self.links, self.beliefs)))
+        await _all(link.connect() for link in self.links)
+        await _all(link.configure(t.watchdog_s) for link in self.links)
+        await _all(link.define_pose(b.x_m, b.y_m, b.heading_rad) for link, b in zip(self.links, self.beliefs))
         self._start_workers()
 
     def _start_workers(self) -> None:
+        self._check_not_stopped(workers=False)
+        for link in self.links:
+            link.release()
         self._fault = None
         self._fault_event = asyncio.Event()
         self._workers = [_Worker(link, self._on_fault) for link in self.links]
@@ -334,6 +361,7 @@ class Executive:
     async def _step(self, k: int, *, redo: bool) -> list[GateDecision]:
         plan, rec, journal = self.plan, self.recorder, self.journal
         step = plan.steps[k]
+        self._check_not_stopped()
         t_step = time.perf_counter()
         rec.log_step(k, object_pose=step.object, targets=step.robots, kind=step.kind, steps=len(plan.steps))
         if redo:
@@ -344,10 +372,10 @@ class Executive:
                 link.begin_step()
         self._in_step = True
         t_wait = time.perf_counter()
-        # the closing grasp presses on the object: a robot that stalls against it has arrived
-        contact_ok = step.kind == "grasp"
+        contact_ok = closes_grasp(plan, k)
         shorts = await self._guarded(asyncio.gather(*(w.submit(t, contact_ok) for w, t in zip(self._workers, step.robots))))
         waited = time.perf_counter() - t_wait
+        self._check_not_stopped()  # only motions that really ended make a completed step
         for link, short in zip(self.links, shorts):
             if short:
                 rec.log_event(f"{link.id}: {short}", level="WARN", kind="contact", robot_id=link.id)
@@ -372,6 +400,14 @@ class Executive:
         rec.log_progress(k + 1, len(plan.steps))
         self._overheads.append(time.perf_counter() - t_step - waited)
         return decisions
+
+    def _check_not_stopped(self, workers: bool = True) -> None:
+        """The stop has begun (a signal): this step cannot go on. Raised as a cancellation in case
+        the one the signal sent was swallowed (3.11's wait_for); without workers, a bug."""
+        if self._signal is not None:
+            raise asyncio.CancelledError()
+        if workers and len(self._workers) != len(self.links):
+            raise RuntimeError(f"{len(self._workers)} robot workers running, expected {len(self.links)}")
 
     def _log_decision(self, d: GateDecision) -> None:
         if d.kind == NOT_NEEDED:
@@ -429,16 +465,25 @@ class Executive:
         return task.result()  # cancelled or another error: re-raise it
 
     async def _stop_all(self) -> None:
-        """Cancel the workers and send st to every connected robot at once."""
+        """Halt every link (no motion command goes out any more), end the workers, and send st to
+        every connected robot at once; st again if a worker was still finishing a request."""
+        for link in self.links:
+            link.halt()
         workers, self._workers = self._workers, []
         for w in workers:
             w.cancel()
+        grace = 2 * self.fleet.timeouts.reply_s + 0.5
+        pending: set = set()
         if workers:
-            await asyncio.gather(*(w.task for w in workers), return_exceptions=True)
+            _, pending = await asyncio.wait([w.task for w in workers], timeout=grace)
         links = [link for link in self.links if link.connected]
         results = await asyncio.gather(*(link.stop() for link in links), return_exceptions=True)
         if self._signal is not None and self._stop_latency_s is None:
             self._stop_latency_s = time.perf_counter() - self._signal_t
+        if pending:  # a request that was in flight has ended since: make sure st came last
+            await asyncio.wait(pending, timeout=grace)
+            links = [link for link in self.links if link.connected]
+            results = await asyncio.gather(*(link.stop() for link in links), return_exceptions=True)
         for link, res in zip(links, results):
             if isinstance(res, BaseException):
                 self.recorder.log_event(f"{link.id}: could not send st ({res}); its watchdog "
@@ -503,6 +548,26 @@ class Executive:
                                  f"than the {reach:.2f} m it can have driven): power-cycled? Put it back "
                                  f"and resume with --resume {self.journal.run_dir}")
             raise _Ended()
+
+
+async def _all(coros) -> list:
+    """Run the three robots' calls at once; when one fails, wait for the others (each has its own
+    deadline) before raising the first failure, so nothing is left half-done in the background."""
+    results = await asyncio.gather(*coros, return_exceptions=True)
+    for r in results:
+        if isinstance(r, BaseException):
+            raise r
+    return results
+
+
+def closes_grasp(plan: Plan, k: int) -> bool:
+    """True for the steps whose targets are the grasp contacts: the last approach step (to g(0))
+    and the final grasp (g(1)). There a robot that stalls pressing on the object has arrived: the
+    object is not exactly at its nominal pose, so its contact comes a little early."""
+    steps = plan.steps
+    if steps[k].kind == "grasp":
+        return True
+    return steps[k].kind == "approach" and (k + 1 == len(steps) or steps[k + 1].kind != "approach")
 
 
 def _retrieve(fut: asyncio.Future) -> None:

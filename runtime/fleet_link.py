@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import time
 from dataclasses import dataclass
 from typing import Awaitable, Callable, TypeVar
 
@@ -51,6 +50,10 @@ SETTLED_M = TENTH_INCH_M
 SETTLED_RAD = 0.01
 
 LINK, MOTION = "link", "motion"
+
+
+class Halted(Exception):
+    """The link was halted (the executive is stopping every robot): no motion command may go out."""
 
 
 class RobotFault(Exception):
@@ -117,13 +120,23 @@ class RobotLink:
         self.moving = False
         self.moved_m = 0.0
         self.turned_rad = 0.0
-        self.request_s = 0.0  # wall time spent waiting on this robot's replies (for the overhead figure)
+        self.halted = False
 
     # -- requests ------------------------------------------------------------------------------
-    async def _call(self, what: str, coro: Awaitable[T], timeout_s: float) -> T:
-        t0 = time.perf_counter()
+    async def _call(self, what: str, coro: Awaitable[T], timeout_s: float, *, shield: bool = False) -> T:
+        """Run one driver call with a deadline.
+
+        `shield` (single requests that move nothing: state polls, st): a caller that is cancelled
+        (the executive stopping everything) leaves the request in flight to finish, so its reply
+        is consumed by it and the next request (st) waits for the client's lock rather than being
+        answered by a late reply. Motion calls are never shielded: they may be several requests
+        (sp, ac, then pr), and nothing may reach the robot after the stop.
+        """
+        request = asyncio.ensure_future(coro)
+        request.add_done_callback(_retrieve)
+        waited = asyncio.shield(request) if shield else request
         try:
-            return await asyncio.wait_for(coro, timeout_s + OUTER_DEADLINE_MARGIN_S)
+            return await asyncio.wait_for(waited, timeout_s + OUTER_DEADLINE_MARGIN_S)
         except asyncio.TimeoutError:
             raise RobotFault(self.id, LINK, f"no answer to {what} within {timeout_s + OUTER_DEADLINE_MARGIN_S:g} s") from None
         except MotionTimeout as exc:
@@ -132,8 +145,6 @@ class RobotLink:
             raise RobotFault(self.id, LINK, f"{what}: {_strip(exc, self.id)}") from None
         except ScoutError as exc:  # a setting or range the robot cannot take: a fault all the same
             raise RobotFault(self.id, LINK, f"{what}: {_strip(exc, self.id)}") from None
-        finally:
-            self.request_s += time.perf_counter() - t0
 
     def _took(self, state: ScoutState) -> ScoutState:
         """Take a reported state: move the pose and add up the path since the last one."""
@@ -168,13 +179,24 @@ class RobotLink:
         return self._took(state)
 
     # -- motions -------------------------------------------------------------------------------
+    def halt(self) -> None:
+        """From now on every motion command is refused (`Halted`); st and polls still go out."""
+        self.halted = True
+
+    def release(self) -> None:
+        self.halted = False
+
+    def _may_move(self) -> None:
+        if self.halted:
+            raise Halted(self.id)
+
     def begin_step(self) -> None:
         self.moved_m = 0.0
         self.turned_rad = 0.0
 
     async def poll(self) -> ScoutState:
         """One heartbeat: the robot's state."""
-        return self._took(await self._call("state", self.client.state(), self.timeouts.reply_s))
+        return self._took(await self._call("state", self.client.state(), self.timeouts.reply_s, shield=True))
 
     async def move_to(self, target: tuple[float, float], *, contact_ok: bool = False) -> str | None:
         """Turn in place toward `target`, then drive straight to it (waiting for each to end).
@@ -193,6 +215,7 @@ class RobotLink:
         angle = wrap_angle(math.atan2(ty - y, tx - x) - h)
         arc_m = 0.5 * self.robot.track_width_m * abs(angle)
         if arc_m >= 0.5 * TENTH_INCH_M:  # a smaller turn rounds to pr(0, 0) on the wire
+            self._may_move()
             goal_h = h + angle
             stalled = await self._motion(
                 "turn", self.client.turn(angle), self.timing.turn_deadline_s(angle, self.robot.limits),
@@ -202,6 +225,7 @@ class RobotLink:
         x, y, h = self.pose  # type: ignore[misc]
         distance = math.hypot(tx - x, ty - y)
         if distance >= MIN_DRIVE_M:
+            self._may_move()
             gx, gy = x + distance * math.cos(h), y + distance * math.sin(h)
             return await self._motion(
                 "drive", self.client.drive(distance), self.timing.drive_deadline_s(distance, self.robot.limits),
@@ -223,6 +247,7 @@ class RobotLink:
                                                   f"(too slow?); last odometry "
                                                   f"({state.x_m:.3f}, {state.y_m:.3f}) m")
             await asyncio.sleep(self.poll_s)  # the poll period: the state request is the heartbeat
+            self._may_move()  # halted: the executive sends st; nothing more to watch here
             state = await self.poll()
             if (math.hypot(state.x_m - ref.x_m, state.y_m - ref.y_m) > STALL_PROGRESS_M
                     or abs(wrap_angle(state.heading_rad - ref.heading_rad)) > STALL_PROGRESS_RAD):
@@ -241,7 +266,7 @@ class RobotLink:
 
     async def stop(self) -> ScoutState:
         """st(): decelerate to rest and drop any unfinished motion."""
-        return self._took(await self._call("stop", self.client.stop(), self.timeouts.reply_s))
+        return self._took(await self._call("stop", self.client.stop(), self.timeouts.reply_s, shield=True))
 
     async def reconnect(self, timeout_s: float) -> ScoutState:
         """Reopen the link (re-arms the watchdog and limits); the robot's state after it."""
@@ -268,13 +293,17 @@ class RobotLink:
             rec.log_reply(self.id, f"{name}: ({value.x_m:.4f}, {value.y_m:.4f}) m {value.heading_rad:.4f} rad "
                                    f"v {value.v_mps:.3f} m/s w {value.omega_radps:.3f} rad/s"
                                    f"{' moving' if value.moving else ''}",
-                          fields={"command": name, "x_m": value.x_m, "y_m": value.y_m,
-                                  "heading_rad": value.heading_rad, "v_mps": value.v_mps,
-                                  "omega_radps": value.omega_radps, "moving": value.moving,
-                                  "bumpers": value.bumpers, "robot_time_ms": value.robot_time_ms,
-                                  "battery_v": value.battery_v})
+                          # a few values only: each costs rerun ~25 us, and states come at 100s/s
+                          fields={"x_m": value.x_m, "y_m": value.y_m, "heading_rad": value.heading_rad,
+                                  "v_mps": value.v_mps, "moving": value.moving,
+                                  "robot_time_ms": value.robot_time_ms})
         else:
-            rec.log_reply(self.id, f"{name}: {value}", fields={"command": name})
+            rec.log_reply(self.id, f"{name}: {value}")
+
+
+def _retrieve(fut: asyncio.Future) -> None:
+    if not fut.cancelled():
+        fut.exception()  # seen here when the caller was cancelled; it raised to the caller otherwise
 
 
 def _elapsed_ms(a: ScoutState, b: ScoutState) -> int:

@@ -32,7 +32,7 @@ class OdometryErrorModel:
       radius of every disc).
     """
 
-    growth_per_m: float = 0.02
+    growth_per_m: float = 0.015
     growth_per_rad: float = 0.005
     growth_per_step_m: float = 0.0
     initial_m: float = 0.0

@@ -24,6 +24,7 @@ import json
 import math
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,8 +33,9 @@ from typing import Any, Callable, TextIO
 EXIT_OK, EXIT_STOPPED, EXIT_INPUT = 0, 1, 2
 #: Ground truth is logged every this many seconds of simulated time.
 GROUND_TRUTH_EVERY_S = 0.2
-#: Poll period (wall s) during motions when the simulator runs as fast as it can.
-MAX_SPEED_POLL_S = 0.005
+#: Poll period (wall s) during motions when the simulator runs as fast as it can (each poll of
+#: the three robots costs ~3 ms of recording; a shorter period starves the simulator).
+MAX_SPEED_POLL_S = 0.01
 #: The object counts as at rest when nothing moved by more than this (m, rad) over REST_SIM_S.
 REST_TOLERANCE = 1e-4
 REST_SIM_S = 0.2
@@ -249,7 +251,7 @@ def exit_code(result) -> int:
     return EXIT_STOPPED
 
 
-def format_summary(outcome: RunOutcome) -> str:
+def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
     s, r = outcome.summary, outcome.result
     lines = [f"state:      {s['state']}: {r.reason}",
              f"steps:      {s['steps_done']}/{s['steps']} done" +
@@ -264,7 +266,8 @@ def format_summary(outcome: RunOutcome) -> str:
                      f"{e['object_final_error_rad']:.4f} rad ({math.degrees(e['object_final_error_rad']):.2f} deg)")
     if s["state"] in ("paused", "failed", "canceled"):
         lines.append(f"resume:     micad run PLAN.yaml --resume {s['run_dir']}")
-    lines.append(f"review:     micad review {s['rrd']}   (viewer: rerun {s['rrd']})")
+    if hints:
+        lines.append(f"review:     micad review {s['rrd']}   (viewer: rerun {s['rrd']})")
     return "\n".join(lines)
 
 
@@ -318,5 +321,4 @@ def _raise_terminated(signum, frame):
 
 
 def sys_main_thread() -> bool:
-    import threading
     return threading.current_thread() is threading.main_thread()

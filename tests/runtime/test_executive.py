@@ -274,3 +274,26 @@ def test_localizer_fixes_inside_the_disc_are_taken_and_the_odometry_follows_them
     assert len(dps) >= 2  # the origin at the start, then the fix
     rv = review_recording(outcome.rrd)
     assert len(rv.rejected_fixes) >= 1 and "outside the disc" in rv.rejected_fixes[0]["reason"]
+
+
+def test_fleet_of_socket_urls_is_driven_as_hardware_without_a_simulator_of_its_own(tmp_path):
+    """A fleet file naming socket:// robots (here simulated Scouts served by this test, as
+    `micad sim` or `micad scout-bridge` would) is driven as real robots: no in-process simulator,
+    no `sim` section, the recording where --rrd says."""
+    from drivers.sim.fleet import SimulatedFleet
+
+    plan = push_plan(tmp_path / "push.yaml", dx_m=0.3, n_push=2)
+    with SimulatedFleet(plan.scene, [tuple(p) for p in plan.steps[0].robots], speed=None) as robots:
+        fleet_file = tmp_path / "fleet.yaml"
+        fleet_file.write_text("format: micad-fleet/1\nrobots:\n" + "".join(
+            f"  - {{id: {rid}, url: '{url}'}}\n" for rid, url in zip(IDS, robots.urls)))
+        rrd = tmp_path / "elsewhere" / "run.rrd"
+        outcome = execute_plan(plan.source, fleet_path=fleet_file, runs_dir=tmp_path / "runs", rrd=rrd)
+        truth = robots.ground_truth()
+    assert outcome.result.state == "completed", outcome.result.reason
+    assert "sim" not in outcome.summary and outcome.summary["rrd"] == str(rrd)
+    assert rrd.is_file() and not (outcome.run_dir / "recording.rrd").exists()
+    for (tx, ty), (x, y, _) in zip(plan.steps[-1].robots, truth.robot_poses):
+        assert math.hypot(x - tx, y - ty) < 0.02
+    entities = {r.entity for r in read_rows(rrd)[0]}
+    assert not any(e.startswith("sim/") for e in entities)
