@@ -1,0 +1,46 @@
+"""Layers point down: plans, calibration and drivers/scout import nothing else of the project,
+drivers/sim only plans, and the planner imports no OpenCV, rerun or robot code."""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PROJECT = {"plans", "drivers", "calibration", "runtime"}
+ALLOWED = {
+    "plans": {"plans"},
+    "calibration": {"calibration"},
+    "drivers/scout": {"drivers"},
+    "drivers/sim": {"drivers", "plans"},
+    "runtime": PROJECT,
+}
+FORBIDDEN_IN_PLANNER = {"cv2", "rerun", "serial", "pymunk"}
+
+
+def imported_roots(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    roots = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            roots |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            roots.add(node.module.split(".")[0])
+    return roots
+
+
+@pytest.mark.parametrize("layer", sorted(ALLOWED))
+def test_layer_imports_only_what_lies_below_it(layer):
+    for path in (ROOT / layer).rglob("*.py"):
+        project = imported_roots(path) & PROJECT
+        assert project <= ALLOWED[layer], f"{path.relative_to(ROOT)} imports {sorted(project - ALLOWED[layer])}"
+        if layer == "drivers/scout":
+            text = path.read_text(encoding="utf-8")
+            assert "drivers.sim" not in text, f"{path.relative_to(ROOT)} reaches into the simulator"
+
+
+def test_planner_imports_no_opencv_rerun_or_robot_code():
+    for path in (ROOT / "plans").rglob("*.py"):
+        bad = imported_roots(path) & FORBIDDEN_IN_PLANNER
+        assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
