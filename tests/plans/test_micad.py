@@ -157,3 +157,29 @@ def test_cli_png_draws_a_picture(tmp_path):
 
     img = cv2.imread(str(out))
     assert img is not None and img.shape[0] > 100 and (img < 250).any()
+
+
+def test_triple_contact_discs_touch_their_edges_at_an_immobilizing_grasp():
+    from plans.micad import contacts_for, double_contact, edge_triple, immobilizing, spanning_triples, triple_contact
+
+    v = np.array([[0.499, 0.152], [0.474, 0.398], [-0.007, 0.177], [-0.265, -0.065],
+                  [-0.455, -0.451], [-0.214, -0.446], [0.344, -0.108]])
+    found = 0
+    for tri in spanning_triples(v)[:8]:
+        tr = edge_triple(v, 0.2, tri)
+        if double_contact(tr):
+            continue
+        sol = triple_contact(tr)
+        if sol is None:
+            continue
+        found += 1
+        assert sol.radius_m > 0
+        assert immobilizing(tr, sol.normal_point)
+        feet, params = contacts_for(tr, sol.normal_point)
+        assert np.allclose(feet, sol.contacts)
+        lengths = np.linalg.norm(tr.lines[:, 1] - tr.lines[:, 0], axis=1)
+        # no disc reaches past the end of its straight edge
+        assert np.all(np.minimum(params, 1 - params) * lengths >= sol.radius_m - 1e-9)
+        # tangent from outside: centre r out along the outward normal
+        assert np.allclose(sol.centers, sol.contacts - sol.radius_m * tr.normals, atol=1e-12)
+    assert found >= 1
