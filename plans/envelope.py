@@ -292,6 +292,16 @@ def ics(object_vertices, robot_radius_m: float, edges, robots, theta_ref: float)
                robots=r.copy(), edges=m.edges, _model=m, _ycos=c.ycos[0], _ysin=c.ysin[0])
 
 
+def encloses(object_vertices, robot_radius_m: float, edges, robots, theta_ref: float) -> np.ndarray:
+    """For a batch of robot configurations (m, 3, 2) (object frame when theta_ref is the object's
+    orientation 0, or world), whether each satisfies the enclosure condition: T(theta_ref) is
+    non-empty and no double contact leaves its grown edge over the ICS's orientation range.
+    Vectorised: one call checks thousands of configurations."""
+    m = _model(object_vertices, robot_radius_m, edges)
+    q = np.asarray(robots, dtype=float).reshape(-1, 3, 2)
+    return np.asarray(_corners(m, _c(q), float(theta_ref), CONTACT_TOL_M).ok, dtype=bool)
+
+
 def envelope_polygon(ics_: Ics, object_vertices=None, samples: int = 64) -> ShapelyPolygon:
     """A shapely outer approximation of the envelope (the union of the object over the ICS) for
     pictures and debugging (CLEAR does not use it): the convex K(theta) at `samples`

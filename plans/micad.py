@@ -44,6 +44,10 @@ class Micads:
 #: A contact may sit this far (as a fraction of the edge) beyond an edge end and still count.
 ON_EDGE_TOLERANCE = 1e-9
 INFEASIBLE = "infeasible"
+#: Angles per disc boundary of the enclosure check that caps triple-contact radii.
+ENCLOSURE_GRID = 12
+#: Bisection rounds of that cap.
+ENCLOSURE_ROUNDS = 16
 NOT_COMPUTED = "not-computed"  # no double-contact root; triple contact skipped (a double-contact triple exists)
 
 
@@ -227,16 +231,46 @@ def _on_circle(center: np.ndarray, dist: np.ndarray, seg: np.ndarray) -> np.ndar
     return start + u[..., None] * d
 
 
-def triple_contact(tr: EdgeTriple, grid: int = 14) -> DiscSolution | None:
+def enclosure_capped_radius(tr: EdgeTriple, vertices: np.ndarray, radius_m: float, grasp: np.ndarray,
+                            r_max: float, *, grid: int = ENCLOSURE_GRID, rounds: int = ENCLOSURE_ROUNDS) -> float:
+    """The largest radius <= r_max for which every configuration of a grid on the three disc
+    boundaries (grid^3 configurations, offset so the grid hits no symmetry line)
+    satisfies the enclosure condition (CLEAR's closed-form ICS, plans/envelope.py): bisection.
+
+    Equation 1 bounds only a uniform spreading of the robots; the enclosure check catches the
+    critical configurations it misses. It is a dense check, not a proof: the tests judge the
+    result with the brute-force capture judge."""
+    from plans.envelope import encloses  # envelope builds on geometry only; imported late for clarity
+
+    k = np.arange(grid) * 2 * np.pi / grid
+    ang = np.array(np.meshgrid(k + 0.1234, k + 0.4321, k + 0.2468, indexing="ij")).reshape(3, -1).T
+    ring = np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (m, 3, 2)
+
+    def ok(r: float) -> bool:
+        centers = grasp - r * tr.normals
+        return bool(np.all(encloses(vertices, radius_m, tr.edges, centers[None] + r * ring, 0.0)))
+
+    if r_max <= 0 or ok(r_max):
+        return max(r_max, 0.0)
+    lo, hi = 0.0, r_max
+    for _ in range(rounds):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+def triple_contact(tr: EdgeTriple, vertices: np.ndarray, radius_m: float, grid: int = 14) -> DiscSolution | None:
     """Triple-contact MICaDs (Sec. II-A.2), the fallback when no double-contact root is feasible.
 
     The immobilizing grasp q0 is the set of feet of the normals through a normal point P (the
     three contacts on their edge segments), so delta depends on P alone. We choose P to make
-    delta as large as we can: delta(P) is evaluated on a grid over the region where all three
+    the final (capped) radius as large as we can: it is evaluated on a grid over the region where all three
     feet lie on their segments (the triangle bounded by the three edge lines, clipped to the
     feasible strips), and the best grid points are refined by Nelder-Mead. The discs have radius
     delta / 4 and touch the edges at q0, so no robot pair can separate by more than delta; the
-    radius is further capped so that no disc reaches past the ends of its straight edge."""
+    radius is further capped so that no disc reaches past the ends of its straight edge, and so
+    that dense configurations on the disc boundaries satisfy the enclosure condition
+    (`enclosure_capped_radius`): equation 1 alone lets the object escape on some polygons."""
     corners = _edge_line_triangle(tr)
     if corners is None:
         return None
@@ -244,7 +278,7 @@ def triple_contact(tr: EdgeTriple, grid: int = 14) -> DiscSolution | None:
 
     lengths = np.linalg.norm(tr.lines[:, 1] - tr.lines[:, 0], axis=1)
 
-    def radius_at(P: np.ndarray, samples: int = 128) -> float:
+    def radius_at(P: np.ndarray, samples: int = 128, cap_grid: int = 8, cap_rounds: int = 10) -> float:
         if not immobilizing(tr, P):
             return 0.0
         feet, params = contacts_for(tr, P)
@@ -254,7 +288,8 @@ def triple_contact(tr: EdgeTriple, grid: int = 14) -> DiscSolution | None:
         # a disc touching at c_i must not reach past the ends of its straight edge, where the
         # grown boundary turns into a corner arc that the construction does not account for
         end_room = float(np.min(np.minimum(params, 1 - params) * lengths))
-        return max(0.0, min(d / 4, end_room))
+        r = max(0.0, min(d / 4, end_room))
+        return enclosure_capped_radius(tr, vertices, radius_m, feet, r, grid=cap_grid, rounds=cap_rounds)
 
     xs = np.linspace(lo[0], hi[0], grid)
     ys = np.linspace(lo[1], hi[1], grid)
@@ -264,15 +299,15 @@ def triple_contact(tr: EdgeTriple, grid: int = 14) -> DiscSolution | None:
         if val <= 0:
             break
         res = minimize(lambda p: -radius_at(p), np.array([x, y]), method="Nelder-Mead",
-                       options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 200})
+                       options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 80})
         if -res.fun > best_val:
             best_val, best_p = float(-res.fun), res.x
     if best_p is None:
         return None
-    r = radius_at(best_p, samples=512)  # final value at full resolution
+    r = radius_at(best_p, samples=512, cap_grid=ENCLOSURE_GRID, cap_rounds=ENCLOSURE_ROUNDS)  # full resolution
+    feet, _ = contacts_for(tr, best_p)
     if r <= 0:
         return None
-    feet, _ = contacts_for(tr, best_p)
     return DiscSolution(float(r), np.asarray(best_p), feet, feet - r * tr.normals)
 
 
@@ -301,9 +336,9 @@ def compute_micads(vertices, radius_m: float) -> Micads:
     the largest double-contact radius: that construction is proven by Lemmas 2-4. Triple-contact
     discs (equation 1) are computed only when no triple has a feasible double-contact solution
     (their candidates are then reported too; otherwise triples without a double-contact root
-    are listed with method NOT_COMPUTED). Equation 1 bounds only the uniform spreading of the
-    robots, and the brute-force judge finds objects whose triple-contact discs do not cage
-    (docs/micads.md); plans made from them are still certified step by step."""
+    are listed with method NOT_COMPUTED). Triple-contact radii are capped by a dense
+    enclosure check (equation 1 alone does not cage every object; docs/micads.md), which is not
+    a proof, so double contact is preferred; plans are certified step by step in any case."""
     v = np.asarray(vertices, dtype=float)
     triples = [edge_triple(v, radius_m, tri) for tri in spanning_triples(v)]
     scale = float(np.max(np.abs(v))) + 2 * radius_m
@@ -316,7 +351,7 @@ def compute_micads(vertices, radius_m: float) -> Micads:
         if any(double.values()):
             results[tr.edges] = (None, NOT_COMPUTED)
         else:
-            sol = triple_contact(tr)
+            sol = triple_contact(tr, v, radius_m)
             results[tr.edges] = (sol, TRIPLE_CONTACT if sol is not None else INFEASIBLE)
     found = [(sol, method, e) for e, (sol, method) in results.items() if sol is not None]
     if not found:

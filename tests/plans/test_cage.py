@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from plans.cage import judge_capture
 from plans.geometry import to_world
-from plans.micad import DOUBLE_CONTACT, MicadError, compute_micads
+from plans.micad import MicadError, compute_micads
 from plans.scene import load_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "plans" / "scenes"
@@ -90,7 +90,6 @@ def micads_or_reject(vertices):
         m = compute_micads(vertices, 0.2)
     except MicadError:  # a sliver with no capture discs at all: nothing to check
         assume(False)
-    assume(m.method == DOUBLE_CONTACT)  # triple contact: see docs/micads.md
     return m
 @RANDOM_POLYGONS
 @given(convex_polygons())
@@ -135,3 +134,18 @@ def test_judge_reports_robots_overlapping_the_object():
     tri = np.array([[-0.5, -h / 3], [0.5, -h / 3], [0.0, 2 * h / 3]])
     v = judge_capture(tri, 0.2, np.array([[0.0, 0.0], [2.0, 0.0], [-2.0, 0.0]]), (0, 0, 0))
     assert not v.caged and "overlap" in v.reason
+
+
+def test_triple_contact_discs_cage_the_object_and_1_5_times_larger_ones_do_not():
+    from plans.micad import double_contact, edge_triple, triple_contact
+
+    v = np.array([[-0.4609, -0.351], [0.1973, -0.4943], [0.1009, 0.3861], [-0.451, -0.2828]])
+    tr = edge_triple(v, 0.2, (0, 1, 3))
+    assert double_contact(tr) == []  # the fallback case
+    sol = triple_contact(tr, v, 0.2)
+    assert sol is not None and sol.radius_m > 0
+    rng = np.random.default_rng(5)
+    for scale, expect_escape in ((1.0, False), (1.5, True)):
+        escaped = [not judge_capture(v, 0.2, q, (0.0, 0.0, 0.0)).caged
+                   for q in boundary_samples(sol.centers, scale * sol.radius_m, 60, rng)]
+        assert any(escaped) == expect_escape

@@ -169,7 +169,7 @@ def test_triple_contact_discs_touch_their_edges_at_an_immobilizing_grasp():
         tr = edge_triple(v, 0.2, tri)
         if double_contact(tr):
             continue
-        sol = triple_contact(tr)
+        sol = triple_contact(tr, v, 0.2)
         if sol is None:
             continue
         found += 1
