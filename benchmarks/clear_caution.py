@@ -67,7 +67,7 @@ def timing(runs: int) -> None:
     micads = scene_micads(scene)
     path = plan_object_path(scene, modified_object(scene, micads), seed=0)
     t0 = time.perf_counter()
-    index = ObstacleIndex(scene)
+    ObstacleIndex(scene)  # timed alone: the planner builds it once per scene
     build = time.perf_counter() - t0
     med, p90, mean, n, steps, share = [], [], [], 0, 0, 0.0
     for _ in range(runs):

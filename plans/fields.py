@@ -10,7 +10,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, NoReturn
 
 import yaml
 
@@ -35,7 +35,7 @@ class FieldReader:
     source: str
     error: type[DataFileError] = DataFileError
 
-    def fail(self, path: str, problem: str) -> "NoReturn":  # type: ignore[name-defined]
+    def fail(self, path: str, problem: str) -> NoReturn:
         where = f"{self.source}: {path}" if path else self.source
         raise self.error(f"{where}: {problem}")
 

@@ -29,6 +29,12 @@ BISECTION_ROUNDS = 14
 MIN_STEP_T = 1e-7
 
 
+class MarginError(ValueError):
+    """A safety margin the MICaDs cannot hold (bad input: exit status 2)."""
+
+    exit_code = 2
+
+
 @dataclass(frozen=True)
 class PushStep:
     """One Algorithm 1 step: at parameter t the robots are sent to `robots` (world, m)."""
@@ -42,8 +48,8 @@ class Stepper:
 
     def __init__(self, scene: Scene, micads: Micads, path: ObjectPath, margin_m: float):
         if not 0 <= margin_m < micads.radius_m:
-            raise PlanningError(f"margin {margin_m} m must be >= 0 and below the MICaD radius "
-                                f"{micads.radius_m:.4f} m")
+            raise MarginError(f"margin {margin_m} m must be >= 0 and below the MICaD radius "
+                              f"{micads.radius_m:.4f} m")
         self.scene, self.micads, self.path = scene, micads, path
         self.margin_m = margin_m
         self.r = micads.radius_m - margin_m  # radius of the shrunk discs targets are chosen in

@@ -8,6 +8,7 @@ import sys
 from plans.plan import save_plan
 from plans.planner import DEFAULT_MARGIN_M, make_plan
 from plans.scene import load_scene
+from runtime import arguments
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -18,14 +19,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "3 when no path or no clear step is found.")
     p.add_argument("scene", metavar="SCENE.yaml")
     p.add_argument("-o", "--output", metavar="PLAN.yaml", required=True, help="plan file to write (atomically)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the path planner (default 0)")
-    p.add_argument("--margin", type=float, default=DEFAULT_MARGIN_M,
+    p.add_argument("--seed", type=arguments.seed, default=0, help="seed of the path planner (default 0)")
+    p.add_argument("--margin", type=arguments.non_negative_float, default=DEFAULT_MARGIN_M,
                    help=f"safety margin in metres: targets lie this far inside their discs (default {DEFAULT_MARGIN_M})")
-    p.add_argument("--clearance", type=float, default=None,
+    p.add_argument("--clearance", type=arguments.non_negative_float, default=None,
                    help="clearance epsilon of the modified object in metres (default: the scene's, else 0.1)")
     p.add_argument("--form", choices=["discs", "grown"], default="discs",
                    help="modified object: object + robots swept in their MICaDs (default), or object grown by 2 rho + eps")
-    p.add_argument("--time-limit", type=float, default=5.0, help="path planner time limit in seconds")
+    p.add_argument("--time-limit", type=arguments.positive_float, default=5.0, help="path planner time limit in seconds")
     p.add_argument("--json", action="store_true", help="print figures as JSON on stdout")
     p.set_defaults(handler=run)
 

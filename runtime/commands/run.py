@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, TextIO
+from runtime import arguments
 
 EXIT_OK, EXIT_STOPPED, EXIT_INPUT = 0, 1, 2
 #: Ground truth is logged every this many seconds of simulated time.
@@ -61,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="fleet file (micad-fleet/1); default: three simulated Scouts")
     p.add_argument("--speed", default=None, metavar="K|max",
                    help="simulation only: simulated seconds per wall second (default 1), or 'max'")
-    p.add_argument("--seed", type=int, default=0, help="simulation only: seed of the odometry errors (default 0)")
+    p.add_argument("--seed", type=arguments.seed, default=0, help="simulation only: seed of the odometry errors (default 0)")
     p.add_argument("--rrd", metavar="FILE", help="write the recording here instead of RUN_DIR/recording.rrd")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR after its last completed step")
     p.add_argument("--runs-dir", default="runs", metavar="DIR", help="where run folders are made (default runs/)")

@@ -7,6 +7,7 @@ import json
 import math
 import statistics
 import time
+from runtime import arguments
 
 
 def register(subparsers) -> None:
@@ -16,13 +17,13 @@ def register(subparsers) -> None:
 
     def common(sp):
         sp.add_argument("url", help="serial device (/dev/ttyUSB0) or socket://host:port")
-        sp.add_argument("--baud", type=int, default=38400, help="serial baud rate (default 38400)")
-        sp.add_argument("--timeout", type=float, default=1.0, metavar="S", help="reply deadline (default 1 s)")
+        sp.add_argument("--baud", type=arguments.positive_int, default=38400, help="serial baud rate (default 38400)")
+        sp.add_argument("--timeout", type=arguments.positive_float, default=1.0, metavar="S", help="reply deadline (default 1 s)")
 
     ping = sub.add_parser("ping", help="send gs() and report each round trip",
                           description="Send gs() COUNT times and print each round-trip time.")
     common(ping)
-    ping.add_argument("--count", type=int, default=4, help="how many requests (default 4)")
+    ping.add_argument("--count", type=arguments.positive_int, default=4, help="how many requests (default 4)")
     ping.set_defaults(handler=run_ping)
 
     state = sub.add_parser("state", help="print the robot's state packet in SI units",

@@ -6,6 +6,7 @@ import asyncio
 import logging
 import signal
 import sys
+from runtime import arguments
 
 
 class BridgeArgumentError(ValueError):
@@ -28,7 +29,7 @@ def register(subparsers) -> None:
                     "controller and the serial base. One controller at a time; when it goes away the "
                     "bridge sends st() to the base.")
     p.add_argument("--serial", required=True, metavar="DEV", help="the base's serial device, e.g. /dev/ttyS0")
-    p.add_argument("--baud", type=int, default=38400, help="serial baud rate (default 38400)")
+    p.add_argument("--baud", type=arguments.positive_int, default=38400, help="serial baud rate (default 38400)")
     p.add_argument("--listen", default="127.0.0.1:65001", metavar="HOST:PORT",
                    help="TCP address to listen on (default 127.0.0.1:65001, loopback only)")
     p.add_argument("--verbose", action="store_true", help="log every connection and dropped packet")

@@ -16,6 +16,7 @@ from plans.geometry import to_world
 from plans.plan import Plan, load_plan, object_path
 from runtime import drawing
 from runtime.drawing import Canvas
+from runtime import arguments
 
 #: Robots' colours (BGR), by MICaD index.
 ROBOT_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210))
@@ -34,9 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "object and its MICaDs every K push steps, the robots' targets and tracks.")
     p.add_argument("plan", metavar="PLAN.yaml", help="a plan file written by `micad plan`")
     p.add_argument("--png", metavar="OUT.png", required=True, help="picture to write (replaced atomically)")
-    p.add_argument("--every", metavar="K", type=_positive_int, default=None,
+    p.add_argument("--every", metavar="K", type=arguments.positive_int, default=None,
                    help=f"draw the object every K push steps (default: about {AUTO_OBJECTS} along the path)")
-    p.add_argument("--px-per-m", metavar="N", type=_positive_float, default=None,
+    p.add_argument("--px-per-m", metavar="N", type=arguments.positive_float, default=None,
                    help=f"scale in pixels per metre (default: the longest side is {AUTO_SIZE_PX} px)")
     p.set_defaults(handler=run)
 
@@ -109,21 +110,3 @@ def _reach(vertices: np.ndarray) -> float:
     return float(np.max(np.hypot(vertices[:, 0], vertices[:, 1])))
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {value}")
-    return value

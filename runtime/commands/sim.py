@@ -6,6 +6,7 @@ import math
 import signal
 import sys
 import threading
+from runtime import arguments
 
 
 class SimArgumentError(ValueError):
@@ -39,9 +40,9 @@ def register(subparsers) -> None:
     p.add_argument("--pty", action="store_true", help="serve each robot on a pseudo-terminal instead of TCP")
     p.add_argument("--speed", default="1", metavar="K",
                    help="simulated seconds per wall second (default 1), or 'max' for as fast as possible")
-    p.add_argument("--seed", type=int, default=0, help="seed of the odometry error model (default 0)")
+    p.add_argument("--seed", type=arguments.seed, default=0, help="seed of the odometry error model (default 0)")
     p.add_argument("--no-odometry-errors", action="store_true", help="perfect encoders (no drift)")
-    p.add_argument("--print-truth", type=float, default=0.0, metavar="SECONDS",
+    p.add_argument("--print-truth", type=arguments.non_negative_float, default=0.0, metavar="SECONDS",
                    help="print the ground truth every SECONDS of simulated time (default: never)")
     p.set_defaults(handler=run)
 

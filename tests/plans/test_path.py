@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import shapely
 from shapely import affinity
 from shapely.geometry import box
 

@@ -16,7 +16,7 @@ from plans.geometry import to_world
 from plans.micad import scene_micads
 from plans.modified import modified_object
 from plans.path import plan_object_path
-from plans.plan import Step, load_plan
+from plans.plan import load_plan
 from plans.planner import make_plan
 from plans.scene import load_scene
 from plans.stepping import Stepper

@@ -1,7 +1,6 @@
 """`micad show` draws a plan file as a PNG of the promised size, and refuses broken plans."""
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import cv2
