@@ -14,7 +14,7 @@ import numpy as np
 from plans.envelope import CONTACT_TOL_M, ObstacleIndex, clear
 from plans.geometry import grown_edges, inward_normals, rotation, to_world
 from plans.micad import Micads
-from plans.path import ObjectPath, PlanningError
+from plans.path import ObjectPath, PlanningError, place
 from plans.scene import Scene
 from plans.verify import certificate_slack_m
 
@@ -101,9 +101,7 @@ class Stepper:
         while start < 1.0 and hi is None:
             grid = np.minimum(start + h * np.arange(1, SCAN_CHUNK + 1), 1.0)
             poses = self.path.pose(grid)
-            moved = np.max(np.linalg.norm(
-                np.einsum("mij,kj->mki", _rotations(poses[:, 2]), self.centers) + poses[:, None, :2] - u0[None],
-                axis=2), axis=1)
+            moved = np.max(np.linalg.norm(place(self.centers, poses) - u0[None], axis=2), axis=1)
             bad = np.nonzero(moved > limit - slack)[0]
             if len(bad):
                 lo = start if bad[0] == 0 else grid[bad[0] - 1]
@@ -194,11 +192,6 @@ class Stepper:
             t = min(1.0, t + d)
             n += 1
         return n
-
-
-def _rotations(thetas: np.ndarray) -> np.ndarray:
-    c, s = np.cos(thetas), np.sin(thetas)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
 
 
 def _circle_pair(a: np.ndarray, b: np.ndarray, r: float) -> list[np.ndarray]:
