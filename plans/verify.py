@@ -22,6 +22,7 @@ point moves between two slices, so the test is conservative.
 """
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,53 +53,100 @@ def corner_configurations(q: np.ndarray, q_next: np.ndarray) -> list[np.ndarray]
             for bits in np.ndindex(2, 2, 2)]
 
 
-def verify_plan(plan: Plan, progress=None) -> Certificate:
-    scene, m = plan.scene, plan.micads
-    v = scene.object.array()
-    rho = scene.robot_radius_m
-    centers = np.array(m.centers)
-    ws = box(*scene.workspace)
-    obstacles = [Polygon(o.vertices) for o in scene.obstacles]
+@dataclass(frozen=True)
+class _Context:
+    """What every step check needs from the plan, built once (and once per worker process)."""
+
+    plan: Plan
+    v: np.ndarray
+    centers: np.ndarray
+    ws: Polygon
+    obstacles: tuple
+
+    @classmethod
+    def of(cls, plan: Plan) -> "_Context":
+        return cls(plan, plan.scene.object.array(), np.array(plan.micads.centers), box(*plan.scene.workspace),
+                   tuple(Polygon(o.vertices) for o in plan.scene.obstacles))
+
+
+def verify_plan(plan: Plan, progress=None, workers: int = 1) -> Certificate:
+    """The certificate of `plan`; `workers` > 1 checks push steps in that many processes (the
+    answer is the same: the first failing step in plan order)."""
+    ctx = _Context.of(plan)
+    rho = plan.scene.robot_radius_m
     checked = 0
     first_push = next((k for k, s in enumerate(plan.steps) if s.kind != "approach"), len(plan.steps))
-    placed0 = Polygon(to_world(plan.steps[0].object, v))
+    placed0 = Polygon(to_world(plan.steps[0].object, ctx.v))
     for k in range(1, first_push):
         reason = approach_problem(np.array(plan.steps[k - 1].robots), np.array(plan.steps[k].robots),
-                                  rho, ws, scene, obstacles, placed0)
+                                  rho, ctx.ws, plan.scene, ctx.obstacles, placed0)
         if reason:
             return Certificate(False, checked, k, reason)
         checked += 1
-    for k in range(first_push, len(plan.steps)):
-        prev, step = plan.steps[k - 1], plan.steps[k]
-        q, q2 = np.array(prev.robots), np.array(step.robots)
-        p, p2 = prev.object, step.object
-        u, u2 = to_world(p, centers), to_world(p2, centers)
-        shrunk = m.radius_m - plan.margin_m + TOLERANCE_M
-        d0 = np.linalg.norm(q - u, axis=1)
-        if np.any(d0 > m.radius_m + TOLERANCE_M):
-            i = int(np.argmax(d0))
-            return Certificate(False, checked, k, f"robot {i} starts {d0[i] - m.radius_m:.2e} m outside its disc")
-        if step.kind == "push":
-            for name, cen in (("this", u), ("the next", u2)):
-                d = np.linalg.norm(q2 - cen, axis=1)
-                if np.any(d > shrunk):
-                    i = int(np.argmax(d))
-                    return Certificate(False, checked, k, f"robot {i}'s target is {d[i] - shrunk + TOLERANCE_M:.2e} m "
-                                                          f"outside its margin-shrunk disc at {name} configuration")
-        reason = robots_problem(q, q2, rho, ws, scene, obstacles)
+    ks = range(first_push, len(plan.steps))
+    if workers > 1 and len(ks) > 1:
+        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(plan,)) as pool:
+            for k, reason in zip(ks, pool.map(_worker_step, ks, chunksize=2)):
+                if reason:
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    return Certificate(False, checked, k, reason)
+                checked += 1
+                if progress:
+                    progress(k, len(plan.steps))
+        return Certificate(True, checked)
+    for k in ks:
+        reason = push_step_problem(ctx, k)
         if reason:
             return Certificate(False, checked, k, reason)
-        for corner in corner_configurations(q, q2):
-            verdict = judge_capture(v, rho, corner, p, step_rad=VERIFY_STEP_RAD, keep_slices=True)
-            if not verdict.caged:
-                return Certificate(False, checked, k, f"object not caged at a corner configuration: {verdict.reason}")
-            hit = envelope_hit(v, verdict.slices, scene, obstacles, VERIFY_STEP_RAD)
-            if hit:
-                return Certificate(False, checked, k, f"object envelope {hit}")
         checked += 1
         if progress:
             progress(k, len(plan.steps))
     return Certificate(True, checked)
+
+
+_WORKER_CONTEXT: _Context | None = None
+
+
+def _init_worker(plan: Plan) -> None:
+    global _WORKER_CONTEXT
+    _WORKER_CONTEXT = _Context.of(plan)
+
+
+def _worker_step(k: int) -> str | None:
+    return push_step_problem(_WORKER_CONTEXT, k)
+
+
+def push_step_problem(ctx: _Context, k: int) -> str | None:
+    """Why push (or grasp) step k of the plan is not certified, or None."""
+    plan, m = ctx.plan, ctx.plan.micads
+    rho = plan.scene.robot_radius_m
+    prev, step = plan.steps[k - 1], plan.steps[k]
+    q, q2 = np.array(prev.robots), np.array(step.robots)
+    p, p2 = prev.object, step.object
+    u, u2 = to_world(p, ctx.centers), to_world(p2, ctx.centers)
+    shrunk = m.radius_m - plan.margin_m + TOLERANCE_M
+    d0 = np.linalg.norm(q - u, axis=1)
+    if np.any(d0 > m.radius_m + TOLERANCE_M):
+        i = int(np.argmax(d0))
+        return f"robot {i} starts {d0[i] - m.radius_m:.2e} m outside its disc"
+    if step.kind == "push":
+        for name, cen in (("this", u), ("the next", u2)):
+            d = np.linalg.norm(q2 - cen, axis=1)
+            if np.any(d > shrunk):
+                i = int(np.argmax(d))
+                return (f"robot {i}'s target is {d[i] - shrunk + TOLERANCE_M:.2e} m "
+                        f"outside its margin-shrunk disc at {name} configuration")
+    reason = robots_problem(q, q2, rho, ctx.ws, plan.scene, ctx.obstacles)
+    if reason:
+        return reason
+    for corner in corner_configurations(q, q2):
+        verdict = judge_capture(ctx.v, rho, corner, p, step_rad=VERIFY_STEP_RAD, keep_slices=True)
+        if not verdict.caged:
+            return f"object not caged at a corner configuration: {verdict.reason}"
+        hit = envelope_hit(ctx.v, verdict.slices, plan.scene, ctx.obstacles, VERIFY_STEP_RAD)
+        if hit:
+            return f"object envelope {hit}"
+    return None
 
 
 def swept_discs(q: np.ndarray, q2: np.ndarray, rho: float) -> list:

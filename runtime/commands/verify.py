@@ -3,10 +3,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from plans.plan import load_plan
 from plans.verify import verify_plan
+from runtime import arguments
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -18,12 +20,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "Exit 0 certified, 1 not certified (naming the first failing step), 2 unreadable plan.")
     p.add_argument("plan", metavar="PLAN.yaml")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--jobs", type=arguments.positive_int, default=os.cpu_count() or 1,
+                   help="processes checking steps in parallel (default: one per CPU)")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     plan = load_plan(args.plan)
-    cert = verify_plan(plan, progress=None if args.json else
+    cert = verify_plan(plan, workers=args.jobs, progress=None if args.json else
                        lambda k, n: print(f"\rverifying step {k}/{n - 1}", end="", file=sys.stderr))
     if not args.json:
         print(file=sys.stderr)

@@ -92,13 +92,14 @@ def test_certificate_passes_on_the_open_plan(open_plan):
     assert cert.certified, cert.reason
 
 
-def test_certificate_names_the_step_whose_target_leaves_its_disc(open_plan):
+@pytest.mark.parametrize("workers", [1, 2])
+def test_certificate_names_the_step_whose_target_leaves_its_disc(open_plan, workers):
     plan = open_plan[0]
     k = 5
     s = plan.steps[k]
     moved = ((s.robots[0][0] + 0.3, s.robots[0][1]), s.robots[1], s.robots[2])
     bad = dataclasses.replace(plan, steps=plan.steps[:k] + (dataclasses.replace(s, robots=moved),) + plan.steps[k + 1:])
-    cert = verify_plan(bad)
+    cert = verify_plan(bad, workers=workers)
     assert not cert.certified and cert.first_failure == k and "robot 0" in cert.reason
 
 
