@@ -317,4 +317,6 @@ def test_ground_truth_hook_is_called_every_interval_of_simulated_time(make_fleet
     assert len(snapshot) >= 6                      # the drive takes 1.5 s of simulated time
     assert all(g == pytest.approx(0.25, abs=1.5 / 240) for g in gaps)
     xs = [t.robot_poses[0][0] for t in snapshot]
-    assert xs == sorted(xs) and xs[-1] - xs[0] > 0.3
+    # forward all along, except that the wheel position loop may settle back by a fraction of a
+    # millimetre after a slight overshoot at the end of the move
+    assert all(b >= a - 1e-3 for a, b in zip(xs, xs[1:])) and xs[-1] - xs[0] > 0.3
