@@ -4,48 +4,34 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import Callable
 
 
-def _number(text: str, kind, what: str):
-    try:
-        value = kind(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-    if isinstance(value, float) and not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
-    return value
+def _bounded(kind: type, lowest, *, strict: bool, what: str) -> Callable[[str], object]:
+    """A parser of `kind` values >= lowest (> lowest when strict), finite; `what` says which."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        if value < lowest or (strict and value == lowest):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
+        return value
+
+    return parse
 
 
-def positive_int(text: str) -> int:
-    value = _number(text, int, "a whole number >= 1")
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    value = _number(text, int, "a whole number >= 0")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
-    return value
+positive_int = _bounded(int, 1, strict=False, what="a whole number >= 1")
+non_negative_int = _bounded(int, 0, strict=False, what="a whole number >= 0")
+positive_float = _bounded(float, 0.0, strict=True, what="a number > 0")
+non_negative_float = _bounded(float, 0.0, strict=False, what="a number >= 0")
 
 
 def seed(text: str) -> int:
     value = non_negative_int(text)
     if value > 2**32 - 2:
         raise argparse.ArgumentTypeError(f"expected a seed in [0, 2^32 - 2], got {value}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    value = _number(text, float, "a number > 0")
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {value}")
-    return value
-
-
-def non_negative_float(text: str) -> float:
-    value = _number(text, float, "a number >= 0")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
     return value
