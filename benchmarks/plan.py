@@ -1,7 +1,8 @@
 """Planner figures per example scene: median of 5 runs of each phase beside the paper's
 (MICaDs 2.02 s, modified object 293.44 s, path 2.71 s, Algorithm 1 23.31 s for 129 steps),
 steps, path length, efficiency (paper 0.1014 m/step) and the ratio of steps to the obstacle-free
-bound (the steps MaxDelta alone would need). `--verify` also times the certificate once.
+bound (the steps MaxDelta alone would need, from one more untimed run). `--verify` also
+times the certificate once.
 
 Run: .venv/bin/python benchmarks/plan.py [--runs N] [--verify]
 """
@@ -35,7 +36,7 @@ def main() -> None:
             runs.append(report)
         med = {k: statistics.median(r["timings_s"][k] for r in runs) for k in PAPER}
         total = statistics.median(r["total"] for r in runs)
-        r = runs[0]
+        r = make_plan(scene, seed=0, free_bound=True)[1]  # untimed: the bound is a figure, not planning
         print(f"== {name}: {r['steps']} steps, path {r['path_length_m']:.3f} m, "
               f"efficiency {r['efficiency_m_per_step']:.4f} m/step (paper 0.1014), "
               f"obstacle-free bound {r['free_steps_bound']} steps (ratio {r['steps'] / r['free_steps_bound']:.3f}), "

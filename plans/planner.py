@@ -29,8 +29,10 @@ def planner_version() -> str:
 
 def make_plan(scene: Scene, *, seed: int = 0, margin_m: float = DEFAULT_MARGIN_M,
               clearance_m: float | None = None, form: str = "discs", time_limit_s: float = 5.0,
-              log: Callable[[str], None] = lambda s: None) -> tuple[Plan, dict]:
-    """A plan for `scene` and a report dict (steps, path length, free-space bound, timings)."""
+              free_bound: bool = False, log: Callable[[str], None] = lambda s: None) -> tuple[Plan, dict]:
+    """A plan for `scene` and a report dict (steps, path length, timings, and with `free_bound`
+    the steps MaxDelta alone would need: a figure for people, costing another pass along the
+    path, so it is computed only when asked for)."""
     timings = {}
     t0 = time.perf_counter()
     micads = scene_micads(scene)
@@ -81,7 +83,7 @@ def make_plan(scene: Scene, *, seed: int = 0, margin_m: float = DEFAULT_MARGIN_M
         "path_length_m": path.length_m,
         "efficiency_m_per_step": path.length_m / max(len(push), 1),
         "radius_m": micads.radius_m,
-        "free_steps_bound": stepper.free_steps_bound(),
+        "free_steps_bound": stepper.free_steps_bound() if free_bound else None,
         "timings_s": timings,
     }
     return plan, report

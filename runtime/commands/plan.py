@@ -34,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     plan, report = make_plan(scene, seed=args.seed, margin_m=args.margin, clearance_m=args.clearance,
-                             form=args.form, time_limit_s=args.time_limit,
+                             form=args.form, time_limit_s=args.time_limit, free_bound=not args.json,
                              log=lambda s: print(s, file=sys.stderr, end="" if s.startswith("\r") else "\n"))
     print(file=sys.stderr)
     save_plan(plan, args.output)

@@ -33,7 +33,7 @@ def open_scene():
 
 @pytest.fixture(scope="module")
 def open_plan(open_scene):
-    plan, report = make_plan(open_scene, seed=0)
+    plan, report = make_plan(open_scene, seed=0, free_bound=True)
     return plan, report
 
 
