@@ -1,32 +1,51 @@
-# The whole set-up is two commands: `make demo` and `make test`. Each creates .venv when missing.
+# The whole set-up is two commands: `make demo` and `make test`. Each creates .venv when missing and
+# installs the exact versions in the committed locks (requirements*.lock, with hashes);
+# `make lock` refreshes the locks from pyproject.toml.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
+PIP := $(BIN)/python -m pip --quiet
+UV_VERSION := 0.13.15
+COMPILE := $(BIN)/uv pip compile pyproject.toml --generate-hashes --python-version 3.11 --quiet
 
-.PHONY: demo test bench clean
+.PHONY: demo test lint bench lock clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(PIP) install pip==26.3.1
 
-$(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+$(STAMP): requirements.lock pyproject.toml | $(BIN)/python
+	$(PIP) install --require-hashes --no-deps -r requirements.lock
+	$(PIP) install --no-deps -e .
 	touch $@
 
-$(TEST_STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+$(TEST_STAMP): requirements-test.lock pyproject.toml | $(BIN)/python
+	$(PIP) install --require-hashes --no-deps -r requirements-test.lock
+	$(PIP) install --no-deps -e .
 	touch $@ $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/micad demo
 
 test: $(TEST_STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
+
+lint: $(TEST_STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 bench: $(STAMP)
 	for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+# Refresh both locks (newest versions pyproject.toml allows); commit them after `make test` passes.
+lock: | $(BIN)/python
+	$(PIP) install uv==$(UV_VERSION)
+	$(COMPILE) --upgrade -o requirements.lock
+	$(COMPILE) --extra test -c requirements.lock -o requirements-test.lock
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info

@@ -12,6 +12,7 @@ needlessly cautious against the brute-force judge.
   envelope farther than the judge's between-slice delta), contacts the finer judge finds and the
   ambiguous remainder.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,8 +49,16 @@ class TimedStepper(Stepper):
         target = self.closest(t, delta)
         theta = float(self.path.pose(t)[2])
         t0 = time.perf_counter()
-        ok = clear(self.obstacles, self.scene.object.array(), self.scene.robot_radius_m,
-                   self.micads.edges, q, target, theta, tol_m=self.clear_tol_m)
+        ok = clear(
+            self.obstacles,
+            self.scene.object.array(),
+            self.scene.robot_radius_m,
+            self.micads.edges,
+            q,
+            target,
+            theta,
+            tol_m=self.clear_tol_m,
+        )
         self.times.append(time.perf_counter() - t0)
         self.outcomes.append(ok)
         return ok
@@ -78,10 +87,14 @@ def timing(runs: int) -> None:
         mean.append(float(ms.mean()))
         n = len(ms)
         share = 1.0 - float(np.mean(outcomes))
-    print(f"lab: ObstacleIndex built in {build * 1e3:.2f} ms; {steps} steps, {n} CLEAR calls per run "
-          f"({n / max(steps, 1):.1f} per step, {100 * share:.0f}% not clear)")
-    print(f"CLEAR per call (ms, median of {runs} runs): median {statistics.median(med):.3f}  "
-          f"p90 {statistics.median(p90):.3f}  mean {statistics.median(mean):.3f}")
+    print(
+        f"lab: ObstacleIndex built in {build * 1e3:.2f} ms; {steps} steps, {n} CLEAR calls per run "
+        f"({n / max(steps, 1):.1f} per step, {100 * share:.0f}% not clear)"
+    )
+    print(
+        f"CLEAR per call (ms, median of {runs} runs): median {statistics.median(med):.3f}  "
+        f"p90 {statistics.median(p90):.3f}  mean {statistics.median(mean):.3f}"
+    )
 
 
 def caution(configs: int, obstacles: int, step_deg: float, refine_deg: float) -> None:
@@ -91,12 +104,20 @@ def caution(configs: int, obstacles: int, step_deg: float, refine_deg: float) ->
     total = Stats()
     t0 = time.perf_counter()
     for obj in example_objects():
-        st = run_cases(obj, rng, configs, obstacles, step=np.deg2rad(step_deg),
-                       refine_step=np.deg2rad(refine_deg))
+        st = run_cases(
+            obj,
+            rng,
+            configs,
+            obstacles,
+            step=np.deg2rad(step_deg),
+            refine_step=np.deg2rad(refine_deg),
+        )
         print(f"  {obj.name}: {st.summary()}")
         total.add(st)
-    print(f"caution (judge step {step_deg} deg, ambiguous ones judged again at {refine_deg} deg; "
-          f"{time.perf_counter() - t0:.0f} s): {total.summary()}")
+    print(
+        f"caution (judge step {step_deg} deg, ambiguous ones judged again at {refine_deg} deg; "
+        f"{time.perf_counter() - t0:.0f} s): {total.summary()}"
+    )
 
 
 def main() -> int:

@@ -8,6 +8,7 @@
 * physics world steps per second with three robots pushing the object (World alone, and the
   whole simulated fleet step: firmware, physics and odometry).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,6 +40,7 @@ def round_trips(transport: str, n: int, runs: int) -> tuple[float, float, float]
     scene = load_scene(SCENE)
     medians, p99s, rates = [], [], []
     with SimulatedFleet(scene, speed=1.0, transport=transport) as fleet:
+
         async def one_run():
             async with ScoutClient(fleet.urls[0]) as scout:
                 for _ in range(50):
@@ -50,6 +52,7 @@ def round_trips(transport: str, n: int, runs: int) -> tuple[float, float, float]
                     await scout.state()
                     times.append((time.perf_counter() - t0) * 1000.0)
                 return times, n / (time.perf_counter() - t_start)
+
         for _ in range(runs):
             times, rate = asyncio.run(one_run())
             medians.append(statistics.median(times))
@@ -60,9 +63,13 @@ def round_trips(transport: str, n: int, runs: int) -> tuple[float, float, float]
 
 def parser_throughput(packets: int, runs: int) -> tuple[float, float]:
     """(framing MB/s, framing + decode MB/s)."""
-    data = b"".join(StatePacket(sonar_in=tuple((i + k) % 256 for k in range(16)), x=i % 30000,
-                                time_ms=i).encode() for i in range(packets))
-    chunks = [data[i:i + 4096] for i in range(0, len(data), 4096)]
+    data = b"".join(
+        StatePacket(
+            sonar_in=tuple((i + k) % 256 for k in range(16)), x=i % 30000, time_ms=i
+        ).encode()
+        for i in range(packets)
+    )
+    chunks = [data[i : i + 4096] for i in range(0, len(data), 4096)]
 
     def run(decode: bool) -> float:
         parser = FrameParser()
@@ -76,8 +83,11 @@ def parser_throughput(packets: int, runs: int) -> tuple[float, float]:
                 count += 1
         assert count == packets
         return len(data) / (time.perf_counter() - t0) / 1e6
-    return (statistics.median(run(False) for _ in range(runs)),
-            statistics.median(run(True) for _ in range(runs)))
+
+    return (
+        statistics.median(run(False) for _ in range(runs)),
+        statistics.median(run(True) for _ in range(runs)),
+    )
 
 
 def world_steps(steps: int, runs: int) -> float:
@@ -119,15 +129,23 @@ def main() -> int:
     print(f"Scout driver figures (median of {runs} runs)")
     for transport in ("tcp", "pty"):
         med, p99, rate = round_trips(transport, n, runs)
-        print(f"  gs round trip over {transport:3s}: median {med:.3f} ms, p99 {p99:.3f} ms, "
-              f"{rate:.0f} commands/s sequential (sim at real time, {n} requests per run)")
+        print(
+            f"  gs round trip over {transport:3s}: median {med:.3f} ms, p99 {p99:.3f} ms, "
+            f"{rate:.0f} commands/s sequential (sim at real time, {n} requests per run)"
+        )
     framing, decoding = parser_throughput(5000 if args.quick else 20000, runs)
-    print(f"  stream parser: {framing:.1f} MB/s framing only, {decoding:.1f} MB/s framing + decoding "
-          f"(48-byte state packets in 4 KiB chunks)")
+    print(
+        f"  stream parser: {framing:.1f} MB/s framing only, {decoding:.1f} MB/s framing + decoding "
+        f"(48-byte state packets in 4 KiB chunks)"
+    )
     steps = 1200 if args.quick else 4800
-    print(f"  world: {world_steps(steps, runs):.0f} steps/s (pymunk, 3 robots pushing the object, 240 Hz step)")
+    print(
+        f"  world: {world_steps(steps, runs):.0f} steps/s (pymunk, 3 robots pushing the object, 240 Hz step)"
+    )
     fs = fleet_steps(steps, runs)
-    print(f"  fleet step (firmware + world + odometry): {fs:.0f} steps/s = {fs / 240:.0f}x real time at most")
+    print(
+        f"  fleet step (firmware + world + odometry): {fs:.0f} steps/s = {fs / 240:.0f}x real time at most"
+    )
     return 0
 
 

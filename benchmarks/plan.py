@@ -6,6 +6,7 @@ times the certificate once.
 
 Run: .venv/bin/python benchmarks/plan.py [--runs N] [--verify]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,18 +37,26 @@ def main() -> None:
             runs.append(report)
         med = {k: statistics.median(r["timings_s"][k] for r in runs) for k in PAPER}
         total = statistics.median(r["total"] for r in runs)
-        r = make_plan(scene, seed=0, free_bound=True)[1]  # untimed: the bound is a figure, not planning
-        print(f"== {name}: {r['steps']} steps, path {r['path_length_m']:.3f} m, "
-              f"efficiency {r['efficiency_m_per_step']:.4f} m/step (paper 0.1014), "
-              f"obstacle-free bound {r['free_steps_bound']} steps (ratio {r['steps'] / r['free_steps_bound']:.3f}), "
-              f"end to end {total:.3f} s")
+        r = make_plan(scene, seed=0, free_bound=True)[
+            1
+        ]  # untimed: the bound is a figure, not planning
+        print(
+            f"== {name}: {r['steps']} steps, path {r['path_length_m']:.3f} m, "
+            f"efficiency {r['efficiency_m_per_step']:.4f} m/step (paper 0.1014), "
+            f"obstacle-free bound {r['free_steps_bound']} steps (ratio {r['steps'] / r['free_steps_bound']:.3f}), "
+            f"end to end {total:.3f} s"
+        )
         for k, paper in PAPER.items():
-            print(f"   {k:<16} {med[k]:>9.4f} s   paper {paper:>7.2f} s   ratio {paper / max(med[k], 1e-9):>9.0f}x")
+            print(
+                f"   {k:<16} {med[k]:>9.4f} s   paper {paper:>7.2f} s   ratio {paper / max(med[k], 1e-9):>9.0f}x"
+            )
         if args.verify:
             t0 = time.perf_counter()
             cert = verify_plan(plan)
-            print(f"   certificate: {'certified' if cert.certified else 'NOT certified: ' + cert.reason} "
-                  f"in {time.perf_counter() - t0:.1f} s")
+            print(
+                f"   certificate: {'certified' if cert.certified else 'NOT certified: ' + cert.reason} "
+                f"in {time.perf_counter() - t0:.1f} s"
+            )
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@
   simulated robots at rest (ground truth; braking at the fleet's accel_mps2), at real time;
 * recording size per minute of run at real time, and at --speed max.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -70,14 +71,24 @@ def overhead_and_speedup(tmp: Path, runs_n: int) -> None:
         r = outcome.result
         overheads.extend(r.step_overhead_s)
         speedups.append(sim_s / r.session_s)
-        errors.append((outcome.summary["sim"]["object_final_error_m"], outcome.summary["sim"]["object_final_error_rad"], r.state))
+        errors.append(
+            (
+                outcome.summary["sim"]["object_final_error_m"],
+                outcome.summary["sim"]["object_final_error_rad"],
+                r.state,
+            )
+        )
     print(f"open plan ({len(errors)} runs, seeds 0..{runs_n - 1}), --speed max:")
-    print(f"  executive overhead per step: median {1000 * median(overheads):.1f} ms, p90 {1000 * p90(overheads):.1f} ms "
-          f"({len(overheads)} steps)")
+    print(
+        f"  executive overhead per step: median {1000 * median(overheads):.1f} ms, p90 {1000 * p90(overheads):.1f} ms "
+        f"({len(overheads)} steps)"
+    )
     print(f"  simulation speed-up: median x{median(speedups):.1f} real time")
-    print(f"  object final error: median {median([e[0] for e in errors]):.4f} m, "
-          f"{median([e[1] for e in errors]):.4f} rad; states {sorted({e[2] for e in errors})}; "
-          f"all: {[(round(a, 4), round(b, 4)) for a, b, _ in errors]}")
+    print(
+        f"  object final error: median {median([e[0] for e in errors]):.4f} m, "
+        f"{median([e[1] for e in errors]):.4f} rad; states {sorted({e[2] for e in errors})}; "
+        f"all: {[(round(a, 4), round(b, 4)) for a, b, _ in errors]}"
+    )
 
 
 def lab(tmp: Path, runs_n: int) -> None:
@@ -87,16 +98,21 @@ def lab(tmp: Path, runs_n: int) -> None:
         return
     base = default_fleet()
     lifted = dataclasses.replace(base, gating=dataclasses.replace(base.gating, hard_cap_m=10.0))
-    for name, fleet in (("default fleet (hard cap 0.1 m)", base), ("hard cap lifted to 10 m", lifted)):
+    for name, fleet in (
+        ("default fleet (hard cap 0.1 m)", base),
+        ("hard cap lifted to 10 m", lifted),
+    ):
         speedups, rows = [], []
         for i in range(runs_n):
             outcome, sim_s = timed_run(plan, tmp / "lab", fleet=fleet, seed=i)
             r = outcome.result
             speedups.append(sim_s / r.session_s)
-            rows.append(f"{r.state} at {r.steps_done}/{r.steps} steps, {sim_s:.0f} s simulated in {r.session_s:.1f} s, "
-                        f"max disc {r.max_disc_radius_m:.3f} m, object error "
-                        f"{outcome.summary['sim']['object_final_error_m']:.3f} m / "
-                        f"{outcome.summary['sim']['object_final_error_rad']:.3f} rad")
+            rows.append(
+                f"{r.state} at {r.steps_done}/{r.steps} steps, {sim_s:.0f} s simulated in {r.session_s:.1f} s, "
+                f"max disc {r.max_disc_radius_m:.3f} m, object error "
+                f"{outcome.summary['sim']['object_final_error_m']:.3f} m / "
+                f"{outcome.summary['sim']['object_final_error_rad']:.3f} rad"
+            )
         print(f"lab plan, --speed max, {name}: speed-up median x{median(speedups):.1f}")
         for row in rows:
             print(f"  {row}")
@@ -110,18 +126,30 @@ def ctrl_c(tmp: Path, runs_n: int, speed) -> None:
         fired = {}
         rng = random.Random(i)
 
-        def on_progress(done, steps, first, elapsed, fired=fired, rng=rng):
+        def on_progress(done, steps, first, elapsed, fired=fired, rng=rng, cap=cap):
             if done == 3 and "t" not in fired:
-                def fire():
+
+                def fire(cap=cap):
                     fired["t"] = time.perf_counter()
                     os.kill(os.getpid(), signal.SIGINT)
                     fired["rest"] = wait_rest(cap.sim)
+
                 # into the next step's motion: a few tenths of its seconds of robot time
-                delay = rng.uniform(0.2, 0.8) / (1.0 if speed is None else speed) * (0.05 if speed is None else 1)
+                delay = (
+                    rng.uniform(0.2, 0.8)
+                    / (1.0 if speed is None else speed)
+                    * (0.05 if speed is None else 1)
+                )
                 threading.Timer(delay, fire).start()
 
-        outcome = execute_plan(plan, speed=speed, seed=i, runs_dir=tmp / "ctrlc", on_progress=on_progress,
-                               on_started=cap)
+        outcome = execute_plan(
+            plan,
+            speed=speed,
+            seed=i,
+            runs_dir=tmp / "ctrlc",
+            on_progress=on_progress,
+            on_started=cap,
+        )
         r = outcome.result
         if r.state != "canceled" or "t" not in fired:
             print(f"  run {i}: not interrupted ({r.state}), skipped")
@@ -132,12 +160,16 @@ def ctrl_c(tmp: Path, runs_n: int, speed) -> None:
         if fired.get("rest") is not None:
             rests.append(fired["rest"] - fired["t"])
     pace = "max" if speed is None else f"x{speed:g}"
-    print(f"Ctrl-C at --speed {pace} ({len(acks)} runs): SIGINT -> every robot acknowledged st: median "
-          f"{1000 * median(acks):.1f} ms, max {1000 * max(acks, default=float('nan')):.1f} ms "
-          f"(of which signal -> handler median {1000 * median(handler_delays):.2f} ms)")
+    print(
+        f"Ctrl-C at --speed {pace} ({len(acks)} runs): SIGINT -> every robot acknowledged st: median "
+        f"{1000 * median(acks):.1f} ms, max {1000 * max(acks, default=float('nan')):.1f} ms "
+        f"(of which signal -> handler median {1000 * median(handler_delays):.2f} ms)"
+    )
     if rests:
-        print(f"  SIGINT -> simulated robots at rest (ground truth): median {1000 * median(rests):.0f} ms wall, "
-              f"max {1000 * max(rests):.0f} ms (braking at the fleet's accel_mps2)")
+        print(
+            f"  SIGINT -> simulated robots at rest (ground truth): median {1000 * median(rests):.0f} ms wall, "
+            f"max {1000 * max(rests):.0f} ms (braking at the fleet's accel_mps2)"
+        )
 
 
 def wait_rest(sim, timeout_s: float = 5.0):
@@ -150,7 +182,9 @@ def wait_rest(sim, timeout_s: float = 5.0):
         now = sim.ground_truth()
         if now.sim_time_s - ref.sim_time_s < 0.02:
             continue
-        moved = max(math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(ref.robot_poses, now.robot_poses))
+        moved = max(
+            math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(ref.robot_poses, now.robot_poses)
+        )
         if moved < 1e-4:
             return ref_t
         ref, ref_t = now, time.perf_counter()
@@ -169,12 +203,16 @@ def recording_rate(tmp: Path, seconds: float) -> None:
     outcome = execute_plan(plan, speed=1.0, runs_dir=tmp / "size", on_progress=on_progress)
     size = outcome.rrd.stat().st_size
     d = outcome.result.duration_s
-    print(f"recording at real time: {size / 1e6:.2f} MB for {d:.0f} s of run: {size / 1e6 / d * 60:.1f} MB/min "
-          f"(3 robots polled at {1 / default_fleet().timeouts.heartbeat_s:g} Hz, ground truth at 5 Hz)")
+    print(
+        f"recording at real time: {size / 1e6:.2f} MB for {d:.0f} s of run: {size / 1e6 / d * 60:.1f} MB/min "
+        f"(3 robots polled at {1 / default_fleet().timeouts.heartbeat_s:g} Hz, ground truth at 5 Hz)"
+    )
     outcome, _ = timed_run(plan, tmp / "size-max")
     size = outcome.rrd.stat().st_size
     d = outcome.result.duration_s
-    print(f"recording at --speed max: {size / 1e6:.2f} MB for {d:.1f} s of run: {size / 1e6 / d * 60:.1f} MB/min")
+    print(
+        f"recording at --speed max: {size / 1e6:.2f} MB for {d:.1f} s of run: {size / 1e6 / d * 60:.1f} MB/min"
+    )
 
 
 def main() -> None:

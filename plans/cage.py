@@ -18,6 +18,7 @@ The judge errs only towards "escape": the rounded corners of G are chords inside
 (the c-obstacles are a little smaller than the truth), and two slices count as connected when
 they come within the largest distance any c-obstacle boundary point can move between them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -92,18 +93,26 @@ def judge_capture(
     sl = _Slicer(object_vertices, robot_radius_m, robots, quad_segs)
     theta0 = float(pose[2])
     p0 = Point(float(pose[0]), float(pose[1]))
-    placed = Polygon(np.asarray(object_vertices, dtype=float) @ _rot(theta0).T + np.array(pose[:2], dtype=float))
+    placed = Polygon(
+        np.asarray(object_vertices, dtype=float) @ _rot(theta0).T + np.array(pose[:2], dtype=float)
+    )
     depth = max(robot_radius_m - placed.distance(Point(q)) for q in sl.robots)
     if depth > TOUCH_M:
-        return CageVerdict(False, f"the robots overlap the object at the given pose (by {depth:.2e} m)",
-                           (theta0, theta0))
+        return CageVerdict(
+            False,
+            f"the robots overlap the object at the given pose (by {depth:.2e} m)",
+            (theta0, theta0),
+        )
     holes, shells, _ = sl.slice(theta0)
     start = [h for h in holes if h.distance(p0) <= TOUCH_M]
     if not start:
         seed = p0.buffer(TOUCH_M, quad_segs=2)
         if not shells.covers(seed):
-            return CageVerdict(False, "the object is in the unbounded free region: it escapes at once",
-                               (theta0, theta0))
+            return CageVerdict(
+                False,
+                "the object is in the unbounded free region: it escapes at once",
+                (theta0, theta0),
+            )
         # no free area around p0 and enclosed: robots touch the object there (an immobilizing
         # grasp is an isolated free point); follow the point itself
         start = [seed]
@@ -120,8 +129,11 @@ def judge_capture(
             # an octagon of circumradius slack / cos(pi/8) contains the true slack disc
             reach = current.buffer(slack / np.cos(np.pi / 8), quad_segs=2)
             if not shells.covers(reach):
-                return CageVerdict(False, f"escapes near theta = {theta:.4f} rad",
-                                   (min(theta, theta0), max(theta, theta0)))
+                return CageVerdict(
+                    False,
+                    f"escapes near theta = {theta:.4f} rad",
+                    (min(theta, theta0), max(theta, theta0)),
+                )
             nxt = [h for h in holes if h.intersects(reach)]
             if not nxt:
                 closed = True

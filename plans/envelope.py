@@ -59,6 +59,7 @@ robots inside their (convex) MICaDs guarantees. `clear` checks the enclosure con
 corners exactly (robot r's contact stays within its grown edge over the whole arc) and returns
 False when it fails, but relies on the MICaDs for the configurations between corners.
 """
+
 from __future__ import annotations
 
 import math
@@ -66,7 +67,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from shapely.geometry import MultiPoint, Polygon as ShapelyPolygon
+from shapely.geometry import MultiPoint
+from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.ops import unary_union
 
 from plans.geometry import grown_edges, inward_normals
@@ -84,8 +86,10 @@ _QUAD_SEGS = 8
 _OUTER = 1.0 / math.cos(1.5 * (math.pi / 2 / _QUAD_SEGS) / 2)
 _TWO_PI = 2.0 * math.pi
 #: (corner of T, robot) of the enclosure test: robot r's contact at each corner of T it makes.
-_COMBOS = (np.array([p for p, pair in enumerate(PAIRS) for _ in pair]),
-           np.array([r for pair in PAIRS for r in pair]))
+_COMBOS = (
+    np.array([p for p, pair in enumerate(PAIRS) for _ in pair]),
+    np.array([r for pair in PAIRS for r in pair]),
+)
 #: Gaps (m) at or below this are contact (the object is already grown by tol_m; this absorbs
 #: rounding only).
 _ROUNDING_M = 1e-12
@@ -106,21 +110,22 @@ def _xy(z) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 # The fixed part: object, robot radius and contact edges.
 
+
 @dataclass(frozen=True, eq=False)
 class _Model:
-    vertices: np.ndarray      # (n, 2) object B, CCW, object frame
-    v: np.ndarray             # (n,) the same, complex
-    normals: np.ndarray       # (n,) inward unit normals of B's edges (edge e: vertex e -> e+1)
-    miter: np.ndarray         # (n,) v_k + tol * miter_k is B grown by tol (mitred)
+    vertices: np.ndarray  # (n, 2) object B, CCW, object frame
+    v: np.ndarray  # (n,) the same, complex
+    normals: np.ndarray  # (n,) inward unit normals of B's edges (edge e: vertex e -> e+1)
+    miter: np.ndarray  # (n,) v_k + tol * miter_k is B grown by tol (mitred)
     edges: tuple[int, int, int]
-    cn: np.ndarray            # (3,) contact edge normals, robot order
-    cb: np.ndarray            # (3,) grown offsets b_r: grown object inside cn_r . x >= b_r
-    weights: np.ndarray       # (3,) w_r > 0 with sum w_r cn_r = 0
-    tangent: np.ndarray       # (3,) unit direction of grown edge r
-    start: np.ndarray         # (3,) start point of grown edge r
-    length: np.ndarray        # (3,) its length
-    u: np.ndarray             # (3, 2) Y_ij = u[p, 0] c_i + u[p, 1] c_j (columns of [n_i; n_j]^-1)
-    y0: np.ndarray            # (3,) constant part of Y_ij(theta)
+    cn: np.ndarray  # (3,) contact edge normals, robot order
+    cb: np.ndarray  # (3,) grown offsets b_r: grown object inside cn_r . x >= b_r
+    weights: np.ndarray  # (3,) w_r > 0 with sum w_r cn_r = 0
+    tangent: np.ndarray  # (3,) unit direction of grown edge r
+    start: np.ndarray  # (3,) start point of grown edge r
+    length: np.ndarray  # (3,) its length
+    u: np.ndarray  # (3, 2) Y_ij = u[p, 0] c_i + u[p, 1] c_j (columns of [n_i; n_j]^-1)
+    y0: np.ndarray  # (3,) constant part of Y_ij(theta)
     pair_of_vertex: np.ndarray  # (n,) index into PAIRS of the corner of T that vertex k rides on
 
 
@@ -160,34 +165,51 @@ def _build_model(v: np.ndarray, rho: float, edges: tuple[int, int, int]) -> _Mod
     cb = np.einsum("ij,ij->i", cn, g[:, 0])
     d = g[:, 1] - g[:, 0]
     length = np.hypot(d[:, 0], d[:, 1])
-    minv = np.array([np.linalg.inv(np.array([cn[i], cn[j]])) for i, j in PAIRS])   # (3, 2, 2)
-    u = _c(np.moveaxis(minv, 1, 2))                                                 # columns
+    minv = np.array([np.linalg.inv(np.array([cn[i], cn[j]])) for i, j in PAIRS])  # (3, 2, 2)
+    u = _c(np.moveaxis(minv, 1, 2))  # columns
     y0 = -(u[:, 0] * cb[[i for i, _ in PAIRS]] + u[:, 1] * cb[[j for _, j in PAIRS]])
     # mitre: n_{k-1} . mu = n_k . mu = -1 moves both edges at vertex k outward by one unit
-    miter = np.array([np.linalg.solve(np.array([normals[k - 1], normals[k]]), [-1.0, -1.0])
-                      for k in range(n)])
+    miter = np.array(
+        [np.linalg.solve(np.array([normals[k - 1], normals[k]]), [-1.0, -1.0]) for k in range(n)]
+    )
     # vertex k lies between edges k-1 and k; it rides on the corner of T between the contact
     # edges that bracket it in CCW order (its outward normal cone lies in that corner's cone)
     ed = np.array(edges)
     pair_index = {frozenset(p): i for i, p in enumerate(PAIRS)}
-    pov = [pair_index[frozenset((int(np.argmin((k - 1 - ed) % n)), int(np.argmin((ed - k) % n))))]
-           for k in range(n)]
-    return _Model(vertices=v, v=_c(v), normals=_c(normals), miter=_c(miter), edges=edges,
-                  cn=_c(cn), cb=cb, weights=w, tangent=_c(d / length[:, None]), start=_c(g[:, 0]),
-                  length=length, u=u, y0=y0, pair_of_vertex=np.array(pov))
+    pov = [
+        pair_index[frozenset((int(np.argmin((k - 1 - ed) % n)), int(np.argmin((ed - k) % n))))]
+        for k in range(n)
+    ]
+    return _Model(
+        vertices=v,
+        v=_c(v),
+        normals=_c(normals),
+        miter=_c(miter),
+        edges=edges,
+        cn=_c(cn),
+        cb=cb,
+        weights=w,
+        tangent=_c(d / length[:, None]),
+        start=_c(g[:, 0]),
+        length=length,
+        u=u,
+        y0=y0,
+        pair_of_vertex=np.array(pov),
+    )
 
 
 # ----------------------------------------------------------------------------------------------
 # The ICS of robot configurations, vectorised over configurations.
 
+
 @dataclass(frozen=True, eq=False)
 class _Corners:
-    ok: np.ndarray        # (C,) T(theta_ref) non-empty and the robots enclose the object
-    why: list             # (C,) reason when not ok
-    lo: np.ndarray        # (C,) theta_L (theta_ref - pi for a full turn)
-    hi: np.ndarray        # (C,) theta_H
-    full: np.ndarray      # (C,) T(theta) non-empty for every orientation
-    ycos: np.ndarray      # (C, 3) complex: Y_p(theta) = ycos cos + ysin sin + model.y0
+    ok: np.ndarray  # (C,) T(theta_ref) non-empty and the robots enclose the object
+    why: list  # (C,) reason when not ok
+    lo: np.ndarray  # (C,) theta_L (theta_ref - pi for a full turn)
+    hi: np.ndarray  # (C,) theta_H
+    full: np.ndarray  # (C,) T(theta) non-empty for every orientation
+    ycos: np.ndarray  # (C, 3) complex: Y_p(theta) = ycos cos + ysin sin + model.y0
     ysin: np.ndarray
 
 
@@ -206,7 +228,7 @@ def _sinusoid_range(a, b, c, lo, hi, full):
 
 def _corners(m: _Model, q: np.ndarray, theta_ref: float, tol_m: float) -> _Corners:
     """ICS data of C robot configurations q (C, 3) complex (world frame)."""
-    g = np.conj(m.cn) * q                       # alpha + i beta = n . q + i n x q
+    g = np.conj(m.cn) * q  # alpha + i beta = n . q + i n x q
     alpha, beta = g.real, g.imag
     A = alpha @ m.weights
     B = beta @ m.weights
@@ -217,7 +239,9 @@ def _corners(m: _Model, q: np.ndarray, theta_ref: float, tol_m: float) -> _Corne
     full = C >= amp
     # cos(theta - phi) <= C / amp: an arc centred on phi + pi, unwrapped near theta_ref
     phi = np.arctan2(B, A)
-    half = np.pi - np.arccos(np.clip(np.divide(C, amp, out=np.ones_like(amp), where=amp > 0), -1, 1))
+    half = np.pi - np.arccos(
+        np.clip(np.divide(C, amp, out=np.ones_like(amp), where=amp > 0), -1, 1)
+    )
     centre = theta_ref + np.mod(phi - theta_ref, _TWO_PI) - np.pi
     lo = np.where(full, theta_ref - np.pi, centre - half)
     hi = np.where(full, theta_ref + np.pi, centre + half)
@@ -235,10 +259,16 @@ def _corners(m: _Model, q: np.ndarray, theta_ref: float, tol_m: float) -> _Corne
     s0 = -np.real(ct * (m.y0[pr] + m.start[rr]))
     mn, mx = _sinusoid_range(sc, ss, s0, lo[:, None], hi[:, None], full[:, None])
     enclosed = np.all((mn >= tol_m) & (mx <= m.length[rr] - tol_m), axis=1)
-    why = [None if (ne and en) else
-           ("the robots leave no room for the object at theta_ref" if not ne else
-            "the robots do not enclose the object (a double contact leaves its edge)")
-           for ne, en in zip(nonempty, enclosed)]
+    why = [
+        None
+        if (ne and en)
+        else (
+            "the robots leave no room for the object at theta_ref"
+            if not ne
+            else "the robots do not enclose the object (a double contact leaves its edge)"
+        )
+        for ne, en in zip(nonempty, enclosed)
+    ]
     return _Corners(ok=nonempty & enclosed, why=why, lo=lo, hi=hi, full=full, ycos=ycos, ysin=ysin)
 
 
@@ -250,10 +280,10 @@ class Ics:
 
     theta_range: tuple[float, float]
     full_turn: bool
-    robots: np.ndarray = field(repr=False)        # (3, 2) world
+    robots: np.ndarray = field(repr=False)  # (3, 2) world
     edges: tuple[int, int, int] = field(repr=False)
     _model: _Model = field(repr=False)
-    _ycos: np.ndarray = field(repr=False)          # (3,) complex
+    _ycos: np.ndarray = field(repr=False)  # (3,) complex
     _ysin: np.ndarray = field(repr=False)
 
     def contains(self, theta: float) -> bool:
@@ -288,8 +318,15 @@ def ics(object_vertices, robot_radius_m: float, edges, robots, theta_ref: float)
     c = _corners(m, _c(r)[None], float(theta_ref), CONTACT_TOL_M)
     if not c.ok[0]:
         return None
-    return Ics(theta_range=(float(c.lo[0]), float(c.hi[0])), full_turn=bool(c.full[0]),
-               robots=r.copy(), edges=m.edges, _model=m, _ycos=c.ycos[0], _ysin=c.ysin[0])
+    return Ics(
+        theta_range=(float(c.lo[0]), float(c.hi[0])),
+        full_turn=bool(c.full[0]),
+        robots=r.copy(),
+        edges=m.edges,
+        _model=m,
+        _ycos=c.ycos[0],
+        _ysin=c.ysin[0],
+    )
 
 
 def encloses(object_vertices, robot_radius_m: float, edges, robots, theta_ref: float) -> np.ndarray:
@@ -318,12 +355,15 @@ def envelope_polygon(ics_: Ics, object_vertices=None, samples: int = 64) -> Shap
     parts = []
     for th in thetas:
         pts = (ics_._y(th)[:, None] + v[None]) * np.exp(1j * th)
-        parts.append(MultiPoint(_xy(pts.reshape(-1))).convex_hull.buffer(grow, quad_segs=_QUAD_SEGS))
+        parts.append(
+            MultiPoint(_xy(pts.reshape(-1))).convex_hull.buffer(grow, quad_segs=_QUAD_SEGS)
+        )
     return unary_union(parts)
 
 
 # ----------------------------------------------------------------------------------------------
 # Obstacles.
+
 
 class ObstacleIndex:
     """Obstacle edges and the workspace walls of a scene in a shapely STRtree (built once per
@@ -333,7 +373,7 @@ class ObstacleIndex:
         self._build([o.array() for o in scene.obstacles], scene.workspace)
 
     @classmethod
-    def from_polygons(cls, polygons, workspace) -> "ObstacleIndex":
+    def from_polygons(cls, polygons, workspace) -> ObstacleIndex:
         """From obstacle vertex arrays (each (k, 2)) and a workspace box (xmin, ymin, xmax, ymax)."""
         self = cls.__new__(cls)
         self._build([np.asarray(p, dtype=float) for p in polygons], workspace)
@@ -342,12 +382,15 @@ class ObstacleIndex:
     def _build(self, polygons, workspace) -> None:
         x0, y0, x1, y1 = (float(a) for a in workspace)
         self.workspace = (x0, y0, x1, y1)
-        walls = np.array([[[x0, y0], [x1, y0]], [[x1, y0], [x1, y1]],
-                          [[x1, y1], [x0, y1]], [[x0, y1], [x0, y0]]])
-        segs = np.concatenate([walls] + [np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in polygons])
+        walls = np.array(
+            [[[x0, y0], [x1, y0]], [[x1, y0], [x1, y1]], [[x1, y1], [x0, y1]], [[x0, y1], [x0, y0]]]
+        )
+        segs = np.concatenate(
+            [walls] + [np.stack([p, np.roll(p, -1, axis=0)], axis=1) for p in polygons]
+        )
         # a zero-length edge (repeated vertex) bounds nothing; dropping it keeps the normals defined
-        self.segments = segs[np.hypot(*(segs[:, 1] - segs[:, 0]).T) > 1e-12]   # (m, 2, 2)
-        self.complex_segments = _c(self.segments)                      # (m, 2)
+        self.segments = segs[np.hypot(*(segs[:, 1] - segs[:, 0]).T) > 1e-12]  # (m, 2, 2)
+        self.complex_segments = _c(self.segments)  # (m, 2)
         self.boxes = np.concatenate([self.segments.min(axis=1), self.segments.max(axis=1)], axis=1)
         self._tree = shapely.STRtree(shapely.linestrings(self.segments))
         self.polygons = [ShapelyPolygon(p) for p in polygons]
@@ -372,25 +415,30 @@ class ObstacleIndex:
 # ----------------------------------------------------------------------------------------------
 # The robots' discs along their segments.
 
+
 def _segment_distances(a, b, c, d) -> np.ndarray:
     """Distance between segments [a, b] and [c, d] (complex, broadcast); crossing or collinear
     overlapping segments give 0."""
+
     def point_seg(p, s, e):
         v = e - s
         den = np.real(v * np.conj(v))
         t = np.clip(np.real(np.conj(v) * (p - s)) / np.where(den > 0, den, 1.0), 0.0, 1.0)
         return np.abs(p - s - t * v)
 
-    dist = np.minimum(np.minimum(point_seg(a, c, d), point_seg(b, c, d)),
-                      np.minimum(point_seg(c, a, b), point_seg(d, a, b)))
+    dist = np.minimum(
+        np.minimum(point_seg(a, c, d), point_seg(b, c, d)),
+        np.minimum(point_seg(c, a, b), point_seg(d, a, b)),
+    )
     ba, dc = np.conj(b - a), np.conj(d - c)
     o1, o2 = np.imag(ba * (c - a)), np.imag(ba * (d - a))
     o3, o4 = np.imag(dc * (a - c)), np.imag(dc * (b - c))
     return np.where((o1 * o2 <= 0) & (o3 * o4 <= 0), 0.0, dist)
 
 
-def robots_blocked(obstacles: ObstacleIndex, robot_radius_m: float, q_from, q_to,
-                   tol_m: float = CONTACT_TOL_M) -> str | None:
+def robots_blocked(
+    obstacles: ObstacleIndex, robot_radius_m: float, q_from, q_to, tol_m: float = CONTACT_TOL_M
+) -> str | None:
     """Why some robot disc of radius rho swept along q_from[r] -> q_to[r] (world, (3, 2)) is
     not clear of the obstacles or not inside the workspace (exact capsule distances); None when
     every one is clear."""
@@ -399,7 +447,12 @@ def robots_blocked(obstacles: ObstacleIndex, robot_radius_m: float, q_from, q_to
     r = float(robot_radius_m) + tol_m
     x0, y0, x1, y1 = obstacles.workspace
     ends = np.concatenate([a2, b2])
-    inside = (ends[:, 0] >= x0 + r) & (ends[:, 0] <= x1 - r) & (ends[:, 1] >= y0 + r) & (ends[:, 1] <= y1 - r)
+    inside = (
+        (ends[:, 0] >= x0 + r)
+        & (ends[:, 0] <= x1 - r)
+        & (ends[:, 1] >= y0 + r)
+        & (ends[:, 1] <= y1 - r)
+    )
     if not np.all(inside):
         return f"robot {int(np.argmin(inside)) % len(a2)}'s disc leaves the workspace"
     start_in = obstacles.blocked(a2)
@@ -415,8 +468,9 @@ def robots_blocked(obstacles: ObstacleIndex, robot_radius_m: float, q_from, q_to
     return None
 
 
-def robots_clear(obstacles: ObstacleIndex, robot_radius_m: float, q_from, q_to,
-                 tol_m: float = CONTACT_TOL_M) -> bool:
+def robots_clear(
+    obstacles: ObstacleIndex, robot_radius_m: float, q_from, q_to, tol_m: float = CONTACT_TOL_M
+) -> bool:
     """True when each robot disc of radius rho swept along its segment stays tol_m clear of
     every obstacle and inside the workspace."""
     return robots_blocked(obstacles, robot_radius_m, q_from, q_to, tol_m) is None
@@ -424,6 +478,7 @@ def robots_clear(obstacles: ObstacleIndex, robot_radius_m: float, q_from, q_to,
 
 # ----------------------------------------------------------------------------------------------
 # The object's envelope at the 8 corner configurations.
+
 
 def corner_configurations(q_from, q_to) -> np.ndarray:
     """The 8 configurations (8, 3, 2) of Lemma 7: robot r at q_from[r] where bit r of the index
@@ -435,8 +490,15 @@ def corner_configurations(q_from, q_to) -> np.ndarray:
 
 
 _SAMPLE_ANGLES = np.arange(8) * (np.pi / 4)
-_HARMONICS = np.stack([np.ones(8), np.cos(_SAMPLE_ANGLES), np.sin(_SAMPLE_ANGLES),
-                       np.cos(2 * _SAMPLE_ANGLES), np.sin(2 * _SAMPLE_ANGLES)])   # (5, 8)
+_HARMONICS = np.stack(
+    [
+        np.ones(8),
+        np.cos(_SAMPLE_ANGLES),
+        np.sin(_SAMPLE_ANGLES),
+        np.cos(2 * _SAMPLE_ANGLES),
+        np.sin(2 * _SAMPLE_ANGLES),
+    ]
+)  # (5, 8)
 
 
 def _quartic_candidates(coef: np.ndarray):
@@ -455,7 +517,7 @@ def _quartic_candidates(coef: np.ndarray):
     degenerate = np.abs(lead) <= 1e-13 * (1.0 + scale)
     s = _SAMPLE_ANGLES[j] + np.pi
     e1, e2 = np.exp(1j * s), np.exp(2j * s)
-    g1 = (a1 - 1j * b1) * e1            # f(s + phi) = a0 + Re(g1 e^{i phi}) + Re(g2 e^{2 i phi})
+    g1 = (a1 - 1j * b1) * e1  # f(s + phi) = a0 + Re(g1 e^{i phi}) + Re(g2 e^{2 i phi})
     g2 = (a2 - 1j * b2) * e2
     A1, B1, A2, B2 = g1.real, -g1.imag, g2.real, -g2.imag
     lead = np.where(degenerate, 1.0, a0 - A1 + A2)  # = f(s + pi), the largest sample
@@ -484,18 +546,23 @@ class _Pieces:
     """Per (corner, segment) pair: K's vertex curves W_k(theta) = beta + z0 e^{it} + alpha e^{2it}
     (world, complex) and Z_k = W_k e^{-it} = zc cos + zs sin + z0 in the rotated frame."""
 
-    zc: np.ndarray     # (P, n)
-    zs: np.ndarray     # (P, n)
+    zc: np.ndarray  # (P, n)
+    zs: np.ndarray  # (P, n)
     alpha: np.ndarray  # (P, n)
-    beta: np.ndarray   # (P, n)
-    z0: np.ndarray     # (n,)
+    beta: np.ndarray  # (P, n)
+    z0: np.ndarray  # (n,)
 
 
 def _pieces(m: _Model, v: np.ndarray, ycos: np.ndarray, ysin: np.ndarray) -> _Pieces:
     zc = ycos[:, m.pair_of_vertex]
     zs = ysin[:, m.pair_of_vertex]
-    return _Pieces(zc=zc, zs=zs, alpha=(zc - 1j * zs) / 2, beta=(zc + 1j * zs) / 2,
-                   z0=m.y0[m.pair_of_vertex] + v)
+    return _Pieces(
+        zc=zc,
+        zs=zs,
+        alpha=(zc - 1j * zs) / 2,
+        beta=(zc + 1j * zs) / 2,
+        z0=m.y0[m.pair_of_vertex] + v,
+    )
 
 
 def _speed(pc: _Pieces) -> np.ndarray:
@@ -509,13 +576,15 @@ def _gap(m: _Model, pc: _Pieces, th: np.ndarray, p1, p2, mn, dd) -> np.ndarray:
     and K(theta) at orientations th (P, K): > 0 iff disjoint, and never more than their
     distance. K lies in n_e . Y >= n_e . Z_e (rotated frame), and on one side of the segment's
     line iff all its vertices do."""
-    e = np.exp(1j * th)[..., None]                                     # (P, K, 1)
-    w = pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)      # (P, K, n) world
+    e = np.exp(1j * th)[..., None]  # (P, K, 1)
+    w = pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)  # (P, K, n) world
     z = w * np.conj(e)
     cn = np.conj(m.normals)
     h = np.real(cn * z)
-    reach = np.maximum(np.real(cn * (p1[:, None, None] * np.conj(e))),
-                       np.real(cn * (p2[:, None, None] * np.conj(e))))
+    reach = np.maximum(
+        np.real(cn * (p1[:, None, None] * np.conj(e))),
+        np.real(cn * (p2[:, None, None] * np.conj(e))),
+    )
     sep_e = np.max(h - reach, axis=-1)
     side = np.real(np.conj(mn)[:, None, None] * w) - dd[:, None, None]
     sep_s = np.maximum(side.min(axis=-1), -side.max(axis=-1))
@@ -536,19 +605,24 @@ def _touching(m: _Model, pc: _Pieces, lo, hi, full, p1, p2, theta_ref: float) ->
     # vertex curves on the segment's line: Re(conj(m) W_k) = d, degree 2 (Appendix IV, Eq. 5)
     g1 = cm * pc.z0
     g2 = cm * pc.alpha
-    coef = np.stack([np.real(cm * pc.beta) - dd[:, None], g1.real, -g1.imag, g2.real, -g2.imag], axis=-1)
-    th_v, deg_v = _quartic_candidates(coef)                            # (P, n, 4)
+    coef = np.stack(
+        [np.real(cm * pc.beta) - dd[:, None], g1.real, -g1.imag, g2.real, -g2.imag], axis=-1
+    )
+    th_v, deg_v = _quartic_candidates(coef)  # (P, n, 4)
     # segment ends on the edge lines of K (Lemma 8): Re(conj(n_e) (P e^{-it} - Z_e)) = 0, degree 1
     cn = np.conj(m.normals)
     th_e, deg_e = [], []
     for p in (p1, p2):
         p = p[:, None]
-        th, dg = _linear_candidates(np.real(cn * (p - pc.zc)), np.real(cn * (-1j * p - pc.zs)),
-                                    np.broadcast_to(-np.real(cn * pc.z0), pc.zc.shape))
+        th, dg = _linear_candidates(
+            np.real(cn * (p - pc.zc)),
+            np.real(cn * (-1j * p - pc.zs)),
+            np.broadcast_to(-np.real(cn * pc.z0), pc.zc.shape),
+        )
         th_e.append(th.reshape(len(p), -1))
         deg_e.append(dg.any(axis=1))
     ends = np.where(full[:, None], theta_ref, np.stack([lo, hi], axis=1))
-    cand = np.concatenate([th_v.reshape(len(p1), -1), *th_e, ends], axis=1)     # (P, K)
+    cand = np.concatenate([th_v.reshape(len(p1), -1), *th_e, ends], axis=1)  # (P, K)
     # into the arc; a root just outside it is a contact at theta_L / theta_H, also candidates
     u = lo[:, None] + np.mod(cand - lo[:, None], _TWO_PI)
     inside = u <= hi[:, None] + 1e-12
@@ -557,8 +631,16 @@ def _touching(m: _Model, pc: _Pieces, lo, hi, full, p1, p2, theta_ref: float) ->
     return np.any(gap <= _ROUNDING_M, axis=1) | deg_v.any(axis=1) | deg_e[0] | deg_e[1]
 
 
-def envelope_blocked(obstacles: ObstacleIndex, object_vertices, robot_radius_m: float, edges,
-                     q_from, q_to, theta_ref: float, tol_m: float = CONTACT_TOL_M) -> str | None:
+def envelope_blocked(
+    obstacles: ObstacleIndex,
+    object_vertices,
+    robot_radius_m: float,
+    edges,
+    q_from,
+    q_to,
+    theta_ref: float,
+    tol_m: float = CONTACT_TOL_M,
+) -> str | None:
     """Why the object, caged at one of the 8 corner configurations of the step q_from -> q_to,
     may come within tol_m of an obstacle or wall (or is not caged there); None when clear."""
     m = _model(object_vertices, robot_radius_m, edges)
@@ -568,25 +650,40 @@ def envelope_blocked(obstacles: ObstacleIndex, object_vertices, robot_radius_m: 
         k = int(np.argmin(cor.ok))
         return f"corner configuration {k}: {cor.why[k]}"
     v = m.v + tol_m * m.miter
-    pc = _pieces(m, v, cor.ycos, cor.ysin)                 # per corner
+    pc = _pieces(m, v, cor.ycos, cor.ysin)  # per corner
     # K at SAMPLES orientations: boxes, and a band no point of K leaves between samples
     th = cor.lo[:, None] + (cor.hi - cor.lo)[:, None] * np.linspace(0.0, 1.0, SAMPLES)
     e = np.exp(1j * th)[..., None]
-    w = pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)    # (8, S, n)
+    w = pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)  # (8, S, n)
     band = _speed(pc) * (cor.hi - cor.lo) / (SAMPLES - 1) / 2 * (1 + 1e-9) + 1e-12
     # the envelope is connected: one point tells inside / outside when no boundary touches it
     blocked = obstacles.blocked(_xy(w[:, 0, 0]))
     if np.any(blocked):
-        return (f"corner configuration {int(np.argmax(blocked))}: the object is inside an "
-                "obstacle or outside the workspace")
-    boxes = np.stack([w.real.min(axis=(1, 2)) - band, w.imag.min(axis=(1, 2)) - band,
-                      w.real.max(axis=(1, 2)) + band, w.imag.max(axis=(1, 2)) + band], axis=1)
-    idx = obstacles.near((boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max()))
+        return (
+            f"corner configuration {int(np.argmax(blocked))}: the object is inside an "
+            "obstacle or outside the workspace"
+        )
+    boxes = np.stack(
+        [
+            w.real.min(axis=(1, 2)) - band,
+            w.imag.min(axis=(1, 2)) - band,
+            w.real.max(axis=(1, 2)) + band,
+            w.imag.max(axis=(1, 2)) + band,
+        ],
+        axis=1,
+    )
+    idx = obstacles.near(
+        (boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max())
+    )
     if len(idx) == 0:
         return None
     sb = obstacles.boxes[idx]
-    hit = ((sb[None, :, 0] <= boxes[:, None, 2]) & (sb[None, :, 2] >= boxes[:, None, 0])
-           & (sb[None, :, 1] <= boxes[:, None, 3]) & (sb[None, :, 3] >= boxes[:, None, 1]))
+    hit = (
+        (sb[None, :, 0] <= boxes[:, None, 2])
+        & (sb[None, :, 2] >= boxes[:, None, 0])
+        & (sb[None, :, 1] <= boxes[:, None, 3])
+        & (sb[None, :, 3] >= boxes[:, None, 1])
+    )
     ci, si = np.nonzero(hit)
     if len(ci) == 0:
         return None
@@ -599,41 +696,78 @@ def envelope_blocked(obstacles: ObstacleIndex, object_vertices, robot_radius_m: 
     if not np.any(touch):
         rest = np.nonzero(~np.all(gap > band[ci][:, None], axis=1))[0]
         if len(rest):
-            sub = _Pieces(zc=pp.zc[rest], zs=pp.zs[rest], alpha=pp.alpha[rest], beta=pp.beta[rest], z0=pp.z0)
+            sub = _Pieces(
+                zc=pp.zc[rest], zs=pp.zs[rest], alpha=pp.alpha[rest], beta=pp.beta[rest], z0=pp.z0
+            )
             c = ci[rest]
-            touch[rest] = _touching(m, sub, cor.lo[c], cor.hi[c], cor.full[c], p1[rest], p2[rest],
-                                    float(theta_ref))
+            touch[rest] = _touching(
+                m, sub, cor.lo[c], cor.hi[c], cor.full[c], p1[rest], p2[rest], float(theta_ref)
+            )
     if np.any(touch):
         k = int(np.argmax(touch))
         a, b = p1[k], p2[k]
-        return (f"corner configuration {int(ci[k])}: the object can touch the obstacle edge "
-                f"({a.real:.3f}, {a.imag:.3f})-({b.real:.3f}, {b.imag:.3f})")
+        return (
+            f"corner configuration {int(ci[k])}: the object can touch the obstacle edge "
+            f"({a.real:.3f}, {a.imag:.3f})-({b.real:.3f}, {b.imag:.3f})"
+        )
     return None
 
 
-def envelope_clear(obstacles: ObstacleIndex, object_vertices, robot_radius_m: float, edges,
-                   q_from, q_to, theta_ref: float, tol_m: float = CONTACT_TOL_M) -> bool:
+def envelope_clear(
+    obstacles: ObstacleIndex,
+    object_vertices,
+    robot_radius_m: float,
+    edges,
+    q_from,
+    q_to,
+    theta_ref: float,
+    tol_m: float = CONTACT_TOL_M,
+) -> bool:
     """The object part of CLEAR: True when at every corner configuration the robots cage the
     object and its envelope stays at least tol_m from every obstacle and wall."""
-    return envelope_blocked(obstacles, object_vertices, robot_radius_m, edges, q_from, q_to,
-                            theta_ref, tol_m) is None
+    return (
+        envelope_blocked(
+            obstacles, object_vertices, robot_radius_m, edges, q_from, q_to, theta_ref, tol_m
+        )
+        is None
+    )
 
 
-def clear_blocked(obstacles: ObstacleIndex, object_vertices, robot_radius_m: float, edges,
-                  q_from, q_to, theta_ref: float, tol_m: float = CONTACT_TOL_M) -> str | None:
+def clear_blocked(
+    obstacles: ObstacleIndex,
+    object_vertices,
+    robot_radius_m: float,
+    edges,
+    q_from,
+    q_to,
+    theta_ref: float,
+    tol_m: float = CONTACT_TOL_M,
+) -> str | None:
     """Why CLEAR fails for the step (robots first, then the object's envelope); None when clear."""
-    return (robots_blocked(obstacles, robot_radius_m, q_from, q_to, tol_m)
-            or envelope_blocked(obstacles, object_vertices, robot_radius_m, edges, q_from, q_to,
-                                theta_ref, tol_m))
+    return robots_blocked(obstacles, robot_radius_m, q_from, q_to, tol_m) or envelope_blocked(
+        obstacles, object_vertices, robot_radius_m, edges, q_from, q_to, theta_ref, tol_m
+    )
 
 
-def clear(obstacles: ObstacleIndex, object_vertices, robot_radius_m: float, edges, q_from, q_to,
-          theta_ref: float, tol_m: float = CONTACT_TOL_M) -> bool:
+def clear(
+    obstacles: ObstacleIndex,
+    object_vertices,
+    robot_radius_m: float,
+    edges,
+    q_from,
+    q_to,
+    theta_ref: float,
+    tol_m: float = CONTACT_TOL_M,
+) -> bool:
     """CLEAR(q, t, delta) of Algorithm 1: True only when neither the robots (discs of radius rho
     swept along q_from[r] -> q_to[r], world frame (3, 2), robot r on grown edge edges[r]) nor the
     object caged by them (every configuration of the 8 corner ICSs, Lemma 7) can come within
     tol_m of an obstacle or wall. theta_ref is the object's current orientation; it must lie in
     every corner's ICS (it does when all robot points are in their MICaDs at the current pose),
     else the answer is False."""
-    return clear_blocked(obstacles, object_vertices, robot_radius_m, edges, q_from, q_to,
-                         theta_ref, tol_m) is None
+    return (
+        clear_blocked(
+            obstacles, object_vertices, robot_radius_m, edges, q_from, q_to, theta_ref, tol_m
+        )
+        is None
+    )

@@ -3,14 +3,16 @@
 Every data file the program reads (scene, plan, fleet) goes through a `FieldReader`, so a
 wrong value always produces one line of the form ``FILE: key.path[2]: expected ...``.
 """
+
 from __future__ import annotations
 
 import math
 import os
 import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, NoReturn
+from typing import Any, NoReturn
 
 import yaml
 
@@ -39,7 +41,9 @@ class FieldReader:
         where = f"{self.source}: {path}" if path else self.source
         raise self.error(f"{where}: {problem}")
 
-    def mapping(self, value: Any, path: str, required: Iterable[str], optional: Iterable[str] = ()) -> dict:
+    def mapping(
+        self, value: Any, path: str, required: Iterable[str], optional: Iterable[str] = ()
+    ) -> dict:
         required, optional = list(required), list(optional)
         if not isinstance(value, dict):
             self.fail(path, f"expected a mapping with keys {required}, got {type_name(value)}")
@@ -59,7 +63,9 @@ class FieldReader:
             self.fail(path, f"expected one of {sorted(choices)}, got {value!r}")
         return value
 
-    def number(self, value: Any, path: str, *, positive: bool = False, non_negative: bool = False) -> float:
+    def number(
+        self, value: Any, path: str, *, positive: bool = False, non_negative: bool = False
+    ) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(path, f"expected a number, got {type_name(value)}")
         x = float(value)
@@ -78,7 +84,9 @@ class FieldReader:
             self.fail(path, f"expected an integer >= {minimum}, got {value}")
         return int(value)
 
-    def sequence(self, value: Any, path: str, *, length: int | None = None, min_length: int = 0) -> list:
+    def sequence(
+        self, value: Any, path: str, *, length: int | None = None, min_length: int = 0
+    ) -> list:
         if not isinstance(value, (list, tuple)):
             self.fail(path, f"expected a list, got {type_name(value)}")
         if length is not None and len(value) != length:
@@ -95,8 +103,14 @@ class FieldReader:
 def type_name(value: Any) -> str:
     if value is None:
         return "nothing"
-    return {bool: "a boolean", str: "a string", int: "an integer", float: "a number",
-            list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
+    return {
+        bool: "a boolean",
+        str: "a string",
+        int: "an integer",
+        float: "a number",
+        list: "a list",
+        dict: "a mapping",
+    }.get(type(value), type(value).__name__)
 
 
 def load_yaml(path: str | os.PathLike, error: type[DataFileError] = DataFileError) -> Any:

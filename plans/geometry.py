@@ -4,6 +4,7 @@ Conventions: polygons are (n, 2) arrays of vertices, counter-clockwise, metres; 
 from vertex i to vertex i+1 (mod n); a pose is (x_m, y_m, theta_rad) of the object frame in
 the world frame.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -50,7 +51,9 @@ def grown_edges(vertices: np.ndarray, radius_m: float) -> np.ndarray:
     return edges(vertices) - radius_m * inward_normals(vertices)[:, None, :]
 
 
-def grown_polygon(vertices: np.ndarray, radius_m: float, quad_segs: int = QUAD_SEGS) -> ShapelyPolygon:
+def grown_polygon(
+    vertices: np.ndarray, radius_m: float, quad_segs: int = QUAD_SEGS
+) -> ShapelyPolygon:
     """The object grown by the robot radius: straight edges offset, corners rounded (shapely buffer).
 
     The rounded corners are polygonal chords inside the true arcs, so this shape is contained in
@@ -72,7 +75,9 @@ def positively_span(vectors: np.ndarray, tol: float = 1e-12) -> bool:
     return bool(np.all(gaps < np.pi - tol))
 
 
-def project_to_line(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, float]:
+def project_to_line(
+    point: np.ndarray, start: np.ndarray, end: np.ndarray
+) -> tuple[np.ndarray, float]:
     """Orthogonal projection of `point` on the line through a segment, and its parameter
     (0 at `start`, 1 at `end`)."""
     d = end - start

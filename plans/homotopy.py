@@ -13,9 +13,10 @@ predictor and a Newton corrector under a per-path adaptive step; paths that dive
 roots at infinity and are dropped. By Bezout's theorem the finite endpoints include every
 isolated root of F.
 """
+
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -28,8 +29,16 @@ Jacobian = Callable[[np.ndarray], np.ndarray]
 DIVERGED_NORM = 1e7
 
 
-def solve_all(f: System, jac: Jacobian, degrees: tuple[int, ...], *, scale: float = 1.0,
-              seed: int = 1, tol: float = 1e-12, max_steps: int = 3000) -> list[np.ndarray]:
+def solve_all(
+    f: System,
+    jac: Jacobian,
+    degrees: tuple[int, ...],
+    *,
+    scale: float = 1.0,
+    seed: int = 1,
+    tol: float = 1e-12,
+    max_steps: int = 3000,
+) -> list[np.ndarray]:
     """All finite complex roots of f (deduplicated), each polished by Newton.
 
     `scale` is the typical magnitude of a root; `seed` fixes gamma so results repeat."""

@@ -1,4 +1,5 @@
 """Maximum independent capture discs (MICaDs), Section II and Appendix I of the paper."""
+
 from __future__ import annotations
 
 import itertools
@@ -41,6 +42,7 @@ class Micads:
     method: str
     candidates: tuple[Candidate, ...] = ()
 
+
 #: A contact may sit this far (as a fraction of the edge) beyond an edge end and still count.
 ON_EDGE_TOLERANCE = 1e-9
 INFEASIBLE = "infeasible"
@@ -65,7 +67,7 @@ class EdgeTriple:
     object satisfies normals[i] . x >= offsets[i]."""
 
     edges: tuple[int, int, int]
-    lines: np.ndarray    # (3, 2, 2)
+    lines: np.ndarray  # (3, 2, 2)
     normals: np.ndarray  # (3, 2)
     offsets: np.ndarray  # (3,)
 
@@ -73,7 +75,9 @@ class EdgeTriple:
 def edge_triple(vertices: np.ndarray, radius_m: float, edges: tuple[int, int, int]) -> EdgeTriple:
     g = grown_edges(vertices, radius_m)[list(edges)]
     n = inward_normals(vertices)[list(edges)]
-    return EdgeTriple(edges=tuple(edges), lines=g, normals=n, offsets=np.einsum("ij,ij->i", n, g[:, 0]))
+    return EdgeTriple(
+        edges=tuple(edges), lines=g, normals=n, offsets=np.einsum("ij,ij->i", n, g[:, 0])
+    )
 
 
 def capture_distance(tr: EdgeTriple, i: int, j: int) -> float:
@@ -145,8 +149,8 @@ def double_contact_equations(tr: EdgeTriple):
 class DiscSolution:
     radius_m: float
     normal_point: np.ndarray  # (2,)
-    contacts: np.ndarray      # (3, 2)
-    centers: np.ndarray       # (3, 2)
+    contacts: np.ndarray  # (3, 2)
+    centers: np.ndarray  # (3, 2)
 
 
 def double_contact(tr: EdgeTriple, scale_m: float = 1.0) -> list[DiscSolution]:
@@ -189,7 +193,7 @@ def triple_contact_delta(tr: EdgeTriple, grasp: np.ndarray, samples: int = 256) 
         if hi <= 0:
             continue
 
-        def g(delta: np.ndarray) -> np.ndarray:
+        def g(delta: np.ndarray, vi=vi, i=i, j=j, k=k) -> np.ndarray:
             """Residual on the 4 branches, shape (4, len(delta)); nan where undefined."""
             qj = _on_circle(vi, d0[i, j] + delta, tr.lines[j])  # (2, m, 2)
             qk = _on_circle(vi, d0[i, k] + delta, tr.lines[k])
@@ -231,8 +235,16 @@ def _on_circle(center: np.ndarray, dist: np.ndarray, seg: np.ndarray) -> np.ndar
     return start + u[..., None] * d
 
 
-def enclosure_capped_radius(tr: EdgeTriple, vertices: np.ndarray, radius_m: float, grasp: np.ndarray,
-                            r_max: float, *, grid: int = ENCLOSURE_GRID, rounds: int = ENCLOSURE_ROUNDS) -> float:
+def enclosure_capped_radius(
+    tr: EdgeTriple,
+    vertices: np.ndarray,
+    radius_m: float,
+    grasp: np.ndarray,
+    r_max: float,
+    *,
+    grid: int = ENCLOSURE_GRID,
+    rounds: int = ENCLOSURE_ROUNDS,
+) -> float:
     """The largest radius <= r_max for which every configuration of a grid on the three disc
     boundaries (grid^3 configurations, offset so the grid hits no symmetry line)
     satisfies the enclosure condition (CLEAR's closed-form ICS, plans/envelope.py): bisection.
@@ -240,7 +252,9 @@ def enclosure_capped_radius(tr: EdgeTriple, vertices: np.ndarray, radius_m: floa
     Equation 1 bounds only a uniform spreading of the robots; the enclosure check catches the
     critical configurations it misses. It is a dense check, not a proof: the tests judge the
     result with the brute-force capture judge."""
-    from plans.envelope import encloses  # envelope builds on geometry only; imported late for clarity
+    from plans.envelope import (
+        encloses,  # envelope builds on geometry only; imported late for clarity
+    )
 
     k = np.arange(grid) * 2 * np.pi / grid
     ang = np.array(np.meshgrid(k + 0.1234, k + 0.4321, k + 0.2468, indexing="ij")).reshape(3, -1).T
@@ -259,7 +273,9 @@ def enclosure_capped_radius(tr: EdgeTriple, vertices: np.ndarray, radius_m: floa
     return lo
 
 
-def triple_contact(tr: EdgeTriple, vertices: np.ndarray, radius_m: float, grid: int = 14) -> DiscSolution | None:
+def triple_contact(
+    tr: EdgeTriple, vertices: np.ndarray, radius_m: float, grid: int = 14
+) -> DiscSolution | None:
     """Triple-contact MICaDs (Sec. II-A.2), the fallback when no double-contact root is feasible.
 
     The immobilizing grasp q0 is the set of feet of the normals through a normal point P (the
@@ -278,7 +294,9 @@ def triple_contact(tr: EdgeTriple, vertices: np.ndarray, radius_m: float, grid: 
 
     lengths = np.linalg.norm(tr.lines[:, 1] - tr.lines[:, 0], axis=1)
 
-    def radius_at(P: np.ndarray, samples: int = 128, cap_grid: int = 8, cap_rounds: int = 10) -> float:
+    def radius_at(
+        P: np.ndarray, samples: int = 128, cap_grid: int = 8, cap_rounds: int = 10
+    ) -> float:
         if not immobilizing(tr, P):
             return 0.0
         feet, params = contacts_for(tr, P)
@@ -289,7 +307,9 @@ def triple_contact(tr: EdgeTriple, vertices: np.ndarray, radius_m: float, grid: 
         # grown boundary turns into a corner arc that the construction does not account for
         end_room = float(np.min(np.minimum(params, 1 - params) * lengths))
         r = max(0.0, min(d / 4, end_room))
-        return enclosure_capped_radius(tr, vertices, radius_m, feet, r, grid=cap_grid, rounds=cap_rounds)
+        return enclosure_capped_radius(
+            tr, vertices, radius_m, feet, r, grid=cap_grid, rounds=cap_rounds
+        )
 
     xs = np.linspace(lo[0], hi[0], grid)
     ys = np.linspace(lo[1], hi[1], grid)
@@ -298,13 +318,19 @@ def triple_contact(tr: EdgeTriple, vertices: np.ndarray, radius_m: float, grid: 
     for val, x, y in scored[:3]:
         if val <= 0:
             break
-        res = minimize(lambda p: -radius_at(p), np.array([x, y]), method="Nelder-Mead",
-                       options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 80})
+        res = minimize(
+            lambda p: -radius_at(p),
+            np.array([x, y]),
+            method="Nelder-Mead",
+            options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 80},
+        )
         if -res.fun > best_val:
             best_val, best_p = float(-res.fun), res.x
     if best_p is None:
         return None
-    r = radius_at(best_p, samples=512, cap_grid=ENCLOSURE_GRID, cap_rounds=ENCLOSURE_ROUNDS)  # full resolution
+    r = radius_at(
+        best_p, samples=512, cap_grid=ENCLOSURE_GRID, cap_rounds=ENCLOSURE_ROUNDS
+    )  # full resolution
     feet, _ = contacts_for(tr, best_p)
     if r <= 0:
         return None
@@ -326,7 +352,9 @@ def _edge_line_triangle(tr: EdgeTriple) -> np.ndarray | None:
 def spanning_triples(vertices: np.ndarray) -> list[tuple[int, int, int]]:
     """Every edge triple i < j < k whose inward normals positively span the plane."""
     n = inward_normals(vertices)
-    return [tri for tri in itertools.combinations(range(len(n)), 3) if positively_span(n[list(tri)])]
+    return [
+        tri for tri in itertools.combinations(range(len(n)), 3) if positively_span(n[list(tri)])
+    ]
 
 
 def compute_micads(vertices, radius_m: float) -> Micads:
@@ -344,7 +372,8 @@ def compute_micads(vertices, radius_m: float) -> Micads:
     scale = float(np.max(np.abs(v))) + 2 * radius_m
     double = {tr.edges: double_contact(tr, scale_m=scale) for tr in triples}
     results: dict[tuple[int, int, int], tuple[DiscSolution | None, str]] = {
-        e: (sols[0], DOUBLE_CONTACT) for e, sols in double.items() if sols}
+        e: (sols[0], DOUBLE_CONTACT) for e, sols in double.items() if sols
+    }
     for tr in triples:
         if tr.edges in results:
             continue
@@ -357,13 +386,24 @@ def compute_micads(vertices, radius_m: float) -> Micads:
     if not found:
         raise MicadError("no edge triple of the object admits capture discs")
     sol, method, tri = max(found, key=lambda f: f[0].radius_m)
-    candidates = tuple(Candidate(tr.edges, results[tr.edges][0].radius_m if results[tr.edges][0] else 0.0,
-                                 results[tr.edges][1]) for tr in triples)
+    candidates = tuple(
+        Candidate(
+            tr.edges,
+            results[tr.edges][0].radius_m if results[tr.edges][0] else 0.0,
+            results[tr.edges][1],
+        )
+        for tr in triples
+    )
     as_pairs = lambda a: tuple((float(x), float(y)) for x, y in a)  # noqa: E731
-    return Micads(edges=tri, radius_m=sol.radius_m, centers=as_pairs(sol.centers),
-                  contacts=as_pairs(sol.contacts),
-                  normal_point=(float(sol.normal_point[0]), float(sol.normal_point[1])),
-                  method=method, candidates=candidates)
+    return Micads(
+        edges=tri,
+        radius_m=sol.radius_m,
+        centers=as_pairs(sol.centers),
+        contacts=as_pairs(sol.contacts),
+        normal_point=(float(sol.normal_point[0]), float(sol.normal_point[1])),
+        method=method,
+        candidates=candidates,
+    )
 
 
 def scene_micads(scene) -> Micads:

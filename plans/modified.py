@@ -15,11 +15,13 @@ radius is enlarged by 1 / cos(a / 2), a the widest chord angle GEOS uses, to mak
 contain the true round shape. The modified object only guides the path planner; Algorithm 1
 (CLEAR) is what guarantees the real object and robots never touch an obstacle.
 """
+
 from __future__ import annotations
 
 import math
 
-from shapely.geometry import Point, Polygon as ShapelyPolygon
+from shapely.geometry import Point
+from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.ops import unary_union
 
 from plans.micad import Micads
@@ -44,15 +46,22 @@ class ModifiedObjectError(ValueError):
     exit_code = 2
 
 
-def modified_object(scene: Scene, micads: Micads | None = None, *, clearance_m: float | None = None,
-                    form: str = "discs") -> ShapelyPolygon:
+def modified_object(
+    scene: Scene,
+    micads: Micads | None = None,
+    *,
+    clearance_m: float | None = None,
+    form: str = "discs",
+) -> ShapelyPolygon:
     """The modified object (object frame, metres) as a shapely Polygon without holes.
 
     `clearance_m` is epsilon; None takes `scene.clearance_m`, else DEFAULT_CLEARANCE_M.
     `micads` is required for form "discs" and ignored for "grown".
     """
     if form not in FORMS:
-        raise ModifiedObjectError(f"modified object form must be one of {list(FORMS)}, got {form!r}")
+        raise ModifiedObjectError(
+            f"modified object form must be one of {list(FORMS)}, got {form!r}"
+        )
     eps = resolve_clearance(scene, clearance_m)
     rho = scene.robot_radius_m
     obj = scene.object.shape()
@@ -72,7 +81,8 @@ def modified_object(scene: Scene, micads: Micads | None = None, *, clearance_m: 
         # the union is connected; a gap means the MICaDs belong to another object or radius.
         raise ModifiedObjectError(
             "the robots' discs do not touch the object: the MICaDs do not belong to this object "
-            f"(radius {r} m, robot radius {rho} m)")
+            f"(radius {r} m, robot radius {rho} m)"
+        )
     return _without_holes(body)
 
 

@@ -25,12 +25,13 @@ above, towards the goal orientation nearest the start's (theta_goal + 2 pi k, |d
 with theta allowed pi beyond either end (so every orientation is reachable everywhere). All OMPL
 objects live inside `plan_object_path` (nothing at module level, nothing leaks at exit).
 """
+
 from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import shapely
@@ -65,15 +66,16 @@ class ObjectPath:
     """p(t) for t in [0, 1]: linear in (x, y, theta) between waypoints, t proportional to the
     metric arc length (see the module docstring). Arrays are read-only."""
 
-    waypoints: np.ndarray         # (n, 3): x_m, y_m, theta_rad (unwrapped), n >= 2
-    params: np.ndarray            # (n,): t of each waypoint, 0 ... 1, non-decreasing
-    rotation_radius_m: float      # R of the metric
-    length_m: float               # distance travelled by the reference point
-    metric_length_m: float        # length in the metric sqrt(dx^2 + dy^2 + (R dtheta)^2)
+    waypoints: np.ndarray  # (n, 3): x_m, y_m, theta_rad (unwrapped), n >= 2
+    params: np.ndarray  # (n,): t of each waypoint, 0 ... 1, non-decreasing
+    rotation_radius_m: float  # R of the metric
+    length_m: float  # distance travelled by the reference point
+    metric_length_m: float  # length in the metric sqrt(dx^2 + dy^2 + (R dtheta)^2)
 
     @classmethod
-    def from_waypoints(cls, waypoints: Sequence[Sequence[float]] | np.ndarray,
-                       rotation_radius_m: float) -> "ObjectPath":
+    def from_waypoints(
+        cls, waypoints: Sequence[Sequence[float]] | np.ndarray, rotation_radius_m: float
+    ) -> ObjectPath:
         """Build p(t) from (x, y, theta) waypoints; consecutive repeats are dropped."""
         w = np.array(waypoints, dtype=float).reshape(-1, 3)
         if len(w) == 0 or not np.all(np.isfinite(w)):
@@ -86,15 +88,20 @@ class ObjectPath:
             w = np.vstack([w, w])  # start == goal: a constant path
         d = np.diff(w, axis=0)
         trans = np.hypot(d[:, 0], d[:, 1])
-        seg = np.sqrt(trans ** 2 + (rotation_radius_m * d[:, 2]) ** 2)
+        seg = np.sqrt(trans**2 + (rotation_radius_m * d[:, 2]) ** 2)
         total = float(seg.sum())
         cum = np.concatenate([[0.0], np.cumsum(seg)])
         params = cum / total if total > 0 else np.linspace(0.0, 1.0, len(w))
         params[-1] = 1.0
         w.setflags(write=False)
         params.setflags(write=False)
-        return cls(waypoints=w, params=params, rotation_radius_m=float(rotation_radius_m),
-                   length_m=float(trans.sum()), metric_length_m=total)
+        return cls(
+            waypoints=w,
+            params=params,
+            rotation_radius_m=float(rotation_radius_m),
+            length_m=float(trans.sum()),
+            metric_length_m=total,
+        )
 
     @property
     def start(self) -> np.ndarray:
@@ -106,7 +113,9 @@ class ObjectPath:
 
     def pose(self, t: float | np.ndarray) -> np.ndarray:
         """p(t): shape (3,) for a scalar t, (m, 3) for an array of m values, all in [0, 1]."""
-        if isinstance(t, (float, int)):  # scalar fast path: Algorithm 1 calls this thousands of times
+        if isinstance(
+            t, (float, int)
+        ):  # scalar fast path: Algorithm 1 calls this thousands of times
             if not -1e-12 <= t <= 1.0 + 1e-12:
                 raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
             tc = min(max(float(t), 0.0), 1.0)
@@ -143,7 +152,9 @@ class FreeSpaceChecker:
     Holds the prepared obstacles, their bounding boxes and the ring of the modified object.
     """
 
-    def __init__(self, scene: Scene, modified: ShapelyPolygon, margin_m: float = DEFAULT_CHECK_MARGIN_M):
+    def __init__(
+        self, scene: Scene, modified: ShapelyPolygon, margin_m: float = DEFAULT_CHECK_MARGIN_M
+    ):
         if not (math.isfinite(margin_m) and margin_m > 0):
             raise ValueError(f"check margin must be > 0 (m), got {margin_m}")
         if modified.is_empty or modified.geom_type != "Polygon":
@@ -172,8 +183,9 @@ class FreeSpaceChecker:
         wall; 0 when it touches or overlaps an obstacle, negative when it leaves the workspace."""
         pts = place(self.ring, poses)
         xmin, ymin, xmax, ymax = self.scene.workspace
-        wall = np.minimum.reduce([pts[..., 0] - xmin, xmax - pts[..., 0],
-                                  pts[..., 1] - ymin, ymax - pts[..., 1]]).min(axis=1)
+        wall = np.minimum.reduce(
+            [pts[..., 0] - xmin, xmax - pts[..., 0], pts[..., 1] - ymin, ymax - pts[..., 1]]
+        ).min(axis=1)
         if self.union is None:
             return wall
         return np.minimum(wall, shapely.distance(self.union, shapely.polygons(pts)))
@@ -184,14 +196,24 @@ class FreeSpaceChecker:
         x, y, theta = float(pose[0]), float(pose[1]), float(pose[2])
         z = self.ring_c * complex(math.cos(theta), math.sin(theta)) + complex(x, y)
         xmin, ymin, xmax, ymax = self.scene.workspace
-        best = float(min(CLEARANCE_CAP_M, z.real.min() - xmin, xmax - z.real.max(),
-                         z.imag.min() - ymin, ymax - z.imag.max()))
+        best = float(
+            min(
+                CLEARANCE_CAP_M,
+                z.real.min() - xmin,
+                xmax - z.real.max(),
+                z.imag.min() - ymin,
+                ymax - z.imag.max(),
+            )
+        )
         if best <= 0.0:
             return best
         shape = None
         limit = self.reach_m + best
-        candidates = range(len(self.boxes)) if self.tree is None else \
-            self.tree.query(shapely.box(x - limit, y - limit, x + limit, y + limit))
+        candidates = (
+            range(len(self.boxes))
+            if self.tree is None
+            else self.tree.query(shapely.box(x - limit, y - limit, x + limit, y + limit))
+        )
         for i in candidates:  # a plain loop beats numpy on a few boxes
             bx0, by0, bx1, by1 = self.boxes[i]
             dx = max(bx0 - x, x - bx1, 0.0)
@@ -204,7 +226,9 @@ class FreeSpaceChecker:
         return best
 
     def is_valid(self, pose: Sequence[float]) -> bool:
-        return bool(self.clearance_capped_m(pose) >= self.margin_m)  # a Python bool: OMPL rejects numpy's
+        return bool(
+            self.clearance_capped_m(pose) >= self.margin_m
+        )  # a Python bool: OMPL rejects numpy's
 
     def sweep_bound_m(self, a: np.ndarray, b: np.ndarray) -> float:
         """Upper bound on how far any point of the modified object moves from pose a to pose b."""
@@ -234,8 +258,14 @@ class FreeSpaceChecker:
             found.append(f"sticks out of the workspace {list(self.scene.workspace)}")
         else:
             pts = place(self.ring, q)[0]
-            wall = float(min((pts[:, 0] - xmin).min(), (xmax - pts[:, 0]).min(),
-                             (pts[:, 1] - ymin).min(), (ymax - pts[:, 1]).min()))
+            wall = float(
+                min(
+                    (pts[:, 0] - xmin).min(),
+                    (xmax - pts[:, 0]).min(),
+                    (pts[:, 1] - ymin).min(),
+                    (ymax - pts[:, 1]).min(),
+                )
+            )
             if wall < self.margin_m:
                 found.append(f"is {wall:.4f} m from the workspace boundary")
         for i, obstacle in enumerate(self.obstacles):
@@ -273,14 +303,20 @@ class FreeSpaceChecker:
         clear = clear - self.reach_m
         todo = np.flatnonzero(clear < need)
         for k in range(0, len(todo), 4096):
-            idx = todo[k:k + 4096]
+            idx = todo[k : k + 4096]
             clear[idx] = self.clearance_m(q[idx])
         worst = int(np.argmin(clear))
         return bool(clear[worst] >= need), float(t[worst])
 
 
-def plan_object_path(scene: Scene, modified: ShapelyPolygon, *, seed: int = 0, time_limit_s: float = 5.0,
-                     check_margin_m: float = DEFAULT_CHECK_MARGIN_M) -> ObjectPath:
+def plan_object_path(
+    scene: Scene,
+    modified: ShapelyPolygon,
+    *,
+    seed: int = 0,
+    time_limit_s: float = 5.0,
+    check_margin_m: float = DEFAULT_CHECK_MARGIN_M,
+) -> ObjectPath:
     """A collision-free path of `modified` (object frame) from `scene.start` to `scene.goal`.
 
     The straight segment is used when it is free; otherwise OMPL's RRTConnect with a fixed
@@ -299,8 +335,10 @@ def plan_object_path(scene: Scene, modified: ShapelyPolygon, *, seed: int = 0, t
     goal = np.asarray(scene.goal, dtype=float)
     for label, pose in (("start", start), ("goal", goal)):
         if not checker.is_valid(pose):
-            raise PlanningError(f"{scene.source}: no path can exist: the modified object at the {label} "
-                                f"{[float(v) for v in pose]} {checker.blockers(pose)}")
+            raise PlanningError(
+                f"{scene.source}: no path can exist: the modified object at the {label} "
+                f"{[float(v) for v in pose]} {checker.blockers(pose)}"
+            )
     # The goal orientation nearest the start's (|dtheta| <= pi); the planner may turn up to a
     # further THETA_SLACK_RAD beyond either end, which reaches every orientation everywhere.
     goal = goal + (0.0, 0.0, 2 * math.pi * round((start[2] - goal[2]) / (2 * math.pi)))
@@ -309,17 +347,31 @@ def plan_object_path(scene: Scene, modified: ShapelyPolygon, *, seed: int = 0, t
     if checker.motion_is_valid(start, goal):
         waypoints = np.vstack([start, goal])
     else:
-        waypoints = _solve_with_ompl(scene, checker, start, goal, big_r, (lo, hi), seed, time_limit_s)
+        waypoints = _solve_with_ompl(
+            scene, checker, start, goal, big_r, (lo, hi), seed, time_limit_s
+        )
     path = ObjectPath.from_waypoints(waypoints, big_r)
     ok, worst_t = checker.check_path(path)
     if not ok:  # the certified motion checks make this unreachable; a failure here is a bug
-        raise RuntimeError(f"planned object path fails the independent collision check at t={worst_t:.4f}")
+        raise RuntimeError(
+            f"planned object path fails the independent collision check at t={worst_t:.4f}"
+        )
     return path
 
 
-def _solve_with_ompl(scene: Scene, checker: FreeSpaceChecker, start: np.ndarray, goal_pose: np.ndarray,
-                     big_r: float, theta_range: tuple[float, float], seed: int, time_limit_s: float) -> np.ndarray:
-    from ompl import base as ob, geometric as og, util as ou
+def _solve_with_ompl(
+    scene: Scene,
+    checker: FreeSpaceChecker,
+    start: np.ndarray,
+    goal_pose: np.ndarray,
+    big_r: float,
+    theta_range: tuple[float, float],
+    seed: int,
+    time_limit_s: float,
+) -> np.ndarray:
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
 
     def to_pose(s) -> np.ndarray:
         return np.array([s[0], s[1], s[2] / big_r])
@@ -331,13 +383,17 @@ def _solve_with_ompl(scene: Scene, checker: FreeSpaceChecker, start: np.ndarray,
             return bool(checker.motion_is_valid(to_pose(s1), to_pose(s2)))
 
     previous_level = ou.getLogLevel()
-    ou.setLogLevel(ou.LOG_NONE)  # setSeed logs an error once sampling has started: the reseed still works
+    ou.setLogLevel(
+        ou.LOG_NONE
+    )  # setSeed logs an error once sampling has started: the reseed still works
     try:
         ou.RNG.setSeed(int(seed) + 1)  # OMPL ignores seed 0
         space = ob.RealVectorStateSpace(3)
         bounds = ob.RealVectorBounds(3)
         xmin, ymin, xmax, ymax = scene.workspace
-        for i, (low, high) in enumerate([(xmin, xmax), (ymin, ymax), (theta_range[0] * big_r, theta_range[1] * big_r)]):
+        for i, (low, high) in enumerate(
+            [(xmin, xmax), (ymin, ymax), (theta_range[0] * big_r, theta_range[1] * big_r)]
+        ):
             bounds.setLow(i, low)
             bounds.setHigh(i, high)
         space.setBounds(bounds)
@@ -358,7 +414,8 @@ def _solve_with_ompl(scene: Scene, checker: FreeSpaceChecker, start: np.ndarray,
         if not setup.haveExactSolutionPath():
             raise PlanningError(
                 f"{scene.source}: no collision-free path for the modified object from {list(scene.start)} "
-                f"to {list(scene.goal)} found within {time_limit_s} s (RRTConnect, seed {seed})")
+                f"to {list(scene.goal)} found within {time_limit_s} s (RRTConnect, seed {seed})"
+            )
         setup.simplifySolution()  # shortcuts, B-spline smoothing, vertex reduction (one round)
         states = setup.getSolutionPath().getStates()
         waypoints = np.array([to_pose(s) for s in states])

@@ -5,6 +5,7 @@
 hash. Loading validates every field and raises `PlanError` naming file, key path and problem;
 saving validates first, so the planner can never write a file the executive would refuse.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -78,6 +79,7 @@ def object_path(plan: Plan) -> ObjectPath:
 
 # --- writing ------------------------------------------------------------------------------
 
+
 def plan_content(plan: Plan) -> dict[str, Any]:
     """Everything of the plan file but `hash`, as plain YAML/JSON data (keys in file order)."""
     m = plan.micads
@@ -85,7 +87,9 @@ def plan_content(plan: Plan) -> dict[str, Any]:
         "version": plan.planner.get("version"),
         "seed": plan.planner.get("seed"),
         "created": plan.planner.get("created"),
-        "timings_s": {str(k): _num(v) for k, v in dict(plan.planner.get("timings_s") or {}).items()},
+        "timings_s": {
+            str(k): _num(v) for k, v in dict(plan.planner.get("timings_s") or {}).items()
+        },
     }
     if plan.planner.get("options"):
         planner["options"] = {str(k): _scalar(v) for k, v in dict(plan.planner["options"]).items()}
@@ -105,8 +109,12 @@ def plan_content(plan: Plan) -> dict[str, Any]:
         "margin_m": _num(plan.margin_m),
         "path": [[_num(v) for v in q] for q in plan.path],
         "steps": [
-            {"t": _num(s.t), "object": [_num(v) for v in s.object],
-             "robots": [[_num(x), _num(y)] for x, y in s.robots], "kind": s.kind}
+            {
+                "t": _num(s.t),
+                "object": [_num(v) for v in s.object],
+                "robots": [[_num(x), _num(y)] for x, y in s.robots],
+                "kind": s.kind,
+            }
             for s in plan.steps
         ],
     }
@@ -114,7 +122,9 @@ def plan_content(plan: Plan) -> dict[str, Any]:
 
 def canonical_json(content: dict[str, Any]) -> str:
     """The hashed form: JSON, keys sorted, no spaces, floats in shortest round-trip form."""
-    return json.dumps(content, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+    return json.dumps(
+        content, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False
+    )
 
 
 def content_hash(content: dict[str, Any]) -> str:
@@ -142,8 +152,12 @@ def save_plan(plan: Plan, path: str | os.PathLike) -> Plan:
     content = plan_content(written)  # exactly what a reader will rebuild and hash
     digest = content_hash(content)
     data = {**content, "hash": digest}
-    text = f"# MICaD plan ({PLAN_FORMAT}); see docs/plan-format.md. Units: metres, radians.\n" + \
-        yaml.safe_dump(data, sort_keys=False, default_flow_style=None, allow_unicode=True, width=120)
+    text = (
+        f"# MICaD plan ({PLAN_FORMAT}); see docs/plan-format.md. Units: metres, radians.\n"
+        + yaml.safe_dump(
+            data, sort_keys=False, default_flow_style=None, allow_unicode=True, width=120
+        )
+    )
     write_atomic(path, text)
     return replace(written, hash=digest)
 
@@ -178,6 +192,7 @@ def _scalar(v: Any) -> Any:
 
 # --- reading ------------------------------------------------------------------------------
 
+
 def load_plan(path: str | os.PathLike) -> Plan:
     """Read and validate a plan file; raises PlanError naming file, key path and problem."""
     data = load_yaml(path, PlanError)
@@ -201,24 +216,42 @@ def plan_from_dict(data: Any, source: str = "<plan>", *, check_hash: bool = True
     micads = _read_micads(r, d["micads"], scene)
     margin = r.number(d["margin_m"], "margin_m", non_negative=True)
     if margin >= micads.radius_m:
-        r.fail("margin_m", f"expected a margin smaller than the MICaD radius {micads.radius_m} m, got {margin}")
+        r.fail(
+            "margin_m",
+            f"expected a margin smaller than the MICaD radius {micads.radius_m} m, got {margin}",
+        )
     path = _read_path(r, d["path"], scene)
-    steps = _read_steps(r, d["steps"], scene, ObjectPath.from_waypoints(path, rotation_radius_m(scene)))
+    steps = _read_steps(
+        r, d["steps"], scene, ObjectPath.from_waypoints(path, rotation_radius_m(scene))
+    )
     stored = r.string(d["hash"], "hash")
     if len(stored) != 64 or any(c not in "0123456789abcdef" for c in stored):
         r.fail("hash", f"expected 64 lowercase hex digits (sha256), got {stored!r}")
-    plan = Plan(scene=scene, micads=micads, margin_m=margin, path=path, steps=steps, planner=planner,
-                hash=stored, source=source)
+    plan = Plan(
+        scene=scene,
+        micads=micads,
+        margin_m=margin,
+        path=path,
+        steps=steps,
+        planner=planner,
+        hash=stored,
+        source=source,
+    )
     if check_hash:
         actual = content_hash(plan_content(plan))
         if stored != actual:
-            r.fail("hash", f"does not match the content (content hashes to {actual}, file says {stored}): "
-                           "the plan was edited or damaged after planning; plan again")
+            r.fail(
+                "hash",
+                f"does not match the content (content hashes to {actual}, file says {stored}): "
+                "the plan was edited or damaged after planning; plan again",
+            )
     return plan
 
 
 def _read_planner(r: FieldReader, value: Any) -> dict[str, Any]:
-    p = r.mapping(value, "planner", required=["version", "seed", "created", "timings_s"], optional=["options"])
+    p = r.mapping(
+        value, "planner", required=["version", "seed", "created", "timings_s"], optional=["options"]
+    )
     out: dict[str, Any] = {
         "version": r.string(p["version"], "planner.version"),
         "seed": r.integer(p["seed"], "planner.seed", minimum=0),
@@ -231,7 +264,10 @@ def _read_planner(r: FieldReader, value: Any) -> dict[str, Any]:
     out["created"] = created
     timings = p["timings_s"]
     if not isinstance(timings, dict):
-        r.fail("planner.timings_s", f"expected a mapping of phase name to seconds, got {type(timings).__name__}")
+        r.fail(
+            "planner.timings_s",
+            f"expected a mapping of phase name to seconds, got {type(timings).__name__}",
+        )
     out["timings_s"] = {}
     for k, v in timings.items():
         if not isinstance(k, str) or not k:
@@ -240,7 +276,10 @@ def _read_planner(r: FieldReader, value: Any) -> dict[str, Any]:
     if p.get("options") is not None:
         opts = p["options"]
         if not isinstance(opts, dict):
-            r.fail("planner.options", f"expected a mapping of option name to value, got {type(opts).__name__}")
+            r.fail(
+                "planner.options",
+                f"expected a mapping of option name to value, got {type(opts).__name__}",
+            )
         out["options"] = {}
         for k, v in opts.items():
             where = key_path("planner.options", str(k))
@@ -255,13 +294,20 @@ def _read_planner(r: FieldReader, value: Any) -> dict[str, Any]:
 
 
 def _read_micads(r: FieldReader, value: Any, scene: Scene) -> Micads:
-    m = r.mapping(value, "micads", required=["edges", "radius_m", "method", "centers", "contacts", "normal_point"])
+    m = r.mapping(
+        value,
+        "micads",
+        required=["edges", "radius_m", "method", "centers", "contacts", "normal_point"],
+    )
     n = len(scene.object.vertices)
     items = r.sequence(m["edges"], "micads.edges", length=3)
     edges = tuple(r.integer(e, key_path("micads.edges", i), minimum=0) for i, e in enumerate(items))
     for i, e in enumerate(edges):
         if e >= n:
-            r.fail(key_path("micads.edges", i), f"expected an edge index below {n} (the object has {n} edges), got {e}")
+            r.fail(
+                key_path("micads.edges", i),
+                f"expected an edge index below {n} (the object has {n} edges), got {e}",
+            )
     if len(set(edges)) != 3:
         r.fail("micads.edges", f"expected three different edges, got {list(edges)}")
     radius = r.number(m["radius_m"], "micads.radius_m", positive=True)
@@ -269,8 +315,14 @@ def _read_micads(r: FieldReader, value: Any, scene: Scene) -> Micads:
     centers = _points(r, m["centers"], "micads.centers")
     contacts = _points(r, m["contacts"], "micads.contacts")
     normal = r.vector(m["normal_point"], "micads.normal_point", 2)
-    return Micads(edges=edges, radius_m=radius, centers=centers, contacts=contacts,  # type: ignore[arg-type]
-                  normal_point=normal, method=method)  # type: ignore[arg-type]
+    return Micads(
+        edges=edges,
+        radius_m=radius,
+        centers=centers,
+        contacts=contacts,  # type: ignore[arg-type]
+        normal_point=normal,
+        method=method,
+    )  # type: ignore[arg-type]
 
 
 def _points(r: FieldReader, value: Any, path: str) -> tuple[tuple[float, float], ...]:
@@ -286,9 +338,14 @@ def _read_path(r: FieldReader, value: Any, scene: Scene) -> tuple[tuple[float, f
         r.fail("path[0]", f"expected the scene's start {list(scene.start)}, got {list(path[0])}")
     end, goal = path[-1], scene.goal
     turns = (end[2] - goal[2]) / (2 * math.pi)
-    if max(abs(end[0] - goal[0]), abs(end[1] - goal[1])) > tol or abs(turns - round(turns)) * 2 * math.pi > tol:
-        r.fail(key_path("path", len(path) - 1),
-               f"expected the scene's goal {list(goal)} (theta up to whole turns), got {list(end)}")
+    if (
+        max(abs(end[0] - goal[0]), abs(end[1] - goal[1])) > tol
+        or abs(turns - round(turns)) * 2 * math.pi > tol
+    ):
+        r.fail(
+            key_path("path", len(path) - 1),
+            f"expected the scene's goal {list(goal)} (theta up to whole turns), got {list(end)}",
+        )
     return path  # type: ignore[return-value]
 
 
@@ -306,31 +363,45 @@ def _read_steps(r: FieldReader, value: Any, scene: Scene, p: ObjectPath) -> tupl
         robots = _points(r, s["robots"], key_path(where, "robots"))
         for j, q in enumerate(robots):
             if not (xmin <= q[0] <= xmax and ymin <= q[1] <= ymax):
-                r.fail(key_path(key_path(where, "robots"), j),
-                       f"robot target {list(q)} is outside the workspace {list(scene.workspace)}")
+                r.fail(
+                    key_path(key_path(where, "robots"), j),
+                    f"robot target {list(q)} is outside the workspace {list(scene.workspace)}",
+                )
         kind = r.string(s["kind"], key_path(where, "kind"), choices=STEP_KINDS)
         expected = p.pose(t)
         if np.max(np.abs(np.asarray(obj) - expected)) > CONSISTENCY_TOLERANCE:
-            r.fail(key_path(where, "object"),
-                   f"expected p({t}) = {[float(v) for v in expected]} from the path, got {list(obj)}")
+            r.fail(
+                key_path(where, "object"),
+                f"expected p({t}) = {[float(v) for v in expected]} from the path, got {list(obj)}",
+            )
         steps.append(Step(t=t, object=obj, robots=robots, kind=kind))  # type: ignore[arg-type]
     if steps[0].kind != "approach":
-        r.fail("steps[0].kind", "expected the first step to be an approach (robots at or on their way to g(0)), "
-                                f"got {steps[0].kind}")
+        r.fail(
+            "steps[0].kind",
+            "expected the first step to be an approach (robots at or on their way to g(0)), "
+            f"got {steps[0].kind}",
+        )
     for i, s in enumerate(steps):
         where = key_path("steps", i)
         if i and s.t < steps[i - 1].t:
-            r.fail(key_path(where, "t"), f"expected t to be non-decreasing, got {s.t} after {steps[i - 1].t}")
+            r.fail(
+                key_path(where, "t"),
+                f"expected t to be non-decreasing, got {s.t} after {steps[i - 1].t}",
+            )
         if i == len(steps) - 1:
             if s.kind != "grasp" or s.t != 1.0:
-                r.fail(key_path(where, "kind"),
-                       f"expected the last step to be the grasp at t = 1, got {s.kind} at t = {s.t}")
+                r.fail(
+                    key_path(where, "kind"),
+                    f"expected the last step to be the grasp at t = 1, got {s.kind} at t = {s.t}",
+                )
         elif s.kind == "grasp":
             r.fail(key_path(where, "kind"), "expected the grasp only as the last step")
         if s.kind == "approach":
             if i and steps[i - 1].kind != "approach":
-                r.fail(key_path(where, "kind"),
-                       f"expected approach steps only at the start, got one after a {steps[i - 1].kind} step")
+                r.fail(
+                    key_path(where, "kind"),
+                    f"expected approach steps only at the start, got one after a {steps[i - 1].kind} step",
+                )
             if s.t != 0.0:
                 r.fail(key_path(where, "t"), f"expected t = 0 for an approach step, got {s.t}")
     return tuple(steps)

@@ -1,11 +1,12 @@
 """The planner pipeline: scene -> MICaDs -> modified object -> object path -> Algorithm 1 steps
 -> Plan (with timings per phase). `micad plan` is a thin wrapper around `make_plan`."""
+
 from __future__ import annotations
 
 import time
-from datetime import datetime, timezone
+from collections.abc import Callable
+from datetime import UTC, datetime
 from importlib.metadata import PackageNotFoundError, version
-from typing import Callable
 
 import numpy as np
 
@@ -27,9 +28,17 @@ def planner_version() -> str:
         return "0+unknown"
 
 
-def make_plan(scene: Scene, *, seed: int = 0, margin_m: float = DEFAULT_MARGIN_M,
-              clearance_m: float | None = None, form: str = "discs", time_limit_s: float = 5.0,
-              free_bound: bool = False, log: Callable[[str], None] = lambda s: None) -> tuple[Plan, dict]:
+def make_plan(
+    scene: Scene,
+    *,
+    seed: int = 0,
+    margin_m: float = DEFAULT_MARGIN_M,
+    clearance_m: float | None = None,
+    form: str = "discs",
+    time_limit_s: float = 5.0,
+    free_bound: bool = False,
+    log: Callable[[str], None] = lambda s: None,
+) -> tuple[Plan, dict]:
     """A plan for `scene` and a report dict (steps, path length, timings, and with `free_bound`
     the steps MaxDelta alone would need: a figure for people, costing another pass along the
     path, so it is computed only when asked for)."""
@@ -51,7 +60,9 @@ def make_plan(scene: Scene, *, seed: int = 0, margin_m: float = DEFAULT_MARGIN_M
 
     t0 = time.perf_counter()
     stepper = Stepper(scene, micads, path, margin_m)
-    push = stepper.run(progress=lambda t, n: log(f"\rAlgorithm 1: step {n}, t = {t:.3f}") if n % 10 == 0 else None)
+    push = stepper.run(
+        progress=lambda t, n: log(f"\rAlgorithm 1: step {n}, t = {t:.3f}") if n % 10 == 0 else None
+    )
     steps: list[Step] = []
     g0 = stepper.grasp(0.0)
     p0 = tuple(float(x) for x in path.pose(0.0))
@@ -66,17 +77,27 @@ def make_plan(scene: Scene, *, seed: int = 0, margin_m: float = DEFAULT_MARGIN_M
     else:
         steps.append(Step(0.0, p0, _robots(g0), "approach"))
     for s in push:
-        steps.append(Step(float(s.t), tuple(float(x) for x in path.pose(s.t)), _robots(s.robots), "push"))
-    steps.append(Step(1.0, tuple(float(x) for x in path.pose(1.0)), _robots(stepper.grasp(1.0)), "grasp"))
+        steps.append(
+            Step(float(s.t), tuple(float(x) for x in path.pose(s.t)), _robots(s.robots), "push")
+        )
+    steps.append(
+        Step(1.0, tuple(float(x) for x in path.pose(1.0)), _robots(stepper.grasp(1.0)), "grasp")
+    )
     timings["algorithm1"] = time.perf_counter() - t0
 
     plan = Plan(
-        scene=scene, micads=micads, margin_m=float(margin_m),
-        path=tuple(tuple(float(x) for x in w) for w in path.waypoints), steps=tuple(steps),
-        planner={"version": planner_version(), "seed": int(seed),
-                 "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                 "timings_s": {k: round(v, 6) for k, v in timings.items()},
-                 "options": {"clearance_m": float(eps), "form": form}},
+        scene=scene,
+        micads=micads,
+        margin_m=float(margin_m),
+        path=tuple(tuple(float(x) for x in w) for w in path.waypoints),
+        steps=tuple(steps),
+        planner={
+            "version": planner_version(),
+            "seed": int(seed),
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+            "timings_s": {k: round(v, 6) for k, v in timings.items()},
+            "options": {"clearance_m": float(eps), "form": form},
+        },
     )
     report = {
         "steps": len(push),

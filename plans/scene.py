@@ -4,6 +4,7 @@ Units are metres and radians. Polygons are stored counter-clockwise (a clockwise
 file is accepted and reversed). The object must be convex for now (the MICaD construction and
 CLEAR assume it); obstacles may be any simple polygon.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -11,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from shapely.geometry import LinearRing, Polygon as ShapelyPolygon
+from shapely.geometry import LinearRing
+from shapely.geometry import Polygon as ShapelyPolygon
 
 from plans.fields import DataFileError, FieldReader, key_path, load_yaml
 
@@ -85,8 +87,9 @@ def load_scene(path: str | Path) -> Scene:
     return scene_from_dict(data, str(path))
 
 
-def scene_from_dict(data: Any, source: str, prefix: str = "",
-                    error: type[DataFileError] = SceneError) -> Scene:
+def scene_from_dict(
+    data: Any, source: str, prefix: str = "", error: type[DataFileError] = SceneError
+) -> Scene:
     """Validate a scene mapping: a whole file, or the `scene` part of a plan file, in which case
     `prefix` is its key path and `error` the plan's error type."""
     return read_scene(FieldReader(source, error), data, prefix)
@@ -96,8 +99,18 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
     if data is None:
         r.fail(prefix, f"empty; expected a {SCENE_FORMAT} mapping")
     d = r.mapping(
-        data, prefix,
-        required=["format", "name", "robot_radius", "object", "workspace", "obstacles", "start", "goal"],
+        data,
+        prefix,
+        required=[
+            "format",
+            "name",
+            "robot_radius",
+            "object",
+            "workspace",
+            "obstacles",
+            "start",
+            "goal",
+        ],
         optional=["robots_start", "clearance"],
     )
     fmt = d["format"]
@@ -109,16 +122,23 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
     obj_path = key_path(prefix, "object")
     obj = read_polygon(r, d["object"], obj_path)
     if not is_convex(obj.array()):
-        r.fail(key_path(obj_path, "vertices"), "expected a convex polygon (non-convex objects are not supported yet)")
+        r.fail(
+            key_path(obj_path, "vertices"),
+            "expected a convex polygon (non-convex objects are not supported yet)",
+        )
 
     ws_path = key_path(prefix, "workspace")
     ws = r.vector(d["workspace"], ws_path, 4)
     if not (ws[0] < ws[2] and ws[1] < ws[3]):
-        r.fail(ws_path, f"expected [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax, got {list(ws)}")
+        r.fail(
+            ws_path,
+            f"expected [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax, got {list(ws)}",
+        )
 
     obs_path = key_path(prefix, "obstacles")
     obstacles = tuple(
-        read_polygon(r, o, key_path(obs_path, i)) for i, o in enumerate(r.sequence(d["obstacles"] or [], obs_path))
+        read_polygon(r, o, key_path(obs_path, i))
+        for i, o in enumerate(r.sequence(d["obstacles"] or [], obs_path))
     )
     names = [o.name for o in obstacles]
     for i, n in enumerate(names):
@@ -135,24 +155,42 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
         robots_start = tuple(r.vector(p, key_path(rs_path, i), 2) for i, p in enumerate(items))
         for i, p in enumerate(robots_start):
             if not _inside(ws, p):
-                r.fail(key_path(rs_path, i), f"robot start {list(p)} is outside the workspace {list(ws)}")
+                r.fail(
+                    key_path(rs_path, i),
+                    f"robot start {list(p)} is outside the workspace {list(ws)}",
+                )
 
     clearance = None
     if d.get("clearance") is not None:
         clearance = r.number(d["clearance"], key_path(prefix, "clearance"), non_negative=True)
 
-    return Scene(name=name, robot_radius_m=radius, object=obj, workspace=ws, obstacles=obstacles,
-                 start=start, goal=goal, robots_start=robots_start, clearance_m=clearance, source=r.source)
+    return Scene(
+        name=name,
+        robot_radius_m=radius,
+        object=obj,
+        workspace=ws,
+        obstacles=obstacles,
+        start=start,
+        goal=goal,
+        robots_start=robots_start,
+        clearance_m=clearance,
+        source=r.source,
+    )
 
 
 def _inside(ws: tuple[float, ...], p: tuple[float, ...]) -> bool:
     return ws[0] <= p[0] <= ws[2] and ws[1] <= p[1] <= ws[3]
 
 
-def _read_pose(r: FieldReader, value: Any, path: str, ws: tuple[float, ...]) -> tuple[float, float, float]:
+def _read_pose(
+    r: FieldReader, value: Any, path: str, ws: tuple[float, ...]
+) -> tuple[float, float, float]:
     pose = r.vector(value, path, 3)
     if not _inside(ws, pose):
-        r.fail(path, f"expected [x, y, theta] with (x, y) inside the workspace {list(ws)}, got {list(pose)}")
+        r.fail(
+            path,
+            f"expected [x, y, theta] with (x, y) inside the workspace {list(ws)}, got {list(pose)}",
+        )
     return pose  # type: ignore[return-value]
 
 
@@ -174,7 +212,10 @@ def read_polygon(r: FieldReader, value: Any, path: str) -> Polygon:
         cross = (a[i][0] - prev[0]) * (nxt[1] - a[i][1]) - (a[i][1] - prev[1]) * (nxt[0] - a[i][0])
         scale = np.hypot(*(a[i] - prev)) * np.hypot(*(nxt - a[i]))
         if abs(cross) <= COLLINEAR_SINE * scale:
-            r.fail(key_path(vpath, i), "is collinear with its neighbours; expected a proper corner (drop the vertex)")
+            r.fail(
+                key_path(vpath, i),
+                "is collinear with its neighbours; expected a proper corner (drop the vertex)",
+            )
     if not LinearRing(a).is_simple:
         r.fail(vpath, "the polygon intersects itself; expected a simple polygon")
     if signed_area(a) < 0:
@@ -194,4 +235,3 @@ def is_convex(v: np.ndarray) -> bool:
     d2 = np.roll(v, -1, axis=0) - v
     cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
     return bool(np.all(cross > 0))
-

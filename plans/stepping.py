@@ -5,6 +5,7 @@ to the point of its disc overlap closest to its edge (Closest, Sec. III-A, Fig. 
 Targets are chosen in the discs shrunk by the safety `margin_m`, so a robot that misses its
 target by up to the margin is still inside its true disc; the runtime relies on that.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -48,8 +49,10 @@ class Stepper:
 
     def __init__(self, scene: Scene, micads: Micads, path: ObjectPath, margin_m: float):
         if not 0 <= margin_m < micads.radius_m:
-            raise MarginError(f"margin {margin_m} m must be >= 0 and below the MICaD radius "
-                              f"{micads.radius_m:.4f} m")
+            raise MarginError(
+                f"margin {margin_m} m must be >= 0 and below the MICaD radius "
+                f"{micads.radius_m:.4f} m"
+            )
         self.scene, self.micads, self.path = scene, micads, path
         self.margin_m = margin_m
         self.r = micads.radius_m - margin_m  # radius of the shrunk discs targets are chosen in
@@ -69,7 +72,9 @@ class Stepper:
         dw = np.diff(w, axis=0)
         arm = float(np.max(np.hypot(*self.centers.T)))
         with np.errstate(divide="ignore", invalid="ignore"):
-            speed = np.where(dt > 0, (np.hypot(dw[:, 0], dw[:, 1]) + arm * np.abs(dw[:, 2])) / dt, 0.0)
+            speed = np.where(
+                dt > 0, (np.hypot(dw[:, 0], dw[:, 1]) + arm * np.abs(dw[:, 2])) / dt, 0.0
+            )
         self.center_speed = float(np.max(speed)) if len(speed) else 0.0
 
     def disc_centers(self, t: float) -> np.ndarray:
@@ -130,12 +135,24 @@ class Stepper:
         line_pts = to_world(pose, self.edge_lines[:, 0])
         out = np.empty((3, 2))
         for i in range(3):
-            cands = [a[i] + self.r * normals[i], b[i] + self.r * normals[i], *_circle_pair(a[i], b[i], self.r)]
-            inside = [c for c in cands if np.linalg.norm(c - a[i]) <= self.r * (1 + 1e-9) + 1e-12
-                      and np.linalg.norm(c - b[i]) <= self.r * (1 + 1e-9) + 1e-12]
+            cands = [
+                a[i] + self.r * normals[i],
+                b[i] + self.r * normals[i],
+                *_circle_pair(a[i], b[i], self.r),
+            ]
+            inside = [
+                c
+                for c in cands
+                if np.linalg.norm(c - a[i]) <= self.r * (1 + 1e-9) + 1e-12
+                and np.linalg.norm(c - b[i]) <= self.r * (1 + 1e-9) + 1e-12
+            ]
             if not inside:
-                raise PlanningError(f"discs of robot {i} no longer overlap at t = {t:.6f} + {delta:.3g}")
-            dist = [float(np.dot(c - line_pts[i], normals[i])) for c in inside]  # signed, outside < 0
+                raise PlanningError(
+                    f"discs of robot {i} no longer overlap at t = {t:.6f} + {delta:.3g}"
+                )
+            dist = [
+                float(np.dot(c - line_pts[i], normals[i])) for c in inside
+            ]  # signed, outside < 0
             out[i] = inside[int(np.argmax(dist))]
         return out
 
@@ -144,8 +161,16 @@ class Stepper:
         the robots into an obstacle."""
         target = self.closest(t, delta)
         theta = float(self.path.pose(t)[2])
-        return clear(self.obstacles, self.scene.object.array(), self.scene.robot_radius_m,
-                     self.micads.edges, q, target, theta, tol_m=self.clear_tol_m)
+        return clear(
+            self.obstacles,
+            self.scene.object.array(),
+            self.scene.robot_radius_m,
+            self.micads.edges,
+            q,
+            target,
+            theta,
+            tol_m=self.clear_tol_m,
+        )
 
     def run(self, progress=None) -> list[PushStep]:
         """Algorithm 1 from q = g(0) to t = 1, then the final grasp g(1)."""
@@ -169,7 +194,8 @@ class Stepper:
                     raise PlanningError(
                         f"CLEAR fails for every step at t = {t:.4f} (object at {pose[0]:.3f}, {pose[1]:.3f}, "
                         f"{pose[2]:.3f}): the path passes too close to an obstacle for the robots' discs; "
-                        "raise the clearance of the modified object")
+                        "raise the clearance of the modified object"
+                    )
             t_next = 1.0 if t + delta >= 1.0 - 1e-12 else t + delta
             q = self.closest(t, t_next - t)
             steps.append(PushStep(t_next, q))
@@ -177,8 +203,16 @@ class Stepper:
             if progress:
                 progress(t, len(steps))
         final = self.grasp(1.0)
-        if not clear(self.obstacles, self.scene.object.array(), self.scene.robot_radius_m,
-                     self.micads.edges, q, final, float(self.path.pose(1.0)[2]), tol_m=self.clear_tol_m):
+        if not clear(
+            self.obstacles,
+            self.scene.object.array(),
+            self.scene.robot_radius_m,
+            self.micads.edges,
+            q,
+            final,
+            float(self.path.pose(1.0)[2]),
+            tol_m=self.clear_tol_m,
+        ):
             raise PlanningError("the final grasp g(1) is not clear of obstacles")
         return steps
 

@@ -20,6 +20,7 @@ an obstacle K iff R_theta meets K ⊕ (-O_theta), computed exactly for convex O 
 and the hulls of its edges swept by -O_theta; it is then grown by the largest distance an object
 point moves between two slices, so the test is conservative.
 """
+
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
@@ -49,8 +50,9 @@ class Certificate:
 
 
 def corner_configurations(q: np.ndarray, q_next: np.ndarray) -> list[np.ndarray]:
-    return [np.array([(q, q_next)[b][i] for i, b in enumerate(bits)])
-            for bits in np.ndindex(2, 2, 2)]
+    return [
+        np.array([(q, q_next)[b][i] for i, b in enumerate(bits)]) for bits in np.ndindex(2, 2, 2)
+    ]
 
 
 @dataclass(frozen=True)
@@ -64,9 +66,14 @@ class _Context:
     obstacles: tuple
 
     @classmethod
-    def of(cls, plan: Plan) -> "_Context":
-        return cls(plan, plan.scene.object.array(), np.array(plan.micads.centers), box(*plan.scene.workspace),
-                   tuple(Polygon(o.vertices) for o in plan.scene.obstacles))
+    def of(cls, plan: Plan) -> _Context:
+        return cls(
+            plan,
+            plan.scene.object.array(),
+            np.array(plan.micads.centers),
+            box(*plan.scene.workspace),
+            tuple(Polygon(o.vertices) for o in plan.scene.obstacles),
+        )
 
 
 def verify_plan(plan: Plan, progress=None, workers: int = 1) -> Certificate:
@@ -75,11 +82,20 @@ def verify_plan(plan: Plan, progress=None, workers: int = 1) -> Certificate:
     ctx = _Context.of(plan)
     rho = plan.scene.robot_radius_m
     checked = 0
-    first_push = next((k for k, s in enumerate(plan.steps) if s.kind != "approach"), len(plan.steps))
+    first_push = next(
+        (k for k, s in enumerate(plan.steps) if s.kind != "approach"), len(plan.steps)
+    )
     placed0 = Polygon(to_world(plan.steps[0].object, ctx.v))
     for k in range(1, first_push):
-        reason = approach_problem(np.array(plan.steps[k - 1].robots), np.array(plan.steps[k].robots),
-                                  rho, ctx.ws, plan.scene, ctx.obstacles, placed0)
+        reason = approach_problem(
+            np.array(plan.steps[k - 1].robots),
+            np.array(plan.steps[k].robots),
+            rho,
+            ctx.ws,
+            plan.scene,
+            ctx.obstacles,
+            placed0,
+        )
         if reason:
             return Certificate(False, checked, k, reason)
         checked += 1
@@ -134,8 +150,10 @@ def push_step_problem(ctx: _Context, k: int) -> str | None:
             d = np.linalg.norm(q2 - cen, axis=1)
             if np.any(d > shrunk):
                 i = int(np.argmax(d))
-                return (f"robot {i}'s target is {d[i] - shrunk + TOLERANCE_M:.2e} m "
-                        f"outside its margin-shrunk disc at {name} configuration")
+                return (
+                    f"robot {i}'s target is {d[i] - shrunk + TOLERANCE_M:.2e} m "
+                    f"outside its margin-shrunk disc at {name} configuration"
+                )
     reason = robots_problem(q, q2, rho, ctx.ws, plan.scene, ctx.obstacles)
     if reason:
         return reason
@@ -151,8 +169,10 @@ def push_step_problem(ctx: _Context, k: int) -> str | None:
 
 def swept_discs(q: np.ndarray, q2: np.ndarray, rho: float) -> list:
     """Each robot's body (radius rho) swept along its straight segment."""
-    return [LineString([a, b]).buffer(rho) if np.any(a != b) else shapely.Point(a).buffer(rho)
-            for a, b in zip(q, q2)]
+    return [
+        LineString([a, b]).buffer(rho) if np.any(a != b) else shapely.Point(a).buffer(rho)
+        for a, b in zip(q, q2)
+    ]
 
 
 def robots_problem(q, q2, rho, ws, scene, obstacles) -> str | None:
@@ -192,13 +212,17 @@ def certificate_slack_m(object_vertices, step_rad: float = VERIFY_STEP_RAD) -> f
 def envelope_hit(v: np.ndarray, slices, scene, obstacles, step_rad: float) -> str | None:
     """Why the envelope of the judge's slices is not clear, or None when it is."""
     slack = certificate_slack_m(v, step_rad)
-    reach = float(np.max(np.hypot(*v.T))) + slack  # no object point is farther from the reference point
+    reach = (
+        float(np.max(np.hypot(*v.T))) + slack
+    )  # no object point is farther from the reference point
     xmin, ymin, xmax, ymax = scene.workspace
     convex = [is_convex_polygon(p) for p in obstacles]
     for theta, region in slices:
         o = to_world((0.0, 0.0, theta), v)
         lo, hi = o.min(axis=0), o.max(axis=0)
-        inner = box(xmin - lo[0] + slack, ymin - lo[1] + slack, xmax - hi[0] - slack, ymax - hi[1] - slack)
+        inner = box(
+            xmin - lo[0] + slack, ymin - lo[1] + slack, xmax - hi[0] - slack, ymax - hi[1] - slack
+        )
         if not inner.covers(region):
             return f"leaves the workspace near theta = {theta:.4f} rad"
         rx0, ry0, rx1, ry1 = region.bounds

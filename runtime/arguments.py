@@ -1,10 +1,11 @@
 """argparse value types shared by the sub-commands: a wrong value is a one-line usage error
 (exit 2) naming the option, never a traceback later on."""
+
 from __future__ import annotations
 
 import argparse
 import math
-from typing import Callable
+from collections.abc import Callable
 
 
 def _bounded(kind: type, lowest, *, strict: bool, what: str) -> Callable[[str], object]:

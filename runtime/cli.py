@@ -7,6 +7,7 @@ User errors are exceptions that carry an ``exit_code`` attribute (SceneError, Pl
 ProtocolError, ...). They are printed as one line on stderr and the process exits with that
 code; nothing else is caught, so a genuine bug still shows its traceback.
 """
+
 from __future__ import annotations
 
 import argparse

@@ -8,6 +8,7 @@ A fleet has exactly three robots; robot i drives the plan's `robots[i]` targets.
 To add a section (the cameras of the localizer stage), add its key to `_OPTIONAL_KEYS`, a reader
 `_read_<section>` and a field of `Fleet`.
 """
+
 from __future__ import annotations
 
 import re
@@ -114,9 +115,11 @@ class GatingConfig:
         cap is below it (the run would pause at the first fix request)."""
         budget = plan_margin_m if self.budget_m is None else self.budget_m
         if self.hard_cap_m < budget:
-            raise FleetError(f"{source}: gating.hard_cap_m: {self.hard_cap_m} m is below the budget "
-                             f"{budget} m (budget_m: {'plan margin' if self.budget_m is None else budget}); "
-                             f"expected hard_cap_m >= budget")
+            raise FleetError(
+                f"{source}: gating.hard_cap_m: {self.hard_cap_m} m is below the budget "
+                f"{budget} m (budget_m: {'plan margin' if self.budget_m is None else budget}); "
+                f"expected hard_cap_m >= budget"
+            )
         return budget
 
 
@@ -165,7 +168,9 @@ def load_fleet(path: str | Path) -> Fleet:
 
 def default_fleet() -> Fleet:
     """Three simulated Scouts with the default settings."""
-    return fleet_from_dict(parse_yaml(DEFAULT_FLEET_YAML, "<default fleet>", FleetError), "<default fleet>")
+    return fleet_from_dict(
+        parse_yaml(DEFAULT_FLEET_YAML, "<default fleet>", FleetError), "<default fleet>"
+    )
 
 
 _DEFAULTS: dict[str, Any] = parse_yaml(DEFAULT_FLEET_YAML, "<default fleet>", FleetError)
@@ -185,9 +190,15 @@ def fleet_from_dict(data: Any, source: str) -> Fleet:
     odometry = _read_odometry(r, d.get("odometry"), "odometry", _DEFAULTS["odometry"])
     defaults = r.mapping(d.get("defaults") or {}, "defaults", required=(), optional=_ROBOT_SETTINGS)
     if "odometry" in defaults:
-        r.fail("defaults.odometry", "set the fleet-wide error model in the top-level `odometry` section")
+        r.fail(
+            "defaults.odometry",
+            "set the fleet-wide error model in the top-level `odometry` section",
+        )
     items = r.sequence(d["robots"], "robots", length=ROBOT_COUNT)
-    robots = tuple(_read_robot(r, item, key_path("robots", i), defaults, odometry) for i, item in enumerate(items))
+    robots = tuple(
+        _read_robot(r, item, key_path("robots", i), defaults, odometry)
+        for i, item in enumerate(items)
+    )
     _check_robots(r, robots)
     gating = _read_gating(r, d.get("gating"), "gating")
     timeouts = _read_timeouts(r, d.get("timeouts"), "timeouts")
@@ -196,18 +207,26 @@ def fleet_from_dict(data: Any, source: str) -> Fleet:
 
 def _section(r: FieldReader, value: Any, path: str, defaults: dict[str, Any]) -> dict[str, Any]:
     """An optional section whose keys default to `defaults`."""
-    given = r.mapping(value if value is not None else {}, path, required=(), optional=list(defaults))
+    given = r.mapping(
+        value if value is not None else {}, path, required=(), optional=list(defaults)
+    )
     return {**defaults, **given}
 
 
-def _read_odometry(r: FieldReader, value: Any, path: str, base: dict[str, Any]) -> OdometryErrorModel:
+def _read_odometry(
+    r: FieldReader, value: Any, path: str, base: dict[str, Any]
+) -> OdometryErrorModel:
     s = _section(r, value, path, base)
-    return OdometryErrorModel(**{k: r.number(s[k], key_path(path, k), non_negative=True) for k in base})
+    return OdometryErrorModel(
+        **{k: r.number(s[k], key_path(path, k), non_negative=True) for k in base}
+    )
 
 
-def _read_robot(r: FieldReader, value: Any, path: str, defaults: dict[str, Any],
-                odometry: OdometryErrorModel) -> RobotConfig:
+def _read_robot(
+    r: FieldReader, value: Any, path: str, defaults: dict[str, Any], odometry: OdometryErrorModel
+) -> RobotConfig:
     d = r.mapping(value, path, required=("id", "url"), optional=_ROBOT_SETTINGS)
+
     # A setting the robot leaves out comes from `defaults`; its key path then names where it came from.
     def setting(key: str) -> tuple[Any, str]:
         if key in d:
@@ -218,15 +237,21 @@ def _read_robot(r: FieldReader, value: Any, path: str, defaults: dict[str, Any],
 
     rid = r.string(d["id"], key_path(path, "id"))
     if not _ID_PATTERN.match(rid):
-        r.fail(key_path(path, "id"), f"expected letters, digits, '-' or '_' (it names files and "
-                                     f"recording entities), got {rid!r}")
+        r.fail(
+            key_path(path, "id"),
+            f"expected letters, digits, '-' or '_' (it names files and "
+            f"recording entities), got {rid!r}",
+        )
     url = _read_url(r, d["url"], key_path(path, "url"))
     wheel_order = r.string(*setting("wheel_order"), choices=WHEEL_ORDERS)
     track_value, track_path = setting("track_width_m")
     track = r.number(track_value, track_path, positive=True)
     if track > MAX_TRACK_WIDTH_M:
         r.fail(track_path, f"expected a wheel track in metres (a Scout's is 0.345), got {track}")
-    layers = [(defaults.get("limits"), "defaults.limits"), (d.get("limits"), key_path(path, "limits"))]
+    layers = [
+        (defaults.get("limits"), "defaults.limits"),
+        (d.get("limits"), key_path(path, "limits")),
+    ]
     limits = _read_limits(r, layers, track)
 
     baud_value, baud_path = setting("baud")
@@ -241,8 +266,15 @@ def _read_robot(r: FieldReader, value: Any, path: str, defaults: dict[str, Any],
     model = odometry
     if "odometry" in d:
         model = _read_odometry(r, d["odometry"], key_path(path, "odometry"), odometry.__dict__)
-    return RobotConfig(id=rid, url=url, wheel_order=wheel_order, track_width_m=track, limits=limits,
-                       odometry=model, baud=baud)
+    return RobotConfig(
+        id=rid,
+        url=url,
+        wheel_order=wheel_order,
+        track_width_m=track,
+        limits=limits,
+        odometry=model,
+        baud=baud,
+    )
 
 
 def _read_url(r: FieldReader, value: Any, path: str) -> str:
@@ -275,12 +307,18 @@ def _read_limits(r: FieldReader, layers: list[tuple[Any, str]], track_width_m: f
     v = {k: r.number(value, path, positive=True) for k, (value, path) in chosen.items()}
     speed_path, turn_path = chosen["speed_mps"][1], chosen["turn_speed_radps"][1]
     if v["speed_mps"] > MAX_WHEEL_SPEED_MPS:
-        r.fail(speed_path, f"expected at most {MAX_WHEEL_SPEED_MPS} m/s (a Scout's wheel speed limit), "
-                           f"got {v['speed_mps']}")
+        r.fail(
+            speed_path,
+            f"expected at most {MAX_WHEEL_SPEED_MPS} m/s (a Scout's wheel speed limit), "
+            f"got {v['speed_mps']}",
+        )
     max_turn = 2 * MAX_WHEEL_SPEED_MPS / track_width_m
     if v["turn_speed_radps"] > max_turn:
-        r.fail(turn_path, f"expected at most {max_turn:.2f} rad/s (both wheels at {MAX_WHEEL_SPEED_MPS} m/s "
-                          f"on a {track_width_m} m track; is it in degrees?), got {v['turn_speed_radps']}")
+        r.fail(
+            turn_path,
+            f"expected at most {max_turn:.2f} rad/s (both wheels at {MAX_WHEEL_SPEED_MPS} m/s "
+            f"on a {track_width_m} m track; is it in degrees?), got {v['turn_speed_radps']}",
+        )
     return Limits(**v)
 
 
@@ -288,14 +326,22 @@ def _check_robots(r: FieldReader, robots: tuple[RobotConfig, ...]) -> None:
     for i, robot in enumerate(robots):
         for j in range(i):
             if robots[j].id == robot.id:
-                r.fail(key_path(key_path("robots", i), "id"), f"id {robot.id!r} is used by robots[{j}] too")
+                r.fail(
+                    key_path(key_path("robots", i), "id"),
+                    f"id {robot.id!r} is used by robots[{j}] too",
+                )
             if not robot.is_sim and robots[j].url == robot.url:
-                r.fail(key_path(key_path("robots", i), "url"), f"{robot.url!r} is used by robots[{j}] too")
+                r.fail(
+                    key_path(key_path("robots", i), "url"),
+                    f"{robot.url!r} is used by robots[{j}] too",
+                )
     sims = [r_.is_sim for r_ in robots]
     if any(sims) and not all(sims):
         i = sims.index(not sims[0], 1)
-        r.fail(key_path(key_path("robots", i), "url"),
-               "expected all robots `sim` or none (a simulated robot cannot push a real object)")
+        r.fail(
+            key_path(key_path("robots", i), "url"),
+            "expected all robots `sim` or none (a simulated robot cannot push a real object)",
+        )
 
 
 def _read_gating(r: FieldReader, value: Any, path: str) -> GatingConfig:
@@ -303,8 +349,10 @@ def _read_gating(r: FieldReader, value: Any, path: str) -> GatingConfig:
     budget: float | None = None
     if s["budget_m"] != BUDGET_FROM_PLAN:
         if isinstance(s["budget_m"], str):
-            r.fail(key_path(path, "budget_m"), f"expected a number of metres or {BUDGET_FROM_PLAN!r}, "
-                                              f"got {s['budget_m']!r}")
+            r.fail(
+                key_path(path, "budget_m"),
+                f"expected a number of metres or {BUDGET_FROM_PLAN!r}, got {s['budget_m']!r}",
+            )
         budget = r.number(s["budget_m"], key_path(path, "budget_m"), positive=True)
     cap = r.number(s["hard_cap_m"], key_path(path, "hard_cap_m"), positive=True)
     if budget is not None and cap < budget:
@@ -315,8 +363,10 @@ def _read_gating(r: FieldReader, value: Any, path: str) -> GatingConfig:
 
 def _read_timeouts(r: FieldReader, value: Any, path: str) -> Timeouts:
     s = _section(r, value, path, _DEFAULTS["timeouts"])
-    v = {k: r.number(s[k], key_path(path, k), positive=True)
-         for k in ("reply_s", "connect_s", "motion_slack_s", "heartbeat_s")}
+    v = {
+        k: r.number(s[k], key_path(path, k), positive=True)
+        for k in ("reply_s", "connect_s", "motion_slack_s", "heartbeat_s")
+    }
     wd_path = key_path(path, "watchdog_s")
     watchdog = r.integer(s["watchdog_s"], wd_path)
     lo, hi = WATCHDOG_RANGE_S
@@ -325,8 +375,11 @@ def _read_timeouts(r: FieldReader, value: Any, path: str) -> Timeouts:
     # The heartbeat (one request, answered within reply_s) is what keeps the watchdog from firing
     # during a motion: a watchdog that can expire between two heartbeats stops the robot mid-step.
     if watchdog <= v["heartbeat_s"] + v["reply_s"]:
-        r.fail(wd_path, f"expected more than heartbeat_s + reply_s ({v['heartbeat_s'] + v['reply_s']:g} s), "
-                        f"or the watchdog stops robots between heartbeats; got {watchdog}")
+        r.fail(
+            wd_path,
+            f"expected more than heartbeat_s + reply_s ({v['heartbeat_s'] + v['reply_s']:g} s), "
+            f"or the watchdog stops robots between heartbeats; got {watchdog}",
+        )
     return Timeouts(**v, watchdog_s=watchdog)
 
 
@@ -335,16 +388,26 @@ def fleet_to_dict(fleet: Fleet) -> dict[str, Any]:
     return {
         "format": FLEET_FORMAT,
         "robots": [_robot_dict(x) for x in fleet.robots],
-        "gating": {"budget_m": BUDGET_FROM_PLAN if fleet.gating.budget_m is None else fleet.gating.budget_m,
-                   "hard_cap_m": fleet.gating.hard_cap_m, "fix_timeout_s": fleet.gating.fix_timeout_s},
+        "gating": {
+            "budget_m": BUDGET_FROM_PLAN
+            if fleet.gating.budget_m is None
+            else fleet.gating.budget_m,
+            "hard_cap_m": fleet.gating.hard_cap_m,
+            "fix_timeout_s": fleet.gating.fix_timeout_s,
+        },
         "timeouts": dict(fleet.timeouts.__dict__),
     }
 
 
 def _robot_dict(robot: RobotConfig) -> dict[str, Any]:
-    out = {"id": robot.id, "url": robot.url, "wheel_order": robot.wheel_order,
-           "track_width_m": robot.track_width_m, "limits": dict(robot.limits.__dict__),
-           "odometry": dict(robot.odometry.__dict__)}
+    out = {
+        "id": robot.id,
+        "url": robot.url,
+        "wheel_order": robot.wheel_order,
+        "track_width_m": robot.track_width_m,
+        "limits": dict(robot.limits.__dict__),
+        "odometry": dict(robot.odometry.__dict__),
+    }
     if robot.is_serial:
         out["baud"] = robot.baud
     return out

@@ -4,13 +4,14 @@ World coordinates have y up; image rows grow downwards, so `to_px` flips y. Colo
 tuples of 0..255 (OpenCV order). Points are drawn with sub-pixel precision (fixed-point
 `shift`) and anti-aliased lines, so a 1 cm feature at 100 px/m lands where it should.
 """
+
 from __future__ import annotations
 
 import math
 import os
 import tempfile
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import cv2
 import numpy as np
@@ -44,11 +45,18 @@ class Canvas:
     (xmin, ymax) maps to pixel (margin_px, margin_px) (column, row).
     """
 
-    def __init__(self, bounds_m: Sequence[float], px_per_m: float = 100.0, margin_px: int = 20,
-                 background: Color = WHITE) -> None:
+    def __init__(
+        self,
+        bounds_m: Sequence[float],
+        px_per_m: float = 100.0,
+        margin_px: int = 20,
+        background: Color = WHITE,
+    ) -> None:
         xmin, ymin, xmax, ymax = (float(b) for b in bounds_m)
         if not (xmax > xmin and ymax > ymin):
-            raise ValueError(f"bounds_m must be (xmin, ymin, xmax, ymax) with xmin < xmax, ymin < ymax, got {bounds_m}")
+            raise ValueError(
+                f"bounds_m must be (xmin, ymin, xmax, ymax) with xmin < xmax, ymin < ymax, got {bounds_m}"
+            )
         if not px_per_m > 0:
             raise ValueError(f"px_per_m must be > 0, got {px_per_m}")
         if margin_px < 0:
@@ -92,8 +100,9 @@ class Canvas:
             cv2.addWeighted(layer, alpha, self.image, 1.0 - alpha, 0.0, dst=self.image)
 
     # --- primitives ----------------------------------------------------------------------
-    def polygon(self, pts_m, color: Color, thickness: int = 1, *, fill: bool = False,
-                alpha: float = 1.0) -> None:
+    def polygon(
+        self, pts_m, color: Color, thickness: int = 1, *, fill: bool = False, alpha: float = 1.0
+    ) -> None:
         """A closed polygon: outline of `thickness` px, or filled when `fill` (blended by `alpha`)."""
         pts = self._fixed(pts_m)
         if len(pts) < 2:
@@ -111,49 +120,112 @@ class Canvas:
         if len(pts) >= 2:
             cv2.polylines(self.image, [pts], closed, color, int(thickness), cv2.LINE_AA, SHIFT_BITS)
 
-    def circle(self, center_m: Sequence[float], radius_m: float, color: Color, thickness: int = 1,
-               *, fill: bool = False, alpha: float = 1.0) -> None:
+    def circle(
+        self,
+        center_m: Sequence[float],
+        radius_m: float,
+        color: Color,
+        thickness: int = 1,
+        *,
+        fill: bool = False,
+        alpha: float = 1.0,
+    ) -> None:
         """A circle of world radius `radius_m` (outline, or filled when `fill`)."""
         c = self._fixed([center_m])[0]
         layer = self._target(alpha)
-        cv2.circle(layer, (int(c[0]), int(c[1])), self._radius_fixed(radius_m), color,
-                   -1 if fill else int(thickness), cv2.LINE_AA, SHIFT_BITS)
+        cv2.circle(
+            layer,
+            (int(c[0]), int(c[1])),
+            self._radius_fixed(radius_m),
+            color,
+            -1 if fill else int(thickness),
+            cv2.LINE_AA,
+            SHIFT_BITS,
+        )
         self._blend(layer, alpha)
 
     def point(self, p_m: Sequence[float], color: Color, radius_px: float = 3.0) -> None:
         """A dot of fixed pixel size (independent of the scale)."""
         c = self._fixed([p_m])[0]
-        cv2.circle(self.image, (int(c[0]), int(c[1])), int(round(radius_px * _SCALE)), color, -1,
-                   cv2.LINE_AA, SHIFT_BITS)
+        cv2.circle(
+            self.image,
+            (int(c[0]), int(c[1])),
+            int(round(radius_px * _SCALE)),
+            color,
+            -1,
+            cv2.LINE_AA,
+            SHIFT_BITS,
+        )
 
-    def text(self, p_m: Sequence[float], label: str, color: Color = BLACK, scale: float = 0.45,
-             thickness: int = 1, *, center: bool = False) -> None:
+    def text(
+        self,
+        p_m: Sequence[float],
+        label: str,
+        color: Color = BLACK,
+        scale: float = 0.45,
+        thickness: int = 1,
+        *,
+        center: bool = False,
+    ) -> None:
         """`label` with its lower-left corner at world point `p_m` (or centred on it)."""
         c = np.round(self.to_px([p_m])[0]).astype(int)
         if center:
             (w, h), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, scale, int(thickness))
             c = c + np.array([-w // 2, h // 2])
-        cv2.putText(self.image, label, (int(c[0]), int(c[1])), cv2.FONT_HERSHEY_SIMPLEX, scale, color,
-                    int(thickness), cv2.LINE_AA)
+        cv2.putText(
+            self.image,
+            label,
+            (int(c[0]), int(c[1])),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            scale,
+            color,
+            int(thickness),
+            cv2.LINE_AA,
+        )
 
-    def arrow(self, start_m: Sequence[float], end_m: Sequence[float], color: Color, thickness: int = 1,
-              tip_fraction: float = 0.25) -> None:
+    def arrow(
+        self,
+        start_m: Sequence[float],
+        end_m: Sequence[float],
+        color: Color,
+        thickness: int = 1,
+        tip_fraction: float = 0.25,
+    ) -> None:
         """An arrow from `start_m` to `end_m`; the head is `tip_fraction` of its length."""
         a, b = self._fixed([start_m, end_m])
-        cv2.arrowedLine(self.image, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), color, int(thickness),
-                        cv2.LINE_AA, SHIFT_BITS, tip_fraction)
+        cv2.arrowedLine(
+            self.image,
+            (int(a[0]), int(a[1])),
+            (int(b[0]), int(b[1])),
+            color,
+            int(thickness),
+            cv2.LINE_AA,
+            SHIFT_BITS,
+            tip_fraction,
+        )
 
-    def shape(self, geom: BaseGeometry, color: Color, thickness: int = 1, *, fill: bool = False,
-              alpha: float = 1.0) -> None:
+    def shape(
+        self,
+        geom: BaseGeometry,
+        color: Color,
+        thickness: int = 1,
+        *,
+        fill: bool = False,
+        alpha: float = 1.0,
+    ) -> None:
         """A shapely geometry: polygons (holes kept when filled), lines and points, or collections."""
         if geom.is_empty:
             return
         kind = geom.geom_type
         if kind == "Polygon":
-            rings = [self._fixed(geom.exterior.coords)] + [self._fixed(i.coords) for i in geom.interiors]
+            rings = [self._fixed(geom.exterior.coords)] + [
+                self._fixed(i.coords) for i in geom.interiors
+            ]
             layer = self._target(alpha)
             if fill:
-                cv2.fillPoly(layer, rings, color, cv2.LINE_AA, SHIFT_BITS)  # even-odd: holes stay empty
+                cv2.fillPoly(
+                    layer, rings, color, cv2.LINE_AA, SHIFT_BITS
+                )  # even-odd: holes stay empty
             else:
                 cv2.polylines(layer, rings, True, color, int(thickness), cv2.LINE_AA, SHIFT_BITS)
             self._blend(layer, alpha)

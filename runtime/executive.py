@@ -39,6 +39,7 @@ robot's acknowledgement of `st`.
 The executive never reads the simulator's ground truth: it only talks to robots through their
 links (real bytes over TCP or serial) and to the localizer through the `Localizer` seam.
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -46,8 +47,8 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 from drivers.scout.client import ScoutState
 from plans.plan import Plan
@@ -67,7 +68,9 @@ START_HEADING_RAD = 0.0
 RECONNECT_RETRY_S = 0.2
 SIGNAL_NAMES = {signal.SIGINT: "SIGINT (Ctrl-C)", signal.SIGTERM: "SIGTERM"}
 
-Progress = Callable[[int, int, int, float], None]  # (steps_done, steps, first_step, session_elapsed_s)
+Progress = Callable[
+    [int, int, int, float], None
+]  # (steps_done, steps, first_step, session_elapsed_s)
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,9 @@ class _Worker:
         self.link = link
         self._on_fault = on_fault
         self._stopped = False
-        self._jobs: asyncio.Queue[tuple[tuple[float, float], bool, asyncio.Future]] = asyncio.Queue()
+        self._jobs: asyncio.Queue[tuple[tuple[float, float], bool, asyncio.Future]] = (
+            asyncio.Queue()
+        )
         self.task = asyncio.get_running_loop().create_task(self._run(), name=f"robot-{link.id}")
 
     def submit(self, target: tuple[float, float], contact_ok: bool = False) -> asyncio.Future:
@@ -129,8 +134,10 @@ class _Worker:
             fut: asyncio.Future | None = None
             try:
                 try:
-                    target, contact_ok, fut = await asyncio.wait_for(self._jobs.get(), link.heartbeat_s)
-                except asyncio.TimeoutError:
+                    target, contact_ok, fut = await asyncio.wait_for(
+                        self._jobs.get(), link.heartbeat_s
+                    )
+                except TimeoutError:
                     if not self._stopped:
                         await link.poll()
                     continue
@@ -181,11 +188,23 @@ class Executive:
     `handle_signals`: stop on SIGINT / SIGTERM (only when `run` is on the main thread).
     """
 
-    def __init__(self, plan: Plan, fleet: Fleet, urls: Sequence[str], *, journal: Journal, recorder: Recorder,
-                 localizer: Localizer | None = None, plan_name: str | None = None,
-                 wait_reconnect_s: float | None = None, poll_s: float | None = None, time_scale: float = 1.0,
-                 on_progress: Progress | None = None, handle_signals: bool = True,
-                 clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        plan: Plan,
+        fleet: Fleet,
+        urls: Sequence[str],
+        *,
+        journal: Journal,
+        recorder: Recorder,
+        localizer: Localizer | None = None,
+        plan_name: str | None = None,
+        wait_reconnect_s: float | None = None,
+        poll_s: float | None = None,
+        time_scale: float = 1.0,
+        on_progress: Progress | None = None,
+        handle_signals: bool = True,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         if len(urls) != len(fleet.robots):
             raise ValueError(f"{len(urls)} urls for {len(fleet.robots)} robots")
         self.plan = plan
@@ -194,17 +213,27 @@ class Executive:
         self.recorder = recorder
         self.plan_name = plan_name or plan.scene.name
         self.localizer = localizer if localizer is not None else NullLocalizer()
-        self.gate = Gate(self.localizer, hard_cap_m=fleet.gating.hard_cap_m, fix_timeout_s=fleet.gating.fix_timeout_s)
+        self.gate = Gate(
+            self.localizer,
+            hard_cap_m=fleet.gating.hard_cap_m,
+            fix_timeout_s=fleet.gating.fix_timeout_s,
+        )
         self.budget_m = fleet.budget_for(plan.margin_m)
-        self.wait_reconnect_s = wait_reconnect_s if wait_reconnect_s and wait_reconnect_s > 0 else None
+        self.wait_reconnect_s = (
+            wait_reconnect_s if wait_reconnect_s and wait_reconnect_s > 0 else None
+        )
         self.on_progress = on_progress
         self.handle_signals = handle_signals
         self.clock = clock
         t = fleet.timeouts
         timing = MotionTiming(time_scale=max(1e-6, float(time_scale)), slack_s=t.motion_slack_s)
         poll = t.heartbeat_s if poll_s is None else min(float(poll_s), t.heartbeat_s)
-        self.links = [RobotLink(r, url, t, poll_s=poll, timing=timing, recorder=recorder, on_state=self._on_state)
-                      for r, url in zip(fleet.robots, urls)]
+        self.links = [
+            RobotLink(
+                r, url, t, poll_s=poll, timing=timing, recorder=recorder, on_state=self._on_state
+            )
+            for r, url in zip(fleet.robots, urls)
+        ]
         self.state = TaskState(recorder.log_state, clock=clock)
         self.beliefs: list[Belief] = []
         self.max_radius_m = 0.0
@@ -242,15 +271,22 @@ class Executive:
                 self._change(FAILED, f"{fault}; all robots stopped")
             except BaseException as exc:
                 await self._stop_all()
-                self._change(FAILED, f"internal error: {type(exc).__name__}: {exc}; all robots stopped")
+                self._change(
+                    FAILED, f"internal error: {type(exc).__name__}: {exc}; all robots stopped"
+                )
                 raise
             if self._signal is not None:
                 await self._finish_stop()
                 name = SIGNAL_NAMES.get(self._signal, f"signal {self._signal}")
-                self._change(CANCELED, f"interrupted by {name}; every robot acknowledged st "
-                                       f"{1000 * (self._stop_latency_s or 0.0):.1f} ms after the signal")
+                self._change(
+                    CANCELED,
+                    f"interrupted by {name}; every robot acknowledged st "
+                    f"{1000 * (self._stop_latency_s or 0.0):.1f} ms after the signal",
+                )
         finally:
-            self._closing = True  # a signal from here on changes nothing: the robots are being stopped
+            self._closing = (
+                True  # a signal from here on changes nothing: the robots are being stopped
+            )
             try:
                 await self._finish_stop()
                 if self._stop_task is None or self._workers:
@@ -263,13 +299,20 @@ class Executive:
                 self.recorder.flush()
         last = self.journal.last
         return RunResult(
-            state=self.state.state or QUEUED, reason=self.state.reason,
-            steps_done=0 if last is None else last.step + 1, steps=len(self.plan.steps), first_step=first,
-            duration_s=self.recorder.time_s(), session_s=time.perf_counter() - session_t0,
-            max_disc_radius_m=self.max_radius_m, beliefs=tuple(self.beliefs),
-            stop_latency_s=self._stop_latency_s, signal=self._signal,
+            state=self.state.state or QUEUED,
+            reason=self.state.reason,
+            steps_done=0 if last is None else last.step + 1,
+            steps=len(self.plan.steps),
+            first_step=first,
+            duration_s=self.recorder.time_s(),
+            session_s=time.perf_counter() - session_t0,
+            max_disc_radius_m=self.max_radius_m,
+            beliefs=tuple(self.beliefs),
+            stop_latency_s=self._stop_latency_s,
+            signal=self._signal,
             signal_received_perf_s=self._signal_t if self._signal is not None else None,
-            step_overhead_s=tuple(self._overheads))
+            step_overhead_s=tuple(self._overheads),
+        )
 
     def interrupt(self, signum: int = signal.SIGINT) -> None:
         """Stop the run as Ctrl-C does (call on the executive's loop)."""
@@ -291,6 +334,7 @@ class Executive:
             def restore(sig=sig, previous=previous):
                 loop.remove_signal_handler(sig)
                 signal.signal(sig, previous if previous is not None else signal.SIG_DFL)
+
             undo.append(restore)
         return undo
 
@@ -305,8 +349,10 @@ class Executive:
             where = f"resuming after step {last.step} from the saved beliefs"
         else:
             models = [r.odometry for r in self.fleet.robots]
-            self.beliefs = [initial_belief(r.id, *plan.steps[0].robots[i], START_HEADING_RAD, models[i])
-                            for i, r in enumerate(self.fleet.robots)]
+            self.beliefs = [
+                initial_belief(r.id, *plan.steps[0].robots[i], START_HEADING_RAD, models[i])
+                for i, r in enumerate(self.fleet.robots)
+            ]
             where = "starting at step 0"
         self.max_radius_m = max(b.radius_m for b in self.beliefs)
         self._change(QUEUED, f"plan {self.plan_name} ({n} steps, hash {plan.hash[:12]}): {where}")
@@ -314,11 +360,17 @@ class Executive:
             self._change(COMPLETED, f"nothing to do: all {n} steps were completed before")
             return
         await self._start_robots()
-        origin = ("the saved beliefs" if last else
-                  f"the first step's positions, heading {START_HEADING_RAD} rad (facing +x)")
-        self._change(UNDERWAY, f"robots connected, watchdogs armed ({self.fleet.timeouts.watchdog_s} s), "
-                               f"odometry defined at {origin}; budget {self.budget_m:.4f} m, "
-                               f"hard cap {self.fleet.gating.hard_cap_m:.4f} m")
+        origin = (
+            "the saved beliefs"
+            if last
+            else f"the first step's positions, heading {START_HEADING_RAD} rad (facing +x)"
+        )
+        self._change(
+            UNDERWAY,
+            f"robots connected, watchdogs armed ({self.fleet.timeouts.watchdog_s} s), "
+            f"odometry defined at {origin}; budget {self.budget_m:.4f} m, "
+            f"hard cap {self.fleet.gating.hard_cap_m:.4f} m",
+        )
         session_t0 = time.perf_counter()
         for k in range(first, n):
             redo = False
@@ -337,9 +389,12 @@ class Executive:
             paused = [d for d in decisions if d.pause]
             if paused:
                 await self._stop_all()
-                self._change(PAUSED, "; ".join(d.reason for d in paused) +
-                             f"; all robots stopped after step {k}; raise gating.hard_cap_m or add a "
-                             f"localizer, then resume with --resume {journal.run_dir}")
+                self._change(
+                    PAUSED,
+                    "; ".join(d.reason for d in paused)
+                    + f"; all robots stopped after step {k}; raise gating.hard_cap_m or add a "
+                    f"localizer, then resume with --resume {journal.run_dir}",
+                )
                 return
         self._change(COMPLETED, f"all {n} steps done")
 
@@ -347,7 +402,10 @@ class Executive:
         t = self.fleet.timeouts
         await _all(link.connect() for link in self.links)
         await _all(link.configure(t.watchdog_s) for link in self.links)
-        await _all(link.define_pose(b.x_m, b.y_m, b.heading_rad) for link, b in zip(self.links, self.beliefs))
+        await _all(
+            link.define_pose(b.x_m, b.y_m, b.heading_rad)
+            for link, b in zip(self.links, self.beliefs)
+        )
         self._start_workers()
 
     def _start_workers(self) -> None:
@@ -363,9 +421,13 @@ class Executive:
         step = plan.steps[k]
         self._check_not_stopped()
         t_step = time.perf_counter()
-        rec.log_step(k, object_pose=step.object, targets=step.robots, kind=step.kind, steps=len(plan.steps))
+        rec.log_step(
+            k, object_pose=step.object, targets=step.robots, kind=step.kind, steps=len(plan.steps)
+        )
         if redo:
-            rec.log_event(f"step {k}: done again from the believed poses after the reconnection", kind="redo")
+            rec.log_event(
+                f"step {k}: done again from the believed poses after the reconnection", kind="redo"
+            )
         journal.record_start(k, rec.time_s())
         if not redo:
             for link in self.links:
@@ -373,7 +435,9 @@ class Executive:
         self._in_step = True
         t_wait = time.perf_counter()
         contact_ok = closes_grasp(plan, k)
-        shorts = await self._guarded(asyncio.gather(*(w.submit(t, contact_ok) for w, t in zip(self._workers, step.robots))))
+        shorts = await self._guarded(
+            asyncio.gather(*(w.submit(t, contact_ok) for w, t in zip(self._workers, step.robots)))
+        )
         waited = time.perf_counter() - t_wait
         self._check_not_stopped()  # only motions that really ended make a completed step
         for link, short in zip(self.links, shorts):
@@ -381,19 +445,42 @@ class Executive:
                 rec.log_event(f"{link.id}: {short}", level="WARN", kind="contact", robot_id=link.id)
         self._in_step = False
         since = self.clock()
-        moved = [b.moved(*link.pose, distance_m=link.moved_m, angle_rad=link.turned_rad, model=link.robot.odometry)
-                 for b, link in zip(self.beliefs, self.links)]
-        decisions = list(await self._guarded(asyncio.gather(
-            *(self.gate.check(b, step=k, budget_m=self.budget_m, since_s=since) for b in moved))))
+        moved = [
+            b.moved(
+                *link.pose,
+                distance_m=link.moved_m,
+                angle_rad=link.turned_rad,
+                model=link.robot.odometry,
+            )
+            for b, link in zip(self.beliefs, self.links)
+        ]
+        decisions = list(
+            await self._guarded(
+                asyncio.gather(
+                    *(
+                        self.gate.check(b, step=k, budget_m=self.budget_m, since_s=since)
+                        for b in moved
+                    )
+                )
+            )
+        )
         for link, d in zip(self.links, decisions):
             self._log_decision(d)
             if d.fix_status == ACCEPTED:  # odometry follows the fix from now on
-                await self._guarded(link.define_pose(d.belief.x_m, d.belief.y_m, d.belief.heading_rad))
+                await self._guarded(
+                    link.define_pose(d.belief.x_m, d.belief.y_m, d.belief.heading_rad)
+                )
         self.beliefs = [d.belief for d in decisions]
-        journal.record_step(k, self.beliefs, rec.time_s(), extra={
-            "gate": {d.robot_id: d.kind for d in decisions},
-            "moved_m": {link.id: round(link.moved_m, 6) for link in self.links},
-            "turned_rad": {link.id: round(link.turned_rad, 6) for link in self.links}})
+        journal.record_step(
+            k,
+            self.beliefs,
+            rec.time_s(),
+            extra={
+                "gate": {d.robot_id: d.kind for d in decisions},
+                "moved_m": {link.id: round(link.moved_m, 6) for link in self.links},
+                "turned_rad": {link.id: round(link.turned_rad, 6) for link in self.links},
+            },
+        )
         for b in self.beliefs:
             rec.log_belief(b.robot_id, (b.x_m, b.y_m, b.heading_rad), b.radius_m)
             self.max_radius_m = max(self.max_radius_m, b.radius_m)
@@ -407,15 +494,22 @@ class Executive:
         if self._signal is not None:
             raise asyncio.CancelledError()
         if workers and len(self._workers) != len(self.links):
-            raise RuntimeError(f"{len(self._workers)} robot workers running, expected {len(self.links)}")
+            raise RuntimeError(
+                f"{len(self._workers)} robot workers running, expected {len(self.links)}"
+            )
 
     def _log_decision(self, d: GateDecision) -> None:
         if d.kind == NOT_NEEDED:
             return
         status = PAUSE if d.pause else (d.fix_status or d.kind)
         fix = d.fix
-        self.recorder.log_fix(d.robot_id, status, d.reason, fix_xy=None if fix is None else (fix.x_m, fix.y_m),
-                              bound_m=None if fix is None else fix.bound_m)
+        self.recorder.log_fix(
+            d.robot_id,
+            status,
+            d.reason,
+            fix_xy=None if fix is None else (fix.x_m, fix.y_m),
+            bound_m=None if fix is None else fix.bound_m,
+        )
 
     # -- state updates -------------------------------------------------------------------------
     def _on_state(self, link: RobotLink, state: ScoutState) -> None:
@@ -431,7 +525,9 @@ class Executive:
 
     def _change(self, to_state: str, reason: str) -> None:
         if self.state.final:  # e.g. a fault while stopping after the run had failed already
-            self.recorder.log_event(f"after {self.state.state}: {reason}", level="WARN", kind="late")
+            self.recorder.log_event(
+                f"after {self.state.state}: {reason}", level="WARN", kind="late"
+            )
             return
         if self.state.state is None and to_state != QUEUED:
             self.state.change(QUEUED, "run started")
@@ -486,30 +582,45 @@ class Executive:
             results = await asyncio.gather(*(link.stop() for link in links), return_exceptions=True)
         for link, res in zip(links, results):
             if isinstance(res, BaseException):
-                self.recorder.log_event(f"{link.id}: could not send st ({res}); its watchdog "
-                                        f"({self.fleet.timeouts.watchdog_s} s) stops it", level="ERROR",
-                                        kind="stop-failed", robot_id=link.id)
+                self.recorder.log_event(
+                    f"{link.id}: could not send st ({res}); its watchdog "
+                    f"({self.fleet.timeouts.watchdog_s} s) stops it",
+                    level="ERROR",
+                    kind="stop-failed",
+                    robot_id=link.id,
+                )
         for link in self.links:
             if not link.connected:
-                self.recorder.log_event(f"{link.id}: not connected; its watchdog "
-                                        f"({self.fleet.timeouts.watchdog_s} s) stops it", level="WARN",
-                                        kind="stop-failed", robot_id=link.id)
+                self.recorder.log_event(
+                    f"{link.id}: not connected; its watchdog "
+                    f"({self.fleet.timeouts.watchdog_s} s) stops it",
+                    level="WARN",
+                    kind="stop-failed",
+                    robot_id=link.id,
+                )
         if links:
-            self.recorder.log_event(f"st sent to {', '.join(link.id for link in links)}", kind="stopped",
-                                    latency_s=self._stop_latency_s)
+            self.recorder.log_event(
+                f"st sent to {', '.join(link.id for link in links)}",
+                kind="stopped",
+                latency_s=self._stop_latency_s,
+            )
 
     async def _finish_stop(self) -> None:
         if self._stop_task is not None:
             try:
                 await self._stop_task
             except Exception as exc:  # noqa: BLE001 - recorded; the run ends anyway
-                self.recorder.log_event(f"stopping failed: {exc}", level="ERROR", kind="stop-failed")
+                self.recorder.log_event(
+                    f"stopping failed: {exc}", level="ERROR", kind="stop-failed"
+                )
 
     async def _reconnect(self, fault: RobotFault, k: int) -> None:
         """Pause, reconnect the lost robots within `wait_reconnect_s`, then go on (or raise)."""
         assert self.wait_reconnect_s is not None
         s = self.wait_reconnect_s
-        self._change(PAUSED, f"{fault}; all robots stopped at step {k}; trying to reconnect for {s:g} s")
+        self._change(
+            PAUSED, f"{fault}; all robots stopped at step {k}; trying to reconnect for {s:g} s"
+        )
         lost = [link for link in self.links if link.id == fault.robot_id or not link.connected]
         loop = asyncio.get_running_loop()
         deadline = loop.time() + s
@@ -518,22 +629,31 @@ class Executive:
             while True:
                 remaining = deadline - loop.time()
                 if remaining <= 0:
-                    self._change(FAILED, f"{link.id} did not come back within {s:g} s ({fault}); "
-                                         f"all robots stopped")
+                    self._change(
+                        FAILED,
+                        f"{link.id} did not come back within {s:g} s ({fault}); all robots stopped",
+                    )
                     raise _Ended()
                 try:
                     state = await link.reconnect(remaining)
                     break
                 except RobotFault as exc:
-                    self.recorder.log_event(f"{link.id}: reconnection failed: {exc}", level="WARN",
-                                            kind="reconnect-failed", robot_id=link.id)
+                    self.recorder.log_event(
+                        f"{link.id}: reconnection failed: {exc}",
+                        level="WARN",
+                        kind="reconnect-failed",
+                        robot_id=link.id,
+                    )
                     await asyncio.sleep(min(RECONNECT_RETRY_S, max(0.0, deadline - loop.time())))
             self._check_jump(link, state)
             link._took(state)  # what it drove until its watchdog stopped it counts toward the disc
             await link.stop()
         self._start_workers()
-        self._change(UNDERWAY, f"{', '.join(l.id for l in lost)} reconnected after {loop.time() - t0:.2f} s; "
-                               f"step {k} is done again from the believed poses")
+        self._change(
+            UNDERWAY,
+            f"{', '.join(l.id for l in lost)} reconnected after {loop.time() - t0:.2f} s; "
+            f"step {k} is done again from the believed poses",
+        )
 
     def _check_jump(self, link: RobotLink, state: ScoutState) -> None:
         """A robot whose odometry moved farther than it can have driven before its watchdog
@@ -544,9 +664,12 @@ class Executive:
         reach = link.robot.limits.speed_mps * (t.watchdog_s + t.reply_s + t.heartbeat_s) + 0.05
         jump = math.hypot(state.x_m - link.pose[0], state.y_m - link.pose[1])
         if jump > reach:
-            self._change(FAILED, f"{link.id}: odometry jumped {jump:.3f} m across the reconnection (more "
-                                 f"than the {reach:.2f} m it can have driven): power-cycled? Put it back "
-                                 f"and resume with --resume {self.journal.run_dir}")
+            self._change(
+                FAILED,
+                f"{link.id}: odometry jumped {jump:.3f} m across the reconnection (more "
+                f"than the {reach:.2f} m it can have driven): power-cycled? Put it back "
+                f"and resume with --resume {self.journal.run_dir}",
+            )
             raise _Ended()
 
 

@@ -17,15 +17,25 @@
 Every command sent and every reply decoded goes to the recorder (`robots/<id>/commands`,
 `robots/<id>/replies`), with the command's real bytes.
 """
+
 from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Awaitable, Callable, TypeVar
+from typing import TypeVar
 
-from drivers.scout.client import (CommandRejected, LinkLost, MotionTimeout, ProtocolError, ReplyTimeout,
-                                  ScoutClient, ScoutError, ScoutState)
+from drivers.scout.client import (
+    CommandRejected,
+    LinkLost,
+    MotionTimeout,
+    ProtocolError,
+    ReplyTimeout,
+    ScoutClient,
+    ScoutError,
+    ScoutState,
+)
 from drivers.scout.protocol import TENTH_INCH_M, Command
 from drivers.scout.state import wrap_angle
 from runtime.config import Limits, RobotConfig, Timeouts
@@ -99,10 +109,18 @@ class RobotLink:
     called for every state the robot reports (the executive logs beliefs from it).
     """
 
-    def __init__(self, robot: RobotConfig, url: str, timeouts: Timeouts, *, poll_s: float,
-                 timing: MotionTiming, recorder=None,
-                 on_state: Callable[["RobotLink", ScoutState], None] | None = None,
-                 client: ScoutClient | None = None):
+    def __init__(
+        self,
+        robot: RobotConfig,
+        url: str,
+        timeouts: Timeouts,
+        *,
+        poll_s: float,
+        timing: MotionTiming,
+        recorder=None,
+        on_state: Callable[[RobotLink, ScoutState], None] | None = None,
+        client: ScoutClient | None = None,
+    ):
         self.robot = robot
         self.id = robot.id
         self.url = url
@@ -113,9 +131,15 @@ class RobotLink:
         self.recorder = recorder
         self.on_state = on_state
         self.client = client or ScoutClient(
-            url, wheel_order=robot.wheel_order, track_width_m=robot.track_width_m, baud=robot.baud,
-            reply_timeout_s=timeouts.reply_s, connect_timeout_s=timeouts.connect_s,
-            on_traffic=self._traffic, name=robot.id)
+            url,
+            wheel_order=robot.wheel_order,
+            track_width_m=robot.track_width_m,
+            baud=robot.baud,
+            reply_timeout_s=timeouts.reply_s,
+            connect_timeout_s=timeouts.connect_s,
+            on_traffic=self._traffic,
+            name=robot.id,
+        )
         self.pose: tuple[float, float, float] | None = None
         self.moving = False
         self.moved_m = 0.0
@@ -123,7 +147,9 @@ class RobotLink:
         self.halted = False
 
     # -- requests ------------------------------------------------------------------------------
-    async def _call(self, what: str, coro: Awaitable[T], timeout_s: float, *, shield: bool = False) -> T:
+    async def _call(
+        self, what: str, coro: Awaitable[T], timeout_s: float, *, shield: bool = False
+    ) -> T:
         """Run one driver call with a deadline.
 
         `shield` (single requests that move nothing: state polls, st): a caller that is cancelled
@@ -137,8 +163,12 @@ class RobotLink:
         waited = asyncio.shield(request) if shield else request
         try:
             return await asyncio.wait_for(waited, timeout_s + OUTER_DEADLINE_MARGIN_S)
-        except asyncio.TimeoutError:
-            raise RobotFault(self.id, LINK, f"no answer to {what} within {timeout_s + OUTER_DEADLINE_MARGIN_S:g} s") from None
+        except TimeoutError:
+            raise RobotFault(
+                self.id,
+                LINK,
+                f"no answer to {what} within {timeout_s + OUTER_DEADLINE_MARGIN_S:g} s",
+            ) from None
         except MotionTimeout as exc:
             raise RobotFault(self.id, MOTION, str(exc)) from None
         except (LinkLost, ReplyTimeout, ProtocolError, CommandRejected) as exc:
@@ -167,14 +197,20 @@ class RobotLink:
         r = self.timeouts.reply_s
         await self._call("set_watchdog", self.client.set_watchdog(watchdog_s), r)
         lim = self.robot.limits
-        await self._call("set_limits", self.client.set_limits(
-            lim.speed_mps, lim.accel_mps2, lim.turn_speed_radps, lim.turn_accel_radps2), 2 * r)
+        await self._call(
+            "set_limits",
+            self.client.set_limits(
+                lim.speed_mps, lim.accel_mps2, lim.turn_speed_radps, lim.turn_accel_radps2
+            ),
+            2 * r,
+        )
 
     async def define_pose(self, x_m: float, y_m: float, heading_rad: float) -> ScoutState:
         """Make the robot's odometry read this world pose. The path counters are not touched: a
         redefinition is not a motion."""
-        state = await self._call("define_pose", self.client.define_pose(x_m, y_m, heading_rad),
-                                 2 * self.timeouts.reply_s)
+        state = await self._call(
+            "define_pose", self.client.define_pose(x_m, y_m, heading_rad), 2 * self.timeouts.reply_s
+        )
         self.pose = None  # the jump is not a motion
         return self._took(state)
 
@@ -196,7 +232,9 @@ class RobotLink:
 
     async def poll(self) -> ScoutState:
         """One heartbeat: the robot's state."""
-        return self._took(await self._call("state", self.client.state(), self.timeouts.reply_s, shield=True))
+        return self._took(
+            await self._call("state", self.client.state(), self.timeouts.reply_s, shield=True)
+        )
 
     async def move_to(self, target: tuple[float, float], *, contact_ok: bool = False) -> str | None:
         """Turn in place toward `target`, then drive straight to it (waiting for each to end).
@@ -218,8 +256,12 @@ class RobotLink:
             self._may_move()
             goal_h = h + angle
             stalled = await self._motion(
-                "turn", self.client.turn(angle), self.timing.turn_deadline_s(angle, self.robot.limits),
-                contact_ok, lambda st: abs(wrap_angle(goal_h - st.heading_rad)) <= SETTLED_RAD)
+                "turn",
+                self.client.turn(angle),
+                self.timing.turn_deadline_s(angle, self.robot.limits),
+                contact_ok,
+                lambda st: abs(wrap_angle(goal_h - st.heading_rad)) <= SETTLED_RAD,
+            )
             if stalled:
                 return stalled
         x, y, h = self.pose  # type: ignore[misc]
@@ -228,12 +270,22 @@ class RobotLink:
             self._may_move()
             gx, gy = x + distance * math.cos(h), y + distance * math.sin(h)
             return await self._motion(
-                "drive", self.client.drive(distance), self.timing.drive_deadline_s(distance, self.robot.limits),
-                contact_ok, lambda st: math.hypot(gx - st.x_m, gy - st.y_m) <= SETTLED_M)
+                "drive",
+                self.client.drive(distance),
+                self.timing.drive_deadline_s(distance, self.robot.limits),
+                contact_ok,
+                lambda st: math.hypot(gx - st.x_m, gy - st.y_m) <= SETTLED_M,
+            )
         return None
 
-    async def _motion(self, what: str, start: Awaitable[ScoutState], deadline_s: float, contact_ok: bool,
-                      settled: Callable[[ScoutState], bool]) -> str | None:
+    async def _motion(
+        self,
+        what: str,
+        start: Awaitable[ScoutState],
+        deadline_s: float,
+        contact_ok: bool,
+        settled: Callable[[ScoutState], bool],
+    ) -> str | None:
         """Start a motion and poll until the base reports it ended (None), or it stalls:
         settled (`settled(state)`: at its end but for the last half millimetre) -> stopped, None;
         else stopped and the reason returned when `contact_ok`, else a MOTION fault."""
@@ -243,14 +295,20 @@ class RobotLink:
         ref = state  # the last state that showed progress
         while state.moving:
             if loop.time() - t0 > deadline_s:
-                raise RobotFault(self.id, MOTION, f"{what} still moving after {deadline_s:.1f} s "
-                                                  f"(too slow?); last odometry "
-                                                  f"({state.x_m:.3f}, {state.y_m:.3f}) m")
+                raise RobotFault(
+                    self.id,
+                    MOTION,
+                    f"{what} still moving after {deadline_s:.1f} s "
+                    f"(too slow?); last odometry "
+                    f"({state.x_m:.3f}, {state.y_m:.3f}) m",
+                )
             await asyncio.sleep(self.poll_s)  # the poll period: the state request is the heartbeat
             self._may_move()  # halted: the executive sends st; nothing more to watch here
             state = await self.poll()
-            if (math.hypot(state.x_m - ref.x_m, state.y_m - ref.y_m) > STALL_PROGRESS_M
-                    or abs(wrap_angle(state.heading_rad - ref.heading_rad)) > STALL_PROGRESS_RAD):
+            if (
+                math.hypot(state.x_m - ref.x_m, state.y_m - ref.y_m) > STALL_PROGRESS_M
+                or abs(wrap_angle(state.heading_rad - ref.heading_rad)) > STALL_PROGRESS_RAD
+            ):
                 ref = state
             elif state.moving and _elapsed_ms(ref, state) > 1000 * STALL_S:
                 where = f"({state.x_m:.3f}, {state.y_m:.3f}) m"
@@ -258,20 +316,29 @@ class RobotLink:
                     await self.stop()
                     return None
                 if not contact_ok:
-                    raise RobotFault(self.id, MOTION, f"{what} stalled at {where}: pressing on something "
-                                                      f"it cannot move for {STALL_S:g} s")
+                    raise RobotFault(
+                        self.id,
+                        MOTION,
+                        f"{what} stalled at {where}: pressing on something "
+                        f"it cannot move for {STALL_S:g} s",
+                    )
                 await self.stop()
                 return f"{what} stalled at {where} against the object: in contact, stopped there"
         return None
 
     async def stop(self) -> ScoutState:
         """st(): decelerate to rest and drop any unfinished motion."""
-        return self._took(await self._call("stop", self.client.stop(), self.timeouts.reply_s, shield=True))
+        return self._took(
+            await self._call("stop", self.client.stop(), self.timeouts.reply_s, shield=True)
+        )
 
     async def reconnect(self, timeout_s: float) -> ScoutState:
         """Reopen the link (re-arms the watchdog and limits); the robot's state after it."""
-        state = await self._call("reconnect", self.client.reconnect(),
-                                 min(timeout_s, self.timeouts.connect_s + 4 * self.timeouts.reply_s))
+        state = await self._call(
+            "reconnect",
+            self.client.reconnect(),
+            min(timeout_s, self.timeouts.connect_s + 4 * self.timeouts.reply_s),
+        )
         self.moving = state.moving
         return state
 
@@ -290,13 +357,21 @@ class RobotLink:
         if direction == "tx" and isinstance(value, Command):
             rec.log_command(self.id, str(value), raw=value.encode())
         elif isinstance(value, ScoutState):
-            rec.log_reply(self.id, f"{name}: ({value.x_m:.4f}, {value.y_m:.4f}) m {value.heading_rad:.4f} rad "
-                                   f"v {value.v_mps:.3f} m/s w {value.omega_radps:.3f} rad/s"
-                                   f"{' moving' if value.moving else ''}",
-                          # a few values only: each costs rerun ~25 us, and states come at 100s/s
-                          fields={"x_m": value.x_m, "y_m": value.y_m, "heading_rad": value.heading_rad,
-                                  "v_mps": value.v_mps, "moving": value.moving,
-                                  "robot_time_ms": value.robot_time_ms})
+            rec.log_reply(
+                self.id,
+                f"{name}: ({value.x_m:.4f}, {value.y_m:.4f}) m {value.heading_rad:.4f} rad "
+                f"v {value.v_mps:.3f} m/s w {value.omega_radps:.3f} rad/s"
+                f"{' moving' if value.moving else ''}",
+                # a few values only: each costs rerun ~25 us, and states come at 100s/s
+                fields={
+                    "x_m": value.x_m,
+                    "y_m": value.y_m,
+                    "heading_rad": value.heading_rad,
+                    "v_mps": value.v_mps,
+                    "moving": value.moving,
+                    "robot_time_ms": value.robot_time_ms,
+                },
+            )
         else:
             rec.log_reply(self.id, f"{name}: {value}")
 
@@ -314,4 +389,4 @@ def _elapsed_ms(a: ScoutState, b: ScoutState) -> int:
 def _strip(exc: BaseException, robot_id: str) -> str:
     """The driver's message without its own `robot_id: ` prefix (RobotFault adds it)."""
     text = str(exc)
-    return text[len(robot_id) + 2:] if text.startswith(f"{robot_id}: ") else text
+    return text[len(robot_id) + 2 :] if text.startswith(f"{robot_id}: ") else text

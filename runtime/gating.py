@@ -16,6 +16,7 @@ The rule (DESIGN.md, the paper's Sec. V), checked for each robot after every ste
 `decide` is the pure rule; `Gate` adds the localizer call (with a timeout) and remembers
 rejections for the one-more-step rule. The executive logs every `GateDecision`.
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -68,14 +69,26 @@ class GateDecision:
     def to_dict(self) -> dict[str, Any]:
         """Plain values for logs and the recording."""
         out: dict[str, Any] = {
-            "robot_id": self.robot_id, "step": self.step, "kind": self.kind, "reason": self.reason,
-            "fix_status": self.fix_status, "radius_before_m": self.radius_before_m,
-            "radius_m": self.belief.radius_m, "budget_m": self.budget_m, "hard_cap_m": self.hard_cap_m,
+            "robot_id": self.robot_id,
+            "step": self.step,
+            "kind": self.kind,
+            "reason": self.reason,
+            "fix_status": self.fix_status,
+            "radius_before_m": self.radius_before_m,
+            "radius_m": self.belief.radius_m,
+            "budget_m": self.budget_m,
+            "hard_cap_m": self.hard_cap_m,
         }
         if self.fix is not None:
-            out["fix"] = {"x_m": self.fix.x_m, "y_m": self.fix.y_m, "heading_rad": self.fix.heading_rad,
-                          "bound_m": self.fix.bound_m, "time_s": self.fix.time_s,
-                          "leds_used": self.fix.leds_used, "cameras_used": list(self.fix.cameras_used)}
+            out["fix"] = {
+                "x_m": self.fix.x_m,
+                "y_m": self.fix.y_m,
+                "heading_rad": self.fix.heading_rad,
+                "bound_m": self.fix.bound_m,
+                "time_s": self.fix.time_s,
+                "leds_used": self.fix.leds_used,
+                "cameras_used": list(self.fix.cameras_used),
+            }
         return out
 
 
@@ -92,8 +105,9 @@ def judge_fix(belief: Belief, fix: Fix, since_s: float) -> tuple[bool, str]:
     if not fix.is_valid():
         return False, f"fix is malformed ({fix})"
     if fix.time_s < since_s:
-        return False, (f"fix is stale: taken at {fix.time_s:.3f} s, before the motion ended at "
-                       f"{since_s:.3f} s")
+        return False, (
+            f"fix is stale: taken at {fix.time_s:.3f} s, before the motion ended at {since_s:.3f} s"
+        )
     offset = belief.distance_to(fix.x_m, fix.y_m)
     where = f"fix ({fix.x_m:.4f}, {fix.y_m:.4f}) m is {offset:.4f} m from the believed position"
     if offset <= belief.radius_m:
@@ -101,20 +115,40 @@ def judge_fix(belief: Belief, fix: Fix, since_s: float) -> tuple[bool, str]:
     return False, f"{where}, outside the disc of radius {belief.radius_m:.4f} m"
 
 
-def decide(belief: Belief, fix: Fix | None, *, step: int, budget_m: float, hard_cap_m: float,
-           since_s: float, no_fix_reason: str = "the localizer had no fix") -> GateDecision:
+def decide(
+    belief: Belief,
+    fix: Fix | None,
+    *,
+    step: int,
+    budget_m: float,
+    hard_cap_m: float,
+    since_s: float,
+    no_fix_reason: str = "the localizer had no fix",
+) -> GateDecision:
     """The gating rule for one robot after the motion of `step`.
 
     `fix` is the localizer's answer when it was asked (None for no fix, explained by
     `no_fix_reason`); it is only looked at when the radius exceeds `budget_m`.
     """
-    base = dict(robot_id=belief.robot_id, step=step, radius_before_m=belief.radius_m,
-                budget_m=budget_m, hard_cap_m=hard_cap_m)
+    base = dict(
+        robot_id=belief.robot_id,
+        step=step,
+        radius_before_m=belief.radius_m,
+        budget_m=budget_m,
+        hard_cap_m=hard_cap_m,
+    )
     if not needs_fix(belief, budget_m):
         # capped too: a budget above the cap (a bad configuration) must not skip the pause
-        return _capped(GateDecision(kind=NOT_NEEDED, belief=belief, fix=None, fix_status=None,
-                                    reason=f"radius {belief.radius_m:.4f} m within the budget {budget_m:.4f} m",
-                                    **base))
+        return _capped(
+            GateDecision(
+                kind=NOT_NEEDED,
+                belief=belief,
+                fix=None,
+                fix_status=None,
+                reason=f"radius {belief.radius_m:.4f} m within the budget {budget_m:.4f} m",
+                **base,
+            )
+        )
     over = f"radius {belief.radius_m:.4f} m over the budget {budget_m:.4f} m"
     if fix is None:
         status, after, reason = NONE, belief, f"{over}; {no_fix_reason}; going on on odometry"
@@ -126,25 +160,43 @@ def decide(belief: Belief, fix: Fix | None, *, step: int, budget_m: float, hard_
         else:
             status, after = REJECTED, belief
             reason = f"{over}; fix rejected: {why}; one more step on odometry before asking again"
-    return _capped(GateDecision(kind=status, belief=after, fix=fix, fix_status=status, reason=reason, **base))
+    return _capped(
+        GateDecision(kind=status, belief=after, fix=fix, fix_status=status, reason=reason, **base)
+    )
 
 
-def held(belief: Belief, *, step: int, rejected_at_step: int, budget_m: float,
-         hard_cap_m: float) -> GateDecision:
+def held(
+    belief: Belief, *, step: int, rejected_at_step: int, budget_m: float, hard_cap_m: float
+) -> GateDecision:
     """The decision when a fix was rejected at this very step: no new request until one more step
     has been driven on odometry."""
-    reason = (f"radius {belief.radius_m:.4f} m over the budget {budget_m:.4f} m; a fix was rejected "
-              f"at step {rejected_at_step}; one more step on odometry before asking again")
-    return _capped(GateDecision(robot_id=belief.robot_id, step=step, kind=HELD, reason=reason, belief=belief,
-                                radius_before_m=belief.radius_m, budget_m=budget_m, hard_cap_m=hard_cap_m,
-                                fix=None, fix_status=HELD))
+    reason = (
+        f"radius {belief.radius_m:.4f} m over the budget {budget_m:.4f} m; a fix was rejected "
+        f"at step {rejected_at_step}; one more step on odometry before asking again"
+    )
+    return _capped(
+        GateDecision(
+            robot_id=belief.robot_id,
+            step=step,
+            kind=HELD,
+            reason=reason,
+            belief=belief,
+            radius_before_m=belief.radius_m,
+            budget_m=budget_m,
+            hard_cap_m=hard_cap_m,
+            fix=None,
+            fix_status=HELD,
+        )
+    )
 
 
 def _capped(d: GateDecision) -> GateDecision:
     if d.belief.radius_m <= d.hard_cap_m:
         return d
-    reason = (f"uncertainty disc of {d.robot_id} is {d.belief.radius_m:.4f} m, past the hard cap "
-              f"{d.hard_cap_m:.4f} m: the object may no longer be caged ({d.reason})")
+    reason = (
+        f"uncertainty disc of {d.robot_id} is {d.belief.radius_m:.4f} m, past the hard cap "
+        f"{d.hard_cap_m:.4f} m: the object may no longer be caged ({d.reason})"
+    )
     return replace(d, kind=PAUSE, reason=reason)
 
 
@@ -154,7 +206,9 @@ class Gate:
     State: the step at which each robot last had a fix rejected (the one-more-step rule).
     """
 
-    def __init__(self, localizer: Localizer, *, hard_cap_m: float, fix_timeout_s: float = 1.0) -> None:
+    def __init__(
+        self, localizer: Localizer, *, hard_cap_m: float, fix_timeout_s: float = 1.0
+    ) -> None:
         if not hard_cap_m > 0 or not fix_timeout_s > 0:
             raise ValueError("hard_cap_m and fix_timeout_s must be > 0")
         self.localizer = localizer
@@ -166,7 +220,9 @@ class Gate:
         """The step at which `robot_id` last had a fix rejected, if any."""
         return self._rejected_at.get(robot_id)
 
-    async def check(self, belief: Belief, *, step: int, budget_m: float, since_s: float) -> GateDecision:
+    async def check(
+        self, belief: Belief, *, step: int, budget_m: float, since_s: float
+    ) -> GateDecision:
         """Apply the rule to `belief` after the motion of `step` ended at `since_s` (executive clock).
 
         Asks the localizer only when the radius is over `budget_m` and no fix was rejected at this
@@ -175,15 +231,38 @@ class Gate:
         """
         rid = belief.robot_id
         if not needs_fix(belief, budget_m):
-            return decide(belief, None, step=step, budget_m=budget_m, hard_cap_m=self.hard_cap_m, since_s=since_s)
+            return decide(
+                belief,
+                None,
+                step=step,
+                budget_m=budget_m,
+                hard_cap_m=self.hard_cap_m,
+                since_s=since_s,
+            )
         last = self._rejected_at.get(rid)
         if last is not None and step <= last:
-            return held(belief, step=step, rejected_at_step=last, budget_m=budget_m, hard_cap_m=self.hard_cap_m)
+            return held(
+                belief,
+                step=step,
+                rejected_at_step=last,
+                budget_m=budget_m,
+                hard_cap_m=self.hard_cap_m,
+            )
         fix, timed_out = await self._ask(rid, since_s)
-        why_none = (f"the localizer gave no fix within {self.fix_timeout_s:g} s" if timed_out
-                    else "the localizer had no fix")
-        d = decide(belief, fix, step=step, budget_m=budget_m, hard_cap_m=self.hard_cap_m, since_s=since_s,
-                   no_fix_reason=why_none)
+        why_none = (
+            f"the localizer gave no fix within {self.fix_timeout_s:g} s"
+            if timed_out
+            else "the localizer had no fix"
+        )
+        d = decide(
+            belief,
+            fix,
+            step=step,
+            budget_m=budget_m,
+            hard_cap_m=self.hard_cap_m,
+            since_s=since_s,
+            no_fix_reason=why_none,
+        )
         if d.fix_status == REJECTED:
             self._rejected_at[rid] = step
         elif d.fix_status == ACCEPTED:
@@ -196,5 +275,5 @@ class Gate:
             if inspect.isawaitable(answer):  # a plain (synchronous) localizer is accepted too
                 answer = await asyncio.wait_for(answer, self.fix_timeout_s)
             return answer, False
-        except asyncio.TimeoutError:
+        except TimeoutError:
             return None, True

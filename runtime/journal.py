@@ -16,16 +16,18 @@ Each run gets a folder `<root>/<UTC timestamp>-<plan name>/` (root `runs/` by de
 
 One process at a time may hold a journal open (an advisory lock on POSIX).
 """
+
 from __future__ import annotations
 
 import json
 import math
 import os
 import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from plans.fields import DataFileError, FieldReader, key_path, write_atomic
 from runtime.uncertainty import Belief
@@ -95,7 +97,7 @@ class JournalContents:
 
 def run_dir_name(plan_name: str, now: datetime) -> str:
     """`20250101T120000Z-open`: UTC timestamp, then the plan name made safe for file names."""
-    stamp = now.astimezone(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    stamp = now.astimezone(UTC).strftime("%Y%m%dT%H%M%SZ")
     safe = _UNSAFE.sub("-", plan_name).strip("-.") or "plan"
     return f"{stamp}-{safe}"
 
@@ -108,8 +110,15 @@ class Journal:
     `record_start` / `record_step` append the next records.
     """
 
-    def __init__(self, run_dir: Path, header: JournalHeader, last: StepRecord | None, fd: int,
-                 session: int = 1, in_progress: int | None = None) -> None:
+    def __init__(
+        self,
+        run_dir: Path,
+        header: JournalHeader,
+        last: StepRecord | None,
+        fd: int,
+        session: int = 1,
+        in_progress: int | None = None,
+    ) -> None:
         self.run_dir = run_dir
         self.header = header
         self.last = last
@@ -133,34 +142,60 @@ class Journal:
 
     # -- opening -------------------------------------------------------------------------------
     @classmethod
-    def create(cls, plan_file: str | os.PathLike, *, plan_name: str, plan_hash: str,
-               robot_ids: Iterable[str], root: str | os.PathLike = DEFAULT_ROOT,
-               now: datetime | None = None) -> "Journal":
+    def create(
+        cls,
+        plan_file: str | os.PathLike,
+        *,
+        plan_name: str,
+        plan_hash: str,
+        robot_ids: Iterable[str],
+        root: str | os.PathLike = DEFAULT_ROOT,
+        now: datetime | None = None,
+    ) -> Journal:
         """Make a new run folder under `root` with a copy of `plan_file` and the journal header."""
-        now = now or datetime.now(timezone.utc)
-        header = JournalHeader(plan_name=plan_name, plan_hash=plan_hash, robots=tuple(robot_ids),
-                               created=now.astimezone(timezone.utc).isoformat())
+        now = now or datetime.now(UTC)
+        header = JournalHeader(
+            plan_name=plan_name,
+            plan_hash=plan_hash,
+            robots=tuple(robot_ids),
+            created=now.astimezone(UTC).isoformat(),
+        )
         if len(set(header.robots)) != len(header.robots) or not header.robots:
             raise ValueError(f"robot ids must be distinct and non-empty, got {header.robots}")
         try:
-            with open(plan_file, encoding="utf-8", newline="") as f:  # verbatim, line endings included
+            with open(
+                plan_file, encoding="utf-8", newline=""
+            ) as f:  # verbatim, line endings included
                 plan_text = f.read()
         except (OSError, UnicodeDecodeError) as exc:
-            raise JournalError(f"{plan_file}: cannot copy the plan into the run folder ({exc})") from None
+            raise JournalError(
+                f"{plan_file}: cannot copy the plan into the run folder ({exc})"
+            ) from None
         run_dir = _new_dir(Path(root), run_dir_name(plan_name, now))
         write_atomic(run_dir / PLAN_COPY_NAME, plan_text)
-        fd = os.open(run_dir / JOURNAL_NAME, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o644)
+        fd = os.open(
+            run_dir / JOURNAL_NAME, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o644
+        )
         journal = cls(run_dir, header, None, fd)
         journal._lock()
-        journal._append({"kind": "run", "format": JOURNAL_FORMAT, "plan_name": plan_name,
-                         "plan_hash": plan_hash, "robots": list(header.robots), "created": header.created,
-                         "plan_file": PLAN_COPY_NAME})
+        journal._append(
+            {
+                "kind": "run",
+                "format": JOURNAL_FORMAT,
+                "plan_name": plan_name,
+                "plan_hash": plan_hash,
+                "robots": list(header.robots),
+                "created": header.created,
+                "plan_file": PLAN_COPY_NAME,
+            }
+        )
         _fsync_dir(run_dir)
         return journal
 
     @classmethod
-    def open_resume(cls, run_dir: str | os.PathLike, *, plan_hash: str,
-                    robot_ids: Iterable[str] | None = None) -> "Journal":
+    def open_resume(
+        cls, run_dir: str | os.PathLike, *, plan_hash: str, robot_ids: Iterable[str] | None = None
+    ) -> Journal:
         """Reopen `run_dir` to continue it. `last` is the last completed step and its beliefs.
 
         Raises JournalError when the journal is missing, corrupt before its last line, made for a
@@ -173,21 +208,36 @@ class Journal:
             raise JournalError(
                 f"{contents.path}: the run was made for plan {h.plan_name!r} with hash {h.plan_hash[:16]}..., "
                 f"not for this plan (hash {plan_hash[:16]}...); resume with the plan it was started with "
-                f"({Path(run_dir) / PLAN_COPY_NAME})")
+                f"({Path(run_dir) / PLAN_COPY_NAME})"
+            )
         if robot_ids is not None and tuple(robot_ids) != h.robots:
-            raise JournalError(f"{contents.path}: the run was made for robots {list(h.robots)}, "
-                               f"not {list(robot_ids)}; use the fleet it was started with")
+            raise JournalError(
+                f"{contents.path}: the run was made for robots {list(h.robots)}, "
+                f"not {list(robot_ids)}; use the fleet it was started with"
+            )
         fd = os.open(contents.path, os.O_WRONLY | os.O_APPEND)
-        journal = cls(Path(run_dir), h, contents.last, fd, session=contents.resumes + 2,
-                      in_progress=contents.in_progress)
+        journal = cls(
+            Path(run_dir),
+            h,
+            contents.last,
+            fd,
+            session=contents.resumes + 2,
+            in_progress=contents.in_progress,
+        )
         try:
             journal._lock()
             if contents.torn_bytes:
                 os.ftruncate(fd, contents.good_length)
                 os.fsync(fd)
-            journal._append({"kind": "resume", "after_step": None if contents.last is None else contents.last.step,
-                             "in_progress": contents.in_progress, "wall_time": _now_iso(),
-                             "torn_bytes_dropped": contents.torn_bytes})
+            journal._append(
+                {
+                    "kind": "resume",
+                    "after_step": None if contents.last is None else contents.last.step,
+                    "in_progress": contents.in_progress,
+                    "wall_time": _now_iso(),
+                    "torn_bytes_dropped": contents.torn_bytes,
+                }
+            )
         except BaseException:
             journal.close()
             raise
@@ -201,31 +251,59 @@ class Journal:
     def record_start(self, step: int, time_s: float) -> None:
         """Step `step`'s motions are about to be sent (durable before returning)."""
         if self.last is not None and step != self.last.step + 1:
-            raise ValueError(f"step {step} does not follow the last completed step {self.last.step}")
+            raise ValueError(
+                f"step {step} does not follow the last completed step {self.last.step}"
+            )
         if not math.isfinite(time_s):
             raise ValueError(f"non-finite time {time_s}")
-        self._append({"kind": "start", "step": int(step), "time_s": float(time_s), "wall_time": _now_iso()})
+        self._append(
+            {"kind": "start", "step": int(step), "time_s": float(time_s), "wall_time": _now_iso()}
+        )
         self.in_progress = int(step)
 
-    def record_step(self, step: int, beliefs: Iterable[Belief], time_s: float,
-                    extra: Mapping[str, Any] | None = None) -> StepRecord:
+    def record_step(
+        self,
+        step: int,
+        beliefs: Iterable[Belief],
+        time_s: float,
+        extra: Mapping[str, Any] | None = None,
+    ) -> StepRecord:
         """Append the record of completed step `step` and make it durable (flush + fsync) before
         returning. Steps must follow each other (`last.step + 1`)."""
         beliefs = tuple(beliefs)
         ids = tuple(b.robot_id for b in beliefs)
         if ids != self.header.robots:
-            raise ValueError(f"beliefs are for robots {ids}, the journal is for {self.header.robots}")
+            raise ValueError(
+                f"beliefs are for robots {ids}, the journal is for {self.header.robots}"
+            )
         if self.last is not None and step != self.last.step + 1:
-            raise ValueError(f"step {step} does not follow the last completed step {self.last.step}")
+            raise ValueError(
+                f"step {step} does not follow the last completed step {self.last.step}"
+            )
         values = [time_s] + [v for b in beliefs for v in (b.x_m, b.y_m, b.heading_rad, b.radius_m)]
         if not all(math.isfinite(v) for v in values):
             raise ValueError(f"non-finite value in step {step}: {beliefs}, time {time_s}")
-        record = StepRecord(step=int(step), time_s=float(time_s), beliefs=beliefs, wall_time=_now_iso(),
-                            extra=dict(extra or {}))
+        record = StepRecord(
+            step=int(step),
+            time_s=float(time_s),
+            beliefs=beliefs,
+            wall_time=_now_iso(),
+            extra=dict(extra or {}),
+        )
         line: dict[str, Any] = {
-            "kind": "step", "step": record.step, "time_s": record.time_s, "wall_time": record.wall_time,
-            "beliefs": {b.robot_id: {"x_m": b.x_m, "y_m": b.y_m, "heading_rad": b.heading_rad,
-                                     "radius_m": b.radius_m} for b in beliefs},
+            "kind": "step",
+            "step": record.step,
+            "time_s": record.time_s,
+            "wall_time": record.wall_time,
+            "beliefs": {
+                b.robot_id: {
+                    "x_m": b.x_m,
+                    "y_m": b.y_m,
+                    "heading_rad": b.heading_rad,
+                    "radius_m": b.radius_m,
+                }
+                for b in beliefs
+            },
         }
         if record.extra:
             line["extra"] = record.extra
@@ -239,7 +317,7 @@ class Journal:
             os.close(self._fd)  # also releases the lock
             self._fd = None
 
-    def __enter__(self) -> "Journal":
+    def __enter__(self) -> Journal:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -273,15 +351,19 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        raise JournalError(f"{path}: no journal in this folder; expected a run folder made by micad run") from None
+        raise JournalError(
+            f"{path}: no journal in this folder; expected a run folder made by micad run"
+        ) from None
     except OSError as exc:
         raise JournalError(f"{path}: cannot read ({exc.strerror})") from None
     good_length = data.rfind(b"\n") + 1
     torn = len(data) - good_length
     lines = data[:good_length].split(b"\n")[:-1]
     if not lines:
-        raise JournalError(f"{path}: no complete header line (the run was stopped before it began); "
-                           f"start a new run instead")
+        raise JournalError(
+            f"{path}: no complete header line (the run was stopped before it began); "
+            f"start a new run instead"
+        )
     header = _read_header(path, lines[0])
     steps: list[StepRecord] = []
     resumes = 0
@@ -298,20 +380,37 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
             step = r.integer(obj["step"], "step", minimum=0)
             r.number(obj["time_s"], "time_s")
             if steps and step != steps[-1].step + 1:
-                r.fail("step", f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {step}")
+                r.fail(
+                    "step",
+                    f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {step}",
+                )
             in_progress = step
             continue
         rec = _read_step(r, obj, header)
         if steps and rec.step != steps[-1].step + 1:
-            r.fail("step", f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {rec.step}")
+            r.fail(
+                "step",
+                f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {rec.step}",
+            )
         steps.append(rec)
         in_progress = None
-    return JournalContents(path=path, header=header, steps=tuple(steps), resumes=resumes,
-                           good_length=good_length, torn_bytes=torn, in_progress=in_progress)
+    return JournalContents(
+        path=path,
+        header=header,
+        steps=tuple(steps),
+        resumes=resumes,
+        good_length=good_length,
+        torn_bytes=torn,
+        in_progress=in_progress,
+    )
 
 
 def recording_name(session: int) -> str:
-    return RECORDING_NAME if session == 1 else f"{Path(RECORDING_NAME).stem}-{session}{Path(RECORDING_NAME).suffix}"
+    return (
+        RECORDING_NAME
+        if session == 1
+        else f"{Path(RECORDING_NAME).stem}-{session}{Path(RECORDING_NAME).suffix}"
+    )
 
 
 def recording_files(run_dir: str | os.PathLike) -> list[Path]:
@@ -337,19 +436,35 @@ def _parse_line(r: FieldReader, raw: bytes) -> dict:
 def _read_header(path: Path, raw: bytes) -> JournalHeader:
     r = FieldReader(f"{path}: line 1", JournalError)
     obj = _parse_line(r, raw)
-    d = r.mapping(obj, "", required=("kind", "format", "plan_name", "plan_hash", "robots", "created"),
-                  optional=("plan_file",))
+    d = r.mapping(
+        obj,
+        "",
+        required=("kind", "format", "plan_name", "plan_hash", "robots", "created"),
+        optional=("plan_file",),
+    )
     if d["kind"] != "run" or d["format"] != JOURNAL_FORMAT:
-        r.fail("format", f"expected a {JOURNAL_FORMAT} header, got kind {d['kind']!r}, format {d['format']!r}")
-    robots = tuple(r.string(x, key_path("robots", i)) for i, x in enumerate(r.sequence(d["robots"], "robots", min_length=1)))
+        r.fail(
+            "format",
+            f"expected a {JOURNAL_FORMAT} header, got kind {d['kind']!r}, format {d['format']!r}",
+        )
+    robots = tuple(
+        r.string(x, key_path("robots", i))
+        for i, x in enumerate(r.sequence(d["robots"], "robots", min_length=1))
+    )
     if not isinstance(d["plan_hash"], str):
         r.fail("plan_hash", "expected a string")
-    return JournalHeader(plan_name=r.string(d["plan_name"], "plan_name"), plan_hash=d["plan_hash"],
-                         robots=robots, created=r.string(d["created"], "created"))
+    return JournalHeader(
+        plan_name=r.string(d["plan_name"], "plan_name"),
+        plan_hash=d["plan_hash"],
+        robots=robots,
+        created=r.string(d["created"], "created"),
+    )
 
 
 def _read_step(r: FieldReader, obj: dict, header: JournalHeader) -> StepRecord:
-    d = r.mapping(obj, "", required=("kind", "step", "time_s", "beliefs"), optional=("wall_time", "extra"))
+    d = r.mapping(
+        obj, "", required=("kind", "step", "time_s", "beliefs"), optional=("wall_time", "extra")
+    )
     step = r.integer(d["step"], "step", minimum=0)
     time_s = r.number(d["time_s"], "time_s")
     bd = r.mapping(d["beliefs"], "beliefs", required=header.robots)
@@ -357,14 +472,22 @@ def _read_step(r: FieldReader, obj: dict, header: JournalHeader) -> StepRecord:
     for rid in header.robots:
         p = key_path("beliefs", rid)
         b = r.mapping(bd[rid], p, required=("x_m", "y_m", "heading_rad", "radius_m"))
-        beliefs.append(Belief(rid, r.number(b["x_m"], key_path(p, "x_m")), r.number(b["y_m"], key_path(p, "y_m")),
-                              r.number(b["heading_rad"], key_path(p, "heading_rad")),
-                              r.number(b["radius_m"], key_path(p, "radius_m"), non_negative=True)))
+        beliefs.append(
+            Belief(
+                rid,
+                r.number(b["x_m"], key_path(p, "x_m")),
+                r.number(b["y_m"], key_path(p, "y_m")),
+                r.number(b["heading_rad"], key_path(p, "heading_rad")),
+                r.number(b["radius_m"], key_path(p, "radius_m"), non_negative=True),
+            )
+        )
     extra = d.get("extra") or {}
     if not isinstance(extra, dict):
         r.fail("extra", "expected a mapping")
     wall = d.get("wall_time") or ""
-    return StepRecord(step=step, time_s=time_s, beliefs=tuple(beliefs), wall_time=str(wall), extra=extra)
+    return StepRecord(
+        step=step, time_s=time_s, beliefs=tuple(beliefs), wall_time=str(wall), extra=extra
+    )
 
 
 def _new_dir(root: Path, name: str) -> Path:
@@ -395,4 +518,4 @@ def _fsync_dir(path: Path) -> None:
 
 
 def _now_iso() -> str:
-    return datetime.now(timezone.utc).isoformat()
+    return datetime.now(UTC).isoformat()

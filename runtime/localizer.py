@@ -11,6 +11,7 @@ the executive injects another clock); a localizer converts its frame timestamps 
 
 This issue ships `NullLocalizer` (open loop); the IR-LED localizer of the next stage plugs in here.
 """
+
 from __future__ import annotations
 
 import math

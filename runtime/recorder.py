@@ -28,15 +28,17 @@ logger, say) may call any method; it logs at the step set last with `set_step`.
 
 Units: metres and radians, as everywhere; the 2D view shows rerun's screen axes (y down).
 """
+
 from __future__ import annotations
 
 import math
 import threading
 import time
 import uuid
+from collections.abc import Callable, Mapping, Sequence
 from datetime import timedelta
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
@@ -99,9 +101,17 @@ class Recorder:
     passes `start_s = clock() - last_time_s` so that its time line continues.
     """
 
-    def __init__(self, path: str | Path, *, run_name: str, robot_ids: Sequence[str],
-                 clock: Callable[[], float] = time.monotonic, start_s: float | None = None,
-                 application_id: str = APPLICATION_ID, flush_tick_s: float = FLUSH_TICK_S) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        run_name: str,
+        robot_ids: Sequence[str],
+        clock: Callable[[], float] = time.monotonic,
+        start_s: float | None = None,
+        application_id: str = APPLICATION_ID,
+        flush_tick_s: float = FLUSH_TICK_S,
+    ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.robot_ids = tuple(robot_ids)
@@ -115,8 +125,10 @@ class Recorder:
         self._micads: tuple[np.ndarray, float] | None = None  # centres (object frame), radius
         self._robot_radius_m = 0.2
         self._rec = rr.RecordingStream(
-            application_id, recording_id=uuid.uuid4(),
-            batcher_config=rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=flush_tick_s)))
+            application_id,
+            recording_id=uuid.uuid4(),
+            batcher_config=rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=flush_tick_s)),
+        )
         self._rec.save(self.path)
         self._rec.send_recording_name(run_name)
         self._blueprint_sent = False
@@ -148,32 +160,67 @@ class Recorder:
                 self._rec.log(path, *archetypes, static=True)
 
     # -- the plan (static) ---------------------------------------------------------------------
-    def log_plan(self, plan: "Plan", *, plan_name: str) -> None:
+    def log_plan(self, plan: Plan, *, plan_name: str) -> None:
         """Workspace, obstacles, planned path and the MICaDs along it; the recording properties."""
         scene = plan.scene
         self._object = np.asarray(scene.object.vertices, dtype=float)
         self._micads = (np.asarray(plan.micads.centers, dtype=float), float(plan.micads.radius_m))
         self._robot_radius_m = float(scene.robot_radius_m)
         with self._lock:
-            self._rec.send_property(PROPERTIES, rr.AnyValues(
-                plan_name=plan_name, plan_hash=plan.hash, scene=scene.name, steps=len(plan.steps),
-                robots=list(self.robot_ids), run_name=self.run_name, margin_m=float(plan.margin_m),
-                micad_radius_m=float(plan.micads.radius_m), robot_radius_m=self._robot_radius_m))
+            self._rec.send_property(
+                PROPERTIES,
+                rr.AnyValues(
+                    plan_name=plan_name,
+                    plan_hash=plan.hash,
+                    scene=scene.name,
+                    steps=len(plan.steps),
+                    robots=list(self.robot_ids),
+                    run_name=self.run_name,
+                    margin_m=float(plan.margin_m),
+                    micad_radius_m=float(plan.micads.radius_m),
+                    robot_radius_m=self._robot_radius_m,
+                ),
+            )
         x0, y0, x1, y1 = scene.workspace
-        self._log_static("world/workspace", rr.LineStrips2D(
-            [closed(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float))], colors=[(90, 90, 90)]))
+        self._log_static(
+            "world/workspace",
+            rr.LineStrips2D(
+                [closed(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float))],
+                colors=[(90, 90, 90)],
+            ),
+        )
         if scene.obstacles:
-            self._log_static("world/obstacles", rr.LineStrips2D(
-                [closed(o.array()) for o in scene.obstacles], labels=[o.name for o in scene.obstacles],
-                colors=[_OBSTACLE_COLOR]))
+            self._log_static(
+                "world/obstacles",
+                rr.LineStrips2D(
+                    [closed(o.array()) for o in scene.obstacles],
+                    labels=[o.name for o in scene.obstacles],
+                    colors=[_OBSTACLE_COLOR],
+                ),
+            )
         if plan.path:
-            self._log_static("world/plan/path", rr.LineStrips2D(
-                [np.asarray([(p[0], p[1]) for p in plan.path], dtype=float)], colors=[(120, 120, 220)]))
-        centres = np.vstack([to_world(s.object, self._micads[0]) for s in plan.steps]) if plan.steps else np.zeros((0, 2))
+            self._log_static(
+                "world/plan/path",
+                rr.LineStrips2D(
+                    [np.asarray([(p[0], p[1]) for p in plan.path], dtype=float)],
+                    colors=[(120, 120, 220)],
+                ),
+            )
+        centres = (
+            np.vstack([to_world(s.object, self._micads[0]) for s in plan.steps])
+            if plan.steps
+            else np.zeros((0, 2))
+        )
         r = self._micads[1]
-        self._log_static("world/plan/micads", rr.Ellipses2D(
-            centers=centres, half_sizes=np.full((len(centres), 2), r),
-            colors=[_ROBOT_COLORS[i % 3] + (60,) for i in range(len(centres))], line_radii=0.002))
+        self._log_static(
+            "world/plan/micads",
+            rr.Ellipses2D(
+                centers=centres,
+                half_sizes=np.full((len(centres), 2), r),
+                colors=[_ROBOT_COLORS[i % 3] + (60,) for i in range(len(centres))],
+                line_radii=0.002,
+            ),
+        )
         self._send_blueprint()
 
     def _send_blueprint(self) -> None:
@@ -182,24 +229,41 @@ class Recorder:
         with self._lock:
             if not self._blueprint_sent and not self._closed:
                 self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-                self._rec.send_blueprint(blueprint(self.robot_ids), make_active=False, make_default=True)
+                self._rec.send_blueprint(
+                    blueprint(self.robot_ids), make_active=False, make_default=True
+                )
                 self._blueprint_sent = True
 
     # -- per step ------------------------------------------------------------------------------
-    def log_step(self, step: int, *, object_pose: Pose, targets: Sequence[Point], kind: str = "push",
-                 steps: int | None = None) -> None:
+    def log_step(
+        self,
+        step: int,
+        *,
+        object_pose: Pose,
+        targets: Sequence[Point],
+        kind: str = "push",
+        steps: int | None = None,
+    ) -> None:
         """Step `step` begins: the nominal object pose, its MICaDs and each robot's target
         (`targets[i]` for `robot_ids[i]`)."""
         self.set_step(step)
         pose = tuple(float(v) for v in object_pose)
         parts: list[Any] = [rr.AnyValues(x_m=pose[0], y_m=pose[1], theta_rad=pose[2])]
         if self._object is not None:
-            parts.append(rr.LineStrips2D([closed(to_world(pose, self._object))], colors=[_OBJECT_COLOR]))
+            parts.append(
+                rr.LineStrips2D([closed(to_world(pose, self._object))], colors=[_OBJECT_COLOR])
+            )
         self._log("world/object/nominal", *parts)
         if self._micads is not None:
             c = to_world(pose, self._micads[0])
-            self._log("world/object/micads", rr.Ellipses2D(
-                centers=c, half_sizes=np.full((len(c), 2), self._micads[1]), colors=list(_ROBOT_COLORS[:len(c)])))
+            self._log(
+                "world/object/micads",
+                rr.Ellipses2D(
+                    centers=c,
+                    half_sizes=np.full((len(c), 2), self._micads[1]),
+                    colors=list(_ROBOT_COLORS[: len(c)]),
+                ),
+            )
         if len(targets) != len(self.robot_ids):
             raise ValueError(f"{len(targets)} targets for {len(self.robot_ids)} robots")
         for rid, t in zip(self.robot_ids, targets):
@@ -210,16 +274,21 @@ class Recorder:
     def log_progress(self, steps_done: int, steps: int, *, flush: bool = True) -> None:
         """`steps_done` of `steps` completed (after the barrier); flushes to the file by default so
         a killed run keeps every completed step in its recording."""
-        self._log("plots/progress", rr.Scalars(steps_done / steps if steps else 0.0),
-                  rr.AnyValues(steps_done=int(steps_done), steps=int(steps)))
+        self._log(
+            "plots/progress",
+            rr.Scalars(steps_done / steps if steps else 0.0),
+            rr.AnyValues(steps_done=int(steps_done), steps=int(steps)),
+        )
         if flush:
             self.flush()
 
     def log_target(self, robot_id: str, target: Point) -> None:
         x, y = (float(v) for v in target)
-        self._log(f"world/robots/{robot_id}/target",
-                  rr.Points2D([[x, y]], radii=0.01, colors=[self._color(robot_id)], labels=[robot_id]),
-                  rr.AnyValues(x_m=x, y_m=y))
+        self._log(
+            f"world/robots/{robot_id}/target",
+            rr.Points2D([[x, y]], radii=0.01, colors=[self._color(robot_id)], labels=[robot_id]),
+            rr.AnyValues(x_m=x, y_m=y),
+        )
 
     def log_belief(self, robot_id: str, pose: Pose, radius_m: float) -> None:
         """The believed pose (x_m, y_m, heading_rad) and uncertainty disc of one robot."""
@@ -227,15 +296,27 @@ class Recorder:
         r = float(radius_m)
         arrow = self._robot_radius_m
         color = self._color(robot_id)
-        self._log(f"world/robots/{robot_id}/believed",
-                  rr.Ellipses2D(centers=[[x, y]], half_sizes=[[r, r]], colors=[color]),
-                  rr.Arrows2D(origins=[[x, y]], vectors=[[arrow * math.cos(th), arrow * math.sin(th)]],
-                              colors=[color]),
-                  rr.AnyValues(x_m=x, y_m=y, heading_rad=th, radius_m=r))
+        self._log(
+            f"world/robots/{robot_id}/believed",
+            rr.Ellipses2D(centers=[[x, y]], half_sizes=[[r, r]], colors=[color]),
+            rr.Arrows2D(
+                origins=[[x, y]],
+                vectors=[[arrow * math.cos(th), arrow * math.sin(th)]],
+                colors=[color],
+            ),
+            rr.AnyValues(x_m=x, y_m=y, heading_rad=th, radius_m=r),
+        )
         self._log(f"plots/disc_radius/{robot_id}", rr.Scalars(r))
 
-    def log_fix(self, robot_id: str, status: str, reason: str, *, fix_xy: Point | None = None,
-                bound_m: float | None = None) -> None:
+    def log_fix(
+        self,
+        robot_id: str,
+        status: str,
+        reason: str,
+        *,
+        fix_xy: Point | None = None,
+        bound_m: float | None = None,
+    ) -> None:
         """What became of a fix request (`status`: accepted, rejected, none, held, pause) and why.
         Rejections are warnings in the event log."""
         level = {"accepted": "INFO", "rejected": "WARN", "pause": "ERROR"}.get(status, "DEBUG")
@@ -243,20 +324,32 @@ class Recorder:
         if fix_xy is not None:
             x, y = (float(v) for v in fix_xy)
             b = float(bound_m or 0.0)
-            self._log(f"world/robots/{robot_id}/fix",
-                      rr.Points2D([[x, y]], radii=0.008, colors=[self._color(robot_id)]),
-                      rr.Ellipses2D(centers=[[x, y]], half_sizes=[[b, b]], colors=[self._color(robot_id)]),
-                      rr.AnyValues(x_m=x, y_m=y, bound_m=b, status=status))
+            self._log(
+                f"world/robots/{robot_id}/fix",
+                rr.Points2D([[x, y]], radii=0.008, colors=[self._color(robot_id)]),
+                rr.Ellipses2D(
+                    centers=[[x, y]], half_sizes=[[b, b]], colors=[self._color(robot_id)]
+                ),
+                rr.AnyValues(x_m=x, y_m=y, bound_m=b, status=status),
+            )
             fields.update(fix_x_m=x, fix_y_m=y, fix_bound_m=b)
-        self.log_event(f"{robot_id}: fix {status}: {reason}", level=level, kind=f"fix-{status}", **fields)
+        self.log_event(
+            f"{robot_id}: fix {status}: {reason}", level=level, kind=f"fix-{status}", **fields
+        )
 
     # -- robots' traffic -----------------------------------------------------------------------
     def log_command(self, robot_id: str, text: str, *, raw: bytes | None = None) -> None:
         """A command sent to a robot, as text (`turn(0.5236 rad)`) and optionally its bytes."""
         self._log(f"robots/{robot_id}/commands", rr.TextLog(_with_raw(text, raw), level="DEBUG"))
 
-    def log_reply(self, robot_id: str, text: str, *, fields: Mapping[str, Any] | None = None,
-                  raw: bytes | None = None) -> None:
+    def log_reply(
+        self,
+        robot_id: str,
+        text: str,
+        *,
+        fields: Mapping[str, Any] | None = None,
+        raw: bytes | None = None,
+    ) -> None:
         """A reply from a robot; `fields` (numbers, strings, booleans) are stored as values too."""
         parts: list[Any] = [rr.TextLog(_with_raw(text, raw), level="DEBUG")]
         values = {k: v for k, v in (fields or {}).items() if isinstance(v, (bool, int, float, str))}
@@ -265,7 +358,9 @@ class Recorder:
         self._log(f"robots/{robot_id}/replies", *parts)
 
     # -- events --------------------------------------------------------------------------------
-    def log_event(self, text: str, *, level: str = "INFO", kind: str = "event", **fields: Any) -> None:
+    def log_event(
+        self, text: str, *, level: str = "INFO", kind: str = "event", **fields: Any
+    ) -> None:
         """A line of the event log; `kind` and `fields` (plain values) are stored for review."""
         if level not in LEVELS:
             raise ValueError(f"level {level!r} is not one of {LEVELS}")
@@ -277,14 +372,22 @@ class Recorder:
         canceled) with its reason; flushed to the file at once."""
         level = {"failed": "ERROR", "paused": "WARN", "canceled": "WARN"}.get(to_state, "INFO")
         self._log("state", rr.StateChange(state=to_state))
-        self.log_event(f"state {from_state or '-'} -> {to_state}: {reason}", level=level, kind="state",
-                       from_state=from_state or "", to_state=to_state, reason=reason)
+        self.log_event(
+            f"state {from_state or '-'} -> {to_state}: {reason}",
+            level=level,
+            kind="state",
+            from_state=from_state or "",
+            to_state=to_state,
+            reason=reason,
+        )
         self.flush()  # the reason for a pause or failure must survive whatever happens next
 
     def log_summary(self, summary: Mapping[str, Any]) -> None:
         """The run's end (state, steps done, errors...): static values under `summary` and an event.
         Nested mappings are flattened with dots (`sim.object_final_error_m`)."""
-        flat = {k: v for k, v in _flatten(summary).items() if isinstance(v, (bool, int, float, str))}
+        flat = {
+            k: v for k, v in _flatten(summary).items() if isinstance(v, (bool, int, float, str))
+        }
         self._log_static("summary", rr.AnyValues(**flat))
         self.log_event("summary: " + ", ".join(f"{k}={v}" for k, v in flat.items()), kind="summary")
 
@@ -293,16 +396,25 @@ class Recorder:
         x, y, th = (float(v) for v in pose)
         parts: list[Any] = [rr.AnyValues(x_m=x, y_m=y, theta_rad=th)]
         if self._object is not None:
-            parts.append(rr.LineStrips2D([closed(to_world((x, y, th), self._object))], colors=[_SIM_COLOR]))
+            parts.append(
+                rr.LineStrips2D([closed(to_world((x, y, th), self._object))], colors=[_SIM_COLOR])
+            )
         self._log("sim/object", *parts, time_s=time_s)
 
     def log_sim_robot(self, robot_id: str, pose: Pose, *, time_s: float | None = None) -> None:
         x, y, th = (float(v) for v in pose)
         r = self._robot_radius_m
-        self._log(f"sim/robots/{robot_id}",
-                  rr.Ellipses2D(centers=[[x, y]], half_sizes=[[r, r]], colors=[_SIM_COLOR]),
-                  rr.Arrows2D(origins=[[x, y]], vectors=[[r * math.cos(th), r * math.sin(th)]], colors=[_SIM_COLOR]),
-                  rr.AnyValues(x_m=x, y_m=y, heading_rad=th), time_s=time_s)
+        self._log(
+            f"sim/robots/{robot_id}",
+            rr.Ellipses2D(centers=[[x, y]], half_sizes=[[r, r]], colors=[_SIM_COLOR]),
+            rr.Arrows2D(
+                origins=[[x, y]],
+                vectors=[[r * math.cos(th), r * math.sin(th)]],
+                colors=[_SIM_COLOR],
+            ),
+            rr.AnyValues(x_m=x, y_m=y, heading_rad=th),
+            time_s=time_s,
+        )
 
     # -- closing -------------------------------------------------------------------------------
     def flush(self, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
@@ -324,7 +436,7 @@ class Recorder:
             finally:
                 self._rec.disconnect()
 
-    def __enter__(self) -> "Recorder":
+    def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, *exc: object) -> None:

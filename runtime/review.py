@@ -5,6 +5,7 @@ A run killed with SIGKILL leaves a file without rerun's footer, possibly with a 
 message; such a file is first salvaged with the rerun CLI shipped with rerun-sdk
 (`rerun rrd merge --continue-on-error`) into a temporary copy, and the review says it was cut short.
 """
+
 from __future__ import annotations
 
 import os
@@ -12,9 +13,10 @@ import subprocess
 import sys
 import tempfile
 import warnings
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any
 
 import pyarrow as pa
 
@@ -111,11 +113,15 @@ def _read_one(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
         with tempfile.TemporaryDirectory(prefix="micad-review-") as tmp:
             salvaged = Path(tmp) / "salvaged.rrd"
             if not _salvage(path, salvaged):
-                raise ReviewError(f"{path}: not a readable rerun recording ({_one_line(first)})") from None
+                raise ReviewError(
+                    f"{path}: not a readable rerun recording ({_one_line(first)})"
+                ) from None
             try:
                 rows, props, _ = _read(salvaged)
             except (RuntimeError, ValueError, OSError):
-                raise ReviewError(f"{path}: not a readable rerun recording ({_one_line(first)})") from None
+                raise ReviewError(
+                    f"{path}: not a readable rerun recording ({_one_line(first)})"
+                ) from None
             return rows, props, True
 
 
@@ -124,23 +130,45 @@ def review_recording(path: str | os.PathLike) -> RunReview:
     rows, props, truncated = read_rows(path)
     meta = props.get(PROPERTIES)
     if meta is None:
-        raise ReviewError(f"{path}: not a micad run recording (no `{PROPERTIES}` properties: the plan "
-                          f"was never logged)")
+        raise ReviewError(
+            f"{path}: not a micad run recording (no `{PROPERTIES}` properties: the plan "
+            f"was never logged)"
+        )
     info = props.get("", {})
     times = [r.time_s for r in rows if r.time_s is not None]
     events = [r for r in rows if r.entity == "events"]
     state_changes = tuple(
-        {"step": r.step, "time_s": r.time_s, "from": r.values.get("from_state") or None,
-         "to": r.values.get("to_state"), "reason": r.values.get("reason")}
-        for r in events if r.values.get("kind") == "state")
+        {
+            "step": r.step,
+            "time_s": r.time_s,
+            "from": r.values.get("from_state") or None,
+            "to": r.values.get("to_state"),
+            "reason": r.values.get("reason"),
+        }
+        for r in events
+        if r.values.get("kind") == "state"
+    )
     rejected = tuple(
-        {"step": r.step, "time_s": r.time_s, "robot_id": r.values.get("robot_id"),
-         "reason": r.values.get("TextLog:text")}
-        for r in events if r.values.get("kind") == "fix-rejected")
-    warns = tuple(f"step {r.step}: {r.values.get('TextLog:text')}" for r in events
-                  if r.values.get("TextLog:level") in ("WARN", "ERROR", "CRITICAL")
-                  and r.values.get("kind") not in ("fix-rejected", "state"))
-    done = [r.values["steps_done"] for r in rows if r.entity == "plots/progress" and "steps_done" in r.values]
+        {
+            "step": r.step,
+            "time_s": r.time_s,
+            "robot_id": r.values.get("robot_id"),
+            "reason": r.values.get("TextLog:text"),
+        }
+        for r in events
+        if r.values.get("kind") == "fix-rejected"
+    )
+    warns = tuple(
+        f"step {r.step}: {r.values.get('TextLog:text')}"
+        for r in events
+        if r.values.get("TextLog:level") in ("WARN", "ERROR", "CRITICAL")
+        and r.values.get("kind") not in ("fix-rejected", "state")
+    )
+    done = [
+        r.values["steps_done"]
+        for r in rows
+        if r.entity == "plots/progress" and "steps_done" in r.values
+    ]
     radii: dict[str, float] = {}
     for r in rows:
         if r.entity.startswith("plots/disc_radius/") and "Scalars:scalars" in r.values:
@@ -154,31 +182,52 @@ def review_recording(path: str | os.PathLike) -> RunReview:
     final = {k: v for k, v in summary.items() if not k.startswith("sim.")}
     state = state_changes[-1]["to"] if state_changes else final.get("state")
     return RunReview(
-        path=str(path), run_name=info.get("RecordingInfo:name"), plan_name=meta.get("plan_name"),
-        plan_hash=meta.get("plan_hash"), scene=meta.get("scene"), robots=tuple(meta.get("robots") or ()),
-        steps=meta.get("steps"), steps_done=int(max(done)) if done else 0,
-        duration_s=max(times) if times else 0.0, state=state, state_changes=state_changes,
-        rejected_fixes=rejected, warnings=warns, max_disc_radius_m=radii, final=final, sim_final=sim_final,
-        truncated=truncated, entities=tuple(sorted({r.entity for r in rows})))
+        path=str(path),
+        run_name=info.get("RecordingInfo:name"),
+        plan_name=meta.get("plan_name"),
+        plan_hash=meta.get("plan_hash"),
+        scene=meta.get("scene"),
+        robots=tuple(meta.get("robots") or ()),
+        steps=meta.get("steps"),
+        steps_done=int(max(done)) if done else 0,
+        duration_s=max(times) if times else 0.0,
+        state=state,
+        state_changes=state_changes,
+        rejected_fixes=rejected,
+        warnings=warns,
+        max_disc_radius_m=radii,
+        final=final,
+        sim_final=sim_final,
+        truncated=truncated,
+        entities=tuple(sorted({r.entity for r in rows})),
+    )
 
 
 def format_review(rv: RunReview) -> str:
     """The review as text for a person."""
-    lines = [f"recording: {rv.path}" + ("  (cut short: the run was killed; showing what was saved)"
-                                        if rv.truncated else "")]
+    lines = [
+        f"recording: {rv.path}"
+        + ("  (cut short: the run was killed; showing what was saved)" if rv.truncated else "")
+    ]
     lines.append(f"run:       {rv.run_name or '?'}")
-    lines.append(f"plan:      {rv.plan_name or '?'} (scene {rv.scene or '?'}, hash {(rv.plan_hash or '?')[:12]})")
+    lines.append(
+        f"plan:      {rv.plan_name or '?'} (scene {rv.scene or '?'}, hash {(rv.plan_hash or '?')[:12]})"
+    )
     lines.append(f"robots:    {', '.join(rv.robots) or '?'}")
     of = f"/{rv.steps}" if rv.steps is not None else ""
     lines.append(f"steps:     {rv.steps_done}{of} done")
     lines.append(f"duration:  {rv.duration_s:.1f} s")
     lines.append(f"state:     {rv.state or 'unknown (no state logged)'}")
     if rv.max_disc_radius_m:
-        lines.append("max disc:  " + ", ".join(f"{k} {v:.4f} m" for k, v in rv.max_disc_radius_m.items()))
+        lines.append(
+            "max disc:  " + ", ".join(f"{k} {v:.4f} m" for k, v in rv.max_disc_radius_m.items())
+        )
     if rv.state_changes:
         lines.append("state changes:")
         for c in rv.state_changes:
-            lines.append(f"  {c['time_s']:8.2f} s  step {c['step']:>4}  {c['from'] or '-'} -> {c['to']}: {c['reason']}")
+            lines.append(
+                f"  {c['time_s']:8.2f} s  step {c['step']:>4}  {c['from'] or '-'} -> {c['to']}: {c['reason']}"
+            )
     lines.append(f"rejected fixes: {len(rv.rejected_fixes)}")
     for f in rv.rejected_fixes:
         lines.append(f"  {f['time_s']:8.2f} s  step {f['step']:>4}  {f['reason']}")
@@ -188,13 +237,18 @@ def format_review(rv: RunReview) -> str:
         if len(rv.warnings) > 20:
             lines.append(f"  ... and {len(rv.warnings) - 20} more")
     if rv.sim_final:
-        lines.append("simulation (ground truth): " + ", ".join(f"{k} = {_fmt(v)}" for k, v in rv.sim_final.items()))
+        lines.append(
+            "simulation (ground truth): "
+            + ", ".join(f"{k} = {_fmt(v)}" for k, v in rv.sim_final.items())
+        )
     elif not rv.final:
         lines.append("final errors: not recorded (the run did not finish)")
     return "\n".join(lines)
 
 
-def display_available(env: Mapping[str, str] | None = None, platform: str | None = None) -> tuple[bool, str]:
+def display_available(
+    env: Mapping[str, str] | None = None, platform: str | None = None
+) -> tuple[bool, str]:
     """(True, "") when a viewer window can be shown here, else (False, why not)."""
     env = os.environ if env is None else env
     platform = sys.platform if platform is None else platform
@@ -202,8 +256,10 @@ def display_available(env: Mapping[str, str] | None = None, platform: str | None
         return True, ""
     if env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"):
         return True, ""
-    return False, ("no display (DISPLAY and WAYLAND_DISPLAY are unset); copy the recording to a machine "
-                   "with a screen and run `rerun FILE`")
+    return False, (
+        "no display (DISPLAY and WAYLAND_DISPLAY are unset); copy the recording to a machine "
+        "with a screen and run `rerun FILE`"
+    )
 
 
 def viewer_command(path: str | os.PathLike) -> list[str]:
@@ -213,8 +269,13 @@ def viewer_command(path: str | os.PathLike) -> list[str]:
 
 def open_viewer(path: str | os.PathLike) -> subprocess.Popen:
     """Start the viewer on `path`, detached from this process."""
-    return subprocess.Popen(viewer_command(path), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    return subprocess.Popen(
+        viewer_command(path),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
 
 
 # -- reading ------------------------------------------------------------------------------------
@@ -287,10 +348,26 @@ def _order(row_id: Any) -> bytes:
 
 
 def _salvage(src: Path, dst: Path) -> bool:
-    cmd = [sys.executable, "-m", "rerun_cli", "rrd", "merge", "--continue-on-error", str(src), "-o", str(dst)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "rerun_cli",
+        "rrd",
+        "merge",
+        "--continue-on-error",
+        str(src),
+        "-o",
+        str(dst),
+    ]
     try:
-        done = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                              timeout=SALVAGE_TIMEOUT_S, check=False)
+        done = subprocess.run(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            timeout=SALVAGE_TIMEOUT_S,
+            check=False,
+        )
     except (OSError, subprocess.TimeoutExpired):
         return False
     return done.returncode == 0 and dst.is_file()

@@ -13,14 +13,21 @@ in-process when a lost robot reconnects). `completed`: every step done. `failed`
 fault the run cannot recover from. `canceled`: stopped by the operator (Ctrl-C, SIGTERM).
 Every change is recorded (`Recorder.log_state`) with its reason.
 """
+
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 QUEUED, UNDERWAY, PAUSED, COMPLETED, FAILED, CANCELED = (
-    "queued", "underway", "paused", "completed", "failed", "canceled")
+    "queued",
+    "underway",
+    "paused",
+    "completed",
+    "failed",
+    "canceled",
+)
 STATES = (QUEUED, UNDERWAY, PAUSED, COMPLETED, FAILED, CANCELED)
 FINAL = (COMPLETED, FAILED, CANCELED)
 _ALLOWED = {
@@ -45,8 +52,11 @@ class TaskState:
     `on_change(from_state, to_state, reason)` is the recorder's `log_state` (or None).
     """
 
-    def __init__(self, on_change: Callable[[str | None, str, str], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        on_change: Callable[[str | None, str, str], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         self.state: str | None = None
         self.reason = ""
         self.history: list[StateChange] = []

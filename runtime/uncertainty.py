@@ -5,6 +5,7 @@ accepted localizer fix) plus a disc around the believed position that bounds the
 After every motion the disc grows by the odometry error model; an accepted fix moves the centre
 to the fix and shrinks the radius to the fix's own bound (see `runtime/gating.py` for when).
 """
+
 from __future__ import annotations
 
 import math
@@ -38,8 +39,11 @@ class OdometryErrorModel:
     initial_m: float = 0.0
 
     def growth_m(self, distance_m: float, angle_rad: float) -> float:
-        return (self.growth_per_m * abs(distance_m) + self.growth_per_rad * abs(angle_rad)
-                + self.growth_per_step_m)
+        return (
+            self.growth_per_m * abs(distance_m)
+            + self.growth_per_rad * abs(angle_rad)
+            + self.growth_per_step_m
+        )
 
 
 @dataclass(frozen=True)
@@ -65,20 +69,36 @@ class Belief:
         """True when (x_m, y_m) lies inside the disc or on its boundary."""
         return self.distance_to(x_m, y_m) <= self.radius_m
 
-    def moved(self, x_m: float, y_m: float, heading_rad: float, *, distance_m: float, angle_rad: float,
-              model: OdometryErrorModel) -> "Belief":
+    def moved(
+        self,
+        x_m: float,
+        y_m: float,
+        heading_rad: float,
+        *,
+        distance_m: float,
+        angle_rad: float,
+        model: OdometryErrorModel,
+    ) -> Belief:
         """The belief after one step: the pose odometry now reports, the disc grown by the model
         for `distance_m` driven and `angle_rad` turned."""
-        return replace(self, x_m=float(x_m), y_m=float(y_m), heading_rad=float(heading_rad),
-                       radius_m=self.radius_m + model.growth_m(distance_m, angle_rad))
+        return replace(
+            self,
+            x_m=float(x_m),
+            y_m=float(y_m),
+            heading_rad=float(heading_rad),
+            radius_m=self.radius_m + model.growth_m(distance_m, angle_rad),
+        )
 
-    def fixed(self, fix: "Fix") -> "Belief":
+    def fixed(self, fix: Fix) -> Belief:
         """The belief after accepting `fix`: centre and heading from the fix, radius = its bound."""
-        return replace(self, x_m=fix.x_m, y_m=fix.y_m, heading_rad=fix.heading_rad, radius_m=fix.bound_m)
+        return replace(
+            self, x_m=fix.x_m, y_m=fix.y_m, heading_rad=fix.heading_rad, radius_m=fix.bound_m
+        )
 
 
-def initial_belief(robot_id: str, x_m: float, y_m: float, heading_rad: float,
-                   model: OdometryErrorModel) -> Belief:
+def initial_belief(
+    robot_id: str, x_m: float, y_m: float, heading_rad: float, model: OdometryErrorModel
+) -> Belief:
     """The belief at the start of a run: the robot stands where the plan's first step says, up to
     the placement error `model.initial_m`."""
     return Belief(robot_id, float(x_m), float(y_m), float(heading_rad), model.initial_m)

@@ -1,5 +1,6 @@
 """Layers point down: plans, calibration and drivers/scout import nothing else of the project,
 drivers/sim only plans, and the planner imports no OpenCV, rerun or robot code."""
+
 from __future__ import annotations
 
 import ast
@@ -34,7 +35,9 @@ def imported_roots(path: Path) -> set[str]:
 def test_layer_imports_only_what_lies_below_it(layer):
     for path in (ROOT / layer).rglob("*.py"):
         project = imported_roots(path) & PROJECT
-        assert project <= ALLOWED[layer], f"{path.relative_to(ROOT)} imports {sorted(project - ALLOWED[layer])}"
+        assert project <= ALLOWED[layer], (
+            f"{path.relative_to(ROOT)} imports {sorted(project - ALLOWED[layer])}"
+        )
         if layer == "drivers/scout":
             text = path.read_text(encoding="utf-8")
             assert "drivers.sim" not in text, f"{path.relative_to(ROOT)} reaches into the simulator"

@@ -13,6 +13,7 @@ feed garbage to the motors. Loopback by default; any other address must be asked
   zr: 120 s, others 2 s), so a reply the base never sends does not shift the matching.
 * Losing the serial line ends `serve()` with `LinkLost` (let the service manager restart it).
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -49,7 +50,7 @@ def _deadline_s(frame: Frame) -> float:
 
 
 class _Controller(asyncio.Protocol):
-    def __init__(self, bridge: "ScoutBridge"):
+    def __init__(self, bridge: ScoutBridge):
         self.bridge = bridge
         self.transport: asyncio.Transport | None = None
         self.parser = FrameParser()
@@ -82,7 +83,9 @@ class ScoutBridge:
     serial line is lost (raises `LinkLost`) or `close()` is called.
     """
 
-    def __init__(self, serial_url: str, *, baud: int = 38400, host: str = "127.0.0.1", port: int = 65001):
+    def __init__(
+        self, serial_url: str, *, baud: int = 38400, host: str = "127.0.0.1", port: int = 65001
+    ):
         self.serial_url, self.baud, self.host, self.port = serial_url, baud, host, port
         self._serial: serial.SerialBase | None = None
         self._server: asyncio.AbstractServer | None = None
@@ -111,15 +114,21 @@ class ScoutBridge:
         if "://" not in self.serial_url:
             kwargs["exclusive"] = True
         try:
-            self._serial = await loop.run_in_executor(None, lambda: serial.serial_for_url(self.serial_url, **kwargs))
+            self._serial = await loop.run_in_executor(
+                None, lambda: serial.serial_for_url(self.serial_url, **kwargs)
+            )
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise LinkLost(f"{self.serial_url}: cannot open the base's serial line ({exc})") from None
+            raise LinkLost(
+                f"{self.serial_url}: cannot open the base's serial line ({exc})"
+            ) from None
         loop.add_reader(self._serial.fileno(), self._on_serial)
         try:
             self._server = await loop.create_server(self._admission.factory, self.host, self.port)
         except OSError as exc:
             self._close_serial()
-            raise LinkLost(f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc})") from None
+            raise LinkLost(
+                f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc})"
+            ) from None
         self.port = self._server.sockets[0].getsockname()[1]
         log.info("relaying %s <-> %s:%d", self.serial_url, self.host, self.port)
 

@@ -40,6 +40,7 @@ Errors (from `drivers/scout/errors.py`, importable from here; all are `ScoutErro
 carry), `SettingsError` (bad URL or setting) exit 2; `LinkLost`, `ReplyTimeout`,
 `CommandRejected` (NAK), `MotionTimeout` (`.state`: the last state seen) exit 3.
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -47,21 +48,51 @@ import logging
 import math
 import re
 import socket
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import serial
 
-from drivers.scout.errors import (CommandRangeError, CommandRejected, LinkLost, MotionTimeout,
-                                  ProtocolError, ReplyTimeout, ScoutError, SettingsError)
-from drivers.scout.protocol import (INCH_M, NOMADIC_TRACK_WIDTH_M, Command, FrameParser, Nak, Reply,
-                                    StatePacket, command, decode_reply, expected_reply_type,
-                                    m_to_tenth_inch, rad_to_tenth_degree)
+from drivers.scout.errors import (
+    CommandRangeError,
+    CommandRejected,
+    LinkLost,
+    MotionTimeout,
+    ProtocolError,
+    ReplyTimeout,
+    ScoutError,
+    SettingsError,
+)
+from drivers.scout.protocol import (
+    INCH_M,
+    NOMADIC_TRACK_WIDTH_M,
+    Command,
+    FrameParser,
+    Nak,
+    Reply,
+    StatePacket,
+    command,
+    decode_reply,
+    expected_reply_type,
+    m_to_tenth_inch,
+    rad_to_tenth_degree,
+)
 from drivers.scout.state import ScoutState
 
-__all__ = ["ScoutClient", "ScoutState", "ScoutError", "ProtocolError", "LinkLost", "ReplyTimeout",
-           "CommandRejected", "MotionTimeout", "CommandRangeError", "SettingsError",
-           "DEFAULT_TCP_PORT", "normalise_url"]
+__all__ = [
+    "ScoutClient",
+    "ScoutState",
+    "ScoutError",
+    "ProtocolError",
+    "LinkLost",
+    "ReplyTimeout",
+    "CommandRejected",
+    "MotionTimeout",
+    "CommandRangeError",
+    "SettingsError",
+    "DEFAULT_TCP_PORT",
+    "normalise_url",
+]
 
 log = logging.getLogger("micad.scout")
 
@@ -126,15 +157,27 @@ class ScoutClient:
     `on_traffic` (observer of every command and reply), `name` (for messages).
     """
 
-    def __init__(self, url: str, *, wheel_order: str = "right-first",
-                 track_width_m: float = NOMADIC_TRACK_WIDTH_M, baud: int = 38400,
-                 reply_timeout_s: float = 1.0, connect_timeout_s: float = 10.0,
-                 zero_timeout_s: float = 120.0, on_traffic: Traffic | None = None,
-                 name: str | None = None):
+    def __init__(
+        self,
+        url: str,
+        *,
+        wheel_order: str = "right-first",
+        track_width_m: float = NOMADIC_TRACK_WIDTH_M,
+        baud: int = 38400,
+        reply_timeout_s: float = 1.0,
+        connect_timeout_s: float = 10.0,
+        zero_timeout_s: float = 120.0,
+        on_traffic: Traffic | None = None,
+        name: str | None = None,
+    ):
         if wheel_order not in WHEEL_ORDERS:
-            raise SettingsError(f"wheel_order {wheel_order!r}: expected one of {list(WHEEL_ORDERS)}")
+            raise SettingsError(
+                f"wheel_order {wheel_order!r}: expected one of {list(WHEEL_ORDERS)}"
+            )
         if not track_width_m > 0:
-            raise SettingsError(f"track_width_m {track_width_m}: expected a positive width in metres")
+            raise SettingsError(
+                f"track_width_m {track_width_m}: expected a positive width in metres"
+            )
         self.url = normalise_url(url)
         self.name = name or self.url
         self.wheel_order = wheel_order
@@ -168,9 +211,13 @@ class ScoutClient:
             return
         loop = asyncio.get_running_loop()
         try:
-            ser = await asyncio.wait_for(loop.run_in_executor(None, self._open), self.connect_timeout_s)
-        except asyncio.TimeoutError:
-            raise LinkLost(f"{self.name}: no connection within {self.connect_timeout_s:g} s") from None
+            ser = await asyncio.wait_for(
+                loop.run_in_executor(None, self._open), self.connect_timeout_s
+            )
+        except TimeoutError:
+            raise LinkLost(
+                f"{self.name}: no connection within {self.connect_timeout_s:g} s"
+            ) from None
         except (serial.SerialException, OSError) as exc:
             raise LinkLost(f"{self.name}: cannot open ({exc})") from None
         except ValueError as exc:
@@ -182,8 +229,14 @@ class ScoutClient:
         log.debug("%s: connected", self.name)
 
     def _open(self) -> serial.SerialBase:
-        kwargs = dict(baudrate=self.baud, bytesize=serial.EIGHTBITS, parity=serial.PARITY_NONE,
-                      stopbits=serial.STOPBITS_ONE, timeout=0, write_timeout=self.reply_timeout_s)
+        kwargs = dict(
+            baudrate=self.baud,
+            bytesize=serial.EIGHTBITS,
+            parity=serial.PARITY_NONE,
+            stopbits=serial.STOPBITS_ONE,
+            timeout=0,
+            write_timeout=self.reply_timeout_s,
+        )
         if "://" not in self.url:
             kwargs["exclusive"] = True  # a second local controller on the same line is refused
         return serial.serial_for_url(self.url, **kwargs)
@@ -217,7 +270,7 @@ class ScoutClient:
             await self._send_limits(self._drive_limits)
         return await self.state()
 
-    async def __aenter__(self) -> "ScoutClient":
+    async def __aenter__(self) -> ScoutClient:
         await self.connect()
         return self
 
@@ -225,7 +278,7 @@ class ScoutClient:
         if exc_type is not None and self.connected:
             try:  # leaving because something went wrong: stop the base before letting go
                 await asyncio.wait_for(self.stop(), self.reply_timeout_s + 0.5)
-            except (ScoutError, asyncio.TimeoutError, asyncio.CancelledError):
+            except (TimeoutError, ScoutError, asyncio.CancelledError):
                 pass
         await self.close()
 
@@ -264,17 +317,24 @@ class ScoutClient:
             self._on_protocol_error(exc)
             return
         if pending is None or pending.future.done():
-            log.warning("%s: unexpected packet of type %d (no request waiting)", self.name, frame.type)
+            log.warning(
+                "%s: unexpected packet of type %d (no request waiting)", self.name, frame.type
+            )
             self._emit("rx", "unexpected", reply)
             return
         if isinstance(reply, Nak):
             self._emit("rx", pending.cmd.name, reply)
-            pending.future.set_exception(CommandRejected(f"{self.name}: robot answered NAK to {pending.cmd}"))
+            pending.future.set_exception(
+                CommandRejected(f"{self.name}: robot answered NAK to {pending.cmd}")
+            )
             return
         if frame.type != pending.expected_type:
-            self._on_protocol_error(ProtocolError(
-                f"reply of type {frame.type} to {pending.cmd.name}, expected type {pending.expected_type}",
-                frame.offset + 3))
+            self._on_protocol_error(
+                ProtocolError(
+                    f"reply of type {frame.type} to {pending.cmd.name}, expected type {pending.expected_type}",
+                    frame.offset + 3,
+                )
+            )
             return
         pending.future.set_result(reply)
 
@@ -312,7 +372,9 @@ class ScoutClient:
             self._on_readable()  # like Ndirect, drain what arrived unasked before writing
             if self._serial is None:
                 raise self._lost or LinkLost(f"{self.name}: not connected")
-            pending = _Pending(cmd, expected_reply_type(cmd), asyncio.get_running_loop().create_future())
+            pending = _Pending(
+                cmd, expected_reply_type(cmd), asyncio.get_running_loop().create_future()
+            )
             self._pending = pending
             try:
                 self._emit("tx", cmd.name, cmd)
@@ -322,16 +384,21 @@ class ScoutClient:
                     self._link_lost(f"{self.name}: link lost while sending {cmd} ({exc})")
                 try:
                     reply = await asyncio.wait_for(pending.future, timeout_s)
-                except asyncio.TimeoutError:
+                except TimeoutError:
                     self._parse(eof=True)  # an incomplete frame now counts as garbage
                     if pending.future.done() and not pending.future.cancelled():
                         reply = pending.future.result()
                     elif pending.errors:
                         last = pending.errors[-1]
-                        raise ProtocolError(f"{self.name}: no valid reply to {cmd} within {timeout_s:g} s; "
-                                            f"last error: {last}", last.offset) from None
+                        raise ProtocolError(
+                            f"{self.name}: no valid reply to {cmd} within {timeout_s:g} s; "
+                            f"last error: {last}",
+                            last.offset,
+                        ) from None
                     else:
-                        raise ReplyTimeout(f"{self.name}: no reply to {cmd} within {timeout_s:g} s") from None
+                        raise ReplyTimeout(
+                            f"{self.name}: no reply to {cmd} within {timeout_s:g} s"
+                        ) from None
             finally:
                 self._pending = None
         value = ScoutState.from_packet(reply) if isinstance(reply, StatePacket) else reply
@@ -357,7 +424,9 @@ class ScoutClient:
         up, 1..255; 0 disables). Remembered and re-armed by `reconnect()`."""
         seconds = 0 if timeout_s <= 0 else math.ceil(timeout_s)
         if seconds > 255:
-            raise CommandRangeError(f"watchdog timeout {timeout_s} s: the Scout takes at most 255 s")
+            raise CommandRangeError(
+                f"watchdog timeout {timeout_s} s: the Scout takes at most 255 s"
+            )
         st = await self._state_request(command("conf_tm", seconds))
         self._watchdog_s = seconds
         return st
@@ -400,14 +469,20 @@ class ScoutClient:
         """lp(): let the motors go limp (the robot can be pushed by hand)."""
         return await self._state_request(command("lp"))
 
-    async def set_limits(self, speed_mps: float = DEFAULT_SPEED_MPS, accel_mps2: float = DEFAULT_ACCEL_MPS2,
-                         turn_speed_radps: float | None = None,
-                         turn_accel_radps2: float | None = None) -> ScoutState:
+    async def set_limits(
+        self,
+        speed_mps: float = DEFAULT_SPEED_MPS,
+        accel_mps2: float = DEFAULT_ACCEL_MPS2,
+        turn_speed_radps: float | None = None,
+        turn_accel_radps2: float | None = None,
+    ) -> ScoutState:
         """sp/ac: per-wheel speed and acceleration for pr motions. With `turn_speed_radps` /
         `turn_accel_radps2` the client sends the wheel limits they imply before each `turn` and
         switches back before each `drive` (only when they differ from what was last sent)."""
         if not (speed_mps > 0 and accel_mps2 > 0):
-            raise CommandRangeError(f"speed {speed_mps} m/s and acceleration {accel_mps2} m/s^2 must be > 0")
+            raise CommandRangeError(
+                f"speed {speed_mps} m/s and acceleration {accel_mps2} m/s^2 must be > 0"
+            )
         self._drive_limits = (m_to_tenth_inch(speed_mps), m_to_tenth_inch(accel_mps2))
         self._turn_limits = None
         if turn_speed_radps is not None or turn_accel_radps2 is not None:
@@ -445,7 +520,9 @@ class ScoutClient:
             if remaining <= 0:
                 raise MotionTimeout(f"{self.name}: still moving after {timeout_s:g} s", state)
             tmo = max(1, min(cap, math.ceil(remaining)))
-            state = await self._state_request(command("ws", 1, 1, 0, tmo), tmo + self.reply_timeout_s)
+            state = await self._state_request(
+                command("ws", 1, 1, 0, tmo), tmo + self.reply_timeout_s
+            )
             if not state.moving:
                 return state
 

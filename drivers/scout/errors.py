@@ -4,6 +4,7 @@ Exit codes (read by `runtime/cli.py`): 2 for bad bytes or bad arguments (the ope
 or a wire that does not speak the protocol), 3 for a robot that cannot be reached or does not
 answer in time (check power, cable, address).
 """
+
 from __future__ import annotations
 
 

@@ -6,11 +6,12 @@ controller reconnecting after a link loss often connects before its old connecti
 been processed); if it does, the newcomer is admitted, otherwise it is closed and logged.
 Bytes the newcomer sends while waiting are kept and delivered once it is admitted.
 """
+
 from __future__ import annotations
 
 import asyncio
 import logging
-from typing import Callable
+from collections.abc import Callable
 
 log = logging.getLogger("micad.scout")
 
@@ -21,8 +22,12 @@ class OneController:
     """`factory` goes to `loop.create_server`; `make_protocol()` builds the protocol that serves
     an admitted controller. `idle` is set while nobody is connected; `refused` counts refusals."""
 
-    def __init__(self, make_protocol: Callable[[], asyncio.Protocol], name: str,
-                 grace_s: float = RECONNECT_GRACE_S):
+    def __init__(
+        self,
+        make_protocol: Callable[[], asyncio.Protocol],
+        name: str,
+        grace_s: float = RECONNECT_GRACE_S,
+    ):
         self.make_protocol = make_protocol
         self.name = name
         self.grace_s = grace_s
@@ -62,13 +67,16 @@ class _Admission(asyncio.Protocol):
             remaining = deadline - loop.time()
             if remaining <= 0:
                 self.owner.refused += 1
-                log.warning("%s: refused a second controller from %s (one is connected)",
-                            self.owner.name, self.transport.get_extra_info("peername"))
+                log.warning(
+                    "%s: refused a second controller from %s (one is connected)",
+                    self.owner.name,
+                    self.transport.get_extra_info("peername"),
+                )
                 self.transport.close()
                 return
             try:
                 await asyncio.wait_for(self.owner.idle.wait(), remaining)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 pass
         self._admit()
         for data in self._buffer:

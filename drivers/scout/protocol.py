@@ -14,6 +14,7 @@ argument that does not fit (40000 as s16, 1000 as u8), the encoder here raises
 `CommandRangeError` instead. Units on the wire: 1/10 inch, 1/10 degree, seconds; converters to
 metres and radians are at the bottom, and nothing else in the project uses those units.
 """
+
 from __future__ import annotations
 
 import math
@@ -37,21 +38,31 @@ DA, WS, CONF_SER, MV = 30, 31, 35, 43
 MV_IGNORE, MV_VM, MV_PR, MV_LP, MV_AC, MV_SP, MV_PA, MV_TQ, MV_MT = range(9)
 
 #: Reply types Ndirect decodes as a full state packet.
-STATE_REPLY_TYPES = frozenset({1, 2, 3, 4, 5, 6, 7, 9, 10, 11, 12, 13, 14, 15, 17, 18, 26, 28,
-                               30, 31, 35, 43})
+STATE_REPLY_TYPES = frozenset(
+    {1, 2, 3, 4, 5, 6, 7, 9, 10, 11, 12, 13, 14, 15, 17, 18, 26, 28, 30, 31, 35, 43}
+)
 #: Reply types Ndirect knows but only an N200 sends (compass score, IR, compass, laser, special).
-N200_REPLY_TYPES = {16: "compass calibration", 19: "infrared", 24: "compass", 25: "laser",
-                    29: "laser segments", 128: "special request"}
+N200_REPLY_TYPES = {
+    16: "compass calibration",
+    19: "infrared",
+    24: "compass",
+    25: "laser",
+    29: "laser segments",
+    128: "special request",
+}
 
 
 # ---------------------------------------------------------------------------------- integers
+
 
 def encode_s16(value: int, what: str = "value") -> bytes:
     """Sign-magnitude 16-bit, little-endian; |value| must be <= 32767."""
     v = int(value)
     mag = abs(v)
     if mag > 0x7FFF:
-        raise CommandRangeError(f"{what} = {v} does not fit a sign-magnitude 16-bit integer (|v| <= 32767)")
+        raise CommandRangeError(
+            f"{what} = {v} does not fit a sign-magnitude 16-bit integer (|v| <= 32767)"
+        )
     return bytes((mag & 0xFF, (mag >> 8) | (0x80 if v < 0 else 0)))
 
 
@@ -66,7 +77,9 @@ def encode_u16(value: int, what: str = "value") -> bytes:
     """Little-endian 16-bit of the absolute value (Ndirect sends ac(300, -300, 0) as 300, 300)."""
     mag = abs(int(value))
     if mag > 0xFFFF:
-        raise CommandRangeError(f"{what} = {int(value)} does not fit an unsigned 16-bit integer (<= 65535)")
+        raise CommandRangeError(
+            f"{what} = {int(value)} does not fit an unsigned 16-bit integer (<= 65535)"
+        )
     return bytes((mag & 0xFF, mag >> 8))
 
 
@@ -97,6 +110,7 @@ def _decode_field(kind: str, data: bytes, i: int) -> int:
 
 
 # ----------------------------------------------------------------------------------- framing
+
 
 @dataclass(frozen=True)
 class Frame:
@@ -148,8 +162,8 @@ class FrameParser:
     def __init__(self, max_n: int = MAX_FRAME_N):
         self.max_n = max_n
         self._buf = bytearray()
-        self._pos = 0          # index in _buf of the first undecided byte
-        self._base = 0         # stream offset of _buf[0]
+        self._pos = 0  # index in _buf of the first undecided byte
+        self._base = 0  # stream offset of _buf[0]
 
     @property
     def pending(self) -> int:
@@ -163,7 +177,7 @@ class FrameParser:
 
     def feed(self, data: bytes) -> None:
         if self._pos > 4096:  # compact now and then instead of deleting from the front each time
-            del self._buf[:self._pos]
+            del self._buf[: self._pos]
             self._base += self._pos
             self._pos = 0
         self._buf += data
@@ -194,7 +208,10 @@ class FrameParser:
             n = (len(buf) if i < 0 else i) - p
             first = buf[p]
             at = self._drop(n)
-            raise ProtocolError(f"{n} byte(s) of garbage (first 0x{first:02X}) where a start byte 0x01 was expected", at)
+            raise ProtocolError(
+                f"{n} byte(s) of garbage (first 0x{first:02X}) where a start byte 0x01 was expected",
+                at,
+            )
         if avail < 3:
             if eof:
                 raise ProtocolError("stream ended inside a frame header", self._drop(1))
@@ -202,27 +219,38 @@ class FrameParser:
         n = buf[p + 1] | (buf[p + 2] << 8)
         if n < 2 or n > self.max_n:
             at = self._drop(1)
-            raise ProtocolError(f"length N = {n} is not in 2..{self.max_n}; skipping the start byte", at)
+            raise ProtocolError(
+                f"length N = {n} is not in 2..{self.max_n}; skipping the start byte", at
+            )
         total = n + 4
         if avail < total:
             if eof:
-                raise ProtocolError(f"stream ended inside a frame of N = {n} ({avail} of {total} bytes)", self._drop(1))
+                raise ProtocolError(
+                    f"stream ended inside a frame of N = {n} ({avail} of {total} bytes)",
+                    self._drop(1),
+                )
             return None
-        checksum = sum(buf[p:p + n + 2]) & 0xFF
+        checksum = sum(buf[p : p + n + 2]) & 0xFF
         if buf[p + n + 2] != checksum:
             got = buf[p + n + 2]
             at = self._drop(1)
-            raise ProtocolError(f"checksum 0x{got:02X}, expected 0x{checksum:02X}, in frame at byte {at}", at + n + 2)
+            raise ProtocolError(
+                f"checksum 0x{got:02X}, expected 0x{checksum:02X}, in frame at byte {at}",
+                at + n + 2,
+            )
         if buf[p + n + 3] != END_BYTE:
             got = buf[p + n + 3]
             at = self._drop(1)
-            raise ProtocolError(f"end byte 0x{got:02X}, expected 0x5C, in frame at byte {at}", at + n + 3)
-        frame = Frame(buf[p + 3], bytes(buf[p + 4:p + n + 2]), self.offset)
+            raise ProtocolError(
+                f"end byte 0x{got:02X}, expected 0x5C, in frame at byte {at}", at + n + 3
+            )
+        frame = Frame(buf[p + 3], bytes(buf[p + 4 : p + n + 2]), self.offset)
         self._pos += total
         return frame
 
 
 # ---------------------------------------------------------------------------------- commands
+
 
 @dataclass(frozen=True)
 class CommandSpec:
@@ -242,29 +270,44 @@ def _triple(kind: str) -> tuple[tuple[str, str], ...]:
     return (("t", kind), ("s", kind), ("r", kind))
 
 
-COMMANDS: dict[str, CommandSpec] = {s.name: s for s in (
-    CommandSpec("ac", AC, _triple("u16")),
-    CommandSpec("sp", SP, _triple("u16")),
-    CommandSpec("pr", PR, _triple("s16")),
-    CommandSpec("vm", VM, _triple("s16")),
-    CommandSpec("gs", GS, ()),
-    CommandSpec("st", ST, ()),
-    CommandSpec("lp", LP, ()),
-    CommandSpec("dp", DP, (("x", "s16"), ("y", "s16"))),
-    CommandSpec("zr", ZR, ()),
-    CommandSpec("conf_sn", CONF_SN, (("rate", "u8"),) + tuple((f"order{i}", "u8") for i in range(16))),
-    CommandSpec("conf_tm", CONF_TM, (("timeout", "u8"),)),
-    CommandSpec("get_sn", GET_SN, (), reply="sonar"),
-    CommandSpec("get_rc", GET_RC, (), reply="configuration"),
-    CommandSpec("get_rv", GET_RV, (), reply="velocity"),
-    CommandSpec("get_ra", GET_RA, (), reply="ra"),
-    CommandSpec("get_bp", GET_BP, (), reply="bumper"),
-    CommandSpec("da", DA, (("th", "s16"), ("tu", "s16"))),
-    CommandSpec("ws", WS, (("t", "u8"), ("s", "u8"), ("r", "u8"), ("timeout", "u8"))),
-    CommandSpec("conf_ser", CONF_SER, (("port", "u8"), ("baud", "u16"))),
-    CommandSpec("mv", MV, (("t_mode", "u16"), ("t", "s16"), ("s_mode", "u16"), ("s", "s16"),
-                           ("r_mode", "u16"), ("r", "s16"))),
-)}
+COMMANDS: dict[str, CommandSpec] = {
+    s.name: s
+    for s in (
+        CommandSpec("ac", AC, _triple("u16")),
+        CommandSpec("sp", SP, _triple("u16")),
+        CommandSpec("pr", PR, _triple("s16")),
+        CommandSpec("vm", VM, _triple("s16")),
+        CommandSpec("gs", GS, ()),
+        CommandSpec("st", ST, ()),
+        CommandSpec("lp", LP, ()),
+        CommandSpec("dp", DP, (("x", "s16"), ("y", "s16"))),
+        CommandSpec("zr", ZR, ()),
+        CommandSpec(
+            "conf_sn", CONF_SN, (("rate", "u8"),) + tuple((f"order{i}", "u8") for i in range(16))
+        ),
+        CommandSpec("conf_tm", CONF_TM, (("timeout", "u8"),)),
+        CommandSpec("get_sn", GET_SN, (), reply="sonar"),
+        CommandSpec("get_rc", GET_RC, (), reply="configuration"),
+        CommandSpec("get_rv", GET_RV, (), reply="velocity"),
+        CommandSpec("get_ra", GET_RA, (), reply="ra"),
+        CommandSpec("get_bp", GET_BP, (), reply="bumper"),
+        CommandSpec("da", DA, (("th", "s16"), ("tu", "s16"))),
+        CommandSpec("ws", WS, (("t", "u8"), ("s", "u8"), ("r", "u8"), ("timeout", "u8"))),
+        CommandSpec("conf_ser", CONF_SER, (("port", "u8"), ("baud", "u16"))),
+        CommandSpec(
+            "mv",
+            MV,
+            (
+                ("t_mode", "u16"),
+                ("t", "s16"),
+                ("s_mode", "u16"),
+                ("s", "s16"),
+                ("r_mode", "u16"),
+                ("r", "s16"),
+            ),
+        ),
+    )
+}
 COMMANDS_BY_TYPE: dict[int, CommandSpec] = {s.type: s for s in COMMANDS.values()}
 
 
@@ -286,12 +329,16 @@ class Command:
     def encode(self) -> bytes:
         spec = self.spec
         if len(self.args) != len(spec.fields):
-            raise CommandRangeError(f"{self.name} takes {len(spec.fields)} arguments, got {len(self.args)}")
+            raise CommandRangeError(
+                f"{self.name} takes {len(spec.fields)} arguments, got {len(self.args)}"
+            )
         args = self.args
         if self.name == "ws":  # Ndirect caps each axis flag at 1
             args = tuple(min(int(a), 1) for a in args[:3]) + args[3:]
-        payload = b"".join(_encode_field(kind, v, f"{self.name} {fname}")
-                           for (fname, kind), v in zip(spec.fields, args))
+        payload = b"".join(
+            _encode_field(kind, v, f"{self.name} {fname}")
+            for (fname, kind), v in zip(spec.fields, args)
+        )
         return frame_bytes(spec.type, payload)
 
     def __str__(self) -> str:
@@ -302,10 +349,14 @@ def command(name: str, *args: int) -> Command:
     """Build a command by name, checking the argument count: ``command("vm", 100, -50, 0)``."""
     spec = COMMANDS.get(name)
     if spec is None:
-        raise CommandRangeError(f"unknown Scout command {name!r}; expected one of {sorted(COMMANDS)}")
+        raise CommandRangeError(
+            f"unknown Scout command {name!r}; expected one of {sorted(COMMANDS)}"
+        )
     if len(args) != len(spec.fields):
-        raise CommandRangeError(f"{name} takes {len(spec.fields)} arguments "
-                                f"({', '.join(f for f, _ in spec.fields) or 'none'}), got {len(args)}")
+        raise CommandRangeError(
+            f"{name} takes {len(spec.fields)} arguments "
+            f"({', '.join(f for f, _ in spec.fields) or 'none'}), got {len(args)}"
+        )
     return Command(name, tuple(int(a) for a in args))
 
 
@@ -314,9 +365,13 @@ def decode_command(frame: Frame) -> Command:
     of the wrong size (a robot answers those with NAK)."""
     spec = COMMANDS_BY_TYPE.get(frame.type)
     if spec is None:
-        raise ProtocolError(f"packet type {frame.type} is not a command a Scout accepts", frame.offset + 3)
+        raise ProtocolError(
+            f"packet type {frame.type} is not a command a Scout accepts", frame.offset + 3
+        )
     if len(frame.payload) != spec.payload_size:
-        raise ProtocolError(f"{spec.name} needs N = {spec.payload_size + 2}, got N = {frame.n}", frame.offset + 1)
+        raise ProtocolError(
+            f"{spec.name} needs N = {spec.payload_size + 2}, got N = {frame.n}", frame.offset + 1
+        )
     args, i = [], 0
     for _, kind in spec.fields:
         args.append(_decode_field(kind, frame.payload, i))
@@ -325,6 +380,7 @@ def decode_command(frame: Frame) -> Command:
 
 
 # ----------------------------------------------------------------------------------- replies
+
 
 def _time_bytes(time_ms: int) -> bytes:
     return struct.pack("<I", int(time_ms) & 0xFFFFFFFF)
@@ -375,23 +431,50 @@ class StatePacket:
     def encode(self) -> bytes:
         if self.type not in STATE_REPLY_TYPES:
             raise CommandRangeError(f"type {self.type} does not answer with a state packet")
-        words = (self.x, self.y, self.steer, self.turret, self.vtrans, self.vsteer, self.vturret, self.compass)
+        words = (
+            self.x,
+            self.y,
+            self.steer,
+            self.turret,
+            self.vtrans,
+            self.vsteer,
+            self.vturret,
+            self.compass,
+        )
         names = ("x", "y", "steer", "turret", "vtrans", "vsteer", "vturret", "compass")
-        payload = (_sonar_bytes(self.sonar_in) + _bumper_bytes(self.bumpers)
-                   + b"".join(encode_s16(w, f"state {n}") for w, n in zip(words, names))
-                   + encode_u8(self.motor, "motor status") + _time_bytes(self.time_ms)
-                   + encode_u8(self.cpu_raw, "cpu voltage") + encode_u8(self.motor_raw, "motor voltage"))
+        payload = (
+            _sonar_bytes(self.sonar_in)
+            + _bumper_bytes(self.bumpers)
+            + b"".join(encode_s16(w, f"state {n}") for w, n in zip(words, names))
+            + encode_u8(self.motor, "motor status")
+            + _time_bytes(self.time_ms)
+            + encode_u8(self.cpu_raw, "cpu voltage")
+            + encode_u8(self.motor_raw, "motor voltage")
+        )
         return frame_bytes(self.type, payload)
 
     @classmethod
-    def decode(cls, frame: Frame) -> "StatePacket":
+    def decode(cls, frame: Frame) -> StatePacket:
         _expect_n(frame, cls.N, "state packet")
         d = frame.payload
         w = [decode_s16(d[i], d[i + 1]) for i in range(19, 35, 2)]
-        return cls(type=frame.type, sonar_in=tuple(d[0:16]), bumpers=_bumper_value(d, 16),
-                   x=w[0], y=w[1], steer=w[2], turret=w[3], vtrans=w[4], vsteer=w[5], vturret=w[6],
-                   compass=w[7], motor=d[35], time_ms=struct.unpack_from("<I", d, 36)[0],
-                   cpu_raw=d[40], motor_raw=d[41])
+        return cls(
+            type=frame.type,
+            sonar_in=tuple(d[0:16]),
+            bumpers=_bumper_value(d, 16),
+            x=w[0],
+            y=w[1],
+            steer=w[2],
+            turret=w[3],
+            vtrans=w[4],
+            vsteer=w[5],
+            vturret=w[6],
+            compass=w[7],
+            motor=d[35],
+            time_ms=struct.unpack_from("<I", d, 36)[0],
+            cpu_raw=d[40],
+            motor_raw=d[41],
+        )
 
 
 @dataclass(frozen=True)
@@ -406,7 +489,7 @@ class SonarReply:
         return frame_bytes(GET_SN, _sonar_bytes(self.sonar_in) + _time_bytes(self.time_ms))
 
     @classmethod
-    def decode(cls, frame: Frame) -> "SonarReply":
+    def decode(cls, frame: Frame) -> SonarReply:
         _expect_n(frame, cls.N, "sonar reply")
         return cls(tuple(frame.payload[:16]), struct.unpack_from("<I", frame.payload, 16)[0])
 
@@ -422,10 +505,12 @@ class ConfigurationReply:
     N = 10
 
     def encode(self) -> bytes:
-        return frame_bytes(GET_RC, b"".join(encode_s16(v) for v in (self.x, self.y, self.steer, self.turret)))
+        return frame_bytes(
+            GET_RC, b"".join(encode_s16(v) for v in (self.x, self.y, self.steer, self.turret))
+        )
 
     @classmethod
-    def decode(cls, frame: Frame) -> "ConfigurationReply":
+    def decode(cls, frame: Frame) -> ConfigurationReply:
         _expect_n(frame, cls.N, "configuration reply")
         d = frame.payload
         return cls(*(decode_s16(d[i], d[i + 1]) for i in range(0, 8, 2)))
@@ -441,10 +526,12 @@ class VelocityReply:
     N = 8
 
     def encode(self) -> bytes:
-        return frame_bytes(GET_RV, b"".join(encode_s16(v) for v in (self.vtrans, self.vsteer, self.vturret)))
+        return frame_bytes(
+            GET_RV, b"".join(encode_s16(v) for v in (self.vtrans, self.vsteer, self.vturret))
+        )
 
     @classmethod
-    def decode(cls, frame: Frame) -> "VelocityReply":
+    def decode(cls, frame: Frame) -> VelocityReply:
         _expect_n(frame, cls.N, "velocity reply")
         d = frame.payload
         return cls(*(decode_s16(d[i], d[i + 1]) for i in range(0, 6, 2)))
@@ -462,7 +549,7 @@ class BumperReply:
         return frame_bytes(GET_BP, _bumper_bytes(self.bumpers) + _time_bytes(self.time_ms))
 
     @classmethod
-    def decode(cls, frame: Frame) -> "BumperReply":
+    def decode(cls, frame: Frame) -> BumperReply:
         _expect_n(frame, cls.N, "bumper reply")
         return cls(_bumper_value(frame.payload, 0), struct.unpack_from("<I", frame.payload, 3)[0])
 
@@ -477,7 +564,7 @@ class RaReply:
         return frame_bytes(GET_RA, self.body)
 
     @classmethod
-    def decode(cls, frame: Frame) -> "RaReply":
+    def decode(cls, frame: Frame) -> RaReply:
         return cls(frame.payload)
 
 
@@ -489,22 +576,35 @@ class Nak:
         return frame_bytes(NAK)
 
     @classmethod
-    def decode(cls, frame: Frame) -> "Nak":
+    def decode(cls, frame: Frame) -> Nak:
         return cls()
 
 
 Reply = StatePacket | SonarReply | ConfigurationReply | VelocityReply | BumperReply | RaReply | Nak
 
-_SHORT_REPLIES = {GET_SN: SonarReply, GET_RC: ConfigurationReply, GET_RV: VelocityReply,
-                  GET_RA: RaReply, GET_BP: BumperReply, NAK: Nak}
+_SHORT_REPLIES = {
+    GET_SN: SonarReply,
+    GET_RC: ConfigurationReply,
+    GET_RV: VelocityReply,
+    GET_RA: RaReply,
+    GET_BP: BumperReply,
+    NAK: Nak,
+}
 #: Reply type a command's spec.reply names (for state replies the command's own type).
-REPLY_TYPE_OF_KIND = {"sonar": GET_SN, "configuration": GET_RC, "velocity": GET_RV, "ra": GET_RA,
-                      "bumper": GET_BP}
+REPLY_TYPE_OF_KIND = {
+    "sonar": GET_SN,
+    "configuration": GET_RC,
+    "velocity": GET_RV,
+    "ra": GET_RA,
+    "bumper": GET_BP,
+}
 
 
 def _expect_n(frame: Frame, n: int, what: str) -> None:
     if frame.n != n:  # Ndirect would read the missing fields from stale memory; we refuse
-        raise ProtocolError(f"{what} of type {frame.type} needs N = {n}, got N = {frame.n}", frame.offset + 1)
+        raise ProtocolError(
+            f"{what} of type {frame.type} needs N = {n}, got N = {frame.n}", frame.offset + 1
+        )
 
 
 def decode_reply(frame: Frame) -> Reply:
@@ -515,8 +615,10 @@ def decode_reply(frame: Frame) -> Reply:
     if cls is not None:
         return cls.decode(frame)
     if frame.type in N200_REPLY_TYPES:
-        raise ProtocolError(f"reply type {frame.type} ({N200_REPLY_TYPES[frame.type]}) is not sent by a Scout",
-                            frame.offset + 3)
+        raise ProtocolError(
+            f"reply type {frame.type} ({N200_REPLY_TYPES[frame.type]}) is not sent by a Scout",
+            frame.offset + 3,
+        )
     raise ProtocolError(f"invalid robot response: packet type {frame.type}", frame.offset + 3)
 
 

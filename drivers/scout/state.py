@@ -1,11 +1,19 @@
 """What a Scout reports about itself, in SI units (the state packet, converted)."""
+
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
 
-from drivers.scout.protocol import (CPU_VOLTS_RANGE, INCH_M, MOTOR_VOLTS_RANGE, StatePacket,
-                                    tenth_degree_to_rad, tenth_inch_to_m, volts_from_raw)
+from drivers.scout.protocol import (
+    CPU_VOLTS_RANGE,
+    INCH_M,
+    MOTOR_VOLTS_RANGE,
+    StatePacket,
+    tenth_degree_to_rad,
+    tenth_inch_to_m,
+    volts_from_raw,
+)
 
 #: Motor status bits 0 and 1: a wheel is moving (left, right in the ROS drivers' reading;
 #: translation, steering in Nclient.h's; either way "a motion is in progress").
@@ -66,13 +74,19 @@ class ScoutState:
         return d
 
     @classmethod
-    def from_packet(cls, p: StatePacket) -> "ScoutState":
+    def from_packet(cls, p: StatePacket) -> ScoutState:
         return cls(
-            x_m=tenth_inch_to_m(p.x), y_m=tenth_inch_to_m(p.y),
+            x_m=tenth_inch_to_m(p.x),
+            y_m=tenth_inch_to_m(p.y),
             heading_rad=wrap_angle(tenth_degree_to_rad(p.steer)),
-            v_mps=tenth_inch_to_m(p.vtrans), omega_radps=tenth_degree_to_rad(p.vsteer),
-            bumpers=p.bumpers, sonar_m=tuple(s * INCH_M for s in p.sonar_in), motor_flags=p.motor,
+            v_mps=tenth_inch_to_m(p.vtrans),
+            omega_radps=tenth_degree_to_rad(p.vsteer),
+            bumpers=p.bumpers,
+            sonar_m=tuple(s * INCH_M for s in p.sonar_in),
+            motor_flags=p.motor,
             battery_v=volts_from_raw(p.motor_raw, MOTOR_VOLTS_RANGE),
-            cpu_v=volts_from_raw(p.cpu_raw, CPU_VOLTS_RANGE), robot_time_ms=p.time_ms,
-            turret_rad=tenth_degree_to_rad(p.turret), reply_type=p.type,
+            cpu_v=volts_from_raw(p.cpu_raw, CPU_VOLTS_RANGE),
+            robot_time_ms=p.time_ms,
+            turret_rad=tenth_degree_to_rad(p.turret),
+            reply_type=p.type,
         )

@@ -9,12 +9,21 @@ world) and its motion never ends until `st`, which is what a real position loop 
 
 Wheel order on the wire is Nomadic's: the first argument of pr/vm/sp/ac/mv is the right wheel.
 """
+
 from __future__ import annotations
 
 import math
 
-from drivers.scout.protocol import (MV_AC, MV_IGNORE, MV_LP, MV_PR, MV_SP, MV_VM, Command,
-                                    tenth_inch_to_m)
+from drivers.scout.protocol import (
+    MV_AC,
+    MV_IGNORE,
+    MV_LP,
+    MV_PR,
+    MV_SP,
+    MV_VM,
+    Command,
+    tenth_inch_to_m,
+)
 from drivers.sim.odometry import Odometry
 
 #: A Scout's wheels do not go faster than this (open-source drivers cap at 1 m/s).
@@ -162,11 +171,15 @@ class DiffDriveBase:
 
     @staticmethod
     def _set_speed(wheel: Wheel, tenth_in_per_s: int) -> None:
-        wheel.speed_mps = min(HARDWARE_MAX_SPEED_MPS, max(tenth_inch_to_m(1), tenth_inch_to_m(abs(tenth_in_per_s))))
+        wheel.speed_mps = min(
+            HARDWARE_MAX_SPEED_MPS, max(tenth_inch_to_m(1), tenth_inch_to_m(abs(tenth_in_per_s)))
+        )
 
     @staticmethod
     def _set_accel(wheel: Wheel, tenth_in_per_s2: int) -> None:
-        wheel.accel_mps2 = min(HARDWARE_MAX_ACCEL_MPS2, max(tenth_inch_to_m(1), tenth_inch_to_m(abs(tenth_in_per_s2))))
+        wheel.accel_mps2 = min(
+            HARDWARE_MAX_ACCEL_MPS2, max(tenth_inch_to_m(1), tenth_inch_to_m(abs(tenth_in_per_s2)))
+        )
 
     def stop(self) -> None:
         self.right.stop()
@@ -206,4 +219,7 @@ class DiffDriveBase:
         gr, gl = self.odometry.ground_travel(v_mps, omega_radps, dt)
         self.odometry.roll(dt, gr, gl)
         e = self.odometry.errors
-        self._measured = (gr / dt / (1.0 + e.right_radius_error), gl / dt / (1.0 + e.left_radius_error))
+        self._measured = (
+            gr / dt / (1.0 + e.right_radius_error),
+            gl / dt / (1.0 + e.left_radius_error),
+        )

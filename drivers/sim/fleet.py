@@ -19,6 +19,7 @@ simulated time; the watchdog and ws's timeout are in wall time, like every deadl
 controller keeps. Each simulated Scout powers on with odometry (0, 0, 0), as a real one:
 call `define_pose`.
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -26,8 +27,8 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -58,8 +59,9 @@ def default_robot_starts(scene: Scene) -> list[tuple[float, float]]:
     """The scene's `robots_start`, else the MICaD contact positions of the start pose."""
     if scene.robots_start is not None:
         return [tuple(p) for p in scene.robots_start]
-    from plans.geometry import to_world   # the planner is only needed for scenes without starts
+    from plans.geometry import to_world  # the planner is only needed for scenes without starts
     from plans.micad import compute_micads
+
     micads = compute_micads(scene.object.array(), scene.robot_radius_m)
     return [tuple(map(float, p)) for p in to_world(scene.start, np.asarray(micads.contacts))]
 
@@ -82,33 +84,57 @@ class SimulatedFleet:
     Use as a context manager, or `start()` / `close()`.
     """
 
-    def __init__(self, scene: Scene, robot_starts: Sequence[Sequence[float]] | None = None, *,
-                 robot_headings_rad: Sequence[float] | None = None, speed: float | None = 1.0,
-                 seed: int = 0, odometry_errors: bool = True, host: str = "127.0.0.1",
-                 base_port: int = 0, transport: str = "tcp", params: WorldParams = WorldParams(),
-                 object_pose: Sequence[float] | None = None):
+    def __init__(
+        self,
+        scene: Scene,
+        robot_starts: Sequence[Sequence[float]] | None = None,
+        *,
+        robot_headings_rad: Sequence[float] | None = None,
+        speed: float | None = 1.0,
+        seed: int = 0,
+        odometry_errors: bool = True,
+        host: str = "127.0.0.1",
+        base_port: int = 0,
+        transport: str = "tcp",
+        params: WorldParams = WorldParams(),  # noqa: B008 (frozen)
+        object_pose: Sequence[float] | None = None,
+    ):
         if transport not in TRANSPORTS:
             raise SimError(f"transport {transport!r}: expected one of {list(TRANSPORTS)}")
         if speed is not None and not (speed > 0 and math.isfinite(speed)):
-            raise SimError(f"speed {speed}: expected a positive factor, or None for as fast as possible")
+            raise SimError(
+                f"speed {speed}: expected a positive factor, or None for as fast as possible"
+            )
         if not 0 <= base_port <= 65535 - 2:
-            raise SimError(f"base port {base_port}: expected 0 (ephemeral) or a port number up to 65533")
+            raise SimError(
+                f"base port {base_port}: expected 0 (ephemeral) or a port number up to 65533"
+            )
         starts = list(robot_starts) if robot_starts is not None else default_robot_starts(scene)
-        headings = list(robot_headings_rad) if robot_headings_rad is not None else [0.0] * len(starts)
+        headings = (
+            list(robot_headings_rad) if robot_headings_rad is not None else [0.0] * len(starts)
+        )
         if len(starts) != 3 or len(headings) != 3:
-            raise SimError(f"expected 3 robot starts and headings, got {len(starts)} and {len(headings)}")
+            raise SimError(
+                f"expected 3 robot starts and headings, got {len(starts)} and {len(headings)}"
+            )
         self.scene = scene
         self.speed = speed
         self.host, self.base_port, self.transport = host, base_port, transport
-        self.world = World(scene, [(p[0], p[1], h) for p, h in zip(starts, headings)], params,
-                           object_pose=object_pose)
+        self.world = World(
+            scene,
+            [(p[0], p[1], h) for p, h in zip(starts, headings)],
+            params,
+            object_pose=object_pose,
+        )
         rng = np.random.default_rng(seed)
         self.bases: list[DiffDriveBase] = []
         for _ in range(3):
             robot_rng = np.random.default_rng(rng.integers(2**63))
             errors = OdometryErrors.sample(robot_rng) if odometry_errors else OdometryErrors.none()
             self.bases.append(DiffDriveBase(Odometry(NOMADIC_TRACK_WIDTH_M, errors, robot_rng)))
-        self.scouts = [SimScout(i, b, self.world, name=f"scout-{i}") for i, b in enumerate(self.bases)]
+        self.scouts = [
+            SimScout(i, b, self.world, name=f"scout-{i}") for i, b in enumerate(self.bases)
+        ]
         self._endpoints: list[TcpEndpoint | PtyEndpoint] = []
         self._truth = self.world.ground_truth()
         self._hooks: list[_TruthHook] = []
@@ -121,7 +147,7 @@ class SimulatedFleet:
 
     # -------------------------------------------------------------------- lifecycle
 
-    def start(self) -> "SimulatedFleet":
+    def start(self) -> SimulatedFleet:
         if self._thread is not None:
             return self
         self._thread = threading.Thread(target=self._thread_main, name="micad-sim", daemon=True)
@@ -146,7 +172,7 @@ class SimulatedFleet:
                 pass
         thread.join(10.0)
 
-    def __enter__(self) -> "SimulatedFleet":
+    def __enter__(self) -> SimulatedFleet:
         return self.start()
 
     def __exit__(self, *exc) -> None:
@@ -174,10 +200,12 @@ class SimulatedFleet:
 
     def cut_link(self, index: int) -> None:
         """Drop robot `index`'s controller connection from the robot's side (fault injection)."""
+
         def cut():
             link = self.scouts[index].controller
             if link is not None:
                 link.abort()
+
         self._call(cut)
 
     def _call(self, fn) -> None:
@@ -190,6 +218,7 @@ class SimulatedFleet:
                 fn()
             finally:
                 done.set()
+
         self._loop.call_soon_threadsafe(run)
         done.wait(5.0)
 
@@ -218,7 +247,11 @@ class SimulatedFleet:
                 self._endpoints.append(ep)
         except OSError as exc:
             await self._close_endpoints()
-            port = f"{self.host}:{self.base_port + len(self._endpoints)}" if self.transport == "tcp" else "a pty"
+            port = (
+                f"{self.host}:{self.base_port + len(self._endpoints)}"
+                if self.transport == "tcp"
+                else "a pty"
+            )
             self._error = SimError(f"cannot listen on {port} ({exc.strerror or exc})")
             self._ready.set()
             return
@@ -238,7 +271,7 @@ class SimulatedFleet:
         for ep in self._endpoints:
             try:
                 await asyncio.wait_for(ep.close(), 2.0)
-            except (asyncio.TimeoutError, OSError):
+            except (TimeoutError, OSError):
                 log.warning("closing %s timed out", ep.url)
 
     def _quiescent(self) -> bool:
@@ -282,7 +315,7 @@ class SimulatedFleet:
                 ref_wall, ref_sim = loop.time(), self.world.time_s
                 await asyncio.sleep(0)
                 continue
-            k = 1.0 if speed is None else speed   # at rest in max mode: real time, no spinning
+            k = 1.0 if speed is None else speed  # at rest in max mode: real time, no spinning
             now = loop.time()
             behind = ref_sim + (now - ref_wall) * k - self.world.time_s
             if behind > MAX_LAG_S:  # cannot keep up: go slower rather than in bursts

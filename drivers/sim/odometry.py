@@ -14,6 +14,7 @@ wheels roll only as far as the robot really goes: odometry then reports the shor
 actually moved, not the distance commanded. Sideways sliding (being shoved) is invisible to
 the encoders, as on a real differential drive.
 """
+
 from __future__ import annotations
 
 import math
@@ -32,20 +33,28 @@ class OdometryErrors:
     slip_std_m_per_sqrt_m: float = 0.0
 
     @classmethod
-    def none(cls) -> "OdometryErrors":
+    def none(cls) -> OdometryErrors:
         return cls()
 
     @classmethod
-    def sample(cls, rng: np.random.Generator, *, radius_std: float = 0.001, track_std: float = 0.005,
-               slip_std_m_per_sqrt_m: float = 0.001) -> "OdometryErrors":
+    def sample(
+        cls,
+        rng: np.random.Generator,
+        *,
+        radius_std: float = 0.001,
+        track_std: float = 0.005,
+        slip_std_m_per_sqrt_m: float = 0.001,
+    ) -> OdometryErrors:
         """Draw a robot's errors: radius and track errors ~ N(0, std) (0.1 % and 0.5 % by default:
         a Scout whose wheel radii and track were calibrated; slip 1 mm per sqrt(m)). Chosen with
         the fleet's default disc growth (runtime/config.py, docs/operator-guide.md) so that the
         uncertainty disc bounds the drift on plans of a few metres."""
-        return cls(right_radius_error=float(rng.normal(0.0, radius_std)),
-                   left_radius_error=float(rng.normal(0.0, radius_std)),
-                   track_error=float(rng.normal(0.0, track_std)),
-                   slip_std_m_per_sqrt_m=slip_std_m_per_sqrt_m)
+        return cls(
+            right_radius_error=float(rng.normal(0.0, radius_std)),
+            left_radius_error=float(rng.normal(0.0, radius_std)),
+            track_error=float(rng.normal(0.0, track_std)),
+            slip_std_m_per_sqrt_m=slip_std_m_per_sqrt_m,
+        )
 
 
 class Odometry:
@@ -57,7 +66,7 @@ class Odometry:
     """
 
     def __init__(self, track_width_m: float, errors: OdometryErrors, rng: np.random.Generator):
-        self.track_width_m = track_width_m          # what the firmware believes
+        self.track_width_m = track_width_m  # what the firmware believes
         self.errors = errors
         self.rng = rng
         self.encoder_right_m = 0.0
@@ -65,7 +74,7 @@ class Odometry:
         self.x_m = 0.0
         self.y_m = 0.0
         self.heading_rad = 0.0
-        self.v_mps = 0.0                            # filtered measured velocities
+        self.v_mps = 0.0  # filtered measured velocities
         self.omega_radps = 0.0
 
     @property
@@ -74,8 +83,10 @@ class Odometry:
 
     def surface_speeds(self, right_cmd_mps: float, left_cmd_mps: float) -> tuple[float, float]:
         """True rim speeds of wheels the firmware spins at the commanded (encoder) speeds."""
-        return (right_cmd_mps * (1.0 + self.errors.right_radius_error),
-                left_cmd_mps * (1.0 + self.errors.left_radius_error))
+        return (
+            right_cmd_mps * (1.0 + self.errors.right_radius_error),
+            left_cmd_mps * (1.0 + self.errors.left_radius_error),
+        )
 
     def body_velocity(self, right_cmd_mps: float, left_cmd_mps: float) -> tuple[float, float]:
         """(v_mps, omega_radps) the wheels would give the body if nothing resisted."""
@@ -109,8 +120,9 @@ class Odometry:
         self.v_mps += a * (ds / dt - self.v_mps)
         self.omega_radps += a * (dth / dt - self.omega_radps)
 
-    def define(self, x_m: float | None = None, y_m: float | None = None,
-               heading_rad: float | None = None) -> None:
+    def define(
+        self, x_m: float | None = None, y_m: float | None = None, heading_rad: float | None = None
+    ) -> None:
         if x_m is not None:
             self.x_m = x_m
         if y_m is not None:

@@ -19,16 +19,29 @@ ws(t, s, r, timeout): answers with a state packet (type 31) once the selected wh
 s: left; r, the turret, does not exist) have finished their motion, or after `timeout` seconds
 (0: at once).
 """
+
 from __future__ import annotations
 
 import asyncio
 import logging
 import math
 
-from drivers.scout.protocol import (INCH_M, BumperReply, Command, ConfigurationReply, Frame,
-                                    Nak, ProtocolError, RaReply, SonarReply, StatePacket,
-                                    VelocityReply, decode_command, m_to_tenth_inch,
-                                    rad_to_tenth_degree)
+from drivers.scout.protocol import (
+    INCH_M,
+    BumperReply,
+    Command,
+    ConfigurationReply,
+    Frame,
+    Nak,
+    ProtocolError,
+    RaReply,
+    SonarReply,
+    StatePacket,
+    VelocityReply,
+    decode_command,
+    m_to_tenth_inch,
+    rad_to_tenth_degree,
+)
 from drivers.sim.base import DiffDriveBase, UnsupportedCommand
 
 log = logging.getLogger("micad.sim")
@@ -53,9 +66,9 @@ class SimScout:
         self.base = base
         self.world = world
         self.name = name or f"scout-{index}"
-        self.controller = None            # the active link (one controller at a time)
+        self.controller = None  # the active link (one controller at a time)
         self.watchdog_s = 0
-        self.watchdog_fired = 0           # how often the watchdog stopped the base
+        self.watchdog_fired = 0  # how often the watchdog stopped the base
         self.sonar_rate = 0
         self.sonar_order: tuple[int, ...] = tuple(range(16))
         self.baud = 38400
@@ -129,12 +142,22 @@ class SimScout:
     def _state(self, packet_type: int) -> StatePacket:
         o = self.base.odometry
         return StatePacket(
-            type=packet_type, sonar_in=self._sonar_in(), bumpers=self.world.bumper_bits(self.index),
-            x=_s16(m_to_tenth_inch(o.x_m)), y=_s16(m_to_tenth_inch(o.y_m)),
-            steer=rad_to_tenth_degree(o.heading_rad % (2.0 * math.pi)) % 3600, turret=0,
-            vtrans=_s16(m_to_tenth_inch(o.v_mps)), vsteer=_s16(rad_to_tenth_degree(o.omega_radps)),
-            vturret=0, compass=0, motor=self.base.motor_flags, time_ms=self._time_ms(),
-            cpu_raw=VOLTAGE_RAW, motor_raw=VOLTAGE_RAW)
+            type=packet_type,
+            sonar_in=self._sonar_in(),
+            bumpers=self.world.bumper_bits(self.index),
+            x=_s16(m_to_tenth_inch(o.x_m)),
+            y=_s16(m_to_tenth_inch(o.y_m)),
+            steer=rad_to_tenth_degree(o.heading_rad % (2.0 * math.pi)) % 3600,
+            turret=0,
+            vtrans=_s16(m_to_tenth_inch(o.v_mps)),
+            vsteer=_s16(rad_to_tenth_degree(o.omega_radps)),
+            vturret=0,
+            compass=0,
+            motor=self.base.motor_flags,
+            time_ms=self._time_ms(),
+            cpu_raw=VOLTAGE_RAW,
+            motor_raw=VOLTAGE_RAW,
+        )
 
     # ---------------------------------------------------------------- ws and watchdog
 
@@ -147,7 +170,7 @@ class SimScout:
         self._motion_waiter = (right, left, fut)
         try:
             await asyncio.wait_for(fut, timeout_s)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             pass
         finally:
             self._motion_waiter = None
@@ -165,7 +188,9 @@ class SimScout:
 
     def _arm_watchdog(self) -> None:
         if self.watchdog_s:
-            self._watchdog = asyncio.get_running_loop().call_later(self.watchdog_s, self._watchdog_fire)
+            self._watchdog = asyncio.get_running_loop().call_later(
+                self.watchdog_s, self._watchdog_fire
+            )
 
     def _disarm_watchdog(self) -> None:
         if self._watchdog is not None:
@@ -175,7 +200,9 @@ class SimScout:
     def _watchdog_fire(self) -> None:
         self._watchdog = None
         self.watchdog_fired += 1
-        log.warning("%s: watchdog: no command for %d s, stopping the base", self.name, self.watchdog_s)
+        log.warning(
+            "%s: watchdog: no command for %d s, stopping the base", self.name, self.watchdog_s
+        )
         self.base.stop()
 
     def shutdown(self) -> None:

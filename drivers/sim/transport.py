@@ -11,6 +11,7 @@ processes opening it apart.
 Each link parses the byte stream with the shared `FrameParser` (garbage is dropped without an
 answer) and answers frames strictly one after another, as a robot's firmware does.
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -100,7 +101,8 @@ class TcpEndpoint:
     async def start(self) -> None:
         self._admission = OneController(lambda: ScoutLink(self.scout, "tcp"), self.scout.name)
         self._server = await asyncio.get_running_loop().create_server(
-            self._admission.factory, self.host, self.port)
+            self._admission.factory, self.host, self.port
+        )
         self.port = self._server.sockets[0].getsockname()[1]
 
     @property
@@ -136,9 +138,13 @@ class PtyEndpoint:
         self.path = os.ttyname(self._slave)
         link = ScoutLink(self.scout, f"pty {self.path}")
         writer_fd = os.dup(self._master)
-        wt, _ = await loop.connect_write_pipe(asyncio.BaseProtocol, os.fdopen(writer_fd, "wb", buffering=0))
+        wt, _ = await loop.connect_write_pipe(
+            asyncio.BaseProtocol, os.fdopen(writer_fd, "wb", buffering=0)
+        )
         link._write = wt.write
-        rt, _ = await loop.connect_read_pipe(lambda: link, os.fdopen(self._master, "rb", buffering=0))
+        rt, _ = await loop.connect_read_pipe(
+            lambda: link, os.fdopen(self._master, "rb", buffering=0)
+        )
         self._link = link
         self._transports = [rt, wt]
 

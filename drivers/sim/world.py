@@ -21,6 +21,7 @@ Ground truth (`ground_truth()`, poses) is for tests and loggers only; the robots
 nothing but its own wheel travel (`robot_twist`), range rays (`sonar_m`) and contacts
 (`bumper_bits`).
 """
+
 from __future__ import annotations
 
 import math
@@ -91,9 +92,21 @@ def convex_pieces(vertices: np.ndarray) -> list[np.ndarray]:
 
 
 class _Robot:
-    def __init__(self, body: pymunk.Body, shape: pymunk.Circle, control: pymunk.Body,
-                 pivot: pymunk.PivotJoint, gear: pymunk.GearJoint):
-        self.body, self.shape, self.control, self.pivot, self.gear = body, shape, control, pivot, gear
+    def __init__(
+        self,
+        body: pymunk.Body,
+        shape: pymunk.Circle,
+        control: pymunk.Body,
+        pivot: pymunk.PivotJoint,
+        gear: pymunk.GearJoint,
+    ):
+        self.body, self.shape, self.control, self.pivot, self.gear = (
+            body,
+            shape,
+            control,
+            pivot,
+            gear,
+        )
 
 
 class World:
@@ -103,8 +116,9 @@ class World:
     (default: the scene's start).
     """
 
-    def __init__(self, scene: Scene, robot_poses, params: WorldParams = WorldParams(),
-                 object_pose=None):
+    def __init__(
+        self, scene: Scene, robot_poses, params: WorldParams = WorldParams(), object_pose=None
+    ):
         self.scene = scene
         self.params = params
         self.time_s = 0.0
@@ -127,8 +141,12 @@ class World:
     def _add_walls(self) -> None:
         xmin, ymin, xmax, ymax = self.scene.workspace
         w = self.params.wall_thickness_m
-        boxes = [(xmin - w, ymin - w, xmin, ymax + w), (xmax, ymin - w, xmax + w, ymax + w),
-                 (xmin - w, ymin - w, xmax + w, ymin), (xmin - w, ymax, xmax + w, ymax + w)]
+        boxes = [
+            (xmin - w, ymin - w, xmin, ymax + w),
+            (xmax, ymin - w, xmax + w, ymax + w),
+            (xmin - w, ymin - w, xmax + w, ymin),
+            (xmin - w, ymax, xmax + w, ymax + w),
+        ]
         for x0, y0, x1, y1 in boxes:
             shape = pymunk.Poly(self.space.static_body, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
             shape.friction, shape.elasticity = self.params.wall_surface_friction, 0.0
@@ -259,5 +277,8 @@ class World:
         return (b.position.x, b.position.y, b.angle)
 
     def ground_truth(self) -> GroundTruth:
-        return GroundTruth(self.time_s, self.object_pose(),
-                           tuple(self.robot_pose(i) for i in range(len(self.robots))))
+        return GroundTruth(
+            self.time_s,
+            self.object_pose(),
+            tuple(self.robot_pose(i) for i in range(len(self.robots))),
+        )

@@ -1,4 +1,5 @@
 """`micad micads SCENE.yaml [--json] [--png OUT.png]`: the MICaDs of a scene's object."""
+
 from __future__ import annotations
 
 import argparse
@@ -17,10 +18,12 @@ DISC_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210))
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "micads", help="compute the maximum independent capture discs of a scene's object",
+        "micads",
+        help="compute the maximum independent capture discs of a scene's object",
         description="Compute the MICaDs (Sec. II of the paper) of the scene's object for its robot radius: "
-                    "every edge triple whose inward normals positively span the plane is tried, and the one "
-                    "with the largest common radius is chosen. Coordinates are in the object frame, metres.")
+        "every edge triple whose inward normals positively span the plane is tried, and the one "
+        "with the largest common radius is chosen. Coordinates are in the object frame, metres.",
+    )
     p.add_argument("scene", metavar="SCENE.yaml", help="a micad-scene/1 file")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     p.add_argument("--png", metavar="OUT.png", help="draw object, grown object, discs and contacts")
@@ -35,8 +38,10 @@ def micads_json(m: Micads) -> dict:
         "centers": [list(c) for c in m.centers],
         "contacts": [list(c) for c in m.contacts],
         "normal_point": list(m.normal_point),
-        "candidates": [{"edges": list(c.edges), "radius_m": c.radius_m, "method": c.method}
-                       for c in m.candidates],
+        "candidates": [
+            {"edges": list(c.edges), "radius_m": c.radius_m, "method": c.method}
+            for c in m.candidates
+        ],
     }
 
 
@@ -48,12 +53,16 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(micads_json(m)))
         return 0
-    print(f"scene {scene.name}: object {scene.object.name} ({len(scene.object.vertices)} edges), "
-          f"robot radius {scene.robot_radius_m:g} m")
+    print(
+        f"scene {scene.name}: object {scene.object.name} ({len(scene.object.vertices)} edges), "
+        f"robot radius {scene.robot_radius_m:g} m"
+    )
     print(f"chosen: edges {list(m.edges)}  radius {m.radius_m:.5f} m  method {m.method}")
     print(f"normal point (s, t) = ({m.normal_point[0]:.4f}, {m.normal_point[1]:.4f}) m")
     for i, (c, g) in enumerate(zip(m.centers, m.contacts)):
-        print(f"  disc {i}: edge {m.edges[i]}  centre ({c[0]:+.4f}, {c[1]:+.4f})  contact ({g[0]:+.4f}, {g[1]:+.4f})")
+        print(
+            f"  disc {i}: edge {m.edges[i]}  centre ({c[0]:+.4f}, {c[1]:+.4f})  contact ({g[0]:+.4f}, {g[1]:+.4f})"
+        )
     print("candidates:")
     print(f"  {'edges':<12} {'radius_m':>10}  method")
     for c in sorted(m.candidates, key=lambda c: -c.radius_m):
@@ -66,10 +75,17 @@ def run(args: argparse.Namespace) -> int:
 def draw_micads(scene: Scene, m: Micads, size_px: int = 900) -> Canvas:
     """Object (filled), grown object, the three discs and contacts (the paper's Fig. 18)."""
     grown = grown_polygon(scene.object.array(), scene.robot_radius_m)
-    pts = np.vstack([np.asarray(grown.exterior.coords), np.array(m.centers) + m.radius_m,
-                     np.array(m.centers) - m.radius_m])
+    pts = np.vstack(
+        [
+            np.asarray(grown.exterior.coords),
+            np.array(m.centers) + m.radius_m,
+            np.array(m.centers) - m.radius_m,
+        ]
+    )
     lo, hi = pts.min(axis=0) - 0.05, pts.max(axis=0) + 0.05
-    canvas = Canvas((lo[0], lo[1], hi[0], hi[1]), px_per_m=size_px / float(max(hi - lo)), margin_px=20)
+    canvas = Canvas(
+        (lo[0], lo[1], hi[0], hi[1]), px_per_m=size_px / float(max(hi - lo)), margin_px=20
+    )
     canvas.polygon(scene.object.array(), drawing.GREY, fill=True)
     canvas.shape(grown, drawing.BLACK, 1)
     for i, (c, g) in enumerate(zip(m.centers, m.contacts)):

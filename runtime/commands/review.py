@@ -1,4 +1,5 @@
 """`micad review RUN.rrd [--json] [--open]`: what a recorded run did."""
+
 from __future__ import annotations
 
 import argparse
@@ -8,13 +9,19 @@ import sys
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "review", help="summarise a run from its recording",
+        "review",
+        help="summarise a run from its recording",
         description="Read a run's rerun recording and print what happened: plan, steps done, duration, "
-                    "state changes, rejected fixes, final errors (simulation). A run folder stands for "
-                    "all its recordings (the first run and each resume).")
-    p.add_argument("recording", metavar="RUN.rrd", help="a recording file, or a run folder (runs/...)")
+        "state changes, rejected fixes, final errors (simulation). A run folder stands for "
+        "all its recordings (the first run and each resume).",
+    )
+    p.add_argument(
+        "recording", metavar="RUN.rrd", help="a recording file, or a run folder (runs/...)"
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.add_argument("--open", action="store_true", help="also open the rerun viewer, when a display exists")
+    p.add_argument(
+        "--open", action="store_true", help="also open the rerun viewer, when a display exists"
+    )
     p.set_defaults(handler=run)
 
 

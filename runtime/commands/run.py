@@ -16,6 +16,7 @@ Exit status: 0 completed; 1 paused (gating hard cap; resumable) or failed (a rob
 2 bad input (plan, fleet, journal, arguments), nothing connected; 128 + signal number when
 canceled by Ctrl-C (130) or SIGTERM (143), every robot stopped.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,9 +27,11 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, TextIO
+
 from runtime import arguments
 
 EXIT_OK, EXIT_STOPPED, EXIT_INPUT = 0, 1, 2
@@ -51,36 +54,77 @@ class RunArgumentError(ValueError):
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "run", help="drive three Scouts through a plan (simulated unless --fleet says otherwise)",
+        "run",
+        help="drive three Scouts through a plan (simulated unless --fleet says otherwise)",
         description="Execute a plan: each step, every robot turns toward its target and drives straight to "
-                    "it, the three at once; the next step starts when all three have arrived. Keeps an "
-                    "uncertainty disc per robot and pauses past the fleet's hard cap. Records the run to "
-                    "rerun and journals every completed step so that --resume continues it. Exit status: "
-                    "0 completed, 1 paused or failed, 2 bad input, 130/143 canceled (Ctrl-C/SIGTERM).")
+        "it, the three at once; the next step starts when all three have arrived. Keeps an "
+        "uncertainty disc per robot and pauses past the fleet's hard cap. Records the run to "
+        "rerun and journals every completed step so that --resume continues it. Exit status: "
+        "0 completed, 1 paused or failed, 2 bad input, 130/143 canceled (Ctrl-C/SIGTERM).",
+    )
     p.add_argument("plan", metavar="PLAN.yaml", help="plan file (micad-plan/1)")
-    p.add_argument("--fleet", metavar="FLEET.yaml",
-                   help="fleet file (micad-fleet/1); default: three simulated Scouts")
-    p.add_argument("--speed", default=None, metavar="K|max",
-                   help="simulation only: simulated seconds per wall second (default 1), or 'max'")
-    p.add_argument("--seed", type=arguments.seed, default=0, help="simulation only: seed of the odometry errors (default 0)")
-    p.add_argument("--rrd", metavar="FILE", help="write the recording here instead of RUN_DIR/recording.rrd")
-    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR after its last completed step")
-    p.add_argument("--runs-dir", default="runs", metavar="DIR", help="where run folders are made (default runs/)")
-    p.add_argument("--wait-reconnect", type=float, default=None, metavar="S",
-                   help="on a robot that stops answering, pause and try to reconnect for S seconds "
-                        "(default: fail at once)")
+    p.add_argument(
+        "--fleet",
+        metavar="FLEET.yaml",
+        help="fleet file (micad-fleet/1); default: three simulated Scouts",
+    )
+    p.add_argument(
+        "--speed",
+        default=None,
+        metavar="K|max",
+        help="simulation only: simulated seconds per wall second (default 1), or 'max'",
+    )
+    p.add_argument(
+        "--seed",
+        type=arguments.seed,
+        default=0,
+        help="simulation only: seed of the odometry errors (default 0)",
+    )
+    p.add_argument(
+        "--rrd", metavar="FILE", help="write the recording here instead of RUN_DIR/recording.rrd"
+    )
+    p.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue the run in RUN_DIR after its last completed step",
+    )
+    p.add_argument(
+        "--runs-dir",
+        default="runs",
+        metavar="DIR",
+        help="where run folders are made (default runs/)",
+    )
+    p.add_argument(
+        "--wait-reconnect",
+        type=float,
+        default=None,
+        metavar="S",
+        help="on a robot that stops answering, pause and try to reconnect for S seconds "
+        "(default: fail at once)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     speed = 1.0 if args.speed is None else _parse_speed(args.speed)
-    if args.wait_reconnect is not None and not (args.wait_reconnect >= 0 and math.isfinite(args.wait_reconnect)):
+    if args.wait_reconnect is not None and not (
+        args.wait_reconnect >= 0 and math.isfinite(args.wait_reconnect)
+    ):
         raise RunArgumentError(f"--wait-reconnect {args.wait_reconnect}: expected seconds >= 0")
     progress = ProgressBar(sys.stderr)
-    outcome = execute_plan(args.plan, fleet_path=args.fleet, speed=speed, speed_given=args.speed is not None,
-                           seed=args.seed, rrd=args.rrd, resume=args.resume, runs_dir=args.runs_dir,
-                           wait_reconnect_s=args.wait_reconnect, on_progress=progress.update)
+    outcome = execute_plan(
+        args.plan,
+        fleet_path=args.fleet,
+        speed=speed,
+        speed_given=args.speed is not None,
+        seed=args.seed,
+        rrd=args.rrd,
+        resume=args.resume,
+        runs_dir=args.runs_dir,
+        wait_reconnect_s=args.wait_reconnect,
+        on_progress=progress.update,
+    )
     progress.finish()
     if args.json:
         print(json.dumps(outcome.summary, indent=2))
@@ -100,11 +144,22 @@ class RunOutcome:
     rrd: Path
 
 
-def execute_plan(plan_path: str | Path, *, fleet_path: str | Path | None = None, speed: float | None = 1.0,
-                 speed_given: bool = False, seed: int = 0, rrd: str | Path | None = None,
-                 resume: str | Path | None = None, runs_dir: str | Path = "runs",
-                 wait_reconnect_s: float | None = None, on_progress: Callable | None = None,
-                 localizer=None, fleet=None, on_started: Callable[[Any, Any], None] | None = None) -> RunOutcome:
+def execute_plan(
+    plan_path: str | Path,
+    *,
+    fleet_path: str | Path | None = None,
+    speed: float | None = 1.0,
+    speed_given: bool = False,
+    seed: int = 0,
+    rrd: str | Path | None = None,
+    resume: str | Path | None = None,
+    runs_dir: str | Path = "runs",
+    wait_reconnect_s: float | None = None,
+    on_progress: Callable | None = None,
+    localizer=None,
+    fleet=None,
+    on_started: Callable[[Any, Any], None] | None = None,
+) -> RunOutcome:
     """Load, check, run and summarise a plan (what `micad run` does, for the demo and benchmarks).
 
     Input errors (plan, fleet, journal) raise before any robot or simulator is started.
@@ -120,74 +175,142 @@ def execute_plan(plan_path: str | Path, *, fleet_path: str | Path | None = None,
         fleet = load_fleet(fleet_path) if fleet_path is not None else default_fleet()
     fleet.budget_for(plan.margin_m)  # FleetError when the hard cap is below the plan's margin
     if not fleet.is_sim and speed_given:
-        raise RunArgumentError(f"--speed applies to the simulator only; {fleet.source} drives real robots")
+        raise RunArgumentError(
+            f"--speed applies to the simulator only; {fleet.source} drives real robots"
+        )
     plan_name = Path(plan_path).stem
     if resume is not None:
         journal = Journal.open_resume(resume, plan_hash=plan.hash, robot_ids=fleet.ids)
     else:
-        journal = Journal.create(plan_path, plan_name=plan_name, plan_hash=plan.hash, robot_ids=fleet.ids,
-                                 root=runs_dir)
+        journal = Journal.create(
+            plan_path, plan_name=plan_name, plan_hash=plan.hash, robot_ids=fleet.ids, root=runs_dir
+        )
     previous_term = signal.getsignal(signal.SIGTERM)
-    if sys_main_thread():  # SIGTERM outside the executive's own handling still unwinds (closes files)
+    if (
+        sys_main_thread()
+    ):  # SIGTERM outside the executive's own handling still unwinds (closes files)
         signal.signal(signal.SIGTERM, _raise_terminated)
     try:
-        return _execute(plan, fleet, journal, plan_name=plan_name, speed=speed, seed=seed, rrd=rrd,
-                        wait_reconnect_s=wait_reconnect_s, on_progress=on_progress, localizer=localizer,
-                        on_started=on_started)
+        return _execute(
+            plan,
+            fleet,
+            journal,
+            plan_name=plan_name,
+            speed=speed,
+            seed=seed,
+            rrd=rrd,
+            wait_reconnect_s=wait_reconnect_s,
+            on_progress=on_progress,
+            localizer=localizer,
+            on_started=on_started,
+        )
     finally:
         journal.close()
         if sys_main_thread():
-            signal.signal(signal.SIGTERM, previous_term if previous_term is not None else signal.SIG_DFL)
+            signal.signal(
+                signal.SIGTERM, previous_term if previous_term is not None else signal.SIG_DFL
+            )
 
 
-def _execute(plan, fleet, journal, *, plan_name, speed, seed, rrd, wait_reconnect_s, on_progress, localizer,
-             on_started) -> RunOutcome:
+def _execute(
+    plan,
+    fleet,
+    journal,
+    *,
+    plan_name,
+    speed,
+    seed,
+    rrd,
+    wait_reconnect_s,
+    on_progress,
+    localizer,
+    on_started,
+) -> RunOutcome:
     from runtime.executive import Executive
     from runtime.recorder import Recorder
 
     last = journal.last
     rrd_path = Path(rrd) if rrd is not None else journal.recording_path
     start_s = None if last is None else time.monotonic() - last.time_s
-    recorder = Recorder(rrd_path, run_name=journal.run_dir.name, robot_ids=fleet.ids, start_s=start_s)
+    recorder = Recorder(
+        rrd_path, run_name=journal.run_dir.name, robot_ids=fleet.ids, start_s=start_s
+    )
     sim = None
     try:
         if fleet.is_sim:
             sim = _start_sim(plan, fleet, last, speed=speed, seed=seed, recorder=recorder)
             urls = sim.urls
-            poll_s = (MAX_SPEED_POLL_S if speed is None
-                      else min(fleet.timeouts.heartbeat_s, max(MAX_SPEED_POLL_S, fleet.timeouts.heartbeat_s / speed)))
+            poll_s = (
+                MAX_SPEED_POLL_S
+                if speed is None
+                else min(
+                    fleet.timeouts.heartbeat_s,
+                    max(MAX_SPEED_POLL_S, fleet.timeouts.heartbeat_s / speed),
+                )
+            )
             time_scale = 1.0 if speed is None else max(1.0, 1.0 / speed)
         else:
             urls = [r.url for r in fleet.robots]
             poll_s, time_scale = None, 1.0
-        executive = Executive(plan, fleet, urls, journal=journal, recorder=recorder, localizer=localizer,
-                              plan_name=plan_name, wait_reconnect_s=wait_reconnect_s, poll_s=poll_s,
-                              time_scale=time_scale, on_progress=on_progress)
+        executive = Executive(
+            plan,
+            fleet,
+            urls,
+            journal=journal,
+            recorder=recorder,
+            localizer=localizer,
+            plan_name=plan_name,
+            wait_reconnect_s=wait_reconnect_s,
+            poll_s=poll_s,
+            time_scale=time_scale,
+            on_progress=on_progress,
+        )
         if on_started is not None:
             on_started(executive, sim)
         result = asyncio.run(executive.run())
         summary: dict[str, Any] = {
-            "state": result.state, "steps_done": result.steps_done, "steps": result.steps,
-            "duration_s": round(result.duration_s, 3), "run_dir": str(journal.run_dir), "rrd": str(rrd_path),
+            "state": result.state,
+            "steps_done": result.steps_done,
+            "steps": result.steps,
+            "duration_s": round(result.duration_s, 3),
+            "run_dir": str(journal.run_dir),
+            "rrd": str(rrd_path),
             "max_disc_radius_m": round(result.max_disc_radius_m, 6),
         }
         if sim is not None:
             truth = wait_for_rest(sim)
-            for rid, pose in zip(fleet.ids, truth.robot_poses):  # the resting truth, for the recording
+            for rid, pose in zip(
+                fleet.ids, truth.robot_poses
+            ):  # the resting truth, for the recording
                 recorder.log_sim_robot(rid, pose)
             recorder.log_sim_object(truth.object_pose)
             summary["sim"] = object_final_error(truth.object_pose, plan.scene.goal)
-        recorder.log_summary({**summary, "reason": result.reason, "first_step": result.first_step,
-                              "session_s": round(result.session_s, 3),
-                              **({"stop_latency_s": result.stop_latency_s} if result.stop_latency_s is not None else {})})
+        recorder.log_summary(
+            {
+                **summary,
+                "reason": result.reason,
+                "first_step": result.first_step,
+                "session_s": round(result.session_s, 3),
+                **(
+                    {"stop_latency_s": result.stop_latency_s}
+                    if result.stop_latency_s is not None
+                    else {}
+                ),
+            }
+        )
     finally:
         try:
             if sim is not None:
                 sim.close()
         finally:
             recorder.close()
-    return RunOutcome(summary=summary, result=result, exit_code=exit_code(result), run_dir=journal.run_dir,
-                      rrd=rrd_path)
+    return RunOutcome(
+        summary=summary,
+        result=result,
+        exit_code=exit_code(result),
+        run_dir=journal.run_dir,
+        rrd=rrd_path,
+    )
 
 
 def _start_sim(plan, fleet, last, *, speed, seed, recorder):
@@ -204,14 +327,21 @@ def _start_sim(plan, fleet, last, *, speed, seed, recorder):
         starts = [(b.x_m, b.y_m) for b in last.beliefs]
         headings = [b.heading_rad for b in last.beliefs]
         object_pose = plan.steps[last.step].object
-    sim = SimulatedFleet(plan.scene, starts, robot_headings_rad=headings, speed=speed, seed=seed,
-                         object_pose=object_pose)
+    sim = SimulatedFleet(
+        plan.scene,
+        starts,
+        robot_headings_rad=headings,
+        speed=speed,
+        seed=seed,
+        object_pose=object_pose,
+    )
     ids = fleet.ids
 
     def log_truth(truth) -> None:  # on the simulator's thread; the recorder is thread-safe
         recorder.log_sim_object(truth.object_pose)
         for rid, pose in zip(ids, truth.robot_poses):
             recorder.log_sim_robot(rid, pose)
+
     sim.on_ground_truth(log_truth, GROUND_TRUTH_EVERY_S)
     return sim.start()
 
@@ -233,15 +363,21 @@ def wait_for_rest(sim, timeout_s: float = REST_TIMEOUT_S):
 
 def _max_change(a, b) -> float:
     poses = [(a.object_pose, b.object_pose)] + list(zip(a.robot_poses, b.robot_poses))
-    return max(max(abs(p[0] - q[0]), abs(p[1] - q[1]), abs(math.remainder(p[2] - q[2], 2 * math.pi)))
-               for p, q in poses)
+    return max(
+        max(abs(p[0] - q[0]), abs(p[1] - q[1]), abs(math.remainder(p[2] - q[2], 2 * math.pi)))
+        for p, q in poses
+    )
 
 
 def object_final_error(object_pose, goal) -> dict[str, float]:
     """Distance (m) and absolute angle (rad, wrapped) from the object's true pose to the goal."""
     dx, dy = object_pose[0] - goal[0], object_pose[1] - goal[1]
-    return {"object_final_error_m": round(math.hypot(dx, dy), 6),
-            "object_final_error_rad": round(abs(math.remainder(object_pose[2] - goal[2], 2 * math.pi)), 6)}
+    return {
+        "object_final_error_m": round(math.hypot(dx, dy), 6),
+        "object_final_error_rad": round(
+            abs(math.remainder(object_pose[2] - goal[2], 2 * math.pi)), 6
+        ),
+    }
 
 
 def exit_code(result) -> int:
@@ -254,17 +390,21 @@ def exit_code(result) -> int:
 
 def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
     s, r = outcome.summary, outcome.result
-    lines = [f"state:      {s['state']}: {r.reason}",
-             f"steps:      {s['steps_done']}/{s['steps']} done" +
-             (f" (this session from step {r.first_step})" if r.first_step else ""),
-             f"duration:   {s['duration_s']:.1f} s (this session {r.session_s:.1f} s of wall time)",
-             f"max disc:   {s['max_disc_radius_m']:.4f} m",
-             f"run folder: {s['run_dir']}",
-             f"recording:  {s['rrd']}"]
+    lines = [
+        f"state:      {s['state']}: {r.reason}",
+        f"steps:      {s['steps_done']}/{s['steps']} done"
+        + (f" (this session from step {r.first_step})" if r.first_step else ""),
+        f"duration:   {s['duration_s']:.1f} s (this session {r.session_s:.1f} s of wall time)",
+        f"max disc:   {s['max_disc_radius_m']:.4f} m",
+        f"run folder: {s['run_dir']}",
+        f"recording:  {s['rrd']}",
+    ]
     if "sim" in s:
         e = s["sim"]
-        lines.append(f"simulation: object final error {e['object_final_error_m']:.4f} m, "
-                     f"{e['object_final_error_rad']:.4f} rad ({math.degrees(e['object_final_error_rad']):.2f} deg)")
+        lines.append(
+            f"simulation: object final error {e['object_final_error_m']:.4f} m, "
+            f"{e['object_final_error_rad']:.4f} rad ({math.degrees(e['object_final_error_rad']):.2f} deg)"
+        )
     if s["state"] in ("paused", "failed", "canceled"):
         lines.append(f"resume:     micad run PLAN.yaml --resume {s['run_dir']}")
     if hints:
@@ -291,8 +431,10 @@ class ProgressBar:
         eta = elapsed_s / rate_steps * (steps - done) if rate_steps > 0 else float("nan")
         filled = int(self.WIDTH * done / steps) if steps else self.WIDTH
         eta_text = f"{eta:.1f} s" if math.isfinite(eta) else "?"
-        self._line = (f"step {done}/{steps} [{'#' * filled}{'.' * (self.WIDTH - filled)}] "
-                      f"elapsed {elapsed_s:.1f} s ETA {eta_text}")
+        self._line = (
+            f"step {done}/{steps} [{'#' * filled}{'.' * (self.WIDTH - filled)}] "
+            f"elapsed {elapsed_s:.1f} s ETA {eta_text}"
+        )
         now = time.monotonic()
         if self.tty:
             self.stream.write("\r" + self._line)
@@ -311,6 +453,7 @@ class ProgressBar:
 
 def _parse_speed(text: str) -> float | None:
     from runtime.commands.sim import SimArgumentError, parse_speed
+
     try:
         return parse_speed(text)
     except SimArgumentError as exc:

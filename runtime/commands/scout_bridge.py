@@ -1,4 +1,5 @@
 """`micad scout-bridge --serial DEV`: relay one TCP controller to a Scout's serial base."""
+
 from __future__ import annotations
 
 import argparse
@@ -6,6 +7,7 @@ import asyncio
 import logging
 import signal
 import sys
+
 from runtime import arguments
 
 
@@ -24,14 +26,27 @@ def parse_listen(text: str) -> tuple[str, int]:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "scout-bridge", help="relay a TCP controller to a Scout's serial base (run on the robot)",
+        "scout-bridge",
+        help="relay a TCP controller to a Scout's serial base (run on the robot)",
         description="Run on a Scout's onboard computer: relay whole Ndirect frames between one TCP "
-                    "controller and the serial base. One controller at a time; when it goes away the "
-                    "bridge sends st() to the base.")
-    p.add_argument("--serial", required=True, metavar="DEV", help="the base's serial device, e.g. /dev/ttyS0")
-    p.add_argument("--baud", type=arguments.positive_int, default=38400, help="serial baud rate (default 38400)")
-    p.add_argument("--listen", default="127.0.0.1:65001", metavar="HOST:PORT",
-                   help="TCP address to listen on (default 127.0.0.1:65001, loopback only)")
+        "controller and the serial base. One controller at a time; when it goes away the "
+        "bridge sends st() to the base.",
+    )
+    p.add_argument(
+        "--serial", required=True, metavar="DEV", help="the base's serial device, e.g. /dev/ttyS0"
+    )
+    p.add_argument(
+        "--baud",
+        type=arguments.positive_int,
+        default=38400,
+        help="serial baud rate (default 38400)",
+    )
+    p.add_argument(
+        "--listen",
+        default="127.0.0.1:65001",
+        metavar="HOST:PORT",
+        help="TCP address to listen on (default 127.0.0.1:65001, loopback only)",
+    )
     p.add_argument("--verbose", action="store_true", help="log every connection and dropped packet")
     p.set_defaults(handler=run)
 
@@ -40,19 +55,25 @@ def run(args: argparse.Namespace) -> int:
     from drivers.scout.bridge import ScoutBridge
 
     host, port = parse_listen(args.listen)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(asctime)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(asctime)s %(name)s: %(message)s",
+    )
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
 
     async def main() -> int:
         bridge = ScoutBridge(args.serial, baud=args.baud, host=host, port=port)
         await bridge.start()
-        print(f"relaying {args.serial} ({args.baud} baud) <-> {host}:{bridge.port}; Ctrl-C to stop", flush=True)
+        print(
+            f"relaying {args.serial} ({args.baud} baud) <-> {host}:{bridge.port}; Ctrl-C to stop",
+            flush=True,
+        )
         try:
             await bridge.serve()
         finally:
             await bridge.close()
         return 0
+
     try:
         return asyncio.run(main())
     except KeyboardInterrupt:

@@ -1,4 +1,5 @@
 """`micad sim SCENE.yaml`: three simulated Scouts in a physics world, until Ctrl-C."""
+
 from __future__ import annotations
 
 import argparse
@@ -6,6 +7,7 @@ import math
 import signal
 import sys
 import threading
+
 from runtime import arguments
 
 
@@ -22,34 +24,65 @@ def parse_speed(text: str) -> float | None:
     except ValueError:
         k = float("nan")
     if not (k > 0 and math.isfinite(k)):
-        raise SimArgumentError(f"--speed {text!r}: expected a positive factor (1 = real time) or 'max'")
+        raise SimArgumentError(
+            f"--speed {text!r}: expected a positive factor (1 = real time) or 'max'"
+        )
     return k
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "sim", help="run three simulated Scouts (Ndirect protocol) in a physics world",
+        "sim",
+        help="run three simulated Scouts (Ndirect protocol) in a physics world",
         description="Start the physics world of SCENE with three simulated Scouts placed at the "
-                    "scene's robots_start (or the MICaD contact positions of the start pose), print "
-                    "each robot's URL and serve them until Ctrl-C. Robot i listens on BASE_PORT + i.")
+        "scene's robots_start (or the MICaD contact positions of the start pose), print "
+        "each robot's URL and serve them until Ctrl-C. Robot i listens on BASE_PORT + i.",
+    )
     p.add_argument("scene", help="scene file (micad-scene/1)")
-    p.add_argument("--listen", default="127.0.0.1", metavar="ADDR",
-                   help="address to listen on (default 127.0.0.1; another address exposes the robots)")
-    p.add_argument("--base-port", type=int, default=65001, metavar="PORT",
-                   help="TCP port of robot 0; robot i gets PORT + i (default 65001; 0 = ephemeral)")
-    p.add_argument("--pty", action="store_true", help="serve each robot on a pseudo-terminal instead of TCP")
-    p.add_argument("--speed", default="1", metavar="K",
-                   help="simulated seconds per wall second (default 1), or 'max' for as fast as possible")
-    p.add_argument("--seed", type=arguments.seed, default=0, help="seed of the odometry error model (default 0)")
+    p.add_argument(
+        "--listen",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="address to listen on (default 127.0.0.1; another address exposes the robots)",
+    )
+    p.add_argument(
+        "--base-port",
+        type=int,
+        default=65001,
+        metavar="PORT",
+        help="TCP port of robot 0; robot i gets PORT + i (default 65001; 0 = ephemeral)",
+    )
+    p.add_argument(
+        "--pty", action="store_true", help="serve each robot on a pseudo-terminal instead of TCP"
+    )
+    p.add_argument(
+        "--speed",
+        default="1",
+        metavar="K",
+        help="simulated seconds per wall second (default 1), or 'max' for as fast as possible",
+    )
+    p.add_argument(
+        "--seed",
+        type=arguments.seed,
+        default=0,
+        help="seed of the odometry error model (default 0)",
+    )
     p.add_argument("--no-odometry-errors", action="store_true", help="perfect encoders (no drift)")
-    p.add_argument("--print-truth", type=arguments.non_negative_float, default=0.0, metavar="SECONDS",
-                   help="print the ground truth every SECONDS of simulated time (default: never)")
+    p.add_argument(
+        "--print-truth",
+        type=arguments.non_negative_float,
+        default=0.0,
+        metavar="SECONDS",
+        help="print the ground truth every SECONDS of simulated time (default: never)",
+    )
     p.set_defaults(handler=run)
 
 
 def _format_truth(t) -> str:
     ox, oy, oth = t.object_pose
-    robots = "  ".join(f"r{i} {x:.3f} {y:.3f} {math.degrees(h):.1f}" for i, (x, y, h) in enumerate(t.robot_poses))
+    robots = "  ".join(
+        f"r{i} {x:.3f} {y:.3f} {math.degrees(h):.1f}" for i, (x, y, h) in enumerate(t.robot_poses)
+    )
     return f"t={t.sim_time_s:.2f}s object {ox:.3f} {oy:.3f} {math.degrees(oth):.1f}  {robots}"
 
 
@@ -59,9 +92,15 @@ def run(args: argparse.Namespace) -> int:
 
     scene = load_scene(args.scene)
     speed = parse_speed(args.speed)
-    fleet = SimulatedFleet(scene, speed=speed, seed=args.seed, odometry_errors=not args.no_odometry_errors,
-                           host=args.listen, base_port=args.base_port,
-                           transport="pty" if args.pty else "tcp")
+    fleet = SimulatedFleet(
+        scene,
+        speed=speed,
+        seed=args.seed,
+        odometry_errors=not args.no_odometry_errors,
+        host=args.listen,
+        base_port=args.base_port,
+        transport="pty" if args.pty else "tcp",
+    )
     if args.print_truth > 0:
         fleet.on_ground_truth(lambda t: print(_format_truth(t), flush=True), args.print_truth)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
@@ -70,10 +109,16 @@ def run(args: argparse.Namespace) -> int:
         truth = fleet.ground_truth()
         for i, url in enumerate(fleet.urls):
             x, y, h = truth.robot_poses[i]
-            print(f"scout-{i}  {url}  at ({x:.3f}, {y:.3f}) heading {math.degrees(h):.1f} deg", flush=True)
+            print(
+                f"scout-{i}  {url}  at ({x:.3f}, {y:.3f}) heading {math.degrees(h):.1f} deg",
+                flush=True,
+            )
         pace = "as fast as possible" if speed is None else f"x{speed:g} real time"
-        print(f"scene {scene.name}: simulating {pace}; odometry starts at (0, 0, 0) on each robot; "
-              f"Ctrl-C to stop", flush=True)
+        print(
+            f"scene {scene.name}: simulating {pace}; odometry starts at (0, 0, 0) on each robot; "
+            f"Ctrl-C to stop",
+            flush=True,
+        )
         try:
             threading.Event().wait()
         except KeyboardInterrupt:

@@ -1,4 +1,5 @@
 """`micad verify PLAN.yaml [--json]`: the plan's certificate from the brute-force judge."""
+
 from __future__ import annotations
 
 import argparse
@@ -13,29 +14,50 @@ from runtime import arguments
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "verify", help="certify a plan: every step keeps the object caged and clear of obstacles",
+        "verify",
+        help="certify a plan: every step keeps the object caged and clear of obstacles",
         description="Check every step of a plan with the brute-force capture judge (independent of the "
-                    "planner's CLEAR): targets inside their discs up to the margin, the object caged at the 8 "
-                    "corner configurations of every step, its envelope and the robots clear of obstacles. "
-                    "Exit 0 certified, 1 not certified (naming the first failing step), 2 unreadable plan.")
+        "planner's CLEAR): targets inside their discs up to the margin, the object caged at the 8 "
+        "corner configurations of every step, its envelope and the robots clear of obstacles. "
+        "Exit 0 certified, 1 not certified (naming the first failing step), 2 unreadable plan.",
+    )
     p.add_argument("plan", metavar="PLAN.yaml")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--jobs", type=arguments.positive_int, default=os.cpu_count() or 1,
-                   help="processes checking steps in parallel (default: one per CPU)")
+    p.add_argument(
+        "--jobs",
+        type=arguments.positive_int,
+        default=os.cpu_count() or 1,
+        help="processes checking steps in parallel (default: one per CPU)",
+    )
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     plan = load_plan(args.plan)
-    cert = verify_plan(plan, workers=args.jobs, progress=None if args.json else
-                       lambda k, n: print(f"\rverifying step {k}/{n - 1}", end="", file=sys.stderr))
+    cert = verify_plan(
+        plan,
+        workers=args.jobs,
+        progress=None
+        if args.json
+        else lambda k, n: print(f"\rverifying step {k}/{n - 1}", end="", file=sys.stderr),
+    )
     if not args.json:
         print(file=sys.stderr)
     if args.json:
-        print(json.dumps({"certified": cert.certified, "steps_checked": cert.steps_checked,
-                          "first_failure": cert.first_failure, "reason": cert.reason}))
+        print(
+            json.dumps(
+                {
+                    "certified": cert.certified,
+                    "steps_checked": cert.steps_checked,
+                    "first_failure": cert.first_failure,
+                    "reason": cert.reason,
+                }
+            )
+        )
     elif cert.certified:
-        print(f"{args.plan}: certified ({cert.steps_checked} steps: caged and clear at every corner configuration)")
+        print(
+            f"{args.plan}: certified ({cert.steps_checked} steps: caged and clear at every corner configuration)"
+        )
     else:
         print(f"{args.plan}: NOT certified: step {cert.first_failure}: {cert.reason}")
     return 0 if cert.certified else 1

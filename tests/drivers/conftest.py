@@ -1,4 +1,5 @@
 """Shared helpers for the driver tests: scenes and a simulated fleet per test."""
+
 from __future__ import annotations
 
 import asyncio
@@ -35,8 +36,10 @@ def make_fleet(lab_scene):
 
 def run(coro, timeout_s: float = 20.0):
     """Run a coroutine on a fresh event loop with an overall deadline."""
+
     async def bounded():
         return await asyncio.wait_for(coro, timeout_s)
+
     return asyncio.run(bounded())
 
 

@@ -1,4 +1,5 @@
 """scout-bridge between a TCP controller and a simulated Scout's serial line (a real pty)."""
+
 from __future__ import annotations
 
 import asyncio
@@ -31,6 +32,7 @@ def test_bridge_relays_a_drive_to_the_base_and_its_replies_back(make_fleet, aio)
                 return before, fleet.ground_truth(), st
         finally:
             await bridge.close()
+
     before, after, st = aio(go())
     (x0, y0, _), (x1, y1, _) = before.robot_poses[0], after.robot_poses[0]
     assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(0.5, abs=0.01)
@@ -47,14 +49,15 @@ def test_bridge_stops_the_base_when_its_controller_goes_away(make_fleet, aio):
         try:
             first = ScoutClient(url)
             await first.connect()
-            await first.velocity(0.1, 0.0)          # would run until told otherwise (no watchdog)
-            await first.close()                     # vanish without st()
+            await first.velocity(0.1, 0.0)  # would run until told otherwise (no watchdog)
+            await first.close()  # vanish without st()
             await asyncio.wait_for(bridge.idle.wait(), 5.0)
             async with ScoutClient(url) as second:
                 st = await second.wait_stopped(3.0)  # MotionTimeout if nobody had stopped it
                 return st, await second.state()
         finally:
             await bridge.close()
+
     st, st2 = aio(go())
     assert not st.moving and st.reply_type == 31 and st2.reply_type == 7
     assert fleet.scouts[0].watchdog_fired == 0
@@ -77,6 +80,7 @@ def test_bridge_refuses_a_second_controller(make_fleet, aio):
                 return await first.state(), bridge.refused
         finally:
             await bridge.close()
+
     st, refused = aio(go())
     assert st.reply_type == 7 and refused == 1
 
@@ -96,6 +100,7 @@ def test_bridge_drops_garbage_from_the_controller_and_relays_the_frame_after_it(
             return data, bridge.relayed_to_base
         finally:
             await bridge.close()
+
     data, relayed = aio(go())
     reply = decode_reply(parse_frame(data))
     assert isinstance(reply, StatePacket) and reply.type == 7

@@ -1,4 +1,5 @@
 """`micad sim`, `micad scout ping|state` as an operator uses them."""
+
 from __future__ import annotations
 
 import json
@@ -53,20 +54,34 @@ def test_sim_rejects_a_bad_speed(capsys):
 
 def test_micad_sim_serves_three_robots_until_ctrl_c(aio):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "runtime.cli", "sim", str(ROOT / "plans/scenes/lab.yaml"),
-         "--base-port", "0", "--speed", "max"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        [
+            sys.executable,
+            "-m",
+            "runtime.cli",
+            "sim",
+            str(ROOT / "plans/scenes/lab.yaml"),
+            "--base-port",
+            "0",
+            "--speed",
+            "max",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     try:
         lines = [proc.stdout.readline() for _ in range(4)]
         urls = [line.split()[1] for line in lines[:3]]
         assert all(u.startswith("socket://127.0.0.1:") for u in urls), lines
-        assert "(0.600, 0.600)" in lines[0]              # the scene's robots_start
+        assert "(0.600, 0.600)" in lines[0]  # the scene's robots_start
 
         async def ask():
             async with ScoutClient(urls[2]) as scout:
                 await scout.drive(0.2)
                 return await scout.wait_stopped(5.0)
+
         st = aio(ask())
         assert st.x_m == pytest.approx(0.2, abs=0.02)
         proc.send_signal(signal.SIGINT)

@@ -1,4 +1,5 @@
 """ScoutClient against simulated Scouts, over TCP and over a pty, checked against ground truth."""
+
 from __future__ import annotations
 
 import asyncio
@@ -7,10 +8,24 @@ import socket
 
 import pytest
 
-from drivers.scout.client import (CommandRejected, LinkLost, MotionTimeout, ScoutClient,
-                                  normalise_url)
-from drivers.scout.protocol import (COMMANDS, Command, Nak, StatePacket, command,
-                                    expected_reply_type, frame_bytes, parse_frame, decode_reply)
+from drivers.scout.client import (
+    CommandRejected,
+    LinkLost,
+    MotionTimeout,
+    ScoutClient,
+    normalise_url,
+)
+from drivers.scout.protocol import (
+    COMMANDS,
+    Command,
+    Nak,
+    StatePacket,
+    command,
+    decode_reply,
+    expected_reply_type,
+    frame_bytes,
+    parse_frame,
+)
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -34,6 +49,7 @@ def test_drive_one_metre_moves_ground_truth_one_metre(make_fleet, aio, transport
             await scout.drive(1.0)
             state = await scout.wait_stopped(10.0)
             return before, fleet.ground_truth(), state
+
     before, after, state = aio(go())
     assert travelled(before, after) == pytest.approx(1.0, abs=0.01)
     assert after.robot_poses[0][2] == pytest.approx(before.robot_poses[0][2], abs=0.005)
@@ -50,9 +66,10 @@ def test_turn_quarter_turn_turns_ground_truth_a_quarter_turn(make_fleet, aio, tr
             await scout.turn(math.pi / 2)
             state = await scout.wait_stopped(10.0)
             return before, fleet.ground_truth(), state
+
     before, after, state = aio(go())
     assert turned(before, after, 1) == pytest.approx(math.pi / 2, abs=0.01)
-    assert travelled(before, after, 1) < 0.01          # in place
+    assert travelled(before, after, 1) < 0.01  # in place
     assert state.heading_rad == pytest.approx(math.pi / 2, abs=0.01)
 
 
@@ -68,6 +85,7 @@ def test_turn_then_drive_at_speed_50_lands_where_commanded(make_fleet, aio):
             await scout.drive(1.0)
             await scout.wait_stopped(10.0)
             return before, fleet.ground_truth()
+
     before, after = aio(go())
     x0, y0, _ = before.robot_poses[0]
     x1, y1, h1 = after.robot_poses[0]
@@ -86,12 +104,13 @@ def test_define_pose_sets_odometry_and_polling_state_tracks_the_motion(make_flee
             assert (st.x_m, st.y_m) == pytest.approx((x, y), abs=0.003)
             await scout.drive(0.5)
             seen_moving = False
-            for _ in range(2000):              # the executive's heartbeat polling
+            for _ in range(2000):  # the executive's heartbeat polling
                 st = await scout.state()
                 seen_moving |= st.moving
                 if seen_moving and not st.moving:
                     break
             return seen_moving, st, fleet.ground_truth()
+
     seen_moving, st, truth = aio(go())
     assert seen_moving and not st.moving
     assert st.x_m == pytest.approx(truth.robot_poses[0][0], abs=0.01)
@@ -110,6 +129,7 @@ def test_odometry_drifts_from_truth_with_the_error_model_and_not_without(make_fl
                 st = await scout.wait_stopped(10.0)
             tx, ty, _ = fleet.ground_truth().robot_poses[0]
             return math.hypot(st.x_m - tx, st.y_m - ty)
+
     scene_starts = [(1.0, 4.0), (3.0, 6.5), (5.0, 6.5)]
     drift_on = aio(square(make_fleet(robot_starts=scene_starts, odometry_errors=True, seed=3)))
     drift_off = aio(square(make_fleet(robot_starts=scene_starts, odometry_errors=False)))
@@ -133,18 +153,19 @@ def test_watchdog_stops_a_silent_controllers_robot_but_not_a_polling_one(make_fl
         async with ScoutClient(fleet.urls[0]) as scout:
             await scout.set_watchdog(1.0)
             await scout.velocity(0.2, 0.0)
-            for _ in range(12):                 # heartbeat every 0.125 s for 1.5 s
+            for _ in range(12):  # heartbeat every 0.125 s for 1.5 s
                 st = await scout.state()
                 await asyncio.sleep(0.125)
             still_moving = st.moving
             fired_while_polled = fleet.scouts[0].watchdog_fired
-            await asyncio.sleep(1.5)            # the silence the watchdog must notice
+            await asyncio.sleep(1.5)  # the silence the watchdog must notice
             fired = fleet.scouts[0].watchdog_fired
             return still_moving, fired_while_polled, fired, await scout.wait_stopped(5.0)
+
     still_moving, fired_while_polled, fired, after = aio(go())
     assert still_moving and fired_while_polled == 0
     assert fired == 1
-    assert not after.moving                     # vm alone would never end: the watchdog stopped it
+    assert not after.moving  # vm alone would never end: the watchdog stopped it
 
 
 def test_cutting_the_link_raises_linklost_in_the_pending_call_and_reconnect_rearms(make_fleet, aio):
@@ -159,17 +180,18 @@ def test_cutting_the_link_raises_linklost_in_the_pending_call_and_reconnect_rear
         loop = asyncio.get_running_loop()
         loop.call_later(0.2, fleet.cut_link, 0)
         with pytest.raises(LinkLost):
-            await scout.wait_stopped(4.0)       # would otherwise wait 4 s and raise MotionTimeout
+            await scout.wait_stopped(4.0)  # would otherwise wait 4 s and raise MotionTimeout
         with pytest.raises(LinkLost):
-            await scout.state()                 # and every call after it, at once
+            await scout.state()  # and every call after it, at once
         traffic.clear()
         st = await scout.reconnect()
         await scout.stop()
         await scout.close()
         return st
+
     st = aio(go())
     assert ("tx", "conf_tm") in traffic
-    assert st.moving                           # the robot kept going: nothing stopped it
+    assert st.moving  # the robot kept going: nothing stopped it
 
 
 def test_a_second_controller_is_refused_while_one_is_connected(make_fleet, aio):
@@ -184,13 +206,21 @@ def test_a_second_controller_is_refused_while_one_is_connected(make_fleet, aio):
                 await second.state()
             await second.close()
             return await first.state()
+
     assert aio(go()).reply_type == 7
 
 
 def test_every_scout_command_gets_the_reply_type_the_table_gives(make_fleet, aio):
     fleet = make_fleet()
-    sample_args = {"ws": (1, 1, 0, 1), "conf_sn": (10,) + tuple(range(16)), "conf_ser": (0, 38400),
-                   "mv": (1, 50, 1, 50, 0, 0), "conf_tm": (0,), "sp": (100, 100, 0), "ac": (100, 100, 0)}
+    sample_args = {
+        "ws": (1, 1, 0, 1),
+        "conf_sn": (10,) + tuple(range(16)),
+        "conf_ser": (0, 38400),
+        "mv": (1, 50, 1, 50, 0, 0),
+        "conf_tm": (0,),
+        "sp": (100, 100, 0),
+        "ac": (100, 100, 0),
+    }
 
     async def go():
         seen = {}
@@ -201,6 +231,7 @@ def test_every_scout_command_gets_the_reply_type_the_table_gives(make_fleet, aio
                 seen[name] = reply
             await scout.stop()
         return seen
+
     seen = aio(go())
     for name, reply in seen.items():
         cmd = command(name, *([0] * len(COMMANDS[name].fields)))
@@ -218,6 +249,7 @@ def test_traffic_hook_sees_every_command_and_its_decoded_reply(make_fleet, aio):
             await scout.state()
             await scout.drive(0.1)
             await scout.wait_stopped(5.0)
+
     aio(go())
     names = [(d, n) for d, n, _ in traffic]
     assert names[:4] == [("tx", "gs"), ("rx", "gs"), ("tx", "pr"), ("rx", "pr")]
@@ -229,9 +261,9 @@ def test_unknown_types_get_nak_and_garbage_gets_no_answer(make_fleet):
     fleet = make_fleet()
     port = int(fleet.urls[0].rsplit(":", 1)[1])
     with socket.create_connection(("127.0.0.1", port), timeout=5) as s:
-        s.sendall(frame_bytes(6, b"\x00" * 7))             # ct(): an N200 command
+        s.sendall(frame_bytes(6, b"\x00" * 7))  # ct(): an N200 command
         assert recv_exactly(s, 6) == Nak().encode()
-        s.sendall(b"\x55\xAA\x01\x05\x00garbage" + command("gs").encode())
+        s.sendall(b"\x55\xaa\x01\x05\x00garbage" + command("gs").encode())
         reply = decode_reply(parse_frame(recv_exactly(s, 48)))
         assert isinstance(reply, StatePacket) and reply.type == 7
 
@@ -242,27 +274,34 @@ def test_the_client_raises_commandrejected_on_nak(make_fleet, aio):
     async def go():
         async with ScoutClient(fleet.urls[0]) as scout:
             with pytest.raises(CommandRejected):
-                await scout.request(command("mv", 6, 100, 0, 0, 0, 0))   # mv mode PA: not on a Scout
+                await scout.request(command("mv", 6, 100, 0, 0, 0, 0))  # mv mode PA: not on a Scout
             return await scout.state()
+
     assert aio(go()).reply_type == 7
 
 
-def test_a_robot_pushing_a_wall_stalls_and_its_odometry_reports_the_short_distance(make_fleet, aio, lab_scene):
+def test_a_robot_pushing_a_wall_stalls_and_its_odometry_reports_the_short_distance(
+    make_fleet, aio, lab_scene
+):
     r = lab_scene.robot_radius_m
-    fleet = make_fleet(odometry_errors=False, robot_starts=[(0.5, 4.0), (3.0, 6.5), (5.0, 6.5)],
-                       robot_headings_rad=[math.pi, 0.0, 0.0])
+    fleet = make_fleet(
+        odometry_errors=False,
+        robot_starts=[(0.5, 4.0), (3.0, 6.5), (5.0, 6.5)],
+        robot_headings_rad=[math.pi, 0.0, 0.0],
+    )
 
     async def go():
         async with ScoutClient(fleet.urls[0]) as scout:
             await scout.define_pose(0.5, 4.0, math.pi)
-            await scout.drive(1.0)                         # the wall is 0.3 m away
+            await scout.drive(1.0)  # the wall is 0.3 m away
             with pytest.raises(MotionTimeout) as info:
                 await scout.wait_stopped(1.0)
             await scout.stop()
             return info.value.state, fleet.ground_truth()
+
     state, truth = aio(go())
-    assert truth.robot_poses[0][0] >= r - 0.002             # it did not pass through the wall
-    assert state.x_m == pytest.approx(r, abs=0.01)          # odometry: moved ~0.3 m, not 1 m
+    assert truth.robot_poses[0][0] >= r - 0.002  # it did not pass through the wall
+    assert state.x_m == pytest.approx(r, abs=0.01)  # odometry: moved ~0.3 m, not 1 m
 
 
 def test_socket_url_without_port_gets_the_ndirect_default():
@@ -286,20 +325,23 @@ def test_set_limits_sets_the_wheel_speed_a_drive_and_a_turn_take(make_fleet, aio
     traffic = []
 
     async def go():
-        async with ScoutClient(fleet.urls[0], on_traffic=lambda d, n, v: traffic.append((d, n, v))) as scout:
+        async with ScoutClient(
+            fleet.urls[0], on_traffic=lambda d, n, v: traffic.append((d, n, v))
+        ) as scout:
             await scout.set_limits(0.25, 1.0, turn_speed_radps=1.0)
             t0 = (await scout.drive(0.5)).robot_time_s
             t1 = (await scout.wait_stopped(10.0)).robot_time_s
             t2 = (await scout.turn(math.pi / 2)).robot_time_s
             t3 = (await scout.wait_stopped(10.0)).robot_time_s
             return t1 - t0, t3 - t2
+
     drive_s, turn_s = aio(go())
     # trapezoid: distance / speed + speed / acceleration
     assert drive_s == pytest.approx(0.5 / 0.25 + 0.25 / 1.0, abs=0.1)
     half_track = fleet.bases[0].odometry.track_width_m / 2
     assert turn_s == pytest.approx((math.pi / 2) / 1.0 + 1.0 * half_track / 1.0, abs=0.1)
     sent_sp = [v.args[0] for d, n, v in traffic if d == "tx" and n == "sp"]
-    assert sent_sp == [98, round(half_track / 0.00254)]   # 0.25 m/s, then the turn's wheel speed
+    assert sent_sp == [98, round(half_track / 0.00254)]  # 0.25 m/s, then the turn's wheel speed
 
 
 def test_ground_truth_hook_is_called_every_interval_of_simulated_time(make_fleet, aio):
@@ -311,10 +353,11 @@ def test_ground_truth_hook_is_called_every_interval_of_simulated_time(make_fleet
         async with ScoutClient(fleet.urls[0]) as scout:
             await scout.drive(0.5)
             await scout.wait_stopped(10.0)
+
     aio(go())
     snapshot = list(truths)
     gaps = [b.sim_time_s - a.sim_time_s for a, b in zip(snapshot, snapshot[1:])]
-    assert len(snapshot) >= 6                      # the drive takes 1.5 s of simulated time
+    assert len(snapshot) >= 6  # the drive takes 1.5 s of simulated time
     assert all(g == pytest.approx(0.25, abs=1.5 / 240) for g in gaps)
     xs = [t.robot_poses[0][0] for t in snapshot]
     # forward all along, except that the wheel position loop may settle back by a fraction of a

@@ -1,4 +1,5 @@
 """The Ndirect codec: golden bytes from the fact sheet and round trips of every packet."""
+
 from __future__ import annotations
 
 import pytest
@@ -6,11 +7,32 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivers.scout.errors import CommandRangeError, ProtocolError
-from drivers.scout.protocol import (COMMANDS, GET_BP, GET_RA, GET_RC, GET_RV, GET_SN, NAK,
-                                    STATE_REPLY_TYPES, BumperReply, Command, ConfigurationReply,
-                                    Nak, RaReply, SonarReply, StatePacket, VelocityReply, command,
-                                    decode_command, decode_reply, decode_s16, encode_s16,
-                                    expected_reply_type, frame_bytes, parse_frame)
+from drivers.scout.protocol import (
+    COMMANDS,
+    GET_BP,
+    GET_RA,
+    GET_RC,
+    GET_RV,
+    GET_SN,
+    NAK,
+    STATE_REPLY_TYPES,
+    BumperReply,
+    Command,
+    ConfigurationReply,
+    Nak,
+    RaReply,
+    SonarReply,
+    StatePacket,
+    VelocityReply,
+    command,
+    decode_command,
+    decode_reply,
+    decode_s16,
+    encode_s16,
+    expected_reply_type,
+    frame_bytes,
+    parse_frame,
+)
 from drivers.scout.state import ScoutState
 
 GOLDEN_GS_REPLY = bytes.fromhex(
@@ -23,11 +45,14 @@ GOLDEN_GS_REPLY = bytes.fromhex(
     " 00"
     " 40 E2 01 00"
     " E6 E6"
-    " D0 5C")
+    " D0 5C"
+)
 
 
 def test_vm_100_minus50_0_is_the_worked_example_bytes():
-    assert command("vm", 100, -50, 0).encode() == bytes.fromhex("01 08 00 05 64 00 32 80 00 00 24 5C")
+    assert command("vm", 100, -50, 0).encode() == bytes.fromhex(
+        "01 08 00 05 64 00 32 80 00 00 24 5C"
+    )
 
 
 def test_gs_is_the_worked_example_bytes():
@@ -50,8 +75,14 @@ def test_golden_gs_reply_decodes_to_the_example_values():
 
 
 def test_golden_gs_reply_is_what_the_encoder_produces_for_those_values():
-    packet = StatePacket(type=7, sonar_in=tuple(range(20, 66, 3)), bumpers=0x104, time_ms=123456,
-                         cpu_raw=230, motor_raw=230)
+    packet = StatePacket(
+        type=7,
+        sonar_in=tuple(range(20, 66, 3)),
+        bumpers=0x104,
+        time_ms=123456,
+        cpu_raw=230,
+        motor_raw=230,
+    )
     assert packet.encode() == GOLDEN_GS_REPLY
 
 
@@ -64,8 +95,8 @@ def test_raw_voltage_230_reads_11_29_v_cpu_and_12_09_v_motor():
 
 
 def test_sign_magnitude_decoding_of_the_fact_sheet_cases():
-    assert decode_s16(0x40, 0x9C) == -7232          # what Ndirect makes of 40000
-    assert decode_s16(0x00, 0x80) == 0              # negative zero
+    assert decode_s16(0x40, 0x9C) == -7232  # what Ndirect makes of 40000
+    assert decode_s16(0x00, 0x80) == 0  # negative zero
     assert decode_s16(0x32, 0x80) == -50
     assert encode_s16(-50) == bytes((0x32, 0x80))
     assert encode_s16(32767) == bytes((0xFF, 0x7F))
@@ -121,9 +152,28 @@ def test_every_command_round_trips_through_its_bytes(cmd):
 
 
 def test_every_scout_command_has_a_spec_and_the_documented_length():
-    expected_n = {"ac": 8, "sp": 8, "pr": 8, "vm": 8, "mv": 14, "gs": 2, "st": 2, "lp": 2, "dp": 6,
-                  "da": 6, "zr": 2, "ws": 6, "conf_tm": 3, "conf_sn": 19, "conf_ser": 5, "get_sn": 2,
-                  "get_rc": 2, "get_rv": 2, "get_bp": 2, "get_ra": 2}
+    expected_n = {
+        "ac": 8,
+        "sp": 8,
+        "pr": 8,
+        "vm": 8,
+        "mv": 14,
+        "gs": 2,
+        "st": 2,
+        "lp": 2,
+        "dp": 6,
+        "da": 6,
+        "zr": 2,
+        "ws": 6,
+        "conf_tm": 3,
+        "conf_sn": 19,
+        "conf_ser": 5,
+        "get_sn": 2,
+        "get_rc": 2,
+        "get_rv": 2,
+        "get_bp": 2,
+        "get_ra": 2,
+    }
     assert set(COMMANDS) == set(expected_n)
     for name, n in expected_n.items():
         assert COMMANDS[name].payload_size + 2 == n, name
@@ -147,9 +197,24 @@ sonar = st.tuples(*([u8] * 16))
 time_ms = st.integers(0, 2**32 - 1)
 
 any_reply = st.one_of(
-    st.builds(StatePacket, type=st.sampled_from(sorted(STATE_REPLY_TYPES)), sonar_in=sonar,
-              bumpers=st.integers(0, 2**24 - 1), x=s16, y=s16, steer=s16, turret=s16, vtrans=s16,
-              vsteer=s16, vturret=s16, compass=s16, motor=u8, time_ms=time_ms, cpu_raw=u8, motor_raw=u8),
+    st.builds(
+        StatePacket,
+        type=st.sampled_from(sorted(STATE_REPLY_TYPES)),
+        sonar_in=sonar,
+        bumpers=st.integers(0, 2**24 - 1),
+        x=s16,
+        y=s16,
+        steer=s16,
+        turret=s16,
+        vtrans=s16,
+        vsteer=s16,
+        vturret=s16,
+        compass=s16,
+        motor=u8,
+        time_ms=time_ms,
+        cpu_raw=u8,
+        motor_raw=u8,
+    ),
     st.builds(SonarReply, sonar_in=sonar, time_ms=time_ms),
     st.builds(ConfigurationReply, s16, s16, s16, s16),
     st.builds(VelocityReply, s16, s16, s16),

@@ -1,4 +1,5 @@
 """The pymunk world: pushing, stalling, floor friction, sensors."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -6,7 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from shapely.geometry import Point, Polygon as ShapelyPolygon
+from shapely.geometry import Point
+from shapely.geometry import Polygon as ShapelyPolygon
 
 from drivers.sim.fleet import default_robot_starts
 from drivers.sim.world import GRAVITY_MPS2, World, WorldParams, convex_pieces
@@ -17,8 +19,15 @@ TRIANGLE = ((-0.5, -0.288675), (0.5, -0.288675), (0.0, 0.57735))
 
 
 def open_floor(**overrides) -> Scene:
-    fields = dict(name="floor", robot_radius_m=0.2, object=Polygon("triangle", TRIANGLE),
-                  workspace=(0.0, 0.0, 8.0, 6.0), obstacles=(), start=(4.0, 3.0, 0.0), goal=(6.0, 3.0, 0.0))
+    fields = dict(
+        name="floor",
+        robot_radius_m=0.2,
+        object=Polygon("triangle", TRIANGLE),
+        workspace=(0.0, 0.0, 8.0, 6.0),
+        obstacles=(),
+        start=(4.0, 3.0, 0.0),
+        goal=(6.0, 3.0, 0.0),
+    )
     fields.update(overrides)
     return Scene(**fields)
 
@@ -46,8 +55,8 @@ def test_three_robots_push_the_object_forward_without_entering_it():
         for i in range(3):
             x, y, _ = world.robot_pose(i)
             deepest = max(deepest, scene.robot_radius_m - shape.exterior.distance(Point(x, y)))
-    assert world.object_pose()[0] - x0 > 0.8          # the robots drove 0.9 m minus a 1 cm gap
-    assert deepest < 0.003                            # contacts never overlap by more than 3 mm
+    assert world.object_pose()[0] - x0 > 0.8  # the robots drove 0.9 m minus a 1 cm gap
+    assert deepest < 0.003  # contacts never overlap by more than 3 mm
 
 
 def test_robots_stall_against_a_wall_instead_of_tunnelling():
@@ -55,12 +64,12 @@ def test_robots_stall_against_a_wall_instead_of_tunnelling():
     world = World(scene, [(0.5, 1.0, math.pi), (0.5, 3.0, math.pi), (0.5, 5.0, math.pi)])
     for _ in range(int(3.0 / world.params.step_s)):
         for i in range(3):
-            world.drive(i, 1.0, 0.0)                   # full hardware speed into the x = 0 wall
+            world.drive(i, 1.0, 0.0)  # full hardware speed into the x = 0 wall
         world.step()
         # at most one step's travel (4 mm at 1 m/s) of overlap on impact, then held off the wall
         assert all(world.robot_pose(i)[0] > scene.robot_radius_m - 0.005 for i in range(3))
     assert all(world.robot_pose(i)[0] > scene.robot_radius_m - 0.001 for i in range(3))
-    assert all(abs(world.robot_twist(i)[0]) < 0.01 for i in range(3))   # stalled, not creeping
+    assert all(abs(world.robot_twist(i)[0]) < 0.01 for i in range(3))  # stalled, not creeping
 
 
 def test_too_heavy_an_object_stalls_three_robots():
@@ -83,7 +92,7 @@ def test_a_sliding_object_stops_after_the_coulomb_distance():
     x0 = world.object_pose()[0]
     for _ in range(int(1.5 / params.step_s)):
         world.step()
-    expected = v0 ** 2 / (2 * params.object_floor_friction * GRAVITY_MPS2)
+    expected = v0**2 / (2 * params.object_floor_friction * GRAVITY_MPS2)
     assert world.object_pose()[0] - x0 == pytest.approx(expected, rel=0.05)
     assert world.at_rest()
 
@@ -99,8 +108,8 @@ def test_an_untouched_object_stays_put():
 def test_sonar_ranges_are_measured_from_the_robot_surface():
     world = World(open_floor(), [(1.0, 1.5, math.pi), (7.0, 5.0, 0.0), (7.0, 1.0, 0.0)])
     ranges = world.sonar_m(0)
-    assert ranges[0] == pytest.approx(1.0 - 0.2, abs=1e-6)      # the x = 0 wall, straight ahead
-    assert ranges[4] == pytest.approx(1.5 - 0.2, abs=1e-6)      # 90 degrees left of pi: the y = 0 wall
+    assert ranges[0] == pytest.approx(1.0 - 0.2, abs=1e-6)  # the x = 0 wall, straight ahead
+    assert ranges[4] == pytest.approx(1.5 - 0.2, abs=1e-6)  # 90 degrees left of pi: the y = 0 wall
     assert ranges[8] == pytest.approx(world.params.sonar_max_range_m)  # behind: nothing in range
 
 
@@ -118,10 +127,13 @@ def test_non_convex_obstacles_are_split_into_convex_pieces_of_the_same_area():
     pieces = convex_pieces(ell)
     assert len(pieces) > 1
     assert sum(ShapelyPolygon(p).area for p in pieces) == pytest.approx(3.0)
-    world = World(open_floor(obstacles=(Polygon("ell", tuple(map(tuple, ell + 3.0))),),
-                             start=(1.5, 1.5, 0.0)),
-                  [(5.5, 4.5, math.pi), (7.0, 1.0, 0.0), (7.0, 5.5, 0.0)])
-    for _ in range(960):                               # drive into the notch's inner corner
+    world = World(
+        open_floor(
+            obstacles=(Polygon("ell", tuple(map(tuple, ell + 3.0))),), start=(1.5, 1.5, 0.0)
+        ),
+        [(5.5, 4.5, math.pi), (7.0, 1.0, 0.0), (7.0, 5.5, 0.0)],
+    )
+    for _ in range(960):  # drive into the notch's inner corner
         world.drive(0, 0.5, 0.0)
         world.step()
     x, y, _ = world.robot_pose(0)

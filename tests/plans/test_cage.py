@@ -1,6 +1,7 @@
 """Capture, proven by the brute-force judge (free c-space slices), which shares no code with
 the MICaD construction: robots anywhere on the disc boundaries cage the object, and discs 1.5
 times larger let it escape (so these tests can fail)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -24,7 +25,11 @@ def example_objects():
         s = load_scene(SCENES / f"{name}.yaml")
         seen.setdefault(s.object.vertices, (name, s.object.array(), s.robot_radius_m))
     h = 0.9 * np.sqrt(3) / 2
-    seen["tri09"] = ("triangle-0.9", np.array([[-0.45, -h / 3], [0.45, -h / 3], [0.0, 2 * h / 3]]), 0.2)
+    seen["tri09"] = (
+        "triangle-0.9",
+        np.array([[-0.45, -h / 3], [0.45, -h / 3], [0.0, 2 * h / 3]]),
+        0.2,
+    )
     return list(seen.values())
 
 
@@ -34,7 +39,9 @@ def boundary_samples(centers: np.ndarray, radius: float, n: int, rng) -> np.ndar
     return centers[None] + radius * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
 
 
-def escapes(vertices, rho, micads, scale: float, n: int, seed: int, pose=(2.0, 1.5, 0.7)) -> list[str]:
+def escapes(
+    vertices, rho, micads, scale: float, n: int, seed: int, pose=(2.0, 1.5, 0.7)
+) -> list[str]:
     rng = np.random.default_rng(seed)
     out = []
     for q in boundary_samples(np.array(micads.centers), scale * micads.radius_m, n, rng):
@@ -44,13 +51,17 @@ def escapes(vertices, rho, micads, scale: float, n: int, seed: int, pose=(2.0, 1
     return out
 
 
-@pytest.mark.parametrize("name,vertices,rho", example_objects(), ids=lambda x: x if isinstance(x, str) else "")
+@pytest.mark.parametrize(
+    "name,vertices,rho", example_objects(), ids=lambda x: x if isinstance(x, str) else ""
+)
 def test_robots_on_the_disc_boundaries_always_cage_the_example_objects(name, vertices, rho):
     m = compute_micads(vertices, rho)
     assert escapes(vertices, rho, m, 1.0, 100, seed=1) == []
 
 
-@pytest.mark.parametrize("name,vertices,rho", example_objects(), ids=lambda x: x if isinstance(x, str) else "")
+@pytest.mark.parametrize(
+    "name,vertices,rho", example_objects(), ids=lambda x: x if isinstance(x, str) else ""
+)
 def test_discs_scaled_by_1_5_let_the_example_objects_escape(name, vertices, rho):
     m = compute_micads(vertices, rho)
     assert len(escapes(vertices, rho, m, 1.5, 60, seed=2)) >= 1
@@ -59,7 +70,9 @@ def test_discs_scaled_by_1_5_let_the_example_objects_escape(name, vertices, rho)
 @st.composite
 def convex_polygons(draw):
     n = draw(st.integers(3, 6))
-    angles = np.sort(np.array(draw(st.lists(st.floats(0, 2 * np.pi, allow_nan=False), min_size=n, max_size=n))))
+    angles = np.sort(
+        np.array(draw(st.lists(st.floats(0, 2 * np.pi, allow_nan=False), min_size=n, max_size=n)))
+    )
     radii = np.array(draw(st.lists(st.floats(0.3, 0.7), min_size=n, max_size=n)))
     pts = np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=1)
     from scipy.spatial import ConvexHull
@@ -74,15 +87,20 @@ def convex_polygons(draw):
     f = np.roll(e, -1, axis=0)
     turn = e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0]
     cosang = np.einsum("ij,ij->i", e, np.roll(e, -1, axis=0)) / (
-        np.linalg.norm(e, axis=1) * np.linalg.norm(np.roll(e, -1, axis=0), axis=1))
+        np.linalg.norm(e, axis=1) * np.linalg.norm(np.roll(e, -1, axis=0), axis=1)
+    )
     assume(np.all(turn > 0) and np.all(cosang < np.cos(np.deg2rad(15))))  # no near-straight corners
     return v
 
 
 # no shrinking phase: a failing polygon is printed as drawn (shrinking geometry takes minutes)
-RANDOM_POLYGONS = settings(max_examples=12, deadline=None, derandomize=True,
-                           phases=[Phase.explicit, Phase.generate],
-                           suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+RANDOM_POLYGONS = settings(
+    max_examples=12,
+    deadline=None,
+    derandomize=True,
+    phases=[Phase.explicit, Phase.generate],
+    suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow],
+)
 
 
 def micads_or_reject(vertices):
@@ -91,12 +109,13 @@ def micads_or_reject(vertices):
     except MicadError:  # a sliver with no capture discs at all: nothing to check
         assume(False)
     return m
+
+
 @RANDOM_POLYGONS
 @given(convex_polygons())
 def test_random_convex_polygons_are_caged_on_their_disc_boundaries(vertices):
     m = micads_or_reject(vertices)
     assert escapes(vertices, 0.2, m, 1.0, 30, seed=3, pose=(0.0, 0.0, 0.0)) == []
-
 
 
 @RANDOM_POLYGONS
@@ -146,6 +165,8 @@ def test_triple_contact_discs_cage_the_object_and_1_5_times_larger_ones_do_not()
     assert sol is not None and sol.radius_m > 0
     rng = np.random.default_rng(5)
     for scale, expect_escape in ((1.0, False), (1.5, True)):
-        escaped = [not judge_capture(v, 0.2, q, (0.0, 0.0, 0.0)).caged
-                   for q in boundary_samples(sol.centers, scale * sol.radius_m, 60, rng)]
+        escaped = [
+            not judge_capture(v, 0.2, q, (0.0, 0.0, 0.0)).caged
+            for q in boundary_samples(sol.centers, scale * sol.radius_m, 60, rng)
+        ]
         assert any(escaped) == expect_escape

@@ -10,6 +10,7 @@ contradiction. Between slices the true envelope may reach a little farther (at m
 Hausdorff distance between consecutive pieces, `delta`): a "not clear" with the judge envelope
 within delta of the obstacle may be right; one farther than delta is needless caution.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -24,11 +25,19 @@ from shapely.geometry.polygon import orient
 
 from plans.cage import judge_capture
 from plans.envelope import (
-    CONTACT_TOL_M, ObstacleIndex, clear, corner_configurations, envelope_clear, envelope_polygon,
-    ics, robots_clear)
+    CONTACT_TOL_M,
+    ObstacleIndex,
+    clear,
+    corner_configurations,
+    envelope_clear,
+    envelope_polygon,
+    ics,
+    robots_clear,
+)
 from plans.geometry import rotation, to_world
 from plans.micad import DOUBLE_CONTACT, compute_micads
-from plans.scene import Polygon as ScenePolygon, Scene, load_scene
+from plans.scene import Polygon as ScenePolygon
+from plans.scene import Scene, load_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "plans" / "scenes"
 #: Judge orientation step for the tests (the benchmark uses the judge's default, 0.5 degrees).
@@ -51,7 +60,9 @@ def random_convex(seed: int) -> np.ndarray:
             continue
         e = np.roll(v, -1, axis=0) - v
         f = np.roll(e, -1, axis=0)
-        cosang = np.einsum("ij,ij->i", e, f) / (np.linalg.norm(e, axis=1) * np.linalg.norm(f, axis=1))
+        cosang = np.einsum("ij,ij->i", e, f) / (
+            np.linalg.norm(e, axis=1) * np.linalg.norm(f, axis=1)
+        )
         if np.min(np.linalg.norm(e, axis=1)) > 0.12 and np.all(cosang < np.cos(np.deg2rad(8))):
             return v + rng.uniform(-0.2, 0.2, 2)
 
@@ -81,7 +92,9 @@ def example_objects() -> list[Obj]:
     objs = []
     for o in out:
         m = compute_micads(o.vertices, o.rho)
-        if m.method == DOUBLE_CONTACT:  # triple-contact discs are not proven to cage (docs/micads.md)
+        if (
+            m.method == DOUBLE_CONTACT
+        ):  # triple-contact discs are not proven to cage (docs/micads.md)
             objs.append(Obj(o.name, o.vertices, o.rho, m))
     return objs
 
@@ -154,36 +167,55 @@ def random_obstacle(rng, anchor: np.ndarray, outward: np.ndarray) -> np.ndarray:
 class Stats:
     cases: int = 0
     judge_contacts: int = 0
-    near: int = 0                     # judge envelope within 1 cm of the obstacle, not touching
+    near: int = 0  # judge envelope within 1 cm of the obstacle, not touching
     contradictions: list = field(default_factory=list)
-    cautious: int = 0                 # not clear, judge envelope farther than delta
-    ambiguous: int = 0                # not clear, judge envelope within delta (may be right)
+    cautious: int = 0  # not clear, judge envelope farther than delta
+    ambiguous: int = 0  # not clear, judge envelope within delta (may be right)
     clear_true: int = 0
-    resolved_contacts: int = 0        # ambiguous at first, the finer judge finds the contact
-    deltas: list = field(default_factory=list)   # the judge's between-slice delta per configuration
+    resolved_contacts: int = 0  # ambiguous at first, the finer judge finds the contact
+    deltas: list = field(default_factory=list)  # the judge's between-slice delta per configuration
 
-    def add(self, other: "Stats") -> None:
-        for k in ("cases", "judge_contacts", "near", "cautious", "ambiguous", "clear_true",
-                  "resolved_contacts"):
+    def add(self, other: Stats) -> None:
+        for k in (
+            "cases",
+            "judge_contacts",
+            "near",
+            "cautious",
+            "ambiguous",
+            "clear_true",
+            "resolved_contacts",
+        ):
             setattr(self, k, getattr(self, k) + getattr(other, k))
         self.contradictions += other.contradictions
         self.deltas += other.deltas
 
     def summary(self) -> str:
         not_clear = self.cases - self.clear_true
-        return (f"{self.cases} cases, {self.judge_contacts} touching the judge envelope, {self.near} within "
-                f"1 cm of it; clear said clear {self.clear_true} times; contradictions "
-                f"{len(self.contradictions)}; needlessly cautious {self.cautious} "
-                f"({100.0 * self.cautious / max(self.cases, 1):.2f}% of cases, "
-                f"{100.0 * self.cautious / max(not_clear - self.judge_contacts, 1):.2f}% of the not-clear "
-                f"answers without a judge contact); ambiguous (not clear, judge envelope within the "
-                f"judge's between-slice delta, median {1e3 * float(np.median(self.deltas or [0])):.2f} mm) "
-                f"{self.ambiguous}" + (f"; contacts found by the finer judge {self.resolved_contacts}"
-                                       if self.resolved_contacts else ""))
+        return (
+            f"{self.cases} cases, {self.judge_contacts} touching the judge envelope, {self.near} within "
+            f"1 cm of it; clear said clear {self.clear_true} times; contradictions "
+            f"{len(self.contradictions)}; needlessly cautious {self.cautious} "
+            f"({100.0 * self.cautious / max(self.cases, 1):.2f}% of cases, "
+            f"{100.0 * self.cautious / max(not_clear - self.judge_contacts, 1):.2f}% of the not-clear "
+            f"answers without a judge contact); ambiguous (not clear, judge envelope within the "
+            f"judge's between-slice delta, median {1e3 * float(np.median(self.deltas or [0])):.2f} mm) "
+            f"{self.ambiguous}"
+            + (
+                f"; contacts found by the finer judge {self.resolved_contacts}"
+                if self.resolved_contacts
+                else ""
+            )
+        )
 
 
-def run_cases(obj: Obj, rng, configs: int, obstacles: int, step: float = JUDGE_STEP,
-              refine_step: float | None = None) -> Stats:
+def run_cases(
+    obj: Obj,
+    rng,
+    configs: int,
+    obstacles: int,
+    step: float = JUDGE_STEP,
+    refine_step: float | None = None,
+) -> Stats:
     """Random robot segments in the MICaDs at random poses, random obstacles near the judge's
     envelope; compares envelope_clear with the judge. With `refine_step`, a configuration with
     ambiguous answers is judged again at that finer step and those answers re-classified (a
@@ -207,15 +239,23 @@ def run_cases(obj: Obj, rng, configs: int, obstacles: int, step: float = JUDGE_S
             shape = Polygon(ob)
             if not shape.is_valid or shape.area <= 0:
                 continue
-            ok = envelope_clear(ObstacleIndex.from_polygons([ob], FAR), obj.vertices, obj.rho,
-                                obj.micads.edges, q_from, q_to, pose[2])
+            ok = envelope_clear(
+                ObstacleIndex.from_polygons([ob], FAR),
+                obj.vertices,
+                obj.rho,
+                obj.micads.edges,
+                q_from,
+                q_to,
+                pose[2],
+            )
             touching = len(tree.query(shape, predicate="intersects")) > 0
             st.cases += 1
             st.clear_true += ok
             st.judge_contacts += touching
             if touching and ok:
-                st.contradictions.append((obj.name, pose.tolist(), q_from.tolist(), q_to.tolist(),
-                                          ob.tolist()))
+                st.contradictions.append(
+                    (obj.name, pose.tolist(), q_from.tolist(), q_to.tolist(), ob.tolist())
+                )
             if not touching:
                 d = float(tree.query_nearest(shape, return_distance=True)[1][0])
                 st.near += d < 0.01
@@ -241,23 +281,30 @@ def run_cases(obj: Obj, rng, configs: int, obstacles: int, step: float = JUDGE_S
 # ----------------------------------------------------------------------------------------------
 # (a) The closed-form ICS is the judge's.
 
+
 def test_closed_form_ics_has_the_judges_orientation_range_and_triangles(objects):
     rng = np.random.default_rng(7)
     for obj in objects:
         for k in range(5):
             pose = (rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi))
             q = near_grasp(obj.micads, pose, 1e-3) if k == 0 else disc_points(rng, obj.micads, pose)
-            verdict = judge_capture(obj.vertices, obj.rho, q, pose, step_rad=JUDGE_STEP, keep_slices=True)
+            verdict = judge_capture(
+                obj.vertices, obj.rho, q, pose, step_rad=JUDGE_STEP, keep_slices=True
+            )
             assert verdict.caged
             mine = ics(obj.vertices, obj.rho, obj.micads.edges, q, pose[2])
             assert mine is not None and not mine.full_turn
             lo, hi = mine.theta_range
-            jlo, jhi = verdict.theta_range  # the first orientations where the judge's region is gone
+            jlo, jhi = (
+                verdict.theta_range
+            )  # the first orientations where the judge's region is gone
             assert jlo - 1e-9 <= lo <= jlo + JUDGE_STEP + 1e-9, (obj.name, lo, jlo)
             assert jhi - JUDGE_STEP - 1e-9 <= hi <= jhi + 1e-9, (obj.name, hi, jhi)
             for theta, region in verdict.slices[:: max(1, len(verdict.slices) // 6)]:
                 tri = Polygon(mine.triangle(theta))
-                assert tri.symmetric_difference(region).area <= 1e-9 * max(region.area, 1e-6), obj.name
+                assert tri.symmetric_difference(region).area <= 1e-9 * max(region.area, 1e-6), (
+                    obj.name
+                )
 
 
 def test_the_immobilizing_grasp_has_a_point_ics_at_its_orientation(objects):
@@ -286,6 +333,7 @@ def test_object_region_is_the_convex_sum_of_the_triangle_and_the_object(objects)
 
 # ----------------------------------------------------------------------------------------------
 # (b) Never clear where the judge's envelope touches.
+
 
 def test_clear_never_says_clear_where_the_judge_envelope_touches_an_obstacle(objects):
     rng = np.random.default_rng(2024)
@@ -320,27 +368,49 @@ def test_clear_is_exact_against_dense_sampling_of_the_closed_form_envelope(objec
                     c = top + eps * u
                     a, b = c - 0.3 * side, c + 0.3 * side  # a sliver along the support line
                     long_seg = np.array([a, b, b + 1e-5 * u, a + 1e-5 * u])
-                    poke = np.array([c + 0.2 * u, c + 1e-7 * side, c - 1e-7 * side])  # a spike ending at c
+                    poke = np.array(
+                        [c + 0.2 * u, c + 1e-7 * side, c - 1e-7 * side]
+                    )  # a spike ending at c
                     for ob in (long_seg, poke):
-                        got = envelope_clear(ObstacleIndex.from_polygons([ob], FAR), obj.vertices, obj.rho,
-                                             obj.micads.edges, q, q, pose[2])
+                        got = envelope_clear(
+                            ObstacleIndex.from_polygons([ob], FAR),
+                            obj.vertices,
+                            obj.rho,
+                            obj.micads.edges,
+                            q,
+                            q,
+                            pose[2],
+                        )
                         assert got == expect, (obj.name, eps, "long" if ob is long_seg else "poke")
 
 
 # ----------------------------------------------------------------------------------------------
 # (c) Edge cases.
 
+
 @pytest.fixture(scope="module")
 def lab_case(objects):
     obj = objects[0]
     pose = np.array([5.0, 4.0, 0.4])
     rng = np.random.default_rng(11)
-    return obj, pose, disc_points(rng, obj.micads, pose, 0.8), disc_points(rng, obj.micads, pose, 0.8)
+    return (
+        obj,
+        pose,
+        disc_points(rng, obj.micads, pose, 0.8),
+        disc_points(rng, obj.micads, pose, 0.8),
+    )
 
 
 def call(obj, obstacles, q_from, q_to, pose, workspace=FAR, fn=clear):
-    return fn(ObstacleIndex.from_polygons(obstacles, workspace), obj.vertices, obj.rho,
-              obj.micads.edges, q_from, q_to, pose[2])
+    return fn(
+        ObstacleIndex.from_polygons(obstacles, workspace),
+        obj.vertices,
+        obj.rho,
+        obj.micads.edges,
+        q_from,
+        q_to,
+        pose[2],
+    )
 
 
 def square(c, half):
@@ -407,8 +477,15 @@ def test_obstacle_index_is_built_from_a_scene():
     assert len(idx.segments) == 4 + sum(len(o.vertices) for o in s.obstacles)
     assert list(idx.blocked([[4.0, 2.3], [2.0, 2.0], [-1.0, 1.0]])) == [True, False, True]
     tri = ScenePolygon("o", ((1.0, 1.0), (2.0, 1.0), (2.0, 2.0)))
-    sc = Scene(name="t", robot_radius_m=0.2, object=s.object, workspace=(0, 0, 4, 4), obstacles=(tri,),
-               start=(0.5, 0.5, 0), goal=(3, 3, 0))
+    sc = Scene(
+        name="t",
+        robot_radius_m=0.2,
+        object=s.object,
+        workspace=(0, 0, 4, 4),
+        obstacles=(tri,),
+        start=(0.5, 0.5, 0),
+        goal=(3, 3, 0),
+    )
     assert len(ObstacleIndex(sc).segments) == 7
 
 

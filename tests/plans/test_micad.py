@@ -1,5 +1,6 @@
 """MICaDs: known radii, the geometry of the result, all roots found, and optimality against a
 dense search over the normal point that shares no code with the construction."""
+
 from __future__ import annotations
 
 import json
@@ -76,7 +77,9 @@ def test_homotopy_finds_every_root_of_a_system_with_eight_known_roots():
         assert any(np.allclose(r, e, atol=1e-9) for r in roots)
 
 
-def _dense_search_radius(v: np.ndarray, rho: float, edges: tuple[int, int, int], n: int = 301) -> float:
+def _dense_search_radius(
+    v: np.ndarray, rho: float, edges: tuple[int, int, int], n: int = 301
+) -> float:
     """Largest common radius over a grid of normal points (s, t), written from Definition 2 and
     Lemma 3 alone: contacts are the feet of the normals on the grown edges, discs are tangent
     outside, and every pair of points of discs i, j must be within R_ij."""
@@ -125,25 +128,43 @@ def _dense_search_radius(v: np.ndarray, rho: float, edges: tuple[int, int, int],
     return float(np.max(np.where(start, lo, 0.0)))
 
 
-@pytest.mark.parametrize("polygon", [
-    equilateral(1.0),
-    np.array([[-0.5, -0.3], [0.5, -0.3], [0.3, 0.3], [-0.3, 0.3]]),
-    np.array([[-0.4, -0.35], [0.45, -0.3], [0.5, 0.2], [0.0, 0.5], [-0.5, 0.15]]),
-    np.array([[0.0, -0.5], [0.6, 0.0], [0.0, 0.4], [-0.4, 0.1]]),
-], ids=["triangle", "trapezoid", "pentagon", "kite"])
+@pytest.mark.parametrize(
+    "polygon",
+    [
+        equilateral(1.0),
+        np.array([[-0.5, -0.3], [0.5, -0.3], [0.3, 0.3], [-0.3, 0.3]]),
+        np.array([[-0.4, -0.35], [0.45, -0.3], [0.5, 0.2], [0.0, 0.5], [-0.5, 0.15]]),
+        np.array([[0.0, -0.5], [0.6, 0.0], [0.0, 0.4], [-0.4, 0.1]]),
+    ],
+    ids=["triangle", "trapezoid", "pentagon", "kite"],
+)
 def test_double_contact_radius_is_within_one_percent_of_a_dense_search(polygon):
     m = compute_micads(polygon, 0.2)
     assert m.method == DOUBLE_CONTACT
     dense = _dense_search_radius(polygon, 0.2, m.edges)
     assert m.radius_m >= 0.99 * dense
-    assert m.radius_m <= dense * 1.02 + 1e-4  # the grid cannot beat the optimum by more than its pitch
+    assert (
+        m.radius_m <= dense * 1.02 + 1e-4
+    )  # the grid cannot beat the optimum by more than its pitch
 
 
 def test_cli_json_has_exactly_the_documented_keys():
-    proc = subprocess.run([sys.executable, "-m", "runtime.cli", "micads", str(SCENES / "lab.yaml"), "--json"],
-                          capture_output=True, text=True, check=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "runtime.cli", "micads", str(SCENES / "lab.yaml"), "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     data = json.loads(proc.stdout)
-    assert set(data) == {"edges", "radius_m", "method", "centers", "contacts", "normal_point", "candidates"}
+    assert set(data) == {
+        "edges",
+        "radius_m",
+        "method",
+        "centers",
+        "contacts",
+        "normal_point",
+        "candidates",
+    }
     assert data["method"] in ("double-contact", "triple-contact")
     assert len(data["centers"]) == 3 and len(data["contacts"]) == 3
     assert data["candidates"][0].keys() == {"edges", "radius_m", "method"}
@@ -151,8 +172,20 @@ def test_cli_json_has_exactly_the_documented_keys():
 
 def test_cli_png_draws_a_picture(tmp_path):
     out = tmp_path / "m.png"
-    subprocess.run([sys.executable, "-m", "runtime.cli", "micads", str(SCENES / "open.yaml"), "--png", str(out)],
-                   capture_output=True, text=True, check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "runtime.cli",
+            "micads",
+            str(SCENES / "open.yaml"),
+            "--png",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     import cv2
 
     img = cv2.imread(str(out))
@@ -160,10 +193,26 @@ def test_cli_png_draws_a_picture(tmp_path):
 
 
 def test_triple_contact_discs_touch_their_edges_at_an_immobilizing_grasp():
-    from plans.micad import contacts_for, double_contact, edge_triple, immobilizing, spanning_triples, triple_contact
+    from plans.micad import (
+        contacts_for,
+        double_contact,
+        edge_triple,
+        immobilizing,
+        spanning_triples,
+        triple_contact,
+    )
 
-    v = np.array([[0.499, 0.152], [0.474, 0.398], [-0.007, 0.177], [-0.265, -0.065],
-                  [-0.455, -0.451], [-0.214, -0.446], [0.344, -0.108]])
+    v = np.array(
+        [
+            [0.499, 0.152],
+            [0.474, 0.398],
+            [-0.007, 0.177],
+            [-0.265, -0.065],
+            [-0.455, -0.451],
+            [-0.214, -0.446],
+            [0.344, -0.108],
+        ]
+    )
     found = 0
     for tri in spanning_triples(v)[:8]:
         tr = edge_triple(v, 0.2, tri)

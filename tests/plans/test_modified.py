@@ -1,4 +1,5 @@
 """The modified object covers the object and every place its robots can reach, and little more."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -37,8 +38,14 @@ def symmetric_micads(scene, radius_m: float) -> Micads:
         g = (a + b) / 2 + rho * n_out
         contacts.append(tuple(g))
         centers.append(tuple(g + radius_m * n_out))
-    return Micads(edges=(0, 1, 2), radius_m=radius_m, centers=tuple(centers), contacts=tuple(contacts),
-                  normal_point=(0.0, 0.0), method=DOUBLE_CONTACT)
+    return Micads(
+        edges=(0, 1, 2),
+        radius_m=radius_m,
+        centers=tuple(centers),
+        contacts=tuple(contacts),
+        normal_point=(0.0, 0.0),
+        method=DOUBLE_CONTACT,
+    )
 
 
 def circle_points(center, radius, n=720):
@@ -66,7 +73,9 @@ def test_discs_form_is_no_larger_than_the_exact_union_beyond_its_polygon_toleran
     m = symmetric_micads(lab, 0.12)
     eps = 0.03
     shape = modified_object(lab, m, clearance_m=eps)
-    exact = lab.object.shape().union(MultiPoint(m.centers).buffer(m.radius_m + lab.robot_radius_m, quad_segs=256))
+    exact = lab.object.shape().union(
+        MultiPoint(m.centers).buffer(m.radius_m + lab.robot_radius_m, quad_segs=256)
+    )
     slack = (OUTER - 1) * (m.radius_m + lab.robot_radius_m + eps) + 1e-6
     assert OUTER < 1.02
     assert exact.buffer(eps + slack, quad_segs=256).covers(shape)
@@ -84,7 +93,9 @@ def test_enclosed_pockets_are_filled(lab):
     assert len(shape.interiors) == 0
     v = lab.object.array()
     corner_out = v[0] * 1.05  # just outside vertex 0, away from every disc
-    assert not any(Point(c).distance(Point(corner_out)) < m.radius_m + lab.robot_radius_m for c in m.centers)
+    assert not any(
+        Point(c).distance(Point(corner_out)) < m.radius_m + lab.robot_radius_m for c in m.centers
+    )
     assert shape.covers(Point(corner_out))
 
 
@@ -112,16 +123,21 @@ def test_clearance_comes_from_the_scene_when_not_given(lab):
 
 
 def test_micads_of_another_object_are_rejected(lab):
-    far = dataclasses.replace(symmetric_micads(lab, 0.1), centers=((5.0, 5.0), (6.0, 5.0), (5.0, 6.0)))
+    far = dataclasses.replace(
+        symmetric_micads(lab, 0.1), centers=((5.0, 5.0), (6.0, 5.0), (5.0, 6.0))
+    )
     with pytest.raises(ModifiedObjectError, match="do not touch the object"):
         modified_object(lab, far, clearance_m=0.0)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"form": "hull"}, "form must be one of"),
-    ({"clearance_m": -0.01}, "clearance must be"),
-    ({"clearance_m": math.nan}, "clearance must be"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"form": "hull"}, "form must be one of"),
+        ({"clearance_m": -0.01}, "clearance must be"),
+        ({"clearance_m": math.nan}, "clearance must be"),
+    ],
+)
 def test_bad_options_raise_a_user_error(lab, kwargs, match):
     with pytest.raises(ModifiedObjectError, match=match) as info:
         modified_object(lab, symmetric_micads(lab, 0.1), **kwargs)

@@ -1,4 +1,5 @@
 """The object path: collision-free at every pose, reproducible, and honest about failure."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -13,7 +14,13 @@ from shapely import affinity
 from shapely.geometry import box
 
 from plans.modified import modified_object
-from plans.path import FreeSpaceChecker, ObjectPath, PlanningError, plan_object_path, rotation_radius_m
+from plans.path import (
+    FreeSpaceChecker,
+    ObjectPath,
+    PlanningError,
+    plan_object_path,
+    rotation_radius_m,
+)
 from plans.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -37,7 +44,9 @@ def lab_path(lab, lab_grown):
 
 def collides(scene, shape, pose) -> str | None:
     """Independent of plans.path: shapely's own affine placement and predicates."""
-    placed = affinity.translate(affinity.rotate(shape, pose[2], origin=(0, 0), use_radians=True), pose[0], pose[1])
+    placed = affinity.translate(
+        affinity.rotate(shape, pose[2], origin=(0, 0), use_radians=True), pose[0], pose[1]
+    )
     if not box(*scene.workspace).covers(placed):
         return "workspace"
     for o in scene.obstacles:
@@ -62,7 +71,7 @@ def test_lab_path_runs_from_start_to_goal(lab, lab_path):
     np.testing.assert_allclose(end[:2], lab.goal[:2], atol=1e-12)
     turns = (end[2] - lab.goal[2]) / (2 * math.pi)
     assert abs(turns - round(turns)) < 1e-12
-    assert abs(end[2] - lab.start[2]) <= math.pi + 1e-12   # the short way round
+    assert abs(end[2] - lab.start[2]) <= math.pi + 1e-12  # the short way round
 
 
 def test_every_interpolated_lab_pose_is_collision_free(lab, lab_grown, lab_path):
@@ -127,7 +136,7 @@ def test_certified_motion_check_never_accepts_a_colliding_segment(lab, lab_grown
         accepted += 1
         f = np.linspace(0.0, 1.0, 300)
         assert all(collides(lab, lab_grown, a + fi * (b - a)) is None for fi in f)
-    assert accepted >= 10   # the check is not vacuous
+    assert accepted >= 10  # the check is not vacuous
 
 
 def test_pose_is_linear_in_metric_arc_length():
@@ -137,7 +146,7 @@ def test_pose_is_linear_in_metric_arc_length():
     np.testing.assert_allclose(path.params, [0, 3 / 7, 1])
     assert path.length_m == 3.0 and path.metric_length_m == 7.0
     np.testing.assert_allclose(path.pose(3 / 7), (3, 0, 0))
-    np.testing.assert_allclose(path.pose(5 / 7), (3, 0, 4.0))    # theta stays unwrapped past 2 pi
+    np.testing.assert_allclose(path.pose(5 / 7), (3, 0, 4.0))  # theta stays unwrapped past 2 pi
     ts = np.array([[0.0, 0.25], [0.5, 1.0]])
     many = path.pose(ts)
     assert many.shape == (2, 2, 3)
@@ -157,9 +166,13 @@ def test_path_arrays_are_read_only(lab_path):
 
 
 def test_planning_in_a_fresh_interpreter_prints_nothing_at_exit():
-    code = ("from plans.scene import load_scene; from plans.modified import modified_object; "
-            "from plans.path import plan_object_path; s = load_scene('plans/scenes/lab.yaml'); "
-            "plan_object_path(s, modified_object(s, None, form='grown'), seed=2)")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    code = (
+        "from plans.scene import load_scene; from plans.modified import modified_object; "
+        "from plans.path import plan_object_path; s = load_scene('plans/scenes/lab.yaml'); "
+        "plan_object_path(s, modified_object(s, None, form='grown'), seed=2)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout == "" and out.stderr == ""

@@ -1,4 +1,5 @@
 """Plan files: what save_plan writes, load_plan reads back exactly; anything else is refused by name."""
+
 from __future__ import annotations
 
 import copy
@@ -14,8 +15,18 @@ import yaml
 from plans.geometry import to_world
 from plans.micad import DOUBLE_CONTACT, Micads
 from plans.path import ObjectPath, rotation_radius_m
-from plans.plan import (PLAN_FORMAT, Plan, PlanError, Step, content_hash, load_plan, object_path,
-                        plan_from_dict, plan_to_dict, save_plan)
+from plans.plan import (
+    PLAN_FORMAT,
+    Plan,
+    PlanError,
+    Step,
+    content_hash,
+    load_plan,
+    object_path,
+    plan_from_dict,
+    plan_to_dict,
+    save_plan,
+)
 from plans.scene import load_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "plans" / "scenes"
@@ -32,8 +43,14 @@ def hand_micads(scene, radius_m=0.08) -> Micads:
         g = (a + b) / 2 + scene.robot_radius_m * out
         contacts.append(tuple(map(float, g)))
         centers.append(tuple(map(float, g + radius_m * out)))
-    return Micads(edges=(0, 1, 2), radius_m=radius_m, centers=tuple(centers), contacts=tuple(contacts),
-                  normal_point=(0.0, 0.0), method=DOUBLE_CONTACT)
+    return Micads(
+        edges=(0, 1, 2),
+        radius_m=radius_m,
+        centers=tuple(centers),
+        contacts=tuple(contacts),
+        normal_point=(0.0, 0.0),
+        method=DOUBLE_CONTACT,
+    )
 
 
 def hand_plan(scene=None, n_push=4) -> Plan:
@@ -47,14 +64,27 @@ def hand_plan(scene=None, n_push=4) -> Plan:
         q = p.pose(t)
         return tuple(tuple(map(float, w)) for w in to_world(q, np.asarray(micads.contacts)))
 
-    steps = [Step(0.0, tuple(map(float, p.pose(0.0))), tuple(scene.robots_start), "approach"),
-             Step(0.0, tuple(map(float, p.pose(0.0))), grasp_at(0.0), "approach")]
+    steps = [
+        Step(0.0, tuple(map(float, p.pose(0.0))), tuple(scene.robots_start), "approach"),
+        Step(0.0, tuple(map(float, p.pose(0.0))), grasp_at(0.0), "approach"),
+    ]
     for t in np.linspace(0, 1, n_push + 1)[1:]:
         steps.append(Step(float(t), tuple(map(float, p.pose(t))), grasp_at(t), "push"))
     steps.append(Step(1.0, tuple(map(float, p.pose(1.0))), grasp_at(1.0), "grasp"))
-    return Plan(scene=scene, micads=micads, margin_m=0.01, path=tuple(tuple(map(float, w)) for w in p.waypoints),
-                steps=tuple(steps), planner={"version": "0.1.0", "seed": 7, "created": "2026-12-14T10:00:00+00:00",
-                                             "timings_s": {"micads": 0.2, "path": 0.31}, "options": {"form": "discs"}})
+    return Plan(
+        scene=scene,
+        micads=micads,
+        margin_m=0.01,
+        path=tuple(tuple(map(float, w)) for w in p.waypoints),
+        steps=tuple(steps),
+        planner={
+            "version": "0.1.0",
+            "seed": 7,
+            "created": "2026-12-14T10:00:00+00:00",
+            "timings_s": {"micads": 0.2, "path": 0.31},
+            "options": {"form": "discs"},
+        },
+    )
 
 
 @pytest.fixture(scope="module")
@@ -145,23 +175,67 @@ CASES = [
     ("seed-negative", lambda d: _set(d, ["planner", "seed"], -1), "planner.seed", ">= 0"),
     ("seed-float", lambda d: _set(d, ["planner", "seed"], 1.5), "planner.seed", "integer"),
     ("version", lambda d: _set(d, ["planner", "version"], 3), "planner.version", "string"),
-    ("created", lambda d: _set(d, ["planner", "created"], "yesterday"), "planner.created", "ISO-8601"),
-    ("timing", lambda d: _set(d, ["planner", "timings_s", "path"], -1.0), "planner.timings_s.path", ">= 0"),
-    ("timings-list", lambda d: _set(d, ["planner", "timings_s"], [1]), "planner.timings_s", "mapping"),
-    ("option", lambda d: _set(d, ["planner", "options", "form"], [1]), "planner.options.form", "string, number"),
+    (
+        "created",
+        lambda d: _set(d, ["planner", "created"], "yesterday"),
+        "planner.created",
+        "ISO-8601",
+    ),
+    (
+        "timing",
+        lambda d: _set(d, ["planner", "timings_s", "path"], -1.0),
+        "planner.timings_s.path",
+        ">= 0",
+    ),
+    (
+        "timings-list",
+        lambda d: _set(d, ["planner", "timings_s"], [1]),
+        "planner.timings_s",
+        "mapping",
+    ),
+    (
+        "option",
+        lambda d: _set(d, ["planner", "options", "form"], [1]),
+        "planner.options.form",
+        "string, number",
+    ),
     ("scene-radius", lambda d: _set(d, ["scene", "robot_radius"], 0), "scene.robot_radius", "> 0"),
-    ("scene-vertex", lambda d: _set(d, ["scene", "obstacles", 0, "vertices", 1, 0], "a"),
-     "scene.obstacles[0].vertices[1][0]", "number"),
+    (
+        "scene-vertex",
+        lambda d: _set(d, ["scene", "obstacles", 0, "vertices", 1, 0], "a"),
+        "scene.obstacles[0].vertices[1][0]",
+        "number",
+    ),
     ("edges-length", lambda d: _set(d, ["micads", "edges"], [0, 1]), "micads.edges", "3 items"),
     ("edges-range", lambda d: _set(d, ["micads", "edges", 2], 7), "micads.edges[2]", "below 3"),
-    ("edges-repeat", lambda d: _set(d, ["micads", "edges"], [0, 0, 1]), "micads.edges", "three different"),
+    (
+        "edges-repeat",
+        lambda d: _set(d, ["micads", "edges"], [0, 0, 1]),
+        "micads.edges",
+        "three different",
+    ),
     ("radius", lambda d: _set(d, ["micads", "radius_m"], 0.0), "micads.radius_m", "> 0"),
     ("method", lambda d: _set(d, ["micads", "method"], "magic"), "micads.method", "one of"),
     ("center", lambda d: _set(d, ["micads", "centers", 1], [1.0]), "micads.centers[1]", "2 items"),
-    ("contact-nan", lambda d: _set(d, ["micads", "contacts", 2, 1], math.nan), "micads.contacts[2][1]", "finite"),
-    ("normal-point", lambda d: _set(d, ["micads", "normal_point"], True), "micads.normal_point", "list"),
+    (
+        "contact-nan",
+        lambda d: _set(d, ["micads", "contacts", 2, 1], math.nan),
+        "micads.contacts[2][1]",
+        "finite",
+    ),
+    (
+        "normal-point",
+        lambda d: _set(d, ["micads", "normal_point"], True),
+        "micads.normal_point",
+        "list",
+    ),
     ("margin-negative", lambda d: _set(d, ["margin_m"], -0.1), "margin_m", ">= 0"),
-    ("margin-too-big", lambda d: _set(d, ["margin_m"], 0.5), "margin_m", "smaller than the MICaD radius"),
+    (
+        "margin-too-big",
+        lambda d: _set(d, ["margin_m"], 0.5),
+        "margin_m",
+        "smaller than the MICaD radius",
+    ),
     ("path-short", lambda d: _set(d, ["path"], [[1.6, 1.6, 0.0]]), "path", "at least 2"),
     ("path-pose", lambda d: _set(d, ["path", 1], [1.0, 2.0]), "path[1]", "3 items"),
     ("path-inf", lambda d: _set(d, ["path", 1, 2], math.inf), "path[1][2]", "finite"),
@@ -169,19 +243,64 @@ CASES = [
     ("path-goal", lambda d: _set(d, ["path", 2, 2], 1.0), "path[2]", "scene's goal"),
     ("steps-one", lambda d: _set(d, ["steps"], d["steps"][:1]), "steps", "at least 2"),
     ("step-not-mapping", lambda d: _set(d, ["steps", 2], [0.5]), "steps[2]", "mapping"),
-    ("step-kind-missing", lambda d: _set(d, ["steps", 2, "kind"], DELETE), "steps[2].kind", "missing"),
+    (
+        "step-kind-missing",
+        lambda d: _set(d, ["steps", 2, "kind"], DELETE),
+        "steps[2].kind",
+        "missing",
+    ),
     ("step-t-range", lambda d: _set(d, ["steps", 3, "t"], 1.5), "steps[3].t", "[0, 1]"),
     ("step-t-order", lambda d: _retime(d, 3, 0.1), "steps[3].t", "non-decreasing"),
     ("step-t-bool", lambda d: _set(d, ["steps", 3, "t"], True), "steps[3].t", "number"),
-    ("step-object", lambda d: _set(d, ["steps", 3, "object", 1], 0.0), "steps[3].object", "from the path"),
-    ("step-robots-two", lambda d: _set(d, ["steps", 3, "robots"], d["steps"][3]["robots"][:2]), "steps[3].robots", "3 items"),
-    ("step-robot-outside", lambda d: _set(d, ["steps", 3, "robots", 2], [20.0, 1.0]), "steps[3].robots[2]", "outside the workspace"),
+    (
+        "step-object",
+        lambda d: _set(d, ["steps", 3, "object", 1], 0.0),
+        "steps[3].object",
+        "from the path",
+    ),
+    (
+        "step-robots-two",
+        lambda d: _set(d, ["steps", 3, "robots"], d["steps"][3]["robots"][:2]),
+        "steps[3].robots",
+        "3 items",
+    ),
+    (
+        "step-robot-outside",
+        lambda d: _set(d, ["steps", 3, "robots", 2], [20.0, 1.0]),
+        "steps[3].robots[2]",
+        "outside the workspace",
+    ),
     ("step-kind", lambda d: _set(d, ["steps", 3, "kind"], "jump"), "steps[3].kind", "one of"),
-    ("first-not-approach", lambda d: _set(d, ["steps", 0, "kind"], "push"), "steps[0].kind", "first step to be an approach"),
-    ("approach-late", lambda d: _set(d, ["steps", 4, "kind"], "approach"), "steps[4].kind", "approach steps only at the start"),
-    ("approach-moving", lambda d: _retime(d, 1, 0.0) or _set(d, ["steps", 2, "kind"], "approach"), "steps[2].t", "t = 0"),
-    ("grasp-early", lambda d: _set(d, ["steps", 3, "kind"], "grasp"), "steps[3].kind", "grasp only as the last"),
-    ("last-not-grasp", lambda d: _set(d, ["steps", N - 1, "kind"], "push"), f"steps[{N - 1}].kind", "grasp at t = 1"),
+    (
+        "first-not-approach",
+        lambda d: _set(d, ["steps", 0, "kind"], "push"),
+        "steps[0].kind",
+        "first step to be an approach",
+    ),
+    (
+        "approach-late",
+        lambda d: _set(d, ["steps", 4, "kind"], "approach"),
+        "steps[4].kind",
+        "approach steps only at the start",
+    ),
+    (
+        "approach-moving",
+        lambda d: _retime(d, 1, 0.0) or _set(d, ["steps", 2, "kind"], "approach"),
+        "steps[2].t",
+        "t = 0",
+    ),
+    (
+        "grasp-early",
+        lambda d: _set(d, ["steps", 3, "kind"], "grasp"),
+        "steps[3].kind",
+        "grasp only as the last",
+    ),
+    (
+        "last-not-grasp",
+        lambda d: _set(d, ["steps", N - 1, "kind"], "push"),
+        f"steps[{N - 1}].kind",
+        "grasp at t = 1",
+    ),
     ("hash-format", lambda d: _set(d, ["hash"], "abc"), "hash", "64 lowercase hex"),
 ]
 
@@ -200,11 +319,14 @@ def test_every_wrong_field_is_refused_with_its_key_path(plan, edit, where, words
     assert info.value.exit_code == 2
 
 
-@pytest.mark.parametrize("text, words", [
-    ("", "empty"),
-    ("format: [unclosed\n", "not valid YAML"),
-    ("- 1\n- 2\n", "expected a mapping"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("", "empty"),
+        ("format: [unclosed\n", "not valid YAML"),
+        ("- 1\n- 2\n", "expected a mapping"),
+    ],
+)
 def test_unreadable_files_are_plan_errors(tmp_path, text, words):
     f = tmp_path / "p.yaml"
     f.write_text(text)
@@ -222,7 +344,9 @@ def test_invalid_plan_is_not_written_and_the_old_file_survives(plan, tmp_path):
     save_plan(plan, out)
     before = out.read_bytes()
     s = plan.steps[3]
-    broken = dataclasses.replace(plan, steps=plan.steps[:3] + (dataclasses.replace(s, t=math.nan),) + plan.steps[4:])
+    broken = dataclasses.replace(
+        plan, steps=plan.steps[:3] + (dataclasses.replace(s, t=math.nan),) + plan.steps[4:]
+    )
     with pytest.raises(PlanError, match=r"steps\[3\]\.t: expected a finite number"):
         save_plan(broken, out)
     assert out.read_bytes() == before

@@ -1,6 +1,7 @@
 """Algorithm 1 and the plan certificate: steps keep the discs overlapping, Closest picks the
 overlap point nearest the edge, and the brute-force certificate passes on a real plan and
 fails on a tampered one."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -54,7 +55,10 @@ def test_max_delta_is_where_a_shrunk_disc_centre_has_moved_two_radii(stepper):
         assert np.max(moved) >= 2 * stepper.r * 0.97  # the first crossing, not far before it
         # and no earlier t' crossed (dense independent scan)
         ts = np.linspace(t, t + d, 400)
-        dense = [np.max(np.linalg.norm(stepper.disc_centers(x) - stepper.disc_centers(t), axis=1)) for x in ts]
+        dense = [
+            np.max(np.linalg.norm(stepper.disc_centers(x) - stepper.disc_centers(t), axis=1))
+            for x in ts
+        ]
         assert max(dense) <= 2 * stepper.r + 1e-9
 
 
@@ -73,7 +77,9 @@ def test_closest_lies_in_both_discs_and_nearest_the_edge_line(stepper):
         pts = a[i] + np.stack([rad * np.cos(ang), rad * np.sin(ang)], 1)
         pts = pts[np.linalg.norm(pts - b[i], axis=1) <= stepper.r]
         edge = to_world(pose, stepper.edge_lines[i])
-        n = stepper.edge_normals[i] @ np.array([[np.cos(pose[2]), np.sin(pose[2])], [-np.sin(pose[2]), np.cos(pose[2])]])
+        n = stepper.edge_normals[i] @ np.array(
+            [[np.cos(pose[2]), np.sin(pose[2])], [-np.sin(pose[2]), np.cos(pose[2])]]
+        )
         best = np.max((pts - edge[0]) @ n)
         assert np.dot(q[i] - edge[0], n) >= best - 1e-9
 
@@ -98,7 +104,9 @@ def test_certificate_names_the_step_whose_target_leaves_its_disc(open_plan, work
     k = 5
     s = plan.steps[k]
     moved = ((s.robots[0][0] + 0.3, s.robots[0][1]), s.robots[1], s.robots[2])
-    bad = dataclasses.replace(plan, steps=plan.steps[:k] + (dataclasses.replace(s, robots=moved),) + plan.steps[k + 1:])
+    bad = dataclasses.replace(
+        plan, steps=plan.steps[:k] + (dataclasses.replace(s, robots=moved),) + plan.steps[k + 1 :]
+    )
     cert = verify_plan(bad, workers=workers)
     assert not cert.certified and cert.first_failure == k and "robot 0" in cert.reason
 
@@ -111,7 +119,15 @@ def test_certificate_fails_when_an_obstacle_is_put_in_the_envelope(open_plan):
     vx, vy = to_world(pose, plan.scene.object.array())[2]
     from plans.scene import Polygon
 
-    pillar = Polygon("pillar", ((vx - 0.02, vy - 0.02), (vx + 0.02, vy - 0.02), (vx + 0.02, vy + 0.02), (vx - 0.02, vy + 0.02)))
+    pillar = Polygon(
+        "pillar",
+        (
+            (vx - 0.02, vy - 0.02),
+            (vx + 0.02, vy - 0.02),
+            (vx + 0.02, vy + 0.02),
+            (vx - 0.02, vy + 0.02),
+        ),
+    )
     bad = dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, obstacles=(pillar,)))
     cert = verify_plan(bad)
     assert not cert.certified and cert.first_failure <= k
@@ -119,8 +135,20 @@ def test_certificate_fails_when_an_obstacle_is_put_in_the_envelope(open_plan):
 
 def test_plan_cli_writes_a_loadable_plan_and_prints_the_documented_json(tmp_path):
     out = tmp_path / "open.yaml"
-    proc = subprocess.run([sys.executable, "-m", "runtime.cli", "plan", str(SCENES / "open.yaml"), "-o", str(out),
-                           "--json"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "runtime.cli",
+            "plan",
+            str(SCENES / "open.yaml"),
+            "-o",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert set(data) == {"steps", "path_length_m", "efficiency_m_per_step", "radius_m", "timings_s"}
@@ -131,26 +159,56 @@ def test_plan_cli_writes_a_loadable_plan_and_prints_the_documented_json(tmp_path
 
 def test_verify_cli_exit_codes(tmp_path):
     good = ROOT / "plans" / "examples" / "open.yaml"
-    assert subprocess.run([sys.executable, "-m", "runtime.cli", "verify", str(good), "--json"],
-                          capture_output=True, text=True).returncode == 0
+    assert (
+        subprocess.run(
+            [sys.executable, "-m", "runtime.cli", "verify", str(good), "--json"],
+            capture_output=True,
+            text=True,
+        ).returncode
+        == 0
+    )
     broken = tmp_path / "broken.yaml"
     broken.write_text(good.read_text().replace("margin_m: 0.01", "margin_m: -1"))
-    proc = subprocess.run([sys.executable, "-m", "runtime.cli", "verify", str(broken)], capture_output=True, text=True)
-    assert proc.returncode == 2 and "margin_m" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    proc = subprocess.run(
+        [sys.executable, "-m", "runtime.cli", "verify", str(broken)], capture_output=True, text=True
+    )
+    assert (
+        proc.returncode == 2
+        and "margin_m" in proc.stderr
+        and len(proc.stderr.strip().splitlines()) == 1
+    )
 
 
 def test_plan_cli_exits_3_when_no_path_exists(tmp_path):
-    scene = (SCENES / "corridor.yaml").read_text().replace("[4.0, 3.0], [6.0, 3.0]", "[4.0, 1.6], [6.0, 1.6]")
+    scene = (
+        (SCENES / "corridor.yaml")
+        .read_text()
+        .replace("[4.0, 3.0], [6.0, 3.0]", "[4.0, 1.6], [6.0, 1.6]")
+    )
     f = tmp_path / "closed.yaml"
     f.write_text(scene)
-    proc = subprocess.run([sys.executable, "-m", "runtime.cli", "plan", str(f), "-o", str(tmp_path / "p.yaml"),
-                           "--time-limit", "0.5"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "runtime.cli",
+            "plan",
+            str(f),
+            "-o",
+            str(tmp_path / "p.yaml"),
+            "--time-limit",
+            "0.5",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 3, proc.stderr
     assert not (tmp_path / "p.yaml").exists()
 
 
 def test_minkowski_sum_of_convex_and_general_forms_agree_with_sampling():
-    from shapely.geometry import Point, Polygon as SPolygon
+    from shapely.geometry import Point
+    from shapely.geometry import Polygon as SPolygon
 
     from plans.verify import minkowski_convex
 
@@ -178,6 +236,6 @@ def test_certificate_checks_the_approach_through_obstacles():
     # teleport robot 0's first approach target into the first pillar
     s1 = plan.steps[1]
     bad1 = dataclasses.replace(s1, robots=((cx, cy), s1.robots[1], s1.robots[2]))
-    bad = dataclasses.replace(plan, steps=(first, bad1) + plan.steps[2:n + 1])
+    bad = dataclasses.replace(plan, steps=(first, bad1) + plan.steps[2 : n + 1])
     cert = verify_plan(bad)
     assert not cert.certified and cert.first_failure == 1 and "approach" in cert.reason

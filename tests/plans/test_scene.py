@@ -1,4 +1,5 @@
 """Scene files: the examples load; every kind of wrong input is named by file and key path."""
+
 from __future__ import annotations
 
 import copy
@@ -77,7 +78,12 @@ BAD = [
     ("object.name", KeyError, "object.name", "missing"),
     ("workspace", [0, 0, 14], "workspace", "4 items"),
     ("workspace", [14, 0, 0, 8], "workspace", "xmin < xmax"),
-    ("obstacles.2.vertices", [[0, 0], [1, 1], [1, 0], [0, 1]], "obstacles[2].vertices", "intersects itself"),
+    (
+        "obstacles.2.vertices",
+        [[0, 0], [1, 1], [1, 0], [0, 1]],
+        "obstacles[2].vertices",
+        "intersects itself",
+    ),
     ("obstacles.2.vertices.1", [3.7, float("nan")], "obstacles[2].vertices[1][1]", "finite"),
     ("obstacles.1.name", "pillar-1", "obstacles[1].name", "twice"),
     ("obstacles", {"a": 1}, "obstacles", "list"),
@@ -117,8 +123,9 @@ def test_missing_and_empty_files_are_scene_errors(tmp_path):
 def test_cli_reports_a_bad_scene_in_one_line_with_exit_status_2(tmp_path):
     f = tmp_path / "bad.yaml"
     f.write_text(yaml.safe_dump(_with("robot_radius", -0.2)))
-    proc = subprocess.run([sys.executable, "-m", "runtime.cli", "micads", str(f)],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "runtime.cli", "micads", str(f)], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "robot_radius" in lines[0] and "Traceback" not in proc.stderr

@@ -1,4 +1,5 @@
 """The canvas draws world geometry (metres, y up) where it belongs and writes real PNG files."""
+
 from __future__ import annotations
 
 import os
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, box
 
-from runtime.drawing import BLACK, Canvas, DrawingError, RED, WHITE
+from runtime.drawing import BLACK, RED, WHITE, Canvas, DrawingError
 
 
 def pixel_at(img: np.ndarray, canvas: Canvas, x_m: float, y_m: float) -> tuple[int, ...]:
@@ -23,17 +24,17 @@ def test_filled_polygon_read_back_from_png_covers_its_inside_only(tmp_path):
     out = canvas.save_png(tmp_path / "tri.png")
     img = cv2.imread(str(out), cv2.IMREAD_COLOR)
     assert img is not None and img.shape == (canvas.height_px, canvas.width_px, 3)
-    assert pixel_at(img, canvas, 1.0, 1.0) == RED            # inside
-    assert pixel_at(img, canvas, 0.7, 2.0) == RED            # inside, near the top vertex
-    assert pixel_at(img, canvas, 2.0, 2.0) == WHITE          # beyond the hypotenuse
-    assert pixel_at(img, canvas, 3.5, 0.7) == WHITE          # right of the triangle
-    assert pixel_at(img, canvas, 1.0, 0.3) == WHITE          # below it: y is up, not down
+    assert pixel_at(img, canvas, 1.0, 1.0) == RED  # inside
+    assert pixel_at(img, canvas, 0.7, 2.0) == RED  # inside, near the top vertex
+    assert pixel_at(img, canvas, 2.0, 2.0) == WHITE  # beyond the hypotenuse
+    assert pixel_at(img, canvas, 3.5, 0.7) == WHITE  # right of the triangle
+    assert pixel_at(img, canvas, 1.0, 0.3) == WHITE  # below it: y is up, not down
 
 
 def test_y_axis_points_up_and_margin_is_kept():
     canvas = Canvas(bounds_m=(-1.0, 2.0, 1.0, 3.0), px_per_m=100, margin_px=7)
-    np.testing.assert_allclose(canvas.to_px([(-1.0, 3.0)]), [[7, 7]])                # top-left corner
-    np.testing.assert_allclose(canvas.to_px([(1.0, 2.0)]), [[207, 107]])            # bottom-right
+    np.testing.assert_allclose(canvas.to_px([(-1.0, 3.0)]), [[7, 7]])  # top-left corner
+    np.testing.assert_allclose(canvas.to_px([(1.0, 2.0)]), [[207, 107]])  # bottom-right
     assert (canvas.width_px, canvas.height_px) == (215, 115)
     pts = np.array([[0.3, 2.2], [-0.9, 2.95]])
     np.testing.assert_allclose(canvas.to_m(canvas.to_px(pts)), pts)
@@ -45,7 +46,7 @@ def test_circle_radius_is_in_metres():
     assert pixel_at(canvas.image, canvas, 1.45, 1.0) == BLACK
     assert pixel_at(canvas.image, canvas, 1.0, 0.55) == BLACK
     assert pixel_at(canvas.image, canvas, 1.55, 1.0) == WHITE
-    assert pixel_at(canvas.image, canvas, 1.4, 1.4) == WHITE                     # 0.566 m from centre
+    assert pixel_at(canvas.image, canvas, 1.4, 1.4) == WHITE  # 0.566 m from centre
 
 
 def test_shape_fill_leaves_holes_empty():
@@ -75,7 +76,7 @@ def test_lines_arrows_points_and_text_change_pixels_near_them():
     assert pixel_at(img, canvas, 2.2, 0.5) == BLACK
     assert pixel_at(img, canvas, 0.5, 0.8) == WHITE
     col0, _ = canvas.to_px([(2.4, 0.4)])[0].astype(int)
-    assert (img[:, col0:] < 128).any()                                            # the label was drawn
+    assert (img[:, col0:] < 128).any()  # the label was drawn
 
 
 def test_save_png_replaces_the_file_atomically_and_leaves_no_temporary(tmp_path):

@@ -1,5 +1,6 @@
 """The fleet executive on simulated Scouts (real driver, loopback TCP, physics): runs complete, record
 what happened, pause past the hard cap, stop everything when a robot is lost, take localizer fixes."""
+
 from __future__ import annotations
 
 import copy
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from plans.fields import parse_yaml
 from plans.geometry import to_world
 from plans.micad import compute_micads
 from plans.path import ObjectPath, rotation_radius_m
@@ -20,7 +22,6 @@ from runtime.commands.run import execute_plan
 from runtime.config import DEFAULT_FLEET_YAML, fleet_from_dict
 from runtime.journal import read_journal
 from runtime.localizer import Fix
-from plans.fields import parse_yaml
 from runtime.review import read_rows, review_recording
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -40,11 +41,24 @@ def push_plan(path: Path, *, dx_m: float = 0.5, n_push: int = 3, scene: str = "o
         return tuple(tuple(float(v) for v in w) for w in to_world(p.pose(t), np.asarray(points)))
 
     steps = [Step(0.0, tuple(map(float, p.pose(0.0))), at(0.0, m.contacts), "approach")]
-    steps += [Step(float(t), tuple(map(float, p.pose(t))), at(t, m.centers), "push")
-              for t in np.linspace(0.0, 1.0, n_push + 1)[1:-1]]
+    steps += [
+        Step(float(t), tuple(map(float, p.pose(t))), at(t, m.centers), "push")
+        for t in np.linspace(0.0, 1.0, n_push + 1)[1:-1]
+    ]
     steps.append(Step(1.0, tuple(map(float, p.pose(1.0))), at(1.0, m.contacts), "grasp"))
-    plan = Plan(scene=sc, micads=m, margin_m=0.01, path=(tuple(sc.start), goal), steps=tuple(steps),
-                planner={"version": "test", "seed": 0, "created": "2026-01-01T00:00:00+00:00", "timings_s": {}})
+    plan = Plan(
+        scene=sc,
+        micads=m,
+        margin_m=0.01,
+        path=(tuple(sc.start), goal),
+        steps=tuple(steps),
+        planner={
+            "version": "test",
+            "seed": 0,
+            "created": "2026-01-01T00:00:00+00:00",
+            "timings_s": {},
+        },
+    )
     return save_plan(plan, path)
 
 
@@ -93,8 +107,16 @@ def test_short_simulated_run_completes_and_the_robots_end_at_the_last_targets(co
         assert math.hypot(x - tx, y - ty) < 0.02
     # the object was really pushed to the goal (ground truth, not the executive's belief)
     assert outcome.summary["sim"]["object_final_error_m"] < 0.03
-    assert set(outcome.summary) == {"state", "steps_done", "steps", "duration_s", "run_dir", "rrd",
-                                    "max_disc_radius_m", "sim"}
+    assert set(outcome.summary) == {
+        "state",
+        "steps_done",
+        "steps",
+        "duration_s",
+        "run_dir",
+        "rrd",
+        "max_disc_radius_m",
+        "sim",
+    }
 
 
 def test_journal_holds_every_step_once_with_beliefs_near_the_targets(completed_run):
@@ -104,7 +126,9 @@ def test_journal_holds_every_step_once_with_beliefs_near_the_targets(completed_r
     assert contents.in_progress is None
     for record, step in zip(contents.steps, plan.steps):
         for b, (tx, ty) in zip(record.beliefs, step.robots):
-            assert math.hypot(b.x_m - tx, b.y_m - ty) < 0.006  # odometry says it got there (2.54 mm ticks)
+            assert (
+                math.hypot(b.x_m - tx, b.y_m - ty) < 0.006
+            )  # odometry says it got there (2.54 mm ticks)
     radii = [b.radius_m for b in contents.steps[-1].beliefs]
     assert max(radii) == pytest.approx(outcome.summary["max_disc_radius_m"], abs=1e-6)
     assert all(r > 0 for r in radii)  # the discs grew with the path driven
@@ -116,37 +140,67 @@ def test_recording_has_plan_beliefs_discs_targets_traffic_states_and_ground_trut
     assert not truncated
     entities = {r.entity for r in rows}
     for rid in IDS:
-        for e in (f"world/robots/{rid}/believed", f"world/robots/{rid}/target", f"robots/{rid}/commands",
-                  f"robots/{rid}/replies", f"plots/disc_radius/{rid}", f"sim/robots/{rid}"):
+        for e in (
+            f"world/robots/{rid}/believed",
+            f"world/robots/{rid}/target",
+            f"robots/{rid}/commands",
+            f"robots/{rid}/replies",
+            f"plots/disc_radius/{rid}",
+            f"sim/robots/{rid}",
+        ):
             assert e in entities, e
-    for e in ("world/plan/path", "world/plan/micads", "world/object/nominal", "world/workspace", "events",
-              "state", "plots/progress", "sim/object", "summary"):
+    for e in (
+        "world/plan/path",
+        "world/plan/micads",
+        "world/object/nominal",
+        "world/workspace",
+        "events",
+        "state",
+        "plots/progress",
+        "sim/object",
+        "summary",
+    ):
         assert e in entities, e
     assert props["micad"]["plan_hash"] == plan.hash
 
     last = len(plan.steps) - 1
     for i, rid in enumerate(IDS):
         target = [r for r in rows_of(rows, f"world/robots/{rid}/target") if r.step == last][-1]
-        assert (target.values["x_m"], target.values["y_m"]) == pytest.approx(plan.steps[last].robots[i])
+        assert (target.values["x_m"], target.values["y_m"]) == pytest.approx(
+            plan.steps[last].robots[i]
+        )
         believed = rows_of(rows, f"world/robots/{rid}/believed")
         assert len(believed) > 3 * len(plan.steps)  # per state update, not only per step
         end = believed[-1].values
-        assert math.hypot(end["x_m"] - plan.steps[last].robots[i][0], end["y_m"] - plan.steps[last].robots[i][1]) < 0.006
+        assert (
+            math.hypot(
+                end["x_m"] - plan.steps[last].robots[i][0],
+                end["y_m"] - plan.steps[last].robots[i][1],
+            )
+            < 0.006
+        )
         commands = [r.values["TextLog:text"] for r in rows_of(rows, f"robots/{rid}/commands")]
-        assert any(c.startswith("conf_tm(") for c in commands) and any(c.startswith("dp(") for c in commands)
+        assert any(c.startswith("conf_tm(") for c in commands) and any(
+            c.startswith("dp(") for c in commands
+        )
         assert any(c.startswith("pr(") for c in commands) and commands[-1].startswith("st()")
         assert "[01 " in commands[0]  # the real bytes: a packet starts with 0x01
         replies = rows_of(rows, f"robots/{rid}/replies")
         assert any(r.values.get("moving") is True for r in replies)
     nominal = [r for r in rows_of(rows, "world/object/nominal") if r.step == last][-1].values
-    assert (nominal["x_m"], nominal["y_m"], nominal["theta_rad"]) == pytest.approx(plan.steps[last].object)
+    assert (nominal["x_m"], nominal["y_m"], nominal["theta_rad"]) == pytest.approx(
+        plan.steps[last].object
+    )
     progress = rows_of(rows, "plots/progress")
     assert progress[-1].values["steps_done"] == len(plan.steps)
-    states = [r.values["to_state"] for r in rows_of(rows, "events") if r.values.get("kind") == "state"]
+    states = [
+        r.values["to_state"] for r in rows_of(rows, "events") if r.values.get("kind") == "state"
+    ]
     assert states == ["queued", "underway", "completed"]
     sim_object = rows_of(rows, "sim/object")[-1].values
-    assert math.hypot(sim_object["x_m"] - plan.scene.goal[0], sim_object["y_m"] - plan.scene.goal[1]) == \
-        pytest.approx(outcome.summary["sim"]["object_final_error_m"], abs=1e-5)
+    assert math.hypot(
+        sim_object["x_m"] - plan.scene.goal[0], sim_object["y_m"] - plan.scene.goal[1]
+    ) == pytest.approx(outcome.summary["sim"]["object_final_error_m"], abs=1e-5)
     rv = review_recording(outcome.rrd)
     assert rv.state == "completed" and rv.steps_done == len(plan.steps)
     assert rv.sim_final["object_final_error_m"] == outcome.summary["sim"]["object_final_error_m"]
@@ -162,7 +216,9 @@ def test_disc_past_the_hard_cap_pauses_the_run_after_journalling_that_step(tmp_p
     assert "past the hard cap 0.0120 m" in r.reason and "resume" in r.reason
     contents = read_journal(outcome.run_dir)
     assert 0 < len(contents.steps) < len(plan.steps)
-    assert max(b.radius_m for b in contents.steps[-1].beliefs) > 0.012  # the step that paused is journalled
+    assert (
+        max(b.radius_m for b in contents.steps[-1].beliefs) > 0.012
+    )  # the step that paused is journalled
     assert max(b.radius_m for b in contents.steps[-2].beliefs) <= 0.012
     rv = review_recording(outcome.rrd)
     assert rv.state == "paused"
@@ -174,17 +230,29 @@ def test_lost_robot_stops_every_robot_and_fails_the_run(tmp_path):
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = make_fleet(timeouts={"reply_s": 0.3, "heartbeat_s": 0.1, "watchdog_s": 1})
     cut = CutLinkDuringStep(robot=1, step=2)
-    outcome = execute_plan(plan.source, fleet=fleet, speed=20.0, runs_dir=tmp_path / "runs",
-                           on_progress=cut.on_progress, on_started=cut)
+    outcome = execute_plan(
+        plan.source,
+        fleet=fleet,
+        speed=20.0,
+        runs_dir=tmp_path / "runs",
+        on_progress=cut.on_progress,
+        on_started=cut,
+    )
     r = outcome.result
     assert cut.done.is_set()
     assert r.state == "failed" and outcome.exit_code == 1
     assert r.reason.startswith("scout-2: ") and "all robots stopped" in r.reason
     assert r.steps_done == 2  # steps 0, 1 done; step 2 was under way
     rows = read_rows(outcome.rrd)[0]
-    fault_at = [row.time_s for row in rows_of(rows, "events") if row.values.get("to_state") == "failed"][0]
+    fault_at = [
+        row.time_s for row in rows_of(rows, "events") if row.values.get("to_state") == "failed"
+    ][0]
     for rid in ("scout-1", "scout-3"):  # the two still connected were told to stop at once
-        sent = [row for row in rows_of(rows, f"robots/{rid}/commands") if row.values["TextLog:text"].startswith("st()")]
+        sent = [
+            row
+            for row in rows_of(rows, f"robots/{rid}/commands")
+            if row.values["TextLog:text"].startswith("st()")
+        ]
         assert any(row.time_s <= fault_at for row in sent)
     truth = cut.sim.ground_truth()  # after the run: everything at rest (scout-2 by its watchdog)
     assert all(math.isfinite(v) for pose in truth.robot_poses for v in pose)
@@ -196,15 +264,25 @@ def test_lost_robot_that_reconnects_within_the_wait_pauses_then_completes(tmp_pa
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = make_fleet(timeouts={"reply_s": 0.3, "heartbeat_s": 0.1, "watchdog_s": 1})
     cut = CutLinkDuringStep(robot=1, step=2)
-    outcome = execute_plan(plan.source, fleet=fleet, speed=20.0, runs_dir=tmp_path / "runs",
-                           wait_reconnect_s=5.0, on_progress=cut.on_progress, on_started=cut)
+    outcome = execute_plan(
+        plan.source,
+        fleet=fleet,
+        speed=20.0,
+        runs_dir=tmp_path / "runs",
+        wait_reconnect_s=5.0,
+        on_progress=cut.on_progress,
+        on_started=cut,
+    )
     assert cut.done.is_set()
     assert outcome.result.state == "completed", outcome.result.reason
     contents = read_journal(outcome.run_dir)
     assert [s.step for s in contents.steps] == list(range(len(plan.steps)))
     rows = read_rows(outcome.rrd)[0]
-    changes = [(row.values["to_state"], row.values["reason"]) for row in rows_of(rows, "events")
-               if row.values.get("kind") == "state"]
+    changes = [
+        (row.values["to_state"], row.values["reason"])
+        for row in rows_of(rows, "events")
+        if row.values.get("kind") == "state"
+    ]
     assert [c[0] for c in changes] == ["queued", "underway", "paused", "underway", "completed"]
     assert "scout-2" in changes[2][1] and "reconnect" in changes[2][1]
     assert outcome.summary["sim"]["object_final_error_m"] < 0.05
@@ -223,9 +301,11 @@ class CutLinkDuringStep:
 
     def on_progress(self, done, steps, first, elapsed):
         if done == self.step and not self.done.is_set():  # step `done` is the next to begin
+
             def cut():
                 self.sim.cut_link(self.robot)
                 self.done.set()
+
             threading.Timer(self.delay_s, cut).start()
 
 
@@ -240,6 +320,7 @@ class TruthLocalizer:
 
     async def fix(self, robot_id, since_s):
         import time
+
         self.asked.append((robot_id, since_s))
         i = IDS.index(robot_id)
         x, y, th = self.sim.ground_truth().robot_poses[i]
@@ -256,8 +337,15 @@ def test_localizer_fixes_inside_the_disc_are_taken_and_the_odometry_follows_them
 
     def attach(executive, sim):
         loc.sim = sim
-    outcome = execute_plan(plan.source, fleet=fleet, speed=None, runs_dir=tmp_path / "runs", localizer=loc,
-                           on_started=attach)
+
+    outcome = execute_plan(
+        plan.source,
+        fleet=fleet,
+        speed=None,
+        runs_dir=tmp_path / "runs",
+        localizer=loc,
+        on_started=attach,
+    )
     assert outcome.result.state == "completed"
     assert loc.asked
     rows = read_rows(outcome.rrd)[0]
@@ -267,10 +355,19 @@ def test_localizer_fixes_inside_the_disc_are_taken_and_the_odometry_follows_them
     gates = [rec.extra["gate"] for rec in contents.steps]
     assert any(g["scout-3"] == "rejected" for g in gates)
     # after an accepted fix the disc is the fix's bound and the robot's odometry was redefined (dp)
-    accepted = [(rec.step, rid) for rec in contents.steps for rid, kind in rec.extra["gate"].items() if kind == "accepted"]
+    accepted = [
+        (rec.step, rid)
+        for rec in contents.steps
+        for rid, kind in rec.extra["gate"].items()
+        if kind == "accepted"
+    ]
     step, rid = accepted[0]
     assert contents.steps[step].belief(rid).radius_m == pytest.approx(0.005)
-    dps = [row for row in rows_of(rows, f"robots/{rid}/commands") if row.values["TextLog:text"].startswith("dp(")]
+    dps = [
+        row
+        for row in rows_of(rows, f"robots/{rid}/commands")
+        if row.values["TextLog:text"].startswith("dp(")
+    ]
     assert len(dps) >= 2  # the origin at the start, then the fix
     rv = review_recording(outcome.rrd)
     assert len(rv.rejected_fixes) >= 1 and "outside the disc" in rv.rejected_fixes[0]["reason"]
@@ -285,10 +382,14 @@ def test_fleet_of_socket_urls_is_driven_as_hardware_without_a_simulator_of_its_o
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.3, n_push=2)
     with SimulatedFleet(plan.scene, [tuple(p) for p in plan.steps[0].robots], speed=None) as robots:
         fleet_file = tmp_path / "fleet.yaml"
-        fleet_file.write_text("format: micad-fleet/1\nrobots:\n" + "".join(
-            f"  - {{id: {rid}, url: '{url}'}}\n" for rid, url in zip(IDS, robots.urls)))
+        fleet_file.write_text(
+            "format: micad-fleet/1\nrobots:\n"
+            + "".join(f"  - {{id: {rid}, url: '{url}'}}\n" for rid, url in zip(IDS, robots.urls))
+        )
         rrd = tmp_path / "elsewhere" / "run.rrd"
-        outcome = execute_plan(plan.source, fleet_path=fleet_file, runs_dir=tmp_path / "runs", rrd=rrd)
+        outcome = execute_plan(
+            plan.source, fleet_path=fleet_file, runs_dir=tmp_path / "runs", rrd=rrd
+        )
         truth = robots.ground_truth()
     assert outcome.result.state == "completed", outcome.result.reason
     assert "sim" not in outcome.summary and outcome.summary["rrd"] == str(rrd)

@@ -1,14 +1,25 @@
 """The gating rule: ask past the budget, believe only fixes inside the disc, pause past the cap."""
+
 from __future__ import annotations
 
 import asyncio
 import math
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from runtime.gating import (
-    ACCEPTED, HELD, KINDS, NONE, NOT_NEEDED, PAUSE, REJECTED, Gate, decide, needs_fix,
+    ACCEPTED,
+    HELD,
+    KINDS,
+    NONE,
+    NOT_NEEDED,
+    PAUSE,
+    REJECTED,
+    Gate,
+    decide,
+    needs_fix,
 )
 from runtime.localizer import Fix, Localizer, NullLocalizer
 from runtime.uncertainty import Belief, OdometryErrorModel, initial_belief
@@ -37,7 +48,9 @@ def belief(radius_m: float, x: float = 1.0, y: float = 2.0, rid: str = "scout-1"
     return Belief(rid, x, y, 0.3, radius_m)
 
 
-def fix_at(x: float, y: float, *, bound: float = 0.002, t: float = 10.0, rid: str = "scout-1") -> Fix:
+def fix_at(
+    x: float, y: float, *, bound: float = 0.002, t: float = 10.0, rid: str = "scout-1"
+) -> Fix:
     return Fix(rid, x, y, 0.25, bound, t, leds_used=5, cameras_used=("cam-1",))
 
 
@@ -68,7 +81,12 @@ def test_fix_inside_the_disc_is_accepted_centre_moves_radius_becomes_bound():
     loc = ScriptedLocalizer(fix_at(1.01, 2.01, bound=0.003))
     d = check(Gate(loc, hard_cap_m=CAP), belief(0.02), step=4, since_s=7.5)
     assert d.kind == ACCEPTED and d.fix_status == ACCEPTED
-    assert (d.belief.x_m, d.belief.y_m, d.belief.heading_rad, d.belief.radius_m) == (1.01, 2.01, 0.25, 0.003)
+    assert (d.belief.x_m, d.belief.y_m, d.belief.heading_rad, d.belief.radius_m) == (
+        1.01,
+        2.01,
+        0.25,
+        0.003,
+    )
     assert loc.asked == [("scout-1", 7.5)]  # asked for a fix newer than the end of the motion
     assert d.radius_before_m == 0.02 and "inside the disc" in d.reason
 
@@ -87,12 +105,15 @@ def test_no_fix_keeps_going_on_odometry():
     assert "no fix" in d.reason
 
 
-@pytest.mark.parametrize("bad,why", [
-    (fix_at(1.0, 2.0, rid="scout-2"), "is for robot 'scout-2'"),
-    (fix_at(1.0, 2.0, t=4.0), "stale"),
-    (fix_at(1.0, float("nan")), "malformed"),
-    (fix_at(1.0, 2.0, bound=-0.001), "malformed"),
-])
+@pytest.mark.parametrize(
+    "bad,why",
+    [
+        (fix_at(1.0, 2.0, rid="scout-2"), "is for robot 'scout-2'"),
+        (fix_at(1.0, 2.0, t=4.0), "stale"),
+        (fix_at(1.0, float("nan")), "malformed"),
+        (fix_at(1.0, 2.0, bound=-0.001), "malformed"),
+    ],
+)
 def test_fix_of_another_robot_stale_or_malformed_is_rejected_even_inside(bad, why):
     d = check(Gate(ScriptedLocalizer(bad), hard_cap_m=CAP), belief(0.02), step=1, since_s=5.0)
     assert d.kind == REJECTED and why in d.reason and d.belief == belief(0.02)
@@ -141,8 +162,10 @@ def test_repeated_none_grows_the_disc_until_the_hard_cap_pauses():
     growth = MODEL.growth_m(0.2, 0.1)
     first_over_budget = math.floor(BUDGET / growth) + 1
     first_over_cap = math.floor(CAP / growth) + 1
-    assert kinds[:first_over_budget - 1] == [NOT_NEEDED] * (first_over_budget - 1)
-    assert kinds[first_over_budget - 1:first_over_cap - 1] == [NONE] * (first_over_cap - first_over_budget)
+    assert kinds[: first_over_budget - 1] == [NOT_NEEDED] * (first_over_budget - 1)
+    assert kinds[first_over_budget - 1 : first_over_cap - 1] == [NONE] * (
+        first_over_cap - first_over_budget
+    )
     assert kinds[-1] == PAUSE and len(kinds) == first_over_cap
     assert d.fix_status == NONE and "past the hard cap" in d.reason and "scout-1" in d.reason
 
@@ -153,7 +176,11 @@ def test_rejected_fix_past_the_cap_pauses_and_keeps_the_rejection():
 
 
 def test_accepted_fix_past_the_cap_resumes_below_it():
-    d = check(Gate(ScriptedLocalizer(fix_at(1.03, 2.0, bound=0.002)), hard_cap_m=CAP), belief(0.06), step=9)
+    d = check(
+        Gate(ScriptedLocalizer(fix_at(1.03, 2.0, bound=0.002)), hard_cap_m=CAP),
+        belief(0.06),
+        step=9,
+    )
     assert d.kind == ACCEPTED and d.belief.radius_m == 0.002
 
 
@@ -171,15 +198,21 @@ def test_three_robots_checked_at_once_each_get_their_own_answer():
 
     async def run():
         gate = Gate(PerRobot(), hard_cap_m=CAP)
-        return await asyncio.gather(*(gate.check(belief(0.02, rid=r), step=1, budget_m=BUDGET, since_s=5.0)
-                                      for r in "abc"))
+        return await asyncio.gather(
+            *(gate.check(belief(0.02, rid=r), step=1, budget_m=BUDGET, since_s=5.0) for r in "abc")
+        )
+
     assert [d.kind for d in asyncio.run(run())] == [ACCEPTED, REJECTED, NONE]
 
 
 def test_decision_to_dict_is_plain_values():
     d = check(Gate(ScriptedLocalizer(fix_at(1.0, 2.0)), hard_cap_m=CAP), belief(0.02), step=1)
     out = d.to_dict()
-    assert out["kind"] == ACCEPTED and out["fix"]["cameras_used"] == ["cam-1"] and out["radius_m"] == 0.002
+    assert (
+        out["kind"] == ACCEPTED
+        and out["fix"]["cameras_used"] == ["cam-1"]
+        and out["radius_m"] == 0.002
+    )
 
 
 # -- properties of the pure rule ---------------------------------------------------------------
@@ -188,8 +221,15 @@ radius = st.floats(0, 0.2, allow_nan=False)
 
 
 @settings(max_examples=300, deadline=None)
-@given(r=radius, budget=st.floats(0.001, 0.1), cap=st.floats(0.001, 0.3), fx=coord, fy=coord,
-       bound=st.floats(0, 0.05), has_fix=st.booleans())
+@given(
+    r=radius,
+    budget=st.floats(0.001, 0.1),
+    cap=st.floats(0.001, 0.3),
+    fx=coord,
+    fy=coord,
+    bound=st.floats(0, 0.05),
+    has_fix=st.booleans(),
+)
 def test_rule_properties(r, budget, cap, fx, fy, bound, has_fix):
     b = Belief("r", 1.0, 2.0, 0.0, r)
     fix = Fix("r", fx, fy, 0.1, bound, 10.0) if has_fix else None
@@ -199,7 +239,11 @@ def test_rule_properties(r, budget, cap, fx, fy, bound, has_fix):
     assert (d.fix_status is None) == (not needs_fix(b, budget))
     # a belief changes only by accepting a fix that lies inside the disc
     if d.fix_status == ACCEPTED:
-        assert b.contains(fx, fy) and d.belief.radius_m == bound and (d.belief.x_m, d.belief.y_m) == (fx, fy)
+        assert (
+            b.contains(fx, fy)
+            and d.belief.radius_m == bound
+            and (d.belief.x_m, d.belief.y_m) == (fx, fy)
+        )
     else:
         assert d.belief == b
     if has_fix and needs_fix(b, budget):
@@ -209,8 +253,10 @@ def test_rule_properties(r, budget, cap, fx, fy, bound, has_fix):
 
 
 @settings(max_examples=100, deadline=None)
-@given(script=st.lists(st.sampled_from(["inside", "outside", "none"]), min_size=1, max_size=30),
-       step_m=st.floats(0.01, 0.3))
+@given(
+    script=st.lists(st.sampled_from(["inside", "outside", "none"]), min_size=1, max_size=30),
+    step_m=st.floats(0.01, 0.3),
+)
 def test_sequences_never_go_past_the_cap_unpaused_and_ask_at_most_once_per_step(script, step_m):
     """Drive a robot step by step with a scripted localizer: every step over the budget asks once;
     the gate never lets a radius past the cap go on without pausing."""
@@ -226,7 +272,11 @@ def test_sequences_never_go_past_the_cap_unpaused_and_ask_at_most_once_per_step(
 
         async def fix(self, robot_id, since_s):
             self.asked_steps.append(self.step)
-            a = answers[len(self.asked_steps) - 1] if len(self.asked_steps) <= len(answers) else None
+            a = (
+                answers[len(self.asked_steps) - 1]
+                if len(self.asked_steps) <= len(answers)
+                else None
+            )
             b = self.belief
             if a == "in":
                 return Fix(robot_id, b.x_m + 0.5 * b.radius_m, b.y_m, 0.0, 0.001, since_s)

@@ -1,4 +1,5 @@
 """The run folder and journal: durable step records, resume, torn lines, wrong plans."""
+
 from __future__ import annotations
 
 import json
@@ -8,26 +9,33 @@ import signal
 import subprocess
 import sys
 import textwrap
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
 
 from runtime.journal import (
-    JOURNAL_NAME, Journal, JournalError, read_journal, recording_files, run_dir_name,
+    JOURNAL_NAME,
+    Journal,
+    JournalError,
+    read_journal,
+    recording_files,
+    run_dir_name,
 )
 from runtime.uncertainty import Belief
 
 IDS = ("scout-1", "scout-2", "scout-3")
 HASH = "ab" * 32
-NOW = datetime(2025, 3, 4, 5, 6, 7, tzinfo=timezone.utc)
+NOW = datetime(2025, 3, 4, 5, 6, 7, tzinfo=UTC)
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def beliefs(step: int) -> list[Belief]:
     """A deterministic belief per step, so a record read back can be checked against its step."""
-    return [Belief(rid, 0.1 * step + i, 2.0 - 0.01 * step, 0.001 * step * (i + 1), 0.0005 * step)
-            for i, rid in enumerate(IDS)]
+    return [
+        Belief(rid, 0.1 * step + i, 2.0 - 0.01 * step, 0.001 * step * (i + 1), 0.0005 * step)
+        for i, rid in enumerate(IDS)
+    ]
 
 
 @pytest.fixture
@@ -38,8 +46,15 @@ def plan_file(tmp_path):
 
 
 def new_journal(tmp_path, plan_file, **kw) -> Journal:
-    return Journal.create(plan_file, plan_name="open", plan_hash=HASH, robot_ids=IDS,
-                          root=tmp_path / "runs", now=NOW, **kw)
+    return Journal.create(
+        plan_file,
+        plan_name="open",
+        plan_hash=HASH,
+        robot_ids=IDS,
+        root=tmp_path / "runs",
+        now=NOW,
+        **kw,
+    )
 
 
 def test_run_folder_is_named_by_utc_time_and_plan_and_holds_the_plan_copy(tmp_path, plan_file):
@@ -93,7 +108,9 @@ def test_resume_before_any_step_has_no_last(tmp_path, plan_file):
         r.record_step(0, beliefs(0), time_s=0)
 
 
-def test_a_step_started_and_not_completed_is_reported_in_progress_across_resumes(tmp_path, plan_file):
+def test_a_step_started_and_not_completed_is_reported_in_progress_across_resumes(
+    tmp_path, plan_file
+):
     with new_journal(tmp_path, plan_file) as j:
         j.record_start(0, time_s=0.0)
         j.record_step(0, beliefs(0), time_s=1.0)
@@ -131,7 +148,9 @@ def test_torn_last_line_is_ignored_and_cut_before_appending(tmp_path, plan_file)
 def test_journal_of_another_plan_is_refused(tmp_path, plan_file):
     j = new_journal(tmp_path, plan_file)
     j.close()
-    with pytest.raises(JournalError, match=r"made for plan 'open' with hash abab.*resume with the plan") as e:
+    with pytest.raises(
+        JournalError, match=r"made for plan 'open' with hash abab.*resume with the plan"
+    ) as e:
         Journal.open_resume(j.run_dir, plan_hash="cd" * 32)
     assert e.value.exit_code == 2
     with pytest.raises(JournalError, match=r"made for robots"):
@@ -146,14 +165,20 @@ def test_a_run_folder_in_use_cannot_be_resumed_twice(tmp_path, plan_file):
     Journal.open_resume(j.run_dir, plan_hash=HASH).close()
 
 
-@pytest.mark.parametrize("content,message", [
-    (None, r"no journal in this folder"),
-    (b"", r"no complete header line"),
-    (b'{"kind": "run", "format": "micad-jou', r"no complete header line"),
-    (b"not json\n", r"line 1: not a JSON record"),
-    (b'{"kind": "run", "format": "other/1", "plan_name": "p", "plan_hash": "h", "robots": ["a"], '
-     b'"created": "t"}\n', r"line 1: format: expected a micad-journal/1 header"),
-])
+@pytest.mark.parametrize(
+    "content,message",
+    [
+        (None, r"no journal in this folder"),
+        (b"", r"no complete header line"),
+        (b'{"kind": "run", "format": "micad-jou', r"no complete header line"),
+        (b"not json\n", r"line 1: not a JSON record"),
+        (
+            b'{"kind": "run", "format": "other/1", "plan_name": "p", "plan_hash": "h", "robots": ["a"], '
+            b'"created": "t"}\n',
+            r"line 1: format: expected a micad-journal/1 header",
+        ),
+    ],
+)
 def test_unusable_journal_is_one_line_error(tmp_path, content, message):
     d = tmp_path / "run"
     d.mkdir()
@@ -197,7 +222,9 @@ def test_bad_belief_in_a_record_names_its_key(tmp_path, plan_file):
     rec["beliefs"]["scout-2"]["radius_m"] = -1
     with open(j.path, "a") as f:
         f.write(json.dumps(rec) + "\n")
-    with pytest.raises(JournalError, match=r"line 3: beliefs.scout-2.radius_m: expected a number >= 0"):
+    with pytest.raises(
+        JournalError, match=r"line 3: beliefs.scout-2.radius_m: expected a number >= 0"
+    ):
         read_journal(j.run_dir)
 
 
@@ -215,7 +242,11 @@ def test_recording_step_checks_robots_and_finite_values(tmp_path, plan_file):
 def test_recording_files_are_listed_in_session_order(tmp_path):
     for name in ("recording-10.rrd", "recording.rrd", "recording-2.rrd", "other.rrd"):
         (tmp_path / name).write_bytes(b"")
-    assert [p.name for p in recording_files(tmp_path)] == ["recording.rrd", "recording-2.rrd", "recording-10.rrd"]
+    assert [p.name for p in recording_files(tmp_path)] == [
+        "recording.rrd",
+        "recording-2.rrd",
+        "recording-10.rrd",
+    ]
 
 
 WRITER = textwrap.dedent("""
@@ -241,15 +272,20 @@ WRITER = textwrap.dedent("""
 # write(2) of a regular file, so real kills leave whole lines; torn lines (disk full, power loss)
 # are covered by test_torn_last_line_is_ignored_and_cut_before_appending.
 @pytest.mark.parametrize("padding", [0, 20000])
-def test_writer_killed_with_sigkill_resumes_with_no_step_skipped_or_repeated(tmp_path, plan_file, padding):
+def test_writer_killed_with_sigkill_resumes_with_no_step_skipped_or_repeated(
+    tmp_path, plan_file, padding
+):
     j = new_journal(tmp_path, plan_file)
     j.close()
     rng = random.Random(padding)
     reported = -1
-    for kill in range(4):
+    for _kill in range(4):
         target = reported + rng.randint(1, 40)
-        child = subprocess.Popen([sys.executable, "-c", WRITER, str(ROOT), str(j.run_dir), str(padding), HASH],
-                                 stdout=subprocess.PIPE, text=True)
+        child = subprocess.Popen(
+            [sys.executable, "-c", WRITER, str(ROOT), str(j.run_dir), str(padding), HASH],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         try:
             for line in child.stdout:
                 reported = int(line)

@@ -1,4 +1,5 @@
 """The recorder writes a real .rrd: read back with rerun's RrdReader, entities and values check out."""
+
 from __future__ import annotations
 
 import math
@@ -24,15 +25,33 @@ IDS = ("scout-1", "scout-2", "scout-3")
 def make_plan(n_steps: int = 6, scene: str = "lab") -> Plan:
     """A plan on a real scene: the object slides along x, turning a little each step."""
     sc = load_scene(ROOT / "plans" / "scenes" / f"{scene}.yaml")
-    micads = Micads(edges=(0, 1, 2), radius_m=0.08, centers=((0.0, -0.55), (0.45, 0.3), (-0.45, 0.3)),
-                    contacts=((0.0, -0.49), (0.42, 0.24), (-0.42, 0.24)), normal_point=(0.0, 0.0),
-                    method="double-contact")
+    micads = Micads(
+        edges=(0, 1, 2),
+        radius_m=0.08,
+        centers=((0.0, -0.55), (0.45, 0.3), (-0.45, 0.3)),
+        contacts=((0.0, -0.49), (0.42, 0.24), (-0.42, 0.24)),
+        normal_point=(0.0, 0.0),
+        method="double-contact",
+    )
     poses = [(sc.start[0] + 0.12 * k, sc.start[1], 0.05 * k) for k in range(n_steps)]
-    steps = tuple(Step(t=k / (n_steps - 1), object=p, kind="push" if k else "approach",
-                       robots=tuple(tuple(float(v) for v in c) for c in to_world(p, micads.centers)))
-                  for k, p in enumerate(poses))
-    return Plan(scene=sc, micads=micads, margin_m=0.01, path=tuple(poses), steps=steps,
-                planner={"version": "test"}, hash="f" * 64)
+    steps = tuple(
+        Step(
+            t=k / (n_steps - 1),
+            object=p,
+            kind="push" if k else "approach",
+            robots=tuple(tuple(float(v) for v in c) for c in to_world(p, micads.centers)),
+        )
+        for k, p in enumerate(poses)
+    )
+    return Plan(
+        scene=sc,
+        micads=micads,
+        margin_m=0.01,
+        path=tuple(poses),
+        steps=steps,
+        planner={"version": "test"},
+        hash="f" * 64,
+    )
 
 
 class Clock:
@@ -67,7 +86,9 @@ def test_static_world_matches_the_plan(tmp_path):
     assert props["micad"]["steps"] == len(plan.steps) and props["micad"]["robots"] == list(IDS)
     ws = rows_of(rows, "world/workspace")[0]
     assert ws.step is None  # static
-    assert np.allclose(ws.values["LineStrips2D:strips"][0], [[0, 0], [14, 0], [14, 8], [0, 8], [0, 0]])
+    assert np.allclose(
+        ws.values["LineStrips2D:strips"][0], [[0, 0], [14, 0], [14, 8], [0, 8], [0, 0]]
+    )
     obstacles = rows_of(rows, "world/obstacles")[0].values
     assert obstacles["LineStrips2D:labels"] == [o.name for o in plan.scene.obstacles]
     for strip, o in zip(obstacles["LineStrips2D:strips"], plan.scene.obstacles):
@@ -91,11 +112,15 @@ def test_step_values_land_on_both_timelines_with_full_precision(tmp_path):
         rec.log_state("queued", "underway", "robots connected")
         for k, s in enumerate(plan.steps):
             clock.t = 100.0 + 2.5 * k
-            rec.log_step(k, object_pose=s.object, targets=s.robots, kind=s.kind, steps=len(plan.steps))
+            rec.log_step(
+                k, object_pose=s.object, targets=s.robots, kind=s.kind, steps=len(plan.steps)
+            )
             for i, rid in enumerate(IDS):
                 rec.log_belief(rid, (s.robots[i][0] + 1e-7 * k, s.robots[i][1], 0.1 * k), 0.001 * k)
             rec.log_command("scout-1", "drive(0.1200 m)", raw=b"\x01\x00\x05")
-            rec.log_reply("scout-1", "state", fields={"x_m": 0.5 * k, "bumpers": 0, "moving": False})
+            rec.log_reply(
+                "scout-1", "state", fields={"x_m": 0.5 * k, "bumpers": 0, "moving": False}
+            )
             rec.log_progress(k + 1, len(plan.steps))
     rows, _, _ = read_rows(path)
     believed = rows_of(rows, "world/robots/scout-2/believed")
@@ -110,11 +135,17 @@ def test_step_values_land_on_both_timelines_with_full_precision(tmp_path):
     radii = [r.values["Scalars:scalars"] for r in rows_of(rows, "plots/disc_radius/scout-3")]
     assert radii == pytest.approx([0.001 * k for k in range(len(plan.steps))])
     nominal = rows_of(rows, "world/object/nominal")
-    assert [(r.values["x_m"], r.values["y_m"], r.values["theta_rad"]) for r in nominal] == [s.object for s in plan.steps]
+    assert [(r.values["x_m"], r.values["y_m"], r.values["theta_rad"]) for r in nominal] == [
+        s.object for s in plan.steps
+    ]
     outline = np.asarray(nominal[-1].values["LineStrips2D:strips"][0])[:-1]
-    assert np.allclose(outline, to_world(plan.steps[-1].object, plan.scene.object.vertices), atol=1e-5)
+    assert np.allclose(
+        outline, to_world(plan.steps[-1].object, plan.scene.object.vertices), atol=1e-5
+    )
     targets = rows_of(rows, "world/robots/scout-3/target")
-    assert [(r.values["x_m"], r.values["y_m"]) for r in targets] == [s.robots[2] for s in plan.steps]
+    assert [(r.values["x_m"], r.values["y_m"]) for r in targets] == [
+        s.robots[2] for s in plan.steps
+    ]
     progress = rows_of(rows, "plots/progress")
     assert [r.values["steps_done"] for r in progress] == list(range(1, len(plan.steps) + 1))
     assert progress[-1].values["Scalars:scalars"] == 1.0
@@ -128,14 +159,19 @@ def test_step_values_land_on_both_timelines_with_full_precision(tmp_path):
     events = rows_of(rows, "events")
     kinds = [e.values["kind"] for e in events]
     assert kinds[:2] == ["state", "state"] and kinds.count("step") == len(plan.steps)
-    assert events[1].values["from_state"] == "queued" and events[1].values["reason"] == "robots connected"
+    assert (
+        events[1].values["from_state"] == "queued"
+        and events[1].values["reason"] == "robots connected"
+    )
 
 
 def test_fix_outcomes_are_logged_as_events_with_levels(tmp_path):
     path = tmp_path / "run.rrd"
     with Recorder(path, run_name="r", robot_ids=IDS) as rec:
         rec.log_plan(make_plan(), plan_name="p")
-        rec.log_fix("scout-2", "rejected", "0.05 m outside the disc", fix_xy=(3.0, 2.0), bound_m=0.004)
+        rec.log_fix(
+            "scout-2", "rejected", "0.05 m outside the disc", fix_xy=(3.0, 2.0), bound_m=0.004
+        )
         rec.log_fix("scout-1", "none", "no camera sees it")
         rec.log_event("battery low", level="WARN", robot_id="scout-3", volts=11.2)
         with pytest.raises(ValueError):
@@ -145,7 +181,9 @@ def test_fix_outcomes_are_logged_as_events_with_levels(tmp_path):
     rej = [e for e in events if e.values["kind"] == "fix-rejected"][0]
     assert rej.values["TextLog:level"] == "WARN" and rej.values["robot_id"] == "scout-2"
     assert rej.values["fix_x_m"] == 3.0 and "outside the disc" in rej.values["TextLog:text"]
-    assert [e.values["TextLog:level"] for e in events if e.values["kind"] == "fix-none"] == ["DEBUG"]
+    assert [e.values["TextLog:level"] for e in events if e.values["kind"] == "fix-none"] == [
+        "DEBUG"
+    ]
     warn = [e for e in events if e.values["kind"] == "event"][0]
     assert warn.values["volts"] == 11.2 and warn.values["TextLog:level"] == "WARN"
     fix = rows_of(rows, "world/robots/scout-2/fix")[0].values
@@ -186,7 +224,9 @@ def test_ground_truth_logged_from_another_thread_keeps_each_threads_timeline(tmp
     rec.close()
     rows, _, _ = read_rows(path)
     believed = rows_of(rows, "world/robots/scout-1/believed")
-    assert [(r.step, r.time_s) for r in believed] == [(k, pytest.approx(float(k))) for k in range(4)]
+    assert [(r.step, r.time_s) for r in believed] == [
+        (k, pytest.approx(float(k))) for k in range(4)
+    ]
     sim = rows_of(rows, "sim/robots/scout-1")
     assert len(sim) == len(logged) == 20
     by_time = {round(r.time_s, 6): r for r in sim}
@@ -199,11 +239,17 @@ def test_summary_is_static_and_flattened(tmp_path):
     path = tmp_path / "run.rrd"
     with Recorder(path, run_name="r", robot_ids=IDS) as rec:
         rec.log_plan(make_plan(), plan_name="p")
-        rec.log_summary({"state": "completed", "steps_done": 6, "sim": {"object_final_error_m": 0.031}})
+        rec.log_summary(
+            {"state": "completed", "steps_done": 6, "sim": {"object_final_error_m": 0.031}}
+        )
     rows, _, _ = read_rows(path)
     summary = rows_of(rows, "summary")[0]
     assert summary.step is None
-    assert summary.values == {"state": "completed", "steps_done": 6, "sim.object_final_error_m": 0.031}
+    assert summary.values == {
+        "state": "completed",
+        "steps_done": 6,
+        "sim.object_final_error_m": 0.031,
+    }
 
 
 def test_close_flushes_is_idempotent_and_later_logs_are_dropped(tmp_path):

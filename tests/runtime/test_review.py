@@ -1,4 +1,5 @@
 """`micad review`: a recording written by the recorder is summarised from the file alone."""
+
 from __future__ import annotations
 
 import json
@@ -10,61 +11,98 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from test_recorder import IDS, Clock, make_plan
 
 from runtime import review
 from runtime.cli import main
 from runtime.recorder import Recorder
 from runtime.review import ReviewError, display_available, review_recording, viewer_command
-from test_recorder import IDS, Clock, make_plan
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def record_run(path: Path, *, steps_done: int, start_t: float = 0.0, first_step: int = 0,
-               final: bool = True, state_from: str | None = None) -> None:
+def record_run(
+    path: Path,
+    *,
+    steps_done: int,
+    start_t: float = 0.0,
+    first_step: int = 0,
+    final: bool = True,
+    state_from: str | None = None,
+) -> None:
     """A run as the executive would record it: states, steps, beliefs, one rejected fix."""
     plan = make_plan(8)
     clock = Clock()
     clock.t = 0.0
-    with Recorder(path, run_name="20250101T000000Z-lab", robot_ids=IDS, clock=clock,
-                  start_s=-start_t) as rec:
+    with Recorder(
+        path, run_name="20250101T000000Z-lab", robot_ids=IDS, clock=clock, start_s=-start_t
+    ) as rec:
         rec.log_plan(plan, plan_name="lab")
         rec.log_state(state_from, "underway", "robots connected")
         for k in range(first_step, first_step + steps_done):
             clock.t = 1.25 * (k - first_step + 1)
             s = plan.steps[k]
-            rec.log_step(k, object_pose=s.object, targets=s.robots, kind=s.kind, steps=len(plan.steps))
+            rec.log_step(
+                k, object_pose=s.object, targets=s.robots, kind=s.kind, steps=len(plan.steps)
+            )
             for i, rid in enumerate(IDS):
                 rec.log_belief(rid, (*s.robots[i], 0.0), 0.002 * (k + 1) * (i + 1))
             if k == 3:
-                rec.log_fix("scout-2", "rejected", "fix 0.04 m from the believed position, outside the disc",
-                            fix_xy=(1.0, 1.0), bound_m=0.003)
+                rec.log_fix(
+                    "scout-2",
+                    "rejected",
+                    "fix 0.04 m from the believed position, outside the disc",
+                    fix_xy=(1.0, 1.0),
+                    bound_m=0.003,
+                )
                 rec.log_event("scout-3 bumper pressed", level="WARN")
             rec.log_progress(k + 1, len(plan.steps))
         if final:
             rec.log_state("underway", "completed", "all steps done")
-            rec.log_summary({"state": "completed", "steps_done": first_step + steps_done,
-                             "sim": {"object_final_error_m": 0.0312, "object_final_error_rad": 0.015}})
+            rec.log_summary(
+                {
+                    "state": "completed",
+                    "steps_done": first_step + steps_done,
+                    "sim": {"object_final_error_m": 0.0312, "object_final_error_rad": 0.015},
+                }
+            )
 
 
 def test_review_reports_plan_steps_duration_states_fixes_and_final_errors(tmp_path):
     p = tmp_path / "run.rrd"
     record_run(p, steps_done=8)
     rv = review_recording(p)
-    assert (rv.plan_name, rv.scene, rv.plan_hash, rv.steps, rv.steps_done) == ("lab", "lab", "f" * 64, 8, 8)
+    assert (rv.plan_name, rv.scene, rv.plan_hash, rv.steps, rv.steps_done) == (
+        "lab",
+        "lab",
+        "f" * 64,
+        8,
+        8,
+    )
     assert rv.run_name == "20250101T000000Z-lab" and rv.robots == IDS
     assert rv.duration_s == pytest.approx(10.0)
-    assert [(c["from"], c["to"]) for c in rv.state_changes] == [(None, "underway"), ("underway", "completed")]
+    assert [(c["from"], c["to"]) for c in rv.state_changes] == [
+        (None, "underway"),
+        ("underway", "completed"),
+    ]
     assert rv.state == "completed"
     assert len(rv.rejected_fixes) == 1 and rv.rejected_fixes[0]["robot_id"] == "scout-2"
-    assert rv.rejected_fixes[0]["step"] == 3 and rv.rejected_fixes[0]["time_s"] == pytest.approx(5.0)
+    assert rv.rejected_fixes[0]["step"] == 3 and rv.rejected_fixes[0]["time_s"] == pytest.approx(
+        5.0
+    )
     assert rv.warnings == ("step 3: scout-3 bumper pressed",)
-    assert rv.max_disc_radius_m == pytest.approx({"scout-1": 0.016, "scout-2": 0.032, "scout-3": 0.048})
+    assert rv.max_disc_radius_m == pytest.approx(
+        {"scout-1": 0.016, "scout-2": 0.032, "scout-3": 0.048}
+    )
     assert rv.sim_final == {"object_final_error_m": 0.0312, "object_final_error_rad": 0.015}
     assert not rv.truncated
     assert {"world/plan/micads", "world/robots/scout-1/believed", "events"} <= set(rv.entities)
     text = review.format_review(rv)
-    assert "steps:     8/8 done" in text and "rejected fixes: 1" in text and "object_final_error_m = 0.0312" in text
+    assert (
+        "steps:     8/8 done" in text
+        and "rejected fixes: 1" in text
+        and "object_final_error_m = 0.0312" in text
+    )
 
 
 def test_cli_json_is_machine_readable(tmp_path, capsys):
@@ -87,18 +125,26 @@ def test_cli_text_says_final_errors_are_missing_for_an_unfinished_run(tmp_path, 
 
 def test_a_run_folder_reviews_the_first_run_and_its_resume_together(tmp_path):
     record_run(tmp_path / "recording.rrd", steps_done=3, final=False)
-    record_run(tmp_path / "recording-2.rrd", steps_done=5, first_step=3, start_t=3.75, state_from="paused")
+    record_run(
+        tmp_path / "recording-2.rrd", steps_done=5, first_step=3, start_t=3.75, state_from="paused"
+    )
     rv = review_recording(tmp_path)
     assert rv.steps_done == 8 and rv.state == "completed"
     assert rv.duration_s == pytest.approx(3.75 + 6.25)
     assert [c["to"] for c in rv.state_changes] == ["underway", "underway", "completed"]
 
 
-@pytest.mark.parametrize("make,message", [
-    (None, r"no such recording"),
-    (lambda p: p.write_bytes(b""), r"not a readable rerun recording"),
-    (lambda p: p.write_bytes(b"garbage, not a recording\n" * 10), r"not a readable rerun recording"),
-])
+@pytest.mark.parametrize(
+    "make,message",
+    [
+        (None, r"no such recording"),
+        (lambda p: p.write_bytes(b""), r"not a readable rerun recording"),
+        (
+            lambda p: p.write_bytes(b"garbage, not a recording\n" * 10),
+            r"not a readable rerun recording",
+        ),
+    ],
+)
 def test_missing_or_corrupt_recording_is_one_line_exit_2(tmp_path, capsys, make, message):
     p = tmp_path / "bad.rrd"
     if make:
@@ -112,6 +158,7 @@ def test_missing_or_corrupt_recording_is_one_line_exit_2(tmp_path, capsys, make,
 
 def test_a_rerun_file_of_something_else_is_refused(tmp_path):
     import rerun as rr
+
     p = tmp_path / "other.rrd"
     rec = rr.RecordingStream("someone-else")
     rec.save(p)
@@ -147,8 +194,9 @@ RECORDER_CHILD = textwrap.dedent("""
 
 def test_recording_of_a_run_killed_with_sigkill_is_salvaged_and_reviewed(tmp_path):
     p = tmp_path / "recording.rrd"
-    child = subprocess.Popen([sys.executable, "-c", RECORDER_CHILD, str(ROOT), str(p)],
-                             stdout=subprocess.PIPE, text=True)
+    child = subprocess.Popen(
+        [sys.executable, "-c", RECORDER_CHILD, str(ROOT), str(p)], stdout=subprocess.PIPE, text=True
+    )
     done = 0
     try:
         for line in child.stdout:
@@ -198,23 +246,17 @@ def test_viewer_command_runs_the_rerun_cli_shipped_with_the_sdk(tmp_path):
 
 
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")
-def test_recording_cut_inside_a_message_is_salvaged_up_to_the_cut(tmp_path):
-    """A file cut mid-message (disk full, power loss) cannot be read as is; the salvaged part can."""
+def test_recording_cut_anywhere_in_its_last_quarter_is_reviewed_up_to_the_cut(tmp_path):
+    """A file cut at any byte (disk full, power loss), inside a message or between two, is read up
+    to the cut and marked cut short, whether this rerun raises on the torn message (older SDKs)
+    or stops before it (0.46 and later)."""
     full = tmp_path / "full.rrd"
     record_run(full, steps_done=8)
     data = full.read_bytes()
     cut = tmp_path / "cut.rrd"
-    from rerun.chunk import RrdReader
-
-    def unreadable(n: int) -> bool:
+    # offsets spread over the last quarter, odd so most land inside a message
+    for n in range(len(data) * 3 // 4, len(data) - 1, max(1, len(data) // 40) | 1):
         cut.write_bytes(data[:n])
-        try:
-            list(RrdReader(cut).stream())
-        except Exception:  # what rerun itself says about such a file
-            return True
-        return False
-    # the first offset past 3/4 of the file that falls inside a message
-    n = next(n for n in range(len(data) * 3 // 4, len(data), 97) if unreadable(n))
-    rv = review_recording(cut)
-    assert rv.truncated and rv.plan_name == "lab"
-    assert 0 < rv.steps_done <= 8, f"cut at byte {n} of {len(data)}"
+        rv = review_recording(cut)
+        assert rv.truncated and rv.plan_name == "lab", f"cut at byte {n} of {len(data)}"
+        assert 0 < rv.steps_done <= 8, f"cut at byte {n} of {len(data)}"

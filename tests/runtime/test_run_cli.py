@@ -1,5 +1,6 @@
 """`micad run` as a process: Ctrl-C / SIGTERM stop every robot at once and leave a complete recording;
 SIGKILL at any moment then `--resume` does every step exactly once; bad input exits 2 untouched."""
+
 from __future__ import annotations
 
 import json
@@ -14,11 +15,11 @@ import time
 from pathlib import Path
 
 import pytest
+from test_executive import IDS, push_plan, rows_of
 
 from runtime.cli import main
 from runtime.journal import read_journal
 from runtime.review import read_rows, review_recording
-from test_executive import IDS, push_plan, rows_of
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Braking from the default 0.3 m/s at 0.3 m/s^2 (fleet defaults) covers v^2 / 2a = 0.15 m.
@@ -26,8 +27,13 @@ BRAKING_M = 0.15
 
 
 def start_run(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "runtime.cli", "run", *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "runtime.cli", "run", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def wait_for_steps(runs: Path, n: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> Path:
@@ -66,11 +72,16 @@ def test_signal_stops_every_robot_within_100_ms_and_flushes_the_recording(tmp_pa
         truth = rows_of(rows, f"sim/robots/{rid}")
         before = [r for r in truth if r.time_s <= canceled_at][-1].values
         final = truth[-1].values
-        assert math.hypot(final["x_m"] - before["x_m"], final["y_m"] - before["y_m"]) <= BRAKING_M + 0.02
+        assert (
+            math.hypot(final["x_m"] - before["x_m"], final["y_m"] - before["y_m"])
+            <= BRAKING_M + 0.02
+        )
         # at rest at the end: the last ground-truth samples agree
         prev = truth[-2].values
         assert math.hypot(final["x_m"] - prev["x_m"], final["y_m"] - prev["y_m"]) < 1e-3
-        assert [r.values["TextLog:text"] for r in rows_of(rows, f"robots/{rid}/commands")][-1].startswith("st()")
+        assert [r.values["TextLog:text"] for r in rows_of(rows, f"robots/{rid}/commands")][
+            -1
+        ].startswith("st()")
     contents = read_journal(run_dir)
     assert [s.step for s in contents.steps] == list(range(summary["steps_done"]))
 
@@ -88,22 +99,50 @@ def test_sigkill_at_any_moment_then_resume_does_every_step_exactly_once(tmp_path
     done_before = len(before.steps)
     assert 3 <= done_before < n
 
-    resumed = subprocess.run([sys.executable, "-m", "runtime.cli", "run", str(plan.source), "--resume",
-                              str(run_dir), "--speed", "max", "--json"], cwd=ROOT, capture_output=True,
-                             text=True, timeout=60)
+    resumed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "runtime.cli",
+            "run",
+            str(plan.source),
+            "--resume",
+            str(run_dir),
+            "--speed",
+            "max",
+            "--json",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert resumed.returncode == 0, resumed.stderr
     summary = json.loads(resumed.stdout)
-    assert set(summary) == {"state", "steps_done", "steps", "duration_s", "run_dir", "rrd", "max_disc_radius_m", "sim"}
+    assert set(summary) == {
+        "state",
+        "steps_done",
+        "steps",
+        "duration_s",
+        "run_dir",
+        "rrd",
+        "max_disc_radius_m",
+        "sim",
+    }
     assert summary["state"] == "completed" and summary["steps_done"] == n == summary["steps"]
     assert Path(summary["rrd"]).name == "recording-2.rrd"
 
     after = read_journal(run_dir)
     assert [s.step for s in after.steps] == list(range(n))  # none skipped, none twice
     assert after.resumes == 1
-    assert after.steps[:done_before] == before.steps  # the first session's records kept as they were
+    assert (
+        after.steps[:done_before] == before.steps
+    )  # the first session's records kept as they were
     rows = read_rows(summary["rrd"])[0]
     begun = [r.step for r in rows_of(rows, "events") if r.values.get("kind") == "step"]
-    assert begun == list(range(done_before, n))  # the second session began right after the last completed step
+    assert begun == list(
+        range(done_before, n)
+    )  # the second session began right after the last completed step
     saved = before.steps[-1]
     for rid in IDS:  # the fresh simulated robots were placed at the saved beliefs
         first = rows_of(rows, f"sim/robots/{rid}")[0].values
@@ -131,8 +170,13 @@ def test_bad_plan_exits_2_in_one_line_and_no_robot_is_connected(tmp_path, capsys
     bad.write_text(Path(plan.source).read_text().replace("kind: grasp", "kind: grab"))
     socks = listeners(3)
     fleet = tmp_path / "fleet.yaml"
-    fleet.write_text("format: micad-fleet/1\nrobots:\n" + "".join(
-        f"  - {{id: r{i}, url: 'socket://127.0.0.1:{s.getsockname()[1]}'}}\n" for i, s in enumerate(socks)))
+    fleet.write_text(
+        "format: micad-fleet/1\nrobots:\n"
+        + "".join(
+            f"  - {{id: r{i}, url: 'socket://127.0.0.1:{s.getsockname()[1]}'}}\n"
+            for i, s in enumerate(socks)
+        )
+    )
     runs = tmp_path / "runs"
     code = main(["run", str(bad), "--fleet", str(fleet), "--runs-dir", str(runs)])
     err = capsys.readouterr().err
@@ -147,11 +191,16 @@ def test_bad_plan_exits_2_in_one_line_and_no_robot_is_connected(tmp_path, capsys
 
 def test_bad_arguments_and_a_foreign_journal_exit_2(tmp_path, capsys):
     plan = push_plan(tmp_path / "push.yaml")
-    assert main(["run", str(plan.source), "--speed", "fast", "--runs-dir", str(tmp_path / "r")]) == 2
+    assert (
+        main(["run", str(plan.source), "--speed", "fast", "--runs-dir", str(tmp_path / "r")]) == 2
+    )
     assert "--speed 'fast'" in capsys.readouterr().err
     other = tmp_path / "other"
     other.mkdir()
-    (other / "journal.jsonl").write_text('{"kind":"run","format":"micad-journal/1","plan_name":"x","plan_hash":"'
-                                         + "0" * 64 + '","robots":["scout-1","scout-2","scout-3"],"created":"2026"}\n')
+    (other / "journal.jsonl").write_text(
+        '{"kind":"run","format":"micad-journal/1","plan_name":"x","plan_hash":"'
+        + "0" * 64
+        + '","robots":["scout-1","scout-2","scout-3"],"created":"2026"}\n'
+    )
     assert main(["run", str(plan.source), "--resume", str(other)]) == 2
     assert "not for this plan" in capsys.readouterr().err

@@ -1,4 +1,5 @@
 """`micad show` draws a plan file as a PNG of the promised size, and refuses broken plans."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -30,18 +31,29 @@ def small_plan(n_push: int = 6) -> Plan:
         contacts.append(tuple(map(float, g)))
         centers.append(tuple(map(float, g + 0.08 * out)))
     micads = Micads((0, 1, 2), 0.08, tuple(centers), tuple(contacts), (0.0, 0.0), DOUBLE_CONTACT)
-    p = ObjectPath.from_waypoints([scene.start, (6.0, 4.6, 0.8), scene.goal], rotation_radius_m(scene))
+    p = ObjectPath.from_waypoints(
+        [scene.start, (6.0, 4.6, 0.8), scene.goal], rotation_radius_m(scene)
+    )
 
     def step(t, kind):
         q = p.pose(t)
         robots = tuple(tuple(map(float, w)) for w in to_world(q, np.asarray(contacts)))
         return Step(float(t), tuple(map(float, q)), robots, kind)
 
-    steps = [Step(0.0, tuple(scene.start), tuple(scene.robots_start), "approach"), step(0.0, "approach")]
+    steps = [
+        Step(0.0, tuple(scene.start), tuple(scene.robots_start), "approach"),
+        step(0.0, "approach"),
+    ]
     steps += [step(t, "push") for t in np.linspace(0, 1, n_push + 1)[1:]]
     steps.append(step(1.0, "grasp"))
-    return Plan(scene, micads, 0.01, tuple(tuple(map(float, w)) for w in p.waypoints), tuple(steps),
-                {"version": "test", "seed": 0, "created": "2026-12-14T10:00:00+00:00", "timings_s": {}})
+    return Plan(
+        scene,
+        micads,
+        0.01,
+        tuple(tuple(map(float, w)) for w in p.waypoints),
+        tuple(steps),
+        {"version": "test", "seed": 0, "created": "2026-12-14T10:00:00+00:00", "timings_s": {}},
+    )
 
 
 @pytest.fixture()
@@ -53,7 +65,9 @@ def plan_file(tmp_path) -> Path:
 
 def test_show_writes_a_png_of_the_workspace_at_the_given_scale(plan_file, tmp_path, capsys):
     png = tmp_path / "plan.png"
-    assert main(["show", str(plan_file), "--png", str(png), "--px-per-m", "50", "--every", "2"]) == 0
+    assert (
+        main(["show", str(plan_file), "--png", str(png), "--px-per-m", "50", "--every", "2"]) == 0
+    )
     img = cv2.imread(str(png), cv2.IMREAD_COLOR)
     # lab workspace: 14 m x 8 m
     assert img.shape == (8 * 50 + 2 * MARGIN_PX + 1, 14 * 50 + 2 * MARGIN_PX + 1, 3)
@@ -62,9 +76,9 @@ def test_show_writes_a_png_of_the_workspace_at_the_given_scale(plan_file, tmp_pa
     def px(x, y):
         return img[int(round(MARGIN_PX + (8 - y) * 50)), int(round(MARGIN_PX + x * 50))]
 
-    assert tuple(px(12.5, 0.3)) == (170, 170, 170)        # inside the desk: obstacle grey
-    assert tuple(px(2.5, 7.0)) == (255, 255, 255)         # empty floor stays white
-    assert tuple(px(12.6, 6.6)) != (255, 255, 255)        # the object drawn at the goal
+    assert tuple(px(12.5, 0.3)) == (170, 170, 170)  # inside the desk: obstacle grey
+    assert tuple(px(2.5, 7.0)) == (255, 255, 255)  # empty floor stays white
+    assert tuple(px(12.6, 6.6)) != (255, 255, 255)  # the object drawn at the goal
 
 
 def test_default_scale_makes_the_longest_side_the_auto_size(plan_file, tmp_path):
@@ -78,8 +92,8 @@ def test_every_k_controls_how_many_objects_are_drawn():
     plan = small_plan(n_push=6)
     _, every_one = render_plan(plan, every=1, px_per_m=20)
     _, every_three = render_plan(plan, every=3, px_per_m=20)
-    assert every_one == 1 + 6 + 1        # g(0), every push, the grasp
-    assert every_three == 1 + 2 + 1      # g(0), pushes 3 and 6, the grasp
+    assert every_one == 1 + 6 + 1  # g(0), every push, the grasp
+    assert every_three == 1 + 2 + 1  # g(0), pushes 3 and 6, the grasp
 
 
 def test_broken_plan_file_exits_2_and_writes_nothing(plan_file, tmp_path, capsys):
