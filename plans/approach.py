@@ -19,6 +19,7 @@ from shapely.prepared import prep
 from plans.geometry import to_world
 from plans.path import PlanningError
 from plans.scene import Scene
+from plans.seeded_ompl import run_seeded
 
 
 def approach_paths(
@@ -83,11 +84,16 @@ def _plane_path(
 
 
 def _ompl_plane(a, b, valid_segment, bounds, *, seed: int, time_limit_s: float) -> list:
+    # In a child seeded before OMPL draws any random number (plans.seeded_ompl).
+    return run_seeded(
+        lambda: _rrt_connect_plane(a, b, valid_segment, bounds, time_limit_s=time_limit_s), seed
+    )
+
+
+def _rrt_connect_plane(a, b, valid_segment, bounds, *, time_limit_s: float) -> list:
     from ompl import base as ob  # local: no OMPL objects outlive the call
     from ompl import geometric as og
-    from ompl import util as ou
 
-    ou.RNG.setSeed(seed)
     space = ob.RealVectorStateSpace(2)
     lim = ob.RealVectorBounds(2)
     for axis, (low, high) in enumerate(((bounds[0], bounds[2]), (bounds[1], bounds[3]))):

@@ -1,7 +1,23 @@
 """Reading validated fields out of YAML data files, with errors that name file and key path.
 
-Every data file the program reads (scene, plan, fleet) goes through a `FieldReader`, so a
-wrong value always produces one line of the form ``FILE: key.path[2]: expected ...``.
+Every data file the program reads (scene, plan, fleet, rig, camera, markers) is parsed by
+`parse_yaml` and validated through a `FieldReader`, so a wrong value always produces one line of
+the form ``FILE: key.path[2]: expected ...``.
+
+The YAML reader is stricter than `yaml.safe_load`, because a lab file that is silently read
+differently from how it reads to a person moves robots:
+
+* a key given twice in one mapping is refused (PyYAML keeps the last one); `<<` merges are
+  fine, their keys may be overridden;
+* nesting deeper than `MAX_NESTING` levels is refused before PyYAML's recursive composer runs
+  out of stack (a RecursionError is still caught, should the caller's stack be deep already);
+* characters YAML does not allow (a NUL byte, other control characters) are reported with
+  their line and column, on one line;
+* every message is one line: control characters in names and values are escaped.
+
+`FieldReader.mapping` refuses anything but a mapping where one is expected; `section` is the
+same for optional sections, where only an absent (or empty, `key:`) section means "defaults"
+(`[]`, `false` or `0` are not an empty mapping).
 """
 
 from __future__ import annotations
@@ -39,7 +55,7 @@ class FieldReader:
 
     def fail(self, path: str, problem: str) -> NoReturn:
         where = f"{self.source}: {path}" if path else self.source
-        raise self.error(f"{where}: {problem}")
+        raise self.error(one_line(f"{where}: {problem}"))
 
     def mapping(
         self, value: Any, path: str, required: Iterable[str], optional: Iterable[str] = ()
@@ -55,6 +71,13 @@ class FieldReader:
             if key not in value:
                 self.fail(key_path(path, key), "missing required key")
         return value
+
+    def section(
+        self, value: Any, path: str, required: Iterable[str] = (), optional: Iterable[str] = ()
+    ) -> dict:
+        """An optional mapping: None (absent, or `key:` with nothing after it) is empty; any
+        other non-mapping (`[]`, `false`, `0`) is refused like in `mapping`."""
+        return self.mapping({} if value is None else value, path, required, optional)
 
     def string(self, value: Any, path: str, choices: Iterable[str] | None = None) -> str:
         if not isinstance(value, str) or not value:
@@ -113,6 +136,89 @@ def type_name(value: Any) -> str:
     }.get(type(value), type(value).__name__)
 
 
+#: Deepest nesting of mappings and lists a data file may have (ours need fewer than 10).
+MAX_NESTING = 64
+
+_CONTROL = {c: f"\\x{c:02x}" for c in range(32) if c not in (9,)}
+_CONTROL.update({10: "\\n", 13: "\\r", 127: "\\x7f"})
+
+
+def one_line(text: str) -> str:
+    """`text` with newlines and other control characters escaped (a message is one line)."""
+    return text.translate(_CONTROL)
+
+
+class _YamlProblem(Exception):
+    """Raised inside the loader; `parse_yaml` turns it into the caller's error type."""
+
+    def __init__(self, mark, problem: str):
+        super().__init__(problem)
+        self.mark, self.problem = mark, problem
+
+
+class StrictLoader(yaml.SafeLoader):
+    """`yaml.SafeLoader` that refuses nesting deeper than `MAX_NESTING` while composing and
+    duplicate keys (checked on the composed node graph, with their key paths)."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_NESTING:
+                mark = self.peek_event().start_mark
+                raise _YamlProblem(mark, f"nested more than {MAX_NESTING} levels deep")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_data(self):
+        node = self.get_single_node()
+        if node is None:
+            return None
+        self._check_duplicate_keys(node)
+        return self.construct_document(node)
+
+    def _check_duplicate_keys(self, root) -> None:
+        seen: set[int] = set()  # each node once: aliases share nodes (no exponential walk)
+        stack = [(root, "")]
+        while stack:
+            node, path = stack.pop()
+            if id(node) in seen:
+                continue
+            seen.add(id(node))
+            if isinstance(node, yaml.SequenceNode):
+                stack.extend((v, key_path(path, i)) for i, v in enumerate(node.value))
+            elif isinstance(node, yaml.MappingNode):
+                first: dict = {}
+                for k, v in node.value:
+                    if k.tag == "tag:yaml.org,2002:merge" or not isinstance(k, yaml.ScalarNode):
+                        stack.append((v, path))
+                        continue
+                    key = self.construct_object(k)
+                    try:
+                        earlier = first.setdefault(key, k)
+                    except TypeError:  # unhashable: the constructor reports it
+                        continue
+                    child = key_path(path, str(key))
+                    if earlier is not k:
+                        a, b = earlier.start_mark.line + 1, k.start_mark.line + 1
+                        lines = f"twice on line {a}" if a == b else f"on lines {a} and {b}"
+                        raise _YamlProblem(
+                            None, f"{child}: key given {lines}; expected each key once"
+                        )
+                    stack.append((v, child))
+        self.constructed_objects.clear()
+
+
+def _line_column(text: str, position: int) -> str:
+    line = text.count("\n", 0, position) + 1
+    column = position - (text.rfind("\n", 0, position) + 1) + 1
+    return f"line {line} column {column}"
+
+
 def load_yaml(path: str | os.PathLike, error: type[DataFileError] = DataFileError) -> Any:
     """Parse a YAML file; unreadable files and syntax errors raise `error` naming file and line."""
     path = Path(path)
@@ -130,14 +236,34 @@ def load_yaml(path: str | os.PathLike, error: type[DataFileError] = DataFileErro
 
 
 def parse_yaml(text: str, source: str, error: type[DataFileError] = DataFileError) -> Any:
+    """Parse YAML text with `StrictLoader`; every problem raises `error` in one line naming
+    `source` and the line and column (or the key path of a duplicate key)."""
     try:
-        return yaml.safe_load(text)
+        loader = StrictLoader(text)
+        try:
+            return loader.get_single_data()
+        finally:
+            loader.dispose()
+    except _YamlProblem as exc:
+        mark = exc.mark
+        where = f"line {mark.line + 1} column {mark.column + 1}: " if mark is not None else ""
+        raise error(one_line(f"{source}: {where}{exc.problem}")) from None
+    except yaml.reader.ReaderError as exc:
+        char = f"U+{exc.character:04X}" if isinstance(exc.character, int) else "a byte"
+        raise error(
+            one_line(
+                f"{source}: {_line_column(text, exc.position)}: character {char} is not "
+                f"allowed in YAML text"
+            )
+        ) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         where = f"line {mark.line + 1} column {mark.column + 1}" if mark else "?"
-        raise error(f"{source}: {where}: not valid YAML ({exc.problem})") from None
+        raise error(one_line(f"{source}: {where}: not valid YAML ({exc.problem})")) from None
     except yaml.YAMLError as exc:
-        raise error(f"{source}: not valid YAML ({exc})") from None
+        raise error(one_line(f"{source}: not valid YAML ({exc})")) from None
+    except RecursionError:
+        raise error(f"{source}: nested too deep for the YAML parser") from None
 
 
 def write_atomic(path: str | os.PathLike, text: str) -> None:

@@ -6,7 +6,6 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
 from plans.geometry import grown_edges, inward_normals, positively_span, project_to_line
 from plans.homotopy import solve_all
@@ -318,6 +317,8 @@ def triple_contact(
     for val, x, y in scored[:3]:
         if val <= 0:
             break
+        from scipy.optimize import minimize  # here: scipy costs 0.35 s to import, plans seldom
+
         res = minimize(
             lambda p: -radius_at(p),
             np.array([x, y]),

@@ -23,7 +23,8 @@ of at least margin/2. The final path is checked again independently at a fixed r
 OMPL plans in R^3 over (x, y, R*theta), where its Euclidean distance is exactly the metric
 above, towards the goal orientation nearest the start's (theta_goal + 2 pi k, |dtheta| <= pi),
 with theta allowed pi beyond either end (so every orientation is reachable everywhere). All OMPL
-objects live inside `plan_object_path` (nothing at module level, nothing leaks at exit).
+objects live in a forked child seeded before OMPL creates any random generator
+(plans.seeded_ompl), so the same seed gives the same path in any process, after anything.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.ops import unary_union
 
 from plans.scene import Scene
+from plans.seeded_ompl import run_seeded
 
 #: Default clearance (m) every checked pose of the modified object keeps from obstacles and walls.
 DEFAULT_CHECK_MARGIN_M = 0.01
@@ -369,9 +371,31 @@ def _solve_with_ompl(
     seed: int,
     time_limit_s: float,
 ) -> np.ndarray:
+    waypoints = run_seeded(
+        lambda: _ompl_rrt_connect(
+            scene, checker, start, goal_pose, big_r, theta_range, seed, time_limit_s
+        ),
+        seed,
+    )
+    # theta went through R * theta and back: put the exact end poses back.
+    waypoints[0] = start
+    waypoints[-1] = goal_pose
+    return waypoints
+
+
+def _ompl_rrt_connect(
+    scene: Scene,
+    checker: FreeSpaceChecker,
+    start: np.ndarray,
+    goal_pose: np.ndarray,
+    big_r: float,
+    theta_range: tuple[float, float],
+    seed: int,
+    time_limit_s: float,
+) -> np.ndarray:
+    """RRT-Connect + OMPL's simplifier; runs in the seeded child (plans.seeded_ompl)."""
     from ompl import base as ob
     from ompl import geometric as og
-    from ompl import util as ou
 
     def to_pose(s) -> np.ndarray:
         return np.array([s[0], s[1], s[2] / big_r])
@@ -382,46 +406,35 @@ def _solve_with_ompl(
         def checkMotion(self, s1, s2, *last_valid):  # noqa: N802 - OMPL's name
             return bool(checker.motion_is_valid(to_pose(s1), to_pose(s2)))
 
-    previous_level = ou.getLogLevel()
-    ou.setLogLevel(
-        ou.LOG_NONE
-    )  # setSeed logs an error once sampling has started: the reseed still works
-    try:
-        ou.RNG.setSeed(int(seed) + 1)  # OMPL ignores seed 0
-        space = ob.RealVectorStateSpace(3)
-        bounds = ob.RealVectorBounds(3)
-        xmin, ymin, xmax, ymax = scene.workspace
-        for i, (low, high) in enumerate(
-            [(xmin, xmax), (ymin, ymax), (theta_range[0] * big_r, theta_range[1] * big_r)]
-        ):
-            bounds.setLow(i, low)
-            bounds.setHigh(i, high)
-        space.setBounds(bounds)
-        setup = og.SimpleSetup(space)
-        si = setup.getSpaceInformation()
-        setup.setStateValidityChecker(lambda s: checker.is_valid(to_pose(s)))
-        validator = CertifiedMotionValidator(si)
-        si.setMotionValidator(validator)
+    space = ob.RealVectorStateSpace(3)
+    bounds = ob.RealVectorBounds(3)
+    xmin, ymin, xmax, ymax = scene.workspace
+    for i, (low, high) in enumerate(
+        [(xmin, xmax), (ymin, ymax), (theta_range[0] * big_r, theta_range[1] * big_r)]
+    ):
+        bounds.setLow(i, low)
+        bounds.setHigh(i, high)
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+    si = setup.getSpaceInformation()
+    setup.setStateValidityChecker(lambda s: checker.is_valid(to_pose(s)))
+    validator = CertifiedMotionValidator(si)
+    si.setMotionValidator(validator)
 
-        def state(pose: np.ndarray):
-            st = space.allocState()
-            st[0], st[1], st[2] = float(pose[0]), float(pose[1]), float(pose[2] * big_r)
-            return st
+    def state(pose: np.ndarray):
+        st = space.allocState()
+        st[0], st[1], st[2] = float(pose[0]), float(pose[1]), float(pose[2] * big_r)
+        return st
 
-        setup.setStartAndGoalStates(state(start), state(goal_pose))
-        setup.setPlanner(og.RRTConnect(si))
-        setup.solve(float(time_limit_s))
-        if not setup.haveExactSolutionPath():
-            raise PlanningError(
-                f"{scene.source}: no collision-free path for the modified object from {list(scene.start)} "
-                f"to {list(scene.goal)} found within {time_limit_s} s (RRTConnect, seed {seed})"
-            )
-        setup.simplifySolution()  # shortcuts, B-spline smoothing, vertex reduction (one round)
-        states = setup.getSolutionPath().getStates()
-        waypoints = np.array([to_pose(s) for s in states])
-    finally:
-        ou.setLogLevel(previous_level)
-    # theta went through R * theta and back: put the exact end poses back.
-    waypoints[0] = start
-    waypoints[-1] = goal_pose
+    setup.setStartAndGoalStates(state(start), state(goal_pose))
+    setup.setPlanner(og.RRTConnect(si))
+    setup.solve(float(time_limit_s))
+    if not setup.haveExactSolutionPath():
+        raise PlanningError(
+            f"{scene.source}: no collision-free path for the modified object from {list(scene.start)} "
+            f"to {list(scene.goal)} found within {time_limit_s} s (RRTConnect, seed {seed})"
+        )
+    setup.simplifySolution()  # shortcuts, B-spline smoothing, vertex reduction (one round)
+    states = setup.getSolutionPath().getStates()
+    waypoints = np.array([to_pose(s) for s in states])
     return waypoints

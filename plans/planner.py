@@ -11,12 +11,11 @@ from importlib.metadata import PackageNotFoundError, version
 import numpy as np
 
 from plans.approach import approach_paths
+from plans.completion import plan_push
 from plans.micad import scene_micads
-from plans.modified import modified_object, resolve_clearance
-from plans.path import plan_object_path
+from plans.modified import FORMS, ModifiedObjectError, resolve_clearance
 from plans.plan import Plan, Step
 from plans.scene import Scene
-from plans.stepping import Stepper
 
 DEFAULT_MARGIN_M = 0.01
 
@@ -37,32 +36,45 @@ def make_plan(
     form: str = "discs",
     time_limit_s: float = 5.0,
     free_bound: bool = False,
+    complete: bool = True,
     log: Callable[[str], None] = lambda s: None,
 ) -> tuple[Plan, dict]:
-    """A plan for `scene` and a report dict (steps, path length, timings, and with `free_bound`
-    the steps MaxDelta alone would need: a figure for people, costing another pass along the
-    path, so it is computed only when asked for)."""
+    """A plan for `scene` and a report dict (steps, path length, timings, the attempts made,
+    and with `free_bound` the steps MaxDelta alone would need: a figure for people, costing
+    another pass along the path, so it is computed only when asked for).
+
+    With `complete` (the default) a path along which Algorithm 1 cannot step is re-planned
+    locally with more clearance, then globally with other seeds, clearances and forms
+    (plans.completion), until Algorithm 1 steps through; otherwise the first failure raises."""
     timings = {}
     t0 = time.perf_counter()
     micads = scene_micads(scene)
     timings["micads"] = time.perf_counter() - t0
     log(f"MICaDs: edges {list(micads.edges)}, r = {micads.radius_m:.4f} m ({micads.method})")
 
-    t0 = time.perf_counter()
     eps = resolve_clearance(scene, clearance_m)
-    modified = modified_object(scene, micads, clearance_m=eps, form=form)
-    timings["modified_object"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    path = plan_object_path(scene, modified, seed=seed, time_limit_s=time_limit_s)
-    timings["path"] = time.perf_counter() - t0
+    if form not in FORMS:
+        raise ModifiedObjectError(
+            f"modified object form must be one of {list(FORMS)}, got {form!r}"
+        )
+    found = plan_push(
+        scene,
+        micads,
+        margin_m=margin_m,
+        seed=seed,
+        clearance_m=eps,
+        form=form,
+        time_limit_s=time_limit_s,
+        complete=complete,
+        log=log,
+    )
+    if len(found.attempts) > 1:
+        log(f"planned after {len(found.attempts)} attempts: {found.strategy}")
+    path, stepper, push = found.path, found.stepper, found.push
+    timings.update(found.timings)
     log(f"object path: {len(path.waypoints)} waypoints, {path.length_m:.3f} m")
 
     t0 = time.perf_counter()
-    stepper = Stepper(scene, micads, path, margin_m)
-    push = stepper.run(
-        progress=lambda t, n: log(f"\rAlgorithm 1: step {n}, t = {t:.3f}") if n % 10 == 0 else None
-    )
     steps: list[Step] = []
     g0 = stepper.grasp(0.0)
     p0 = tuple(float(x) for x in path.pose(0.0))
@@ -83,7 +95,7 @@ def make_plan(
     steps.append(
         Step(1.0, tuple(float(x) for x in path.pose(1.0)), _robots(stepper.grasp(1.0)), "grasp")
     )
-    timings["algorithm1"] = time.perf_counter() - t0
+    timings["algorithm1"] += time.perf_counter() - t0
 
     plan = Plan(
         scene=scene,
@@ -96,7 +108,7 @@ def make_plan(
             "seed": int(seed),
             "created": datetime.now(UTC).isoformat(timespec="seconds"),
             "timings_s": {k: round(v, 6) for k, v in timings.items()},
-            "options": {"clearance_m": float(eps), "form": form},
+            "options": _options(eps, form, seed, found),
         },
     )
     report = {
@@ -106,8 +118,25 @@ def make_plan(
         "radius_m": micads.radius_m,
         "free_steps_bound": stepper.free_steps_bound() if free_bound else None,
         "timings_s": timings,
+        "attempts": list(found.attempts),
+        "strategy": found.strategy,
     }
     return plan, report
+
+
+def _options(eps: float, form: str, seed: int, found) -> dict:
+    """planner.options: the options asked for, and (when the first attempt failed) what the
+    plan was made with."""
+    out = {"clearance_m": float(eps), "form": form}
+    if len(found.attempts) > 1:
+        out.update(
+            strategy=found.strategy,
+            used_clearance_m=float(found.clearance_m),
+            used_form=found.form,
+            used_seed=int(found.seed),
+            attempts=len(found.attempts),
+        )
+    return out
 
 
 def _robots(q: np.ndarray):

@@ -3,6 +3,11 @@
 Units are metres and radians. Polygons are stored counter-clockwise (a clockwise polygon in the
 file is accepted and reversed). The object must be convex for now (the MICaD construction and
 CLEAR assume it); obstacles may be any simple polygon.
+
+The object and each obstacle may give `height_m` (metres above the floor), which only the
+simulated overhead cameras use (an obstacle taller than the robots' LED plane hides LEDs from
+cameras looking past it). Without it obstacles are `DEFAULT_OBSTACLE_HEIGHT_M` (a chair, a
+desk) and the object `DEFAULT_OBJECT_HEIGHT_M` tall.
 """
 
 from __future__ import annotations
@@ -22,6 +27,10 @@ SCENE_FORMAT = "micad-scene/1"
 VERTEX_TOLERANCE_M = 1e-9
 #: A corner whose turning angle has a sine below this counts as collinear.
 COLLINEAR_SINE = 1e-9
+#: Height (m) of an obstacle that does not give `height_m`.
+DEFAULT_OBSTACLE_HEIGHT_M = 0.75
+#: Height (m) of the object when it does not give `height_m`.
+DEFAULT_OBJECT_HEIGHT_M = 0.3
 
 
 class SceneError(DataFileError):
@@ -34,6 +43,7 @@ class Polygon:
 
     name: str
     vertices: tuple[tuple[float, float], ...]
+    height_m: float | None = None  # as written in the file; see Scene.object_height_m
 
     def array(self) -> np.ndarray:
         """Vertices as an (n, 2) float array."""
@@ -76,9 +86,26 @@ class Scene:
             out["clearance"] = self.clearance_m
         return out
 
+    @property
+    def object_height_m(self) -> float:
+        """The object's height above the floor (m)."""
+        h = self.object.height_m
+        return DEFAULT_OBJECT_HEIGHT_M if h is None else h
+
+    def obstacle_heights_m(self) -> tuple[float, ...]:
+        """Each obstacle's height above the floor (m), in obstacle order."""
+        return tuple(
+            DEFAULT_OBSTACLE_HEIGHT_M if o.height_m is None else o.height_m for o in self.obstacles
+        )
+
 
 def polygon_dict(p: Polygon) -> dict[str, Any]:
-    return {"name": p.name, "vertices": [list(v) for v in p.vertices]}
+    out: dict[str, Any] = {"name": p.name, "vertices": [list(v) for v in p.vertices]}
+    if (
+        p.height_m is not None
+    ):  # only when given, so plans of scenes without heights keep their hash
+        out["height_m"] = p.height_m
+    return out
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -195,8 +222,9 @@ def _read_pose(
 
 
 def read_polygon(r: FieldReader, value: Any, path: str) -> Polygon:
-    """A polygon mapping {name, vertices}: simple, >= 3 distinct non-collinear vertices, made CCW."""
-    d = r.mapping(value, path, required=["name", "vertices"])
+    """A polygon mapping {name, vertices, height_m?}: simple, >= 3 distinct non-collinear
+    vertices, made CCW; `height_m` > 0 when given."""
+    d = r.mapping(value, path, required=["name", "vertices"], optional=["height_m"])
     name = r.string(d["name"], key_path(path, "name"))
     vpath = key_path(path, "vertices")
     items = r.sequence(d["vertices"], vpath, min_length=3)
@@ -220,7 +248,10 @@ def read_polygon(r: FieldReader, value: Any, path: str) -> Polygon:
         r.fail(vpath, "the polygon intersects itself; expected a simple polygon")
     if signed_area(a) < 0:
         a = a[::-1]
-    return Polygon(name=name, vertices=tuple((float(x), float(y)) for x, y in a))
+    height = None
+    if d.get("height_m") is not None:
+        height = r.number(d["height_m"], key_path(path, "height_m"), positive=True)
+    return Polygon(name=name, vertices=tuple((float(x), float(y)) for x, y in a), height_m=height)
 
 
 def signed_area(v: np.ndarray) -> float:

@@ -36,6 +36,19 @@ class MarginError(ValueError):
     exit_code = 2
 
 
+class StepBlocked(PlanningError):
+    """Algorithm 1 cannot step on at path parameter `t` (object at `pose`, x_m, y_m, theta_rad):
+    the place a planner that wants to go on must change (plans.completion)."""
+
+    def __init__(self, message: str, t: float, pose):
+        super().__init__(message)
+        self.t = float(t)
+        self.pose = tuple(float(v) for v in pose)
+
+    def __reduce__(self):  # picklable like the plain error
+        return (type(self), (str(self), self.t, self.pose))
+
+
 @dataclass(frozen=True)
 class PushStep:
     """One Algorithm 1 step: at parameter t the robots are sent to `robots` (world, m)."""
@@ -180,7 +193,11 @@ class Stepper:
         while t < 1.0:
             d_max = self.max_delta(t)
             if d_max < MIN_STEP_T:
-                raise PlanningError(f"MaxDelta vanishes at t = {t:.6f}: the discs cannot move on")
+                raise StepBlocked(
+                    f"MaxDelta vanishes at t = {t:.6f}: the discs cannot move on",
+                    t,
+                    self.path.pose(t),
+                )
             if self.is_clear(q, t, d_max):
                 delta = d_max
             else:
@@ -191,10 +208,12 @@ class Stepper:
                 delta = lo
                 if delta < MIN_STEP_T:
                     pose = self.path.pose(t)
-                    raise PlanningError(
+                    raise StepBlocked(
                         f"CLEAR fails for every step at t = {t:.4f} (object at {pose[0]:.3f}, {pose[1]:.3f}, "
                         f"{pose[2]:.3f}): the path passes too close to an obstacle for the robots' discs; "
-                        "raise the clearance of the modified object"
+                        "raise the clearance of the modified object",
+                        t,
+                        pose,
                     )
             t_next = 1.0 if t + delta >= 1.0 - 1e-12 else t + delta
             q = self.closest(t, t_next - t)
@@ -213,7 +232,9 @@ class Stepper:
             float(self.path.pose(1.0)[2]),
             tol_m=self.clear_tol_m,
         ):
-            raise PlanningError("the final grasp g(1) is not clear of obstacles")
+            raise StepBlocked(
+                "the final grasp g(1) is not clear of obstacles", 1.0, self.path.pose(1.0)
+            )
         return steps
 
     def free_steps_bound(self) -> int:

@@ -23,22 +23,31 @@ point moves between two slices, so the test is conservative.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiPoint, Polygon, box
 
-from plans.cage import DEFAULT_STEP_RAD, judge_capture
+from plans.cage import DEFAULT_STEP_RAD, judge_captures
+from plans.fields import write_atomic
 from plans.geometry import to_world
-from plans.plan import Plan
+from plans.plan import Plan, content_hash, plan_content
 
 TOLERANCE_M = 1e-7
 #: Overlap area (m^2) of polygonised discs that still counts as touching, not colliding.
 APPROACH_OVERLAP_M2 = 1e-6
-#: The judge's orientation step for the certificate (rad).
+#: The judge's finest orientation step for the certificate (rad): the step of every verdict
+#: that fails, and the slack the planner's CLEAR keeps room for.
 VERIFY_STEP_RAD = DEFAULT_STEP_RAD
+#: The judge's widest step (rad): slices are this far apart wherever the proof holds with the
+#: larger slack (cage: arm x step, envelope: object reach x step), finer only where needed.
+VERIFY_COARSE_STEP_RAD = 16 * VERIFY_STEP_RAD
 
 
 @dataclass(frozen=True)
@@ -47,6 +56,53 @@ class Certificate:
     steps_checked: int
     first_failure: int | None = None  # index into plan.steps
     reason: str = ""
+
+
+CERTIFICATE_FORMAT = "micad-certificate/1"
+#: The files whose code decides a certificate: a change in any of them invalidates the cache.
+JUDGE_SOURCES = ("cage.py", "verify.py", "geometry.py")
+
+
+def judge_version() -> str:
+    """sha256 (hex) of the judge's source files (JUDGE_SOURCES), so a cached certificate is
+    only reused by the judge that issued it."""
+    h = hashlib.sha256()
+    for name in JUDGE_SOURCES:
+        h.update(name.encode())
+        h.update((Path(__file__).parent / name).read_bytes())
+    return h.hexdigest()
+
+
+def verify_plan_cached(
+    plan: Plan, cache_dir: str | os.PathLike, *, workers: int = 1, progress=None
+) -> Certificate:
+    """The certificate of `plan`, reused from `cache_dir` when this judge (judge_version) has
+    already certified or refused a plan with the same content hash, else computed and stored
+    there (one JSON file per plan hash, written atomically). The hash is computed from the
+    plan's content, never taken from `plan.hash`, so an edited plan is judged afresh.
+    An unreadable or foreign cache file is ignored (and replaced)."""
+    digest = content_hash(plan_content(plan))
+    judge = judge_version()
+    path = Path(cache_dir) / f"{digest}.certificate.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if (
+            data.get("format") == CERTIFICATE_FORMAT
+            and data.get("plan_hash") == digest
+            and data.get("judge") == judge
+        ):
+            return Certificate(
+                certified=bool(data["certified"]),
+                steps_checked=int(data["steps_checked"]),
+                first_failure=None if data["first_failure"] is None else int(data["first_failure"]),
+                reason=str(data["reason"]),
+            )
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass  # no usable cached answer: judge the plan
+    cert = verify_plan(plan, progress=progress, workers=workers)
+    record = {"format": CERTIFICATE_FORMAT, "plan_hash": digest, "judge": judge, **asdict(cert)}
+    write_atomic(path, json.dumps(record, indent=1) + "\n")
+    return cert
 
 
 def corner_configurations(q: np.ndarray, q_next: np.ndarray) -> list[np.ndarray]:
@@ -157,11 +213,47 @@ def push_step_problem(ctx: _Context, k: int) -> str | None:
     reason = robots_problem(q, q2, rho, ctx.ws, plan.scene, ctx.obstacles)
     if reason:
         return reason
-    for corner in corner_configurations(q, q2):
-        verdict = judge_capture(ctx.v, rho, corner, p, step_rad=VERIFY_STEP_RAD, keep_slices=True)
+    return corners_problem(ctx, corner_configurations(q, q2), p)
+
+
+def corners_problem(ctx: _Context, corners: list[np.ndarray], pose) -> str | None:
+    """Why the object is not caged, or its envelope not clear, with the robots at one of the
+    `corners` (the first such corner in order), or None.
+
+    The judge first slices as coarsely as its proof allows (plans.cage, adaptive steps, all
+    corners in lock step), and more finely where the envelope comes near an obstacle or wall
+    (envelope_step_limit); the envelope of those slices is tested with the slack of each
+    slice's own step. Only a corner whose envelope fails that coarser, stricter test is judged
+    again at the uniform fine step VERIFY_STEP_RAD, exactly as without adaptive steps."""
+    rho = ctx.plan.scene.robot_radius_m
+    scene, v = ctx.plan.scene, ctx.v
+    verdicts = judge_captures(
+        v,
+        rho,
+        corners,
+        pose,
+        step_rad=VERIFY_STEP_RAD,
+        coarse_step_rad=VERIFY_COARSE_STEP_RAD,
+        keep_slices=True,
+        step_limit=lambda thetas, regions: envelope_step_limit(
+            v, thetas, regions, scene, ctx.obstacles
+        ),
+    )
+    again = []
+    for k, verdict in enumerate(verdicts):
         if not verdict.caged:
             return f"object not caged at a corner configuration: {verdict.reason}"
-        hit = envelope_hit(ctx.v, verdict.slices, plan.scene, ctx.obstacles, VERIFY_STEP_RAD)
+        if envelope_hit(v, verdict.slices, scene, ctx.obstacles, verdict.slice_steps_rad):
+            again.append(k)
+    if not again:
+        return None
+    fine = judge_captures(
+        v, rho, [corners[k] for k in again], pose, step_rad=VERIFY_STEP_RAD, keep_slices=True
+    )
+    for verdict in fine:
+        if not verdict.caged:  # cannot happen after a coarse "caged"; kept as a guard
+            return f"object not caged at a corner configuration: {verdict.reason}"
+        hit = envelope_hit(v, verdict.slices, scene, ctx.obstacles, VERIFY_STEP_RAD)
         if hit:
             return f"object envelope {hit}"
     return None
@@ -209,31 +301,110 @@ def certificate_slack_m(object_vertices, step_rad: float = VERIFY_STEP_RAD) -> f
     return float(np.max(np.hypot(*v.T))) * step_rad + TOLERANCE_M
 
 
-def envelope_hit(v: np.ndarray, slices, scene, obstacles, step_rad: float) -> str | None:
-    """Why the envelope of the judge's slices is not clear, or None when it is."""
-    slack = certificate_slack_m(v, step_rad)
-    reach = (
-        float(np.max(np.hypot(*v.T))) + slack
-    )  # no object point is farther from the reference point
+def envelope_hit(v: np.ndarray, slices, scene, obstacles, step_rad) -> str | None:
+    """Why the envelope of the judge's slices is not clear, or None when it is. `step_rad` is
+    the orientation gap (rad) around every slice, or one gap per slice (adaptive slices).
+
+    All slices at once (vectorised shapely 2); the answer names the first failing slice in
+    orientation order, the workspace before the obstacles, as a slice-by-slice loop would."""
+    n = len(slices)
+    if n == 0:
+        return None
+    v = np.asarray(v, dtype=float)
+    thetas = np.array([t for t, _ in slices], dtype=float)
+    regions = np.empty(n, dtype=object)
+    regions[:] = [r for _, r in slices]
+    steps = np.broadcast_to(np.asarray(step_rad, dtype=float), (n,))
+    vmax = float(np.max(np.hypot(*v.T)))
+    slack = vmax * steps + TOLERANCE_M  # certificate_slack_m per slice
+    reach = vmax + slack  # no object point is farther from the reference point
+    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+    o = np.stack([v[None, :, 0] * c - v[None, :, 1] * s, v[None, :, 0] * s + v[None, :, 1] * c], -1)
+    lo, hi = o.min(axis=1), o.max(axis=1)
     xmin, ymin, xmax, ymax = scene.workspace
-    convex = [is_convex_polygon(p) for p in obstacles]
-    for theta, region in slices:
-        o = to_world((0.0, 0.0, theta), v)
-        lo, hi = o.min(axis=0), o.max(axis=0)
-        inner = box(
-            xmin - lo[0] + slack, ymin - lo[1] + slack, xmax - hi[0] - slack, ymax - hi[1] - slack
+    inner = shapely.box(
+        xmin - lo[:, 0] + slack,
+        ymin - lo[:, 1] + slack,
+        xmax - hi[:, 0] - slack,
+        ymax - hi[:, 1] - slack,
+    )
+    first: dict[int, str] = {}  # slice index -> its first problem
+    out = np.flatnonzero(~shapely.covers(inner, regions))
+    if len(out):
+        first[int(out[0])] = f"leaves the workspace near theta = {thetas[out[0]]:.4f} rad"
+    rb = shapely.bounds(regions)
+    for obs, poly in zip(scene.obstacles, obstacles):
+        limit = min(first, default=n)
+        ox0, oy0, ox1, oy1 = poly.bounds
+        near = np.flatnonzero(
+            (ox0 <= rb[:limit, 2] + reach[:limit])
+            & (ox1 >= rb[:limit, 0] - reach[:limit])
+            & (oy0 <= rb[:limit, 3] + reach[:limit])
+            & (oy1 >= rb[:limit, 1] - reach[:limit])
+        )  # the others are farther than any object point can reach
+        if not len(near):
+            continue
+        if is_convex_polygon(poly):
+            ring = np.asarray(poly.exterior.coords)[:-1]
+            sums = (ring[None, :, None, :] - o[near, None, :, :]).reshape(len(near), -1, 2)
+            grown = shapely.convex_hull(shapely.multipoints(sums))
+        else:
+            grown = np.array([minkowski_convex(poly, -o[k]) for k in near], dtype=object)
+        hit = near[
+            shapely.intersects(shapely.buffer(grown, slack[near], quad_segs=2), regions[near])
+        ]
+        if len(hit) and int(hit[0]) not in first:
+            first[int(hit[0])] = (
+                f"touches obstacle {obs.name} near theta = {thetas[hit[0]]:.4f} rad"
+            )
+    return first[min(first)] if first else None
+
+
+#: Share of an envelope's clearance the between-slice slack may use (envelope_step_limit).
+STEP_LIMIT_SHARE = 0.8
+
+
+def envelope_step_limit(v: np.ndarray, thetas, regions, scene, obstacles) -> np.ndarray:
+    """Per slice (theta, region of the reference point) the largest orientation gap (rad) whose
+    slack (object reach x gap, see certificate_slack_m) stays within STEP_LIMIT_SHARE of the
+    clearance of the slice's envelope (region + object at theta) from walls and obstacles.
+
+    Only a hint for where the judge slices (plans.cage step_limit): envelope_hit still decides."""
+    v = np.asarray(v, dtype=float)
+    vmax = float(np.max(np.hypot(*v.T)))
+    thetas = np.asarray(thetas, dtype=float)
+    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+    o = np.stack([v[None, :, 0] * c - v[None, :, 1] * s, v[None, :, 0] * s + v[None, :, 1] * c], -1)
+    rb = shapely.bounds(regions)
+    lo, hi = o.min(axis=1), o.max(axis=1)
+    xmin, ymin, xmax, ymax = scene.workspace
+    clear = np.minimum.reduce(
+        [
+            rb[:, 0] + lo[:, 0] - xmin,
+            rb[:, 1] + lo[:, 1] - ymin,
+            xmax - rb[:, 2] - hi[:, 0],
+            ymax - rb[:, 3] - hi[:, 1],
+        ]
+    )
+    far = vmax * (1 + VERIFY_COARSE_STEP_RAD)  # beyond this no gap up to the coarse one matters
+    for poly in obstacles:
+        ox0, oy0, ox1, oy1 = poly.bounds
+        near = np.flatnonzero(
+            (ox0 <= rb[:, 2] + far)
+            & (ox1 >= rb[:, 0] - far)
+            & (oy0 <= rb[:, 3] + far)
+            & (oy1 >= rb[:, 1] - far)
         )
-        if not inner.covers(region):
-            return f"leaves the workspace near theta = {theta:.4f} rad"
-        rx0, ry0, rx1, ry1 = region.bounds
-        for obs, poly, cvx in zip(scene.obstacles, obstacles, convex):
-            ox0, oy0, ox1, oy1 = poly.bounds
-            if ox0 > rx1 + reach or ox1 < rx0 - reach or oy0 > ry1 + reach or oy1 < ry0 - reach:
-                continue  # farther than any object point can reach
-            grown = minkowski_convex(poly, -o, poly_is_convex=cvx).buffer(slack, quad_segs=2)
-            if grown.intersects(region):
-                return f"touches obstacle {obs.name} near theta = {theta:.4f} rad"
-    return None
+        if not len(near):
+            continue
+        if is_convex_polygon(poly):
+            ring = np.asarray(poly.exterior.coords)[:-1]
+            sums = (ring[None, :, None, :] - o[near, None, :, :]).reshape(len(near), -1, 2)
+            grown = shapely.convex_hull(shapely.multipoints(sums))
+        else:
+            grown = np.array([minkowski_convex(poly, -o[k]) for k in near], dtype=object)
+        clear[near] = np.minimum(clear[near], shapely.distance(grown, regions[near]))
+    return np.maximum(STEP_LIMIT_SHARE * clear - TOLERANCE_M, 0.0) / vmax
 
 
 def is_convex_polygon(poly: Polygon) -> bool:

@@ -7,11 +7,26 @@ A fleet has exactly three robots; robot i drives the plan's `robots[i]` targets.
 
 To add a section (the cameras of the localizer stage), add its key to `_OPTIONAL_KEYS`, a reader
 `_read_<section>` and a field of `Fleet`.
+
+`rig` (optional): the path of the lab's camera rig file (`micad-rig/1`), relative to the fleet
+file; only checked to be a path here (`Fleet.rig_path`), loaded by whoever needs the cameras.
+
+Two robots may not share an address: URLs are compared after canonicalising them, without any
+network access. socket:// hosts: IPv4 literals in every spelling the C library accepts (`127.1`,
+`0177.0.0.1`, `2130706433`), IPv6 literals (compressed, IPv4-mapped), and `localhost`; every
+loopback address (127.0.0.0/8, ::1, localhost, and 0.0.0.0 / ::, which reach this computer too)
+counts as one host, so `localhost:47511` and `127.0.0.1:47511` are one robot. Other host names
+are compared case-insensitively without a trailing dot but not resolved: two names (or a name
+and an address) for one robot are not caught. Ports are numbers (`047511` is 47511). Serial
+devices are compared after resolving symbolic links (`/dev/serial/by-id/...`).
 """
 
 from __future__ import annotations
 
+import ipaddress
+import os
 import re
+import socket
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +36,7 @@ from plans.fields import DataFileError, FieldReader, key_path, load_yaml, parse_
 from runtime.uncertainty import OdometryErrorModel
 
 FLEET_FORMAT = "micad-fleet/1"
+RIG_FORMAT = "micad-rig/1"
 ROBOT_COUNT = 3
 SIM_URL = "sim"
 WHEEL_ORDERS = ("right-first", "left-first")
@@ -33,8 +49,11 @@ MAX_TRACK_WIDTH_M = 2.0
 #: conf_tm takes whole seconds in one byte (0 would disable the watchdog, which we never want).
 WATCHDOG_RANGE_S = (1, 255)
 BUDGET_FROM_PLAN = "plan"
-_ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
-_SERIAL_PATTERN = re.compile(r"^(/dev/\S+|COM[0-9]+)$")
+# Always used with fullmatch: `$` would also match before a trailing newline.
+_ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
+_SERIAL_PATTERN = re.compile(r"/dev/\S+|COM[0-9]+")
+#: What every loopback (and unspecified) address canonicalises to.
+_THIS_HOST = "<this computer>"
 
 DEFAULT_FLEET_YAML = """\
 # The built-in fleet: three simulated Scouts (micad run PLAN without --fleet).
@@ -48,10 +67,13 @@ defaults:                      # every robot's settings unless the robot says ot
   track_width_m: 0.345         # distance between the wheels (ROTATION_CONSTANT 0.118597 in/deg)
   limits: {speed_mps: 0.3, accel_mps2: 0.3, turn_speed_radps: 1.0, turn_accel_radps2: 1.0}
 odometry:                      # uncertainty-disc growth per step (runtime/uncertainty.py)
-  growth_per_m: 0.015          # m of error per m driven
-  growth_per_rad: 0.005        # m of error per rad turned
+  growth_per_m: 0.006          # m of error along the path per m driven
+  growth_per_rad: 0.0005       # m the centre moves per rad turned in place (wheel mismatch)
   growth_per_step_m: 0.0       # m per step
-  initial_m: 0.0               # placement error at the first step
+  heading_per_rad: 0.02        # rad of heading error per rad turned (track width error)
+  heading_per_m: 0.025         # rad of heading error per m driven (wheel mismatch, slip)
+  initial_m: 0.0018            # placement error at the first step (>= the 1/10 in rounding)
+  initial_heading_rad: 0.0035  # heading placement error at the first step (0.2 deg)
 gating:
   budget_m: plan               # ask for a fix past this radius; `plan` = the plan's margin_m
   hard_cap_m: 0.1              # pause the run past this radius
@@ -59,7 +81,7 @@ gating:
 timeouts:
   reply_s: 1.0                 # deadline of each request to a robot
   connect_s: 5.0               # deadline to open a robot's link
-  motion_slack_s: 2.0          # extra time a motion may take beyond its speed profile
+  motion_slack_s: 2.0          # extra wall time on a motion's bound (4x profile + 10 s)
   heartbeat_s: 0.2             # state polled this often during motions
   watchdog_s: 2                # Scout watchdog (conf_tm, whole seconds): stops a robot we lost
 """
@@ -99,7 +121,7 @@ class RobotConfig:
 
     @property
     def is_serial(self) -> bool:
-        return bool(_SERIAL_PATTERN.match(self.url))
+        return bool(_SERIAL_PATTERN.fullmatch(self.url))
 
 
 @dataclass(frozen=True)
@@ -141,6 +163,8 @@ class Fleet:
     gating: GatingConfig
     timeouts: Timeouts
     source: str = field(default="<fleet>", compare=False)
+    #: The camera rig file (`micad-rig/1`), resolved against the fleet file's folder; not loaded.
+    rig_path: Path | None = None
 
     @property
     def ids(self) -> tuple[str, ...]:
@@ -175,7 +199,7 @@ def default_fleet() -> Fleet:
 
 _DEFAULTS: dict[str, Any] = parse_yaml(DEFAULT_FLEET_YAML, "<default fleet>", FleetError)
 _REQUIRED_KEYS = ("format", "robots")
-_OPTIONAL_KEYS = ("defaults", "odometry", "gating", "timeouts")
+_OPTIONAL_KEYS = ("defaults", "odometry", "gating", "timeouts", "rig")
 _ROBOT_SETTINGS = ("wheel_order", "track_width_m", "limits", "baud", "odometry")
 
 
@@ -188,7 +212,7 @@ def fleet_from_dict(data: Any, source: str) -> Fleet:
         r.fail("format", f"expected {FLEET_FORMAT!r}, got {d['format']!r}")
 
     odometry = _read_odometry(r, d.get("odometry"), "odometry", _DEFAULTS["odometry"])
-    defaults = r.mapping(d.get("defaults") or {}, "defaults", required=(), optional=_ROBOT_SETTINGS)
+    defaults = r.section(d.get("defaults"), "defaults", optional=_ROBOT_SETTINGS)
     if "odometry" in defaults:
         r.fail(
             "defaults.odometry",
@@ -202,15 +226,23 @@ def fleet_from_dict(data: Any, source: str) -> Fleet:
     _check_robots(r, robots)
     gating = _read_gating(r, d.get("gating"), "gating")
     timeouts = _read_timeouts(r, d.get("timeouts"), "timeouts")
-    return Fleet(robots=robots, gating=gating, timeouts=timeouts, source=source)
+    rig = _read_rig_path(r, d["rig"], "rig", source) if "rig" in d else None
+    return Fleet(robots=robots, gating=gating, timeouts=timeouts, source=source, rig_path=rig)
+
+
+def _read_rig_path(r: FieldReader, value: Any, path: str, source: str) -> Path:
+    text = r.string(value, path)
+    if any(ord(c) < 32 or ord(c) == 127 for c in text) or text != text.strip():
+        r.fail(path, f"expected the path of a {RIG_FORMAT} file, got {text!r}")
+    rig = Path(text).expanduser()
+    if not rig.is_absolute() and not source.startswith("<"):
+        rig = Path(source).parent / rig
+    return rig
 
 
 def _section(r: FieldReader, value: Any, path: str, defaults: dict[str, Any]) -> dict[str, Any]:
     """An optional section whose keys default to `defaults`."""
-    given = r.mapping(
-        value if value is not None else {}, path, required=(), optional=list(defaults)
-    )
-    return {**defaults, **given}
+    return {**defaults, **r.section(value, path, optional=list(defaults))}
 
 
 def _read_odometry(
@@ -236,7 +268,7 @@ def _read_robot(
         return _DEFAULTS["defaults"].get(key), key_path(path, key)
 
     rid = r.string(d["id"], key_path(path, "id"))
-    if not _ID_PATTERN.match(rid):
+    if not _ID_PATTERN.fullmatch(rid):
         r.fail(
             key_path(path, "id"),
             f"expected letters, digits, '-' or '_' (it names files and "
@@ -257,7 +289,7 @@ def _read_robot(
     baud_value, baud_path = setting("baud")
     baud = 38400
     if baud_value is not None:
-        if not _SERIAL_PATTERN.match(url) and "baud" in d:
+        if not _SERIAL_PATTERN.fullmatch(url) and "baud" in d:
             r.fail(key_path(path, "baud"), f"applies to serial devices only, not to {url!r}")
         baud = r.integer(baud_value, baud_path)
         if baud not in BAUD_RATES:
@@ -280,20 +312,53 @@ def _read_robot(
 def _read_url(r: FieldReader, value: Any, path: str) -> str:
     url = r.string(value, path)
     expected = "expected `sim`, a serial device (/dev/ttyUSB0, COM3) or socket://host:port"
-    if url == SIM_URL or _SERIAL_PATTERN.match(url):
+    if any(c.isspace() or not c.isprintable() for c in url):  # urlsplit drops \n, \t silently
+        r.fail(path, f"{expected}, without spaces or control characters; got {url!r}")
+    if url == SIM_URL or _SERIAL_PATTERN.fullmatch(url):
         return url
     if url.startswith("socket://"):
-        parts = urlsplit(url)
         try:
+            parts = urlsplit(url)
             port = parts.port
-        except ValueError:
-            port = None
-        if not parts.hostname or port is None or not 1 <= port <= 65535:
+        except ValueError:  # `socket://[::1` (unbalanced bracket), a port that is not a number
+            parts, port = None, None
+        if parts is None or not parts.hostname or port is None or not 1 <= port <= 65535:
             r.fail(path, f"expected socket://host:port with a port in 1..65535, got {url!r}")
         if parts.path or parts.query or parts.fragment or parts.username:
             r.fail(path, f"expected socket://host:port and nothing else, got {url!r}")
+        if not re.fullmatch(r"[A-Za-z0-9._:%-]+", parts.hostname):
+            r.fail(path, f"expected a host name or address in socket://host:port, got {url!r}")
         return url
     r.fail(path, f"{expected}, got {url!r}")
+
+
+def canonical_address(url: str) -> tuple[str, ...]:
+    """What `url` connects to, for comparing robots' addresses without network access (the
+    rules are in the module docstring): ("tcp", host, port) or ("serial", device)."""
+    if url.startswith("socket://"):
+        parts = urlsplit(url)
+        return ("tcp", _canonical_host(parts.hostname or ""), str(parts.port))
+    if url.startswith("/dev/"):
+        return ("serial", os.path.realpath(url))
+    return ("serial", url.upper())
+
+
+def _canonical_host(host: str) -> str:
+    host = host.lower().rstrip(".")
+    if host == "localhost" or host.endswith(".localhost"):
+        return _THIS_HOST
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        try:  # the C library's IPv4 spellings: 127.1, 0177.0.0.1, 0x7f.0.0.1, 2130706433
+            ip = ipaddress.ip_address(socket.inet_ntoa(socket.inet_aton(host)))
+        except OSError:
+            return host  # a name: compared as written, not resolved
+    if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped is not None:
+        ip = ip.ipv4_mapped
+    if ip.is_loopback or ip.is_unspecified:
+        return _THIS_HOST
+    return str(ip)
 
 
 def _read_limits(r: FieldReader, layers: list[tuple[Any, str]], track_width_m: float) -> Limits:
@@ -330,10 +395,13 @@ def _check_robots(r: FieldReader, robots: tuple[RobotConfig, ...]) -> None:
                     key_path(key_path("robots", i), "id"),
                     f"id {robot.id!r} is used by robots[{j}] too",
                 )
-            if not robot.is_sim and robots[j].url == robot.url:
+            if not robot.is_sim and canonical_address(robots[j].url) == canonical_address(
+                robot.url
+            ):
+                same = "" if robots[j].url == robot.url else f" (as {robots[j].url!r}: one address)"
                 r.fail(
                     key_path(key_path("robots", i), "url"),
-                    f"{robot.url!r} is used by robots[{j}] too",
+                    f"{robot.url!r} is used by robots[{j}] too{same}",
                 )
     sims = [r_.is_sim for r_ in robots]
     if any(sims) and not all(sims):
@@ -396,6 +464,7 @@ def fleet_to_dict(fleet: Fleet) -> dict[str, Any]:
             "fix_timeout_s": fleet.gating.fix_timeout_s,
         },
         "timeouts": dict(fleet.timeouts.__dict__),
+        **({"rig": str(fleet.rig_path.resolve())} if fleet.rig_path is not None else {}),
     }
 
 

@@ -1,4 +1,4 @@
-"""The fleet executive: drives three Scouts through a plan, open loop, one barrier step at a time.
+"""The fleet executive: drives three Scouts through a plan, one certified barrier step at a time.
 
     executive = Executive(plan, fleet, urls, journal=journal, recorder=recorder)
     result = asyncio.run(executive.run())       # RunResult: state, steps done, why
@@ -15,14 +15,19 @@ moves. The supervisor runs the plan:
    saved by the journal when resuming), heading `START_HEADING_RAD` = 0: **the robots are placed
    facing the world's +x axis** (the simulated ones start so). Everything after that is computed
    from the believed pose, i.e. the odometry the robot reports.
-2. underway, for each step k: log the step (object nominal pose, targets), journal `start`, give
-   every worker its target (the three move at once, independently), wait for all three (the
-   barrier), grow each uncertainty disc by the fleet's error model for the path the robot
-   reported, apply the gating rule (`Gate.check`, budget `fleet.budget_for(plan.margin_m)`; the
-   localizer is the constructor's, `NullLocalizer` by default: open loop), journal the step
-   (fsync), log beliefs and progress.
-3. completed after the last step; paused when a disc passes `gating.hard_cap_m` (the step is
-   journalled first, so `--resume` goes on with the next one); failed on a robot fault.
+2. underway, for each step k: log the step (object nominal pose, targets); **the guarantee
+   before moving** (`Gate.before_step` for the three robots at once: radius within the plan's
+   slack, plans/slack.py, with the growth the fleet's error model predicts for the step; fixes
+   from the localizer as needed, accepted ones redefine the robot's odometry); journal `start`;
+   robots whose large turn alone is in the way turn in place first and get a fix before the
+   drive (`Gate.after_turn`); every worker is given its target (the three move at once,
+   independently), wait for all three (the barrier), grow each disc by the error model for the
+   path the robot reported, journal the step (fsync), log beliefs, radius vs slack and progress.
+   The localizer is the constructor's, `NullLocalizer` by default: open loop.
+3. completed after the last step; paused before a step that cannot be certified (nothing of it
+   driven; beliefs changed by fixes or turns are journalled, so `--resume` starts from them and
+   checks again); failed on a robot fault. `no_guarantee` takes uncertified steps anyway (never
+   past the fleet's hard cap) and records them (`RunResult.guarantee_held` false).
 
 Faults: a request without an answer, a lost link or garbled replies (`RobotFault` LINK), or a
 motion that does not end in time (MOTION) stop every robot at once. LINK faults with
@@ -43,6 +48,7 @@ links (real bytes over TCP or serial) and to the localizer through the `Localize
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 import signal
 import threading
@@ -51,10 +57,22 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from drivers.scout.client import ScoutState
+from drivers.scout.protocol import TENTH_INCH_M
+from drivers.scout.state import wrap_angle
 from plans.plan import Plan
+from plans.slack import plan_slack
 from runtime.config import Fleet
-from runtime.fleet_link import LINK, Halted, MotionTiming, RobotFault, RobotLink
-from runtime.gating import ACCEPTED, NOT_NEEDED, PAUSE, Gate, GateDecision
+from runtime.fleet_link import (
+    ARRIVED_M,
+    LINK,
+    SETTLED_RAD,
+    STALL_PROGRESS_RAD,
+    Halted,
+    MotionTiming,
+    RobotFault,
+    RobotLink,
+)
+from runtime.gating import FIX_STATUSES, OVERRIDDEN, TURN_FIRST, Gate, GateDecision
 from runtime.journal import Journal
 from runtime.localizer import Localizer, NullLocalizer
 from runtime.recorder import Recorder
@@ -85,6 +103,10 @@ class RunResult:
     canceled the run, `signal_received_perf_s` when its handler ran (`time.perf_counter()`);
     `step_overhead_s`: per step of this session, wall time not spent waiting for the robots'
     motions (the executive's own work: gating, journal, recording).
+    `guarantee_held`: every step this session executed was certified before it moved (every
+    radius within its slack, runtime/gating.py); `uncertified_steps` the ones taken without
+    (only with `no_guarantee`); `fixes`: localizer requests {asked, accepted, rejected, none};
+    `smallest_slack_margin_m`: the least room left by any certified robot-step with a claim.
     """
 
     state: str
@@ -100,6 +122,10 @@ class RunResult:
     signal: int | None = None
     signal_received_perf_s: float | None = None
     step_overhead_s: tuple[float, ...] = field(default=(), repr=False)
+    guarantee_held: bool = True
+    fixes: dict[str, int] = field(default_factory=dict)
+    smallest_slack_margin_m: float | None = None
+    uncertified_steps: tuple[int, ...] = ()
 
 
 class _Worker:
@@ -114,18 +140,21 @@ class _Worker:
         self.link = link
         self._on_fault = on_fault
         self._stopped = False
-        self._jobs: asyncio.Queue[tuple[tuple[float, float], bool, asyncio.Future]] = (
+        self._jobs: asyncio.Queue[tuple[tuple[float, float], bool, bool, asyncio.Future]] = (
             asyncio.Queue()
         )
         self.task = asyncio.get_running_loop().create_task(self._run(), name=f"robot-{link.id}")
 
-    def submit(self, target: tuple[float, float], contact_ok: bool = False) -> asyncio.Future:
-        """Drive to `target`; the future's result is None or why the robot stopped short."""
+    def submit(
+        self, target: tuple[float, float], contact_ok: bool = False, *, turn_only: bool = False
+    ) -> asyncio.Future:
+        """Drive to `target` (or only turn in place toward it); the future's result is None or
+        why the robot stopped short."""
         fut = asyncio.get_running_loop().create_future()
         if self._stopped:
             fut.cancel()
         else:
-            self._jobs.put_nowait((target, contact_ok, fut))
+            self._jobs.put_nowait((target, contact_ok, turn_only, fut))
         return fut
 
     async def _run(self) -> None:
@@ -134,7 +163,7 @@ class _Worker:
             fut: asyncio.Future | None = None
             try:
                 try:
-                    target, contact_ok, fut = await asyncio.wait_for(
+                    target, contact_ok, turn_only, fut = await asyncio.wait_for(
                         self._jobs.get(), link.heartbeat_s
                     )
                 except TimeoutError:
@@ -144,7 +173,10 @@ class _Worker:
                 if self._stopped:
                     fut.cancel()
                     return
-                short = await link.move_to(target, contact_ok=contact_ok)
+                if turn_only:
+                    short = await turn_toward(link, target)
+                else:
+                    short = await link.move_to(target, contact_ok=contact_ok)
                 if not fut.done():
                     fut.set_result(short)
             except Halted:
@@ -204,6 +236,9 @@ class Executive:
         on_progress: Progress | None = None,
         handle_signals: bool = True,
         clock: Callable[[], float] = time.monotonic,
+        no_guarantee: bool = False,
+        fix_attempts: int = 2,
+        contact_slack_m: float | None = None,
     ):
         if len(urls) != len(fleet.robots):
             raise ValueError(f"{len(urls)} urls for {len(fleet.robots)} robots")
@@ -213,12 +248,23 @@ class Executive:
         self.recorder = recorder
         self.plan_name = plan_name or plan.scene.name
         self.localizer = localizer if localizer is not None else NullLocalizer()
+        self.budget_m = fleet.budget_for(plan.margin_m)
+        self.no_guarantee = bool(no_guarantee)
+        self.slack = plan_slack(plan, contact_slack_m=contact_slack_m)
         self.gate = Gate(
             self.localizer,
+            plan_slack=self.slack,
+            models=[r.odometry for r in fleet.robots],
+            budget_m=self.budget_m,
             hard_cap_m=fleet.gating.hard_cap_m,
             fix_timeout_s=fleet.gating.fix_timeout_s,
+            fix_attempts=fix_attempts,
+            no_guarantee=no_guarantee,
+            clock=clock,
         )
-        self.budget_m = fleet.budget_for(plan.margin_m)
+        self.fixes = {"asked": 0, **{status: 0 for status in FIX_STATUSES}}
+        self.uncertified: list[int] = []
+        self.smallest_margin_m: float | None = None
         self.wait_reconnect_s = (
             wait_reconnect_s if wait_reconnect_s and wait_reconnect_s > 0 else None
         )
@@ -312,6 +358,10 @@ class Executive:
             signal=self._signal,
             signal_received_perf_s=self._signal_t if self._signal is not None else None,
             step_overhead_s=tuple(self._overheads),
+            guarantee_held=not self.uncertified,
+            fixes=dict(self.fixes),
+            smallest_slack_margin_m=self.smallest_margin_m,
+            uncertified_steps=tuple(self.uncertified),
         )
 
     def interrupt(self, signum: int = signal.SIGINT) -> None:
@@ -365,18 +415,30 @@ class Executive:
             if last
             else f"the first step's positions, heading {START_HEADING_RAD} rad (facing +x)"
         )
+        guarantee = (
+            "WITHOUT the guarantee (--no-guarantee): uncertified steps are taken anyway"
+            if self.no_guarantee
+            else "every step certified before it moves (radius within its slack) or paused"
+        )
         self._change(
             UNDERWAY,
             f"robots connected, watchdogs armed ({self.fleet.timeouts.watchdog_s} s), "
-            f"odometry defined at {origin}; budget {self.budget_m:.4f} m, "
-            f"hard cap {self.fleet.gating.hard_cap_m:.4f} m",
+            f"odometry defined at {origin}; {guarantee}; budget {self.budget_m:.4f} m, "
+            f"hard cap {self.fleet.gating.hard_cap_m:.4f} m, "
+            f"{'open loop' if self.gate.open_loop else 'localizer ' + type(self.localizer).__name__}",
         )
+        if self.no_guarantee:
+            rec.log_event(
+                "--no-guarantee: steps that cannot be certified are taken anyway",
+                level="WARN",
+                kind="no-guarantee",
+            )
         session_t0 = time.perf_counter()
         for k in range(first, n):
             redo = False
             while True:
                 try:
-                    decisions = await self._step(k, redo=redo)
+                    paused = await self._step(k, redo=redo)
                     break
                 except RobotFault as fault:
                     await self._stop_all()
@@ -384,18 +446,18 @@ class Executive:
                         raise
                     await self._reconnect(fault, k)
                     redo = True
-            if self.on_progress is not None:
-                self.on_progress(k + 1, n, first, time.perf_counter() - session_t0)
-            paused = [d for d in decisions if d.pause]
             if paused:
                 await self._stop_all()
                 self._change(
                     PAUSED,
-                    "; ".join(d.reason for d in paused)
-                    + f"; all robots stopped after step {k}; raise gating.hard_cap_m or add a "
-                    f"localizer, then resume with --resume {journal.run_dir}",
+                    "; ".join(paused)
+                    + f"; all robots stopped, step {k} not driven; add a localizer (or improve "
+                    f"the fix), then resume with --resume {journal.run_dir}, or resume with "
+                    "--no-guarantee to go on without the guarantee",
                 )
                 return
+            if self.on_progress is not None:
+                self.on_progress(k + 1, n, first, time.perf_counter() - session_t0)
         self._change(COMPLETED, f"all {n} steps done")
 
     async def _start_robots(self) -> None:
@@ -416,7 +478,9 @@ class Executive:
         self._fault_event = asyncio.Event()
         self._workers = [_Worker(link, self._on_fault) for link in self.links]
 
-    async def _step(self, k: int, *, redo: bool) -> list[GateDecision]:
+    async def _step(self, k: int, *, redo: bool) -> list[str]:
+        """Step k: the guarantee for every robot (fixes as needed), then the motions. Returns
+        the pause reasons (nothing has driven then), or [] once the step is completed."""
         plan, rec, journal = self.plan, self.recorder, self.journal
         step = plan.steps[k]
         self._check_not_stopped()
@@ -428,12 +492,42 @@ class Executive:
             rec.log_event(
                 f"step {k}: done again from the believed poses after the reconnection", kind="redo"
             )
+        since = self.clock()  # the robots stand still from here on until the step is sent
+        decisions = list(
+            await self._guarded(
+                asyncio.gather(
+                    *(
+                        self.gate.before_step(b, t, step=k, robot=i, since_s=since)
+                        for i, (b, t) in enumerate(zip(self.beliefs, step.robots))
+                    )
+                )
+            )
+        )
+        await self._take(decisions)
+        paused = [d.reason for d in decisions if d.pause]
+        if paused:
+            self._save_beliefs(k, decisions)
+            return paused
         journal.record_start(k, rec.time_s())
         if not redo:
             for link in self.links:
                 link.begin_step()
         self._in_step = True
         t_wait = time.perf_counter()
+        turners = [i for i, d in enumerate(decisions) if d.kind == TURN_FIRST]
+        if turners:
+            paused = await self._turn_first(k, turners, decisions)
+            if paused:
+                self._in_step = False
+                self._save_beliefs(k, decisions)
+                return paused
+        for d in decisions:
+            self._log_check(d)
+        if any(d.moves_uncertified for d in decisions):
+            self.uncertified.append(k)
+            for d in decisions:
+                if d.moves_uncertified:
+                    rec.log_event(d.reason, level="WARN", kind="uncertified", robot_id=d.robot_id)
         contact_ok = closes_grasp(plan, k)
         shorts = await self._guarded(
             asyncio.gather(*(w.submit(t, contact_ok) for w, t in zip(self._workers, step.robots)))
@@ -444,8 +538,7 @@ class Executive:
             if short:
                 rec.log_event(f"{link.id}: {short}", level="WARN", kind="contact", robot_id=link.id)
         self._in_step = False
-        since = self.clock()
-        moved = [
+        self.beliefs = [
             b.moved(
                 *link.pose,
                 distance_m=link.moved_m,
@@ -454,29 +547,25 @@ class Executive:
             )
             for b, link in zip(self.beliefs, self.links)
         ]
-        decisions = list(
-            await self._guarded(
-                asyncio.gather(
-                    *(
-                        self.gate.check(b, step=k, budget_m=self.budget_m, since_s=since)
-                        for b in moved
-                    )
+        for i, (b, d) in enumerate(zip(self.beliefs, decisions)):
+            slack = self.slack.at(k, i).target_slack_m
+            if slack is not None and b.radius_m > slack and not d.moves_uncertified:
+                rec.log_event(
+                    f"{b.robot_id}: after step {k} the disc is {b.radius_m:.4f} m, past the "
+                    f"target slack {slack:.4f} m (the robot drove more than predicted); the next "
+                    "step's check asks for a fix",
+                    level="WARN",
+                    kind="over-slack",
+                    robot_id=b.robot_id,
                 )
-            )
-        )
-        for link, d in zip(self.links, decisions):
-            self._log_decision(d)
-            if d.fix_status == ACCEPTED:  # odometry follows the fix from now on
-                await self._guarded(
-                    link.define_pose(d.belief.x_m, d.belief.y_m, d.belief.heading_rad)
-                )
-        self.beliefs = [d.belief for d in decisions]
         journal.record_step(
             k,
             self.beliefs,
             rec.time_s(),
             extra={
                 "gate": {d.robot_id: d.kind for d in decisions},
+                "fixes": {d.robot_id: [a.status for a in d.attempts] for d in decisions},
+                "check": {d.robot_id: _rounded(d.check.to_dict()) for d in decisions},
                 "moved_m": {link.id: round(link.moved_m, 6) for link in self.links},
                 "turned_rad": {link.id: round(link.turned_rad, 6) for link in self.links},
             },
@@ -486,7 +575,82 @@ class Executive:
             self.max_radius_m = max(self.max_radius_m, b.radius_m)
         rec.log_progress(k + 1, len(plan.steps))
         self._overheads.append(time.perf_counter() - t_step - waited)
-        return decisions
+        return []
+
+    async def _turn_first(self, k: int, turners: list[int], decisions: list) -> list[str]:
+        """Turn the TURN_FIRST robots in place toward their targets, grow their discs by the
+        turn, then ask for the fix that certifies the drive. Returns pause reasons or []."""
+        step = self.plan.steps[k]
+        await self._guarded(
+            asyncio.gather(
+                *(self._workers[i].submit(step.robots[i], turn_only=True) for i in turners)
+            )
+        )
+        self._check_not_stopped()
+        since = self.clock()
+        for i in turners:
+            link = self.links[i]
+            self.beliefs[i] = self.beliefs[i].moved(
+                *link.pose,
+                distance_m=link.moved_m,
+                angle_rad=link.turned_rad,
+                model=link.robot.odometry,
+            )
+            link.begin_step()  # the turn is in the disc now; the drive counts from here
+        after = list(
+            await self._guarded(
+                asyncio.gather(
+                    *(
+                        self.gate.after_turn(
+                            self.beliefs[i], step.robots[i], step=k, robot=i, since_s=since
+                        )
+                        for i in turners
+                    )
+                )
+            )
+        )
+        await self._take(after, indices=turners)
+        for i, d in zip(turners, after):  # keep the requests made before the turn too
+            decisions[i] = dataclasses.replace(d, attempts=decisions[i].attempts + d.attempts)
+        return [d.reason for d in after if d.pause]
+
+    async def _take(self, decisions: list[GateDecision], indices=None) -> None:
+        """Log every fix request of `decisions` and follow the accepted ones: the belief moves
+        to the fix and the robot's odometry is redefined there."""
+        idx = range(len(decisions)) if indices is None else indices
+        for i, d in zip(idx, decisions):
+            for a in d.attempts:
+                self.fixes["asked"] += 1
+                self.fixes[a.status] += 1
+                self.recorder.log_fix_attempt(a.to_dict())
+            if d.accepted is not None:
+                b = d.belief
+                await self._guarded(self.links[i].define_pose(b.x_m, b.y_m, b.heading_rad))
+            self.beliefs[i] = d.belief
+            if d.pause:
+                self.recorder.log_fix(d.robot_id, "pause", d.reason)
+                self._log_check(d)
+
+    def _save_beliefs(self, k: int, decisions: list[GateDecision]) -> None:
+        """A pause before step k after fixes or turns: the journal keeps the beliefs the robots
+        stand at now, so that a resume starts from them (not from the last step's)."""
+        last = self.journal.last
+        if last is not None and tuple(self.beliefs) != tuple(last.beliefs):
+            why = "; ".join(
+                f"{d.robot_id}: {len(d.attempts)} fix request(s), {d.kind}" for d in decisions
+            )
+            self.journal.record_beliefs(
+                last.step, self.beliefs, self.recorder.time_s(), f"paused before step {k}: {why}"
+            )
+
+    def _log_check(self, d: GateDecision) -> None:
+        c = d.check
+        self.recorder.log_guarantee(c.robot_id, c.to_dict(), kind=d.kind)
+        if c.start_slack_m is not None and d.kind != OVERRIDDEN and not d.pause:
+            m = c.margin_m
+            self.smallest_margin_m = (
+                m if self.smallest_margin_m is None else min(self.smallest_margin_m, m)
+            )
 
     def _check_not_stopped(self, workers: bool = True) -> None:
         """The stop has begun (a signal): this step cannot go on. Raised as a cancellation in case
@@ -498,19 +662,6 @@ class Executive:
                 f"{len(self._workers)} robot workers running, expected {len(self.links)}"
             )
 
-    def _log_decision(self, d: GateDecision) -> None:
-        if d.kind == NOT_NEEDED:
-            return
-        status = PAUSE if d.pause else (d.fix_status or d.kind)
-        fix = d.fix
-        self.recorder.log_fix(
-            d.robot_id,
-            status,
-            d.reason,
-            fix_xy=None if fix is None else (fix.x_m, fix.y_m),
-            bound_m=None if fix is None else fix.bound_m,
-        )
-
     # -- state updates -------------------------------------------------------------------------
     def _on_state(self, link: RobotLink, state: ScoutState) -> None:
         """Every reported state: the believed pose and the disc grown by the path so far."""
@@ -519,7 +670,9 @@ class Executive:
             return
         radius = self.beliefs[i].radius_m
         if self._in_step:
-            radius += link.robot.odometry.growth_m(link.moved_m, link.turned_rad)
+            radius += link.robot.odometry.growth_m(
+                link.moved_m, link.turned_rad, self.beliefs[i].heading_bound_rad
+            )
         self.max_radius_m = max(self.max_radius_m, radius)
         self.recorder.log_belief(link.id, link.pose, radius)
 
@@ -691,6 +844,39 @@ def closes_grasp(plan: Plan, k: int) -> bool:
     if steps[k].kind == "grasp":
         return True
     return steps[k].kind == "approach" and (k + 1 == len(steps) or steps[k + 1].kind != "approach")
+
+
+async def turn_toward(link: RobotLink, target) -> str | None:
+    """The first half of `RobotLink.move_to`: turn in place toward `target` and wait until the
+    base has stopped (the fix between the turn and the drive, runtime/gating.py). Returns None
+    or why the turn stopped short.
+
+    Uses the link's own motion machinery (deadline, stall detection, heartbeat polls); a public
+    `RobotLink.turn_toward` would be the cleaner seam (runtime/fleet_link.py is not this file)."""
+    if link.pose is None:
+        await link.poll()
+    tx, ty = float(target[0]), float(target[1])
+    x, y, h = link.pose  # type: ignore[misc]
+    if math.hypot(tx - x, ty - y) < ARRIVED_M:
+        return None
+    angle = wrap_angle(math.atan2(ty - y, tx - x) - h)
+    if 0.5 * link.robot.track_width_m * abs(angle) < 0.5 * TENTH_INCH_M:
+        return None  # rounds to pr(0, 0) on the wire, as in move_to
+    link._may_move()
+    goal_h = h + angle
+    return await link._motion(
+        "turn",
+        link.client.turn(angle),
+        link.timing.turn_deadline_s(angle, link.robot.limits),
+        False,
+        lambda st: abs(wrap_angle(goal_h - st.heading_rad)),
+        SETTLED_RAD,
+        STALL_PROGRESS_RAD,
+    )
+
+
+def _rounded(d: dict) -> dict:
+    return {k: round(v, 6) if isinstance(v, float) else v for k, v in d.items()}
 
 
 def _retrieve(fut: asyncio.Future) -> None:

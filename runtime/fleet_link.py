@@ -8,7 +8,16 @@
   reports it stopped, drive the straight segment (recomputed from the pose after the turn), poll
   until stopped. `pr` is relative and replaces an unfinished `pr`, so the two motions never
   overlap (docs/protocol.md). The polls are the heartbeat: a robot that stops answering is
-  noticed within one poll period plus one reply deadline;
+  noticed within one poll period plus one reply deadline. A target within `ARRIVED_M` (one
+  odometry tick on each axis) is reached: no turn, no drive;
+- a motion is judged by its progress, not by a deadline: it may take as long as its odometry
+  keeps closing in on the goal (a robot slowly pushing the object legitimately takes longer than
+  its speed profile); it is stalled when the remaining distance (or angle) has not shrunk for
+  `STALL_S` of robot time, and only a generous absolute bound (`MotionTiming`) ends a motion
+  that creeps on forever;
+- `stop()` sends st again when its reply was garbled, NAKed or lost (st is idempotent);
+  `poll()` asks again once when the reply was garbled or NAKed (the robot answered: it is
+  alive). A motion command is never sent twice: a `pr` whose reply was lost may have run;
 - `pose` is the latest odometry the robot reported (world frame, because the executive defined
   the odometry origin with `define_pose`); `moved_m` / `turned_rad` add up the path it reported
   since `begin_step()` (position and heading increments between successive states), which is
@@ -28,7 +37,6 @@ from typing import TypeVar
 
 from drivers.scout.client import (
     CommandRejected,
-    LinkLost,
     MotionTimeout,
     ProtocolError,
     ReplyTimeout,
@@ -42,15 +50,20 @@ from runtime.config import Limits, RobotConfig, Timeouts
 
 T = TypeVar("T")
 
-#: Segments shorter than this are not driven: the wire's resolution is 1/10 in (2.54 mm), so a
-#: shorter `pr` would round to nothing or to one tick of noise.
-MIN_DRIVE_M = 0.5 * TENTH_INCH_M
+#: Arrival tolerance (m): the odometry reports x and y in whole 1/10 in (2.54 mm), so a robot
+#: standing on its target reads up to one tick off on each axis. A target nearer than this is
+#: reached: turning toward a point one tick away would turn by noise (after a reconnection a
+#: robot 2.5 mm from its target turned 139 deg, drove 1 mm and turned back).
+ARRIVED_M = math.sqrt(2.0) * TENTH_INCH_M
+#: Segments shorter than this are not driven (the same tolerance: shorter is arrived).
+MIN_DRIVE_M = ARRIVED_M
 #: Extra time (s) on top of the client's own deadline for the outer timeout of each request.
 OUTER_DEADLINE_MARGIN_S = 0.5
 
-#: A motion whose odometry has not progressed by STALL_PROGRESS_M / STALL_PROGRESS_RAD over this
-#: much robot time (the state packet's clock: simulated time in the simulator) is stalled: the
-#: wheels push against something they cannot move (a Scout's position loop never gives up).
+#: A motion whose remaining distance (angle) to its goal has not shrunk by STALL_PROGRESS_M
+#: (STALL_PROGRESS_RAD) over this much robot time (the state packet's clock: simulated time in
+#: the simulator) is stalled: the wheels push against something they cannot move (a Scout's
+#: position loop never gives up).
 STALL_S = 1.0
 STALL_PROGRESS_M = 0.001
 STALL_PROGRESS_RAD = 0.005
@@ -58,6 +71,11 @@ STALL_PROGRESS_RAD = 0.005
 #: held off its last half millimetre by a contact (one wire tick of 1/10 in; 0.01 rad of turn).
 SETTLED_M = TENTH_INCH_M
 SETTLED_RAD = 0.01
+
+#: How many times `stop()` sends st when the reply is garbled, NAKed or missing.
+STOP_ATTEMPTS = 3
+#: How many times `poll()` sends gs when the reply is garbled or NAKed.
+POLL_ATTEMPTS = 2
 
 LINK, MOTION = "link", "motion"
 
@@ -68,12 +86,14 @@ class Halted(Exception):
 
 class RobotFault(Exception):
     """A robot that cannot go on. `kind` is LINK (lost, silent, garbled, NAK) or MOTION (a motion
-    that did not end within its deadline: stalled or blocked)."""
+    that did not end within its deadline: stalled or blocked). `cause` is the driver error behind
+    a LINK fault (None for the outer deadline)."""
 
-    def __init__(self, robot_id: str, kind: str, message: str):
+    def __init__(self, robot_id: str, kind: str, message: str, cause: BaseException | None = None):
         super().__init__(f"{robot_id}: {message}")
         self.robot_id = robot_id
         self.kind = kind
+        self.cause = cause
 
 
 def profile_time_s(distance: float, speed: float, accel: float) -> float:
@@ -86,19 +106,27 @@ def profile_time_s(distance: float, speed: float, accel: float) -> float:
 
 @dataclass(frozen=True)
 class MotionTiming:
-    """How long motions may take: `time_scale` wall seconds per second of robot time (1 for real
-    robots; more for a simulator slower than real time), plus `slack_s` of wall time each."""
+    """The absolute bound on one motion (wall s), for a motion that keeps progressing: its speed
+    profile times `bound_factor` plus `bound_extra_s` (robot time, times `time_scale` wall
+    seconds per robot second: 1 for real robots, more for a simulator slower than real time),
+    plus `slack_s` of wall time. Generous on purpose: a motion that stops progressing is ended
+    much sooner, by the stall check (`STALL_S`)."""
 
     time_scale: float = 1.0
     slack_s: float = 2.0
+    bound_factor: float = 4.0
+    bound_extra_s: float = 10.0
+
+    def _bound_s(self, profile_s: float) -> float:
+        return (self.bound_factor * profile_s + self.bound_extra_s) * self.time_scale + self.slack_s
 
     def turn_deadline_s(self, angle_rad: float, limits: Limits) -> float:
         t = profile_time_s(angle_rad, limits.turn_speed_radps, limits.turn_accel_radps2)
-        return t * self.time_scale + self.slack_s
+        return self._bound_s(t)
 
     def drive_deadline_s(self, distance_m: float, limits: Limits) -> float:
         t = profile_time_s(distance_m, limits.speed_mps, limits.accel_mps2)
-        return t * self.time_scale + self.slack_s
+        return self._bound_s(t)
 
 
 class RobotLink:
@@ -171,10 +199,8 @@ class RobotLink:
             ) from None
         except MotionTimeout as exc:
             raise RobotFault(self.id, MOTION, str(exc)) from None
-        except (LinkLost, ReplyTimeout, ProtocolError, CommandRejected) as exc:
-            raise RobotFault(self.id, LINK, f"{what}: {_strip(exc, self.id)}") from None
-        except ScoutError as exc:  # a setting or range the robot cannot take: a fault all the same
-            raise RobotFault(self.id, LINK, f"{what}: {_strip(exc, self.id)}") from None
+        except ScoutError as exc:  # lost, silent, garbled, NAK, or a setting it cannot take
+            raise RobotFault(self.id, LINK, f"{what}: {_strip(exc, self.id)}", exc) from None
 
     def _took(self, state: ScoutState) -> ScoutState:
         """Take a reported state: move the pose and add up the path since the last one."""
@@ -231,10 +257,27 @@ class RobotLink:
         self.turned_rad = 0.0
 
     async def poll(self) -> ScoutState:
-        """One heartbeat: the robot's state."""
+        """One heartbeat: the robot's state (a garbled or NAKed reply is asked again once: the
+        robot answered; a silent one is a fault at once)."""
         return self._took(
-            await self._call("state", self.client.state(), self.timeouts.reply_s, shield=True)
+            await self._retrying(
+                "state", self.client.state, POLL_ATTEMPTS, (ProtocolError, CommandRejected)
+            )
         )
+
+    async def _retrying(
+        self, what: str, request: Callable[[], Awaitable[T]], attempts: int, retry_on: tuple
+    ) -> T:
+        """A request that moves nothing (gs, st), sent again when it failed with `retry_on`."""
+        for attempt in range(1, attempts + 1):
+            try:
+                return await self._call(what, request(), self.timeouts.reply_s, shield=True)
+            except RobotFault as fault:
+                if attempt == attempts or not isinstance(fault.cause, retry_on):
+                    raise
+                if self.recorder is not None:
+                    self.recorder.log_reply(self.id, f"{what}: {fault}; asking again")
+        raise AssertionError("unreachable")
 
     async def move_to(self, target: tuple[float, float], *, contact_ok: bool = False) -> str | None:
         """Turn in place toward `target`, then drive straight to it (waiting for each to end).
@@ -248,7 +291,7 @@ class RobotLink:
             await self.poll()
         tx, ty = float(target[0]), float(target[1])
         x, y, h = self.pose  # type: ignore[misc]
-        if math.hypot(tx - x, ty - y) < MIN_DRIVE_M:
+        if math.hypot(tx - x, ty - y) < ARRIVED_M:
             return None
         angle = wrap_angle(math.atan2(ty - y, tx - x) - h)
         arc_m = 0.5 * self.robot.track_width_m * abs(angle)
@@ -260,12 +303,20 @@ class RobotLink:
                 self.client.turn(angle),
                 self.timing.turn_deadline_s(angle, self.robot.limits),
                 contact_ok,
-                lambda st: abs(wrap_angle(goal_h - st.heading_rad)) <= SETTLED_RAD,
+                lambda st: abs(wrap_angle(goal_h - st.heading_rad)),
+                SETTLED_RAD,
+                STALL_PROGRESS_RAD,
             )
             if stalled:
                 return stalled
+        # Switch to the drive's wheel limits first, then take the pose the drive starts from:
+        # a robot standing still can be shoved meanwhile (the object pushed by another robot),
+        # and `pr` is relative. Drive to the point of the heading line closest to the target
+        # (never backwards: a robot shoved past its target has arrived as near as it can).
+        await self._call("set limits", self.client.use_limits("drive"), 2 * self.timeouts.reply_s)
+        await self.poll()
         x, y, h = self.pose  # type: ignore[misc]
-        distance = math.hypot(tx - x, ty - y)
+        distance = (tx - x) * math.cos(h) + (ty - y) * math.sin(h)
         if distance >= MIN_DRIVE_M:
             self._may_move()
             gx, gy = x + distance * math.cos(h), y + distance * math.sin(h)
@@ -274,7 +325,9 @@ class RobotLink:
                 self.client.drive(distance),
                 self.timing.drive_deadline_s(distance, self.robot.limits),
                 contact_ok,
-                lambda st: math.hypot(gx - st.x_m, gy - st.y_m) <= SETTLED_M,
+                lambda st: math.hypot(gx - st.x_m, gy - st.y_m),
+                SETTLED_M,
+                STALL_PROGRESS_M,
             )
         return None
 
@@ -282,37 +335,41 @@ class RobotLink:
         self,
         what: str,
         start: Awaitable[ScoutState],
-        deadline_s: float,
+        bound_s: float,
         contact_ok: bool,
-        settled: Callable[[ScoutState], bool],
+        remaining: Callable[[ScoutState], float],
+        settled_within: float,
+        progress: float,
     ) -> str | None:
-        """Start a motion and poll until the base reports it ended (None), or it stalls:
-        settled (`settled(state)`: at its end but for the last half millimetre) -> stopped, None;
-        else stopped and the reason returned when `contact_ok`, else a MOTION fault."""
+        """Start a motion and poll until the base reports it ended (None). While it moves, it is
+        progressing as long as `remaining(state)` (distance or angle to its goal) shrinks by
+        `progress` within `STALL_S` of robot time; otherwise it is stalled: settled (within
+        `settled_within` of its end: the position loop held off its last tick by a contact) ->
+        stopped, None; else stopped and the reason returned when `contact_ok`, else a MOTION
+        fault. A motion still progressing after `bound_s` (wall) is a MOTION fault too."""
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         state = self._took(await self._call(what, start, 2 * self.timeouts.reply_s))
-        ref = state  # the last state that showed progress
+        ref, best = state, remaining(state)  # the last state that showed progress
         while state.moving:
-            if loop.time() - t0 > deadline_s:
+            if loop.time() - t0 > bound_s:
                 raise RobotFault(
                     self.id,
                     MOTION,
-                    f"{what} still moving after {deadline_s:.1f} s "
-                    f"(too slow?); last odometry "
+                    f"{what} still moving after {bound_s:.1f} s, more than "
+                    f"{self.timing.bound_factor:g} times its speed profile + "
+                    f"{self.timing.bound_extra_s:g} s, though progressing; last odometry "
                     f"({state.x_m:.3f}, {state.y_m:.3f}) m",
                 )
             await asyncio.sleep(self.poll_s)  # the poll period: the state request is the heartbeat
             self._may_move()  # halted: the executive sends st; nothing more to watch here
             state = await self.poll()
-            if (
-                math.hypot(state.x_m - ref.x_m, state.y_m - ref.y_m) > STALL_PROGRESS_M
-                or abs(wrap_angle(state.heading_rad - ref.heading_rad)) > STALL_PROGRESS_RAD
-            ):
-                ref = state
+            left = remaining(state)
+            if left < best - progress:
+                ref, best = state, left
             elif state.moving and _elapsed_ms(ref, state) > 1000 * STALL_S:
                 where = f"({state.x_m:.3f}, {state.y_m:.3f}) m"
-                if settled(state):
+                if left <= settled_within:
                     await self.stop()
                     return None
                 if not contact_ok:
@@ -327,9 +384,16 @@ class RobotLink:
         return None
 
     async def stop(self) -> ScoutState:
-        """st(): decelerate to rest and drop any unfinished motion."""
+        """st(): decelerate to rest and drop any unfinished motion. st is idempotent, so an st
+        whose reply was garbled, NAKed or did not come (a garbled request is dropped by the
+        robot) is sent again, up to `STOP_ATTEMPTS` times; a lost link is not retried here."""
         return self._took(
-            await self._call("stop", self.client.stop(), self.timeouts.reply_s, shield=True)
+            await self._retrying(
+                "stop",
+                self.client.stop,
+                STOP_ATTEMPTS,
+                (ProtocolError, CommandRejected, ReplyTimeout),
+            )
         )
 
     async def reconnect(self, timeout_s: float) -> ScoutState:

@@ -6,7 +6,10 @@ Each run gets a folder `<root>/<UTC timestamp>-<plan name>/` (root `runs/` by de
   hash, robot ids, creation time); then per step a `start` record when its motions are sent and a
   `step` record when it is completed (step index, time, each robot's belief: pose and disc
   radius), and a `resume` record each time the run is resumed. A `start` without its `step`
-  says the robots may have moved part or all of that step when the run stopped.
+  says the robots may have moved part or all of that step when the run stopped. A `beliefs`
+  record (after the step it names) replaces that step's beliefs: the executive writes one when
+  it pauses before a step after fixes or an in-place turn changed what it believes, so that a
+  resume starts from there.
   Every record is flushed and fsync'ed before `record_step` returns, so a record that exists was
   completed; a process killed mid-write leaves at most a torn last line, which is ignored.
 - `plan.yaml`: a copy of the plan file the run was started with.
@@ -24,7 +27,7 @@ import math
 import os
 import re
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -295,15 +298,7 @@ class Journal:
             "step": record.step,
             "time_s": record.time_s,
             "wall_time": record.wall_time,
-            "beliefs": {
-                b.robot_id: {
-                    "x_m": b.x_m,
-                    "y_m": b.y_m,
-                    "heading_rad": b.heading_rad,
-                    "radius_m": b.radius_m,
-                }
-                for b in beliefs
-            },
+            "beliefs": _beliefs_dict(beliefs),
         }
         if record.extra:
             line["extra"] = record.extra
@@ -311,6 +306,32 @@ class Journal:
         self.last = record
         self.in_progress = None
         return record
+
+    def record_beliefs(
+        self, after_step: int, beliefs: Iterable[Belief], time_s: float, reason: str = ""
+    ) -> StepRecord:
+        """The robots now stand at `beliefs` (fixes or turns since completed step `after_step`,
+        which must be the last one); durable before returning. Returns the updated last step."""
+        beliefs = tuple(beliefs)
+        if self.last is None or after_step != self.last.step:
+            raise ValueError(f"beliefs after step {after_step}: not the last completed step")
+        if tuple(b.robot_id for b in beliefs) != self.header.robots:
+            raise ValueError(f"beliefs are for other robots than {self.header.robots}")
+        values = [time_s] + [v for b in beliefs for v in (b.x_m, b.y_m, b.heading_rad, b.radius_m)]
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"non-finite value in beliefs after step {after_step}: {beliefs}")
+        self._append(
+            {
+                "kind": "beliefs",
+                "after_step": int(after_step),
+                "time_s": float(time_s),
+                "wall_time": _now_iso(),
+                "reason": str(reason),
+                "beliefs": _beliefs_dict(beliefs),
+            }
+        )
+        self.last = replace(self.last, beliefs=beliefs)
+        return self.last
 
     def close(self) -> None:
         if self._fd is not None:
@@ -371,9 +392,21 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     for n, raw in enumerate(lines[1:], start=2):
         r = FieldReader(f"{path}: line {n}", JournalError)
         obj = _parse_line(r, raw)
-        kind = r.string(obj.get("kind"), "kind", choices=("start", "step", "resume"))
+        kind = r.string(obj.get("kind"), "kind", choices=("start", "step", "resume", "beliefs"))
         if kind == "resume":
             resumes += 1
+            continue
+        if kind == "beliefs":
+            r.mapping(
+                obj,
+                "",
+                required=("kind", "after_step", "time_s", "beliefs"),
+                optional=("wall_time", "reason"),
+            )
+            after = r.integer(obj["after_step"], "after_step", minimum=0)
+            if not steps or after != steps[-1].step:
+                r.fail("after_step", f"expected the last completed step, got {after}")
+            steps[-1] = replace(steps[-1], beliefs=_read_beliefs(r, obj["beliefs"], header))
             continue
         if kind == "start":
             r.mapping(obj, "", required=("kind", "step", "time_s"), optional=("wall_time",))
@@ -467,20 +500,7 @@ def _read_step(r: FieldReader, obj: dict, header: JournalHeader) -> StepRecord:
     )
     step = r.integer(d["step"], "step", minimum=0)
     time_s = r.number(d["time_s"], "time_s")
-    bd = r.mapping(d["beliefs"], "beliefs", required=header.robots)
-    beliefs = []
-    for rid in header.robots:
-        p = key_path("beliefs", rid)
-        b = r.mapping(bd[rid], p, required=("x_m", "y_m", "heading_rad", "radius_m"))
-        beliefs.append(
-            Belief(
-                rid,
-                r.number(b["x_m"], key_path(p, "x_m")),
-                r.number(b["y_m"], key_path(p, "y_m")),
-                r.number(b["heading_rad"], key_path(p, "heading_rad")),
-                r.number(b["radius_m"], key_path(p, "radius_m"), non_negative=True),
-            )
-        )
+    beliefs = _read_beliefs(r, d["beliefs"], header)
     extra = d.get("extra") or {}
     if not isinstance(extra, dict):
         r.fail("extra", "expected a mapping")
@@ -488,6 +508,47 @@ def _read_step(r: FieldReader, obj: dict, header: JournalHeader) -> StepRecord:
     return StepRecord(
         step=step, time_s=time_s, beliefs=tuple(beliefs), wall_time=str(wall), extra=extra
     )
+
+
+def _beliefs_dict(beliefs: Iterable[Belief]) -> dict[str, dict[str, float]]:
+    return {
+        b.robot_id: {
+            "x_m": b.x_m,
+            "y_m": b.y_m,
+            "heading_rad": b.heading_rad,
+            "radius_m": b.radius_m,
+            "heading_bound_rad": b.heading_bound_rad,
+        }
+        for b in beliefs
+    }
+
+
+def _read_beliefs(r: FieldReader, value: Any, header: JournalHeader) -> tuple[Belief, ...]:
+    bd = r.mapping(value, "beliefs", required=header.robots)
+    beliefs = []
+    for rid in header.robots:
+        p = key_path("beliefs", rid)
+        b = r.mapping(
+            bd[rid],
+            p,
+            required=("x_m", "y_m", "heading_rad", "radius_m"),
+            optional=("heading_bound_rad",),
+        )
+        beliefs.append(
+            Belief(
+                rid,
+                r.number(b["x_m"], key_path(p, "x_m")),
+                r.number(b["y_m"], key_path(p, "y_m")),
+                r.number(b["heading_rad"], key_path(p, "heading_rad")),
+                r.number(b["radius_m"], key_path(p, "radius_m"), non_negative=True),
+                r.number(
+                    b.get("heading_bound_rad", 0.0),
+                    key_path(p, "heading_bound_rad"),
+                    non_negative=True,
+                ),
+            )
+        )
+    return tuple(beliefs)
 
 
 def _new_dir(root: Path, name: str) -> Path:

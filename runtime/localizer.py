@@ -23,8 +23,9 @@ from typing import Protocol, runtime_checkable
 class Fix:
     """A localizer's estimate of one robot's pose (world frame) and a bound on its error.
 
-    `bound_m` bounds the position error of (x_m, y_m); `leds_used` and `cameras_used` say what
-    the estimate was made from (for the recording and for judging fixes afterwards).
+    `bound_m` bounds the position error of (x_m, y_m), `heading_bound_rad` that of heading_rad
+    (None: the localizer does not vouch for the heading, and the executive keeps its own);
+    `leds_used` and `cameras_used` say what the estimate was made from.
     """
 
     robot_id: str
@@ -35,11 +36,14 @@ class Fix:
     time_s: float
     leds_used: int = 0
     cameras_used: tuple[str, ...] = ()
+    heading_bound_rad: float | None = None  # bounds the heading error; None: heading not trusted
 
     def is_valid(self) -> bool:
         """Finite numbers and a non-negative bound (a localizer bug otherwise)."""
         values = (self.x_m, self.y_m, self.heading_rad, self.bound_m, self.time_s)
-        return all(math.isfinite(v) for v in values) and self.bound_m >= 0
+        hb = self.heading_bound_rad
+        heading_ok = hb is None or (math.isfinite(hb) and hb >= 0)
+        return all(math.isfinite(v) for v in values) and self.bound_m >= 0 and heading_ok
 
 
 @runtime_checkable

@@ -10,12 +10,21 @@ Entity paths (DESIGN.md; `micad review` reads them back, so they are a contract)
                                                AnyValues x_m, y_m, heading_rad, radius_m (float64)
     world/robots/<id>/target                   the step's target
     world/robots/<id>/fix                      the last fix asked for (accepted or not) and its bound
+    fixes/<id>                                 every fix request: TextLog (why) + AnyValues status
+                                               (accepted, rejected, none), phase (before-step,
+                                               after-turn), step, radius_before_m, radius_after_m,
+                                               fix_robot_id, fix_x_m, fix_y_m, fix_bound_m
+    guarantee/<id>                             the check before each step: AnyValues radius_m,
+                                               growth_m, start_slack_m, target_slack_m, margin_m,
+                                               held, claim, decision
     robots/<id>/commands, robots/<id>/replies  TextLog (+ AnyValues of decoded replies)
     events                                     TextLog + AnyValues kind (event, state, step,
                                                fix-accepted, fix-rejected, fix-none, summary, ...)
     state                                      StateChange: the task state (queued, underway, ...)
     plots/disc_radius/<id>, plots/progress     Scalars (progress = steps done / steps;
                                                AnyValues steps_done, steps beside it)
+    plots/guarantee/<id>/{radius,radius_plus_growth,start_slack,target_slack}
+                                               Scalars: radius vs slack before each step (m)
     sim/object, sim/robots/<id>                simulated ground truth (never read by the executive)
     summary                                    static AnyValues of the run's end (when it ended)
 
@@ -31,6 +40,7 @@ Units: metres and radians, as everywhere; the 2D view shows rerun's screen axes 
 
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
@@ -80,13 +90,14 @@ def blueprint(robot_ids: Sequence[str]) -> rrb.Blueprint:
             rrb.Spatial2DView(origin="/", contents=["+ /world/**", "+ /sim/**"], name="World"),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="/plots/disc_radius", name="Uncertainty disc radius (m)"),
+                rrb.TimeSeriesView(origin="/plots/guarantee", name="Radius vs slack (m)"),
                 rrb.TimeSeriesView(origin="/plots/progress", name="Progress"),
                 rrb.StateTimelineView(origin="/state", name="Task state"),
                 rrb.Tabs(
                     rrb.TextLogView(origin="/events", name="Events"),
                     *[rrb.TextLogView(origin=f"/robots/{rid}", name=rid) for rid in robot_ids],
                 ),
-                row_shares=[3, 1, 1, 4],
+                row_shares=[3, 3, 1, 1, 4],
             ),
             column_shares=[3, 2],
         ),
@@ -146,11 +157,13 @@ class Recorder:
         """Seconds since the run began (recorder clock)."""
         return self.clock() - self.start_s
 
-    def _log(self, path: str, *archetypes: Any, time_s: float | None = None) -> None:
+    def _log(
+        self, path: str, *archetypes: Any, time_s: float | None = None, step: int | None = None
+    ) -> None:
         with self._lock:
             if self._closed:
                 return  # a late log from another thread after close: nothing to write to
-            self._rec.set_time("step", sequence=self._step)
+            self._rec.set_time("step", sequence=self._step if step is None else int(step))
             self._rec.set_time("time", duration=self.time_s() if time_s is None else float(time_s))
             self._rec.log(path, *archetypes)
 
@@ -158,6 +171,57 @@ class Recorder:
         with self._lock:
             if not self._closed:
                 self._rec.log(path, *archetypes, static=True)
+
+    # -- what the cameras saw (runtime/camera_views.py) --------------------------------------------
+    def log_camera_view(
+        self,
+        camera_id: str,
+        *,
+        jpeg: bytes,
+        blobs_px: np.ndarray,
+        rejected_px: np.ndarray,
+        leds_px: np.ndarray,
+        led_labels: Sequence[str],
+        time_s: float,
+        step: int,
+    ) -> None:
+        """One camera's frame of a frame set the localizer used: the JPEG-encoded image, the
+        accepted blobs, the rejected ones (strays) and the blobs matched to robots' LEDs, under
+        `cameras/<camera_id>/`, on the step and time of the frame."""
+        base = f"cameras/{camera_id}"
+        self._log(
+            f"{base}/image",
+            rr.EncodedImage(contents=jpeg, media_type="image/jpeg"),
+            time_s=time_s,
+            step=step,
+        )
+        self._log(
+            f"{base}/blobs",
+            rr.Points2D(np.reshape(blobs_px, (-1, 2)), radii=6.0, colors=(255, 200, 0)),
+            time_s=time_s,
+            step=step,
+        )
+        self._log(
+            f"{base}/rejected",
+            rr.Points2D(np.reshape(rejected_px, (-1, 2)), radii=6.0, colors=(255, 60, 60)),
+            time_s=time_s,
+            step=step,
+        )
+        self._log(
+            f"{base}/leds",
+            rr.Points2D(np.reshape(leds_px, (-1, 2)), radii=3.0, labels=list(led_labels)),
+            time_s=time_s,
+            step=step,
+        )
+
+    def log_localization(self, summary: Mapping[str, Any], *, time_s: float, step: int) -> None:
+        """What one frame set gave: fixes per robot, refusals, cameras missing (text + JSON)."""
+        self._log(
+            "localizer/frame_sets",
+            rr.TextLog(json.dumps(summary, sort_keys=True), level="INFO"),
+            time_s=time_s,
+            step=step,
+        )
 
     # -- the plan (static) ---------------------------------------------------------------------
     def log_plan(self, plan: Plan, *, plan_name: str) -> None:
@@ -336,6 +400,63 @@ class Recorder:
         self.log_event(
             f"{robot_id}: fix {status}: {reason}", level=level, kind=f"fix-{status}", **fields
         )
+
+    def log_fix_attempt(self, attempt: Mapping[str, Any]) -> None:
+        """One fix request (`runtime.gating.FixAttempt.to_dict()`): under `fixes/<robot id>`,
+        and as an event with the fix drawn in the world (`log_fix`)."""
+        rid = str(attempt["robot_id"])
+        status = str(attempt["status"])
+        fix = attempt.get("fix") or {}
+        values: dict[str, Any] = {
+            "status": status,
+            "phase": str(attempt.get("phase", "")),
+            "step": int(attempt.get("step", self._step)),
+            "radius_before_m": float(attempt.get("radius_before_m", math.nan)),
+            "radius_after_m": float(attempt.get("radius_after_m", math.nan)),
+        }
+        if fix:
+            values.update(
+                fix_robot_id=str(fix["robot_id"]),
+                fix_x_m=float(fix["x_m"]),
+                fix_y_m=float(fix["y_m"]),
+                fix_heading_rad=float(fix["heading_rad"]),
+                fix_bound_m=float(fix["bound_m"]),
+                fix_time_s=float(fix["time_s"]),
+            )
+        level = {"accepted": "INFO", "rejected": "WARN"}.get(status, "DEBUG")
+        text = f"{rid}: fix {status} ({values['phase']}): {attempt.get('reason', '')}"
+        self._log(f"fixes/{rid}", rr.TextLog(text, level=level), rr.AnyValues(**values))
+        self.log_fix(
+            rid,
+            status,
+            str(attempt.get("reason", "")),
+            fix_xy=(fix["x_m"], fix["y_m"]) if fix else None,
+            bound_m=fix.get("bound_m") if fix else None,
+        )
+
+    def log_guarantee(self, robot_id: str, check: Mapping[str, Any], *, kind: str = "") -> None:
+        """The guarantee of one robot before a step (`runtime.gating.Check.to_dict()`): values
+        under `guarantee/<id>` and radius vs slack plots under `plots/guarantee/<id>/`."""
+        r = float(check["radius_m"])
+        g = float(check["growth_m"])
+        values: dict[str, Any] = {
+            "radius_m": r,
+            "growth_m": g,
+            "margin_m": float(check["margin_m"]),
+            "held": bool(check["held"]),
+            "claim": str(check["claim"]),
+            "decision": kind,
+            "hard_cap_m": float(check["hard_cap_m"]),
+        }
+        base = f"plots/guarantee/{robot_id}"
+        self._log(f"{base}/radius", rr.Scalars(r))
+        self._log(f"{base}/radius_plus_growth", rr.Scalars(r + g))
+        for key in ("start_slack_m", "target_slack_m"):
+            v = check.get(key)
+            if v is not None:
+                values[key] = float(v)
+                self._log(f"{base}/{key[:-2]}", rr.Scalars(float(v)))
+        self._log(f"guarantee/{robot_id}", rr.AnyValues(**values))
 
     # -- robots' traffic -----------------------------------------------------------------------
     def log_command(self, robot_id: str, text: str, *, raw: bytes | None = None) -> None:

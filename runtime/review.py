@@ -65,6 +65,9 @@ class RunReview:
     final: dict[str, Any]
     sim_final: dict[str, Any]
     truncated: bool
+    fixes: dict[str, int] = field(default_factory=dict)
+    smallest_slack_margin_m: float | None = None
+    guarantee_held: bool | None = None
     entities: tuple[str, ...] = field(default=(), repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -181,6 +184,21 @@ def review_recording(path: str | os.PathLike) -> RunReview:
     sim_final = {k.split(".", 1)[1]: v for k, v in summary.items() if k.startswith("sim.")}
     final = {k: v for k, v in summary.items() if not k.startswith("sim.")}
     state = state_changes[-1]["to"] if state_changes else final.get("state")
+    fixes = {"asked": 0, "accepted": 0, "rejected": 0, "none": 0}
+    margins, uncertified = [], False
+    for r in rows:
+        if r.entity.startswith("fixes/") and r.values.get("status") in fixes:
+            fixes["asked"] += 1
+            fixes[r.values["status"]] += 1
+        elif r.entity.startswith("guarantee/") and "margin_m" in r.values:
+            decision = r.values.get("decision")
+            if decision == "overridden":
+                uncertified = True
+            elif decision != "pause" and r.values.get("claim") != "none":
+                margins.append(float(r.values["margin_m"]))
+    held = final.get("guarantee_held")
+    if held is None and (margins or uncertified):
+        held = not uncertified
     return RunReview(
         path=str(path),
         run_name=info.get("RecordingInfo:name"),
@@ -199,6 +217,9 @@ def review_recording(path: str | os.PathLike) -> RunReview:
         final=final,
         sim_final=sim_final,
         truncated=truncated,
+        fixes=fixes,
+        smallest_slack_margin_m=min(margins) if margins else None,
+        guarantee_held=None if held is None else bool(held) and not uncertified,
         entities=tuple(sorted({r.entity for r in rows})),
     )
 
@@ -228,6 +249,18 @@ def format_review(rv: RunReview) -> str:
             lines.append(
                 f"  {c['time_s']:8.2f} s  step {c['step']:>4}  {c['from'] or '-'} -> {c['to']}: {c['reason']}"
             )
+    if rv.guarantee_held is not None:
+        lines.append(
+            "guarantee: "
+            + ("held at every executed step" if rv.guarantee_held else "NOT held (--no-guarantee)")
+        )
+    margin = rv.smallest_slack_margin_m
+    lines.append(
+        "fixes:     "
+        + ", ".join(f"{k} {v}" for k, v in rv.fixes.items())
+        + "; smallest slack margin "
+        + ("-" if margin is None else f"{margin:.4f} m")
+    )
     lines.append(f"rejected fixes: {len(rv.rejected_fixes)}")
     for f in rv.rejected_fixes:
         lines.append(f"  {f['time_s']:8.2f} s  step {f['step']:>4}  {f['reason']}")

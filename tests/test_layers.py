@@ -1,5 +1,7 @@
-"""Layers point down: plans, calibration and drivers/scout import nothing else of the project,
-drivers/sim only plans, and the planner imports no OpenCV, rerun or robot code."""
+"""Layers point down: plans and drivers/scout import nothing else of the project, calibration only
+the generic file helpers (plans.fields), drivers/camera calibration, drivers/sim plans and
+calibration (it renders through the cameras' models), and the planner imports no OpenCV, rerun
+or robot code."""
 
 from __future__ import annotations
 
@@ -12,9 +14,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PROJECT = {"plans", "drivers", "calibration", "runtime"}
 ALLOWED = {
     "plans": {"plans"},
-    "calibration": {"calibration"},
+    "calibration": {"calibration", "plans"},
     "drivers/scout": {"drivers"},
-    "drivers/sim": {"drivers", "plans"},
+    "drivers/camera": {"drivers", "calibration", "plans"},
+    "drivers/sim": {"drivers", "plans", "calibration"},
     "runtime": PROJECT,
 }
 FORBIDDEN_IN_PLANNER = {"cv2", "rerun", "serial", "pymunk"}
@@ -31,6 +34,17 @@ def imported_roots(path: Path) -> set[str]:
     return roots
 
 
+def imported_modules(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    mods = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            mods |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            mods.add(node.module)
+    return mods
+
+
 @pytest.mark.parametrize("layer", sorted(ALLOWED))
 def test_layer_imports_only_what_lies_below_it(layer):
     for path in (ROOT / layer).rglob("*.py"):
@@ -38,6 +52,11 @@ def test_layer_imports_only_what_lies_below_it(layer):
         assert project <= ALLOWED[layer], (
             f"{path.relative_to(ROOT)} imports {sorted(project - ALLOWED[layer])}"
         )
+        if layer in ("calibration", "drivers/camera"):  # plans only for its file helpers
+            modules = imported_modules(path)
+            assert {m for m in modules if m.split(".")[0] == "plans"} <= {"plans.fields"}, (
+                f"{path.relative_to(ROOT)} imports planner code"
+            )
         if layer == "drivers/scout":
             text = path.read_text(encoding="utf-8")
             assert "drivers.sim" not in text, f"{path.relative_to(ROOT)} reaches into the simulator"

@@ -499,6 +499,11 @@ class ScoutClient:
         self._active_limits = limits
         return st
 
+    async def use_limits(self, kind: str) -> None:
+        """Send the wheel limits of a "turn" or a "drive" now (if they are not the ones in force),
+        so that the motion command itself goes out without them: `turn` and `drive` call it."""
+        await self._use_limits(kind)
+
     async def _use_limits(self, kind: str) -> None:
         if self._turn_limits is None or self._drive_limits is None:
             return

@@ -1,15 +1,71 @@
-"""`micad plan SCENE.yaml -o PLAN.yaml [--seed N] [--margin M] [--clearance E] [--json]`."""
+"""`micad plan SCENE.yaml -o PLAN.yaml [--seed N] [--margin M | --fleet FLEET.yaml [--rig RIG.yaml]]
+[--clearance E] [--form F] [--time-limit S] [--no-replan] [--json]`.
+
+With --fleet / --rig the safety margin is the execution's error budget (execution_margin_m):
+the localizer's bound (from the rig's camera calibrations) plus one step of odometry growth
+(the fleet's worst error model for the longest in-disc drive, 2 r, after a half turn). The
+planner gets only that number (plans never read fleets). Unless --json, a table of step counts
+for other margins is printed so the user can choose, and a warning when the margin takes more
+than half of the MICaD radius.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from dataclasses import dataclass
 
-from plans.plan import save_plan
+from plans.margins import TABLE_MARGINS_M, margin_table, margin_warning, steps_for_margins
+from plans.micad import scene_micads
+from plans.plan import object_path, save_plan
 from plans.planner import DEFAULT_MARGIN_M, make_plan
 from plans.scene import load_scene
 from runtime import arguments
+
+#: Fit noise of an LED fix (m, 99 % radius) assumed before any fix is seen: the part of the
+#: localizer's bound that comes from the frames, not the calibration (runtime/fix_bound.py).
+NOISE_ALLOWANCE_M = 0.001
+#: The turn (rad) before the longest drive of a step: a robot may have to face backwards.
+STEP_TURN_RAD = math.pi
+
+
+@dataclass(frozen=True)
+class ExecutionMargin:
+    """The margin (m) a fleet and rig need, and its parts (m)."""
+
+    margin_m: float
+    localizer_m: float
+    odometry_step_m: float
+    note: str
+
+
+def execution_margin_m(fleet, rig, radius_m: float) -> ExecutionMargin:
+    """Localizer bound (cal_factor x the worst camera's floor rms + floor + NOISE_ALLOWANCE_M;
+    0 without a rig) plus the largest one-step odometry growth of the fleet's robots for a drive
+    of 2 r (the farthest a robot moves inside its disc) after a turn of STEP_TURN_RAD."""
+    from runtime.fix_bound import BoundParams
+    from runtime.led_localizer import DEFAULT_LOCALIZER
+
+    bound = BoundParams()
+    if rig is not None and rig.cameras:
+        rms = []
+        for cam in rig.cameras:
+            floor = cam.calibration.floor or {}
+            rms.append(float(floor.get("rms_m", DEFAULT_LOCALIZER.unknown_cal_rms_m)))
+        localizer = bound.cal_factor * max(rms) + bound.floor_m + NOISE_ALLOWANCE_M
+        note = (
+            f"localizer {localizer * 1e3:.2f} mm (worst camera floor rms {max(rms) * 1e3:.2f} mm)"
+        )
+    else:
+        localizer = 0.0
+        note = "no rig: the localizer's bound is not included"
+    step = max(r.odometry.growth_m(2 * radius_m, STEP_TURN_RAD) for r in fleet.robots)
+    note += (
+        f" + odometry {step * 1e3:.2f} mm per step (drive {2 * radius_m:.4f} m after a half turn)"
+    )
+    return ExecutionMargin(localizer + step, localizer, step, note)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,8 +73,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "plan",
         help="plan a scene: MICaDs, object path, Algorithm 1 steps -> plan file",
         description="Compute the MICaDs, the modified object, a collision-free object path (OMPL) and the "
-        "Algorithm 1 steps, and write a micad-plan/1 file. Exit 0 on success, 2 for bad input, "
-        "3 when no path or no clear step is found.",
+        "Algorithm 1 steps, and write a micad-plan/1 file. Where Algorithm 1 cannot step, the path "
+        "is re-planned (locally with more clearance, then with other seeds, clearances and forms) "
+        "and every attempt is reported. Exit 0 on success, 2 for bad input, 3 when no plan is "
+        "found (naming the place and the obstacle).",
     )
     p.add_argument("scene", metavar="SCENE.yaml")
     p.add_argument(
@@ -30,8 +88,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--margin",
         type=arguments.non_negative_float,
-        default=DEFAULT_MARGIN_M,
-        help=f"safety margin in metres: targets lie this far inside their discs (default {DEFAULT_MARGIN_M})",
+        default=None,
+        help="safety margin in metres: targets lie this far inside their discs (default: from "
+        f"--fleet/--rig, else {DEFAULT_MARGIN_M})",
+    )
+    p.add_argument(
+        "--fleet",
+        metavar="FLEET.yaml",
+        default=None,
+        help="take the margin from this fleet's odometry model (and its rig, unless --rig)",
+    )
+    p.add_argument(
+        "--rig",
+        metavar="RIG.yaml",
+        default=None,
+        help="take the localizer's bound from this camera rig (with the built-in fleet unless --fleet)",
     )
     p.add_argument(
         "--clearance",
@@ -49,45 +120,85 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--time-limit",
         type=arguments.positive_float,
         default=5.0,
-        help="path planner time limit in seconds",
+        help="path planner time limit in seconds (per attempt)",
+    )
+    p.add_argument(
+        "--no-replan",
+        action="store_true",
+        help="fail at the first attempt instead of re-planning where Algorithm 1 gets stuck",
     )
     p.add_argument("--json", action="store_true", help="print figures as JSON on stdout")
     p.set_defaults(handler=run)
 
 
+def _margin(args, scene) -> tuple[float, ExecutionMargin | None]:
+    if args.fleet is None and args.rig is None:
+        return (DEFAULT_MARGIN_M if args.margin is None else args.margin), None
+    from calibration.rig import load_rig
+    from runtime.config import default_fleet, load_fleet
+
+    fleet = load_fleet(args.fleet) if args.fleet else default_fleet()
+    rig_path = args.rig if args.rig else fleet.rig_path
+    rig = load_rig(rig_path, require_pose=False) if rig_path else None
+    needed = execution_margin_m(fleet, rig, scene_micads(scene).radius_m)
+    return (needed.margin_m if args.margin is None else args.margin), needed
+
+
 def run(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
+    margin, needed = _margin(args, scene)
+
+    def say(s: str) -> None:
+        print(s, file=sys.stderr, end="" if s.startswith("\r") else "\n")
+
+    if needed is not None:
+        say(f"execution margin {needed.margin_m:.4f} m = {needed.note}")
+        if margin < needed.margin_m:
+            say(
+                f"warning: --margin {margin} m is below what the fleet and rig need "
+                f"({needed.margin_m:.4f} m): a robot may leave its disc"
+            )
     plan, report = make_plan(
         scene,
         seed=args.seed,
-        margin_m=args.margin,
+        margin_m=margin,
         clearance_m=args.clearance,
         form=args.form,
         time_limit_s=args.time_limit,
         free_bound=not args.json,
-        log=lambda s: print(s, file=sys.stderr, end="" if s.startswith("\r") else "\n"),
+        complete=not args.no_replan,
+        log=say,
     )
     print(file=sys.stderr)
     save_plan(plan, args.output)
     if args.json:
-        print(
-            json.dumps(
-                {
-                    k: report[k]
-                    for k in (
-                        "steps",
-                        "path_length_m",
-                        "efficiency_m_per_step",
-                        "radius_m",
-                        "timings_s",
-                    )
-                }
+        out = {
+            k: report[k]
+            for k in (
+                "steps",
+                "path_length_m",
+                "efficiency_m_per_step",
+                "radius_m",
+                "timings_s",
+                "attempts",
             )
-        )
-    else:
-        print(
-            f"wrote {args.output}: {report['steps']} push steps over {report['path_length_m']:.3f} m "
-            f"({report['efficiency_m_per_step']:.4f} m/step; obstacle-free bound {report['free_steps_bound']} steps), "
-            f"r = {report['radius_m']:.4f} m"
-        )
+        }
+        out["margin_m"] = margin
+        print(json.dumps(out))
+        return 0
+    print(
+        f"wrote {args.output}: {report['steps']} push steps over {report['path_length_m']:.3f} m "
+        f"({report['efficiency_m_per_step']:.4f} m/step; obstacle-free bound {report['free_steps_bound']} steps), "
+        f"r = {report['radius_m']:.4f} m, margin {margin:.4f} m"
+    )
+    if len(report["attempts"]) > 1:
+        print(f"planned after {len(report['attempts'])} attempts: {report['strategy']}")
+    radius = report["radius_m"]
+    margins = sorted({*TABLE_MARGINS_M, margin, 0.5 * radius})
+    rows = steps_for_margins(scene, plan.micads, object_path(plan), margins)
+    print(margin_table(rows, report["path_length_m"], margin))
+    half = next((r.steps for r in rows if abs(r.margin_m - 0.5 * radius) < 1e-12), None)
+    warning = margin_warning(margin, radius, report["steps"], half)
+    if warning:
+        print(warning, file=sys.stderr)
     return 0

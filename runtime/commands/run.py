@@ -12,7 +12,17 @@ robots are placed at the beliefs saved by the journal and the object at the nomi
 last completed step. Only this command layer reads the simulator's ground truth: to record it
 under `sim/` and to report the object's final error.
 
-Exit status: 0 completed; 1 paused (gating hard cap; resumable) or failed (a robot fault);
+The guarantee (runtime/gating.py): before every step each robot's uncertainty disc must fit the
+slack the plan certifies for it; a step that cannot be certified (even after asking the
+localizer for fixes) is not driven: the run pauses before it, and a resume that still cannot
+certify it does not move either. `--no-guarantee` is the only way past: it is printed on
+stderr, recorded, and `guarantee_held` is then false for every uncertified step taken.
+
+`--json` prints: state, steps_done, steps, duration_s, run_dir, rrd, max_disc_radius_m,
+guarantee_held, fixes {asked, accepted, rejected, none}, smallest_slack_margin_m, reason (when
+paused, failed or canceled), no_guarantee (when given) and, simulated, sim (final errors).
+
+Exit status: 0 completed; 1 paused (guarantee not certifiable; resumable) or failed (a robot fault);
 2 bad input (plan, fleet, journal, arguments), nothing connected; 128 + signal number when
 canceled by Ctrl-C (130) or SIGTERM (143), every robot stopped.
 """
@@ -44,6 +54,12 @@ MAX_SPEED_POLL_S = 0.01
 REST_TOLERANCE = 1e-4
 REST_SIM_S = 0.2
 REST_TIMEOUT_S = 5.0
+
+
+NO_GUARANTEE_WARNING = (
+    "micad run: --no-guarantee: steps whose uncertainty discs do not fit the plan's slack are "
+    "taken anyway; the object may escape its cage; this is recorded in the run"
+)
 
 
 class RunArgumentError(ValueError):
@@ -102,6 +118,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="on a robot that stops answering, pause and try to reconnect for S seconds "
         "(default: fail at once)",
     )
+    p.add_argument(
+        "--no-guarantee",
+        action="store_true",
+        help="take steps that cannot be certified (uncertainty disc past the plan's slack) "
+        "instead of pausing before them; printed, recorded, and guarantee_held is then false",
+    )
+    p.add_argument(
+        "--open-loop",
+        action="store_true",
+        help="no localizer: odometry only (to compare; the run pauses when the discs no longer fit)",
+    )
+    p.add_argument(
+        "--rig",
+        metavar="RIG.yaml",
+        help="cameras and LED patterns for the fixes (micad-rig/1); default: the fleet file's "
+        "`rig:`, or for simulated robots plans/rigs/<scene>.yaml",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.set_defaults(handler=run)
 
@@ -112,9 +145,12 @@ def run(args: argparse.Namespace) -> int:
         args.wait_reconnect >= 0 and math.isfinite(args.wait_reconnect)
     ):
         raise RunArgumentError(f"--wait-reconnect {args.wait_reconnect}: expected seconds >= 0")
+    if args.no_guarantee:
+        print(NO_GUARANTEE_WARNING, file=sys.stderr)
     progress = ProgressBar(sys.stderr)
     outcome = execute_plan(
         args.plan,
+        no_guarantee=args.no_guarantee,
         fleet_path=args.fleet,
         speed=speed,
         speed_given=args.speed is not None,
@@ -124,6 +160,9 @@ def run(args: argparse.Namespace) -> int:
         runs_dir=args.runs_dir,
         wait_reconnect_s=args.wait_reconnect,
         on_progress=progress.update,
+        closed_loop=not args.open_loop,
+        rig_path=args.rig,
+        on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
     )
     progress.finish()
     if args.json:
@@ -159,12 +198,28 @@ def execute_plan(
     localizer=None,
     fleet=None,
     on_started: Callable[[Any, Any], None] | None = None,
+    no_guarantee: bool = False,
+    fix_attempts: int = 2,
+    contact_slack_m: float | None = None,
+    closed_loop: bool = False,
+    rig_path: str | Path | None = None,
+    on_warning: Callable[[str], None] | None = None,
 ) -> RunOutcome:
     """Load, check, run and summarise a plan (what `micad run` does, for the demo and benchmarks).
 
     Input errors (plan, fleet, journal) raise before any robot or simulator is started.
     `fleet` (a Fleet) overrides `fleet_path`; `on_started(executive, sim_fleet_or_None)` is called
     when everything is set up, just before the executive runs (tests inject faults through it).
+
+    `localizer`: anything with `async fix(robot_id, since_s) -> Fix | None` (runtime/localizer.py),
+    or a callable `localizer(plan, fleet, sim)` returning one (called once the simulated fleet,
+    if any, is running, e.g. to open simulated cameras on it); None: open loop. A localizer with a
+    `close()` method is closed when the run ends. `no_guarantee`, `fix_attempts` and
+    `contact_slack_m` go to the executive (runtime/gating.py, plans/slack.py).
+
+    `closed_loop` (with no `localizer`): fixes from the IR-LED localizer over the cameras of
+    `rig_path`, the fleet's rig or, simulated, the scene's shipped rig (runtime/closed_loop.py);
+    with no rig at all the run is open loop and `on_warning` is told why.
     """
     from plans.plan import load_plan
     from runtime.config import default_fleet, load_fleet
@@ -179,6 +234,20 @@ def execute_plan(
             f"--speed applies to the simulator only; {fleet.source} drives real robots"
         )
     plan_name = Path(plan_path).stem
+    rig = None
+    if closed_loop and localizer is None:
+        from calibration.rig import load_rig
+        from runtime.closed_loop import rig_for_run
+
+        rig = rig_for_run(plan, fleet, rig_path)
+        if rig is None:
+            if on_warning is not None:
+                on_warning(
+                    f"{fleet.source} names no rig (rig: RIG.yaml) and --rig was not given: "
+                    "running open loop, no fixes"
+                )
+        else:
+            load_rig(rig)  # a bad rig is bad input: one line, exit 2, before anything starts
     if resume is not None:
         journal = Journal.open_resume(resume, plan_hash=plan.hash, robot_ids=fleet.ids)
     else:
@@ -202,7 +271,13 @@ def execute_plan(
             wait_reconnect_s=wait_reconnect_s,
             on_progress=on_progress,
             localizer=localizer,
+            rig=rig,
             on_started=on_started,
+            guarantee={
+                "no_guarantee": no_guarantee,
+                "fix_attempts": fix_attempts,
+                "contact_slack_m": contact_slack_m,
+            },
         )
     finally:
         journal.close()
@@ -224,7 +299,9 @@ def _execute(
     wait_reconnect_s,
     on_progress,
     localizer,
+    rig,
     on_started,
+    guarantee,
 ) -> RunOutcome:
     from runtime.executive import Executive
     from runtime.recorder import Recorder
@@ -252,6 +329,20 @@ def _execute(
         else:
             urls = [r.url for r in fleet.robots]
             poll_s, time_scale = None, 1.0
+        if localizer is not None and (isinstance(localizer, type) or not hasattr(localizer, "fix")):
+            localizer = localizer(plan, fleet, sim)  # a factory (or a class): build it now
+        elif localizer is None and rig is not None:
+            from runtime.closed_loop import build_closed_loop
+
+            localizer = build_closed_loop(
+                plan,
+                fleet,
+                sim,
+                rig,
+                recorder=recorder,
+                frames_dir=journal.run_dir / "frames",
+                seed=seed,
+            )
         executive = Executive(
             plan,
             fleet,
@@ -259,6 +350,7 @@ def _execute(
             journal=journal,
             recorder=recorder,
             localizer=localizer,
+            **guarantee,
             plan_name=plan_name,
             wait_reconnect_s=wait_reconnect_s,
             poll_s=poll_s,
@@ -276,7 +368,19 @@ def _execute(
             "run_dir": str(journal.run_dir),
             "rrd": str(rrd_path),
             "max_disc_radius_m": round(result.max_disc_radius_m, 6),
+            "closed_loop": localizer is not None,
+            **({"rig": str(rig)} if rig is not None else {}),
+            "guarantee_held": result.guarantee_held,
+            "fixes": dict(result.fixes),
+            "smallest_slack_margin_m": None
+            if result.smallest_slack_margin_m is None
+            else round(result.smallest_slack_margin_m, 6),
         }
+        if result.state in ("paused", "failed", "canceled"):
+            summary["reason"] = result.reason
+        if guarantee["no_guarantee"]:
+            summary["no_guarantee"] = True
+            summary["uncertified_steps"] = list(result.uncertified_steps)
         if sim is not None:
             truth = wait_for_rest(sim)
             for rid, pose in zip(
@@ -287,7 +391,7 @@ def _execute(
             summary["sim"] = object_final_error(truth.object_pose, plan.scene.goal)
         recorder.log_summary(
             {
-                **summary,
+                **{k: v for k, v in summary.items() if k != "uncertified_steps"},
                 "reason": result.reason,
                 "first_step": result.first_step,
                 "session_s": round(result.session_s, 3),
@@ -300,10 +404,15 @@ def _execute(
         )
     finally:
         try:
-            if sim is not None:
-                sim.close()
+            close = getattr(localizer, "close", None)
+            if callable(close):
+                close()
         finally:
-            recorder.close()
+            try:
+                if sim is not None:
+                    sim.close()
+            finally:
+                recorder.close()
     return RunOutcome(
         summary=summary,
         result=result,
@@ -396,6 +505,9 @@ def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
         + (f" (this session from step {r.first_step})" if r.first_step else ""),
         f"duration:   {s['duration_s']:.1f} s (this session {r.session_s:.1f} s of wall time)",
         f"max disc:   {s['max_disc_radius_m']:.4f} m",
+        f"guarantee:  {'held' if s['guarantee_held'] else 'NOT held (--no-guarantee)'} at every "
+        f"executed step; smallest slack margin {_m(s['smallest_slack_margin_m'])}",
+        "fixes:      " + ", ".join(f"{k} {v}" for k, v in s["fixes"].items()),
         f"run folder: {s['run_dir']}",
         f"recording:  {s['rrd']}",
     ]
@@ -449,6 +561,10 @@ class ProgressBar:
         if self.tty and self._shown:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def _m(value) -> str:
+    return "-" if value is None else f"{value:.4f} m"
 
 
 def _parse_speed(text: str) -> float | None:

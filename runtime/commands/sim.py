@@ -1,4 +1,5 @@
-"""`micad sim SCENE.yaml`: three simulated Scouts in a physics world, until Ctrl-C."""
+"""`micad sim SCENE.yaml [--cameras RIG.yaml]`: three simulated Scouts in a physics world (and
+the rig's overhead IR cameras as MJPEG streams), until Ctrl-C."""
 
 from __future__ import annotations
 
@@ -75,6 +76,25 @@ def register(subparsers) -> None:
         metavar="SECONDS",
         help="print the ground truth every SECONDS of simulated time (default: never)",
     )
+    p.add_argument(
+        "--cameras",
+        metavar="RIG.yaml",
+        help="also simulate the rig's overhead IR cameras and serve each as an MJPEG stream "
+        "over HTTP (on --listen, from --camera-port), printing each camera's URL",
+    )
+    p.add_argument(
+        "--camera-port",
+        type=int,
+        default=8081,
+        metavar="PORT",
+        help="HTTP port of the camera streams (default 8081; 0 = ephemeral)",
+    )
+    p.add_argument(
+        "--exact-cameras",
+        action="store_true",
+        help="simulated cameras exactly as their calibration files say (default: a small "
+        "seeded calibration error, ~1 mm / 0.05 deg / 0.05 %% focal, as a real calibration has)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -92,6 +112,13 @@ def run(args: argparse.Namespace) -> int:
 
     scene = load_scene(args.scene)
     speed = parse_speed(args.speed)
+    rig = None
+    if args.cameras:
+        from calibration.rig import load_rig
+
+        rig = load_rig(args.cameras)  # before anything starts: a bad rig is one line, exit 2
+        if not 0 <= args.camera_port <= 65535:
+            raise SimArgumentError(f"--camera-port {args.camera_port}: expected 0..65535")
     fleet = SimulatedFleet(
         scene,
         speed=speed,
@@ -113,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
                 f"scout-{i}  {url}  at ({x:.3f}, {y:.3f}) heading {math.degrees(h):.1f} deg",
                 flush=True,
             )
+        server = _serve_cameras(fleet, rig, scene, args) if rig is not None else None
         pace = "as fast as possible" if speed is None else f"x{speed:g} real time"
         print(
             f"scene {scene.name}: simulating {pace}; odometry starts at (0, 0, 0) on each robot; "
@@ -123,4 +151,28 @@ def run(args: argparse.Namespace) -> int:
             threading.Event().wait()
         except KeyboardInterrupt:
             print("micad sim: stopped", file=sys.stderr)
+        finally:
+            if server is not None:
+                server.close()
     return 0
+
+
+def _serve_cameras(fleet, rig, scene, args):
+    """Serve the rig's cameras over the running fleet; prints one line per camera."""
+    from drivers.sim.ir_camera import DEFAULT_CALIBRATION_ERROR, SimCameraFactory
+    from drivers.sim.mjpeg_server import MjpegServer
+
+    factory = SimCameraFactory(
+        fleet,
+        rig,
+        scene,
+        seed=args.seed,
+        calibration_error=None if args.exact_cameras else DEFAULT_CALIBRATION_ERROR,
+    )
+    server = MjpegServer(factory, host=args.listen, port=args.camera_port).start()
+    ids = ", ".join(f"scout-{i} wears the LEDs of {rid}" for i, rid in enumerate(factory.robot_ids))
+    for cam in rig.cameras:
+        fps = factory.models[cam.id].params.fps
+        print(f"{cam.id}  {server.url(cam.id)}  (simulated IR camera, {fps:g} fps)", flush=True)
+    print(f"rig {rig.source}: {ids}", flush=True)
+    return server

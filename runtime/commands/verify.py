@@ -1,4 +1,5 @@
-"""`micad verify PLAN.yaml [--json]`: the plan's certificate from the brute-force judge."""
+"""`micad verify PLAN.yaml [--json] [--jobs N] [--cache DIR]`: the plan's certificate from the
+brute-force judge (with --cache: reused when the same judge already judged the same content)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import os
 import sys
 
 from plans.plan import load_plan
-from plans.verify import verify_plan
+from plans.verify import verify_plan, verify_plan_cached
 from runtime import arguments
 
 
@@ -29,18 +30,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=os.cpu_count() or 1,
         help="processes checking steps in parallel (default: one per CPU)",
     )
+    p.add_argument(
+        "--cache",
+        metavar="DIR",
+        default=None,
+        help="reuse / store the certificate in DIR, keyed by the plan's content hash and the judge",
+    )
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     plan = load_plan(args.plan)
-    cert = verify_plan(
-        plan,
-        workers=args.jobs,
-        progress=None
+    progress = (
+        None
         if args.json
-        else lambda k, n: print(f"\rverifying step {k}/{n - 1}", end="", file=sys.stderr),
+        else lambda k, n: print(f"\rverifying step {k}/{n - 1}", end="", file=sys.stderr)
     )
+    if args.cache is None:
+        cert = verify_plan(plan, workers=args.jobs, progress=progress)
+    else:
+        cert = verify_plan_cached(plan, args.cache, workers=args.jobs, progress=progress)
     if not args.json:
         print(file=sys.stderr)
     if args.json:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import sys
 from pathlib import Path
 
 import pytest
@@ -47,3 +48,9 @@ def run(coro, timeout_s: float = 20.0):
 def aio():
     """`aio(coro)` runs a coroutine to completion with a deadline (see `run`)."""
     return run
+
+
+# The test tools (tests/tools: the fault-injection relay) are imported as `tests.tools.*`.
+ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))

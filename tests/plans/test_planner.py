@@ -151,7 +151,16 @@ def test_plan_cli_writes_a_loadable_plan_and_prints_the_documented_json(tmp_path
     )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
-    assert set(data) == {"steps", "path_length_m", "efficiency_m_per_step", "radius_m", "timings_s"}
+    assert set(data) == {
+        "steps",
+        "path_length_m",
+        "efficiency_m_per_step",
+        "radius_m",
+        "timings_s",
+        "attempts",
+        "margin_m",
+    }
+    assert len(data["attempts"]) == 1 and data["margin_m"] == 0.01  # planned at the first try
     assert set(data["timings_s"]) == {"micads", "modified_object", "path", "algorithm1"}
     plan = load_plan(out)
     assert sum(s.kind == "push" for s in plan.steps) == data["steps"]

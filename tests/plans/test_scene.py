@@ -92,6 +92,8 @@ BAD = [
     ("goal", [12.6, -1.0, 0.0], "goal", "inside the workspace"),
     ("robots_start", [[0.6, 0.6], [2.6, 0.6]], "robots_start", "3 items"),
     ("robots_start.1", [-5, 0.6], "robots_start[1]", "outside the workspace"),
+    ("object.height_m", 0.0, "object.height_m", "> 0"),
+    ("obstacles.3.height_m", "tall", "obstacles[3].height_m", "number"),
 ]
 
 
@@ -103,6 +105,24 @@ def test_bad_scene_field_is_named_with_its_key_path(path, value, where, expected
     assert message.startswith(f"bad.yaml: {where}:"), message
     assert expected in message
     assert "\n" not in message
+
+
+def test_heights_default_when_absent_and_round_trip_when_given():
+    from plans.scene import DEFAULT_OBJECT_HEIGHT_M, DEFAULT_OBSTACLE_HEIGHT_M
+
+    plain = scene_from_dict(GOOD, "lab.yaml")
+    assert plain.object_height_m == DEFAULT_OBJECT_HEIGHT_M == 0.3
+    assert plain.obstacle_heights_m() == (DEFAULT_OBSTACLE_HEIGHT_M,) * len(plain.obstacles)
+    assert (
+        "height_m" not in plain.to_dict()["object"]
+    )  # plans of height-less scenes keep their hash
+    data = _with("obstacles.1.height_m", 2.5)
+    data["object"]["height_m"] = 0.6
+    tall = scene_from_dict(data, "tall.yaml")
+    assert tall.object_height_m == 0.6
+    assert tall.obstacle_heights_m()[1] == 2.5
+    assert tall.obstacle_heights_m()[0] == DEFAULT_OBSTACLE_HEIGHT_M
+    assert scene_from_dict(tall.to_dict(), "again") == tall
 
 
 def test_yaml_syntax_error_names_the_line(tmp_path):

@@ -20,6 +20,7 @@ from plans.plan import Plan, Step, save_plan
 from plans.scene import load_scene
 from runtime.commands.run import execute_plan
 from runtime.config import DEFAULT_FLEET_YAML, fleet_from_dict
+from runtime.gating import POSE_ROUNDING_M
 from runtime.journal import read_journal
 from runtime.localizer import Fix
 from runtime.review import read_rows, review_recording
@@ -30,7 +31,11 @@ IDS = ("scout-1", "scout-2", "scout-3")
 
 def push_plan(path: Path, *, dx_m: float = 0.5, n_push: int = 3, scene: str = "open") -> Plan:
     """A short plan on a shipped scene: the object is pushed `dx_m` along +x. The robots stand at the
-    grasp g(0), go to the MICaD centres at each push step and close the grasp g(1) at the end."""
+    grasp g(0), go to the MICaD centres at each push step and close the grasp g(1) at the end.
+
+    Its push steps are longer than the discs allow (targets outside the previous step's discs), so
+    it cannot be certified: the tests of the executive's mechanics run it with
+    `no_guarantee=True` (tests/runtime/test_guarantee.py tests the guarantee on certified plans)."""
     sc = load_scene(ROOT / "plans" / "scenes" / f"{scene}.yaml")
     goal = (sc.start[0] + dx_m, sc.start[1], sc.start[2])
     sc = dataclasses.replace(sc, goal=goal, robots_start=None)
@@ -93,7 +98,9 @@ def completed_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("completed")
     plan = push_plan(tmp / "push.yaml")
     cap = Captured()
-    outcome = execute_plan(plan.source, speed=None, runs_dir=tmp / "runs", on_started=cap)
+    outcome = execute_plan(
+        plan.source, speed=None, runs_dir=tmp / "runs", on_started=cap, no_guarantee=True
+    )
     return plan, outcome, cap.sim
 
 
@@ -115,8 +122,16 @@ def test_short_simulated_run_completes_and_the_robots_end_at_the_last_targets(co
         "run_dir",
         "rrd",
         "max_disc_radius_m",
+        "guarantee_held",
+        "fixes",
+        "smallest_slack_margin_m",
+        "no_guarantee",
+        "uncertified_steps",
         "sim",
     }
+    # the plan cannot be certified: it was run with --no-guarantee, and the run says so
+    assert outcome.summary["no_guarantee"] is True and outcome.summary["guarantee_held"] is False
+    assert outcome.summary["uncertified_steps"]
 
 
 def test_journal_holds_every_step_once_with_beliefs_near_the_targets(completed_run):
@@ -206,20 +221,21 @@ def test_recording_has_plan_beliefs_discs_targets_traffic_states_and_ground_trut
     assert rv.sim_final["object_final_error_m"] == outcome.summary["sim"]["object_final_error_m"]
 
 
-def test_disc_past_the_hard_cap_pauses_the_run_after_journalling_that_step(tmp_path):
+def test_hard_cap_pauses_before_the_step_that_would_pass_it_even_without_the_guarantee(tmp_path):
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = make_fleet(gating={"hard_cap_m": 0.012})
-    outcome = execute_plan(plan.source, fleet=fleet, speed=None, runs_dir=tmp_path / "runs")
+    outcome = execute_plan(
+        plan.source, fleet=fleet, speed=None, runs_dir=tmp_path / "runs", no_guarantee=True
+    )
     assert outcome.exit_code == 1
     r = outcome.result
     assert r.state == "paused"
-    assert "past the hard cap 0.0120 m" in r.reason and "resume" in r.reason
+    assert "hard cap 0.0120 m" in r.reason and "resume" in r.reason
     contents = read_journal(outcome.run_dir)
     assert 0 < len(contents.steps) < len(plan.steps)
-    assert (
-        max(b.radius_m for b in contents.steps[-1].beliefs) > 0.012
-    )  # the step that paused is journalled
-    assert max(b.radius_m for b in contents.steps[-2].beliefs) <= 0.012
+    # nothing past the cap was driven: every journalled disc is within it
+    assert all(b.radius_m <= 0.012 for rec in contents.steps for b in rec.beliefs)
+    assert contents.in_progress is None  # the refused step was never started
     rv = review_recording(outcome.rrd)
     assert rv.state == "paused"
     events = [row.values for row in read_rows(outcome.rrd)[0] if row.entity == "events"]
@@ -237,6 +253,7 @@ def test_lost_robot_stops_every_robot_and_fails_the_run(tmp_path):
         runs_dir=tmp_path / "runs",
         on_progress=cut.on_progress,
         on_started=cut,
+        no_guarantee=True,
     )
     r = outcome.result
     assert cut.done.is_set()
@@ -272,6 +289,7 @@ def test_lost_robot_that_reconnects_within_the_wait_pauses_then_completes(tmp_pa
         wait_reconnect_s=5.0,
         on_progress=cut.on_progress,
         on_started=cut,
+        no_guarantee=True,
     )
     assert cut.done.is_set()
     assert outcome.result.state == "completed", outcome.result.reason
@@ -327,7 +345,7 @@ class TruthLocalizer:
         if robot_id == "scout-3" and not self._fooled:
             self._fooled = True
             x += 1.0
-        return Fix(robot_id, x, y, th, 0.005, time.monotonic())
+        return Fix(robot_id, x, y, th, 0.005, time.monotonic(), heading_bound_rad=0.001)
 
 
 def test_localizer_fixes_inside_the_disc_are_taken_and_the_odometry_follows_them(tmp_path):
@@ -345,6 +363,7 @@ def test_localizer_fixes_inside_the_disc_are_taken_and_the_odometry_follows_them
         runs_dir=tmp_path / "runs",
         localizer=loc,
         on_started=attach,
+        no_guarantee=True,
     )
     assert outcome.result.state == "completed"
     assert loc.asked
@@ -352,17 +371,19 @@ def test_localizer_fixes_inside_the_disc_are_taken_and_the_odometry_follows_them
     kinds = [row.values.get("kind") for row in rows_of(rows, "events")]
     assert "fix-accepted" in kinds and "fix-rejected" in kinds
     contents = read_journal(outcome.run_dir)
-    gates = [rec.extra["gate"] for rec in contents.steps]
-    assert any(g["scout-3"] == "rejected" for g in gates)
-    # after an accepted fix the disc is the fix's bound and the robot's odometry was redefined (dp)
-    accepted = [
-        (rec.step, rid)
-        for rec in contents.steps
-        for rid, kind in rec.extra["gate"].items()
-        if kind == "accepted"
-    ]
-    step, rid = accepted[0]
-    assert contents.steps[step].belief(rid).radius_m == pytest.approx(0.005)
+    fixes = [rec.extra["fixes"] for rec in contents.steps]
+    assert any("rejected" in f["scout-3"] for f in fixes)
+    # an accepted fix makes the disc the fix's bound (+ what dp's 1/10 inch rounding loses) and
+    # redefines the robot's odometry (dp)
+    accepted = [r.values for r in rows if r.entity.startswith("fixes/")]
+    accepted = [v for v in accepted if v["status"] == "accepted"]
+    after = pytest.approx(0.005 + POSE_ROUNDING_M)
+    assert accepted and all(v["radius_after_m"] == after for v in accepted)
+    rid = next(
+        r.entity.split("/")[1]
+        for r in rows
+        if r.entity.startswith("fixes/") and r.values["status"] == "accepted"
+    )
     dps = [
         row
         for row in rows_of(rows, f"robots/{rid}/commands")
@@ -371,6 +392,7 @@ def test_localizer_fixes_inside_the_disc_are_taken_and_the_odometry_follows_them
     assert len(dps) >= 2  # the origin at the start, then the fix
     rv = review_recording(outcome.rrd)
     assert len(rv.rejected_fixes) >= 1 and "outside the disc" in rv.rejected_fixes[0]["reason"]
+    assert rv.fixes["accepted"] == len(accepted) and rv.fixes["rejected"] >= 1
 
 
 def test_fleet_of_socket_urls_is_driven_as_hardware_without_a_simulator_of_its_own(tmp_path):
@@ -388,7 +410,11 @@ def test_fleet_of_socket_urls_is_driven_as_hardware_without_a_simulator_of_its_o
         )
         rrd = tmp_path / "elsewhere" / "run.rrd"
         outcome = execute_plan(
-            plan.source, fleet_path=fleet_file, runs_dir=tmp_path / "runs", rrd=rrd
+            plan.source,
+            fleet_path=fleet_file,
+            runs_dir=tmp_path / "runs",
+            rrd=rrd,
+            no_guarantee=True,
         )
         truth = robots.ground_truth()
     assert outcome.result.state == "completed", outcome.result.reason

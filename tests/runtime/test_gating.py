@@ -1,31 +1,44 @@
-"""The gating rule: ask past the budget, believe only fixes inside the disc, pause past the cap."""
+"""The gate: a step is taken only when every radius fits its slack; fixes inside the disc restore
+it, anything else is refused and logged; otherwise pause before moving."""
 
 from __future__ import annotations
 
 import asyncio
 import math
+from dataclasses import replace
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from plans.plan import load_plan
+from plans.slack import plan_slack
 from runtime.gating import (
     ACCEPTED,
-    HELD,
-    KINDS,
+    AFTER_TURN,
+    GO,
     NONE,
-    NOT_NEEDED,
+    OVERRIDDEN,
     PAUSE,
+    POSE_ROUNDING_M,
     REJECTED,
+    TURN_FIRST,
     Gate,
-    decide,
-    needs_fix,
+    certify,
+    judge_fix,
 )
 from runtime.localizer import Fix, Localizer, NullLocalizer
 from runtime.uncertainty import Belief, OdometryErrorModel, initial_belief
 
-BUDGET, CAP = 0.01, 0.05
-MODEL = OdometryErrorModel(growth_per_m=0.02, growth_per_rad=0.005, growth_per_step_m=0.001)
+ROOT = Path(__file__).resolve().parents[2]
+PLAN = load_plan(ROOT / "plans" / "examples" / "open.yaml")
+SLACK = plan_slack(PLAN)
+MODEL = OdometryErrorModel(growth_per_m=0.015, growth_per_rad=0.002)
+CAP = 0.1
+#: A push step in the middle of the plan and the robot looked at.
+K, I = 10, 0
+RID = "scout-1"
 
 
 class ScriptedLocalizer:
@@ -38,24 +51,40 @@ class ScriptedLocalizer:
 
     async def fix(self, robot_id: str, since_s: float) -> Fix | None:
         self.asked.append((robot_id, since_s))
-        answer = self.answers.pop(0)
+        answer = self.answers.pop(0) if self.answers else None
         if answer == "hang":
             await asyncio.Event().wait()
         return answer
 
 
-def belief(radius_m: float, x: float = 1.0, y: float = 2.0, rid: str = "scout-1") -> Belief:
-    return Belief(rid, x, y, 0.3, radius_m)
+def start_belief(
+    radius_m: float, k: int = K, i: int = I, *, heading: float | None = None
+) -> Belief:
+    """Robot i standing at step k's start (the previous target), heading along its last drive."""
+    x, y = PLAN.steps[k - 1].robots[i]
+    if heading is None:
+        px, py = PLAN.steps[k - 2].robots[i]
+        heading = math.atan2(y - py, x - px)
+    return Belief(f"scout-{i + 1}", x, y, heading, radius_m)
 
 
-def fix_at(
-    x: float, y: float, *, bound: float = 0.002, t: float = 10.0, rid: str = "scout-1"
-) -> Fix:
-    return Fix(rid, x, y, 0.25, bound, t, leds_used=5, cameras_used=("cam-1",))
+def fix_at(x, y, *, bound=0.001, t=10.0, rid=RID) -> Fix:
+    return Fix(
+        rid, x, y, 0.1, bound, t, leds_used=5, cameras_used=("cam-1",), heading_bound_rad=0.001
+    )
 
 
-def check(gate: Gate, b: Belief, step: int, since_s: float = 5.0):
-    return asyncio.run(gate.check(b, step=step, budget_m=BUDGET, since_s=since_s))
+def gate(localizer=None, **kw) -> Gate:
+    args = dict(
+        plan_slack=SLACK, models=[MODEL] * 3, budget_m=0.01, hard_cap_m=CAP, clock=lambda: 5.0
+    )
+    args["fix_timeout_s"] = 0.5
+    args.update(kw)
+    return Gate(localizer, **args)
+
+
+def before(g: Gate, b: Belief, k: int = K, i: int = I, since: float = 5.0):
+    return asyncio.run(g.before_step(b, PLAN.steps[k].robots[i], step=k, robot=i, since_s=since))
 
 
 def test_null_localizer_is_a_localizer_and_never_has_a_fix():
@@ -64,237 +93,224 @@ def test_null_localizer_is_a_localizer_and_never_has_a_fix():
 
 
 def test_disc_grows_by_the_error_model_after_a_motion():
-    b = initial_belief("scout-1", 0.0, 0.0, 0.0, OdometryErrorModel(initial_m=0.003))
-    after = b.moved(0.5, 0.0, 0.2, distance_m=0.5, angle_rad=-0.2, model=MODEL)
-    assert after.radius_m == pytest.approx(0.003 + 0.02 * 0.5 + 0.005 * 0.2 + 0.001)
-    assert (after.x_m, after.y_m, after.heading_rad) == (0.5, 0.0, 0.2)
-
-
-def test_within_budget_the_localizer_is_not_asked():
-    loc = ScriptedLocalizer()
-    d = check(Gate(loc, hard_cap_m=CAP), belief(0.01), step=3)
-    assert d.kind == NOT_NEEDED and not d.asked and loc.asked == []
-    assert d.belief == belief(0.01)
-
-
-def test_fix_inside_the_disc_is_accepted_centre_moves_radius_becomes_bound():
-    loc = ScriptedLocalizer(fix_at(1.01, 2.01, bound=0.003))
-    d = check(Gate(loc, hard_cap_m=CAP), belief(0.02), step=4, since_s=7.5)
-    assert d.kind == ACCEPTED and d.fix_status == ACCEPTED
-    assert (d.belief.x_m, d.belief.y_m, d.belief.heading_rad, d.belief.radius_m) == (
-        1.01,
-        2.01,
-        0.25,
-        0.003,
+    b = initial_belief(
+        "scout-1", 0.0, 0.0, 0.0, OdometryErrorModel(initial_m=0.003, initial_heading_rad=0.01)
     )
-    assert loc.asked == [("scout-1", 7.5)]  # asked for a fix newer than the end of the motion
-    assert d.radius_before_m == 0.02 and "inside the disc" in d.reason
+    m = OdometryErrorModel(
+        growth_per_m=0.02,
+        growth_per_rad=0.005,
+        growth_per_step_m=0.001,
+        heading_per_rad=0.02,
+        heading_per_m=0.03,
+    )
+    after = b.moved(0.5, 0.0, 0.2, distance_m=0.5, angle_rad=-0.2, model=m)
+    heading_after_turn = 0.01 + 0.02 * 0.2
+    sideways = 0.5 * (heading_after_turn + 0.5 * 0.03 * 0.5)
+    assert after.radius_m == pytest.approx(0.003 + 0.02 * 0.5 + 0.005 * 0.2 + 0.001 + sideways)
+    assert after.heading_bound_rad == pytest.approx(heading_after_turn + 0.03 * 0.5)
 
 
-def test_fix_outside_the_disc_is_rejected_and_belief_kept():
-    loc = ScriptedLocalizer(fix_at(1.05, 2.0))
-    d = check(Gate(loc, hard_cap_m=CAP), belief(0.02), step=4)
-    assert d.kind == REJECTED and d.belief == belief(0.02)
-    assert "outside the disc" in d.reason and "one more step" in d.reason
-    assert d.fix == fix_at(1.05, 2.0)  # kept for the log
+def test_a_long_drive_after_a_large_turn_grows_the_disc_by_the_heading_error_it_drives_on():
+    m = OdometryErrorModel()
+    b = initial_belief("scout-1", 0.0, 0.0, 0.0, m)
+    turned_then_driven = b.moved(2.5, 0.0, 0.0, distance_m=2.5, angle_rad=2.0, model=m)
+    only_turned = b.moved(0.0, 0.0, 0.0, distance_m=0.0, angle_rad=2.0, model=m)
+    only_driven = b.moved(2.5, 0.0, 0.0, distance_m=2.5, angle_rad=0.0, model=m)
+    grow = [x.radius_m - b.radius_m for x in (turned_then_driven, only_turned, only_driven)]
+    # 2 rad of turn leaves 0.04 rad of heading error: 10 cm sideways over 2.5 m
+    assert grow[0] > grow[1] + grow[2] + 0.09
 
 
-def test_no_fix_keeps_going_on_odometry():
-    d = check(Gate(NullLocalizer(), hard_cap_m=CAP), belief(0.02), step=4)
-    assert d.kind == NONE and d.belief == belief(0.02) and d.asked
-    assert "no fix" in d.reason
+def test_a_fix_resets_the_heading_bound_only_when_it_vouches_for_the_heading():
+    m = OdometryErrorModel()
+    b = initial_belief("scout-1", 0.0, 0.0, 0.3, m).moved(
+        1.0, 0.0, 0.3, distance_m=1.0, angle_rad=1.5, model=m
+    )
+    with_heading = Fix("scout-1", 1.001, 0.0, 0.31, 0.001, 5.0, heading_bound_rad=0.002)
+    without = Fix("scout-1", 1.001, 0.0, 0.31, 0.001, 5.0)
+    a, c = b.fixed(with_heading), b.fixed(without)
+    assert (a.heading_rad, a.heading_bound_rad, a.radius_m) == (0.31, 0.002, 0.001)
+    assert (c.heading_rad, c.heading_bound_rad) == (b.heading_rad, b.heading_bound_rad)
+    assert b.fixed(with_heading, rounding_m=0.0018).radius_m == pytest.approx(0.0028)
+
+
+def test_prediction_is_the_models_growth_for_this_steps_turn_and_drive():
+    b = start_belief(0.002, heading=0.4)
+    tx, ty = PLAN.steps[K].robots[I]
+    c = certify(b, (tx, ty), step=K, robot=I, slack=SLACK, model=MODEL, hard_cap_m=CAP)
+    d = math.hypot(tx - b.x_m, ty - b.y_m)
+    turn = abs(math.remainder(math.atan2(ty - b.y_m, tx - b.x_m) - 0.4, 2 * math.pi))
+    assert c.growth_m == pytest.approx(MODEL.growth_m(d, turn))
+    assert c.start_slack_m == pytest.approx(SLACK.at(K, I).start_slack_m)
+    assert c.target_slack_m == pytest.approx(SLACK.at(K, I).target_slack_m)
+    assert c.held == (0.002 <= c.start_slack_m and 0.002 + c.growth_m <= c.target_slack_m)
+
+
+def test_a_certified_robot_within_the_budget_is_not_asked():
+    loc = ScriptedLocalizer()
+    d = before(gate(loc), start_belief(0.001))
+    assert d.kind == GO and d.check.held and loc.asked == [] and not d.attempts
+
+
+def test_disc_past_its_slack_asks_and_a_fix_inside_it_restores_the_guarantee():
+    b = start_belief(0.012)
+    loc = ScriptedLocalizer(fix_at(b.x_m + 0.008, b.y_m, bound=0.001))
+    d = before(gate(loc), b)
+    assert loc.asked == [(RID, 5.0)]
+    assert d.kind == GO and d.attempts[0].status == ACCEPTED
+    assert (d.belief.x_m, d.belief.y_m) == (b.x_m + 0.008, b.y_m)
+    assert d.belief.radius_m == pytest.approx(0.001 + POSE_ROUNDING_M)  # + the dp rounding
+    assert d.check.held and d.check.radius_m == d.belief.radius_m
+
+
+def test_fix_outside_the_disc_is_rejected_and_the_robot_pauses_before_moving():
+    b = start_belief(0.012)
+    far = fix_at(b.x_m + 0.05, b.y_m)
+    d = before(gate(ScriptedLocalizer(far, far)), b)
+    assert [a.status for a in d.attempts] == [REJECTED, REJECTED]
+    assert d.kind == PAUSE and d.belief == b  # never accepted: the disc is unchanged
+    assert "outside the disc" in d.attempts[0].reason
+    for part in (
+        RID,
+        f"step {K}",
+        "radius 0.0120 m",
+        "predicted growth",
+        "start slack",
+        "target slack",
+    ):
+        assert part in d.reason
 
 
 @pytest.mark.parametrize(
-    "bad,why",
+    "bad, why",
     [
-        (fix_at(1.0, 2.0, rid="scout-2"), "is for robot 'scout-2'"),
-        (fix_at(1.0, 2.0, t=4.0), "stale"),
-        (fix_at(1.0, float("nan")), "malformed"),
-        (fix_at(1.0, 2.0, bound=-0.001), "malformed"),
+        (replace(fix_at(0, 0), robot_id="scout-2"), "for robot 'scout-2'"),
+        (replace(fix_at(0, 0), time_s=4.0), "stale"),
+        (replace(fix_at(0, 0), bound_m=math.nan), "malformed"),
     ],
 )
 def test_fix_of_another_robot_stale_or_malformed_is_rejected_even_inside(bad, why):
-    d = check(Gate(ScriptedLocalizer(bad), hard_cap_m=CAP), belief(0.02), step=1, since_s=5.0)
-    assert d.kind == REJECTED and why in d.reason and d.belief == belief(0.02)
+    b = start_belief(0.012)
+    bad = replace(bad, x_m=b.x_m, y_m=b.y_m)
+    d = before(gate(ScriptedLocalizer(bad, bad)), b)
+    assert d.attempts[0].status == REJECTED and why in d.attempts[0].reason and d.kind == PAUSE
 
 
-def test_rejected_then_next_step_asks_again_and_accepts():
-    loc = ScriptedLocalizer(fix_at(1.5, 2.0), fix_at(1.0, 2.02, bound=0.001))
-    gate = Gate(loc, hard_cap_m=CAP)
-    b = belief(0.02)
-    d1 = check(gate, b, step=5, since_s=5.0)
-    assert d1.kind == REJECTED and gate.rejected_at("scout-1") == 5
-    b = d1.belief.moved(1.0, 2.01, 0.3, distance_m=0.1, angle_rad=0.0, model=MODEL)  # one more step
-    d2 = check(gate, b, step=6, since_s=6.0)
-    assert d2.kind == ACCEPTED and d2.belief.radius_m == 0.001
-    assert loc.asked == [("scout-1", 5.0), ("scout-1", 6.0)]
-    assert gate.rejected_at("scout-1") is None
+def test_localizer_slower_than_the_timeout_counts_as_no_fix():
+    d = before(gate(ScriptedLocalizer("hang", "hang"), fix_timeout_s=0.05), start_belief(0.012))
+    assert [a.status for a in d.attempts] == [NONE, NONE]
+    assert "within 0.05 s" in d.attempts[0].reason and d.kind == PAUSE
 
 
-def test_after_a_rejection_no_second_request_before_one_more_step():
-    loc = ScriptedLocalizer(fix_at(1.5, 2.0))  # a second request would fail: nothing scripted
-    gate = Gate(loc, hard_cap_m=CAP)
-    assert check(gate, belief(0.02), step=5).kind == REJECTED
-    again = check(gate, belief(0.02), step=5)
-    assert again.kind == HELD and not again.asked and "one more step" in again.reason
-    assert len(loc.asked) == 1
+def test_open_loop_asks_nobody_and_pauses_before_the_step_it_cannot_certify():
+    d = before(gate(None), start_belief(0.012))
+    assert d.kind == PAUSE and not d.attempts and "open loop" in d.reason
 
 
-def test_rejection_of_one_robot_does_not_hold_another():
-    loc = ScriptedLocalizer(fix_at(1.5, 2.0), None)
-    gate = Gate(loc, hard_cap_m=CAP)
-    assert check(gate, belief(0.02), step=2).kind == REJECTED
-    assert check(gate, belief(0.02, rid="scout-2"), step=2).kind == NONE
-    assert [a[0] for a in loc.asked] == ["scout-1", "scout-2"]
+def test_a_second_request_follows_a_first_one_that_failed():
+    b = start_belief(0.012)
+    loc = ScriptedLocalizer(None, fix_at(b.x_m, b.y_m + 0.004))
+    d = before(gate(loc), b)
+    assert [a.status for a in d.attempts] == [NONE, ACCEPTED] and d.kind == GO
+    assert loc.asked[1][1] >= loc.asked[0][1]
 
 
-def test_repeated_none_grows_the_disc_until_the_hard_cap_pauses():
-    gate = Gate(NullLocalizer(), hard_cap_m=CAP)
-    b = belief(0.0)
-    kinds = []
-    for step in range(1, 100):
-        b = b.moved(b.x_m + 0.2, b.y_m, 0.3, distance_m=0.2, angle_rad=0.1, model=MODEL)
-        d = check(gate, b, step=step)
-        kinds.append(d.kind)
-        if d.pause:
-            break
-    growth = MODEL.growth_m(0.2, 0.1)
-    first_over_budget = math.floor(BUDGET / growth) + 1
-    first_over_cap = math.floor(CAP / growth) + 1
-    assert kinds[: first_over_budget - 1] == [NOT_NEEDED] * (first_over_budget - 1)
-    assert kinds[first_over_budget - 1 : first_over_cap - 1] == [NONE] * (
-        first_over_cap - first_over_budget
+def test_past_the_budget_but_certified_asks_once_and_goes_on_after_a_rejection():
+    b = start_belief(0.003)
+    loc = ScriptedLocalizer(fix_at(b.x_m + 1.0, b.y_m))
+    d = before(gate(loc, budget_m=0.002), b)
+    assert [a.status for a in d.attempts] == [REJECTED] and d.kind == GO and d.check.held
+
+
+def test_a_large_turn_is_turned_first_and_the_drive_certified_by_a_fix_after_it():
+    b = start_belief(0.0005)
+    tx, ty = PLAN.steps[K].robots[I]
+    away = math.atan2(ty - b.y_m, tx - b.x_m) + math.radians(160)  # a 160 degree turn ahead
+    b = replace(b, heading_rad=away)
+    loc = ScriptedLocalizer(None, None)
+    g = gate(loc)
+    d = before(g, b)
+    # the turn leaves 0.056 rad of heading error: driven on, too much sideways drift
+    assert d.kind == TURN_FIRST and not d.check.held and d.check.drive_growth_refixed_m < 0.005
+    turned = b.moved(  # what the disc and heading bound are after the turn in place
+        b.x_m,
+        b.y_m,
+        away - math.radians(160),
+        distance_m=0.0,
+        angle_rad=math.radians(160),
+        model=MODEL,
     )
-    assert kinds[-1] == PAUSE and len(kinds) == first_over_cap
-    assert d.fix_status == NONE and "past the hard cap" in d.reason and "scout-1" in d.reason
-
-
-def test_rejected_fix_past_the_cap_pauses_and_keeps_the_rejection():
-    d = check(Gate(ScriptedLocalizer(fix_at(2.0, 2.0)), hard_cap_m=CAP), belief(0.06), step=9)
-    assert d.kind == PAUSE and d.fix_status == REJECTED and "rejected" in d.reason
-
-
-def test_accepted_fix_past_the_cap_resumes_below_it():
-    d = check(
-        Gate(ScriptedLocalizer(fix_at(1.03, 2.0, bound=0.002)), hard_cap_m=CAP),
-        belief(0.06),
-        step=9,
+    assert turned.radius_m == pytest.approx(b.radius_m + d.check.turn_growth_m)
+    good = fix_at(turned.x_m + 0.001, turned.y_m, bound=0.001)
+    after = asyncio.run(
+        gate(ScriptedLocalizer(good)).after_turn(turned, (tx, ty), step=K, robot=I, since_s=5.0)
     )
-    assert d.kind == ACCEPTED and d.belief.radius_m == 0.002
-
-
-def test_localizer_that_hangs_counts_as_no_fix_after_the_timeout():
-    gate = Gate(ScriptedLocalizer("hang"), hard_cap_m=CAP, fix_timeout_s=0.05)
-    d = check(gate, belief(0.02), step=1)
-    assert d.kind == NONE and "within 0.05 s" in d.reason
-
-
-def test_three_robots_checked_at_once_each_get_their_own_answer():
-    class PerRobot:
-        async def fix(self, robot_id, since_s):
-            await asyncio.sleep(0)  # let the three requests interleave
-            return {"a": fix_at(1.0, 2.0, rid="a"), "b": fix_at(3.0, 2.0, rid="b")}.get(robot_id)
-
-    async def run():
-        gate = Gate(PerRobot(), hard_cap_m=CAP)
-        return await asyncio.gather(
-            *(gate.check(belief(0.02, rid=r), step=1, budget_m=BUDGET, since_s=5.0) for r in "abc")
-        )
-
-    assert [d.kind for d in asyncio.run(run())] == [ACCEPTED, REJECTED, NONE]
-
-
-def test_decision_to_dict_is_plain_values():
-    d = check(Gate(ScriptedLocalizer(fix_at(1.0, 2.0)), hard_cap_m=CAP), belief(0.02), step=1)
-    out = d.to_dict()
-    assert (
-        out["kind"] == ACCEPTED
-        and out["fix"]["cameras_used"] == ["cam-1"]
-        and out["radius_m"] == 0.002
+    assert after.kind == GO and after.attempts[0].phase == AFTER_TURN and after.check.held
+    lost = asyncio.run(
+        gate(ScriptedLocalizer(None, None)).after_turn(turned, (tx, ty), step=K, robot=I)
     )
+    assert lost.kind == PAUSE and "after the turn" in lost.reason
 
 
-# -- properties of the pure rule ---------------------------------------------------------------
-coord = st.floats(-10, 10, allow_nan=False)
-radius = st.floats(0, 0.2, allow_nan=False)
+def test_open_loop_never_turns_first():
+    b = start_belief(0.0005)
+    tx, ty = PLAN.steps[K].robots[I]
+    b = replace(b, heading_rad=math.atan2(ty - b.y_m, tx - b.x_m) + math.radians(160))
+    assert before(gate(None), b).kind == PAUSE
 
 
-@settings(max_examples=300, deadline=None)
+def test_no_guarantee_takes_the_step_uncertified_but_never_past_the_hard_cap():
+    d = before(gate(None, no_guarantee=True), start_belief(0.012))
+    assert d.kind == OVERRIDDEN and d.moves_uncertified and "--no-guarantee" in d.reason
+    d = before(gate(None, no_guarantee=True, hard_cap_m=0.011), start_belief(0.012))
+    assert d.kind == PAUSE
+
+
+def test_final_grasp_is_certified_by_the_contact_tolerance_though_its_disc_slack_is_0():
+    k = len(PLAN.steps) - 1
+
+    def facing(radius, i):  # already turned toward the contact: only the closing drive is left
+        b = start_belief(radius, k=k, i=i)
+        tx, ty = PLAN.steps[k].robots[i]
+        return replace(b, heading_rad=math.atan2(ty - b.y_m, tx - b.x_m))
+
+    for i in range(3):
+        d = before(gate(None), facing(0.002, i), k=k, i=i)
+        assert d.check.claim == "contact" and d.check.target_slack_m == pytest.approx(PLAN.margin_m)
+        assert d.kind == GO, d.reason  # 2 mm + the 1 cm closing move fits the 1 cm tolerance
+        assert before(gate(None), facing(0.0099, i), k=k, i=i).kind == PAUSE
+
+
+def test_judge_fix_accepts_exactly_when_the_fix_and_the_disc_can_agree():
+    b = Belief(RID, 1.0, 1.0, 0.0, 0.01)
+    assert judge_fix(b, fix_at(1.0105, 1.0, bound=0.001), 0.0)[0]
+    assert not judge_fix(b, fix_at(1.0115, 1.0, bound=0.001), 0.0)[0]
+
+
+@settings(max_examples=150, deadline=None)
 @given(
-    r=radius,
-    budget=st.floats(0.001, 0.1),
-    cap=st.floats(0.001, 0.3),
-    fx=coord,
-    fy=coord,
-    bound=st.floats(0, 0.05),
+    radius=st.floats(0.0, 0.03),
+    dx=st.floats(-0.05, 0.05),
+    dy=st.floats(-0.05, 0.05),
+    bound=st.floats(0.0, 0.01),
     has_fix=st.booleans(),
+    k=st.integers(1, len(PLAN.steps) - 1),
+    i=st.integers(0, 2),
 )
-def test_rule_properties(r, budget, cap, fx, fy, bound, has_fix):
-    b = Belief("r", 1.0, 2.0, 0.0, r)
-    fix = Fix("r", fx, fy, 0.1, bound, 10.0) if has_fix else None
-    d = decide(b, fix, step=3, budget_m=budget, hard_cap_m=cap, since_s=5.0)
-    assert d.kind in KINDS and d.reason
-    # the localizer's answer matters only past the budget
-    assert (d.fix_status is None) == (not needs_fix(b, budget))
-    # a belief changes only by accepting a fix that lies inside the disc
-    if d.fix_status == ACCEPTED:
-        assert (
-            b.contains(fx, fy)
-            and d.belief.radius_m == bound
-            and (d.belief.x_m, d.belief.y_m) == (fx, fy)
-        )
-    else:
-        assert d.belief == b
-    if has_fix and needs_fix(b, budget):
-        assert d.fix_status == (ACCEPTED if b.contains(fx, fy) else REJECTED)
-    # pause exactly when the radius to go on with is past the cap
-    assert d.pause == (d.belief.radius_m > cap)
-
-
-@settings(max_examples=100, deadline=None)
-@given(
-    script=st.lists(st.sampled_from(["inside", "outside", "none"]), min_size=1, max_size=30),
-    step_m=st.floats(0.01, 0.3),
-)
-def test_sequences_never_go_past_the_cap_unpaused_and_ask_at_most_once_per_step(script, step_m):
-    """Drive a robot step by step with a scripted localizer: every step over the budget asks once;
-    the gate never lets a radius past the cap go on without pausing."""
-    answers = []
-    for s in script:
-        answers.append({"inside": "in", "outside": "out", "none": None}[s])
-
-    class Scripted:
-        def __init__(self):
-            self.asked_steps: list[int] = []
-            self.step = 0
-            self.belief = None
-
-        async def fix(self, robot_id, since_s):
-            self.asked_steps.append(self.step)
-            a = (
-                answers[len(self.asked_steps) - 1]
-                if len(self.asked_steps) <= len(answers)
-                else None
-            )
-            b = self.belief
-            if a == "in":
-                return Fix(robot_id, b.x_m + 0.5 * b.radius_m, b.y_m, 0.0, 0.001, since_s)
-            if a == "out":
-                return Fix(robot_id, b.x_m + 2 * b.radius_m + 0.01, b.y_m, 0.0, 0.001, since_s)
-            return None
-
-    loc = Scripted()
-    gate = Gate(loc, hard_cap_m=CAP)
-    b = Belief("r", 0.0, 0.0, 0.0, 0.0)
-    for step in range(1, 40):
-        b = b.moved(b.x_m + step_m, 0.0, 0.0, distance_m=step_m, angle_rad=0.0, model=MODEL)
-        loc.step, loc.belief = step, b
-        d = asyncio.run(gate.check(b, step=step, budget_m=BUDGET, since_s=float(step)))
-        assert d.asked == (b.radius_m > BUDGET)
-        assert (d.kind == PAUSE) == (d.belief.radius_m > CAP)
-        if d.pause:
-            break
-        b = d.belief
-        assert b.radius_m <= CAP
-    assert len(loc.asked_steps) == len(set(loc.asked_steps))
+def test_a_robot_goes_only_certified_and_only_fixes_consistent_with_its_disc_are_taken(
+    radius, dx, dy, bound, has_fix, k, i
+):
+    b = (
+        start_belief(radius, k=k, i=i, heading=0.0)
+        if k > 1
+        else start_belief(radius, k, i, heading=0.0)
+    )
+    f = fix_at(b.x_m + dx, b.y_m + dy, bound=bound, rid=b.robot_id) if has_fix else None
+    d = before(gate(ScriptedLocalizer(f, f)), b, k=k, i=i)
+    assert d.kind in (GO, TURN_FIRST, PAUSE)
+    if d.kind == GO:
+        assert d.check.held
+    for a in d.attempts:
+        if a.status == ACCEPTED:
+            assert math.hypot(dx, dy) <= radius + bound + 1e-12
+            assert d.belief.radius_m == pytest.approx(bound + POSE_ROUNDING_M)

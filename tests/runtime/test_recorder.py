@@ -273,3 +273,43 @@ def test_wrong_number_of_targets_is_a_bug_not_a_silent_drop(tmp_path):
         rec.log_plan(make_plan(), plan_name="p")
         with pytest.raises(ValueError, match="2 targets for 3 robots"):
             rec.log_step(0, object_pose=(1, 1, 0), targets=[(0, 0), (1, 1)])
+
+
+def test_fix_requests_and_radius_vs_slack_land_under_fixes_guarantee_and_plots(tmp_path):
+    from runtime.gating import Check, FixAttempt
+    from runtime.localizer import Fix
+
+    path = tmp_path / "run.rrd"
+    fix = Fix("scout-3", 1.5, 2.5, 0.2, 0.0012, 7.0, 6, ("cam-1",))
+    attempt = FixAttempt(
+        "scout-2", 4, "after-turn", "rejected", "for robot 'scout-3'", 0.011, 0.011, fix
+    )
+    check = Check("scout-2", 4, "cage", 0.004, 0.012, 0.01, 0.001, 0.002, 0.1, x_m=1.0, y_m=2.0)
+    with Recorder(path, run_name="r", robot_ids=IDS) as rec:
+        rec.log_plan(make_plan(), plan_name="p")
+        rec.set_step(4)
+        rec.log_fix_attempt(attempt.to_dict())
+        rec.log_guarantee("scout-2", check.to_dict(), kind="go")
+    rows, _, _ = read_rows(path)
+    f = rows_of(rows, "fixes/scout-2")[0]
+    assert (
+        f.step in (4, [4])
+        and f.values["status"] == "rejected"
+        and f.values["phase"] == "after-turn"
+    )
+    assert f.values["fix_robot_id"] == "scout-3" and f.values["fix_bound_m"] == 0.0012
+    assert "for robot 'scout-3'" in f.values["TextLog:text"]
+    g = rows_of(rows, "guarantee/scout-2")[0].values
+    assert g["margin_m"] == pytest.approx(min(0.012 - 0.004, 0.01 - 0.004 - 0.003))
+    assert g["held"] is True or g["held"] == 1
+    plots = {
+        r.entity: r.values["Scalars:scalars"]
+        for r in rows
+        if r.entity.startswith("plots/guarantee")
+    }
+    assert plots == {
+        "plots/guarantee/scout-2/radius": pytest.approx(0.004),
+        "plots/guarantee/scout-2/radius_plus_growth": pytest.approx(0.007),
+        "plots/guarantee/scout-2/start_slack": pytest.approx(0.012),
+        "plots/guarantee/scout-2/target_slack": pytest.approx(0.01),
+    }

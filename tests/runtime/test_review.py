@@ -47,13 +47,60 @@ def record_run(
             )
             for i, rid in enumerate(IDS):
                 rec.log_belief(rid, (*s.robots[i], 0.0), 0.002 * (k + 1) * (i + 1))
+            for i, rid in enumerate(IDS):
+                rec.log_guarantee(
+                    rid,
+                    {
+                        "radius_m": 0.002,
+                        "growth_m": 0.001,
+                        "margin_m": 0.005 - 0.001 * k - 0.0001 * i,
+                        "held": True,
+                        "claim": "cage" if k else "none",
+                        "hard_cap_m": 0.1,
+                        "start_slack_m": 0.01,
+                        "target_slack_m": 0.01,
+                    },
+                    kind="go",
+                )
+            if k == 2:
+                rec.log_fix_attempt(
+                    {
+                        "robot_id": "scout-1",
+                        "step": k,
+                        "phase": "before-step",
+                        "status": "accepted",
+                        "reason": "inside",
+                        "radius_before_m": 0.011,
+                        "radius_after_m": 0.001,
+                        "fix": {
+                            "robot_id": "scout-1",
+                            "x_m": 1.0,
+                            "y_m": 1.0,
+                            "heading_rad": 0.0,
+                            "bound_m": 0.001,
+                            "time_s": 1.0,
+                        },
+                    }
+                )
             if k == 3:
-                rec.log_fix(
-                    "scout-2",
-                    "rejected",
-                    "fix 0.04 m from the believed position, outside the disc",
-                    fix_xy=(1.0, 1.0),
-                    bound_m=0.003,
+                rec.log_fix_attempt(
+                    {
+                        "robot_id": "scout-2",
+                        "step": k,
+                        "phase": "before-step",
+                        "status": "rejected",
+                        "reason": "fix 0.04 m from the believed position, outside the disc",
+                        "radius_before_m": 0.011,
+                        "radius_after_m": 0.011,
+                        "fix": {
+                            "robot_id": "scout-2",
+                            "x_m": 1.0,
+                            "y_m": 1.0,
+                            "heading_rad": 0.0,
+                            "bound_m": 0.003,
+                            "time_s": 1.0,
+                        },
+                    }
                 )
                 rec.log_event("scout-3 bumper pressed", level="WARN")
             rec.log_progress(k + 1, len(plan.steps))
@@ -97,7 +144,13 @@ def test_review_reports_plan_steps_duration_states_fixes_and_final_errors(tmp_pa
     assert rv.sim_final == {"object_final_error_m": 0.0312, "object_final_error_rad": 0.015}
     assert not rv.truncated
     assert {"world/plan/micads", "world/robots/scout-1/believed", "events"} <= set(rv.entities)
+    assert rv.fixes == {"asked": 2, "accepted": 1, "rejected": 1, "none": 0}
+    # the least room left by any robot-step with a claim (step 0 has none): step 7, scout-3
+    assert rv.smallest_slack_margin_m == pytest.approx(0.005 - 0.007 - 0.0002)
+    assert rv.guarantee_held is True
     text = review.format_review(rv)
+    assert "fixes:     asked 2, accepted 1, rejected 1, none 0" in text
+    assert "smallest slack margin -0.0022 m" in text
     assert (
         "steps:     8/8 done" in text
         and "rejected fixes: 1" in text
@@ -111,6 +164,7 @@ def test_cli_json_is_machine_readable(tmp_path, capsys):
     assert main(["review", str(p), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["steps_done"] == 5 and out["steps"] == 8 and out["state"] == "underway"
+    assert out["fixes"]["asked"] == 2 and out["smallest_slack_margin_m"] == pytest.approx(0.0008)
     assert out["sim_final"] == {} and out["duration_s"] == pytest.approx(6.25)
     assert out["rejected_fixes"][0]["reason"].startswith("scout-2: fix rejected")
 

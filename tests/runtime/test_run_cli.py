@@ -52,7 +52,9 @@ def wait_for_steps(runs: Path, n: int, proc: subprocess.Popen, timeout_s: float 
 def test_signal_stops_every_robot_within_100_ms_and_flushes_the_recording(tmp_path, sig):
     plan = push_plan(tmp_path / "push.yaml", dx_m=1.2, n_push=8)
     runs = tmp_path / "runs"
-    proc = start_run(str(plan.source), "--speed", "20", "--runs-dir", str(runs), "--json")
+    proc = start_run(
+        str(plan.source), "--speed", "20", "--runs-dir", str(runs), "--json", "--no-guarantee"
+    )
     run_dir = wait_for_steps(runs, 3, proc)
     time.sleep(0.03)  # into the next step's motion
     proc.send_signal(sig)
@@ -90,7 +92,9 @@ def test_sigkill_at_any_moment_then_resume_does_every_step_exactly_once(tmp_path
     plan = push_plan(tmp_path / "push.yaml", dx_m=1.2, n_push=8)
     n = len(plan.steps)
     runs = tmp_path / "runs"
-    proc = start_run(str(plan.source), "--speed", "20", "--runs-dir", str(runs), "--json")
+    proc = start_run(
+        str(plan.source), "--speed", "20", "--runs-dir", str(runs), "--json", "--no-guarantee"
+    )
     run_dir = wait_for_steps(runs, 3, proc)
     time.sleep(random.Random(os.getpid()).uniform(0.0, 0.08))  # anywhere in a step, or between two
     proc.kill()
@@ -111,6 +115,7 @@ def test_sigkill_at_any_moment_then_resume_does_every_step_exactly_once(tmp_path
             "--speed",
             "max",
             "--json",
+            "--no-guarantee",
         ],
         cwd=ROOT,
         capture_output=True,
@@ -127,9 +132,15 @@ def test_sigkill_at_any_moment_then_resume_does_every_step_exactly_once(tmp_path
         "run_dir",
         "rrd",
         "max_disc_radius_m",
+        "guarantee_held",
+        "fixes",
+        "smallest_slack_margin_m",
+        "no_guarantee",
+        "uncertified_steps",
         "sim",
     }
     assert summary["state"] == "completed" and summary["steps_done"] == n == summary["steps"]
+    assert summary["guarantee_held"] is False and summary["no_guarantee"] is True
     assert Path(summary["rrd"]).name == "recording-2.rrd"
 
     after = read_journal(run_dir)

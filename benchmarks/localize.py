@@ -1,0 +1,231 @@
+"""Accuracy, honesty and speed of the IR-LED localizer on simulated frames of the lab rig.
+
+Random frame sets over the whole floor of plans/rigs/lab.yaml: three robots at random poses
+(apart, outside the obstacles), rendered by the simulated cameras (drivers.sim.ir_camera:
+noise, the lens' distortion, the scene's stray reflections, occlusion by obstacles), localized
+by runtime.led_localizer.localize_frame_set, compared with the truth the simulator used.
+
+Three calibrations:
+- "exact": the simulated cameras are exactly their files (the files say so: floor rms_m 0), which
+  measures the localizer itself;
+- "declared": the simulator's default calibration error (1 mm, 0.05 deg per axis, ...), the files
+  stating its size on the LED plane (floor rms_m, as a floor calibration would);
+- "perturbed": the same error, the files as shipped (no floor record: the localizer assumes its
+  `unknown_cal_rms_m`), which is what a simulated run sees today.
+
+Figures: position rms (mm), heading rms (deg), identification rate where >= 4 LEDs of a robot
+are seen (by any camera), false fixes (error > 2 cm), bound honesty (share of fixes within their
+bound) and median bound / median error, and the time per three-camera 1280x1024 frame set on one
+core (thread CPU time and wall time, median over the sets, each set timed `--repeat` times).
+
+Run: .venv/bin/python benchmarks/localize.py [--sets 300] [--bits 8 16] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from shapely.geometry import Point, Polygon
+
+ROOT = Path(__file__).resolve().parents[1]
+# the project root first: benchmarks/calibration_accuracy.py must not shadow the calibration package
+sys.path.insert(0, str(ROOT))
+
+from calibration.projection import backproject_to_plane  # noqa: E402
+from calibration.rig import load_rig  # noqa: E402
+from drivers.camera.frame import Frame  # noqa: E402
+from drivers.sim.ir_camera import (  # noqa: E402
+    DEFAULT_CALIBRATION_ERROR,
+    IrCameraModel,
+    IrCameraParams,
+    perturbed_calibration,
+    seeded_strays,
+)
+from plans.scene import load_scene  # noqa: E402
+from runtime.led_localizer import localize_frame_set  # noqa: E402
+
+RIG = ROOT / "plans" / "rigs" / "lab.yaml"
+SCENE = ROOT / "plans" / "scenes" / "lab.yaml"
+#: a fix farther than this from the truth is a false fix (wrong robot or wrong pose)
+FALSE_M = 0.02
+#: an LED counts as seen when its image lies this far inside the image border (px)
+MARGIN_PX = 6.0
+
+
+def random_poses(rng, scene, ids, robot_radius_m):
+    xmin, ymin, xmax, ymax = scene.workspace
+    obstacles = [Polygon(o.array()).buffer(robot_radius_m) for o in scene.obstacles]
+    poses = {}
+    while len(poses) < len(ids):
+        x, y = rng.uniform(xmin + 0.25, xmax - 0.25), rng.uniform(ymin + 0.25, ymax - 0.25)
+        if any(o.contains(Point(x, y)) for o in obstacles):
+            continue
+        if all(math.hypot(x - a, y - b) > 2 * robot_radius_m + 0.01 for a, b, _ in poses.values()):
+            poses[ids[len(poses)]] = (x, y, rng.uniform(-math.pi, math.pi))
+    return poses
+
+
+def run(rig, scene, models, n_sets, seed, repeat):
+    ids = [p.robot_id for p in rig.patterns]
+    rng = np.random.default_rng([seed, 7])
+    errs, herrs, bounds, leds = [], [], [], []
+    seen4 = found4 = false = 0
+    cpu, wall = [], []
+    for _ in range(n_sets):
+        poses = random_poses(rng, scene, ids, scene.robot_radius_m)
+        frames = {}
+        seen = {rid: set() for rid in ids}
+        for cid, model in models.items():
+            frames[cid] = Frame(cid, 10.0, model.render(poses, rng))
+            v = model.visible_leds(poses)
+            k_robot = {}
+            for k, rid in enumerate(v["robot"]):
+                j = k_robot.setdefault(rid, 0)
+                k_robot[rid] = j + 1
+                px = v["pixel"][k]
+                inside = (
+                    MARGIN_PX <= px[0] <= model.width_px - 1 - MARGIN_PX
+                    and MARGIN_PX <= px[1] <= model.height_px - 1 - MARGIN_PX
+                )
+                if inside and not v["hidden"][k]:
+                    seen[rid].add(j)
+        ts_cpu, ts_wall = [], []
+        for _ in range(repeat):
+            t0, c0 = time.perf_counter(), time.thread_time()
+            result = localize_frame_set(rig, frames)
+            ts_cpu.append(time.thread_time() - c0)
+            ts_wall.append(time.perf_counter() - t0)
+        cpu.append(min(ts_cpu))
+        wall.append(min(ts_wall))
+        for rid, f in result.fixes.items():
+            x, y, th = poses[rid]
+            e = math.hypot(f.x_m - x, f.y_m - y)
+            if e > FALSE_M:
+                false += 1
+                continue
+            errs.append(e)
+            bounds.append(f.bound_m)
+            leds.append(f.leds_used)
+            herrs.append(abs((f.heading_rad - th + math.pi) % (2 * math.pi) - math.pi))
+        for rid in ids:
+            if len(seen[rid]) >= 4:
+                seen4 += 1
+                found4 += rid in result.fixes
+    return {
+        "errs": np.array(errs),
+        "herrs": np.array(herrs),
+        "bounds": np.array(bounds),
+        "leds": np.array(leds),
+        "seen4": seen4,
+        "found4": found4,
+        "false": false,
+        "cpu": cpu,
+        "wall": wall,
+    }
+
+
+def led_plane_rms_m(cal_file, cal_true, height_m: float) -> float:
+    """The rms (m) over the image of where the file puts a point of the LED plane that the true
+    camera sees: the calibration error the localizer inherits."""
+    w, h = cal_file.image_size
+    grid = np.stack(np.meshgrid(np.linspace(20, w - 20, 24), np.linspace(20, h - 20, 20)), -1)
+    px = grid.reshape(-1, 2)
+    d = backproject_to_plane(cal_file, px, height_m) - backproject_to_plane(cal_true, px, height_m)
+    return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+
+def report(name, r):
+    e, b = r["errs"], r["bounds"]
+    if len(e) == 0:
+        print(f"{name}: no fixes")
+        return
+    print(
+        f"{name:<22} fixes {len(e):>4}  pos rms {1e3 * math.sqrt(np.mean(e**2)):6.3f} mm"
+        f" (p99 {1e3 * np.percentile(e, 99):.3f})  heading rms "
+        f"{math.degrees(math.sqrt(np.mean(r['herrs'] ** 2))):6.4f} deg  id (>=4 seen) "
+        f"{r['found4']}/{r['seen4']} = {100 * r['found4'] / max(r['seen4'], 1):.1f} %  false {r['false']}"
+    )
+    print(
+        f"{'':<22} within bound {100 * np.mean(e <= b):6.2f} %  median bound {1e3 * np.median(b):.3f} mm"
+        f"  median error {1e3 * np.median(e):.3f} mm  ratio {np.median(b) / np.median(e):.2f}"
+        f"  fixes with 3/4/5+ LEDs {np.sum(r['leds'] == 3)}/{np.sum(r['leds'] == 4)}/{np.sum(r['leds'] >= 5)}"
+    )
+    print(
+        f"{'':<22} time per frame set: median {1e3 * statistics.median(r['cpu']):.2f} ms CPU"
+        f" ({1e3 * statistics.median(r['wall']):.2f} ms wall), p90 "
+        f"{1e3 * float(np.percentile(r['cpu'], 90)):.2f} ms CPU"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sets", type=int, default=300, help="frame sets per case (default 300)")
+    ap.add_argument("--bits", type=int, nargs="+", default=[8, 16], choices=(8, 16))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeat", type=int, default=3, help="timings per frame set (min taken)")
+    ap.add_argument(
+        "--cases",
+        nargs="+",
+        default=["exact", "declared", "perturbed"],
+        choices=("exact", "declared", "perturbed"),
+        help="exact cameras; the simulator's calibration error, declared in the files (floor "
+        "rms_m) or not",
+    )
+    args = ap.parse_args()
+    cv2.setNumThreads(1)  # one core, as the target says
+    rig_file = load_rig(RIG)
+    scene = load_scene(SCENE)
+    print(
+        f"rig {RIG.relative_to(ROOT)}: {len(rig_file.cameras)} cameras "
+        f"{rig_file.cameras[0].calibration.image_size[0]}x{rig_file.cameras[0].calibration.image_size[1]},"
+        f" {len(rig_file.patterns)} robots x {len(rig_file.patterns[0].leds_m)} LEDs; "
+        f"{args.sets} random frame sets per case"
+    )
+    for bits in args.bits:
+        params = IrCameraParams(bit_depth=bits, seed=args.seed)
+        for case in args.cases:
+            err_model = None if case == "exact" else DEFAULT_CALIBRATION_ERROR
+            stray_rng = np.random.default_rng([args.seed, 1])
+            strays = seeded_strays(scene, params, stray_rng)
+            models, declared = {}, {}
+            for i, cam in enumerate(rig_file.cameras):
+                crng = np.random.default_rng([args.seed, 2, i])
+                true = perturbed_calibration(cam.calibration, err_model, crng)
+                models[cam.id] = IrCameraModel(true, rig_file, scene, params, strays, crng)
+                declared[cam.id] = led_plane_rms_m(cam.calibration, true, rig_file.led_height_m)
+            rig = rig_file
+            if (
+                case != "perturbed"
+            ):  # the files state their error (what a floor calibration measures)
+                rig = dataclasses.replace(
+                    rig_file,
+                    cameras=tuple(
+                        dataclasses.replace(
+                            c,
+                            calibration=dataclasses.replace(
+                                c.calibration, floor={"rms_m": declared[c.id]}
+                            ),
+                        )
+                        for c in rig_file.cameras
+                    ),
+                )
+            if case != "exact":
+                print(
+                    f"{bits}-bit, {case}: calibration error on the LED plane (rms, mm) "
+                    + ", ".join(f"{k} {1e3 * v:.2f}" for k, v in declared.items())
+                    + ("" if case == "declared" else "; the files record none")
+                )
+            r = run(rig, scene, models, args.sets, args.seed, args.repeat)
+            report(f"{bits}-bit, {case}", r)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,271 @@
+"""The floor pose of a camera from surveyed markers: find the markers' spots, identify them from a
+rough mount and the survey (stray blobs ignored), solve the pose (`cv2.solvePnPRansac`) and refine
+it (`cv2.solvePnPRefineLM`), then judge it by its residuals.
+
+Rough mount (x, y, height, yaw): the camera looks roughly straight down from (x, y, height) m;
+yaw (rad) is the direction of the image's +x axis on the floor, counter-clockwise from world +x.
+Identification tolerates MOUNT_TOLERANCE (0.3 m, 15 deg; 10 % in height).
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from calibration.camera_file import CalibrationError, CameraCalibration
+from calibration.markers import Marker, marker_array
+from calibration.projection import backproject_to_plane, camera_centre_m, project_points
+from calibration.spots import Spot, detect_spots, spot_array
+
+MIN_MARKERS = 4
+#: A pose whose reprojection rms (px) or worst residual (px) exceeds these is refused.
+MAX_RMS_PX = 1.0
+MAX_RESIDUAL_PX = 3.0
+#: At most this fraction of the identified markers may be left out as outliers.
+MAX_DROPPED_FRACTION = 0.2
+#: After the first pose, a spot within this distance (px) of a projected marker is that marker.
+ASSOCIATE_PX = 4.0
+#: Search of the identification around the rough mount: rotation (deg) and scale (height) range.
+MOUNT_TOLERANCE = {"position_m": 0.3, "yaw_deg": 15.0}
+_ROT_DEG = np.arange(-20.0, 20.01, 2.0)
+_SCALES = np.arange(0.85, 1.151, 0.05)
+
+
+@dataclass
+class FloorResult:
+    calibration: CameraCalibration
+    markers_used: list[str]
+    residuals_px: dict[str, float]
+    residuals_m: dict[str, float]
+    rms_px: float
+    rms_m: float
+    spots: list[Spot]
+    ignored_spots: int
+
+
+def mount_pose(cal: CameraCalibration, mount) -> CameraCalibration:
+    """`cal` with the pose of a camera looking straight down from mount (x, y, height, yaw)."""
+    x, y, height, yaw = (float(v) for v in mount)
+    c, s = math.cos(yaw), math.sin(yaw)
+    # rows: camera x (image +x on the floor), camera y (image +y), camera z (down)
+    r = np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+    t = -r @ np.array([x, y, height])
+    return cal.with_pose(cv2.Rodrigues(r)[0].reshape(3), t)
+
+
+def parse_mount(text: str, source: str = "--mount") -> tuple[float, float, float, float]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 4 or not all(math.isfinite(v) for v in vals) or vals[2] <= 0:
+        raise CalibrationError(
+            f"{source}: {text!r}: expected X,Y,HEIGHT,YAW (m, m, m > 0, rad), e.g. 2.5,4.0,3.2,1.571"
+        )
+    return vals  # type: ignore[return-value]
+
+
+def identify_markers(
+    rough: CameraCalibration, spots_px: np.ndarray, markers: tuple[Marker, ...]
+) -> list[tuple[int, int]]:
+    """(marker index, spot index) pairs: the rigid-plus-scale correction of the rough pose's floor
+    picture of the spots that puts most spots on surveyed markers (the others are strays)."""
+    if len(spots_px) == 0:
+        return []
+    q = backproject_to_plane(rough, spots_px, 0.0)
+    ok = np.all(np.isfinite(q), axis=1)
+    idx = np.nonzero(ok)[0]
+    q = q[ok]
+    m_xy = marker_array(markers)[:, :2]
+    c = camera_centre_m(rough)[:2]
+    reach = float(np.max(np.linalg.norm(q - c, axis=1))) * 1.2 + 0.6 if len(q) else 0.0
+    near = np.nonzero(np.linalg.norm(m_xy - c, axis=1) <= reach)[0]
+    if len(q) == 0 or len(near) == 0:
+        return []
+    mk = m_xy[near]
+    if len(m_xy) > 1:
+        d = np.linalg.norm(m_xy[:, None] - m_xy[None], axis=2) + np.eye(len(m_xy)) * 1e9
+        spacing = float(np.median(d.min(axis=1)))
+    else:
+        spacing = 1.0
+    gate = min(0.15, 0.35 * spacing)
+    reach_t = MOUNT_TOLERANCE["position_m"] * 1.5
+    best = (-1.0, None)
+    for rot in np.radians(_ROT_DEG):
+        cr, sr = math.cos(rot), math.sin(rot)
+        rmat = np.array([[cr, -sr], [sr, cr]])
+        for scale in _SCALES:
+            qq = c + scale * (q - c) @ rmat.T
+            diff = mk[None, :, :] - qq[:, None, :]  # (n, m, 2) candidate translations
+            cand = diff[np.linalg.norm(diff, axis=2) <= reach_t]
+            if len(cand) == 0:
+                continue
+            moved = qq[None, :, None, :] + cand[:, None, None, :]  # (T, n, 1, 2)
+            dist = np.linalg.norm(moved - mk[None, None, :, :], axis=3)  # (T, n, m)
+            nearest = dist.min(axis=2)
+            inl = nearest <= gate
+            score = inl.sum(axis=1) - 0.5 * np.where(inl, nearest / gate, 0).sum(axis=1) / len(q)
+            k = int(np.argmax(score))
+            if score[k] > best[0]:
+                best = (float(score[k]), (rmat, scale, cand[k]))
+    if best[1] is None:
+        return []
+    rmat, scale, t = best[1]
+    qq = c + scale * (q - c) @ rmat.T + t
+    dist = np.linalg.norm(qq[:, None] - mk[None], axis=2)
+    pairs = []
+    for i in range(len(qq)):
+        a = int(np.argmin(dist[i]))
+        if dist[i, a] <= gate and int(np.argmin(dist[:, a])) == i:
+            pairs.append((int(near[a]), int(idx[i])))
+    return pairs
+
+
+def _associate(
+    cal: CameraCalibration, spots_px: np.ndarray, xyz: np.ndarray
+) -> list[tuple[int, int]]:
+    """Mutual nearest (marker, spot) pairs within ASSOCIATE_PX of the projected markers."""
+    proj = project_points(cal, xyz)
+    d = np.linalg.norm(proj[:, None] - spots_px[None], axis=2)
+    pairs = []
+    for a in range(len(xyz)):
+        i = int(np.argmin(d[a]))
+        if d[a, i] <= ASSOCIATE_PX and int(np.argmin(d[:, i])) == a:
+            pairs.append((a, i))
+    return pairs
+
+
+def _solve(
+    cal: CameraCalibration, obj: np.ndarray, img: np.ndarray, guess: CameraCalibration | None
+):
+    k, dist = cal.camera_matrix, cal.dist_coeffs
+    if guess is not None and guess.has_pose:
+        rvec = np.asarray(guess.rvec, dtype=float).reshape(3, 1).copy()
+        tvec = np.asarray(guess.tvec, dtype=float).reshape(3, 1).copy()
+        ok, rvec, tvec = cv2.solvePnP(obj, img, k, dist, rvec, tvec, True, cv2.SOLVEPNP_ITERATIVE)
+    else:
+        ok, rvec, tvec = cv2.solvePnP(obj, img, k, dist, flags=cv2.SOLVEPNP_SQPNP)
+    if not ok:
+        return None
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-12)
+    rvec, tvec = cv2.solvePnPRefineLM(obj, img, k, dist, rvec, tvec, criteria)
+    return cal.with_pose(rvec, tvec)
+
+
+def calibrate_floor(
+    cal: CameraCalibration,
+    image: np.ndarray,
+    markers: tuple[Marker, ...],
+    *,
+    mount=None,
+    source: str = "<image>",
+    progress: Callable[[str], None] = lambda s: None,
+) -> FloorResult:
+    """Pose of `cal` (intrinsics kept) from an image of surveyed markers; CalibrationError when
+    fewer than MIN_MARKERS are identified or the residuals say the pose is wrong."""
+    if mount is not None:
+        rough = mount_pose(cal, mount)
+    elif cal.has_pose:
+        rough = cal  # re-calibration: the old pose is the rough guess
+    else:
+        raise CalibrationError(
+            f"{cal.source}: rvec: no pose to start from; give --mount X,Y,HEIGHT,YAW (the rig's "
+            f"cameras[].mount)"
+        )
+    spots = detect_spots(image)
+    spots_px = spot_array(spots)
+    progress(f"{source}: {len(spots)} bright spots")
+    xyz = marker_array(markers)
+    pairs = identify_markers(rough, spots_px, markers)
+    progress(f"{source}: {len(pairs)} spots identified from the rough mount")
+
+    def refuse_few(found: list[tuple[int, int]]):
+        ids = ", ".join(markers[a].id for a, _ in found) or "none"
+        raise CalibrationError(
+            f"{source}: {len(found)} marker(s) identified ({ids}), expected at least {MIN_MARKERS}: "
+            f"check --mount (within 0.3 m and 15 deg), the survey and that the markers are lit"
+        )
+
+    if len(pairs) < MIN_MARKERS:
+        refuse_few(pairs)
+    obj = xyz[[a for a, _ in pairs]]
+    img = spots_px[[i for _, i in pairs]]
+    ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+        obj,
+        img,
+        cal.camera_matrix,
+        cal.dist_coeffs,
+        reprojectionError=12.0,
+        iterationsCount=500,
+        flags=cv2.SOLVEPNP_SQPNP,
+    )
+    if not ok or inliers is None or len(inliers) < MIN_MARKERS:
+        refuse_few(pairs if inliers is None else [pairs[j] for j in inliers.ravel()])
+    est = _solve(cal, obj[inliers.ravel()], img[inliers.ravel()], cal.with_pose(rvec, tvec))
+    for _ in range(3):  # with a good pose every marker in view finds its spot
+        if est is None:
+            break
+        pairs = _associate(est, spots_px, xyz)
+        if len(pairs) < MIN_MARKERS:
+            refuse_few(pairs)
+        obj = xyz[[a for a, _ in pairs]]
+        img = spots_px[[i for _, i in pairs]]
+        est = _solve(cal, obj, img, est)
+    if est is None:
+        raise CalibrationError(f"{source}: solvePnP found no pose for {len(pairs)} markers")
+    # a stray reflection merged with a marker's spot pulls its centroid: leave out the few
+    # markers far off the others' pose (at most MAX_DROPPED_FRACTION), then refit
+    dropped: list[str] = []
+    for _ in range(len(pairs)):
+        obj = xyz[[a for a, _ in pairs]]
+        img = spots_px[[i for _, i in pairs]]
+        res = np.linalg.norm(project_points(est, obj) - img, axis=1)
+        worst = int(np.argmax(res))
+        if res[worst] <= MAX_RESIDUAL_PX or len(dropped) + 1 > MAX_DROPPED_FRACTION * len(pairs):
+            break
+        dropped.append(markers[pairs[worst][0]].id)
+        pairs = pairs[:worst] + pairs[worst + 1 :]
+        if len(pairs) < MIN_MARKERS:
+            refuse_few(pairs)
+        est = _solve(cal, xyz[[a for a, _ in pairs]], spots_px[[i for _, i in pairs]], est)
+    if dropped:
+        progress(f"{source}: left out {', '.join(dropped)} (residual > {MAX_RESIDUAL_PX:g} px)")
+    obj = xyz[[a for a, _ in pairs]]
+    img = spots_px[[i for _, i in pairs]]
+
+    proj = project_points(est, obj)
+    res_px = np.linalg.norm(proj - img, axis=1)
+    res_m = np.empty(len(obj))
+    for j, (p, z) in enumerate(zip(img, obj[:, 2])):
+        res_m[j] = np.linalg.norm(backproject_to_plane(est, p[None], float(z))[0] - obj[j, :2])
+    ids = [markers[a].id for a, _ in pairs]
+    rms_px = float(np.sqrt(np.mean(res_px**2)))
+    rms_m = float(np.sqrt(np.mean(res_m**2)))
+    worst = int(np.argmax(res_px))
+    if rms_px > MAX_RMS_PX or res_px[worst] > MAX_RESIDUAL_PX:
+        raise CalibrationError(
+            f"{source}: pose refused: reprojection rms {rms_px:.2f} px, worst {res_px[worst]:.2f} px "
+            f"at {ids[worst]}; expected rms <= {MAX_RMS_PX:g} px and every residual <= "
+            f"{MAX_RESIDUAL_PX:g} px (a marker misidentified or mis-surveyed, or wrong intrinsics)"
+        )
+    floor = {
+        "rms_px": round(rms_px, 4),
+        "rms_m": round(rms_m, 6),
+        "markers": len(ids),
+        "date": datetime.date.today().isoformat(),
+    }
+    return FloorResult(
+        calibration=est.with_pose(est.rvec, est.tvec, floor),
+        markers_used=ids,
+        residuals_px=dict(zip(ids, map(float, res_px))),
+        residuals_m=dict(zip(ids, map(float, res_m))),
+        rms_px=rms_px,
+        rms_m=rms_m,
+        spots=spots,
+        ignored_spots=len(spots) - len(ids),
+    )

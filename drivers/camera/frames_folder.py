@@ -1,0 +1,239 @@
+"""Frames on disk: a folder with `frames.jsonl` (one line per frame) and PNG images beside it.
+
+    {"camera": "cam-1", "t_s": 12.345, "file": "cam-1/000123.png"}
+
+`t_s` is the grab time on the executive's clock (seconds), `file` is relative to the folder.
+8-bit images are 8-bit PNGs, 16-bit images 16-bit PNGs (grayscale). The writer makes each PNG
+atomically (temp file + rename) and appends its index line only once the PNG exists, flushed, so
+a reader of a folder being recorded sees whole frames only. A last line without its newline is a
+line still being written and is skipped; any other bad line is an error naming file and line.
+
+Frames of different cameras whose t_s differ by less than half a frame period form a frame set
+(`frame_sets`): the views the localizer fuses.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from drivers.camera.frame import Frame
+from plans.fields import DataFileError
+
+FRAMES_INDEX = "frames.jsonl"
+#: Camera ids become folder names: letters, digits, '.', '_', '-', not starting with '.'.
+CAMERA_ID = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9._-]*$")
+_KEYS = ("camera", "t_s", "file")
+_OPTIONAL_KEYS = ("index",)
+
+
+class FramesError(DataFileError):
+    """A frames folder that cannot be read or written; one line naming file (and line)."""
+
+
+def check_camera_id(camera: str) -> str:
+    if not isinstance(camera, str) or not CAMERA_ID.match(camera):
+        raise FramesError(
+            f"camera id {camera!r}: expected letters, digits, '.', '_' or '-' (it names a folder)"
+        )
+    return camera
+
+
+def encode_png(image: np.ndarray, what: str) -> bytes:
+    """A 2-D uint8 or uint16 image as PNG bytes (16-bit PNG for uint16)."""
+    if image.ndim != 2 or image.dtype not in (np.uint8, np.uint16):
+        raise FramesError(
+            f"{what}: expected a 2-D uint8 or uint16 image, got {image.dtype} {image.shape}"
+        )
+    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise FramesError(f"{what}: OpenCV could not encode the image as PNG")
+    return buf.tobytes()
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write `data` so a reader sees no file or the whole file, never a torn one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+class FramesWriter:
+    """Appends frames to `folder` (created if missing; an existing index is continued).
+
+    A frame goes to `<camera>/<index:06d>.png`; when that file is already taken (a resumed
+    recording restarting its counters) the next free number of that camera is used instead.
+    Thread-safe: several grabbers may write into one folder.
+    """
+
+    def __init__(self, folder: str | os.PathLike):
+        self.folder = Path(folder)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self._index = open(self.folder / FRAMES_INDEX, "a", encoding="utf-8")
+        except OSError as exc:
+            raise FramesError(
+                f"{self.folder}: cannot write a frames folder ({exc.strerror})"
+            ) from None
+        self._lock = threading.Lock()
+        self._next: dict[str, int] = {}
+        self.count = 0
+
+    def _free_number(self, camera: str, wanted: int) -> int:
+        folder = self.folder / camera
+        if camera not in self._next:
+            taken = [int(p.stem) for p in folder.glob("*.png") if p.stem.isdigit()]
+            self._next[camera] = max(taken) + 1 if taken else 0
+        n = wanted if wanted >= self._next[camera] else self._next[camera]
+        self._next[camera] = n + 1
+        return n
+
+    def write(self, frame: Frame) -> Path:
+        """Write one frame (PNG, then its index line); returns the PNG's path."""
+        check_camera_id(frame.camera)
+        if not math.isfinite(frame.t_s):
+            raise FramesError(f"frame of {frame.camera}: t_s {frame.t_s} is not a finite time")
+        data = encode_png(frame.image, f"frame {frame.index} of {frame.camera}")
+        with self._lock:
+            if self._index.closed:
+                raise FramesError(f"{self.folder}: the frames writer is closed")
+            n = self._free_number(frame.camera, max(0, int(frame.index)))
+            rel = f"{frame.camera}/{n:06d}.png"
+            path = self.folder / rel
+            try:
+                write_bytes_atomic(path, data)
+                line = json.dumps({"camera": frame.camera, "t_s": float(frame.t_s), "file": rel})
+                self._index.write(line + "\n")
+                self._index.flush()
+            except OSError as exc:
+                raise FramesError(f"{path}: cannot write ({exc.strerror})") from None
+            self.count += 1
+            return path
+
+    def close(self) -> None:
+        with self._lock:
+            self._index.close()
+
+    def __enter__(self) -> FramesWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_frames_index(folder: str | os.PathLike) -> list[dict[str, Any]]:
+    """The validated index lines of a frames folder, in file order:
+    [{"camera": str, "t_s": float, "file": str}, ...]. Raises FramesError "FILE: line N: ..."."""
+    folder = Path(folder)
+    index = folder / FRAMES_INDEX
+    try:
+        text = index.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        what = "no such folder" if not folder.exists() else f"no {FRAMES_INDEX} in it"
+        raise FramesError(f"{folder}: {what}; expected a frames folder") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FramesError(f"{index}: cannot read ({exc})") from None
+    lines = text.split("\n")
+    torn = lines.pop()  # text after the last newline: a line still being written, or ""
+    entries = []
+    for n, line in enumerate(lines, start=1):
+        if line.strip():
+            entries.append(_entry(line, index, n, folder))
+    if torn.strip():
+        try:
+            entries.append(_entry(torn, index, len(lines) + 1, folder))
+        except FramesError:
+            pass
+    return entries
+
+
+def _entry(line: str, index: Path, n: int, folder: Path) -> dict[str, Any]:
+    where = f"{index}: line {n}"
+    try:
+        d = json.loads(line)
+    except json.JSONDecodeError as exc:
+        raise FramesError(f"{where}: not JSON ({exc.msg})") from None
+    if not isinstance(d, dict):
+        raise FramesError(f"{where}: expected an object with keys {list(_KEYS)}")
+    for key in d:
+        if key not in _KEYS + _OPTIONAL_KEYS:
+            raise FramesError(f"{where}: unknown key {key!r} (allowed: {', '.join(_KEYS)})")
+    for key in _KEYS:
+        if key not in d:
+            raise FramesError(f"{where}: missing key {key!r}")
+    camera, t_s, file = d["camera"], d["t_s"], d["file"]
+    if not isinstance(camera, str) or not CAMERA_ID.match(camera):
+        raise FramesError(f"{where}: camera: expected a camera id, got {camera!r}")
+    if isinstance(t_s, bool) or not isinstance(t_s, (int, float)) or not math.isfinite(t_s):
+        raise FramesError(f"{where}: t_s: expected a finite number of seconds, got {t_s!r}")
+    if (
+        not isinstance(file, str)
+        or not file
+        or Path(file).is_absolute()
+        or ".." in Path(file).parts
+    ):
+        raise FramesError(f"{where}: file: expected a path inside the folder, got {file!r}")
+    if not (folder / file).is_file():
+        raise FramesError(f"{where}: file: {file} does not exist in {folder}")
+    out: dict[str, Any] = {"camera": camera, "t_s": float(t_s), "file": file}
+    if "index" in d:
+        if isinstance(d["index"], bool) or not isinstance(d["index"], int):
+            raise FramesError(f"{where}: index: expected an integer, got {d['index']!r}")
+        out["index"] = d["index"]
+    return out
+
+
+def load_frame(folder: str | os.PathLike, entry: dict[str, Any]) -> Frame:
+    """The frame of an index entry: its PNG read as 8- or 16-bit grayscale."""
+    path = Path(folder) / entry["file"]
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise FramesError(f"{path}: cannot read it as an image")
+    if image.ndim == 3:
+        code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
+        image = cv2.cvtColor(image, code)
+    if image.dtype not in (np.uint8, np.uint16):
+        raise FramesError(f"{path}: expected an 8- or 16-bit image, got {image.dtype}")
+    index = entry.get("index")
+    if index is None:
+        stem = Path(entry["file"]).stem
+        index = int(stem) if stem.isdigit() else 0
+    return Frame(camera=entry["camera"], t_s=entry["t_s"], image=image, index=int(index))
+
+
+def frame_sets(entries: list[dict[str, Any]], period_s: float) -> list[dict[str, dict[str, Any]]]:
+    """Group index entries into frame sets, in time order: frames of different cameras whose
+    t_s differ by less than `period_s / 2` (every pair in a set). Each set maps camera -> entry;
+    a frame no other camera matches is a set of one."""
+    if not (period_s > 0 and math.isfinite(period_s)):
+        raise ValueError(f"period_s {period_s}: expected a positive frame period (s)")
+    half = 0.5 * period_s
+    sets: list[dict[str, dict[str, Any]]] = []
+    start_t = -math.inf
+    for e in sorted(entries, key=lambda e: e["t_s"]):
+        current = sets[-1] if sets else None
+        # The set's span from its first frame bounds every pairwise difference.
+        if current is not None and e["t_s"] - start_t < half and e["camera"] not in current:
+            current[e["camera"]] = e
+        else:
+            sets.append({e["camera"]: e})
+            start_t = e["t_s"]
+    return sets

@@ -1,0 +1,230 @@
+"""A camera read through OpenCV's `cv2.VideoCapture`: a device, a URL or a video file.
+
+`VideoCapture.read` blocks (a stalled USB camera, an IP camera that stops sending), so one
+reader thread per camera grabs, stamps and converts frames, and `read(timeout_s)` waits on a
+condition with a timeout. Each frame is stamped on the given clock right after `grab()` returns
+(before decoding), i.e. when the frame reached this computer.
+
+Live sources (devices, URLs) keep only the newest frame: a slow reader gets the latest view,
+never a stale backlog. A video file is read without dropping a frame (the thread waits until the
+previous frame is taken), as fast as the caller reads; its end is a CameraError.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from drivers.camera.frame import Frame
+from drivers.camera.source import CameraError, CameraTimeout, Clock
+
+#: Rig `settings` keys -> (CAP_PROP, conversion). exposure_us goes to CAP_PROP_EXPOSURE in the
+#: V4L2 unit (100 us, `exposure_time_absolute`) after switching auto exposure off (V4L2: 1 = manual).
+SETTINGS: dict[str, tuple[int, Any]] = {
+    "fps": (cv2.CAP_PROP_FPS, float),
+    "width": (cv2.CAP_PROP_FRAME_WIDTH, float),
+    "height": (cv2.CAP_PROP_FRAME_HEIGHT, float),
+    "exposure_us": (cv2.CAP_PROP_EXPOSURE, lambda us: float(us) / 100.0),
+    "gain": (cv2.CAP_PROP_GAIN, float),
+    "brightness": (cv2.CAP_PROP_BRIGHTNESS, float),
+    "contrast": (cv2.CAP_PROP_CONTRAST, float),
+    "buffer_size": (cv2.CAP_PROP_BUFFERSIZE, float),
+    "fourcc": (cv2.CAP_PROP_FOURCC, lambda s: float(cv2.VideoWriter_fourcc(*str(s)[:4]))),
+}
+MANUAL_EXPOSURE_V4L2 = 1.0
+#: Not a CAP_PROP: seconds from exposure to arrival (an IP camera's encode and transfer, measured
+#: e.g. with benchmarks/cameras.py), subtracted from every grab stamp.
+LATENCY_SETTING = "latency_s"
+
+# ffmpeg prints every refused connection on stderr; the CameraError says it in one line instead.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """A frame as 2-D grayscale (uint8 or uint16), whatever the backend delivered."""
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    elif image.ndim == 3:
+        image = cv2.cvtColor(
+            image, cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
+        )
+    if image.dtype not in (np.uint8, np.uint16):
+        image = np.clip(image, 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(image)
+
+
+def apply_settings(cap: cv2.VideoCapture, settings: dict[str, Any], where: str) -> tuple[str, ...]:
+    """Set each setting through CAP_PROP_*; returns the names the backend refused."""
+    refused = []
+    for key, value in settings.items():
+        if key == LATENCY_SETTING:
+            continue
+        if key not in SETTINGS:
+            known = ", ".join([*SETTINGS, LATENCY_SETTING])
+            raise CameraError(f"{where}: settings.{key}: unknown (known: {known})")
+        prop, convert = SETTINGS[key]
+        try:
+            v = convert(value)
+        except (TypeError, ValueError):
+            raise CameraError(f"{where}: settings.{key}: cannot use {value!r}") from None
+        if key == "exposure_us":
+            cap.set(cv2.CAP_PROP_AUTO_EXPOSURE, MANUAL_EXPOSURE_V4L2)
+        if not cap.set(prop, v):
+            refused.append(key)
+    return tuple(refused)
+
+
+class VideoSource:
+    """One `cv2.VideoCapture` with its reader thread; see the module doc. Use `open`."""
+
+    def __init__(
+        self,
+        cap: cv2.VideoCapture,
+        camera_id: str,
+        *,
+        live: bool,
+        clock: Clock,
+        where: str,
+        latency_s: float = 0.0,
+    ):
+        self.camera_id = camera_id
+        self.where = where
+        self.live = live
+        self.refused_settings: tuple[str, ...] = ()
+        self.latency_s = float(latency_s)
+        self._cap = cap
+        self._clock = clock
+        self._cond = threading.Condition()
+        self._frame: Frame | None = None
+        self._error: CameraError | None = None
+        self._closed = False
+        self._count = 0
+        self._thread = threading.Thread(target=self._run, name=f"camera-{camera_id}", daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def open(
+        cls,
+        target: int | str | Path,
+        camera_id: str,
+        *,
+        kind: str,
+        clock: Clock,
+        settings: dict[str, Any],
+        open_timeout_s: float,
+        description: str,
+    ) -> VideoSource:
+        where = f"camera {camera_id} ({description})"
+        ms = int(max(1.0, open_timeout_s * 1000.0))
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # no WARN on failure
+        try:
+            cap = cls._capture(target, kind, ms)
+        finally:
+            cv2.utils.logging.setLogLevel(level)
+        if not cap.isOpened():
+            cap.release()
+            raise CameraError(f"{where}: cannot be opened (OpenCV VideoCapture failed)")
+        try:
+            refused = apply_settings(cap, settings, where)
+        except CameraError:
+            cap.release()
+            raise
+        latency = settings.get(LATENCY_SETTING, 0.0)
+        if (
+            isinstance(latency, bool)
+            or not isinstance(latency, (int, float))
+            or not 0 <= latency < 10
+        ):
+            cap.release()
+            raise CameraError(f"{where}: settings.{LATENCY_SETTING}: expected seconds in [0, 10)")
+        source = cls(
+            cap, camera_id, live=kind != "video", clock=clock, where=where, latency_s=latency
+        )
+        source.refused_settings = refused
+        return source
+
+    @staticmethod
+    def _capture(target: int | str | Path, kind: str, timeout_ms: int) -> cv2.VideoCapture:
+        if kind == "url":
+            # ffmpeg's own timeouts keep opening and reading a dead URL bounded.
+            params = [
+                cv2.CAP_PROP_OPEN_TIMEOUT_MSEC,
+                timeout_ms,
+                cv2.CAP_PROP_READ_TIMEOUT_MSEC,
+                timeout_ms,
+            ]
+            return cv2.VideoCapture(str(target), cv2.CAP_FFMPEG, params)
+        if kind == "video":
+            return cv2.VideoCapture(str(target), cv2.CAP_FFMPEG)
+        return cv2.VideoCapture(target if isinstance(target, int) else str(target))
+
+    def _run(self) -> None:
+        cap, error = self._cap, None
+        try:
+            while True:
+                with self._cond:
+                    if not self.live:  # a file: never drop a frame
+                        self._cond.wait_for(lambda: self._frame is None or self._closed)
+                    if self._closed:
+                        break
+                ok = cap.grab()
+                t_s = self._clock() - self.latency_s
+                if ok:
+                    ok, image = cap.retrieve()
+                if not ok or image is None:
+                    what = (
+                        f"end of the video after {self._count} frames"
+                        if not self.live
+                        else f"the stream ended after {self._count} frames"
+                    )
+                    error = CameraError(f"{self.where}: {what}")
+                    break
+                frame = Frame(self.camera_id, t_s, to_gray(image), self._count)
+                with self._cond:
+                    self._frame = frame
+                    self._count += 1
+                    self._cond.notify_all()
+        except Exception as exc:  # noqa: BLE001 - an OpenCV failure becomes a dead camera
+            error = CameraError(f"{self.where}: {type(exc).__name__}: {exc}".splitlines()[0])
+        finally:
+            cap.release()
+            with self._cond:
+                self._error = error or CameraError(f"{self.where}: closed")
+                self._cond.notify_all()
+
+    def read(self, timeout_s: float) -> Frame:
+        with self._cond:
+            self._cond.wait_for(
+                lambda: self._frame is not None or self._error is not None or self._closed,
+                timeout_s,
+            )
+            if self._frame is not None:
+                frame, self._frame = self._frame, None
+                self._cond.notify_all()
+                return frame
+            if self._error is not None:
+                raise self._error
+            if self._closed:
+                raise CameraError(f"{self.where}: closed")
+            raise CameraTimeout(f"{self.where}: no frame within {timeout_s:g} s")
+
+    def close(self, join_timeout_s: float = 2.0) -> None:
+        """Stop the reader; the capture is released by the reader thread itself (never while it
+        is inside a blocking grab). A grab stuck in the driver is left to its daemon thread."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+        if threading.current_thread() is not self._thread:
+            self._thread.join(join_timeout_s)
+
+    def __enter__(self) -> VideoSource:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,281 @@
+"""Plan whenever a plan can be found: what a user would do when Algorithm 1 cannot step, done
+automatically and reported (issue 11).
+
+The paper's guarantee needs a modified object that holds every envelope; our default (object
+united with the robots' discs, grown by epsilon) is smaller, so an object path can pass where
+CLEAR then finds no step. `plan_push` therefore tries, in this order, until Algorithm 1 steps
+from t = 0 to 1:
+
+1. the defaults (the given clearance epsilon, form and seed);
+2. locally: the stretch of the object path around the place where Algorithm 1 got stuck is
+   planned again with more clearance (x 1.5, 2, 3, over a window of 1, 2, 4 m of path either
+   side) and spliced in; when Algorithm 1 then gets past the window but sticks further on, the
+   next stuck place is treated the same way (up to LOCAL_ROUNDS places);
+3. globally: other seeds, then larger clearances with several seeds, then smaller ones (for a
+   path the default clearance does not let through), then the grown form (Fig. 13(a));
+   together a superset of the grid a user would search by hand (GLOBAL_CLEARANCE_FACTORS x
+   GLOBAL_SEEDS).
+
+Every attempt is reported (`Found.attempts`). When all fail, the PlanningError (exit 3) names
+the place and the obstacle where Algorithm 1 got stuck last, or why no object path exists.
+Each attempt is deterministic (plans.seeded_ompl), so the whole search is too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon as ShapelyPolygon
+
+from plans.geometry import to_world
+from plans.micad import Micads
+from plans.modified import modified_object
+from plans.path import ObjectPath, PlanningError, plan_object_path, rotation_radius_m
+from plans.scene import Scene
+from plans.stepping import PushStep, StepBlocked, Stepper
+
+#: Clearance factors for the local re-planning, tried in order.
+LOCAL_FACTORS = (1.5, 2.0, 3.0)
+#: Half-widths (m of reference-point path) of the re-planned window, tried in order.
+LOCAL_WINDOWS_M = (1.0, 2.0, 4.0)
+#: How many stuck places the local re-planning fixes one after the other.
+LOCAL_ROUNDS = 4
+#: Extra seeds (added to the given one) of the global attempts.
+GLOBAL_SEEDS = (0, 1, 2, 3)
+#: Clearances of the global attempts, as factors of the given clearance (after the seeds).
+GLOBAL_CLEARANCE_FACTORS = (1.5, 2.0, 3.0, 0.5, 0.0)
+#: Smallest clearance step (m) when the given clearance is 0 (factors of 0 stay 0).
+MIN_CLEARANCE_STEP_M = 0.05
+
+
+@dataclass
+class Found:
+    """The object path Algorithm 1 stepped along, its steps, and how it was found."""
+
+    path: ObjectPath
+    stepper: Stepper
+    push: list[PushStep]
+    clearance_m: float
+    form: str
+    seed: int
+    strategy: str
+    attempts: list[str] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def plan_push(
+    scene: Scene,
+    micads: Micads,
+    *,
+    margin_m: float,
+    seed: int,
+    clearance_m: float,
+    form: str,
+    time_limit_s: float,
+    complete: bool = True,
+    log: Callable[[str], None] = lambda s: None,
+) -> Found:
+    """An object path and its Algorithm 1 steps (see the module docstring). With
+    `complete=False` only the defaults are tried and their error is raised as it is."""
+    timings = {"modified_object": 0.0, "path": 0.0, "algorithm1": 0.0}
+    attempts: list[str] = []
+    shapes: dict[tuple[float, str], ShapelyPolygon] = {}
+
+    def modified(eps: float, f: str) -> ShapelyPolygon:
+        if (eps, f) not in shapes:
+            t0 = time.perf_counter()
+            shapes[eps, f] = modified_object(scene, micads, clearance_m=eps, form=f)
+            timings["modified_object"] += time.perf_counter() - t0
+        return shapes[eps, f]
+
+    def object_path(sc: Scene, eps: float, f: str, s: int) -> ObjectPath:
+        shape = modified(eps, f)
+        t0 = time.perf_counter()
+        try:
+            return plan_object_path(sc, shape, seed=s, time_limit_s=time_limit_s)
+        finally:
+            timings["path"] += time.perf_counter() - t0
+
+    def steps(path: ObjectPath) -> tuple[Stepper, list[PushStep]]:
+        t0 = time.perf_counter()
+        try:
+            stepper = Stepper(scene, micads, path, margin_m)
+            return stepper, stepper.run(
+                progress=lambda t, n: (
+                    log(f"\rAlgorithm 1: step {n}, t = {t:.3f}") if n % 10 == 0 else None
+                )
+            )
+        finally:
+            timings["algorithm1"] += time.perf_counter() - t0
+
+    def found(path, stepper, push, eps, f, s, strategy) -> Found:
+        attempts.append(f"{strategy}: planned, {len(push)} steps")
+        return Found(path, stepper, push, eps, f, s, strategy, attempts, timings)
+
+    # 1. the defaults
+    label = f"defaults (clearance {clearance_m:g} m, form {form}, seed {seed})"
+    blocked: StepBlocked | None = None
+    last_error: PlanningError | None = None
+    path = None
+    try:
+        path = object_path(scene, clearance_m, form, seed)
+        stepper, push = steps(path)
+        return found(path, stepper, push, clearance_m, form, seed, label)
+    except PlanningError as exc:
+        if not complete:
+            raise
+        attempts.append(f"{label}: {exc}")
+        log(f"{label}: {exc}")
+        last_error = exc
+        blocked = exc if isinstance(exc, StepBlocked) else None
+
+    # 2. locally, more clearance where Algorithm 1 got stuck
+    current = path
+    rounds = 0
+    while blocked is not None and current is not None and rounds < LOCAL_ROUNDS:
+        rounds += 1
+        progressed = False
+        for factor in LOCAL_FACTORS:
+            eps = _more(clearance_m, factor)
+            for half_m in LOCAL_WINDOWS_M:
+                label = (
+                    f"local clearance {eps:g} m within {half_m:g} m of path around "
+                    f"({blocked.pose[0]:.2f}, {blocked.pose[1]:.2f})"
+                )
+                try:
+                    spliced, t_end = _replan_window(
+                        scene,
+                        current,
+                        blocked.t,
+                        half_m,
+                        lambda sc, eps=eps: object_path(sc, eps, form, seed),
+                    )
+                except PlanningError as exc:
+                    attempts.append(f"{label}: {exc}")
+                    continue
+                try:
+                    stepper, push = steps(spliced)
+                    return found(spliced, stepper, push, clearance_m, form, seed, label)
+                except StepBlocked as exc:
+                    attempts.append(f"{label}: {exc}")
+                    last_error = exc
+                    if exc.t > t_end:  # past the window: fix the next place on this path
+                        current, blocked, progressed = spliced, exc, True
+                        break
+            if progressed:
+                break
+        if not progressed:
+            break
+    if rounds:
+        log(f"local re-planning did not help ({rounds} place(s)); trying global re-planning")
+
+    # 3. globally: seeds, clearances, the grown form. When no object path was found at some
+    # clearance, larger ones of that form are skipped (a larger modified object passes less).
+    no_path = isinstance(last_error, PlanningError) and not isinstance(last_error, StepBlocked)
+    smaller = [f for f in GLOBAL_CLEARANCE_FACTORS if f < 1]
+    larger = [f for f in GLOBAL_CLEARANCE_FACTORS if f >= 1]
+    order = smaller + larger if no_path else larger + smaller
+    ladder = [] if no_path else [(clearance_m, form, seed + k) for k in GLOBAL_SEEDS[1:]]
+    for factor in order:
+        eps = _more(clearance_m, factor) if factor >= 1 else round(clearance_m * factor, 6)
+        ladder += [(eps, form, seed + k) for k in GLOBAL_SEEDS]
+    if no_path:
+        ladder += [(clearance_m, form, seed + k) for k in GLOBAL_SEEDS[1:]]
+    ladder += [(clearance_m, "grown", seed + k) for k in GLOBAL_SEEDS[:2]]
+    tried = {(clearance_m, form, seed)}
+    pathless: dict[str, float] = {form: clearance_m} if no_path else {}
+    for eps, f, s in ladder:
+        if (eps, f, s) in tried or eps > pathless.get(f, math.inf):
+            continue
+        tried.add((eps, f, s))
+        label = f"clearance {eps:g} m, form {f}, seed {s}"
+        try:
+            path = object_path(scene, eps, f, s)
+            stepper, push = steps(path)
+            return found(path, stepper, push, eps, f, s, label)
+        except PlanningError as exc:
+            attempts.append(f"{label}: {exc}")
+            log(f"{label}: {exc}")
+            if isinstance(exc, StepBlocked):
+                last_error = exc
+            else:
+                pathless[f] = min(pathless.get(f, math.inf), eps)
+    error = PlanningError(_why_not(scene, last_error, len(attempts), pathless))
+    error.attempts = attempts  # type: ignore[attr-defined]
+    raise error
+
+
+def _more(eps: float, factor: float) -> float:
+    """A larger clearance: eps x factor, at least MIN_CLEARANCE_STEP_M x (factor - 1) more."""
+    return round(max(eps * factor, eps + MIN_CLEARANCE_STEP_M * (factor - 1)), 6)
+
+
+def _replan_window(
+    scene: Scene,
+    path: ObjectPath,
+    t_stuck: float,
+    half_m: float,
+    plan: Callable[[Scene], ObjectPath],
+) -> tuple[ObjectPath, float]:
+    """`path` with the stretch of `half_m` metres (metric arc length) either side of t_stuck
+    planned again by `plan` (a scene whose start and goal are the stretch's ends); returns the
+    new path and the parameter where the re-planned stretch ends on it. Raises PlanningError
+    when the stretch cannot be re-planned (ends too close to obstacles for the new clearance,
+    or no path)."""
+    span = half_m / max(path.metric_length_m, 1e-12)
+    t_a, t_b = max(0.0, t_stuck - span), min(1.0, t_stuck + span)
+    a, b = path.pose(t_a), path.pose(t_b)
+    sub = plan(dataclasses.replace(scene, start=tuple(map(float, a)), goal=tuple(map(float, b))))
+    w, params = path.waypoints, path.params
+    middle = np.array(sub.waypoints)
+    # the planner may end the stretch a whole number of turns away from b: shift the rest alike
+    turns = middle[-1, 2] - b[2]
+    before = w[params < t_a]
+    after = w[params > t_b] + np.array([0.0, 0.0, turns])
+    spliced = ObjectPath.from_waypoints(
+        np.vstack([before, middle, after]), rotation_radius_m(scene)
+    )
+    # from_waypoints drops repeated waypoints: the stretch ends at the waypoint equal to its end
+    hits = np.flatnonzero(np.all(np.abs(spliced.waypoints - middle[-1]) < 1e-12, axis=1))
+    return spliced, float(spliced.params[hits[-1]]) if len(hits) else 1.0
+
+
+def _why_not(scene: Scene, error: PlanningError | None, n: int, pathless: dict[str, float]) -> str:
+    """One line: where and against which obstacle Algorithm 1 got stuck last, or the path
+    planner's reason."""
+    if isinstance(error, StepBlocked):
+        x, y, theta = error.pose
+        pts = to_world(error.pose, scene.object.array())
+        placed = ShapelyPolygon(pts)
+        near = "the workspace boundary"
+        xmin, ymin, xmax, ymax = scene.workspace
+        best = float(
+            min(
+                (pts[:, 0] - xmin).min(),
+                (xmax - pts[:, 0]).min(),
+                (pts[:, 1] - ymin).min(),
+                (ymax - pts[:, 1]).min(),
+            )
+        )
+        for o in scene.obstacles:
+            d = float(shapely.distance(placed, o.shape()))
+            if d < best:
+                best, near = d, f"obstacle {o.name!r}"
+        return (
+            f"{scene.source}: no plan found after {n} attempts (local and global re-planning, "
+            f"seeds, clearances, grown form): Algorithm 1 cannot step at object pose "
+            f"({x:.3f}, {y:.3f}, {theta:.3f}), {best:.3f} m from {near}: the robots' discs do "
+            f"not fit past {near} there"
+        )
+    reason = str(error) if error is not None else "no attempt"
+    smallest = ", ".join(f"{eps:g} m ({f})" for f, eps in sorted(pathless.items()))
+    return (
+        f"{scene.source}: no plan found after {n} attempts: no object path for the modified "
+        f"object even at clearance {smallest}, seeds included: {reason}"
+    )

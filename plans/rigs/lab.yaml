@@ -1,0 +1,26 @@
+# Simulated overhead IR rig of the `lab` scene (see plans/scenes/lab.yaml): cameras of
+# 1280x1024 px, a lens of 85 deg nominal (pinhole) horizontal field of view with barrel distortion
+# (98 x 80 deg through the distortion), looking down from about 3.2 m. The camera files are the
+# design poses; the simulated cameras differ from them by a small seeded calibration error.
+format: micad-rig/1
+led_height_m: 0.45
+robots:   # 5 IR LEDs on each robot's top, robot frame (m, x forward), all within 0.16 m
+  - {id: scout-1, leds: [[0.117, -0.02], [-0.075, 0.09], [0.034, 0.13], [-0.004, -0.159], [0.136, 0.084]]}
+  - {id: scout-2, leds: [[0.009, -0.104], [-0.046, 0.07], [-0.107, 0.03], [0.138, -0.039], [-0.117, -0.041]]}
+  - {id: scout-3, leds: [[0.091, 0.015], [-0.028, -0.082], [-0.081, 0.138], [-0.075, -0.136], [0.065, -0.144]]}
+cameras:
+  - id: cam-1
+    calibration: lab/cam-1.yaml
+    source: sim
+    mount: [2.05, 2.0, 3.18, 0.3142]   # x, y, height (m), yaw (rad) = 18 deg
+    settings: {fps: 15, exposure_us: 2000}
+  - id: cam-2
+    calibration: lab/cam-2.yaml
+    source: sim
+    mount: [6.35, 4.0, 3.22, 0.5411]   # x, y, height (m), yaw (rad) = 31 deg
+    settings: {fps: 15, exposure_us: 2000}
+  - id: cam-3
+    calibration: lab/cam-3.yaml
+    source: sim
+    mount: [10.4, 5.55, 3.2, 0.9425]   # x, y, height (m), yaw (rad) = 54 deg
+    settings: {fps: 15, exposure_us: 2000}

@@ -1,0 +1,622 @@
+"""Bright blobs in an IR camera image: sub-pixel LED centroids with shape checks.
+
+`detect_blobs(image)` finds the images of the robots' IR LEDs in one 8-bit or 16-bit grayscale
+frame and returns one `Blob` per LED with a background-subtracted, intensity-weighted sub-pixel
+centroid (pixel coordinates, OpenCV convention: the centre of pixel (0, 0) is (0.0, 0.0)).
+
+Speed matters (three 1280x1024 frames in a few ms), so the only full-image work is one pass
+taking each row's maximum; only the rows holding a bright pixel are thresholded, and the bright
+pixels (a few hundred) are grouped into spots by binning them into small cells. The background
+and noise level come from a sparse sample of the image, and all per-blob arithmetic runs in
+small windows, batched with numpy.
+
+Per blob:
+- the local background is the median of its window's border, subtracted before any moment;
+- the centroid of an unsaturated spot is the iterated Gaussian-windowed centroid (the window
+  follows the spot, so noise far from it does not pull it; the step is scaled by
+  1 + sigma_psf^2 / sigma_window^2, which makes it converge in one or two steps on a Gaussian
+  spot, and its fixed point is the centre of any symmetric spot);
+- a saturated spot uses its clipped core together with its unsaturated wings (plain weighted
+  centroid over both): the clipping is symmetric about the true centre, so the centroid stays
+  unbiased (the flux does not; the blob is flagged);
+- two LEDs merged into one component (elongated, two peaks with a dip between them) are split by
+  deblending with Gaussian models, or rejected when they cannot be;
+- size and shape checks reject what an LED cannot look like: area, elongation, PSF width and the
+  peak-to-flux ratio (a Gaussian-like spot has flux ~= 2 pi sigma^2 peak; a reflection off a
+  surface is flatter or larger).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+#: Sparse sample (every n-th row, every m-th pixel along it) for the image's background and noise.
+_SAMPLE_ROWS = 48
+_SAMPLE_COLS = 6
+#: Components up to this size (px, bounding box side) are measured in one batch of windows of
+#: half-width `_BATCH_HALF_PX` (an LED's spot; larger ones are measured one by one).
+_BATCH_BOX_PX = 9
+_BATCH_HALF_PX = 7
+#: Spots whose box centres lie closer than this (px), or whose boxes touch, are measured
+#: together (deblended): beyond it a neighbour's weight in the centroid window is negligible.
+_CROWD_PX = 9.0
+#: Bright pixels are grouped in cells of this size (px); touching cells form one group.
+_CELL_PX = 4
+#: More occupied cells than this: group by contours instead (cost grows as cells^2).
+_MAX_CELLS = 600
+#: Pixel integration adds 1/12 px^2 to a spot's variance per axis.
+_PIXEL_VAR = 1.0 / 12.0
+#: Steps of the windowed centroid (each is exact for a Gaussian spot; the rest is headroom).
+_STEPS = 2
+
+
+@dataclass(frozen=True)
+class Blob:
+    """One bright spot in an image (pixel units, image counts).
+
+    `flux` is the background-subtracted flux, `peak` the brightest background-subtracted value,
+    `sigma_px` the PSF width from the second moments (pixel integration removed), `elongation`
+    the ratio of the moments' principal axes (1 for a round spot), `sigma_xy_px` the centroid's
+    expected noise per axis (px) from the image noise. `merged` marks one of two spots split out
+    of one component. `rejected` is None for an accepted blob, else why it is not taken as an
+    LED (only returned with ``keep_rejected=True``).
+    """
+
+    x_px: float
+    y_px: float
+    flux: float
+    area_px: int
+    saturated: bool
+    peak: float = 0.0
+    sigma_px: float = 0.0
+    elongation: float = 1.0
+    merged: bool = False
+    sigma_xy_px: float = 0.0
+    rejected: str | None = None
+
+
+@dataclass(frozen=True)
+class BlobParams:
+    """Thresholds of the blob detector (pixels, image counts)."""
+
+    #: detection threshold: background + this many noise sigmas
+    snr_threshold: float = 7.0
+    #: least threshold above the background, in counts of an 8-bit image (x256 for 16-bit)
+    min_contrast_8bit: float = 6.0
+    min_area_px: int = 1
+    max_area_px: int = 900
+    #: PSF width (second-moment sigma, px) an LED spot can have
+    min_sigma_px: float = 0.45
+    max_sigma_px: float = 4.0
+    max_elongation: float = 1.6
+    #: a spot wider than this times the image's typical LED spot is a glint, not an LED
+    max_sigma_ratio: float = 1.8
+    #: flux / (2 pi sigma^2 peak): ~1 for a Gaussian-like spot
+    min_peak_ratio: float = 0.6
+    max_peak_ratio: float = 1.6
+    #: saturation level in image counts; None: the dtype's maximum
+    saturation: int | None = None
+
+
+DEFAULT_PARAMS = BlobParams()
+
+
+def background_level(image: np.ndarray) -> tuple[float, float]:
+    """(background, noise sigma) of an image in counts, from a sparse sample (median, MAD).
+
+    The noise is floored at one count (an 8-bit or noiseless image can have MAD 0)."""
+    # a few whole rows, sampled along them: few cache lines for many pixels
+    sample = image[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS].ravel()
+    bg = float(np.median(sample))
+    mad = float(np.median(np.abs(sample.astype(np.float32) - bg)))
+    return bg, max(1.4826 * mad, 1.0)
+
+
+def detect_blobs(
+    image: np.ndarray, params: BlobParams = DEFAULT_PARAMS, *, keep_rejected: bool = False
+) -> list[Blob]:
+    """The LED-like bright spots of a 2-D uint8 or uint16 image.
+
+    Rejected spots (too small or large, elongated, flat, cut by the border, ...) are left out
+    unless `keep_rejected`, in which case they come back with `rejected` saying why.
+    """
+    if not isinstance(image, np.ndarray) or image.ndim != 2:
+        raise ValueError(f"expected a 2-D grayscale image, got {getattr(image, 'shape', image)!r}")
+    if image.dtype not in (np.uint8, np.uint16):
+        raise ValueError(f"expected a uint8 or uint16 image, got {image.dtype}")
+    full = 255 if image.dtype == np.uint8 else 65535
+    sat = float(params.saturation if params.saturation is not None else full)
+    bg, noise = background_level(image)
+    contrast = params.min_contrast_8bit * (1.0 if full == 255 else 256.0)
+    thr = bg + max(params.snr_threshold * noise, contrast)
+    if thr >= sat:
+        return []
+    # the one full-image pass: each row's maximum; only the rows with a bright pixel are
+    # thresholded (spots cover a few rows each)
+    rows = np.flatnonzero(image.max(axis=1) > thr)
+    if len(rows) == 0:
+        return []
+    mask = cv2.compare(image[rows], thr, cv2.CMP_GT)
+    groups = _bright_groups(mask, rows)
+    if groups is None:  # a very bright image: fall back on contours grouped by distance
+        mask = cv2.compare(image, thr, cv2.CMP_GT)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        boxes = np.array([cv2.boundingRect(c) for c in contours], dtype=np.int64).reshape(-1, 4)
+        groups = [_union_box(boxes[g]) for g in _crowds(boxes)]
+    if not groups:
+        return []
+    boxes = np.array(groups, dtype=np.int64).reshape(-1, 4)
+    ctx = _Context(image, bg, noise, thr, sat, params, keep_rejected)
+    small = np.maximum(boxes[:, 2], boxes[:, 3]) <= _BATCH_BOX_PX
+    out: list[Blob] = []
+    later = list(boxes[~small])
+    if small.any():
+        blobs, rest = _measure_batch(ctx, boxes[small], _BATCH_HALF_PX)
+        out.extend(blobs)
+        later.extend(rest)
+    # the PSF width of this image, from its clean single spots, for deblending crowded ones
+    widths = [b.sigma_px for b in out if b.rejected is None]
+    psf = float(np.median(widths)) if widths else 1.2
+    for box in later:
+        out.extend(_measure_one(ctx, box, psf, len(widths) >= 3))
+    # an LED's spot is as wide as the optics make it: much wider ones are glints off surfaces
+    if len(widths) >= 3:
+        top = params.max_sigma_ratio * psf
+        out = [
+            b
+            if b.rejected is not None or b.merged or b.sigma_px <= top
+            else replace(b, rejected=f"PSF width {b.sigma_px:.2f} px > {top:.2f} (glint?)")
+            for b in out
+        ]
+        if not keep_rejected:
+            out = [b for b in out if b.rejected is None]
+    return out
+
+
+def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> list[tuple[int, int, int, int]] | None:
+    """Boxes (x, y, w, h) of the groups of above-threshold pixels, pixels less than about
+    `_CELL_PX` apart in one group (a spot, or spots whose wings overlap: a crowd to deblend).
+
+    `mask` holds the image rows `rows`. The bright pixels are few: they are binned into cells
+    of `_CELL_PX`, and touching cells joined, instead of tracing contours over the whole image.
+    None when there are too many."""
+    nz = cv2.findNonZero(mask)
+    if nz is None:
+        return []
+    xy = nz.reshape(-1, 2).astype(np.int64)
+    xy[:, 1] = rows[xy[:, 1]]
+    cols = mask.shape[1] // _CELL_PX + 2
+    cell = (xy[:, 1] // _CELL_PX) * cols + xy[:, 0] // _CELL_PX
+    ucell, inv = np.unique(cell, return_inverse=True)
+    if len(ucell) > _MAX_CELLS:
+        return None
+    cy, cx = ucell // cols, ucell % cols
+    near = (np.abs(cx[:, None] - cx[None, :]) <= 1) & (np.abs(cy[:, None] - cy[None, :]) <= 1)
+    labels = np.arange(len(ucell))
+    while True:  # propagate the smallest label through touching cells
+        new = np.where(near, labels[None, :], len(ucell)).min(axis=1)
+        if np.array_equal(new, labels):
+            break
+        labels = new
+    group = labels[inv]
+    order = np.argsort(group, kind="stable")
+    g, x, y = group[order], xy[order, 0], xy[order, 1]
+    starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    x0, x1 = np.minimum.reduceat(x, starts), np.maximum.reduceat(x, starts)
+    y0, y1 = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
+    return list(zip(x0, y0, x1 - x0 + 1, y1 - y0 + 1))
+
+
+def _union_box(boxes: np.ndarray) -> tuple[int, int, int, int]:
+    x0, y0 = boxes[:, 0].min(), boxes[:, 1].min()
+    x1, y1 = (boxes[:, 0] + boxes[:, 2]).max(), (boxes[:, 1] + boxes[:, 3]).max()
+    return int(x0), int(y0), int(x1 - x0), int(y1 - y0)
+
+
+def _crowds(boxes: np.ndarray) -> list[list[int]]:
+    """The components grouped into crowds: boxes that touch or whose centres lie closer than
+    `_CROWD_PX`, transitively (their spots' wings overlap, so they are deblended together)."""
+    n = len(boxes)
+    x0, y0 = boxes[:, 0], boxes[:, 1]
+    x1, y1 = x0 + boxes[:, 2], y0 + boxes[:, 3]
+    gap = np.maximum(
+        np.maximum(x0[:, None] - x1[None, :], x0[None, :] - x1[:, None]),
+        np.maximum(y0[:, None] - y1[None, :], y0[None, :] - y1[:, None]),
+    )
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    dist = np.hypot(cx[:, None] - cx[None, :], cy[:, None] - cy[None, :])
+    side = np.maximum(boxes[:, 2], boxes[:, 3])
+    reach = np.maximum(_CROWD_PX, side[:, None] + side[None, :])  # bright spots reach further
+    near = (gap < 1) | (dist < reach)
+    np.fill_diagonal(near, False)
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in zip(*np.nonzero(np.triu(near))):
+        parent[root(int(i))] = root(int(j))
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(root(i), []).append(i)
+    return list(groups.values())
+
+
+@dataclass
+class _Context:
+    image: np.ndarray
+    bg: float
+    noise: float
+    thr: float
+    sat: float
+    p: BlobParams
+    keep_rejected: bool
+
+    def keep(self, blob: Blob) -> list[Blob]:
+        return [blob] if blob.rejected is None or self.keep_rejected else []
+
+
+def _windows(image: np.ndarray, cx: np.ndarray, cy: np.ndarray, r: int):
+    """(n, 2r+1, 2r+1) float32 windows centred on (cx, cy) and whether each lies in the image."""
+    h, w = image.shape
+    off = np.arange(-r, r + 1)
+    rows = cy[:, None] + off[None, :]
+    cols = cx[:, None] + off[None, :]
+    inside = (cy - r >= 0) & (cy + r < h) & (cx - r >= 0) & (cx + r < w)
+    rows = np.minimum(np.maximum(rows, 0), h - 1)
+    cols = np.minimum(np.maximum(cols, 0), w - 1)
+    win = image[rows[:, :, None], cols[:, None, :]]
+    return win.astype(np.float32), inside
+
+
+def _border_median(win: np.ndarray) -> np.ndarray:
+    border = np.concatenate([win[:, 0, :], win[:, -1, :], win[:, 1:-1, 0], win[:, 1:-1, -1]], 1)
+    k = border.shape[1] // 2
+    return np.partition(border, k, axis=1)[:, k].astype(np.float32)
+
+
+def _measure_batch(ctx: _Context, boxes: np.ndarray, r: int) -> tuple[list[Blob], np.ndarray]:
+    """Lone spots, all at once, in (2r+1)^2 windows: iterated Gaussian-windowed centroids.
+
+    A saturated spot is measured the same way: its clipped core and its wings are symmetric
+    about its centre, which is still the fixed point of the windowed centroid (only the flux is
+    lost). Returns the blobs and the boxes left for one-by-one measurement (near the border, or
+    with more than one peak)."""
+    p = ctx.p
+    cx = boxes[:, 0] + boxes[:, 2] // 2
+    cy = boxes[:, 1] + boxes[:, 3] // 2
+    win, inside = _windows(ctx.image, cx, cy, r)
+    n = len(cx)
+    sat_px = win >= ctx.sat
+    nsat = sat_px.sum(axis=(1, 2))
+    bg = _border_median(win)
+    v = win - bg[:, None, None]
+    peak = v.reshape(n, -1).max(axis=1)
+    rest = [boxes[~inside]]
+    if not inside.all():
+        keep = np.flatnonzero(inside)
+        cx, cy, v, peak, boxes, nsat = (
+            cx[keep],
+            cy[keep],
+            v[keep],
+            peak[keep],
+            boxes[keep],
+            nsat[keep],
+        )
+        sat_px = sat_px[keep]
+        n = len(cx)
+    if n == 0:
+        return [], rest[0]
+    off = np.arange(-r, r + 1, dtype=np.float32)
+    area = (v > (ctx.thr - ctx.bg)).sum(axis=(1, 2))
+    total = np.maximum(v.reshape(n, -1).sum(axis=1), 1e-3)
+    # first guess of the spot's width from flux / peak (Gaussian: flux = 2 pi sigma^2 peak; for a
+    # saturated spot this is the width of its clipped profile, which is what the window must hold)
+    s0 = np.sqrt(
+        np.minimum(
+            np.maximum(total / (2 * math.pi * np.maximum(peak, 1e-3)) - _PIXEL_VAR, 0.3), 25.0
+        )
+    )
+    sw = 1.5 * s0  # the window's sigma: wide enough to be robust, narrow enough to cut noise
+    sw2 = (sw**2)[:, None]
+    gain = (1.0 + (s0**2 + _PIXEL_VAR) / sw**2)[:, None]
+    # start at the component's box centre (the brightest pixel of the window may be another's)
+    x = (boxes[:, 0] + (boxes[:, 2] - 1) / 2 - cx).astype(np.float32)[:, None]
+    y = (boxes[:, 1] + (boxes[:, 3] - 1) / 2 - cy).astype(np.float32)[:, None]
+    for it in range(_STEPS + 1):
+        dx = off[None, :] - x
+        dy = off[None, :] - y
+        gx = np.exp(-(dx**2) / (2 * sw2))
+        gy = np.exp(-(dy**2) / (2 * sw2))
+        mx = np.einsum("nyx,ny->nx", v, gy) * gx  # window-weighted column sums
+        my = np.einsum("nyx,nx->ny", v, gx) * gy
+        fw = np.maximum(mx.sum(axis=1, keepdims=True), 1e-3)
+        if it == _STEPS:
+            break
+        lim = r - 1.0
+        x = np.minimum(np.maximum(x + gain * (mx * dx).sum(axis=1, keepdims=True) / fw, -lim), lim)
+        y = np.minimum(np.maximum(y + gain * (my * dy).sum(axis=1, keepdims=True) / fw, -lim), lim)
+    vxx = (mx * dx * dx).sum(axis=1) / fw[:, 0]
+    vyy = (my * dy * dy).sum(axis=1) / fw[:, 0]
+    vxy = np.einsum("nyx,ny,nx->n", v, gy * dy, gx * dx) / fw[:, 0]
+    # the windowed variance of a Gaussian spot is s^2 sw^2 / (s^2 + sw^2): invert it for s^2
+    sw2 = sw2[:, 0]
+    cap = 0.95 * sw2
+    cxx = np.minimum(np.maximum(vxx, 1e-3), cap)
+    cyy = np.minimum(np.maximum(vyy, 1e-3), cap)
+    axx = cxx * sw2 / (sw2 - cxx)
+    ayy = cyy * sw2 / (sw2 - cyy)
+    axy = vxy * (axx / np.maximum(vxx, 1e-3) + ayy / np.maximum(vyy, 1e-3)) / 2
+    half_tr = (axx + ayy) / 2
+    rad = np.sqrt(np.maximum((axx - ayy) ** 2 / 4 + axy**2, 0.0))
+    elong = np.sqrt((half_tr + rad) / np.maximum(half_tr - rad, 1e-3))
+    sigma = np.sqrt(np.maximum(half_tr - _PIXEL_VAR, 1e-4))
+    fw = fw[:, 0]
+    flux = np.where(nsat > 0, total, fw * (1.0 + (sigma**2 + _PIXEL_VAR) / sw2))
+    ratio = flux / np.maximum(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
+    # centroid noise (px, per axis) of the windowed estimate under the image's background noise
+    g2 = (gx**2 * dx**2).sum(axis=1) * (gy**2).sum(axis=1)
+    sig_xy = gain[:, 0] * ctx.noise * np.sqrt(g2) / fw
+    # a clipped core hides the profile: allow for a slightly asymmetric PSF
+    sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
+    out: list[Blob] = []
+    x, y = x[:, 0], y[:, 0]
+    for i in range(n):
+        if elong[i] > p.max_elongation:
+            rest.append(boxes[i][None])  # two spots in one component? split one by one
+            continue
+        if nsat[i]:
+            why = _saturated_problem(p, int(area[i]), int(nsat[i]), float(elong[i]), sat_px[i])
+        else:
+            why = _shape_problem(p, int(area[i]), float(sigma[i]), float(elong[i]), float(ratio[i]))
+        out.extend(
+            ctx.keep(
+                Blob(
+                    x_px=float(cx[i] + x[i]),
+                    y_px=float(cy[i] + y[i]),
+                    flux=float(flux[i]),
+                    area_px=int(area[i]),
+                    saturated=bool(nsat[i]),
+                    peak=float(peak[i]),
+                    sigma_px=float(sigma[i]),
+                    elongation=float(elong[i]),
+                    sigma_xy_px=float(sig_xy[i]),
+                    rejected=why,
+                )
+            )
+        )
+    return out, np.concatenate(rest)
+
+
+def _saturated_problem(p: BlobParams, area: int, n_core: int, elong: float, core) -> str | None:
+    """Why a saturated spot (`n_core` clipped pixels, `core` their mask) is not an LED's image,
+    or None."""
+    if area > p.max_area_px:
+        return f"area {area} px > {p.max_area_px}"
+    # a core of a few pixels is ragged: only a larger one has a meaningful shape of its own
+    core_elong = _core_elongation(core) if n_core >= 8 else 1.0
+    if elong > p.max_elongation or core_elong > p.max_elongation + 0.4:
+        return f"saturated spot not round ({elong:.2f})"
+    return None
+
+
+def _shape_problem(p: BlobParams, area: int, sigma: float, elong: float, ratio: float):
+    """Why an unsaturated spot is not an LED's image, or None."""
+    if area < p.min_area_px:
+        return f"area {area} px < {p.min_area_px}"
+    if area > p.max_area_px:
+        return f"area {area} px > {p.max_area_px}"
+    if elong > p.max_elongation:
+        return f"elongated ({elong:.2f} > {p.max_elongation})"
+    if not p.min_sigma_px <= sigma <= p.max_sigma_px:
+        return f"PSF width {sigma:.2f} px outside [{p.min_sigma_px}, {p.max_sigma_px}]"
+    if not p.min_peak_ratio <= ratio <= p.max_peak_ratio:
+        return (
+            f"flux/peak {ratio:.2f} not that of an LED spot "
+            f"(expected {p.min_peak_ratio}..{p.max_peak_ratio})"
+        )
+    return None
+
+
+def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) -> list[Blob]:
+    """One component or crowd in a window fitted to it: wide spots, crowded or merged spots."""
+    p = ctx.p
+    x0, y0, w, h = (int(t) for t in box)
+    h_img, w_img = ctx.image.shape
+    if w * h > 4 * p.max_area_px:
+        return ctx.keep(_box_blob(x0, y0, w, h, "larger than an LED"))
+    pad = max(4, int(math.ceil(3 * psf)) + 1, max(w, h) // 2)
+    if x0 - pad < 0 or y0 - pad < 0 or x0 + w + pad > w_img or y0 + h + pad > h_img:
+        # an LED cut by the image border has a biased centroid; another camera may see it whole
+        return ctx.keep(_box_blob(x0, y0, w, h, "on the image border"))
+    ox, oy = x0 - pad, y0 - pad
+    win = ctx.image[oy : y0 + h + pad, ox : x0 + w + pad].astype(np.float32)
+    v = win - float(_border_median(win[None])[0])
+    core = win >= ctx.sat
+    above = v > (ctx.thr - ctx.bg)
+    area = int(above.sum())
+    if area > p.max_area_px:
+        return ctx.keep(_box_blob(x0, y0, w, h, f"area {area} px > {p.max_area_px}"))
+    n_core = int(core.sum())
+    if not n_core and psf_known:
+        # a few LED spots give flux / peak up to ~3 x 2 pi psf^2; a glint or streak far more
+        width = math.sqrt(max(float(v.sum()), 0.0) / (2 * math.pi * max(float(v.max()), 1e-3)))
+        if width > 1.25 * p.max_sigma_ratio * psf:
+            return ctx.keep(_box_blob(x0, y0, w, h, f"spread {width:.1f} px: a glint, not LEDs"))
+    cores: list[np.ndarray] = []
+    free = v
+    if n_core:
+        n_parts, labels = cv2.connectedComponents(core.astype(np.uint8), connectivity=8)
+        cores = [labels == k for k in range(1, n_parts)]
+        k = 2 * int(math.ceil(3 * psf)) + 1
+        near = cv2.dilate(
+            core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        )
+        free = np.where(near > 0, 0.0, v).astype(np.float32)
+    peaks = _separate_peaks(free, ctx.thr - ctx.bg)
+    if len(cores) + len(peaks) == 0:
+        return ctx.keep(_box_blob(x0, y0, w, h, "no peak"))
+    if len(cores) + len(peaks) >= 2:
+        return _split_crowd(ctx, v, cores, peaks, psf, ox, oy, area)
+    # core + wings: every pixel clearly above the noise, weighted by its value
+    m = cv2.moments(np.where(v > 3.0 * ctx.noise, v, 0.0).astype(np.float32))
+    if m["m00"] <= 0:
+        return ctx.keep(_box_blob(x0, y0, w, h, "no flux"))
+    mu20, mu02, mu11 = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]
+    half_tr = (mu20 + mu02) / 2
+    rad = math.sqrt(max((mu20 - mu02) ** 2 / 4 + mu11**2, 0.0))
+    elong = math.sqrt((half_tr + rad) / max(half_tr - rad, 1e-3))
+    sigma = math.sqrt(max(half_tr - _PIXEL_VAR, 1e-4))
+    peak = float(v.max())
+    flux = float(m["m00"])
+    if n_core:
+        why = _saturated_problem(p, area, n_core, elong, core)
+    else:
+        ratio = flux / max(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
+        why = _shape_problem(p, area, sigma, elong, ratio)
+    sig_xy = ctx.noise * math.sqrt(max(area, 1) * max(half_tr, 0.25)) / flux
+    x, y = m["m10"] / m["m00"], m["m01"] / m["m00"]
+    if not n_core:  # the windowed centroid is less noisy than the plain one
+        ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
+        x, y, _ = _windowed_centroid(v, xs, ys, x, y, min(max(sigma, 0.5), 4.0), steps=4)
+    return ctx.keep(
+        Blob(
+            x_px=ox + x,
+            y_px=oy + y,
+            flux=flux,
+            area_px=area,
+            saturated=bool(n_core),
+            peak=peak,
+            sigma_px=sigma,
+            elongation=elong,
+            # the clipped core hides the profile: allow for a slightly asymmetric PSF
+            sigma_xy_px=float(max(sig_xy, 0.015 if n_core else 0.0)),
+            rejected=why,
+        )
+    )
+
+
+def _box_blob(x0: int, y0: int, w: int, h: int, why: str) -> Blob:
+    return Blob(
+        x_px=x0 + (w - 1) / 2, y_px=y0 + (h - 1) / 2, flux=0.0, area_px=w * h, saturated=False,
+        rejected=why,
+    )  # fmt: skip
+
+
+def _core_elongation(core: np.ndarray) -> float:
+    ys, xs = np.nonzero(core)
+    if len(xs) < 3:
+        return 1.0
+    c = np.cov(np.vstack([xs, ys]).astype(np.float64)) + np.eye(2) * _PIXEL_VAR
+    ev = np.linalg.eigvalsh(c)
+    return float(math.sqrt(ev[1] / max(ev[0], 1e-9)))
+
+
+def _separate_peaks(v: np.ndarray, floor: float) -> list[tuple[int, int]]:
+    """(row, col) of the local maxima above `floor` that are separate spots: at least 2 px apart
+    with a dip of at least 15 % between each and the brightest one."""
+    dil = cv2.dilate(v, np.ones((3, 3), np.uint8))
+    cand = np.argwhere((v >= dil) & (v > floor))
+    if len(cand) < 2:
+        return [tuple(c) for c in cand]
+    cand = sorted((tuple(c) for c in cand), key=lambda c: -v[c])
+    kept = [cand[0]]
+    ts = np.linspace(0.0, 1.0, 11)
+    for c in cand[1:]:
+        k = min(kept, key=lambda k: math.hypot(c[0] - k[0], c[1] - k[1]))
+        if math.hypot(c[0] - k[0], c[1] - k[1]) < 2.0:
+            continue
+        line = v[
+            np.round(k[0] + ts * (c[0] - k[0])).astype(int),
+            np.round(k[1] + ts * (c[1] - k[1])).astype(int),
+        ]
+        if line.min() < 0.85 * v[c]:
+            kept.append(c)
+    return kept
+
+
+def _windowed_centroid(v, xs, ys, x, y, s, steps=3):
+    """Iterated Gaussian-windowed centroid of one spot of PSF width `s` (px) from (x, y)."""
+    sw2 = (1.5 * s) ** 2
+    gain = 1.0 + (s * s + _PIXEL_VAR) / sw2
+    for _ in range(steps):
+        wts = v * np.exp(-((xs - x) ** 2 + (ys - y) ** 2) / (2 * sw2))
+        fw = float(wts.sum())
+        if fw <= 0:
+            return x, y, 0.0
+        x += gain * (float((wts * xs).sum()) / fw - x)
+        y += gain * (float((wts * ys).sum()) / fw - y)
+    return x, y, fw * gain
+
+
+def _deblend(v: np.ndarray, peaks, psf: float):
+    """Split a component made of several LED spots of PSF width `psf` (px): each spot's centroid
+    is measured on the image minus Gaussian models of the others, a few times over.
+    [(x, y, flux, peak)] in window pixels, or None if a spot loses its flux."""
+    ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
+    s2 = psf * psf + _PIXEL_VAR
+    spots = [[float(c), float(r), float(v[r, c]) * 2 * math.pi * s2] for r, c in peaks]
+    for _ in range(4):
+        models = [
+            f / (2 * math.pi * s2) * np.exp(-((xs - x) ** 2 + (ys - y) ** 2) / (2 * s2))
+            for x, y, f in spots
+        ]
+        total = sum(models)
+        for k, (x, y, _f) in enumerate(spots):
+            x, y, f = _windowed_centroid(v - (total - models[k]), xs, ys, x, y, psf, steps=2)
+            if f <= 0:
+                return None
+            spots[k] = [x, y, f]
+    return [(x, y, f, f / (2 * math.pi * s2)) for x, y, f in spots]
+
+
+def _split_crowd(ctx: _Context, v, cores, peaks, psf: float, ox: int, oy: int, area: int):
+    """Several spots in one window: unsaturated ones deblended against Gaussian models of their
+    unsaturated neighbours, saturated ones at their core's centroid (a neighbour's wings shift
+    that a little). All are flagged merged, with a larger centroid noise."""
+    out: list[Blob] = []
+    parts = _deblend(v, peaks, psf) if peaks else []
+    if parts is None:
+        return []
+    for x, y, f, pk in parts:
+        sig = ctx.noise * 4.0 * math.pi * psf * psf / max(f, 1e-3) * 2.0
+        out.extend(
+            ctx.keep(
+                Blob(
+                    x_px=ox + x,
+                    y_px=oy + y,
+                    flux=f,
+                    area_px=area // (len(parts) + len(cores)),
+                    saturated=False,
+                    peak=pk,
+                    sigma_px=psf,
+                    merged=True,
+                    sigma_xy_px=float(max(sig, 0.05)),
+                )
+            )
+        )
+    for core in cores:
+        ys, xs = np.nonzero(core)
+        out.extend(
+            ctx.keep(
+                Blob(
+                    x_px=float(ox + xs.mean()),
+                    y_px=float(oy + ys.mean()),
+                    flux=float(v[ys, xs].sum()),
+                    area_px=len(xs),
+                    saturated=True,
+                    peak=float(v[ys, xs].max()),
+                    merged=True,
+                    sigma_xy_px=0.15,
+                    rejected=None if len(xs) >= 2 else "tiny saturated core beside another spot",
+                )
+            )
+        )
+    return out

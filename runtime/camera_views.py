@@ -1,0 +1,132 @@
+"""What the localizer saw, kept for review: camera images in the recording, frames on disk.
+
+`CameraViewLog` is the `LedLocalizer.on_result` hook of a run. For every frame set the
+localizer processed (that is, every time a fix was asked), it
+
+- logs each camera's image JPEG-encoded under `cameras/<camera id>/image` with the accepted
+  blobs, the rejected ones (strays) and the blobs matched to LEDs, on the step and time of the
+  request, and one `localizer/frame_sets` line with the fixes and refusals;
+- writes the frames losslessly to `RUN_DIR/frames/` (`frames.jsonl` + PNGs, the frames-folder
+  format of `drivers/camera/frames_folder.py`), so that `micad localize RIG RUN_DIR/frames`
+  replays them, e.g. after a better calibration.
+
+Encoding and writing take tens of milliseconds per frame set; they run on a worker thread so
+the executive's loop never waits for them. `close()` drains the queue.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from drivers.camera.frames_folder import FramesWriter
+
+log = logging.getLogger("micad.camera-views")
+
+#: JPEG quality of the images in the recording (the lossless frames are on disk).
+JPEG_QUALITY = 85
+#: At most this many frame sets wait for the worker; past it the oldest views are not recorded
+#: (the run never blocks on its own bookkeeping), and the drop is logged.
+MAX_QUEUED = 16
+
+
+def to_8bit(image: np.ndarray) -> np.ndarray:
+    """An 8-bit copy for viewing: 16-bit images scaled so their brightest pixel is white."""
+    if image.dtype == np.uint8:
+        return image
+    top = float(image.max()) if image.size else 0.0
+    scale = 255.0 / top if top > 0 else 0.0
+    return np.clip(image.astype(np.float32) * scale, 0, 255).astype(np.uint8)
+
+
+def summarise(result: Any) -> dict[str, Any]:
+    """Plain values of a `FrameSetResult` for the recording's text log."""
+    return {
+        "t_s": round(result.t_s, 4),
+        "cameras": sorted(result.views),
+        "missing": dict(result.missing),
+        "refused": list(result.refused),
+        "fixes": {
+            rid: {
+                "x_m": round(f.x_m, 5),
+                "y_m": round(f.y_m, 5),
+                "heading_rad": round(f.heading_rad, 5),
+                "bound_m": round(f.bound_m, 5),
+                "leds": f.leds_used,
+                "cameras": list(f.cameras_used),
+            }
+            for rid, f in sorted(result.fixes.items())
+        },
+    }
+
+
+class CameraViewLog:
+    """Records frame sets to `recorder` and writes their frames into `frames_dir`."""
+
+    def __init__(self, recorder: Any, frames_dir: str | Path):
+        self.recorder = recorder
+        self.frames_dir = Path(frames_dir)
+        self._writer: FramesWriter | None = None
+        self._queue: queue.Queue = queue.Queue(maxsize=MAX_QUEUED)
+        self._thread = threading.Thread(target=self._work, name="camera-views", daemon=True)
+        self._thread.start()
+        self.recorded = 0
+        self.dropped = 0
+
+    def __call__(self, result: Any) -> None:
+        """The localizer's hook (on the executive's loop): queue the set, never wait."""
+        item = (result, self.recorder.time_s(), self.recorder.step)
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+            log.warning("camera views: worker behind, frame set at %.3f s not recorded", result.t_s)
+
+    def close(self) -> None:
+        """Record what is queued, then stop the worker."""
+        self._queue.put(None)
+        self._thread.join()
+        if self._writer is not None:
+            self._writer.close()
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                self._record(*item)
+            except Exception:  # bookkeeping must never take the run down
+                log.exception("camera views: could not record a frame set")
+
+    def _record(self, result: Any, time_s: float, step: int) -> None:
+        if self._writer is None:
+            self._writer = FramesWriter(self.frames_dir)
+        for camera_id, view in sorted(result.views.items()):
+            self._writer.write(view.frame)
+            ok, jpeg = cv2.imencode(
+                ".jpg", to_8bit(view.frame.image), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
+            )
+            if not ok:
+                continue
+            accepted = [b for b in view.blobs if b.rejected is None]
+            rejected = [b for b in view.blobs if b.rejected is not None]
+            leds = [(view.blobs[m.blob_index], m) for m in view.matched]
+            self.recorder.log_camera_view(
+                camera_id,
+                jpeg=jpeg.tobytes(),
+                blobs_px=np.array([(b.x_px, b.y_px) for b in accepted], dtype=float),
+                rejected_px=np.array([(b.x_px, b.y_px) for b in rejected], dtype=float),
+                leds_px=np.array([(b.x_px, b.y_px) for b, _ in leds], dtype=float),
+                led_labels=[f"{m.robot_id}:{m.led_index}" for _, m in leds],
+                time_s=time_s,
+                step=step,
+            )
+        self.recorder.log_localization(summarise(result), time_s=time_s, step=step)
+        self.recorded += 1

@@ -1,0 +1,120 @@
+"""Closing the loop: the IR-LED localizer a run asks for fixes, built from a rig.
+
+Which rig: `--rig`, else the fleet file's `rig:` key, else (simulated runs only) the rig shipped
+for the plan's scene (`plans/rigs/<scene>.yaml`). Simulated robots get simulated cameras
+(`drivers/sim/ir_camera.py`) rendering the simulator's world; real robots get the rig's camera
+sources (`drivers/camera/source.py`). Either way the localizer only ever sees images.
+
+`build_closed_loop` returns the localizer together with the hook that records what the cameras
+saw (`runtime/camera_views.py`); `ClosedLoop.close()` stops both.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+RIGS_DIR = Path(__file__).resolve().parents[1] / "plans" / "rigs"
+
+
+def shipped_rig(scene_name: str) -> Path | None:
+    """The simulated rig shipped for an example scene, if there is one."""
+    path = RIGS_DIR / f"{scene_name}.yaml"
+    return path if path.is_file() else None
+
+
+def rig_for_run(plan: Any, fleet: Any, rig_path: str | Path | None) -> Path | None:
+    """The rig a run closes its loop with (see the module docstring), or None."""
+    if rig_path is not None:
+        return Path(rig_path)
+    if getattr(fleet, "rig_path", None) is not None:
+        return Path(fleet.rig_path)
+    if fleet.is_sim:
+        return shipped_rig(plan.scene.name)
+    return None
+
+
+@dataclass
+class ClosedLoop:
+    """The localizer of a run and the camera-view recorder feeding on it."""
+
+    localizer: Any  # runtime.led_localizer.LedLocalizer
+    views: Any  # runtime.camera_views.CameraViewLog | None
+    rig_path: Path
+
+    async def fix(self, robot_id: str, since_s: float):
+        return await self.localizer.fix(robot_id, since_s)
+
+    def close(self) -> None:
+        try:
+            self.localizer.close()
+        finally:
+            if self.views is not None:
+                self.views.close()
+
+
+def build_closed_loop(
+    plan: Any,
+    fleet: Any,
+    sim: Any,
+    rig_path: str | Path,
+    *,
+    recorder: Any = None,
+    frames_dir: str | Path | None = None,
+    seed: int = 0,
+    clock: Callable[[], float] = time.monotonic,
+) -> ClosedLoop:
+    """The localizer over the rig's cameras: simulated ones on `sim` (a running
+    `SimulatedFleet`), else the rig's sources. Bad rig or camera: a one-line error (exit 2)."""
+    from calibration.rig import load_rig
+    from runtime.camera_views import CameraViewLog
+    from runtime.led_localizer import LedLocalizer
+
+    rig = load_rig(rig_path)  # RigError: one line naming the file and key
+    missing = [rid for rid in fleet.ids if rid not in {p.robot_id for p in rig.patterns}]
+    if missing:
+        from calibration.rig import RigError
+
+        raise RigError(
+            f"{rig.source}: robots: no LED pattern for {', '.join(missing)} of the fleet"
+        )
+    if sim is not None:
+        from drivers.sim.ir_camera import SimCameraFactory
+
+        factory = SimCameraFactory(sim, rig, plan.scene, seed=seed, robot_ids=fleet.ids)
+        sources = [factory.open(cam.id, clock) for cam in rig.cameras]
+    else:
+        from drivers.camera.source import open_camera
+
+        sources = []
+        try:
+            for cam in rig.cameras:
+                sources.append(
+                    open_camera(
+                        cam.source,
+                        cam.id,
+                        clock=clock,
+                        settings=cam.settings,
+                        base_dir=Path(rig.source).parent,
+                    )
+                )
+        except BaseException:
+            for s in sources:
+                s.close()
+            raise
+    views = (
+        CameraViewLog(recorder, frames_dir)
+        if recorder is not None and frames_dir is not None
+        else None
+    )
+    localizer = LedLocalizer(
+        rig,
+        sources,
+        clock=clock,
+        fix_timeout_s=fleet.gating.fix_timeout_s,
+        on_result=views,
+    )
+    return ClosedLoop(localizer, views, Path(rig_path))

@@ -1,0 +1,211 @@
+"""`micad calibrate intrinsics|floor|check`: the camera calibration routine (docs/calibration.md).
+
+Progress goes to stderr, results to stdout (`--json`: one JSON object). Bad input: one line and
+exit 2, nothing written; `check` exits 1 when two cameras disagree past the threshold.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from calibration.boards import parse_board
+from calibration.camera_file import CalibrationError, load_camera, save_camera
+from calibration.check import CHECK_THRESHOLD_M, check_rig
+from calibration.floor import calibrate_floor, parse_mount
+from calibration.images import expand_images, load_gray
+from calibration.intrinsics import calibrate_intrinsics
+from calibration.markers import load_markers
+from calibration.rig import load_rig
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "calibrate",
+        help="calibrate cameras: intrinsics from board views, floor pose from markers, rig check",
+        description="The camera calibration routine: `intrinsics` (lens and focal length from "
+        "views of a board), `floor` (where the camera hangs, from surveyed floor markers), "
+        "`check` (do overlapping cameras agree). See docs/calibration.md.",
+    )
+    sub = p.add_subparsers(dest="calibrate_command", metavar="STEP")
+
+    pi = sub.add_parser("intrinsics", help="camera matrix and distortion from board views")
+    pi.add_argument("images", nargs="+", metavar="IMAGES", help="board views (files or folders)")
+    pi.add_argument(
+        "--board",
+        required=True,
+        help="chessboard:COLSxROWS:SQUARE_M (inner corners) or acircles:COLSxROWS:SPACING_M",
+    )
+    pi.add_argument("--camera", required=True, metavar="ID", help="camera id written to the file")
+    pi.add_argument(
+        "-o", "--output", required=True, metavar="CAM.yaml", help="camera file to write"
+    )
+    pi.add_argument("--report", metavar="PNG", help="also draw coverage, per-view rms, distortion")
+    pi.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    pi.set_defaults(handler=run_intrinsics)
+
+    pf = sub.add_parser("floor", help="camera pose from an image of surveyed floor markers")
+    pf.add_argument("camera_file", metavar="CAM.yaml", help="camera file with intrinsics")
+    pf.add_argument(
+        "--markers", required=True, metavar="MARKERS.yaml", help="micad-markers/1 survey"
+    )
+    pf.add_argument("--image", required=True, metavar="IMG", help="IR image of the markers")
+    pf.add_argument(
+        "--mount",
+        metavar="X,Y,H,YAW",
+        help="rough mounting (m, m, m, rad; +-0.3 m, +-15 deg): the rig's cameras[].mount; "
+        "default: the pose already in CAM.yaml",
+    )
+    pf.add_argument("-o", "--output", metavar="OUT.yaml", help="write here (default: CAM.yaml)")
+    pf.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    pf.set_defaults(handler=run_floor)
+
+    pc = sub.add_parser("check", help="do overlapping cameras see the markers at the same place")
+    pc.add_argument("rig", metavar="RIG.yaml", help="micad-rig/1 file (cameras with poses)")
+    pc.add_argument(
+        "--images", required=True, metavar="DIR", help="one image per camera: DIR/<id>.png"
+    )
+    pc.add_argument("--markers", metavar="MARKERS.yaml", help="survey: identify markers by id")
+    pc.add_argument(
+        "--threshold-mm",
+        type=float,
+        default=CHECK_THRESHOLD_M * 1000,
+        help=f"fail past this rms disagreement per camera pair (default {CHECK_THRESHOLD_M * 1000:g} mm)",
+    )
+    pc.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    pc.set_defaults(handler=run_check)
+
+
+def run_intrinsics(args: argparse.Namespace) -> int:
+    board = parse_board(args.board)
+    files = expand_images(args.images)
+    res = calibrate_intrinsics(files, board, args.camera, progress=_progress)
+    for w in res.warnings:
+        _progress(f"warning: {w}")
+    save_camera(res.calibration, args.output)
+    if args.report:
+        from calibration.report import save_report
+
+        save_report(res, args.report)
+    cal = res.calibration
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "camera": cal.camera,
+                    "image_size": list(cal.image_size),
+                    "camera_matrix": cal.camera_matrix.tolist(),
+                    "dist_coeffs": cal.dist_coeffs.tolist(),
+                    "rms_px": res.rms_px,
+                    "views_used": len(res.views_used),
+                    "views_rejected": res.views_rejected,
+                }
+            )
+        )
+        return 0
+    k, d = cal.camera_matrix, cal.dist_coeffs
+    print(f"camera {cal.camera}: {cal.image_size[0]}x{cal.image_size[1]} px, board {board.spec}")
+    print(f"  fx {k[0, 0]:.3f}  fy {k[1, 1]:.3f}  cx {k[0, 2]:.3f}  cy {k[1, 2]:.3f}  (px)")
+    print(f"  k1 {d[0]:+.5f}  k2 {d[1]:+.5f}  p1 {d[2]:+.6f}  p2 {d[3]:+.6f}  k3 {d[4]:+.5f}")
+    print(f"  rms {res.rms_px:.3f} px over {len(res.views_used)} views")
+    for r in res.views_rejected:
+        print(f"  rejected {r['file']}: {r['why']}")
+    for w in res.warnings:
+        print(f"  warning: {w}")
+    print(f"wrote {args.output}" + (f" and {args.report}" if args.report else ""))
+    return 0
+
+
+def run_floor(args: argparse.Namespace) -> int:
+    cal = load_camera(args.camera_file)
+    markers = load_markers(args.markers)
+    mount = parse_mount(args.mount) if args.mount else None
+    image = load_gray(args.image)
+    if (image.shape[1], image.shape[0]) != tuple(cal.image_size):
+        raise CalibrationError(
+            f"{args.image}: image is {image.shape[1]}x{image.shape[0]} px, expected "
+            f"{cal.image_size[0]}x{cal.image_size[1]} (the size in {args.camera_file})"
+        )
+    res = calibrate_floor(cal, image, markers, mount=mount, source=args.image, progress=_progress)
+    out = args.output or args.camera_file
+    save_camera(res.calibration, out)
+    c = res.calibration
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "camera": c.camera,
+                    "rvec": c.rvec.tolist(),
+                    "tvec": c.tvec.tolist(),
+                    "rms_px": res.rms_px,
+                    "rms_m": res.rms_m,
+                    "markers_used": res.markers_used,
+                    "residuals_m": res.residuals_m,
+                }
+            )
+        )
+        return 0
+    print(
+        f"camera {c.camera}: pose from {len(res.markers_used)} markers "
+        f"({res.ignored_spots} other spots ignored)"
+    )
+    print(f"  rvec {c.rvec.round(6).tolist()}  tvec {c.tvec.round(4).tolist()} m")
+    print(f"  {'marker':<10} {'px':>7} {'mm':>7}")
+    for mid in res.markers_used:
+        print(f"  {mid:<10} {res.residuals_px[mid]:7.3f} {res.residuals_m[mid] * 1000:7.2f}")
+    print(f"  rms {res.rms_px:.3f} px, {res.rms_m * 1000:.2f} mm")
+    print(f"wrote {out}")
+    return 0
+
+
+def run_check(args: argparse.Namespace) -> int:
+    rig = load_rig(args.rig, require_pose=True)
+    markers = load_markers(args.markers) if args.markers else None
+    if not args.threshold_mm > 0:
+        raise CalibrationError(f"--threshold-mm: expected a number > 0, got {args.threshold_mm}")
+    res = check_rig(
+        rig, args.images, markers, threshold_m=args.threshold_mm / 1000, progress=_progress
+    )
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "ok": res.ok,
+                    "threshold_m": res.threshold_m,
+                    "pairs": [
+                        {
+                            "cameras": list(p.cameras),
+                            "markers": p.markers,
+                            "rms_m": p.rms_m,
+                            "max_m": p.max_m,
+                            "ok": p.ok,
+                        }
+                        for p in res.pairs
+                    ],
+                    "survey_rms_m": res.survey_rms_m,
+                }
+            )
+        )
+    else:
+        print(
+            f"rig {args.rig}: {len(rig.cameras)} cameras, threshold {res.threshold_m * 1000:g} mm rms"
+        )
+        for p in res.pairs:
+            pair = f"{p.cameras[0]} / {p.cameras[1]}"
+            if not p.markers:
+                print(f"  {pair:<24} no shared markers")
+                continue
+            verdict = "ok" if p.ok else "DISAGREE"
+            print(
+                f"  {pair:<24} {p.markers:3d} shared markers  rms {p.rms_m * 1000:6.2f} mm  "
+                f"max {p.max_m * 1000:6.2f} mm  {verdict}"
+            )
+        for cid, e in res.survey_rms_m.items():
+            print(f"  {cid} vs survey: rms {e * 1000:.2f} mm")
+        print("ok" if res.ok else "FAILED: recalibrate the floor pose of the cameras that disagree")
+    return 0 if res.ok else 1

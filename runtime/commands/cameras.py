@@ -1,0 +1,479 @@
+"""`micad cameras preview|record|render`: look through a rig's cameras, record them, or render
+a simulated calibration set.
+
+    micad cameras preview RIG.yaml [-o DIR] [--scene SCENE.yaml] [--plan PLAN.yaml]
+    micad cameras record RIG.yaml --seconds S -o DIR [--scene SCENE.yaml]
+    micad cameras render SCENE.yaml RIG.yaml --calibration-set -o DIR [--seed N] [--views N]
+
+Cameras whose rig source is `sim` need a simulated world: `--scene` starts one here (three
+Scouts standing at the scene's starts), or run `micad sim SCENE --cameras RIG.yaml` elsewhere and
+put the http URLs it prints in the rig as the sources.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import threading
+import time
+from contextlib import ExitStack
+from pathlib import Path
+
+import cv2
+import numpy as np
+from shapely.geometry import Polygon as ShapelyPolygon
+
+from runtime import arguments
+
+SIM_HINT = (
+    "cameras with source 'sim' need a simulated world: give --scene SCENE.yaml, or run "
+    "`micad sim SCENE --cameras RIG.yaml` and use the URLs it prints as the sources"
+)
+#: BGR colours of camera 1, 2, 3, ... on the floor map (then repeated).
+CAMERA_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210), (170, 60, 170), (20, 150, 200))
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "cameras",
+        help="preview or record a rig's overhead cameras; render a simulated calibration set",
+        description="Work with the overhead IR cameras of a rig file (micad-rig/1). Cameras "
+        "whose source is 'sim' are simulated: give --scene to start a simulated world here "
+        "(three Scouts standing at the scene's starts), or run `micad sim SCENE --cameras "
+        "RIG.yaml` and use the http URLs it prints as the rig's sources.",
+    )
+    sub = p.add_subparsers(dest="cameras_command", metavar="ACTION", required=True)
+
+    def common(sp):
+        sp.add_argument("rig", metavar="RIG.yaml", help="micad-rig/1 file")
+        sp.add_argument(
+            "--scene",
+            metavar="SCENE.yaml",
+            help="simulate the world of this scene for 'sim' cameras (and draw it on the map)",
+        )
+        sp.add_argument(
+            "--seed", type=arguments.seed, default=0, help="seed of the simulation (default 0)"
+        )
+        sp.add_argument(
+            "--timeout",
+            type=arguments.positive_float,
+            default=3.0,
+            metavar="S",
+            help="give up on a camera that sends no frame for S seconds (default 3)",
+        )
+
+    pv = sub.add_parser(
+        "preview",
+        help="one frame per camera with its bright blobs marked, and a floor map of the rig",
+        description="Grab one frame from every camera and write DIR/<camera>.png (the frame, "
+        "brightened for the eye, with each detected blob circled: green = LED-like, orange = "
+        "rejected, with why) and DIR/rig-map.png (the scene, each camera's footprint on the "
+        "LED plane, their overlaps).",
+    )
+    common(pv)
+    pv.add_argument(
+        "-o",
+        "--output",
+        default="camera-preview",
+        metavar="DIR",
+        help="output folder (default camera-preview)",
+    )
+    pv.add_argument(
+        "--plan", metavar="PLAN.yaml", help="also mark the plan's robot targets on the map"
+    )
+    pv.add_argument("--no-frames", action="store_true", help="only draw the floor map")
+    pv.set_defaults(handler=run_preview)
+
+    pr = sub.add_parser(
+        "record",
+        help="record every camera for S seconds into a frames folder",
+        description="Read every camera for SECONDS and write a frames folder (DIR/frames.jsonl "
+        "and the PNGs beside it) that `micad localize` replays.",
+    )
+    common(pr)
+    pr.add_argument("--seconds", type=arguments.positive_float, required=True, metavar="S")
+    pr.add_argument("-o", "--output", required=True, metavar="DIR", help="frames folder to write")
+    pr.set_defaults(handler=run_record)
+
+    pn = sub.add_parser(
+        "render",
+        help="render a simulated calibration set (board views, floor-marker images, survey)",
+        description="Render what the calibration routine needs, with no hardware: board views "
+        "per camera, an IR image of the floor markers per camera and the markers' survey "
+        "(the rig's calibration files are the true cameras). Then run `micad calibrate "
+        "intrinsics`, `floor` and `check` on DIR.",
+    )
+    pn.add_argument("scene", metavar="SCENE.yaml", help="micad-scene/1 file (where markers may go)")
+    pn.add_argument("rig", metavar="RIG.yaml", help="micad-rig/1 file")
+    pn.add_argument(
+        "--calibration-set", action="store_true", required=True, help="render a calibration set"
+    )
+    pn.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    pn.add_argument("--seed", type=arguments.seed, default=0, help="seed (default 0)")
+    pn.add_argument(
+        "--views",
+        type=arguments.positive_int,
+        default=20,
+        help="board views per camera (default 20)",
+    )
+    pn.set_defaults(handler=run_render)
+
+
+# ------------------------------------------------------------------------------ cameras
+
+
+class _World:
+    """A simulated world for 'sim' cameras, started only when the rig has some."""
+
+    def __init__(self, rig, scene_path: str | None, seed: int):
+        self.rig, self.scene_path, self.seed = rig, scene_path, seed
+        self.scene = None
+        self.fleet = None
+        self.factory = None
+        if scene_path:
+            from plans.scene import load_scene
+
+            self.scene = load_scene(scene_path)
+
+    def sim(self, stack: ExitStack):
+        if self.factory is None:
+            from drivers.camera.source import CameraError
+            from drivers.sim.fleet import SimulatedFleet
+            from drivers.sim.ir_camera import SimCameraFactory
+
+            if self.scene is None:
+                raise CameraError(SIM_HINT)
+            self.fleet = stack.enter_context(SimulatedFleet(self.scene, seed=self.seed))
+            self.factory = SimCameraFactory(self.fleet, self.rig, self.scene, seed=self.seed)
+        return self.factory
+
+
+def _open_all(rig, world: _World, stack: ExitStack) -> list:
+    from drivers.camera.source import open_camera
+
+    sources = []
+    for cam in rig.cameras:
+        sim = world.sim(stack) if cam.source == "sim" else None
+        src = open_camera(
+            cam.source,
+            cam.id,
+            clock=time.monotonic,
+            settings=cam.settings,
+            base_dir=Path(rig.source).parent,
+            sim=sim,
+        )
+        stack.callback(src.close)
+        sources.append(src)
+    return sources
+
+
+def _load_rig(path: str):
+    from calibration.rig import load_rig
+
+    return load_rig(path)
+
+
+# ------------------------------------------------------------------------------ preview
+
+
+def run_preview(args: argparse.Namespace) -> int:
+    rig = _load_rig(args.rig)
+    world = _World(rig, args.scene, args.seed)
+    out = Path(args.output)
+    plan = None
+    if args.plan:
+        from plans.plan import load_plan
+
+        plan = load_plan(args.plan)
+    scene = world.scene if world.scene is not None else (plan.scene if plan else None)
+    map_path = out / "rig-map.png"
+    save_png(draw_rig_map(rig, scene, plan, title=f"rig {Path(args.rig).name}"), map_path)
+    print(f"wrote {map_path}")
+    if args.no_frames:
+        return 0
+    with ExitStack() as stack:
+        for src in _open_all(rig, world, stack):
+            frame = src.read(args.timeout)
+            blobs = _blobs(frame.image)
+            path = out / f"{src.camera_id}.png"
+            save_png(draw_frame(frame, blobs), path)
+            good = sum(1 for b in blobs if b.rejected is None)
+            print(
+                f"{src.camera_id}: {frame.image.shape[1]}x{frame.image.shape[0]} "
+                f"{frame.image.dtype}, {good} LED-like blobs, {len(blobs) - good} rejected; "
+                f"wrote {path}"
+            )
+    return 0
+
+
+def _blobs(image: np.ndarray):
+    from runtime.blobs import detect_blobs
+
+    return detect_blobs(image, keep_rejected=True)
+
+
+def display_image(image: np.ndarray) -> np.ndarray:
+    """An IR frame as BGR for the eye: square-root stretch (dim background, LEDs not blown)."""
+    full = float(np.iinfo(image.dtype).max)
+    lut_in = image.astype(np.float32) / full
+    gray = np.sqrt(lut_in) * 255.0
+    return cv2.cvtColor(gray.astype(np.uint8), cv2.COLOR_GRAY2BGR)
+
+
+def _banner(
+    width_px: int, lines: list[tuple[str, tuple[int, int, int]]], scale: float
+) -> np.ndarray:
+    """A dark band of text lines, `width_px` wide, to stack above a frame (hiding none of it)."""
+    font, th = cv2.FONT_HERSHEY_SIMPLEX, max(1, int(round(scale * 2)))
+    sizes = [cv2.getTextSize(t, font, scale, th)[0] for t, _ in lines]
+    line_h = max(h for _, h in sizes) + int(12 * scale)
+    band = np.full((line_h * len(lines) + 12, width_px, 3), 30, np.uint8)
+    for k, (t, color) in enumerate(lines):
+        cv2.putText(band, t, (10, line_h * (k + 1)), font, scale, color, th, cv2.LINE_AA)
+    return band
+
+
+def draw_frame(frame, blobs) -> np.ndarray:
+    """The frame with accepted blobs circled green and rejected ones orange (with why), under a
+    band saying what it is."""
+    img = display_image(frame.image)
+    green, orange = (60, 220, 60), (0, 160, 255)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for k, b in enumerate(blobs):
+        c = (int(round(b.x_px)), int(round(b.y_px)))
+        color = green if b.rejected is None else orange
+        r = max(10, int(round(3 * max(b.sigma_px, 1.0))) + 6)
+        cv2.circle(img, c, r, color, 2, cv2.LINE_AA)
+        label = str(k) if b.rejected is None else f"{k}: {b.rejected}"
+        (tw, th), _ = cv2.getTextSize(label, font, 0.5, 1)
+        x = min(max(c[0] + r + 3, 0), img.shape[1] - tw - 2)  # keep labels inside the image
+        y = min(max(c[1] + th // 2, th + 2), img.shape[0] - 3)
+        cv2.putText(img, label, (x, y), font, 0.5, color, 1, cv2.LINE_AA)
+    good = sum(1 for b in blobs if b.rejected is None)
+    h, w = frame.image.shape
+    band = _banner(
+        w,
+        [
+            (
+                f"camera {frame.camera}  frame {frame.index}  t = {frame.t_s:.3f} s  "
+                f"({w}x{h} px, {frame.image.dtype})",
+                (255, 255, 255),
+            ),
+            (
+                f"{good} LED-like blobs (green, numbered), {len(blobs) - good} rejected "
+                f"(orange, with why); brightness shown square-root stretched",
+                (255, 255, 255),
+            ),
+        ],
+        0.7,
+    )
+    return np.vstack([band, img])
+
+
+def save_png(image: np.ndarray, path: Path) -> None:
+    from drivers.camera.frames_folder import write_bytes_atomic
+    from runtime.drawing import DrawingError
+
+    ok, buf = cv2.imencode(".png", image)
+    if not ok:
+        raise DrawingError(f"{path}: OpenCV could not encode the picture as PNG")
+    try:
+        write_bytes_atomic(Path(path), buf.tobytes())
+    except OSError as exc:
+        raise DrawingError(f"{path}: cannot write ({exc.strerror})") from None
+
+
+def draw_rig_map(rig, scene, plan=None, *, title: str, px_per_m: float = 80.0) -> np.ndarray:
+    """The floor plan with each camera's footprint on the LED plane and their overlaps (the
+    paper's Fig. 21(a)): title, axes in metres and a legend, all inside the picture."""
+    from calibration.projection import camera_centre_m, footprint_on_plane
+    from runtime.drawing import BLACK, GREY, Canvas
+
+    feet = [
+        ShapelyPolygon(footprint_on_plane(c.calibration, rig.led_height_m)) for c in rig.cameras
+    ]
+    boxes = [f.bounds for f in feet]
+    if scene is not None:
+        boxes.append(scene.workspace)
+    xmin = math.floor(min(b[0] for b in boxes)) - 0.5
+    ymin = math.floor(min(b[1] for b in boxes)) - 0.5
+    xmax = math.ceil(max(b[2] for b in boxes)) + 0.5
+    ymax = math.ceil(max(b[3] for b in boxes)) + 0.5
+    margin = 70
+    canvas = Canvas((xmin, ymin, xmax, ymax), px_per_m, margin_px=margin)
+
+    # grid and axes (metres)
+    for x in range(math.ceil(xmin), math.floor(xmax) + 1):
+        canvas.polyline([(x, ymin), (x, ymax)], (235, 235, 235), 1)
+    for y in range(math.ceil(ymin), math.floor(ymax) + 1):
+        canvas.polyline([(xmin, y), (xmax, y)], (235, 235, 235), 1)
+    for i, foot in enumerate(feet):
+        color = CAMERA_COLORS[i % len(CAMERA_COLORS)]
+        canvas.shape(foot, color, fill=True, alpha=0.12)
+    overlap_area = []
+    labels = []
+    for i in range(len(feet)):
+        for j in range(i + 1, len(feet)):
+            inter = feet[i].intersection(feet[j])
+            if inter.area > 0:
+                canvas.shape(inter, (110, 60, 110), fill=True, alpha=0.25)
+                overlap_area.append((rig.cameras[i].id, rig.cameras[j].id, inter.area))
+    if scene is not None:
+        x0, y0, x1, y1 = scene.workspace
+        canvas.polygon([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], BLACK, 2)
+        for o in scene.obstacles:
+            canvas.polygon(o.array(), (120, 120, 120), fill=True)
+        from plans.geometry import to_world
+
+        canvas.polygon(
+            to_world(scene.start, scene.object.array()), (90, 200, 250), fill=True, alpha=0.8
+        )
+        canvas.polygon(to_world(scene.goal, scene.object.array()), (0, 120, 220), 2)
+    for i, (cam, foot) in enumerate(zip(rig.cameras, feet)):
+        color = CAMERA_COLORS[i % len(CAMERA_COLORS)]
+        canvas.shape(foot.exterior, color, 3)
+        c = camera_centre_m(cam.calibration)
+        canvas.point(c[:2], color, 6)
+        labels.append((canvas.to_px([c[:2]])[0], f"{cam.id}, {c[2]:.2f} m up", color))
+    if plan is not None:
+        for step in plan.steps:
+            for p in step.robots:
+                canvas.point(p, BLACK, 1.5)
+    img = canvas.image
+    h, w = img.shape[:2]
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for (col, row), text, color in labels:  # on a white box, over everything else
+        (tw, th), _ = cv2.getTextSize(text, font, 0.6, 2)
+        x, y = int(col) + 10, int(row) - 10
+        cv2.rectangle(img, (x - 3, y - th - 4), (x + tw + 3, y + 5), (255, 255, 255), -1)
+        cv2.rectangle(img, (x - 3, y - th - 4), (x + tw + 3, y + 5), color, 1)
+        cv2.putText(img, text, (x, y), font, 0.6, color, 2, cv2.LINE_AA)
+    # axis labels every metre, in the margins
+    for x in range(math.ceil(xmin), math.floor(xmax) + 1):
+        col, row = canvas.to_px([(x, ymin)])[0]
+        cv2.line(img, (int(col), int(row)), (int(col), int(row) + 6), BLACK, 1)
+        label = f"{x}"
+        (tw, _), _ = cv2.getTextSize(label, font, 0.5, 1)
+        cv2.putText(
+            img, label, (int(col) - tw // 2, int(row) + 22), font, 0.5, BLACK, 1, cv2.LINE_AA
+        )
+    for y in range(math.ceil(ymin), math.floor(ymax) + 1):
+        col, row = canvas.to_px([(xmin, y)])[0]
+        cv2.line(img, (int(col) - 6, int(row)), (int(col), int(row)), BLACK, 1)
+        label = f"{y}"
+        (tw, th), _ = cv2.getTextSize(label, font, 0.5, 1)
+        cv2.putText(
+            img, label, (int(col) - 10 - tw, int(row) + th // 2), font, 0.5, BLACK, 1, cv2.LINE_AA
+        )
+    col, row = canvas.to_px([(xmax, ymin)])[0]
+    cv2.putText(img, "x (m)", (int(col) - 50, int(row) + 45), font, 0.55, BLACK, 1, cv2.LINE_AA)
+    col, row = canvas.to_px([(xmin, ymax)])[0]
+    cv2.putText(img, "y (m)", (int(col) - 55, int(row) - 15), font, 0.55, BLACK, 1, cv2.LINE_AA)
+    cv2.rectangle(
+        img,
+        tuple(int(v) for v in canvas.to_px([(xmin, ymax)])[0]),
+        tuple(int(v) for v in canvas.to_px([(xmax, ymin)])[0]),
+        GREY,
+        1,
+    )
+
+    # legend band on the right, title band on top
+    legend: list[tuple[str, tuple[int, int, int], str]] = []
+    for i, cam in enumerate(rig.cameras):
+        color = CAMERA_COLORS[i % len(CAMERA_COLORS)]
+        cw, ch = cam.calibration.image_size
+        legend.append((f"{cam.id}: {cw}x{ch} px, {cam.source}", color, "outline"))
+    legend.append(("camera centre: id, height above the floor", BLACK, "dot"))
+    for a, b, area in overlap_area:
+        legend.append((f"overlap {a} / {b}: {area:.1f} m^2", (110, 60, 110), "fill"))
+    if scene is not None:
+        legend += [
+            ("obstacle", (120, 120, 120), "fill"),
+            ("object at start", (90, 200, 250), "fill"),
+            ("object at goal", (0, 120, 220), "outline"),
+        ]
+    if plan is not None:
+        legend.append(("robot targets of the plan", BLACK, "small"))
+    legend_w = 20 + max(cv2.getTextSize(t, font, 0.55, 1)[0][0] for t, _, _ in legend) + 50
+    band = np.full((h, legend_w, 3), 255, np.uint8)
+    for k, (text, color, kind) in enumerate(legend):
+        y = margin + 30 * k
+        if kind == "fill":
+            cv2.rectangle(band, (10, y - 12), (34, y + 4), color, -1)
+        elif kind == "outline":
+            cv2.rectangle(band, (10, y - 12), (34, y + 4), color, 3)
+        else:
+            cv2.circle(band, (22, y - 4), 6 if kind == "dot" else 2, color, -1, cv2.LINE_AA)
+        cv2.putText(band, text, (44, y + 2), font, 0.55, BLACK, 1, cv2.LINE_AA)
+    body = np.hstack([img, band])
+    title_band = np.full((60, body.shape[1], 3), 255, np.uint8)
+    cv2.putText(
+        title_band,
+        f"{title}: camera footprints on the LED plane (z = {rig.led_height_m:g} m)",
+        (margin, 40),
+        font,
+        0.8,
+        BLACK,
+        2,
+        cv2.LINE_AA,
+    )
+    return np.vstack([title_band, body])
+
+
+# ------------------------------------------------------------------------------- record
+
+
+def run_record(args: argparse.Namespace) -> int:
+    from drivers.camera.frames_folder import FramesWriter
+    from drivers.camera.source import CameraError
+
+    rig = _load_rig(args.rig)
+    world = _World(rig, args.scene, args.seed)
+    problems: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    with ExitStack() as stack:
+        sources = _open_all(rig, world, stack)
+        writer = stack.enter_context(FramesWriter(args.output))
+        end = time.monotonic() + args.seconds
+
+        def record(src) -> None:
+            counts[src.camera_id] = 0
+            while time.monotonic() < end:
+                try:
+                    writer.write(src.read(args.timeout))
+                except CameraError as exc:
+                    problems[src.camera_id] = str(exc)
+                    print(f"micad cameras record: {exc}", file=sys.stderr, flush=True)
+                    return
+                counts[src.camera_id] += 1
+
+        threads = [threading.Thread(target=record, args=(s,), daemon=True) for s in sources]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    for cam in rig.cameras:
+        n = counts.get(cam.id, 0)
+        rate = n / args.seconds
+        print(
+            f"{cam.id}: {n} frames ({rate:.1f} fps)"
+            + (f"; {problems[cam.id]}" if cam.id in problems else "")
+        )
+    print(f"wrote {args.output}/frames.jsonl")
+    return 1 if problems or not all(counts.values()) else 0
+
+
+# ------------------------------------------------------------------------------- render
+
+
+def run_render(args: argparse.Namespace) -> int:
+    from drivers.sim.calibration_views import render_calibration_set
+
+    rig = _load_rig(args.rig)
+    from plans.scene import load_scene
+
+    scene = load_scene(args.scene)
+    result = render_calibration_set(scene, rig, Path(args.output), seed=args.seed, views=args.views)
+    print(result)
+    return 0

@@ -1,0 +1,467 @@
+"""The IR-LED localizer: camera frames -> robot fixes with honest error bounds.
+
+Per frame set (one frame per camera, taken at about the same time):
+
+1. blobs in each image (`runtime.blobs`: sub-pixel centroids, shape checks);
+2. each blob undistorted and back-projected onto each LED plane the rig's patterns use (the
+   robots' `height_m`), with its noise in metres (the blob's centroid noise times the metres
+   per pixel at that point);
+3. the cameras fused: points of different cameras closer than `merge_m` on a plane are one LED
+   (an overlap), merged with inverse-variance weights;
+4. robots identified and their poses fitted (`runtime.led_matching`), each with a bound
+   (`runtime.fix_bound`) whose noise scale is pooled over the robots of the frame set.
+
+`localize_frame_set(rig, frames)` does that, pure (for replay, `micad localize`, tests);
+`LedLocalizer` runs it on live cameras behind `runtime.localizer.Localizer`:
+``await localizer.fix(robot_id, since_s)`` waits (in worker threads, never on the event loop)
+for a frame set taken at or after `since_s`, skips a camera that stalls or dies (reported once,
+in the log and in the result), and gives that robot's fix or None. Every processed frame set is
+handed to `on_result` (the executive records its images, blobs and fixes).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import logging
+import math
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from calibration.camera_file import CameraCalibration
+from calibration.projection import camera_centre_m
+from calibration.rig import Rig
+from drivers.camera.frame import Frame
+from drivers.camera.grabber import FrameGrabber
+from runtime.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs
+from runtime.fix_bound import DEFAULT_BOUND, BoundParams, fix_bound_m, pooled_scale
+from runtime.led_matching import DEFAULT_MATCH, MatchParams, identify
+from runtime.localizer import Fix
+
+log = logging.getLogger("micad.localizer")
+
+
+@dataclass(frozen=True)
+class LocalizerParams:
+    """Everything the localizer's numbers depend on (px, metres)."""
+
+    blobs: BlobParams = DEFAULT_PARAMS
+    match: MatchParams = DEFAULT_MATCH
+    bound: BoundParams = DEFAULT_BOUND
+    #: points of two cameras closer than this on an LED plane are one LED
+    merge_m: float = 0.015
+    #: centroid error floor (px) added in quadrature to each blob's own noise estimate
+    floor_px: float = 0.01
+    #: the calibration error assumed (rms, m on the LED plane) for a camera file that records
+    #: none (no `floor.rms_m`): the issue's target for the floor calibration
+    unknown_cal_rms_m: float = 0.003
+    #: LED association tolerance: at least this many calibration rms (m)
+    cal_tol_factor: float = 2.5
+    #: points of two cameras this many calibration rms apart are still one LED (the cameras'
+    #: errors differ most in the corners, where the overlaps are)
+    cal_merge_factor: float = 4.0
+
+
+DEFAULT_LOCALIZER = LocalizerParams()
+
+
+@dataclass(frozen=True)
+class MatchedLed:
+    """Blob `blob_index` of a camera's view is LED `led_index` of `robot_id`."""
+
+    blob_index: int
+    robot_id: str
+    led_index: int
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """What one camera contributed to a frame set (for the recorder)."""
+
+    camera: str
+    frame: Frame
+    blobs: tuple[Blob, ...]
+    matched: tuple[MatchedLed, ...] = ()
+
+
+@dataclass(frozen=True)
+class FrameSetResult:
+    """The outcome of one frame set: `t_s` its time (the earliest frame, executive's clock),
+    `fixes` per robot found, `views` per camera that delivered, `refused`: why a candidate
+    robot got no fix, `missing`: camera -> why it has no frame in this set (filled by
+    `LedLocalizer`)."""
+
+    t_s: float
+    fixes: dict[str, Fix]
+    views: dict[str, CameraView]
+    refused: tuple[str, ...] = ()
+    missing: dict[str, str] = field(default_factory=dict)
+    #: chi^2 / dof of the fits against the expected LED noise (1: noise as expected), and dof
+    noise_scale: tuple[float, float] = (1.0, 0.0)
+
+
+@dataclass
+class _Points:
+    """LED points on one plane: position (m), noise (m), contributing (camera, blob) pairs."""
+
+    xy: list[np.ndarray] = field(default_factory=list)
+    sigma: list[float] = field(default_factory=list)
+    sources: list[list[tuple[str, int]]] = field(default_factory=list)
+
+
+def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
+    floor = cal.floor or {}
+    value = floor.get("rms_m")
+    return float(value) if value is not None else params.unknown_cal_rms_m
+
+
+@dataclass(frozen=True)
+class _CameraGeometry:
+    k: np.ndarray
+    dist: np.ndarray
+    rotation: np.ndarray  # world -> camera
+    centre_m: np.ndarray
+    f_px: float
+
+
+_GEOMETRY: dict[int, tuple[CameraCalibration, _CameraGeometry]] = {}
+
+
+def _geometry(cal: CameraCalibration) -> _CameraGeometry:
+    hit = _GEOMETRY.get(id(cal))
+    if hit is not None and hit[0] is cal:
+        return hit[1]
+    k = np.asarray(cal.camera_matrix, dtype=np.float64)
+    g = _CameraGeometry(
+        k=k,
+        dist=np.asarray(cal.dist_coeffs, dtype=np.float64),
+        rotation=np.asarray(cal.rotation, dtype=np.float64),
+        centre_m=camera_centre_m(cal),
+        f_px=0.5 * float(k[0, 0] + k[1, 1]),
+    )
+    if len(_GEOMETRY) > 64:
+        _GEOMETRY.clear()
+    _GEOMETRY[id(cal)] = (cal, g)
+    return g
+
+
+#: cv2.undistortPoints run to convergence: its default 5 iterations stop short (~0.5 px) in the
+#: corners of a wide-angle lens; 50 reach 1e-12 px, at a twentieth of the cost of a numpy Newton.
+_UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-14)
+
+
+def blob_rays(cal: CameraCalibration, blobs: list[Blob]) -> np.ndarray:
+    """(n, 3) world directions of the rays through the blobs' centroids."""
+    g = _geometry(cal)
+    px = np.array([[b.x_px, b.y_px] for b in blobs], dtype=np.float64).reshape(-1, 1, 2)
+    xy = cv2.undistortPoints(px, g.k, g.dist, criteria=_UNDISTORT).reshape(-1, 2)
+    return np.column_stack([xy, np.ones(len(xy))]) @ g.rotation  # rows: R^T d
+
+
+def plane_points(
+    cal: CameraCalibration, blobs: list[Blob], rays: np.ndarray, height_m: float, floor_px: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Blob centroids on the plane z = height_m (n, 2; NaN where a ray misses it) and their
+    noise (n,) in metres."""
+    g = _geometry(cal)
+    c = g.centre_m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (height_m - c[2]) / rays[:, 2]
+    s = np.where(s > 0, s, np.nan)
+    xy = c[:2] + s[:, None] * rays[:, :2]
+    rng = s * np.linalg.norm(rays, axis=1)
+    # a pixel's footprint: range / f across the line of sight, longer along it (obliquity)
+    obliquity = rng / max(abs(c[2] - height_m), 1e-6)
+    sig_px = np.sqrt(np.array([b.sigma_xy_px for b in blobs]) ** 2 + floor_px**2)
+    return xy, sig_px * rng / g.f_px * obliquity
+
+
+def fuse_cameras(
+    per_camera: Iterable[tuple[str, np.ndarray, np.ndarray]], merge_m: float
+) -> _Points:
+    """Points of several cameras on one plane, an LED seen by two cameras merged into one
+    (closest pairs first, at most one point per camera in each LED, inverse-variance mean)."""
+    pts = _Points()
+    for camera, xy, sigma in per_camera:
+        ok = np.flatnonzero(np.all(np.isfinite(xy), axis=1))
+        if len(ok) == 0:
+            continue
+        if not pts.xy:
+            for i in ok:
+                pts.xy.append(xy[i])
+                pts.sigma.append(float(sigma[i]))
+                pts.sources.append([(camera, int(i))])
+            continue
+        have = np.array(pts.xy)
+        d = np.linalg.norm(xy[ok][:, None, :] - have[None, :, :], axis=2)
+        pairs = np.argwhere(d < merge_m)
+        order = np.argsort(d[pairs[:, 0], pairs[:, 1]])
+        used_new: set[int] = set()
+        used_old: set[int] = set()
+        for k in order:
+            a, b = (int(v) for v in pairs[k])
+            if a in used_new or b in used_old or any(c == camera for c, _ in pts.sources[b]):
+                continue
+            used_new.add(a)
+            used_old.add(b)
+            i = int(ok[a])
+            w_old, w_new = 1.0 / pts.sigma[b] ** 2, 1.0 / float(sigma[i]) ** 2
+            pts.xy[b] = (pts.xy[b] * w_old + xy[i] * w_new) / (w_old + w_new)
+            pts.sigma[b] = 1.0 / math.sqrt(w_old + w_new)
+            pts.sources[b].append((camera, i))
+        for a, i in enumerate(ok):
+            if a not in used_new:
+                pts.xy.append(xy[i])
+                pts.sigma.append(float(sigma[i]))
+                pts.sources.append([(camera, int(i))])
+    return pts
+
+
+def localize_frame_set(
+    rig: Rig, frames: Mapping[str, Frame], params: LocalizerParams = DEFAULT_LOCALIZER
+) -> FrameSetResult:
+    """Fixes of the robots that one frame set (camera id -> frame) shows, with the blobs and
+    matched LEDs of each camera. Pure: the same frames give the same result."""
+    if not frames:
+        raise ValueError("a frame set needs at least one frame")
+    cams = {cid: rig.camera(cid).calibration for cid in frames}
+    blobs = {cid: detect_blobs(f.image, params.blobs) for cid, f in frames.items()}
+    rays = {cid: blob_rays(cams[cid], b) for cid, b in blobs.items() if b}
+    heights = sorted({p.height_m for p in rig.patterns})
+    found = []  # (plane points, match)
+    refused: list[str] = []
+    for h in heights:
+        patterns = {p.robot_id: p.leds_m for p in rig.patterns if p.height_m == h}
+        per_camera = [
+            (cid, *plane_points(cams[cid], blobs[cid], rays[cid], h, params.floor_px))
+            for cid in frames
+            if blobs[cid]
+        ]
+        if not per_camera:
+            continue
+        # cameras that disagree (their calibration error) need wider merging and association
+        cal = max(_cal_rms_m(cams[cid], params) for cid, _, _ in per_camera)
+        pts = fuse_cameras(per_camera, max(params.merge_m, params.cal_merge_factor * cal))
+        if len(pts.xy) < params.match.min_leds:
+            continue
+        sig = np.array(pts.sigma)
+        tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
+        match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
+        res = identify(np.array(pts.xy), sig, patterns, match)
+        refused += res.refused
+        found += [(pts, m) for m in res.matches]
+    # one noise scale for the frame set: the robots share cameras and noise
+    chi2 = sum(
+        float(np.sum((m.residuals_m / np.array(p.sigma)[m.point_index]) ** 2)) for p, m in found
+    )
+    dof = sum(2 * m.n_leds - 3 for _, m in found)
+    scale2, dof_all = pooled_scale(chi2, dof, params.bound.prior_dof)
+    fixes: dict[str, Fix] = {}
+    matched: dict[str, list[MatchedLed]] = {cid: [] for cid in frames}
+    for pts, m in found:
+        used = sorted({c for i in m.point_index for c, _ in pts.sources[int(i)]})
+        leds = rig.pattern(m.robot_id).leds_m[m.led_index]
+        sig = np.array(pts.sigma)[m.point_index]
+        bound = fix_bound_m(
+            leds,
+            m.heading_rad,
+            sig,
+            scale2,
+            dof_all,
+            max(_cal_rms_m(cams[c], params) for c in used),
+            params.bound,
+        )
+        fixes[m.robot_id] = Fix(
+            robot_id=m.robot_id,
+            x_m=float(m.x_m),
+            y_m=float(m.y_m),
+            heading_rad=float(m.heading_rad),
+            bound_m=float(bound),
+            time_s=min(frames[c].t_s for c in used),
+            leds_used=m.n_leds,
+            cameras_used=tuple(used),
+            heading_bound_rad=heading_bound_rad(leds, bound),
+        )
+        for i, led in zip(m.point_index, m.led_index):
+            for c, b in pts.sources[int(i)]:
+                matched[c].append(MatchedLed(b, m.robot_id, int(led)))
+    views = {
+        cid: CameraView(cid, f, tuple(blobs[cid]), tuple(matched[cid])) for cid, f in frames.items()
+    }
+    return FrameSetResult(
+        t_s=min(f.t_s for f in frames.values()),
+        fixes=fixes,
+        views=views,
+        refused=tuple(refused),
+        noise_scale=(chi2 / dof if dof else 1.0, float(dof)),
+    )
+
+
+def heading_bound_rad(leds_m: np.ndarray, bound_m: float) -> float:
+    """A bound on a fit's heading error (rad): a heading error of a rotates the LEDs about their
+    centroid by a * r, so LEDs known within `bound_m` pin it to bound_m / r_rms (r_rms: the
+    rms distance of the used LEDs from their centroid). Conservative: `bound_m` also holds the
+    calibration error, which moves all LEDs alike and turns none of them."""
+    r = np.linalg.norm(leds_m - leds_m.mean(axis=0), axis=1)
+    return float(bound_m / max(float(np.sqrt(np.mean(r**2))), 1e-3))
+
+
+def rig_frame_period_s(rig: Rig, default_fps: float = 15.0) -> float:
+    """The frame period (s) of the rig's cameras: of the slowest camera's `settings.fps`."""
+    fps = [float(c.settings["fps"]) for c in rig.cameras if c.settings.get("fps")]
+    return 1.0 / (min(fps) if fps else default_fps)
+
+
+class LedLocalizer:
+    """`runtime.localizer.Localizer` over live cameras.
+
+    `cameras`: `FrameGrabber`s (started by their owner) or camera sources (`read`/`close`;
+    wrapped in grabbers that this localizer starts and closes), as a sequence or a mapping by
+    camera id. `clock` is the executive's clock (frames carry its times; `since_s` is on it).
+    `fix_timeout_s` bounds the wait for a frame set; once one camera has delivered, the others
+    get `grace_s` (default 1.5 frame periods) more, then they are skipped for this set.
+    """
+
+    def __init__(
+        self,
+        rig: Rig,
+        cameras,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        fix_timeout_s: float = 1.0,
+        grace_s: float | None = None,
+        params: LocalizerParams = DEFAULT_LOCALIZER,
+        on_result: Callable[[FrameSetResult], None] | None = None,
+        read_timeout_s: float = 1.0,
+    ) -> None:
+        if not fix_timeout_s > 0:
+            raise ValueError(f"fix_timeout_s {fix_timeout_s}: expected a positive time (s)")
+        self.rig = rig
+        self.clock = clock
+        self.fix_timeout_s = float(fix_timeout_s)
+        self.params = params
+        self.on_result = on_result
+        self.grace_s = 1.5 * rig_frame_period_s(rig) if grace_s is None else float(grace_s)
+        items = cameras.values() if isinstance(cameras, Mapping) else cameras
+        self._grabbers: dict[str, FrameGrabber] = {}
+        self._own: list[FrameGrabber] = []
+        items = list(items)
+        for c in items:
+            rig.camera(c.camera_id)  # a camera the rig has no calibration for is an error
+        for c in items:
+            if hasattr(c, "frame_after"):
+                g = c
+            else:
+                g = FrameGrabber(c, read_timeout_s=read_timeout_s)
+                self._own.append(g)
+                g.start()
+            self._grabbers[g.camera_id] = g
+        self._executor = concurrent.futures.ThreadPoolExecutor(
+            max_workers=len(self._grabbers) + 2, thread_name_prefix="led-localizer"
+        )
+        self._pending: dict[str, concurrent.futures.Future] = {}
+        self._reported: dict[str, str] = {}
+        self._lock: tuple[asyncio.AbstractEventLoop, asyncio.Lock] | None = None
+        self.latest: FrameSetResult | None = None
+        self.frame_sets = 0
+        #: executive-clock seconds from `since_s` to the last fix answered (the fix latency)
+        self.last_latency_s: float | None = None
+
+    async def fix(self, robot_id: str, since_s: float) -> Fix | None:
+        """The fix of `robot_id` from a frame set taken at or after `since_s`, or None (no
+        camera delivered within `fix_timeout_s`, or the robot was not found in it)."""
+        self.rig.pattern(robot_id)
+        result = await self.frame_set_after(since_s)
+        self.last_latency_s = self.clock() - since_s
+        return None if result is None else result.fixes.get(robot_id)
+
+    async def frame_set_after(self, since_s: float) -> FrameSetResult | None:
+        """The processed frame set taken at or after `since_s` (shared by concurrent callers:
+        the three robots asking at the end of one step cost one frame set), or None."""
+        loop = asyncio.get_running_loop()
+        if self._lock is None or self._lock[0] is not loop:  # a lock belongs to one event loop
+            self._lock = (loop, asyncio.Lock())
+        async with self._lock[1]:
+            if self.latest is not None and self.latest.t_s >= since_s:
+                return self.latest
+            frames, missing = await self._gather(since_s)
+            if not frames:
+                return None
+            result = await loop.run_in_executor(
+                self._executor, localize_frame_set, self.rig, frames, self.params
+            )
+            result = replace(result, missing=missing)
+            self.latest = result
+            self.frame_sets += 1
+            if self.on_result is not None:
+                try:
+                    self.on_result(result)
+                except Exception:  # a recorder's failure must not cost the fix
+                    log.exception("on_result hook failed")
+            return result
+
+    async def _gather(self, since_s: float) -> tuple[dict[str, Frame], dict[str, str]]:
+        loop = asyncio.get_running_loop()
+        start = time.monotonic()
+        deadline = start + self.fix_timeout_s
+        missing: dict[str, str] = {}
+        waits: dict[asyncio.Future, str] = {}
+        for cid, g in self._grabbers.items():
+            if g.dead:
+                missing[cid] = g.failed or f"camera {cid} is dead"
+                continue
+            pending = self._pending.get(cid)
+            if pending is not None and not pending.done():
+                missing[cid] = f"camera {cid}: still no frame for an earlier request (stalled)"
+                continue
+            fut = self._executor.submit(g.frame_after, since_s, self.fix_timeout_s)
+            self._pending[cid] = fut
+            waits[asyncio.wrap_future(fut, loop=loop)] = cid
+        frames: dict[str, Frame] = {}
+        left = set(waits)
+        while left:
+            timeout = deadline - time.monotonic()
+            if timeout <= 0:
+                break
+            done, left = await asyncio.wait(
+                left, timeout=timeout, return_when=asyncio.FIRST_COMPLETED
+            )
+            for d in done:
+                frame = d.result()
+                if frame is not None:
+                    frames[waits[d]] = frame
+            if frames:  # one camera delivered: the others get a grace period, not the timeout
+                deadline = min(deadline, max(time.monotonic(), start) + self.grace_s)
+        for cid in waits.values():
+            if cid not in frames:
+                g = self._grabbers[cid]
+                missing[cid] = g.failed or (
+                    f"camera {cid}: no frame at or after {since_s:.3f} s "
+                    f"within {time.monotonic() - start:.2f} s (stalled)"
+                )
+        self._report(frames, missing)
+        return frames, missing
+
+    def _report(self, frames: Mapping[str, Frame], missing: Mapping[str, str]) -> None:
+        """Log a camera's failure once, and its recovery."""
+        for cid, why in missing.items():
+            if cid not in self._reported:
+                log.warning("localizer: skipping %s", why)
+                self._reported[cid] = why
+        for cid in frames:
+            if self._reported.pop(cid, None) is not None:
+                log.info("localizer: camera %s delivers frames again", cid)
+
+    @property
+    def reported(self) -> dict[str, str]:
+        """Cameras currently reported as stalled or dead, and why."""
+        return dict(self._reported)
+
+    def close(self) -> None:
+        for g in self._own:
+            g.close()
+        self._executor.shutdown(wait=False, cancel_futures=True)

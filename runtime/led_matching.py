@@ -1,0 +1,325 @@
+"""Identify robots from LED points on their LED plane, and fit their poses by least squares.
+
+Input: the observed LED points of one frame set on one LED plane (world x, y in metres, the
+cameras already fused) with their expected noise, and the robots' LED patterns (robot frame,
+metres, x forward). Output: one `PatternMatch` per robot that the points identify beyond doubt.
+
+How:
+1. Pairwise distances are invariant under the robot's motion: every pair of observed points
+   whose distance matches a pair of a pattern's LEDs (within `pair_tol_m`) proposes a rigid
+   pose of that pattern (both orientations of the pair).
+2. Each proposal is scored by the pattern LEDs that land on an observed point (within
+   `assoc_tol_m`); the best is refined by a weighted 2-D least-squares fit (Kabsch) with
+   re-association and outlier rejection (a stray point near a robot is dropped when its
+   residual is far beyond the others').
+3. A match needs `min_leds` LEDs (3). It is refused when another pose, of the same pattern or
+   another, explains the same points about as well (`ambiguity_margin`, in LEDs; the quality of
+   a pose is its LED count minus its squared residuals in units of the association tolerance),
+   or when the pattern leaves as many bright points unexplained inside its own footprint as it
+   explains (an unknown constellation that happens to contain three LEDs of a pattern).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MatchParams:
+    """Tolerances of the matcher (metres, LEDs)."""
+
+    #: pairwise-distance tolerance when proposing correspondences
+    pair_tol_m: float = 0.006
+    #: an LED of a posed pattern takes an observed point this close
+    assoc_tol_m: float = 0.006
+    #: least LEDs for a fix
+    min_leds: int = 3
+    #: a competing pose within this many LEDs of quality makes the match ambiguous
+    ambiguity_margin: float = 1.0
+    #: outlier rejection: residual beyond this many robust sigmas (and `min_outlier_m`)
+    outlier_sigmas: float = 5.0
+    min_outlier_m: float = 0.0015
+    #: bright points this far beyond a robot's outermost LED count as inside its footprint
+    footprint_margin_m: float = 0.05
+    #: proposals kept per pattern for the ambiguity check (distinct poses)
+    keep_poses: int = 4
+
+
+DEFAULT_MATCH = MatchParams()
+
+
+@dataclass(frozen=True)
+class PatternMatch:
+    """One robot identified: pose (world, metres/radians) and the LEDs it was fitted to.
+
+    `point_index[i]` is the observed point matched to pattern LED `led_index[i]`;
+    `residuals_m[i]` the distance between them after the fit."""
+
+    robot_id: str
+    x_m: float
+    y_m: float
+    heading_rad: float
+    point_index: np.ndarray
+    led_index: np.ndarray
+    residuals_m: np.ndarray
+    quality: float
+
+    @property
+    def n_leds(self) -> int:
+        return len(self.point_index)
+
+
+@dataclass
+class MatchResult:
+    """The matches of one LED plane, and why other candidates were refused."""
+
+    matches: list[PatternMatch] = field(default_factory=list)
+    refused: list[str] = field(default_factory=list)
+
+
+def rotation(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def transform(leds_m: np.ndarray, x_m: float, y_m: float, heading_rad: float) -> np.ndarray:
+    """Robot-frame points (n, 2) to world at pose (x, y, heading)."""
+    return leds_m @ rotation(heading_rad).T + np.array([x_m, y_m])
+
+
+def rigid_fit(
+    src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """Weighted least-squares rigid motion (heading, translation) taking `src` onto `dst`
+    (2-D Kabsch/Procrustes), and the residual distances (m) after it."""
+    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = w / w.sum()
+    sc = w @ src
+    dc = w @ dst
+    a = src - sc
+    b = dst - dc
+    sxx = np.sum(w * (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
+    sxy = np.sum(w * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+    theta = math.atan2(sxy, sxx)
+    t = dc - rotation(theta) @ sc
+    res = np.linalg.norm(transform(src, t[0], t[1], theta) - dst, axis=1)
+    return theta, t, res
+
+
+def pair_table(leds_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a, b, distance) of every LED pair a < b of a pattern."""
+    leds_m = np.ascontiguousarray(leds_m, dtype=np.float64)
+    return _pair_table(leds_m.tobytes(), len(leds_m))
+
+
+@functools.lru_cache(maxsize=64)
+def _pair_table(data: bytes, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    leds = np.frombuffer(data, dtype=np.float64).reshape(n, 2)
+    a, b = np.triu_indices(n, 1)
+    return a, b, np.linalg.norm(leds[a] - leds[b], axis=1)
+
+
+def _point_pairs(points: np.ndarray, reach_m: float):
+    """Ordered pairs (i, j) of observed points closer than `reach_m`: (distance, direction
+    angle, midpoint) of each (computed once for all patterns)."""
+    diff = points[None, :, :] - points[:, None, :]
+    d = np.sqrt((diff**2).sum(axis=2))
+    i, j = np.nonzero((d > 0) & (d <= reach_m))
+    dv = diff[i, j]
+    return d[i, j], np.arctan2(dv[:, 1], dv[:, 0]), (points[i] + points[j]) / 2
+
+
+def _proposals(pairs, leds_m: np.ndarray, tol: float):
+    """Poses (heading, tx, ty) proposed by point pairs matching LED pairs in distance."""
+    d_pts, ang_pts, mid_pts = pairs
+    a, b, d_led = pair_table(leds_m)
+    k_pair, k_pts = np.nonzero(np.abs(d_led[:, None] - d_pts[None, :]) < tol)
+    if len(k_pair) == 0:
+        return np.zeros((0, 3))
+    la, lb = leds_m[a[k_pair]], leds_m[b[k_pair]]
+    ang_led = np.arctan2(lb[:, 1] - la[:, 1], lb[:, 0] - la[:, 0])
+    theta = ang_pts[k_pts] - ang_led
+    c, s = np.cos(theta), np.sin(theta)
+    # translation through the pairs' midpoints (splits the pair's noise evenly)
+    ml = (la + lb) / 2
+    mp = mid_pts[k_pts]
+    tx = mp[:, 0] - (c * ml[:, 0] - s * ml[:, 1])
+    ty = mp[:, 1] - (s * ml[:, 0] + c * ml[:, 1])
+    return np.column_stack([theta, tx, ty])
+
+
+def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
+    """Unique LED -> nearest point pairs within `tol`: (led indices, point indices). A point
+    claimed by two LEDs goes to the closer one."""
+    d = np.sqrt(((posed[:, None, :] - points[None, :, :]) ** 2).sum(axis=2))
+    pt = d.argmin(axis=1)
+    dist = d[np.arange(len(posed)), pt]
+    led = np.flatnonzero(dist < tol)
+    pt, dist = pt[led], dist[led]
+    if len(np.unique(pt)) < len(pt):
+        order = np.argsort(dist)
+        _, first = np.unique(pt[order], return_index=True)
+        keep = np.sort(order[first])
+        led, pt = led[keep], pt[keep]
+    return led, pt
+
+
+def _refine(points, weights, leds_m, pose, p: MatchParams):
+    """Least-squares pose from a proposal: associate, fit, re-associate, fit, reject outliers."""
+    theta, tx, ty = pose
+    for _ in range(2):
+        led, pt = _associate(transform(leds_m, tx, ty, theta), points, p.assoc_tol_m)
+        if len(led) < p.min_leds:
+            return None
+        theta, t, res = rigid_fit(leds_m[led], points[pt], weights[pt])
+        tx, ty = float(t[0]), float(t[1])
+    # drop the point that stands out most from a fit of the others (an outlier spreads its
+    # error over the residuals of a fit that includes it), while one does
+    while len(led) > p.min_leds and res.max() > p.min_outlier_m:
+        worst, worst_score, worst_r = -1, 0.0, 0.0
+        for k in range(len(led)):
+            keep = np.arange(len(led)) != k
+            th_k, t_k, res_k = rigid_fit(leds_m[led[keep]], points[pt[keep]], weights[pt[keep]])
+            r_k = float(
+                np.linalg.norm(transform(leds_m[led[[k]]], t_k[0], t_k[1], th_k)[0] - points[pt[k]])
+            )
+            sigma = math.sqrt(float(np.sum(res_k**2)) / max(2 * len(res_k) - 3, 1)) + 1e-9
+            if r_k / sigma > worst_score:
+                worst, worst_score, worst_r = k, r_k / sigma, r_k
+        if worst_r <= max(
+            p.outlier_sigmas * math.sqrt(2) * (worst_r / worst_score), p.min_outlier_m
+        ):
+            break
+        keep = np.arange(len(led)) != worst
+        led, pt = led[keep], pt[keep]
+        theta, t, res = rigid_fit(leds_m[led], points[pt], weights[pt])
+        tx, ty = float(t[0]), float(t[1])
+    quality = len(led) - float(np.sum((res / p.assoc_tol_m) ** 2))
+    return theta, tx, ty, led, pt, res, quality
+
+
+def _candidates(points, pairs, weights, leds_m, p: MatchParams):
+    """Distinct refined poses of one pattern, best first: (quality, theta, tx, ty, led, pt, res)."""
+    props = _proposals(pairs, leds_m, p.pair_tol_m)
+    if len(props) == 0:
+        return []
+    # score every proposal by the LEDs that land on a point, refine only the best few
+    c, s = np.cos(props[:, 0]), np.sin(props[:, 0])
+    lx = c[:, None] * leds_m[None, :, 0] - s[:, None] * leds_m[None, :, 1] + props[:, 1:2]
+    ly = s[:, None] * leds_m[None, :, 0] + c[:, None] * leds_m[None, :, 1] + props[:, 2:3]
+    d2 = (lx[:, :, None] - points[None, None, :, 0]) ** 2 + (
+        ly[:, :, None] - points[None, None, :, 1]
+    ) ** 2
+    near = d2.min(axis=2) < p.assoc_tol_m**2
+    score = near.sum(axis=1)
+    order = np.argsort(-score, kind="stable")
+    out = []
+    tried: list[tuple[float, float, float]] = []
+    for k in order:
+        if score[k] < p.min_leds or len(out) >= p.keep_poses or len(tried) >= 4 * p.keep_poses:
+            break
+        theta, tx, ty = props[k]
+        if any(_same_pose((theta, tx, ty), q, p) for q in tried):
+            continue
+        tried.append((theta, tx, ty))
+        r = _refine(points, weights, leds_m, props[k], p)
+        if r is None or len(r[3]) < p.min_leds:
+            continue
+        if any(_same_pose(r[:3], q[1:4], p) for q in out):
+            continue
+        out.append((r[6], *r[:6]))
+    out.sort(key=lambda q: -q[0])
+    return out
+
+
+def _same_pose(a, b, p: MatchParams) -> bool:
+    dth = abs((a[0] - b[0] + math.pi) % (2 * math.pi) - math.pi)
+    return math.hypot(a[1] - b[1], a[2] - b[2]) < 2 * p.assoc_tol_m and dth < 0.05
+
+
+def identify(
+    points_m: np.ndarray,
+    sigmas_m: np.ndarray,
+    patterns: dict[str, np.ndarray],
+    params: MatchParams = DEFAULT_MATCH,
+) -> MatchResult:
+    """The robots that the observed points (n, 2) identify, with their least-squares poses.
+
+    `sigmas_m` is each point's expected noise (m; weights of the fit); `patterns` maps robot id
+    to its LED positions (robot frame). Each point is used by one robot at most."""
+    p = params
+    result = MatchResult()
+    points = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    if len(points) < p.min_leds:
+        return result
+    weights = 1.0 / np.maximum(np.asarray(sigmas_m, dtype=np.float64), 1e-6) ** 2
+    patterns = {rid: np.asarray(leds, dtype=np.float64) for rid, leds in patterns.items()}
+    reach = max(float(pair_table(leds)[2].max(initial=0.0)) for leds in patterns.values())
+    pairs = _point_pairs(points, reach + p.pair_tol_m)
+    cands = []
+    for rid, leds in patterns.items():
+        for q in _candidates(points, pairs, weights, leds, p):
+            cands.append((rid, *q))
+    cands.sort(key=lambda c: -c[1])
+    best = {}
+    for c in cands:
+        best.setdefault(c[0], c[1])
+    claimed: dict[int, str] = {}
+    taken: set[str] = set()
+    accepted = []
+    for k, (rid, quality, theta, tx, ty, led, pt, res) in enumerate(cands):
+        if rid in taken or any(int(i) in claimed for i in pt):
+            continue
+        rivals = [
+            c
+            for c in cands[:k] + cands[k + 1 :]
+            if c[1] > quality - p.ambiguity_margin
+            and len(set(c[6].tolist()) & set(pt.tolist())) >= 2
+            and not (c[0] == rid and _same_pose(c[2:5], (theta, tx, ty), p))
+            # another robot better explained elsewhere is no rival here
+            and (c[0] == rid or c[1] > best[c[0]] - p.ambiguity_margin)
+        ]
+        if rivals:
+            rival = rivals[0]
+            what = "another pose of it" if rival[0] == rid else f"{rival[0]!r}"
+            result.refused.append(
+                f"{rid}: ambiguous: {len(pt)} LEDs (quality {quality:.2f}) also fit {what} "
+                f"(quality {rival[1]:.2f})"
+            )
+            taken.add(rid)
+            for i in pt:
+                claimed[int(i)] = rid
+            continue
+        taken.add(rid)
+        for i in pt:
+            claimed[int(i)] = rid
+        accepted.append(PatternMatch(rid, tx, ty, _wrap(theta), pt, led, res, quality))
+    # an identification must explain most bright points inside the robot's own footprint
+    for m in accepted:
+        leds = np.asarray(patterns[m.robot_id], dtype=np.float64)
+        reach = float(np.linalg.norm(leds, axis=1).max()) + p.footprint_margin_m
+        d = np.hypot(points[:, 0] - m.x_m, points[:, 1] - m.y_m)
+        mine = points[m.point_index]
+        inside = [
+            i
+            for i in np.flatnonzero(d <= reach)
+            if claimed.get(int(i)) != m.robot_id
+            # right beside a matched LED: that LED again (another camera's view, a reflection)
+            and np.min(np.linalg.norm(mine - points[i], axis=1)) > 2 * p.assoc_tol_m
+        ]
+        if len(inside) >= max(2, m.n_leds - 1):
+            result.refused.append(
+                f"{m.robot_id}: {m.n_leds} LEDs fit, but {len(inside)} other bright points lie "
+                "inside its footprint (unknown constellation?)"
+            )
+            continue
+        result.matches.append(m)
+    return result
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi

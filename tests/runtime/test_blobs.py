@@ -1,0 +1,111 @@
+"""Blob detection on rendered IR images: sub-pixel centroids of LED spots in 8- and 16-bit
+images, saturated spots kept and flagged, touching spots split, glints and streaks rejected."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calibration.projection import project_points
+from calibration.rig import load_rig
+from drivers.sim.ir_camera import IrCameraModel, IrCameraParams, StrayReflection, add_spot
+from plans.geometry import to_world
+from runtime.blobs import Blob, detect_blobs
+
+ROOT = Path(__file__).resolve().parents[2]
+RIG = load_rig(ROOT / "plans" / "rigs" / "lab.yaml")
+CAM = RIG.cameras[0].calibration
+POSES = {"scout-1": (2.0, 1.9, 0.4), "scout-2": (2.6, 2.5, -1.2), "scout-3": (1.3, 2.6, 2.5)}
+
+
+def true_pixels(poses) -> np.ndarray:
+    pts = []
+    for rid, pose in poses.items():
+        p = RIG.pattern(rid)
+        xy = to_world(pose, p.leds_m)
+        pts.append(np.column_stack([xy, np.full(len(xy), p.height_m)]))
+    return project_points(CAM, np.vstack(pts))
+
+
+def render(params: IrCameraParams, poses=POSES, strays=()) -> np.ndarray:
+    model = IrCameraModel(CAM, RIG, None, params, strays)
+    return model.render(poses, np.random.default_rng(1))
+
+
+def nearest(blobs: list[Blob], px: np.ndarray) -> tuple[np.ndarray, list[Blob]]:
+    b = np.array([[q.x_px, q.y_px] for q in blobs])
+    d = np.linalg.norm(px[:, None, :] - b[None, :, :], axis=2)
+    return d.min(axis=1), [blobs[i] for i in d.argmin(axis=1)]
+
+
+@pytest.mark.parametrize("bits", [8, 16])
+def test_led_centroids_are_sub_pixel_in_8_and_16_bit_images(bits):
+    img = render(IrCameraParams(bit_depth=bits, stray_reflections=0))
+    assert img.dtype == (np.uint8 if bits == 8 else np.uint16)
+    truth = true_pixels(POSES)
+    blobs = detect_blobs(img)
+    assert len(blobs) == len(truth)  # one blob per LED, nothing else
+    err, _ = nearest(blobs, truth)
+    assert float(np.sqrt(np.mean(err**2))) < 0.06
+    assert err.max() < 0.15
+
+
+def test_saturated_spots_are_flagged_and_still_centred():
+    img = render(IrCameraParams(bit_depth=8, gain=6.0, stray_reflections=0))
+    truth = true_pixels(POSES)
+    err, found = nearest(detect_blobs(img), truth)
+    assert all(b.saturated for b in found)
+    assert (img == 255).sum() > 3 * len(truth)  # really clipped, several pixels per spot
+    assert err.max() < 0.15
+
+
+def test_two_touching_spots_are_split_into_two_leds():
+    img = np.full((60, 60), 8.0)
+    for u, v in ((27.3, 30.1), (31.9, 30.8)):  # 4.7 px apart: one component at the threshold
+        add_spot(img, u, v, 1500.0, 1.0)
+    blobs = detect_blobs(np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert len(blobs) == 2 and all(b.merged for b in blobs)
+    err, _ = nearest(blobs, np.array([[27.3, 30.1], [31.9, 30.8]]))
+    assert err.max() < 0.1
+
+
+def test_glints_and_streaks_are_rejected_and_led_like_strays_kept():
+    x, y = 1.2, 1.2  # bare floor in the camera's view, away from the robots
+    strays = [
+        StrayReflection((x, y, 0.0), 6000.0, 3.5),  # a large soft glint
+        StrayReflection((x + 0.6, y, 0.0), 5000.0, 1.4, length_px=18.0, angle_rad=0.7),  # a streak
+        StrayReflection((x, y + 0.6, 0.0), 1500.0, 0.95),  # looks like an LED
+    ]
+    img = render(IrCameraParams(bit_depth=8, stray_reflections=0), strays=strays)
+    kept = detect_blobs(img)
+    everything = detect_blobs(img, keep_rejected=True)
+    stray_px = project_points(CAM, np.array([s.xyz_m for s in strays]))
+    d_kept, _ = nearest(kept, stray_px)
+    assert d_kept[0] > 5 and d_kept[1] > 5  # glint and streak are not LEDs
+    assert d_kept[2] < 0.2  # an LED-like reflection is an LED as far as an image can tell
+    d_all, why = nearest(everything, stray_px[:2])
+    assert all(b.rejected for b in why) and d_all.max() < 12
+    err, _ = nearest(kept, true_pixels(POSES))
+    assert err.max() < 0.15  # the robots' LEDs are all still there
+
+
+def test_a_dark_image_has_no_blobs_and_bad_images_are_refused():
+    assert detect_blobs(np.full((64, 64), 12, np.uint8)) == []
+    with pytest.raises(ValueError, match="2-D"):
+        detect_blobs(np.zeros((4, 4, 3), np.uint8))
+    with pytest.raises(ValueError, match="uint8 or uint16"):
+        detect_blobs(np.zeros((4, 4), np.float32))
+
+
+def test_params_change_the_detector_not_the_defaults():
+    img = render(IrCameraParams(bit_depth=16, stray_reflections=0))
+    strict = dataclasses.replace(
+        detect_blobs.__defaults__[0], snr_threshold=1e9, min_contrast_8bit=250.0
+    )
+    assert detect_blobs(img, strict) == []
+    assert len(detect_blobs(img)) == len(true_pixels(POSES))
+    assert math.isfinite(detect_blobs(img)[0].sigma_px)

@@ -1,0 +1,147 @@
+"""The shared YAML reader (plans/fields.py) every data file goes through: duplicate keys, deep
+nesting, characters YAML forbids and wrong container types are one-line errors naming the file
+and where; merges and aliases still work."""
+
+from __future__ import annotations
+
+import sys
+
+import pytest
+
+from plans.fields import (
+    MAX_NESTING,
+    DataFileError,
+    FieldReader,
+    load_yaml,
+    one_line,
+    parse_yaml,
+)
+
+
+class SomeError(DataFileError):
+    pass
+
+
+def fails(text: str, match: str) -> str:
+    with pytest.raises(SomeError, match=match) as e:
+        parse_yaml(text, "f.yaml", SomeError)
+    message = str(e.value)
+    assert message.startswith("f.yaml: ") and "\n" not in message
+    return message
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("a: 1\na: 2\n", r"f.yaml: a: key given on lines 1 and 2; expected each key once"),
+        ("{a: 1, a: 1}", r"f.yaml: a: key given twice on line 1"),
+        ("x:\n  - {b: 1}\n  - {b: 1, c: 2, b: 3}\n", r"x\[1\].b: key given twice on line 3"),
+        ("1: a\n1.0: b\n", r"1.0: key given"),  # equal keys after construction
+        ("yes: a\ntrue: b\n", r"True: key given"),
+        ("'a': 1\n\"a\": 2\n", r"a: key given on lines 1 and 2"),
+        ("a:\n  b:\n    c: 1\n    c: 2\n", r"a.b.c: key given on lines 3 and 4"),
+    ],
+)
+def test_a_key_given_twice_is_refused_with_its_key_path(text, match):
+    fails(text, match)
+
+
+def test_merge_keys_may_be_overridden_and_aliases_are_shared():
+    data = parse_yaml("base: &b {a: 1, b: 2}\nm: {<<: *b, a: 3}\nn: *b\n", "f.yaml")
+    assert data["m"] == {"a": 3, "b": 2} and data["n"] is data["base"]
+
+
+def test_aliases_nested_many_times_are_checked_once_each():
+    # 40 levels, each referring to the one below twice: 2^40 paths, 40 nodes
+    lines = ["l0: &l0 [1]"] + [f"l{i}: &l{i} [*l{i - 1}, *l{i - 1}]" for i in range(1, 41)]
+    data = parse_yaml("\n".join(lines) + "\n", "f.yaml")
+    assert data["l40"][0] is data["l39"]
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "[" * 3000 + "]" * 3000,
+        "{a: " * 3000 + "1" + "}" * 3000,
+        "- " * 3000 + "x",
+        "".join(f"{' ' * i}k:\n" for i in range(200)) + " " * 200 + "v\n",
+    ],
+    ids=["flow-list", "flow-mapping", "block-list", "block-mapping"],
+)
+def test_deep_nesting_is_one_line_not_a_recursion_error(text):
+    fails(text, rf"line \d+ column \d+: nested more than {MAX_NESTING} levels deep")
+
+
+def test_nesting_up_to_the_limit_is_read():
+    depth = MAX_NESTING
+    data = parse_yaml("[" * depth + "]" * depth, "f.yaml")
+    for _ in range(depth - 1):
+        data = data[0]
+    assert data == []
+
+
+def test_a_recursion_error_from_a_deep_caller_stack_is_one_line():
+    limit = sys.getrecursionlimit()
+
+    def deep(n):
+        return deep(n - 1) if n else parse_yaml("[" * 60 + "]" * 60, "f.yaml", SomeError)
+
+    sys.setrecursionlimit(400)
+    try:
+        with pytest.raises(SomeError, match=r"f.yaml: nested too deep for the YAML parser"):
+            deep(250)
+    finally:
+        sys.setrecursionlimit(limit)
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("a: b\x00c\n", r"f.yaml: line 1 column 5: character U\+0000 is not allowed"),
+        ("a: 1\n# \x00\n", r"line 2 column 3: character U\+0000"),
+        ("a: \x1b[31m\n", r"line 1 column 4: character U\+001B"),
+        ("\x00", r"line 1 column 1: character U\+0000"),
+    ],
+)
+def test_characters_yaml_forbids_are_one_line_with_line_and_column(text, match):
+    fails(text, match)
+
+
+def test_a_nul_byte_in_a_file_is_one_line(tmp_path):
+    p = tmp_path / "x.yaml"
+    p.write_bytes(b"format: x\nname: a\x00b\n")
+    with pytest.raises(DataFileError, match=r"x.yaml: line 2 column 8: character U\+0000") as e:
+        load_yaml(p)
+    assert "\n" not in str(e.value)
+
+
+def test_syntax_errors_stay_one_line():
+    fails("a: [1, 2\n", r"not valid YAML")
+    fails("a: 1\n---\nb: 2\n", r"found another document")
+    fails("a: !!python/object/apply:os.system [ls]\n", r"could not determine a constructor")
+
+
+@pytest.mark.parametrize(
+    "value,kind", [([], "a list"), (False, "a boolean"), (0, "an integer"), ("", "a string")]
+)
+def test_a_wrong_container_is_not_an_empty_mapping(value, kind):
+    r = FieldReader("f.yaml", SomeError)
+    with pytest.raises(SomeError, match=rf"f.yaml: defaults: expected a mapping .*got {kind}"):
+        r.section(value, "defaults", optional=["a"])
+    with pytest.raises(SomeError, match=rf"got {kind}"):
+        r.mapping(value, "defaults", required=[])
+
+
+def test_an_absent_or_bare_section_is_empty():
+    r = FieldReader("f.yaml", SomeError)
+    assert r.section(None, "defaults", optional=["a"]) == {}
+    assert r.section({"a": 1}, "defaults", optional=["a"]) == {"a": 1}
+    assert parse_yaml("defaults:\n", "f.yaml") == {"defaults": None}
+
+
+def test_messages_escape_newlines_and_control_characters():
+    r = FieldReader("f.yaml", SomeError)
+    with pytest.raises(SomeError) as e:
+        r.mapping({"bad\nkey\x00": 1}, "top", required=[])
+    assert str(e.value) == "f.yaml: top.bad\\nkey\\x00: unknown key (allowed: )"
+    assert one_line("a\r\nb\tc\x7f") == "a\\r\\nb\tc\\x7f"
