@@ -12,6 +12,11 @@ several runs.
 * corrupted and torn links: gs requests through a relay corrupting (or dropping) 1 byte in N:
   how many were answered, reported (ProtocolError / ReplyTimeout / NAK / LinkLost) and the
   longest call against its deadline (a hang would show here);
+* stop latency on link loss (item 5): the open plan at real time through fault relays, default
+  timeouts (heartbeat 0.2 s); one robot's relay is reset (abortive close) 0.05-0.25 s after one
+  of its motion commands, refusing reconnections for 0.2 s (the run waits for it and goes on),
+  over and over: from just before the reset to the other two robots' st acknowledged (the
+  executive's clock), median and max of >= 20 cuts;
 * `--plans K [--run-args "..."]`: the shipped open plan run K times at real time against
   `micad sim` (real time) through relays delaying 20 ms each way: runs completed
   (`micad run` takes no --speed with a fleet file: the simulator keeps real time).
@@ -53,6 +58,7 @@ from runtime.config import default_fleet  # noqa: E402
 from runtime.fleet_link import MotionTiming, RobotFault, RobotLink, profile_time_s  # noqa: E402
 from tests.tools.admission_race import abortive_cycles  # noqa: E402
 from tests.tools.fault_relay import FaultRelay, Faults, ThreadedRelay  # noqa: E402
+from tests.tools.link_cut import LinkCutProbe, relays_for, socket_fleet  # noqa: E402
 
 SCENE = load_scene(ROOT / "plans" / "scenes" / "lab.yaml")
 PUSHER = (1.6, 1.311 - SCENE.robot_radius_m - 0.01, math.pi / 2)
@@ -202,6 +208,65 @@ def corrupted_links(n: int) -> None:
         fleet.close()
 
 
+def stop_latency(cuts: int, per_run: int = 10) -> None:
+    """Cut robot 2's link again and again during the open plan at real time; st latencies."""
+    from runtime.commands.run import execute_plan
+
+    plan_path = ROOT / "plans" / "examples" / "open.yaml"
+    from plans.plan import load_plan
+
+    plan = load_plan(plan_path)
+    print(
+        f"stop latency on link loss: open plan at real time through relays, robot 2's link reset "
+        f"0.05-0.25 s after its motion commands, {cuts} cuts ({per_run} per run)"
+    )
+    latencies: list[float] = []
+    detected: list[float] = []
+    moving = 0
+    run = 0
+    while len(latencies) < cuts:
+        n = min(per_run, cuts - len(latencies))
+        starts = [tuple(p) for p in plan.steps[0].robots]
+        with SimulatedFleet(plan.scene, starts, speed=1.0) as sim, relays_for(sim.urls) as relays:
+            probe = LinkCutProbe(relays, victim=1, cuts=n, seed=run, interrupt_after_s=0.5)
+            with tempfile.TemporaryDirectory() as tmp:
+                outcome = execute_plan(
+                    plan_path,
+                    fleet=socket_fleet([r.url for r in relays]),
+                    runs_dir=Path(tmp) / "runs",
+                    wait_reconnect_s=5.0,
+                    on_started=probe,
+                    no_guarantee=True,  # the redone steps may grow the discs: not the point here
+                )
+            probe.cancel()
+        got = probe.latencies_s
+        latencies += got
+        detected += [c.detected_s for c in probe.cuts if c.detected_s is not None]
+        moving += sum(c.others_moving for c in probe.cuts)
+        run += 1
+        print(
+            f"  run {run}: {len(got)} cuts, {outcome.result.state} after "
+            f"{outcome.result.steps_done} steps; "
+            + ", ".join(f"{1000 * x:.0f}" for x in got)
+            + " ms"
+        )
+        if not got:
+            print("  no cut measured in this run: giving up")
+            break
+    if latencies:
+        print(
+            f"  cut -> both other robots' st acknowledged: median "
+            f"{1000 * statistics.median(latencies):.1f} ms, max {1000 * max(latencies):.1f} ms "
+            f"over {len(latencies)} cuts (others moving at {moving} of them); goal <= 100 ms"
+        )
+        print(
+            f"  of which cut -> link reported lost: median {1000 * statistics.median(detected):.1f}"
+            f" ms, max {1000 * max(detected):.1f} ms; load average "
+            + " ".join(f"{v:.1f}" for v in os.getloadavg())
+            + f" on {os.cpu_count()} cores"
+        )
+
+
 def plans(k: int, run_args: list[str]) -> None:
     """The open plan at real time through delaying relays to `micad sim`, k times."""
     micad = str(Path(sys.executable).parent / "micad")
@@ -270,6 +335,7 @@ def main() -> None:
     admission(1000 if args.quick else 5000, 3)
     real_time_pushes([3.0, 50.0, 54.0, 54.5], runs)
     corrupted_links(100 if args.quick else 300)
+    stop_latency(20 if args.quick else 40)
     if args.plans:
         plans(args.plans, args.run_args.split())
 

@@ -103,6 +103,7 @@ def camera_from_dict(data: Any, source: str) -> CameraCalibration:
     r = FieldReader(source, CalibrationError)
     if data is None:
         r.fail("", f"empty; expected a {CAMERA_FORMAT} mapping")
+    r.expect_format(data, CAMERA_FORMAT)
     d = r.mapping(
         data,
         "",

@@ -38,6 +38,7 @@ def markers_from_dict(data: Any, source: str) -> tuple[Marker, ...]:
     r = FieldReader(source, CalibrationError)
     if data is None:
         r.fail("", f"empty; expected a {MARKERS_FORMAT} mapping")
+    r.expect_format(data, MARKERS_FORMAT)
     d = r.mapping(data, "", required=["format", "markers"])
     if d["format"] != MARKERS_FORMAT:
         r.fail("format", f"expected {MARKERS_FORMAT!r}, got {d['format']!r}")

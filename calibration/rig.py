@@ -95,6 +95,7 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
     r = FieldReader(source, RigError)
     if data is None:
         r.fail("", f"empty; expected a {RIG_FORMAT} mapping")
+    r.expect_format(data, RIG_FORMAT)
     d = r.mapping(data, "", required=["format", "led_height_m", "robots", "cameras"])
     if d["format"] != RIG_FORMAT:
         r.fail("format", f"expected {RIG_FORMAT!r}, got {d['format']!r}")
@@ -168,3 +169,28 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
                     )
         cameras.append(RigCamera(cid, cal, cal_path, src, mount, settings))
     return Rig(led_height, tuple(patterns), tuple(cameras), source)
+
+
+def rig_to_yaml(rig: Rig, calibration_files: dict[str, str] | None = None) -> str:
+    """The rig as a `micad-rig/1` file; `calibration_files` (camera id -> path relative to the
+    new file) replaces the cameras' calibration entries (default: the files they came from)."""
+    names = calibration_files or {}
+    lines = [f"format: {RIG_FORMAT}", f"led_height_m: {float(rig.led_height_m)!r}", "robots:"]
+    for p in rig.patterns:
+        leds = ", ".join(f"[{float(x)!r}, {float(y)!r}]" for x, y in np.asarray(p.leds_m))
+        height = "" if p.height_m == rig.led_height_m else f", height_m: {float(p.height_m)!r}"
+        lines.append(f"  - {{id: {p.robot_id}, leds: [{leds}]{height}}}")
+    lines.append("cameras:")
+    for c in rig.cameras:
+        lines += [
+            f"  - id: {c.id}",
+            f"    calibration: {names.get(c.id, str(c.calibration_path))}",
+            f"    source: {c.source!r}",
+        ]
+        if c.mount is not None:
+            lines.append(f"    mount: [{', '.join(repr(float(v)) for v in c.mount)}]")
+        if c.settings:
+            lines.append(
+                "    settings: {" + ", ".join(f"{k}: {v!r}" for k, v in c.settings.items()) + "}"
+            )
+    return "\n".join(lines) + "\n"

@@ -18,6 +18,15 @@ differently from how it reads to a person moves robots:
 `FieldReader.mapping` refuses anything but a mapping where one is expected; `section` is the
 same for optional sections, where only an absent (or empty, `key:`) section means "defaults"
 (`[]`, `false` or `0` are not an empty mapping).
+
+The wrong kind of file is named as such: every reader calls `FieldReader.expect_format` before
+anything else, so a plan given where a scene is expected says it is a `micad-plan/1` plan file
+and what takes one (`FILE_KINDS`), instead of complaining about its first unknown key.
+
+Files are written atomically (`write_atomic`, `write_atomic_bytes`: a reader sees the old or
+the new content) with the permissions an ordinary `open()` would give: a new file gets
+0o666 minus the user's umask, a replaced file keeps its mode. A path that cannot be written
+raises `OutputError` (one line, exit 2), never an OSError traceback.
 """
 
 from __future__ import annotations
@@ -56,6 +65,20 @@ class FieldReader:
     def fail(self, path: str, problem: str) -> NoReturn:
         where = f"{self.source}: {path}" if path else self.source
         raise self.error(one_line(f"{where}: {problem}"))
+
+    def expect_format(self, data: Any, expected: str, path: str = "") -> None:
+        """Refuse a file of another known kind, naming it and what takes it (`FILE_KINDS`);
+        anything else (no `format`, an unknown one) is left to the reader's own checks."""
+        got = data.get("format") if isinstance(data, dict) else None
+        if not isinstance(got, str) or got == expected or got not in FILE_KINDS:
+            return
+        kind, use = FILE_KINDS[got]
+        wanted = FILE_KINDS[expected][0] if expected in FILE_KINDS else expected
+        self.fail(
+            key_path(path, "format"),
+            f"this is a {kind} file ({got}), not a {wanted} file ({expected}); "
+            + use.format(file=self.source),
+        )
 
     def mapping(
         self, value: Any, path: str, required: Iterable[str], optional: Iterable[str] = ()
@@ -121,6 +144,29 @@ class FieldReader:
     def vector(self, value: Any, path: str, length: int) -> tuple[float, ...]:
         items = self.sequence(value, path, length=length)
         return tuple(self.number(v, key_path(path, i)) for i, v in enumerate(items))
+
+
+#: The data files of the project: format -> (what it is, what takes it; `{file}` is the path).
+FILE_KINDS: dict[str, tuple[str, str]] = {
+    "micad-scene/1": (
+        "scene",
+        "plan it with `micad plan {file} -o PLAN.yaml` (or `micad sim {file}`)",
+    ),
+    "micad-plan/1": ("plan", "use it with `micad run|verify|show {file}`"),
+    "micad-fleet/1": (
+        "fleet",
+        "use it with `micad run PLAN.yaml --fleet {file}` or `micad fleet check {file}`",
+    ),
+    "micad-rig/1": (
+        "rig",
+        "use it with `micad run PLAN.yaml --rig {file}` or `micad cameras preview {file}`",
+    ),
+    "micad-camera/1": ("camera calibration", "a rig file names it under cameras[].calibration"),
+    "micad-markers/1": (
+        "floor markers",
+        "use it with `micad calibrate floor CAMERA.yaml --markers {file}`",
+    ),
+}
 
 
 def type_name(value: Any) -> str:
@@ -266,17 +312,81 @@ def parse_yaml(text: str, source: str, error: type[DataFileError] = DataFileErro
         raise error(f"{source}: nested too deep for the YAML parser") from None
 
 
+class OutputError(DataFileError):
+    """An output path that cannot be written (a file where a folder must be, no permission)."""
+
+
 def write_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write a text file so that readers see the old or the new content, never a torn one."""
+    """Write a text file (UTF-8) so that readers see the old or the new content, never a torn one."""
+    write_atomic_bytes(path, text.encode("utf-8"))
+
+
+def write_atomic_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write `data` to `path` through a temporary file in the same folder and `os.replace`.
+
+    A new file gets the mode `open()` would give it (0o666 minus the umask; `mkstemp` alone
+    would make it 0600, unreadable by the rest of the lab); a replaced file keeps its mode.
+    Raises `OutputError` naming the path when it cannot be written."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
+        mode = path.stat().st_mode & 0o7777
+    except OSError:
+        mode = 0o666 & ~current_umask()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write ({_why(exc, path)})") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), mode)
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise OutputError(f"{path}: cannot write ({_why(exc, path)})") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return path
+
+
+def output_dir(path: str | os.PathLike, what: str = "output folder") -> Path:
+    """`path` as a folder that can be written (made if missing), else `OutputError` in one line
+    naming it: for options like `--runs-dir`, checked before anything is created inside."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{path}: is a file, expected a folder ({what})")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot make the {what} ({_why(exc, path)})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise OutputError(f"{path}: cannot write into the {what} (permission denied)")
+    return path
+
+
+def _why(exc: OSError, path: Path) -> str:
+    """The reason of an OSError in words, naming the part of `path` that is in the way."""
+    if isinstance(exc, (NotADirectoryError, FileExistsError)):
+        for parent in path.parents:
+            if parent.exists() and not parent.is_dir():
+                return f"{parent} is a file, not a folder"
+    return exc.strerror or str(exc)
+
+
+def current_umask() -> int:
+    """The process's umask, read without changing it (Linux: /proc/self/status); elsewhere the
+    classic set-and-restore."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask

@@ -8,10 +8,14 @@ The object and each obstacle may give `height_m` (metres above the floor), which
 simulated overhead cameras use (an obstacle taller than the robots' LED plane hides LEDs from
 cameras looking past it). Without it obstacles are `DEFAULT_OBSTACLE_HEIGHT_M` (a chair, a
 desk) and the object `DEFAULT_OBJECT_HEIGHT_M` tall.
+
+Values that look like the wrong unit are refused with a hint: an angle beyond +-2 pi
+("degrees?") and a robot radius above `MAX_ROBOT_RADIUS_M` ("millimetres?").
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +35,10 @@ COLLINEAR_SINE = 1e-9
 DEFAULT_OBSTACLE_HEIGHT_M = 0.75
 #: Height (m) of the object when it does not give `height_m`.
 DEFAULT_OBJECT_HEIGHT_M = 0.3
+#: Largest plausible robot radius (m): a Scout's is about 0.2; 200 would be millimetres.
+MAX_ROBOT_RADIUS_M = 1.0
+#: Largest angle (rad) a pose may give: beyond one turn it is almost surely in degrees.
+MAX_ANGLE_RAD = 2.0 * math.pi
 
 
 class SceneError(DataFileError):
@@ -125,6 +133,7 @@ def scene_from_dict(
 def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
     if data is None:
         r.fail(prefix, f"empty; expected a {SCENE_FORMAT} mapping")
+    r.expect_format(data, SCENE_FORMAT, prefix)
     d = r.mapping(
         data,
         prefix,
@@ -145,6 +154,12 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
         r.fail(key_path(prefix, "format"), f"expected {SCENE_FORMAT!r}, got {fmt!r}")
     name = r.string(d["name"], key_path(prefix, "name"))
     radius = r.number(d["robot_radius"], key_path(prefix, "robot_radius"), positive=True)
+    if radius > MAX_ROBOT_RADIUS_M:
+        r.fail(
+            key_path(prefix, "robot_radius"),
+            f"expected a radius in metres of at most {MAX_ROBOT_RADIUS_M:g} (a Scout's is about "
+            f"0.2), got {radius:g}; millimetres?",
+        )
 
     obj_path = key_path(prefix, "object")
     obj = read_polygon(r, d["object"], obj_path)
@@ -213,6 +228,12 @@ def _read_pose(
     r: FieldReader, value: Any, path: str, ws: tuple[float, ...]
 ) -> tuple[float, float, float]:
     pose = r.vector(value, path, 3)
+    if abs(pose[2]) > MAX_ANGLE_RAD:
+        r.fail(
+            key_path(path, 2),
+            f"expected theta in radians within +-2 pi ({MAX_ANGLE_RAD:.4f}), got {pose[2]:g}; "
+            f"degrees? ({pose[2]:g} deg = {math.radians(pose[2]):.4f} rad)",
+        )
     if not _inside(ws, pose):
         r.fail(
             path,

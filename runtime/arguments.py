@@ -36,3 +36,29 @@ def seed(text: str) -> int:
     if value > 2**32 - 2:
         raise argparse.ArgumentTypeError(f"expected a seed in [0, 2^32 - 2], got {value}")
     return value
+
+
+def bounded_float(
+    lowest: float, highest: float, unit: str, *, low_open: bool = False
+) -> Callable[[str], float]:
+    """A parser of finite numbers in [lowest, highest] (lowest excluded when `low_open`), in
+    `unit`: a value out of range is a usage error naming the range."""
+    opening = "(" if low_open else "["
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number of {unit}, got {text!r}") from None
+        if (
+            not math.isfinite(value)
+            or value > highest
+            or value < lowest
+            or (low_open and value == lowest)
+        ):
+            raise argparse.ArgumentTypeError(
+                f"expected {unit} in {opening}{lowest:g}, {highest:g}], got {text}"
+            )
+        return value
+
+    return parse

@@ -6,13 +6,14 @@ for the plan's scene (`plans/rigs/<scene>.yaml`). Simulated robots get simulated
 sources (`drivers/camera/source.py`). Either way the localizer only ever sees images.
 
 `build_closed_loop` returns the localizer together with the hook that records what the cameras
-saw (`runtime/camera_views.py`); `ClosedLoop.close()` stops both.
+saw (`runtime/camera_views.py`); `ClosedLoop.close()` stops both. `ClosedLoop.use_cameras` swaps
+the camera sources before a run starts (tests inject camera faults through it).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,27 @@ class ClosedLoop:
 
     async def fix(self, robot_id: str, since_s: float):
         return await self.localizer.fix(robot_id, since_s)
+
+    def use_cameras(self, sources: Sequence[Any]) -> None:
+        """Localize from `sources` (camera sources of the same rig) instead of the cameras
+        opened by `build_closed_loop`, keeping the rig, clock, fix timeout, parameters and the
+        recording hook. Call it before the run asks for a fix (`execute_plan`'s `on_started`):
+        the seam through which tests and benchmarks run the real closed loop over cameras of
+        their own making (a camera that dies mid-run, extra reflections, a ground-truth tap).
+        The cameras it replaces are closed; the new ones are closed with the loop."""
+        from runtime.led_localizer import LedLocalizer
+
+        old = self.localizer
+        self.localizer = LedLocalizer(
+            old.rig,
+            list(sources),
+            clock=old.clock,
+            fix_timeout_s=old.fix_timeout_s,
+            grace_s=old.grace_s,
+            params=old.params,
+            on_result=old.on_result,
+        )
+        old.close()
 
     def close(self) -> None:
         try:

@@ -207,6 +207,7 @@ def fleet_from_dict(data: Any, source: str) -> Fleet:
     r = FieldReader(source, FleetError)
     if data is None:
         r.fail("", f"empty; expected a {FLEET_FORMAT} mapping")
+    r.expect_format(data, FLEET_FORMAT)
     d = r.mapping(data, "", required=_REQUIRED_KEYS, optional=_OPTIONAL_KEYS)
     if d["format"] != FLEET_FORMAT:
         r.fail("format", f"expected {FLEET_FORMAT!r}, got {d['format']!r}")

@@ -3,19 +3,29 @@
 World coordinates have y up; image rows grow downwards, so `to_px` flips y. Colours are BGR
 tuples of 0..255 (OpenCV order). Points are drawn with sub-pixel precision (fixed-point
 `shift`) and anti-aliased lines, so a 1 cm feature at 100 px/m lands where it should.
+
+A picture a person can read: `title` writes inside the image (top margin), `axes` puts ticks
+and labels in metres along the left and bottom edges, `legend` lists what the colours mean in
+a margin (not over the drawing). Margins may differ per side (left, top, right, bottom), so each
+of these has room. A canvas larger than `MAX_SIDE_PX` a side or `MAX_PIXELS` in all is refused
+(`DrawingError`, exit 2) before anything is allocated: `--px-per-m 100000` would need terabytes.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-from shapely.geometry.base import BaseGeometry
+
+from plans.fields import OutputError, write_atomic_bytes
+
+if TYPE_CHECKING:
+    from shapely.geometry.base import BaseGeometry
 
 Color = tuple[int, int, int]
 
@@ -31,6 +41,11 @@ GREEN: Color = (60, 170, 60)
 BLUE: Color = (200, 110, 30)
 ORANGE: Color = (30, 140, 250)
 
+#: Largest picture side (px) and area (px) a canvas may have (50 Mpx of BGR is 150 MB).
+MAX_SIDE_PX = 20000
+MAX_PIXELS = 50_000_000
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+
 
 class DrawingError(RuntimeError):
     """The picture could not be encoded or written (bad path, unwritable folder)."""
@@ -38,19 +53,50 @@ class DrawingError(RuntimeError):
     exit_code = 2
 
 
-class Canvas:
-    """An image covering `bounds_m` = (xmin, ymin, xmax, ymax) at `px_per_m`, plus a margin.
+def picture_size_px(
+    bounds_m: Sequence[float], px_per_m: float, margins_px: Sequence[int]
+) -> tuple[int, int]:
+    """(width_px, height_px) of a canvas over `bounds_m` at `px_per_m` with (l, t, r, b) margins."""
+    xmin, ymin, xmax, ymax = (float(b) for b in bounds_m)
+    left, top, right, bottom = margins_px
+    width = int(math.ceil((xmax - xmin) * px_per_m)) + left + right + 1
+    height = int(math.ceil((ymax - ymin) * px_per_m)) + top + bottom + 1
+    return width, height
 
-    The image is `height_px` x `width_px` BGR, initialised to `background`. World point
-    (xmin, ymax) maps to pixel (margin_px, margin_px) (column, row).
+
+def check_picture_size(width_px: int, height_px: int, px_per_m: float, scale: str) -> None:
+    """`DrawingError` naming the scale option `scale` when the picture would be absurdly large."""
+    if width_px > MAX_SIDE_PX or height_px > MAX_SIDE_PX or width_px * height_px > MAX_PIXELS:
+        raise DrawingError(
+            f"{scale} {px_per_m:g}: the picture would be {width_px} x {height_px} px; expected "
+            f"at most {MAX_SIDE_PX} px a side and {MAX_PIXELS // 1_000_000} Mpx in all "
+            f"(a smaller {scale})"
+        )
+
+
+def _margins(margin_px: int | Sequence[int]) -> tuple[int, int, int, int]:
+    values = (margin_px,) * 4 if isinstance(margin_px, (int, np.integer)) else tuple(margin_px)
+    if len(values) != 4 or any(int(v) < 0 for v in values):
+        raise ValueError(f"margin_px must be >= 0 (or four of them: l, t, r, b), got {margin_px}")
+    return tuple(int(v) for v in values)  # type: ignore[return-value]
+
+
+class Canvas:
+    """An image covering `bounds_m` = (xmin, ymin, xmax, ymax) at `px_per_m`, plus margins.
+
+    The image is `height_px` x `width_px` BGR, initialised to `background`. `margin_px` is one
+    margin for every side or (left, top, right, bottom); world point (xmin, ymax) maps to pixel
+    (left, top) (column, row). `scale` names the scale in the too-large message (an option).
     """
 
     def __init__(
         self,
         bounds_m: Sequence[float],
         px_per_m: float = 100.0,
-        margin_px: int = 20,
+        margin_px: int | Sequence[int] = 20,
         background: Color = WHITE,
+        *,
+        scale: str = "px_per_m",
     ) -> None:
         xmin, ymin, xmax, ymax = (float(b) for b in bounds_m)
         if not (xmax > xmin and ymax > ymin):
@@ -59,13 +105,14 @@ class Canvas:
             )
         if not px_per_m > 0:
             raise ValueError(f"px_per_m must be > 0, got {px_per_m}")
-        if margin_px < 0:
-            raise ValueError(f"margin_px must be >= 0, got {margin_px}")
+        self.margins_px = _margins(margin_px)
         self.bounds_m = (xmin, ymin, xmax, ymax)
         self.px_per_m = float(px_per_m)
-        self.margin_px = int(margin_px)
-        self.width_px = int(math.ceil((xmax - xmin) * self.px_per_m)) + 2 * self.margin_px + 1
-        self.height_px = int(math.ceil((ymax - ymin) * self.px_per_m)) + 2 * self.margin_px + 1
+        self.margin_px, self.top_px = self.margins_px[0], self.margins_px[1]
+        self.width_px, self.height_px = picture_size_px(
+            self.bounds_m, self.px_per_m, self.margins_px
+        )
+        check_picture_size(self.width_px, self.height_px, self.px_per_m, scale)
         self.image = np.empty((self.height_px, self.width_px, 3), dtype=np.uint8)
         self.image[:] = background
 
@@ -75,7 +122,7 @@ class Canvas:
         p = np.asarray(pts_m, dtype=float).reshape(-1, 2)
         xmin, _, _, ymax = self.bounds_m
         col = self.margin_px + (p[:, 0] - xmin) * self.px_per_m
-        row = self.margin_px + (ymax - p[:, 1]) * self.px_per_m
+        row = self.top_px + (ymax - p[:, 1]) * self.px_per_m
         return np.column_stack([col, row])
 
     def to_m(self, px: Iterable[Sequence[float]] | np.ndarray) -> np.ndarray:
@@ -83,7 +130,7 @@ class Canvas:
         q = np.asarray(px, dtype=float).reshape(-1, 2)
         xmin, _, _, ymax = self.bounds_m
         x = xmin + (q[:, 0] - self.margin_px) / self.px_per_m
-        y = ymax - (q[:, 1] - self.margin_px) / self.px_per_m
+        y = ymax - (q[:, 1] - self.top_px) / self.px_per_m
         return np.column_stack([x, y])
 
     def _fixed(self, pts_m) -> np.ndarray:
@@ -247,24 +294,103 @@ class Canvas:
         return buf.tobytes()
 
     def save_png(self, path: str | os.PathLike) -> Path:
-        """Write the picture as PNG so a reader sees the old file or the new one, never a torn one."""
-        path = Path(path)
+        """Write the picture as PNG so a reader sees the old file or the new one, never a torn
+        one (with the user's umask, like any file we write)."""
         data = self.png_bytes()
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        except OSError as exc:
-            raise DrawingError(f"{path}: cannot write ({exc.strerror})") from None
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except OSError as exc:
-            Path(tmp).unlink(missing_ok=True)
-            raise DrawingError(f"{path}: cannot write ({exc.strerror})") from None
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+            return write_atomic_bytes(path, data)
+        except OutputError as exc:
+            raise DrawingError(str(exc)) from None
+
+    # --- reading aids: title, axes, legend ------------------------------------------------
+    def text_px(
+        self, xy_px: Sequence[float], label: str, color: Color = BLACK, scale: float = 0.45
+    ) -> None:
+        """`label` with its lower-left corner at pixel (column, row)."""
+        cv2.putText(
+            self.image,
+            label,
+            (int(round(xy_px[0])), int(round(xy_px[1]))),
+            FONT,
+            scale,
+            color,
+            1,
+            cv2.LINE_AA,
+        )
+
+    def title(self, label: str, scale: float = 0.6) -> None:
+        """`label` centred in the top margin, shrunk until it fits the picture's width."""
+        (w, h), _ = cv2.getTextSize(label, FONT, scale, 1)
+        while w > self.width_px - 8 and scale > 0.25:
+            scale *= 0.9
+            (w, h), _ = cv2.getTextSize(label, FONT, scale, 1)
+        row = max(h + 2, (self.top_px + h) // 2)
+        self.text_px(((self.width_px - w) / 2, row), label, BLACK, scale)
+
+    def axes(self, step_m: float | None = None, color: Color = (90, 90, 90)) -> None:
+        """Ticks every `step_m` (a 1-2-5 step near 1/8 of the larger side when None) along the
+        bottom and left edges of the world bounds, labelled in metres, and "x (m)", "y (m)"."""
+        xmin, ymin, xmax, ymax = self.bounds_m
+        if step_m is None:
+            step_m = nice_step((max(xmax - xmin, ymax - ymin)) / 8.0)
+        scale = 0.4
+        _, row0 = self.to_px([(xmin, ymin)])[0]
+        col0, _ = self.to_px([(xmin, ymin)])[0]
+        for x in _ticks(xmin, xmax, step_m):
+            col, _ = self.to_px([(x, ymin)])[0]
+            cv2.line(self.image, (int(col), int(row0)), (int(col), int(row0) + 5), color, 1)
+            label = f"{x:g}"
+            (w, h), _ = cv2.getTextSize(label, FONT, scale, 1)
+            self.text_px((col - w / 2, row0 + 8 + h), label, color, scale)
+        for y in _ticks(ymin, ymax, step_m):
+            _, row = self.to_px([(xmin, y)])[0]
+            cv2.line(self.image, (int(col0) - 5, int(row)), (int(col0), int(row)), color, 1)
+            label = f"{y:g}"
+            (w, h), _ = cv2.getTextSize(label, FONT, scale, 1)
+            self.text_px((col0 - 8 - w, row + h / 2), label, color, scale)
+        (w, h), _ = cv2.getTextSize("x (m)", FONT, scale, 1)
+        col1, _ = self.to_px([(xmax, ymin)])[0]
+        self.text_px((col1 - w, row0 + 2 * h + 16), "x (m)", color, scale)
+        _, row1 = self.to_px([(xmin, ymax)])[0]
+        self.text_px((max(2, col0 - 8 - w), row1 - 8), "y (m)", color, scale)
+
+    def legend(self, entries: Sequence[tuple[str, Color, str]], scale: float = 0.45) -> None:
+        """Entries (label, colour, kind: "disc", "line", "fill" or "arrow") listed top down in
+        the right margin, beside the drawing rather than over it."""
+        right = self.margins_px[2]
+        col = self.width_px - right + 12
+        row = self.top_px + 4
+        for label, color, kind in entries:
+            (w, h), _ = cv2.getTextSize(label, FONT, scale, 1)
+            cy = row + 9
+            if kind == "disc":
+                cv2.circle(self.image, (col + 9, cy), 8, color, 2, cv2.LINE_AA)
+            elif kind == "fill":
+                cv2.rectangle(self.image, (col, cy - 7), (col + 18, cy + 7), color, -1)
+            elif kind == "arrow":
+                cv2.arrowedLine(
+                    self.image, (col, cy), (col + 18, cy), color, 2, cv2.LINE_AA, 0, 0.4
+                )
+            else:
+                cv2.line(self.image, (col, cy), (col + 18, cy), color, 2, cv2.LINE_AA)
+            self.text_px((col + 26, cy + h / 2), label, BLACK, scale)
+            row += max(22, h + 10)
+
+    def text_size_px(self, label: str, scale: float = 0.45) -> tuple[int, int]:
+        (w, h), _ = cv2.getTextSize(label, FONT, scale, 1)
+        return w, h
+
+
+def nice_step(rough: float) -> float:
+    """The 1, 2 or 5 times a power of ten nearest above `rough` (> 0): tick spacing in metres."""
+    power = 10.0 ** math.floor(math.log10(rough))
+    for k in (1.0, 2.0, 5.0, 10.0):
+        if k * power >= rough:
+            return k * power
+    return 10.0 * power  # pragma: no cover - the loop always returns
+
+
+def _ticks(lo: float, hi: float, step: float) -> list[float]:
+    first = math.ceil(lo / step - 1e-9)
+    last = math.floor(hi / step + 1e-9)
+    return [round(k * step, 9) for k in range(first, last + 1)]

@@ -276,7 +276,14 @@ class Executive:
         poll = t.heartbeat_s if poll_s is None else min(float(poll_s), t.heartbeat_s)
         self.links = [
             RobotLink(
-                r, url, t, poll_s=poll, timing=timing, recorder=recorder, on_state=self._on_state
+                r,
+                url,
+                t,
+                poll_s=poll,
+                timing=timing,
+                recorder=recorder,
+                on_state=self._on_state,
+                on_lost=self._on_link_lost,
             )
             for r, url in zip(fleet.robots, urls)
         ]
@@ -287,6 +294,7 @@ class Executive:
         self._workers: list[_Worker] = []
         self._fault: RobotFault | None = None
         self._fault_event: asyncio.Event | None = None
+        self._fault_t: float | None = None  # perf_counter() when the current fault was reported
         self._main: asyncio.Task | None = None
         self._signal: int | None = None
         self._signal_t = 0.0
@@ -475,6 +483,7 @@ class Executive:
         for link in self.links:
             link.release()
         self._fault = None
+        self._fault_t = None
         self._fault_event = asyncio.Event()
         self._workers = [_Worker(link, self._on_fault) for link in self.links]
 
@@ -690,8 +699,25 @@ class Executive:
     def _on_fault(self, fault: RobotFault) -> None:
         if self._fault is None:
             self._fault = fault
+            self._fault_t = time.perf_counter()
         if self._fault_event is not None:
             self._fault_event.set()
+
+    def _on_link_lost(self, link: RobotLink, exc: Exception) -> None:
+        """A link broke (the client's reader saw EOF, a reset or an I/O error), between polls or
+        during a request: while the robots work, that is a LINK fault now, not at the robot's next
+        poll. Every link is halted at once (no motion command goes out any more) and the
+        supervisor, woken by the fault event, sends st to the others. At other times (setting
+        up, the reconnection pause, stopping) the request that meets the lost link reports it."""
+        if not self._workers or self._closing:
+            return
+        for other in self.links:
+            other.halt()
+        text = str(exc)
+        prefix = f"{link.id}: "
+        self._on_fault(
+            RobotFault(link.id, LINK, text[len(prefix) :] if text.startswith(prefix) else text, exc)
+        )
 
     async def _guarded(self, aw):
         """Await `aw` unless a worker reports a fault first (then raise it)."""
@@ -715,25 +741,34 @@ class Executive:
 
     async def _stop_all(self) -> None:
         """Halt every link (no motion command goes out any more), end the workers, and send st to
-        every connected robot at once; st again if a worker was still finishing a request."""
+        every connected robot at once, without waiting for the workers to unwind first (a request
+        a worker has in flight holds its link for one reply at most: st queues behind it). Once
+        the workers have ended, st again to the robots whose worker was still running when the
+        first went out: a motion command it had under way may have followed that st."""
         for link in self.links:
             link.halt()
         workers, self._workers = self._workers, []
         for w in workers:
             w.cancel()
-        grace = 2 * self.fleet.timeouts.reply_s + 0.5
-        pending: set = set()
-        if workers:
-            _, pending = await asyncio.wait([w.task for w in workers], timeout=grace)
+        running = [w for w in workers if not w.task.done()]
         links = [link for link in self.links if link.connected]
+        outcome: dict[str, tuple[RobotLink, object]] = {}
         results = await asyncio.gather(*(link.stop() for link in links), return_exceptions=True)
+        outcome.update((link.id, (link, res)) for link, res in zip(links, results))
         if self._signal is not None and self._stop_latency_s is None:
             self._stop_latency_s = time.perf_counter() - self._signal_t
-        if pending:  # a request that was in flight has ended since: make sure st came last
-            await asyncio.wait(pending, timeout=grace)
-            links = [link for link in self.links if link.connected]
-            results = await asyncio.gather(*(link.stop() for link in links), return_exceptions=True)
-        for link, res in zip(links, results):
+        # from the fault's report (a lost link: the moment its socket said so) to st answered
+        after_fault_s, self._fault_t = (
+            (None, None) if self._fault_t is None else (time.perf_counter() - self._fault_t, None)
+        )
+        if running:  # make sure st came last on their links
+            grace = 2 * self.fleet.timeouts.reply_s + 0.5
+            await asyncio.wait([w.task for w in running], timeout=grace)
+            again = [w.link for w in running if w.link.connected]
+            results = await asyncio.gather(*(link.stop() for link in again), return_exceptions=True)
+            outcome.update((link.id, (link, res)) for link, res in zip(again, results))
+        links = [link for link, _ in outcome.values()]
+        for link, res in outcome.values():
             if isinstance(res, BaseException):
                 self.recorder.log_event(
                     f"{link.id}: could not send st ({res}); its watchdog "
@@ -756,6 +791,7 @@ class Executive:
                 f"st sent to {', '.join(link.id for link in links)}",
                 kind="stopped",
                 latency_s=self._stop_latency_s,
+                after_fault_s=after_fault_s,
             )
 
     async def _finish_stop(self) -> None:
@@ -768,45 +804,100 @@ class Executive:
                 )
 
     async def _reconnect(self, fault: RobotFault, k: int) -> None:
-        """Pause, reconnect the lost robots within `wait_reconnect_s`, then go on (or raise)."""
+        """Pause, reconnect the lost robots within `wait_reconnect_s`, then go on (or raise).
+
+        The robots still connected are kept polled every heartbeat meanwhile (`_keep_alive`), so
+        their links stay alive and their watchdogs do not fire during the pause; one that stops
+        answering is reconnected too. A reconnection counts once the robot has acknowledged st
+        on the new link; a link lost again before that is another attempt, within the wait."""
         assert self.wait_reconnect_s is not None
         s = self.wait_reconnect_s
-        self._change(
-            PAUSED, f"{fault}; all robots stopped at step {k}; trying to reconnect for {s:g} s"
-        )
         lost = [link for link in self.links if link.id == fault.robot_id or not link.connected]
+        healthy = [link for link in self.links if link not in lost]
+        kept = (
+            f"; {', '.join(link.id for link in healthy)} kept polled every "
+            f"{self.fleet.timeouts.heartbeat_s:g} s meanwhile"
+            if healthy
+            else ""
+        )
+        self._change(
+            PAUSED,
+            f"{fault}; all robots stopped at step {k}; trying to reconnect for {s:g} s{kept}",
+        )
         loop = asyncio.get_running_loop()
         deadline = loop.time() + s
         t0 = loop.time()
-        for link in lost:
-            while True:
-                remaining = deadline - loop.time()
-                if remaining <= 0:
-                    self._change(
-                        FAILED,
-                        f"{link.id} did not come back within {s:g} s ({fault}); all robots stopped",
-                    )
-                    raise _Ended()
-                try:
-                    state = await link.reconnect(remaining)
-                    break
-                except RobotFault as exc:
-                    self.recorder.log_event(
-                        f"{link.id}: reconnection failed: {exc}",
-                        level="WARN",
-                        kind="reconnect-failed",
-                        robot_id=link.id,
-                    )
-                    await asyncio.sleep(min(RECONNECT_RETRY_S, max(0.0, deadline - loop.time())))
-            self._check_jump(link, state)
-            link._took(state)  # what it drove until its watchdog stopped it counts toward the disc
-            await link.stop()
+        keep_alive = loop.create_task(self._keep_alive(healthy, lost), name="keep-alive")
+        back: list[RobotLink] = []
+        try:
+            while lost:
+                link = lost[0]
+                await self._reconnect_one(link, fault, deadline)
+                lost.remove(link)
+                back.append(link)
+        finally:
+            keep_alive.cancel()
+            (ended,) = await asyncio.gather(keep_alive, return_exceptions=True)
+            if isinstance(ended, Exception):
+                self.recorder.log_event(
+                    f"keeping the other robots polled failed: {type(ended).__name__}: {ended}",
+                    level="ERROR",
+                    kind="keep-alive-failed",
+                )
         self._start_workers()
         self._change(
             UNDERWAY,
-            f"{', '.join(l.id for l in lost)} reconnected after {loop.time() - t0:.2f} s; "
+            f"{', '.join(link.id for link in back)} reconnected after {loop.time() - t0:.2f} s; "
             f"step {k} is done again from the believed poses",
         )
+
+    async def _reconnect_one(self, link: RobotLink, fault: RobotFault, deadline: float) -> None:
+        loop = asyncio.get_running_loop()
+        s = self.wait_reconnect_s
+        while True:
+            remaining = deadline - loop.time()
+            if remaining <= 0:
+                self._change(
+                    FAILED,
+                    f"{link.id} did not come back within {s:g} s ({fault}); all robots stopped",
+                )
+                raise _Ended()
+            try:
+                state = await link.reconnect(remaining)
+                self._check_jump(link, state)
+                link._took(state)  # what it drove until its watchdog stopped it counts
+                await link.stop()
+                return
+            except RobotFault as exc:
+                self.recorder.log_event(
+                    f"{link.id}: reconnection failed: {exc}",
+                    level="WARN",
+                    kind="reconnect-failed",
+                    robot_id=link.id,
+                )
+                await asyncio.sleep(min(RECONNECT_RETRY_S, max(0.0, deadline - loop.time())))
+
+    async def _keep_alive(self, links: list[RobotLink], lost: list[RobotLink]) -> None:
+        """Poll `links` every heartbeat until cancelled (the pause of `_reconnect`): the robots
+        keep being talked to, so their watchdogs stay quiet and a link that breaks meanwhile is
+        noticed; such a robot moves to `lost` and is reconnected as well."""
+        links = list(links)
+        while links:
+            await asyncio.sleep(self.fleet.timeouts.heartbeat_s)
+            results = await asyncio.gather(*(link.poll() for link in links), return_exceptions=True)
+            for link, res in zip(list(links), results):
+                if isinstance(res, RobotFault):
+                    self.recorder.log_event(
+                        f"{link.id}: lost while waiting for the reconnection ({res}); "
+                        "reconnecting it too",
+                        level="WARN",
+                        kind="reconnect-lost",
+                        robot_id=link.id,
+                    )
+                    links.remove(link)
+                    lost.append(link)
+                elif isinstance(res, BaseException):
+                    raise res
 
     def _check_jump(self, link: RobotLink, state: ScoutState) -> None:
         """A robot whose odometry moved farther than it can have driven before its watchdog

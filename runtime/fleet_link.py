@@ -8,7 +8,9 @@
   reports it stopped, drive the straight segment (recomputed from the pose after the turn), poll
   until stopped. `pr` is relative and replaces an unfinished `pr`, so the two motions never
   overlap (docs/protocol.md). The polls are the heartbeat: a robot that stops answering is
-  noticed within one poll period plus one reply deadline. A target within `ARRIVED_M` (one
+  noticed within one poll period plus one reply deadline; a link that breaks (the peer closes
+  or resets it, a serial device goes away) is noticed at once, between polls too: the client's
+  reader sees it and `on_lost(link, exc)` is called. A target within `ARRIVED_M` (one
   odometry tick on each axis) is reached: no turn, no drive;
 - a motion is judged by its progress, not by a deadline: it may take as long as its odometry
   keeps closing in on the goal (a robot slowly pushing the object legitimately takes longer than
@@ -37,6 +39,7 @@ from typing import TypeVar
 
 from drivers.scout.client import (
     CommandRejected,
+    LinkLost,
     MotionTimeout,
     ProtocolError,
     ReplyTimeout,
@@ -134,7 +137,8 @@ class RobotLink:
 
     `poll_s` is the period (wall s) of state polls while a motion runs; `heartbeat_s` the period
     of polls while the robot waits (at the barrier, during gating). `on_state(link, state)` is
-    called for every state the robot reports (the executive logs beliefs from it).
+    called for every state the robot reports (the executive logs beliefs from it);
+    `on_lost(link, exc)` the moment the link breaks (`LinkLost`), on the event loop.
     """
 
     def __init__(
@@ -147,6 +151,7 @@ class RobotLink:
         timing: MotionTiming,
         recorder=None,
         on_state: Callable[[RobotLink, ScoutState], None] | None = None,
+        on_lost: Callable[[RobotLink, LinkLost], None] | None = None,
         client: ScoutClient | None = None,
     ):
         self.robot = robot
@@ -168,11 +173,14 @@ class RobotLink:
             on_traffic=self._traffic,
             name=robot.id,
         )
+        self.on_lost = on_lost
+        self.client.on_lost = self._link_lost
         self.pose: tuple[float, float, float] | None = None
         self.moving = False
         self.moved_m = 0.0
         self.turned_rad = 0.0
         self.halted = False
+        self._halt_event = asyncio.Event()  # set while halted: wakes a motion's poll pause
 
     # -- requests ------------------------------------------------------------------------------
     async def _call(
@@ -242,11 +250,25 @@ class RobotLink:
 
     # -- motions -------------------------------------------------------------------------------
     def halt(self) -> None:
-        """From now on every motion command is refused (`Halted`); st and polls still go out."""
+        """From now on every motion command is refused (`Halted`); st and polls still go out. A
+        motion waiting for its next poll ends at once (`Halted`), not a poll period later."""
         self.halted = True
+        self._halt_event.set()
 
     def release(self) -> None:
         self.halted = False
+        self._halt_event.clear()
+
+    async def _pause(self, seconds: float) -> None:
+        """Wait `seconds` (the poll period), or until the link is halted. `asyncio.timeout`, not
+        `wait_for`: a cancellation arriving as the wait ends is not lost (Python 3.11)."""
+        if self.halted:
+            return
+        try:
+            async with asyncio.timeout(seconds):
+                await self._halt_event.wait()
+        except TimeoutError:
+            pass
 
     def _may_move(self) -> None:
         if self.halted:
@@ -361,7 +383,7 @@ class RobotLink:
                     f"{self.timing.bound_extra_s:g} s, though progressing; last odometry "
                     f"({state.x_m:.3f}, {state.y_m:.3f}) m",
                 )
-            await asyncio.sleep(self.poll_s)  # the poll period: the state request is the heartbeat
+            await self._pause(self.poll_s)  # the poll period: the state request is the heartbeat
             self._may_move()  # halted: the executive sends st; nothing more to watch here
             state = await self.poll()
             left = remaining(state)
@@ -408,6 +430,12 @@ class RobotLink:
 
     async def close(self) -> None:
         await self.client.close()
+
+    def _link_lost(self, exc: LinkLost) -> None:
+        if self.recorder is not None:
+            self.recorder.log_reply(self.id, f"link lost: {_strip(exc, self.id)}")
+        if self.on_lost is not None:
+            self.on_lost(self, exc)
 
     @property
     def connected(self) -> bool:

@@ -323,7 +323,8 @@ class LedLocalizer:
     wrapped in grabbers that this localizer starts and closes), as a sequence or a mapping by
     camera id. `clock` is the executive's clock (frames carry its times; `since_s` is on it).
     `fix_timeout_s` bounds the wait for a frame set; once one camera has delivered, the others
-    get `grace_s` (default 1.5 frame periods) more, then they are skipped for this set.
+    get `grace_s` more (default 3 frame periods: a camera one frame late, or rendering slowly on
+    a busy simulator, still joins), then they are skipped for this set.
     """
 
     def __init__(
@@ -345,7 +346,7 @@ class LedLocalizer:
         self.fix_timeout_s = float(fix_timeout_s)
         self.params = params
         self.on_result = on_result
-        self.grace_s = 1.5 * rig_frame_period_s(rig) if grace_s is None else float(grace_s)
+        self.grace_s = 3.0 * rig_frame_period_s(rig) if grace_s is None else float(grace_s)
         items = cameras.values() if isinstance(cameras, Mapping) else cameras
         self._grabbers: dict[str, FrameGrabber] = {}
         self._own: list[FrameGrabber] = []

@@ -28,7 +28,9 @@ Entity paths (DESIGN.md; `micad review` reads them back, so they are a contract)
     sim/object, sim/robots/<id>                simulated ground truth (never read by the executive)
     summary                                    static AnyValues of the run's end (when it ended)
 
-Recording properties: `micad` (plan_name, plan_hash, scene, steps, robots, run_name).
+Recording properties: `micad`: run_name, robots, started_utc first (written when the recorder
+is made, so even a run killed at once is identified), then plan_name, plan_hash, scene, steps,
+margin_m, ... (`log_plan`).
 
 Timelines: `step` (sequence, the plan step being executed) and `time` (duration in seconds
 since the run began, on the recorder's clock). rerun keeps the current time per thread, so every
@@ -46,7 +48,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
-from datetime import timedelta
+from datetime import datetime, timedelta, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -143,6 +145,22 @@ class Recorder:
         self._rec.save(self.path)
         self._rec.send_recording_name(run_name)
         self._blueprint_sent = False
+        self._log_identity()
+
+    def _log_identity(self) -> None:
+        """The run's identity (run name, robots, when it began), first and written to the file
+        at once: a run killed within its first second still leaves a recording that says which
+        run it was (`log_plan` adds the plan to the same properties later)."""
+        with self._lock:
+            self._rec.send_property(
+                PROPERTIES,
+                rr.AnyValues(
+                    run_name=self.run_name,
+                    robots=list(self.robot_ids),
+                    started_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                ),
+            )
+            self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
 
     # -- time ----------------------------------------------------------------------------------
     @property

@@ -4,6 +4,12 @@ The recording is read with `rerun.chunk.RrdReader` (entity paths: see `runtime/r
 A run killed with SIGKILL leaves a file without rerun's footer, possibly with a torn last
 message; such a file is first salvaged with the rerun CLI shipped with rerun-sdk
 (`rerun rrd merge --continue-on-error`) into a temporary copy, and the review says it was cut short.
+
+A run killed within its first moments leaves little: the recorder writes the run's identity (run
+name, robots, start time) before anything else, then the plan. A cut-short micad recording
+(rerun's application id `micad`) is reviewed with whatever of these it holds, down to nothing
+but rerun's file header, and the review says how far the run got (`RunReview.note`); a
+recording of another application, or a complete one without micad's properties, is refused.
 """
 
 from __future__ import annotations
@@ -22,11 +28,17 @@ import pyarrow as pa
 
 from plans.fields import DataFileError
 from runtime.journal import recording_files
-from runtime.recorder import PROPERTIES
+from runtime.recorder import APPLICATION_ID, PROPERTIES
 
 #: Seconds the salvage of a cut-short recording may take.
 SALVAGE_TIMEOUT_S = 120.0
 _NS = 1e-9
+#: An .rrd file starts with this magic and a 12-byte header in all; nothing more: killed before
+#: the first message reached the file.
+_RRD_MAGIC = b"RRF"
+_RRD_HEADER_BYTES = 12
+#: Keys of the recording info (`props[""]`) that review adds itself.
+APPLICATION_KEY, HEADER_ONLY_KEY = "application_id", "header_only"
 
 
 class ReviewError(DataFileError):
@@ -68,6 +80,8 @@ class RunReview:
     fixes: dict[str, int] = field(default_factory=dict)
     smallest_slack_margin_m: float | None = None
     guarantee_held: bool | None = None
+    started_utc: str | None = None
+    note: str | None = None  # how far a run killed at its very start got (else None)
     entities: tuple[str, ...] = field(default=(), repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -113,6 +127,8 @@ def _read_one(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
         rows, props, complete = _read(path)
         return rows, props, not complete
     except (RuntimeError, ValueError, OSError) as first:
+        if _header_only(path):  # nothing to salvage: the run was killed as it opened the file
+            return [], {"": {HEADER_ONLY_KEY: True}}, True
         with tempfile.TemporaryDirectory(prefix="micad-review-") as tmp:
             salvaged = Path(tmp) / "salvaged.rrd"
             if not _salvage(path, salvaged):
@@ -132,12 +148,23 @@ def review_recording(path: str | os.PathLike) -> RunReview:
     """Summarise the run recorded at `path` (a `.rrd` file, or a run folder: all its recordings)."""
     rows, props, truncated = read_rows(path)
     meta = props.get(PROPERTIES)
-    if meta is None:
+    info = props.get("", {})
+    ours = info.get(APPLICATION_KEY) == APPLICATION_ID or info.get(HEADER_ONLY_KEY)
+    if meta is None and not (truncated and ours):
         raise ReviewError(
             f"{path}: not a micad run recording (no `{PROPERTIES}` properties: the plan "
             f"was never logged)"
         )
-    info = props.get("", {})
+    meta = meta or {}
+    note = None
+    if meta.get("plan_name") is None:
+        note = (
+            "killed as it opened the recording: nothing was written but the file header"
+            if info.get(HEADER_ONLY_KEY)
+            else "killed before it logged its identity: only rerun's recording header was written"
+            if "run_name" not in meta
+            else "killed before it logged its plan: only the run's identity was written"
+        )
     times = [r.time_s for r in rows if r.time_s is not None]
     events = [r for r in rows if r.entity == "events"]
     state_changes = tuple(
@@ -201,7 +228,7 @@ def review_recording(path: str | os.PathLike) -> RunReview:
         held = not uncertified
     return RunReview(
         path=str(path),
-        run_name=info.get("RecordingInfo:name"),
+        run_name=info.get("RecordingInfo:name") or meta.get("run_name"),
         plan_name=meta.get("plan_name"),
         plan_hash=meta.get("plan_hash"),
         scene=meta.get("scene"),
@@ -220,6 +247,8 @@ def review_recording(path: str | os.PathLike) -> RunReview:
         fixes=fixes,
         smallest_slack_margin_m=min(margins) if margins else None,
         guarantee_held=None if held is None else bool(held) and not uncertified,
+        started_utc=meta.get("started_utc"),
+        note=note,
         entities=tuple(sorted({r.entity for r in rows})),
     )
 
@@ -230,7 +259,12 @@ def format_review(rv: RunReview) -> str:
         f"recording: {rv.path}"
         + ("  (cut short: the run was killed; showing what was saved)" if rv.truncated else "")
     ]
-    lines.append(f"run:       {rv.run_name or '?'}")
+    if rv.note:
+        lines.append(f"note:      the run was {rv.note}")
+    lines.append(
+        f"run:       {rv.run_name or '?'}"
+        + (f" (started {rv.started_utc})" if rv.started_utc else "")
+    )
     lines.append(
         f"plan:      {rv.plan_name or '?'} (scene {rv.scene or '?'}, hash {(rv.plan_hash or '?')[:12]})"
     )
@@ -327,6 +361,9 @@ def _read(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
             complete = False
         rows: list[Row] = []
         props: dict[str, dict[str, Any]] = {}
+        apps = [s.application_id for s in reader.recordings() if s.kind == "recording"]
+        if apps:  # which application wrote it: identifies a micad recording with no properties
+            props[""] = {APPLICATION_KEY: apps[0]}
         for chunk in reader.stream():
             entity = chunk.entity_path.lstrip("/")
             for row in _chunk_rows(entity, chunk.to_record_batch()):
@@ -378,6 +415,16 @@ def _order(row_id: Any) -> bytes:
     if isinstance(row_id, dict):  # older layouts: {time_ns, inc}
         return b"".join(int(v).to_bytes(8, "big") for v in row_id.values())
     return b""
+
+
+def _header_only(path: Path) -> bool:
+    """The file holds rerun's header and nothing else (`RRF` magic, 12 bytes)."""
+    try:
+        with path.open("rb") as f:
+            data = f.read(_RRD_HEADER_BYTES + 1)
+    except OSError:
+        return False
+    return len(data) == _RRD_HEADER_BYTES and data.startswith(_RRD_MAGIC)
 
 
 def _salvage(src: Path, dst: Path) -> bool:

@@ -4,17 +4,25 @@ and where; merges and aliases still work."""
 
 from __future__ import annotations
 
+import os
+import stat
 import sys
 
 import pytest
 
 from plans.fields import (
+    FILE_KINDS,
     MAX_NESTING,
     DataFileError,
     FieldReader,
+    OutputError,
+    current_umask,
     load_yaml,
     one_line,
+    output_dir,
     parse_yaml,
+    write_atomic,
+    write_atomic_bytes,
 )
 
 
@@ -145,3 +153,85 @@ def test_messages_escape_newlines_and_control_characters():
         r.mapping({"bad\nkey\x00": 1}, "top", required=[])
     assert str(e.value) == "f.yaml: top.bad\\nkey\\x00: unknown key (allowed: )"
     assert one_line("a\r\nb\tc\x7f") == "a\\r\\nb\tc\\x7f"
+
+
+# --- writing files -------------------------------------------------------------------------
+
+
+@pytest.fixture
+def umask_027():
+    old = os.umask(0o027)
+    yield
+    os.umask(old)
+
+
+def test_new_files_get_the_users_umask_not_0600(tmp_path, umask_027):
+    assert current_umask() == 0o027
+    write_atomic(tmp_path / "plan.yaml", "a: 1\n")
+    write_atomic_bytes(tmp_path / "pic.png", b"\x89PNG")
+    for name in ("plan.yaml", "pic.png"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o640
+
+
+def test_a_replaced_file_keeps_its_mode_and_no_temporary_is_left(tmp_path):
+    target = tmp_path / "plan.yaml"
+    target.write_text("old")
+    target.chmod(0o604)
+    write_atomic(target, "new")
+    assert target.read_text() == "new" and stat.S_IMODE(target.stat().st_mode) == 0o604
+    assert [p.name for p in tmp_path.iterdir()] == ["plan.yaml"]
+
+
+def test_a_path_through_a_file_is_one_line_naming_the_file_in_the_way(tmp_path):
+    blocker = tmp_path / "FILE"
+    blocker.write_text("x")
+    with pytest.raises(OutputError) as err:
+        write_atomic(blocker / "x.yaml", "a: 1")
+    assert (
+        str(err.value) == f"{blocker / 'x.yaml'}: cannot write ({blocker} is a file, not a folder)"
+    )
+    assert err.value.exit_code == 2
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_folder_is_one_line_and_leaves_nothing(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        with pytest.raises(OutputError, match="cannot write .*Permission denied"):
+            write_atomic(ro / "x.yaml", "a: 1")
+        with pytest.raises(OutputError, match="cannot write into the runs folder"):
+            output_dir(ro, "runs folder")
+        assert list(ro.iterdir()) == []
+    finally:
+        ro.chmod(0o755)
+
+
+def test_output_dir_refuses_a_file_and_makes_a_missing_folder(tmp_path):
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(OutputError, match="is a file, expected a folder"):
+        output_dir(tmp_path / "f", "runs folder")
+    assert output_dir(tmp_path / "a" / "b").is_dir()
+
+
+# --- the wrong kind of file ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("got", sorted(FILE_KINDS))
+def test_every_other_known_format_is_named_with_what_takes_it(got):
+    expected = "micad-scene/1" if got != "micad-scene/1" else "micad-plan/1"
+    r = FieldReader("f.yaml", SomeError)
+    with pytest.raises(SomeError) as err:
+        r.expect_format({"format": got, "anything": 1}, expected)
+    kind, use = FILE_KINDS[got]
+    message = str(err.value)
+    assert message.startswith(f"f.yaml: format: this is a {kind} file ({got}), not a ")
+    assert message.endswith(use.format(file="f.yaml")) and "\n" not in message
+
+
+@pytest.mark.parametrize(
+    "data", [{"format": "micad-scene/1"}, {"format": "other/9"}, {}, [1], None]
+)
+def test_the_right_format_or_an_unknown_one_is_left_to_the_reader(data):
+    FieldReader("f.yaml", SomeError).expect_format(data, "micad-scene/1")

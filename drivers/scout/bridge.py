@@ -7,6 +7,9 @@ feed garbage to the motors. Loopback by default; any other address must be asked
 * One controller at a time: a second connection is closed (logged) unless the first goes away
   within half a second (a reconnecting controller; see `exclusive.py`).
 * Controller lost (EOF, reset): the bridge sends st() to the base at once.
+* Stop from anywhere: `st` frames that head a second connection's stream (while the first
+  controller holds the robot) go to the base at once, and st's reply goes back to that
+  connection (`micad fleet stop`; `exclusive.py`).
 * Replies are matched to commands first-in first-out; replies still owed to a controller that
   has gone (and the reply to the bridge's own st) are swallowed instead of reaching the next
   controller. An expectation lapses after the command's reply deadline (ws: its timeout + 1 s,
@@ -39,6 +42,8 @@ ZERO_DEADLINE_S = 120.0
 class _Owed:
     deadline: float
     orphaned: bool = False
+    #: The reply goes here instead of to the controller (an st from a stop-only connection).
+    route: asyncio.Transport | None = None
 
 
 def _deadline_s(frame: Frame) -> float:
@@ -94,7 +99,9 @@ class ScoutBridge:
         self._owed: collections.deque[_Owed] = collections.deque()
         self._done: asyncio.Future | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._admission = OneController(lambda: _Controller(self), "scout-bridge")
+        self._admission = OneController(
+            lambda: _Controller(self), "scout-bridge", on_stop=self._stop_for
+        )
         self.relayed_to_base = 0
         self.relayed_to_controller = 0
 
@@ -170,6 +177,11 @@ class ScoutBridge:
         if self._write(frame_bytes(ST)):
             self._owed.append(_Owed(time.monotonic() + REPLY_DEADLINE_S, orphaned=True))
 
+    def _stop_for(self, transport: asyncio.Transport) -> None:
+        """st from a stop-only connection: to the base now, its reply back to that connection."""
+        if self._write(frame_bytes(ST)):
+            self._owed.append(_Owed(time.monotonic() + REPLY_DEADLINE_S, route=transport))
+
     def _to_base(self, frame: Frame) -> None:
         if self._write(frame_bytes(frame.type, frame.payload)):
             self._owed.append(_Owed(time.monotonic() + _deadline_s(frame)))
@@ -211,6 +223,10 @@ class ScoutBridge:
         while self._owed and self._owed[0].deadline < now:
             self._owed.popleft()
         owed = self._owed.popleft() if self._owed else None
+        if owed is not None and owed.route is not None:
+            if not owed.route.is_closing():
+                owed.route.write(frame_bytes(frame.type, frame.payload))
+            return
         if owed is not None and owed.orphaned:
             log.info("swallowed a reply (type %d) owed to a controller that has gone", frame.type)
             return

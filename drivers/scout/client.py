@@ -23,7 +23,10 @@ Rules the client keeps (see docs/protocol.md):
   (the parser resynchronises); if no valid reply arrives in time the last `ProtocolError` is
   raised instead of `ReplyTimeout`.
 * Link loss (EOF, I/O error) raises `LinkLost` at once, in the pending call or the next one.
-  `reconnect()` reopens the link and re-arms the watchdog set by `set_watchdog`.
+  The reader watches the link all the time (not only while a request waits), so a peer that
+  closes or resets the connection is seen the moment the socket says so, and `on_lost(exc)` is
+  called then, once per loss (the executive stops the other robots at once, not at its next
+  poll). `reconnect()` reopens the link and re-arms the watchdog set by `set_watchdog`.
 * `pr` is relative to where the wheels are when it arrives and replaces an unfinished `pr`:
   call `wait_stopped` between `turn` and `drive`, or the two motions blend into an arc.
 * Wheel order: a Scout takes (right, left) in pr/vm/sp/ac/mv per Nomadic's header; carmen's
@@ -154,7 +157,9 @@ class ScoutClient:
     Nomadic, or "left-first"), `track_width_m` (Nomadic's 0.345 m by default, used to turn
     angles into wheel travel), `baud` (serial only), `reply_timeout_s` (deadline of an ordinary
     request), `connect_timeout_s`, `zero_timeout_s` (zr; Nomadic's code allows 120 s),
-    `on_traffic` (observer of every command and reply), `name` (for messages).
+    `on_traffic` (observer of every command and reply), `on_lost` (called with the `LinkLost`
+    when the link breaks, on the event loop, whether a request was waiting or not; not for
+    `close()` or `reconnect()`), `name` (for messages).
     """
 
     def __init__(
@@ -168,6 +173,7 @@ class ScoutClient:
         connect_timeout_s: float = 10.0,
         zero_timeout_s: float = 120.0,
         on_traffic: Traffic | None = None,
+        on_lost: Callable[[LinkLost], None] | None = None,
         name: str | None = None,
     ):
         if wheel_order not in WHEEL_ORDERS:
@@ -187,6 +193,7 @@ class ScoutClient:
         self.connect_timeout_s = float(connect_timeout_s)
         self.zero_timeout_s = float(zero_timeout_s)
         self.on_traffic = on_traffic
+        self.on_lost = on_lost
         self._serial: serial.SerialBase | None = None
         self._fd: int | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -351,6 +358,11 @@ class ScoutClient:
         pending = self._pending
         if pending is not None and not pending.future.done():
             pending.future.set_exception(LinkLost(message))
+        if self.on_lost is not None:
+            try:
+                self.on_lost(self._lost)
+            except Exception:  # noqa: BLE001 - an observer must not break the client
+                log.exception("%s: on_lost hook failed", self.name)
 
     def _emit(self, direction: str, name: str, value: object) -> None:
         if self.on_traffic is None:

@@ -13,6 +13,13 @@ already gone used to be admitted and never released: the listener refused everyb
 So the wait uses `asyncio.timeout` (which never swallows an outer cancel), and the decision to
 admit is taken in one synchronous step (no await between the check and the claim) that looks
 at the connection's own `gone` flag, set by `connection_lost`, and at the owner's `active`.
+
+Stop from any terminal: with `on_stop` given, `st` frames at the very head of a waiting
+connection's stream are not kept for later but handed to `on_stop(transport)` at once, which
+stops the robot and writes st's reply to that transport (the stop-only connection of
+`micad fleet stop` / `micad scout stop` while a run holds the robot). The first byte that does
+not belong to an `st` frame ends this: it and everything after it wait for admission as before,
+so a waiting controller's commands are never reordered.
 """
 
 from __future__ import annotations
@@ -21,23 +28,31 @@ import asyncio
 import logging
 from collections.abc import Callable
 
+from drivers.scout.protocol import ST, frame_bytes
+
 log = logging.getLogger("micad.scout")
 
 RECONNECT_GRACE_S = 0.5
+#: The whole st frame (st has no payload, so its bytes never vary).
+ST_FRAME = frame_bytes(ST)
 
 
 class OneController:
     """`factory` goes to `loop.create_server`; `make_protocol()` builds the protocol that serves
     an admitted controller. `idle` is set while nobody is connected; `refused` counts refusals;
-    `admitted` counts admissions."""
+    `admitted` counts admissions. `on_stop(transport)`, when given, serves `st` frames that
+    head a waiting connection's stream (see the module docstring); `stops` counts them."""
 
     def __init__(
         self,
         make_protocol: Callable[[], asyncio.Protocol],
         name: str,
         grace_s: float = RECONNECT_GRACE_S,
+        on_stop: Callable[[asyncio.Transport], None] | None = None,
     ):
         self.make_protocol = make_protocol
+        self.on_stop = on_stop
+        self.stops = 0
         self.name = name
         self.grace_s = grace_s
         self.active: _Admission | None = None
@@ -61,6 +76,8 @@ class _Admission(asyncio.Protocol):
         self.inner: asyncio.Protocol | None = None
         self.gone = False  # connection_lost has run: never admit this one
         self._buffer: list[bytes] = []
+        self._head = b""  # bytes that may still be the start of an st frame (stop-only)
+        self._stop_only = owner.on_stop is not None
         self._eof = False
         self._waiter: asyncio.Task | None = None
 
@@ -79,6 +96,10 @@ class _Admission(asyncio.Protocol):
         self.owner.admitted += 1
         self.inner = self.owner.make_protocol()
         self.inner.connection_made(self.transport)
+        if self._head:  # part of an st frame kept while waiting: it belongs to the stream
+            self._buffer.insert(0, self._head)
+            self._head = b""
+        self._stop_only = False
         return True
 
     async def _wait_turn(self) -> None:
@@ -107,8 +128,28 @@ class _Admission(asyncio.Protocol):
     def data_received(self, data: bytes) -> None:
         if self.inner is not None:
             self.inner.data_received(data)
+        elif self._stop_only:
+            self._serve_stops(data)
         else:
             self._buffer.append(data)
+
+    def _serve_stops(self, data: bytes) -> None:
+        """Answer the st frames that head the stream now; keep the rest for admission."""
+        head = self._head + data
+        while head.startswith(ST_FRAME):
+            head = head[len(ST_FRAME) :]
+            self.owner.stops += 1
+            log.warning(
+                "%s: stop from a second connection (%s) while waiting",
+                self.owner.name,
+                self.transport.get_extra_info("peername"),
+            )
+            self.owner.on_stop(self.transport)
+        if ST_FRAME.startswith(head):  # nothing left, or part of an st frame: wait for more
+            self._head = head
+            return
+        self._stop_only, self._head = False, b""
+        self._buffer.append(head)
 
     def eof_received(self):
         if self.inner is not None:

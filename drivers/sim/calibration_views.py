@@ -30,7 +30,7 @@ from calibration.boards import CIRCLE_RADIUS_FRACTION, Board, parse_board
 from calibration.camera_file import CameraCalibration
 from calibration.markers import Marker, markers_to_yaml
 from calibration.projection import footprint_on_plane, project_points, undistort_pixels
-from calibration.rig import Rig, load_rig
+from calibration.rig import Rig, load_rig, rig_to_yaml
 from plans.fields import write_atomic
 from plans.scene import Scene, load_scene
 
@@ -439,6 +439,8 @@ def render_calibration_set(
     out_dir/floor/<camera>.png            floor-marker image (for `calibrate floor` / `check`)
     out_dir/markers.yaml                  the survey (micad-markers/1)
     out_dir/truth.yaml                    the true cameras and board poses (benchmarks, tests)
+    out_dir/rig.yaml                      the rig, its cameras' files to be out_dir/<camera>.yaml
+                                          (what `calibrate intrinsics/floor -o` then write)
 
     `true_cameras` (camera id -> calibration with pose) overrides the rig's files as the truth,
     for a simulator whose cameras differ from their nominal files.
@@ -494,4 +496,9 @@ def render_calibration_set(
     write_atomic(markers_file, markers_to_yaml(markers))
     truth_file = out / "truth.yaml"
     write_atomic(truth_file, "\n".join(truth) + "\n")
+    write_atomic(
+        out / "rig.yaml",
+        "# the rig with the cameras this calibration session makes (micad calibrate ... -o)\n"
+        + rig_to_yaml(rig, {c.id: f"{c.id}.yaml" for c in rig.cameras}),
+    )
     return CalibrationSet(out, b.spec, markers_file, truth_file, views_out, floors, seen)

@@ -3,7 +3,8 @@
 TCP (`socket://127.0.0.1:PORT`, loopback unless told otherwise): one controller at a time; a
 second connection while one is active is closed (and logged) unless the first goes away within
 half a second (a reconnecting controller; `drivers/scout/exclusive.py`), so its first request
-sees the link drop. A pty (`/dev/pts/N`) exercises the serial path through
+sees the link drop; `st` frames heading such a connection's stream are answered at once (it
+stops the robot: `micad fleet stop` from another terminal during a run). A pty (`/dev/pts/N`) exercises the serial path through
 pyserial for real; the simulator holds the slave end open itself (in raw mode) so the pty
 survives controllers coming and going, and, like a real serial line, cannot tell two
 processes opening it apart.
@@ -20,7 +21,7 @@ import os
 import tty
 
 from drivers.scout.exclusive import OneController
-from drivers.scout.protocol import FrameParser, ProtocolError
+from drivers.scout.protocol import ST, Frame, FrameParser, ProtocolError
 from drivers.sim.scout import SimScout
 
 log = logging.getLogger("micad.sim")
@@ -93,13 +94,34 @@ class TcpEndpoint:
         self.scout, self.host, self.port = scout, host, port
         self._server: asyncio.AbstractServer | None = None
         self._admission: OneController | None = None
+        self._stops: set[asyncio.Task] = set()
 
     @property
     def refused(self) -> int:
         return self._admission.refused if self._admission else 0
 
+    @property
+    def stops(self) -> int:
+        """How many st frames a second (stop-only) connection had answered."""
+        return self._admission.stops if self._admission else 0
+
+    def _stop_now(self, transport: asyncio.Transport) -> None:
+        """st from a connection waiting behind the controller: answered beside its link (a
+        pending ws on that link must not hold the stop back)."""
+
+        async def answer() -> None:
+            reply = await self.scout.respond(Frame(ST, b"", 0))
+            if not transport.is_closing():
+                transport.write(reply)
+
+        task = asyncio.get_running_loop().create_task(answer())
+        self._stops.add(task)
+        task.add_done_callback(self._stops.discard)
+
     async def start(self) -> None:
-        self._admission = OneController(lambda: ScoutLink(self.scout, "tcp"), self.scout.name)
+        self._admission = OneController(
+            lambda: ScoutLink(self.scout, "tcp"), self.scout.name, on_stop=self._stop_now
+        )
         self._server = await asyncio.get_running_loop().create_server(
             self._admission.factory, self.host, self.port
         )

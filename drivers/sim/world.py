@@ -42,7 +42,18 @@ BUMPER_SECTORS = 6
 
 @dataclass(frozen=True)
 class WorldParams:
-    """Physical constants of the simulated lab (SI units)."""
+    """Physical constants of the simulated lab (SI units).
+
+    Robot-object friction is pymunk's product robot_surface_friction * object_surface_friction
+    (0.36 by default: a Scout's plastic bumper shell on a styrofoam edge; not measured). It
+    decides how much rotation the final grasp can remove: the three grasp normals meet at one
+    point P, so a rotation error theta about P is held only at second order, and the closing
+    robots (pressing along their nominal normals) rotate the object back only while
+    sin(theta) > mu h / rho (h: distance from P to an edge, rho: from P to a robot's centre at
+    contact; plus a little for floor friction): about 12 deg at mu 0.36 on the lab triangle,
+    5 deg at 0.15. Below that the contacts jam, whatever the closing speed or order
+    (benchmarks/grasp.py replays the closing for several products).
+    """
 
     step_s: float = 1.0 / 240.0
     robot_mass_kg: float = 23.0

@@ -10,21 +10,14 @@ import argparse
 import json
 import sys
 
-from calibration.boards import parse_board
-from calibration.camera_file import CalibrationError, load_camera, save_camera
-from calibration.check import CHECK_THRESHOLD_M, check_rig
-from calibration.floor import calibrate_floor, parse_mount
-from calibration.images import expand_images, load_gray
-from calibration.intrinsics import calibrate_intrinsics
-from calibration.markers import load_markers
-from calibration.rig import load_rig
-
 
 def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from calibration.check import CHECK_THRESHOLD_M
+
     p = subparsers.add_parser(
         "calibrate",
         help="calibrate cameras: intrinsics from board views, floor pose from markers, rig check",
@@ -82,6 +75,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_intrinsics(args: argparse.Namespace) -> int:
+    from calibration.boards import parse_board
+    from calibration.camera_file import save_camera
+    from calibration.images import expand_images
+    from calibration.intrinsics import calibrate_intrinsics
+
     board = parse_board(args.board)
     files = expand_images(args.images)
     res = calibrate_intrinsics(files, board, args.camera, progress=_progress)
@@ -122,6 +120,11 @@ def run_intrinsics(args: argparse.Namespace) -> int:
 
 
 def run_floor(args: argparse.Namespace) -> int:
+    from calibration.camera_file import CalibrationError, load_camera, save_camera
+    from calibration.floor import calibrate_floor, parse_mount
+    from calibration.images import load_gray
+    from calibration.markers import load_markers
+
     cal = load_camera(args.camera_file)
     markers = load_markers(args.markers)
     mount = parse_mount(args.mount) if args.mount else None
@@ -164,6 +167,11 @@ def run_floor(args: argparse.Namespace) -> int:
 
 
 def run_check(args: argparse.Namespace) -> int:
+    from calibration.camera_file import CalibrationError
+    from calibration.check import check_rig
+    from calibration.markers import load_markers
+    from calibration.rig import load_rig
+
     rig = load_rig(args.rig, require_pose=True)
     markers = load_markers(args.markers) if args.markers else None
     if not args.threshold_mm > 0:

@@ -19,12 +19,12 @@ import threading
 import time
 from contextlib import ExitStack
 from pathlib import Path
-
-import cv2
-import numpy as np
-from shapely.geometry import Polygon as ShapelyPolygon
+from typing import TYPE_CHECKING
 
 from runtime import arguments
+
+if TYPE_CHECKING:  # numpy, OpenCV, shapely load when the command runs (a fast `micad --version`)
+    import numpy as np
 
 SIM_HINT = (
     "cameras with source 'sim' need a simulated world: give --scene SCENE.yaml, or run "
@@ -215,6 +215,9 @@ def _blobs(image: np.ndarray):
 
 def display_image(image: np.ndarray) -> np.ndarray:
     """An IR frame as BGR for the eye: square-root stretch (dim background, LEDs not blown)."""
+    import cv2
+    import numpy as np
+
     full = float(np.iinfo(image.dtype).max)
     lut_in = image.astype(np.float32) / full
     gray = np.sqrt(lut_in) * 255.0
@@ -225,6 +228,9 @@ def _banner(
     width_px: int, lines: list[tuple[str, tuple[int, int, int]]], scale: float
 ) -> np.ndarray:
     """A dark band of text lines, `width_px` wide, to stack above a frame (hiding none of it)."""
+    import cv2
+    import numpy as np
+
     font, th = cv2.FONT_HERSHEY_SIMPLEX, max(1, int(round(scale * 2)))
     sizes = [cv2.getTextSize(t, font, scale, th)[0] for t, _ in lines]
     line_h = max(h for _, h in sizes) + int(12 * scale)
@@ -237,6 +243,9 @@ def _banner(
 def draw_frame(frame, blobs) -> np.ndarray:
     """The frame with accepted blobs circled green and rejected ones orange (with why), under a
     band saying what it is."""
+    import cv2
+    import numpy as np
+
     img = display_image(frame.image)
     green, orange = (60, 220, 60), (0, 160, 255)
     font = cv2.FONT_HERSHEY_SIMPLEX
@@ -272,6 +281,8 @@ def draw_frame(frame, blobs) -> np.ndarray:
 
 
 def save_png(image: np.ndarray, path: Path) -> None:
+    import cv2
+
     from drivers.camera.frames_folder import write_bytes_atomic
     from runtime.drawing import DrawingError
 
@@ -287,6 +298,10 @@ def save_png(image: np.ndarray, path: Path) -> None:
 def draw_rig_map(rig, scene, plan=None, *, title: str, px_per_m: float = 80.0) -> np.ndarray:
     """The floor plan with each camera's footprint on the LED plane and their overlaps (the
     paper's Fig. 21(a)): title, axes in metres and a legend, all inside the picture."""
+    import cv2
+    import numpy as np
+    from shapely.geometry import Polygon as ShapelyPolygon
+
     from calibration.projection import camera_centre_m, footprint_on_plane
     from runtime.drawing import BLACK, GREY, Canvas
 

@@ -1,8 +1,10 @@
 """`micad demo`: the main job on the simulated default (what `make demo` runs).
 
-Runs `micad run` on the shipped example plan of the `open` scene (`plans/examples/open.yaml`,
-made by `micad plan plans/scenes/open.yaml -o plans/examples/open.yaml`) with three simulated
-Scouts, as fast as the simulator goes, then prints the summary and how to look at the recording.
+Runs `micad run` on the shipped example plan of the `lab` scene (`plans/examples/lab.yaml`, the
+13 m path among chairs and pillars, made by `micad plan plans/scenes/lab.yaml -o
+plans/examples/lab.yaml`) with three simulated Scouts and the lab's three simulated overhead
+IR cameras (`plans/rigs/lab.yaml`) closing the loop, as fast as the simulator goes, then prints
+the summary and how to look at the recording. `--plan open` runs the short open-floor plan.
 """
 
 from __future__ import annotations
@@ -12,23 +14,28 @@ import json
 from importlib.resources import files
 from pathlib import Path
 
-from plans.plan import PlanError
-
-EXAMPLE_PLAN = "open.yaml"
+EXAMPLE_PLANS = ("lab", "open", "corridor")
 
 
-def example_plan() -> Path:
-    """The shipped example plan of the `open` scene."""
-    return Path(str(files("plans") / "examples" / EXAMPLE_PLAN))
+def example_plan(name: str = "lab") -> Path:
+    """The shipped example plan of scene `name`."""
+    return Path(str(files("plans") / "examples" / f"{name}.yaml"))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "demo",
-        help="run the example plan on three simulated Scouts and record it",
-        description="Run the shipped example plan of the open scene (plans/examples/open.yaml) on three "
-        "simulated Scouts through the real driver, print the summary and how to open the "
+        help="push the object 13 m through the simulated lab, closed loop, and record it",
+        description="Run the shipped example plan of the lab scene (plans/examples/lab.yaml) on three "
+        "simulated Scouts through the real driver, with the lab's simulated overhead cameras and "
+        "the IR-LED localizer closing the loop; print the summary and how to open the "
         "recording. Same exit status as micad run.",
+    )
+    p.add_argument(
+        "--plan",
+        default="lab",
+        choices=EXAMPLE_PLANS,
+        help="which shipped example plan (default: lab)",
     )
     p.add_argument(
         "--speed",
@@ -49,23 +56,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
+    from plans.plan import PlanError
     from runtime.commands.run import ProgressBar, _parse_speed, execute_plan, format_summary
 
-    plan = example_plan()
+    plan = example_plan(args.plan)
     if not plan.is_file():
         raise PlanError(
             f"{plan}: the example plan is missing; make it with "
-            f"`micad plan plans/scenes/open.yaml -o {plan}`"
+            f"`micad plan plans/scenes/{args.plan}.yaml -o {plan}`"
         )
     speed = _parse_speed(args.speed)
     print(
-        f"micad demo: running {plan} on three simulated Scouts "
+        f"micad demo: running {plan} on three simulated Scouts, closed loop with the "
+        f"simulated overhead cameras "
         f"({'as fast as possible' if speed is None else f'x{speed:g} real time'})",
         file=sys.stderr,
     )
     progress = ProgressBar(sys.stderr)
     outcome = execute_plan(
-        plan, speed=speed, speed_given=True, runs_dir=args.runs_dir, on_progress=progress.update
+        plan,
+        speed=speed,
+        speed_given=True,
+        runs_dir=args.runs_dir,
+        on_progress=progress.update,
+        closed_loop=True,
     )
     progress.finish()
     if args.json:

@@ -13,10 +13,6 @@ import json
 import math
 from pathlib import Path
 
-from calibration.rig import load_rig
-from drivers.camera.frames_folder import FramesError, frame_sets, load_frame, read_frames_index
-from runtime.led_localizer import localize_frame_set, rig_frame_period_s
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -42,6 +38,10 @@ def localize_folder(
     rig_path: str | Path, folder: str | Path, fps: float | None = None
 ) -> list[dict]:
     """The fixes of every frame set of a frames folder, in time order (plain values)."""
+    from calibration.rig import load_rig
+    from drivers.camera.frames_folder import FramesError, frame_sets, load_frame, read_frames_index
+    from runtime.led_localizer import localize_frame_set, rig_frame_period_s
+
     rig = load_rig(rig_path, require_pose=True)
     folder = Path(folder)
     if not folder.is_dir():

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from plans.geometry import grown_polygon
-from plans.micad import Micads, scene_micads
-from plans.scene import Scene, load_scene
-from runtime import drawing
-from runtime.drawing import Canvas
+if TYPE_CHECKING:  # heavy modules load when the command runs (a fast `micad --version`)
+    from plans.micad import Micads
+    from plans.scene import Scene
+    from runtime.drawing import Canvas
 
 DISC_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210))
 
@@ -46,6 +44,9 @@ def micads_json(m: Micads) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from plans.micad import scene_micads
+    from plans.scene import load_scene
+
     scene = load_scene(args.scene)
     m = scene_micads(scene)
     if args.png:
@@ -74,6 +75,12 @@ def run(args: argparse.Namespace) -> int:
 
 def draw_micads(scene: Scene, m: Micads, size_px: int = 900) -> Canvas:
     """Object (filled), grown object, the three discs and contacts (the paper's Fig. 18)."""
+    import numpy as np
+
+    from plans.geometry import grown_polygon
+    from runtime import drawing
+    from runtime.drawing import Canvas
+
     grown = grown_polygon(scene.object.array(), scene.robot_radius_m)
     pts = np.vstack(
         [

@@ -260,7 +260,7 @@ def execute_plan(
     ):  # SIGTERM outside the executive's own handling still unwinds (closes files)
         signal.signal(signal.SIGTERM, _raise_terminated)
     try:
-        return _execute(
+        outcome = _execute(
             plan,
             fleet,
             journal,
@@ -279,6 +279,8 @@ def execute_plan(
                 "contact_slack_m": contact_slack_m,
             },
         )
+        outcome.summary["plan"] = str(plan_path)  # what a resume names
+        return outcome
     finally:
         journal.close()
         if sys_main_thread():
@@ -505,6 +507,14 @@ def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
         + (f" (this session from step {r.first_step})" if r.first_step else ""),
         f"duration:   {s['duration_s']:.1f} s (this session {r.session_s:.1f} s of wall time)",
         f"max disc:   {s['max_disc_radius_m']:.4f} m",
+        "loop:       "
+        + (
+            f"closed, fixes from the cameras of {s['rig']}"
+            if s.get("closed_loop") and "rig" in s
+            else "closed (a given localizer)"
+            if s.get("closed_loop")
+            else "open (odometry only)"
+        ),
         f"guarantee:  {'held' if s['guarantee_held'] else 'NOT held (--no-guarantee)'} at every "
         f"executed step; smallest slack margin {_m(s['smallest_slack_margin_m'])}",
         "fixes:      " + ", ".join(f"{k} {v}" for k, v in s["fixes"].items()),
@@ -518,7 +528,7 @@ def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
             f"{e['object_final_error_rad']:.4f} rad ({math.degrees(e['object_final_error_rad']):.2f} deg)"
         )
     if s["state"] in ("paused", "failed", "canceled"):
-        lines.append(f"resume:     micad run PLAN.yaml --resume {s['run_dir']}")
+        lines.append(f"resume:     micad run {s.get('plan', 'PLAN.yaml')} --resume {s['run_dir']}")
     if hints:
         lines.append(f"review:     micad review {s['rrd']}   (viewer: rerun {s['rrd']})")
     return "\n".join(lines)

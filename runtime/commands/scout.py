@@ -1,15 +1,50 @@
-"""`micad scout ping URL` and `micad scout state URL [--json]`: talk to one robot."""
+"""`micad scout ping|state|stop|jog URL`: talk to one robot.
+
+    micad scout state socket://127.0.0.1:65001
+    micad scout stop socket://127.0.0.1:65001          # st, even while a run drives the robot
+    micad scout jog /dev/ttyUSB0 --forward 0.2         # place a robot by hand: 20 cm forward
+    micad scout jog socket://10.0.0.11:65001 --turn -90
+
+`stop` goes through while a `micad run` holds the robot: a simulated Scout's listener and
+scout-bridge answer st from a second connection at once (runtime/remote_stop.py). `jog`
+refuses while a run (or any other controller) is active, and the robot itself is what tells:
+its listener serves one controller at a time and closes a second connection unanswered, and a
+serial line is locked by the process that has it open; either way jog's first request fails
+before anything moved, and jog says the robot is busy (exit 2). While jogging, the Scout's
+watchdog is armed (2 s): if jog dies the robot stops; Ctrl-C sends st.
+"""
 
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
+import logging
 import math
 import statistics
 import time
 
 from runtime import arguments
+
+#: Jog limits: placing a robot by hand is short and slow.
+MAX_JOG_M = 1.0
+MAX_JOG_DEG = 360.0
+JOG_SPEED_MPS = 0.1
+MAX_JOG_SPEED_MPS = 0.3
+JOG_ACCEL_MPS2 = 0.3
+#: The Scout watchdog while jogging (whole seconds): a jog that dies leaves no robot driving.
+JOG_WATCHDOG_S = 2
+
+
+def quiet_driver_log() -> None:
+    """The driver logs a lost or refused link as a warning; this command reports it itself, in
+    its own words, so the driver's line would only repeat it."""
+    logging.getLogger("micad.scout").addHandler(logging.NullHandler())
+
+
+class RobotBusy(Exception):
+    """The robot is held by another controller (a run): nothing was sent that moves it."""
+
+    exit_code = 2
 
 
 def register(subparsers) -> None:
@@ -56,6 +91,46 @@ def register(subparsers) -> None:
     state.add_argument("--json", action="store_true", help="print one JSON object")
     state.set_defaults(handler=run_state)
 
+    stop = sub.add_parser(
+        "stop",
+        help="send st (works while a run drives the robot)",
+        description="Send st to the robot and print its reply. Goes through while a `micad run` "
+        "holds the robot over TCP (a simulated Scout or scout-bridge). Exit status 0 stopped, "
+        "3 not reached.",
+    )
+    common(stop)
+    stop.set_defaults(handler=run_stop)
+
+    jog = sub.add_parser(
+        "jog",
+        help="move the robot a little, to place it by hand (refused while a run is active)",
+        description="Drive straight by M metres (negative: backwards) or turn in place by DEG "
+        "degrees (counter-clockwise positive), slowly, then print where the odometry says it "
+        "went. Refused (exit 2) when another controller holds the robot, e.g. a `micad run`.",
+    )
+    common(jog)
+    how = jog.add_mutually_exclusive_group(required=True)
+    how.add_argument(
+        "--forward",
+        metavar="M",
+        type=arguments.bounded_float(-MAX_JOG_M, MAX_JOG_M, "metres"),
+        help=f"drive straight this far (metres, at most {MAX_JOG_M:g}; negative: backwards)",
+    )
+    how.add_argument(
+        "--turn",
+        metavar="DEG",
+        type=arguments.bounded_float(-MAX_JOG_DEG, MAX_JOG_DEG, "degrees"),
+        help="turn in place by this angle (degrees, counter-clockwise positive)",
+    )
+    jog.add_argument(
+        "--speed",
+        metavar="MPS",
+        type=arguments.bounded_float(0.0, MAX_JOG_SPEED_MPS, "m/s", low_open=True),
+        default=JOG_SPEED_MPS,
+        help=f"wheel speed (m/s, default {JOG_SPEED_MPS:g}, at most {MAX_JOG_SPEED_MPS:g})",
+    )
+    jog.set_defaults(handler=run_jog)
+
 
 def _client(args):
     from drivers.scout.client import ScoutClient
@@ -64,6 +139,8 @@ def _client(args):
 
 
 def run_ping(args: argparse.Namespace) -> int:
+    import asyncio
+
     async def main() -> int:
         times = []
         async with _client(args) as scout:
@@ -99,6 +176,8 @@ def format_state(st) -> str:
 
 
 def run_state(args: argparse.Namespace) -> int:
+    import asyncio
+
     async def main():
         async with _client(args) as scout:
             return await scout.state()
@@ -108,4 +187,70 @@ def run_state(args: argparse.Namespace) -> int:
         print(json.dumps(st.to_dict()))
     else:
         print(format_state(st))
+    return 0
+
+
+def run_stop(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from runtime.remote_stop import stop_robot
+
+    quiet_driver_log()
+    result = asyncio.run(
+        stop_robot(args.url, args.url, baud=args.baud, reply_timeout_s=args.timeout)
+    )
+    print(result.line())
+    return 0 if result.stopped else 3
+
+
+def run_jog(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from drivers.scout.client import LinkLost, ScoutClient
+    from runtime.preflight import link_cause
+
+    quiet_driver_log()
+
+    async def main() -> str:
+        scout = ScoutClient(args.url, baud=args.baud, reply_timeout_s=args.timeout)
+        opened = False
+        try:
+            await scout.connect()
+            opened = True
+            before = await scout.state()  # a busy robot's listener refuses us here
+        except LinkLost as exc:
+            await scout.close()
+            cause = link_cause(exc, scout.url, opened=opened)
+            if cause.startswith("busy"):
+                raise RobotBusy(
+                    f"{scout.url}: {cause}; jog does not move a robot a run is driving"
+                ) from None
+            raise
+        async with scout:  # leaving on an error (or Ctrl-C) sends st first
+            await scout.set_watchdog(JOG_WATCHDOG_S)
+            await scout.set_limits(
+                args.speed, JOG_ACCEL_MPS2, turn_speed_radps=2 * args.speed / scout.track_width_m
+            )
+            if args.forward is not None:
+                await scout.drive(args.forward)
+                distance = abs(args.forward)
+            else:
+                await scout.turn(math.radians(args.turn))
+                distance = abs(math.radians(args.turn)) * scout.track_width_m / 2
+            after = await scout.wait_stopped(distance / args.speed * 3 + 5.0)
+            await scout.set_watchdog(0)
+        moved = math.hypot(after.x_m - before.x_m, after.y_m - before.y_m)
+        turned = math.degrees(math.remainder(after.heading_rad - before.heading_rad, 2 * math.pi))
+        asked = (
+            f"forward {args.forward:+.3f} m"
+            if args.forward is not None
+            else f"turn {args.turn:+.1f} deg"
+        )
+        return (
+            f"{scout.url}: {asked}: odometry says moved {moved:.3f} m, turned {turned:+.1f} deg; "
+            f"now at x {after.x_m:.3f} m, y {after.y_m:.3f} m, "
+            f"heading {math.degrees(after.heading_rad):.1f} deg (odometry)"
+        )
+
+    print(asyncio.run(main()))
     return 0

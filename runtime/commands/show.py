@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
 
-import numpy as np
+from runtime import arguments
 
-from plans.geometry import to_world
-from plans.plan import Plan, load_plan, object_path
-from runtime import arguments, drawing
-from runtime.drawing import Canvas
+if TYPE_CHECKING:  # numpy, OpenCV and the plan model load when the command runs (fast start)
+    import numpy as np
+
+    from plans.plan import Plan
+    from runtime.drawing import Canvas
 
 #: Robots' colours (BGR), by MICaD index.
 ROBOT_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210))
@@ -57,6 +59,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from plans.plan import load_plan
+
     plan = load_plan(args.plan)
     canvas, drawn = render_plan(plan, every=args.every, px_per_m=args.px_per_m)
     out = canvas.save_png(args.png)
@@ -69,12 +73,20 @@ def run(args: argparse.Namespace) -> int:
 def render_plan(
     plan: Plan, every: int | None = None, px_per_m: float | None = None
 ) -> tuple[Canvas, int]:
-    """The picture of `plan`, and how many object configurations it shows."""
+    """The picture of `plan`, and how many object configurations it shows. A `px_per_m` that
+    would make an absurdly large picture is refused (`DrawingError`, exit 2) before drawing."""
+    import numpy as np
+
+    from plans.geometry import to_world
+    from plans.plan import object_path
+    from runtime import drawing
+    from runtime.drawing import Canvas
+
     scene, micads = plan.scene, plan.micads
     xmin, ymin, xmax, ymax = scene.workspace
     if px_per_m is None:
         px_per_m = AUTO_SIZE_PX / max(xmax - xmin, ymax - ymin)
-    canvas = Canvas(scene.workspace, px_per_m=px_per_m, margin_px=MARGIN_PX)
+    canvas = Canvas(scene.workspace, px_per_m=px_per_m, margin_px=MARGIN_PX, scale="--px-per-m")
     canvas.polygon([(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)], drawing.BLACK, 2)
     for o in scene.obstacles:
         canvas.polygon(o.vertices, (170, 170, 170), fill=True)
@@ -137,4 +149,6 @@ def render_plan(
 
 
 def _reach(vertices: np.ndarray) -> float:
+    import numpy as np
+
     return float(np.max(np.hypot(vertices[:, 0], vertices[:, 1])))

@@ -149,3 +149,34 @@ def test_cli_reports_a_bad_scene_in_one_line_with_exit_status_2(tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "robot_radius" in lines[0] and "Traceback" not in proc.stderr
+
+
+UNIT_MISTAKES = [
+    ("goal.2", 90.0, "goal[2]", "degrees?"),
+    ("start.2", -7.0, "start[2]", "degrees?"),
+    ("robot_radius", 200.0, "robot_radius", "millimetres?"),
+]
+
+
+@pytest.mark.parametrize("path,value,where,hint", UNIT_MISTAKES, ids=[u[0] for u in UNIT_MISTAKES])
+def test_values_in_the_wrong_unit_are_refused_with_a_hint(path, value, where, hint):
+    with pytest.raises(SceneError) as err:
+        scene_from_dict(_with(path, value), "bad.yaml")
+    message = str(err.value)
+    assert message.startswith(f"bad.yaml: {where}:") and hint in message, message
+
+
+def test_a_full_turn_and_a_one_metre_robot_are_still_accepted():
+    scene = scene_from_dict(_with("robot_radius", 1.0), "ok.yaml")
+    assert scene.robot_radius_m == 1.0
+    goal = list(GOOD["goal"][:2]) + [-6.28]
+    assert scene_from_dict(_with("goal", goal), "ok.yaml").goal[2] == -6.28
+
+
+def test_a_plan_given_as_a_scene_is_named_a_plan_with_what_takes_it(tmp_path):
+    plan = Path(__file__).resolve().parents[2] / "plans" / "examples" / "open.yaml"
+    with pytest.raises(SceneError) as err:
+        load_scene(plan)
+    message = str(err.value)
+    assert message.startswith(f"{plan}: format: this is a plan file (micad-plan/1), not a scene")
+    assert f"micad run|verify|show {plan}" in message

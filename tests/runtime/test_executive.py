@@ -122,13 +122,16 @@ def test_short_simulated_run_completes_and_the_robots_end_at_the_last_targets(co
         "run_dir",
         "rrd",
         "max_disc_radius_m",
+        "closed_loop",
         "guarantee_held",
         "fixes",
         "smallest_slack_margin_m",
         "no_guarantee",
         "uncertified_steps",
         "sim",
+        "plan",
     }
+    assert outcome.summary["closed_loop"] is False  # execute_plan's default: no localizer
     # the plan cannot be certified: it was run with --no-guarantee, and the run says so
     assert outcome.summary["no_guarantee"] is True and outcome.summary["guarantee_held"] is False
     assert outcome.summary["uncertified_steps"]

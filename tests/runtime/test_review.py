@@ -314,3 +314,63 @@ def test_recording_cut_anywhere_in_its_last_quarter_is_reviewed_up_to_the_cut(tm
         rv = review_recording(cut)
         assert rv.truncated and rv.plan_name == "lab", f"cut at byte {n} of {len(data)}"
         assert 0 < rv.steps_done <= 8, f"cut at byte {n} of {len(data)}"
+
+
+KILLED_RUN_CHILD = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, sys.argv[1])
+    import rerun as rr
+    from runtime import recorder
+    from runtime.cli import main
+
+    def announce(cls, name):  # tell the parent the moment `name` has run, then carry on
+        inner = getattr(cls, name)
+
+        def wrapper(self, *args, **kwargs):
+            inner(self, *args, **kwargs)
+            print("opened", flush=True)
+
+        setattr(cls, name, wrapper)
+
+    if sys.argv[2] == "save":
+        announce(rr.RecordingStream, "save")  # the .rrd file has just been created
+    else:
+        announce(recorder.Recorder, "__init__")  # the recorder is made
+    sys.exit(main(["run", sys.argv[1] + "/plans/examples/lab.yaml", "--speed", "max",
+                   "--runs-dir", sys.argv[3]]))
+""")
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+@pytest.mark.parametrize("moment", ["save", "recorder"])
+def test_a_run_killed_right_after_it_started_is_reviewed_with_what_it_saved(
+    tmp_path, capsys, moment
+):
+    """`micad run` SIGKILLed the moment its recording file exists (or its recorder is made):
+    review reads it, says it was cut short, names the run and robots once they were written,
+    and says how far the run got when its plan had not been logged yet."""
+    runs = tmp_path / "runs"
+    child = subprocess.Popen(
+        [sys.executable, "-c", KILLED_RUN_CHILD, str(ROOT), moment, str(runs)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        assert child.stdout.readline().strip() == "opened"
+        os.kill(child.pid, signal.SIGKILL)
+    finally:
+        child.wait(timeout=60)
+        child.stdout.close()
+    (run_dir,) = runs.iterdir()
+    rv = review_recording(run_dir)
+    assert rv.truncated and rv.steps_done == 0 and rv.state in (None, "queued", "underway")
+    if moment == "recorder":  # the identity is written before the recorder returns
+        assert rv.run_name == run_dir.name and rv.robots == IDS and rv.started_utc
+    if rv.plan_name is None:
+        assert rv.note and "killed" in rv.note
+    else:
+        assert rv.plan_name == "lab" and rv.note is None
+    assert main(["review", str(run_dir)]) == 0
+    out = capsys.readouterr().out
+    assert "cut short" in out and (rv.note is None or rv.note in out)

@@ -132,13 +132,18 @@ def test_sigkill_at_any_moment_then_resume_does_every_step_exactly_once(tmp_path
         "run_dir",
         "rrd",
         "max_disc_radius_m",
+        "closed_loop",
+        "rig",
         "guarantee_held",
         "fixes",
         "smallest_slack_margin_m",
         "no_guarantee",
         "uncertified_steps",
         "sim",
+        "plan",
     }
+    # micad run closes the loop by default: the simulated open scene has a shipped rig
+    assert summary["closed_loop"] is True and Path(summary["rig"]).name == "open.yaml"
     assert summary["state"] == "completed" and summary["steps_done"] == n == summary["steps"]
     assert summary["guarantee_held"] is False and summary["no_guarantee"] is True
     assert Path(summary["rrd"]).name == "recording-2.rrd"

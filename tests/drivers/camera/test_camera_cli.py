@@ -40,7 +40,7 @@ def test_preview_writes_a_marked_frame_per_camera_and_the_rig_map(tmp_path, caps
 def test_record_writes_a_frames_folder_of_all_cameras_in_frame_sets(tmp_path, capsys):
     out = tmp_path / "frames"
     code = main(
-        ["cameras", "record", str(RIG), "--scene", str(SCENE), "--seconds", "0.7", "-o", str(out)]
+        ["cameras", "record", str(RIG), "--scene", str(SCENE), "--seconds", "2", "-o", str(out)]
     )
     assert code == 0
     entries = read_frames_index(out)

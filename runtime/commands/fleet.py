@@ -1,0 +1,130 @@
+"""`micad fleet check FLEET.yaml [PLAN.yaml]` and `micad fleet stop FLEET.yaml`.
+
+    micad fleet check plans/fleets/lab-example.yaml plans/examples/lab.yaml --png place.png
+    micad fleet stop plans/fleets/lab-example.yaml
+
+`check` is the pre-flight of `runtime/preflight.py`: every robot's link at once, its state
+(battery, bumpers, motor status), the plan's first step against the fleet, and where each robot
+must stand and which way it must face; every problem at once. Exit status 0 ready, 2 not (a
+robot not reached, not fit, or a bad file). `--json` prints the report on stdout; `--png` draws
+the placements (needs PLAN.yaml).
+
+`stop` sends st to every robot of the fleet at the same time, from any terminal, even while a
+`micad run` holds their links (`runtime/remote_stop.py` says how). Exit status 0 when every robot
+answered, 3 when one could not be told (its line says why).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+EXIT_READY, EXIT_NOT_READY, EXIT_NOT_STOPPED = 0, 2, 3
+
+
+def quiet_driver_log() -> None:
+    """The driver logs a lost or refused link as a warning; this command reports it itself, in
+    its own words, so the driver's line would only repeat it."""
+    logging.getLogger("micad.scout").addHandler(logging.NullHandler())
+
+
+class FleetCommandError(ValueError):
+    """An argument combination that cannot work (exit 2)."""
+
+    exit_code = 2
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "fleet",
+        help="pre-flight check of a fleet for a plan, or stop every robot at once",
+        description="Operator commands for the three robots of a fleet file (micad-fleet/1).",
+    )
+    sub = p.add_subparsers(dest="fleet_command", metavar="ACTION", required=True)
+
+    check = sub.add_parser(
+        "check",
+        help="reach every robot, read its state, say where it must stand for the plan",
+        description="Open every robot's link at once and read its state (battery, bumpers, motor "
+        "status); with PLAN.yaml, check the plan's first step against the fleet and print where "
+        "each robot must stand and which way it must face. Nothing moves. Every problem is "
+        "reported at once. Exit status 0 ready, 2 not ready or bad input.",
+    )
+    check.add_argument("fleet", metavar="FLEET.yaml", help="fleet file (micad-fleet/1)")
+    check.add_argument("plan", metavar="PLAN.yaml", nargs="?", help="plan file (micad-plan/1)")
+    check.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    check.add_argument(
+        "--png", metavar="OUT.png", help="draw where each robot must stand (needs PLAN.yaml)"
+    )
+    check.set_defaults(handler=run_check)
+
+    stop = sub.add_parser(
+        "stop",
+        help="send st to every robot at once (works while a run holds them)",
+        description="Send st to the fleet's three robots at the same time and report each "
+        "reply. Works from any terminal while a `micad run` drives them (through a simulated "
+        "Scout's listener or scout-bridge); a robot wired straight to this computer's serial "
+        "port is locked by the run: stop the run itself. Exit status 0 all stopped, 3 not.",
+    )
+    stop.add_argument("fleet", metavar="FLEET.yaml", help="fleet file (micad-fleet/1)")
+    stop.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
+    stop.set_defaults(handler=run_stop)
+
+
+def run_check(args: argparse.Namespace) -> int:
+    from runtime.config import load_fleet
+    from runtime.preflight import preflight
+
+    if args.png and not args.plan:
+        raise FleetCommandError("--png draws the placements for a plan: give PLAN.yaml too")
+    fleet = load_fleet(args.fleet)
+    plan = None
+    if args.plan:
+        from plans.plan import load_plan
+
+        plan = load_plan(args.plan)
+    quiet_driver_log()
+    report = preflight(fleet, plan)
+    if args.png:
+        from runtime.placement_picture import draw_placements
+
+        out = draw_placements(plan, report).save_png(args.png)
+        print(f"wrote {out}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2))
+    else:
+        print(report.text())
+        if report.ok and plan is not None:
+            print(f"then:  micad run {args.plan} --fleet {args.fleet}")
+    return EXIT_READY if report.ok else EXIT_NOT_READY
+
+
+def run_stop(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from runtime.config import load_fleet
+    from runtime.remote_stop import stop_robots
+
+    fleet = load_fleet(args.fleet)
+    if fleet.is_sim:
+        raise FleetCommandError(
+            f"{fleet.source}: the robots are `sim`: they live inside the `micad run` that "
+            "simulates them; stop that run (Ctrl-C)"
+        )
+    t = fleet.timeouts
+    quiet_driver_log()
+    results = asyncio.run(
+        stop_robots(
+            [(r.id, r.url, r.baud) for r in fleet.robots],
+            reply_timeout_s=t.reply_s,
+            connect_timeout_s=min(t.connect_s, 3.0),
+        )
+    )
+    if args.json:
+        print(json.dumps([r.__dict__ for r in results], indent=2))
+    else:
+        for r in results:
+            print(r.line())
+    return EXIT_READY if all(r.stopped for r in results) else EXIT_NOT_STOPPED

@@ -1,0 +1,111 @@
+"""The placement picture of `micad fleet check --png`: where each robot must stand, facing where.
+
+Top down, y up, axes in metres: the workspace, obstacles, the object at the plan's first step,
+each robot's disc (the scene's radius) at its place with an arrow along the heading it must
+face and its fleet id beside it (placed outward from the object, so it covers neither the disc
+nor the object), the first step's target of each robot as a dot joined by a thin line; the
+title inside the image, the legend in the right margin. A robot the check could not reach is
+drawn dashed-red and its label says so.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from runtime.drawing import Canvas
+    from runtime.preflight import PreflightReport
+
+#: Robots' colours (BGR), by fleet index (the same as `micad show`).
+ROBOT_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210))
+OBJECT_COLOR = (170, 210, 230)
+OBSTACLE_COLOR = (185, 185, 185)
+PROBLEM_COLOR = (0, 0, 230)
+#: Longest side of the workspace in the picture (px).
+SIZE_PX = 1100
+#: Margins (left, top, right, bottom) in px: axis labels, title, legend.
+MARGINS_PX = (70, 56, 290, 56)
+
+
+def draw_placements(plan, report: PreflightReport) -> Canvas:
+    """The picture for `report` (made with `plan`); `report.placements` must not be empty."""
+    import numpy as np
+
+    from plans.geometry import to_world
+    from runtime import drawing
+    from runtime.drawing import Canvas
+
+    scene = plan.scene
+    xmin, ymin, xmax, ymax = scene.workspace
+    canvas = Canvas(
+        scene.workspace, px_per_m=SIZE_PX / max(xmax - xmin, ymax - ymin), margin_px=MARGINS_PX
+    )
+    canvas.polygon([(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)], drawing.BLACK, 2)
+    for o in scene.obstacles:
+        canvas.polygon(o.vertices, OBSTACLE_COLOR, fill=True)
+        canvas.polygon(o.vertices, (110, 110, 110), 1)
+    step0 = plan.steps[0]
+    body = to_world(step0.object, scene.object.array())
+    canvas.polygon(body, OBJECT_COLOR, fill=True)
+    canvas.polygon(body, drawing.BLACK, 1)
+    centre = body.mean(axis=0)
+    r = scene.robot_radius_m
+    reached = {c.id: c.reached and not c.problems for c in report.robots}
+    next_targets = plan.steps[1].robots if len(plan.steps) > 1 else step0.robots
+    for p in report.placements:
+        color = ROBOT_COLORS[p.index % 3]
+        at = np.array([p.x_m, p.y_m])
+        tip = at + 2.0 * r * np.array([math.cos(p.heading_rad), math.sin(p.heading_rad)])
+        canvas.polyline([at, next_targets[p.index]], color, 1)
+        canvas.point(next_targets[p.index], color, 3)
+        canvas.circle(at, r, color, fill=True, alpha=0.25)
+        canvas.circle(at, r, color if reached.get(p.robot_id, True) else PROBLEM_COLOR, 2)
+        canvas.arrow(at, tip, drawing.BLACK, 2, tip_fraction=0.3)
+        label = p.robot_id if reached.get(p.robot_id, True) else f"{p.robot_id} (problem)"
+        _label_outward(canvas, at, centre, r, label, color)
+    canvas.axes()
+    canvas.title(
+        f"fleet check: place the robots for {_name(report.plan)} step 0 ({report.first_step}), "
+        f"each facing its arrow"
+    )
+    entries = [
+        (f"{p.robot_id} at ({p.x_m:.2f}, {p.y_m:.2f}) m", ROBOT_COLORS[p.index % 3], "disc")
+        for p in report.placements
+    ]
+    entries += [
+        ("heading to face (+x: 0 deg)", drawing.BLACK, "arrow"),
+        ("robot's target of step 1", (90, 90, 90), "line"),
+        ("object at step 0", OBJECT_COLOR, "fill"),
+        ("obstacle", OBSTACLE_COLOR, "fill"),
+    ]
+    if not report.ok:
+        entries.append(
+            (f"{len(report.problems)} problem(s): see the report", PROBLEM_COLOR, "disc")
+        )
+    canvas.legend(entries)
+    return canvas
+
+
+def _label_outward(canvas, at, centre, radius_m: float, label: str, color) -> None:
+    """Write `label` beside the disc at `at`, on the side away from `centre`, inside the image."""
+    import numpy as np
+
+    away = np.asarray(at, float) - np.asarray(centre, float)
+    norm = float(np.hypot(*away))
+    away = away / norm if norm > 1e-9 else np.array([0.0, -1.0])
+    w, h = canvas.text_size_px(label, 0.5)
+    col, row = canvas.to_px([at])[0]
+    reach_px = radius_m * canvas.px_per_m + 6
+    # The label's centre sits past the disc edge along `away` (rows grow downwards).
+    cx = col + away[0] * (reach_px + w / 2)
+    cy = row - away[1] * (reach_px + h / 2)
+    x = min(max(2, cx - w / 2), canvas.width_px - canvas.margins_px[2] - w)  # not in the legend
+    y = min(max(h + 2, cy + h / 2), canvas.height_px - 2)
+    canvas.text_px((x, y), label, color, 0.5)
+
+
+def _name(path: str | None) -> str:
+    from pathlib import Path
+
+    return Path(path).name if path else "the plan"
