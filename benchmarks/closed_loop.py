@@ -56,6 +56,8 @@ LATENCY_TARGET_S = 0.150
 TRACE_EVERY_S = 0.01
 MOVING_M = 2e-5
 MOVING_RAD = 1e-4
+#: at most this many fix requests without an accepted fix are listed
+MAX_LISTED = 20
 
 
 #: where the timing wrapper of localize_frame_set puts its figures (the running probe's list)
@@ -283,8 +285,22 @@ def one_run(plan: str, seed: int, closed: bool, runs_dir: Path, *, speed=None, t
 
 
 def object_error(s: dict) -> tuple[float, float]:
+    """The object's final error from the goal (m, rad) of a completed run, else NaN."""
     e = s.get("sim") or {}
     return e.get("object_final_error_m", math.nan), e.get("object_final_error_rad", math.nan)
+
+
+def object_text(s: dict) -> str:
+    """The object's error as the run's summary gives it (against the goal, or against the plan's
+    pose at the last completed step of a run that stopped early)."""
+    e = s.get("sim")
+    if not e:
+        return "object error - (no step completed)"
+    if e.get("against") == "goal":
+        m, rad, where = e["object_final_error_m"], e["object_final_error_rad"], "goal"
+    else:
+        m, rad, where = e["object_error_m"], e["object_error_rad"], e.get("against", "?")
+    return f"object error {100 * m:.2f} cm {math.degrees(rad):.2f} deg (vs {where})"
 
 
 def first_words(reason: str | None, n: int = 150) -> str:
@@ -297,29 +313,31 @@ def print_closed(plan: str, runs: list[Run]) -> None:
     for r in runs:
         s = r.summary
         f = s["fixes"]
-        em, er = object_error(s)
         margin = s["smallest_slack_margin_m"]
         print(
             f"  seed {r.seed}: {s['state']} {s['steps_done']}/{s['steps']}, guarantee_held "
             f"{s['guarantee_held']}, fixes asked {f.get('asked', 0)} accepted "
             f"{f.get('accepted', 0)} rejected {f.get('rejected', 0)} none {f.get('none', 0)}, "
             f"smallest slack margin {'-' if margin is None else f'{1000 * margin:.3f} mm'}, "
-            f"max disc {1000 * s['max_disc_radius_m']:.1f} mm, object error {100 * em:.2f} cm "
-            f"{math.degrees(er):.2f} deg, wall {r.wall_s:.1f} s"
+            f"max disc {1000 * s['max_disc_radius_m']:.1f} mm, {object_text(s)}, "
+            f"wall {r.wall_s:.1f} s"
         )
         if s["state"] != "completed":
             print(f"    reason: {s.get('reason')}")
     errors = [object_error(r.summary) for r in runs]
+    done = [e for e in errors if not math.isnan(e[0])]  # completed runs: judged against the goal
     completed = sum(r.summary["state"] == "completed" for r in runs)
     held = sum(bool(r.summary["guarantee_held"]) for r in runs)
-    within = sum(em <= OBJECT_TOL_M and er <= OBJECT_TOL_RAD for em, er in errors)
-    within_m = sum(em <= OBJECT_TOL_M for em, _ in errors)
+    within = sum(em <= OBJECT_TOL_M and er <= OBJECT_TOL_RAD for em, er in done)
+    within_m = sum(em <= OBJECT_TOL_M for em, _ in done)
     print(
         f"  summary: completed {completed}/{len(runs)}, guarantee held {held}/{len(runs)}, "
         f"object within 3 cm and 3 deg {within}/{len(runs)} (within 3 cm {within_m}/{len(runs)}); "
-        f"object error median {100 * median([e[0] for e in errors]):.2f} cm, "
-        f"{math.degrees(median([e[1] for e in errors])):.2f} deg, max "
-        f"{100 * max(e[0] for e in errors):.2f} cm, {math.degrees(max(e[1] for e in errors)):.2f} deg; "
+        f"final object error of the completed runs median "
+        f"{100 * median([e[0] for e in done]):.2f} cm, "
+        f"{math.degrees(median([e[1] for e in done])):.2f} deg, max "
+        f"{100 * max([e[0] for e in done], default=math.nan):.2f} cm, "
+        f"{math.degrees(max([e[1] for e in done], default=math.nan)):.2f} deg; "
         f"wall median {median([r.wall_s for r in runs]):.1f} s"
     )
     print(
@@ -332,7 +350,6 @@ def print_open(plan: str, runs: list[Run]) -> None:
     print(f"{plan} plan, open loop (same seeds, for comparison):")
     for r in runs:
         s = r.summary
-        em, er = object_error(s)
         where = (
             "completed"
             if s["state"] == "completed"
@@ -340,8 +357,7 @@ def print_open(plan: str, runs: list[Run]) -> None:
         )
         print(
             f"  seed {r.seed}: {where}, guarantee_held {s['guarantee_held']}, max disc "
-            f"{1000 * s['max_disc_radius_m']:.1f} mm, object error {100 * em:.2f} cm "
-            f"{math.degrees(er):.2f} deg (from the paused pose), wall {r.wall_s:.1f} s"
+            f"{1000 * s['max_disc_radius_m']:.1f} mm, {object_text(s)}, wall {r.wall_s:.1f} s"
         )
         if s["state"] != "completed":
             print(f"    reason: {first_words(s.get('reason'))}")
@@ -356,6 +372,13 @@ def print_discs(closed: list[Run], opened: list[Run]) -> None:
     )
     for name, runs in (("closed loop", closed), ("open loop", opened)):
         samples = [(r, d) for r in runs for d in r.probe.discs]
+        if samples:
+            print(
+                f"  {name}, all {len(samples)} samples: error/radius max "
+                f"{max(d.ratio for _, d in samples):.3f}, VIOLATIONS "
+                f"{sum(d.ratio > 1.0 for _, d in samples)} (must be 0); heading violations "
+                f"{sum(d.heading_ratio > 1.0 for _, d in samples)}"
+            )
         for where, contact, label in groups:
             sel = [
                 (r, d)
@@ -430,13 +453,11 @@ def print_fix_accuracy(closed: list[Run]) -> None:
         f"{sum(f.status == 'rejected' for f in recs)} rejected, "
         f"{sum(f.status == 'none' for f in recs)} none):"
     )
-    for r in closed:
-        for f in r.probe.fixes:
-            if f.status != ACCEPTED:
-                print(
-                    f"  {f.status}: {r.plan} seed {r.seed} step {f.step} {f.robot} ({f.phase}): "
-                    f"{f.why}"
-                )
+    missed = [(r, f) for r in closed for f in r.probe.fixes if f.status != ACCEPTED]
+    for r, f in missed[:MAX_LISTED]:
+        print(f"  {f.status}: {r.plan} seed {r.seed} step {f.step} {f.robot} ({f.phase}): {f.why}")
+    if len(missed) > MAX_LISTED:
+        print(f"  ... and {len(missed) - MAX_LISTED} more")
     if not acc:
         return
     err = [math.hypot(f.fix.x_m - f.truth[0], f.fix.y_m - f.truth[1]) for f in acc]

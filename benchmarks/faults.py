@@ -1,7 +1,8 @@
 """Figures of the links under faults, through the fault-injection relay (tests/tools): median of
 several runs.
 
-    .venv/bin/python benchmarks/faults.py [--quick] [--plans K [--run-args "..."]]
+    .venv/bin/python benchmarks/faults.py [--quick] [--only admission,pushes,corrupt,stop]
+                                          [--plans K [--run-args "..."]]
 
 * admission (issue 12, item 2): controller A connected, B waiting, A closes, B resets (RST) at
   once; cycles survived (a cycle fails when the next controller is refused) and cycles per
@@ -322,6 +323,9 @@ def plans(k: int, run_args: list[str]) -> None:
     print(f"  completed {done}/{k}; median {statistics.median(took):.0f} s per run")
 
 
+SECTIONS = ("admission", "pushes", "corrupt", "stop")
+
+
 def main() -> None:
     logging.basicConfig(level=logging.ERROR)  # the injected faults are logged by the thousand
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -330,12 +334,25 @@ def main() -> None:
     ap.add_argument(
         "--run-args", default="", help="more options for micad run (e.g. --no-guarantee)"
     )
+    ap.add_argument(
+        "--only",
+        default=",".join(SECTIONS),
+        metavar="LIST",
+        help=f"comma-separated sections to run (default all: {','.join(SECTIONS)})",
+    )
     args = ap.parse_args()
+    only = set(args.only.split(","))
+    if only - set(SECTIONS):
+        ap.error(f"--only {args.only}: expected sections of {','.join(SECTIONS)}")
     runs = 3 if args.quick else 5
-    admission(1000 if args.quick else 5000, 3)
-    real_time_pushes([3.0, 50.0, 54.0, 54.5], runs)
-    corrupted_links(100 if args.quick else 300)
-    stop_latency(20 if args.quick else 40)
+    if "admission" in only:
+        admission(1000 if args.quick else 5000, 3)
+    if "pushes" in only:
+        real_time_pushes([3.0, 50.0, 54.0, 54.5], runs)
+    if "corrupt" in only:
+        corrupted_links(100 if args.quick else 300)
+    if "stop" in only:
+        stop_latency(20 if args.quick else 40)
     if args.plans:
         plans(args.plans, args.run_args.split())
 

@@ -7,19 +7,20 @@ Each run is `micad run plans/examples/lab.yaml --speed max --wait-reconnect 5` c
 IR-LED localizer over the lab rig's simulated cameras), seed i, with faults injected from a seeded
 generator:
 
-* link drops: every 4-12 s (wall; `--drop-every` is the mean), while the run is under way or
-  waiting for a reconnection, one robot's controller connection is reset from the robot's side
-  (`SimulatedFleet.cut_link`); the executive must stop the others, wait for it, reconnect and do
-  the step again;
-* camera dropouts: each camera, about every `--dropout-every` s, stops delivering for 0.5-2.5 s
-  (its reads time out, as a stalled camera's do); the localizer skips it, and a robot no camera
-  sees gets no fix.
+* link drops: at random (exponential gaps of mean `--drop-every`, default 8 s wall, at least
+  1 s), while the run is under way or waiting for a reconnection, one robot's controller
+  connection is reset from the robot's side (`SimulatedFleet.cut_link`); the executive must stop
+  the others, wait for it, reconnect and do the step again;
+* camera dropouts: each camera, about every `--dropout-every` s (mean, default 30 s), stops
+  delivering for 0.5-2.5 s (its reads time out, as a stalled camera's do); the localizer skips
+  it, and a robot no camera sees gets no fix.
 
 A run passes when nothing is lost: it completed, or paused before moving with a reason (the step
-it paused before not started: nothing of it driven); its journal's steps are 0, 1, ... with none
-missing or repeated; its recording reads back (not cut short) with the journal's steps; a paused
-run resumes (`--resume`, faults still injected) and goes on from the step after the last
-completed one, up to `--resumes` times. Prints one line per run and a summary.
+it paused before not started, or only turned in place toward its target: nothing of it driven);
+its journal's steps are 0, 1, ... with none missing or repeated; its recording reads back (not
+cut short) with the journal's steps; a paused run resumes (`--resume`, faults still injected)
+from the step after the last completed one, up to `--resumes` times (default 10). Prints one
+line per session and a summary per run and in all.
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ class DropoutCamera:
 
 
 class LinkDropper(threading.Thread):
-    """Resets a random robot's link every 4-12 s-ish (exponential, mean `every_s`, at least
+    """Resets a random robot's link at random (exponential gaps of mean `every_s`, at least
     1 s) while the run is under way or paused for a reconnection."""
 
     def __init__(self, executive, sim, rng: random.Random, every_s: float):
@@ -229,7 +230,10 @@ def check_session(out, report: RunReport, *, first_step: int) -> list[str]:
     if r.state == "paused":
         if not r.reason:
             problems.append("paused without a reason")
-        if journal.in_progress is not None:
+        # A TURN_FIRST step pauses after its turn in place, before the drive (runtime/gating.py):
+        # started in the journal, the turn in the saved beliefs, nothing of the drive done.
+        turned_only = "after the turn, before the drive" in r.reason
+        if journal.in_progress is not None and not turned_only:
             problems.append(f"paused with step {journal.in_progress} under way (moved)")
     rv = review_recording(out.run_dir)
     if rv.truncated:
@@ -262,11 +266,11 @@ def main() -> None:
     ap.add_argument(
         "--dropout-every",
         type=float,
-        default=20.0,
+        default=30.0,
         metavar="S",
         help="mean s between a camera's dropouts",
     )
-    ap.add_argument("--resumes", type=int, default=3, help="resumes of a paused run (default 3)")
+    ap.add_argument("--resumes", type=int, default=10, help="resumes of a paused run (default 10)")
     args = ap.parse_args()
     n = 2 if args.quick else args.runs
     print(
@@ -281,14 +285,18 @@ def main() -> None:
             rep = soak_run(i, Path(tmp), args)
             reports.append(rep)
             for k, s in enumerate(rep.sessions):
-                err = "-" if s.object_error_m is None else f"{1000 * s.object_error_m:.1f} mm"
+                err = (
+                    f"; object error {1000 * s.object_error_m:.1f} mm"
+                    if s.object_error_m is not None and s.state == "completed"
+                    else ""
+                )
                 print(
                     f"  run {i}{'' if k == 0 else f' resume {k}'}: {s.state:9s} "
                     f"{s.steps_done:3d}/{s.steps} steps in {s.wall_s:5.1f} s; "
                     f"{s.drops} link drops, {s.dropouts} camera dropouts; fixes "
                     f"{s.fixes.get('accepted', 0)} accepted, {s.fixes.get('none', 0)} none, "
                     f"{s.fixes.get('rejected', 0)} rejected; guarantee "
-                    f"{'held' if s.guarantee_held else 'NOT held'}; object error {err}"
+                    f"{'held' if s.guarantee_held else 'NOT held'}{err}"
                     + ("" if s.state == "completed" else f"\n      reason: {s.reason[:240]}")
                 )
             stops = rep.stop_after_fault_s

@@ -204,6 +204,7 @@ def plan_from_dict(data: Any, source: str = "<plan>", *, check_hash: bool = True
     r = FieldReader(source, PlanError)
     if data is None:
         r.fail("", f"empty; expected a {PLAN_FORMAT} mapping")
+    r.expect_format(data, PLAN_FORMAT)  # a scene (or fleet, rig ...) given for a plan: say so
     d = r.mapping(data, "", required=TOP_KEYS)
     if d["format"] != PLAN_FORMAT:
         r.fail("format", f"expected {PLAN_FORMAT!r}, got {d['format']!r}")

@@ -82,7 +82,7 @@ timeouts:
   reply_s: 1.0                 # deadline of each request to a robot
   connect_s: 5.0               # deadline to open a robot's link
   motion_slack_s: 2.0          # extra wall time on a motion's bound (4x profile + 10 s)
-  heartbeat_s: 0.2             # state polled this often during motions
+  heartbeat_s: 0.1             # state polled this often during motions (how soon a stop is seen)
   watchdog_s: 2                # Scout watchdog (conf_tm, whole seconds): stops a robot we lost
 """
 

@@ -30,10 +30,14 @@ moves. The supervisor runs the plan:
    past the fleet's hard cap) and records them (`RunResult.guarantee_held` false).
 
 Faults: a request without an answer, a lost link or garbled replies (`RobotFault` LINK), or a
-motion that does not end in time (MOTION) stop every robot at once. LINK faults with
-`wait_reconnect_s` pause the run and try `reconnect()` for that long; on success the interrupted
-step is done again from the believed poses (robots already at their targets do not move; the
-path already driven still counts toward the disc), else the run fails.
+motion that does not end in time (MOTION) stop every robot at once. A link that breaks (the
+socket closed or reset, the serial device gone) is a fault the moment the client's reader sees
+it, not at the robot's next poll, and st goes to the others at once (`_stop_all` does not wait
+for the workers to unwind first). LINK faults with `wait_reconnect_s` pause the run and try
+`reconnect()` for that long, polling the robots still connected every heartbeat meanwhile
+(their watchdogs stay quiet); on success the interrupted step is done again from the believed
+poses (robots already at their targets do not move; the path already driven still counts
+toward the disc), else the run fails.
 
 Every exit path (completed, paused, failed, Ctrl-C / SIGTERM, an exception) cancels the workers
 and sends `st` to every connected robot, then closes the links and flushes the recording. The

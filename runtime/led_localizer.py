@@ -417,7 +417,9 @@ class LedLocalizer:
                 continue
             pending = self._pending.get(cid)
             if pending is not None and not pending.done():
-                missing[cid] = f"camera {cid}: still no frame for an earlier request (stalled)"
+                # an earlier request still waits on this camera (one reader per camera): wait
+                # for its frame too; it serves when it is new enough, else a fresh request
+                waits[asyncio.wrap_future(pending, loop=loop)] = cid
                 continue
             fut = self._executor.submit(g.frame_after, since_s, self.fix_timeout_s)
             self._pending[cid] = fut
@@ -432,9 +434,19 @@ class LedLocalizer:
                 left, timeout=timeout, return_when=asyncio.FIRST_COMPLETED
             )
             for d in done:
+                cid = waits[d]
                 frame = d.result()
-                if frame is not None:
-                    frames[waits[d]] = frame
+                if frame is not None and frame.t_s >= since_s:
+                    frames[cid] = frame
+                elif frame is not None and deadline - time.monotonic() > 0:
+                    # an earlier request's frame, older than this one wants: ask again
+                    fut = self._executor.submit(
+                        self._grabbers[cid].frame_after, since_s, deadline - time.monotonic()
+                    )
+                    self._pending[cid] = fut
+                    again = asyncio.wrap_future(fut, loop=loop)
+                    waits[again] = cid
+                    left.add(again)
             if frames:  # one camera delivered: the others get a grace period, not the timeout
                 deadline = min(deadline, max(time.monotonic(), start) + self.grace_s)
         for cid in waits.values():

@@ -33,6 +33,8 @@ stands cannot be read from a Scout (its odometry starts at 0 on power-up): place
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import logging
 import math
 import time
 from collections.abc import Sequence
@@ -222,6 +224,19 @@ async def preflight_async(
     )
 
 
+@contextlib.contextmanager
+def _driver_quiet():
+    """The driver logs a refused or lost link as a warning; during the check that is what the
+    report says in its own words (one line per robot), so the driver's lines are dropped."""
+    logger = logging.getLogger("micad.scout")
+    drop = logging.Filter("micad.scout.never")  # passes no record of "micad.scout"
+    logger.addFilter(drop)
+    try:
+        yield
+    finally:
+        logger.removeFilter(drop)
+
+
 def require_ready(report: PreflightReport) -> None:
     """Raise `PreflightError` (exit 2) naming every problem of `report`, in one line."""
     if report.problems:
@@ -271,11 +286,11 @@ async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -
     )
     opened = False
     try:
-        async with asyncio.timeout(t.connect_s + t.reply_s + CHECK_MARGIN_S):
+        async with asyncio.timeout(t.connect_s + max(t.reply_s, 1.5) + CHECK_MARGIN_S):
             await client.connect()
             opened = True
             t0 = time.perf_counter()
-            state = await client.state()
+            state = await _first_state(client, url, t.reply_s)
             ms = (time.perf_counter() - t0) * 1000.0
     except (ScoutError, TimeoutError) as exc:
         cause = link_cause(exc, url, opened=opened)
@@ -314,6 +329,18 @@ async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -
         problems=tuple(problems),
         notes=tuple(notes),
     )
+
+
+async def _first_state(client, url: str, reply_s: float):
+    """gs once. Over TCP the deadline is at least the listener's admission grace plus a margin:
+    a busy listener closes our connection only after that grace, and a deadline that ran out
+    first would call a busy robot silent."""
+    from drivers.scout.exclusive import RECONNECT_GRACE_S
+    from drivers.scout.protocol import command
+    from drivers.scout.state import ScoutState
+
+    timeout_s = max(reply_s, RECONNECT_GRACE_S + 1.0) if url.startswith("socket://") else reply_s
+    return ScoutState.from_packet(await client.request(command("gs"), timeout_s))
 
 
 def link_cause(exc: BaseException, url: str, *, opened: bool) -> str:

@@ -48,7 +48,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -157,7 +157,7 @@ class Recorder:
                 rr.AnyValues(
                     run_name=self.run_name,
                     robots=list(self.robot_ids),
-                    started_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                    started_utc=datetime.now(UTC).isoformat(timespec="seconds"),
                 ),
             )
             self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
@@ -428,7 +428,8 @@ class Recorder:
         values: dict[str, Any] = {
             "status": status,
             "phase": str(attempt.get("phase", "")),
-            "step": int(attempt.get("step", self._step)),
+            # not `step`: a component of that name would shadow the step timeline on read-back
+            "plan_step": int(attempt.get("step", self._step)),
             "radius_before_m": float(attempt.get("radius_before_m", math.nan)),
             "radius_after_m": float(attempt.get("radius_after_m", math.nan)),
         }
@@ -443,7 +444,12 @@ class Recorder:
             )
         level = {"accepted": "INFO", "rejected": "WARN"}.get(status, "DEBUG")
         text = f"{rid}: fix {status} ({values['phase']}): {attempt.get('reason', '')}"
-        self._log(f"fixes/{rid}", rr.TextLog(text, level=level), rr.AnyValues(**values))
+        self._log(
+            f"fixes/{rid}",
+            rr.TextLog(text, level=level),
+            rr.AnyValues(**values),
+            step=values["plan_step"],
+        )
         self.log_fix(
             rid,
             status,

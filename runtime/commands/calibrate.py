@@ -16,8 +16,6 @@ def _progress(msg: str) -> None:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from calibration.check import CHECK_THRESHOLD_M
-
     p = subparsers.add_parser(
         "calibrate",
         help="calibrate cameras: intrinsics from board views, floor pose from markers, rig check",
@@ -67,8 +65,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     pc.add_argument(
         "--threshold-mm",
         type=float,
-        default=CHECK_THRESHOLD_M * 1000,
-        help=f"fail past this rms disagreement per camera pair (default {CHECK_THRESHOLD_M * 1000:g} mm)",
+        default=None,
+        help="fail past this rms disagreement per camera pair (default: the routine's "
+        "threshold, calibration/check.py CHECK_THRESHOLD_M, 5 mm)",
     )
     pc.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     pc.set_defaults(handler=run_check)
@@ -174,6 +173,10 @@ def run_check(args: argparse.Namespace) -> int:
 
     rig = load_rig(args.rig, require_pose=True)
     markers = load_markers(args.markers) if args.markers else None
+    from calibration.check import CHECK_THRESHOLD_M
+
+    if args.threshold_mm is None:
+        args.threshold_mm = CHECK_THRESHOLD_M * 1000
     if not args.threshold_mm > 0:
         raise CalibrationError(f"--threshold-mm: expected a number > 0, got {args.threshold_mm}")
     res = check_rig(

@@ -17,11 +17,7 @@ import math
 import sys
 from dataclasses import dataclass
 
-from plans.margins import TABLE_MARGINS_M, margin_table, margin_warning, steps_for_margins
-from plans.micad import scene_micads
-from plans.plan import object_path, save_plan
-from plans.planner import DEFAULT_MARGIN_M, make_plan
-from plans.scene import load_scene
+from plans.defaults import DEFAULT_MARGIN_M
 from runtime import arguments
 
 #: Fit noise of an LED fix (m, 99 % radius) assumed before any fix is seen: the part of the
@@ -132,6 +128,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _margin(args, scene) -> tuple[float, ExecutionMargin | None]:
+    from plans.micad import scene_micads
+
     if args.fleet is None and args.rig is None:
         return (DEFAULT_MARGIN_M if args.margin is None else args.margin), None
     from calibration.rig import load_rig
@@ -145,6 +143,12 @@ def _margin(args, scene) -> tuple[float, ExecutionMargin | None]:
 
 
 def run(args: argparse.Namespace) -> int:
+    # imported here: `micad --help` and the other commands start without the planner
+    from plans.margins import TABLE_MARGINS_M, margin_table, margin_warning, steps_for_margins
+    from plans.plan import object_path, save_plan
+    from plans.planner import make_plan
+    from plans.scene import load_scene
+
     scene = load_scene(args.scene)
     margin, needed = _margin(args, scene)
 

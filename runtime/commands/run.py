@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from runtime import arguments
+from runtime.final_error import format_object_error, object_error
 
 EXIT_OK, EXIT_STOPPED, EXIT_INPUT = 0, 1, 2
 #: Ground truth is logged every this many seconds of simulated time.
@@ -60,6 +61,27 @@ NO_GUARANTEE_WARNING = (
     "micad run: --no-guarantee: steps whose uncertainty discs do not fit the plan's slack are "
     "taken anyway; the object may escape its cage; this is recorded in the run"
 )
+
+
+#: Where the certificates of the plans run from a runs folder are kept (by plan content hash).
+CERTIFICATES_DIR = ".certificates"
+
+
+def check_certificate(plan, plan_path, cache_dir: Path) -> None:
+    """Refuse a plan whose certificate (plans/verify.py, the independent judge) fails: one line
+    naming the step, exit 2. Computed once per plan content, then read from `cache_dir`."""
+    import os
+
+    from plans.plan import PlanError
+    from plans.verify import verify_plan_cached
+
+    cert = verify_plan_cached(plan, cache_dir, workers=min(2, os.cpu_count() or 1))
+    if not cert.certified:
+        raise PlanError(
+            f"{plan_path}: step {cert.first_failure}: not certified ({cert.reason}); micad run "
+            f"refuses a plan whose certificate fails (`micad verify {plan_path}` says why; "
+            "--no-guarantee runs it anyway)"
+        )
 
 
 class RunArgumentError(ValueError):
@@ -248,9 +270,34 @@ def execute_plan(
                 )
         else:
             load_rig(rig)  # a bad rig is bad input: one line, exit 2, before anything starts
+    from plans.fields import output_dir
+    from runtime.preflight import preflight, require_ready
+
+    if rrd is not None:
+        output_dir(Path(rrd).parent, "folder of the recording")
+    # Every input and every robot is checked before anything moves: a resume's journal first
+    # (cheap), then the plan's certificate (cached by plan content hash beside the run folders),
+    # then real robots (pre-flight). A run that never started leaves no run folder behind.
     if resume is not None:
         journal = Journal.open_resume(resume, plan_hash=plan.hash, robot_ids=fleet.ids)
+        try:
+            if not no_guarantee:
+                check_certificate(plan, plan_path, Path(resume).parent / CERTIFICATES_DIR)
+            if not fleet.is_sim:  # real robots must answer, and stand where the journal left them
+                last = journal.last
+                poses = (
+                    None if last is None else [(b.x_m, b.y_m, b.heading_rad) for b in last.beliefs]
+                )
+                require_ready(preflight(fleet, plan, start_poses=poses))
+        except BaseException:
+            journal.close()
+            raise
     else:
+        runs = output_dir(runs_dir, "runs folder")
+        if not no_guarantee:
+            check_certificate(plan, plan_path, runs / CERTIFICATES_DIR)
+        if not fleet.is_sim:
+            require_ready(preflight(fleet, plan))
         journal = Journal.create(
             plan_path, plan_name=plan_name, plan_hash=plan.hash, robot_ids=fleet.ids, root=runs_dir
         )
@@ -390,7 +437,9 @@ def _execute(
             ):  # the resting truth, for the recording
                 recorder.log_sim_robot(rid, pose)
             recorder.log_sim_object(truth.object_pose)
-            summary["sim"] = object_final_error(truth.object_pose, plan.scene.goal)
+            error = object_error(result.state, truth.object_pose, plan, result.steps_done)
+            if error is not None:
+                summary["sim"] = error
         recorder.log_summary(
             {
                 **{k: v for k, v in summary.items() if k != "uncertified_steps"},
@@ -521,12 +570,9 @@ def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
         f"run folder: {s['run_dir']}",
         f"recording:  {s['rrd']}",
     ]
-    if "sim" in s:
-        e = s["sim"]
-        lines.append(
-            f"simulation: object final error {e['object_final_error_m']:.4f} m, "
-            f"{e['object_final_error_rad']:.4f} rad ({math.degrees(e['object_final_error_rad']):.2f} deg)"
-        )
+    error = format_object_error(s.get("sim"))
+    if error is not None:
+        lines.append(f"simulation: {error}")
     if s["state"] in ("paused", "failed", "canceled"):
         lines.append(f"resume:     micad run {s.get('plan', 'PLAN.yaml')} --resume {s['run_dir']}")
     if hints:
@@ -574,7 +620,8 @@ class ProgressBar:
 
 
 def _m(value) -> str:
-    return "-" if value is None else f"{value:.4f} m"
+    """Metres shown in millimetres: slack margins are a few of them, or a fraction of one."""
+    return "-" if value is None else f"{value * 1000:.2f} mm"
 
 
 def _parse_speed(text: str) -> float | None:

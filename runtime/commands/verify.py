@@ -8,8 +8,6 @@ import json
 import os
 import sys
 
-from plans.plan import load_plan
-from plans.verify import verify_plan, verify_plan_cached
 from runtime import arguments
 
 
@@ -40,6 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from plans.plan import load_plan  # imported here: the CLI starts without the judge
+    from plans.verify import verify_plan, verify_plan_cached
+
     plan = load_plan(args.plan)
     progress = (
         None

@@ -68,7 +68,7 @@ def test_margin_the_discs_cannot_hold_is_bad_input(tmp_path):
 
 HEAVY = ("numpy", "scipy", "shapely", "cv2", "rerun", "plans.plan")
 #: Command modules other helpers are still making light (listed in the issue-10 report).
-NOT_YET_LIGHT = {"plan", "verify"}
+NOT_YET_LIGHT: set[str] = set()
 
 
 def imported_after(code: str) -> list[str]:
@@ -193,7 +193,6 @@ def test_a_plan_given_to_micad_plan_is_named_a_plan_with_what_to_run():
     assert not (ROOT / "never.yaml").exists()
 
 
-@pytest.mark.xfail(reason="needs r.expect_format(data, PLAN_FORMAT) in plans/plan.py", strict=False)
 def test_a_scene_given_where_a_plan_is_expected_is_named_a_scene():
     proc = micad("verify", "plans/scenes/open.yaml")
     assert proc.returncode == 2

@@ -98,9 +98,9 @@ class Run:
         out = []
         for r in self.rows:
             if r.entity.startswith("fixes/") and r.values["status"] == status:
-                # the request's AnyValues `step` comes back in place of the step timeline
-                step = r.step[0] if isinstance(r.step, list) else r.step
-                v = dict(r.values, asked_for=r.entity.split("/")[1], step=step)
+                # logged on the step timeline at the step it was asked for
+                assert r.step == r.values["plan_step"]
+                v = dict(r.values, asked_for=r.entity.split("/")[1], step=r.step)
                 if "fix_time_s" in v:
                     v["truth"] = self.truths[v["fix_time_s"]][v["fix_robot_id"]]
                 out.append(v)

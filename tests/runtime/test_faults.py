@@ -109,9 +109,10 @@ def test_robots_still_connected_are_kept_polled_through_a_reconnection_pause(tmp
         for r in rows_of(rows, "events")
         if r.values.get("kind") == "state"
     ]
-    (paused_at, _, reason), (resumed_at, _, _) = [c for c in changes if c[1] == "paused"][0], [
-        c for c in changes if c[1] == "underway"
-    ][1]
+    (paused_at, _, reason), (resumed_at, _, _) = (
+        [c for c in changes if c[1] == "paused"][0],
+        [c for c in changes if c[1] == "underway"][1],
+    )
     assert "kept polled" in reason and "scout-1" in reason and "scout-3" in reason
     assert resumed_at - paused_at > 2.0  # the pause did last past the watchdog
     for rid in ("scout-1", "scout-3"):
@@ -122,4 +123,3 @@ def test_robots_still_connected_are_kept_polled_through_a_reconnection_pause(tmp
         ]
         gaps = [b - a for a, b in zip([paused_at, *polls], [*polls, resumed_at])]
         assert max(gaps) < 1.0, (rid, gaps)  # never a watchdog's worth of silence
-

@@ -250,7 +250,7 @@ def test_cli_no_guarantee_is_printed_on_stderr_and_in_the_json(tmp_path, capsys)
         + "".join(f"  - {{id: {rid}, url: sim}}\n" for rid in IDS)
         + "gating: {hard_cap_m: 0.05}\n"
     )
-    args = ["run", str(PLAN_PATH), "--fleet", str(fleet_file), "--speed", "max"]
+    args = ["run", str(PLAN_PATH), "--fleet", str(fleet_file), "--speed", "max", "--open-loop"]
     code = main([*args, "--runs-dir", str(tmp_path), "--no-guarantee", "--json"])
     out, err = capsys.readouterr()
     assert "--no-guarantee" in err.splitlines()[0]
@@ -308,12 +308,18 @@ def test_a_localizer_slower_than_fix_timeout_counts_as_none(tmp_path):
     assert out.summary["fixes"]["none"] == len(rows) and out.result.state == "paused"
     assert "within 0.2 s" in out.result.reason
     assert time.monotonic() - t0 < 30
-    # step 1's 130 degree turn was taken in place (it moves no footprint) waiting for a fix that
+    # a step 1 turn was taken in place (it moves no footprint) waiting for a fix that
     # never came: the pause is before the drive, and the journal keeps the turned heading and
     # the disc grown by the turn, so that a resume starts from where the robot really stands
     assert "after the turn, before the drive" in out.result.reason
     raw = (out.run_dir / "journal.jsonl").read_text()
     assert '"kind":"beliefs"' in raw
     last = read_journal(out.run_dir).steps[-1]
-    turned = [b for b in last.beliefs if abs(b.heading_rad) > 1.0]
-    assert turned and all(b.radius_m > 0.005 for b in turned)
+    turned = [b for b in last.beliefs if abs(b.heading_rad) > 0.3]  # all started facing +x
+    m = slow.robots[0].odometry  # the disc and heading bound before any motion, then the turn's
+    assert turned and all(
+        b.radius_m == pytest.approx(m.initial_m + m.growth_per_rad * abs(b.heading_rad))
+        and b.heading_bound_rad
+        == pytest.approx(m.initial_heading_rad + m.heading_per_rad * abs(b.heading_rad))
+        for b in turned
+    )

@@ -293,7 +293,7 @@ def test_fix_requests_and_radius_vs_slack_land_under_fixes_guarantee_and_plots(t
     rows, _, _ = read_rows(path)
     f = rows_of(rows, "fixes/scout-2")[0]
     assert (
-        f.step in (4, [4])
+        f.step == 4 == f.values["plan_step"]  # on the step timeline, not shadowed by a value
         and f.values["status"] == "rejected"
         and f.values["phase"] == "after-turn"
     )

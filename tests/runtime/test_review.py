@@ -362,7 +362,7 @@ def test_a_run_killed_right_after_it_started_is_reviewed_with_what_it_saved(
     finally:
         child.wait(timeout=60)
         child.stdout.close()
-    (run_dir,) = runs.iterdir()
+    (run_dir,) = [p for p in runs.iterdir() if not p.name.startswith(".")]  # not .certificates
     rv = review_recording(run_dir)
     assert rv.truncated and rv.steps_done == 0 and rv.state in (None, "queued", "underway")
     if moment == "recorder":  # the identity is written before the recorder returns
