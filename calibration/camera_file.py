@@ -112,7 +112,7 @@ def camera_from_dict(data: Any, source: str) -> CameraCalibration:
     )
     if d["format"] != CAMERA_FORMAT:
         r.fail("format", f"expected {CAMERA_FORMAT!r}, got {d['format']!r}")
-    camera = r.string(d["camera"], "camera")
+    camera = r.identifier(d["camera"], "camera")
 
     size = r.sequence(d["image_size"], "image_size", length=2)
     width, height = (r.integer(v, key_path("image_size", i), minimum=1) for i, v in enumerate(size))

@@ -48,7 +48,7 @@ def markers_from_dict(data: Any, source: str) -> tuple[Marker, ...]:
         p = key_path("markers", i)
         m = r.mapping(item, p, required=["id", "xyz"])
         mid = m["id"] if isinstance(m["id"], int) and not isinstance(m["id"], bool) else None
-        mid = str(mid) if mid is not None else r.string(m["id"], key_path(p, "id"))
+        mid = str(mid) if mid is not None else r.identifier(m["id"], key_path(p, "id"))
         if mid in seen:
             r.fail(
                 key_path(p, "id"),

@@ -105,7 +105,7 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
     for i, item in enumerate(r.sequence(d["robots"], "robots", min_length=1)):
         p = key_path("robots", i)
         m = r.mapping(item, p, required=["id", "leds"], optional=["height_m"])
-        rid = r.string(m["id"], key_path(p, "id"))
+        rid = r.identifier(m["id"], key_path(p, "id"))
         if rid in [q.robot_id for q in patterns]:
             r.fail(key_path(p, "id"), f"robot id {rid!r} is used twice; expected unique ids")
         lp = key_path(p, "leds")
@@ -126,7 +126,7 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
         m = r.mapping(
             item, p, required=["id", "calibration", "source"], optional=["mount", "settings"]
         )
-        cid = r.string(m["id"], key_path(p, "id"))
+        cid = r.identifier(m["id"], key_path(p, "id"))
         if cid in [c.id for c in cameras]:
             r.fail(key_path(p, "id"), f"camera id {cid!r} is used twice; expected unique ids")
         cal_rel = r.string(m["calibration"], key_path(p, "calibration"))

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -40,6 +41,9 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import yaml
+
+#: What an id may be made of (robots, cameras, markers); used with fullmatch.
+ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
 
 
 class DataFileError(ValueError):
@@ -101,6 +105,14 @@ class FieldReader:
         """An optional mapping: None (absent, or `key:` with nothing after it) is empty; any
         other non-mapping (`[]`, `false`, `0`) is refused like in `mapping`."""
         return self.mapping({} if value is None else value, path, required, optional)
+
+    def identifier(self, value: Any, path: str) -> str:
+        """An id (robot, camera, marker): letters, digits, '-' and '_', starting with a letter or
+        digit. Ids name files and recording entities, and show in one-line messages."""
+        text = self.string(value, path)
+        if not ID_PATTERN.fullmatch(text):  # fullmatch: `$` would also match before a newline
+            self.fail(path, f"expected letters, digits, '-' or '_' (an id), got {text!r}")
+        return text
 
     def string(self, value: Any, path: str, choices: Iterable[str] | None = None) -> str:
         if not isinstance(value, str) or not value:

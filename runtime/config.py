@@ -32,7 +32,14 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
-from plans.fields import DataFileError, FieldReader, key_path, load_yaml, parse_yaml
+from plans.fields import (
+    ID_PATTERN,
+    DataFileError,
+    FieldReader,
+    key_path,
+    load_yaml,
+    parse_yaml,
+)
 from runtime.uncertainty import OdometryErrorModel
 
 FLEET_FORMAT = "micad-fleet/1"
@@ -49,8 +56,6 @@ MAX_TRACK_WIDTH_M = 2.0
 #: conf_tm takes whole seconds in one byte (0 would disable the watchdog, which we never want).
 WATCHDOG_RANGE_S = (1, 255)
 BUDGET_FROM_PLAN = "plan"
-# Always used with fullmatch: `$` would also match before a trailing newline.
-_ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
 _SERIAL_PATTERN = re.compile(r"/dev/\S+|COM[0-9]+")
 #: What every loopback (and unspecified) address canonicalises to.
 _THIS_HOST = "<this computer>"
@@ -269,7 +274,7 @@ def _read_robot(
         return _DEFAULTS["defaults"].get(key), key_path(path, key)
 
     rid = r.string(d["id"], key_path(path, "id"))
-    if not _ID_PATTERN.fullmatch(rid):
+    if not ID_PATTERN.fullmatch(rid):  # fullmatch: `$` would also match before a newline
         r.fail(
             key_path(path, "id"),
             f"expected letters, digits, '-' or '_' (it names files and "
