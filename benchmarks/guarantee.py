@@ -29,7 +29,7 @@ import numpy as np
 from plans.plan import load_plan
 from plans.slack import NO_CLAIM, plan_slack
 from runtime.config import default_fleet
-from runtime.gating import certify
+from runtime.gating import HEADING_ROUNDING_RAD, POSE_ROUNDING_M, certify
 from runtime.uncertainty import Belief
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +47,10 @@ def walk(plan_path: Path, fix_bound_m: float) -> dict:
     open_first = None
     before = after_turn = impossible = 0
     margins = []
-    open_b = [Belief(str(i), *plan.steps[0].robots[i], 0.0, model.initial_m) for i in range(3)]
+    open_b = [
+        Belief(str(i), *plan.steps[0].robots[i], 0.0, model.initial_m, model.initial_heading_rad)
+        for i in range(3)
+    ]
     closed_b = list(open_b)
     for k, step in enumerate(plan.steps):
         for i in range(3):
@@ -62,23 +65,27 @@ def walk(plan_path: Path, fix_bound_m: float) -> dict:
                     claimed_growth.append(c.growth_m)
             if open_first is None and not c.held:
                 open_first = (k, i, c)
-            open_b[i] = _arrive(open_b[i], target, c.growth_m)
+            open_b[i] = _arrive(open_b[i], target, c, model)
             # closed loop: a fix (bound fix_bound_m, at the true position = the nominal one)
             b = closed_b[i]
             c = certify(b, target, step=k, robot=i, slack=slack, model=model, hard_cap_m=cap)
             if not c.held or b.radius_m > budget:
                 before += 1
-                b = replace(b, radius_m=fix_bound_m)
+                b = _fixed(b, fix_bound_m)
                 c = certify(b, target, step=k, robot=i, slack=slack, model=model, hard_cap_m=cap)
                 if not c.held:
-                    if c.start_ok and c.end_ok(c.drive_growth_m):
+                    if c.start_ok and c.end_ok(c.drive_growth_refixed_m):
                         after_turn += 1  # the turn's heading error is measured away by the fix
-                        c = replace(c, turn_growth_m=0.0)
-                    else:
-                        impossible += 1
+                        c = replace(c, turn_growth_m=0.0, drive_growth_m=c.drive_growth_refixed_m)
+                        b = replace(b, heading_bound_rad=_fixed(b, fix_bound_m).heading_bound_rad)
+                        closed_b[i] = _arrive(b, target, c, model, refixed=True)
+                        if c.claim != NO_CLAIM:
+                            margins.append(c.margin_m)
+                        continue
+                    impossible += 1
             if c.claim != NO_CLAIM:
                 margins.append(c.margin_m)
-            closed_b[i] = _arrive(b, target, c.growth_m)
+            closed_b[i] = _arrive(b, target, c, model)
     g = np.array(claimed_growth)
     return {
         "plan": plan_path.name,
@@ -96,11 +103,30 @@ def walk(plan_path: Path, fix_bound_m: float) -> dict:
     }
 
 
-def _arrive(b: Belief, target, growth_m: float) -> Belief:
+def _fixed(b: Belief, bound_m: float) -> Belief:
+    """After a fix of `bound_m` that bounds the heading as the IR-LED localizer does (bound over
+    the LEDs' 0.1 m rms radius), written into the odometry (dp's rounding)."""
+    return replace(
+        b,
+        radius_m=bound_m + POSE_ROUNDING_M,
+        heading_bound_rad=bound_m / 0.1 + HEADING_ROUNDING_RAD,
+    )
+
+
+def _arrive(b: Belief, target, c, model, *, refixed: bool = False) -> Belief:
+    """The nominal belief at `target` after the step checked by `c`: disc grown by the check's
+    prediction, heading bound by the model (a fix after the turn: from the fixed heading)."""
     dx, dy = target[0] - b.x_m, target[1] - b.y_m
     heading = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-9 else b.heading_rad
+    turn = 0.0 if refixed else c.turn_rad
+    heading_bound = model.step_growth(b.heading_bound_rad, c.drive_m, turn)[1]
     return replace(
-        b, x_m=target[0], y_m=target[1], heading_rad=heading, radius_m=b.radius_m + growth_m
+        b,
+        x_m=target[0],
+        y_m=target[1],
+        heading_rad=heading,
+        radius_m=b.radius_m + c.growth_m,
+        heading_bound_rad=heading_bound,
     )
 
 

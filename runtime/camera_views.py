@@ -7,8 +7,9 @@ localizer processed (that is, every time a fix was asked), it
   blobs, the rejected ones (strays) and the blobs matched to LEDs, on the step and time of the
   request, and one `localizer/frame_sets` line with the fixes and refusals;
 - writes the frames losslessly to `RUN_DIR/frames/` (`frames.jsonl` + PNGs, the frames-folder
-  format of `drivers/camera/frames_folder.py`), so that `micad localize RIG RUN_DIR/frames`
-  replays them, e.g. after a better calibration.
+  format of `drivers/camera/frames_folder.py`), each line naming its frame set, so that
+  `micad localize RIG RUN_DIR/frames` replays exactly the sets the run used, e.g. after a
+  better calibration.
 
 Encoding and writing take tens of milliseconds per frame set; they run on a worker thread so
 the executive's loop never waits for them. `close()` drains the queue.
@@ -108,8 +109,11 @@ class CameraViewLog:
     def _record(self, result: Any, time_s: float, step: int) -> None:
         if self._writer is None:
             self._writer = FramesWriter(self.frames_dir)
+        # the set's id: its time in microseconds on the executive's clock (monotonic, shared by
+        # the sessions of a resumed run, so their sets never collide in one frames folder)
+        set_id = round(result.t_s * 1e6)
         for camera_id, view in sorted(result.views.items()):
-            self._writer.write(view.frame)
+            self._writer.write(view.frame, frame_set=set_id)
             ok, jpeg = cv2.imencode(
                 ".jpg", to_8bit(view.frame.image), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
             )

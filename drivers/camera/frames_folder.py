@@ -33,7 +33,7 @@ FRAMES_INDEX = "frames.jsonl"
 #: Camera ids become folder names: letters, digits, '.', '_', '-', not starting with '.'.
 CAMERA_ID = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9._-]*$")
 _KEYS = ("camera", "t_s", "file")
-_OPTIONAL_KEYS = ("index",)
+_OPTIONAL_KEYS = ("index", "set")
 
 
 class FramesError(DataFileError):
@@ -106,8 +106,10 @@ class FramesWriter:
         self._next[camera] = n + 1
         return n
 
-    def write(self, frame: Frame) -> Path:
-        """Write one frame (PNG, then its index line); returns the PNG's path."""
+    def write(self, frame: Frame, *, frame_set: int | None = None) -> Path:
+        """Write one frame (PNG, then its index line); returns the PNG's path. `frame_set`
+        (optional) names the frame set the frame was used in (a localizer's), so that a replay
+        groups exactly those frames, whatever their time stamps."""
         check_camera_id(frame.camera)
         if not math.isfinite(frame.t_s):
             raise FramesError(f"frame of {frame.camera}: t_s {frame.t_s} is not a finite time")
@@ -120,7 +122,10 @@ class FramesWriter:
             path = self.folder / rel
             try:
                 write_bytes_atomic(path, data)
-                line = json.dumps({"camera": frame.camera, "t_s": float(frame.t_s), "file": rel})
+                record = {"camera": frame.camera, "t_s": float(frame.t_s), "file": rel}
+                if frame_set is not None:
+                    record["set"] = int(frame_set)
+                line = json.dumps(record)
                 self._index.write(line + "\n")
                 self._index.flush()
             except OSError as exc:
@@ -198,6 +203,10 @@ def _entry(line: str, index: Path, n: int, folder: Path) -> dict[str, Any]:
         if isinstance(d["index"], bool) or not isinstance(d["index"], int):
             raise FramesError(f"{where}: index: expected an integer, got {d['index']!r}")
         out["index"] = d["index"]
+    if "set" in d:
+        if isinstance(d["set"], bool) or not isinstance(d["set"], int):
+            raise FramesError(f"{where}: set: expected an integer (a frame set), got {d['set']!r}")
+        out["set"] = d["set"]
     return out
 
 
@@ -222,9 +231,15 @@ def load_frame(folder: str | os.PathLike, entry: dict[str, Any]) -> Frame:
 def frame_sets(entries: list[dict[str, Any]], period_s: float) -> list[dict[str, dict[str, Any]]]:
     """Group index entries into frame sets, in time order: frames of different cameras whose
     t_s differ by less than `period_s / 2` (every pair in a set). Each set maps camera -> entry;
-    a frame no other camera matches is a set of one."""
+    a frame no other camera matches is a set of one. Entries that name their set (`set`, as a
+    run's RUN_DIR/frames does) are grouped by it instead: the set the localizer used."""
     if not (period_s > 0 and math.isfinite(period_s)):
         raise ValueError(f"period_s {period_s}: expected a positive frame period (s)")
+    if entries and all("set" in e for e in entries):
+        named: dict[int, dict[str, dict[str, Any]]] = {}
+        for e in sorted(entries, key=lambda e: e["t_s"]):
+            named.setdefault(e["set"], {})[e["camera"]] = e
+        return sorted(named.values(), key=lambda s: min(e["t_s"] for e in s.values()))
     half = 0.5 * period_s
     sets: list[dict[str, dict[str, Any]]] = []
     start_t = -math.inf

@@ -32,7 +32,6 @@ from runtime import cli
 from runtime.blobs import detect_blobs
 from runtime.commands.run import execute_plan
 from runtime.journal import read_journal
-from runtime.led_localizer import rig_frame_period_s
 from runtime.review import read_rows
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -376,22 +375,15 @@ def test_micad_localize_replays_the_run_frames_to_the_fixes_the_run_took(nominal
     for f in replay:  # honest on replay too
         err = math.dist((f["x_m"], f["y_m"]), nominal.truth_at(f["t_s"])[f["robot"]][:2])
         assert err <= f["bound_m"], f
-    # A frame set comes back as the run localized it, unless a camera stamped its frame late
-    # (past half a frame period: the replay then makes two sets of it, as `frame_sets` groups).
-    half = 0.5 * rig_frame_period_s(RIG)
-    i, exact = 0, 0
+    # Every frame set comes back exactly as the run localized it: the index names each frame's
+    # set, so a camera that stamped its frame late (past half a frame period) stays in its set.
+    assert all("set" in e for e in entries)
     for fs in sets:
-        times = [e["t_s"] for e in entries[i : i + len(fs["cameras"])]]
-        i += len(fs["cameras"])
-        if max(times) - min(times) >= half:
-            continue
         for rid, live in fs["fixes"].items():
             again = [f for f in replay if f["robot"] == rid and abs(f["t_s"] - fs["t_s"]) < 1e-3]
             assert len(again) == 1, (fs["t_s"], rid)
             assert math.dist((again[0]["x_m"], again[0]["y_m"]), (live["x_m"], live["y_m"])) < 1e-5
             assert again[0]["bound_m"] == pytest.approx(live["bound_m"], abs=1e-5)
-        exact += 1
-    assert exact >= len(sets) // 2  # not vacuous: most sets are tight
 
 
 # -- 2. a camera that stops mid-run ------------------------------------------------------------

@@ -133,3 +133,20 @@ def test_frame_sets_join_cameras_within_half_a_period():
     assert sets[0]["cam-3"]["t_s"] == 0.030
     with pytest.raises(ValueError, match="period"):
         frame_sets(entries, 0.0)
+
+
+def test_frames_that_name_their_set_are_grouped_by_it_whatever_their_times(tmp_path):
+    img = np.zeros((4, 6), dtype=np.uint8)
+    with FramesWriter(tmp_path) as w:  # cam-2's frame of set 7 came late (0.2 s > half a period)
+        w.write(Frame("cam-1", 10.0, img), frame_set=7)
+        w.write(Frame("cam-2", 10.2, img), frame_set=7)
+        w.write(Frame("cam-1", 10.25, img), frame_set=8)
+    entries = read_frames_index(tmp_path)
+    assert [e["set"] for e in entries] == [7, 7, 8]
+    sets = frame_sets(entries, 1 / 15)
+    assert [sorted(s) for s in sets] == [["cam-1", "cam-2"], ["cam-1"]]
+    assert [e["t_s"] for e in sets[0].values()] == [10.0, 10.2]
+    bad = tmp_path / FRAMES_INDEX
+    bad.write_text(bad.read_text().replace('"set": 8', '"set": "8"'))
+    with pytest.raises(FramesError, match=r"line 3: set: expected an integer"):
+        read_frames_index(tmp_path)
