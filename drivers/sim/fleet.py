@@ -133,7 +133,7 @@ class SimulatedFleet:
             errors = OdometryErrors.sample(robot_rng) if odometry_errors else OdometryErrors.none()
             self.bases.append(DiffDriveBase(Odometry(NOMADIC_TRACK_WIDTH_M, errors, robot_rng)))
         self.scouts = [
-            SimScout(i, b, self.world, name=f"scout-{i}") for i, b in enumerate(self.bases)
+            SimScout(i, b, self.world, name=f"scout-{i + 1}") for i, b in enumerate(self.bases)
         ]
         self._endpoints: list[TcpEndpoint | PtyEndpoint] = []
         self._truth = self.world.ground_truth()

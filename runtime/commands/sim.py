@@ -132,12 +132,15 @@ def run(args: argparse.Namespace) -> int:
         fleet.on_ground_truth(lambda t: print(_format_truth(t), flush=True), args.print_truth)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started in the background
+    from runtime.config import default_fleet
+
+    names = default_fleet().ids  # the robots are called what the built-in fleet calls them
     with fleet:
         truth = fleet.ground_truth()
         for i, url in enumerate(fleet.urls):
             x, y, h = truth.robot_poses[i]
             print(
-                f"scout-{i}  {url}  at ({x:.3f}, {y:.3f}) heading {math.degrees(h):.1f} deg",
+                f"{names[i]}  {url}  at ({x:.3f}, {y:.3f}) heading {math.degrees(h):.1f} deg",
                 flush=True,
             )
         server = _serve_cameras(fleet, rig, scene, args) if rig is not None else None
@@ -161,6 +164,7 @@ def _serve_cameras(fleet, rig, scene, args):
     """Serve the rig's cameras over the running fleet; prints one line per camera."""
     from drivers.sim.ir_camera import DEFAULT_CALIBRATION_ERROR, SimCameraFactory
     from drivers.sim.mjpeg_server import MjpegServer
+    from runtime.config import default_fleet
 
     factory = SimCameraFactory(
         fleet,
@@ -170,7 +174,10 @@ def _serve_cameras(fleet, rig, scene, args):
         calibration_error=None if args.exact_cameras else DEFAULT_CALIBRATION_ERROR,
     )
     server = MjpegServer(factory, host=args.listen, port=args.camera_port).start()
-    ids = ", ".join(f"scout-{i} wears the LEDs of {rid}" for i, rid in enumerate(factory.robot_ids))
+    names = default_fleet().ids
+    ids = ", ".join(
+        f"{name} wears the LEDs of {rid}" for name, rid in zip(names, factory.robot_ids)
+    )
     for cam in rig.cameras:
         fps = factory.models[cam.id].params.fps
         print(f"{cam.id}  {server.url(cam.id)}  (simulated IR camera, {fps:g} fps)", flush=True)
