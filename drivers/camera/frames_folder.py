@@ -18,7 +18,6 @@ import json
 import math
 import os
 import re
-import tempfile
 import threading
 from pathlib import Path
 from typing import Any
@@ -27,7 +26,7 @@ import cv2
 import numpy as np
 
 from drivers.camera.frame import Frame
-from plans.fields import DataFileError
+from plans.fields import DataFileError, write_atomic_bytes
 
 FRAMES_INDEX = "frames.jsonl"
 #: Camera ids become folder names: letters, digits, '.', '_', '-', not starting with '.'.
@@ -58,22 +57,6 @@ def encode_png(image: np.ndarray, what: str) -> bytes:
     if not ok:
         raise FramesError(f"{what}: OpenCV could not encode the image as PNG")
     return buf.tobytes()
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write `data` so a reader sees no file or the whole file, never a torn one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 class FramesWriter:
@@ -121,7 +104,7 @@ class FramesWriter:
             rel = f"{frame.camera}/{n:06d}.png"
             path = self.folder / rel
             try:
-                write_bytes_atomic(path, data)
+                write_atomic_bytes(path, data)
                 record = {"camera": frame.camera, "t_s": float(frame.t_s), "file": rel}
                 if frame_set is not None:
                     record["set"] = int(frame_set)

@@ -283,14 +283,14 @@ def draw_frame(frame, blobs) -> np.ndarray:
 def save_png(image: np.ndarray, path: Path) -> None:
     import cv2
 
-    from drivers.camera.frames_folder import write_bytes_atomic
+    from plans.fields import write_atomic_bytes
     from runtime.drawing import DrawingError
 
     ok, buf = cv2.imencode(".png", image)
     if not ok:
         raise DrawingError(f"{path}: OpenCV could not encode the picture as PNG")
     try:
-        write_bytes_atomic(Path(path), buf.tobytes())
+        write_atomic_bytes(Path(path), buf.tobytes())
     except OSError as exc:
         raise DrawingError(f"{path}: cannot write ({exc.strerror})") from None
 
