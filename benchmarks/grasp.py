@@ -30,8 +30,9 @@ sys.path.insert(0, str(ROOT))
 
 from drivers.sim.world import World, WorldParams  # noqa: E402
 from plans.plan import load_plan  # noqa: E402
-from runtime.commands.run import execute_plan, object_final_error  # noqa: E402
+from runtime.commands.run import execute_plan  # noqa: E402
 from runtime.config import default_fleet  # noqa: E402
+from runtime.final_error import object_final_error  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
 #: Robot-object friction products replayed (the simulator's default is 0.6 * 0.6 = 0.36).

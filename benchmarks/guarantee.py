@@ -30,6 +30,7 @@ from plans.plan import load_plan
 from plans.slack import NO_CLAIM, plan_slack
 from runtime.config import default_fleet
 from runtime.gating import HEADING_ROUNDING_RAD, POSE_ROUNDING_M, certify
+from runtime.localizer import Fix
 from runtime.uncertainty import Belief
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -104,13 +105,13 @@ def walk(plan_path: Path, fix_bound_m: float) -> dict:
 
 
 def _fixed(b: Belief, bound_m: float) -> Belief:
-    """After a fix of `bound_m` that bounds the heading as the IR-LED localizer does (bound over
-    the LEDs' 0.1 m rms radius), written into the odometry (dp's rounding)."""
-    return replace(
-        b,
-        radius_m=bound_m + POSE_ROUNDING_M,
-        heading_bound_rad=bound_m / 0.1 + HEADING_ROUNDING_RAD,
+    """After a fix of `bound_m` at the believed position, bounding the heading as the IR-LED
+    localizer does (bound over the LEDs' 0.1 m rms radius), written into the odometry as the
+    gate does (dp's rounding)."""
+    fix = Fix(
+        b.robot_id, b.x_m, b.y_m, b.heading_rad, bound_m, 0.0, heading_bound_rad=bound_m / 0.1
     )
+    return b.fixed(fix, rounding_m=POSE_ROUNDING_M, rounding_rad=HEADING_ROUNDING_RAD)
 
 
 def _arrive(b: Belief, target, c, model, *, refixed: bool = False) -> Belief:

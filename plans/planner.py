@@ -12,13 +12,11 @@ import numpy as np
 
 from plans.approach import approach_paths
 from plans.completion import plan_push
-from plans.defaults import DEFAULT_MARGIN_M as DEFAULT_MARGIN
+from plans.defaults import DEFAULT_MARGIN_M
 from plans.micad import scene_micads
 from plans.modified import FORMS, ModifiedObjectError, resolve_clearance
 from plans.plan import Plan, Step
 from plans.scene import Scene
-
-DEFAULT_MARGIN_M = DEFAULT_MARGIN  # re-exported: the planner's callers import it from here
 
 
 def planner_version() -> str:

@@ -180,7 +180,9 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
     obs_path = key_path(prefix, "obstacles")
     obstacles = tuple(
         read_polygon(r, o, key_path(obs_path, i))
-        for i, o in enumerate(r.sequence(d["obstacles"] or [], obs_path))
+        for i, o in enumerate(
+            r.sequence([] if d["obstacles"] is None else d["obstacles"], obs_path)
+        )
     )
     names = [o.name for o in obstacles]
     for i, n in enumerate(names):

@@ -78,31 +78,37 @@ class ClosedLoop:
                 self.views.close()
 
 
+def load_rig_for(fleet: Any, rig_path: str | Path):
+    """The rig at `rig_path`, refused (RigError, one line) when it has no LED pattern for a
+    robot of `fleet`: checked before anything starts."""
+    from calibration.rig import RigError, load_rig
+
+    rig = load_rig(rig_path)  # RigError: one line naming the file and key
+    missing = [rid for rid in fleet.ids if rid not in {p.robot_id for p in rig.patterns}]
+    if missing:
+        raise RigError(
+            f"{rig.source}: robots: no LED pattern for {', '.join(missing)} of the fleet"
+        )
+    return rig
+
+
 def build_closed_loop(
     plan: Any,
     fleet: Any,
     sim: Any,
-    rig_path: str | Path,
+    rig: Any,
     *,
     recorder: Any = None,
     frames_dir: str | Path | None = None,
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
 ) -> ClosedLoop:
-    """The localizer over the rig's cameras: simulated ones on `sim` (a running
-    `SimulatedFleet`), else the rig's sources. Bad rig or camera: a one-line error (exit 2)."""
-    from calibration.rig import load_rig
+    """The localizer over the cameras of `rig` (from `load_rig_for`): simulated ones on `sim`
+    (a running `SimulatedFleet`), else the rig's sources. A camera that cannot be opened: a
+    one-line error (exit 2)."""
     from runtime.camera_views import CameraViewLog
     from runtime.led_localizer import LedLocalizer
 
-    rig = load_rig(rig_path)  # RigError: one line naming the file and key
-    missing = [rid for rid in fleet.ids if rid not in {p.robot_id for p in rig.patterns}]
-    if missing:
-        from calibration.rig import RigError
-
-        raise RigError(
-            f"{rig.source}: robots: no LED pattern for {', '.join(missing)} of the fleet"
-        )
     if sim is not None:
         from drivers.sim.ir_camera import SimCameraFactory
 
@@ -139,4 +145,4 @@ def build_closed_loop(
         fix_timeout_s=fleet.gating.fix_timeout_s,
         on_result=views,
     )
-    return ClosedLoop(localizer, views, Path(rig_path))
+    return ClosedLoop(localizer, views, Path(rig.source))

@@ -19,12 +19,7 @@ def object_error(
     """The error entry of a run's summary (`summary["sim"]`), or None; see the module docstring.
     `object_pose`: the true (x_m, y_m, theta_rad) at rest; `plan`: a `plans.plan.Plan`."""
     if state == "completed":
-        dx, dy, dt = _difference(object_pose, plan.scene.goal)
-        return {
-            "against": "goal",
-            "object_final_error_m": round(math.hypot(dx, dy), 6),
-            "object_final_error_rad": round(abs(dt), 6),
-        }
+        return {"against": "goal", **object_final_error(object_pose, plan.scene.goal)}
     if steps_done <= 0:
         return None
     k = steps_done - 1
@@ -33,6 +28,15 @@ def object_error(
         "against": f"step {k}",
         "object_error_m": round(math.hypot(dx, dy), 6),
         "object_error_rad": round(abs(dt), 6),
+    }
+
+
+def object_final_error(object_pose: Sequence[float], goal: Sequence[float]) -> dict[str, float]:
+    """Distance (m) and absolute angle (rad, wrapped) from the object's true pose to `goal`."""
+    dx, dy, dt = _difference(object_pose, goal)
+    return {
+        "object_final_error_m": round(math.hypot(dx, dy), 6),
+        "object_final_error_rad": round(abs(dt), 6),
     }
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import threading
 from pathlib import Path
 from typing import Any
@@ -26,11 +25,9 @@ import cv2
 import numpy as np
 
 from drivers.camera.frame import Frame
-from plans.fields import DataFileError, write_atomic_bytes
+from plans.fields import ID_PATTERN, DataFileError, write_atomic_bytes
 
 FRAMES_INDEX = "frames.jsonl"
-#: Camera ids become folder names: letters, digits, '.', '_', '-', not starting with '.'.
-CAMERA_ID = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9._-]*$")
 _KEYS = ("camera", "t_s", "file")
 _OPTIONAL_KEYS = ("index", "set")
 
@@ -40,9 +37,10 @@ class FramesError(DataFileError):
 
 
 def check_camera_id(camera: str) -> str:
-    if not isinstance(camera, str) or not CAMERA_ID.match(camera):
+    # the rig's id rule (plans.fields.ID_PATTERN, fullmatch: no trailing newline); ids name folders
+    if not isinstance(camera, str) or not ID_PATTERN.fullmatch(camera):
         raise FramesError(
-            f"camera id {camera!r}: expected letters, digits, '.', '_' or '-' (it names a folder)"
+            f"camera id {camera!r}: expected letters, digits, '_' or '-' (it names a folder)"
         )
     return camera
 
@@ -168,7 +166,7 @@ def _entry(line: str, index: Path, n: int, folder: Path) -> dict[str, Any]:
         if key not in d:
             raise FramesError(f"{where}: missing key {key!r}")
     camera, t_s, file = d["camera"], d["t_s"], d["file"]
-    if not isinstance(camera, str) or not CAMERA_ID.match(camera):
+    if not isinstance(camera, str) or not ID_PATTERN.fullmatch(camera):
         raise FramesError(f"{where}: camera: expected a camera id, got {camera!r}")
     if isinstance(t_s, bool) or not isinstance(t_s, (int, float)) or not math.isfinite(t_s):
         raise FramesError(f"{where}: t_s: expected a finite number of seconds, got {t_s!r}")

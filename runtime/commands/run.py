@@ -256,20 +256,19 @@ def execute_plan(
             f"--speed applies to the simulator only; {fleet.source} drives real robots"
         )
     plan_name = Path(plan_path).stem
-    rig = None
+    rig = None  # the loaded rig (calibration.rig.Rig) of a closed loop
     if closed_loop and localizer is None:
-        from calibration.rig import load_rig
-        from runtime.closed_loop import rig_for_run
+        from runtime.closed_loop import load_rig_for, rig_for_run
 
-        rig = rig_for_run(plan, fleet, rig_path)
-        if rig is None:
+        found = rig_for_run(plan, fleet, rig_path)
+        if found is None:
             if on_warning is not None:
                 on_warning(
                     f"{fleet.source} names no rig (rig: RIG.yaml) and --rig was not given: "
                     "running open loop, no fixes"
                 )
-        else:
-            load_rig(rig)  # a bad rig is bad input: one line, exit 2, before anything starts
+        else:  # a bad rig is bad input: one line, exit 2, before anything starts
+            rig = load_rig_for(fleet, found)
     from plans.fields import output_dir
     from runtime.preflight import preflight, require_ready
 
@@ -418,7 +417,7 @@ def _execute(
             "rrd": str(rrd_path),
             "max_disc_radius_m": round(result.max_disc_radius_m, 6),
             "closed_loop": localizer is not None,
-            **({"rig": str(rig)} if rig is not None else {}),
+            **({"rig": rig.source} if rig is not None else {}),
             "guarantee_held": result.guarantee_held,
             "fixes": dict(result.fixes),
             "smallest_slack_margin_m": None
@@ -527,17 +526,6 @@ def _max_change(a, b) -> float:
         max(abs(p[0] - q[0]), abs(p[1] - q[1]), abs(math.remainder(p[2] - q[2], 2 * math.pi)))
         for p, q in poses
     )
-
-
-def object_final_error(object_pose, goal) -> dict[str, float]:
-    """Distance (m) and absolute angle (rad, wrapped) from the object's true pose to the goal."""
-    dx, dy = object_pose[0] - goal[0], object_pose[1] - goal[1]
-    return {
-        "object_final_error_m": round(math.hypot(dx, dy), 6),
-        "object_final_error_rad": round(
-            abs(math.remainder(object_pose[2] - goal[2], 2 * math.pi)), 6
-        ),
-    }
 
 
 def exit_code(result) -> int:

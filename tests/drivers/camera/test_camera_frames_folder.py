@@ -73,6 +73,7 @@ BAD_LINES = [
     ('{"camera": "cam-1", "t_s": 1.0}', "missing key 'file'"),
     ('{"camera": "cam-1", "t_s": 1.0, "file": "cam-1/000000.png", "x": 1}', "unknown key 'x'"),
     ('{"camera": "../up", "t_s": 1.0, "file": "cam-1/000000.png"}', "camera: expected"),
+    ('{"camera": "cam-1\\n", "t_s": 1.0, "file": "cam-1/000000.png"}', "camera: expected a"),
     ('{"camera": "cam-1", "t_s": "soon", "file": "cam-1/000000.png"}', "t_s: expected"),
     ('{"camera": "cam-1", "t_s": NaN, "file": "cam-1/000000.png"}', "t_s: expected"),
     ('{"camera": "cam-1", "t_s": 1.0, "file": "../etc/passwd"}', "inside the folder"),
