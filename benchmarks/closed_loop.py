@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/closed_loop.py [--seeds 5] [--corridor-seeds 2] [--quick]
 
-Every run is `runtime.commands.run.execute_plan` as `micad run` makes it: three simulated Scouts,
+Every run is `runtime.session.execute_plan` as `micad run` makes it: three simulated Scouts,
 the scene's simulated rig (three 15 fps IR cameras rendering the simulator's world), the
 localizer seeing only images. The benchmark alone reads the simulator's ground truth, to judge.
 
@@ -16,7 +16,12 @@ localizer seeing only images. The benchmark alone reads the simulator's ground t
 * run overhead per step (RunResult.step_overhead_s: wall time not spent in motions, so with
   the before-step fixes), closed loop and open loop;
 * fix accuracy: every accepted fix against the truth when it was returned (the robot stands
-  still): rms and max position error, share within the fix's bound, median bound / median error;
+  still): rms and max position error, share within the fix's bound, median bound / median error,
+  over all runs and per run;
+* with --declared-cal, the rig's camera files declare each simulated camera's own calibration
+  error on the LED plane for the run's seed (floor.rms_m, what a check of the calibration at
+  LED height would measure) instead of the shipped seed-independent figure (a p95 over seeds):
+  what the bound gives when the rig knows its cameras;
 * fix latency at --speed 1 (real time) on the open plan: from the end of the last motion (the
   fleet at rest, from ground truth sampled every 10 ms) to the accepted fix, split into the
   executive noticing the stop (its heartbeat poll) and the localizer's own part (from the
@@ -28,6 +33,7 @@ Medians over the runs where a figure has several runs. Progress goes to stderr; 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import shutil
 import statistics
@@ -41,10 +47,19 @@ ROOT = Path(__file__).resolve().parents[1]
 # the project root first: benchmarks/calibration_accuracy.py must not shadow the calibration package
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
 import runtime.led_localizer as led_localizer  # noqa: E402
-from runtime.commands.run import execute_plan  # noqa: E402
+from benchmarks.localize import led_plane_rms_m  # noqa: E402
+from calibration.camera_file import camera_to_yaml  # noqa: E402
+from calibration.rig import load_rig, rig_to_yaml  # noqa: E402
+from drivers.sim.ir_camera import DEFAULT_CALIBRATION_ERROR, perturbed_calibration  # noqa: E402
+from plans.fields import write_atomic  # noqa: E402
+from plans.plan import load_plan  # noqa: E402
+from runtime.closed_loop import shipped_rig  # noqa: E402
 from runtime.executive import closes_grasp  # noqa: E402
-from runtime.gating import ACCEPTED  # noqa: E402
+from runtime.gating import FixStatus  # noqa: E402
+from runtime.session import execute_plan  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
 #: The issue's targets for the object's final pose (m, rad) and the fix latency (s).
@@ -186,10 +201,12 @@ class Probe:
                     after.radius_m,
                     (after.x_m, after.y_m, after.heading_rad),
                     after.heading_bound_rad,
-                    "" if attempt.status == ACCEPTED else _why(led, since, belief.robot_id),
+                    ""
+                    if attempt.status == FixStatus.ACCEPTED
+                    else _why(led, since, belief.robot_id),
                 )
             )
-            if attempt.status == ACCEPTED:
+            if attempt.status == FixStatus.ACCEPTED:
                 self._sample("fix", step, after, truth)
             return after, attempt
 
@@ -264,9 +281,39 @@ class Run:
     wall_s: float
 
 
-def one_run(plan: str, seed: int, closed: bool, runs_dir: Path, *, speed=None, trace=False) -> Run:
+def declared_rig(plan: str, seed: int, into: Path) -> Path:
+    """A copy of the plan's shipped rig in `into` whose camera files declare each simulated
+    camera's own calibration error on the LED plane for `seed` (floor.rms_m). The simulated true
+    cameras are those of drivers.sim.ir_camera.SimCameraFactory: camera i perturbed by
+    DEFAULT_CALIBRATION_ERROR with the generator seeded [seed, 2, i]."""
+    rig = load_rig(shipped_rig(load_plan(EXAMPLES / f"{plan}.yaml").scene.name))
+    into.mkdir(parents=True, exist_ok=True)
+    names = {}
+    for i, cam in enumerate(rig.cameras):
+        rng = np.random.default_rng([seed, 2, i])
+        true = perturbed_calibration(cam.calibration, DEFAULT_CALIBRATION_ERROR, rng)
+        rms = led_plane_rms_m(cam.calibration, true, rig.led_height_m)
+        cal = dataclasses.replace(cam.calibration, floor={"rms_m": round(rms, 7)})
+        names[cam.id] = f"{cam.id}.yaml"
+        write_atomic(into / names[cam.id], camera_to_yaml(cal))
+    path = into / f"{plan}-seed{seed}.yaml"
+    write_atomic(path, rig_to_yaml(rig, names))
+    return path
+
+
+def one_run(
+    plan: str,
+    seed: int,
+    closed: bool,
+    runs_dir: Path,
+    *,
+    speed=None,
+    trace=False,
+    declared_cal: bool = False,
+) -> Run:
     probe = Probe(trace=trace, label=f"{plan} seed {seed} {'closed' if closed else 'open'} loop")
     say(f"{probe.label}, --speed {'max' if speed is None else speed}: starting")
+    rig = declared_rig(plan, seed, runs_dir / f"rig-{plan}-{seed}") if declared_cal else None
     t0 = time.perf_counter()
     outcome = execute_plan(
         EXAMPLES / f"{plan}.yaml",
@@ -274,6 +321,7 @@ def one_run(plan: str, seed: int, closed: bool, runs_dir: Path, *, speed=None, t
         seed=seed,
         runs_dir=runs_dir,
         closed_loop=closed,
+        rig_path=rig,
         on_started=probe.on_started,
         on_progress=probe.on_progress,
     )
@@ -447,13 +495,13 @@ def print_overhead(closed: list[Run], opened: list[Run]) -> None:
 
 def print_fix_accuracy(closed: list[Run]) -> None:
     recs = [f for r in closed for f in r.probe.fixes]
-    acc = [f for f in recs if f.status == ACCEPTED and f.fix is not None]
+    acc = [f for f in recs if f.status == FixStatus.ACCEPTED and f.fix is not None]
     print(
         f"\nFix accuracy in the closed-loop runs ({len(recs)} requests: {len(acc)} accepted, "
         f"{sum(f.status == 'rejected' for f in recs)} rejected, "
         f"{sum(f.status == 'none' for f in recs)} none):"
     )
-    missed = [(r, f) for r in closed for f in r.probe.fixes if f.status != ACCEPTED]
+    missed = [(r, f) for r in closed for f in r.probe.fixes if f.status != FixStatus.ACCEPTED]
     for r, f in missed[:MAX_LISTED]:
         print(f"  {f.status}: {r.plan} seed {r.seed} step {f.step} {f.robot} ({f.phase}): {f.why}")
     if len(missed) > MAX_LISTED:
@@ -471,8 +519,20 @@ def print_fix_accuracy(closed: list[Run]) -> None:
     print(
         f"  within the fix's bound: {within}/{len(acc)} ({100 * within / len(acc):.1f} %); "
         f"bound median {1000 * median(bounds):.2f} mm, median error {1000 * median(err):.2f} mm "
-        f"(bound / error {median(bounds) / max(median(err), 1e-12):.1f}x)"
+        f"(bound / error {median(bounds) / max(median(err), 1e-12):.2f}x)"
     )
+    for r in closed:
+        mine = [f for f in r.probe.fixes if f.status == FixStatus.ACCEPTED and f.fix is not None]
+        if not mine:
+            continue
+        e = [math.hypot(f.fix.x_m - f.truth[0], f.fix.y_m - f.truth[1]) for f in mine]
+        b = [f.fix.bound_m for f in mine]
+        inside = sum(x <= y for x, y in zip(e, b))
+        print(
+            f"    {r.plan} seed {r.seed}: {inside}/{len(mine)} within "
+            f"({100 * inside / len(mine):.1f} %), bound median {1000 * median(b):.2f} mm, error "
+            f"median {1000 * median(e):.2f} mm ({median(b) / max(median(e), 1e-12):.2f}x)"
+        )
     phases = sorted({f.phase for f in acc})
     print(
         "  accepted by phase: " + ", ".join(f"{p} {sum(f.phase == p for f in acc)}" for p in phases)
@@ -499,7 +559,7 @@ def latency(runs_dir: Path, seed: int) -> None:
     run = one_run("open", seed, True, runs_dir, speed=1.0, trace=True)
     s = run.summary
     trace = list(run.probe.truth_trace)
-    acc = [f for f in run.probe.fixes if f.status == ACCEPTED and f.fix is not None]
+    acc = [f for f in run.probe.fixes if f.status == FixStatus.ACCEPTED and f.fix is not None]
     total, notice, local, frame_wait, after_frame = [], [], [], [], []
     for f in acc:
         rest = rest_time(trace, f.since_s)
@@ -555,6 +615,13 @@ def main() -> None:
         default="lab,corridor,open",
         help="comma-separated example plans to run (default lab,corridor,open)",
     )
+    ap.add_argument(
+        "--declared-cal",
+        action="store_true",
+        help="the rig declares each simulated camera's own calibration error for the seed "
+        "(instead of the shipped p95 figure)",
+    )
+    ap.add_argument("--no-open", action="store_true", help="skip the open-loop runs")
     args = ap.parse_args()
     seeds = {"lab": args.seeds, "corridor": args.corridor_seeds, "open": args.seeds}
     if args.quick:
@@ -570,10 +637,11 @@ def main() -> None:
     opened: list[Run] = []
     try:
         for plan, n in seeds.items():
-            c = [one_run(plan, seed, True, tmp) for seed in range(n)]
-            o = [one_run(plan, seed, False, tmp) for seed in range(n)]
+            c = [one_run(plan, s, True, tmp, declared_cal=args.declared_cal) for s in range(n)]
+            o = [] if args.no_open else [one_run(plan, s, False, tmp) for s in range(n)]
             print_closed(plan, c)
-            print_open(plan, o)
+            if o:
+                print_open(plan, o)
             sys.stdout.flush()
             closed += c
             opened += o

@@ -211,7 +211,7 @@ def corrupted_links(n: int) -> None:
 
 def stop_latency(cuts: int, per_run: int = 10) -> None:
     """Cut robot 2's link again and again during the open plan at real time; st latencies."""
-    from runtime.commands.run import execute_plan
+    from runtime.session import execute_plan
 
     plan_path = ROOT / "plans" / "examples" / "open.yaml"
     from plans.plan import load_plan

@@ -10,8 +10,9 @@ Three calibrations:
   measures the localizer itself;
 - "declared": the simulator's default calibration error (1 mm, 0.05 deg per axis, ...), the files
   stating its size on the LED plane (floor rms_m, as a floor calibration would);
-- "perturbed": the same error, the files as shipped (no floor record: the localizer assumes its
-  `unknown_cal_rms_m`), which is what a simulated run sees today.
+- "perturbed": the same error, the files as shipped (their floor rms_m, a seed-independent
+  figure, or none: the localizer then assumes its `unknown_cal_rms_m`), which is what a
+  simulated run (`micad run`, benchmarks/closed_loop.py) sees.
 
 Figures: position rms (mm), heading rms (deg), identification rate where >= 4 LEDs of a robot
 are seen (by any camera), false fixes (error > 2 cm), bound honesty (share of fixes within their
@@ -218,10 +219,16 @@ def main() -> None:
                     ),
                 )
             if case != "exact":
+                shipped = [(c.calibration.floor or {}).get("rms_m") for c in rig_file.cameras]
                 print(
                     f"{bits}-bit, {case}: calibration error on the LED plane (rms, mm) "
                     + ", ".join(f"{k} {1e3 * v:.2f}" for k, v in declared.items())
-                    + ("" if case == "declared" else "; the files record none")
+                    + (
+                        ""
+                        if case == "declared"
+                        else "; the files declare "
+                        + ", ".join("none" if v is None else f"{1e3 * v:.2f}" for v in shipped)
+                    )
                 )
             r = run(rig, scene, models, args.sets, args.seed, args.repeat)
             report(f"{bits}-bit, {case}", r)

@@ -32,8 +32,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.commands.run import execute_plan  # noqa: E402
 from runtime.config import default_fleet  # noqa: E402
+from runtime.session import execute_plan  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
 

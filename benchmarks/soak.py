@@ -41,10 +41,10 @@ sys.path.insert(0, str(ROOT))
 
 from drivers.camera.source import CameraTimeout  # noqa: E402
 from drivers.sim.ir_camera import SimCameraFactory  # noqa: E402
-from runtime.commands.run import execute_plan  # noqa: E402
 from runtime.journal import read_journal  # noqa: E402
 from runtime.review import read_rows, review_recording  # noqa: E402
-from runtime.task_state import PAUSED, UNDERWAY  # noqa: E402
+from runtime.session import execute_plan  # noqa: E402
+from runtime.task_state import TaskState  # noqa: E402
 
 PLAN = ROOT / "plans" / "examples" / "lab.yaml"
 WAIT_RECONNECT_S = 5.0
@@ -94,7 +94,7 @@ class LinkDropper(threading.Thread):
     def run(self) -> None:
         while not self.stop.wait(max(1.0, self.rng.expovariate(1.0 / self.every_s))):
             state = self.executive.state
-            if state.final or state.state not in (UNDERWAY, PAUSED):
+            if state.final or state.state not in (TaskState.UNDERWAY, TaskState.PAUSED):
                 continue
             i = self.rng.randrange(len(self.sim.scouts))
             try:
@@ -210,7 +210,7 @@ def soak_run(seed: int, tmp: Path, args) -> RunReport:
             )
         )
         report.problems += check_session(out, report, first_step=r.first_step)
-        if r.state != PAUSED or report.problems:
+        if r.state != TaskState.PAUSED or report.problems:
             break
     return report
 

@@ -3,8 +3,6 @@ distortion field (how far the lens moves each pixel from where a pinhole would p
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import cv2
@@ -13,6 +11,7 @@ import numpy as np
 from calibration.errors import CalibrationError
 from calibration.intrinsics import COVERAGE_CELLS, IntrinsicsResult
 from calibration.projection import undistort_pixels
+from plans.fields import OutputError, write_atomic_bytes
 
 PANEL = 460
 _TOP = 70
@@ -191,12 +190,7 @@ def save_report(result: IntrinsicsResult, path: str | Path) -> Path:
     ok, buf = cv2.imencode(".png", render_report(result))
     if not ok:
         raise CalibrationError(f"{path}: cannot encode the report PNG")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.tobytes())
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot write the report ({exc.strerror})") from None
-    return path
+    try:  # the one atomic writer: a reader sees the old report or the new, with the user's umask
+        return write_atomic_bytes(path, buf.tobytes())
+    except OutputError as exc:
+        raise CalibrationError(f"the report: {exc}") from None

@@ -108,14 +108,14 @@ def plan_push(
             stepper = Stepper(scene, micads, path, margin_m)
             return stepper, stepper.run(
                 progress=lambda t, n: (
-                    log(f"\rAlgorithm 1: step {n}, t = {t:.3f}") if n % 10 == 0 else None
+                    log(f"\rAlgorithm 1: push step {n}, t = {t:.3f}") if n % 10 == 0 else None
                 )
             )
         finally:
             timings["algorithm1"] += time.perf_counter() - t0
 
     def found(path, stepper, push, eps, f, s, strategy) -> Found:
-        attempts.append(f"{strategy}: planned, {len(push)} steps")
+        attempts.append(f"{strategy}: planned, {len(push)} push steps")
         return Found(path, stepper, push, eps, f, s, strategy, attempts, timings)
 
     # 1. the defaults

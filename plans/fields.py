@@ -49,8 +49,6 @@ ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
 class DataFileError(ValueError):
     """Base of the errors for unreadable or invalid data files; the CLI exits with status 2."""
 
-    exit_code = 2
-
 
 def key_path(parent: str, key: str | int) -> str:
     """Join a key path: ``obstacles`` + 2 -> ``obstacles[2]``; ``object`` + ``name`` -> ``object.name``."""

@@ -26,12 +26,6 @@ def to_world(pose, points) -> np.ndarray:
     return p @ rotation(pose[2]).T + np.asarray(pose[:2], dtype=float)
 
 
-def to_object(pose, points) -> np.ndarray:
-    """Inverse of `to_world`: world-frame points to the object frame at `pose`."""
-    p = np.asarray(points, dtype=float) - np.asarray(pose[:2], dtype=float)
-    return p @ rotation(pose[2])
-
-
 def edges(vertices: np.ndarray) -> np.ndarray:
     """Edges as an (n, 2, 2) array [start, end]; edge i runs from vertex i to vertex i+1."""
     v = np.asarray(vertices, dtype=float)
@@ -83,19 +77,3 @@ def project_to_line(
     d = end - start
     u = float(np.dot(point - start, d) / np.dot(d, d))
     return start + u * d, u
-
-
-def point_line_distance(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
-    """Distance from `point` to the infinite line through `start` and `end` (m)."""
-    d = end - start
-    return float(abs(d[0] * (point[1] - start[1]) - d[1] * (point[0] - start[0])) / np.hypot(*d))
-
-
-def point_segment_distance(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
-    """Distance from `point` to the closed segment [start, end] (m)."""
-    foot, u = project_to_line(point, start, end)
-    if u <= 0.0:
-        return float(np.hypot(*(point - start)))
-    if u >= 1.0:
-        return float(np.hypot(*(point - end)))
-    return float(np.hypot(*(point - foot)))

@@ -49,15 +49,16 @@ def steps_for_margins(
 
 
 def margin_table(rows: list[MarginSteps], path_length_m: float, chosen_m: float) -> str:
-    """The rows as a small text table (margin mm, steps, m per step), the chosen one marked."""
-    lines = ["margin (mm)   steps   m/step"]
+    """The rows as a small text table (margin mm, push steps, m per push step), the chosen one
+    marked."""
+    lines = ["margin (mm)   push steps   m/push step"]
     for row in sorted(rows, key=lambda r: r.margin_m):
         mark = "  <- this plan" if abs(row.margin_m - chosen_m) < 1e-12 else ""
         if row.steps is None:
-            lines.append(f"{row.margin_m * 1e3:>11.1f}   {'-':>5}   {row.note}{mark}")
+            lines.append(f"{row.margin_m * 1e3:>11.1f}   {'-':>10}   {row.note}{mark}")
         else:
             per = path_length_m / max(row.steps, 1)
-            lines.append(f"{row.margin_m * 1e3:>11.1f}   {row.steps:>5}   {per:.4f}{mark}")
+            lines.append(f"{row.margin_m * 1e3:>11.1f}   {row.steps:>10}   {per:.4f}{mark}")
     return "\n".join(lines)
 
 
@@ -68,9 +69,9 @@ def margin_warning(margin_m: float, radius_m: float, steps: int, steps_at_half: 
         return ""
     share = margin_m / radius_m
     cost = (
-        f"{steps} steps instead of {steps_at_half} with a margin of {WARN_SHARE * radius_m:.4f} m"
+        f"{steps} push steps instead of {steps_at_half} with a margin of {WARN_SHARE * radius_m:.4f} m"
         if steps_at_half is not None
-        else f"{steps} steps"
+        else f"{steps} push steps"
     )
     return (
         f"warning: the margin {margin_m:.4f} m takes {share:.0%} of the MICaD radius "

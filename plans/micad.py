@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 import itertools
 from dataclasses import dataclass
 
@@ -10,8 +11,21 @@ import numpy as np
 from plans.geometry import grown_edges, inward_normals, positively_span, project_to_line
 from plans.homotopy import solve_all
 
-DOUBLE_CONTACT = "double-contact"
-TRIPLE_CONTACT = "triple-contact"
+
+class MicadMethod(enum.StrEnum):
+    """How an edge triple's MICaDs were found (Appendix I): in a plan file only DOUBLE_CONTACT
+    or TRIPLE_CONTACT; a candidate may also be INFEASIBLE, or NOT_COMPUTED (no double-contact
+    root, and triple contact skipped because a double-contact triple exists)."""
+
+    DOUBLE_CONTACT = "double-contact"
+    TRIPLE_CONTACT = "triple-contact"
+    INFEASIBLE = "infeasible"
+    NOT_COMPUTED = "not-computed"
+
+    @property
+    def found(self) -> bool:
+        """Discs were found (what a plan may be made of)."""
+        return self in (MicadMethod.DOUBLE_CONTACT, MicadMethod.TRIPLE_CONTACT)
 
 
 @dataclass(frozen=True)
@@ -20,7 +34,7 @@ class Candidate:
 
     edges: tuple[int, int, int]
     radius_m: float
-    method: str  # DOUBLE_CONTACT | TRIPLE_CONTACT | INFEASIBLE | NOT_COMPUTED
+    method: MicadMethod
 
 
 @dataclass(frozen=True)
@@ -38,24 +52,20 @@ class Micads:
     centers: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
     contacts: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
     normal_point: tuple[float, float]
-    method: str
+    method: MicadMethod
     candidates: tuple[Candidate, ...] = ()
 
 
 #: A contact may sit this far (as a fraction of the edge) beyond an edge end and still count.
 ON_EDGE_TOLERANCE = 1e-9
-INFEASIBLE = "infeasible"
 #: Angles per disc boundary of the enclosure check that caps triple-contact radii.
 ENCLOSURE_GRID = 12
 #: Bisection rounds of that cap.
 ENCLOSURE_ROUNDS = 16
-NOT_COMPUTED = "not-computed"  # no double-contact root; triple contact skipped (a double-contact triple exists)
 
 
 class MicadError(ValueError):
     """No edge triple of the object admits capture discs (e.g. a degenerate polygon)."""
-
-    exit_code = 2
 
 
 @dataclass(frozen=True)
@@ -365,7 +375,7 @@ def compute_micads(vertices, radius_m: float) -> Micads:
     the largest double-contact radius: that construction is proven by Lemmas 2-4. Triple-contact
     discs (equation 1) are computed only when no triple has a feasible double-contact solution
     (their candidates are then reported too; otherwise triples without a double-contact root
-    are listed with method NOT_COMPUTED). Triple-contact radii are capped by a dense
+    are listed with method `MicadMethod.NOT_COMPUTED`). Triple-contact radii are capped by a dense
     enclosure check (equation 1 alone does not cage every object; docs/micads.md), which is not
     a proof, so double contact is preferred; plans are certified step by step in any case."""
     v = np.asarray(vertices, dtype=float)
@@ -373,16 +383,19 @@ def compute_micads(vertices, radius_m: float) -> Micads:
     scale = float(np.max(np.abs(v))) + 2 * radius_m
     double = {tr.edges: double_contact(tr, scale_m=scale) for tr in triples}
     results: dict[tuple[int, int, int], tuple[DiscSolution | None, str]] = {
-        e: (sols[0], DOUBLE_CONTACT) for e, sols in double.items() if sols
+        e: (sols[0], MicadMethod.DOUBLE_CONTACT) for e, sols in double.items() if sols
     }
     for tr in triples:
         if tr.edges in results:
             continue
         if any(double.values()):
-            results[tr.edges] = (None, NOT_COMPUTED)
+            results[tr.edges] = (None, MicadMethod.NOT_COMPUTED)
         else:
             sol = triple_contact(tr, v, radius_m)
-            results[tr.edges] = (sol, TRIPLE_CONTACT if sol is not None else INFEASIBLE)
+            results[tr.edges] = (
+                sol,
+                MicadMethod.TRIPLE_CONTACT if sol is not None else MicadMethod.INFEASIBLE,
+            )
     found = [(sol, method, e) for e, (sol, method) in results.items() if sol is not None]
     if not found:
         raise MicadError("no edge triple of the object admits capture discs")

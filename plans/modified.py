@@ -43,8 +43,6 @@ OUTER = 1.0 / math.cos(1.5 * (math.pi / 2 / QUAD_SEGS) / 2)
 class ModifiedObjectError(ValueError):
     """Bad options for the modified object, or MICaDs that do not fit the object."""
 
-    exit_code = 2
-
 
 def modified_object(
     scene: Scene,

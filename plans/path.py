@@ -55,8 +55,6 @@ THETA_SLACK_RAD = math.pi
 class PlanningError(RuntimeError):
     """No collision-free path for the modified object (or its start/goal collides)."""
 
-    exit_code = 3
-
 
 def rotation_radius_m(scene: Scene) -> float:
     """R of the path metric: the object's circumradius about its reference point (m)."""

@@ -8,6 +8,7 @@ saving validates first, so the planner can never write a file the executive woul
 
 from __future__ import annotations
 
+import enum
 import hashlib
 import json
 import math
@@ -21,13 +22,11 @@ import numpy as np
 import yaml
 
 from plans.fields import DataFileError, FieldReader, key_path, load_yaml, write_atomic
-from plans.micad import DOUBLE_CONTACT, TRIPLE_CONTACT, Micads
+from plans.micad import MicadMethod, Micads
 from plans.path import ObjectPath, rotation_radius_m
 from plans.scene import Scene, scene_from_dict
 
 PLAN_FORMAT = "micad-plan/1"
-STEP_KINDS = ("approach", "push", "grasp")
-MICAD_METHODS = (DOUBLE_CONTACT, TRIPLE_CONTACT)
 UNITS = {"length": "m", "angle": "rad"}
 #: How far (m, rad) a path end or a step's object may be from what the path and scene say.
 CONSISTENCY_TOLERANCE = 1e-6
@@ -38,20 +37,32 @@ class PlanError(DataFileError):
     """A plan file that cannot be used; the message names file, key path and problem."""
 
 
+class StepKind(enum.StrEnum):
+    """What a step is for: APPROACH (robots on their way to the discs at p(0)), PUSH (Algorithm
+    1 steps) or GRASP (the final immobilizing grasp g(1)). The values are the plan file's."""
+
+    APPROACH = "approach"
+    PUSH = "push"
+    GRASP = "grasp"
+
+
 @dataclass(frozen=True)
 class Step:
     """One barrier step: every robot drives a straight segment to its target (world frame, m).
 
     `t` is the path parameter in [0, 1] of the object configuration `object` (x_m, y_m,
-    theta_rad) the step is planned for. `kind` is "approach" (robots on their way to the
-    discs at p(0)), "push" (Algorithm 1 steps) or "grasp" (final immobilizing grasp g(1)).
-    `robots[i]` is the target of the robot assigned to MICaD i (edge `micads.edges[i]`).
+    theta_rad) the step is planned for; `kind` what it is for (a `StepKind`; its value is
+    taken too). `robots[i]` is the target of the robot assigned to MICaD i (edge
+    `micads.edges[i]`).
     """
 
     t: float
     object: tuple[float, float, float]
     robots: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
-    kind: str
+    kind: StepKind
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", StepKind(self.kind))
 
 
 @dataclass(frozen=True)
@@ -101,7 +112,7 @@ def plan_content(plan: Plan) -> dict[str, Any]:
         "micads": {
             "edges": [int(e) for e in m.edges],
             "radius_m": _num(m.radius_m),
-            "method": m.method,
+            "method": str(m.method),
             "centers": [[_num(x), _num(y)] for x, y in m.centers],
             "contacts": [[_num(x), _num(y)] for x, y in m.contacts],
             "normal_point": [_num(m.normal_point[0]), _num(m.normal_point[1])],
@@ -113,7 +124,7 @@ def plan_content(plan: Plan) -> dict[str, Any]:
                 "t": _num(s.t),
                 "object": [_num(v) for v in s.object],
                 "robots": [[_num(x), _num(y)] for x, y in s.robots],
-                "kind": s.kind,
+                "kind": str(s.kind),
             }
             for s in plan.steps
         ],
@@ -312,7 +323,9 @@ def _read_micads(r: FieldReader, value: Any, scene: Scene) -> Micads:
     if len(set(edges)) != 3:
         r.fail("micads.edges", f"expected three different edges, got {list(edges)}")
     radius = r.number(m["radius_m"], "micads.radius_m", positive=True)
-    method = r.string(m["method"], "micads.method", choices=MICAD_METHODS)
+    method = MicadMethod(
+        r.string(m["method"], "micads.method", choices=[x.value for x in MicadMethod if x.found])
+    )
     centers = _points(r, m["centers"], "micads.centers")
     contacts = _points(r, m["contacts"], "micads.contacts")
     normal = r.vector(m["normal_point"], "micads.normal_point", 2)
@@ -368,7 +381,9 @@ def _read_steps(r: FieldReader, value: Any, scene: Scene, p: ObjectPath) -> tupl
                     key_path(key_path(where, "robots"), j),
                     f"robot target {list(q)} is outside the workspace {list(scene.workspace)}",
                 )
-        kind = r.string(s["kind"], key_path(where, "kind"), choices=STEP_KINDS)
+        kind = StepKind(
+            r.string(s["kind"], key_path(where, "kind"), choices=[k.value for k in StepKind])
+        )
         expected = p.pose(t)
         if np.max(np.abs(np.asarray(obj) - expected)) > CONSISTENCY_TOLERANCE:
             r.fail(
@@ -376,7 +391,7 @@ def _read_steps(r: FieldReader, value: Any, scene: Scene, p: ObjectPath) -> tupl
                 f"expected p({t}) = {[float(v) for v in expected]} from the path, got {list(obj)}",
             )
         steps.append(Step(t=t, object=obj, robots=robots, kind=kind))  # type: ignore[arg-type]
-    if steps[0].kind != "approach":
+    if steps[0].kind != StepKind.APPROACH:
         r.fail(
             "steps[0].kind",
             "expected the first step to be an approach (robots at or on their way to g(0)), "
@@ -390,15 +405,15 @@ def _read_steps(r: FieldReader, value: Any, scene: Scene, p: ObjectPath) -> tupl
                 f"expected t to be non-decreasing, got {s.t} after {steps[i - 1].t}",
             )
         if i == len(steps) - 1:
-            if s.kind != "grasp" or s.t != 1.0:
+            if s.kind != StepKind.GRASP or s.t != 1.0:
                 r.fail(
                     key_path(where, "kind"),
                     f"expected the last step to be the grasp at t = 1, got {s.kind} at t = {s.t}",
                 )
-        elif s.kind == "grasp":
+        elif s.kind == StepKind.GRASP:
             r.fail(key_path(where, "kind"), "expected the grasp only as the last step")
-        if s.kind == "approach":
-            if i and steps[i - 1].kind != "approach":
+        if s.kind == StepKind.APPROACH:
+            if i and steps[i - 1].kind != StepKind.APPROACH:
                 r.fail(
                     key_path(where, "kind"),
                     f"expected approach steps only at the start, got one after a {steps[i - 1].kind} step",

@@ -15,7 +15,7 @@ from plans.completion import plan_push
 from plans.defaults import DEFAULT_MARGIN_M
 from plans.micad import scene_micads
 from plans.modified import FORMS, ModifiedObjectError, resolve_clearance
-from plans.plan import Plan, Step
+from plans.plan import Plan, Step, StepKind
 from plans.scene import Scene
 
 
@@ -79,20 +79,30 @@ def make_plan(
     p0 = tuple(float(x) for x in path.pose(0.0))
     if scene.robots_start is not None:
         where = np.array(scene.robots_start, dtype=float)
-        steps.append(Step(0.0, p0, _robots(where), "approach"))
+        steps.append(Step(0.0, p0, _robots(where), StepKind.APPROACH))
         for i, way in approach_paths(scene, where, stepper.disc_centers(0.0), g0, seed=seed):
             for point in way[1:]:
                 where = where.copy()
                 where[i] = point
-                steps.append(Step(0.0, p0, _robots(where), "approach"))
+                steps.append(Step(0.0, p0, _robots(where), StepKind.APPROACH))
     else:
-        steps.append(Step(0.0, p0, _robots(g0), "approach"))
+        steps.append(Step(0.0, p0, _robots(g0), StepKind.APPROACH))
     for s in push:
         steps.append(
-            Step(float(s.t), tuple(float(x) for x in path.pose(s.t)), _robots(s.robots), "push")
+            Step(
+                float(s.t),
+                tuple(float(x) for x in path.pose(s.t)),
+                _robots(s.robots),
+                StepKind.PUSH,
+            )
         )
     steps.append(
-        Step(1.0, tuple(float(x) for x in path.pose(1.0)), _robots(stepper.grasp(1.0)), "grasp")
+        Step(
+            1.0,
+            tuple(float(x) for x in path.pose(1.0)),
+            _robots(stepper.grasp(1.0)),
+            StepKind.GRASP,
+        )
     )
     timings["algorithm1"] += time.perf_counter() - t0
 

@@ -57,6 +57,9 @@ def run_seeded(fn: Callable[[], T], seed: int) -> T:
         status = 0
         try:
             os.close(read_fd)
+            # stdout carries results (`micad plan --json`): whatever OMPL's C++ side prints in
+            # the child goes to stderr instead, at any log level.
+            os.dup2(2, 1)
             try:
                 _seed_this_process(seed)
                 payload = (True, fn())

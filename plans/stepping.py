@@ -33,8 +33,6 @@ MIN_STEP_T = 1e-7
 class MarginError(ValueError):
     """A safety margin the MICaDs cannot hold (bad input: exit status 2)."""
 
-    exit_code = 2
-
 
 class StepBlocked(PlanningError):
     """Algorithm 1 cannot step on at path parameter `t` (object at `pose`, x_m, y_m, theta_rad):

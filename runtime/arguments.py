@@ -1,11 +1,17 @@
-"""argparse value types shared by the sub-commands: a wrong value is a one-line usage error
-(exit 2) naming the option, never a traceback later on."""
+"""What the sub-commands share about their arguments: the one error for an argument that cannot
+be used, and argparse value types. A wrong value is a one-line usage error (exit 2, the table in
+`runtime/cli.py`) naming the option, never a traceback later on."""
 
 from __future__ import annotations
 
 import argparse
 import math
 from collections.abc import Callable
+
+
+class UsageError(ValueError):
+    """An argument, or a combination of them, that cannot be used (`--png` without a plan,
+    `--speed` for real robots, `--listen` that is not HOST:PORT). The message names the option."""
 
 
 def _bounded(kind: type, lowest, *, strict: bool, what: str) -> Callable[[str], object]:
@@ -62,3 +68,17 @@ def bounded_float(
         return value
 
     return parse
+
+
+def speed_factor(text: str) -> float | None:
+    """`--speed`: 'max' (as fast as possible: None) or a positive factor K (simulated seconds
+    per wall second); anything else is a UsageError."""
+    if text.strip().lower() in ("max", "none", "inf"):
+        return None
+    try:
+        k = float(text)
+    except ValueError:
+        k = float("nan")
+    if not (k > 0 and math.isfinite(k)):
+        raise UsageError(f"--speed {text!r}: expected a positive factor (1 = real time) or 'max'")
+    return k

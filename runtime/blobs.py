@@ -29,6 +29,7 @@ Per blob:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import cv2
@@ -100,20 +101,36 @@ class BlobParams:
     max_peak_ratio: float = 1.6
     #: saturation level in image counts; None: the dtype's maximum
     saturation: int | None = None
+    #: shot noise: variance (8-bit counts^2) per count of signal, the sensor's conversion gain
+    #: in counts per electron (x256 for 16-bit); the simulated cameras' (drivers/sim/ir_camera.py:
+    #: gain / electrons_per_dn) by default. A bright LED's centroid noise is mostly its own.
+    shot_var_8bit: float = 0.25
 
 
 DEFAULT_PARAMS = BlobParams()
 
 
 def background_level(image: np.ndarray) -> tuple[float, float]:
-    """(background, noise sigma) of an image in counts, from a sparse sample (median, MAD).
+    """(background, noise sigma) of an image in counts, from a sparse sample of its rows.
 
-    The noise is floored at one count (an 8-bit or noiseless image can have MAD 0)."""
+    The background is the sample's median. The noise comes from differences of neighbouring
+    pixels (a smooth falloff of the background across the image does not count as noise), as
+    their rms once the few bright ones (LEDs, reflections: beyond 5 robust sigmas) are left
+    out: an rms, not a MAD, because a MAD of the integer counts of an 8-bit image is 1 or 2,
+    never in between. Floored at half a count (a noiseless image)."""
     # a few whole rows, sampled along them: few cache lines for many pixels
-    sample = image[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS].ravel()
-    bg = float(np.median(sample))
-    mad = float(np.median(np.abs(sample.astype(np.float32) - bg)))
-    return bg, max(1.4826 * mad, 1.0)
+    rows = image[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS]
+    right = rows[:, 1::_SAMPLE_COLS]
+    left = rows[:, 0 : right.shape[1] * _SAMPLE_COLS : _SAMPLE_COLS]
+    sample = left.ravel()
+    half = len(sample) // 2
+    bg = float(np.partition(sample, half)[half])
+    d = (right.astype(np.int32) - left).ravel()
+    ad = np.abs(d)
+    mad = float(np.partition(ad, half)[half])
+    kept = d[ad <= 5.0 * 1.4826 * max(mad, 1.0)].astype(np.float64)
+    noise = math.sqrt(float(kept @ kept) / (2 * len(kept))) if len(kept) else 0.0
+    return bg, max(noise, 0.5)
 
 
 def detect_blobs(
@@ -124,22 +141,54 @@ def detect_blobs(
     Rejected spots (too small or large, elongated, flat, cut by the border, ...) are left out
     unless `keep_rejected`, in which case they come back with `rejected` saying why.
     """
+    return detect_blobs_in([image], params, keep_rejected=keep_rejected)[0]
+
+
+def detect_blobs_in(
+    images: Sequence[np.ndarray],
+    params: BlobParams = DEFAULT_PARAMS,
+    *,
+    keep_rejected: bool = False,
+) -> list[list[Blob]]:
+    """`detect_blobs` of several images (a frame set), the same blobs: the lone spots of all of
+    them are measured in one batch (the per-spot arithmetic costs per numpy call, not per spot)."""
+    scans = [_scan(image, params, keep_rejected) for image in images]
+    batch = [
+        (ctx, boxes[np.maximum(boxes[:, 2], boxes[:, 3]) <= _BATCH_BOX_PX])
+        for ctx, boxes in scans
+        if ctx is not None
+    ]
+    measured = iter(_measure_batch(batch, _BATCH_HALF_PX))
+    out: list[list[Blob]] = []
+    for ctx, boxes in scans:
+        if ctx is None:
+            out.append([])
+            continue
+        blobs, rest = next(measured)
+        later = list(boxes[np.maximum(boxes[:, 2], boxes[:, 3]) > _BATCH_BOX_PX]) + list(rest)
+        out.append(_finish(ctx, blobs, later))
+    return out
+
+
+def _scan(image: np.ndarray, params: BlobParams, keep_rejected: bool):
+    """(context, boxes (k, 4) of the groups of bright pixels) of one image, or (None, None)
+    when nothing in it rises above the threshold."""
     if not isinstance(image, np.ndarray) or image.ndim != 2:
         raise ValueError(f"expected a 2-D grayscale image, got {getattr(image, 'shape', image)!r}")
     if image.dtype not in (np.uint8, np.uint16):
         raise ValueError(f"expected a uint8 or uint16 image, got {image.dtype}")
-    full = 255 if image.dtype == np.uint8 else 65535
-    sat = float(params.saturation if params.saturation is not None else full)
+    eight = image.dtype == np.uint8
+    sat = float(params.saturation if params.saturation is not None else (255 if eight else 65535))
     bg, noise = background_level(image)
-    contrast = params.min_contrast_8bit * (1.0 if full == 255 else 256.0)
+    contrast = params.min_contrast_8bit * (1.0 if eight else 256.0)
     thr = bg + max(params.snr_threshold * noise, contrast)
     if thr >= sat:
-        return []
+        return None, None
     # the one full-image pass: each row's maximum; only the rows with a bright pixel are
     # thresholded (spots cover a few rows each)
     rows = np.flatnonzero(image.max(axis=1) > thr)
     if len(rows) == 0:
-        return []
+        return None, None
     mask = cv2.compare(image[rows], thr, cv2.CMP_GT)
     groups = _bright_groups(mask, rows)
     if groups is None:  # a very bright image: fall back on contours grouped by distance
@@ -148,16 +197,15 @@ def detect_blobs(
         boxes = np.array([cv2.boundingRect(c) for c in contours], dtype=np.int64).reshape(-1, 4)
         groups = [_union_box(boxes[g]) for g in _crowds(boxes)]
     if not groups:
-        return []
-    boxes = np.array(groups, dtype=np.int64).reshape(-1, 4)
+        return None, None
     ctx = _Context(image, bg, noise, thr, sat, params, keep_rejected)
-    small = np.maximum(boxes[:, 2], boxes[:, 3]) <= _BATCH_BOX_PX
-    out: list[Blob] = []
-    later = list(boxes[~small])
-    if small.any():
-        blobs, rest = _measure_batch(ctx, boxes[small], _BATCH_HALF_PX)
-        out.extend(blobs)
-        later.extend(rest)
+    return ctx, np.array(groups, dtype=np.int64).reshape(-1, 4)
+
+
+def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blob]:
+    """An image's blobs: its batch-measured spots `out`, then the components left for one-by-one
+    measurement `later`, and the check of every width against the image's typical spot."""
+    params = ctx.p
     # the PSF width of this image, from its clean single spots, for deblending crowded ones
     widths = [b.sigma_px for b in out if b.rejected is None]
     psf = float(np.median(widths)) if widths else 1.2
@@ -172,7 +220,7 @@ def detect_blobs(
             else replace(b, rejected=f"PSF width {b.sigma_px:.2f} px > {top:.2f} (glint?)")
             for b in out
         ]
-        if not keep_rejected:
+        if not ctx.keep_rejected:
             out = [b for b in out if b.rejected is None]
     return out
 
@@ -187,28 +235,41 @@ def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> list[tuple[int, int, i
     nz = cv2.findNonZero(mask)
     if nz is None:
         return []
-    xy = nz.reshape(-1, 2).astype(np.int64)
-    xy[:, 1] = rows[xy[:, 1]]
-    cols = mask.shape[1] // _CELL_PX + 2
-    cell = (xy[:, 1] // _CELL_PX) * cols + xy[:, 0] // _CELL_PX
+    xy = nz.reshape(-1, 2)
+    x = xy[:, 0].astype(np.int64)
+    y = rows[xy[:, 1]]
+    cols = mask.shape[1] // _CELL_PX + 3
+    cell = (y // _CELL_PX + 1) * cols + x // _CELL_PX + 1  # cell ids with an empty border
     ucell, inv = np.unique(cell, return_inverse=True)
-    if len(ucell) > _MAX_CELLS:
+    n = len(ucell)
+    if n > _MAX_CELLS:
         return None
-    cy, cx = ucell // cols, ucell % cols
-    near = (np.abs(cx[:, None] - cx[None, :]) <= 1) & (np.abs(cy[:, None] - cy[None, :]) <= 1)
-    labels = np.arange(len(ucell))
-    while True:  # propagate the smallest label through touching cells
-        new = np.where(near, labels[None, :], len(ucell)).min(axis=1)
+    # the occupied ones among each cell's 8 neighbours, looked up in the sorted cell ids
+    nb = ucell[:, None] + _NEIGHBOURS * cols + _NEIGHBOURS_X
+    pos = np.minimum(np.searchsorted(ucell, nb), n - 1)
+    hit = (ucell[pos] == nb).ravel()
+    a = np.repeat(np.arange(n), 8)[hit]
+    b = pos.ravel()[hit]
+    labels = np.arange(n)
+    while True:  # the smallest label spreads along touching cells (with pointer jumping)
+        new = labels.copy()
+        np.minimum.at(new, a, labels[b])
+        new = new[new]
         if np.array_equal(new, labels):
             break
         labels = new
     group = labels[inv]
     order = np.argsort(group, kind="stable")
-    g, x, y = group[order], xy[order, 0], xy[order, 1]
+    g, x, y = group[order], x[order], y[order]
     starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
     x0, x1 = np.minimum.reduceat(x, starts), np.maximum.reduceat(x, starts)
     y0, y1 = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
     return list(zip(x0, y0, x1 - x0 + 1, y1 - y0 + 1))
+
+
+#: Row and column offsets of a cell's 8 neighbours.
+_NEIGHBOURS = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
+_NEIGHBOURS_X = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
 
 
 def _union_box(boxes: np.ndarray) -> tuple[int, int, int, int]:
@@ -262,6 +323,11 @@ class _Context:
     def keep(self, blob: Blob) -> list[Blob]:
         return [blob] if blob.rejected is None or self.keep_rejected else []
 
+    @property
+    def shot_var(self) -> float:
+        """Variance (counts^2) per count of signal in this image's counts."""
+        return self.p.shot_var_8bit * (1.0 if self.image.dtype == np.uint8 else 256.0)
+
 
 def _windows(image: np.ndarray, cx: np.ndarray, cy: np.ndarray, r: int):
     """(n, 2r+1, 2r+1) float32 windows centred on (cx, cy) and whether each lies in the image."""
@@ -282,41 +348,55 @@ def _border_median(win: np.ndarray) -> np.ndarray:
     return np.partition(border, k, axis=1)[:, k].astype(np.float32)
 
 
-def _measure_batch(ctx: _Context, boxes: np.ndarray, r: int) -> tuple[list[Blob], np.ndarray]:
-    """Lone spots, all at once, in (2r+1)^2 windows: iterated Gaussian-windowed centroids.
+def _measure_batch(
+    items: Sequence[tuple[_Context, np.ndarray]], r: int
+) -> list[tuple[list[Blob], np.ndarray]]:
+    """Lone spots of one or more images, all at once, in (2r+1)^2 windows: iterated
+    Gaussian-windowed centroids. `items`: (image context, boxes (k, 4)) per image.
 
     A saturated spot is measured the same way: its clipped core and its wings are symmetric
     about its centre, which is still the fixed point of the windowed centroid (only the flux is
-    lost). Returns the blobs and the boxes left for one-by-one measurement (near the border, or
-    with more than one peak)."""
-    p = ctx.p
+    lost). Returns per item its blobs and the boxes left for one-by-one measurement (near the
+    border, or with more than one peak)."""
+    results: list[tuple[list[Blob], list[np.ndarray]]] = [([], []) for _ in items]
+    parts = []  # per item: (item index, boxes inside, windows)
+    for k, (ctx, boxes) in enumerate(items):
+        if len(boxes) == 0:
+            continue
+        cx = boxes[:, 0] + boxes[:, 2] // 2
+        cy = boxes[:, 1] + boxes[:, 3] // 2
+        win, inside = _windows(ctx.image, cx, cy, r)
+        results[k][1].append(boxes[~inside])
+        if inside.any():
+            parts.append((k, boxes[inside], win[inside]))
+    if parts:
+        _measure_windows(items, parts, r, results)
+    empty = np.zeros((0, 4), dtype=np.int64)
+    return [(blobs, np.concatenate(rest) if rest else empty) for blobs, rest in results]
+
+
+def _measure_windows(items, parts, r: int, results) -> None:
+    """The arithmetic of `_measure_batch` on the windows of all its images at once."""
+    owner = np.concatenate([np.full(len(b), k) for k, b, _ in parts])
+    boxes = np.concatenate([b for _, b, _ in parts])
+    win = np.concatenate([w for _, _, w in parts])
+    ctxs = [items[k][0] for k in range(len(items))]
+    sat = np.array([ctxs[k].sat for k in owner], dtype=np.float32)
+    rel_thr = np.array([ctxs[k].thr - ctxs[k].bg for k in owner], dtype=np.float32)
+    noise2 = np.array([ctxs[k].noise ** 2 for k in owner])
+    shot_var = np.array([ctxs[k].shot_var for k in owner])
+    p = ctxs[owner[0]].p
+    n = len(boxes)
     cx = boxes[:, 0] + boxes[:, 2] // 2
     cy = boxes[:, 1] + boxes[:, 3] // 2
-    win, inside = _windows(ctx.image, cx, cy, r)
-    n = len(cx)
-    sat_px = win >= ctx.sat
+    sat_px = win >= sat[:, None, None]
     nsat = sat_px.sum(axis=(1, 2))
-    bg = _border_median(win)
-    v = win - bg[:, None, None]
-    peak = v.reshape(n, -1).max(axis=1)
-    rest = [boxes[~inside]]
-    if not inside.all():
-        keep = np.flatnonzero(inside)
-        cx, cy, v, peak, boxes, nsat = (
-            cx[keep],
-            cy[keep],
-            v[keep],
-            peak[keep],
-            boxes[keep],
-            nsat[keep],
-        )
-        sat_px = sat_px[keep]
-        n = len(cx)
-    if n == 0:
-        return [], rest[0]
+    v = win - _border_median(win)[:, None, None]
+    flat = v.reshape(n, -1)
+    peak = flat.max(axis=1)
     off = np.arange(-r, r + 1, dtype=np.float32)
-    area = (v > (ctx.thr - ctx.bg)).sum(axis=(1, 2))
-    total = np.maximum(v.reshape(n, -1).sum(axis=1), 1e-3)
+    area = (flat > rel_thr[:, None]).sum(axis=1)
+    total = np.maximum(flat.sum(axis=1), 1e-3)
     # first guess of the spot's width from flux / peak (Gaussian: flux = 2 pi sigma^2 peak; for a
     # saturated spot this is the width of its clipped profile, which is what the window must hold)
     s0 = np.sqrt(
@@ -324,33 +404,36 @@ def _measure_batch(ctx: _Context, boxes: np.ndarray, r: int) -> tuple[list[Blob]
             np.maximum(total / (2 * math.pi * np.maximum(peak, 1e-3)) - _PIXEL_VAR, 0.3), 25.0
         )
     )
-    sw = 1.5 * s0  # the window's sigma: wide enough to be robust, narrow enough to cut noise
-    sw2 = (sw**2)[:, None]
-    gain = (1.0 + (s0**2 + _PIXEL_VAR) / sw**2)[:, None]
+    sw2 = ((1.5 * s0) ** 2)[:, None]  # the window's sigma: robust, yet cutting noise
+    k_exp = -0.5 / sw2
+    gain = 1.0 + (s0[:, None] ** 2 + _PIXEL_VAR) / sw2
     # start at the component's box centre (the brightest pixel of the window may be another's)
     x = (boxes[:, 0] + (boxes[:, 2] - 1) / 2 - cx).astype(np.float32)[:, None]
     y = (boxes[:, 1] + (boxes[:, 3] - 1) / 2 - cy).astype(np.float32)[:, None]
+    lim = r - 1.0
     for it in range(_STEPS + 1):
-        dx = off[None, :] - x
-        dy = off[None, :] - y
-        gx = np.exp(-(dx**2) / (2 * sw2))
-        gy = np.exp(-(dy**2) / (2 * sw2))
-        mx = np.einsum("nyx,ny->nx", v, gy) * gx  # window-weighted column sums
-        my = np.einsum("nyx,nx->ny", v, gx) * gy
+        dx = off - x
+        dy = off - y
+        gx = np.exp(dx * dx * k_exp)
+        gy = np.exp(dy * dy * k_exp)
+        cols = np.matmul(gy[:, None, :], v)[:, 0, :]  # window-weighted column sums
+        rows = np.matmul(v, gx[:, :, None])[:, :, 0]
+        mx = cols * gx
+        my = rows * gy
         fw = np.maximum(mx.sum(axis=1, keepdims=True), 1e-3)
         if it == _STEPS:
             break
-        lim = r - 1.0
-        x = np.minimum(np.maximum(x + gain * (mx * dx).sum(axis=1, keepdims=True) / fw, -lim), lim)
-        y = np.minimum(np.maximum(y + gain * (my * dy).sum(axis=1, keepdims=True) / fw, -lim), lim)
-    vxx = (mx * dx * dx).sum(axis=1) / fw[:, 0]
-    vyy = (my * dy * dy).sum(axis=1) / fw[:, 0]
-    vxy = np.einsum("nyx,ny,nx->n", v, gy * dy, gx * dx) / fw[:, 0]
+        x = np.clip(x + gain * (mx * dx).sum(axis=1, keepdims=True) / fw, -lim, lim)
+        y = np.clip(y + gain * (my * dy).sum(axis=1, keepdims=True) / fw, -lim, lim)
+    fw = fw[:, 0]
+    vxx = (mx * dx * dx).sum(axis=1) / fw
+    vyy = (my * dy * dy).sum(axis=1) / fw
+    vxy = np.matmul((gy * dy)[:, None, :], np.matmul(v, (gx * dx)[:, :, None]))[:, 0, 0] / fw
     # the windowed variance of a Gaussian spot is s^2 sw^2 / (s^2 + sw^2): invert it for s^2
     sw2 = sw2[:, 0]
     cap = 0.95 * sw2
-    cxx = np.minimum(np.maximum(vxx, 1e-3), cap)
-    cyy = np.minimum(np.maximum(vyy, 1e-3), cap)
+    cxx = np.clip(vxx, 1e-3, cap)
+    cyy = np.clip(vyy, 1e-3, cap)
     axx = cxx * sw2 / (sw2 - cxx)
     ayy = cyy * sw2 / (sw2 - cyy)
     axy = vxy * (axx / np.maximum(vxx, 1e-3) + ayy / np.maximum(vyy, 1e-3)) / 2
@@ -358,17 +441,25 @@ def _measure_batch(ctx: _Context, boxes: np.ndarray, r: int) -> tuple[list[Blob]
     rad = np.sqrt(np.maximum((axx - ayy) ** 2 / 4 + axy**2, 0.0))
     elong = np.sqrt((half_tr + rad) / np.maximum(half_tr - rad, 1e-3))
     sigma = np.sqrt(np.maximum(half_tr - _PIXEL_VAR, 1e-4))
-    fw = fw[:, 0]
     flux = np.where(nsat > 0, total, fw * (1.0 + (sigma**2 + _PIXEL_VAR) / sw2))
     ratio = flux / np.maximum(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
-    # centroid noise (px, per axis) of the windowed estimate under the image's background noise
-    g2 = (gx**2 * dx**2).sum(axis=1) * (gy**2).sum(axis=1)
-    sig_xy = gain[:, 0] * ctx.noise * np.sqrt(g2) / fw
+    # centroid noise (px, per axis) of the windowed estimate: the image's background noise and
+    # the spot's own shot noise (variance shot_var per count), linearised: gain^2 sum w^2 d^2 var
+    wx2, wy2 = gx * gx, gy * gy
+    ax, ay = wx2 * dx * dx, wy2 * dy * dy
+    sx, sy = wx2.sum(axis=1), wy2.sum(axis=1)
+    g2 = (ax.sum(axis=1) * sy + ay.sum(axis=1) * sx) / 2
+    vp = np.maximum(v, 0.0)
+    shot = (
+        (np.matmul(wy2[:, None, :], vp)[:, 0, :] * ax).sum(axis=1)
+        + (np.matmul(vp, wx2[:, :, None])[:, :, 0] * ay).sum(axis=1)
+    ) / 2
+    sig_xy = gain[:, 0] * np.sqrt(noise2 * g2 + shot_var * shot) / fw
     # a clipped core hides the profile: allow for a slightly asymmetric PSF
     sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
-    out: list[Blob] = []
     x, y = x[:, 0], y[:, 0]
     for i in range(n):
+        blobs, rest = results[owner[i]]
         if elong[i] > p.max_elongation:
             rest.append(boxes[i][None])  # two spots in one component? split one by one
             continue
@@ -376,8 +467,8 @@ def _measure_batch(ctx: _Context, boxes: np.ndarray, r: int) -> tuple[list[Blob]
             why = _saturated_problem(p, int(area[i]), int(nsat[i]), float(elong[i]), sat_px[i])
         else:
             why = _shape_problem(p, int(area[i]), float(sigma[i]), float(elong[i]), float(ratio[i]))
-        out.extend(
-            ctx.keep(
+        blobs.extend(
+            ctxs[owner[i]].keep(
                 Blob(
                     x_px=float(cx[i] + x[i]),
                     y_px=float(cy[i] + y[i]),
@@ -392,7 +483,6 @@ def _measure_batch(ctx: _Context, boxes: np.ndarray, r: int) -> tuple[list[Blob]
                 )
             )
         )
-    return out, np.concatenate(rest)
 
 
 def _saturated_problem(p: BlobParams, area: int, n_core: int, elong: float, core) -> str | None:
@@ -481,7 +571,8 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     else:
         ratio = flux / max(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
         why = _shape_problem(p, area, sigma, elong, ratio)
-    sig_xy = ctx.noise * math.sqrt(max(area, 1) * max(half_tr, 0.25)) / flux
+    spread = max(half_tr, 0.25)
+    sig_xy = math.sqrt(ctx.noise**2 * max(area, 1) * spread + ctx.shot_var * flux * spread) / flux
     x, y = m["m10"] / m["m00"], m["m01"] / m["m00"]
     if not n_core:  # the windowed centroid is less noisy than the plain one
         ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
@@ -586,7 +677,11 @@ def _split_crowd(ctx: _Context, v, cores, peaks, psf: float, ox: int, oy: int, a
     if parts is None:
         return []
     for x, y, f, pk in parts:
-        sig = ctx.noise * 4.0 * math.pi * psf * psf / max(f, 1e-3) * 2.0
+        # background noise over the spot's ~4 pi psf^2 pixels and its own shot noise, doubled
+        # for the neighbour's wings left in it
+        f = max(f, 1e-3)
+        bg_part = ctx.noise * 4.0 * math.pi * psf * psf
+        sig = 2.0 * math.sqrt(bg_part**2 + ctx.shot_var * f * psf * psf) / f
         out.extend(
             ctx.keep(
                 Blob(

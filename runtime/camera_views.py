@@ -1,7 +1,8 @@
 """What the localizer saw, kept for review: camera images in the recording, frames on disk.
 
-`CameraViewLog` is the `LedLocalizer.on_result` hook of a run. For every frame set the
-localizer processed (that is, every time a fix was asked), it
+`CameraViewLog` follows the run's event stream (runtime/events.py): the localizer publishes
+every frame set it processed (`FrameSetLocalized`, every time a fix was asked), and the step
+under way comes from `StepStarted`. For every frame set it
 
 - logs each camera's image JPEG-encoded under `cameras/<camera id>/image` with the accepted
   blobs, the rejected ones (strays) and the blobs matched to LEDs, on the step and time of the
@@ -27,6 +28,7 @@ import cv2
 import numpy as np
 
 from drivers.camera.frames_folder import FramesWriter
+from runtime.events import EventStream, FrameSetLocalized, StepStarted
 
 log = logging.getLogger("micad.camera-views")
 
@@ -68,11 +70,13 @@ def summarise(result: Any) -> dict[str, Any]:
 
 
 class CameraViewLog:
-    """Records frame sets to `recorder` and writes their frames into `frames_dir`."""
+    """Records frame sets to `recorder` and writes their frames into `frames_dir`, on the step
+    and run time of the fix request (`follow` the run's events for them)."""
 
     def __init__(self, recorder: Any, frames_dir: str | Path):
         self.recorder = recorder
         self.frames_dir = Path(frames_dir)
+        self._step = recorder.step  # until a step begins: where the recorder starts
         self._writer: FramesWriter | None = None
         self._queue: queue.Queue = queue.Queue(maxsize=MAX_QUEUED)
         self._thread = threading.Thread(target=self._work, name="camera-views", daemon=True)
@@ -80,9 +84,17 @@ class CameraViewLog:
         self.recorded = 0
         self.dropped = 0
 
+    def follow(self, events: EventStream) -> None:
+        """Record the frame sets `events` carries, each on the step under way."""
+        events.subscribe(self._step_started, StepStarted)
+        events.subscribe(lambda e: self(e.result), FrameSetLocalized)
+
+    def _step_started(self, event: StepStarted) -> None:
+        self._step = event.step
+
     def __call__(self, result: Any) -> None:
-        """The localizer's hook (on the executive's loop): queue the set, never wait."""
-        item = (result, self.recorder.time_s(), self.recorder.step)
+        """One frame set (on the executive's loop): queue it, never wait."""
+        item = (result, self.recorder.time_s(), self._step)
         try:
             self._queue.put_nowait(item)
         except queue.Full:

@@ -10,23 +10,88 @@ with every command, is built only for `micad --help`, no command, or a name that
 shapely, rerun and the planner out of their module level, so even the full parser is quick
 (tests/runtime/test_cli.py checks both; `benchmarks/cli_start.py` prints the time).
 
-User errors are exceptions that carry an ``exit_code`` attribute (SceneError, PlanError,
-ProtocolError, ...). They are printed as one line on stderr and the process exits with that
-code; nothing else is caught, so a genuine bug still shows its traceback.
+Exit statuses live here and nowhere else: `ExitStatus` names them, `EXIT_STATUS` maps the
+user errors (exception types) to them, `run_status` maps how a run ended. A user error is
+printed as one line on stderr and the process exits with its status; an exception whose type
+(or a base of it) is not in the table is not caught, so a genuine bug still shows its
+traceback. Library exceptions carry no exit codes: what status an error means is the
+command line's business.
 """
 
 from __future__ import annotations
 
+import enum
 import importlib
 import os
 import pkgutil
 import sys
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from runtime import commands
 
 if TYPE_CHECKING:  # argparse itself is imported only when a parser is built
     import argparse
+
+
+class ExitStatus(enum.IntEnum):
+    """What the `micad` process tells its caller."""
+
+    OK = 0
+    #: It ran and did not get there: a run paused or failed, a plan not certified, a check
+    #: that found problems.
+    INCOMPLETE = 1
+    #: Bad input (a file, an argument), or not ready to start (a fleet check); nothing moved.
+    BAD_INPUT = 2
+    #: What was asked cannot be done: no path for the object, a robot not reached or not stopped.
+    NOT_POSSIBLE = 3
+    #: Ctrl-C outside a run (128 + SIGINT); a canceled run exits 128 + its signal.
+    INTERRUPTED = 130
+
+
+#: User errors: exception type (module.QualName) -> exit status. An error's status is that of
+#: the first class of its MRO found here, so a subclass may differ from its base (a Scout's
+#: ProtocolError is bad input, other ScoutErrors an unreachable robot). Named, not imported:
+#: the CLI starts without loading the modules that define them (tests/runtime/test_cli.py
+#: resolves every name).
+EXIT_STATUS: dict[str, ExitStatus] = {
+    # every data file: scene, plan, fleet (and its pre-flight), rig, camera, markers, journal,
+    # recording, frames folder, an output path that cannot be written
+    "plans.fields.DataFileError": ExitStatus.BAD_INPUT,
+    "plans.micad.MicadError": ExitStatus.BAD_INPUT,
+    "plans.modified.ModifiedObjectError": ExitStatus.BAD_INPUT,
+    "plans.stepping.MarginError": ExitStatus.BAD_INPUT,
+    "plans.path.PlanningError": ExitStatus.NOT_POSSIBLE,
+    "drivers.scout.errors.ScoutError": ExitStatus.NOT_POSSIBLE,
+    "drivers.scout.errors.ProtocolError": ExitStatus.BAD_INPUT,
+    "drivers.scout.errors.CommandRangeError": ExitStatus.BAD_INPUT,
+    "drivers.scout.errors.SettingsError": ExitStatus.BAD_INPUT,
+    "drivers.sim.fleet.SimError": ExitStatus.BAD_INPUT,
+    "drivers.camera.source.CameraError": ExitStatus.BAD_INPUT,
+    "runtime.drawing.DrawingError": ExitStatus.BAD_INPUT,
+    "runtime.arguments.UsageError": ExitStatus.BAD_INPUT,
+    "runtime.commands.scout.RobotBusy": ExitStatus.BAD_INPUT,
+}
+
+
+def exit_status(exc: BaseException) -> ExitStatus | None:
+    """The exit status of user error `exc` (`EXIT_STATUS`), or None: not a user error."""
+    for cls in type(exc).__mro__:
+        status = EXIT_STATUS.get(f"{cls.__module__}.{cls.__qualname__}")
+        if status is not None:
+            return status
+    return None
+
+
+def run_status(result: Any) -> int:
+    """The exit status of a run (`runtime.executive.RunResult`): completed 0; paused or failed
+    1 (resumable); canceled by a signal 128 + its number (130 Ctrl-C, 143 SIGTERM)."""
+    from runtime.task_state import TaskState
+
+    if result.state == TaskState.COMPLETED:
+        return ExitStatus.OK
+    if result.state == TaskState.CANCELED and result.signal is not None:
+        return 128 + int(result.signal)
+    return ExitStatus.INCOMPLETE
 
 
 def package_version() -> str:
@@ -107,21 +172,21 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, "handler", None):
         parser.print_help(sys.stderr)
-        return 2
+        return ExitStatus.BAD_INPUT
     try:
         return int(args.handler(args) or 0)
     except KeyboardInterrupt:
         print("micad: interrupted", file=sys.stderr)
-        return 130
+        return ExitStatus.INTERRUPTED
     except BrokenPipeError:  # output piped into `head` and the like: not an error of ours
         sys.stderr.close()
-        return 0
-    except Exception as exc:  # noqa: BLE001 - only user errors (with exit_code) are reported briefly
-        code = getattr(exc, "exit_code", None)
-        if code is None:
+        return ExitStatus.OK
+    except Exception as exc:  # noqa: BLE001 - only user errors (EXIT_STATUS) are reported briefly
+        status = exit_status(exc)
+        if status is None:
             raise
         print(f"micad: error: {exc}", file=sys.stderr)
-        return int(code)
+        return int(status)
 
 
 if __name__ == "__main__":

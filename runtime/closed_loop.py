@@ -5,9 +5,11 @@ for the plan's scene (`plans/rigs/<scene>.yaml`). Simulated robots get simulated
 (`drivers/sim/ir_camera.py`) rendering the simulator's world; real robots get the rig's camera
 sources (`drivers/camera/source.py`). Either way the localizer only ever sees images.
 
-`build_closed_loop` returns the localizer together with the hook that records what the cameras
-saw (`runtime/camera_views.py`); `ClosedLoop.close()` stops both. `ClosedLoop.use_cameras` swaps
-the camera sources before a run starts (tests inject camera faults through it).
+`build_closed_loop` returns the localizer together with the log of what the cameras saw
+(`runtime/camera_views.py`); given the run's event stream, the localizer publishes every frame
+set it processed there and the log follows the stream. `ClosedLoop.close()` stops both.
+`ClosedLoop.use_cameras` swaps the camera sources before a run starts (tests inject camera
+faults through it).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ class ClosedLoop:
     def use_cameras(self, sources: Sequence[Any]) -> None:
         """Localize from `sources` (camera sources of the same rig) instead of the cameras
         opened by `build_closed_loop`, keeping the rig, clock, fix timeout, parameters and the
-        recording hook. Call it before the run asks for a fix (`execute_plan`'s `on_started`):
+        recording hook. Call it before the run asks for a fix (`on_started` of runtime/session.py):
         the seam through which tests and benchmarks run the real closed loop over cameras of
         their own making (a camera that dies mid-run, extra reflections, a ground-truth tap).
         The cameras it replaces are closed; the new ones are closed with the loop."""
@@ -100,12 +102,14 @@ def build_closed_loop(
     *,
     recorder: Any = None,
     frames_dir: str | Path | None = None,
+    events: Any = None,
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
 ) -> ClosedLoop:
     """The localizer over the cameras of `rig` (from `load_rig_for`): simulated ones on `sim`
     (a running `SimulatedFleet`), else the rig's sources. A camera that cannot be opened: a
-    one-line error (exit 2)."""
+    one-line error (exit 2). With `recorder` and `frames_dir` the frame sets are recorded,
+    through `events` (a `runtime.events.EventStream`) when given."""
     from runtime.camera_views import CameraViewLog
     from runtime.led_localizer import LedLocalizer
 
@@ -138,11 +142,19 @@ def build_closed_loop(
         if recorder is not None and frames_dir is not None
         else None
     )
+    on_result = views
+    if views is not None and events is not None:
+        from runtime.events import FrameSetLocalized
+
+        def on_result(result) -> None:  # the views follow the stream
+            events.publish(FrameSetLocalized(result))
+
+        views.follow(events)
     localizer = LedLocalizer(
         rig,
         sources,
         clock=clock,
         fix_timeout_s=fleet.gating.fix_timeout_s,
-        on_result=views,
+        on_result=on_result,
     )
     return ClosedLoop(localizer, views, Path(rig.source))

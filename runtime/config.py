@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
+from drivers.scout import defaults as scout
 from plans.fields import (
     ID_PATTERN,
     DataFileError,
@@ -46,10 +47,7 @@ FLEET_FORMAT = "micad-fleet/1"
 RIG_FORMAT = "micad-rig/1"
 ROBOT_COUNT = 3
 SIM_URL = "sim"
-WHEEL_ORDERS = ("right-first", "left-first")
-#: Baud rates a Scout accepts (scout-protocol.md: any other falls back to 38400).
-BAUD_RATES = (4800, 9600, 19200, 38400)
-#: Wheel speed limit of a Scout (lab-facts.md); a faster setting is a unit mistake.
+#: Wheel speed limit of a Scout (docs/operator-guide.md); a faster setting is a unit mistake.
 MAX_WHEEL_SPEED_MPS = 1.0
 #: Plausible range of a wheel track (m): a Scout's is 0.345 m; 345 would be millimetres.
 MAX_TRACK_WIDTH_M = 2.0
@@ -60,17 +58,22 @@ _SERIAL_PATTERN = re.compile(r"/dev/\S+|COM[0-9]+")
 #: What every loopback (and unspecified) address canonicalises to.
 _THIS_HOST = "<this computer>"
 
-DEFAULT_FLEET_YAML = """\
+# The Scout's own defaults (port, baud, wheel order, limits) come from drivers/scout/defaults.py.
+DEFAULT_FLEET_YAML = f"""\
 # The built-in fleet: three simulated Scouts (micad run PLAN without --fleet).
 format: micad-fleet/1
 robots:
-  - {id: scout-1, url: sim}
-  - {id: scout-2, url: sim}
-  - {id: scout-3, url: sim}
+  - {{id: scout-1, url: sim}}
+  - {{id: scout-2, url: sim}}
+  - {{id: scout-3, url: sim}}
 defaults:                      # every robot's settings unless the robot says otherwise
-  wheel_order: right-first     # vm/pr wheel order (Nomadic's header: right wheel first)
+  wheel_order: {scout.WHEEL_ORDER}     # vm/pr wheel order (Nomadic's header: right wheel first)
   track_width_m: 0.345         # distance between the wheels (ROTATION_CONSTANT 0.118597 in/deg)
-  limits: {speed_mps: 0.3, accel_mps2: 0.3, turn_speed_radps: 1.0, turn_accel_radps2: 1.0}
+  limits:
+    speed_mps: {scout.SPEED_MPS}               # straight-line wheel speed
+    accel_mps2: {scout.ACCEL_MPS2}
+    turn_speed_radps: {scout.TURN_SPEED_RADPS}        # in-place turn rate
+    turn_accel_radps2: {scout.TURN_ACCEL_RADPS2}
 odometry:                      # uncertainty-disc growth per step (runtime/uncertainty.py)
   growth_per_m: 0.006          # m of error along the path per m driven
   growth_per_rad: 0.0005       # m the centre moves per rad turned in place (wheel mismatch)
@@ -118,7 +121,7 @@ class RobotConfig:
     track_width_m: float
     limits: Limits
     odometry: OdometryErrorModel
-    baud: int = 38400
+    baud: int = scout.BAUD
 
     @property
     def is_sim(self) -> bool:
@@ -281,7 +284,7 @@ def _read_robot(
             f"recording entities), got {rid!r}",
         )
     url = _read_url(r, d["url"], key_path(path, "url"))
-    wheel_order = r.string(*setting("wheel_order"), choices=WHEEL_ORDERS)
+    wheel_order = r.string(*setting("wheel_order"), choices=scout.WHEEL_ORDERS)
     track_value, track_path = setting("track_width_m")
     track = r.number(track_value, track_path, positive=True)
     if track > MAX_TRACK_WIDTH_M:
@@ -293,13 +296,15 @@ def _read_robot(
     limits = _read_limits(r, layers, track)
 
     baud_value, baud_path = setting("baud")
-    baud = 38400
+    baud = scout.BAUD
     if baud_value is not None:
         if not _SERIAL_PATTERN.fullmatch(url) and "baud" in d:
             r.fail(key_path(path, "baud"), f"applies to serial devices only, not to {url!r}")
         baud = r.integer(baud_value, baud_path)
-        if baud not in BAUD_RATES:
-            r.fail(baud_path, f"expected one of {list(BAUD_RATES)} (a Scout's rates), got {baud}")
+        if baud not in scout.BAUD_RATES:
+            r.fail(
+                baud_path, f"expected one of {list(scout.BAUD_RATES)} (a Scout's rates), got {baud}"
+            )
 
     model = odometry
     if "odometry" in d:

@@ -1,7 +1,12 @@
 """The fleet executive: drives three Scouts through a plan, one certified barrier step at a time.
 
-    executive = Executive(plan, fleet, urls, journal=journal, recorder=recorder)
+    executive = Executive(plan, fleet, urls, events=events, resume_from=journal.last)
     result = asyncio.run(executive.run())       # RunResult: state, steps done, why
+
+What it does is published as typed events on the run's stream (`events`, runtime/events.py):
+the journal and the recorder subscribe to it (the session, runtime/session.py, wires them), so
+the control flow below never calls either. `resume_from` is the journal's last completed step
+(None for a new run): where a resumed run starts.
 
 Structure (asyncio, one event loop): one worker task per robot (`_Worker`) and the supervisor
 (`Executive._supervise`). A worker owns its robot's motions and heartbeat: it executes the target
@@ -54,34 +59,53 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import math
+import os
 import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from drivers.scout.client import ScoutState
 from drivers.scout.protocol import TENTH_INCH_M
 from drivers.scout.state import wrap_angle
 from plans.plan import Plan
 from plans.slack import plan_slack
+from plans.step_counts import plan_step_counts
 from runtime.config import Fleet
+from runtime.events import (
+    BeliefChanged,
+    BeliefsSaved,
+    EventStream,
+    FixAttempted,
+    GateDecided,
+    PlanStarted,
+    Progress,
+    RunEnded,
+    StateChanged,
+    StepCompleted,
+    StepMoving,
+    StepStarted,
+)
 from runtime.fleet_link import (
     ARRIVED_M,
-    LINK,
     SETTLED_RAD,
     STALL_PROGRESS_RAD,
+    FaultKind,
     Halted,
     MotionTiming,
     RobotFault,
     RobotLink,
 )
-from runtime.gating import FIX_STATUSES, OVERRIDDEN, TURN_FIRST, Gate, GateDecision
-from runtime.journal import Journal
+from runtime.gating import Decision, FixStatus, Gate, GateDecision, GateOptions
+from runtime.grasp_settle import settle_grasp
 from runtime.localizer import Localizer, NullLocalizer
-from runtime.recorder import Recorder
-from runtime.task_state import CANCELED, COMPLETED, FAILED, PAUSED, QUEUED, UNDERWAY, TaskState
+from runtime.task_state import TaskState, TaskStateMachine
 from runtime.uncertainty import Belief, initial_belief
+
+if TYPE_CHECKING:
+    from runtime.journal import StepRecord
 
 #: Heading (rad) every robot's odometry is defined with at the start of a run: robots are placed
 #: facing the world's +x axis (simulated robots start that way).
@@ -89,10 +113,6 @@ START_HEADING_RAD = 0.0
 #: Pause between reconnection attempts (s).
 RECONNECT_RETRY_S = 0.2
 SIGNAL_NAMES = {signal.SIGINT: "SIGINT (Ctrl-C)", signal.SIGTERM: "SIGTERM"}
-
-Progress = Callable[
-    [int, int, int, float], None
-]  # (steps_done, steps, first_step, session_elapsed_s)
 
 
 @dataclass(frozen=True)
@@ -113,7 +133,7 @@ class RunResult:
     `smallest_slack_margin_m`: the least room left by any certified robot-step with a claim.
     """
 
-    state: str
+    state: TaskState
     reason: str
     steps_done: int
     steps: int
@@ -197,7 +217,7 @@ class _Worker:
                 self._on_fault(fault)
                 return
             except Exception as exc:  # noqa: BLE001 - a bug here must still stop the run, not hang it
-                fault = RobotFault(link.id, "internal", f"{type(exc).__name__}: {exc}")
+                fault = RobotFault(link.id, FaultKind.INTERNAL, f"{type(exc).__name__}: {exc}")
                 if fut is not None and not fut.done():
                     fut.set_exception(fault)
                 self._on_fault(fault)
@@ -212,16 +232,37 @@ class _Worker:
             fut.cancel()
 
 
-class Executive:
-    """Runs `plan` with `fleet` on the robots at `urls` (robot i at urls[i]), recording to
-    `recorder` and journalling to `journal` (a new run, or one opened with `open_resume`).
+@dataclass(frozen=True)
+class ExecutiveOptions:
+    """How the executive drives a plan; the defaults are those of `micad run` on real robots.
 
-    `localizer`: the seam for closed loop (`runtime/localizer.py`), `NullLocalizer()` by default.
+    `plan_name`: what the run calls the plan (default the scene's name); `wait_reconnect_s`: on a
+    lost robot, pause and try to reconnect this long instead of failing (None or 0: fail);
     `poll_s`: state poll period during motions (wall s; default the fleet's heartbeat);
-    `time_scale`: wall seconds per second of robot time for motion deadlines (> 1 for a simulator
-    slower than real time); `wait_reconnect_s`: on a lost robot, pause and try to reconnect this
-    long instead of failing; `on_progress(done, steps, first, elapsed_s)` after every step;
-    `handle_signals`: stop on SIGINT / SIGTERM (only when `run` is on the main thread).
+    `time_scale`: wall seconds per second of robot time for motion deadlines (> 1 for a
+    simulator slower than real time); `handle_signals`: stop on SIGINT / SIGTERM (only when
+    `run` is on the main thread); `no_guarantee`, `fix_attempts`, `contact_slack_m`: the
+    guarantee (runtime/gating.py, plans/slack.py).
+    """
+
+    plan_name: str | None = None
+    wait_reconnect_s: float | None = None
+    poll_s: float | None = None
+    time_scale: float = 1.0
+    handle_signals: bool = True
+    no_guarantee: bool = False
+    fix_attempts: int = 2
+    contact_slack_m: float | None = None
+
+
+class Executive:
+    """Runs `plan` with `fleet` on the robots at `urls` (robot i at urls[i]), publishing what
+    it does on `events` (the recorder and the journal follow it).
+
+    `resume_from`: the journal's last completed step (`runtime.journal.StepRecord`; None: a new
+    run); `run_dir`: the run folder, named in the resume hints. `localizer`: the seam for closed
+    loop (`runtime/localizer.py`), `NullLocalizer()` by default. `options`: how
+    (`ExecutiveOptions`); `clock`: the time fixes are judged by (seconds, monotonic).
     """
 
     def __init__(
@@ -230,54 +271,58 @@ class Executive:
         fleet: Fleet,
         urls: Sequence[str],
         *,
-        journal: Journal,
-        recorder: Recorder,
+        events: EventStream,
+        resume_from: StepRecord | None = None,
+        run_dir: str | os.PathLike = "RUN_DIR",
         localizer: Localizer | None = None,
-        plan_name: str | None = None,
-        wait_reconnect_s: float | None = None,
-        poll_s: float | None = None,
-        time_scale: float = 1.0,
-        on_progress: Progress | None = None,
-        handle_signals: bool = True,
+        options: ExecutiveOptions = ExecutiveOptions(),  # noqa: B008 (frozen)
         clock: Callable[[], float] = time.monotonic,
-        no_guarantee: bool = False,
-        fix_attempts: int = 2,
-        contact_slack_m: float | None = None,
     ):
         if len(urls) != len(fleet.robots):
             raise ValueError(f"{len(urls)} urls for {len(fleet.robots)} robots")
         self.plan = plan
         self.fleet = fleet
-        self.journal = journal
-        self.recorder = recorder
-        self.plan_name = plan_name or plan.scene.name
+        self.events = events
+        self.run_dir = run_dir
+        # the last completed step and the beliefs it left (what the journal has last)
+        self._last_step: int | None = None if resume_from is None else resume_from.step
+        self._last_beliefs: tuple[Belief, ...] = (
+            () if resume_from is None else tuple(resume_from.beliefs)
+        )
+        self.plan_name = options.plan_name or plan.scene.name
         self.localizer = localizer if localizer is not None else NullLocalizer()
         self.budget_m = fleet.budget_for(plan.margin_m)
-        self.no_guarantee = bool(no_guarantee)
-        self.slack = plan_slack(plan, contact_slack_m=contact_slack_m)
+        self.no_guarantee = bool(options.no_guarantee)
+        self.slack = plan_slack(plan, contact_slack_m=options.contact_slack_m)
         self.gate = Gate(
             self.localizer,
             plan_slack=self.slack,
             models=[r.odometry for r in fleet.robots],
-            budget_m=self.budget_m,
-            hard_cap_m=fleet.gating.hard_cap_m,
-            fix_timeout_s=fleet.gating.fix_timeout_s,
-            fix_attempts=fix_attempts,
-            no_guarantee=no_guarantee,
+            options=GateOptions(
+                budget_m=self.budget_m,
+                hard_cap_m=fleet.gating.hard_cap_m,
+                fix_timeout_s=fleet.gating.fix_timeout_s,
+                fix_attempts=options.fix_attempts,
+                no_guarantee=options.no_guarantee,
+            ),
             clock=clock,
         )
-        self.fixes = {"asked": 0, **{status: 0 for status in FIX_STATUSES}}
+        self.fixes = {"asked": 0, **{status: 0 for status in FixStatus}}
         self.uncertified: list[int] = []
         self.smallest_margin_m: float | None = None
+        wait_reconnect_s = options.wait_reconnect_s
         self.wait_reconnect_s = (
             wait_reconnect_s if wait_reconnect_s and wait_reconnect_s > 0 else None
         )
-        self.on_progress = on_progress
-        self.handle_signals = handle_signals
+        self.handle_signals = options.handle_signals
         self.clock = clock
         t = fleet.timeouts
-        timing = MotionTiming(time_scale=max(1e-6, float(time_scale)), slack_s=t.motion_slack_s)
-        poll = t.heartbeat_s if poll_s is None else min(float(poll_s), t.heartbeat_s)
+        timing = MotionTiming(
+            time_scale=max(1e-6, float(options.time_scale)), slack_s=t.motion_slack_s
+        )
+        poll = (
+            t.heartbeat_s if options.poll_s is None else min(float(options.poll_s), t.heartbeat_s)
+        )
         self.links = [
             RobotLink(
                 r,
@@ -285,16 +330,21 @@ class Executive:
                 t,
                 poll_s=poll,
                 timing=timing,
-                recorder=recorder,
+                events=events,
                 on_state=self._on_state,
                 on_lost=self._on_link_lost,
             )
             for r, url in zip(fleet.robots, urls)
         ]
-        self.state = TaskState(recorder.log_state, clock=clock)
+        self.state = TaskStateMachine(
+            lambda was, now, why: events.publish(StateChanged(was, now, why)), clock=clock
+        )
         self.beliefs: list[Belief] = []
         self.max_radius_m = 0.0
         self._in_step = False
+        # When the last step's motions were seen to end (clock()): the robots have stood still
+        # since, so a frame taken after it serves the next step's fixes (None: not known).
+        self._still_since: float | None = None
         self._workers: list[_Worker] = []
         self._fault: RobotFault | None = None
         self._fault_event: asyncio.Event | None = None
@@ -313,7 +363,7 @@ class Executive:
         self._main = asyncio.current_task()
         self._fault_event = asyncio.Event()
         session_t0 = time.perf_counter()
-        first = self.journal.next_step()
+        first = 0 if self._last_step is None else self._last_step + 1
         restore = self._install_signals(loop)
         try:
             try:
@@ -326,18 +376,19 @@ class Executive:
                 pass  # the final state is recorded already
             except RobotFault as fault:
                 await self._stop_all()
-                self._change(FAILED, f"{fault}; all robots stopped")
+                self._change(TaskState.FAILED, f"{fault}; all robots stopped")
             except BaseException as exc:
                 await self._stop_all()
                 self._change(
-                    FAILED, f"internal error: {type(exc).__name__}: {exc}; all robots stopped"
+                    TaskState.FAILED,
+                    f"internal error: {type(exc).__name__}: {exc}; all robots stopped",
                 )
                 raise
             if self._signal is not None:
                 await self._finish_stop()
                 name = SIGNAL_NAMES.get(self._signal, f"signal {self._signal}")
                 self._change(
-                    CANCELED,
+                    TaskState.CANCELED,
                     f"interrupted by {name}; every robot acknowledged st "
                     f"{1000 * (self._stop_latency_s or 0.0):.1f} ms after the signal",
                 )
@@ -354,15 +405,15 @@ class Executive:
             finally:
                 for undo in restore:
                     undo()
-                self.recorder.flush()
-        last = self.journal.last
+                self.events.publish(RunEnded())
+        last = self._last_step
         return RunResult(
-            state=self.state.state or QUEUED,
+            state=self.state.state or TaskState.QUEUED,
             reason=self.state.reason,
-            steps_done=0 if last is None else last.step + 1,
+            steps_done=0 if last is None else last + 1,
             steps=len(self.plan.steps),
             first_step=first,
-            duration_s=self.recorder.time_s(),
+            duration_s=self.events.time_s(),
             session_s=time.perf_counter() - session_t0,
             max_disc_radius_m=self.max_radius_m,
             beliefs=tuple(self.beliefs),
@@ -402,13 +453,13 @@ class Executive:
 
     # -- the plan ------------------------------------------------------------------------------
     async def _supervise(self, first: int) -> None:
-        plan, rec, journal = self.plan, self.recorder, self.journal
+        plan, events = self.plan, self.events
         n = len(plan.steps)
-        rec.log_plan(plan, plan_name=self.plan_name)
-        last = journal.last
-        if last is not None:
-            self.beliefs = list(last.beliefs)
-            where = f"resuming after step {last.step} from the saved beliefs"
+        events.publish(PlanStarted(plan, self.plan_name))
+        resumed = self._last_step is not None
+        if resumed:
+            self.beliefs = list(self._last_beliefs)
+            where = f"resuming after step {self._last_step} from the saved beliefs"
         else:
             models = [r.odometry for r in self.fleet.robots]
             self.beliefs = [
@@ -417,14 +468,17 @@ class Executive:
             ]
             where = "starting at step 0"
         self.max_radius_m = max(b.radius_m for b in self.beliefs)
-        self._change(QUEUED, f"plan {self.plan_name} ({n} steps, hash {plan.hash[:12]}): {where}")
+        self._change(
+            TaskState.QUEUED,
+            f"plan {self.plan_name} ({plan_step_counts(plan).phrase()}, hash {plan.hash[:12]}): {where}",
+        )
         if first >= n:
-            self._change(COMPLETED, f"nothing to do: all {n} steps were completed before")
+            self._change(TaskState.COMPLETED, f"nothing to do: all {n} steps were completed before")
             return
         await self._start_robots()
         origin = (
             "the saved beliefs"
-            if last
+            if resumed
             else f"the first step's positions, heading {START_HEADING_RAD} rad (facing +x)"
         )
         guarantee = (
@@ -433,14 +487,14 @@ class Executive:
             else "every step certified before it moves (radius within its slack) or paused"
         )
         self._change(
-            UNDERWAY,
+            TaskState.UNDERWAY,
             f"robots connected, watchdogs armed ({self.fleet.timeouts.watchdog_s} s), "
             f"odometry defined at {origin}; {guarantee}; budget {self.budget_m:.4f} m, "
             f"hard cap {self.fleet.gating.hard_cap_m:.4f} m, "
             f"{'open loop' if self.gate.open_loop else 'localizer ' + type(self.localizer).__name__}",
         )
         if self.no_guarantee:
-            rec.log_event(
+            events.message(
                 "--no-guarantee: steps that cannot be certified are taken anyway",
                 level="WARN",
                 kind="no-guarantee",
@@ -454,23 +508,22 @@ class Executive:
                     break
                 except RobotFault as fault:
                     await self._stop_all()
-                    if fault.kind != LINK or self.wait_reconnect_s is None:
+                    if fault.kind != FaultKind.LINK or self.wait_reconnect_s is None:
                         raise
                     await self._reconnect(fault, k)
                     redo = True
             if paused:
                 await self._stop_all()
                 self._change(
-                    PAUSED,
+                    TaskState.PAUSED,
                     "; ".join(paused)
                     + f"; all robots stopped, step {k} not driven; add a localizer (or improve "
-                    f"the fix), then resume with --resume {journal.run_dir}, or resume with "
+                    f"the fix), then resume with --resume {self.run_dir}, or resume with "
                     "--no-guarantee to go on without the guarantee",
                 )
                 return
-            if self.on_progress is not None:
-                self.on_progress(k + 1, n, first, time.perf_counter() - session_t0)
-        self._change(COMPLETED, f"all {n} steps done")
+            events.publish(Progress(k + 1, n, first, time.perf_counter() - session_t0))
+        self._change(TaskState.COMPLETED, f"all {n} steps done")
 
     async def _start_robots(self) -> None:
         t = self.fleet.timeouts
@@ -494,18 +547,19 @@ class Executive:
     async def _step(self, k: int, *, redo: bool) -> list[str]:
         """Step k: the guarantee for every robot (fixes as needed), then the motions. Returns
         the pause reasons (nothing has driven then), or [] once the step is completed."""
-        plan, rec, journal = self.plan, self.recorder, self.journal
+        plan, events = self.plan, self.events
         step = plan.steps[k]
         self._check_not_stopped()
         t_step = time.perf_counter()
-        rec.log_step(
-            k, object_pose=step.object, targets=step.robots, kind=step.kind, steps=len(plan.steps)
-        )
+        events.publish(StepStarted(k, step.object, step.robots, step.kind, len(plan.steps)))
         if redo:
-            rec.log_event(
+            events.message(
                 f"step {k}: done again from the believed poses after the reconnection", kind="redo"
             )
-        since = self.clock()  # the robots stand still from here on until the step is sent
+        # The robots stand still from `since` until the step is sent: from the end of the last
+        # step's motions when this session saw them end, else from now.
+        since = self.clock() if self._still_since is None else self._still_since
+        self._still_since = None
         decisions = list(
             await self._guarded(
                 asyncio.gather(
@@ -521,13 +575,13 @@ class Executive:
         if paused:
             self._save_beliefs(k, decisions)
             return paused
-        journal.record_start(k, rec.time_s())
+        events.publish(StepMoving(k, events.time_s()))
         if not redo:
             for link in self.links:
                 link.begin_step()
         self._in_step = True
         t_wait = time.perf_counter()
-        turners = [i for i, d in enumerate(decisions) if d.kind == TURN_FIRST]
+        turners = [i for i, d in enumerate(decisions) if d.kind == Decision.TURN_FIRST]
         if turners:
             paused = await self._turn_first(k, turners, decisions)
             if paused:
@@ -540,16 +594,19 @@ class Executive:
             self.uncertified.append(k)
             for d in decisions:
                 if d.moves_uncertified:
-                    rec.log_event(d.reason, level="WARN", kind="uncertified", robot_id=d.robot_id)
+                    events.message(d.reason, level="WARN", kind="uncertified", robot_id=d.robot_id)
         contact_ok = closes_grasp(plan, k)
         shorts = await self._guarded(
             asyncio.gather(*(w.submit(t, contact_ok) for w, t in zip(self._workers, step.robots)))
         )
+        still_since = self.clock()
         waited = time.perf_counter() - t_wait
         self._check_not_stopped()  # only motions that really ended make a completed step
         for link, short in zip(self.links, shorts):
             if short:
-                rec.log_event(f"{link.id}: {short}", level="WARN", kind="contact", robot_id=link.id)
+                events.message(
+                    f"{link.id}: {short}", level="WARN", kind="contact", robot_id=link.id
+                )
         self._in_step = False
         self.beliefs = [
             b.moved(
@@ -563,7 +620,7 @@ class Executive:
         for i, (b, d) in enumerate(zip(self.beliefs, decisions)):
             slack = self.slack.at(k, i).target_slack_m
             if slack is not None and b.radius_m > slack and not d.moves_uncertified:
-                rec.log_event(
+                events.message(
                     f"{b.robot_id}: after step {k} the disc is {b.radius_m:.4f} m, past the "
                     f"target slack {slack:.4f} m (the robot drove more than predicted); the next "
                     "step's check asks for a fix",
@@ -571,10 +628,17 @@ class Executive:
                     kind="over-slack",
                     robot_id=b.robot_id,
                 )
-        journal.record_step(
+        if (
+            k == len(plan.steps) - 1 and step.kind == "grasp"
+        ):  # part of the step, journalled with it
+            self.beliefs = await self._guarded(
+                settle_grasp(plan, self.links, self.beliefs, self.gate, events.message)
+            )
+        completed = StepCompleted(
             k,
-            self.beliefs,
-            rec.time_s(),
+            len(plan.steps),
+            tuple(self.beliefs),
+            events.time_s(),
             extra={
                 "gate": {d.robot_id: d.kind for d in decisions},
                 "fixes": {d.robot_id: [a.status for a in d.attempts] for d in decisions},
@@ -583,11 +647,11 @@ class Executive:
                 "turned_rad": {link.id: round(link.turned_rad, 6) for link in self.links},
             },
         )
-        for b in self.beliefs:
-            rec.log_belief(b.robot_id, (b.x_m, b.y_m, b.heading_rad), b.radius_m)
-            self.max_radius_m = max(self.max_radius_m, b.radius_m)
-        rec.log_progress(k + 1, len(plan.steps))
+        events.publish(completed)  # journalled (fsync'ed) before anything else happens
+        self._last_step, self._last_beliefs = k, completed.beliefs
+        self.max_radius_m = max(self.max_radius_m, *(b.radius_m for b in self.beliefs))
         self._overheads.append(time.perf_counter() - t_step - waited)
+        self._still_since = still_since
         return []
 
     async def _turn_first(self, k: int, turners: list[int], decisions: list) -> list[str]:
@@ -635,31 +699,34 @@ class Executive:
             for a in d.attempts:
                 self.fixes["asked"] += 1
                 self.fixes[a.status] += 1
-                self.recorder.log_fix_attempt(a.to_dict())
+                self.events.publish(FixAttempted(a))
             if d.accepted is not None:
                 b = d.belief
                 await self._guarded(self.links[i].define_pose(b.x_m, b.y_m, b.heading_rad))
             self.beliefs[i] = d.belief
             if d.pause:
-                self.recorder.log_fix(d.robot_id, "pause", d.reason)
                 self._log_check(d)
 
     def _save_beliefs(self, k: int, decisions: list[GateDecision]) -> None:
         """A pause before step k after fixes or turns: the journal keeps the beliefs the robots
         stand at now, so that a resume starts from them (not from the last step's)."""
-        last = self.journal.last
-        if last is not None and tuple(self.beliefs) != tuple(last.beliefs):
+        if self._last_step is not None and tuple(self.beliefs) != self._last_beliefs:
             why = "; ".join(
                 f"{d.robot_id}: {len(d.attempts)} fix request(s), {d.kind}" for d in decisions
             )
-            self.journal.record_beliefs(
-                last.step, self.beliefs, self.recorder.time_s(), f"paused before step {k}: {why}"
+            saved = BeliefsSaved(
+                self._last_step,
+                tuple(self.beliefs),
+                self.events.time_s(),
+                f"paused before step {k}: {why}",
             )
+            self.events.publish(saved)
+            self._last_beliefs = saved.beliefs
 
     def _log_check(self, d: GateDecision) -> None:
         c = d.check
-        self.recorder.log_guarantee(c.robot_id, c.to_dict(), kind=d.kind)
-        if c.start_slack_m is not None and d.kind != OVERRIDDEN and not d.pause:
+        self.events.publish(GateDecided(d))
+        if c.start_slack_m is not None and d.kind != Decision.OVERRIDDEN and not d.pause:
             m = c.margin_m
             self.smallest_margin_m = (
                 m if self.smallest_margin_m is None else min(self.smallest_margin_m, m)
@@ -687,16 +754,14 @@ class Executive:
                 link.moved_m, link.turned_rad, self.beliefs[i].heading_bound_rad
             )
         self.max_radius_m = max(self.max_radius_m, radius)
-        self.recorder.log_belief(link.id, link.pose, radius)
+        self.events.publish(BeliefChanged(link.id, link.pose, radius))
 
-    def _change(self, to_state: str, reason: str) -> None:
+    def _change(self, to_state: TaskState, reason: str) -> None:
         if self.state.final:  # e.g. a fault while stopping after the run had failed already
-            self.recorder.log_event(
-                f"after {self.state.state}: {reason}", level="WARN", kind="late"
-            )
+            self.events.message(f"after {self.state.state}: {reason}", level="WARN", kind="late")
             return
-        if self.state.state is None and to_state != QUEUED:
-            self.state.change(QUEUED, "run started")
+        if self.state.state is None and to_state != TaskState.QUEUED:
+            self.state.change(TaskState.QUEUED, "run started")
         self.state.change(to_state, reason)
 
     # -- faults, stopping, reconnecting --------------------------------------------------------
@@ -720,7 +785,12 @@ class Executive:
         text = str(exc)
         prefix = f"{link.id}: "
         self._on_fault(
-            RobotFault(link.id, LINK, text[len(prefix) :] if text.startswith(prefix) else text, exc)
+            RobotFault(
+                link.id,
+                FaultKind.LINK,
+                text[len(prefix) :] if text.startswith(prefix) else text,
+                exc,
+            )
         )
 
     async def _guarded(self, aw):
@@ -774,7 +844,7 @@ class Executive:
         links = [link for link, _ in outcome.values()]
         for link, res in outcome.values():
             if isinstance(res, BaseException):
-                self.recorder.log_event(
+                self.events.message(
                     f"{link.id}: could not send st ({res}); its watchdog "
                     f"({self.fleet.timeouts.watchdog_s} s) stops it",
                     level="ERROR",
@@ -783,7 +853,7 @@ class Executive:
                 )
         for link in self.links:
             if not link.connected:
-                self.recorder.log_event(
+                self.events.message(
                     f"{link.id}: not connected; its watchdog "
                     f"({self.fleet.timeouts.watchdog_s} s) stops it",
                     level="WARN",
@@ -791,7 +861,7 @@ class Executive:
                     robot_id=link.id,
                 )
         if links:
-            self.recorder.log_event(
+            self.events.message(
                 f"st sent to {', '.join(link.id for link in links)}",
                 kind="stopped",
                 latency_s=self._stop_latency_s,
@@ -803,9 +873,7 @@ class Executive:
             try:
                 await self._stop_task
             except Exception as exc:  # noqa: BLE001 - recorded; the run ends anyway
-                self.recorder.log_event(
-                    f"stopping failed: {exc}", level="ERROR", kind="stop-failed"
-                )
+                self.events.message(f"stopping failed: {exc}", level="ERROR", kind="stop-failed")
 
     async def _reconnect(self, fault: RobotFault, k: int) -> None:
         """Pause, reconnect the lost robots within `wait_reconnect_s`, then go on (or raise).
@@ -825,7 +893,7 @@ class Executive:
             else ""
         )
         self._change(
-            PAUSED,
+            TaskState.PAUSED,
             f"{fault}; all robots stopped at step {k}; trying to reconnect for {s:g} s{kept}",
         )
         loop = asyncio.get_running_loop()
@@ -843,14 +911,14 @@ class Executive:
             keep_alive.cancel()
             (ended,) = await asyncio.gather(keep_alive, return_exceptions=True)
             if isinstance(ended, Exception):
-                self.recorder.log_event(
+                self.events.message(
                     f"keeping the other robots polled failed: {type(ended).__name__}: {ended}",
                     level="ERROR",
                     kind="keep-alive-failed",
                 )
         self._start_workers()
         self._change(
-            UNDERWAY,
+            TaskState.UNDERWAY,
             f"{', '.join(link.id for link in back)} reconnected after {loop.time() - t0:.2f} s; "
             f"step {k} is done again from the believed poses",
         )
@@ -862,7 +930,7 @@ class Executive:
             remaining = deadline - loop.time()
             if remaining <= 0:
                 self._change(
-                    FAILED,
+                    TaskState.FAILED,
                     f"{link.id} did not come back within {s:g} s ({fault}); all robots stopped",
                 )
                 raise _Ended()
@@ -873,7 +941,7 @@ class Executive:
                 await link.stop()
                 return
             except RobotFault as exc:
-                self.recorder.log_event(
+                self.events.message(
                     f"{link.id}: reconnection failed: {exc}",
                     level="WARN",
                     kind="reconnect-failed",
@@ -891,7 +959,7 @@ class Executive:
             results = await asyncio.gather(*(link.poll() for link in links), return_exceptions=True)
             for link, res in zip(list(links), results):
                 if isinstance(res, RobotFault):
-                    self.recorder.log_event(
+                    self.events.message(
                         f"{link.id}: lost while waiting for the reconnection ({res}); "
                         "reconnecting it too",
                         level="WARN",
@@ -913,10 +981,10 @@ class Executive:
         jump = math.hypot(state.x_m - link.pose[0], state.y_m - link.pose[1])
         if jump > reach:
             self._change(
-                FAILED,
+                TaskState.FAILED,
                 f"{link.id}: odometry jumped {jump:.3f} m across the reconnection (more "
                 f"than the {reach:.2f} m it can have driven): power-cycled? Put it back "
-                f"and resume with --resume {self.journal.run_dir}",
+                f"and resume with --resume {self.run_dir}",
             )
             raise _Ended()
 

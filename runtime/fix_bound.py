@@ -1,30 +1,59 @@
 """The error bound of an LED fix: a radius (m) that contains the true position in >= 99 % of fixes.
 
-Three parts, added (each a `quantile` radius of its own error, 99.5 % by default so that the
-share of fixes within their bound stays above 99 % also where the noise model is a little off;
-adding them is conservative):
+The error model. A fix is a weighted least-squares rigid fit (weights w_i = 2 / trace N_i) of
+the robot's LED pattern to its LED points on their plane; linearised, its position moves by
+sum_i G_i delta_i when point i moves by delta_i (G_i: point i's 2 x 2 block of the position rows
+of (J^T W J)^-1 J^T W, J the pose Jacobian). The position error is the sum of two independent
+2-D errors:
 
-1. **Noise**, from the least-squares fit itself. Each LED point has an expected noise sigma_i
-   (its blob's centroid noise, in metres on the LED plane). The fit's covariance at the robot's
-   origin is s^2 (J^T W J)^-1 (J: the pose Jacobian, W = 1/sigma_i^2), so the bound grows when
-   few LEDs are seen or they lie on one side of the robot. The scale s^2 comes from the
-   residuals: chi^2 / dof, pooled over every robot fitted in the same frame set (they share the
-   cameras and the noise) and shrunk towards 1 by `prior_dof` pseudo-observations of the
-   expected noise, so that three LEDs (3 degrees of freedom) cannot talk the bound down. The
-   radius is the `quantile` of a 2-D error with that covariance whose scale is estimated
-   with dof degrees of freedom (`noise_radius_m`).
-2. **Calibration**: the camera's own error, which residuals cannot show (it moves all LEDs of a
-   robot together): `cal_factor` x the calibration file's floor rms_m (the worst camera used).
-3. **Floor**: what neither sees (LED height and robot tilt, PSF asymmetry): `floor_m`.
+1. **Noise** e_n: point i's centroid noise, covariance N_i (m^2 on the LED plane: the blob's
+   pixel noise through the lens and the plane, runtime/led_localizer.py). cov(e_n) = s^2 sum_i
+   G_i N_i G_i^T (the sandwich: the weights are scalars, N_i need not be round), so it grows
+   when few LEDs are seen or they lie on one side of the robot. The scale s^2 comes from the
+   residuals (chi^2 / dof, pooled over every robot of the frame set: they share the cameras and
+   the noise), shrunk towards 1 by `prior_dof` pseudo-observations so that three LEDs (3
+   degrees of freedom) cannot talk the bound down. Its radius r_n: the `quantile` radius of
+   that Gaussian, widened by F(nu, dof) / (chi^2(nu) / nu) for the estimated scale (nu:
+   Patnaik's degrees of freedom of its shape).
+2. **Calibration** e_c: where a camera's file puts a point of the LED plane differs from where
+   the true camera sees it by d_c, which no residual shows (over a robot's 0.3 m footprint d_c
+   is one vector: all its LEDs move together). The file states its size, floor.rms_m = rho_c
+   (the rms of |d_c| over the image); d_c is modelled as a 2-D circular Gaussian of that rms
+   (covariance rho_c^2 / 2 I), independent between cameras. A fused point i moves by S_ic d_c
+   (S_ic = cov_i info_ic: camera c's share of it, sum_c S_ic = I), so e_c = sum_c A_c d_c with
+   A_c = sum_i G_i S_ic and cov(e_c) = sum_c A_c A_c^T rho_c^2 / 2. Its radius r_c: seen by one
+   camera A = I and r_c = sqrt(ln(1 / (1 - q))) rho = 2.146 rho at q = 99 % (`cal_factor`); a
+   robot seen by two cameras averages their independent errors (down to rho / sqrt(2)).
+
+The bound is sqrt(r_n^2 + r_c^2) + `floor_m` (what neither part sees: LED height, robot tilt).
+For independent 2-D Gaussian errors the root sum of squares of the exact `quantile` radii is
+never below the `quantile` radius of their sum (exact when both are circular; checked in
+tests/runtime/test_led_fix_bound.py), so the worst-case sum r_n + 2.146 rho_max that the bound
+used to be, at 99.5 % and with the worst camera's rms for every fix, is not needed. Radii are
+exact for every shape: the CDF of |e|^2 integrated over the angle, the radius tabulated once per
+quantile against the eigenvalue ratio (Patnaik's moment match is up to 2 % low in between a
+line and a circle).
+
+Against the simulator (drivers/sim/ir_camera.py: the true pose refit by solvePnP to perturbed
+intrinsics, plus 0.2 mm / 0.004 deg of pose error; benchmarks/localize.py), per fix |e_c| / rho
+has its 99th percentile at 1.86 for one camera (the model: 2.146) and the noise part's
+|e_n|^2 / its variance matches chi^2(2) (mean 1.95, 99th percentile 9.0 for 9.2). The error is
+not circular over an image: it is mostly a per-camera offset (the refit moves the camera's
+centre; the LED plane, 0.45 m above the floor it was fitted to, sees that), about 0.9 rho
+everywhere except the image corners outside the refit's points, where it reaches 2-4 rho; most
+fixes that exceed their bound lie there.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import fdtri
+from scipy.optimize import brentq
+from scipy.special import chdtri, fdtri
 
 
 @dataclass(frozen=True)
@@ -32,46 +61,80 @@ class BoundParams:
     """How the bound is made (metres)."""
 
     #: share of fixes the bound must contain
-    quantile: float = 0.995
+    quantile: float = 0.99
     #: pseudo-observations of the expected noise that the residual scale is shrunk towards
     prior_dof: float = 30.0
-    #: 99 % radius of a 2-D Gaussian error per unit of its rms radius: sqrt(ln 100)
-    cal_factor: float = 2.146
     #: what no residual shows (LED height, tilt, PSF asymmetry)
     floor_m: float = 0.00001
+
+    def __post_init__(self):
+        if not 0.5 < self.quantile < 1.0:
+            raise ValueError(f"quantile {self.quantile}: expected a share in (0.5, 1)")
+
+    @property
+    def cal_factor(self) -> float:
+        """The calibration radius of a fix seen by one camera per unit of its floor rms_m:
+        the `quantile` radius of a circular 2-D Gaussian per unit of its rms radius."""
+        return math.sqrt(-math.log1p(-self.quantile))
 
 
 DEFAULT_BOUND = BoundParams()
 
+#: Angles of the trapezoid rule for the CDF of |e|^2 (periodic and smooth: exact to ~1e-12).
+_ANGLES = np.linspace(0.0, math.pi / 2, 64, endpoint=False) + math.pi / 256
+#: Nodes (eigenvalue ratio l2 / l1 in [0, 1], evenly spaced) of the tabulated quantile radius.
+_RATIOS = np.linspace(0.0, 1.0, 65)
 
-def pose_information(leds_m: np.ndarray, heading_rad: float, weights: np.ndarray) -> np.ndarray:
-    """J^T W J (3 x 3, order heading, x, y) of the rigid fit of robot-frame LEDs (n, 2)."""
-    c, s = math.cos(heading_rad), math.sin(heading_rad)
-    # d(world point)/d(heading) = R(heading) perp(led), perp(x, y) = (-y, x)
-    gx = -s * leds_m[:, 0] - c * leds_m[:, 1]
-    gy = c * leds_m[:, 0] - s * leds_m[:, 1]
-    n = len(leds_m)
-    jac = np.zeros((2 * n, 3))
-    jac[0::2, 0], jac[1::2, 0] = gx, gy
-    jac[0::2, 1] = 1.0
-    jac[1::2, 2] = 1.0
-    w = np.repeat(weights, 2)
-    return jac.T @ (jac * w[:, None])
+
+def _cdf(r2: float, l1: float, l2: float) -> float:
+    """P(l1 z1^2 + l2 z2^2 <= r2) for standard normal z1, z2: in polar coordinates of z the
+    radius^2 is chi^2(2) (exp-distributed), the angle uniform."""
+    v = l1 * np.cos(_ANGLES) ** 2 + l2 * np.sin(_ANGLES) ** 2
+    return float(np.mean(-np.expm1(-r2 / (2 * v))))
+
+
+@functools.lru_cache(maxsize=8)
+def _radius_table(q: float) -> np.ndarray:
+    """The `q` radius of a 2-D Gaussian with eigenvalues (1, t) at each t of `_RATIOS`."""
+    out = [math.sqrt(float(chdtri(1, 1 - q)))]  # t = 0: a line
+    for t in _RATIOS[1:]:
+        hi = 1.01 * float(chdtri(2, 1 - q))  # the circle of variance 1 per axis lies within
+        out.append(math.sqrt(brentq(lambda r2, t=t: _cdf(r2, 1.0, t) - q, 0.5, hi, xtol=1e-12)))
+    return np.array(out)
+
+
+def _eigenvalues(cov: np.ndarray) -> tuple[float, float]:
+    """(smaller, larger) eigenvalue of a symmetric 2 x 2 matrix, floored at 0."""
+    a, b, d = float(cov[0, 0]), 0.5 * float(cov[0, 1] + cov[1, 0]), float(cov[1, 1])
+    half_tr = 0.5 * (a + d)
+    rad = math.sqrt(0.25 * (a - d) ** 2 + b * b)
+    return max(half_tr - rad, 0.0), max(half_tr + rad, 0.0)
+
+
+def gaussian_radius_m(cov: np.ndarray, q: float) -> float:
+    """The `q` radius (m) of a zero-mean 2-D Gaussian error of covariance `cov` (m^2).
+
+    Linear interpolation in the eigenvalue ratio: the radius is convex in it, so the chords
+    lie above (by < 0.1 % with 65 nodes), never below."""
+    lo, hi = _eigenvalues(cov)
+    if hi <= 0:
+        return 0.0
+    table = _radius_table(q)
+    at = min(lo / hi, 1.0) * (len(table) - 1)
+    k = min(int(at), len(table) - 2)
+    return math.sqrt(hi) * float(table[k] + (at - k) * (table[k + 1] - table[k]))
 
 
 def noise_radius_m(cov_pos: np.ndarray, scale2: float, dof: float, q: float) -> float:
     """The `q` radius of a 2-D Gaussian position error of covariance scale2 * cov_pos, the
-    scale estimated with `dof` degrees of freedom.
-
-    |e|^2 = l1 z1^2 + l2 z2^2 (l: the eigenvalues) is taken as c chi^2(nu) with c and nu
-    matching its mean and variance (Patnaik: exact for a circular error and for a line), and the
-    estimated scale turns chi^2(nu) / nu into F(nu, dof)."""
-    l2, l1 = (max(float(v), 0.0) for v in np.linalg.eigvalsh(cov_pos))
+    scale estimated with `dof` degrees of freedom: the exact radius for a known scale, widened
+    by F(nu, dof) / (chi^2(nu) / nu) (nu: Patnaik's degrees of freedom of the shape)."""
+    l2, l1 = _eigenvalues(cov_pos)
     if l1 <= 0:
         return 0.0
-    c = (l1 * l1 + l2 * l2) / (l1 + l2)
     nu = (l1 + l2) ** 2 / (l1 * l1 + l2 * l2)
-    return math.sqrt(c * nu * float(fdtri(nu, dof, q)) * scale2)
+    widen = float(fdtri(nu, dof, q)) * nu / float(chdtri(nu, 1 - q)) if math.isfinite(dof) else 1.0
+    return gaussian_radius_m(cov_pos * scale2, q) * math.sqrt(max(widen, 1.0))
 
 
 def pooled_scale(chi2: float, dof: float, prior_dof: float) -> tuple[float, float]:
@@ -79,20 +142,64 @@ def pooled_scale(chi2: float, dof: float, prior_dof: float) -> tuple[float, floa
     return (chi2 + prior_dof) / (dof + prior_dof), dof + prior_dof
 
 
+def calibration_cov_m2(gain: np.ndarray, shares: np.ndarray, rms_m: Sequence[float]) -> np.ndarray:
+    """cov(e_c) (2 x 2, m^2) of a fix's position from the cameras' calibration errors.
+
+    `gain`: (2, 2n) the fit's position response to the points (rows x, y; columns x0, y0, ...);
+    `shares`: (n, m, 2, 2) each point's share of each of m cameras (cov_i info_ic: the fused
+    point moves by share @ d when camera c's points move by d; they sum to I over c);
+    `rms_m`: (m,) each camera's calibration rms on the LED plane."""
+    g = gain.reshape(2, -1, 2).transpose(1, 0, 2)  # (n, 2, 2): the block of each point
+    a = (g[:, None] @ shares).sum(axis=0)  # (m, 2, 2): A_c
+    rho2 = np.square(np.asarray(rms_m, dtype=float)) / 2
+    return ((a @ a.transpose(0, 2, 1)) * rho2[:, None, None]).sum(axis=0)
+
+
 def fix_bound_m(
     leds_m: np.ndarray,
     heading_rad: float,
-    sigmas_m: np.ndarray,
+    point_cov_m2: np.ndarray,
     scale2: float,
     dof: float,
-    cal_rms_m: float,
+    cal_shares: np.ndarray,
+    cal_rms_m: Sequence[float],
     params: BoundParams = DEFAULT_BOUND,
 ) -> float:
-    """The bound (m) of a fix fitted to robot-frame LEDs (n, 2) seen with noise `sigmas_m`.
+    """The bound (m) of a fix fitted to robot-frame LEDs (n, 2).
 
-    `scale2` and `dof` come from `pooled_scale`; `cal_rms_m` is the calibration's floor rms
-    (0 when unknown)."""
-    info = pose_information(np.asarray(leds_m, float), heading_rad, 1.0 / np.square(sigmas_m))
-    cov = np.linalg.inv(info)[1:, 1:]
-    noise = noise_radius_m(cov, scale2, dof, params.quantile)
-    return noise + params.cal_factor * cal_rms_m + params.floor_m
+    `point_cov_m2`: (n, 2, 2) each LED point's noise covariance; the fit weighs point i by
+    2 / trace(cov_i), as `runtime.led_matching.identify` does. `scale2` and `dof` come from
+    `pooled_scale`. `cal_shares`: (n, m, 2, 2) each point's share of each of the m cameras that
+    saw it, `cal_rms_m` (m,) those cameras' calibration rms on the LED plane (floor.rms_m)."""
+    cov_xy, gain = fit_position_cov_m2(leds_m, heading_rad, point_cov_m2)
+    noise = noise_radius_m(cov_xy, scale2, dof, params.quantile)
+    shares = np.asarray(cal_shares, float).reshape(gain.shape[1] // 2, -1, 2, 2)
+    cal = gaussian_radius_m(calibration_cov_m2(gain, shares, cal_rms_m), params.quantile)
+    return math.hypot(noise, cal) + params.floor_m
+
+
+def fit_position_cov_m2(
+    leds_m: np.ndarray, heading_rad: float, point_cov_m2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The fit's position covariance (2 x 2, m^2, unit noise scale) and its position gain
+    (2, 2n: the response of x, y to the points x0, y0, x1, ...), for robot-frame LEDs (n, 2)
+    whose points have noise covariances (n, 2, 2) and are weighted by 2 / trace (the sandwich
+    sum G_i cov_i G_i^T: the scalar weights are not the inverse covariances).
+
+    Point i's rows of the pose Jacobian are [g_i, I] (g_i = R(heading) perp(led_i)), so
+    J^T W J and G_i = [(J^T W J)^-1]_xy J_i^T w_i are written out (n is 3 to 10)."""
+    leds = np.asarray(leds_m, float)
+    n = len(leds)
+    cov_pts = np.asarray(point_cov_m2, float).reshape(n, 2, 2)
+    w = 2.0 / np.maximum(cov_pts[:, 0, 0] + cov_pts[:, 1, 1], 1e-18)
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    g = np.column_stack([-s * leds[:, 0] - c * leds[:, 1], c * leds[:, 0] - s * leds[:, 1]])
+    wg = w @ g
+    sw = float(w.sum())
+    info = np.array(
+        [[float(w @ (g * g).sum(axis=1)), wg[0], wg[1]], [wg[0], sw, 0.0], [wg[1], 0.0, sw]]
+    )
+    m = np.linalg.inv(info)[1:]  # (2, 3): the position rows
+    blocks = w[:, None, None] * (m[None, :, 0, None] * g[:, None, :] + m[None, :, 1:])  # G_i
+    cov = (blocks @ cov_pts @ blocks.transpose(0, 2, 1)).sum(axis=0)
+    return cov, blocks.transpose(1, 0, 2).reshape(2, 2 * n)

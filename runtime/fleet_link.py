@@ -25,13 +25,15 @@
   since `begin_step()` (position and heading increments between successive states), which is
   what the uncertainty disc grows by, including motions that were interrupted and redone.
 
-Every command sent and every reply decoded goes to the recorder (`robots/<id>/commands`,
-`robots/<id>/replies`), with the command's real bytes.
+Every command sent and every reply decoded is published on the run's event stream
+(runtime/events.py: CommandSent with the command's real bytes, ReplyReceived); the recorder
+keeps them under `robots/<id>/commands` and `robots/<id>/replies`.
 """
 
 from __future__ import annotations
 
 import asyncio
+import enum
 import math
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
@@ -50,6 +52,7 @@ from drivers.scout.client import (
 from drivers.scout.protocol import TENTH_INCH_M, Command
 from drivers.scout.state import wrap_angle
 from runtime.config import Limits, RobotConfig, Timeouts
+from runtime.events import CommandSent, EventStream, ReplyReceived
 
 T = TypeVar("T")
 
@@ -75,12 +78,25 @@ STALL_PROGRESS_RAD = 0.005
 SETTLED_M = TENTH_INCH_M
 SETTLED_RAD = 0.01
 
+#: Poll period (wall s) near a motion's predicted end, so its stop is seen soon (a state request
+#: and its 48-byte reply take about 14 ms at 38400 baud, so a serial link keeps up).
+END_POLL_S = 0.02
+
 #: How many times `stop()` sends st when the reply is garbled, NAKed or missing.
 STOP_ATTEMPTS = 3
 #: How many times `poll()` sends gs when the reply is garbled or NAKed.
 POLL_ATTEMPTS = 2
 
-LINK, MOTION = "link", "motion"
+
+class FaultKind(enum.StrEnum):
+    """What made a robot unable to go on (`RobotFault.kind`)."""
+
+    #: lost, silent, garbled or NAKed: the link (a `wait_reconnect_s` run may get it back)
+    LINK = "link"
+    #: a motion that did not end within its deadline: stalled or blocked
+    MOTION = "motion"
+    #: a bug of ours while driving the robot (the run stops all the same)
+    INTERNAL = "internal"
 
 
 class Halted(Exception):
@@ -88,11 +104,12 @@ class Halted(Exception):
 
 
 class RobotFault(Exception):
-    """A robot that cannot go on. `kind` is LINK (lost, silent, garbled, NAK) or MOTION (a motion
-    that did not end within its deadline: stalled or blocked). `cause` is the driver error behind
-    a LINK fault (None for the outer deadline)."""
+    """A robot that cannot go on, and why (`kind`, a `FaultKind`). `cause` is the driver error
+    behind a LINK fault (None for the outer deadline)."""
 
-    def __init__(self, robot_id: str, kind: str, message: str, cause: BaseException | None = None):
+    def __init__(
+        self, robot_id: str, kind: FaultKind, message: str, cause: BaseException | None = None
+    ):
         super().__init__(f"{robot_id}: {message}")
         self.robot_id = robot_id
         self.kind = kind
@@ -138,7 +155,8 @@ class RobotLink:
     `poll_s` is the period (wall s) of state polls while a motion runs; `heartbeat_s` the period
     of polls while the robot waits (at the barrier, during gating). `on_state(link, state)` is
     called for every state the robot reports (the executive logs beliefs from it);
-    `on_lost(link, exc)` the moment the link breaks (`LinkLost`), on the event loop.
+    `on_lost(link, exc)` the moment the link breaks (`LinkLost`), on the event loop; `events`
+    (runtime/events.py) is told of every command and reply.
     """
 
     def __init__(
@@ -149,7 +167,7 @@ class RobotLink:
         *,
         poll_s: float,
         timing: MotionTiming,
-        recorder=None,
+        events: EventStream | None = None,
         on_state: Callable[[RobotLink, ScoutState], None] | None = None,
         on_lost: Callable[[RobotLink, LinkLost], None] | None = None,
         client: ScoutClient | None = None,
@@ -161,7 +179,7 @@ class RobotLink:
         self.poll_s = float(poll_s)
         self.heartbeat_s = float(timeouts.heartbeat_s)
         self.timing = timing
-        self.recorder = recorder
+        self.events = events
         self.on_state = on_state
         self.client = client or ScoutClient(
             url,
@@ -202,13 +220,15 @@ class RobotLink:
         except TimeoutError:
             raise RobotFault(
                 self.id,
-                LINK,
+                FaultKind.LINK,
                 f"no answer to {what} within {timeout_s + OUTER_DEADLINE_MARGIN_S:g} s",
             ) from None
         except MotionTimeout as exc:
-            raise RobotFault(self.id, MOTION, str(exc)) from None
+            raise RobotFault(self.id, FaultKind.MOTION, str(exc)) from None
         except ScoutError as exc:  # lost, silent, garbled, NAK, or a setting it cannot take
-            raise RobotFault(self.id, LINK, f"{what}: {_strip(exc, self.id)}", exc) from None
+            raise RobotFault(
+                self.id, FaultKind.LINK, f"{what}: {_strip(exc, self.id)}", exc
+            ) from None
 
     def _took(self, state: ScoutState) -> ScoutState:
         """Take a reported state: move the pose and add up the path since the last one."""
@@ -297,8 +317,8 @@ class RobotLink:
             except RobotFault as fault:
                 if attempt == attempts or not isinstance(fault.cause, retry_on):
                     raise
-                if self.recorder is not None:
-                    self.recorder.log_reply(self.id, f"{what}: {fault}; asking again")
+                if self.events is not None:
+                    self.events.publish(ReplyReceived(self.id, f"{what}: {fault}; asking again"))
         raise AssertionError("unreachable")
 
     async def move_to(self, target: tuple[float, float], *, contact_ok: bool = False) -> str | None:
@@ -353,6 +373,136 @@ class RobotLink:
             )
         return None
 
+    async def press_turn(
+        self,
+        angle_rad: float,
+        press_m: float,
+        *,
+        wheel_speed_mps: float,
+        wheel_accel_mps2: float,
+        together: asyncio.Barrier | None = None,
+        settled_s: float = 0.2,
+        arrived_rad: float = 0.005,
+    ) -> str | None:
+        """Turn in place by `angle_rad` (counter-clockwise positive) while pushing ahead by up to
+        `press_m`: one `pr` of wheel travels (right, left) = (press + w/2 angle, press - w/2 angle) whose
+        per-wheel speeds and accelerations (`sp`, `ac`) are in the same proportion, the faster
+        wheel at `wheel_speed_mps` and `wheel_accel_mps2`: both wheels follow one profile, so
+        the robot turns at a steady rate while its wheels press forward all along.
+
+        Held by an object, the robot does not advance, so the push never completes; the wheels'
+        position loops then bring the turn to its end by themselves (each wheel brakes on its
+        own remaining travel, which includes the same unreached push), and go on pushing
+        straight ahead. The motion is done when the heading is within `arrived_rad` of the turn
+        the wheels' whole ticks make (a push alone: when the position has not changed for
+        `settled_s` of robot time), or when the base reports it ended: then st, wait until
+        stopped, and send the fleet's wheel limits again. Its end is the firmware's, not this poll's, so it does not depend on how
+        soon a poll sees it. Returns None, or why it stopped short (no progress for `STALL_S`, or
+        still going after the `MotionTiming` bound of its profile: stopped, not a fault).
+        `together`: a barrier awaited just before the `pr` and again once done (pushing on at
+        1/10 in/s and polling meanwhile), so robots pressing on one object start at once and
+        stop at once (one that pushes on while the others have stopped shoves the object). What it drove and turned
+        adds to `moved_m` / `turned_rad`."""
+        from drivers.scout.protocol import TENTH_DEGREE_RAD, command, m_to_tenth_inch
+
+        if self.pose is None:
+            await self.poll()
+        half = 0.5 * self.robot.track_width_m
+        wheels = (press_m + half * angle_rad, press_m - half * angle_rad)  # (right, left), m
+        big = max(abs(w) for w in wheels)
+
+        def wire(right: int, left: int) -> tuple[int, int]:
+            return (right, left) if self.client.wheel_order == "right-first" else (left, right)
+
+        def ticks(limit: float) -> tuple[int, int]:
+            return wire(*(max(1, m_to_tenth_inch(limit * abs(w) / max(big, 1e-9))) for w in wheels))
+
+        r = self.timeouts.reply_s
+        self._may_move()
+        await self._call(
+            "press-turn speeds", self.client.request(command("sp", *ticks(wheel_speed_mps), 0)), r
+        )
+        await self._call(
+            "press-turn accelerations",
+            self.client.request(command("ac", *ticks(wheel_accel_mps2), 0)),
+            r,
+        )
+        if together is not None:
+            await together.wait()
+        self._may_move()
+        right, left = (m_to_tenth_inch(w) for w in wheels)
+        # the turn the wheels' whole ticks make
+        goal_h = self.pose[2] + (right - left) * TENTH_INCH_M / (2.0 * half)  # type: ignore[index]
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        bound_s = self.timing._bound_s(profile_time_s(big, wheel_speed_mps, wheel_accel_mps2))
+        travel = wire(right, left)
+        turning = right != left
+        reply = await self._call("press-turn", self.client.request(command("pr", *travel, 0)), r)
+        state = self._took(ScoutState.from_packet(reply))  # type: ignore[arg-type]
+
+        def left_of(st: ScoutState) -> float:
+            return abs(wrap_angle(goal_h - st.heading_rad))
+
+        def changed(a: ScoutState, b: ScoutState) -> bool:
+            return (a.x_m, a.y_m) != (b.x_m, b.y_m) or abs(
+                wrap_angle(a.heading_rad - b.heading_rad)
+            ) > 1.5 * TENTH_DEGREE_RAD
+
+        ref, best, still = state, left_of(state), state
+        short: str | None = None
+        while state.moving:
+            if turning and left_of(state) <= arrived_rad:
+                break  # the wheels have brought the turn to its end (and push straight on)
+            if not turning and _elapsed_ms(still, state) >= 1000 * settled_s:
+                break  # a push alone: standing against the object
+            if loop.time() - t0 > bound_s:  # the grasp holds already: stop, say so, no fault
+                short = (
+                    f"press-turn still moving after {bound_s:.1f} s, "
+                    f"{math.degrees(left_of(state)):.1f} deg short of its heading: stopped"
+                )
+                break
+            if left_of(state) < best - STALL_PROGRESS_RAD:
+                ref, best = state, left_of(state)
+            elif turning and _elapsed_ms(ref, state) > 1000 * STALL_S:
+                if left_of(state) > SETTLED_RAD:  # within SETTLED_RAD: as near as it gets
+                    short = (
+                        f"press-turn stalled {math.degrees(left_of(state)):.1f} deg short of "
+                        f"its heading at ({state.x_m:.3f}, {state.y_m:.3f}) m"
+                    )
+                break
+            await self._pause(min(self.poll_s, END_POLL_S))
+            self._may_move()
+            new = await self.poll()
+            if changed(state, new):
+                still = new
+            state = new
+        if together is not None:  # pressing on until every robot is done, polled meanwhile
+            if state.moving:  # slowly: a push on a turned heading drags the edge along
+                await self._call("press-turn hold", self.client.request(command("sp", 1, 1, 0)), r)
+            others = asyncio.ensure_future(together.wait())
+            try:
+                while not (await asyncio.wait({others}, timeout=END_POLL_S))[0]:
+                    self._may_move()
+                    state = await self.poll()
+                others.result()  # a broken barrier (another robot failed) raises here
+            finally:
+                others.cancel()
+        if state.moving:
+            state = await self.stop()
+        while state.moving and loop.time() - t0 <= bound_s:  # the stop runs out
+            await self._pause(min(self.poll_s, END_POLL_S))
+            state = await self.poll()
+        lim = self.robot.limits
+        await self._call(
+            "set_limits",
+            self.client.set_limits(
+                lim.speed_mps, lim.accel_mps2, lim.turn_speed_radps, lim.turn_accel_radps2
+            ),
+            2 * r,
+        )
+        return short
+
     async def _motion(
         self,
         what: str,
@@ -373,20 +523,23 @@ class RobotLink:
         t0 = loop.time()
         state = self._took(await self._call(what, start, 2 * self.timeouts.reply_s))
         ref, best = state, remaining(state)  # the last state that showed progress
+        prev, wait_s = state, self.poll_s
         while state.moving:
             if loop.time() - t0 > bound_s:
                 raise RobotFault(
                     self.id,
-                    MOTION,
+                    FaultKind.MOTION,
                     f"{what} still moving after {bound_s:.1f} s, more than "
                     f"{self.timing.bound_factor:g} times its speed profile + "
                     f"{self.timing.bound_extra_s:g} s, though progressing; last odometry "
                     f"({state.x_m:.3f}, {state.y_m:.3f}) m",
                 )
-            await self._pause(self.poll_s)  # the poll period: the state request is the heartbeat
+            await self._pause(wait_s)  # the poll period: the state request is the heartbeat
             self._may_move()  # halted: the executive sends st; nothing more to watch here
             state = await self.poll()
             left = remaining(state)
+            wait_s = self._next_poll_s(remaining(prev) - left, _elapsed_ms(prev, state), left)
+            prev = state
             if left < best - progress:
                 ref, best = state, left
             elif state.moving and _elapsed_ms(ref, state) > 1000 * STALL_S:
@@ -397,13 +550,25 @@ class RobotLink:
                 if not contact_ok:
                     raise RobotFault(
                         self.id,
-                        MOTION,
+                        FaultKind.MOTION,
                         f"{what} stalled at {where}: pressing on something "
                         f"it cannot move for {STALL_S:g} s",
                     )
                 await self.stop()
                 return f"{what} stalled at {where} against the object: in contact, stopped there"
         return None
+
+    def _next_poll_s(self, progress: float, elapsed_ms: int, left: float) -> float:
+        """Wall seconds until the next poll of a running motion: the poll period, or sooner when
+        the motion is predicted to end before it (`left` at the rate of the last poll interval:
+        a lower bound on the time left, since a motion near its end only slows down), then every
+        `END_POLL_S` until the base reports the stop. So the end of a motion (and the fix after
+        it) is seen within about END_POLL_S instead of half a poll period on average."""
+        fast_s = min(END_POLL_S, self.poll_s)
+        if progress <= 0.0 or elapsed_ms <= 0:
+            return self.poll_s
+        left_s = left / (progress / (elapsed_ms / 1000.0)) * self.timing.time_scale
+        return min(self.poll_s, max(fast_s, left_s))
 
     async def stop(self) -> ScoutState:
         """st(): decelerate to rest and drop any unfinished motion. st is idempotent, so an st
@@ -432,8 +597,8 @@ class RobotLink:
         await self.client.close()
 
     def _link_lost(self, exc: LinkLost) -> None:
-        if self.recorder is not None:
-            self.recorder.log_reply(self.id, f"link lost: {_strip(exc, self.id)}")
+        if self.events is not None:
+            self.events.publish(ReplyReceived(self.id, f"link lost: {_strip(exc, self.id)}"))
         if self.on_lost is not None:
             self.on_lost(self, exc)
 
@@ -441,15 +606,15 @@ class RobotLink:
     def connected(self) -> bool:
         return self.client.connected
 
-    # -- recording -----------------------------------------------------------------------------
+    # -- the traffic, for the event stream -------------------------------------------------------
     def _traffic(self, direction: str, name: str, value: object) -> None:
-        rec = self.recorder
-        if rec is None:
+        events = self.events
+        if events is None:
             return
         if direction == "tx" and isinstance(value, Command):
-            rec.log_command(self.id, str(value), raw=value.encode())
+            events.publish(CommandSent(self.id, str(value), raw=value.encode()))
         elif isinstance(value, ScoutState):
-            rec.log_reply(
+            reply = ReplyReceived(
                 self.id,
                 f"{name}: ({value.x_m:.4f}, {value.y_m:.4f}) m {value.heading_rad:.4f} rad "
                 f"v {value.v_mps:.3f} m/s w {value.omega_radps:.3f} rad/s"
@@ -464,8 +629,9 @@ class RobotLink:
                     "robot_time_ms": value.robot_time_ms,
                 },
             )
+            events.publish(reply)
         else:
-            rec.log_reply(self.id, f"{name}: {value}")
+            events.publish(ReplyReceived(self.id, f"{name}: {value}"))
 
 
 def _retrieve(fut: asyncio.Future) -> None:

@@ -36,11 +36,12 @@ Before a step, for each robot (`Gate.before_step`):
 from __future__ import annotations
 
 import asyncio
+import enum
 import inspect
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 from drivers.scout.protocol import TENTH_DEGREE_RAD, TENTH_INCH_M
@@ -49,24 +50,33 @@ from runtime.fleet_link import ARRIVED_M
 from runtime.localizer import Fix, Localizer, NullLocalizer
 from runtime.uncertainty import Belief, OdometryErrorModel
 
-#: Overall decisions (`GateDecision.kind`).
 #: What writing an accepted fix into the robot's odometry (dp: 1/10 inch, 1/10 degree) can lose.
 POSE_ROUNDING_M = math.sqrt(2.0) * TENTH_INCH_M / 2.0
 HEADING_ROUNDING_RAD = TENTH_DEGREE_RAD / 2.0
 
-GO = "go"
-TURN_FIRST = "turn-first"
-PAUSE = "pause"
-OVERRIDDEN = "overridden"
-KINDS = (GO, TURN_FIRST, PAUSE, OVERRIDDEN)
-#: What became of one localizer request (`FixAttempt.status`).
-ACCEPTED = "accepted"
-REJECTED = "rejected"
-NONE = "none"
-FIX_STATUSES = (ACCEPTED, REJECTED, NONE)
-#: When a fix was asked: before the step, or between the turn and the drive.
-BEFORE = "before-step"
-AFTER_TURN = "after-turn"
+
+class Decision(enum.StrEnum):
+    """What the gate decided for one robot before a step (`GateDecision.kind`)."""
+
+    GO = "go"
+    TURN_FIRST = "turn-first"
+    PAUSE = "pause"
+    OVERRIDDEN = "overridden"
+
+
+class FixStatus(enum.StrEnum):
+    """What became of one localizer request (`FixAttempt.status`)."""
+
+    ACCEPTED = "accepted"
+    REJECTED = "rejected"
+    NONE = "none"
+
+
+class FixPhase(enum.StrEnum):
+    """When a fix was asked: before the step, or between the turn and the drive."""
+
+    BEFORE_STEP = "before-step"
+    AFTER_TURN = "after-turn"
 
 
 @dataclass(frozen=True)
@@ -184,8 +194,8 @@ class FixAttempt:
 
     robot_id: str
     step: int
-    phase: str
-    status: str
+    phase: FixPhase
+    status: FixStatus
     reason: str
     radius_before_m: float
     radius_after_m: float
@@ -225,7 +235,7 @@ class GateDecision:
 
     robot_id: str
     step: int
-    kind: str
+    kind: Decision
     reason: str
     belief: Belief
     check: Check
@@ -233,17 +243,17 @@ class GateDecision:
 
     @property
     def pause(self) -> bool:
-        return self.kind == PAUSE
+        return self.kind == Decision.PAUSE
 
     @property
     def moves_uncertified(self) -> bool:
-        return self.kind == OVERRIDDEN
+        return self.kind == Decision.OVERRIDDEN
 
     @property
     def accepted(self) -> FixAttempt | None:
         """The last accepted fix of this decision, if any."""
         for a in reversed(self.attempts):
-            if a.status == ACCEPTED:
+            if a.status == FixStatus.ACCEPTED:
                 return a
         return None
 
@@ -330,12 +340,29 @@ def judge_fix(belief: Belief, fix: Fix, since_s: float) -> tuple[bool, str]:
     return False, f"{where}, outside {disc}: ignored"
 
 
+@dataclass(frozen=True)
+class GateOptions:
+    """The gate's rules for one run: `budget_m` ask for a fix early past this radius (m);
+    `hard_cap_m` the extra limit on every radius (m); `fix_timeout_s` how long a fix may take;
+    `fix_attempts` requests per uncertified robot and step; `no_guarantee` go on uncertified
+    instead of pausing (recorded as OVERRIDDEN)."""
+
+    budget_m: float
+    hard_cap_m: float
+    fix_timeout_s: float = 1.0
+    fix_attempts: int = 2
+    no_guarantee: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.hard_cap_m > 0 or not self.fix_timeout_s > 0 or self.fix_attempts < 1:
+            raise ValueError("hard_cap_m and fix_timeout_s must be > 0, fix_attempts >= 1")
+
+
 class Gate:
     """The guarantee with its localizer: one per run, shared by the robots.
 
-    `plan_slack`: the plan's slacks; `models[i]`: robot i's error model; `budget_m`: ask early
-    past this radius; `hard_cap_m`: extra limit; `no_guarantee`: go on uncertified instead of
-    pausing (recorded as OVERRIDDEN).
+    `plan_slack`: the plan's slacks; `models[i]`: robot i's error model; `options`: the rules
+    (`GateOptions`); `clock`: the time fixes are judged by (seconds, monotonic).
     """
 
     def __init__(
@@ -344,23 +371,17 @@ class Gate:
         *,
         plan_slack: PlanSlack,
         models,
-        budget_m: float,
-        hard_cap_m: float,
-        fix_timeout_s: float = 1.0,
-        fix_attempts: int = 2,
-        no_guarantee: bool = False,
+        options: GateOptions,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        if not hard_cap_m > 0 or not fix_timeout_s > 0 or fix_attempts < 1:
-            raise ValueError("hard_cap_m and fix_timeout_s must be > 0, fix_attempts >= 1")
         self.localizer = localizer if localizer is not None else NullLocalizer()
         self.slack = plan_slack
         self.models = tuple(models)
-        self.budget_m = float(budget_m)
-        self.hard_cap_m = float(hard_cap_m)
-        self.fix_timeout_s = float(fix_timeout_s)
-        self.fix_attempts = int(fix_attempts)
-        self.no_guarantee = bool(no_guarantee)
+        self.budget_m = float(options.budget_m)
+        self.hard_cap_m = float(options.hard_cap_m)
+        self.fix_timeout_s = float(options.fix_timeout_s)
+        self.fix_attempts = int(options.fix_attempts)
+        self.no_guarantee = bool(options.no_guarantee)
         self.clock = clock
 
     @property
@@ -388,14 +409,16 @@ class Gate:
         check = self.certify(belief, target, step=step, robot=robot)
         early = belief.radius_m > self.budget_m
         if check.held and not early:
-            return GateDecision(rid, step, GO, "certified: " + check.describe(), belief, check)
+            return GateDecision(
+                rid, step, Decision.GO, "certified: " + check.describe(), belief, check
+            )
         attempts: list[FixAttempt] = []
         # past the budget only: one early request (a rejected one is sat out on odometry: the
         # next request comes before the next step, the paper's one-more-step rule); not
         # certified: up to `fix_attempts` requests
         asks = 0 if self.open_loop else 1 if check.held else self.fix_attempts
         for _ in range(asks):
-            belief, attempt = await self._ask(belief, step, BEFORE, since_s)
+            belief, attempt = await self._ask(belief, step, FixPhase.BEFORE_STEP, since_s)
             attempts.append(attempt)
             since_s = None  # a second request wants a newer measurement
             check = self.certify(belief, target, step=step, robot=robot)
@@ -403,13 +426,19 @@ class Gate:
                 break
         if check.held:
             return GateDecision(
-                rid, step, GO, "certified: " + check.describe(), belief, check, tuple(attempts)
+                rid,
+                step,
+                Decision.GO,
+                "certified: " + check.describe(),
+                belief,
+                check,
+                tuple(attempts),
             )
         if self._turn_first_helps(check):
             return GateDecision(
                 rid,
                 step,
-                TURN_FIRST,
+                Decision.TURN_FIRST,
                 f"not certified with the turn's growth ({check.describe()}); turning in place "
                 "first, then a fix before the drive",
                 belief,
@@ -429,7 +458,7 @@ class Gate:
         for _ in range(0 if self.open_loop else self.fix_attempts):
             if check.held:
                 break
-            belief, attempt = await self._ask(belief, step, AFTER_TURN, since_s)
+            belief, attempt = await self._ask(belief, step, FixPhase.AFTER_TURN, since_s)
             attempts.append(attempt)
             since_s = None
             check = self.certify(belief, target, step=step, robot=robot)
@@ -437,7 +466,7 @@ class Gate:
             return GateDecision(
                 rid,
                 step,
-                GO,
+                Decision.GO,
                 "certified after the turn: " + check.describe(),
                 belief,
                 check,
@@ -479,7 +508,7 @@ class Gate:
             return GateDecision(
                 belief.robot_id,
                 check.step,
-                OVERRIDDEN,
+                Decision.OVERRIDDEN,
                 f"{what}; moving anyway (--no-guarantee): the guarantee does not hold",
                 belief,
                 check,
@@ -488,7 +517,7 @@ class Gate:
         return GateDecision(
             belief.robot_id,
             check.step,
-            PAUSE,
+            Decision.PAUSE,
             f"pause {when}: {what}",
             belief,
             check,
@@ -496,7 +525,7 @@ class Gate:
         )
 
     async def _ask(
-        self, belief: Belief, step: int, phase: str, since_s: float | None
+        self, belief: Belief, step: int, phase: FixPhase, since_s: float | None
     ) -> tuple[Belief, FixAttempt]:
         since = self.clock() if since_s is None else float(since_s)
         rid = belief.robot_id
@@ -507,18 +536,20 @@ class Gate:
                 if timed_out
                 else "the localizer had no fix"
             )
-            return belief, FixAttempt(rid, step, phase, NONE, why, belief.radius_m, belief.radius_m)
+            return belief, FixAttempt(
+                rid, step, phase, FixStatus.NONE, why, belief.radius_m, belief.radius_m
+            )
         ok, why = judge_fix(belief, fix, since)
         if not ok:
             return belief, FixAttempt(
-                rid, step, phase, REJECTED, why, belief.radius_m, belief.radius_m, fix
+                rid, step, phase, FixStatus.REJECTED, why, belief.radius_m, belief.radius_m, fix
             )
         after = belief.fixed(fix, rounding_m=POSE_ROUNDING_M, rounding_rad=HEADING_ROUNDING_RAD)
         return after, FixAttempt(
             rid,
             step,
             phase,
-            ACCEPTED,
+            FixStatus.ACCEPTED,
             f"{why}; radius now {after.radius_m:.4f} m",
             belief.radius_m,
             after.radius_m,
@@ -533,8 +564,3 @@ class Gate:
             return answer, False
         except TimeoutError:
             return None, True
-
-
-def with_radius(belief: Belief, radius_m: float) -> Belief:
-    """`belief` with another disc radius (m)."""
-    return replace(belief, radius_m=float(radius_m))

@@ -7,9 +7,10 @@ Each run gets a folder `<root>/<UTC timestamp>-<plan name>/` (root `runs/` by de
   `step` record when it is completed (step index, time, each robot's belief: pose and disc
   radius), and a `resume` record each time the run is resumed. A `start` without its `step`
   says the robots may have moved part or all of that step when the run stopped. A `beliefs`
-  record (after the step it names) replaces that step's beliefs: the executive writes one when
+  record (after the step it names) replaces that step's beliefs: the executive asks for one when
   it pauses before a step after fixes or an in-place turn changed what it believes, so that a
-  resume starts from there.
+  resume starts from there. During a run the records come from the executive's event stream
+  (`follow`: StepMoving, StepCompleted, BeliefsSaved; runtime/events.py).
   Every record is flushed and fsync'ed before `record_step` returns, so a record that exists was
   completed; a process killed mid-write leaves at most a torn last line, which is ignored.
 - `plan.yaml`: a copy of the plan file the run was started with.
@@ -33,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from plans.fields import DataFileError, FieldReader, key_path, write_atomic
+from runtime.events import BeliefsSaved, EventStream, StepCompleted, StepMoving
 from runtime.uncertainty import Belief
 
 try:  # POSIX only; on other systems two processes are not kept from sharing a run folder
@@ -92,6 +94,7 @@ class JournalContents:
     good_length: int
     torn_bytes: int
     in_progress: int | None = None  # a step started and not completed (the last `start`)
+    elapsed_s: float = 0.0  # the run clock at the latest record (s): where a resume goes on
 
     @property
     def last(self) -> StepRecord | None:
@@ -121,11 +124,15 @@ class Journal:
         fd: int,
         session: int = 1,
         in_progress: int | None = None,
+        elapsed_s: float = 0.0,
     ) -> None:
         self.run_dir = run_dir
         self.header = header
         self.last = last
         self.in_progress = in_progress
+        # The run's clock (s since it began) at its latest record: a resumed session's recording
+        # continues from here, so the `time` line goes forward across sessions.
+        self.elapsed_s = float(elapsed_s)
         self.session = session  # 1 for the first run, k + 1 after the k-th resume
         self._fd: int | None = fd
 
@@ -226,6 +233,7 @@ class Journal:
             fd,
             session=contents.resumes + 2,
             in_progress=contents.in_progress,
+            elapsed_s=contents.elapsed_s,
         )
         try:
             journal._lock()
@@ -263,6 +271,17 @@ class Journal:
             {"kind": "start", "step": int(step), "time_s": float(time_s), "wall_time": _now_iso()}
         )
         self.in_progress = int(step)
+        self.elapsed_s = max(self.elapsed_s, float(time_s))
+
+    def record_end(self, time_s: float, state: str) -> None:
+        """This session is over in `state` at `time_s` (run clock): a resume continues the
+        clock from here rather than from the last completed step."""
+        if not math.isfinite(time_s):
+            raise ValueError(f"non-finite time {time_s}")
+        self._append(
+            {"kind": "end", "time_s": float(time_s), "state": str(state), "wall_time": _now_iso()}
+        )
+        self.elapsed_s = max(self.elapsed_s, float(time_s))
 
     def record_step(
         self,
@@ -305,6 +324,7 @@ class Journal:
         self._append(line)
         self.last = record
         self.in_progress = None
+        self.elapsed_s = max(self.elapsed_s, record.time_s)
         return record
 
     def record_beliefs(
@@ -331,7 +351,21 @@ class Journal:
             }
         )
         self.last = replace(self.last, beliefs=beliefs)
+        self.elapsed_s = max(self.elapsed_s, float(time_s))
         return self.last
+
+    def follow(self, events: EventStream) -> None:
+        """Keep the records `events` carries (runtime/events.py): StepMoving -> `start`,
+        StepCompleted -> `step`, BeliefsSaved -> `beliefs`, each durable before the event's
+        publisher goes on."""
+        events.subscribe(lambda e: self.record_start(e.step, e.time_s), StepMoving)
+        events.subscribe(
+            lambda e: self.record_step(e.step, e.beliefs, e.time_s, extra=e.extra), StepCompleted
+        )
+        events.subscribe(
+            lambda e: self.record_beliefs(e.after_step, e.beliefs, e.time_s, e.reason),
+            BeliefsSaved,
+        )
 
     def close(self) -> None:
         if self._fd is not None:
@@ -389,12 +423,19 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     steps: list[StepRecord] = []
     resumes = 0
     in_progress: int | None = None
+    elapsed = 0.0
     for n, raw in enumerate(lines[1:], start=2):
         r = FieldReader(f"{path}: line {n}", JournalError)
         obj = _parse_line(r, raw)
-        kind = r.string(obj.get("kind"), "kind", choices=("start", "step", "resume", "beliefs"))
+        kind = r.string(
+            obj.get("kind"), "kind", choices=("start", "step", "resume", "beliefs", "end")
+        )
         if kind == "resume":
             resumes += 1
+            continue
+        if kind == "end":
+            r.mapping(obj, "", required=("kind", "time_s"), optional=("state", "wall_time"))
+            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
             continue
         if kind == "beliefs":
             r.mapping(
@@ -407,11 +448,12 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
             if not steps or after != steps[-1].step:
                 r.fail("after_step", f"expected the last completed step, got {after}")
             steps[-1] = replace(steps[-1], beliefs=_read_beliefs(r, obj["beliefs"], header))
+            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
             continue
         if kind == "start":
             r.mapping(obj, "", required=("kind", "step", "time_s"), optional=("wall_time",))
             step = r.integer(obj["step"], "step", minimum=0)
-            r.number(obj["time_s"], "time_s")
+            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
             if steps and step != steps[-1].step + 1:
                 r.fail(
                     "step",
@@ -427,6 +469,7 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
             )
         steps.append(rec)
         in_progress = None
+        elapsed = max(elapsed, rec.time_s)
     return JournalContents(
         path=path,
         header=header,
@@ -435,6 +478,7 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
         good_length=good_length,
         torn_bytes=torn,
         in_progress=in_progress,
+        elapsed_s=elapsed,
     )
 
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import logging
-import math
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
@@ -37,7 +36,7 @@ from calibration.projection import camera_centre_m
 from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
-from runtime.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs
+from runtime.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
 from runtime.fix_bound import DEFAULT_BOUND, BoundParams, fix_bound_m, pooled_scale
 from runtime.led_matching import DEFAULT_MATCH, MatchParams, identify
 from runtime.localizer import Fix
@@ -55,7 +54,7 @@ class LocalizerParams:
     #: points of two cameras closer than this on an LED plane are one LED
     merge_m: float = 0.015
     #: centroid error floor (px) added in quadrature to each blob's own noise estimate
-    floor_px: float = 0.01
+    floor_px: float = 0.005
     #: the calibration error assumed (rms, m on the LED plane) for a camera file that records
     #: none (no `floor.rms_m`): the issue's target for the floor calibration
     unknown_cal_rms_m: float = 0.003
@@ -64,6 +63,14 @@ class LocalizerParams:
     #: points of two cameras this many calibration rms apart are still one LED (the cameras'
     #: errors differ most in the corners, where the overlaps are)
     cal_merge_factor: float = 4.0
+    #: the calibration error grows towards the image corners (the lens model is least held
+    #: there; a floor calibration's points thin out): at image radius r (px from the principal
+    #: point over half the image width) its rms is floor.rms_m x (1 + cal_corner_slope x
+    #: max(0, r - cal_corner_start)). Fitted to the simulated calibration error
+    #: (drivers/sim/ir_camera.py): rms 1.2, 1.6, 2.1, 2.7, 3.3 x floor.rms_m at r = 1.075 ..
+    #: 1.275, within 1 x inside r = 1.05 (runtime/fix_bound.py)
+    cal_corner_start: float = 1.05
+    cal_corner_slope: float = 10.0
 
 
 DEFAULT_LOCALIZER = LocalizerParams()
@@ -104,13 +111,41 @@ class FrameSetResult:
     noise_scale: tuple[float, float] = (1.0, 0.0)
 
 
+def _inv2(a: np.ndarray) -> np.ndarray:
+    """Inverses of (..., 2, 2) matrices (closed form: many small ones)."""
+    det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
+    out = np.empty_like(a)
+    out[..., 0, 0] = a[..., 1, 1]
+    out[..., 1, 1] = a[..., 0, 0]
+    out[..., 0, 1] = -a[..., 0, 1]
+    out[..., 1, 0] = -a[..., 1, 0]
+    return out / det[..., None, None]
+
+
 @dataclass
 class _Points:
-    """LED points on one plane: position (m), noise (m), contributing (camera, blob) pairs."""
+    """LED points on one plane, fused over the cameras `cameras` (m): position `xy` (n, 2, m),
+    noise covariance `cov` (n, 2, 2, m^2), each camera's information `info` (n, m, 2, 2, 1/m^2;
+    zero where a camera did not see the point: its share of the fused point) and calibration
+    scale `cal_scale` (n, m: its calibration error there over its floor.rms_m), the
+    contributing (camera, blob) pairs, and `sigma` (n,) the rms of each covariance's axes (m)."""
 
-    xy: list[np.ndarray] = field(default_factory=list)
-    sigma: list[float] = field(default_factory=list)
-    sources: list[list[tuple[str, int]]] = field(default_factory=list)
+    cameras: tuple[str, ...]
+    xy: np.ndarray
+    cov: np.ndarray
+    info: np.ndarray
+    cal_scale: np.ndarray
+    sources: list[list[tuple[str, int]]]
+
+    @property
+    def sigma(self) -> np.ndarray:
+        return np.sqrt(0.5 * (self.cov[:, 0, 0] + self.cov[:, 1, 1]))
+
+    def shares(self, points: np.ndarray, cameras: np.ndarray) -> np.ndarray:
+        """(k, j, 2, 2) cov_i info_ic scale_ic of these points and cameras: fused point i moves
+        by shares[i, c] @ d when camera c's calibration is off by d (times floor.rms_m)."""
+        share = self.cov[points][:, None] @ self.info[points][:, cameras]
+        return share * self.cal_scale[points][:, cameras, None, None]
 
 
 def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
@@ -122,6 +157,7 @@ def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
 @dataclass(frozen=True)
 class _CameraGeometry:
     k: np.ndarray
+    k_inv: np.ndarray  # inverse of the camera matrix's 2 x 2 part (px -> normalized)
     dist: np.ndarray
     rotation: np.ndarray  # world -> camera
     centre_m: np.ndarray
@@ -138,6 +174,7 @@ def _geometry(cal: CameraCalibration) -> _CameraGeometry:
     k = np.asarray(cal.camera_matrix, dtype=np.float64)
     g = _CameraGeometry(
         k=k,
+        k_inv=np.linalg.inv(k[:2, :2]),
         dist=np.asarray(cal.dist_coeffs, dtype=np.float64),
         rotation=np.asarray(cal.rotation, dtype=np.float64),
         centre_m=camera_centre_m(cal),
@@ -154,71 +191,114 @@ def _geometry(cal: CameraCalibration) -> _CameraGeometry:
 _UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-14)
 
 
-def blob_rays(cal: CameraCalibration, blobs: list[Blob]) -> np.ndarray:
-    """(n, 3) world directions of the rays through the blobs' centroids."""
+def blob_rays(cal: CameraCalibration, blobs: list[Blob]) -> tuple[np.ndarray, np.ndarray]:
+    """World directions (n, 3) of the rays through the blobs' centroids, and (n, 2, 2) the
+    derivative of their ideal normalized image coordinates by the pixel (the inverse of the
+    lens distortion's Jacobian, through the camera matrix)."""
     g = _geometry(cal)
     px = np.array([[b.x_px, b.y_px] for b in blobs], dtype=np.float64).reshape(-1, 1, 2)
     xy = cv2.undistortPoints(px, g.k, g.dist, criteria=_UNDISTORT).reshape(-1, 2)
-    return np.column_stack([xy, np.ones(len(xy))]) @ g.rotation  # rows: R^T d
+    k1, k2, p1, p2, k3 = g.dist
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
+    dist_jac = np.empty((len(xy), 2, 2))  # d distorted / d ideal (normalized)
+    dist_jac[:, 0, 0] = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
+    dist_jac[:, 0, 1] = dist_jac[:, 1, 0] = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
+    dist_jac[:, 1, 1] = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
+    d_norm_d_px = _inv2(dist_jac) @ g.k_inv
+    return np.column_stack([xy, np.ones(len(xy))]) @ g.rotation, d_norm_d_px  # rows: R^T d
 
 
 def plane_points(
-    cal: CameraCalibration, blobs: list[Blob], rays: np.ndarray, height_m: float, floor_px: float
+    cal: CameraCalibration,
+    blobs: list[Blob],
+    rays: tuple[np.ndarray, np.ndarray],
+    height_m: float,
+    floor_px: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Blob centroids on the plane z = height_m (n, 2; NaN where a ray misses it) and their
-    noise (n,) in metres."""
+    noise covariance (n, 2, 2) in m^2: the centroid noise (px, per axis; `floor_px` added in
+    quadrature) through the Jacobian of the pixel -> plane map at each blob (lens distortion
+    and the obliquity of the line of sight included). `rays` as `blob_rays` gives them."""
     g = _geometry(cal)
     c = g.centre_m
+    dirs, d_norm_d_px = rays
+    rz = dirs[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = (height_m - c[2]) / rays[:, 2]
-    s = np.where(s > 0, s, np.nan)
-    xy = c[:2] + s[:, None] * rays[:, :2]
-    rng = s * np.linalg.norm(rays, axis=1)
-    # a pixel's footprint: range / f across the line of sight, longer along it (obliquity)
-    obliquity = rng / max(abs(c[2] - height_m), 1e-6)
-    sig_px = np.sqrt(np.array([b.sigma_xy_px for b in blobs]) ** 2 + floor_px**2)
-    return xy, sig_px * rng / g.f_px * obliquity
+        s = (height_m - c[2]) / rz
+        s = np.where(s > 0, s, np.nan)
+        xy = c[:2] + s[:, None] * dirs[:, :2]
+        # d plane point / d ideal normalized (x, y): the ray R^T (x, y, 1) moves by R^T e_k
+        d_plane = np.empty((len(dirs), 2, 2))
+        for k in range(2):
+            e = g.rotation[k]
+            d_plane[:, :, k] = s[:, None] * (e[None, :2] - (e[2] / rz)[:, None] * dirs[:, :2])
+    jac = d_plane @ d_norm_d_px
+    var_px = np.array([b.sigma_xy_px for b in blobs]) ** 2 + floor_px**2
+    return xy, var_px[:, None, None] * (jac @ jac.transpose(0, 2, 1))
+
+
+def calibration_scale(cal: CameraCalibration, blobs: list[Blob], params: LocalizerParams):
+    """(n,) the calibration error's rms at each blob over the file's floor.rms_m: 1 inside
+    image radius `cal_corner_start`, growing by `cal_corner_slope` per half image width beyond.
+    Not divided by its own rms over the image (1.1 for the lab cameras): the centre keeps the
+    file's whole-image rms, which the corners' excess already raised (renormalised, the bound
+    is 8 % smaller and some seeds' honesty falls to 99.0 %)."""
+    k = _geometry(cal).k
+    px = np.array([[b.x_px, b.y_px] for b in blobs], dtype=np.float64).reshape(-1, 2)
+    r = np.hypot(px[:, 0] - k[0, 2], px[:, 1] - k[1, 2]) / (0.5 * cal.image_size[0])
+    return 1.0 + params.cal_corner_slope * np.maximum(r - params.cal_corner_start, 0.0)
 
 
 def fuse_cameras(
-    per_camera: Iterable[tuple[str, np.ndarray, np.ndarray]], merge_m: float
+    per_camera: Iterable[tuple[str, np.ndarray, np.ndarray, np.ndarray]], merge_m: float
 ) -> _Points:
-    """Points of several cameras on one plane, an LED seen by two cameras merged into one
-    (closest pairs first, at most one point per camera in each LED, inverse-variance mean)."""
-    pts = _Points()
-    for camera, xy, sigma in per_camera:
-        ok = np.flatnonzero(np.all(np.isfinite(xy), axis=1))
+    """Points of several cameras on one plane (camera, xy (n, 2), covariance (n, 2, 2),
+    calibration scale (n,)), an LED seen by two cameras merged into one (closest pairs first,
+    at most one point per camera in each LED, information-weighted mean)."""
+    per_camera = list(per_camera)
+    cameras = tuple(c[0] for c in per_camera)
+    m = len(cameras)
+    info = np.zeros((0, m, 2, 2))
+    scale = np.zeros((0, m))
+    eta = np.zeros((0, 2))  # sum over cameras of info_c xy_c
+    xy_all = np.zeros((0, 2))
+    sources: list[list[tuple[str, int]]] = []
+    for k, (camera, xy, cov, cal_scale) in enumerate(per_camera):
+        ok = np.flatnonzero(np.all(np.isfinite(xy), axis=1) & np.all(np.isfinite(cov), (1, 2)))
         if len(ok) == 0:
             continue
-        if not pts.xy:
-            for i in ok:
-                pts.xy.append(xy[i])
-                pts.sigma.append(float(sigma[i]))
-                pts.sources.append([(camera, int(i))])
-            continue
-        have = np.array(pts.xy)
-        d = np.linalg.norm(xy[ok][:, None, :] - have[None, :, :], axis=2)
-        pairs = np.argwhere(d < merge_m)
-        order = np.argsort(d[pairs[:, 0], pairs[:, 1]])
-        used_new: set[int] = set()
-        used_old: set[int] = set()
-        for k in order:
-            a, b = (int(v) for v in pairs[k])
-            if a in used_new or b in used_old or any(c == camera for c, _ in pts.sources[b]):
-                continue
-            used_new.add(a)
-            used_old.add(b)
-            i = int(ok[a])
-            w_old, w_new = 1.0 / pts.sigma[b] ** 2, 1.0 / float(sigma[i]) ** 2
-            pts.xy[b] = (pts.xy[b] * w_old + xy[i] * w_new) / (w_old + w_new)
-            pts.sigma[b] = 1.0 / math.sqrt(w_old + w_new)
-            pts.sources[b].append((camera, i))
-        for a, i in enumerate(ok):
-            if a not in used_new:
-                pts.xy.append(xy[i])
-                pts.sigma.append(float(sigma[i]))
-                pts.sources.append([(camera, int(i))])
-    return pts
+        inf_k = _inv2(cov[ok])
+        eta_k = np.einsum("nij,nj->ni", inf_k, xy[ok])
+        new = np.ones(len(ok), dtype=bool)
+        if len(xy_all):
+            d = np.linalg.norm(xy[ok][:, None, :] - xy_all[None, :, :], axis=2)
+            pairs = np.argwhere(d < merge_m)
+            order = np.argsort(d[pairs[:, 0], pairs[:, 1]])
+            used_old: set[int] = set()
+            for j in order:
+                a, b = (int(v) for v in pairs[j])
+                if not new[a] or b in used_old or info[b, k, 0, 0] != 0:
+                    continue
+                new[a] = False
+                used_old.add(b)
+                info[b, k] = inf_k[a]
+                scale[b, k] = cal_scale[ok[a]]
+                eta[b] += eta_k[a]
+                sources[b].append((camera, int(ok[a])))
+        add = np.zeros((int(new.sum()), m, 2, 2))
+        add[:, k] = inf_k[new]
+        info = np.concatenate([info, add])
+        add_scale = np.zeros((len(add), m))
+        add_scale[:, k] = cal_scale[ok[new]]
+        scale = np.concatenate([scale, add_scale])
+        eta = np.concatenate([eta, eta_k[new]])
+        sources += [[(camera, int(i))] for i in ok[new]]
+        xy_all = np.einsum("nij,nj->ni", _inv2(info.sum(axis=1)), eta)
+    cov = _inv2(info.sum(axis=1)) if len(info) else np.zeros((0, 2, 2))
+    return _Points(cameras, xy_all, cov, info, scale, sources)
 
 
 def localize_frame_set(
@@ -229,50 +309,56 @@ def localize_frame_set(
     if not frames:
         raise ValueError("a frame set needs at least one frame")
     cams = {cid: rig.camera(cid).calibration for cid in frames}
-    blobs = {cid: detect_blobs(f.image, params.blobs) for cid, f in frames.items()}
+    found_blobs = detect_blobs_in([f.image for f in frames.values()], params.blobs)
+    blobs = dict(zip(frames, found_blobs))
     rays = {cid: blob_rays(cams[cid], b) for cid, b in blobs.items() if b}
+    cal_scale = {cid: calibration_scale(cams[cid], b, params) for cid, b in blobs.items() if b}
     heights = sorted({p.height_m for p in rig.patterns})
     found = []  # (plane points, match)
     refused: list[str] = []
     for h in heights:
         patterns = {p.robot_id: p.leds_m for p in rig.patterns if p.height_m == h}
         per_camera = [
-            (cid, *plane_points(cams[cid], blobs[cid], rays[cid], h, params.floor_px))
+            (
+                cid,
+                *plane_points(cams[cid], blobs[cid], rays[cid], h, params.floor_px),
+                cal_scale[cid],
+            )
             for cid in frames
             if blobs[cid]
         ]
         if not per_camera:
             continue
         # cameras that disagree (their calibration error) need wider merging and association
-        cal = max(_cal_rms_m(cams[cid], params) for cid, _, _ in per_camera)
+        cal = max(_cal_rms_m(cams[c[0]], params) for c in per_camera)
         pts = fuse_cameras(per_camera, max(params.merge_m, params.cal_merge_factor * cal))
         if len(pts.xy) < params.match.min_leds:
             continue
-        sig = np.array(pts.sigma)
         tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
         match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
-        res = identify(np.array(pts.xy), sig, patterns, match)
+        res = identify(pts.xy, pts.sigma, patterns, match)
         refused += res.refused
         found += [(pts, m) for m in res.matches]
     # one noise scale for the frame set: the robots share cameras and noise
-    chi2 = sum(
-        float(np.sum((m.residuals_m / np.array(p.sigma)[m.point_index]) ** 2)) for p, m in found
-    )
+    chi2 = sum(float(np.sum((m.residuals_m / p.sigma[m.point_index]) ** 2)) for p, m in found)
     dof = sum(2 * m.n_leds - 3 for _, m in found)
     scale2, dof_all = pooled_scale(chi2, dof, params.bound.prior_dof)
     fixes: dict[str, Fix] = {}
     matched: dict[str, list[MatchedLed]] = {cid: [] for cid in frames}
     for pts, m in found:
-        used = sorted({c for i in m.point_index for c, _ in pts.sources[int(i)]})
+        idx = np.asarray(m.point_index, dtype=int)
+        cols = np.flatnonzero(np.any(pts.info[idx, :, 0, 0] != 0, axis=0))  # cameras used
+        used = sorted(pts.cameras[c] for c in cols)
+        cols = np.array([pts.cameras.index(c) for c in used])
         leds = rig.pattern(m.robot_id).leds_m[m.led_index]
-        sig = np.array(pts.sigma)[m.point_index]
         bound = fix_bound_m(
             leds,
             m.heading_rad,
-            sig,
+            pts.cov[idx],
             scale2,
             dof_all,
-            max(_cal_rms_m(cams[c], params) for c in used),
+            pts.shares(idx, cols),
+            [_cal_rms_m(cams[c], params) for c in used],
             params.bound,
         )
         fixes[m.robot_id] = Fix(

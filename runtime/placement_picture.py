@@ -17,8 +17,6 @@ if TYPE_CHECKING:
     from runtime.drawing import Canvas
     from runtime.preflight import PreflightReport
 
-#: Robots' colours (BGR), by fleet index (the same as `micad show`).
-ROBOT_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210))
 OBJECT_COLOR = (170, 210, 230)
 OBSTACLE_COLOR = (185, 185, 185)
 PROBLEM_COLOR = (0, 0, 230)
@@ -34,7 +32,7 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
 
     from plans.geometry import to_world
     from runtime import drawing
-    from runtime.drawing import Canvas
+    from runtime.drawing import ROBOT_COLORS, Canvas
 
     scene = plan.scene
     xmin, ymin, xmax, ymax = scene.workspace
@@ -45,6 +43,7 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
     for o in scene.obstacles:
         canvas.polygon(o.vertices, OBSTACLE_COLOR, fill=True)
         canvas.polygon(o.vertices, (110, 110, 110), 1)
+        canvas.polygon_label(o.vertices, o.name)
     step0 = plan.steps[0]
     body = to_world(step0.object, scene.object.array())
     canvas.polygon(body, OBJECT_COLOR, fill=True)
@@ -63,7 +62,7 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
         canvas.circle(at, r, color if reached.get(p.robot_id, True) else PROBLEM_COLOR, 2)
         canvas.arrow(at, tip, drawing.BLACK, 2, tip_fraction=0.3)
         label = p.robot_id if reached.get(p.robot_id, True) else f"{p.robot_id} (problem)"
-        _label_outward(canvas, at, centre, r, label, color)
+        canvas.label_beside(at, r, centre, label, color)
     canvas.axes()
     canvas.title(
         f"fleet check: place the robots for {_name(report.plan)} step 0 ({report.first_step}), "
@@ -85,24 +84,6 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
         )
     canvas.legend(entries)
     return canvas
-
-
-def _label_outward(canvas, at, centre, radius_m: float, label: str, color) -> None:
-    """Write `label` beside the disc at `at`, on the side away from `centre`, inside the image."""
-    import numpy as np
-
-    away = np.asarray(at, float) - np.asarray(centre, float)
-    norm = float(np.hypot(*away))
-    away = away / norm if norm > 1e-9 else np.array([0.0, -1.0])
-    w, h = canvas.text_size_px(label, 0.5)
-    col, row = canvas.to_px([at])[0]
-    reach_px = radius_m * canvas.px_per_m + 6
-    # The label's centre sits past the disc edge along `away` (rows grow downwards).
-    cx = col + away[0] * (reach_px + w / 2)
-    cy = row - away[1] * (reach_px + h / 2)
-    x = min(max(2, cx - w / 2), canvas.width_px - canvas.margins_px[2] - w)  # not in the legend
-    y = min(max(h + 2, cy + h / 2), canvas.height_px - 2)
-    canvas.text_px((x, y), label, color, 0.5)
 
 
 def _name(path: str | None) -> str:

@@ -33,7 +33,6 @@ stands cannot be read from a Scout (its odometry starts at 0 on power-up): place
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import math
 import time
@@ -41,13 +40,12 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from drivers.scout.state import MOTOR_MOVING_MASK
 from runtime.config import Fleet, FleetError, RobotConfig
 
 #: A Scout's 12 V lead-acid pack reads about 12.0-12.8 V charged; below this it is nearly flat
 #: and the motors sag under load: charge it before a run.
 LOW_BATTERY_V = 11.5
-#: Motor status bits 0-1: a motion is in progress (drivers/scout/state.py).
-MOTOR_MOVING_MASK = 0b11
 #: Extra wall time (s) on top of connect_s + reply_s before a robot's check is given up.
 CHECK_MARGIN_S = 1.0
 
@@ -224,17 +222,11 @@ async def preflight_async(
     )
 
 
-@contextlib.contextmanager
-def _driver_quiet():
-    """The driver logs a refused or lost link as a warning; during the check that is what the
-    report says in its own words (one line per robot), so the driver's lines are dropped."""
-    logger = logging.getLogger("micad.scout")
-    drop = logging.Filter("micad.scout.never")  # passes no record of "micad.scout"
-    logger.addFilter(drop)
-    try:
-        yield
-    finally:
-        logger.removeFilter(drop)
+def quiet_driver_log() -> None:
+    """The driver logs a refused or lost link as a warning; the operator commands (`micad fleet`,
+    `micad scout`) report it themselves, in their own words (one line per robot), so the
+    driver's line would only repeat it."""
+    logging.getLogger("micad.scout").addHandler(logging.NullHandler())
 
 
 def require_ready(report: PreflightReport) -> None:

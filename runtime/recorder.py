@@ -1,6 +1,6 @@
 """The rerun recording of a run: one `.rrd` file, written as the run goes.
 
-Entity paths (DESIGN.md; `micad review` reads them back, so they are a contract):
+Entity paths (`micad review`, runtime/review.py, reads them back, so they are a contract):
 
     world/workspace, world/obstacles           static outlines
     world/plan/path                            static: the object's planned path (x, y)
@@ -30,12 +30,16 @@ Entity paths (DESIGN.md; `micad review` reads them back, so they are a contract)
 
 Recording properties: `micad`: run_name, robots, started_utc first (written when the recorder
 is made, so even a run killed at once is identified), then plan_name, plan_hash, scene, steps,
-margin_m, ... (`log_plan`).
+step_kinds (each step's kind, in order), margin_m, ... (`log_plan`).
 
 Timelines: `step` (sequence, the plan step being executed) and `time` (duration in seconds
 since the run began, on the recorder's clock). rerun keeps the current time per thread, so every
 method sets both timelines right before it logs: any thread (the simulated world's ground-truth
 logger, say) may call any method; it logs at the step set last with `set_step`.
+
+What a run records comes from its event stream (runtime/events.py): `follow(events)` maps each
+event to the `log_*` call of its entity paths; the session (runtime/session.py) logs the
+simulator's ground truth and the summary itself.
 
 Units: metres and radians, as everywhere; the 2D view shows rerun's screen axes (y down).
 """
@@ -57,6 +61,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from plans.geometry import to_world
+from runtime import events as ev
 
 if TYPE_CHECKING:
     from plans.plan import Plan
@@ -111,7 +116,8 @@ class Recorder:
     """Writes one run to `path` (`.rrd`). Call `close()` on every exit path (or use `with`).
 
     `clock` gives seconds (monotonic); the `time` timeline is `clock() - start_s`. A resumed run
-    passes `start_s = clock() - last_time_s` so that its time line continues.
+    passes `start_s = clock() - last_time_s` so that its time line continues, and `start_step`
+    (the step it resumes at) so that what it logs before that step begins is not put at step 0.
     """
 
     def __init__(
@@ -122,6 +128,7 @@ class Recorder:
         robot_ids: Sequence[str],
         clock: Callable[[], float] = time.monotonic,
         start_s: float | None = None,
+        start_step: int = 0,
         application_id: str = APPLICATION_ID,
         flush_tick_s: float = FLUSH_TICK_S,
     ) -> None:
@@ -132,7 +139,7 @@ class Recorder:
         self.clock = clock
         self.start_s = clock() if start_s is None else float(start_s)
         self._lock = threading.Lock()
-        self._step = 0
+        self._step = int(start_step)
         self._closed = False
         self._object: np.ndarray | None = None  # object polygon (object frame), from log_plan
         self._micads: tuple[np.ndarray, float] | None = None  # centres (object frame), radius
@@ -256,6 +263,7 @@ class Recorder:
                     plan_hash=plan.hash,
                     scene=scene.name,
                     steps=len(plan.steps),
+                    step_kinds=[str(s.kind) for s in plan.steps],
                     robots=list(self.robot_ids),
                     run_name=self.run_name,
                     margin_m=float(plan.margin_m),
@@ -560,6 +568,44 @@ class Recorder:
             rr.AnyValues(x_m=x, y_m=y, heading_rad=th),
             time_s=time_s,
         )
+
+    # -- the run's event stream (runtime/events.py) --------------------------------------------
+    def follow(self, events: ev.EventStream) -> None:
+        """Record what `events` carries, at the entity paths of the module docstring (the
+        journal's own events too: a completed step is a row of beliefs and progress)."""
+        handlers: dict[type, Callable[[Any], None]] = {
+            ev.PlanStarted: lambda e: self.log_plan(e.plan, plan_name=e.plan_name),
+            ev.StepStarted: lambda e: self.log_step(
+                e.step, object_pose=e.object_pose, targets=e.targets, kind=e.kind, steps=e.steps
+            ),
+            ev.StepCompleted: self._step_completed,
+            ev.CommandSent: lambda e: self.log_command(e.robot_id, e.text, raw=e.raw),
+            ev.ReplyReceived: lambda e: self.log_reply(
+                e.robot_id, e.text, fields=e.fields, raw=e.raw
+            ),
+            ev.BeliefChanged: lambda e: self.log_belief(e.robot_id, e.pose, e.radius_m),
+            ev.FixAttempted: lambda e: self.log_fix_attempt(e.attempt.to_dict()),
+            ev.GateDecided: self._gate_decided,
+            ev.StateChanged: lambda e: self.log_state(e.from_state, e.to_state, e.reason),
+            ev.EventMessage: lambda e: self.log_event(
+                e.text, level=e.level, kind=e.kind, **e.fields
+            ),
+            ev.RunEnded: lambda e: self.flush(),
+        }
+        for kind, handler in handlers.items():
+            events.subscribe(handler, kind)
+
+    def _step_completed(self, event: ev.StepCompleted) -> None:
+        """After the barrier: each robot's belief, then the progress (flushed to the file)."""
+        for b in event.beliefs:
+            self.log_belief(b.robot_id, (b.x_m, b.y_m, b.heading_rad), b.radius_m)
+        self.log_progress(event.step + 1, event.steps)
+
+    def _gate_decided(self, event: ev.GateDecided) -> None:
+        d = event.decision
+        if d.pause:
+            self.log_fix(d.robot_id, "pause", d.reason)
+        self.log_guarantee(d.check.robot_id, d.check.to_dict(), kind=d.kind)
 
     # -- closing -------------------------------------------------------------------------------
     def flush(self, timeout_s: float = FLUSH_TIMEOUT_S) -> None:

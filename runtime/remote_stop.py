@@ -20,6 +20,8 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from drivers.scout import defaults
+
 #: How many times st is sent to one robot when its reply is garbled, NAKed or missing.
 STOP_ATTEMPTS = 3
 
@@ -49,7 +51,7 @@ async def stop_robot(
     name: str,
     url: str,
     *,
-    baud: int = 38400,
+    baud: int = defaults.BAUD,
     reply_timeout_s: float = 1.0,
     connect_timeout_s: float = 3.0,
 ) -> StopResult:

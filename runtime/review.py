@@ -5,6 +5,16 @@ A run killed with SIGKILL leaves a file without rerun's footer, possibly with a 
 message; such a file is first salvaged with the rerun CLI shipped with rerun-sdk
 (`rerun rrd merge --continue-on-error`) into a temporary copy, and the review says it was cut short.
 
+A resumed run records each session in a file of its own (`recording.rrd`, `recording-2.rrd`,
+...: see `runtime/journal.py`), each on its own clock. Read as one run (a run folder), the sessions
+are joined end to end so that both timelines only go forward: a session that starts before the
+previous one ended (its `time` continues from the last completed step, not from the end of the
+pause and the resting truth logged after it) is shifted to start where the previous one ended,
+and what a session logged before its first step (at step 0, by recorders that were not told
+where the run resumed) is put at the step the previous session ended on. The run's identity
+(run, plan name, start) is the first session's: a resume given the run folder's plan copy is
+still the run of the plan it was made for.
+
 A run killed within its first moments leaves little: the recorder writes the run's identity (run
 name, robots, start time) before anything else, then the plan. A cut-short micad recording
 (rerun's application id `micad`) is reviewed with whatever of these it holds, down to nothing
@@ -20,7 +30,7 @@ import sys
 import tempfile
 import warnings
 from collections.abc import Iterator, Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +92,8 @@ class RunReview:
     guarantee_held: bool | None = None
     started_utc: str | None = None
     note: str | None = None  # how far a run killed at its very start got (else None)
+    step_kinds: dict[str, int] | None = None  # steps of each kind (None: not recorded)
+    sessions: int = 1  # recordings read: the first run and each resume
     entities: tuple[str, ...] = field(default=(), repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -115,11 +127,34 @@ def read_rows(path: str | os.PathLike) -> tuple[list[Row], dict[str, dict[str, A
     truncated = False
     for p in recording_paths(path):
         r, pr, cut = _read_one(p)
-        rows.extend(r)
-        for name, values in pr.items():
-            props.setdefault(name, {}).update(values)
+        rows.extend(_after(rows, r))
+        for name, values in pr.items():  # the first session says who the run is
+            known = props.setdefault(name, {})
+            for key, value in values.items():
+                known.setdefault(key, value)
         truncated = truncated or cut
     return rows, props, truncated
+
+
+def _after(before: list[Row], session: list[Row]) -> list[Row]:
+    """`session`'s rows joined after the rows `before` (earlier sessions): shifted in time so it
+    starts no earlier than they ended, and no row put before the step they ended on."""
+    times = [r.time_s for r in before if r.time_s is not None]
+    steps = [r.step for r in before if r.step is not None]
+    if not times and not steps:
+        return session
+    end_s = max(times, default=0.0)
+    end_step = max(steps, default=0)
+    starts = [r.time_s for r in session if r.time_s is not None]
+    shift = max(0.0, end_s - min(starts)) if starts else 0.0
+    out = []
+    for r in session:
+        time_s = None if r.time_s is None else r.time_s + shift
+        step = None if r.step is None else max(r.step, end_step)
+        out.append(
+            r if (time_s, step) == (r.time_s, r.step) else replace(r, time_s=time_s, step=step)
+        )
+    return out
 
 
 def _read_one(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
@@ -146,7 +181,16 @@ def _read_one(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
 
 def review_recording(path: str | os.PathLike) -> RunReview:
     """Summarise the run recorded at `path` (a `.rrd` file, or a run folder: all its recordings)."""
-    rows, props, truncated = read_rows(path)
+    return review_rows(path, *read_rows(path))
+
+
+def review_rows(
+    path: str | os.PathLike,
+    rows: list[Row],
+    props: dict[str, dict[str, Any]],
+    truncated: bool,
+) -> RunReview:
+    """The review of what `read_rows(path)` returned (read once, for the text and a picture)."""
     meta = props.get(PROPERTIES)
     info = props.get("", {})
     ours = info.get(APPLICATION_KEY) == APPLICATION_ID or info.get(HEADER_ONLY_KEY)
@@ -155,7 +199,7 @@ def review_recording(path: str | os.PathLike) -> RunReview:
             f"{path}: not a micad run recording (no `{PROPERTIES}` properties: the plan "
             f"was never logged)"
         )
-    meta = meta or {}
+    meta = dict(meta or {})
     note = None
     if meta.get("plan_name") is None:
         note = (
@@ -165,6 +209,7 @@ def review_recording(path: str | os.PathLike) -> RunReview:
             if "run_name" not in meta
             else "killed before it logged its plan: only the run's identity was written"
         )
+        meta["plan_name"] = _journal_plan_name(path)  # the run folder's journal still knows it
     times = [r.time_s for r in rows if r.time_s is not None]
     events = [r for r in rows if r.entity == "events"]
     state_changes = tuple(
@@ -249,8 +294,43 @@ def review_recording(path: str | os.PathLike) -> RunReview:
         guarantee_held=None if held is None else bool(held) and not uncertified,
         started_utc=meta.get("started_utc"),
         note=note,
+        step_kinds=_step_kinds(meta),
+        sessions=len(recording_paths(path)),
         entities=tuple(sorted({r.entity for r in rows})),
     )
+
+
+def _step_kinds(meta: Mapping[str, Any]) -> dict[str, int] | None:
+    """Steps of each kind from the recorded `step_kinds` (older recordings have none)."""
+    kinds = meta.get("step_kinds")
+    if not kinds:
+        return None
+    from plans.step_counts import count_steps
+
+    return dict(count_steps([kinds] if isinstance(kinds, str) else kinds).kinds)
+
+
+def step_counts(rv: RunReview):
+    """The plan's step counts (`plans.step_counts.StepCounts`) as the recording says them, or
+    None when it does not say how many steps there are."""
+    from plans.step_counts import StepCounts
+
+    if rv.steps is None:
+        return None
+    return StepCounts.from_json({"steps": rv.steps, "step_kinds": rv.step_kinds})
+
+
+def _journal_plan_name(path: str | os.PathLike) -> str | None:
+    """The plan name in the journal of the run folder at (or holding) `path`, if readable."""
+    from runtime.journal import JOURNAL_NAME, JournalError, read_journal
+
+    folder = Path(path) if Path(path).is_dir() else Path(path).parent
+    if not (folder / JOURNAL_NAME).is_file():
+        return None
+    try:
+        return read_journal(folder).header.plan_name
+    except (JournalError, OSError):
+        return None
 
 
 def format_review(rv: RunReview) -> str:
@@ -269,8 +349,16 @@ def format_review(rv: RunReview) -> str:
         f"plan:      {rv.plan_name or '?'} (scene {rv.scene or '?'}, hash {(rv.plan_hash or '?')[:12]})"
     )
     lines.append(f"robots:    {', '.join(rv.robots) or '?'}")
-    of = f"/{rv.steps}" if rv.steps is not None else ""
-    lines.append(f"steps:     {rv.steps_done}{of} done")
+    if rv.sessions > 1:
+        resumes = rv.sessions - 1
+        lines.append(
+            f"sessions:  {rv.sessions} (the first run and {resumes} resume"
+            f"{'s' if resumes > 1 else ''}, joined: step and time only go forward)"
+        )
+    counts = step_counts(rv)
+    lines.append(
+        f"steps:     {counts.progress(rv.steps_done) if counts else f'{rv.steps_done} done'}"
+    )
     lines.append(f"duration:  {rv.duration_s:.1f} s")
     lines.append(f"state:     {rv.state or 'unknown (no state logged)'}")
     if rv.max_disc_radius_m:
@@ -377,17 +465,18 @@ def _read(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
 
 
 def _chunk_rows(entity: str, batch: pa.RecordBatch) -> Iterator[Row]:
-    names = batch.schema.names
     cols: dict[str, list[Any]] = {}
-    for name, col in zip(names, batch.columns):
+    index: dict[str, list[Any]] = {}  # timelines, apart: a component may share a timeline's name
+    for f, col in zip(batch.schema, batch.columns):
         if pa.types.is_timestamp(col.type) or pa.types.is_duration(col.type):
             col = col.cast(pa.int64())
-        cols[name] = col.to_pylist()
-    row_ids = cols.pop("rerun.controls.RowId", [b""] * batch.num_rows)
-    steps = cols.pop("step", None)
-    times = cols.pop("time", None)
-    cols.pop("log_time", None)
-    cols.pop("log_tick", None)
+        kind = (f.metadata or {}).get(b"rerun:kind")
+        # components are lists; without rerun's marking, a plain column is a timeline or row id
+        timeline = kind in (b"index", b"control") or (kind is None and not _is_list(col.type))
+        (index if timeline else cols)[f.name] = col.to_pylist()
+    row_ids = index.get("rerun.controls.RowId", [b""] * batch.num_rows)
+    steps = index.get("step")
+    times = index.get("time")
     for i in range(batch.num_rows):
         values = {}
         for name, data in cols.items():
@@ -405,8 +494,12 @@ def _chunk_rows(entity: str, batch: pa.RecordBatch) -> Iterator[Row]:
         yield Row(entity=entity, step=step, time_s=t, values=values, order=_order(row_ids[i]))
 
 
+def _is_list(t: pa.DataType) -> bool:
+    return pa.types.is_list(t) or pa.types.is_large_list(t) or pa.types.is_fixed_size_list(t)
+
+
 #: Components that stay lists even with one element (they are lists by meaning).
-_LIST_COMPONENTS = frozenset({"robots"})
+_LIST_COMPONENTS = frozenset({"robots", "step_kinds"})
 
 
 def _order(row_id: Any) -> bytes:

@@ -24,6 +24,7 @@ from plans.fields import (
     write_atomic,
     write_atomic_bytes,
 )
+from runtime.cli import exit_status
 
 
 class SomeError(DataFileError):
@@ -190,7 +191,7 @@ def test_a_path_through_a_file_is_one_line_naming_the_file_in_the_way(tmp_path):
     assert (
         str(err.value) == f"{blocker / 'x.yaml'}: cannot write ({blocker} is a file, not a folder)"
     )
-    assert err.value.exit_code == 2
+    assert exit_status(err.value) == 2
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")

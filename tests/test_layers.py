@@ -1,7 +1,13 @@
 """Layers point down: plans and drivers/scout import nothing else of the project, calibration only
 the generic file helpers (plans.fields), drivers/camera calibration, drivers/sim plans and
 calibration (it renders through the cameras' models), and the planner imports no OpenCV, rerun
-or robot code."""
+or robot code.
+
+plans/fields.py (the loader and atomic writers every layer uses) imports nothing of the project,
+planner included: it sits in plans/ only because plans is the lowest layer. Commands
+(runtime/commands/) are the top: nothing imports one, and none imports another; what two
+commands share lives in a module below them (the run session, runtime/session.py, for `run`,
+`demo`, the benchmarks and the tests)."""
 
 from __future__ import annotations
 
@@ -66,3 +72,24 @@ def test_planner_imports_no_opencv_rerun_or_robot_code():
     for path in (ROOT / "plans").rglob("*.py"):
         bad = imported_roots(path) & FORBIDDEN_IN_PLANNER
         assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
+
+
+def test_the_file_helpers_import_nothing_of_the_project():
+    assert imported_roots(ROOT / "plans" / "fields.py") & PROJECT == set()
+
+
+def _imports_a_command(path: Path) -> list[str]:
+    return sorted(m for m in imported_modules(path) if m.startswith("runtime.commands."))
+
+
+def test_no_command_imports_another_command():
+    for path in (ROOT / "runtime" / "commands").glob("*.py"):
+        assert _imports_a_command(path) == [], f"{path.relative_to(ROOT)} imports a command"
+
+
+@pytest.mark.parametrize("folder", ["runtime", "benchmarks"])
+def test_nothing_but_the_command_line_imports_a_command(folder):
+    for path in (ROOT / folder).rglob("*.py"):
+        if path.parent.name == "commands":
+            continue
+        assert _imports_a_command(path) == [], f"{path.relative_to(ROOT)} imports a command"

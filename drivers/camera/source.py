@@ -31,8 +31,6 @@ _DEVICE_INDEX = re.compile(r"^\d+$")
 class CameraError(Exception):
     """A camera that cannot be opened, or that died; the CLI prints it and exits with 2."""
 
-    exit_code = 2
-
 
 class CameraTimeout(CameraError):
     """No frame arrived within the read timeout (a stalled camera, or a dead stream)."""

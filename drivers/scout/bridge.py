@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import serial
 
+from drivers.scout import defaults
 from drivers.scout.client import close_port
 from drivers.scout.errors import LinkLost, ProtocolError
 from drivers.scout.exclusive import OneController
@@ -89,7 +90,12 @@ class ScoutBridge:
     """
 
     def __init__(
-        self, serial_url: str, *, baud: int = 38400, host: str = "127.0.0.1", port: int = 65001
+        self,
+        serial_url: str,
+        *,
+        baud: int = defaults.BAUD,
+        host: str = "127.0.0.1",
+        port: int = defaults.TCP_PORT,
     ):
         self.serial_url, self.baud, self.host, self.port = serial_url, baud, host, port
         self._serial: serial.SerialBase | None = None

@@ -40,8 +40,8 @@ or "garbage" reports stray packets and `ProtocolError`s. It runs on the event lo
 
 Errors (from `drivers/scout/errors.py`, importable from here; all are `ScoutError`s):
 `ProtocolError` (bad bytes; `.offset`), `CommandRangeError` (an argument the wire cannot
-carry), `SettingsError` (bad URL or setting) exit 2; `LinkLost`, `ReplyTimeout`,
-`CommandRejected` (NAK), `MotionTimeout` (`.state`: the last state seen) exit 3.
+carry), `SettingsError` (bad URL or setting): bad input; `LinkLost`, `ReplyTimeout`,
+`CommandRejected` (NAK), `MotionTimeout` (`.state`: the last state seen): the robot.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 
 import serial
 
+from drivers.scout import defaults
 from drivers.scout.errors import (
     CommandRangeError,
     CommandRejected,
@@ -93,17 +94,10 @@ __all__ = [
     "MotionTimeout",
     "CommandRangeError",
     "SettingsError",
-    "DEFAULT_TCP_PORT",
     "normalise_url",
 ]
 
 log = logging.getLogger("micad.scout")
-
-DEFAULT_TCP_PORT = 65001
-WHEEL_ORDERS = ("right-first", "left-first")
-#: Realistic Scout wheel limits used when the caller gives none (per wheel).
-DEFAULT_SPEED_MPS = 0.5
-DEFAULT_ACCEL_MPS2 = 1.0
 
 Traffic = Callable[[str, str, object], None]
 
@@ -118,7 +112,7 @@ def normalise_url(url: str) -> str:
         raise SettingsError(f"robot URL {url!r}: expected socket://host:port")
     if m and (m.group(2) is None or m.group(2) == ":"):
         host = m.group(1) or "localhost"
-        url = f"socket://{host}:{DEFAULT_TCP_PORT}{m.group(3) or ''}"
+        url = f"socket://{host}:{defaults.TCP_PORT}{m.group(3) or ''}"
     return url
 
 
@@ -166,9 +160,9 @@ class ScoutClient:
         self,
         url: str,
         *,
-        wheel_order: str = "right-first",
+        wheel_order: str = defaults.WHEEL_ORDER,
         track_width_m: float = NOMADIC_TRACK_WIDTH_M,
-        baud: int = 38400,
+        baud: int = defaults.BAUD,
         reply_timeout_s: float = 1.0,
         connect_timeout_s: float = 10.0,
         zero_timeout_s: float = 120.0,
@@ -176,9 +170,9 @@ class ScoutClient:
         on_lost: Callable[[LinkLost], None] | None = None,
         name: str | None = None,
     ):
-        if wheel_order not in WHEEL_ORDERS:
+        if wheel_order not in defaults.WHEEL_ORDERS:
             raise SettingsError(
-                f"wheel_order {wheel_order!r}: expected one of {list(WHEEL_ORDERS)}"
+                f"wheel_order {wheel_order!r}: expected one of {list(defaults.WHEEL_ORDERS)}"
             )
         if not track_width_m > 0:
             raise SettingsError(
@@ -483,12 +477,13 @@ class ScoutClient:
 
     async def set_limits(
         self,
-        speed_mps: float = DEFAULT_SPEED_MPS,
-        accel_mps2: float = DEFAULT_ACCEL_MPS2,
+        speed_mps: float = defaults.SPEED_MPS,
+        accel_mps2: float = defaults.ACCEL_MPS2,
         turn_speed_radps: float | None = None,
         turn_accel_radps2: float | None = None,
     ) -> ScoutState:
-        """sp/ac: per-wheel speed and acceleration for pr motions. With `turn_speed_radps` /
+        """sp/ac: per-wheel speed (m/s) and acceleration (m/s^2) for pr motions (by default the
+        limits a run drives with, `drivers/scout/defaults.py`). With `turn_speed_radps` /
         `turn_accel_radps2` the client sends the wheel limits they imply before each `turn` and
         switches back before each `drive` (only when they differ from what was last sent)."""
         if not (speed_mps > 0 and accel_mps2 > 0):

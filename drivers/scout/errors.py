@@ -1,8 +1,9 @@
 """Errors of the Scout driver.
 
-Exit codes (read by `runtime/cli.py`): 2 for bad bytes or bad arguments (the operator's input
-or a wire that does not speak the protocol), 3 for a robot that cannot be reached or does not
-answer in time (check power, cable, address).
+Two kinds (the command line's exit statuses for them are in `runtime/cli.py`): bad bytes or bad
+arguments (`ProtocolError`, `CommandRangeError`, `SettingsError`: the operator's input or a wire
+that does not speak the protocol) and a robot that cannot be reached or does not answer in time
+(every other `ScoutError`: check power, cable, address).
 """
 
 from __future__ import annotations
@@ -10,8 +11,6 @@ from __future__ import annotations
 
 class ScoutError(Exception):
     """Base of every error raised by the Scout driver."""
-
-    exit_code = 3
 
 
 class ProtocolError(ScoutError):
@@ -21,8 +20,6 @@ class ProtocolError(ScoutError):
     decoder) of the first offending byte.
     """
 
-    exit_code = 2
-
     def __init__(self, message: str, offset: int | None = None):
         super().__init__(message if offset is None else f"byte {offset}: {message}")
         self.offset = offset
@@ -30,8 +27,6 @@ class ProtocolError(ScoutError):
 
 class CommandRangeError(ScoutError, ValueError):
     """A command argument that the wire format cannot carry (Ndirect would silently garble it)."""
-
-    exit_code = 2
 
 
 class LinkLost(ScoutError):
@@ -56,5 +51,3 @@ class MotionTimeout(ScoutError):
 
 class SettingsError(ScoutError, ValueError):
     """A client setting that cannot work: a malformed URL, an unknown wheel order."""
-
-    exit_code = 2

@@ -64,10 +64,6 @@ class OneController:
     def factory(self) -> asyncio.Protocol:
         return _Admission(self)
 
-    def close_active(self) -> None:
-        if self.active is not None and self.active.transport is not None:
-            self.active.transport.close()
-
 
 class _Admission(asyncio.Protocol):
     def __init__(self, owner: OneController):

@@ -2,8 +2,8 @@
 
 Both directions live here, so the client (`drivers/scout/client.py`) and the simulated robot
 (`drivers/sim/scout.py`) share one codec: commands are encoded by the client and decoded by the
-robot; replies are encoded by the robot and decoded by the client. The fact sheet this follows
-is `shared/reference/scout-protocol.md`; `docs/protocol.md` explains the choices.
+robot; replies are encoded by the robot and decoded by the client. The facts it follows are
+those of Nomadic's own client library; `docs/protocol.md` says how and explains the choices.
 
 Frame: ``01 | N lo | N hi | type | payload (N-2 bytes) | checksum | 5C`` where N counts type,
 payload and checksum, and the checksum is the sum of every byte before it, mod 256.
@@ -181,14 +181,6 @@ class FrameParser:
             self._base += self._pos
             self._pos = 0
         self._buf += data
-
-    def reset(self) -> int:
-        """Forget every undecided byte; returns how many were dropped."""
-        dropped = self.pending
-        self._base += len(self._buf)
-        self._buf.clear()
-        self._pos = 0
-        return dropped
 
     def _drop(self, n: int) -> int:
         at = self.offset
@@ -660,8 +652,3 @@ def tenth_degree_to_rad(v: int) -> float:
 def volts_from_raw(raw: int, volts_range: float) -> float:
     """Ndirect's voltage formula: (2 + 3 raw/255) * range/5."""
     return (2.0 + 3.0 * raw / 255.0) * volts_range / 5.0
-
-
-def raw_from_volts(volts: float, volts_range: float) -> int:
-    """Inverse of `volts_from_raw`, clamped to a byte."""
-    return max(0, min(255, int(round((volts * 5.0 / volts_range - 2.0) * 255.0 / 3.0))))

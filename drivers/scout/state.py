@@ -18,8 +18,6 @@ from drivers.scout.protocol import (
 #: Motor status bits 0 and 1: a wheel is moving (left, right in the ROS drivers' reading;
 #: translation, steering in Nclient.h's; either way "a motion is in progress").
 MOTOR_MOVING_MASK = 0b11
-#: A sonar range byte of 255 (the largest) means no echo within range.
-SONAR_NO_ECHO_IN = 255
 
 
 def wrap_angle(rad: float) -> float:
@@ -61,11 +59,6 @@ class ScoutState:
     def moving(self) -> bool:
         """True while the base reports a motion in progress (motor status bits 0-1)."""
         return bool(self.motor_flags & MOTOR_MOVING_MASK)
-
-    def wheel_speeds_mps(self, track_width_m: float) -> tuple[float, float]:
-        """(right, left) wheel speeds implied by v and omega for a base of this track."""
-        half = 0.5 * track_width_m * self.omega_radps
-        return self.v_mps + half, self.v_mps - half
 
     def to_dict(self) -> dict:
         d = asdict(self)

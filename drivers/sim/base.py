@@ -115,10 +115,6 @@ class DiffDriveBase:
 
     # ---------------------------------------------------------------------- commands
 
-    @property
-    def wheels(self) -> tuple[Wheel, Wheel]:
-        return self.right, self.left
-
     def execute(self, cmd: Command) -> None:
         """Apply a motion or pose command; raises `UnsupportedCommand` for what it cannot do."""
         o = self.odometry

@@ -52,8 +52,6 @@ MAX_LAG_S = 0.25
 class SimError(Exception):
     """The simulator cannot start as asked (bad option, port in use)."""
 
-    exit_code = 2
-
 
 def default_robot_starts(scene: Scene) -> list[tuple[float, float]]:
     """The scene's `robots_start`, else the MICaD contact positions of the start pose."""

@@ -26,6 +26,7 @@ import asyncio
 import logging
 import math
 
+from drivers.scout import defaults
 from drivers.scout.protocol import (
     INCH_M,
     BumperReply,
@@ -71,7 +72,7 @@ class SimScout:
         self.watchdog_fired = 0  # how often the watchdog stopped the base
         self.sonar_rate = 0
         self.sonar_order: tuple[int, ...] = tuple(range(16))
-        self.baud = 38400
+        self.baud = defaults.BAUD
         self.commands_received = 0
         self._watchdog: asyncio.TimerHandle | None = None
         self._motion_waiter: tuple[bool, bool, asyncio.Future] | None = None

@@ -240,29 +240,57 @@ def _banner(
     return band
 
 
+#: Border round a previewed frame (px: left, top, right, bottom): a blob at the edge keeps its
+#: whole circle and label, and the pixel axes have room.
+FRAME_BORDER_PX = (56, 16, 16, 48)
+#: Pixel ticks along the frame's left and bottom edges, every this many pixels.
+FRAME_TICK_PX = 256
+
+
 def draw_frame(frame, blobs) -> np.ndarray:
-    """The frame with accepted blobs circled green and rejected ones orange (with why), under a
-    band saying what it is."""
+    """The frame with accepted blobs circled green and rejected ones orange (with why), inside a
+    border with pixel axes, under a band saying what it is."""
     import cv2
     import numpy as np
 
-    img = display_image(frame.image)
+    left, top, right, bottom = FRAME_BORDER_PX
+    h, w = frame.image.shape
+    img = np.full((h + top + bottom, w + left + right, 3), 255, np.uint8)
+    img[top : top + h, left : left + w] = display_image(frame.image)
     green, orange = (60, 220, 60), (0, 160, 255)
     font = cv2.FONT_HERSHEY_SIMPLEX
     for k, b in enumerate(blobs):
-        c = (int(round(b.x_px)), int(round(b.y_px)))
+        c = (left + int(round(b.x_px)), top + int(round(b.y_px)))
         color = green if b.rejected is None else orange
         r = max(10, int(round(3 * max(b.sigma_px, 1.0))) + 6)
         cv2.circle(img, c, r, color, 2, cv2.LINE_AA)
         label = str(k) if b.rejected is None else f"{k}: {b.rejected}"
         (tw, th), _ = cv2.getTextSize(label, font, 0.5, 1)
-        x = min(max(c[0] + r + 3, 0), img.shape[1] - tw - 2)  # keep labels inside the image
-        y = min(max(c[1] + th // 2, th + 2), img.shape[0] - 3)
+        x = c[0] + r + 3 if c[0] + r + 3 + tw <= left + w else c[0] - r - 3 - tw  # inside the frame
+        y = min(max(c[1] + th // 2, top + th + 2), top + h - 3)
         cv2.putText(img, label, (x, y), font, 0.5, color, 1, cv2.LINE_AA)
+    ink = (60, 60, 60)
+    cv2.rectangle(img, (left - 1, top - 1), (left + w, top + h), ink, 1)
+    for x in range(0, w + 1, FRAME_TICK_PX):
+        cv2.line(img, (left + x, top + h), (left + x, top + h + 5), ink, 1)
+        (tw, th), _ = cv2.getTextSize(str(x), font, 0.4, 1)
+        cv2.putText(
+            img, str(x), (left + x - tw // 2, top + h + 8 + th), font, 0.4, ink, 1, cv2.LINE_AA
+        )
+    for y in range(0, h + 1, FRAME_TICK_PX):
+        cv2.line(img, (left - 6, top + y), (left - 1, top + y), ink, 1)
+        (tw, th), _ = cv2.getTextSize(str(y), font, 0.4, 1)
+        cv2.putText(img, str(y), (left - 9 - tw, top + y + th // 2), font, 0.4, ink, 1, cv2.LINE_AA)
+    (tw, th), _ = cv2.getTextSize("x (px)", font, 0.4, 1)
+    cv2.putText(
+        img, "x (px)", (left + w - tw, top + h + 2 * th + 16), font, 0.4, ink, 1, cv2.LINE_AA
+    )
+    cv2.putText(  # between the first two ticks, clear of their labels
+        img, "y (px)", (4, top + FRAME_TICK_PX // 2), font, 0.4, ink, 1, cv2.LINE_AA
+    )
     good = sum(1 for b in blobs if b.rejected is None)
-    h, w = frame.image.shape
     band = _banner(
-        w,
+        img.shape[1],
         [
             (
                 f"camera {frame.camera}  frame {frame.index}  t = {frame.t_s:.3f} s  "

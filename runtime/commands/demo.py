@@ -57,7 +57,10 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from plans.plan import PlanError
-    from runtime.commands.run import ProgressBar, _parse_speed, execute_plan, format_summary
+    from runtime.arguments import speed_factor
+    from runtime.cli import run_status
+    from runtime.run_output import ProgressBar, format_summary
+    from runtime.session import execute_plan
 
     plan = example_plan(args.plan)
     if not plan.is_file():
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
             f"{plan}: the example plan is missing; make it with "
             f"`micad plan plans/scenes/{args.plan}.yaml -o {plan}`"
         )
-    speed = _parse_speed(args.speed)
+    speed = speed_factor(args.speed)
     print(
         f"micad demo: running {plan} on three simulated Scouts, closed loop with the "
         f"simulated overhead cameras "
@@ -84,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     progress.finish()
     if args.json:
         print(json.dumps(outcome.summary, indent=2))
-        return outcome.exit_code
+        return run_status(outcome.result)
     print(format_summary(outcome, hints=False))
     rrd = outcome.summary["rrd"]
     print(
@@ -92,4 +95,4 @@ def run(args: argparse.Namespace) -> int:
         f"  micad review {rrd} --open     # and the rerun viewer, when there is a display\n"
         f"  rerun {rrd}                    # the viewer directly (comes with rerun-sdk)"
     )
-    return outcome.exit_code
+    return run_status(outcome.result)

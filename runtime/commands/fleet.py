@@ -18,22 +18,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
 
-EXIT_READY, EXIT_NOT_READY, EXIT_NOT_STOPPED = 0, 2, 3
-
-
-def quiet_driver_log() -> None:
-    """The driver logs a lost or refused link as a warning; this command reports it itself, in
-    its own words, so the driver's line would only repeat it."""
-    logging.getLogger("micad.scout").addHandler(logging.NullHandler())
-
-
-class FleetCommandError(ValueError):
-    """An argument combination that cannot work (exit 2)."""
-
-    exit_code = 2
+from runtime.arguments import UsageError
+from runtime.cli import ExitStatus
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -75,10 +63,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_check(args: argparse.Namespace) -> int:
     from runtime.config import load_fleet
-    from runtime.preflight import preflight
+    from runtime.preflight import preflight, quiet_driver_log
 
     if args.png and not args.plan:
-        raise FleetCommandError("--png draws the placements for a plan: give PLAN.yaml too")
+        raise UsageError("--png draws the placements for a plan: give PLAN.yaml too")
     fleet = load_fleet(args.fleet)
     plan = None
     if args.plan:
@@ -98,18 +86,19 @@ def run_check(args: argparse.Namespace) -> int:
         print(report.text())
         if report.ok and plan is not None:
             print(f"then:  micad run {args.plan} --fleet {args.fleet}")
-    return EXIT_READY if report.ok else EXIT_NOT_READY
+    return ExitStatus.OK if report.ok else ExitStatus.BAD_INPUT
 
 
 def run_stop(args: argparse.Namespace) -> int:
     import asyncio
 
     from runtime.config import load_fleet
+    from runtime.preflight import quiet_driver_log
     from runtime.remote_stop import stop_robots
 
     fleet = load_fleet(args.fleet)
     if fleet.is_sim:
-        raise FleetCommandError(
+        raise UsageError(
             f"{fleet.source}: the robots are `sim`: they live inside the `micad run` that "
             "simulates them; stop that run (Ctrl-C)"
         )
@@ -127,4 +116,4 @@ def run_stop(args: argparse.Namespace) -> int:
     else:
         for r in results:
             print(r.line())
-    return EXIT_READY if all(r.stopped for r in results) else EXIT_NOT_STOPPED
+    return ExitStatus.OK if all(r.stopped for r in results) else ExitStatus.NOT_POSSIBLE

@@ -11,8 +11,6 @@ if TYPE_CHECKING:  # heavy modules load when the command runs (a fast `micad --v
     from plans.scene import Scene
     from runtime.drawing import Canvas
 
-DISC_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210))
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -74,12 +72,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def draw_micads(scene: Scene, m: Micads, size_px: int = 900) -> Canvas:
-    """Object (filled), grown object, the three discs and contacts (the paper's Fig. 18)."""
+    """Object (filled), grown object, the three discs and contacts (the paper's Fig. 18), with a
+    title, axes in metres (object frame) and a legend beside the drawing."""
     import numpy as np
 
     from plans.geometry import grown_polygon
     from runtime import drawing
-    from runtime.drawing import Canvas
+    from runtime.drawing import ROBOT_COLORS, Canvas, legend_width_px
 
     grown = grown_polygon(scene.object.array(), scene.robot_radius_m)
     pts = np.vstack(
@@ -90,16 +89,33 @@ def draw_micads(scene: Scene, m: Micads, size_px: int = 900) -> Canvas:
         ]
     )
     lo, hi = pts.min(axis=0) - 0.05, pts.max(axis=0) + 0.05
+    entries = [
+        ("object", drawing.GREY, "fill"),
+        (f"object grown by the robot radius {scene.robot_radius_m:.3f} m", drawing.BLACK, "line"),
+        (f"MICaD, r = {1000 * m.radius_m:.1f} mm (label: its edge)", drawing.GREY, "disc"),
+        ("robot at its grasp contact", drawing.GREY, "disc"),
+        ("grasp contact", drawing.BLACK, "dot"),
+        ("normal point (grasp normals meet)", drawing.RED, "dot"),
+    ]
     canvas = Canvas(
-        (lo[0], lo[1], hi[0], hi[1]), px_per_m=size_px / float(max(hi - lo)), margin_px=20
+        (lo[0], lo[1], hi[0], hi[1]),
+        px_per_m=size_px / float(max(hi - lo)),
+        margin_px=(64, 56, legend_width_px(entries), 56),
     )
     canvas.polygon(scene.object.array(), drawing.GREY, fill=True)
     canvas.shape(grown, drawing.BLACK, 1)
     for i, (c, g) in enumerate(zip(m.centers, m.contacts)):
-        canvas.circle(c, m.radius_m, DISC_COLORS[i], 2)
-        canvas.circle(g, scene.robot_radius_m, DISC_COLORS[i], 1)  # a robot at its grasp position
+        color = ROBOT_COLORS[i % len(ROBOT_COLORS)]
+        canvas.circle(c, m.radius_m, color, 2)
+        canvas.circle(g, scene.robot_radius_m, color, 1)  # a robot at its grasp position
         canvas.point(g, drawing.BLACK, 3)
-        canvas.text(c, f"E{m.edges[i]}", DISC_COLORS[i], center=True)
     canvas.point(m.normal_point, drawing.RED, 3)
-    canvas.text((lo[0] + 0.02, hi[1] - 0.02), f"{scene.name}: r = {m.radius_m:.4f} m ({m.method})")
+    centre = np.asarray(scene.object.array()).mean(axis=0)
+    for i, c in enumerate(m.centers):  # names last, beside the disc they name
+        canvas.label_beside(c, m.radius_m, centre, f"E{m.edges[i]}", ROBOT_COLORS[i % 3])
+    canvas.title(
+        f"{scene.name}: maximum independent capture discs, r = {m.radius_m:.4f} m ({m.method})"
+    )
+    canvas.axes()
+    canvas.legend(entries)
     return canvas

@@ -145,15 +145,18 @@ def _margin(args, scene) -> tuple[float, ExecutionMargin | None]:
 def run(args: argparse.Namespace) -> int:
     # imported here: `micad --help` and the other commands start without the planner
     from plans.margins import TABLE_MARGINS_M, margin_table, margin_warning, steps_for_margins
+    from plans.path import PlanningError
     from plans.plan import object_path, save_plan
     from plans.planner import make_plan
     from plans.scene import load_scene
+    from plans.step_counts import plan_step_counts
+    from runtime.progress_line import ProgressLine
+    from runtime.robot_names import fleet_robot_ids, name_robots
 
     scene = load_scene(args.scene)
+    ids = fleet_robot_ids(args.fleet)
     margin, needed = _margin(args, scene)
-
-    def say(s: str) -> None:
-        print(s, file=sys.stderr, end="" if s.startswith("\r") else "\n")
+    say = ProgressLine(sys.stderr)
 
     if needed is not None:
         say(f"execution margin {needed.margin_m:.4f} m = {needed.note}")
@@ -162,38 +165,41 @@ def run(args: argparse.Namespace) -> int:
                 f"warning: --margin {margin} m is below what the fleet and rig need "
                 f"({needed.margin_m:.4f} m): a robot may leave its disc"
             )
-    plan, report = make_plan(
-        scene,
-        seed=args.seed,
-        margin_m=margin,
-        clearance_m=args.clearance,
-        form=args.form,
-        time_limit_s=args.time_limit,
-        free_bound=not args.json,
-        complete=not args.no_replan,
-        log=say,
-    )
-    print(file=sys.stderr)
+    try:
+        plan, report = make_plan(
+            scene,
+            seed=args.seed,
+            margin_m=margin,
+            clearance_m=args.clearance,
+            form=args.form,
+            time_limit_s=args.time_limit,
+            free_bound=not args.json,
+            complete=not args.no_replan,
+            log=say,
+        )
+    except PlanningError as exc:  # the planner says "robot 0": the reader knows the fleet's ids
+        exc.args = (name_robots(str(exc), ids), *exc.args[1:])
+        raise
+    say.end()
     save_plan(plan, args.output)
+    counts = plan_step_counts(plan)
     if args.json:
         out = {
-            k: report[k]
-            for k in (
-                "steps",
-                "path_length_m",
-                "efficiency_m_per_step",
-                "radius_m",
-                "timings_s",
-                "attempts",
-            )
+            **counts.to_json(),
+            **{
+                k: report[k]
+                for k in ("path_length_m", "efficiency_m_per_step", "radius_m", "timings_s")
+            },
+            "attempts": report["attempts"],
+            "margin_m": margin,
         }
-        out["margin_m"] = margin
         print(json.dumps(out))
         return 0
     print(
-        f"wrote {args.output}: {report['steps']} push steps over {report['path_length_m']:.3f} m "
-        f"({report['efficiency_m_per_step']:.4f} m/step; obstacle-free bound {report['free_steps_bound']} steps), "
-        f"r = {report['radius_m']:.4f} m, margin {margin:.4f} m"
+        f"wrote {args.output}: {counts.phrase()} over {report['path_length_m']:.3f} m "
+        f"({report['efficiency_m_per_step']:.4f} m per push step; obstacle-free bound "
+        f"{report['free_steps_bound']} push steps), r = {report['radius_m']:.4f} m, "
+        f"margin {margin:.4f} m"
     )
     if len(report["attempts"]) > 1:
         print(f"planned after {len(report['attempts'])} attempts: {report['strategy']}")
@@ -202,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
     rows = steps_for_margins(scene, plan.micads, object_path(plan), margins)
     print(margin_table(rows, report["path_length_m"], margin))
     half = next((r.steps for r in rows if abs(r.margin_m - 0.5 * radius) < 1e-12), None)
-    warning = margin_warning(margin, radius, report["steps"], half)
+    warning = margin_warning(margin, radius, counts.count("push"), half)
     if warning:
         print(warning, file=sys.stderr)
     return 0

@@ -1,10 +1,14 @@
-"""`micad review RUN.rrd [--json] [--open]`: what a recorded run did."""
+"""`micad review RUN.rrd [--json] [--open] [--png OUT.png [--px-per-m N]]`: what a recorded run
+did, in text (or JSON) and, with --png, in a picture for headless review
+(`runtime/review_picture.py`)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+
+from runtime import arguments
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,13 +26,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--open", action="store_true", help="also open the rerun viewer, when a display exists"
     )
+    p.add_argument(
+        "--png",
+        metavar="OUT.png",
+        default=None,
+        help="also draw what happened (tracks, discs, fixes, where it stopped and why) into "
+        "this picture (replaced atomically)",
+    )
+    p.add_argument(
+        "--px-per-m",
+        metavar="N",
+        type=arguments.positive_float,
+        default=None,
+        help="scale of the picture in pixels per metre (default: the longest side is 1400 px)",
+    )
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from runtime import review  # rerun and pyarrow load only when a recording is read
 
-    rv = review.review_recording(args.recording)
+    rows, props, truncated = review.read_rows(args.recording)
+    rv = review.review_rows(args.recording, rows, props, truncated)
+    if args.png:
+        from runtime.review_picture import NothingToDraw, draw_run, picture_of_run
+
+        try:
+            picture = picture_of_run(rows, props, rv)
+        except NothingToDraw as exc:
+            raise review.ReviewError(str(exc)) from None
+        out = draw_run(picture, px_per_m=args.px_per_m).save_png(args.png)
+        print(f"wrote {out}", file=sys.stderr)
     if args.json:
         print(json.dumps(rv.to_dict(), indent=2))
     else:

@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import statistics
 import time
 
+from drivers.scout import defaults
 from runtime import arguments
+from runtime.cli import ExitStatus
 
 #: Jog limits: placing a robot by hand is short and slow.
 MAX_JOG_M = 1.0
@@ -35,16 +36,8 @@ JOG_ACCEL_MPS2 = 0.3
 JOG_WATCHDOG_S = 2
 
 
-def quiet_driver_log() -> None:
-    """The driver logs a lost or refused link as a warning; this command reports it itself, in
-    its own words, so the driver's line would only repeat it."""
-    logging.getLogger("micad.scout").addHandler(logging.NullHandler())
-
-
 class RobotBusy(Exception):
     """The robot is held by another controller (a run): nothing was sent that moves it."""
-
-    exit_code = 2
 
 
 def register(subparsers) -> None:
@@ -60,8 +53,8 @@ def register(subparsers) -> None:
         sp.add_argument(
             "--baud",
             type=arguments.positive_int,
-            default=38400,
-            help="serial baud rate (default 38400)",
+            default=defaults.BAUD,
+            help=f"serial baud rate (default {defaults.BAUD})",
         )
         sp.add_argument(
             "--timeout",
@@ -193,6 +186,7 @@ def run_state(args: argparse.Namespace) -> int:
 def run_stop(args: argparse.Namespace) -> int:
     import asyncio
 
+    from runtime.preflight import quiet_driver_log
     from runtime.remote_stop import stop_robot
 
     quiet_driver_log()
@@ -200,14 +194,14 @@ def run_stop(args: argparse.Namespace) -> int:
         stop_robot(args.url, args.url, baud=args.baud, reply_timeout_s=args.timeout)
     )
     print(result.line())
-    return 0 if result.stopped else 3
+    return ExitStatus.OK if result.stopped else ExitStatus.NOT_POSSIBLE
 
 
 def run_jog(args: argparse.Namespace) -> int:
     import asyncio
 
     from drivers.scout.client import LinkLost, ScoutClient
-    from runtime.preflight import link_cause
+    from runtime.preflight import link_cause, quiet_driver_log
 
     quiet_driver_log()
 

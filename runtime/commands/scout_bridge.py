@@ -8,18 +8,17 @@ import logging
 import signal
 import sys
 
+from drivers.scout import defaults
 from runtime import arguments
 
-
-class BridgeArgumentError(ValueError):
-    exit_code = 2
+LISTEN = f"127.0.0.1:{defaults.TCP_PORT}"
 
 
 def parse_listen(text: str) -> tuple[str, int]:
     """'HOST:PORT' (IPv6 as [addr]:port) -> (host, port)."""
     host, sep, port = text.rpartition(":")
     if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise BridgeArgumentError(f"--listen {text!r}: expected HOST:PORT, e.g. 127.0.0.1:65001")
+        raise arguments.UsageError(f"--listen {text!r}: expected HOST:PORT, e.g. {LISTEN}")
     host = host.strip("[]") or "127.0.0.1"
     return host, int(port)
 
@@ -38,14 +37,14 @@ def register(subparsers) -> None:
     p.add_argument(
         "--baud",
         type=arguments.positive_int,
-        default=38400,
-        help="serial baud rate (default 38400)",
+        default=defaults.BAUD,
+        help=f"serial baud rate (default {defaults.BAUD})",
     )
     p.add_argument(
         "--listen",
-        default="127.0.0.1:65001",
+        default=LISTEN,
         metavar="HOST:PORT",
-        help="TCP address to listen on (default 127.0.0.1:65001, loopback only)",
+        help=f"TCP address to listen on (default {LISTEN}, loopback only)",
     )
     p.add_argument("--verbose", action="store_true", help="log every connection and dropped packet")
     p.set_defaults(handler=run)

@@ -1,15 +1,19 @@
-"""`micad show PLAN.yaml --png OUT.png [--every K]`: a plan as a top-down picture (the paper's Fig. 20).
+"""`micad show PLAN.yaml --png OUT.png [--every K] [--px-per-m N] [--fleet FLEET.yaml]`: a plan
+as a top-down picture (the paper's Fig. 20).
 
 Drawn: workspace, obstacles (named), the reference point's path, the object at start, goal and
 every K-th push step with its three MICaDs (radius r, where each robot centre may be) and the
 robot targets (discs of the real radius), each robot's track through its targets, and the
-approach from the robots' start positions.
+approach from the robots' start positions, each start labelled with the robot's fleet id (the
+built-in fleet's scout-1..3 unless --fleet). Inside the picture: a title (plan, scene, step
+counts, path), axes in metres along the left and bottom, a legend in the right margin.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from runtime import arguments
@@ -20,12 +24,15 @@ if TYPE_CHECKING:  # numpy, OpenCV and the plan model load when the command runs
     from plans.plan import Plan
     from runtime.drawing import Canvas
 
-#: Robots' colours (BGR), by MICaD index.
-ROBOT_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210))
 PATH_COLOR = (30, 140, 250)
-#: Longest side of the picture (px) when --px-per-m is not given.
+OBJECT_COLOR = (200, 200, 120)
+GRASP_COLOR = (120, 200, 120)
+OBSTACLE_COLOR = (170, 170, 170)
+#: Longest side of the workspace in the picture (px) when --px-per-m is not given.
 AUTO_SIZE_PX = 1600
-MARGIN_PX = 24
+#: Margins (px) left (y tick labels), top (title), bottom (x tick labels); the right margin is
+#: as wide as the legend needs.
+LEFT_PX, TOP_PX, BOTTOM_PX = 64, 56, 56
 #: Objects drawn along the path when --every is not given.
 AUTO_OBJECTS = 12
 
@@ -55,44 +62,56 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help=f"scale in pixels per metre (default: the longest side is {AUTO_SIZE_PX} px)",
     )
+    p.add_argument(
+        "--fleet",
+        metavar="FLEET.yaml",
+        default=None,
+        help="label the robots with this fleet's ids (default: the built-in fleet's, scout-1..3)",
+    )
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from plans.plan import load_plan
+    from plans.step_counts import plan_step_counts
+    from runtime.robot_names import fleet_robot_ids
 
     plan = load_plan(args.plan)
-    canvas, drawn = render_plan(plan, every=args.every, px_per_m=args.px_per_m)
+    ids = fleet_robot_ids(args.fleet)
+    canvas, drawn = render_plan(plan, every=args.every, px_per_m=args.px_per_m, robot_ids=ids)
     out = canvas.save_png(args.png)
     print(
-        f"wrote {out} ({canvas.width_px}x{canvas.height_px} px, object at {drawn} of {len(plan.steps)} steps)"
+        f"wrote {out} ({canvas.width_px}x{canvas.height_px} px): {plan_step_counts(plan).phrase()}, "
+        f"the object drawn at {drawn} of them"
     )
     return 0
 
 
 def render_plan(
-    plan: Plan, every: int | None = None, px_per_m: float | None = None
+    plan: Plan,
+    every: int | None = None,
+    px_per_m: float | None = None,
+    robot_ids: Sequence[str] | None = None,
 ) -> tuple[Canvas, int]:
-    """The picture of `plan`, and how many object configurations it shows. A `px_per_m` that
-    would make an absurdly large picture is refused (`DrawingError`, exit 2) before drawing."""
+    """The picture of `plan`, and how many object configurations it shows. Robot i is labelled
+    `robot_ids[i]` (default: the built-in fleet's ids). A `px_per_m` that would make an absurdly
+    large picture is refused (`DrawingError`, exit 2) before drawing."""
+    from pathlib import Path
+
     import numpy as np
 
     from plans.geometry import to_world
     from plans.plan import object_path
+    from plans.step_counts import plan_step_counts
     from runtime import drawing
-    from runtime.drawing import Canvas
+    from runtime.drawing import ROBOT_COLORS, Canvas, legend_width_px
+    from runtime.robot_names import fleet_robot_ids
 
+    ids = tuple(robot_ids) if robot_ids is not None else fleet_robot_ids()
     scene, micads = plan.scene, plan.micads
     xmin, ymin, xmax, ymax = scene.workspace
     if px_per_m is None:
         px_per_m = AUTO_SIZE_PX / max(xmax - xmin, ymax - ymin)
-    canvas = Canvas(scene.workspace, px_per_m=px_per_m, margin_px=MARGIN_PX, scale="--px-per-m")
-    canvas.polygon([(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)], drawing.BLACK, 2)
-    for o in scene.obstacles:
-        canvas.polygon(o.vertices, (170, 170, 170), fill=True)
-        canvas.polygon(o.vertices, (90, 90, 90), 1)
-        c = o.shape().centroid
-        canvas.text((c.x, c.y), o.name, (60, 60, 60), scale=0.35, center=True)
 
     # Which steps show the object: start (g(0)), every K-th push, the final grasp.
     pushes = [i for i, s in enumerate(plan.steps) if s.kind == "push"]
@@ -105,13 +124,36 @@ def render_plan(
         {first_push - 1 if first_push > 0 else 0, *pushes[every - 1 :: every], len(plan.steps) - 1}
     )
 
+    entries = [
+        (f"{ids[k]}: start (thick), targets, track", ROBOT_COLORS[k], "disc") for k in range(3)
+    ]
+    entries += [
+        ("object path (reference point)", PATH_COLOR, "line"),
+        (f"object every {every} push step{'s' if every > 1 else ''}", _half(OBJECT_COLOR), "fill"),
+        ("object at the grasp (goal)", _half(GRASP_COLOR), "fill"),
+        ("object heading", drawing.BLACK, "arrow"),
+        (f"small ring: MICaD, r = {micads.radius_m * 1000:.1f} mm", drawing.GREY, "disc"),
+        (
+            f"large ring + dot: robot at a target, {scene.robot_radius_m:.2f} m",
+            drawing.GREY,
+            "disc",
+        ),
+        ("obstacle", OBSTACLE_COLOR, "fill"),
+    ]
+    margins = (LEFT_PX, TOP_PX, legend_width_px(entries), BOTTOM_PX)
+    canvas = Canvas(scene.workspace, px_per_m=px_per_m, margin_px=margins, scale="--px-per-m")
+    canvas.polygon([(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)], drawing.BLACK, 2)
+    for o in scene.obstacles:
+        canvas.polygon(o.vertices, OBSTACLE_COLOR, fill=True)
+        canvas.polygon(o.vertices, (90, 90, 90), 1)
+
     vertices = scene.object.array()
     centers = np.asarray(micads.centers)
     for i in shown:
         s = plan.steps[i]
         last = i == len(plan.steps) - 1
         body = to_world(s.object, vertices)
-        canvas.polygon(body, (200, 200, 120) if not last else (120, 200, 120), fill=True, alpha=0.5)
+        canvas.polygon(body, GRASP_COLOR if last else OBJECT_COLOR, fill=True, alpha=0.5)
         canvas.polygon(body, drawing.BLACK, 1)
         canvas.arrow(
             s.object[:2],
@@ -132,20 +174,30 @@ def render_plan(
     for k in range(3):
         track = [s.robots[k] for s in plan.steps]
         canvas.polyline(track, ROBOT_COLORS[k], 1)
-    if scene.robots_start is not None:
-        for k, q in enumerate(scene.robots_start):
-            canvas.circle(q, scene.robot_radius_m, ROBOT_COLORS[k], 2)
-            canvas.text(
-                (q[0] + scene.robot_radius_m, q[1]), f"robot {k}", ROBOT_COLORS[k], scale=0.4
-            )
+    starts = scene.robots_start if scene.robots_start is not None else plan.steps[0].robots
+    for k, q in enumerate(starts):
+        canvas.circle(q, scene.robot_radius_m, ROBOT_COLORS[k], 2)
+    # Names last, on a halo, beside what they name: obstacles, then robots (away from the object).
+    for o in scene.obstacles:
+        canvas.polygon_label(o.vertices, o.name)
+    centre = to_world(plan.steps[0].object, vertices).mean(axis=0)
+    for k, q in enumerate(starts):
+        canvas.label_beside(q, scene.robot_radius_m, centre, ids[k], ROBOT_COLORS[k])
 
     n_push = len(pushes)
-    label = (
-        f"{scene.name}: {len(plan.steps)} steps ({n_push} push), path {p.length_m:.2f} m, "
-        f"{p.length_m / max(n_push, 1):.3f} m/step, MICaD r = {micads.radius_m * 1000:.1f} mm"
+    name = Path(plan.source).name if plan.source and plan.source != "<plan>" else "plan"
+    canvas.title(
+        f"{name}: scene {scene.name}, {plan_step_counts(plan).phrase()}; object path "
+        f"{p.length_m:.2f} m, {p.length_m / max(n_push, 1):.3f} m per push step"
     )
-    canvas.text((xmin, ymax), label, drawing.BLACK, scale=0.5)  # in the top margin
+    canvas.axes()
+    canvas.legend(entries)
     return canvas, len(shown)
+
+
+def _half(color: tuple[int, int, int]) -> tuple[int, int, int]:
+    """`color` as it looks filled at alpha 0.5 on white (the legend shows what the eye sees)."""
+    return tuple((c + 255) // 2 for c in color)  # type: ignore[return-value]
 
 
 def _reach(vertices: np.ndarray) -> float:

@@ -9,26 +9,8 @@ import signal
 import sys
 import threading
 
+from drivers.scout import defaults
 from runtime import arguments
-
-
-class SimArgumentError(ValueError):
-    exit_code = 2
-
-
-def parse_speed(text: str) -> float | None:
-    """'max' (as fast as possible) or a positive factor K."""
-    if text.strip().lower() in ("max", "none", "inf"):
-        return None
-    try:
-        k = float(text)
-    except ValueError:
-        k = float("nan")
-    if not (k > 0 and math.isfinite(k)):
-        raise SimArgumentError(
-            f"--speed {text!r}: expected a positive factor (1 = real time) or 'max'"
-        )
-    return k
 
 
 def register(subparsers) -> None:
@@ -49,9 +31,10 @@ def register(subparsers) -> None:
     p.add_argument(
         "--base-port",
         type=int,
-        default=65001,
+        default=defaults.TCP_PORT,
         metavar="PORT",
-        help="TCP port of robot 0; robot i gets PORT + i (default 65001; 0 = ephemeral)",
+        help=f"TCP port of robot 0; robot i gets PORT + i (default {defaults.TCP_PORT}; "
+        "0 = ephemeral)",
     )
     p.add_argument(
         "--pty", action="store_true", help="serve each robot on a pseudo-terminal instead of TCP"
@@ -98,10 +81,13 @@ def register(subparsers) -> None:
     p.set_defaults(handler=run)
 
 
-def _format_truth(t) -> str:
+def _format_truth(t, names) -> str:
+    """One line of ground truth: time, object and each robot (named as the fleet names it),
+    x and y in metres, heading in degrees."""
     ox, oy, oth = t.object_pose
     robots = "  ".join(
-        f"r{i} {x:.3f} {y:.3f} {math.degrees(h):.1f}" for i, (x, y, h) in enumerate(t.robot_poses)
+        f"{name} {x:.3f} {y:.3f} {math.degrees(h):.1f}"
+        for name, (x, y, h) in zip(names, t.robot_poses)
     )
     return f"t={t.sim_time_s:.2f}s object {ox:.3f} {oy:.3f} {math.degrees(oth):.1f}  {robots}"
 
@@ -111,14 +97,14 @@ def run(args: argparse.Namespace) -> int:
     from plans.scene import load_scene
 
     scene = load_scene(args.scene)
-    speed = parse_speed(args.speed)
+    speed = arguments.speed_factor(args.speed)
     rig = None
     if args.cameras:
         from calibration.rig import load_rig
 
         rig = load_rig(args.cameras)  # before anything starts: a bad rig is one line, exit 2
         if not 0 <= args.camera_port <= 65535:
-            raise SimArgumentError(f"--camera-port {args.camera_port}: expected 0..65535")
+            raise arguments.UsageError(f"--camera-port {args.camera_port}: expected 0..65535")
     fleet = SimulatedFleet(
         scene,
         speed=speed,
@@ -128,13 +114,15 @@ def run(args: argparse.Namespace) -> int:
         base_port=args.base_port,
         transport="pty" if args.pty else "tcp",
     )
-    if args.print_truth > 0:
-        fleet.on_ground_truth(lambda t: print(_format_truth(t), flush=True), args.print_truth)
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started in the background
     from runtime.config import default_fleet
 
     names = default_fleet().ids  # the robots are called what the built-in fleet calls them
+    if args.print_truth > 0:
+        fleet.on_ground_truth(
+            lambda t: print(_format_truth(t, names), flush=True), args.print_truth
+        )
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # even when started in the background
     with fleet:
         truth = fleet.ground_truth()
         for i, url in enumerate(fleet.urls):

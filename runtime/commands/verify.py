@@ -10,6 +10,9 @@ import sys
 
 from runtime import arguments
 
+#: Progress into a log file or pipe: a line every this many steps (and the last).
+PROGRESS_EVERY = 10
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -34,40 +37,61 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="reuse / store the certificate in DIR, keyed by the plan's content hash and the judge",
     )
+    p.add_argument(
+        "--fleet",
+        metavar="FLEET.yaml",
+        default=None,
+        help="name the robots by this fleet's ids (default: the built-in fleet's, scout-1..3)",
+    )
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from plans.plan import load_plan  # imported here: the CLI starts without the judge
+    from plans.step_counts import plan_step_counts
     from plans.verify import verify_plan, verify_plan_cached
+    from runtime.progress_line import ProgressLine
+    from runtime.robot_names import fleet_robot_ids, name_robots
 
     plan = load_plan(args.plan)
-    progress = (
-        None
-        if args.json
-        else lambda k, n: print(f"\rverifying step {k}/{n - 1}", end="", file=sys.stderr)
-    )
+    ids = fleet_robot_ids(args.fleet)
+    say = ProgressLine(sys.stderr)
+
+    def progress(k: int, n: int) -> None:
+        # every step on a terminal (redrawn in place); in a log every PROGRESS_EVERY-th and the last
+        if say.tty or k % PROGRESS_EVERY == 0 or k == n - 1:
+            say(f"\rverifying step {k} of steps 0..{n - 1}")
+
+    show = None if args.json else progress
     if args.cache is None:
-        cert = verify_plan(plan, workers=args.jobs, progress=progress)
+        cert = verify_plan(plan, workers=args.jobs, progress=show)
     else:
-        cert = verify_plan_cached(plan, args.cache, workers=args.jobs, progress=progress)
-    if not args.json:
-        print(file=sys.stderr)
+        cert = verify_plan_cached(plan, args.cache, workers=args.jobs, progress=show)
+    say.end()
+    counts = plan_step_counts(plan)
+    reason = None if cert.reason is None else name_robots(cert.reason, ids)
     if args.json:
         print(
             json.dumps(
                 {
                     "certified": cert.certified,
+                    **counts.to_json(),
                     "steps_checked": cert.steps_checked,
                     "first_failure": cert.first_failure,
-                    "reason": cert.reason,
+                    "reason": reason,
                 }
             )
         )
     elif cert.certified:
         print(
-            f"{args.plan}: certified ({cert.steps_checked} steps: caged and clear at every corner configuration)"
+            f"{args.plan}: certified: {counts.phrase()}; every step after step 0 (where the "
+            "robots stand) checked: approaches clear, pushes and the grasp caged and clear at "
+            "every corner configuration"
         )
     else:
-        print(f"{args.plan}: NOT certified: step {cert.first_failure}: {cert.reason}")
+        k = cert.first_failure
+        print(
+            f"{args.plan}: NOT certified ({counts.phrase()}): step {k} "
+            f"({plan.steps[k].kind}): {reason}"
+        )
     return 0 if cert.certified else 1

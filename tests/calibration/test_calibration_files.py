@@ -23,6 +23,7 @@ from calibration.projection import (
 )
 from calibration.rig import RigError, load_rig
 from plans.fields import DataFileError
+from runtime.cli import exit_status
 
 CAM = """format: micad-camera/1
 camera: cam-1
@@ -96,7 +97,7 @@ def test_a_wrong_camera_file_gives_one_line_naming_file_and_key(tmp_path, text, 
     with pytest.raises(CalibrationError) as info:
         load_camera(p)
     msg = str(info.value)
-    assert isinstance(info.value, DataFileError) and info.value.exit_code == 2
+    assert isinstance(info.value, DataFileError) and exit_status(info.value) == 2
     assert "\n" not in msg and msg.startswith(str(p))
     assert __import__("re").search(message, msg), msg
 

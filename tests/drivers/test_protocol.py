@@ -34,6 +34,7 @@ from drivers.scout.protocol import (
     parse_frame,
 )
 from drivers.scout.state import ScoutState
+from runtime.cli import exit_status
 
 GOLDEN_GS_REPLY = bytes.fromhex(
     "01 2C 00 07"
@@ -242,7 +243,7 @@ def test_a_short_state_packet_is_a_protocol_error_naming_the_length_byte():
     with pytest.raises(ProtocolError, match="N = 44") as info:
         decode_reply(parse_frame(frame_bytes(7, b"\x00" * 10)))
     assert info.value.offset == 1
-    assert info.value.exit_code == 2
+    assert exit_status(info.value) == 2
 
 
 def test_n200_only_and_unknown_reply_types_are_protocol_errors():

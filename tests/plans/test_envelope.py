@@ -35,7 +35,7 @@ from plans.envelope import (
     robots_clear,
 )
 from plans.geometry import rotation, to_world
-from plans.micad import DOUBLE_CONTACT, compute_micads
+from plans.micad import MicadMethod, compute_micads
 from plans.scene import Polygon as ScenePolygon
 from plans.scene import Scene, load_scene
 
@@ -93,7 +93,7 @@ def example_objects() -> list[Obj]:
     for o in out:
         m = compute_micads(o.vertices, o.rho)
         if (
-            m.method == DOUBLE_CONTACT
+            m.method == MicadMethod.DOUBLE_CONTACT
         ):  # triple-contact discs are not proven to cage (docs/micads.md)
             objs.append(Obj(o.name, o.vertices, o.rho, m))
     return objs

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from plans.homotopy import solve_all
-from plans.micad import DOUBLE_CONTACT, compute_micads
+from plans.micad import MicadMethod, compute_micads
 from plans.scene import load_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "plans" / "scenes"
@@ -25,7 +25,7 @@ def equilateral(side: float) -> np.ndarray:
 
 def test_equilateral_triangle_side_0_9_has_the_analytic_radius():
     m = compute_micads(equilateral(0.9), 0.2)
-    assert m.method == DOUBLE_CONTACT
+    assert m.method == MicadMethod.DOUBLE_CONTACT
     assert m.radius_m == pytest.approx(0.07583, abs=5e-6)
     assert np.allclose(m.normal_point, 0.0, atol=1e-9)  # the centroid, by symmetry
 
@@ -140,7 +140,7 @@ def _dense_search_radius(
 )
 def test_double_contact_radius_is_within_one_percent_of_a_dense_search(polygon):
     m = compute_micads(polygon, 0.2)
-    assert m.method == DOUBLE_CONTACT
+    assert m.method == MicadMethod.DOUBLE_CONTACT
     dense = _dense_search_radius(polygon, 0.2, m.edges)
     assert m.radius_m >= 0.99 * dense
     assert (

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from shapely.geometry import MultiPoint, Point
 
-from plans.micad import DOUBLE_CONTACT, Micads
+from plans.micad import MicadMethod, Micads
 from plans.modified import DEFAULT_CLEARANCE_M, OUTER, ModifiedObjectError, modified_object
 from plans.scene import load_scene
+from runtime.cli import exit_status
 
 SCENES = Path(__file__).resolve().parents[2] / "plans" / "scenes"
 
@@ -44,7 +45,7 @@ def symmetric_micads(scene, radius_m: float) -> Micads:
         centers=tuple(centers),
         contacts=tuple(contacts),
         normal_point=(0.0, 0.0),
-        method=DOUBLE_CONTACT,
+        method=MicadMethod.DOUBLE_CONTACT,
     )
 
 
@@ -141,7 +142,7 @@ def test_micads_of_another_object_are_rejected(lab):
 def test_bad_options_raise_a_user_error(lab, kwargs, match):
     with pytest.raises(ModifiedObjectError, match=match) as info:
         modified_object(lab, symmetric_micads(lab, 0.1), **kwargs)
-    assert info.value.exit_code == 2
+    assert exit_status(info.value) == 2
 
 
 def test_discs_form_without_micads_is_a_user_error(lab):

@@ -22,6 +22,7 @@ from plans.path import (
     rotation_radius_m,
 )
 from plans.scene import load_scene
+from runtime.cli import exit_status
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENES = ROOT / "plans" / "scenes"
@@ -107,7 +108,7 @@ def test_corridor_too_narrow_for_the_grown_object_raises_planning_error():
     scene = load_scene(SCENES / "corridor.yaml")
     with pytest.raises(PlanningError, match=r"no collision-free path .* within 0.3 s") as info:
         plan_object_path(scene, modified_object(scene, None, form="grown"), time_limit_s=0.3)
-    assert info.value.exit_code == 3
+    assert exit_status(info.value) == 3
 
 
 def test_colliding_start_names_the_obstacle(lab, lab_grown):

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from plans.geometry import to_world
-from plans.micad import DOUBLE_CONTACT, Micads
+from plans.micad import MicadMethod, Micads
 from plans.path import ObjectPath, rotation_radius_m
 from plans.plan import (
     PLAN_FORMAT,
@@ -28,6 +28,7 @@ from plans.plan import (
     save_plan,
 )
 from plans.scene import load_scene
+from runtime.cli import exit_status
 
 SCENES = Path(__file__).resolve().parents[2] / "plans" / "scenes"
 
@@ -49,7 +50,7 @@ def hand_micads(scene, radius_m=0.08) -> Micads:
         centers=tuple(centers),
         contacts=tuple(contacts),
         normal_point=(0.0, 0.0),
-        method=DOUBLE_CONTACT,
+        method=MicadMethod.DOUBLE_CONTACT,
     )
 
 
@@ -316,7 +317,7 @@ def test_every_wrong_field_is_refused_with_its_key_path(plan, edit, where, words
     msg = str(info.value)
     assert msg.startswith(f"bad.yaml: {where}: "), msg
     assert words in msg, msg
-    assert info.value.exit_code == 2
+    assert exit_status(info.value) == 2
 
 
 @pytest.mark.parametrize(

@@ -153,6 +153,7 @@ def test_plan_cli_writes_a_loadable_plan_and_prints_the_documented_json(tmp_path
     data = json.loads(proc.stdout)
     assert set(data) == {
         "steps",
+        "step_kinds",
         "path_length_m",
         "efficiency_m_per_step",
         "radius_m",
@@ -163,7 +164,8 @@ def test_plan_cli_writes_a_loadable_plan_and_prints_the_documented_json(tmp_path
     assert len(data["attempts"]) == 1 and data["margin_m"] == 0.01  # planned at the first try
     assert set(data["timings_s"]) == {"micads", "modified_object", "path", "algorithm1"}
     plan = load_plan(out)
-    assert sum(s.kind == "push" for s in plan.steps) == data["steps"]
+    assert len(plan.steps) == data["steps"]  # every step, as every command counts them
+    assert sum(s.kind == "push" for s in plan.steps) == data["step_kinds"]["push"]
 
 
 def test_verify_cli_exit_codes(tmp_path):

@@ -1,5 +1,7 @@
 """Blob detection on rendered IR images: sub-pixel centroids of LED spots in 8- and 16-bit
-images, saturated spots kept and flagged, touching spots split, glints and streaks rejected."""
+images, saturated spots kept and flagged, touching spots split, glints and streaks rejected; the
+centroid noise each blob reports is what repeated frames show; the image noise is measured
+without the background's falloff; a frame set's images give the blobs each gives alone."""
 
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ from calibration.projection import project_points
 from calibration.rig import load_rig
 from drivers.sim.ir_camera import IrCameraModel, IrCameraParams, StrayReflection, add_spot
 from plans.geometry import to_world
-from runtime.blobs import Blob, detect_blobs
+from runtime.blobs import Blob, background_level, detect_blobs, detect_blobs_in
 
 ROOT = Path(__file__).resolve().parents[2]
 RIG = load_rig(ROOT / "plans" / "rigs" / "lab.yaml")
@@ -109,3 +111,46 @@ def test_params_change_the_detector_not_the_defaults():
     assert detect_blobs(img, strict) == []
     assert len(detect_blobs(img)) == len(true_pixels(POSES))
     assert math.isfinite(detect_blobs(img)[0].sigma_px)
+
+
+@pytest.mark.parametrize("bits", [8, 16])
+def test_each_blob_reports_the_centroid_noise_that_repeated_frames_show(bits):
+    """The background's noise and the LED's own shot noise: scatter over 40 frames against the
+    blobs' sigma_xy_px (a dim robot far out, a bright one near the image centre)."""
+    model = IrCameraModel(CAM, RIG, None, IrCameraParams(bit_depth=bits, stray_reflections=0), ())
+    poses = {"scout-1": (3.5, 3.0, 1.0), "scout-2": (0.6, 0.4, 2.0)}
+    truth = true_pixels(poses)
+    rng = np.random.default_rng(7)
+    errors, predicted = [], []
+    for _ in range(40):
+        err, found = nearest(detect_blobs(model.render(poses, rng)), truth)
+        assert err.max() < 0.3
+        b = np.array([[q.x_px, q.y_px] for q in found])
+        errors.append(b)
+        predicted.append([q.sigma_xy_px for q in found])
+    scatter = np.array(errors).std(axis=0).mean(axis=1)  # per LED, per axis
+    ratio = scatter / np.array(predicted).mean(axis=0)
+    assert 0.75 < float(np.median(ratio)) < 1.25 and ratio.max() < 1.6
+
+
+def test_the_image_noise_is_measured_without_the_background_falloff():
+    rng = np.random.default_rng(2)
+    h, w = 1024, 1280
+    yy, xx = np.mgrid[0:h, 0:w]
+    falloff = 40.0 * np.exp(-((xx - 640.0) ** 2 + (yy - 512.0) ** 2) / (2 * 500.0**2))
+    for sigma, scale, dtype in ((1.7, 1.0, np.uint8), (1.7, 257.0, np.uint16)):
+        img = (falloff + 10.0 + rng.normal(0.0, sigma, (h, w))) * scale
+        bg, noise = background_level(np.rint(img).astype(dtype))
+        assert noise / scale == pytest.approx(sigma, rel=0.08)  # 8-bit rounding adds 1/12 count^2
+        assert 10.0 * scale < bg < 50.0 * scale
+
+
+def test_a_frame_set_gives_the_blobs_each_of_its_images_gives_alone():
+    images = [
+        render(IrCameraParams(bit_depth=8, stray_reflections=0)),
+        np.full((64, 64), 12, np.uint8),
+        render(IrCameraParams(bit_depth=16, seed=3)),
+    ]
+    together = detect_blobs_in(images, keep_rejected=True)
+    assert together == [detect_blobs(i, keep_rejected=True) for i in images]
+    assert len(together[0]) >= len(true_pixels(POSES)) and together[1] == []

@@ -147,7 +147,7 @@ class _Stream:
 
 @pytest.mark.parametrize("tty", [True, False])
 def test_progress_redraws_with_carriage_returns_only_on_a_terminal(tty):
-    from runtime.commands.run import ProgressBar
+    from runtime.run_output import ProgressBar
 
     stream = _Stream(tty)
     bar = ProgressBar(stream)

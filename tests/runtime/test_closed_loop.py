@@ -30,9 +30,9 @@ from plans.geometry import to_world
 from plans.plan import load_plan
 from runtime import cli
 from runtime.blobs import detect_blobs
-from runtime.commands.run import execute_plan
 from runtime.journal import read_journal
 from runtime.review import read_rows
+from runtime.session import execute_plan
 
 ROOT = Path(__file__).resolve().parents[2]
 PLAN_PATH = ROOT / "plans" / "examples" / "open.yaml"

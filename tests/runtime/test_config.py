@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from runtime.cli import exit_status
 from runtime.config import (
     DEFAULT_FLEET_YAML,
     FleetError,
@@ -101,7 +102,7 @@ def test_budget_from_plan_margin_above_hard_cap_is_refused():
         FleetError, match=r"f.yaml: gating.hard_cap_m: .*below the budget 0.01"
     ) as e:
         fleet.budget_for(0.01)
-    assert e.value.exit_code == 2
+    assert exit_status(e.value) == 2
 
 
 def _with(change) -> dict:
@@ -224,7 +225,7 @@ def test_bad_fleet_file_names_key_path_and_expectation(tmp_path, change, message
         return
     with pytest.raises(FleetError, match=message) as e:
         load_fleet(p)
-    assert e.value.exit_code == 2
+    assert exit_status(e.value) == 2
     assert str(e.value).startswith(str(p))
     assert "\n" not in str(e.value)
 
@@ -408,7 +409,7 @@ def test_raw_bad_fleet_file_is_one_line_naming_file_and_what_was_expected(tmp_pa
     p.write_text(text, encoding="utf-8")
     with pytest.raises(FleetError, match=message) as e:
         load_fleet(p)
-    assert e.value.exit_code == 2
+    assert exit_status(e.value) == 2
     assert str(e.value).startswith(f"{p}: ")
     assert "\n" not in str(e.value) and "\x00" not in str(e.value)
 

@@ -18,12 +18,13 @@ from plans.micad import compute_micads
 from plans.path import ObjectPath, rotation_radius_m
 from plans.plan import Plan, Step, save_plan
 from plans.scene import load_scene
-from runtime.commands.run import execute_plan
+from runtime.cli import run_status
 from runtime.config import DEFAULT_FLEET_YAML, fleet_from_dict
 from runtime.gating import POSE_ROUNDING_M
 from runtime.journal import read_journal
 from runtime.localizer import Fix
 from runtime.review import read_rows, review_recording
+from runtime.session import execute_plan
 
 ROOT = Path(__file__).resolve().parents[2]
 IDS = ("scout-1", "scout-2", "scout-3")
@@ -106,7 +107,7 @@ def completed_run(tmp_path_factory):
 
 def test_short_simulated_run_completes_and_the_robots_end_at_the_last_targets(completed_run):
     plan, outcome, sim = completed_run
-    assert outcome.exit_code == 0
+    assert run_status(outcome.result) == 0
     assert outcome.summary["state"] == "completed"
     assert outcome.summary["steps_done"] == outcome.summary["steps"] == len(plan.steps)
     truth = sim.ground_truth()
@@ -230,7 +231,7 @@ def test_hard_cap_pauses_before_the_step_that_would_pass_it_even_without_the_gua
     outcome = execute_plan(
         plan.source, fleet=fleet, speed=None, runs_dir=tmp_path / "runs", no_guarantee=True
     )
-    assert outcome.exit_code == 1
+    assert run_status(outcome.result) == 1
     r = outcome.result
     assert r.state == "paused"
     assert "hard cap 0.0120 m" in r.reason and "resume" in r.reason
@@ -260,7 +261,7 @@ def test_lost_robot_stops_every_robot_and_fails_the_run(tmp_path):
     )
     r = outcome.result
     assert cut.done.is_set()
-    assert r.state == "failed" and outcome.exit_code == 1
+    assert r.state == "failed" and run_status(outcome.result) == 1
     assert r.reason.startswith("scout-2: ") and "all robots stopped" in r.reason
     assert r.steps_done == 2  # steps 0, 1 done; step 2 was under way
     rows = read_rows(outcome.rrd)[0]

@@ -26,8 +26,7 @@ from plans.scene import load_scene  # noqa: E402
 from runtime.config import default_fleet  # noqa: E402
 from runtime.fleet_link import (  # noqa: E402
     ARRIVED_M,
-    LINK,
-    MOTION,
+    FaultKind,
     MotionTiming,
     RobotFault,
     RobotLink,
@@ -130,7 +129,7 @@ def test_a_push_still_creeping_past_the_absolute_bound_is_a_motion_fault(sim):
 
     with pytest.raises(RobotFault, match=r"drive still moving after .* though progressing") as e:
         run(go())
-    assert e.value.kind == MOTION
+    assert e.value.kind == FaultKind.MOTION
 
 
 def test_a_push_that_cannot_move_the_object_stalls_and_is_a_fault_unless_contact_is_the_point(
@@ -149,7 +148,7 @@ def test_a_push_that_cannot_move_the_object_stalls_and_is_a_fault_unless_contact
 
     with pytest.raises(RobotFault, match=r"drive stalled at .* pressing on something") as e:
         run(go(False))
-    assert e.value.kind == MOTION
+    assert e.value.kind == FaultKind.MOTION
     assert "in contact, stopped there" in run(go(True))
 
 
@@ -240,4 +239,7 @@ def test_a_garbled_reply_to_st_or_gs_is_asked_again_but_a_motion_is_never_resent
     assert results["stop"] == (9, 2)  # st's state packet (type 9), sent twice
     assert results["poll"] == (7, 2)  # gs, twice
     kind, sent = results["drive"]
-    assert kind == LINK and sent == ["gs", "pr"]  # never a second pr (the first may have run)
+    assert kind == FaultKind.LINK and sent == [
+        "gs",
+        "pr",
+    ]  # never a second pr (the first may have run)

@@ -15,16 +15,12 @@ from hypothesis import strategies as st
 from plans.plan import load_plan
 from plans.slack import plan_slack
 from runtime.gating import (
-    ACCEPTED,
-    AFTER_TURN,
-    GO,
-    NONE,
-    OVERRIDDEN,
-    PAUSE,
     POSE_ROUNDING_M,
-    REJECTED,
-    TURN_FIRST,
+    Decision,
+    FixPhase,
+    FixStatus,
     Gate,
+    GateOptions,
     certify,
     judge_fix,
 )
@@ -74,13 +70,10 @@ def fix_at(x, y, *, bound=0.001, t=10.0, rid=RID) -> Fix:
     )
 
 
-def gate(localizer=None, **kw) -> Gate:
-    args = dict(
-        plan_slack=SLACK, models=[MODEL] * 3, budget_m=0.01, hard_cap_m=CAP, clock=lambda: 5.0
-    )
-    args["fix_timeout_s"] = 0.5
-    args.update(kw)
-    return Gate(localizer, **args)
+def gate(localizer=None, **rules) -> Gate:
+    """A gate with the test's rules (`GateOptions` fields) overridden by `rules`."""
+    options = GateOptions(**{"budget_m": 0.01, "hard_cap_m": CAP, "fix_timeout_s": 0.5, **rules})
+    return Gate(localizer, plan_slack=SLACK, models=[MODEL] * 3, options=options, clock=lambda: 5.0)
 
 
 def before(g: Gate, b: Belief, k: int = K, i: int = I, since: float = 5.0):
@@ -149,7 +142,7 @@ def test_prediction_is_the_models_growth_for_this_steps_turn_and_drive():
 def test_a_certified_robot_within_the_budget_is_not_asked():
     loc = ScriptedLocalizer()
     d = before(gate(loc), start_belief(0.001))
-    assert d.kind == GO and d.check.held and loc.asked == [] and not d.attempts
+    assert d.kind == Decision.GO and d.check.held and loc.asked == [] and not d.attempts
 
 
 def test_disc_past_its_slack_asks_and_a_fix_inside_it_restores_the_guarantee():
@@ -157,7 +150,7 @@ def test_disc_past_its_slack_asks_and_a_fix_inside_it_restores_the_guarantee():
     loc = ScriptedLocalizer(fix_at(b.x_m + 0.008, b.y_m, bound=0.001))
     d = before(gate(loc), b)
     assert loc.asked == [(RID, 5.0)]
-    assert d.kind == GO and d.attempts[0].status == ACCEPTED
+    assert d.kind == Decision.GO and d.attempts[0].status == FixStatus.ACCEPTED
     assert (d.belief.x_m, d.belief.y_m) == (b.x_m + 0.008, b.y_m)
     assert d.belief.radius_m == pytest.approx(0.001 + POSE_ROUNDING_M)  # + the dp rounding
     assert d.check.held and d.check.radius_m == d.belief.radius_m
@@ -167,8 +160,8 @@ def test_fix_outside_the_disc_is_rejected_and_the_robot_pauses_before_moving():
     b = start_belief(0.012)
     far = fix_at(b.x_m + 0.05, b.y_m)
     d = before(gate(ScriptedLocalizer(far, far)), b)
-    assert [a.status for a in d.attempts] == [REJECTED, REJECTED]
-    assert d.kind == PAUSE and d.belief == b  # never accepted: the disc is unchanged
+    assert [a.status for a in d.attempts] == [FixStatus.REJECTED, FixStatus.REJECTED]
+    assert d.kind == Decision.PAUSE and d.belief == b  # never accepted: the disc is unchanged
     assert "outside the disc" in d.attempts[0].reason
     for part in (
         RID,
@@ -193,25 +186,32 @@ def test_fix_of_another_robot_stale_or_malformed_is_rejected_even_inside(bad, wh
     b = start_belief(0.012)
     bad = replace(bad, x_m=b.x_m, y_m=b.y_m)
     d = before(gate(ScriptedLocalizer(bad, bad)), b)
-    assert d.attempts[0].status == REJECTED and why in d.attempts[0].reason and d.kind == PAUSE
+    assert (
+        d.attempts[0].status == FixStatus.REJECTED
+        and why in d.attempts[0].reason
+        and d.kind == Decision.PAUSE
+    )
 
 
 def test_localizer_slower_than_the_timeout_counts_as_no_fix():
     d = before(gate(ScriptedLocalizer("hang", "hang"), fix_timeout_s=0.05), start_belief(0.012))
-    assert [a.status for a in d.attempts] == [NONE, NONE]
-    assert "within 0.05 s" in d.attempts[0].reason and d.kind == PAUSE
+    assert [a.status for a in d.attempts] == [FixStatus.NONE, FixStatus.NONE]
+    assert "within 0.05 s" in d.attempts[0].reason and d.kind == Decision.PAUSE
 
 
 def test_open_loop_asks_nobody_and_pauses_before_the_step_it_cannot_certify():
     d = before(gate(None), start_belief(0.012))
-    assert d.kind == PAUSE and not d.attempts and "open loop" in d.reason
+    assert d.kind == Decision.PAUSE and not d.attempts and "open loop" in d.reason
 
 
 def test_a_second_request_follows_a_first_one_that_failed():
     b = start_belief(0.012)
     loc = ScriptedLocalizer(None, fix_at(b.x_m, b.y_m + 0.004))
     d = before(gate(loc), b)
-    assert [a.status for a in d.attempts] == [NONE, ACCEPTED] and d.kind == GO
+    assert [a.status for a in d.attempts] == [
+        FixStatus.NONE,
+        FixStatus.ACCEPTED,
+    ] and d.kind == Decision.GO
     assert loc.asked[1][1] >= loc.asked[0][1]
 
 
@@ -219,7 +219,11 @@ def test_past_the_budget_but_certified_asks_once_and_goes_on_after_a_rejection()
     b = start_belief(0.003)
     loc = ScriptedLocalizer(fix_at(b.x_m + 1.0, b.y_m))
     d = before(gate(loc, budget_m=0.002), b)
-    assert [a.status for a in d.attempts] == [REJECTED] and d.kind == GO and d.check.held
+    assert (
+        [a.status for a in d.attempts] == [FixStatus.REJECTED]
+        and d.kind == Decision.GO
+        and d.check.held
+    )
 
 
 def test_a_large_turn_is_turned_first_and_the_drive_certified_by_a_fix_after_it():
@@ -231,7 +235,11 @@ def test_a_large_turn_is_turned_first_and_the_drive_certified_by_a_fix_after_it(
     g = gate(loc)
     d = before(g, b)
     # the turn leaves 0.056 rad of heading error: driven on, too much sideways drift
-    assert d.kind == TURN_FIRST and not d.check.held and d.check.drive_growth_refixed_m < 0.005
+    assert (
+        d.kind == Decision.TURN_FIRST
+        and not d.check.held
+        and d.check.drive_growth_refixed_m < 0.005
+    )
     turned = b.moved(  # what the disc and heading bound are after the turn in place
         b.x_m,
         b.y_m,
@@ -245,25 +253,29 @@ def test_a_large_turn_is_turned_first_and_the_drive_certified_by_a_fix_after_it(
     after = asyncio.run(
         gate(ScriptedLocalizer(good)).after_turn(turned, (tx, ty), step=K, robot=I, since_s=5.0)
     )
-    assert after.kind == GO and after.attempts[0].phase == AFTER_TURN and after.check.held
+    assert (
+        after.kind == Decision.GO
+        and after.attempts[0].phase == FixPhase.AFTER_TURN
+        and after.check.held
+    )
     lost = asyncio.run(
         gate(ScriptedLocalizer(None, None)).after_turn(turned, (tx, ty), step=K, robot=I)
     )
-    assert lost.kind == PAUSE and "after the turn" in lost.reason
+    assert lost.kind == Decision.PAUSE and "after the turn" in lost.reason
 
 
 def test_open_loop_never_turns_first():
     b = start_belief(0.0005)
     tx, ty = PLAN.steps[K].robots[I]
     b = replace(b, heading_rad=math.atan2(ty - b.y_m, tx - b.x_m) + math.radians(160))
-    assert before(gate(None), b).kind == PAUSE
+    assert before(gate(None), b).kind == Decision.PAUSE
 
 
 def test_no_guarantee_takes_the_step_uncertified_but_never_past_the_hard_cap():
     d = before(gate(None, no_guarantee=True), start_belief(0.012))
-    assert d.kind == OVERRIDDEN and d.moves_uncertified and "--no-guarantee" in d.reason
+    assert d.kind == Decision.OVERRIDDEN and d.moves_uncertified and "--no-guarantee" in d.reason
     d = before(gate(None, no_guarantee=True, hard_cap_m=0.011), start_belief(0.012))
-    assert d.kind == PAUSE
+    assert d.kind == Decision.PAUSE
 
 
 def test_final_grasp_is_certified_by_the_contact_tolerance_though_its_disc_slack_is_0():
@@ -277,8 +289,10 @@ def test_final_grasp_is_certified_by_the_contact_tolerance_though_its_disc_slack
     for i in range(3):
         d = before(gate(None), facing(0.002, i), k=k, i=i)
         assert d.check.claim == "contact" and d.check.target_slack_m == pytest.approx(PLAN.margin_m)
-        assert d.kind == GO, d.reason  # 2 mm + the 1 cm closing move fits the 1 cm tolerance
-        assert before(gate(None), facing(0.0099, i), k=k, i=i).kind == PAUSE
+        assert d.kind == Decision.GO, (
+            d.reason
+        )  # 2 mm + the 1 cm closing move fits the 1 cm tolerance
+        assert before(gate(None), facing(0.0099, i), k=k, i=i).kind == Decision.PAUSE
 
 
 def test_judge_fix_accepts_exactly_when_the_fix_and_the_disc_can_agree():
@@ -307,10 +321,10 @@ def test_a_robot_goes_only_certified_and_only_fixes_consistent_with_its_disc_are
     )
     f = fix_at(b.x_m + dx, b.y_m + dy, bound=bound, rid=b.robot_id) if has_fix else None
     d = before(gate(ScriptedLocalizer(f, f)), b, k=k, i=i)
-    assert d.kind in (GO, TURN_FIRST, PAUSE)
-    if d.kind == GO:
+    assert d.kind in (Decision.GO, Decision.TURN_FIRST, Decision.PAUSE)
+    if d.kind == Decision.GO:
         assert d.check.held
     for a in d.attempts:
-        if a.status == ACCEPTED:
+        if a.status == FixStatus.ACCEPTED:
             assert math.hypot(dx, dy) <= radius + bound + 1e-12
             assert d.belief.radius_m == pytest.approx(bound + POSE_ROUNDING_M)

@@ -13,11 +13,12 @@ import pytest
 
 from plans.fields import parse_yaml
 from plans.plan import load_plan
-from runtime.commands.run import execute_plan
+from runtime.cli import run_status
 from runtime.config import DEFAULT_FLEET_YAML, fleet_from_dict
 from runtime.journal import read_journal
 from runtime.localizer import Fix
 from runtime.review import read_rows, review_recording
+from runtime.session import execute_plan
 
 ROOT = Path(__file__).resolve().parents[2]
 PLAN_PATH = ROOT / "plans" / "examples" / "open.yaml"
@@ -156,7 +157,7 @@ def paused_open_loop(tmp_path_factory):
 def test_open_loop_pauses_before_the_first_step_it_cannot_certify(paused_open_loop):
     _, out = paused_open_loop
     r = out.result
-    assert r.state == "paused" and out.exit_code == 1
+    assert r.state == "paused" and run_status(out.result) == 1
     assert out.summary["guarantee_held"] is True
     assert out.summary["fixes"] == {"asked": 0, "accepted": 0, "rejected": 0, "none": 0}
     contents = read_journal(out.run_dir)

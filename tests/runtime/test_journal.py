@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from runtime.cli import exit_status
 from runtime.journal import (
     JOURNAL_NAME,
     Journal,
@@ -100,6 +101,23 @@ def test_resume_continues_after_the_last_completed_step_with_its_beliefs(tmp_pat
     assert [s.step for s in c.steps] == [0, 1, 2, 3] and c.resumes == 2
 
 
+def test_a_resume_continues_the_run_clock_from_where_the_last_session_ended(
+    tmp_path, plan_file
+):
+    # A session that ends long after its last completed step (a pause while fixes were asked,
+    # a stop) must not make the next session's clock start back at that step's time.
+    with new_journal(tmp_path, plan_file) as j:
+        j.record_step(0, beliefs(0), time_s=1.0)
+        j.record_beliefs(0, beliefs(1), time_s=4.0, reason="fixes before step 1")
+        j.record_end(9.5, "paused")
+    with Journal.open_resume(j.run_dir, plan_hash=HASH) as r:
+        assert r.elapsed_s == 9.5 and r.last.time_s == 1.0
+        r.record_start(1, 10.0)
+    with Journal.open_resume(j.run_dir, plan_hash=HASH) as r:  # killed mid-step: its start
+        assert r.elapsed_s == 10.0
+    assert read_journal(j.run_dir).elapsed_s == 10.0
+
+
 def test_resume_before_any_step_has_no_last(tmp_path, plan_file):
     j = new_journal(tmp_path, plan_file)
     j.close()
@@ -152,7 +170,7 @@ def test_journal_of_another_plan_is_refused(tmp_path, plan_file):
         JournalError, match=r"made for plan 'open' with hash abab.*resume with the plan"
     ) as e:
         Journal.open_resume(j.run_dir, plan_hash="cd" * 32)
-    assert e.value.exit_code == 2
+    assert exit_status(e.value) == 2
     with pytest.raises(JournalError, match=r"made for robots"):
         Journal.open_resume(j.run_dir, plan_hash=HASH, robot_ids=("a", "b", "c"))
 

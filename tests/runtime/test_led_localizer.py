@@ -1,6 +1,8 @@
 """The IR-LED localizer on rendered frames of the lab rig: robots found and identified within
-their bounds, strays and unknown constellations refused, occluded robots, and the live
-`LedLocalizer` waiting for frames after `since_s`, skipping a stalled camera, timing out."""
+their bounds, strays and unknown constellations refused, occluded robots, each LED point's noise
+carried through the lens and onto its plane, a robot in an overlap averaging two cameras'
+calibration errors, and the live `LedLocalizer` waiting for frames after `since_s`, skipping a
+stalled camera, timing out."""
 
 from __future__ import annotations
 
@@ -15,12 +17,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from calibration.projection import backproject_to_plane
 from calibration.rig import LedPattern, load_rig
 from drivers.camera.frame import Frame
 from drivers.camera.source import CameraError, CameraTimeout
 from drivers.sim.ir_camera import IrCameraModel, IrCameraParams, StrayReflection, render_ir_image
 from plans.geometry import to_world
-from runtime.led_localizer import LedLocalizer, localize_frame_set
+from runtime.blobs import Blob
+from runtime.fix_bound import DEFAULT_BOUND
+from runtime.led_localizer import LedLocalizer, blob_rays, localize_frame_set, plane_points
 from runtime.localizer import Localizer
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -89,6 +94,40 @@ def test_a_robot_in_the_overlap_of_two_cameras_is_one_robot_seen_by_both():
     fix = localize_frame_set(RIG, frames).fixes["scout-2"]
     assert fix.cameras_used == ("cam-1", "cam-2") and fix.leds_used == 5  # fused, not doubled
     assert_fix_is_right(fix, pose)
+
+
+def test_each_point_carries_its_pixel_noise_through_the_lens_onto_its_plane():
+    """The covariance on the LED plane is sigma_px^2 J J^T, J the pixel -> plane Jacobian (by
+    finite differences here), also in the image corners where the lens compresses most."""
+    for cam in RIG.cameras:
+        cal = cam.calibration
+        px = np.array([[640.0, 512.0], [1100.0, 800.0], [1250.0, 1000.0], [30.0, 990.0]])
+        blobs = [Blob(x, y, 1.0, 1, False, sigma_xy_px=0.1) for x, y in px]
+        xy, cov = plane_points(cal, blobs, blob_rays(cal, blobs), 0.45, 0.0)
+        for p, point, c in zip(px, xy, cov):
+            q = backproject_to_plane(cal, np.array([p, p + (1e-3, 0.0), p + (0.0, 1e-3)]), 0.45)
+            jac = np.column_stack([q[1] - q[0], q[2] - q[0]]) / 1e-3
+            assert np.allclose(point, q[0], atol=1e-9)
+            assert np.allclose(c, 0.01 * jac @ jac.T, rtol=0, atol=1e-4 * np.abs(c).max())
+
+
+def test_a_robot_in_an_overlap_averages_the_calibration_errors_of_both_cameras():
+    declared = dataclasses.replace(
+        RIG,
+        cameras=tuple(
+            dataclasses.replace(
+                c, calibration=dataclasses.replace(c.calibration, floor={"rms_m": 0.001})
+            )
+            for c in RIG.cameras
+        ),
+    )
+    alone = localize_frame_set(declared, render_set({"scout-1": POSES["scout-1"]}))
+    both = localize_frame_set(declared, render_set({"scout-2": (4.3, 3.0, 0.8)}))
+    one_camera = DEFAULT_BOUND.cal_factor * 0.001
+    assert alone.fixes["scout-1"].cameras_used == ("cam-1",)
+    assert one_camera < alone.fixes["scout-1"].bound_m < 1.05 * one_camera
+    assert both.fixes["scout-2"].cameras_used == ("cam-1", "cam-2")
+    assert both.fixes["scout-2"].bound_m < 0.85 * one_camera
 
 
 def test_a_stray_reflection_inside_a_robot_disc_is_not_taken():

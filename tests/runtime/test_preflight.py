@@ -16,6 +16,7 @@ from drivers.scout.client import ScoutClient
 from drivers.sim.fleet import SimulatedFleet
 from plans.plan import load_plan
 from runtime import preflight as pf
+from runtime.cli import exit_status
 from runtime.config import default_fleet, fleet_from_dict
 from runtime.preflight import PreflightError, preflight, require_ready
 
@@ -99,7 +100,7 @@ def test_a_busy_robot_a_refused_address_and_a_missing_device_are_all_reported_at
     with pytest.raises(PreflightError) as err:
         require_ready(report)
     message = str(err.value)
-    assert err.value.exit_code == 2 and "\n" not in message
+    assert exit_status(err.value) == 2 and "\n" not in message
     assert message.startswith("test-fleet.yaml: not ready (3 problems): scout-1 (")
 
 

@@ -152,7 +152,7 @@ def test_review_reports_plan_steps_duration_states_fixes_and_final_errors(tmp_pa
     assert "fixes:     asked 2, accepted 1, rejected 1, none 0" in text
     assert "smallest slack margin -0.0022 m" in text
     assert (
-        "steps:     8/8 done" in text
+        "steps:     8 of 8 steps (1 approach, 7 push) done" in text
         and "rejected fixes: 1" in text
         and "object_final_error_m = 0.0312" in text
     )
@@ -164,6 +164,7 @@ def test_cli_json_is_machine_readable(tmp_path, capsys):
     assert main(["review", str(p), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["steps_done"] == 5 and out["steps"] == 8 and out["state"] == "underway"
+    assert out["step_kinds"] == {"approach": 1, "push": 7, "grasp": 0}
     assert out["fixes"]["asked"] == 2 and out["smallest_slack_margin_m"] == pytest.approx(0.0008)
     assert out["sim_final"] == {} and out["duration_s"] == pytest.approx(6.25)
     assert out["rejected_fixes"][0]["reason"].startswith("scout-2: fix rejected")
@@ -174,7 +175,8 @@ def test_cli_text_says_final_errors_are_missing_for_an_unfinished_run(tmp_path, 
     record_run(p, steps_done=2, final=False)
     assert main(["review", str(p)]) == 0
     out = capsys.readouterr().out
-    assert "steps:     2/8 done" in out and "final errors: not recorded" in out
+    assert "steps:     2 of 8 steps (1 approach, 7 push) done" in out
+    assert "final errors: not recorded" in out
 
 
 def test_a_run_folder_reviews_the_first_run_and_its_resume_together(tmp_path):
@@ -278,7 +280,7 @@ def test_open_without_a_display_says_why_and_still_reviews(tmp_path, capsys, mon
     monkeypatch.setattr(review, "open_viewer", started.append)
     assert main(["review", str(p), "--open"]) == 0
     captured = capsys.readouterr()
-    assert "steps:     1/8 done" in captured.out
+    assert "steps:     1 of 8 steps (1 approach, 7 push) done" in captured.out
     assert "cannot open the viewer: no display" in captured.err and started == []
     monkeypatch.setenv("DISPLAY", ":0")
     assert main(["review", str(p), "--open"]) == 0
@@ -367,10 +369,12 @@ def test_a_run_killed_right_after_it_started_is_reviewed_with_what_it_saved(
     assert rv.truncated and rv.steps_done == 0 and rv.state in (None, "queued", "underway")
     if moment == "recorder":  # the identity is written before the recorder returns
         assert rv.run_name == run_dir.name and rv.robots == IDS and rv.started_utc
-    if rv.plan_name is None:
+    # named from the recording, or (killed before it logged its plan) from the run's journal
+    assert rv.plan_name == "lab"
+    if rv.steps is None:
         assert rv.note and "killed" in rv.note
     else:
-        assert rv.plan_name == "lab" and rv.note is None
+        assert rv.note is None
     assert main(["review", str(run_dir)]) == 0
     out = capsys.readouterr().out
     assert "cut short" in out and (rv.note is None or rv.note in out)

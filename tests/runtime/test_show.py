@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from plans.geometry import to_world
-from plans.micad import DOUBLE_CONTACT, Micads
+from plans.micad import MicadMethod, Micads
 from plans.path import ObjectPath, rotation_radius_m
 from plans.plan import Plan, Step, save_plan
 from plans.scene import load_scene
 from runtime.cli import main
-from runtime.commands.show import MARGIN_PX, render_plan
+from runtime.commands.show import AUTO_SIZE_PX, BOTTOM_PX, LEFT_PX, TOP_PX, render_plan
 
 SCENES = Path(__file__).resolve().parents[2] / "plans" / "scenes"
 
@@ -30,7 +30,9 @@ def small_plan(n_push: int = 6) -> Plan:
         g = (v[i] + v[(i + 1) % 3]) / 2 + scene.robot_radius_m * out
         contacts.append(tuple(map(float, g)))
         centers.append(tuple(map(float, g + 0.08 * out)))
-    micads = Micads((0, 1, 2), 0.08, tuple(centers), tuple(contacts), (0.0, 0.0), DOUBLE_CONTACT)
+    micads = Micads(
+        (0, 1, 2), 0.08, tuple(centers), tuple(contacts), (0.0, 0.0), MicadMethod.DOUBLE_CONTACT
+    )
     p = ObjectPath.from_waypoints(
         [scene.start, (6.0, 4.6, 0.8), scene.goal], rotation_radius_m(scene)
     )
@@ -69,12 +71,14 @@ def test_show_writes_a_png_of_the_workspace_at_the_given_scale(plan_file, tmp_pa
         main(["show", str(plan_file), "--png", str(png), "--px-per-m", "50", "--every", "2"]) == 0
     )
     img = cv2.imread(str(png), cv2.IMREAD_COLOR)
-    # lab workspace: 14 m x 8 m
-    assert img.shape == (8 * 50 + 2 * MARGIN_PX + 1, 14 * 50 + 2 * MARGIN_PX + 1, 3)
+    canvas, _ = render_plan(small_plan(), every=2, px_per_m=50)
+    right = canvas.margins_px[2]  # as wide as the legend needs
+    # lab workspace: 14 m x 8 m, plus the margins of title, axes and legend
+    assert img.shape == (8 * 50 + TOP_PX + BOTTOM_PX + 1, 14 * 50 + LEFT_PX + right + 1, 3)
     assert "wrote" in capsys.readouterr().out
 
     def px(x, y):
-        return img[int(round(MARGIN_PX + (8 - y) * 50)), int(round(MARGIN_PX + x * 50))]
+        return img[int(round(TOP_PX + (8 - y) * 50)), int(round(LEFT_PX + x * 50))]
 
     assert tuple(px(12.5, 0.3)) == (170, 170, 170)  # inside the desk: obstacle grey
     assert tuple(px(2.5, 7.0)) == (255, 255, 255)  # empty floor stays white
@@ -85,7 +89,8 @@ def test_default_scale_makes_the_longest_side_the_auto_size(plan_file, tmp_path)
     png = tmp_path / "auto.png"
     assert main(["show", str(plan_file), "--png", str(png)]) == 0
     img = cv2.imread(str(png))
-    assert img.shape[1] == 1600 + 2 * MARGIN_PX + 1
+    canvas, _ = render_plan(small_plan())
+    assert img.shape[1] == AUTO_SIZE_PX + LEFT_PX + canvas.margins_px[2] + 1
 
 
 def test_every_k_controls_how_many_objects_are_drawn():

@@ -16,6 +16,7 @@ from drivers.camera.frames_folder import frame_sets, load_frame, read_frames_ind
 from drivers.camera.source import open_camera
 from runtime.blobs import detect_blobs
 from runtime.cli import main
+from runtime.commands.cameras import FRAME_BORDER_PX
 
 ROOT = Path(__file__).resolve().parents[3]
 RIG = ROOT / "plans" / "rigs" / "lab.yaml"
@@ -28,7 +29,9 @@ def test_preview_writes_a_marked_frame_per_camera_and_the_rig_map(tmp_path, caps
     text = capsys.readouterr().out
     for cam in ("cam-1", "cam-2", "cam-3"):
         img = cv2.imread(str(out / f"{cam}.png"))
-        assert img is not None and img.shape[1] == 1280 and img.shape[0] > 1024  # + the band
+        left, top, right, bottom = FRAME_BORDER_PX  # the frame inside a border with pixel axes
+        assert img is not None and img.shape[1] == 1280 + left + right
+        assert img.shape[0] > 1024 + top + bottom  # + the band
         assert f"{cam}: 1280x1024 uint8" in text
     # the three robots stand at the lab's starts, all under cam-1: 15 LEDs
     line = next(x for x in text.splitlines() if x.startswith("cam-1:"))
