@@ -16,7 +16,8 @@ Replays by friction: from each full run's pre-grasp truth (the object when the l
 ended), the final grasp alone through the real executive and simulated Scouts (a three-step plan
 at the plan's last pose: stand, stand, grasp; the object placed at the recorded pose) for each
 robot-object friction product: angle before and after the settle (the closing removes rotation
-only while sin(theta) > mu h / rho: drivers/sim/world.py).
+only while sin(theta) > mu h / rho: drivers/sim/world.py). The short plan does not rotate, so the
+settle is given the lag sign the whole plan predicts (runtime/grasp_settle.py, lag_sign).
 
 Medians and maxima over the seeds; progress goes to stderr, figures to stdout.
 """
@@ -40,6 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import runtime.executive as executive_module  # noqa: E402
+import runtime.grasp_settle as grasp_settle  # noqa: E402
 from drivers.sim.world import WorldParams  # noqa: E402
 from plans.plan import Plan, Step, load_plan, save_plan  # noqa: E402
 from runtime.final_error import object_final_error  # noqa: E402
@@ -230,6 +232,10 @@ def replay(plan: Plan, object_pose, friction: float, runs_dir: Path) -> Result:
         sim._call(place)
 
     Probe.on_started = started
+    # the short plan does not rotate: the settle gets the lag sign the whole plan predicts
+    prior = grasp_settle.lag_sign(plan)
+    real_lag = grasp_settle.lag_sign
+    grasp_settle.lag_sign = lambda _plan: prior
     try:
         return run_probed(
             short.source,
@@ -241,6 +247,7 @@ def replay(plan: Plan, object_pose, friction: float, runs_dir: Path) -> Result:
         )
     finally:
         Probe.on_started = real_started
+        grasp_settle.lag_sign = real_lag
 
 
 def _deg(e: dict | None) -> float:
@@ -258,8 +265,8 @@ def _stats(values: list[float]) -> str:
     return f"median {statistics.median(v):5.2f} max {max(v):5.2f}"
 
 
-def print_runs(name: str, results: list[Result]) -> None:
-    print(f"\n{name} plan, closed loop, --speed max ({len(results)} seeds): object error")
+def print_runs(name: str, results: list[Result], speed: str = "max") -> None:
+    print(f"\n{name} plan, closed loop, --speed {speed} ({len(results)} seeds): object error")
     for r in results:
         if r.after is None:
             print(f"  {r.label}: {r.state} ({r.ended})")
@@ -330,8 +337,7 @@ def main() -> None:
             r = run_probed(
                 EXAMPLES / "lab.yaml", seed=0, speed=1.0, runs_dir=runs_dir, label="seed 0"
             )
-            print("\nlab plan at --speed 1 (real time):")
-            print_runs("lab (real time)", [r])
+            print_runs("lab", [r], speed="1 (real time)")
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from runtime.config import default_fleet  # noqa: E402
+from runtime.final_error import format_object_error  # noqa: E402
 from runtime.session import execute_plan  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
@@ -56,6 +57,14 @@ class Capture:
         self.executive, self.sim = executive, sim
 
 
+def _object_error(summary: dict) -> tuple[float, float]:
+    """(m, rad) of the object against the goal (completed) or the last completed step's pose
+    (runtime/final_error.py); NaN for a run that did nothing."""
+    e = summary.get("sim") or {}
+    kind = "object_final_error" if e.get("against") == "goal" else "object_error"
+    return e.get(f"{kind}_m", math.nan), e.get(f"{kind}_rad", math.nan)
+
+
 def timed_run(plan: Path, runs: Path, *, speed=None, fleet=None, seed=0):
     cap = Capture()
     outcome = execute_plan(plan, speed=speed, seed=seed, runs_dir=runs, fleet=fleet, on_started=cap)
@@ -71,13 +80,7 @@ def overhead_and_speedup(tmp: Path, runs_n: int) -> None:
         r = outcome.result
         overheads.extend(r.step_overhead_s)
         speedups.append(sim_s / r.session_s)
-        errors.append(
-            (
-                outcome.summary["sim"]["object_final_error_m"],
-                outcome.summary["sim"]["object_final_error_rad"],
-                r.state,
-            )
-        )
+        errors.append((*_object_error(outcome.summary), r.state))
     print(f"open plan ({len(errors)} runs, seeds 0..{runs_n - 1}), --speed max:")
     print(
         f"  executive overhead per step: median {1000 * median(overheads):.1f} ms, p90 {1000 * p90(overheads):.1f} ms "
@@ -109,9 +112,8 @@ def lab(tmp: Path, runs_n: int) -> None:
             speedups.append(sim_s / r.session_s)
             rows.append(
                 f"{r.state} at {r.steps_done}/{r.steps} steps, {sim_s:.0f} s simulated in {r.session_s:.1f} s, "
-                f"max disc {r.max_disc_radius_m:.3f} m, object error "
-                f"{outcome.summary['sim']['object_final_error_m']:.3f} m / "
-                f"{outcome.summary['sim']['object_final_error_rad']:.3f} rad"
+                f"max disc {r.max_disc_radius_m:.3f} m; "
+                f"{format_object_error(outcome.summary.get('sim')) or 'no object error'}"
             )
         print(f"lab plan, --speed max, {name}: speed-up median x{median(speedups):.1f}")
         for row in rows:

@@ -5,10 +5,11 @@ frame and returns one `Blob` per LED with a background-subtracted, intensity-wei
 centroid (pixel coordinates, OpenCV convention: the centre of pixel (0, 0) is (0.0, 0.0)).
 
 Speed matters (three 1280x1024 frames in a few ms), so the only full-image work is one pass
-taking each row's maximum; only the rows holding a bright pixel are thresholded, and the bright
-pixels (a few hundred) are grouped into spots by binning them into small cells. The background
-and noise level come from a sparse sample of the image, and all per-blob arithmetic runs in
-small windows, batched with numpy.
+taking each row's maximum (on the image's own 8- or 16-bit counts, never converted); only the
+rows holding a bright pixel are thresholded, and the bright pixels (a few hundred) are grouped
+into spots by binning them into small cells. The background and noise level come from a sparse
+sample of the image, and all per-blob arithmetic runs in small float windows, batched with
+numpy over all the images of a frame set (`detect_blobs_in`: numpy's cost is per call).
 
 Per blob:
 - the local background is the median of its window's border, subtracted before any moment;
@@ -23,7 +24,10 @@ Per blob:
   deblending with Gaussian models, or rejected when they cannot be;
 - size and shape checks reject what an LED cannot look like: area, elongation, PSF width and the
   peak-to-flux ratio (a Gaussian-like spot has flux ~= 2 pi sigma^2 peak; a reflection off a
-  surface is flatter or larger).
+  surface is flatter or larger);
+- the centroid's noise (`sigma_xy_px`) is propagated from the image noise (background and read
+  noise, measured from neighbouring-pixel differences) and the spot's own shot noise (the
+  sensor's `shot_var_8bit`): a bright LED's centroid is mostly limited by its own photons.
 """
 
 from __future__ import annotations
@@ -84,10 +88,13 @@ class Blob:
 class BlobParams:
     """Thresholds of the blob detector (pixels, image counts)."""
 
-    #: detection threshold: background + this many noise sigmas
-    snr_threshold: float = 7.0
-    #: least threshold above the background, in counts of an 8-bit image (x256 for 16-bit)
-    min_contrast_8bit: float = 6.0
+    #: detection threshold: background + this many noise sigmas (the image's rms noise: at the
+    #: darker corners, where the dimmest LEDs are, the noise is ~10 % lower, so ~7 sigmas there)
+    snr_threshold: float = 6.5
+    #: least threshold above the background, in counts of an 8-bit image (x256 for 16-bit):
+    #: an MJPEG frame's ringing around a bright LED reaches 6-13 counts (quality 90), and a lower
+    #: threshold joins it and the LEDs into crowds
+    min_contrast_8bit: float = 10.0
     min_area_px: int = 1
     max_area_px: int = 900
     #: PSF width (second-moment sigma, px) an LED spot can have
@@ -113,21 +120,21 @@ DEFAULT_PARAMS = BlobParams()
 def background_level(image: np.ndarray) -> tuple[float, float]:
     """(background, noise sigma) of an image in counts, from a sparse sample of its rows.
 
-    The background is the sample's median. The noise comes from differences of neighbouring
-    pixels (a smooth falloff of the background across the image does not count as noise), as
-    their rms once the few bright ones (LEDs, reflections: beyond 5 robust sigmas) are left
-    out: an rms, not a MAD, because a MAD of the integer counts of an 8-bit image is 1 or 2,
-    never in between. Floored at half a count (a noiseless image)."""
+    The background is the sample's median. The noise comes from the differences of samples
+    `_SAMPLE_COLS` apart along a row: a smooth falloff of the background across the image does
+    not count as noise, and neither does JPEG's smoothing of neighbouring pixels hide it (the
+    differences of adjacent pixels of an MJPEG frame see a third less). It is their rms once
+    the few bright ones (LEDs, reflections: beyond 5 robust sigmas) are left out: an rms, not a
+    MAD, because a MAD of the integer counts of an 8-bit image is 1 or 2, never in between.
+    Floored at half a count (a noiseless image)."""
     # a few whole rows, sampled along them: few cache lines for many pixels
-    rows = image[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS]
-    right = rows[:, 1::_SAMPLE_COLS]
-    left = rows[:, 0 : right.shape[1] * _SAMPLE_COLS : _SAMPLE_COLS]
-    sample = left.ravel()
-    half = len(sample) // 2
-    bg = float(np.partition(sample, half)[half])
-    d = (right.astype(np.int32) - left).ravel()
+    sample = image[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS]
+    flat = sample.ravel()
+    half = len(flat) // 2
+    bg = float(np.partition(flat, half)[half])
+    d = np.diff(sample.astype(np.int32), axis=1).ravel()
     ad = np.abs(d)
-    mad = float(np.partition(ad, half)[half])
+    mad = float(np.partition(ad, len(ad) // 2)[len(ad) // 2])
     kept = d[ad <= 5.0 * 1.4826 * max(mad, 1.0)].astype(np.float64)
     noise = math.sqrt(float(kept @ kept) / (2 * len(kept))) if len(kept) else 0.0
     return bg, max(noise, 0.5)

@@ -19,11 +19,13 @@ of (J^T W J)^-1 J^T W, J the pose Jacobian). The position error is the sum of tw
    the true camera sees it by d_c, which no residual shows (over a robot's 0.3 m footprint d_c
    is one vector: all its LEDs move together). The file states its size, floor.rms_m = rho_c
    (the rms of |d_c| over the image); d_c is modelled as a 2-D circular Gaussian of that rms
-   (covariance rho_c^2 / 2 I), independent between cameras. A fused point i moves by S_ic d_c
-   (S_ic = cov_i info_ic: camera c's share of it, sum_c S_ic = I), so e_c = sum_c A_c d_c with
-   A_c = sum_i G_i S_ic and cov(e_c) = sum_c A_c A_c^T rho_c^2 / 2. Its radius r_c: seen by one
-   camera A = I and r_c = sqrt(ln(1 / (1 - q))) rho = 2.146 rho at q = 99 % (`cal_factor`); a
-   robot seen by two cameras averages their independent errors (down to rho / sqrt(2)).
+   (covariance rho_c^2 / 2 I), independent between cameras, larger by k_c(u) towards the image
+   corners (k = 1 inside; runtime/led_localizer.py `calibration_scale`). A fused point i moves
+   by S_ic d_c (S_ic = cov_i info_ic k_c(u_i): camera c's share of it), so e_c = sum_c A_c d_c
+   with A_c = sum_i G_i S_ic and cov(e_c) = sum_c A_c A_c^T rho_c^2 / 2. Its radius r_c: seen
+   by one camera inside its corners A = I and r_c = sqrt(ln(1 / (1 - q))) rho = 2.146 rho at
+   q = 99 % (`cal_factor`); a robot seen by two cameras averages their independent errors
+   (down to rho / sqrt(2)).
 
 The bound is sqrt(r_n^2 + r_c^2) + `floor_m` (what neither part sees: LED height, robot tilt).
 For independent 2-D Gaussian errors the root sum of squares of the exact `quantile` radii is
@@ -35,13 +37,14 @@ quantile against the eigenvalue ratio (Patnaik's moment match is up to 2 % low i
 line and a circle).
 
 Against the simulator (drivers/sim/ir_camera.py: the true pose refit by solvePnP to perturbed
-intrinsics, plus 0.2 mm / 0.004 deg of pose error; benchmarks/localize.py), per fix |e_c| / rho
-has its 99th percentile at 1.86 for one camera (the model: 2.146) and the noise part's
-|e_n|^2 / its variance matches chi^2(2) (mean 1.95, 99th percentile 9.0 for 9.2). The error is
-not circular over an image: it is mostly a per-camera offset (the refit moves the camera's
-centre; the LED plane, 0.45 m above the floor it was fitted to, sees that), about 0.9 rho
-everywhere except the image corners outside the refit's points, where it reaches 2-4 rho; most
-fixes that exceed their bound lie there.
+intrinsics, plus 0.2 mm / 0.004 deg of pose error; 30 seeds x 100 frame sets of
+benchmarks/localize.py): the noise part's |e_n|^2 over its variance follows chi^2(2) (mean 1.95,
+99th percentile 9.0 for 9.2); the calibration error is mostly a per-camera offset (the refit
+moves the camera's centre, which the LED plane 0.45 m above the floor sees), 0.84-0.97 rho rms
+inside image radius 1, but 1.2-3.3 rho in the corners (radius 1.05-1.3); one-camera fixes have
+|e_c| / rho at 1.86 (99th percentile, the model: 2.146). Without the corner scale 13 of 14 fixes
+beyond their bound were in the corners (99.77 % honest, seeds down to 98.9 %); with it 100.00 %
+(8-bit) and 99.98 % (16-bit), median bound / median error 2.6.
 """
 
 from __future__ import annotations

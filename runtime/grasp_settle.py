@@ -48,7 +48,9 @@ fit asks the localizer (closed loop) for a fix, judged and followed as the gate 
 (`judge_fix`, `Belief.fixed`, odometry redefined); a push that still does not fit is
 shortened, down to `MIN_PRESS_M`. A stage that cannot be certified is not driven: the settle
 ends there with an event (the grasp is closed already; it is never paused for this). After
-every stage each belief moves by what its robot reported (`Belief.moved`).
+every stage each belief moves by what its robot reported (`Belief.moved`); in closed loop every
+robot is fixed once more when the settle has moved anything (a robot dragged along its edge is
+invisible to its odometry: a fix finds it, or, outside its disc, is refused and says so).
 
 The executive never reads the simulator's truth: everything here comes from the robots' states.
 """
@@ -376,9 +378,18 @@ class GraspSettle:
         self.geom = grasp_geometry(plan)
         self.step = len(plan.steps) - 1
         self.report = SettleReport()
+        self.driven = False  # whether any robot moved
 
     async def run(self) -> list[Belief]:
-        """Settle the grasp; returns the beliefs after it (moved by every stage driven)."""
+        """Settle the grasp; returns the beliefs after it (moved by every stage driven and, in
+        closed loop, at accepted fixes asked once it has ended: a robot the settle dragged along
+        its edge, which its odometry cannot see, is found again)."""
+        await self._settle()
+        if self.driven and not self.gate.open_loop:
+            await asyncio.gather(*(self._fix(i) for i in range(len(self.links))))
+        return self.beliefs
+
+    async def _settle(self) -> list[Belief]:
         geom = self.geom
         if not await self._align() or not await self._press():
             return self._end(self.report.ended)
@@ -451,25 +462,26 @@ class GraspSettle:
         stalls on the object is left there) turns in place to face it, one robot at a time and
         pushing nothing: a robot turning alone against an object the others hold neither moves
         it nor itself. False when a turn cannot be certified."""
+        turns = {}
         for i, link in enumerate(self.links):
             inward = -self.geom.normals[i]
             turn = math.remainder(math.atan2(inward[1], inward[0]) - link.pose[2], 2 * math.pi)
-            if abs(turn) <= ALIGN_RAD:
-                continue
-            b = self.beliefs[i]
-            check = check_press(
-                self.geom,
-                i,
-                b,
-                turn,
-                0.0,
-                model=self.gate.models[i],
-                slack_at=self._slack_at(i),
-                hard_cap_m=self.gate.hard_cap_m,
-            )
-            if not check.ok:
-                self.report.ended = f"aligning {link.id} cannot be certified ({check.reason})"
-                return False
+            if abs(turn) > ALIGN_RAD:
+                turns[i] = turn
+        asks = 0 if self.gate.open_loop else self.gate.fix_attempts
+        for attempt in range(asks + 1):
+            checks = [self._check(i, turn, 0.0) for i, turn in turns.items()]
+            refused = [c for c in checks if not c.ok]
+            if not refused or attempt == asks:
+                break
+            await asyncio.gather(*(self._fix(c.robot) for c in refused))
+        if refused:
+            why = "; ".join(f"{self.links[c.robot].id}: {c.reason}" for c in refused)
+            self.report.ended = f"turning to face the edges cannot be certified ({why}): not driven"
+            return False
+        for i, turn in turns.items():
+            self.driven = True
+            link, b = self.links[i], self.beliefs[i]
             m0, t0 = link.moved_m, link.turned_rad
             short = await link.press_turn(
                 turn,
@@ -559,6 +571,7 @@ class GraspSettle:
                 arc_slack_m=c.arc_slack_m,
             )
         before = [(link.moved_m, link.turned_rad) for link in self.links]
+        self.driven = True
         together = asyncio.Barrier(len(self.links))
         shorts = await _at_once(
             [
@@ -585,24 +598,27 @@ class GraspSettle:
             )
         return True
 
+    def _check(self, i: int, turn_rad: float, press_m: float) -> PressCheck:
+        return check_press(
+            self.geom,
+            i,
+            self.beliefs[i],
+            turn_rad,
+            press_m,
+            model=self.gate.models[i],
+            slack_at=self._slack_at(i),
+            hard_cap_m=self.gate.hard_cap_m,
+        )
+
     def _certify(self, turns) -> tuple[list[_Motion], list[PressCheck]]:
         """Every robot's part of a stage turning by `turns` and its check; a push that cannot
         be certified is shortened, down to `MIN_PRESS_M`."""
         motions = self._motions(turns)
         checks = []
-        for i, (b, m) in enumerate(zip(self.beliefs, motions)):
+        for i, m in enumerate(motions):
             press = m.press_m
             while True:
-                check = check_press(
-                    self.geom,
-                    i,
-                    b,
-                    m.turn_rad,
-                    press,
-                    model=self.gate.models[i],
-                    slack_at=self._slack_at(i),
-                    hard_cap_m=self.gate.hard_cap_m,
-                )
+                check = self._check(i, m.turn_rad, press)
                 if check.ok or press - PRESS_STEP_M < MIN_PRESS_M - 1e-12:
                     break
                 press -= PRESS_STEP_M
@@ -622,9 +638,10 @@ class GraspSettle:
         except TimeoutError:
             answer = None
         if answer is None:
-            ok, why = False, "no fix"
+            ok, why, level = False, "no fix", "INFO"
         else:
             ok, why = judge_fix(belief, answer, since)
+            level = "INFO" if ok else "WARN"  # seen outside its disc: the disc did not hold
         if ok:
             self.beliefs[i] = belief.fixed(
                 answer, rounding_m=POSE_ROUNDING_M, rounding_rad=HEADING_ROUNDING_RAD
@@ -634,6 +651,7 @@ class GraspSettle:
         self.log_event(
             f"{link.id}: settle fix {'accepted' if ok else 'not accepted'}: {why}"
             + (f"; radius now {1000 * self.beliefs[i].radius_m:.2f} mm" if ok else ""),
+            level=level,
             kind="settle-fix",
             robot_id=link.id,
             step=self.step,

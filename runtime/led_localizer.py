@@ -4,12 +4,14 @@ Per frame set (one frame per camera, taken at about the same time):
 
 1. blobs in each image (`runtime.blobs`: sub-pixel centroids, shape checks);
 2. each blob undistorted and back-projected onto each LED plane the rig's patterns use (the
-   robots' `height_m`), with its noise in metres (the blob's centroid noise times the metres
-   per pixel at that point);
+   robots' `height_m`), with its noise covariance in m^2 (the blob's centroid noise through the
+   Jacobian of the pixel -> plane map there: lens distortion and obliquity) and its camera's
+   calibration scale there (the calibration error grows towards the image corners);
 3. the cameras fused: points of different cameras closer than `merge_m` on a plane are one LED
-   (an overlap), merged with inverse-variance weights;
+   (an overlap), merged with information (inverse-covariance) weights;
 4. robots identified and their poses fitted (`runtime.led_matching`), each with a bound
-   (`runtime.fix_bound`) whose noise scale is pooled over the robots of the frame set.
+   (`runtime.fix_bound`: the fit's noise, its noise scale pooled over the robots of the frame
+   set, and each contributing camera's calibration error, root sum of squares).
 
 `localize_frame_set(rig, frames)` does that, pure (for replay, `micad localize`, tests);
 `LedLocalizer` runs it on live cameras behind `runtime.localizer.Localizer`:
@@ -37,7 +39,13 @@ from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
 from runtime.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
-from runtime.fix_bound import DEFAULT_BOUND, BoundParams, fix_bound_m, pooled_scale
+from runtime.fix_bound import (
+    DEFAULT_BOUND,
+    BoundParams,
+    fix_bound_m,
+    gaussian_radius_m,
+    pooled_scale,
+)
 from runtime.led_matching import DEFAULT_MATCH, MatchParams, identify
 from runtime.localizer import Fix
 
@@ -53,7 +61,8 @@ class LocalizerParams:
     bound: BoundParams = DEFAULT_BOUND
     #: points of two cameras closer than this on an LED plane are one LED
     merge_m: float = 0.015
-    #: centroid error floor (px) added in quadrature to each blob's own noise estimate
+    #: centroid error floor (px) added in quadrature to each blob's own noise estimate (the
+    #: windowed centroid's pixel-phase bias: <= 0.005 px on the simulated 0.9 px PSF)
     floor_px: float = 0.005
     #: the calibration error assumed (rms, m on the LED plane) for a camera file that records
     #: none (no `floor.rms_m`): the issue's target for the floor calibration
@@ -191,63 +200,76 @@ def _geometry(cal: CameraCalibration) -> _CameraGeometry:
 _UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-14)
 
 
-def blob_rays(cal: CameraCalibration, blobs: list[Blob]) -> tuple[np.ndarray, np.ndarray]:
-    """World directions (n, 3) of the rays through the blobs' centroids, and (n, 2, 2) the
-    derivative of their ideal normalized image coordinates by the pixel (the inverse of the
-    lens distortion's Jacobian, through the camera matrix)."""
+@dataclass(frozen=True)
+class CameraBlobs:
+    """One camera's blobs as the plane projection needs them (one row per blob): the world
+    directions of the rays through the centroids (n, 3), d (ideal normalized image coordinates)
+    / d pixel (n, 2, 2: the inverse of the lens distortion's Jacobian, through the camera
+    matrix), the centroid variance (n,: px^2 per axis, the floor added) and the calibration
+    scale there (n,: the calibration error's rms over the file's floor.rms_m)."""
+
+    rays: np.ndarray
+    d_norm_d_px: np.ndarray
+    var_px: np.ndarray
+    cal_scale: np.ndarray
+
+
+def camera_blobs(
+    cal: CameraCalibration, blobs: list[Blob], params: LocalizerParams = DEFAULT_LOCALIZER
+) -> CameraBlobs:
+    """`CameraBlobs` of one camera's blobs (computed once per frame, used for every plane)."""
     g = _geometry(cal)
-    px = np.array([[b.x_px, b.y_px] for b in blobs], dtype=np.float64).reshape(-1, 1, 2)
-    xy = cv2.undistortPoints(px, g.k, g.dist, criteria=_UNDISTORT).reshape(-1, 2)
+    rows = np.array([(b.x_px, b.y_px, b.sigma_xy_px) for b in blobs], dtype=np.float64)
+    px = rows[:, :2]
+    xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)
+    x, y = xy[:, 0, 0], xy[:, 0, 1]
     k1, k2, p1, p2, k3 = g.dist
-    x, y = xy[:, 0], xy[:, 1]
     r2 = x * x + y * y
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
-    dist_jac = np.empty((len(xy), 2, 2))  # d distorted / d ideal (normalized)
+    dist_jac = np.empty((len(x), 2, 2))  # d distorted / d ideal (normalized)
     dist_jac[:, 0, 0] = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
     dist_jac[:, 0, 1] = dist_jac[:, 1, 0] = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
     dist_jac[:, 1, 1] = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
-    d_norm_d_px = _inv2(dist_jac) @ g.k_inv
-    return np.column_stack([xy, np.ones(len(xy))]) @ g.rotation, d_norm_d_px  # rows: R^T d
+    rays = np.column_stack([x, y, np.ones(len(x))]) @ g.rotation  # rows: R^T d
+    return CameraBlobs(
+        rays=rays,
+        d_norm_d_px=_inv2(dist_jac) @ g.k_inv,
+        var_px=rows[:, 2] ** 2 + params.floor_px**2,
+        cal_scale=calibration_scale(cal, px, params),
+    )
 
 
 def plane_points(
-    cal: CameraCalibration,
-    blobs: list[Blob],
-    rays: tuple[np.ndarray, np.ndarray],
-    height_m: float,
-    floor_px: float,
+    cal: CameraCalibration, seen: CameraBlobs, height_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Blob centroids on the plane z = height_m (n, 2; NaN where a ray misses it) and their
-    noise covariance (n, 2, 2) in m^2: the centroid noise (px, per axis; `floor_px` added in
-    quadrature) through the Jacobian of the pixel -> plane map at each blob (lens distortion
-    and the obliquity of the line of sight included). `rays` as `blob_rays` gives them."""
+    noise covariance (n, 2, 2) in m^2: the centroid noise through the Jacobian of the pixel ->
+    plane map at each blob (lens distortion and the obliquity of the line of sight included)."""
     g = _geometry(cal)
     c = g.centre_m
-    dirs, d_norm_d_px = rays
+    dirs = seen.rays
     rz = dirs[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         s = (height_m - c[2]) / rz
         s = np.where(s > 0, s, np.nan)
         xy = c[:2] + s[:, None] * dirs[:, :2]
         # d plane point / d ideal normalized (x, y): the ray R^T (x, y, 1) moves by R^T e_k
-        d_plane = np.empty((len(dirs), 2, 2))
-        for k in range(2):
-            e = g.rotation[k]
-            d_plane[:, :, k] = s[:, None] * (e[None, :2] - (e[2] / rz)[:, None] * dirs[:, :2])
-    jac = d_plane @ d_norm_d_px
-    var_px = np.array([b.sigma_xy_px for b in blobs]) ** 2 + floor_px**2
-    return xy, var_px[:, None, None] * (jac @ jac.transpose(0, 2, 1))
+        e = g.rotation[:2]  # rows e_x, e_y
+        d_plane = s[:, None, None] * (
+            e[None, :, :2] - (e[None, :, 2] / rz[:, None])[:, :, None] * dirs[:, None, :2]
+        ).transpose(0, 2, 1)
+    jac = d_plane @ seen.d_norm_d_px
+    return xy, seen.var_px[:, None, None] * (jac @ jac.transpose(0, 2, 1))
 
 
-def calibration_scale(cal: CameraCalibration, blobs: list[Blob], params: LocalizerParams):
-    """(n,) the calibration error's rms at each blob over the file's floor.rms_m: 1 inside
+def calibration_scale(cal: CameraCalibration, px: np.ndarray, params: LocalizerParams):
+    """(n,) the calibration error's rms at pixels (n, 2) over the file's floor.rms_m: 1 inside
     image radius `cal_corner_start`, growing by `cal_corner_slope` per half image width beyond.
     Not divided by its own rms over the image (1.1 for the lab cameras): the centre keeps the
     file's whole-image rms, which the corners' excess already raised (renormalised, the bound
     is 8 % smaller and some seeds' honesty falls to 99.0 %)."""
     k = _geometry(cal).k
-    px = np.array([[b.x_px, b.y_px] for b in blobs], dtype=np.float64).reshape(-1, 2)
     r = np.hypot(px[:, 0] - k[0, 2], px[:, 1] - k[1, 2]) / (0.5 * cal.image_size[0])
     return 1.0 + params.cal_corner_slope * np.maximum(r - params.cal_corner_start, 0.0)
 
@@ -260,45 +282,47 @@ def fuse_cameras(
     at most one point per camera in each LED, information-weighted mean)."""
     per_camera = list(per_camera)
     cameras = tuple(c[0] for c in per_camera)
-    m = len(cameras)
-    info = np.zeros((0, m, 2, 2))
-    scale = np.zeros((0, m))
-    eta = np.zeros((0, 2))  # sum over cameras of info_c xy_c
-    xy_all = np.zeros((0, 2))
-    sources: list[list[tuple[str, int]]] = []
-    for k, (camera, xy, cov, cal_scale) in enumerate(per_camera):
-        ok = np.flatnonzero(np.all(np.isfinite(xy), axis=1) & np.all(np.isfinite(cov), (1, 2)))
+    fused_xy = np.zeros((0, 2))  # per fused point, so far
+    fused_info = np.zeros((0, 2, 2))
+    fused_eta = np.zeros((0, 2))  # sum of info_c xy_c
+    members: list[list[tuple[int, int, int]]] = []  # per fused point: (camera, blob, row)
+    rows = []  # per camera: (valid blob indices, info, scale)
+    for k, (_, xy, cov, scale) in enumerate(per_camera):
+        ok = np.flatnonzero(np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2)))
+        inf = _inv2(cov[ok])
+        rows.append((ok, inf, scale[ok]))
         if len(ok) == 0:
             continue
-        inf_k = _inv2(cov[ok])
-        eta_k = np.einsum("nij,nj->ni", inf_k, xy[ok])
+        pts = xy[ok]
+        eta = np.einsum("nij,nj->ni", inf, pts)
         new = np.ones(len(ok), dtype=bool)
-        if len(xy_all):
-            d = np.linalg.norm(xy[ok][:, None, :] - xy_all[None, :, :], axis=2)
+        if len(fused_xy):
+            d = np.linalg.norm(pts[:, None, :] - fused_xy[None, :, :], axis=2)
             pairs = np.argwhere(d < merge_m)
-            order = np.argsort(d[pairs[:, 0], pairs[:, 1]])
-            used_old: set[int] = set()
-            for j in order:
+            taken: set[int] = set()
+            for j in np.argsort(d[pairs[:, 0], pairs[:, 1]]):
                 a, b = (int(v) for v in pairs[j])
-                if not new[a] or b in used_old or info[b, k, 0, 0] != 0:
+                if not new[a] or b in taken or any(c == k for c, _, _ in members[b]):
                     continue
                 new[a] = False
-                used_old.add(b)
-                info[b, k] = inf_k[a]
-                scale[b, k] = cal_scale[ok[a]]
-                eta[b] += eta_k[a]
-                sources[b].append((camera, int(ok[a])))
-        add = np.zeros((int(new.sum()), m, 2, 2))
-        add[:, k] = inf_k[new]
-        info = np.concatenate([info, add])
-        add_scale = np.zeros((len(add), m))
-        add_scale[:, k] = cal_scale[ok[new]]
-        scale = np.concatenate([scale, add_scale])
-        eta = np.concatenate([eta, eta_k[new]])
-        sources += [[(camera, int(i))] for i in ok[new]]
-        xy_all = np.einsum("nij,nj->ni", _inv2(info.sum(axis=1)), eta)
-    cov = _inv2(info.sum(axis=1)) if len(info) else np.zeros((0, 2, 2))
-    return _Points(cameras, xy_all, cov, info, scale, sources)
+                taken.add(b)
+                fused_info[b] += inf[a]
+                fused_eta[b] += eta[a]
+                fused_xy[b] = np.linalg.solve(fused_info[b], fused_eta[b])
+                members[b].append((k, int(ok[a]), a))
+        fused_xy = np.concatenate([fused_xy, pts[new]])
+        fused_info = np.concatenate([fused_info, inf[new]])
+        fused_eta = np.concatenate([fused_eta, eta[new]])
+        members += [[(k, int(ok[a]), a)] for a in np.flatnonzero(new)]
+    n, m = len(members), len(cameras)
+    info = np.zeros((n, m, 2, 2))
+    cal_scale = np.zeros((n, m))
+    for i, mem in enumerate(members):
+        for k, _, a in mem:
+            info[i, k] = rows[k][1][a]
+            cal_scale[i, k] = rows[k][2][a]
+    sources = [[(cameras[k], b) for k, b, _ in mem] for mem in members]
+    return _Points(cameras, fused_xy, _inv2(fused_info), info, cal_scale, sources)
 
 
 def localize_frame_set(
@@ -311,19 +335,14 @@ def localize_frame_set(
     cams = {cid: rig.camera(cid).calibration for cid in frames}
     found_blobs = detect_blobs_in([f.image for f in frames.values()], params.blobs)
     blobs = dict(zip(frames, found_blobs))
-    rays = {cid: blob_rays(cams[cid], b) for cid, b in blobs.items() if b}
-    cal_scale = {cid: calibration_scale(cams[cid], b, params) for cid, b in blobs.items() if b}
+    seen = {cid: camera_blobs(cams[cid], b, params) for cid, b in blobs.items() if b}
     heights = sorted({p.height_m for p in rig.patterns})
     found = []  # (plane points, match)
     refused: list[str] = []
     for h in heights:
         patterns = {p.robot_id: p.leds_m for p in rig.patterns if p.height_m == h}
         per_camera = [
-            (
-                cid,
-                *plane_points(cams[cid], blobs[cid], rays[cid], h, params.floor_px),
-                cal_scale[cid],
-            )
+            (cid, *plane_points(cams[cid], seen[cid], h), seen[cid].cal_scale)
             for cid in frames
             if blobs[cid]
         ]
@@ -427,6 +446,7 @@ class LedLocalizer:
     ) -> None:
         if not fix_timeout_s > 0:
             raise ValueError(f"fix_timeout_s {fix_timeout_s}: expected a positive time (s)")
+        gaussian_radius_m(np.eye(2), params.bound.quantile)  # tabulated now, not at the 1st fix
         self.rig = rig
         self.clock = clock
         self.fix_timeout_s = float(fix_timeout_s)

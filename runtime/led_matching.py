@@ -102,11 +102,14 @@ def rigid_fit(
     dc = w @ dst
     a = src - sc
     b = dst - dc
-    sxx = np.sum(w * (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
-    sxy = np.sum(w * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+    # sum w (a . b) and sum w (a x b), with one product each
+    prod = a[:, :, None] * b[:, None, :]  # a_i b_j
+    sxx, sxy = w @ (prod[:, 0, 0] + prod[:, 1, 1]), w @ (prod[:, 0, 1] - prod[:, 1, 0])
     theta = math.atan2(sxy, sxx)
-    t = dc - rotation(theta) @ sc
-    res = np.linalg.norm(transform(src, t[0], t[1], theta) - dst, axis=1)
+    c, s = math.cos(theta), math.sin(theta)
+    t = dc - np.array([c * sc[0] - s * sc[1], s * sc[0] + c * sc[1]])
+    # the residual of point i: R a_i - b_i (the centroids map onto each other)
+    res = np.hypot(c * a[:, 0] - s * a[:, 1] - b[:, 0], s * a[:, 0] + c * a[:, 1] - b[:, 1])
     return theta, t, res
 
 

@@ -9,6 +9,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -154,3 +155,14 @@ def test_a_frame_set_gives_the_blobs_each_of_its_images_gives_alone():
     together = detect_blobs_in(images, keep_rejected=True)
     assert together == [detect_blobs(i, keep_rejected=True) for i in images]
     assert len(together[0]) >= len(true_pixels(POSES)) and together[1] == []
+
+
+def test_an_mjpeg_frame_shows_every_led_and_its_noise_is_not_hidden_by_the_smoothing():
+    img = render(IrCameraParams(bit_depth=8, stray_reflections=0))
+    ok, data = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])  # as `micad sim` serves
+    jpeg = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
+    _, raw_noise = background_level(img)
+    _, jpeg_noise = background_level(jpeg)
+    assert jpeg_noise > 0.7 * raw_noise  # adjacent-pixel differences see a third less
+    err, _ = nearest(detect_blobs(jpeg), true_pixels(POSES))
+    assert len(err) == len(true_pixels(POSES)) and err.max() < 0.3

@@ -119,6 +119,7 @@ def test_short_simulated_run_completes_and_the_robots_end_at_the_last_targets(co
         "state",
         "steps_done",
         "steps",
+        "step_kinds",
         "duration_s",
         "run_dir",
         "rrd",

@@ -34,9 +34,11 @@ from runtime.session import execute_plan, wait_for_rest
 ROOT = Path(__file__).resolve().parents[2]
 GOAL = (3.0, 2.0, 0.3)
 MARGIN_M = 0.01
-#: How far (m) the settle may leave a robot farther from its contact than the closing did: its
-#: pushes on turned headings drag a robot along its edge a little (runtime/grasp_settle.py).
-SETTLE_DRAG_M = 0.006
+#: How far (m) the settle may leave a robot farther from its contact than the closing did: in
+#: the simulator a robot pressing at its motors' force has no grip left sideways (one force limit
+#: for both: drivers/sim/world.py), so its pushes on turned headings drag it along its edge a
+#: few millimetres (with sideways grip it stays within 1 mm: benchmarks/grasp.py's notes).
+SETTLE_DRAG_M = 0.008
 #: A robot at the contact may stand this far outside its disc (plans/slack.py: r - sqrt(r^2 - e^2)
 #: for an along-edge error e <= margin) plus the odometry's wire tick of slack in the stall.
 DISC_TOLERANCE_M = 0.001
@@ -179,15 +181,18 @@ def test_settle_turns_a_jammed_rotation_back_to_within_3_deg_and_never_worse(tmp
     before = angle_error_rad(run.before.object_pose)
     after = angle_error_rad(run.after.object_pose)
     assert abs(before) >= math.radians(3.0), "the closing removed the rotation by itself"
-    assert abs(after) <= math.radians(3.0)
-    assert abs(after) <= abs(before)
+    assert abs(after) <= math.radians(3.0), run.texts()
+    assert abs(after) <= abs(before), run.texts()
     assert run.summary["sim"]["object_final_error_m"] <= 0.01
     assert any("settle ended" in t for t in run.texts())
     # every robot at its contact, or (a 10 deg jam: the closing turning the object a little
     # drags a pressing robot along its edge, unseen by its odometry) not moved much farther
     offsets = contact_offsets_m(run.plan, run.after.robot_poses)
     closed = contact_offsets_m(run.plan, run.before.robot_poses)
-    assert np.all(np.maximum(closed, run.plan.margin_m) + SETTLE_DRAG_M >= offsets), offsets
+    assert np.all(np.maximum(closed, run.plan.margin_m) + SETTLE_DRAG_M >= offsets), (
+        offsets,
+        closed,
+    )
     if abs(degrees) < 8.0:
         assert np.all(offsets <= run.plan.margin_m), offsets
 

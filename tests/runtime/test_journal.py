@@ -101,9 +101,7 @@ def test_resume_continues_after_the_last_completed_step_with_its_beliefs(tmp_pat
     assert [s.step for s in c.steps] == [0, 1, 2, 3] and c.resumes == 2
 
 
-def test_a_resume_continues_the_run_clock_from_where_the_last_session_ended(
-    tmp_path, plan_file
-):
+def test_a_resume_continues_the_run_clock_from_where_the_last_session_ended(tmp_path, plan_file):
     # A session that ends long after its last completed step (a pause while fixes were asked,
     # a stop) must not make the next session's clock start back at that step's time.
     with new_journal(tmp_path, plan_file) as j:

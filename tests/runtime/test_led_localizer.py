@@ -25,7 +25,13 @@ from drivers.sim.ir_camera import IrCameraModel, IrCameraParams, StrayReflection
 from plans.geometry import to_world
 from runtime.blobs import Blob
 from runtime.fix_bound import DEFAULT_BOUND
-from runtime.led_localizer import LedLocalizer, blob_rays, localize_frame_set, plane_points
+from runtime.led_localizer import (
+    DEFAULT_LOCALIZER,
+    LedLocalizer,
+    camera_blobs,
+    localize_frame_set,
+    plane_points,
+)
 from runtime.localizer import Localizer
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -103,7 +109,8 @@ def test_each_point_carries_its_pixel_noise_through_the_lens_onto_its_plane():
         cal = cam.calibration
         px = np.array([[640.0, 512.0], [1100.0, 800.0], [1250.0, 1000.0], [30.0, 990.0]])
         blobs = [Blob(x, y, 1.0, 1, False, sigma_xy_px=0.1) for x, y in px]
-        xy, cov = plane_points(cal, blobs, blob_rays(cal, blobs), 0.45, 0.0)
+        params = dataclasses.replace(DEFAULT_LOCALIZER, floor_px=0.0)
+        xy, cov = plane_points(cal, camera_blobs(cal, blobs, params), 0.45)
         for p, point, c in zip(px, xy, cov):
             q = backproject_to_plane(cal, np.array([p, p + (1e-3, 0.0), p + (0.0, 1e-3)]), 0.45)
             jac = np.column_stack([q[1] - q[0], q[2] - q[0]]) / 1e-3

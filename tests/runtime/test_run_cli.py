@@ -128,6 +128,7 @@ def test_sigkill_at_any_moment_then_resume_does_every_step_exactly_once(tmp_path
         "state",
         "steps_done",
         "steps",
+        "step_kinds",
         "duration_s",
         "run_dir",
         "rrd",
