@@ -307,7 +307,7 @@ class Executive:
             ),
             clock=clock,
         )
-        self.fixes = {"asked": 0, **{status: 0 for status in FixStatus}}
+        self.fixes = {"asked": 0, **{status.value: 0 for status in FixStatus}}  # plain keys
         self.uncertified: list[int] = []
         self.smallest_margin_m: float | None = None
         wait_reconnect_s = options.wait_reconnect_s

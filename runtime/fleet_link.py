@@ -523,7 +523,7 @@ class RobotLink:
         t0 = loop.time()
         state = self._took(await self._call(what, start, 2 * self.timeouts.reply_s))
         ref, best = state, remaining(state)  # the last state that showed progress
-        prev, wait_s = state, self.poll_s
+        prev, wait_s, near_end = state, self.poll_s, False
         while state.moving:
             if loop.time() - t0 > bound_s:
                 raise RobotFault(
@@ -539,6 +539,9 @@ class RobotLink:
             state = await self.poll()
             left = remaining(state)
             wait_s = self._next_poll_s(remaining(prev) - left, _elapsed_ms(prev, state), left)
+            if near_end:  # the end was predicted: poll fast until the base reports it (its last
+                wait_s = min(wait_s, END_POLL_S)  # creep shows no progress, yet it is ending)
+            near_end = near_end or wait_s < self.poll_s
             prev = state
             if left < best - progress:
                 ref, best = state, left
