@@ -46,16 +46,11 @@ from drivers.sim.world import WorldParams  # noqa: E402
 from plans.plan import Plan, Step, load_plan, save_plan  # noqa: E402
 from runtime.final_error import object_final_error  # noqa: E402
 from runtime.grasp_settle import SETTLE, grasp_geometry  # noqa: E402
-from runtime.session import execute_plan  # noqa: E402
+from runtime.session import execute_plan, wait_for_rest  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
 #: Robot-object friction products replayed (the simulator's default is 0.6 * 0.6 = 0.36).
 FRICTIONS = (0.36, 0.25, 0.15, 0.1)
-#: The object and robots are at rest when nothing moved more than this (m, rad) over REST_S of
-#: simulated time (as runtime/session.py's wait_for_rest, but without blocking the event loop).
-REST_TOLERANCE = 1e-4
-REST_S = 0.2
-REST_TIMEOUT_S = 5.0
 
 
 def say(text: str) -> None:
@@ -106,26 +101,8 @@ class Probe:
 
 
 async def _at_rest(sim):
-    """The simulator's truth once nothing has moved for REST_S of simulated time."""
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + REST_TIMEOUT_S
-    ref = sim.ground_truth()
-    while loop.time() < deadline:
-        await asyncio.sleep(0.01)
-        now = sim.ground_truth()
-        if now.sim_time_s - ref.sim_time_s >= REST_S:
-            if _max_change(ref, now) <= REST_TOLERANCE:
-                return now
-            ref = now
-    return sim.ground_truth()
-
-
-def _max_change(a, b) -> float:
-    pairs = [(a.object_pose, b.object_pose)] + list(zip(a.robot_poses, b.robot_poses))
-    return max(
-        max(abs(p[0] - q[0]), abs(p[1] - q[1]), abs(math.remainder(p[2] - q[2], 2 * math.pi)))
-        for p, q in pairs
-    )
+    """The simulator's truth at rest (runtime/session.py's wait_for_rest), off the event loop."""
+    return await asyncio.to_thread(wait_for_rest, sim)
 
 
 @dataclass
