@@ -34,6 +34,10 @@ from runtime.session import execute_plan, wait_for_rest
 ROOT = Path(__file__).resolve().parents[2]
 GOAL = (3.0, 2.0, 0.3)
 MARGIN_M = 0.01
+#: Simulated seconds per wall second. Paced rather than as fast as it goes: the settle's press-
+#: turns must start and stop together, and an unpaced simulator runs ahead of the executive by
+#: a different amount on every machine load.
+SPEED = 10.0
 #: How far (m) the settle may leave a robot farther from its contact than the closing did: in
 #: the simulator a robot pressing at its motors' force has no grip left sideways (one force limit
 #: for both: drivers/sim/world.py), so its pushes on turned headings drag it along its edge a
@@ -120,7 +124,7 @@ def close_grasp(tmp_path: Path, object_error, *, prior: int | None = None, fleet
         mp.setattr(grasp_settle, "lag_sign", lambda plan_: prior)
     try:
         outcome = execute_plan(
-            plan.source, speed=None, runs_dir=tmp_path / "runs", on_started=place, fleet=fleet
+            plan.source, speed=SPEED, runs_dir=tmp_path / "runs", on_started=place, fleet=fleet
         )
     finally:
         mp.undo()
