@@ -73,10 +73,12 @@ class FixStatus(enum.StrEnum):
 
 
 class FixPhase(enum.StrEnum):
-    """When a fix was asked: before the step, or between the turn and the drive."""
+    """When a fix was asked: before the step, between the turn and the drive, or during the
+    final grasp's settle (runtime/grasp_settle.py)."""
 
     BEFORE_STEP = "before-step"
     AFTER_TURN = "after-turn"
+    SETTLE = "settle"
 
 
 @dataclass(frozen=True)
@@ -418,7 +420,7 @@ class Gate:
         # certified: up to `fix_attempts` requests
         asks = 0 if self.open_loop else 1 if check.held else self.fix_attempts
         for _ in range(asks):
-            belief, attempt = await self._ask(belief, step, FixPhase.BEFORE_STEP, since_s)
+            belief, attempt = await self.ask(belief, step, FixPhase.BEFORE_STEP, since_s)
             attempts.append(attempt)
             since_s = None  # a second request wants a newer measurement
             check = self.certify(belief, target, step=step, robot=robot)
@@ -458,7 +460,7 @@ class Gate:
         for _ in range(0 if self.open_loop else self.fix_attempts):
             if check.held:
                 break
-            belief, attempt = await self._ask(belief, step, FixPhase.AFTER_TURN, since_s)
+            belief, attempt = await self.ask(belief, step, FixPhase.AFTER_TURN, since_s)
             attempts.append(attempt)
             since_s = None
             check = self.certify(belief, target, step=step, robot=robot)
@@ -524,9 +526,12 @@ class Gate:
             tuple(attempts),
         )
 
-    async def _ask(
+    async def ask(
         self, belief: Belief, step: int, phase: FixPhase, since_s: float | None
     ) -> tuple[Belief, FixAttempt]:
+        """One fix request for a robot standing still since `since_s` (None: now), judged by the
+        paper's rule (`judge_fix`): the belief after it (moved to an accepted fix, else as it
+        was) and the attempt's record."""
         since = self.clock() if since_s is None else float(since_s)
         rid = belief.robot_id
         fix, timed_out = await self._request(rid, since)

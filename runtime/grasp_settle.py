@@ -59,7 +59,6 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
-import inspect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -69,7 +68,7 @@ import numpy as np
 
 from plans.geometry import inward_normals, to_world
 from plans.plan import Plan
-from runtime.gating import HEADING_ROUNDING_RAD, POSE_ROUNDING_M, judge_fix
+from runtime.gating import FixPhase, FixStatus
 from runtime.uncertainty import Belief
 
 #: The faster wheel's speed (m/s) and acceleration (m/s^2) in a settle stage's press-turns
@@ -468,16 +467,11 @@ class GraspSettle:
             turn = math.remainder(math.atan2(inward[1], inward[0]) - link.pose[2], 2 * math.pi)
             if abs(turn) > ALIGN_RAD:
                 turns[i] = turn
-        asks = 0 if self.gate.open_loop else self.gate.fix_attempts
-        for attempt in range(asks + 1):
-            checks = [self._check(i, turn, 0.0) for i, turn in turns.items()]
-            refused = [c for c in checks if not c.ok]
-            if not refused or attempt == asks:
-                break
-            await asyncio.gather(*(self._fix(c.robot) for c in refused))
-        if refused:
-            why = "; ".join(f"{self.links[c.robot].id}: {c.reason}" for c in refused)
-            self.report.ended = f"turning to face the edges cannot be certified ({why}): not driven"
+        certified = await self._certified(
+            "turning to face the edges",
+            lambda: (None, [self._check(i, turn, 0.0) for i, turn in turns.items()]),
+        )
+        if certified is None:
             return False
         for i, turn in turns.items():
             self.driven = True
@@ -543,18 +537,10 @@ class GraspSettle:
         what each robot reports. False (nothing driven, `report.ended` says why) when a robot's
         part cannot be certified even with the shortest push."""
         gate = self.gate
-        asks = 0 if gate.open_loop else gate.fix_attempts
-        for attempt in range(asks + 1):
-            motions, checks = self._certify(turns)
-            refused = [c for c in checks if not c.ok]
-            if not refused or attempt == asks:
-                break
-            # the discs the grasp left are too large for the press: fixes, as the gate asks them
-            await asyncio.gather(*(self._fix(c.robot) for c in refused))
-        if refused:
-            why = "; ".join(f"{self.links[c.robot].id}: {c.reason}" for c in refused)
-            self.report.ended = f"{what} cannot be certified ({why}): not driven"
+        certified = await self._certified(what, lambda: self._certify(turns))
+        if certified is None:
             return False
+        motions, checks = certified
         for c in checks:
             rid = self.links[c.robot].id
             self.log_event(
@@ -598,6 +584,23 @@ class GraspSettle:
             )
         return True
 
+    async def _certified(self, what: str, certify: Callable[[], tuple[Any, list[PressCheck]]]):
+        """`certify()` -> (motions, checks), asking fixes for the refused robots (as the gate
+        does: the discs the grasp left may be too large for the press) and certifying again, up
+        to the gate's `fix_attempts` times. None (`report.ended` says why) when a robot's part
+        still cannot be certified."""
+        asks = 0 if self.gate.open_loop else self.gate.fix_attempts
+        for attempt in range(asks + 1):
+            motions, checks = certify()
+            refused = [c for c in checks if not c.ok]
+            if not refused:
+                return motions, checks
+            if attempt < asks:
+                await asyncio.gather(*(self._fix(c.robot) for c in refused))
+        why = "; ".join(f"{self.links[c.robot].id}: {c.reason}" for c in refused)
+        self.report.ended = f"{what} cannot be certified ({why}): not driven"
+        return None
+
     def _check(self, i: int, turn_rad: float, press_m: float) -> PressCheck:
         return check_press(
             self.geom,
@@ -627,31 +630,21 @@ class GraspSettle:
         return motions, checks
 
     async def _fix(self, i: int) -> None:
-        """Ask the localizer for robot i (it stands still) and follow an accepted fix as the
-        executive does: the belief moves to it and the robot's odometry is redefined there."""
-        gate, link, belief = self.gate, self.links[i], self.beliefs[i]
-        since = gate.clock()
-        try:
-            answer = gate.localizer.fix(link.id, since)
-            if inspect.isawaitable(answer):
-                answer = await asyncio.wait_for(answer, gate.fix_timeout_s)
-        except TimeoutError:
-            answer = None
-        if answer is None:
-            ok, why, level = False, "no fix", "INFO"
-        else:
-            ok, why = judge_fix(belief, answer, since)
-            level = "INFO" if ok else "WARN"  # seen outside its disc: the disc did not hold
+        """Ask the localizer for robot i (it stands still) through the gate, and follow an
+        accepted fix as the executive does: the belief moves to it and the robot's odometry is
+        redefined there."""
+        link = self.links[i]
+        self.beliefs[i], attempt = await self.gate.ask(
+            self.beliefs[i], self.step, FixPhase.SETTLE, None
+        )
+        ok = attempt.status == FixStatus.ACCEPTED
         if ok:
-            self.beliefs[i] = belief.fixed(
-                answer, rounding_m=POSE_ROUNDING_M, rounding_rad=HEADING_ROUNDING_RAD
-            )
             b = self.beliefs[i]
             await link.define_pose(b.x_m, b.y_m, b.heading_rad)
         self.log_event(
-            f"{link.id}: settle fix {'accepted' if ok else 'not accepted'}: {why}"
-            + (f"; radius now {1000 * self.beliefs[i].radius_m:.2f} mm" if ok else ""),
-            level=level,
+            f"{link.id}: settle fix {'accepted' if ok else 'not accepted'}: {attempt.reason}",
+            # rejected: seen outside its disc, the disc did not hold
+            level="WARN" if attempt.status == FixStatus.REJECTED else "INFO",
             kind="settle-fix",
             robot_id=link.id,
             step=self.step,
