@@ -49,7 +49,7 @@ from drivers.scout.client import (
     ScoutError,
     ScoutState,
 )
-from drivers.scout.protocol import TENTH_INCH_M, Command
+from drivers.scout.protocol import TENTH_DEGREE_RAD, TENTH_INCH_M, Command, m_to_tenth_inch
 from drivers.scout.state import wrap_angle
 from runtime.config import Limits, RobotConfig, Timeouts
 from runtime.events import CommandSent, EventStream, ReplyReceived
@@ -403,28 +403,22 @@ class RobotLink:
         1/10 in/s and polling meanwhile), so robots pressing on one object start at once and
         stop at once (one that pushes on while the others have stopped shoves the object). What it drove and turned
         adds to `moved_m` / `turned_rad`."""
-        from drivers.scout.protocol import TENTH_DEGREE_RAD, command, m_to_tenth_inch
-
         if self.pose is None:
             await self.poll()
         half = 0.5 * self.robot.track_width_m
         wheels = (press_m + half * angle_rad, press_m - half * angle_rad)  # (right, left), m
         big = max(abs(w) for w in wheels)
-
-        def wire(right: int, left: int) -> tuple[int, int]:
-            return (right, left) if self.client.wheel_order == "right-first" else (left, right)
-
-        def ticks(limit: float) -> tuple[int, int]:
-            return wire(*(max(1, m_to_tenth_inch(limit * abs(w) / max(big, 1e-9))) for w in wheels))
-
+        share = [abs(w) / max(big, 1e-9) for w in wheels]  # both wheels follow one profile
         r = self.timeouts.reply_s
         self._may_move()
         await self._call(
-            "press-turn speeds", self.client.request(command("sp", *ticks(wheel_speed_mps), 0)), r
+            "press-turn speeds",
+            self.client.set_wheel_speeds(*(wheel_speed_mps * f for f in share)),
+            r,
         )
         await self._call(
             "press-turn accelerations",
-            self.client.request(command("ac", *ticks(wheel_accel_mps2), 0)),
+            self.client.set_wheel_accels(*(wheel_accel_mps2 * f for f in share)),
             r,
         )
         if together is not None:
@@ -436,10 +430,8 @@ class RobotLink:
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         bound_s = self.timing._bound_s(profile_time_s(big, wheel_speed_mps, wheel_accel_mps2))
-        travel = wire(right, left)
         turning = right != left
-        reply = await self._call("press-turn", self.client.request(command("pr", *travel, 0)), r)
-        state = self._took(ScoutState.from_packet(reply))  # type: ignore[arg-type]
+        state = self._took(await self._call("press-turn", self.client.move_wheels(*wheels), r))
 
         def left_of(st: ScoutState) -> float:
             return abs(wrap_angle(goal_h - st.heading_rad))
@@ -479,7 +471,9 @@ class RobotLink:
             state = new
         if together is not None:  # pressing on until every robot is done, polled meanwhile
             if state.moving:  # slowly: a push on a turned heading drags the edge along
-                await self._call("press-turn hold", self.client.request(command("sp", 1, 1, 0)), r)
+                await self._call(
+                    "press-turn hold", self.client.set_wheel_speeds(TENTH_INCH_M, TENTH_INCH_M), r
+                )
             others = asyncio.ensure_future(together.wait())
             try:
                 while not (await asyncio.wait({others}, timeout=END_POLL_S))[0]:

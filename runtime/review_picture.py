@@ -122,25 +122,12 @@ def picture_of_run(
     truth_object = [r for r in rows if r.entity == "sim/object" and _strips(r)]
     believed, truth = [], []
     for rid in ids:
-        b = [r for r in rows if r.entity == f"world/robots/{rid}/believed" and "x_m" in r.values]
-        if b:
-            believed.append(
-                Track(
-                    rid,
-                    np.array([(r.values["x_m"], r.values["y_m"]) for r in b], dtype=float),
-                    tuple(int(r.step or 0) for r in b),
-                    tuple(float(r.values.get("radius_m", 0.0)) for r in b),
-                )
-            )
-        t = [r for r in rows if r.entity == f"sim/robots/{rid}" and "x_m" in r.values]
-        if t:
-            truth.append(
-                Track(
-                    rid,
-                    np.array([(r.values["x_m"], r.values["y_m"]) for r in t], dtype=float),
-                    tuple(int(r.step or 0) for r in t),
-                )
-            )
+        b = _track(rows, f"world/robots/{rid}/believed", rid, with_radius=True)
+        if b is not None:
+            believed.append(b)
+        t = _track(rows, f"sim/robots/{rid}", rid)
+        if t is not None:
+            truth.append(t)
     fixes = tuple(
         FixMark(
             r.entity.split("/", 1)[1],
@@ -405,6 +392,22 @@ def _strips(row: Row) -> list[np.ndarray]:
 
     strips = row.values.get("LineStrips2D:strips") or []
     return [np.asarray(s, dtype=float).reshape(-1, 2) for s in strips if len(s) >= 2]
+
+
+def _track(rows, entity: str, robot_id: str, *, with_radius: bool = False) -> Track | None:
+    """The positions logged under `entity` as a Track (None when there are none); `with_radius`:
+    with the uncertainty radius logged beside each (a believed track)."""
+    import numpy as np
+
+    rs = [r for r in rows if r.entity == entity and "x_m" in r.values]
+    if not rs:
+        return None
+    return Track(
+        robot_id,
+        np.array([(r.values["x_m"], r.values["y_m"]) for r in rs], dtype=float),
+        tuple(int(r.step or 0) for r in rs),
+        tuple(float(r.values.get("radius_m", 0.0)) for r in rs) if with_radius else (),
+    )
 
 
 def _first_strip(rows: Sequence[Row], entity: str) -> np.ndarray | None:

@@ -460,6 +460,28 @@ class ScoutClient:
         d = m_to_tenth_inch(distance_m)
         return await self._state_request(command("pr", d, d, 0))
 
+    async def move_wheels(self, right_m: float, left_m: float) -> ScoutState:
+        """pr of each wheel's own travel (m): a turn and a drive in one motion (a press-turn).
+        Returns at once with the state, as `turn` and `drive` do."""
+        right, left = m_to_tenth_inch(right_m), m_to_tenth_inch(left_m)
+        return await self._state_request(command("pr", *self._wheels(right, left), 0))
+
+    async def set_wheel_speeds(self, right_mps: float, left_mps: float) -> ScoutState:
+        """sp of each wheel's own speed limit (m/s; at least 1/10 in/s, so no wheel is held).
+        The turn and drive limits are no longer in force: the next `turn` or `drive` sends its
+        own again."""
+        return await self._per_wheel("sp", right_mps, left_mps)
+
+    async def set_wheel_accels(self, right_mps2: float, left_mps2: float) -> ScoutState:
+        """ac of each wheel's own acceleration limit (m/s^2; at least 1/10 in/s^2); as
+        `set_wheel_speeds`."""
+        return await self._per_wheel("ac", right_mps2, left_mps2)
+
+    async def _per_wheel(self, name: str, right: float, left: float) -> ScoutState:
+        self._active_limits = None
+        ticks = (max(1, m_to_tenth_inch(abs(v))) for v in (right, left))
+        return await self._state_request(command(name, *self._wheels(*ticks), 0))
+
     async def velocity(self, v_mps: float, omega_radps: float) -> ScoutState:
         """vm: drive at `v_mps` while turning at `omega_radps` until told otherwise (or the
         watchdog fires)."""
@@ -512,10 +534,11 @@ class ScoutClient:
         await self._use_limits(kind)
 
     async def _use_limits(self, kind: str) -> None:
-        if self._turn_limits is None or self._drive_limits is None:
+        if self._drive_limits is None:  # set_limits was never called: the robot's own limits
             return
-        want = self._turn_limits if kind == "turn" else self._drive_limits
-        if want != self._active_limits:
+        turn = kind == "turn" and self._turn_limits is not None
+        want = self._turn_limits if turn else self._drive_limits
+        if want != self._active_limits:  # also after per-wheel limits (`set_wheel_speeds`)
             await self._send_limits(want)
 
     async def wait_stopped(self, timeout_s: float) -> ScoutState:

@@ -363,3 +363,33 @@ def test_ground_truth_hook_is_called_every_interval_of_simulated_time(make_fleet
     # forward all along, except that the wheel position loop may settle back by a fraction of a
     # millimetre after a slight overshoot at the end of the move
     assert all(b >= a - 1e-3 for a, b in zip(xs, xs[1:])) and xs[-1] - xs[0] > 0.3
+
+
+@pytest.mark.parametrize("order", ["right-first", "left-first"])
+def test_per_wheel_motion_goes_out_in_the_wheel_order_and_the_next_drive_resends_its_limits(
+    make_fleet, aio, order
+):
+    fleet = make_fleet(odometry_errors=False, speed=20.0)
+    traffic = []
+
+    async def go():
+        async with ScoutClient(
+            fleet.urls[0], wheel_order=order, on_traffic=lambda d, n, v: traffic.append((d, n, v))
+        ) as scout:
+            await scout.set_limits(0.25, 1.0)
+            await scout.set_wheel_speeds(0.1, 0.0)  # a wheel held still still gets 1/10 in/s
+            await scout.move_wheels(0.0254, -0.0127)
+            await scout.wait_stopped(10.0)
+            await scout.drive(0.01)  # the drive's own limits again, not the press-turn's
+            await scout.wait_stopped(10.0)
+
+    aio(go())
+    sent = [(n, v.args[:2]) for d, n, v in traffic if d == "tx" and n in ("sp", "pr")]
+    first = (lambda r, l: (r, l)) if order == "right-first" else (lambda r, l: (l, r))
+    assert sent == [
+        ("sp", (98, 98)),
+        ("sp", first(39, 1)),
+        ("pr", first(10, -5)),
+        ("sp", (98, 98)),
+        ("pr", (4, 4)),
+    ]
