@@ -19,14 +19,21 @@ defaults:                      # every robot's settings unless the robot says ot
   wheel_order: right-first     # vm/pr wheel order (Nomadic's header: right wheel first)
   track_width_m: 0.345         # distance between the wheels
   limits: {speed_mps: 0.3, accel_mps2: 0.3, turn_speed_radps: 1.0, turn_accel_radps2: 1.0}
-odometry:                      # uncertainty-disc growth per step
-  growth_per_m: 0.015          # m of error per m driven
-  growth_per_rad: 0.005        # m of error per rad turned
+odometry:                      # uncertainty-disc growth per step (runtime/uncertainty.py):
+                               # the built-in fleet's model, the one the lab plan is certified
+                               # with; a cruder one (e.g. 0.005 m per rad turned) makes the
+                               # plan's large in-place turns use up the slack: the run pauses
+  growth_per_m: 0.006          # m of error along the path per m driven
+  growth_per_rad: 0.0005       # m the centre moves per rad turned in place (wheel mismatch)
+  heading_per_rad: 0.02        # rad of heading error per rad turned (track width error)
+  heading_per_m: 0.025         # rad of heading error per m driven (wheel mismatch, slip)
+  initial_m: 0.0018            # placement error at the first step (>= the 1/10 in rounding)
+  initial_heading_rad: 0.0035  # heading placement error at the first step (0.2 deg)
 gating:
   budget_m: plan               # ask for a fix past this radius; `plan` = the plan's margin_m
   hard_cap_m: 0.1              # pause the run past this radius
 timeouts:
   reply_s: 1.0                 # deadline of each request to a robot
   connect_s: 5.0               # deadline to open a robot's link
-  heartbeat_s: 0.2             # state polled this often during motions
+  heartbeat_s: 0.1             # state polled this often during motions (how soon a stop is seen)
   watchdog_s: 2                # Scout watchdog (whole seconds): stops a robot we lost

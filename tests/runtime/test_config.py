@@ -492,3 +492,12 @@ def test_shipped_lab_example_fleet_reads_with_its_rig_path():
     f = load_fleet(p)
     assert [r.url for r in f.robots] == [f"socket://127.0.0.1:{65001 + i}" for i in range(3)]
     assert f.rig_path.resolve() == (p.parent.parent / "rigs" / "lab.yaml").resolve()
+
+
+def test_shipped_lab_example_fleet_has_the_error_model_the_lab_plan_is_certified_with():
+    # An operator copying the example must be able to run the lab plan: a cruder odometry model
+    # there made its large in-place turns use up the slack, and the run paused at step 7.
+    p = Path(__file__).resolve().parents[2] / "plans" / "fleets" / "lab-example.yaml"
+    example, built_in = load_fleet(p), default_fleet()
+    assert [r.odometry for r in example.robots] == [r.odometry for r in built_in.robots]
+    assert example.timeouts.heartbeat_s == built_in.timeouts.heartbeat_s
