@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from calibration.camera_file import CalibrationError, CameraCalibration, load_camera
+from calibration.camera_file import CalibrationError, CameraCalibration, load_camera, save_camera
 from calibration.led_patterns import LedPattern, PatternError, check_patterns
-from plans.fields import FieldReader, key_path, load_yaml
+from plans.fields import FieldReader, key_path, load_yaml, write_atomic
 
 __all__ = [
     "RIG_FORMAT",
@@ -39,6 +39,7 @@ __all__ = [
     "RigError",
     "check_patterns",
     "load_rig",
+    "save_rig",
 ]
 
 RIG_FORMAT = "micad-rig/1"
@@ -56,6 +57,12 @@ class RigCamera:
     source: str  # "sim", "/dev/video0", "0", URL, video file, or a frames folder
     mount: tuple[float, float, float, float] | None  # x_m, y_m, height_m, yaw_rad
     settings: dict  # e.g. {"fps": 15, "exposure_us": 2000}
+
+    @property
+    def frame_period_s(self) -> float | None:
+        """The camera's frame period (s) from `settings.fps`; None when the rig does not say."""
+        fps = self.settings.get("fps")
+        return 1.0 / float(fps) if fps else None
 
 
 @dataclass(frozen=True)
@@ -167,6 +174,10 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
                         key_path(sp, str(key)),
                         f"expected a number or a string, got {type(v).__name__}",
                     )
+            fps = settings.get("fps")
+            if fps is not None and not (isinstance(fps, (int, float)) and fps > 0):
+                # the frame period judges frames' stamps (drivers/camera/grabber.py)
+                r.fail(key_path(sp, "fps"), f"expected a frame rate > 0 (1/s), got {fps!r}")
         cameras.append(RigCamera(cid, cal, cal_path, src, mount, settings))
     return Rig(led_height, tuple(patterns), tuple(cameras), source)
 
@@ -194,3 +205,14 @@ def rig_to_yaml(rig: Rig, calibration_files: dict[str, str] | None = None) -> st
                 "    settings: {" + ", ".join(f"{k}: {v!r}" for k, v in c.settings.items()) + "}"
             )
     return "\n".join(lines) + "\n"
+
+
+def save_rig(rig: Rig, path: str | Path, header: str = "") -> Path:
+    """Write `rig` to `path` with each camera's calibration as `<camera id>.yaml` beside it
+    (every file atomically; `header`: comment lines put first). Returns `path`."""
+    path = Path(path)  # write_atomic makes the folder (or says in one line why it cannot)
+    names = {c.id: f"{c.id}.yaml" for c in rig.cameras}
+    for c in rig.cameras:
+        save_camera(c.calibration, path.parent / names[c.id])
+    write_atomic(path, header + rig_to_yaml(rig, names))
+    return path

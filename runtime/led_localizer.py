@@ -417,16 +417,17 @@ def heading_bound_rad(leds_m: np.ndarray, bound_m: float) -> float:
 
 def rig_frame_period_s(rig: Rig, default_fps: float = 15.0) -> float:
     """The frame period (s) of the rig's cameras: of the slowest camera's `settings.fps`."""
-    fps = [float(c.settings["fps"]) for c in rig.cameras if c.settings.get("fps")]
-    return 1.0 / (min(fps) if fps else default_fps)
+    periods = [c.frame_period_s for c in rig.cameras if c.frame_period_s is not None]
+    return max(periods) if periods else 1.0 / default_fps
 
 
 class LedLocalizer:
     """`runtime.localizer.Localizer` over live cameras.
 
     `cameras`: `FrameGrabber`s (started by their owner) or camera sources (`read`/`close`;
-    wrapped in grabbers that this localizer starts and closes), as a sequence or a mapping by
-    camera id. `clock` is the executive's clock (frames carry its times; `since_s` is on it).
+    wrapped in grabbers that this localizer starts and closes, and that pass on no frame stamped
+    off its camera's frame clock of `settings.fps`), as a sequence or a mapping by camera id.
+    `clock` is the executive's clock (frames carry its times; `since_s` is on it).
     `fix_timeout_s` bounds the wait for a frame set; once one camera has delivered, the others
     get `grace_s` more (default 3 frame periods: a camera one frame late, or rendering slowly on
     a busy simulator, still joins), then they are skipped for this set.
@@ -463,7 +464,8 @@ class LedLocalizer:
             if hasattr(c, "frame_after"):
                 g = c
             else:
-                g = FrameGrabber(c, read_timeout_s=read_timeout_s)
+                period = rig.camera(c.camera_id).frame_period_s
+                g = FrameGrabber(c, read_timeout_s=read_timeout_s, period_s=period)
                 self._own.append(g)
                 g.start()
             self._grabbers[g.camera_id] = g

@@ -183,6 +183,10 @@ def test_rig_loads_cameras_relative_to_the_rig_file(tmp_path):
             ("{fps: 15}", "{fps: [1]}"),
             r"cameras\[0\]\.settings\.fps: expected a number or a string",
         ),
+        (
+            ("{fps: 15}", "{fps: fast}"),
+            r"cameras\[0\]\.settings\.fps: expected a frame rate > 0 \(1/s\), got 'fast'",
+        ),
     ],
 )
 def test_a_wrong_rig_gives_one_line_naming_rig_file_and_key(tmp_path, edit, message):

@@ -31,6 +31,7 @@ from runtime.led_localizer import (
     camera_blobs,
     localize_frame_set,
     plane_points,
+    rig_frame_period_s,
 )
 from runtime.localizer import Localizer
 
@@ -178,11 +179,16 @@ def test_an_unknown_constellation_gives_no_fix():
 # ---------------------------------------------------------------------------- live localizer
 
 
-class RenderedCamera:
-    """A camera source over a still scene: a frame every `period_s` (stamped on `clock`), the
-    image rendered once; `stall` makes it stop delivering (reads time out), `die` fail."""
+#: The rig's frame period (s): its cameras' 15 fps
+PERIOD_S = rig_frame_period_s(RIG)
 
-    def __init__(self, camera_id, image, clock, period_s=1 / 30):
+
+class RenderedCamera:
+    """A camera source over a still scene: a frame every `period_s` (the rig's 15 fps), stamped
+    on its frame clock on `clock`, the image rendered once; `stall` makes it stop delivering
+    (reads time out), `die` fail."""
+
+    def __init__(self, camera_id, image, clock, period_s=PERIOD_S):
         self.camera_id = camera_id
         self.image = image
         self.clock = clock
@@ -191,6 +197,7 @@ class RenderedCamera:
         self.dead = threading.Event()
         self.closed = threading.Event()
         self.index = 0
+        self.start_s = clock()
 
     def read(self, timeout_s):
         if self.dead.is_set():
@@ -198,9 +205,12 @@ class RenderedCamera:
         if self.stall.is_set():
             self.closed.wait(timeout_s)
             raise CameraTimeout(f"camera {self.camera_id}: no frame within {timeout_s:g} s")
-        self.closed.wait(self.period_s)  # the camera's own frame rate
-        self.index += 1
-        return Frame(self.camera_id, self.clock(), self.image, self.index)
+        # the next tick of the camera's frame clock after now
+        ticks = math.floor((self.clock() - self.start_s) / self.period_s) + 1
+        self.index = max(self.index + 1, ticks)
+        t_s = self.start_s + self.index * self.period_s
+        self.closed.wait(max(0.0, t_s - self.clock()))
+        return Frame(self.camera_id, t_s, self.image, self.index)
 
     def close(self):
         self.closed.set()
