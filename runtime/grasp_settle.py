@@ -19,7 +19,9 @@ simulation speed), the robots start together and stop together (one turning or p
 rolls along its edge or shoves the object). Before the first stage every robot pushes straight
 ahead until it stands against the object (the closing can leave one short of it).
 
-What the robots can measure: only where they stand (odometry, 1/10 inch on the wire). Each
+What the robots can measure: only where they stand: odometry, 1/10 inch on the wire and
+drifted over the closing's drive, or in closed loop a fix, good to about half a millimetre
+(`_measure` asks every robot's; a few degrees are only a millimetre or two of S below). Each
 robot's gap s_i (how far outside g_i it stands, along the edge's outward normal) follows
 (rho_i + s_i) cos(theta) - u_i(theta) . t = rho_i for an object error (t, theta) about P; the
 weights lambda_i with sum lambda_i u_i = 0 remove the translation t:
@@ -378,14 +380,17 @@ class GraspSettle:
         self.step = len(plan.steps) - 1
         self.report = SettleReport()
         self.driven = False  # whether any robot moved
+        self.fixed = [False] * len(self.links)  # an accepted fix since the robot last moved
 
     async def run(self) -> list[Belief]:
         """Settle the grasp; returns the beliefs after it (moved by every stage driven and, in
-        closed loop, at accepted fixes asked once it has ended: a robot the settle dragged along
-        its edge, which its odometry cannot see, is found again)."""
+        closed loop, at accepted fixes asked once it has ended for every robot without one
+        since it last moved: a robot the settle dragged along its edge, which its odometry
+        cannot see, is found again)."""
         await self._settle()
         if self.driven and not self.gate.open_loop:
-            await asyncio.gather(*(self._fix(i) for i in range(len(self.links))))
+            stale = [i for i, ok in enumerate(self.fixed) if not ok]
+            await asyncio.gather(*(self._fix(i) for i in stale))
         return self.beliefs
 
     async def _settle(self) -> list[Belief]:
@@ -449,9 +454,18 @@ class GraspSettle:
         )
 
     async def _measure(self) -> float:
-        """The mean gap (m) from fresh states of the three robots (they stand still)."""
+        """The mean gap (m) where the three robots stand (they stand still): from fresh states,
+        and in closed loop from fixes for the robots whose fix is accepted. A few degrees are a
+        millimetre or two of mean gap (`gap_of_rotation_m`), while odometry reports 1/10 inch and
+        has drifted over the closing's drive; a fix is good to about half a millimetre."""
         await asyncio.gather(*(link.poll() for link in self.links))
-        s = mean_gap_m(self.geom, np.array([link.pose[:2] for link in self.links]))
+        positions = np.array([link.pose[:2] for link in self.links], dtype=float)
+        if not self.gate.open_loop:
+            fixed = await asyncio.gather(*(self._fix(i) for i in range(len(self.links))))
+            for i, ok in enumerate(fixed):
+                if ok:
+                    positions[i] = self.beliefs[i].x_m, self.beliefs[i].y_m
+        s = mean_gap_m(self.geom, positions)
         self.report.gaps_m.append(s)
         return s
 
@@ -558,6 +572,7 @@ class GraspSettle:
             )
         before = [(link.moved_m, link.turned_rad) for link in self.links]
         self.driven = True
+        self.fixed = [False] * len(self.links)
         together = asyncio.Barrier(len(self.links))
         shorts = await _at_once(
             [
@@ -629,15 +644,16 @@ class GraspSettle:
             motions[i] = dataclasses.replace(m, press_m=press)
         return motions, checks
 
-    async def _fix(self, i: int) -> None:
+    async def _fix(self, i: int) -> bool:
         """Ask the localizer for robot i (it stands still) through the gate, and follow an
         accepted fix as the executive does: the belief moves to it and the robot's odometry is
-        redefined there."""
+        redefined there. True when the fix is accepted."""
         link = self.links[i]
         self.beliefs[i], attempt = await self.gate.ask(
             self.beliefs[i], self.step, FixPhase.SETTLE, None
         )
         ok = attempt.status == FixStatus.ACCEPTED
+        self.fixed[i] = ok
         if ok:
             b = self.beliefs[i]
             await link.define_pose(b.x_m, b.y_m, b.heading_rad)
@@ -651,6 +667,7 @@ class GraspSettle:
             accepted=ok,
             radius_m=self.beliefs[i].radius_m,
         )
+        return ok
 
     def _slack_at(self, i: int) -> Callable[[np.ndarray], float]:
         """Robot i's slack (m) at a point for the final step's target: the contact claim."""

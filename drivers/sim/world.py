@@ -13,8 +13,13 @@
   kinematic "control" body per robot whose twist is set each step to what the wheels are trying
   to do; a pivot and a gear constraint drag the robot after it with at most the motors' force
   and torque (80 N, 14 N m). So a robot that pushes something too heavy, or a wall, stalls at
-  its force limit; the solver's contacts keep it from passing through. The same constraints
-  resist being shoved sideways (tyre grip). A limp robot's limits drop to rolling friction.
+  its force limit; the solver's contacts keep it from passing through. Sideways the tyres grip
+  besides: a groove constraint along the heading holds the robot's centre on its line of travel
+  with up to `tyre_grip_n` (150 N: tyre-floor friction of about 0.8 on a 23 kg robot is 180 N,
+  and with the motors pushing at their 80 N the friction circle leaves about 160 N sideways).
+  Without it a robot pressing at its motor limit (the final grasp) had no sideways hold left
+  and was dragged along the object's edge, 14 mm in one simulated grasp, beyond its
+  uncertainty disc. A limp robot's limits drop to rolling friction.
 * Fixed step (240 Hz by default); the caller decides how steps map to wall time.
 
 Ground truth (`ground_truth()`, poses) is for tests and loggers only; the robots' firmware sees
@@ -59,6 +64,8 @@ class WorldParams:
     robot_mass_kg: float = 23.0
     drive_force_n: float = 80.0
     drive_torque_nm: float = 14.0
+    #: sideways tyre grip (N) beyond the drive constraint's
+    tyre_grip_n: float = 150.0
     limp_force_n: float = 10.0
     limp_torque_nm: float = 1.5
     object_mass_kg: float = 3.0
@@ -110,14 +117,10 @@ class _Robot:
         control: pymunk.Body,
         pivot: pymunk.PivotJoint,
         gear: pymunk.GearJoint,
+        grip: pymunk.GrooveJoint,
     ):
-        self.body, self.shape, self.control, self.pivot, self.gear = (
-            body,
-            shape,
-            control,
-            pivot,
-            gear,
-        )
+        self.body, self.shape, self.control = body, shape, control
+        self.pivot, self.gear, self.grip = pivot, gear, grip
 
 
 class World:
@@ -195,12 +198,17 @@ class World:
         shape.filter = pymunk.ShapeFilter(group=index + 1)  # so its own sonar does not see it
         control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         control.position = body.position
+        control.angle = body.angle
         pivot = pymunk.PivotJoint(control, body, (0.0, 0.0), (0.0, 0.0))
         gear = pymunk.GearJoint(control, body, 0.0, 1.0)
-        pivot.max_bias = gear.max_bias = 0.0
+        # the groove runs along the control body's x axis (the heading): only sideways motion
+        # of the robot's centre is resisted; +-1 m is far beyond one step's travel
+        grip = pymunk.GrooveJoint(control, body, (-1.0, 0.0), (1.0, 0.0), (0.0, 0.0))
+        pivot.max_bias = gear.max_bias = grip.max_bias = 0.0
         pivot.max_force, gear.max_force = p.drive_force_n, p.drive_torque_nm
-        self.space.add(body, shape, control, pivot, gear)
-        return _Robot(body, shape, control, pivot, gear)
+        grip.max_force = p.tyre_grip_n
+        self.space.add(body, shape, control, pivot, gear, grip)
+        return _Robot(body, shape, control, pivot, gear, grip)
 
     # ------------------------------------------------------------------------ stepping
 
@@ -211,11 +219,13 @@ class World:
         rb = self.robots[index]
         th = rb.body.angle
         rb.control.position = rb.body.position
+        rb.control.angle = th  # the grip's groove along the heading
         rb.control.velocity = (v_mps * math.cos(th), v_mps * math.sin(th))
         rb.control.angular_velocity = omega_radps
         p = self.params
         rb.pivot.max_force = p.limp_force_n if limp else p.drive_force_n
         rb.gear.max_force = p.limp_torque_nm if limp else p.drive_torque_nm
+        rb.grip.max_force = 0.0 if limp else p.tyre_grip_n
 
     def step(self) -> None:
         self.space.step(self.params.step_s)

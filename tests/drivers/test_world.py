@@ -72,6 +72,27 @@ def test_robots_stall_against_a_wall_instead_of_tunnelling():
     assert all(abs(world.robot_twist(i)[0]) < 0.01 for i in range(3))  # stalled, not creeping
 
 
+def sideways_drift_m(params: WorldParams, shove_n: float, limp: bool = False) -> float:
+    """How far a robot driving ahead at 0.2 m/s is pushed off its line (m) by `shove_n` to its
+    left for one second."""
+    world = World(open_floor(), [(2.0, 1.0, 0.0), (7.0, 5.0, 0.0), (7.0, 1.0, 0.0)], params)
+    for _ in range(int(1.0 / params.step_s)):
+        world.drive(0, 0.2, 0.0, limp=limp)
+        world.robots[0].body.apply_force_at_local_point((0.0, shove_n))
+        world.step()
+    return world.robot_pose(0)[1] - 1.0
+
+
+def test_tyres_hold_a_robot_on_its_line_against_a_shove_below_drive_plus_grip():
+    params = WorldParams()
+    held = params.drive_force_n + params.tyre_grip_n
+    assert abs(sideways_drift_m(params, 0.8 * held)) < 0.002
+    # beyond the grip it slides, and without the grip the drive alone cannot hold it
+    assert sideways_drift_m(params, 1.2 * held) > 0.05
+    assert sideways_drift_m(dataclasses.replace(params, tyre_grip_n=0.0), 0.8 * held) > 0.05
+    assert sideways_drift_m(params, 0.8 * held, limp=True) > 0.05
+
+
 def test_too_heavy_an_object_stalls_three_robots():
     world = World(open_floor(start=FACING_PLUS_X), PUSHERS, WorldParams(object_mass_kg=500.0))
     start = world.object_pose()

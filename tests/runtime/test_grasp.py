@@ -38,11 +38,11 @@ MARGIN_M = 0.01
 #: turns must start and stop together, and an unpaced simulator runs ahead of the executive by
 #: a different amount on every machine load.
 SPEED = 10.0
-#: How far (m) the settle may leave a robot farther from its contact than the closing did: in
-#: the simulator a robot pressing at its motors' force has no grip left sideways (one force limit
-#: for both: drivers/sim/world.py), so its pushes on turned headings drag it along its edge a
-#: few millimetres (with sideways grip it stays within 1 mm: benchmarks/grasp.py's notes).
-SETTLE_DRAG_M = 0.008
+#: How far (m) the settle may leave a robot farther from its contact than the closing did: a
+#: jammed object turning under the robots' press-turns drags them along their edges a little,
+#: their tyres' sideways grip (drivers/sim/world.py) notwithstanding (benchmarks/grasp.py: up to
+#: 3.4 mm along the edge over 12 full runs).
+SETTLE_DRAG_M = 0.005
 #: A robot at the contact may stand this far outside its disc (plans/slack.py: r - sqrt(r^2 - e^2)
 #: for an along-edge error e <= margin) plus the odometry's wire tick of slack in the stall.
 DISC_TOLERANCE_M = 0.001
@@ -91,10 +91,18 @@ class Grasp:
         return [text for text, fields in self.events if fields.get("kind") == kind]
 
 
-def close_grasp(tmp_path: Path, object_error, *, prior: int | None = None, fleet=None) -> Grasp:
+def close_grasp(
+    tmp_path: Path,
+    object_error,
+    *,
+    prior: int | None = None,
+    fleet=None,
+    closed_loop: bool = False,
+) -> Grasp:
     """Run the grasp plan with the simulated object placed at GOAL + `object_error` (dx_m, dy_m,
     dtheta_rad) before the robots start. `prior`: the rotation's sign the settle is told the plan
-    predicts (None: what the plan predicts, nothing for this plan)."""
+    predicts (None: what the plan predicts, nothing for this plan). `closed_loop`: with the open
+    scene's simulated cameras and the localizer (else odometry only)."""
     plan = grasp_plan(tmp_path / "grasp.yaml")
     held: dict = {"events": []}
     settle = executive_module.settle_grasp
@@ -124,7 +132,12 @@ def close_grasp(tmp_path: Path, object_error, *, prior: int | None = None, fleet
         mp.setattr(grasp_settle, "lag_sign", lambda plan_: prior)
     try:
         outcome = execute_plan(
-            plan.source, speed=SPEED, runs_dir=tmp_path / "runs", on_started=place, fleet=fleet
+            plan.source,
+            speed=SPEED,
+            runs_dir=tmp_path / "runs",
+            on_started=place,
+            fleet=fleet,
+            closed_loop=closed_loop,
         )
     finally:
         mp.undo()
@@ -199,6 +212,17 @@ def test_settle_turns_a_jammed_rotation_back_to_within_3_deg_and_never_worse(tmp
     )
     if abs(degrees) < 8.0:
         assert np.all(offsets <= run.plan.margin_m), offsets
+
+
+def test_in_closed_loop_the_settle_measures_the_gaps_from_every_robots_fix(tmp_path):
+    # odometry reports 1/10 inch and has drifted over the closing's drive, while a few degrees
+    # are a millimetre or two of mean gap: the rotation is told from fixes
+    run = close_grasp(tmp_path, (0.0, 0.0, math.radians(6.0)), prior=1, closed_loop=True)
+    assert run.summary["closed_loop"] is True
+    measured = next(i for i, (t, _) in enumerate(run.events) if "mean contact gap" in t)
+    fixed = [f for _, f in run.events[:measured] if f.get("kind") == "settle-fix"]
+    assert sorted(f["robot_id"] for f in fixed if f["accepted"]) == sorted(default_fleet().ids)
+    assert abs(angle_error_rad(run.after.object_pose)) <= math.radians(3.0), run.texts()
 
 
 def test_settle_told_the_wrong_sign_turns_back_once_the_robots_are_pushed_back(tmp_path):
