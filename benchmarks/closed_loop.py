@@ -18,10 +18,10 @@ localizer seeing only images. The benchmark alone reads the simulator's ground t
 * fix accuracy: every accepted fix against the truth when it was returned (the robot stands
   still): rms and max position error, share within the fix's bound, median bound / median error,
   over all runs and per run;
-* with --declared-cal, the rig's camera files declare each simulated camera's own calibration
-  error on the LED plane for the run's seed (floor.rms_m, what a check of the calibration at
-  LED height would measure) instead of the shipped seed-independent figure (a p95 over seeds):
-  what the bound gives when the rig knows its cameras;
+* the runs' rig: the shipped rig calibrated for the run's seed (each camera file states that
+  simulated camera's own calibration error on the LED plane, floor.rms_m, as `micad run` does:
+  drivers/sim/calibrated_rig.py); with --shipped-cal the shipped files' seed-independent figure
+  (a p95 over seeds) instead, to compare;
 * fix latency at --speed 1 (real time) on the open plan: from the end of the last motion (the
   fleet at rest, from ground truth sampled every 10 ms) to the accepted fix, split into the
   executive noticing the stop (its heartbeat poll) and the localizer's own part (from the
@@ -33,7 +33,6 @@ Medians over the runs where a figure has several runs. Progress goes to stderr; 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import shutil
 import statistics
@@ -47,14 +46,9 @@ ROOT = Path(__file__).resolve().parents[1]
 # the project root first: benchmarks/calibration_accuracy.py must not shadow the calibration package
 sys.path.insert(0, str(ROOT))
 
-import numpy as np  # noqa: E402
 
 import runtime.led_localizer as led_localizer  # noqa: E402
-from benchmarks.localize import led_plane_rms_m  # noqa: E402
-from calibration.camera_file import camera_to_yaml  # noqa: E402
-from calibration.rig import load_rig, rig_to_yaml  # noqa: E402
-from drivers.sim.ir_camera import DEFAULT_CALIBRATION_ERROR, perturbed_calibration  # noqa: E402
-from plans.fields import write_atomic  # noqa: E402
+from calibration.rig import load_rig, save_rig  # noqa: E402
 from plans.plan import load_plan  # noqa: E402
 from runtime.closed_loop import shipped_rig  # noqa: E402
 from runtime.executive import closes_grasp  # noqa: E402
@@ -178,7 +172,7 @@ class Probe:
         self.executive, self.sim = executive, sim
         ids = list(executive.fleet.ids)
         gate = executive.gate
-        ask = gate._ask  # the gate's one place where a fix is asked and judged
+        ask = gate.ask  # the gate's one place where a fix is asked and judged
         led = getattr(executive.localizer, "localizer", None)  # ClosedLoop -> LedLocalizer
         if not isinstance(led, led_localizer.LedLocalizer):
             led = None
@@ -210,7 +204,7 @@ class Probe:
                 self._sample("fix", step, after, truth)
             return after, attempt
 
-        gate._ask = probed_ask
+        gate.ask = probed_ask
         if led is not None:
             gather = led._gather
 
@@ -281,24 +275,11 @@ class Run:
     wall_s: float
 
 
-def declared_rig(plan: str, seed: int, into: Path) -> Path:
-    """A copy of the plan's shipped rig in `into` whose camera files declare each simulated
-    camera's own calibration error on the LED plane for `seed` (floor.rms_m). The simulated true
-    cameras are those of drivers.sim.ir_camera.SimCameraFactory: camera i perturbed by
-    DEFAULT_CALIBRATION_ERROR with the generator seeded [seed, 2, i]."""
+def shipped_cal_rig(plan: str, into: Path) -> Path:
+    """A copy of the plan's shipped rig in `into`: not shipped, so the run uses its files'
+    seed-independent calibration figure as they are, instead of calibrating its cameras."""
     rig = load_rig(shipped_rig(load_plan(EXAMPLES / f"{plan}.yaml").scene.name))
-    into.mkdir(parents=True, exist_ok=True)
-    names = {}
-    for i, cam in enumerate(rig.cameras):
-        rng = np.random.default_rng([seed, 2, i])
-        true = perturbed_calibration(cam.calibration, DEFAULT_CALIBRATION_ERROR, rng)
-        rms = led_plane_rms_m(cam.calibration, true, rig.led_height_m)
-        cal = dataclasses.replace(cam.calibration, floor={"rms_m": round(rms, 7)})
-        names[cam.id] = f"{cam.id}.yaml"
-        write_atomic(into / names[cam.id], camera_to_yaml(cal))
-    path = into / f"{plan}-seed{seed}.yaml"
-    write_atomic(path, rig_to_yaml(rig, names))
-    return path
+    return save_rig(rig, into / Path(rig.source).name)
 
 
 def one_run(
@@ -309,11 +290,11 @@ def one_run(
     *,
     speed=None,
     trace=False,
-    declared_cal: bool = False,
+    shipped_cal: bool = False,
 ) -> Run:
     probe = Probe(trace=trace, label=f"{plan} seed {seed} {'closed' if closed else 'open'} loop")
     say(f"{probe.label}, --speed {'max' if speed is None else speed}: starting")
-    rig = declared_rig(plan, seed, runs_dir / f"rig-{plan}-{seed}") if declared_cal else None
+    rig = shipped_cal_rig(plan, runs_dir / f"rig-{plan}") if shipped_cal else None
     t0 = time.perf_counter()
     outcome = execute_plan(
         EXAMPLES / f"{plan}.yaml",
@@ -560,15 +541,17 @@ def latency(runs_dir: Path, seed: int) -> None:
     s = run.summary
     trace = list(run.probe.truth_trace)
     acc = [f for f in run.probe.fixes if f.status == FixStatus.ACCEPTED and f.fix is not None]
-    total, notice, local, frame_wait, after_frame = [], [], [], [], []
+    notice, local, frame_wait, after_frame = [], [], [], []
+    totals = []  # per accepted fix: end of motion -> fix (s), None when no motion preceded it
     for f in acc:
         rest = rest_time(trace, f.since_s)
         local.append(f.returned_s - f.since_s)
         frame_wait.append(f.fix.time_s - f.since_s)
         after_frame.append(f.returned_s - f.fix.time_s)
+        totals.append(None if rest is None else f.returned_s - rest)
         if rest is not None:
-            total.append(f.returned_s - rest)
             notice.append(f.since_s - rest)
+    total = [t for t in totals if t is not None]
 
     def line(name, v):
         return (
@@ -586,6 +569,9 @@ def latency(runs_dir: Path, seed: int) -> None:
         f"    met: {sum(v <= LATENCY_TARGET_S for v in total)}/{len(total)} within "
         f"{1000 * LATENCY_TARGET_S:.0f} ms"
     )
+    for phase in sorted({f.phase for f in acc}):
+        mine = [t for t, f in zip(totals, acc) if f.phase == phase and t is not None]
+        print(line(f"  {phase} fixes", mine))
     print(line("  of which the executive noticing the stop (rest -> since_s)", notice))
     print(line("  of which the localizer (since_s -> fix returned)", local))
     print(line("    since_s -> frame time (the next frame of the 15 fps cameras)", frame_wait))
@@ -616,10 +602,10 @@ def main() -> None:
         help="comma-separated example plans to run (default lab,corridor,open)",
     )
     ap.add_argument(
-        "--declared-cal",
+        "--shipped-cal",
         action="store_true",
-        help="the rig declares each simulated camera's own calibration error for the seed "
-        "(instead of the shipped p95 figure)",
+        help="the rig's files state the shipped seed-independent calibration error (a p95 over "
+        "seeds) instead of each simulated camera's own for the seed",
     )
     ap.add_argument("--no-open", action="store_true", help="skip the open-loop runs")
     args = ap.parse_args()
@@ -637,7 +623,7 @@ def main() -> None:
     opened: list[Run] = []
     try:
         for plan, n in seeds.items():
-            c = [one_run(plan, s, True, tmp, declared_cal=args.declared_cal) for s in range(n)]
+            c = [one_run(plan, s, True, tmp, shipped_cal=args.shipped_cal) for s in range(n)]
             o = [] if args.no_open else [one_run(plan, s, False, tmp) for s in range(n)]
             print_closed(plan, c)
             if o:

@@ -9,23 +9,25 @@ Three calibrations:
 - "exact": the simulated cameras are exactly their files (the files say so: floor rms_m 0), which
   measures the localizer itself;
 - "declared": the simulator's default calibration error (1 mm, 0.05 deg per axis, ...), the files
-  stating its size on the LED plane (floor rms_m, as a floor calibration would);
+  stating each camera's own size of it on the LED plane (floor rms_m, as calibrating the cameras
+  would: drivers/sim/calibrated_rig.py), which is what a simulated run (`micad run`,
+  benchmarks/closed_loop.py) sees;
 - "perturbed": the same error, the files as shipped (their floor rms_m, a seed-independent
-  figure, or none: the localizer then assumes its `unknown_cal_rms_m`), which is what a
-  simulated run (`micad run`, benchmarks/closed_loop.py) sees.
+  figure, or none: the localizer then assumes its `unknown_cal_rms_m`).
+
+With several seeds (`--seed 0 1 2 3 4`) each case is also reported over all of them pooled.
 
 Figures: position rms (mm), heading rms (deg), identification rate where >= 4 LEDs of a robot
 are seen (by any camera), false fixes (error > 2 cm), bound honesty (share of fixes within their
 bound) and median bound / median error, and the time per three-camera 1280x1024 frame set on one
 core (thread CPU time and wall time, median over the sets, each set timed `--repeat` times).
 
-Run: .venv/bin/python benchmarks/localize.py [--sets 300] [--bits 8 16] [--seed 0]
+Run: .venv/bin/python benchmarks/localize.py [--sets 300] [--bits 8 16] [--seed 0 [1 ...]]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import statistics
 import sys
@@ -40,15 +42,15 @@ ROOT = Path(__file__).resolve().parents[1]
 # the project root first: benchmarks/calibration_accuracy.py must not shadow the calibration package
 sys.path.insert(0, str(ROOT))
 
-from calibration.projection import backproject_to_plane  # noqa: E402
 from calibration.rig import load_rig  # noqa: E402
 from drivers.camera.frame import Frame  # noqa: E402
+from drivers.sim.calibrated_rig import calibrated_rig, camera_errors_m  # noqa: E402
 from drivers.sim.ir_camera import (  # noqa: E402
     DEFAULT_CALIBRATION_ERROR,
     IrCameraModel,
     IrCameraParams,
-    perturbed_calibration,
     seeded_strays,
+    true_camera,
 )
 from plans.scene import load_scene  # noqa: E402
 from runtime.led_localizer import localize_frame_set  # noqa: E402
@@ -133,14 +135,18 @@ def run(rig, scene, models, n_sets, seed, repeat):
     }
 
 
-def led_plane_rms_m(cal_file, cal_true, height_m: float) -> float:
-    """The rms (m) over the image of where the file puts a point of the LED plane that the true
-    camera sees: the calibration error the localizer inherits."""
-    w, h = cal_file.image_size
-    grid = np.stack(np.meshgrid(np.linspace(20, w - 20, 24), np.linspace(20, h - 20, 20)), -1)
-    px = grid.reshape(-1, 2)
-    d = backproject_to_plane(cal_file, px, height_m) - backproject_to_plane(cal_true, px, height_m)
-    return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+def pooled(results: list[dict]) -> dict:
+    """The figures of several runs (seeds) as one."""
+    return {
+        k: (
+            np.concatenate([r[k] for r in results])
+            if isinstance(results[0][k], np.ndarray)
+            else sum(r[k] for r in results)
+            if isinstance(results[0][k], int)
+            else [v for r in results for v in r[k]]
+        )
+        for k in results[0]
+    }
 
 
 def report(name, r):
@@ -170,7 +176,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", type=int, default=300, help="frame sets per case (default 300)")
     ap.add_argument("--bits", type=int, nargs="+", default=[8, 16], choices=(8, 16))
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--seed", type=int, nargs="+", default=[0], help="seeds (several: also pooled figures)"
+    )
     ap.add_argument("--repeat", type=int, default=3, help="timings per frame set (min taken)")
     ap.add_argument(
         "--cases",
@@ -188,50 +196,43 @@ def main() -> None:
         f"rig {RIG.relative_to(ROOT)}: {len(rig_file.cameras)} cameras "
         f"{rig_file.cameras[0].calibration.image_size[0]}x{rig_file.cameras[0].calibration.image_size[1]},"
         f" {len(rig_file.patterns)} robots x {len(rig_file.patterns[0].leds_m)} LEDs; "
-        f"{args.sets} random frame sets per case"
+        f"{args.sets} random frame sets per case and seed"
     )
     for bits in args.bits:
-        params = IrCameraParams(bit_depth=bits, seed=args.seed)
         for case in args.cases:
-            err_model = None if case == "exact" else DEFAULT_CALIBRATION_ERROR
-            stray_rng = np.random.default_rng([args.seed, 1])
-            strays = seeded_strays(scene, params, stray_rng)
-            models, declared = {}, {}
-            for i, cam in enumerate(rig_file.cameras):
-                crng = np.random.default_rng([args.seed, 2, i])
-                true = perturbed_calibration(cam.calibration, err_model, crng)
-                models[cam.id] = IrCameraModel(true, rig_file, scene, params, strays, crng)
-                declared[cam.id] = led_plane_rms_m(cam.calibration, true, rig_file.led_height_m)
-            rig = rig_file
-            if (
-                case != "perturbed"
-            ):  # the files state their error (what a floor calibration measures)
-                rig = dataclasses.replace(
-                    rig_file,
-                    cameras=tuple(
-                        dataclasses.replace(
-                            c,
-                            calibration=dataclasses.replace(
-                                c.calibration, floor={"rms_m": declared[c.id]}
-                            ),
-                        )
-                        for c in rig_file.cameras
-                    ),
+            results = [one_case(rig_file, scene, bits, case, seed, args) for seed in args.seed]
+            if len(results) > 1:
+                report(
+                    f"{bits}-bit, {case}, seeds {','.join(map(str, args.seed))}", pooled(results)
                 )
-            if case != "exact":
-                shipped = [(c.calibration.floor or {}).get("rms_m") for c in rig_file.cameras]
-                print(
-                    f"{bits}-bit, {case}: calibration error on the LED plane (rms, mm) "
-                    + ", ".join(f"{k} {1e3 * v:.2f}" for k, v in declared.items())
-                    + (
-                        ""
-                        if case == "declared"
-                        else "; the files declare "
-                        + ", ".join("none" if v is None else f"{1e3 * v:.2f}" for v in shipped)
-                    )
-                )
-            r = run(rig, scene, models, args.sets, args.seed, args.repeat)
-            report(f"{bits}-bit, {case}", r)
+
+
+def one_case(rig_file, scene, bits: int, case: str, seed: int, args) -> dict:
+    """One case's frame sets for `seed`, reported and returned."""
+    params = IrCameraParams(bit_depth=bits, seed=seed)
+    err_model = None if case == "exact" else DEFAULT_CALIBRATION_ERROR
+    strays = seeded_strays(scene, params, np.random.default_rng([seed, 1]))
+    models = {}
+    for i, cam in enumerate(rig_file.cameras):
+        true, crng = true_camera(cam.calibration, err_model, seed, i)
+        models[cam.id] = IrCameraModel(true, rig_file, scene, params, strays, crng)
+    # exact and declared: the files state their error (what calibrating the cameras measures)
+    rig = rig_file if case == "perturbed" else calibrated_rig(rig_file, seed, err_model)
+    if case != "exact":
+        print(
+            f"{bits}-bit, {case}, seed {seed}: calibration error on the LED plane (rms, mm) "
+            + ", ".join(
+                f"{k} {1e3 * v:.2f}" for k, v in camera_errors_m(rig_file, seed, err_model).items()
+            )
+            + "; the files state "
+            + ", ".join(
+                "none" if v is None else f"{1e3 * v:.2f}"
+                for v in ((c.calibration.floor or {}).get("rms_m") for c in rig.cameras)
+            )
+        )
+    r = run(rig, scene, models, args.sets, seed, args.repeat)
+    report(f"{bits}-bit, {case}, seed {seed}", r)
+    return r
 
 
 if __name__ == "__main__":

@@ -5,6 +5,11 @@ for the plan's scene (`plans/rigs/<scene>.yaml`). Simulated robots get simulated
 (`drivers/sim/ir_camera.py`) rendering the simulator's world; real robots get the rig's camera
 sources (`drivers/camera/source.py`). Either way the localizer only ever sees images.
 
+A simulated run over a shipped rig first calibrates its simulated cameras: the shipped files
+state one calibration error for every seed, the run's rig states each camera's own
+(drivers/sim/calibrated_rig.py), written to the run folder (`RUN_DIR/rig/`) so that
+`micad localize RUN_DIR/rig/<scene>.yaml RUN_DIR/frames` replays the run's fixes.
+
 `build_closed_loop` returns the localizer together with the log of what the cameras saw
 (`runtime/camera_views.py`); given the run's event stream, the localizer publishes every frame
 set it processed there and the log follows the stream. `ClosedLoop.close()` stops both.
@@ -27,6 +32,11 @@ def shipped_rig(scene_name: str) -> Path | None:
     """The simulated rig shipped for an example scene, if there is one."""
     path = RIGS_DIR / f"{scene_name}.yaml"
     return path if path.is_file() else None
+
+
+def is_shipped(rig: Any) -> bool:
+    """Whether `rig` (a loaded Rig) is one of the rigs shipped in plans/rigs/."""
+    return Path(rig.source).resolve().parent == RIGS_DIR
 
 
 def rig_for_run(plan: Any, fleet: Any, rig_path: str | Path | None) -> Path | None:
@@ -94,6 +104,21 @@ def load_rig_for(fleet: Any, rig_path: str | Path):
     return rig
 
 
+def _calibrated(rig: Any, seed: int, rig_dir: Path):
+    """The shipped `rig` as calibrating the simulated cameras of `seed` leaves it, written to
+    `rig_dir` and read back."""
+    from calibration.rig import load_rig, save_rig
+    from drivers.sim.calibrated_rig import calibrated_rig
+
+    path = save_rig(
+        calibrated_rig(rig, seed),
+        rig_dir / Path(rig.source).name,
+        header=f"# {rig.source} with the calibration error of the simulated cameras of seed "
+        f"{seed} (floor.rms_m: drivers/sim/calibrated_rig.py)\n",
+    )
+    return load_rig(path)
+
+
 def build_closed_loop(
     plan: Any,
     fleet: Any,
@@ -105,11 +130,14 @@ def build_closed_loop(
     events: Any = None,
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
+    rig_dir: str | Path | None = None,
 ) -> ClosedLoop:
     """The localizer over the cameras of `rig` (from `load_rig_for`): simulated ones on `sim`
     (a running `SimulatedFleet`), else the rig's sources. A camera that cannot be opened: a
     one-line error (exit 2). With `recorder` and `frames_dir` the frame sets are recorded,
-    through `events` (a `runtime.events.EventStream`) when given."""
+    through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
+    the localizer uses the rig calibrated for `seed`, written to `rig_dir` (see the module
+    docstring; `ClosedLoop.rig_path` names it)."""
     from runtime.camera_views import CameraViewLog
     from runtime.led_localizer import LedLocalizer
 
@@ -118,6 +146,8 @@ def build_closed_loop(
 
         factory = SimCameraFactory(sim, rig, plan.scene, seed=seed, robot_ids=fleet.ids)
         sources = [factory.open(cam.id, clock) for cam in rig.cameras]
+        if rig_dir is not None and is_shipped(rig):
+            rig = _calibrated(rig, seed, Path(rig_dir))
     else:
         from drivers.camera.source import open_camera
 

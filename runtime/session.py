@@ -124,8 +124,9 @@ def execute_plan(
     `contact_slack_m` go to the executive (runtime/gating.py, plans/slack.py).
 
     `closed_loop` (with no `localizer`): fixes from the IR-LED localizer over the cameras of
-    `rig_path`, the fleet's rig or, simulated, the scene's shipped rig (runtime/closed_loop.py);
-    with no rig at all the run is open loop and `on_warning` is told why.
+    `rig_path`, the fleet's rig or, simulated, the scene's shipped rig (runtime/closed_loop.py:
+    simulated over a shipped rig, its cameras calibrated for `seed` into RUN_DIR/rig/); with no
+    rig at all the run is open loop and `on_warning` is told why.
     """
     from plans.fields import output_dir
     from plans.plan import load_plan
@@ -274,6 +275,7 @@ def _execute(
                 frames_dir=journal.run_dir / "frames",
                 events=events,
                 seed=seed,
+                rig_dir=journal.run_dir / "rig",
             )
         executive = Executive(
             plan,
@@ -353,7 +355,7 @@ def _summary(result, plan, journal, rrd_path: Path, localizer, rig, no_guarantee
         "rrd": str(rrd_path),
         "max_disc_radius_m": round(result.max_disc_radius_m, 6),
         "closed_loop": localizer is not None,
-        **({"rig": rig.source} if rig is not None else {}),
+        **({"rig": str(getattr(localizer, "rig_path", rig.source))} if rig is not None else {}),
         "guarantee_held": result.guarantee_held,
         "fixes": dict(result.fixes),
         "smallest_slack_margin_m": None

@@ -584,6 +584,15 @@ class SimCameraSource:
         self._closed.set()
 
 
+def true_camera(
+    cal: CameraCalibration, model: CalibrationErrorModel | None, seed: int, index: int
+) -> tuple[CameraCalibration, np.random.Generator]:
+    """Camera `index` of a rig simulated with `seed`: its true calibration (`cal` perturbed by
+    `model`) and the generator that goes on to draw its noise and timing."""
+    rng = np.random.default_rng([seed, 2, index])
+    return perturbed_calibration(cal, model, rng), rng
+
+
 @dataclass
 class SimCameraFactory:
     """The cameras of `rig` over a simulated world.
@@ -620,8 +629,7 @@ class SimCameraFactory:
         self.models: dict[str, IrCameraModel] = {}
         self._phases: dict[str, float] = {}
         for i, cam in enumerate(self.rig.cameras):
-            rng = np.random.default_rng([seed, 2, i])
-            true = perturbed_calibration(cam.calibration, self.calibration_error, rng)
+            true, rng = true_camera(cam.calibration, self.calibration_error, seed, i)
             params = self.params
             if "fps" in cam.settings:
                 params = dataclasses.replace(params, fps=float(cam.settings["fps"]))

@@ -369,7 +369,9 @@ def test_micad_localize_replays_the_run_frames_to_the_fixes_the_run_took(nominal
     entries = read_frames_index(frames)
     sets = nominal.frame_sets()
     assert len(entries) == sum(len(fs["cameras"]) for fs in sets)  # every set's frames, on disk
-    assert cli.main(["localize", str(RIG_PATH), str(frames), "--json"]) == 0
+    rig = Path(nominal.out.summary["rig"])  # the run's own rig, its cameras calibrated
+    assert rig == nominal.out.run_dir / "rig" / RIG_PATH.name
+    assert cli.main(["localize", str(rig), str(frames), "--json"]) == 0
     replay = json.loads(capsys.readouterr().out)
     assert {f["robot"] for f in replay} == set(IDS)
     for f in replay:  # honest on replay too
