@@ -40,9 +40,11 @@ class MatchParams:
     min_leds: int = 3
     #: a competing pose within this many LEDs of quality makes the match ambiguous
     ambiguity_margin: float = 1.0
-    #: outlier rejection: residual beyond this many robust sigmas (and `min_outlier_m`)
+    #: outlier rejection: residual beyond this many robust sigmas (and `min_outlier_m`). With a
+    #: floor of 1.5 mm a reflection 3.4 mm from an LED (merged with its image) stayed in the
+    #: fit and left the fix 1.1 mm off, 10 % beyond its bound (tests/runtime/test_closed_loop.py)
     outlier_sigmas: float = 5.0
-    min_outlier_m: float = 0.0015
+    min_outlier_m: float = 0.0005
     #: bright points this far beyond a robot's outermost LED count as inside its footprint
     footprint_margin_m: float = 0.05
     #: proposals kept per pattern for the ambiguity check (distinct poses)

@@ -62,6 +62,22 @@ def test_a_stray_point_near_a_robot_is_not_taken_and_does_not_spoil_the_fit():
     assert math.hypot(m.x_m - clean.x_m, m.y_m - clean.y_m) < 0.001
 
 
+def test_an_led_pulled_by_a_reflection_merged_with_its_image_is_dropped():
+    # A reflection a few mm from an LED merges with its image: the blob's centroid lies between
+    # them, the LED point sits 1.2 mm off (well inside the association tolerance, and the fit
+    # that keeps it spreads that over every residual: none reaches 1 mm). Kept, it would pull
+    # the pose by a fifth of that, beyond what the bound's noise part allows for.
+    rng = np.random.default_rng(2)
+    pose = (2.0, 2.0, 1.0)
+    sigma = 0.00005  # a bright LED's centroid noise on its plane (m)
+    leds = transform(PATTERNS["scout-1"], *pose) + rng.normal(0, sigma, (5, 2))
+    pulled = leds.copy()
+    pulled[3] += [0.0012, 0.0]
+    m = identify(pulled, np.full(5, sigma), PATTERNS).matches[0]
+    assert m.n_leds == 4 and 3 not in m.point_index
+    assert math.hypot(m.x_m - pose[0], m.y_m - pose[1]) < 4 * sigma
+
+
 def test_three_leds_are_enough_and_two_are_not():
     rng = np.random.default_rng(2)
     pose = (5.0, 3.0, -0.7)
