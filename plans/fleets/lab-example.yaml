@@ -1,8 +1,11 @@
 # An example fleet file (micad-fleet/1) for the lab scene, driving the three simulated Scouts
 # that `micad sim plans/scenes/lab.yaml` serves (robot i on TCP port 65001 + i):
 #
-#   micad sim plans/scenes/lab.yaml &
-#   micad run plans/examples/lab.yaml --fleet plans/fleets/lab-example.yaml --speed 1
+#   micad sim plans/scenes/lab.yaml --cameras plans/rigs/lab.yaml --write-rig /tmp/sim-rig/lab.yaml &
+#   micad run plans/examples/lab.yaml --fleet plans/fleets/lab-example.yaml --rig /tmp/sim-rig/lab.yaml
+#
+# (the `rig:` below names the shipped simulated cameras, which need the in-process world;
+# `--rig` gives the run the cameras that `micad sim` serves over HTTP instead)
 #
 # For real Scouts, point each url at the robot: its serial line (/dev/ttyUSB0, COM3) or the
 # `micad scout-bridge` on its computer (socket://10.0.0.11:65001). Two robots may not share an

@@ -4,6 +4,7 @@ the rig's overhead IR cameras as MJPEG streams), until Ctrl-C."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import signal
 import sys
@@ -78,6 +79,12 @@ def register(subparsers) -> None:
         help="simulated cameras exactly as their calibration files say (default: a small "
         "seeded calibration error, ~1 mm / 0.05 deg / 0.05 %% focal, as a real calibration has)",
     )
+    p.add_argument(
+        "--write-rig",
+        metavar="FILE",
+        help="with --cameras: write the rig as `micad run --rig FILE` needs it against this "
+        "simulator (each camera's source its stream URL, calibrations copied beside FILE)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -105,6 +112,8 @@ def run(args: argparse.Namespace) -> int:
         rig = load_rig(args.cameras)  # before anything starts: a bad rig is one line, exit 2
         if not 0 <= args.camera_port <= 65535:
             raise arguments.UsageError(f"--camera-port {args.camera_port}: expected 0..65535")
+    elif args.write_rig:
+        raise arguments.UsageError("--write-rig needs --cameras RIG.yaml (the rig to serve)")
     fleet = SimulatedFleet(
         scene,
         speed=speed,
@@ -133,12 +142,14 @@ def run(args: argparse.Namespace) -> int:
             )
         server = _serve_cameras(fleet, rig, scene, args) if rig is not None else None
         pace = "as fast as possible" if speed is None else f"x{speed:g} real time"
-        print(
-            f"scene {scene.name}: simulating {pace}; odometry starts at (0, 0, 0) on each robot; "
-            f"Ctrl-C to stop",
-            flush=True,
-        )
         try:
+            if args.write_rig:
+                _write_served_rig(rig, server, scene, args.write_rig)
+            print(
+                f"scene {scene.name}: simulating {pace}; odometry starts at (0, 0, 0) on each "
+                f"robot; Ctrl-C to stop",
+                flush=True,
+            )
             threading.Event().wait()
         except KeyboardInterrupt:
             print("micad sim: stopped", file=sys.stderr)
@@ -171,3 +182,18 @@ def _serve_cameras(fleet, rig, scene, args):
         print(f"{cam.id}  {server.url(cam.id)}  (simulated IR camera, {fps:g} fps)", flush=True)
     print(f"rig {rig.source}: {ids}", flush=True)
     return server
+
+
+def _write_served_rig(rig, server, scene, path) -> None:
+    """Write `rig` with each camera's source the URL `server` streams it on (for `micad run
+    --rig`); prints where."""
+    from calibration.rig import save_rig
+
+    served = dataclasses.replace(
+        rig, cameras=tuple(dataclasses.replace(c, source=server.url(c.id)) for c in rig.cameras)
+    )
+    header = (
+        f"# {rig.source} as `micad sim --cameras` serves it (scene {scene.name}): each "
+        "camera's source is its stream\n"
+    )
+    print(f"rig for `micad run --rig`: {save_rig(served, path, header)}", flush=True)

@@ -9,9 +9,11 @@ import sys
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 import yaml
 
+from calibration.rig import load_rig
 from drivers.camera.frames_folder import frame_sets, load_frame, read_frames_index
 from drivers.camera.source import open_camera
 from runtime.blobs import detect_blobs
@@ -106,7 +108,8 @@ def test_sim_cameras_without_a_world_say_how_to_get_one(tmp_path, capsys):
     assert "not valid YAML" in capsys.readouterr().err
 
 
-def test_micad_sim_serves_each_camera_as_an_mjpeg_stream_that_opencv_opens():
+def test_micad_sim_serves_each_camera_as_an_mjpeg_stream_that_opencv_opens(tmp_path):
+    served_rig = tmp_path / "served" / "rig.yaml"
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -120,6 +123,8 @@ def test_micad_sim_serves_each_camera_as_an_mjpeg_stream_that_opencv_opens():
             "0",
             "--camera-port",
             "0",
+            "--write-rig",
+            str(served_rig),
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -135,6 +140,14 @@ def test_micad_sim_serves_each_camera_as_an_mjpeg_stream_that_opencv_opens():
             if line.startswith("scene "):
                 break
         assert sorted(urls) == ["cam-1", "cam-2", "cam-3"]
+        # the rig written for `micad run --rig` names the streams and the same calibrations
+        served, shipped = load_rig(served_rig), load_rig(RIG)
+        assert {c.id: c.source for c in served.cameras} == urls
+        for a, b in zip(served.cameras, shipped.cameras):
+            assert a.calibration_path.parent == served_rig.parent
+            assert np.allclose(a.calibration.camera_matrix, b.calibration.camera_matrix)
+            assert np.allclose(a.calibration.tvec, b.calibration.tvec)
+            assert a.mount == b.mount and a.settings == b.settings
         assert all(u.startswith("http://127.0.0.1:") and u.endswith(".mjpg") for u in urls.values())
         cam = open_camera(urls["cam-1"], "cam-1")
         try:
