@@ -325,27 +325,10 @@ class Canvas:
     ) -> None:
         """`label` with its lower-left corner at pixel (column, row); with `halo`, on a white
         outline so it stays readable over lines it crosses."""
-        if halo:
-            cv2.putText(
-                self.image,
-                label,
-                (int(round(xy_px[0])), int(round(xy_px[1]))),
-                FONT,
-                scale,
-                WHITE,
-                4,
-                cv2.LINE_AA,
-            )
-        cv2.putText(
-            self.image,
-            label,
-            (int(round(xy_px[0])), int(round(xy_px[1]))),
-            FONT,
-            scale,
-            color,
-            1,
-            cv2.LINE_AA,
-        )
+        origin = (int(round(xy_px[0])), int(round(xy_px[1])))
+        strokes = ([(WHITE, 4)] if halo else []) + [(color, 1)]  # (colour, thickness px)
+        for c, thickness in strokes:
+            cv2.putText(self.image, label, origin, FONT, scale, c, thickness, cv2.LINE_AA)
 
     def title(self, label: str, scale: float = 0.6) -> None:
         """`label` centred in the top margin, shrunk until it fits the picture's width."""

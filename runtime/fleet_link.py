@@ -250,13 +250,18 @@ class RobotLink:
         """Arm the watchdog and send the motion limits (drive and in-place turn)."""
         r = self.timeouts.reply_s
         await self._call("set_watchdog", self.client.set_watchdog(watchdog_s), r)
+        await self._send_limits()
+
+    async def _send_limits(self) -> None:
+        """Send the robot's drive and in-place turn limits (at set-up, and again after a
+        press-turn's per-wheel limits)."""
         lim = self.robot.limits
         await self._call(
             "set_limits",
             self.client.set_limits(
                 lim.speed_mps, lim.accel_mps2, lim.turn_speed_radps, lim.turn_accel_radps2
             ),
-            2 * r,
+            2 * self.timeouts.reply_s,
         )
 
     async def define_pose(self, x_m: float, y_m: float, heading_rad: float) -> ScoutState:
@@ -487,14 +492,7 @@ class RobotLink:
         while state.moving and loop.time() - t0 <= bound_s:  # the stop runs out
             await self._pause(min(self.poll_s, END_POLL_S))
             state = await self.poll()
-        lim = self.robot.limits
-        await self._call(
-            "set_limits",
-            self.client.set_limits(
-                lim.speed_mps, lim.accel_mps2, lim.turn_speed_radps, lim.turn_accel_radps2
-            ),
-            2 * r,
-        )
+        await self._send_limits()
         return short
 
     async def _motion(
