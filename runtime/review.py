@@ -39,6 +39,7 @@ import pyarrow as pa
 from plans.fields import DataFileError
 from runtime.journal import recording_files
 from runtime.recorder import APPLICATION_ID, PROPERTIES
+from runtime.run_output import format_mm
 
 #: Seconds the salvage of a cut-short recording may take.
 SALVAGE_TIMEOUT_S = 120.0
@@ -381,7 +382,7 @@ def format_review(rv: RunReview) -> str:
         "fixes:     "
         + ", ".join(f"{k} {v}" for k, v in rv.fixes.items())
         + "; smallest slack margin "
-        + ("-" if margin is None else f"{margin:.4f} m")
+        + format_mm(margin)
     )
     lines.append(f"rejected fixes: {len(rv.rejected_fixes)}")
     for f in rv.rejected_fixes:

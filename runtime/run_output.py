@@ -31,7 +31,7 @@ def format_summary(outcome: Any, *, hints: bool = True) -> str:
             else "open (odometry only)"
         ),
         f"guarantee:  {'held' if s['guarantee_held'] else 'NOT held (--no-guarantee)'} at every "
-        f"executed step; smallest slack margin {_mm(s['smallest_slack_margin_m'])}",
+        f"executed step; smallest slack margin {format_mm(s['smallest_slack_margin_m'])}",
         "fixes:      " + ", ".join(f"{k} {v}" for k, v in s["fixes"].items()),
         f"run folder: {s['run_dir']}",
         f"recording:  {s['rrd']}",
@@ -85,6 +85,6 @@ class ProgressBar:
             self.stream.flush()
 
 
-def _mm(value) -> str:
+def format_mm(value) -> str:
     """Metres shown in millimetres: slack margins are a few of them, or a fraction of one."""
     return "-" if value is None else f"{value * 1000:.2f} mm"
