@@ -86,5 +86,6 @@ class ProgressBar:
 
 
 def format_mm(value) -> str:
-    """Metres shown in millimetres: slack margins are a few of them, or a fraction of one."""
-    return "-" if value is None else f"{value * 1000:.2f} mm"
+    """Metres shown in millimetres to the micrometre: slack margins are a few millimetres, or
+    a few hundredths of one (a positive margin must not read as 0.00)."""
+    return "-" if value is None else f"{value * 1000:.3f} mm"

@@ -150,7 +150,7 @@ def test_review_reports_plan_steps_duration_states_fixes_and_final_errors(tmp_pa
     assert rv.guarantee_held is True
     text = review.format_review(rv)
     assert "fixes:     asked 2, accepted 1, rejected 1, none 0" in text
-    assert "smallest slack margin -2.20 mm" in text
+    assert "smallest slack margin -2.200 mm" in text
     assert (
         "steps:     8 of 8 steps (1 approach, 7 push) done" in text
         and "rejected fixes: 1" in text
