@@ -33,6 +33,7 @@ Per blob:
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -215,7 +216,7 @@ def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blo
     params = ctx.p
     # the PSF width of this image, from its clean single spots, for deblending crowded ones
     widths = [b.sigma_px for b in out if b.rejected is None]
-    psf = float(np.median(widths)) if widths else 1.2
+    psf = statistics.median(widths) if widths else 1.2  # a few floats: numpy's call costs more
     for box in later:
         out.extend(_measure_one(ctx, box, psf, len(widths) >= 3))
     # an LED's spot is as wide as the optics make it: much wider ones are glints off surfaces
@@ -262,13 +263,13 @@ def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> list[tuple[int, int, i
         new = labels.copy()
         np.minimum.at(new, a, labels[b])
         new = new[new]
-        if np.array_equal(new, labels):
+        if not (new != labels).any():
             break
         labels = new
     group = labels[inv]
     order = np.argsort(group, kind="stable")
     g, x, y = group[order], x[order], y[order]
-    starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    starts = np.concatenate(([0], np.flatnonzero(g[1:] != g[:-1]) + 1))
     x0, x1 = np.minimum.reduceat(x, starts), np.maximum.reduceat(x, starts)
     y0, y1 = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
     return list(zip(x0, y0, x1 - x0 + 1, y1 - y0 + 1))

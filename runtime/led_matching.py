@@ -115,6 +115,32 @@ def rigid_fit(
     return theta, t, res
 
 
+def leave_one_out(
+    src: np.ndarray, dst: np.ndarray, weights: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """For every point k: its residual (m) under the `rigid_fit` of all the others, and that
+    fit's noise estimate (m): the rms of the others' residuals over its 2 (n - 1) - 3 degrees of
+    freedom (plus 1e-9). All n fits at once: row k of the weights has point k's weight zeroed."""
+    n = len(src)
+    w = np.tile(np.asarray(weights, dtype=np.float64), (n, 1))
+    np.fill_diagonal(w, 0.0)
+    w /= w.sum(axis=1, keepdims=True)
+    sc, dc = w @ src, w @ dst  # (n, 2): each fit's centroids
+    a = src[None, :, :] - sc[:, None, :]  # (n fits, n points, 2)
+    b = dst[None, :, :] - dc[:, None, :]
+    sxx = np.sum(w * (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]), axis=1)
+    sxy = np.sum(w * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]), axis=1)
+    theta = np.arctan2(sxy, sxx)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    res = np.hypot(
+        c * a[..., 0] - s * a[..., 1] - b[..., 0], s * a[..., 0] + c * a[..., 1] - b[..., 1]
+    )
+    own = np.diagonal(res).copy()
+    others = np.sum(res**2, axis=1) - own**2
+    sigma = np.sqrt(np.maximum(others, 0.0) / max(2 * (n - 1) - 3, 1)) + 1e-9
+    return own, sigma
+
+
 def pair_table(leds_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a, b, distance) of every LED pair a < b of a pattern."""
     leds_m = np.ascontiguousarray(leds_m, dtype=np.float64)
@@ -185,19 +211,9 @@ def _refine(points, weights, leds_m, pose, p: MatchParams):
     # drop the point that stands out most from a fit of the others (an outlier spreads its
     # error over the residuals of a fit that includes it), while one does
     while len(led) > p.min_leds and res.max() > p.min_outlier_m:
-        worst, worst_score, worst_r = -1, 0.0, 0.0
-        for k in range(len(led)):
-            keep = np.arange(len(led)) != k
-            th_k, t_k, res_k = rigid_fit(leds_m[led[keep]], points[pt[keep]], weights[pt[keep]])
-            r_k = float(
-                np.linalg.norm(transform(leds_m[led[[k]]], t_k[0], t_k[1], th_k)[0] - points[pt[k]])
-            )
-            sigma = math.sqrt(float(np.sum(res_k**2)) / max(2 * len(res_k) - 3, 1)) + 1e-9
-            if r_k / sigma > worst_score:
-                worst, worst_score, worst_r = k, r_k / sigma, r_k
-        if worst_r <= max(
-            p.outlier_sigmas * math.sqrt(2) * (worst_r / worst_score), p.min_outlier_m
-        ):
+        r_out, sigma = leave_one_out(leds_m[led], points[pt], weights[pt])
+        worst = int(np.argmax(r_out / sigma))
+        if r_out[worst] <= max(p.outlier_sigmas * math.sqrt(2) * sigma[worst], p.min_outlier_m):
             break
         keep = np.arange(len(led)) != worst
         led, pt = led[keep], pt[keep]
