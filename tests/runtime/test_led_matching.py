@@ -8,9 +8,10 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from calibration.rig import load_rig
-from runtime.led_matching import identify, rigid_fit, transform
+from runtime.led_matching import identify, leave_one_out, rigid_fit, transform
 
 ROOT = Path(__file__).resolve().parents[2]
 PATTERNS = {p.robot_id: p.leds_m for p in load_rig(ROOT / "plans" / "rigs" / "lab.yaml").patterns}
@@ -117,3 +118,23 @@ def test_two_poses_explaining_the_points_equally_give_no_fix():
     assert res.matches == [] and "ambiguous" in res.refused[0]
     full = identify(transform(square, 1.0, 1.0, 0.2), np.full(5, NOISE_M), patterns)
     assert [m.robot_id for m in full.matches] == ["a"]
+
+
+def test_leave_one_out_gives_each_points_residual_under_the_fit_of_the_others():
+    # against the fits made one by one: point k left out, fitted, its residual and the noise
+    # estimate of the others (2 (n - 1) - 3 degrees of freedom)
+    rng = np.random.default_rng(5)
+    for trial in range(50):
+        n = int(rng.integers(4, 9))
+        src = rng.normal(0.0, 0.1, (n, 2))
+        dst = transform(src, 1.0, 2.0, rng.uniform(-3, 3)) + rng.normal(0.0, 0.0005, (n, 2))
+        dst[trial % n] += rng.normal(0.0, 0.003, 2)  # one point pulled, as a reflection does
+        w = rng.uniform(0.5, 2.0, n)
+        own, sigma = leave_one_out(src, dst, w)
+        for k in range(n):
+            keep = np.arange(n) != k
+            th, t, res = rigid_fit(src[keep], dst[keep], w[keep])
+            r_k = np.linalg.norm(transform(src[[k]], t[0], t[1], th)[0] - dst[k])
+            s_k = math.sqrt(float(np.sum(res**2)) / (2 * (n - 1) - 3)) + 1e-9
+            assert own[k] == pytest.approx(r_k, abs=1e-12)
+            assert sigma[k] == pytest.approx(s_k, abs=1e-12)
