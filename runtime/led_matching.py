@@ -42,7 +42,8 @@ class MatchParams:
     ambiguity_margin: float = 1.0
     #: outlier rejection: residual beyond this many robust sigmas (and `min_outlier_m`). With a
     #: floor of 1.5 mm a reflection 3.4 mm from an LED (merged with its image) stayed in the
-    #: fit and left the fix 1.1 mm off, 10 % beyond its bound (tests/runtime/test_closed_loop.py)
+    #: fit and left the fix 1.1 mm off, 10 % beyond its bound (seen in tests/runtime/
+    #: test_closed_loop.py; reproduced in tests/runtime/test_led_matching.py)
     outlier_sigmas: float = 5.0
     min_outlier_m: float = 0.0005
     #: bright points this far beyond a robot's outermost LED count as inside its footprint
@@ -99,19 +100,30 @@ def rigid_fit(
     """Weighted least-squares rigid motion (heading, translation) taking `src` onto `dst`
     (2-D Kabsch/Procrustes), and the residual distances (m) after it."""
     w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
-    w = w / w.sum()
-    sc = w @ src
-    dc = w @ dst
-    a = src - sc
-    b = dst - dc
-    # sum w (a . b) and sum w (a x b), with one product each
-    prod = a[:, :, None] * b[:, None, :]  # a_i b_j
-    sxx, sxy = w @ (prod[:, 0, 0] + prod[:, 1, 1]), w @ (prod[:, 0, 1] - prod[:, 1, 0])
-    theta = math.atan2(sxy, sxx)
-    c, s = math.cos(theta), math.sin(theta)
-    t = dc - np.array([c * sc[0] - s * sc[1], s * sc[0] + c * sc[1]])
+    theta, t, res = rigid_fits(src, dst, w[None, :])
+    return float(theta[0]), t[0], res[0]
+
+
+def rigid_fits(
+    src: np.ndarray, dst: np.ndarray, weights: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`rigid_fit` of the same points under m sets of weights (m, n) at once: headings (m,),
+    translations (m, 2) and every point's residual (m) under each fit (m, n)."""
+    w = weights / weights.sum(axis=1, keepdims=True)
+    sc, dc = w @ src, w @ dst  # (m, 2): each fit's centroids
+    a = src[None, :, :] - sc[:, None, :]  # (m fits, n points, 2)
+    b = dst[None, :, :] - dc[:, None, :]
+    # sum w (a . b) and sum w (a x b)
+    sxx = np.sum(w * (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]), axis=1)
+    sxy = np.sum(w * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]), axis=1)
+    theta = np.arctan2(sxy, sxx)
+    c, s = np.cos(theta), np.sin(theta)
+    t = dc - np.column_stack([c * sc[:, 0] - s * sc[:, 1], s * sc[:, 0] + c * sc[:, 1]])
     # the residual of point i: R a_i - b_i (the centroids map onto each other)
-    res = np.hypot(c * a[:, 0] - s * a[:, 1] - b[:, 0], s * a[:, 0] + c * a[:, 1] - b[:, 1])
+    c, s = c[:, None], s[:, None]
+    res = np.hypot(
+        c * a[..., 0] - s * a[..., 1] - b[..., 0], s * a[..., 0] + c * a[..., 1] - b[..., 1]
+    )
     return theta, t, res
 
 
@@ -120,21 +132,11 @@ def leave_one_out(
 ) -> tuple[np.ndarray, np.ndarray]:
     """For every point k: its residual (m) under the `rigid_fit` of all the others, and that
     fit's noise estimate (m): the rms of the others' residuals over its 2 (n - 1) - 3 degrees of
-    freedom (plus 1e-9). All n fits at once: row k of the weights has point k's weight zeroed."""
+    freedom (plus 1e-9). All n fits at once (`rigid_fits`): fit k has point k's weight zeroed."""
     n = len(src)
     w = np.tile(np.asarray(weights, dtype=np.float64), (n, 1))
     np.fill_diagonal(w, 0.0)
-    w /= w.sum(axis=1, keepdims=True)
-    sc, dc = w @ src, w @ dst  # (n, 2): each fit's centroids
-    a = src[None, :, :] - sc[:, None, :]  # (n fits, n points, 2)
-    b = dst[None, :, :] - dc[:, None, :]
-    sxx = np.sum(w * (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]), axis=1)
-    sxy = np.sum(w * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]), axis=1)
-    theta = np.arctan2(sxy, sxx)
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    res = np.hypot(
-        c * a[..., 0] - s * a[..., 1] - b[..., 0], s * a[..., 0] + c * a[..., 1] - b[..., 1]
-    )
+    _, _, res = rigid_fits(src, dst, w)
     own = np.diagonal(res).copy()
     others = np.sum(res**2, axis=1) - own**2
     sigma = np.sqrt(np.maximum(others, 0.0) / max(2 * (n - 1) - 3, 1)) + 1e-9
