@@ -47,12 +47,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-import runtime.led_localizer as led_localizer  # noqa: E402
+import runtime.localization.led_localizer as led_localizer  # noqa: E402
 from calibration.rig import load_rig, save_rig  # noqa: E402
 from plans.plan import load_plan  # noqa: E402
 from runtime.closed_loop import shipped_rig  # noqa: E402
-from runtime.executive import closes_grasp  # noqa: E402
-from runtime.gating import FixStatus  # noqa: E402
+from runtime.execution.executive import closes_grasp  # noqa: E402
+from runtime.execution.gating import FixStatus  # noqa: E402
 from runtime.session import execute_plan  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
@@ -118,7 +118,7 @@ class FixRecord:
     status: str
     since_s: float  # the executive's standstill mark (its clock: time.monotonic)
     returned_s: float
-    fix: object  # runtime.localizer.Fix | None
+    fix: object  # runtime.localization.localizer.Fix | None
     truth: tuple[float, float, float]  # the robot's true pose when the answer came (m, rad)
     radius_after_m: float
     centre_after: tuple[float, float, float]

@@ -1,4 +1,4 @@
-"""The final grasp and its settle (runtime/grasp_settle.py): the object's final error before and
+"""The final grasp and its settle (runtime/execution/grasp_settle.py): the object's final error before and
 after the settle, in full runs and replayed by robot-object friction.
 
     .venv/bin/python benchmarks/grasp.py [--plans lab open corridor] [--seeds 5]
@@ -17,7 +17,7 @@ ended), the final grasp alone through the real executive and simulated Scouts (a
 at the plan's last pose: stand, stand, grasp; the object placed at the recorded pose) for each
 robot-object friction product: angle before and after the settle (the closing removes rotation
 only while sin(theta) > mu h / rho: drivers/sim/world.py). The short plan does not rotate, so the
-settle is given the lag sign the whole plan predicts (runtime/grasp_settle.py, lag_sign).
+settle is given the lag sign the whole plan predicts (runtime/execution/grasp_settle.py, lag_sign).
 
 Medians and maxima over the seeds; progress goes to stderr, figures to stdout.
 """
@@ -40,12 +40,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import runtime.executive as executive_module  # noqa: E402
-import runtime.grasp_settle as grasp_settle  # noqa: E402
+import runtime.execution.executive as executive_module  # noqa: E402
+import runtime.execution.grasp_settle as grasp_settle  # noqa: E402
 from drivers.sim.world import WorldParams  # noqa: E402
 from plans.plan import Plan, Step, load_plan, save_plan  # noqa: E402
-from runtime.final_error import object_final_error  # noqa: E402
-from runtime.grasp_settle import SETTLE, grasp_geometry  # noqa: E402
+from runtime.execution.grasp_settle import SETTLE, grasp_geometry  # noqa: E402
+from runtime.records.final_error import object_final_error  # noqa: E402
 from runtime.session import execute_plan, wait_for_rest  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"

@@ -1,4 +1,4 @@
-"""Can the fleet's error model hold the plan's slack? Figures for the guarantee (runtime/gating.py).
+"""Can the fleet's error model hold the plan's slack? Figures for the guarantee (runtime/execution/gating.py).
 
     .venv/bin/python benchmarks/guarantee.py [PLAN.yaml ...] [--fix-bound M]
 
@@ -29,9 +29,9 @@ import numpy as np
 from plans.plan import load_plan
 from plans.slack import NO_CLAIM, plan_slack
 from runtime.config import default_fleet
-from runtime.gating import HEADING_ROUNDING_RAD, POSE_ROUNDING_M, certify
-from runtime.localizer import Fix
-from runtime.uncertainty import Belief
+from runtime.execution.gating import HEADING_ROUNDING_RAD, POSE_ROUNDING_M, certify
+from runtime.execution.uncertainty import Belief
+from runtime.localization.localizer import Fix
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANS = [ROOT / "plans" / "examples" / "lab.yaml", ROOT / "plans" / "examples" / "open.yaml"]

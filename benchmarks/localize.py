@@ -3,7 +3,7 @@
 Random frame sets over the whole floor of plans/rigs/lab.yaml: three robots at random poses
 (apart, outside the obstacles), rendered by the simulated cameras (drivers.sim.ir_camera:
 noise, the lens' distortion, the scene's stray reflections, occlusion by obstacles), localized
-by runtime.led_localizer.localize_frame_set, compared with the truth the simulator used.
+by runtime.localization.led_localizer.localize_frame_set, compared with the truth the simulator used.
 
 Three calibrations:
 - "exact": the simulated cameras are exactly their files (the files say so: floor rms_m 0), which
@@ -53,7 +53,7 @@ from drivers.sim.ir_camera import (  # noqa: E402
     true_camera,
 )
 from plans.scene import load_scene  # noqa: E402
-from runtime.led_localizer import localize_frame_set  # noqa: E402
+from runtime.localization.led_localizer import localize_frame_set  # noqa: E402
 
 RIG = ROOT / "plans" / "rigs" / "lab.yaml"
 SCENE = ROOT / "plans" / "scenes" / "lab.yaml"

@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from runtime.config import default_fleet  # noqa: E402
-from runtime.final_error import format_object_error  # noqa: E402
+from runtime.records.final_error import format_object_error  # noqa: E402
 from runtime.session import execute_plan  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
@@ -59,7 +59,7 @@ class Capture:
 
 def _object_error(summary: dict) -> tuple[float, float]:
     """(m, rad) of the object against the goal (completed) or the last completed step's pose
-    (runtime/final_error.py); NaN for a run that did nothing."""
+    (runtime/records/final_error.py); NaN for a run that did nothing."""
     e = summary.get("sim") or {}
     kind = "object_final_error" if e.get("against") == "goal" else "object_error"
     return e.get(f"{kind}_m", math.nan), e.get(f"{kind}_rad", math.nan)

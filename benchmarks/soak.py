@@ -41,10 +41,10 @@ sys.path.insert(0, str(ROOT))
 
 from drivers.camera.source import CameraTimeout  # noqa: E402
 from drivers.sim.ir_camera import SimCameraFactory  # noqa: E402
-from runtime.journal import read_journal  # noqa: E402
-from runtime.review import read_rows, review_recording  # noqa: E402
+from runtime.execution.task_state import TaskState  # noqa: E402
+from runtime.records.journal import read_journal  # noqa: E402
+from runtime.records.review import read_rows, review_recording  # noqa: E402
 from runtime.session import execute_plan  # noqa: E402
-from runtime.task_state import TaskState  # noqa: E402
 
 PLAN = ROOT / "plans" / "examples" / "lab.yaml"
 WAIT_RECONNECT_S = 5.0
@@ -230,7 +230,7 @@ def check_session(out, report: RunReport, *, first_step: int) -> list[str]:
     if r.state == "paused":
         if not r.reason:
             problems.append("paused without a reason")
-        # A TURN_FIRST step pauses after its turn in place, before the drive (runtime/gating.py):
+        # A TURN_FIRST step pauses after its turn in place, before the drive (runtime/execution/gating.py):
         # started in the journal, the turn in the saved beliefs, nothing of the drive done.
         turned_only = "after the turn, before the drive" in r.reason
         if journal.in_progress is not None and not turned_only:

@@ -4,7 +4,7 @@
 included, 20 px inside the border: the edges, where the error is largest, weigh a little more than
 in a uniform average, 5-15 % more in the rms) of the distance between where the file and the true
 camera back-project a pixel onto the plane z = height. On the LED plane it is the calibration error
-a localizer inherits, the figure a camera file states as `floor.rms_m` (runtime/fix_bound.py).
+a localizer inherits, the figure a camera file states as `floor.rms_m` (runtime/localization/fix_bound.py).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Slack: how far each robot's start and target lie inside the capture discs it must be in.
 
 The caging guarantee of a plan (Sec. II-III of the paper) holds while every robot is inside its
-MICaD. A robot is only known up to its uncertainty disc (runtime/uncertainty.py), so a step keeps
+MICaD. A robot is only known up to its uncertainty disc (runtime/execution/uncertainty.py), so a step keeps
 the guarantee when the disc fits: its radius is at most the *slack* of the point it stands on,
 and its radius plus the growth of the step is at most the slack of the target. This module gives
 those slacks from the plan alone (planner layer: no runtime imports).

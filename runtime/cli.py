@@ -67,7 +67,7 @@ EXIT_STATUS: dict[str, ExitStatus] = {
     "drivers.scout.errors.SettingsError": ExitStatus.BAD_INPUT,
     "drivers.sim.fleet.SimError": ExitStatus.BAD_INPUT,
     "drivers.camera.source.CameraError": ExitStatus.BAD_INPUT,
-    "runtime.drawing.DrawingError": ExitStatus.BAD_INPUT,
+    "runtime.records.drawing.DrawingError": ExitStatus.BAD_INPUT,
     "runtime.arguments.UsageError": ExitStatus.BAD_INPUT,
     "runtime.commands.scout.RobotBusy": ExitStatus.BAD_INPUT,
 }
@@ -83,9 +83,9 @@ def exit_status(exc: BaseException) -> ExitStatus | None:
 
 
 def run_status(result: Any) -> int:
-    """The exit status of a run (`runtime.executive.RunResult`): completed 0; paused or failed
+    """The exit status of a run (`runtime.execution.executive.RunResult`): completed 0; paused or failed
     1 (resumable); canceled by a signal 128 + its number (130 Ctrl-C, 143 SIGTERM)."""
-    from runtime.task_state import TaskState
+    from runtime.execution.task_state import TaskState
 
     if result.state == TaskState.COMPLETED:
         return ExitStatus.OK

@@ -11,7 +11,7 @@ state one calibration error for every seed, the run's rig states each camera's o
 `micad localize RUN_DIR/rig/<scene>.yaml RUN_DIR/frames` replays the run's fixes.
 
 `build_closed_loop` returns the localizer together with the log of what the cameras saw
-(`runtime/camera_views.py`); given the run's event stream, the localizer publishes every frame
+(`runtime/records/camera_views.py`); given the run's event stream, the localizer publishes every frame
 set it processed there and the log follows the stream. `ClosedLoop.close()` stops both.
 `ClosedLoop.use_cameras` swaps the camera sources before a run starts (tests inject camera
 faults through it).
@@ -54,8 +54,8 @@ def rig_for_run(plan: Any, fleet: Any, rig_path: str | Path | None) -> Path | No
 class ClosedLoop:
     """The localizer of a run and the camera-view recorder feeding on it."""
 
-    localizer: Any  # runtime.led_localizer.LedLocalizer
-    views: Any  # runtime.camera_views.CameraViewLog | None
+    localizer: Any  # runtime.localization.led_localizer.LedLocalizer
+    views: Any  # runtime.records.camera_views.CameraViewLog | None
     rig_path: Path
 
     async def fix(self, robot_id: str, since_s: float):
@@ -68,7 +68,7 @@ class ClosedLoop:
         the seam through which tests and benchmarks run the real closed loop over cameras of
         their own making (a camera that dies mid-run, extra reflections, a ground-truth tap).
         The cameras it replaces are closed; the new ones are closed with the loop."""
-        from runtime.led_localizer import LedLocalizer
+        from runtime.localization.led_localizer import LedLocalizer
 
         old = self.localizer
         self.localizer = LedLocalizer(
@@ -138,8 +138,8 @@ def build_closed_loop(
     through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
     the localizer uses the rig calibrated for `seed`, written to `rig_dir` (see the module
     docstring; `ClosedLoop.rig_path` names it)."""
-    from runtime.camera_views import CameraViewLog
-    from runtime.led_localizer import LedLocalizer
+    from runtime.localization.led_localizer import LedLocalizer
+    from runtime.records.camera_views import CameraViewLog
 
     if sim is not None:
         from drivers.sim.ir_camera import SimCameraFactory

@@ -41,7 +41,7 @@ from plans.fields import (
     load_yaml,
     parse_yaml,
 )
-from runtime.uncertainty import OdometryErrorModel
+from runtime.execution.uncertainty import OdometryErrorModel
 
 FLEET_FORMAT = "micad-fleet/1"
 RIG_FORMAT = "micad-rig/1"
@@ -74,7 +74,7 @@ defaults:                      # every robot's settings unless the robot says ot
     accel_mps2: {scout.ACCEL_MPS2}
     turn_speed_radps: {scout.TURN_SPEED_RADPS}        # in-place turn rate
     turn_accel_radps2: {scout.TURN_ACCEL_RADPS2}
-odometry:                      # uncertainty-disc growth per step (runtime/uncertainty.py)
+odometry:                      # uncertainty-disc growth per step (runtime/execution/uncertainty.py)
   growth_per_m: 0.006          # m of error along the path per m driven
   growth_per_rad: 0.0005       # m the centre moves per rad turned in place (wheel mismatch)
   growth_per_step_m: 0.0       # m per step

@@ -5,7 +5,7 @@ The executive never calls the recorder or the journal; it publishes events, and 
     events = EventStream(time_s=recorder.time_s)
     journal.follow(events)       # StepMoving, StepCompleted, BeliefsSaved: durable records
     recorder.follow(events)      # everything else, and StepCompleted too: the .rrd file
-    views.follow(events)         # runtime/camera_views.py: StepStarted, FrameSetLocalized
+    views.follow(events)         # runtime/records/camera_views.py: StepStarted, FrameSetLocalized
     events.subscribe(lambda p: print(p.steps_done), Progress)
 
 `publish` is synchronous: every subscriber of the event's type is called, in the order they
@@ -27,9 +27,9 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from plans.plan import Plan
-    from runtime.gating import FixAttempt, GateDecision
-    from runtime.task_state import TaskState
-    from runtime.uncertainty import Belief
+    from runtime.execution.gating import FixAttempt, GateDecision
+    from runtime.execution.task_state import TaskState
+    from runtime.execution.uncertainty import Belief
 
 Pose = tuple[float, float, float]  # (x_m, y_m, heading_rad)
 
@@ -117,7 +117,7 @@ class BeliefChanged:
 
 @dataclass(frozen=True)
 class FixAttempted:
-    """One localizer request and what became of it (runtime/gating.py)."""
+    """One localizer request and what became of it (runtime/execution/gating.py)."""
 
     attempt: FixAttempt
 
@@ -132,7 +132,7 @@ class GateDecided:
 
 @dataclass(frozen=True)
 class FrameSetLocalized:
-    """The localizer processed one frame set (`runtime.led_localizer.FrameSetResult`: the
+    """The localizer processed one frame set (`runtime.localization.led_localizer.FrameSetResult`: the
     cameras' views, blobs, matches, fixes and refusals), answering a fix request."""
 
     result: Any
@@ -140,7 +140,7 @@ class FrameSetLocalized:
 
 @dataclass(frozen=True)
 class StateChanged:
-    """The task state changed (runtime/task_state.py), and why."""
+    """The task state changed (runtime/execution/task_state.py), and why."""
 
     from_state: TaskState | None
     to_state: TaskState

@@ -10,7 +10,7 @@ import time
 from typing import Any, TextIO
 
 from plans.step_counts import StepCounts
-from runtime.final_error import format_object_error
+from runtime.records.final_error import format_object_error
 
 
 def format_summary(outcome: Any, *, hints: bool = True) -> str:

@@ -10,8 +10,8 @@ The life cycle, in order:
    anything is started;
 2. checks before anything moves: a resume's journal first (cheap), then the plan's certificate
    (plans/verify.py, cached by plan content hash beside the run folders), then real robots
-   (runtime/preflight.py). A run that never started leaves no run folder behind;
-3. the run folder and its journal (runtime/journal.py), the recording (runtime/recorder.py),
+   (runtime/execution/preflight.py). A run that never started leaves no run folder behind;
+3. the run folder and its journal (runtime/records/journal.py), the recording (runtime/records/recorder.py),
    and the run's event stream (runtime/events.py) they both follow: the journal first, so a
    completed step is durable before the recording shows it; `on_progress` follows it too;
 4. a simulated fleet (all `sim` robots): the plan's scene is started in this process, three
@@ -21,7 +21,7 @@ The life cycle, in order:
    reads the simulator's ground truth: to record it under `sim/` and to measure the object's
    final error;
 5. the localizer (a given one, or the IR-LED localizer over the rig's cameras), the executive
-   (runtime/executive.py) and its run;
+   (runtime/execution/executive.py) and its run;
 6. the summary (`RunOutcome.summary`, what `micad run --json` prints), recorded too; then
    everything is closed on every exit path: localizer, simulator, recording, journal.
 """
@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from runtime.final_error import object_error
+from runtime.records.final_error import object_error
 
 #: Ground truth is logged every this many seconds of simulated time.
 GROUND_TRUTH_EVERY_S = 0.2
@@ -56,7 +56,7 @@ CERTIFICATES_DIR = ".certificates"
 @dataclass(frozen=True)
 class RunOutcome:
     """What `execute_plan` did: the summary (plain JSON values), the executive's result
-    (`runtime.executive.RunResult`), the run folder and the recording. Its exit status is
+    (`runtime.execution.executive.RunResult`), the run folder and the recording. Its exit status is
     `runtime.cli.run_status(outcome.result)`."""
 
     summary: dict[str, Any]
@@ -117,11 +117,11 @@ def execute_plan(
     is called when everything is set up, just before the executive runs (tests inject faults
     through it); `on_progress(done, steps, first, elapsed_s)` after every completed step.
 
-    `localizer`: anything with `async fix(robot_id, since_s) -> Fix | None` (runtime/localizer.py),
+    `localizer`: anything with `async fix(robot_id, since_s) -> Fix | None` (runtime/localization/localizer.py),
     or a callable `localizer(plan, fleet, sim)` returning one (called once the simulated fleet,
     if any, is running, e.g. to open simulated cameras on it); None: open loop. A localizer with a
     `close()` method is closed when the run ends. `no_guarantee`, `fix_attempts` and
-    `contact_slack_m` go to the executive (runtime/gating.py, plans/slack.py).
+    `contact_slack_m` go to the executive (runtime/execution/gating.py, plans/slack.py).
 
     `closed_loop` (with no `localizer`): fixes from the IR-LED localizer over the cameras of
     `rig_path`, the fleet's rig or, simulated, the scene's shipped rig (runtime/closed_loop.py:
@@ -132,9 +132,9 @@ def execute_plan(
     from plans.plan import load_plan
     from runtime.arguments import UsageError
     from runtime.config import default_fleet, load_fleet
-    from runtime.executive import ExecutiveOptions
-    from runtime.journal import Journal
-    from runtime.preflight import preflight, require_ready
+    from runtime.execution.executive import ExecutiveOptions
+    from runtime.execution.preflight import preflight, require_ready
+    from runtime.records.journal import Journal
 
     plan = load_plan(plan_path)  # PlanError: one line, exit 2, nothing connected
     if fleet is None:
@@ -233,8 +233,8 @@ def _execute(
     import dataclasses
 
     from runtime.events import EventStream, Progress
-    from runtime.executive import Executive
-    from runtime.recorder import Recorder
+    from runtime.execution.executive import Executive
+    from runtime.records.recorder import Recorder
 
     last = journal.last
     rrd_path = Path(rrd) if rrd is not None else journal.recording_path
@@ -344,7 +344,7 @@ def _summary(result, plan, journal, rrd_path: Path, localizer, rig, no_guarantee
     """What `micad run --json` prints (see runtime/commands/run.py), without the simulation's
     errors."""
     from plans.step_counts import plan_step_counts
-    from runtime.task_state import TaskState
+    from runtime.execution.task_state import TaskState
 
     summary: dict[str, Any] = {
         "state": result.state,
@@ -375,7 +375,7 @@ def _start_sim(plan, fleet, last, *, speed, seed, recorder):
     beliefs when resuming, the object at the last completed step's nominal pose), its ground
     truth recorded every GROUND_TRUTH_EVERY_S of simulated time."""
     from drivers.sim.fleet import SimulatedFleet
-    from runtime.executive import START_HEADING_RAD
+    from runtime.execution.executive import START_HEADING_RAD
 
     if last is None:
         starts = [tuple(p) for p in plan.steps[0].robots]

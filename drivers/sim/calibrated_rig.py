@@ -3,7 +3,7 @@
 A simulation seeded `seed` puts its cameras where the rig's files say, off by a seeded calibration
 error (drivers/sim/ir_camera.py `true_camera`). In a lab the operator calibrates the cameras and
 each camera file then states that camera's own error on the LED plane (`floor.rms_m`, which the
-localizer's fix bound rests on: runtime/fix_bound.py). A rig file shipped for every seed can only
+localizer's fix bound rests on: runtime/localization/fix_bound.py). A rig file shipped for every seed can only
 state one figure for all of them (the shipped lab files: 1.1 mm, the 95th percentile over seeds,
 where the cameras of seeds 0-4 lie between 0.36 and 1.19 mm), so its bounds are wide for most seeds
 and a little narrow for a few. `calibrated_rig` states each simulated camera's own figure instead,

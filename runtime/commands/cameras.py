@@ -208,7 +208,7 @@ def run_preview(args: argparse.Namespace) -> int:
 
 
 def _blobs(image: np.ndarray):
-    from runtime.blobs import detect_blobs
+    from runtime.localization.blobs import detect_blobs
 
     return detect_blobs(image, keep_rejected=True)
 
@@ -312,7 +312,7 @@ def save_png(image: np.ndarray, path: Path) -> None:
     import cv2
 
     from plans.fields import write_atomic_bytes
-    from runtime.drawing import DrawingError
+    from runtime.records.drawing import DrawingError
 
     ok, buf = cv2.imencode(".png", image)
     if not ok:
@@ -331,7 +331,7 @@ def draw_rig_map(rig, scene, plan=None, *, title: str, px_per_m: float = 80.0) -
     from shapely.geometry import Polygon as ShapelyPolygon
 
     from calibration.projection import camera_centre_m, footprint_on_plane
-    from runtime.drawing import BLACK, GREY, Canvas
+    from runtime.records.drawing import BLACK, GREY, Canvas
 
     feet = [
         ShapelyPolygon(footprint_on_plane(c.calibration, rig.led_height_m)) for c in rig.cameras

@@ -3,14 +3,14 @@
     micad fleet check plans/fleets/lab-example.yaml plans/examples/lab.yaml --png place.png
     micad fleet stop plans/fleets/lab-example.yaml
 
-`check` is the pre-flight of `runtime/preflight.py`: every robot's link at once, its state
+`check` is the pre-flight of `runtime/execution/preflight.py`: every robot's link at once, its state
 (battery, bumpers, motor status), the plan's first step against the fleet, and where each robot
 must stand and which way it must face; every problem at once. Exit status 0 ready, 2 not (a
 robot not reached, not fit, or a bad file). `--json` prints the report on stdout; `--png` draws
 the placements (needs PLAN.yaml).
 
 `stop` sends st to every robot of the fleet at the same time, from any terminal, even while a
-`micad run` holds their links (`runtime/remote_stop.py` says how). Exit status 0 when every robot
+`micad run` holds their links (`runtime/execution/remote_stop.py` says how). Exit status 0 when every robot
 answered, 3 when one could not be told (its line says why).
 """
 
@@ -63,7 +63,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_check(args: argparse.Namespace) -> int:
     from runtime.config import load_fleet
-    from runtime.preflight import preflight, quiet_driver_log
+    from runtime.execution.preflight import preflight, quiet_driver_log
 
     if args.png and not args.plan:
         raise UsageError("--png draws the placements for a plan: give PLAN.yaml too")
@@ -76,7 +76,7 @@ def run_check(args: argparse.Namespace) -> int:
     quiet_driver_log()
     report = preflight(fleet, plan)
     if args.png:
-        from runtime.placement_picture import draw_placements
+        from runtime.records.placement_picture import draw_placements
 
         out = draw_placements(plan, report).save_png(args.png)
         print(f"wrote {out}", file=sys.stderr)
@@ -93,8 +93,8 @@ def run_stop(args: argparse.Namespace) -> int:
     import asyncio
 
     from runtime.config import load_fleet
-    from runtime.preflight import quiet_driver_log
-    from runtime.remote_stop import stop_robots
+    from runtime.execution.preflight import quiet_driver_log
+    from runtime.execution.remote_stop import stop_robots
 
     fleet = load_fleet(args.fleet)
     if fleet.is_sim:

@@ -40,7 +40,7 @@ def localize_folder(
     """The fixes of every frame set of a frames folder, in time order (plain values)."""
     from calibration.rig import load_rig
     from drivers.camera.frames_folder import FramesError, frame_sets, load_frame, read_frames_index
-    from runtime.led_localizer import localize_frame_set, rig_frame_period_s
+    from runtime.localization.led_localizer import localize_frame_set, rig_frame_period_s
 
     rig = load_rig(rig_path, require_pose=True)
     folder = Path(folder)

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # heavy modules load when the command runs (a fast `micad --version`)
     from plans.micad import Micads
     from plans.scene import Scene
-    from runtime.drawing import Canvas
+    from runtime.records.drawing import Canvas
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -77,8 +77,8 @@ def draw_micads(scene: Scene, m: Micads, size_px: int = 900) -> Canvas:
     import numpy as np
 
     from plans.geometry import grown_polygon
-    from runtime import drawing
-    from runtime.drawing import ROBOT_COLORS, Canvas, legend_width_px
+    from runtime.records import drawing
+    from runtime.records.drawing import ROBOT_COLORS, Canvas, legend_width_px
 
     grown = grown_polygon(scene.object.array(), scene.robot_radius_m)
     pts = np.vstack(

@@ -21,7 +21,7 @@ from plans.defaults import DEFAULT_MARGIN_M
 from runtime import arguments
 
 #: Fit noise of an LED fix (m, 99 % radius) assumed before any fix is seen: the part of the
-#: localizer's bound that comes from the frames, not the calibration (runtime/fix_bound.py).
+#: localizer's bound that comes from the frames, not the calibration (runtime/localization/fix_bound.py).
 NOISE_ALLOWANCE_M = 0.001
 #: The turn (rad) before the longest drive of a step: a robot may have to face backwards.
 STEP_TURN_RAD = math.pi
@@ -41,8 +41,8 @@ def execution_margin_m(fleet, rig, radius_m: float) -> ExecutionMargin:
     """Localizer bound (cal_factor x the worst camera's floor rms + floor + NOISE_ALLOWANCE_M;
     0 without a rig) plus the largest one-step odometry growth of the fleet's robots for a drive
     of 2 r (the farthest a robot moves inside its disc) after a turn of STEP_TURN_RAD."""
-    from runtime.fix_bound import BoundParams
-    from runtime.led_localizer import DEFAULT_LOCALIZER
+    from runtime.localization.fix_bound import BoundParams
+    from runtime.localization.led_localizer import DEFAULT_LOCALIZER
 
     bound = BoundParams()
     if rig is not None and rig.cameras:

@@ -1,6 +1,6 @@
 """`micad review RUN.rrd [--json] [--open] [--png OUT.png [--px-per-m N]]`: what a recorded run
 did, in text (or JSON) and, with --png, in a picture for headless review
-(`runtime/review_picture.py`)."""
+(`runtime/records/review_picture.py`)."""
 
 from __future__ import annotations
 
@@ -44,12 +44,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime import review  # rerun and pyarrow load only when a recording is read
+    from runtime.records import review  # rerun and pyarrow load only when a recording is read
 
     rows, props, truncated = review.read_rows(args.recording)
     rv = review.review_rows(args.recording, rows, props, truncated)
     if args.png:
-        from runtime.review_picture import NothingToDraw, draw_run, picture_of_run
+        from runtime.records.review_picture import NothingToDraw, draw_run, picture_of_run
 
         try:
             picture = picture_of_run(rows, props, rv)

@@ -9,7 +9,7 @@ the session's (runtime/session.py): without `--fleet` (or with a fleet whose rob
 `sim`) the simulated world of the plan's scene is started in this process and the executive
 drives it through the real driver, exactly as it would drive hardware.
 
-The guarantee (runtime/gating.py): before every step each robot's uncertainty disc must fit the
+The guarantee (runtime/execution/gating.py): before every step each robot's uncertainty disc must fit the
 slack the plan certifies for it; a step that cannot be certified (even after asking the
 localizer for fixes) is not driven: the run pauses before it, and a resume that still cannot
 certify it does not move either. `--no-guarantee` is the only way past: it is printed on

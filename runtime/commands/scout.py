@@ -6,7 +6,7 @@
     micad scout jog socket://10.0.0.11:65001 --turn -90
 
 `stop` goes through while a `micad run` holds the robot: a simulated Scout's listener and
-scout-bridge answer st from a second connection at once (runtime/remote_stop.py). `jog`
+scout-bridge answer st from a second connection at once (runtime/execution/remote_stop.py). `jog`
 refuses while a run (or any other controller) is active, and the robot itself is what tells:
 its listener serves one controller at a time and closes a second connection unanswered, and a
 serial line is locked by the process that has it open; either way jog's first request fails
@@ -186,8 +186,8 @@ def run_state(args: argparse.Namespace) -> int:
 def run_stop(args: argparse.Namespace) -> int:
     import asyncio
 
-    from runtime.preflight import quiet_driver_log
-    from runtime.remote_stop import stop_robot
+    from runtime.execution.preflight import quiet_driver_log
+    from runtime.execution.remote_stop import stop_robot
 
     quiet_driver_log()
     result = asyncio.run(
@@ -201,7 +201,7 @@ def run_jog(args: argparse.Namespace) -> int:
     import asyncio
 
     from drivers.scout.client import LinkLost, ScoutClient
-    from runtime.preflight import link_cause, quiet_driver_log
+    from runtime.execution.preflight import link_cause, quiet_driver_log
 
     quiet_driver_log()
 

@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # numpy, OpenCV and the plan model load when the command runs
     import numpy as np
 
     from plans.plan import Plan
-    from runtime.drawing import Canvas
+    from runtime.records.drawing import Canvas
 
 PATH_COLOR = (30, 140, 250)
 OBJECT_COLOR = (200, 200, 120)
@@ -103,8 +103,8 @@ def render_plan(
     from plans.geometry import to_world
     from plans.plan import object_path
     from plans.step_counts import plan_step_counts
-    from runtime import drawing
-    from runtime.drawing import ROBOT_COLORS, Canvas, legend_width_px
+    from runtime.records import drawing
+    from runtime.records.drawing import ROBOT_COLORS, Canvas, legend_width_px
     from runtime.robot_names import fleet_robot_ids
 
     ids = tuple(robot_ids) if robot_ids is not None else fleet_robot_ids()

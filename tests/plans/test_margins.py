@@ -94,8 +94,8 @@ def test_plan_cli_takes_the_margin_from_the_fleet_odometry(tmp_path):
 def test_plan_cli_adds_the_localizer_bound_of_the_rig(tmp_path):
     from calibration.rig import load_rig
     from runtime.config import default_fleet
-    from runtime.fix_bound import BoundParams
-    from runtime.led_localizer import DEFAULT_LOCALIZER
+    from runtime.localization.fix_bound import BoundParams
+    from runtime.localization.led_localizer import DEFAULT_LOCALIZER
 
     rig_file = ROOT / "plans" / "rigs" / "open.yaml"
     out = tmp_path / "plan.yaml"

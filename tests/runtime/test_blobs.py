@@ -17,7 +17,7 @@ from calibration.projection import project_points
 from calibration.rig import load_rig
 from drivers.sim.ir_camera import IrCameraModel, IrCameraParams, StrayReflection, add_spot
 from plans.geometry import to_world
-from runtime.blobs import Blob, background_level, detect_blobs, detect_blobs_in
+from runtime.localization.blobs import Blob, background_level, detect_blobs, detect_blobs_in
 
 ROOT = Path(__file__).resolve().parents[2]
 RIG = load_rig(ROOT / "plans" / "rigs" / "lab.yaml")

@@ -204,7 +204,7 @@ def test_a_scene_given_where_a_plan_is_expected_is_named_a_scene():
 
 def test_object_error_is_against_the_goal_the_last_step_or_absent():
     from plans.plan import load_plan
-    from runtime.final_error import format_object_error, object_error
+    from runtime.records.final_error import format_object_error, object_error
 
     plan = load_plan(ROOT / "plans" / "examples" / "open.yaml")
     gx, gy, gt = plan.scene.goal

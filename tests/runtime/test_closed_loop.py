@@ -29,9 +29,9 @@ from drivers.sim.ir_camera import SimCameraFactory, StrayReflection
 from plans.geometry import to_world
 from plans.plan import load_plan
 from runtime import cli
-from runtime.blobs import detect_blobs
-from runtime.journal import read_journal
-from runtime.review import read_rows
+from runtime.localization.blobs import detect_blobs
+from runtime.records.journal import read_journal
+from runtime.records.review import read_rows
 from runtime.session import execute_plan
 
 ROOT = Path(__file__).resolve().parents[2]

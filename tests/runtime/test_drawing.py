@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, box
 
-from runtime.drawing import BLACK, RED, WHITE, Canvas, DrawingError
+from runtime.records.drawing import BLACK, RED, WHITE, Canvas, DrawingError
 
 
 def pixel_at(img: np.ndarray, canvas: Canvas, x_m: float, y_m: float) -> tuple[int, ...]:

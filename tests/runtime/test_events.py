@@ -11,14 +11,14 @@ from test_recorder import make_plan
 
 from plans.plan import StepKind
 from runtime import events as ev
-from runtime.gating import Check, Decision, FixAttempt, FixPhase, FixStatus, GateDecision
-from runtime.journal import Journal, read_journal
-from runtime.localizer import Fix
-from runtime.recorder import Recorder
-from runtime.review import read_rows
+from runtime.execution.gating import Check, Decision, FixAttempt, FixPhase, FixStatus, GateDecision
+from runtime.execution.task_state import TaskState
+from runtime.execution.uncertainty import Belief
+from runtime.localization.localizer import Fix
+from runtime.records.journal import Journal, read_journal
+from runtime.records.recorder import Recorder
+from runtime.records.review import read_rows
 from runtime.session import execute_plan
-from runtime.task_state import TaskState
-from runtime.uncertainty import Belief
 
 HASH = "ab" * 32
 

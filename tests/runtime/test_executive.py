@@ -20,10 +20,10 @@ from plans.plan import Plan, Step, save_plan
 from plans.scene import load_scene
 from runtime.cli import run_status
 from runtime.config import DEFAULT_FLEET_YAML, fleet_from_dict
-from runtime.gating import POSE_ROUNDING_M
-from runtime.journal import read_journal
-from runtime.localizer import Fix
-from runtime.review import read_rows, review_recording
+from runtime.execution.gating import POSE_ROUNDING_M
+from runtime.localization.localizer import Fix
+from runtime.records.journal import read_journal
+from runtime.records.review import read_rows, review_recording
 from runtime.session import execute_plan
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -18,7 +18,7 @@ if str(ROOT) not in sys.path:  # for tests.tools
 from drivers.scout.client import ScoutClient  # noqa: E402
 from drivers.sim.fleet import SimulatedFleet  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
-from runtime.review import read_rows  # noqa: E402
+from runtime.records.review import read_rows  # noqa: E402
 from runtime.session import execute_plan  # noqa: E402
 from tests.tools.fault_relay import FaultRelay  # noqa: E402
 from tests.tools.link_cut import LinkCutProbe, relays_for, socket_fleet  # noqa: E402

@@ -24,7 +24,7 @@ from drivers.sim.fleet import SimulatedFleet  # noqa: E402
 from drivers.sim.world import WorldParams  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
 from runtime.config import default_fleet  # noqa: E402
-from runtime.fleet_link import (  # noqa: E402
+from runtime.execution.fleet_link import (  # noqa: E402
     ARRIVED_M,
     FaultKind,
     MotionTiming,

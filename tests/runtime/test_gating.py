@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from plans.plan import load_plan
 from plans.slack import plan_slack
-from runtime.gating import (
+from runtime.execution.gating import (
     POSE_ROUNDING_M,
     Decision,
     FixPhase,
@@ -24,8 +24,8 @@ from runtime.gating import (
     certify,
     judge_fix,
 )
-from runtime.localizer import Fix, Localizer, NullLocalizer
-from runtime.uncertainty import Belief, OdometryErrorModel, initial_belief
+from runtime.execution.uncertainty import Belief, OdometryErrorModel, initial_belief
+from runtime.localization.localizer import Fix, Localizer, NullLocalizer
 
 ROOT = Path(__file__).resolve().parents[2]
 PLAN = load_plan(ROOT / "plans" / "examples" / "open.yaml")

@@ -1,5 +1,5 @@
 """The final grasp, closed by the executive through the real driver on simulated Scouts (physics),
-and its settle (runtime/grasp_settle.py): the closing removes a position error the object
+and its settle (runtime/execution/grasp_settle.py): the closing removes a position error the object
 carries inside the final cage; the settle turns a rotation the closing jams on back toward the
 goal (in the direction the plan predicts, or, predicted wrong, the other way once the robots are
 pushed back), never leaves it worse, keeps every robot at its contact, and is skipped with an
@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import runtime.executive as executive_module
-import runtime.grasp_settle as grasp_settle
+import runtime.execution.executive as executive_module
+import runtime.execution.grasp_settle as grasp_settle
 from plans.geometry import to_world
 from plans.micad import compute_micads
 from plans.plan import Plan, Step, save_plan

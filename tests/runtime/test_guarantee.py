@@ -15,9 +15,9 @@ from plans.fields import parse_yaml
 from plans.plan import load_plan
 from runtime.cli import run_status
 from runtime.config import DEFAULT_FLEET_YAML, fleet_from_dict
-from runtime.journal import read_journal
-from runtime.localizer import Fix
-from runtime.review import read_rows, review_recording
+from runtime.localization.localizer import Fix
+from runtime.records.journal import read_journal
+from runtime.records.review import read_rows, review_recording
 from runtime.session import execute_plan
 
 ROOT = Path(__file__).resolve().parents[2]

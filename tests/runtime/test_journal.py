@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from runtime.cli import exit_status
-from runtime.journal import (
+from runtime.execution.uncertainty import Belief
+from runtime.records.journal import (
     JOURNAL_NAME,
     Journal,
     JournalError,
@@ -23,7 +24,6 @@ from runtime.journal import (
     recording_files,
     run_dir_name,
 )
-from runtime.uncertainty import Belief
 
 IDS = ("scout-1", "scout-2", "scout-3")
 HASH = "ab" * 32
@@ -269,8 +269,8 @@ WRITER = textwrap.dedent("""
     import sys
     from pathlib import Path
     sys.path.insert(0, sys.argv[1])
-    from runtime.journal import Journal
-    from runtime.uncertainty import Belief
+    from runtime.records.journal import Journal
+    from runtime.execution.uncertainty import Belief
     IDS = ("scout-1", "scout-2", "scout-3")
     run_dir, padding = Path(sys.argv[2]), int(sys.argv[3])
     j = Journal.open_resume(run_dir, plan_hash=sys.argv[4])

@@ -1,4 +1,4 @@
-"""The error bound of an LED fix (runtime/fix_bound.py): exact Gaussian quantile radii, root sum
+"""The error bound of an LED fix (runtime/localization/fix_bound.py): exact Gaussian quantile radii, root sum
 of squares of the noise and calibration parts, cameras' independent errors averaged, and the
 whole bound honest (>= 99 %) and not wasteful (median <= 3x the median error) on fits of the
 error model it assumes."""
@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from runtime.fix_bound import (
+from runtime.localization.fix_bound import (
     DEFAULT_BOUND,
     BoundParams,
     fit_position_cov_m2,
@@ -18,7 +18,7 @@ from runtime.fix_bound import (
     gaussian_radius_m,
     noise_radius_m,
 )
-from runtime.led_matching import rigid_fit, transform
+from runtime.localization.led_matching import rigid_fit, transform
 
 LEDS = np.array([[0.117, -0.02], [-0.075, 0.09], [0.034, 0.13], [-0.004, -0.159], [0.136, 0.084]])
 

@@ -23,9 +23,9 @@ from drivers.camera.frame import Frame
 from drivers.camera.source import CameraError, CameraTimeout
 from drivers.sim.ir_camera import IrCameraModel, IrCameraParams, StrayReflection, render_ir_image
 from plans.geometry import to_world
-from runtime.blobs import Blob
-from runtime.fix_bound import DEFAULT_BOUND
-from runtime.led_localizer import (
+from runtime.localization.blobs import Blob
+from runtime.localization.fix_bound import DEFAULT_BOUND
+from runtime.localization.led_localizer import (
     DEFAULT_LOCALIZER,
     LedLocalizer,
     camera_blobs,
@@ -33,7 +33,7 @@ from runtime.led_localizer import (
     plane_points,
     rig_frame_period_s,
 )
-from runtime.localizer import Localizer
+from runtime.localization.localizer import Localizer
 
 ROOT = Path(__file__).resolve().parents[2]
 # the simulated cameras are exactly their files, and the files say so (floor rms_m 0)

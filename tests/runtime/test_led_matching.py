@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from calibration.rig import load_rig
-from runtime.led_matching import identify, leave_one_out, rigid_fit, transform
+from runtime.localization.led_matching import identify, leave_one_out, rigid_fit, transform
 
 ROOT = Path(__file__).resolve().parents[2]
 PATTERNS = {p.robot_id: p.leds_m for p in load_rig(ROOT / "plans" / "rigs" / "lab.yaml").patterns}

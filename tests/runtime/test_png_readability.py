@@ -1,6 +1,6 @@
 """Every picture the program writes can be read: a title inside the image, a legend or captions
 beside the drawing, nothing drawn in the outer margin (so nothing is cut at the edge), a sane
-size; and names go beside what they name (the label helpers of runtime/drawing.py)."""
+size; and names go beside what they name (the label helpers of runtime/records/drawing.py)."""
 
 from __future__ import annotations
 
@@ -19,9 +19,9 @@ from plans.plan import load_plan
 from runtime.commands.cameras import FRAME_BORDER_PX, draw_frame, draw_rig_map
 from runtime.commands.show import render_plan
 from runtime.config import default_fleet
-from runtime.drawing import BLACK, MAX_PIXELS, MAX_SIDE_PX, RED, Canvas
-from runtime.placement_picture import draw_placements
-from runtime.preflight import preflight
+from runtime.execution.preflight import preflight
+from runtime.records.drawing import BLACK, MAX_PIXELS, MAX_SIDE_PX, RED, Canvas
+from runtime.records.placement_picture import draw_placements
 
 ROOT = Path(__file__).resolve().parents[2]
 LAB = load_plan(ROOT / "plans" / "examples" / "lab.yaml")

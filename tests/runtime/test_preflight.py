@@ -1,4 +1,4 @@
-"""Pre-flight (runtime/preflight.py) against simulated Scouts over TCP and pseudo-terminals:
+"""Pre-flight (runtime/execution/preflight.py) against simulated Scouts over TCP and pseudo-terminals:
 every robot is reached or named with its likely cause, every problem is reported at once, and
 the placements are the plan's first step, facing +x."""
 
@@ -15,10 +15,10 @@ import serial
 from drivers.scout.client import ScoutClient
 from drivers.sim.fleet import SimulatedFleet
 from plans.plan import load_plan
-from runtime import preflight as pf
 from runtime.cli import exit_status
 from runtime.config import default_fleet, fleet_from_dict
-from runtime.preflight import PreflightError, preflight, require_ready
+from runtime.execution import preflight as pf
+from runtime.execution.preflight import PreflightError, preflight, require_ready
 
 pytestmark = pytest.mark.timeout(60)
 

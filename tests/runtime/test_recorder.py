@@ -15,8 +15,8 @@ from plans.geometry import to_world
 from plans.micad import Micads
 from plans.plan import Plan, Step
 from plans.scene import load_scene
-from runtime.recorder import Recorder
-from runtime.review import read_rows
+from runtime.records.recorder import Recorder
+from runtime.records.review import read_rows
 
 ROOT = Path(__file__).resolve().parents[2]
 IDS = ("scout-1", "scout-2", "scout-3")
@@ -276,8 +276,8 @@ def test_wrong_number_of_targets_is_a_bug_not_a_silent_drop(tmp_path):
 
 
 def test_fix_requests_and_radius_vs_slack_land_under_fixes_guarantee_and_plots(tmp_path):
-    from runtime.gating import Check, FixAttempt
-    from runtime.localizer import Fix
+    from runtime.execution.gating import Check, FixAttempt
+    from runtime.localization.localizer import Fix
 
     path = tmp_path / "run.rrd"
     fix = Fix("scout-3", 1.5, 2.5, 0.2, 0.0012, 7.0, 6, ("cam-1",))

@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 from test_recorder import IDS, Clock, make_plan
 
-from runtime import review
 from runtime.cli import main
-from runtime.recorder import Recorder
-from runtime.review import ReviewError, display_available, review_recording, viewer_command
+from runtime.records import review
+from runtime.records.recorder import Recorder
+from runtime.records.review import ReviewError, display_available, review_recording, viewer_command
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -233,7 +233,7 @@ def test_empty_run_folder_is_refused(tmp_path):
 RECORDER_CHILD = textwrap.dedent("""
     import sys
     sys.path[:0] = [sys.argv[1], sys.argv[1] + "/tests/runtime"]
-    from runtime.recorder import Recorder
+    from runtime.records.recorder import Recorder
     from test_recorder import IDS, make_plan
     plan = make_plan(400)
     rec = Recorder(sys.argv[2], run_name="killed", robot_ids=IDS)
@@ -322,7 +322,7 @@ KILLED_RUN_CHILD = textwrap.dedent("""
     import sys
     sys.path.insert(0, sys.argv[1])
     import rerun as rr
-    from runtime import recorder
+    from runtime.records import recorder
     from runtime.cli import main
 
     def announce(cls, name):  # tell the parent the moment `name` has run, then carry on

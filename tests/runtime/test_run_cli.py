@@ -18,8 +18,8 @@ import pytest
 from test_executive import IDS, push_plan, rows_of
 
 from runtime.cli import main
-from runtime.journal import read_journal
-from runtime.review import read_rows, review_recording
+from runtime.records.journal import read_journal
+from runtime.records.review import read_rows, review_recording
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Braking from the default 0.3 m/s at 0.3 m/s^2 (fleet defaults) covers v^2 / 2a = 0.15 m.

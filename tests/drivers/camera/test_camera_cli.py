@@ -16,9 +16,9 @@ import yaml
 from calibration.rig import load_rig
 from drivers.camera.frames_folder import frame_sets, load_frame, read_frames_index
 from drivers.camera.source import open_camera
-from runtime.blobs import detect_blobs
 from runtime.cli import main
 from runtime.commands.cameras import FRAME_BORDER_PX
+from runtime.localization.blobs import detect_blobs
 
 ROOT = Path(__file__).resolve().parents[3]
 RIG = ROOT / "plans" / "rigs" / "lab.yaml"

@@ -1,6 +1,6 @@
 """The rerun recording of a run: one `.rrd` file, written as the run goes.
 
-Entity paths (`micad review`, runtime/review.py, reads them back, so they are a contract):
+Entity paths (`micad review`, runtime/records/review.py, reads them back, so they are a contract):
 
     world/workspace, world/obstacles           static outlines
     world/plan/path                            static: the object's planned path (x, y)
@@ -197,7 +197,7 @@ class Recorder:
             if not self._closed:
                 self._rec.log(path, *archetypes, static=True)
 
-    # -- what the cameras saw (runtime/camera_views.py) --------------------------------------------
+    # -- what the cameras saw (runtime/records/camera_views.py) --------------------------------------------
     def log_camera_view(
         self,
         camera_id: str,
@@ -428,7 +428,7 @@ class Recorder:
         )
 
     def log_fix_attempt(self, attempt: Mapping[str, Any]) -> None:
-        """One fix request (`runtime.gating.FixAttempt.to_dict()`): under `fixes/<robot id>`,
+        """One fix request (`runtime.execution.gating.FixAttempt.to_dict()`): under `fixes/<robot id>`,
         and as an event with the fix drawn in the world (`log_fix`)."""
         rid = str(attempt["robot_id"])
         status = str(attempt["status"])
@@ -467,7 +467,7 @@ class Recorder:
         )
 
     def log_guarantee(self, robot_id: str, check: Mapping[str, Any], *, kind: str = "") -> None:
-        """The guarantee of one robot before a step (`runtime.gating.Check.to_dict()`): values
+        """The guarantee of one robot before a step (`runtime.execution.gating.Check.to_dict()`): values
         under `guarantee/<id>` and radius vs slack plots under `plots/guarantee/<id>/`."""
         r = float(check["radius_m"])
         g = float(check["growth_m"])

@@ -251,7 +251,7 @@ def _placements(
     if len(set(ids)) != len(ids):
         problems.append(f"{fleet.source}: robot ids {list(ids)} are not unique")
     if start_poses is None:
-        from runtime.executive import START_HEADING_RAD  # the pose the executive defines
+        from runtime.execution.executive import START_HEADING_RAD  # the pose the executive defines
 
         start_poses = [(x, y, START_HEADING_RAD) for x, y in step.robots]
     placements = tuple(

@@ -14,8 +14,8 @@ import math
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from runtime.drawing import Canvas
-    from runtime.preflight import PreflightReport
+    from runtime.execution.preflight import PreflightReport
+    from runtime.records.drawing import Canvas
 
 OBJECT_COLOR = (170, 210, 230)
 OBSTACLE_COLOR = (185, 185, 185)
@@ -31,8 +31,8 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
     import numpy as np
 
     from plans.geometry import to_world
-    from runtime import drawing
-    from runtime.drawing import ROBOT_COLORS, Canvas
+    from runtime.records import drawing
+    from runtime.records.drawing import ROBOT_COLORS, Canvas
 
     scene = plan.scene
     xmin, ymin, xmax, ymax = scene.workspace

@@ -1,12 +1,12 @@
 """Reading a run's recording back: what happened, from the `.rrd` alone.
 
-The recording is read with `rerun.chunk.RrdReader` (entity paths: see `runtime/recorder.py`).
+The recording is read with `rerun.chunk.RrdReader` (entity paths: see `runtime/records/recorder.py`).
 A run killed with SIGKILL leaves a file without rerun's footer, possibly with a torn last
 message; such a file is first salvaged with the rerun CLI shipped with rerun-sdk
 (`rerun rrd merge --continue-on-error`) into a temporary copy, and the review says it was cut short.
 
 A resumed run records each session in a file of its own (`recording.rrd`, `recording-2.rrd`,
-...: see `runtime/journal.py`), each on its own clock. Read as one run (a run folder), the sessions
+...: see `runtime/records/journal.py`), each on its own clock. Read as one run (a run folder), the sessions
 are joined end to end so that both timelines only go forward: a session that starts before the
 previous one ended (its `time` continues from the last completed step, not from the end of the
 pause and the resting truth logged after it) is shifted to start where the previous one ended,
@@ -37,8 +37,8 @@ from typing import Any
 import pyarrow as pa
 
 from plans.fields import DataFileError
-from runtime.journal import recording_files
-from runtime.recorder import APPLICATION_ID, PROPERTIES
+from runtime.records.journal import recording_files
+from runtime.records.recorder import APPLICATION_ID, PROPERTIES
 from runtime.run_output import format_mm
 
 #: Seconds the salvage of a cut-short recording may take.
@@ -323,7 +323,7 @@ def step_counts(rv: RunReview):
 
 def _journal_plan_name(path: str | os.PathLike) -> str | None:
     """The plan name in the journal of the run folder at (or holding) `path`, if readable."""
-    from runtime.journal import JOURNAL_NAME, JournalError, read_journal
+    from runtime.records.journal import JOURNAL_NAME, JournalError, read_journal
 
     folder = Path(path) if Path(path).is_dir() else Path(path).parent
     if not (folder / JOURNAL_NAME).is_file():

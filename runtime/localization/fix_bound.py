@@ -7,7 +7,7 @@ of (J^T W J)^-1 J^T W, J the pose Jacobian). The position error is the sum of tw
 2-D errors:
 
 1. **Noise** e_n: point i's centroid noise, covariance N_i (m^2 on the LED plane: the blob's
-   pixel noise through the lens and the plane, runtime/led_localizer.py). cov(e_n) = s^2 sum_i
+   pixel noise through the lens and the plane, runtime/localization/led_localizer.py). cov(e_n) = s^2 sum_i
    G_i N_i G_i^T (the sandwich: the weights are scalars, N_i need not be round), so it grows
    when few LEDs are seen or they lie on one side of the robot. The scale s^2 comes from the
    residuals (chi^2 / dof, pooled over every robot of the frame set: they share the cameras and
@@ -20,7 +20,7 @@ of (J^T W J)^-1 J^T W, J the pose Jacobian). The position error is the sum of tw
    is one vector: all its LEDs move together). The file states its size, floor.rms_m = rho_c
    (the rms of |d_c| over the image); d_c is modelled as a 2-D circular Gaussian of that rms
    (covariance rho_c^2 / 2 I), independent between cameras, larger by k_c(u) towards the image
-   corners (k = 1 inside; runtime/led_localizer.py `calibration_scale`). A fused point i moves
+   corners (k = 1 inside; runtime/localization/led_localizer.py `calibration_scale`). A fused point i moves
    by S_ic d_c (S_ic = cov_i info_ic k_c(u_i): camera c's share of it), so e_c = sum_c A_c d_c
    with A_c = sum_i G_i S_ic and cov(e_c) = sum_c A_c A_c^T rho_c^2 / 2. Its radius r_c: seen
    by one camera inside its corners A = I and r_c = sqrt(ln(1 / (1 - q))) rho = 2.146 rho at
@@ -171,7 +171,7 @@ def fix_bound_m(
     """The bound (m) of a fix fitted to robot-frame LEDs (n, 2).
 
     `point_cov_m2`: (n, 2, 2) each LED point's noise covariance; the fit weighs point i by
-    2 / trace(cov_i), as `runtime.led_matching.identify` does. `scale2` and `dof` come from
+    2 / trace(cov_i), as `runtime.localization.led_matching.identify` does. `scale2` and `dof` come from
     `pooled_scale`. `cal_shares`: (n, m, 2, 2) each point's share of each of the m cameras that
     saw it, `cal_rms_m` (m,) those cameras' calibration rms on the LED plane (floor.rms_m)."""
     cov_xy, gain = fit_position_cov_m2(leds_m, heading_rad, point_cov_m2)

@@ -2,19 +2,19 @@
 
 Per frame set (one frame per camera, taken at about the same time):
 
-1. blobs in each image (`runtime.blobs`: sub-pixel centroids, shape checks);
+1. blobs in each image (`runtime.localization.blobs`: sub-pixel centroids, shape checks);
 2. each blob undistorted and back-projected onto each LED plane the rig's patterns use (the
    robots' `height_m`), with its noise covariance in m^2 (the blob's centroid noise through the
    Jacobian of the pixel -> plane map there: lens distortion and obliquity) and its camera's
    calibration scale there (the calibration error grows towards the image corners);
 3. the cameras fused: points of different cameras closer than `merge_m` on a plane are one LED
    (an overlap), merged with information (inverse-covariance) weights;
-4. robots identified and their poses fitted (`runtime.led_matching`), each with a bound
-   (`runtime.fix_bound`: the fit's noise, its noise scale pooled over the robots of the frame
+4. robots identified and their poses fitted (`runtime.localization.led_matching`), each with a bound
+   (`runtime.localization.fix_bound`: the fit's noise, its noise scale pooled over the robots of the frame
    set, and each contributing camera's calibration error, root sum of squares).
 
 `localize_frame_set(rig, frames)` does that, pure (for replay, `micad localize`, tests);
-`LedLocalizer` runs it on live cameras behind `runtime.localizer.Localizer`:
+`LedLocalizer` runs it on live cameras behind `runtime.localization.localizer.Localizer`:
 ``await localizer.fix(robot_id, since_s)`` waits (in worker threads, never on the event loop)
 for a frame set taken at or after `since_s`, skips a camera that stalls or dies (reported once,
 in the log and in the result), and gives that robot's fix or None. Every processed frame set is
@@ -38,16 +38,16 @@ from calibration.projection import camera_centre_m
 from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
-from runtime.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
-from runtime.fix_bound import (
+from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
+from runtime.localization.fix_bound import (
     DEFAULT_BOUND,
     BoundParams,
     fix_bound_m,
     gaussian_radius_m,
     pooled_scale,
 )
-from runtime.led_matching import DEFAULT_MATCH, MatchParams, identify
-from runtime.localizer import Fix
+from runtime.localization.led_matching import DEFAULT_MATCH, MatchParams, identify
+from runtime.localization.localizer import Fix
 
 log = logging.getLogger("micad.localizer")
 
@@ -77,7 +77,7 @@ class LocalizerParams:
     #: point over half the image width) its rms is floor.rms_m x (1 + cal_corner_slope x
     #: max(0, r - cal_corner_start)). Fitted to the simulated calibration error
     #: (drivers/sim/ir_camera.py): rms 1.2, 1.6, 2.1, 2.7, 3.3 x floor.rms_m at r = 1.075 ..
-    #: 1.275, within 1 x inside r = 1.05 (runtime/fix_bound.py)
+    #: 1.275, within 1 x inside r = 1.05 (runtime/localization/fix_bound.py)
     cal_corner_start: float = 1.05
     cal_corner_slope: float = 10.0
 
@@ -422,7 +422,7 @@ def rig_frame_period_s(rig: Rig, default_fps: float = 15.0) -> float:
 
 
 class LedLocalizer:
-    """`runtime.localizer.Localizer` over live cameras.
+    """`runtime.localization.localizer.Localizer` over live cameras.
 
     `cameras`: `FrameGrabber`s (started by their owner) or camera sources (`read`/`close`;
     wrapped in grabbers that this localizer starts and closes, and that pass on no frame stamped

@@ -30,7 +30,7 @@ STOP_ATTEMPTS = 3
 class StopResult:
     """One robot's stop: `stopped` when it answered st (`moving`: the state in that reply, a
     robot still braking reads moving), `latency_ms` from opening the link to the reply; else
-    `cause` (in words, `runtime.preflight.link_cause`)."""
+    `cause` (in words, `runtime.execution.preflight.link_cause`)."""
 
     name: str
     url: str
@@ -63,7 +63,7 @@ async def stop_robot(
         ScoutClient,
         ScoutError,
     )
-    from runtime.preflight import link_cause
+    from runtime.execution.preflight import link_cause
 
     client = ScoutClient(
         url,

@@ -88,7 +88,7 @@ from runtime.events import (
     StepMoving,
     StepStarted,
 )
-from runtime.fleet_link import (
+from runtime.execution.fleet_link import (
     ARRIVED_M,
     SETTLED_RAD,
     STALL_PROGRESS_RAD,
@@ -98,14 +98,14 @@ from runtime.fleet_link import (
     RobotFault,
     RobotLink,
 )
-from runtime.gating import Decision, FixStatus, Gate, GateDecision, GateOptions
-from runtime.grasp_settle import settle_grasp
-from runtime.localizer import Localizer, NullLocalizer
-from runtime.task_state import TaskState, TaskStateMachine
-from runtime.uncertainty import Belief, initial_belief
+from runtime.execution.gating import Decision, FixStatus, Gate, GateDecision, GateOptions
+from runtime.execution.grasp_settle import settle_grasp
+from runtime.execution.task_state import TaskState, TaskStateMachine
+from runtime.execution.uncertainty import Belief, initial_belief
+from runtime.localization.localizer import Localizer, NullLocalizer
 
 if TYPE_CHECKING:
-    from runtime.journal import StepRecord
+    from runtime.records.journal import StepRecord
 
 #: Heading (rad) every robot's odometry is defined with at the start of a run: robots are placed
 #: facing the world's +x axis (simulated robots start that way).
@@ -128,7 +128,7 @@ class RunResult:
     `step_overhead_s`: per step of this session, wall time not spent waiting for the robots'
     motions (the executive's own work: gating, journal, recording).
     `guarantee_held`: every step this session executed was certified before it moved (every
-    radius within its slack, runtime/gating.py); `uncertified_steps` the ones taken without
+    radius within its slack, runtime/execution/gating.py); `uncertified_steps` the ones taken without
     (only with `no_guarantee`); `fixes`: localizer requests {asked, accepted, rejected, none};
     `smallest_slack_margin_m`: the least room left by any certified robot-step with a claim.
     """
@@ -242,7 +242,7 @@ class ExecutiveOptions:
     `time_scale`: wall seconds per second of robot time for motion deadlines (> 1 for a
     simulator slower than real time); `handle_signals`: stop on SIGINT / SIGTERM (only when
     `run` is on the main thread); `no_guarantee`, `fix_attempts`, `contact_slack_m`: the
-    guarantee (runtime/gating.py, plans/slack.py).
+    guarantee (runtime/execution/gating.py, plans/slack.py).
     """
 
     plan_name: str | None = None
@@ -259,9 +259,9 @@ class Executive:
     """Runs `plan` with `fleet` on the robots at `urls` (robot i at urls[i]), publishing what
     it does on `events` (the recorder and the journal follow it).
 
-    `resume_from`: the journal's last completed step (`runtime.journal.StepRecord`; None: a new
+    `resume_from`: the journal's last completed step (`runtime.records.journal.StepRecord`; None: a new
     run); `run_dir`: the run folder, named in the resume hints. `localizer`: the seam for closed
-    loop (`runtime/localizer.py`), `NullLocalizer()` by default. `options`: how
+    loop (`runtime/localization/localizer.py`), `NullLocalizer()` by default. `options`: how
     (`ExecutiveOptions`); `clock`: the time fixes are judged by (seconds, monotonic).
     """
 
@@ -1011,11 +1011,11 @@ def closes_grasp(plan: Plan, k: int) -> bool:
 
 async def turn_toward(link: RobotLink, target) -> str | None:
     """The first half of `RobotLink.move_to`: turn in place toward `target` and wait until the
-    base has stopped (the fix between the turn and the drive, runtime/gating.py). Returns None
+    base has stopped (the fix between the turn and the drive, runtime/execution/gating.py). Returns None
     or why the turn stopped short.
 
     Uses the link's own motion machinery (deadline, stall detection, heartbeat polls); a public
-    `RobotLink.turn_toward` would be the cleaner seam (runtime/fleet_link.py is not this file)."""
+    `RobotLink.turn_toward` would be the cleaner seam (runtime/execution/fleet_link.py is not this file)."""
     if link.pose is None:
         await link.poll()
     tx, ty = float(target[0]), float(target[1])

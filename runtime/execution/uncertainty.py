@@ -3,7 +3,7 @@
 A robot's belief is its pose as the executive knows it (from the Scout's odometry, or from an
 accepted localizer fix) plus a disc around the believed position that bounds the true position.
 After every motion the disc grows by the odometry error model; an accepted fix moves the centre
-to the fix and shrinks the radius to the fix's own bound (see `runtime/gating.py` for when).
+to the fix and shrinks the radius to the fix's own bound (see `runtime/execution/gating.py` for when).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # only for annotations: the localizer seam does not depend on discs
-    from runtime.localizer import Fix
+    from runtime.localization.localizer import Fix
 
 
 @dataclass(frozen=True)

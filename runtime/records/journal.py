@@ -14,7 +14,7 @@ Each run gets a folder `<root>/<UTC timestamp>-<plan name>/` (root `runs/` by de
   Every record is flushed and fsync'ed before `record_step` returns, so a record that exists was
   completed; a process killed mid-write leaves at most a torn last line, which is ignored.
 - `plan.yaml`: a copy of the plan file the run was started with.
-- `recording.rrd`: the rerun recording (written by `runtime/recorder.py`; `Journal` only names it).
+- `recording.rrd`: the rerun recording (written by `runtime/records/recorder.py`; `Journal` only names it).
   Each resume records to a new file (`recording-2.rrd`, `recording-3.rrd`, ...) so that nothing
   recorded before is overwritten; `recording_files(run_dir)` lists them in order.
 
@@ -35,7 +35,7 @@ from typing import Any
 
 from plans.fields import DataFileError, FieldReader, key_path, write_atomic
 from runtime.events import BeliefsSaved, EventStream, StepCompleted, StepMoving
-from runtime.uncertainty import Belief
+from runtime.execution.uncertainty import Belief
 
 try:  # POSIX only; on other systems two processes are not kept from sharing a run folder
     import fcntl

@@ -39,7 +39,7 @@ also slips on the edges past mu h / rho, so its D is not trusted): the settle re
 from S, and fits anew from there. It stops when the fit puts the object within `RESOLVE_RAD`
 (a follow-up stage turns by `FOLLOW_UP_SHARE` of the fitted residual).
 
-The guarantee (runtime/gating.py, plans/slack.py): the grasp's targets are the contacts, with the
+The guarantee (runtime/execution/gating.py, plans/slack.py): the grasp's targets are the contacts, with the
 "contact" claim: only the error along the edge and outward counts, because the object stops a
 robot that moves inward. Each stage is certified per robot before it moves: its heading points
 into its edge (within `MAX_PRESS_ANGLE_RAD`), and its uncertainty disc where it stands and,
@@ -70,8 +70,8 @@ import numpy as np
 
 from plans.geometry import inward_normals, to_world
 from plans.plan import Plan
-from runtime.gating import FixPhase, FixStatus
-from runtime.uncertainty import Belief
+from runtime.execution.gating import FixPhase, FixStatus
+from runtime.execution.uncertainty import Belief
 
 #: The faster wheel's speed (m/s) and acceleration (m/s^2) in a settle stage's press-turns
 #: (the other robots' in proportion, so that all take the same time). A gentle acceleration
@@ -257,7 +257,7 @@ def press_arc(x_m: float, y_m: float, heading_rad: float, press_m: float, turn_r
 def inward_dropped(geom: GraspGeometry, i: int, points) -> np.ndarray:
     """`points` (n, 2) with their inward part (toward the object, across edge i's contact line)
     removed: the object stops a robot that moves inward, so only the error along the edge and
-    outward counts (plans/slack.py's contact claim, runtime/gating.py's grasp)."""
+    outward counts (plans/slack.py's contact claim, runtime/execution/gating.py's grasp)."""
     d = np.asarray(points, dtype=float).reshape(-1, 2) - geom.contacts[i]
     along = d @ geom.tangents[i]
     out = np.maximum(d @ geom.normals[i], 0.0)

@@ -46,9 +46,9 @@ from typing import Any
 
 from drivers.scout.protocol import TENTH_DEGREE_RAD, TENTH_INCH_M
 from plans.slack import PlanSlack
-from runtime.fleet_link import ARRIVED_M
-from runtime.localizer import Fix, Localizer, NullLocalizer
-from runtime.uncertainty import Belief, OdometryErrorModel
+from runtime.execution.fleet_link import ARRIVED_M
+from runtime.execution.uncertainty import Belief, OdometryErrorModel
+from runtime.localization.localizer import Fix, Localizer, NullLocalizer
 
 #: What writing an accepted fix into the robot's odometry (dp: 1/10 inch, 1/10 degree) can lose.
 POSE_ROUNDING_M = math.sqrt(2.0) * TENTH_INCH_M / 2.0
@@ -74,7 +74,7 @@ class FixStatus(enum.StrEnum):
 
 class FixPhase(enum.StrEnum):
     """When a fix was asked: before the step, between the turn and the drive, or during the
-    final grasp's settle (runtime/grasp_settle.py)."""
+    final grasp's settle (runtime/execution/grasp_settle.py)."""
 
     BEFORE_STEP = "before-step"
     AFTER_TURN = "after-turn"

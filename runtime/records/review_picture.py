@@ -1,7 +1,7 @@
 """The picture of `micad review RUN.rrd --png OUT.png`: what a recorded run did, top down.
 
-Everything comes from the recording (`runtime/review.py` reads it; entity paths in
-`runtime/recorder.py`): the workspace and obstacles, the planned object path, the object at the
+Everything comes from the recording (`runtime/records/review.py` reads it; entity paths in
+`runtime/records/recorder.py`): the workspace and obstacles, the planned object path, the object at the
 first and the last step the run reached, each robot's believed track with its uncertainty disc
 every few steps (the discs are a few millimetres on a floor of metres, so they are drawn
 magnified, by the factor the legend gives), the fixes asked for (accepted: +, rejected: x), and
@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import numpy as np
 
-    from runtime.drawing import Canvas
-    from runtime.review import Row, RunReview
+    from runtime.records.drawing import Canvas
+    from runtime.records.review import Row, RunReview
 
 #: Longest side of the workspace in the picture (px) unless a scale is given.
 AUTO_SIZE_PX = 1400
@@ -108,8 +108,8 @@ def picture_of_run(
     """The picture's contents from the recording's rows and properties and its review."""
     import numpy as np
 
-    from runtime.recorder import PROPERTIES
-    from runtime.review import step_counts
+    from runtime.records.recorder import PROPERTIES
+    from runtime.records.review import step_counts
 
     meta = props.get(PROPERTIES, {})
     ids = tuple(rv.robots) or tuple(
@@ -189,8 +189,8 @@ def draw_run(picture: RunPicture, px_per_m: float | None = None) -> Canvas:
     """The picture drawn; `px_per_m` None: the longest side of the bounds is AUTO_SIZE_PX."""
     import numpy as np
 
-    from runtime import drawing
-    from runtime.drawing import (
+    from runtime.records import drawing
+    from runtime.records.drawing import (
         ROBOT_COLORS,
         Canvas,
         legend_width_px,
@@ -271,8 +271,8 @@ def draw_run(picture: RunPicture, px_per_m: float | None = None) -> Canvas:
 
 
 def _legend(picture: RunPicture, magnify: float) -> list[tuple[str, tuple[int, int, int], str]]:
-    from runtime import drawing
-    from runtime.drawing import ROBOT_COLORS
+    from runtime.records import drawing
+    from runtime.records.drawing import ROBOT_COLORS
 
     entries = [
         (f"{rid}: believed track", ROBOT_COLORS[i % len(ROBOT_COLORS)], "line")
