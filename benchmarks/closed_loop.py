@@ -51,8 +51,8 @@ import runtime.localization.led_localizer as led_localizer  # noqa: E402
 from calibration.rig import load_rig, save_rig  # noqa: E402
 from plans.plan import load_plan  # noqa: E402
 from runtime.closed_loop import shipped_rig  # noqa: E402
-from runtime.execution.executive import closes_grasp  # noqa: E402
 from runtime.execution.gating import FixStatus  # noqa: E402
+from runtime.execution.grasp_geometry import closes_grasp  # noqa: E402
 from runtime.session import execute_plan  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"

@@ -44,7 +44,8 @@ import runtime.execution.executive as executive_module  # noqa: E402
 import runtime.execution.grasp_settle as grasp_settle  # noqa: E402
 from drivers.sim.world import WorldParams  # noqa: E402
 from plans.plan import Plan, Step, load_plan, save_plan  # noqa: E402
-from runtime.execution.grasp_settle import SETTLE, grasp_geometry  # noqa: E402
+from runtime.execution.grasp_geometry import grasp_geometry  # noqa: E402
+from runtime.execution.grasp_settle import SETTLE  # noqa: E402
 from runtime.records.final_error import object_final_error  # noqa: E402
 from runtime.session import execute_plan, wait_for_rest  # noqa: E402
 

@@ -132,8 +132,8 @@ def execute_plan(
     from plans.plan import load_plan
     from runtime.arguments import UsageError
     from runtime.config import default_fleet, load_fleet
-    from runtime.execution.executive import ExecutiveOptions
     from runtime.execution.preflight import preflight, require_ready
+    from runtime.execution.run_terms import ExecutiveOptions
     from runtime.records.journal import Journal
 
     plan = load_plan(plan_path)  # PlanError: one line, exit 2, nothing connected

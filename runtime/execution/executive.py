@@ -8,12 +8,9 @@ the journal and the recorder subscribe to it (the session, runtime/session.py, w
 the control flow below never calls either. `resume_from` is the journal's last completed step
 (None for a new run): where a resumed run starts.
 
-Structure (asyncio, one event loop): one worker task per robot (`_Worker`) and the supervisor
-(`Executive._supervise`). A worker owns its robot's motions and heartbeat: it executes the target
-it is given (turn in place toward it, wait until stopped, drive straight, wait until stopped:
-`RobotLink.move_to`) and, whenever it has nothing to do, polls the robot's state every
-`timeouts.heartbeat_s`, so a robot that stops answering is noticed at any time, not only while it
-moves. The supervisor runs the plan:
+Structure (asyncio, one event loop): one worker task per robot (`RobotWorker`, robot_worker.py:
+its motions through `RobotLink`, and its heartbeat whenever it has nothing to do) and the
+supervisor (`Executive._supervise`), which runs the plan:
 
 1. queued: connect the three robots, arm their watchdogs (`timeouts.watchdog_s`), send the motion
    limits, and define each robot's odometry origin: position = `steps[0].robots[i]` (or the belief
@@ -35,20 +32,17 @@ moves. The supervisor runs the plan:
    past the fleet's hard cap) and records them (`RunResult.guarantee_held` false).
 
 Faults: a request without an answer, a lost link or garbled replies (`RobotFault` LINK), or a
-motion that does not end in time (MOTION) stop every robot at once. A link that breaks (the
-socket closed or reset, the serial device gone) is a fault the moment the client's reader sees
-it, not at the robot's next poll, and st goes to the others at once (`_stop_all` does not wait
-for the workers to unwind first). LINK faults with `wait_reconnect_s` pause the run and try
-`reconnect()` for that long, polling the robots still connected every heartbeat meanwhile
-(their watchdogs stay quiet); on success the interrupted step is done again from the believed
-poses (robots already at their targets do not move; the path already driven still counts
-toward the disc), else the run fails.
+motion that does not end in time (MOTION) stop every robot at once (stopping.py); a link that
+breaks is a fault the moment the client's reader sees it, not at the robot's next poll. LINK
+faults with `wait_reconnect_s` pause the run and try to reconnect for that long
+(reconnection.py); on success the interrupted step is done again from the believed poses
+(robots already at their targets do not move; the path already driven still counts toward the
+disc), else the run fails.
 
 Every exit path (completed, paused, failed, Ctrl-C / SIGTERM, an exception) cancels the workers
 and sends `st` to every connected robot, then closes the links and flushes the recording. The
-signal handlers (installed while `run` runs on the main thread) start the stop at once, before
-the supervisor has unwound; `RunResult.stop_latency_s` is the time from the signal to the last
-robot's acknowledgement of `st`.
+signal handlers (stop_signals.py) start the stop at once; `RunResult.stop_latency_s` is the time
+from the signal to the last robot's acknowledgement of `st`.
 
 The executive never reads the simulator's ground truth: it only talks to robots through their
 links (real bytes over TCP or serial) and to the localizer through the `Localizer` seam.
@@ -58,18 +52,13 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
-import math
 import os
 import signal
-import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from drivers.scout.client import ScoutState
-from drivers.scout.protocol import TENTH_INCH_M
-from drivers.scout.state import wrap_angle
 from plans.plan import Plan
 from plans.slack import plan_slack
 from plans.step_counts import plan_step_counts
@@ -89,17 +78,20 @@ from runtime.events import (
     StepStarted,
 )
 from runtime.execution.fleet_link import (
-    ARRIVED_M,
-    SETTLED_RAD,
-    STALL_PROGRESS_RAD,
     FaultKind,
-    Halted,
     MotionTiming,
     RobotFault,
     RobotLink,
+    without_robot_prefix,
 )
 from runtime.execution.gating import Decision, FixStatus, Gate, GateDecision, GateOptions
+from runtime.execution.grasp_geometry import closes_grasp
 from runtime.execution.grasp_settle import settle_grasp
+from runtime.execution.reconnection import ReconnectFailed, reconnect_lost
+from runtime.execution.robot_worker import RobotWorker, all_at_once, unless_fault
+from runtime.execution.run_terms import ExecutiveOptions, RunResult
+from runtime.execution.stop_signals import SIGNAL_NAMES, install_stop_signals
+from runtime.execution.stopping import stop_every_robot
 from runtime.execution.task_state import TaskState, TaskStateMachine
 from runtime.execution.uncertainty import Belief, initial_belief
 from runtime.localization.localizer import Localizer, NullLocalizer
@@ -110,149 +102,6 @@ if TYPE_CHECKING:
 #: Heading (rad) every robot's odometry is defined with at the start of a run: robots are placed
 #: facing the world's +x axis (simulated robots start that way).
 START_HEADING_RAD = 0.0
-#: Pause between reconnection attempts (s).
-RECONNECT_RETRY_S = 0.2
-SIGNAL_NAMES = {signal.SIGINT: "SIGINT (Ctrl-C)", signal.SIGTERM: "SIGTERM"}
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """How a run (this session of it) ended.
-
-    `steps_done`: completed steps in all (a resumed run counts the earlier sessions' steps);
-    `first_step`: where this session began; `duration_s`: time since the run began (the recording's
-    `time` line, continued across resumes); `session_s`: wall time of this session;
-    `max_disc_radius_m`: largest uncertainty disc of any robot; `stop_latency_s`: signal to
-    every robot's `st` acknowledged (Ctrl-C / SIGTERM only); `signal`: the signal number that
-    canceled the run, `signal_received_perf_s` when its handler ran (`time.perf_counter()`);
-    `step_overhead_s`: per step of this session, wall time not spent waiting for the robots'
-    motions (the executive's own work: gating, journal, recording).
-    `guarantee_held`: every step this session executed was certified before it moved (every
-    radius within its slack, runtime/execution/gating.py); `uncertified_steps` the ones taken without
-    (only with `no_guarantee`); `fixes`: localizer requests {asked, accepted, rejected, none};
-    `smallest_slack_margin_m`: the least room left by any certified robot-step with a claim.
-    """
-
-    state: TaskState
-    reason: str
-    steps_done: int
-    steps: int
-    first_step: int
-    duration_s: float
-    session_s: float
-    max_disc_radius_m: float
-    beliefs: tuple[Belief, ...]
-    stop_latency_s: float | None = None
-    signal: int | None = None
-    signal_received_perf_s: float | None = None
-    step_overhead_s: tuple[float, ...] = field(default=(), repr=False)
-    guarantee_held: bool = True
-    fixes: dict[str, int] = field(default_factory=dict)
-    smallest_slack_margin_m: float | None = None
-    uncertified_steps: tuple[int, ...] = ()
-
-
-class _Worker:
-    """One robot's task: executes targets given by the supervisor, heartbeats in between.
-
-    Stopping does not rely on task cancellation alone (Python 3.11's `wait_for` can swallow a
-    cancellation that coincides with its result): `cancel()` also halts the link, which refuses
-    every motion command from then on, and the loop checks the flag at each turn.
-    """
-
-    def __init__(self, link: RobotLink, on_fault: Callable[[RobotFault], None]):
-        self.link = link
-        self._on_fault = on_fault
-        self._stopped = False
-        self._jobs: asyncio.Queue[tuple[tuple[float, float], bool, bool, asyncio.Future]] = (
-            asyncio.Queue()
-        )
-        self.task = asyncio.get_running_loop().create_task(self._run(), name=f"robot-{link.id}")
-
-    def submit(
-        self, target: tuple[float, float], contact_ok: bool = False, *, turn_only: bool = False
-    ) -> asyncio.Future:
-        """Drive to `target` (or only turn in place toward it); the future's result is None or
-        why the robot stopped short."""
-        fut = asyncio.get_running_loop().create_future()
-        if self._stopped:
-            fut.cancel()
-        else:
-            self._jobs.put_nowait((target, contact_ok, turn_only, fut))
-        return fut
-
-    async def _run(self) -> None:
-        link = self.link
-        while not self._stopped:
-            fut: asyncio.Future | None = None
-            try:
-                try:
-                    target, contact_ok, turn_only, fut = await asyncio.wait_for(
-                        self._jobs.get(), link.heartbeat_s
-                    )
-                except TimeoutError:
-                    if not self._stopped:
-                        await link.poll()
-                    continue
-                if self._stopped:
-                    fut.cancel()
-                    return
-                if turn_only:
-                    short = await turn_toward(link, target)
-                else:
-                    short = await link.move_to(target, contact_ok=contact_ok)
-                if not fut.done():
-                    fut.set_result(short)
-            except Halted:
-                if fut is not None and not fut.done():
-                    fut.cancel()
-                return
-            except asyncio.CancelledError:
-                if fut is not None and not fut.done():
-                    fut.cancel()
-                raise
-            except RobotFault as fault:
-                if fut is not None and not fut.done():
-                    fut.set_exception(fault)
-                self._on_fault(fault)
-                return
-            except Exception as exc:  # noqa: BLE001 - a bug here must still stop the run, not hang it
-                fault = RobotFault(link.id, FaultKind.INTERNAL, f"{type(exc).__name__}: {exc}")
-                if fut is not None and not fut.done():
-                    fut.set_exception(fault)
-                self._on_fault(fault)
-                return
-
-    def cancel(self) -> None:
-        self._stopped = True
-        self.link.halt()
-        self.task.cancel()
-        while not self._jobs.empty():
-            *_, fut = self._jobs.get_nowait()
-            fut.cancel()
-
-
-@dataclass(frozen=True)
-class ExecutiveOptions:
-    """How the executive drives a plan; the defaults are those of `micad run` on real robots.
-
-    `plan_name`: what the run calls the plan (default the scene's name); `wait_reconnect_s`: on a
-    lost robot, pause and try to reconnect this long instead of failing (None or 0: fail);
-    `poll_s`: state poll period during motions (wall s; default the fleet's heartbeat);
-    `time_scale`: wall seconds per second of robot time for motion deadlines (> 1 for a
-    simulator slower than real time); `handle_signals`: stop on SIGINT / SIGTERM (only when
-    `run` is on the main thread); `no_guarantee`, `fix_attempts`, `contact_slack_m`: the
-    guarantee (runtime/execution/gating.py, plans/slack.py).
-    """
-
-    plan_name: str | None = None
-    wait_reconnect_s: float | None = None
-    poll_s: float | None = None
-    time_scale: float = 1.0
-    handle_signals: bool = True
-    no_guarantee: bool = False
-    fix_attempts: int = 2
-    contact_slack_m: float | None = None
 
 
 class Executive:
@@ -298,44 +147,17 @@ class Executive:
             self.localizer,
             plan_slack=self.slack,
             models=[r.odometry for r in fleet.robots],
-            options=GateOptions(
-                budget_m=self.budget_m,
-                hard_cap_m=fleet.gating.hard_cap_m,
-                fix_timeout_s=fleet.gating.fix_timeout_s,
-                fix_attempts=options.fix_attempts,
-                no_guarantee=options.no_guarantee,
-            ),
+            options=GateOptions.for_fleet(fleet, self.budget_m, options),
             clock=clock,
         )
         self.fixes = {"asked": 0, **{status.value: 0 for status in FixStatus}}  # plain keys
         self.uncertified: list[int] = []
         self.smallest_margin_m: float | None = None
-        wait_reconnect_s = options.wait_reconnect_s
-        self.wait_reconnect_s = (
-            wait_reconnect_s if wait_reconnect_s and wait_reconnect_s > 0 else None
-        )
+        wait_s = options.wait_reconnect_s
+        self.wait_reconnect_s = wait_s if wait_s is not None and wait_s > 0 else None
         self.handle_signals = options.handle_signals
         self.clock = clock
-        t = fleet.timeouts
-        timing = MotionTiming(
-            time_scale=max(1e-6, float(options.time_scale)), slack_s=t.motion_slack_s
-        )
-        poll = (
-            t.heartbeat_s if options.poll_s is None else min(float(options.poll_s), t.heartbeat_s)
-        )
-        self.links = [
-            RobotLink(
-                r,
-                url,
-                t,
-                poll_s=poll,
-                timing=timing,
-                events=events,
-                on_state=self._on_state,
-                on_lost=self._on_link_lost,
-            )
-            for r, url in zip(fleet.robots, urls)
-        ]
+        self.links = self._make_links(urls, options)
         self.state = TaskStateMachine(
             lambda was, now, why: events.publish(StateChanged(was, now, why)), clock=clock
         )
@@ -345,7 +167,7 @@ class Executive:
         # When the last step's motions were seen to end (clock()): the robots have stood still
         # since, so a frame taken after it serves the next step's fixes (None: not known).
         self._still_since: float | None = None
-        self._workers: list[_Worker] = []
+        self._workers: list[RobotWorker] = []
         self._fault: RobotFault | None = None
         self._fault_event: asyncio.Event | None = None
         self._fault_t: float | None = None  # perf_counter() when the current fault was reported
@@ -357,14 +179,35 @@ class Executive:
         self._overheads: list[float] = []
         self._closing = False
 
-    # -- entry point ---------------------------------------------------------------------------
+    def _make_links(self, urls: Sequence[str], options: ExecutiveOptions) -> list[RobotLink]:
+        t = self.fleet.timeouts
+        timing = MotionTiming(
+            time_scale=max(1e-6, float(options.time_scale)), slack_s=t.motion_slack_s
+        )
+        poll = (
+            t.heartbeat_s if options.poll_s is None else min(float(options.poll_s), t.heartbeat_s)
+        )
+        return [
+            RobotLink(
+                r,
+                url,
+                t,
+                poll_s=poll,
+                timing=timing,
+                events=self.events,
+                on_state=self._on_state,
+                on_lost=self._on_link_lost,
+            )
+            for r, url in zip(self.fleet.robots, urls)
+        ]
+
     async def run(self) -> RunResult:
         loop = asyncio.get_running_loop()
         self._main = asyncio.current_task()
         self._fault_event = asyncio.Event()
         session_t0 = time.perf_counter()
         first = 0 if self._last_step is None else self._last_step + 1
-        restore = self._install_signals(loop)
+        restore = install_stop_signals(loop, self.interrupt) if self.handle_signals else []
         try:
             try:
                 await self._supervise(first)
@@ -436,22 +279,6 @@ class Executive:
         self._stop_task = asyncio.get_running_loop().create_task(self._stop_all())
         self._main.cancel()
 
-    def _install_signals(self, loop: asyncio.AbstractEventLoop) -> list[Callable[[], None]]:
-        if not self.handle_signals or threading.current_thread() is not threading.main_thread():
-            return []
-        undo = []
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous = signal.getsignal(sig)
-            loop.add_signal_handler(sig, self.interrupt, sig)
-
-            def restore(sig=sig, previous=previous):
-                loop.remove_signal_handler(sig)
-                signal.signal(sig, previous if previous is not None else signal.SIG_DFL)
-
-            undo.append(restore)
-        return undo
-
-    # -- the plan ------------------------------------------------------------------------------
     async def _supervise(self, first: int) -> None:
         plan, events = self.plan, self.events
         n = len(plan.steps)
@@ -527,9 +354,9 @@ class Executive:
 
     async def _start_robots(self) -> None:
         t = self.fleet.timeouts
-        await _all(link.connect() for link in self.links)
-        await _all(link.configure(t.watchdog_s) for link in self.links)
-        await _all(
+        await all_at_once(link.connect() for link in self.links)
+        await all_at_once(link.configure(t.watchdog_s) for link in self.links)
+        await all_at_once(
             link.define_pose(b.x_m, b.y_m, b.heading_rad)
             for link, b in zip(self.links, self.beliefs)
         )
@@ -542,7 +369,7 @@ class Executive:
         self._fault = None
         self._fault_t = None
         self._fault_event = asyncio.Event()
-        self._workers = [_Worker(link, self._on_fault) for link in self.links]
+        self._workers = [RobotWorker(link, self._on_fault) for link in self.links]
 
     async def _step(self, k: int, *, redo: bool) -> list[str]:
         """Step k: the guarantee for every robot (fixes as needed), then the motions. Returns
@@ -608,26 +435,7 @@ class Executive:
                     f"{link.id}: {short}", level="WARN", kind="contact", robot_id=link.id
                 )
         self._in_step = False
-        self.beliefs = [
-            b.moved(
-                *link.pose,
-                distance_m=link.moved_m,
-                angle_rad=link.turned_rad,
-                model=link.robot.odometry,
-            )
-            for b, link in zip(self.beliefs, self.links)
-        ]
-        for i, (b, d) in enumerate(zip(self.beliefs, decisions)):
-            slack = self.slack.at(k, i).target_slack_m
-            if slack is not None and b.radius_m > slack and not d.moves_uncertified:
-                events.message(
-                    f"{b.robot_id}: after step {k} the disc is {b.radius_m:.4f} m, past the "
-                    f"target slack {slack:.4f} m (the robot drove more than predicted); the next "
-                    "step's check asks for a fix",
-                    level="WARN",
-                    kind="over-slack",
-                    robot_id=b.robot_id,
-                )
+        self._grow_discs(k, decisions)
         if (
             k == len(plan.steps) - 1 and step.kind == "grasp"
         ):  # part of the step, journalled with it
@@ -653,6 +461,31 @@ class Executive:
         self._overheads.append(time.perf_counter() - t_step - waited)
         self._still_since = still_since
         return []
+
+    def _grow_discs(self, k: int, decisions: list[GateDecision]) -> None:
+        """After step k's motions: every belief moves to its robot's odometry, its disc grown by
+        the path the robot reported; a disc past its target slack is said (the next step's check
+        asks for a fix)."""
+        self.beliefs = [
+            b.moved(
+                *link.pose,
+                distance_m=link.moved_m,
+                angle_rad=link.turned_rad,
+                model=link.robot.odometry,
+            )
+            for b, link in zip(self.beliefs, self.links)
+        ]
+        for i, (b, d) in enumerate(zip(self.beliefs, decisions)):
+            slack = self.slack.at(k, i).target_slack_m
+            if slack is not None and b.radius_m > slack and not d.moves_uncertified:
+                self.events.message(
+                    f"{b.robot_id}: after step {k} the disc is {b.radius_m:.4f} m, past the "
+                    f"target slack {slack:.4f} m (the robot drove more than predicted); the next "
+                    "step's check asks for a fix",
+                    level="WARN",
+                    kind="over-slack",
+                    robot_id=b.robot_id,
+                )
 
     async def _turn_first(self, k: int, turners: list[int], decisions: list) -> list[str]:
         """Turn the TURN_FIRST robots in place toward their targets, grow their discs by the
@@ -742,7 +575,6 @@ class Executive:
                 f"{len(self._workers)} robot workers running, expected {len(self.links)}"
             )
 
-    # -- state updates -------------------------------------------------------------------------
     def _on_state(self, link: RobotLink, state: ScoutState) -> None:
         """Every reported state: the believed pose and the disc grown by the path so far."""
         i = self.links.index(link)
@@ -764,7 +596,6 @@ class Executive:
             self.state.change(TaskState.QUEUED, "run started")
         self.state.change(to_state, reason)
 
-    # -- faults, stopping, reconnecting --------------------------------------------------------
     def _on_fault(self, fault: RobotFault) -> None:
         if self._fault is None:
             self._fault = fault
@@ -782,91 +613,39 @@ class Executive:
             return
         for other in self.links:
             other.halt()
-        text = str(exc)
-        prefix = f"{link.id}: "
-        self._on_fault(
-            RobotFault(
-                link.id,
-                FaultKind.LINK,
-                text[len(prefix) :] if text.startswith(prefix) else text,
-                exc,
-            )
-        )
+        text = without_robot_prefix(exc, link.id)
+        self._on_fault(RobotFault(link.id, FaultKind.LINK, text, exc))
 
     async def _guarded(self, aw):
         """Await `aw` unless a worker reports a fault first (then raise it)."""
-        task = asyncio.ensure_future(aw)
         assert self._fault_event is not None
-        fault_wait = asyncio.get_running_loop().create_task(self._fault_event.wait())
-        try:
-            await asyncio.wait({task, fault_wait}, return_when=asyncio.FIRST_COMPLETED)
-        finally:
-            fault_wait.cancel()
-            if not task.done():
-                task.cancel()
-            task.add_done_callback(_retrieve)  # its outcome is handled here, or not wanted
-        if task.done() and not task.cancelled() and task.exception() is None:
-            return task.result()
-        if task.done() and not task.cancelled() and isinstance(task.exception(), RobotFault):
-            raise task.exception()  # type: ignore[misc]
-        if self._fault is not None:
-            raise self._fault
-        return task.result()  # cancelled or another error: re-raise it
+        return await unless_fault(aw, self._fault_event, lambda: self._fault)
 
     async def _stop_all(self) -> None:
-        """Halt every link (no motion command goes out any more), end the workers, and send st to
-        every connected robot at once, without waiting for the workers to unwind first (a request
-        a worker has in flight holds its link for one reply at most: st queues behind it). Once
-        the workers have ended, st again to the robots whose worker was still running when the
-        first went out: a motion command it had under way may have followed that st."""
+        """Halt every link (no motion command goes out any more), end the workers, and st every
+        connected robot at once (runtime/execution/stopping.py)."""
         for link in self.links:
             link.halt()
         workers, self._workers = self._workers, []
         for w in workers:
             w.cancel()
-        running = [w for w in workers if not w.task.done()]
-        links = [link for link in self.links if link.connected]
-        outcome: dict[str, tuple[RobotLink, object]] = {}
-        results = await asyncio.gather(*(link.stop() for link in links), return_exceptions=True)
-        outcome.update((link.id, (link, res)) for link, res in zip(links, results))
+        await stop_every_robot(
+            self.links,
+            workers,
+            timeouts=self.fleet.timeouts,
+            events=self.events,
+            on_first_acked=self._stop_acknowledged,
+        )
+
+    def _stop_acknowledged(self) -> tuple[float | None, float | None]:
+        """The first st of a stop was answered: (signal to st, fault report to st) in s."""
         if self._signal is not None and self._stop_latency_s is None:
             self._stop_latency_s = time.perf_counter() - self._signal_t
         # from the fault's report (a lost link: the moment its socket said so) to st answered
         after_fault_s, self._fault_t = (
             (None, None) if self._fault_t is None else (time.perf_counter() - self._fault_t, None)
         )
-        if running:  # make sure st came last on their links
-            grace = 2 * self.fleet.timeouts.reply_s + 0.5
-            await asyncio.wait([w.task for w in running], timeout=grace)
-            again = [w.link for w in running if w.link.connected]
-            results = await asyncio.gather(*(link.stop() for link in again), return_exceptions=True)
-            outcome.update((link.id, (link, res)) for link, res in zip(again, results))
-        links = [link for link, _ in outcome.values()]
-        for link, res in outcome.values():
-            if isinstance(res, BaseException):
-                self.events.message(
-                    f"{link.id}: could not send st ({res}); its watchdog "
-                    f"({self.fleet.timeouts.watchdog_s} s) stops it",
-                    level="ERROR",
-                    kind="stop-failed",
-                    robot_id=link.id,
-                )
-        for link in self.links:
-            if not link.connected:
-                self.events.message(
-                    f"{link.id}: not connected; its watchdog "
-                    f"({self.fleet.timeouts.watchdog_s} s) stops it",
-                    level="WARN",
-                    kind="stop-failed",
-                    robot_id=link.id,
-                )
-        if links:
-            self.events.message(
-                f"st sent to {', '.join(link.id for link in links)}",
-                kind="stopped",
-                latency_s=self._stop_latency_s,
-                after_fault_s=after_fault_s,
-            )
+        return self._stop_latency_s, after_fault_s
 
     async def _finish_stop(self) -> None:
         if self._stop_task is not None:
@@ -876,12 +655,9 @@ class Executive:
                 self.events.message(f"stopping failed: {exc}", level="ERROR", kind="stop-failed")
 
     async def _reconnect(self, fault: RobotFault, k: int) -> None:
-        """Pause, reconnect the lost robots within `wait_reconnect_s`, then go on (or raise).
-
-        The robots still connected are kept polled every heartbeat meanwhile (`_keep_alive`), so
-        their links stay alive and their watchdogs do not fire during the pause; one that stops
-        answering is reconnected too. A reconnection counts once the robot has acknowledged st
-        on the new link; a link lost again before that is another attempt, within the wait."""
+        """Pause, reconnect the lost robots within `wait_reconnect_s` (the others kept polled
+        meanwhile: runtime/execution/reconnection.py), then go on; the run fails when one does
+        not come back in time or its odometry jumped."""
         assert self.wait_reconnect_s is not None
         s = self.wait_reconnect_s
         lost = [link for link in self.links if link.id == fault.robot_id or not link.connected]
@@ -896,155 +672,25 @@ class Executive:
             TaskState.PAUSED,
             f"{fault}; all robots stopped at step {k}; trying to reconnect for {s:g} s{kept}",
         )
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + s
-        t0 = loop.time()
-        keep_alive = loop.create_task(self._keep_alive(healthy, lost), name="keep-alive")
-        back: list[RobotLink] = []
+        t0 = time.perf_counter()
         try:
-            while lost:
-                link = lost[0]
-                await self._reconnect_one(link, fault, deadline)
-                lost.remove(link)
-                back.append(link)
-        finally:
-            keep_alive.cancel()
-            (ended,) = await asyncio.gather(keep_alive, return_exceptions=True)
-            if isinstance(ended, Exception):
-                self.events.message(
-                    f"keeping the other robots polled failed: {type(ended).__name__}: {ended}",
-                    level="ERROR",
-                    kind="keep-alive-failed",
-                )
+            back = await reconnect_lost(
+                lost, healthy, fault, wait_s=s, timeouts=self.fleet.timeouts, events=self.events
+            )
+        except ReconnectFailed as exc:
+            hint = f" Put it back and resume with --resume {self.run_dir}" if exc.jumped else ""
+            self._change(TaskState.FAILED, f"{exc}{hint}")
+            raise _Ended() from None
         self._start_workers()
         self._change(
             TaskState.UNDERWAY,
-            f"{', '.join(link.id for link in back)} reconnected after {loop.time() - t0:.2f} s; "
-            f"step {k} is done again from the believed poses",
+            f"{', '.join(link.id for link in back)} reconnected after "
+            f"{time.perf_counter() - t0:.2f} s; step {k} is done again from the believed poses",
         )
-
-    async def _reconnect_one(self, link: RobotLink, fault: RobotFault, deadline: float) -> None:
-        loop = asyncio.get_running_loop()
-        s = self.wait_reconnect_s
-        while True:
-            remaining = deadline - loop.time()
-            if remaining <= 0:
-                self._change(
-                    TaskState.FAILED,
-                    f"{link.id} did not come back within {s:g} s ({fault}); all robots stopped",
-                )
-                raise _Ended()
-            try:
-                state = await link.reconnect(remaining)
-                self._check_jump(link, state)
-                link._took(state)  # what it drove until its watchdog stopped it counts
-                await link.stop()
-                return
-            except RobotFault as exc:
-                self.events.message(
-                    f"{link.id}: reconnection failed: {exc}",
-                    level="WARN",
-                    kind="reconnect-failed",
-                    robot_id=link.id,
-                )
-                await asyncio.sleep(min(RECONNECT_RETRY_S, max(0.0, deadline - loop.time())))
-
-    async def _keep_alive(self, links: list[RobotLink], lost: list[RobotLink]) -> None:
-        """Poll `links` every heartbeat until cancelled (the pause of `_reconnect`): the robots
-        keep being talked to, so their watchdogs stay quiet and a link that breaks meanwhile is
-        noticed; such a robot moves to `lost` and is reconnected as well."""
-        links = list(links)
-        while links:
-            await asyncio.sleep(self.fleet.timeouts.heartbeat_s)
-            results = await asyncio.gather(*(link.poll() for link in links), return_exceptions=True)
-            for link, res in zip(list(links), results):
-                if isinstance(res, RobotFault):
-                    self.events.message(
-                        f"{link.id}: lost while waiting for the reconnection ({res}); "
-                        "reconnecting it too",
-                        level="WARN",
-                        kind="reconnect-lost",
-                        robot_id=link.id,
-                    )
-                    links.remove(link)
-                    lost.append(link)
-                elif isinstance(res, BaseException):
-                    raise res
-
-    def _check_jump(self, link: RobotLink, state: ScoutState) -> None:
-        """A robot whose odometry moved farther than it can have driven before its watchdog
-        stopped it was probably power-cycled: its odometry no longer means anything."""
-        if link.pose is None:
-            return
-        t = self.fleet.timeouts
-        reach = link.robot.limits.speed_mps * (t.watchdog_s + t.reply_s + t.heartbeat_s) + 0.05
-        jump = math.hypot(state.x_m - link.pose[0], state.y_m - link.pose[1])
-        if jump > reach:
-            self._change(
-                TaskState.FAILED,
-                f"{link.id}: odometry jumped {jump:.3f} m across the reconnection (more "
-                f"than the {reach:.2f} m it can have driven): power-cycled? Put it back "
-                f"and resume with --resume {self.run_dir}",
-            )
-            raise _Ended()
-
-
-async def _all(coros) -> list:
-    """Run the three robots' calls at once; when one fails, wait for the others (each has its own
-    deadline) before raising the first failure, so nothing is left half-done in the background."""
-    results = await asyncio.gather(*coros, return_exceptions=True)
-    for r in results:
-        if isinstance(r, BaseException):
-            raise r
-    return results
-
-
-def closes_grasp(plan: Plan, k: int) -> bool:
-    """True for the steps whose targets are the grasp contacts: the last approach step (to g(0))
-    and the final grasp (g(1)). There a robot that stalls pressing on the object has arrived: the
-    object is not exactly at its nominal pose, so its contact comes a little early."""
-    steps = plan.steps
-    if steps[k].kind == "grasp":
-        return True
-    return steps[k].kind == "approach" and (k + 1 == len(steps) or steps[k + 1].kind != "approach")
-
-
-async def turn_toward(link: RobotLink, target) -> str | None:
-    """The first half of `RobotLink.move_to`: turn in place toward `target` and wait until the
-    base has stopped (the fix between the turn and the drive, runtime/execution/gating.py). Returns None
-    or why the turn stopped short.
-
-    Uses the link's own motion machinery (deadline, stall detection, heartbeat polls); a public
-    `RobotLink.turn_toward` would be the cleaner seam (runtime/execution/fleet_link.py is not this file)."""
-    if link.pose is None:
-        await link.poll()
-    tx, ty = float(target[0]), float(target[1])
-    x, y, h = link.pose  # type: ignore[misc]
-    if math.hypot(tx - x, ty - y) < ARRIVED_M:
-        return None
-    angle = wrap_angle(math.atan2(ty - y, tx - x) - h)
-    if 0.5 * link.robot.track_width_m * abs(angle) < 0.5 * TENTH_INCH_M:
-        return None  # rounds to pr(0, 0) on the wire, as in move_to
-    link._may_move()
-    goal_h = h + angle
-    return await link._motion(
-        "turn",
-        link.client.turn(angle),
-        link.timing.turn_deadline_s(angle, link.robot.limits),
-        False,
-        lambda st: abs(wrap_angle(goal_h - st.heading_rad)),
-        SETTLED_RAD,
-        STALL_PROGRESS_RAD,
-    )
 
 
 def _rounded(d: dict) -> dict:
     return {k: round(v, 6) if isinstance(v, float) else v for k, v in d.items()}
-
-
-def _retrieve(fut: asyncio.Future) -> None:
-    if not fut.cancelled():
-        fut.exception()
 
 
 class _Ended(Exception):

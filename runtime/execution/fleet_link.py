@@ -53,34 +53,22 @@ from drivers.scout.protocol import TENTH_DEGREE_RAD, TENTH_INCH_M, Command, m_to
 from drivers.scout.state import wrap_angle
 from runtime.config import Limits, RobotConfig, Timeouts
 from runtime.events import CommandSent, EventStream, ReplyReceived
+from runtime.execution.motion_thresholds import (
+    ARRIVED_M,
+    END_POLL_S,
+    MIN_DRIVE_M,
+    MIN_TURN_ARC_M,
+    SETTLED_M,
+    SETTLED_RAD,
+    STALL_PROGRESS_M,
+    STALL_PROGRESS_RAD,
+    STALL_S,
+)
 
 T = TypeVar("T")
 
-#: Arrival tolerance (m): the odometry reports x and y in whole 1/10 in (2.54 mm), so a robot
-#: standing on its target reads up to one tick off on each axis. A target nearer than this is
-#: reached: turning toward a point one tick away would turn by noise (after a reconnection a
-#: robot 2.5 mm from its target turned 139 deg, drove 1 mm and turned back).
-ARRIVED_M = math.sqrt(2.0) * TENTH_INCH_M
-#: Segments shorter than this are not driven (the same tolerance: shorter is arrived).
-MIN_DRIVE_M = ARRIVED_M
 #: Extra time (s) on top of the client's own deadline for the outer timeout of each request.
 OUTER_DEADLINE_MARGIN_S = 0.5
-
-#: A motion whose remaining distance (angle) to its goal has not shrunk by STALL_PROGRESS_M
-#: (STALL_PROGRESS_RAD) over this much robot time (the state packet's clock: simulated time in
-#: the simulator) is stalled: the wheels push against something they cannot move (a Scout's
-#: position loop never gives up).
-STALL_S = 1.0
-STALL_PROGRESS_M = 0.001
-STALL_PROGRESS_RAD = 0.005
-#: A stalled motion this close to its end is settled, not blocked: the wheels' position loop is
-#: held off its last half millimetre by a contact (one wire tick of 1/10 in; 0.01 rad of turn).
-SETTLED_M = TENTH_INCH_M
-SETTLED_RAD = 0.01
-
-#: Poll period (wall s) near a motion's predicted end, so its stop is seen soon (a state request
-#: and its 48-byte reply take about 14 ms at 38400 baud, so a serial link keeps up).
-END_POLL_S = 0.02
 
 #: How many times `stop()` sends st when the reply is garbled, NAKed or missing.
 STOP_ATTEMPTS = 3
@@ -227,10 +215,10 @@ class RobotLink:
             raise RobotFault(self.id, FaultKind.MOTION, str(exc)) from None
         except ScoutError as exc:  # lost, silent, garbled, NAK, or a setting it cannot take
             raise RobotFault(
-                self.id, FaultKind.LINK, f"{what}: {_strip(exc, self.id)}", exc
+                self.id, FaultKind.LINK, f"{what}: {without_robot_prefix(exc, self.id)}", exc
             ) from None
 
-    def _took(self, state: ScoutState) -> ScoutState:
+    def took(self, state: ScoutState) -> ScoutState:
         """Take a reported state: move the pose and add up the path since the last one."""
         pose = (state.x_m, state.y_m, state.heading_rad)
         if self.pose is not None:
@@ -271,7 +259,7 @@ class RobotLink:
             "define_pose", self.client.define_pose(x_m, y_m, heading_rad), 2 * self.timeouts.reply_s
         )
         self.pose = None  # the jump is not a motion
-        return self._took(state)
+        return self.took(state)
 
     # -- motions -------------------------------------------------------------------------------
     def halt(self) -> None:
@@ -306,7 +294,7 @@ class RobotLink:
     async def poll(self) -> ScoutState:
         """One heartbeat: the robot's state (a garbled or NAKed reply is asked again once: the
         robot answered; a silent one is a fault at once)."""
-        return self._took(
+        return self.took(
             await self._retrying(
                 "state", self.client.state, POLL_ATTEMPTS, (ProtocolError, CommandRejected)
             )
@@ -326,6 +314,33 @@ class RobotLink:
                     self.events.publish(ReplyReceived(self.id, f"{what}: {fault}; asking again"))
         raise AssertionError("unreachable")
 
+    async def turn_toward(
+        self, target: tuple[float, float], *, contact_ok: bool = False
+    ) -> str | None:
+        """Turn in place toward `target` and wait until the base has stopped (the first half of
+        `move_to`; alone, the turn before a fix between the turn and the drive). Returns None or
+        why the turn stopped short (see `move_to` for `contact_ok`)."""
+        if self.pose is None:
+            await self.poll()
+        tx, ty = float(target[0]), float(target[1])
+        x, y, h = self.pose  # type: ignore[misc]
+        if math.hypot(tx - x, ty - y) < ARRIVED_M:
+            return None
+        angle = wrap_angle(math.atan2(ty - y, tx - x) - h)
+        if 0.5 * self.robot.track_width_m * abs(angle) < MIN_TURN_ARC_M:
+            return None  # rounds to pr(0, 0) on the wire
+        self._may_move()
+        goal_h = h + angle
+        return await self._motion(
+            "turn",
+            self.client.turn(angle),
+            self.timing.turn_deadline_s(angle, self.robot.limits),
+            contact_ok,
+            lambda st: abs(wrap_angle(goal_h - st.heading_rad)),
+            SETTLED_RAD,
+            STALL_PROGRESS_RAD,
+        )
+
     async def move_to(self, target: tuple[float, float], *, contact_ok: bool = False) -> str | None:
         """Turn in place toward `target`, then drive straight to it (waiting for each to end).
 
@@ -337,25 +352,11 @@ class RobotLink:
         if self.pose is None:
             await self.poll()
         tx, ty = float(target[0]), float(target[1])
-        x, y, h = self.pose  # type: ignore[misc]
-        if math.hypot(tx - x, ty - y) < ARRIVED_M:
+        if math.hypot(tx - self.pose[0], ty - self.pose[1]) < ARRIVED_M:  # type: ignore[index]
             return None
-        angle = wrap_angle(math.atan2(ty - y, tx - x) - h)
-        arc_m = 0.5 * self.robot.track_width_m * abs(angle)
-        if arc_m >= 0.5 * TENTH_INCH_M:  # a smaller turn rounds to pr(0, 0) on the wire
-            self._may_move()
-            goal_h = h + angle
-            stalled = await self._motion(
-                "turn",
-                self.client.turn(angle),
-                self.timing.turn_deadline_s(angle, self.robot.limits),
-                contact_ok,
-                lambda st: abs(wrap_angle(goal_h - st.heading_rad)),
-                SETTLED_RAD,
-                STALL_PROGRESS_RAD,
-            )
-            if stalled:
-                return stalled
+        stalled = await self.turn_toward(target, contact_ok=contact_ok)
+        if stalled:
+            return stalled
         # Switch to the drive's wheel limits first, then take the pose the drive starts from:
         # a robot standing still can be shoved meanwhile (the object pushed by another robot),
         # and `pr` is relative. Drive to the point of the heading line closest to the target
@@ -436,57 +437,12 @@ class RobotLink:
         t0 = loop.time()
         bound_s = self.timing._bound_s(profile_time_s(big, wheel_speed_mps, wheel_accel_mps2))
         turning = right != left
-        state = self._took(await self._call("press-turn", self.client.move_wheels(*wheels), r))
+        state = self.took(await self._call("press-turn", self.client.move_wheels(*wheels), r))
 
-        def left_of(st: ScoutState) -> float:
-            return abs(wrap_angle(goal_h - st.heading_rad))
-
-        def changed(a: ScoutState, b: ScoutState) -> bool:
-            return (a.x_m, a.y_m) != (b.x_m, b.y_m) or abs(
-                wrap_angle(a.heading_rad - b.heading_rad)
-            ) > 1.5 * TENTH_DEGREE_RAD
-
-        ref, best, still = state, left_of(state), state
-        short: str | None = None
-        while state.moving:
-            if turning and left_of(state) <= arrived_rad:
-                break  # the wheels have brought the turn to its end (and push straight on)
-            if not turning and _elapsed_ms(still, state) >= 1000 * settled_s:
-                break  # a push alone: standing against the object
-            if loop.time() - t0 > bound_s:  # the grasp holds already: stop, say so, no fault
-                short = (
-                    f"press-turn still moving after {bound_s:.1f} s, "
-                    f"{math.degrees(left_of(state)):.1f} deg short of its heading: stopped"
-                )
-                break
-            if left_of(state) < best - STALL_PROGRESS_RAD:
-                ref, best = state, left_of(state)
-            elif turning and _elapsed_ms(ref, state) > 1000 * STALL_S:
-                if left_of(state) > SETTLED_RAD:  # within SETTLED_RAD: as near as it gets
-                    short = (
-                        f"press-turn stalled {math.degrees(left_of(state)):.1f} deg short of "
-                        f"its heading at ({state.x_m:.3f}, {state.y_m:.3f}) m"
-                    )
-                break
-            await self._pause(min(self.poll_s, END_POLL_S))
-            self._may_move()
-            new = await self.poll()
-            if changed(state, new):
-                still = new
-            state = new
-        if together is not None:  # pressing on until every robot is done, polled meanwhile
-            if state.moving:  # slowly: a push on a turned heading drags the edge along
-                await self._call(
-                    "press-turn hold", self.client.set_wheel_speeds(TENTH_INCH_M, TENTH_INCH_M), r
-                )
-            others = asyncio.ensure_future(together.wait())
-            try:
-                while not (await asyncio.wait({others}, timeout=END_POLL_S))[0]:
-                    self._may_move()
-                    state = await self.poll()
-                others.result()  # a broken barrier (another robot failed) raises here
-            finally:
-                others.cancel()
+        ended = _PressTurnEnd(goal_h, turning, t0 + bound_s, bound_s, settled_s, arrived_rad)
+        state, short = await self._press_until_done(state, ended)
+        if together is not None:
+            state = await self._hold_until_all_done(state, together)
         if state.moving:
             state = await self.stop()
         while state.moving and loop.time() - t0 <= bound_s:  # the stop runs out
@@ -494,6 +450,64 @@ class RobotLink:
             state = await self.poll()
         await self._send_limits()
         return short
+
+    async def _press_until_done(
+        self, state: ScoutState, end: _PressTurnEnd
+    ) -> tuple[ScoutState, str | None]:
+        """Poll a press-turn until its turn has ended (or a push alone stands against the
+        object), it stalls, or it outlives its bound. Returns the last state and why it stopped
+        short (None: it ended)."""
+        loop = asyncio.get_running_loop()
+        ref, best, still = state, end.left_of(state), state
+        while state.moving:
+            left = end.left_of(state)
+            if end.turning and left <= end.arrived_rad:
+                break  # the wheels have brought the turn to its end (and push straight on)
+            if not end.turning and _elapsed_ms(still, state) >= 1000 * end.settled_s:
+                break  # a push alone: standing against the object
+            if loop.time() > end.deadline:  # the grasp holds already: stop, say so, no fault
+                return state, (
+                    f"press-turn still moving after {end.bound_s:.1f} s, "
+                    f"{math.degrees(left):.1f} deg short of its heading: stopped"
+                )
+            if left < best - STALL_PROGRESS_RAD:
+                ref, best = state, left
+            elif end.turning and _elapsed_ms(ref, state) > 1000 * STALL_S:
+                if left > SETTLED_RAD:  # within SETTLED_RAD: as near as it gets
+                    return state, (
+                        f"press-turn stalled {math.degrees(left):.1f} deg short of "
+                        f"its heading at ({state.x_m:.3f}, {state.y_m:.3f}) m"
+                    )
+                break
+            await self._pause(min(self.poll_s, END_POLL_S))
+            self._may_move()
+            new = await self.poll()
+            if _moved_on_wire(state, new):
+                still = new
+            state = new
+        return state, None
+
+    async def _hold_until_all_done(
+        self, state: ScoutState, together: asyncio.Barrier
+    ) -> ScoutState:
+        """Press on until every robot of the press-turn is done, polled meanwhile; slowly, since a
+        push on a turned heading drags the edge along. A broken barrier (another robot failed)
+        raises here."""
+        if state.moving:
+            await self._call(
+                "press-turn hold",
+                self.client.set_wheel_speeds(TENTH_INCH_M, TENTH_INCH_M),
+                self.timeouts.reply_s,
+            )
+        others = asyncio.ensure_future(together.wait())
+        try:
+            while not (await asyncio.wait({others}, timeout=END_POLL_S))[0]:
+                self._may_move()
+                state = await self.poll()
+            others.result()
+        finally:
+            others.cancel()
+        return state
 
     async def _motion(
         self,
@@ -513,7 +527,7 @@ class RobotLink:
         fault. A motion still progressing after `bound_s` (wall) is a MOTION fault too."""
         loop = asyncio.get_running_loop()
         t0 = loop.time()
-        state = self._took(await self._call(what, start, 2 * self.timeouts.reply_s))
+        state = self.took(await self._call(what, start, 2 * self.timeouts.reply_s))
         ref, best = state, remaining(state)  # the last state that showed progress
         prev, wait_s, near_end = state, self.poll_s, False
         while state.moving:
@@ -569,7 +583,7 @@ class RobotLink:
         """st(): decelerate to rest and drop any unfinished motion. st is idempotent, so an st
         whose reply was garbled, NAKed or did not come (a garbled request is dropped by the
         robot) is sent again, up to `STOP_ATTEMPTS` times; a lost link is not retried here."""
-        return self._took(
+        return self.took(
             await self._retrying(
                 "stop",
                 self.client.stop,
@@ -593,7 +607,9 @@ class RobotLink:
 
     def _link_lost(self, exc: LinkLost) -> None:
         if self.events is not None:
-            self.events.publish(ReplyReceived(self.id, f"link lost: {_strip(exc, self.id)}"))
+            self.events.publish(
+                ReplyReceived(self.id, f"link lost: {without_robot_prefix(exc, self.id)}")
+            )
         if self.on_lost is not None:
             self.on_lost(self, exc)
 
@@ -634,12 +650,35 @@ def _retrieve(fut: asyncio.Future) -> None:
         fut.exception()  # seen here when the caller was cancelled; it raised to the caller otherwise
 
 
+@dataclass(frozen=True)
+class _PressTurnEnd:
+    """When a press-turn is done: its heading goal (rad), whether it turns at all, its deadline
+    (loop time, s) and bound (s), and the two end tests' tolerances (s, rad)."""
+
+    goal_h: float
+    turning: bool
+    deadline: float
+    bound_s: float
+    settled_s: float
+    arrived_rad: float
+
+    def left_of(self, st: ScoutState) -> float:
+        return abs(wrap_angle(self.goal_h - st.heading_rad))
+
+
+def _moved_on_wire(a: ScoutState, b: ScoutState) -> bool:
+    """Whether the reported pose changed by more than the wire's noise between two states."""
+    return (a.x_m, a.y_m) != (b.x_m, b.y_m) or abs(
+        wrap_angle(a.heading_rad - b.heading_rad)
+    ) > 1.5 * TENTH_DEGREE_RAD
+
+
 def _elapsed_ms(a: ScoutState, b: ScoutState) -> int:
     """Robot-clock milliseconds from state `a` to state `b` (the clock wraps at 2^32 ms)."""
     return (b.robot_time_ms - a.robot_time_ms) % (1 << 32)
 
 
-def _strip(exc: BaseException, robot_id: str) -> str:
+def without_robot_prefix(exc: BaseException, robot_id: str) -> str:
     """The driver's message without its own `robot_id: ` prefix (RobotFault adds it)."""
     text = str(exc)
     return text[len(robot_id) + 2 :] if text.startswith(f"{robot_id}: ") else text

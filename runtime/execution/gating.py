@@ -42,17 +42,24 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from drivers.scout.protocol import TENTH_DEGREE_RAD, TENTH_INCH_M
 from plans.slack import PlanSlack
-from runtime.execution.fleet_link import ARRIVED_M
+from runtime.execution.motion_thresholds import (
+    ARRIVED_M,
+    HEADING_RESOLUTION_RAD,
+    POSITION_RESOLUTION_M,
+)
 from runtime.execution.uncertainty import Belief, OdometryErrorModel
 from runtime.localization.localizer import Fix, Localizer, NullLocalizer
 
+if TYPE_CHECKING:
+    from runtime.config import Fleet
+    from runtime.execution.run_terms import ExecutiveOptions
+
 #: What writing an accepted fix into the robot's odometry (dp: 1/10 inch, 1/10 degree) can lose.
-POSE_ROUNDING_M = math.sqrt(2.0) * TENTH_INCH_M / 2.0
-HEADING_ROUNDING_RAD = TENTH_DEGREE_RAD / 2.0
+POSE_ROUNDING_M = math.sqrt(2.0) * POSITION_RESOLUTION_M / 2.0
+HEADING_ROUNDING_RAD = HEADING_RESOLUTION_RAD / 2.0
 
 
 class Decision(enum.StrEnum):
@@ -358,6 +365,17 @@ class GateOptions:
     def __post_init__(self) -> None:
         if not self.hard_cap_m > 0 or not self.fix_timeout_s > 0 or self.fix_attempts < 1:
             raise ValueError("hard_cap_m and fix_timeout_s must be > 0, fix_attempts >= 1")
+
+    @classmethod
+    def for_fleet(cls, fleet: Fleet, budget_m: float, run: ExecutiveOptions) -> GateOptions:
+        """The rules of a run of `fleet` (its gating section) driven with `run`'s options."""
+        return cls(
+            budget_m=budget_m,
+            hard_cap_m=fleet.gating.hard_cap_m,
+            fix_timeout_s=fleet.gating.fix_timeout_s,
+            fix_attempts=run.fix_attempts,
+            no_guarantee=run.no_guarantee,
+        )
 
 
 class Gate:

@@ -25,13 +25,13 @@ from drivers.sim.world import WorldParams  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
 from runtime.config import default_fleet  # noqa: E402
 from runtime.execution.fleet_link import (  # noqa: E402
-    ARRIVED_M,
     FaultKind,
     MotionTiming,
     RobotFault,
     RobotLink,
     profile_time_s,
 )
+from runtime.execution.motion_thresholds import ARRIVED_M  # noqa: E402
 from tests.tools.fault_relay import TO_CONTROLLER, FaultRelay  # noqa: E402
 
 pytestmark = pytest.mark.timeout(60)

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 import runtime.execution.executive as executive_module
+import runtime.execution.grasp_geometry as grasp_geometry
 import runtime.execution.grasp_settle as grasp_settle
 from plans.geometry import to_world
 from plans.micad import compute_micads
@@ -260,7 +261,7 @@ def test_settle_that_cannot_be_certified_is_skipped_with_an_event(tmp_path):
 def _robots_touching(plan: Plan, shift, theta_rad: float) -> np.ndarray:
     """Where the robots closing along their normals touch the grown edges of the goal object
     turned by `theta_rad` about the normal point and shifted by `shift` (m)."""
-    geom = grasp_settle.grasp_geometry(plan)
+    geom = grasp_geometry.grasp_geometry(plan)
     c, s = math.cos(theta_rad), math.sin(theta_rad)
     u_turned = geom.normals @ np.array([[c, s], [-s, c]])
     t = np.asarray(shift, dtype=float)
@@ -272,32 +273,33 @@ def _robots_touching(plan: Plan, shift, theta_rad: float) -> np.ndarray:
 @pytest.mark.parametrize("shift", [(0.0, 0.0), (0.004, -0.002)])
 def test_mean_gap_tells_the_rotation_about_the_normal_point_whatever_the_shift(tmp_path, shift):
     plan = grasp_plan(tmp_path / "grasp.yaml")
-    geom = grasp_settle.grasp_geometry(plan)
+    geom = grasp_geometry.grasp_geometry(plan)
     for deg in (-10.0, -3.0, 4.0, 8.0):
         theta = math.radians(deg)
-        s = grasp_settle.mean_gap_m(geom, _robots_touching(plan, shift, theta))
-        assert s == pytest.approx(float(grasp_settle.gap_of_rotation_m(geom, theta)), abs=1e-9)
-        assert grasp_settle.rotation_of_gap_rad(geom, s) == pytest.approx(abs(theta), abs=1e-7)
+        s = grasp_geometry.mean_gap_m(geom, _robots_touching(plan, shift, theta))
+        assert s == pytest.approx(float(grasp_geometry.gap_of_rotation_m(geom, theta)), abs=1e-9)
+        assert grasp_geometry.rotation_of_gap_rad(geom, s) == pytest.approx(abs(theta), abs=1e-7)
 
 
 def test_fit_finds_the_rotations_sign_from_a_stage_that_turned_it(tmp_path):
-    geom = grasp_settle.grasp_geometry(grasp_plan(tmp_path / "grasp.yaml"))
+    geom = grasp_geometry.grasp_geometry(grasp_plan(tmp_path / "grasp.yaml"))
     for theta0, turned in ((0.1, -0.06), (-0.1, -0.06), (0.05, 0.08)):
         offset = 0.0013  # the believed positions' own error shifts every gap alike
         gaps = [
-            float(grasp_settle.gap_of_rotation_m(geom, theta0 + d)) + offset for d in (0.0, turned)
+            float(grasp_geometry.gap_of_rotation_m(geom, theta0 + d)) + offset
+            for d in (0.0, turned)
         ]
-        fit, c, rms = grasp_settle.fit_rotation(geom, gaps, [0.0, turned])
+        fit, c, rms = grasp_geometry.fit_rotation(geom, gaps, [0.0, turned])
         assert fit == pytest.approx(theta0, abs=1e-4)
         assert c == pytest.approx(offset, abs=1e-6)
 
 
 def test_robot_turns_of_the_same_sense_as_the_error_turn_the_object_back(tmp_path):
-    geom = grasp_settle.grasp_geometry(grasp_plan(tmp_path / "grasp.yaml"))
-    turns = grasp_settle.robot_turns_rad(geom, -0.05)  # to remove +0.05 rad
+    geom = grasp_geometry.grasp_geometry(grasp_plan(tmp_path / "grasp.yaml"))
+    turns = grasp_geometry.robot_turns_rad(geom, -0.05)  # to remove +0.05 rad
     assert np.all(turns > 0)  # counter-clockwise robots turn the object clockwise
     assert turns == pytest.approx(geom.edge_distance_m * 0.05 / geom.robot_radius_m)
-    assert grasp_settle.object_turn_rad(geom, turns) == pytest.approx(-0.05)
+    assert grasp_geometry.object_turn_rad(geom, turns) == pytest.approx(-0.05)
 
 
 def test_the_predicted_lag_is_against_the_plans_last_rotation():
@@ -305,6 +307,6 @@ def test_the_predicted_lag_is_against_the_plans_last_rotation():
 
     examples = ROOT / "plans" / "examples"
     # the lab plan ends turning clockwise, the open plan counter-clockwise, the corridor not
-    assert grasp_settle.lag_sign(load_plan(examples / "lab.yaml")) == 1
-    assert grasp_settle.lag_sign(load_plan(examples / "open.yaml")) == -1
-    assert grasp_settle.lag_sign(load_plan(examples / "corridor.yaml")) == 0
+    assert grasp_geometry.lag_sign(load_plan(examples / "lab.yaml")) == 1
+    assert grasp_geometry.lag_sign(load_plan(examples / "open.yaml")) == -1
+    assert grasp_geometry.lag_sign(load_plan(examples / "corridor.yaml")) == 0
