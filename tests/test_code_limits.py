@@ -8,6 +8,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+from tests.tools.import_graph import find_cycle, imported_project_modules, module_name
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("plans", "drivers", "calibration", "runtime")
 MAX_MODULE_LINES = 700
@@ -17,13 +19,6 @@ MAX_PARAMETERS = 10
 
 def package_files() -> list[Path]:
     return sorted(p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py"))
-
-
-def module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
-    if parts[-1] == "__init__":
-        parts.pop()
-    return ".".join(parts)
 
 
 def functions(tree: ast.AST):
@@ -37,36 +32,6 @@ def parameter_count(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
     names = [p.arg for p in a.posonlyargs + a.args + a.kwonlyargs]
     names += [p.arg for p in (a.vararg, a.kwarg) if p is not None]
     return len([n for n in names if n not in ("self", "cls")])
-
-
-def _is_type_checking(test: ast.expr) -> bool:
-    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
-    )
-
-
-def imported_project_modules(path: Path, known: set[str]) -> set[str]:
-    """The project modules `path` imports at run time (in functions too), resolved to modules:
-    `from runtime.records import journal` names runtime.records.journal, not the package."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    skip: set[int] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.If) and _is_type_checking(node.test):
-            skip |= {id(n) for child in node.body for n in ast.walk(child)}
-    found: set[str] = set()
-    for node in ast.walk(tree):
-        if id(node) in skip:
-            continue
-        if isinstance(node, ast.Import):
-            found |= {a.name for a in node.names if a.name in known}
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            for a in node.names:
-                sub = f"{node.module}.{a.name}"
-                if sub in known:
-                    found.add(sub)
-                elif node.module in known:
-                    found.add(node.module)
-    return found - {module_name(path)}
 
 
 def test_no_module_is_longer_than_the_limit():
@@ -95,29 +60,6 @@ def test_no_function_takes_more_parameters_than_the_limit():
             if (n := parameter_count(fn)) > MAX_PARAMETERS:
                 wide[f"{p.relative_to(ROOT)}:{fn.lineno} {fn.name}"] = n
     assert not wide, f"functions with more than {MAX_PARAMETERS} parameters: {wide}"
-
-
-def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
-    """One import cycle of the graph as a closed list of modules, or None."""
-    state: dict[str, int] = {}  # 1 on the current path, 2 finished
-    path: list[str] = []
-
-    def visit(m: str) -> list[str] | None:
-        state[m] = 1
-        path.append(m)
-        for n in sorted(graph.get(m, ())):
-            if state.get(n) == 1:
-                return path[path.index(n) :] + [n]
-            if n not in state and (c := visit(n)):
-                return c
-        path.pop()
-        state[m] = 2
-        return None
-
-    for m in sorted(graph):
-        if m not in state and (c := visit(m)):
-            return c
-    return None
 
 
 def test_find_cycle_sees_a_cycle_and_no_false_one():

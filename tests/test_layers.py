@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.tools.import_graph import imported_project_modules, module_name
+
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT = {"plans", "drivers", "calibration", "runtime"}
 ALLOWED = {
@@ -93,3 +95,57 @@ def test_nothing_but_the_command_line_imports_a_command(folder):
         if path.parent.name == "commands":
             continue
         assert _imports_a_command(path) == [], f"{path.relative_to(ROOT)} imports a command"
+
+
+# Inside runtime/: each subsystem may import only what lies below it. Localization (images to
+# fixes) knows nothing of how robots are driven or recorded; records follow the event stream and
+# never drive a robot; execution drives robots and may read the localizer seam and the journal's
+# records (what a resume starts from), never the recorder or pictures.
+RUNTIME_SUBSYSTEMS = {
+    "runtime/localization": {"runtime.execution", "runtime.records", "runtime.commands"},
+    "runtime/records": {
+        "runtime.execution.executive",
+        "runtime.execution.fleet_link",
+        "runtime.execution.grasp_settle",
+        "runtime.execution.preflight",
+        "runtime.execution.remote_stop",
+        "runtime.execution.robot_worker",
+        "runtime.execution.stopping",
+        "runtime.execution.reconnection",
+        "runtime.commands",
+        "runtime.session",
+    },
+    "runtime/execution": {
+        "runtime.records.recorder",
+        "runtime.records.review",
+        "runtime.records.review_picture",
+        "runtime.records.drawing",
+        "runtime.records.camera_views",
+        "runtime.commands",
+        "runtime.session",
+        "runtime.closed_loop",
+    },
+}
+
+
+def _forbidden(module: str, forbidden: set[str]) -> bool:
+    return any(module == f or module.startswith(f + ".") for f in forbidden)
+
+
+@pytest.mark.parametrize("subsystem", sorted(RUNTIME_SUBSYSTEMS))
+def test_runtime_subsystems_import_only_what_lies_below_them(subsystem):
+    forbidden = RUNTIME_SUBSYSTEMS[subsystem]
+    known = {module_name(p) for p in (ROOT / "runtime").rglob("*.py")}
+    for path in (ROOT / subsystem).rglob("*.py"):  # type-only imports aside: they never run
+        bad = sorted(m for m in imported_project_modules(path, known) if _forbidden(m, forbidden))
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+def test_runtime_keeps_at_most_twelve_modules_at_its_top():
+    top = sorted(p.name for p in (ROOT / "runtime").glob("*.py"))
+    assert len(top) <= 12, f"runtime/ has {len(top)} modules directly in it: {top}"
+
+
+def test_the_layer_rule_sees_a_forbidden_import():
+    assert _forbidden("runtime.execution.fleet_link", RUNTIME_SUBSYSTEMS["runtime/records"])
+    assert not _forbidden("runtime.execution.uncertainty", RUNTIME_SUBSYSTEMS["runtime/records"])

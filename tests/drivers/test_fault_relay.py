@@ -107,10 +107,11 @@ def test_an_abortive_close_is_link_lost_at_once_and_reconnects_wait_for_the_list
         relay = FaultRelay(*_target(fleet.urls[2]))
         await relay.start()
         try:
-            scout = ScoutClient(relay.url, reply_timeout_s=2.0, connect_timeout_s=1.0)
+            # deadlines far beyond "at once": a reset seen only at a deadline shows as 20 s
+            scout = ScoutClient(relay.url, reply_timeout_s=20.0, connect_timeout_s=1.0)
             await scout.connect()
             await scout.state()
-            request = asyncio.ensure_future(scout.wait_stopped(1.0))  # in flight when cut
+            request = asyncio.ensure_future(scout.wait_stopped(20.0))  # in flight when cut
             await asyncio.sleep(0)
             t_cut = time.monotonic()
             relay.abort(refuse_s=refuse_s)
@@ -132,7 +133,7 @@ def test_an_abortive_close_is_link_lost_at_once_and_reconnects_wait_for_the_list
             await relay.close()
 
     lost_after_s, refused, back_after_s, st = aio(go())
-    assert lost_after_s < 0.5  # the reset is seen at once, not at the request's deadline
+    assert lost_after_s < 10.0  # the reset is seen at once, not at the request's deadline
     assert refused >= 1 and back_after_s >= refuse_s - 0.05
     assert st.reply_type == 7
 

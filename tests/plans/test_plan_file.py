@@ -6,6 +6,7 @@ import copy
 import dataclasses
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -109,7 +110,7 @@ def test_file_starts_with_the_format_and_hash_is_sha256_hex(plan, tmp_path):
     save_plan(plan, out)
     data = yaml.safe_load(out.read_text())
     assert data["format"] == PLAN_FORMAT and list(data)[0] == "format" and list(data)[-1] == "hash"
-    assert len(data["hash"]) == 64 and int(data["hash"], 16) >= 0
+    assert re.fullmatch(r"[0-9a-f]{64}", data["hash"])
 
 
 def test_saving_is_deterministic(plan, tmp_path):

@@ -67,10 +67,9 @@ def test_margin_the_discs_cannot_hold_is_bad_input(tmp_path):
 # --- fast start ----------------------------------------------------------------------------
 
 HEAVY = ("numpy", "scipy", "shapely", "cv2", "rerun", "plans.plan")
+
+
 #: Command modules other helpers are still making light (listed in the issue-10 report).
-NOT_YET_LIGHT: set[str] = set()
-
-
 def imported_after(code: str) -> list[str]:
     probe = f"import sys; {code}; print(' '.join(m for m in {HEAVY!r} if m in sys.modules))"
     proc = subprocess.run(
@@ -95,18 +94,7 @@ def _command_modules() -> list[str]:
     return command_modules()
 
 
-@pytest.mark.parametrize(
-    "module",
-    [
-        pytest.param(
-            m,
-            marks=pytest.mark.xfail(reason="owned by another helper this round", strict=False),
-        )
-        if m in NOT_YET_LIGHT
-        else m
-        for m in _command_modules()
-    ],
-)
+@pytest.mark.parametrize("module", _command_modules())
 def test_command_modules_import_nothing_heavy_at_module_level(module):
     assert imported_after(f"import runtime.commands.{module}") == []
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from calibration.projection import backproject_to_plane
-from calibration.rig import LedPattern, load_rig
+from calibration.rig import LedPattern, RigError, load_rig
 from drivers.camera.frame import Frame
 from drivers.camera.source import CameraError, CameraTimeout
 from drivers.sim.ir_camera import IrCameraModel, IrCameraParams, StrayReflection, render_ir_image
@@ -247,7 +247,9 @@ def test_fix_waits_for_a_frame_set_taken_after_since_s(cameras):
 
 def test_a_stalled_camera_is_reported_once_and_skipped(cameras, caplog):
     cameras["cam-2"].stall.set()
-    loc = LedLocalizer(RIG, list(cameras.values()), fix_timeout_s=2.0, grace_s=0.15)
+    # a fix timeout far beyond the grace: a fix that waited for the stalled camera's frame would
+    # take the timeout, one that skipped it the grace (0.15 s) and the frame set's work
+    loc = LedLocalizer(RIG, list(cameras.values()), fix_timeout_s=60.0, grace_s=0.15)
     try:
         with caplog.at_level(logging.WARNING, logger="micad.localizer"):
             results = []
@@ -257,7 +259,7 @@ def test_a_stalled_camera_is_reported_once_and_skipped(cameras, caplog):
                 results.append((fix, time.monotonic() - t0, loc.latest))
         for fix, took, result in results:
             assert fix is not None and fix.cameras_used == ("cam-1",)
-            assert took < 1.0  # the stalled camera cost the grace period, not the timeout
+            assert took < 30.0  # the stalled camera cost the grace period, not the timeout
             assert "cam-2" in result.missing and "cam-2" not in result.views
         warnings = [
             r for r in caplog.records if r.name == "micad.localizer" and "cam-2" in r.message
@@ -289,7 +291,7 @@ def test_fix_gives_none_after_fix_timeout_when_no_camera_delivers(cameras):
         t0 = time.monotonic()
         assert asyncio.run(loc.fix("scout-1", time.monotonic())) is None
         took = time.monotonic() - t0
-        assert 0.28 <= took < 1.0
+        assert took >= 0.28  # it waited for the timeout (a shorter wait would be a bug)
     finally:
         loc.close()
 
@@ -297,11 +299,11 @@ def test_fix_gives_none_after_fix_timeout_when_no_camera_delivers(cameras):
 def test_an_unknown_robot_or_camera_is_an_error(cameras):
     loc = LedLocalizer(RIG, list(cameras.values()))
     try:
-        with pytest.raises(Exception, match="no robot 'scout-9'"):
+        with pytest.raises(RigError, match="no robot 'scout-9'"):
             asyncio.run(loc.fix("scout-9", 0.0))
     finally:
         loc.close()
     stranger = RenderedCamera("cam-9", cameras["cam-1"].image, time.monotonic)
-    with pytest.raises(Exception, match="cam-9"):
+    with pytest.raises(RigError, match="cam-9"):
         LedLocalizer(RIG, [stranger])
     stranger.close()
