@@ -23,7 +23,18 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # types only: the CLI starts without loading OpenCV or rerun
+    from calibration.rig import Rig
+    from drivers.camera.source import CameraSource
+    from drivers.sim.fleet import SimulatedFleet
+    from plans.plan import Plan
+    from runtime.config import Fleet
+    from runtime.events import EventStream
+    from runtime.localization.led_localizer import LedLocalizer
+    from runtime.records.camera_views import CameraViewLog
+    from runtime.records.recorder import Recorder
 
 RIGS_DIR = Path(__file__).resolve().parents[1] / "plans" / "rigs"
 
@@ -34,12 +45,12 @@ def shipped_rig(scene_name: str) -> Path | None:
     return path if path.is_file() else None
 
 
-def is_shipped(rig: Any) -> bool:
+def is_shipped(rig: Rig) -> bool:
     """Whether `rig` (a loaded Rig) is one of the rigs shipped in plans/rigs/."""
     return Path(rig.source).resolve().parent == RIGS_DIR
 
 
-def rig_for_run(plan: Any, fleet: Any, rig_path: str | Path | None) -> Path | None:
+def rig_for_run(plan: Plan, fleet: Fleet, rig_path: str | Path | None) -> Path | None:
     """The rig a run closes its loop with (see the module docstring), or None."""
     if rig_path is not None:
         return Path(rig_path)
@@ -54,14 +65,14 @@ def rig_for_run(plan: Any, fleet: Any, rig_path: str | Path | None) -> Path | No
 class ClosedLoop:
     """The localizer of a run and the camera-view recorder feeding on it."""
 
-    localizer: Any  # runtime.localization.led_localizer.LedLocalizer
-    views: Any  # runtime.records.camera_views.CameraViewLog | None
+    localizer: LedLocalizer
+    views: CameraViewLog | None
     rig_path: Path
 
     async def fix(self, robot_id: str, since_s: float):
         return await self.localizer.fix(robot_id, since_s)
 
-    def use_cameras(self, sources: Sequence[Any]) -> None:
+    def use_cameras(self, sources: Sequence[CameraSource]) -> None:
         """Localize from `sources` (camera sources of the same rig) instead of the cameras
         opened by `build_closed_loop`, keeping the rig, clock, fix timeout, parameters and the
         recording hook. Call it before the run asks for a fix (`on_started` of runtime/session.py):
@@ -90,7 +101,7 @@ class ClosedLoop:
                 self.views.close()
 
 
-def load_rig_for(fleet: Any, rig_path: str | Path):
+def load_rig_for(fleet: Fleet, rig_path: str | Path) -> Rig:
     """The rig at `rig_path`, refused (RigError, one line) when it has no LED pattern for a
     robot of `fleet`: checked before anything starts."""
     from calibration.rig import RigError, load_rig
@@ -104,7 +115,7 @@ def load_rig_for(fleet: Any, rig_path: str | Path):
     return rig
 
 
-def _calibrated(rig: Any, seed: int, rig_dir: Path):
+def _calibrated(rig: Rig, seed: int, rig_dir: Path) -> Rig:
     """The shipped `rig` as calibrating the simulated cameras of `seed` leaves it, written to
     `rig_dir` and read back."""
     from calibration.rig import load_rig, save_rig
@@ -120,14 +131,14 @@ def _calibrated(rig: Any, seed: int, rig_dir: Path):
 
 
 def build_closed_loop(
-    plan: Any,
-    fleet: Any,
-    sim: Any,
-    rig: Any,
+    plan: Plan,
+    fleet: Fleet,
+    sim: SimulatedFleet | None,
+    rig: Rig,
     *,
-    recorder: Any = None,
+    recorder: Recorder | None = None,
     frames_dir: str | Path | None = None,
-    events: Any = None,
+    events: EventStream | None = None,
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
     rig_dir: str | Path | None = None,

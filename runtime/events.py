@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from runtime.execution.gating import FixAttempt, GateDecision
     from runtime.execution.task_state import TaskState
     from runtime.execution.uncertainty import Belief
+    from runtime.localization.led_localizer import FrameSetResult
 
 Pose = tuple[float, float, float]  # (x_m, y_m, heading_rad)
 
@@ -135,7 +136,7 @@ class FrameSetLocalized:
     """The localizer processed one frame set (`runtime.localization.led_localizer.FrameSetResult`: the
     cameras' views, blobs, matches, fixes and refusals), answering a fix request."""
 
-    result: Any
+    result: FrameSetResult
 
 
 @dataclass(frozen=True)

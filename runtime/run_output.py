@@ -7,13 +7,16 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from plans.step_counts import StepCounts
 from runtime.records.final_error import format_object_error
 
+if TYPE_CHECKING:
+    from runtime.session import RunOutcome
 
-def format_summary(outcome: Any, *, hints: bool = True) -> str:
+
+def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
     """The summary of `outcome` (a `RunOutcome`) for a person; `hints`: how to review it."""
     s, r = outcome.summary, outcome.result
     lines = [

@@ -64,12 +64,12 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from plans.plan import Plan
-from runtime.execution.gating import FixPhase, FixStatus
+from runtime.execution.gating import FixPhase, FixStatus, Gate
 from runtime.execution.grasp_geometry import (
     PressCheck,
     check_press,
@@ -83,6 +83,9 @@ from runtime.execution.grasp_geometry import (
     rotation_of_gap_rad,
 )
 from runtime.execution.uncertainty import Belief
+
+if TYPE_CHECKING:
+    from runtime.execution.fleet_link import RobotLink
 
 #: The faster wheel's speed (m/s) and acceleration (m/s^2) in a settle stage's press-turns
 #: (the other robots' in proportion, so that all take the same time). A gentle acceleration
@@ -155,9 +158,9 @@ class GraspSettle:
     def __init__(
         self,
         plan: Plan,
-        links: Sequence[Any],
+        links: Sequence[RobotLink],
         beliefs: Sequence[Belief],
-        gate: Any,
+        gate: Gate,
         log_event: Callable[..., None],
     ):
         self.plan = plan
@@ -506,9 +509,9 @@ async def _at_once(coros: list, barrier: asyncio.Barrier) -> list:
 
 async def settle_grasp(
     plan: Plan,
-    links: Sequence[Any],
+    links: Sequence[RobotLink],
     beliefs: Sequence[Belief],
-    gate: Any,
+    gate: Gate,
     log_event: Callable[..., None],
 ) -> list[Belief]:
     """Settle the final grasp of `plan` (see the module docstring); the beliefs after it."""

@@ -22,7 +22,11 @@ import logging
 import queue
 import threading
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from runtime.localization.led_localizer import FrameSetResult
+    from runtime.records.recorder import Recorder
 
 import cv2
 import numpy as np
@@ -48,7 +52,7 @@ def to_8bit(image: np.ndarray) -> np.ndarray:
     return np.clip(image.astype(np.float32) * scale, 0, 255).astype(np.uint8)
 
 
-def summarise(result: Any) -> dict[str, Any]:
+def summarise(result: FrameSetResult) -> dict[str, Any]:
     """Plain values of a `FrameSetResult` for the recording's text log."""
     return {
         "t_s": round(result.t_s, 4),
@@ -73,7 +77,7 @@ class CameraViewLog:
     """Records frame sets to `recorder` and writes their frames into `frames_dir`, on the step
     and run time of the fix request (`follow` the run's events for them)."""
 
-    def __init__(self, recorder: Any, frames_dir: str | Path):
+    def __init__(self, recorder: Recorder, frames_dir: str | Path):
         self.recorder = recorder
         self.frames_dir = Path(frames_dir)
         self._step = recorder.step  # until a step begins: where the recorder starts
@@ -92,7 +96,7 @@ class CameraViewLog:
     def _step_started(self, event: StepStarted) -> None:
         self._step = event.step
 
-    def __call__(self, result: Any) -> None:
+    def __call__(self, result: FrameSetResult) -> None:
         """One frame set (on the executive's loop): queue it, never wait."""
         item = (result, self.recorder.time_s(), self._step)
         try:
@@ -118,7 +122,7 @@ class CameraViewLog:
             except Exception:  # bookkeeping must never take the run down
                 log.exception("camera views: could not record a frame set")
 
-    def _record(self, result: Any, time_s: float, step: int) -> None:
+    def _record(self, result: FrameSetResult, time_s: float, step: int) -> None:
         if self._writer is None:
             self._writer = FramesWriter(self.frames_dir)
         # the set's id: its time in microseconds on the executive's clock (monotonic, shared by
