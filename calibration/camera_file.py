@@ -12,6 +12,9 @@ intrinsics: {rms_px: 0.12, views: 20, board: "chessboard:9x6:0.06", date: "2025-
 floor: {rms_px: 0.08, rms_m: 0.0004, markers: 9, date: "2025-01-01"}
 ```
 
+Every number is range-checked against `CAMERA_BOUNDS` (the unit in the message): a focal
+length of 1e308 px or a k1 of 1e12 is a typing mistake, not a lens.
+
 `rvec`/`tvec` come together or not at all: an intrinsics-only file is valid input to
 `micad calibrate floor`, which adds the pose; the localizer needs the pose
 (`load_camera(path, require_pose=True)`). The world is the scene frame: metres, z up, floor z = 0.
@@ -29,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from calibration.errors import CalibrationError
-from plans.fields import FieldReader, key_path, load_yaml, write_atomic
+from calibration.image_header import MAX_IMAGE_PIXELS
+from plans.fields import Bounds, FieldReader, key_path, load_yaml, write_atomic
 
 __all__ = [
     "CAMERA_FORMAT",
@@ -44,6 +48,20 @@ __all__ = [
 CAMERA_FORMAT = "micad-camera/1"
 _INTRINSICS_KEYS = ("rms_px", "views", "board", "date")
 _FLOOR_KEYS = ("rms_px", "rms_m", "markers", "date")
+#: The physical range of every number of a camera file.
+CAMERA_BOUNDS: dict[str, Bounds] = {
+    "image_size": Bounds(16, 20_000, "px", "a side of the image"),
+    "focal": Bounds(10.0, 100_000.0, "px", "fx, fy of a lens from fisheye to telephoto"),
+    "skew": Bounds(-1000.0, 1000.0, "px"),
+    "radial": Bounds(-100.0, 100.0, "", "k1, k2, k3 of a lens OpenCV's model fits"),
+    "tangential": Bounds(-1.0, 1.0, "", "p1, p2"),
+    "rvec": Bounds(-2 * math.pi, 2 * math.pi, "rad", "a rotation vector"),
+    "tvec": Bounds(-100.0, 100.0, "m", "a camera within 100 m of the world origin"),
+    "rms_px": Bounds(0.0, 100.0, "px"),
+    "rms_m": Bounds(0.0, 1.0, "m"),
+    "count": Bounds(0, 1_000_000, "", "views or markers"),
+}
+_DIST_BOUNDS = ("radial", "radial", "tangential", "tangential", "radial")  # k1 k2 p1 p2 k3
 
 
 @dataclass(frozen=True)
@@ -92,7 +110,7 @@ class CameraCalibration:
 
 def load_camera(path: str | Path, *, require_pose: bool = False) -> CameraCalibration:
     """Read and validate a camera file; raises CalibrationError (one line: file, key, expected)."""
-    data = load_yaml(path, CalibrationError)
+    data = load_yaml(path, CalibrationError, "camera")
     cal = camera_from_dict(data, str(path))
     if require_pose:
         cal.require_pose()
@@ -115,7 +133,15 @@ def camera_from_dict(data: Any, source: str) -> CameraCalibration:
     camera = r.identifier(d["camera"], "camera")
 
     size = r.sequence(d["image_size"], "image_size", length=2)
-    width, height = (r.integer(v, key_path("image_size", i), minimum=1) for i, v in enumerate(size))
+    width, height = (
+        r.integer(v, key_path("image_size", i), minimum=1, bounds=CAMERA_BOUNDS["image_size"])
+        for i, v in enumerate(size)
+    )
+    if width * height > MAX_IMAGE_PIXELS:
+        r.fail(
+            "image_size",
+            f"expected at most {MAX_IMAGE_PIXELS / 1e6:g} million pixels, got {width}x{height}",
+        )
 
     rows = r.sequence(d["camera_matrix"], "camera_matrix", length=3)
     k = np.array(
@@ -123,15 +149,22 @@ def camera_from_dict(data: Any, source: str) -> CameraCalibration:
     )
     if k[1, 0] != 0 or k[2, 0] != 0 or k[2, 1] != 0 or k[2, 2] != 1:
         r.fail("camera_matrix", f"expected [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {k.tolist()}")
-    if not (k[0, 0] > 0 and k[1, 1] > 0):
-        r.fail("camera_matrix", f"expected focal lengths fx, fy > 0 px, got {k[0, 0]}, {k[1, 1]}")
+    for (i, j), name in (((0, 0), "focal"), ((1, 1), "focal"), ((0, 1), "skew")):
+        r.number(k[i, j], key_path(key_path("camera_matrix", i), j), bounds=CAMERA_BOUNDS[name])
     if not (0 <= k[0, 2] <= width and 0 <= k[1, 2] <= height):
         r.fail(
             "camera_matrix",
             f"expected the principal point inside the {width}x{height} image, got "
             f"({k[0, 2]}, {k[1, 2]})",
         )
-    dist = np.array(r.vector(d["dist_coeffs"], "dist_coeffs", 5), dtype=float)
+    dists = r.sequence(d["dist_coeffs"], "dist_coeffs", length=5)
+    dist = np.array(
+        [
+            r.number(v, key_path("dist_coeffs", i), bounds=CAMERA_BOUNDS[name])
+            for i, (v, name) in enumerate(zip(dists, _DIST_BOUNDS))
+        ],
+        dtype=float,
+    )
 
     has_r, has_t = d.get("rvec") is not None, d.get("tvec") is not None
     if has_r != has_t:
@@ -139,8 +172,8 @@ def camera_from_dict(data: Any, source: str) -> CameraCalibration:
         r.fail(missing, "missing; expected rvec and tvec together (or neither)")
     rvec = tvec = None
     if has_r:
-        rvec = np.array(r.vector(d["rvec"], "rvec", 3), dtype=float)
-        tvec = np.array(r.vector(d["tvec"], "tvec", 3), dtype=float)
+        rvec = np.array(r.vector(d["rvec"], "rvec", 3, CAMERA_BOUNDS["rvec"]), dtype=float)
+        tvec = np.array(r.vector(d["tvec"], "tvec", 3, CAMERA_BOUNDS["tvec"]), dtype=float)
     return CameraCalibration(
         camera=camera,
         image_size=(width, height),
@@ -163,9 +196,9 @@ def _read_record(r: FieldReader, value: Any, path: str, keys: tuple[str, ...]) -
     for key, v in d.items():
         p = key_path(path, key)
         if key in ("views", "markers"):
-            out[key] = r.integer(v, p, minimum=0)
+            out[key] = r.integer(v, p, minimum=0, bounds=CAMERA_BOUNDS["count"])
         elif key in ("rms_px", "rms_m"):
-            out[key] = r.number(v, p, non_negative=True)
+            out[key] = r.number(v, p, non_negative=True, bounds=CAMERA_BOUNDS[key])
         elif key == "date" and isinstance(v, (datetime.date, datetime.datetime)):
             out[key] = v.isoformat()  # YAML reads an unquoted 2025-01-01 as a date
         else:

@@ -1,4 +1,11 @@
-"""Reading the images the calibration tools are given (8- or 16-bit, gray or colour)."""
+"""Reading images (8- or 16-bit, gray or colour) as 2-D grayscale: the calibration tools' views
+and the frames of a frames folder.
+
+Every image is read through `plans.fields.read_bounded` (a regular file of at most
+`MAX_FILE_BYTES["image"]`) and sized from its header (calibration/image_header.py) before it is
+decoded: more than `MAX_IMAGE_PIXELS`, or not the size its camera's `image_size` says, is
+refused in one line without allocating the image.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +15,8 @@ import cv2
 import numpy as np
 
 from calibration.errors import CalibrationError
+from calibration.image_header import MAX_IMAGE_PIXELS, ImageHeaderError, read_header
+from plans.fields import DataFileError, read_bounded
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
@@ -24,7 +33,7 @@ def expand_images(paths) -> list[Path]:
                 )
             out += inside
         elif p.exists():
-            out.append(p)
+            out.append(p)  # read (and refused if it is not a regular file) by load_gray
         else:
             raise CalibrationError(f"{p}: no such file")
     if not out:
@@ -32,20 +41,73 @@ def expand_images(paths) -> list[Path]:
     return out
 
 
-def load_gray(path: str | Path) -> np.ndarray:
-    """The image as 2-D grayscale, its bit depth kept (uint8 or uint16); CalibrationError if
-    it is not a readable image."""
-    path = Path(path)
-    if not path.is_file():
-        raise CalibrationError(f"{path}: no such file")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+def load_gray(
+    path: str | Path,
+    *,
+    expected_size: tuple[int, int] | None = None,
+    error: type[DataFileError] = CalibrationError,
+    whose: str = "the camera's image_size",
+) -> np.ndarray:
+    """The image at `path` as 2-D grayscale, its bit depth kept (uint8 or uint16). `error` (one
+    line naming the file) when it is not a readable image, has more than MAX_IMAGE_PIXELS, or is
+    not `expected_size` (width, height px; `whose` says where that size comes from)."""
+    data = read_bounded(path, "image", error)
+    return decode_gray(data, str(path), expected_size=expected_size, error=error, whose=whose)
+
+
+def decode_gray(
+    data: bytes,
+    source: str,
+    *,
+    expected_size: tuple[int, int] | None = None,
+    error: type[DataFileError] = CalibrationError,
+    whose: str = "the camera's image_size",
+) -> np.ndarray:
+    """`load_gray` of an image file's bytes; `source` names it in messages."""
+    try:
+        header = read_header(data)
+    except ImageHeaderError as exc:
+        raise error(f"{source}: cannot read as an image ({exc})") from None
+    size = (header.width_px, header.height_px)
+    check_image_size(size, source, expected_size=expected_size, error=error, whose=whose)
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
-        raise CalibrationError(f"{path}: cannot read as an image (expected PNG, JPEG, TIFF, ...)")
+        raise error(f"{source}: cannot read as an image (a damaged {header.format} file)")
+    if (img.shape[1], img.shape[0]) != size:  # a header that lies is not the image it says
+        raise error(
+            f"{source}: the {header.format} header says {size[0]}x{size[1]} px, the image is "
+            f"{img.shape[1]}x{img.shape[0]} px"
+        )
     if img.ndim == 3:
-        img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
+        if img.shape[2] == 1:
+            img = img[:, :, 0]
+        else:
+            code = cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY
+            img = cv2.cvtColor(img, code)
     if img.dtype not in (np.uint8, np.uint16):
-        raise CalibrationError(f"{path}: {img.dtype} pixels; expected an 8- or 16-bit image")
+        raise error(f"{source}: {img.dtype} pixels; expected an 8- or 16-bit image")
     return img
+
+
+def check_image_size(
+    size: tuple[int, int],
+    source: str,
+    *,
+    expected_size: tuple[int, int] | None = None,
+    error: type[DataFileError] = CalibrationError,
+    whose: str = "the camera's image_size",
+) -> None:
+    """Refuse an image of `size` (width, height px) beyond MAX_IMAGE_PIXELS or, given, other
+    than `expected_size`: one line naming `source`."""
+    w, h = (int(v) for v in size)
+    if expected_size is not None and (w, h) != tuple(expected_size):
+        ew, eh = expected_size
+        raise error(f"{source}: image is {w}x{h} px, expected {ew}x{eh} px ({whose})")
+    if w * h > MAX_IMAGE_PIXELS or w < 1 or h < 1:
+        raise error(
+            f"{source}: image is {w}x{h} px, expected 1 to {MAX_IMAGE_PIXELS / 1e6:g} million "
+            f"pixels (calibration.image_header.MAX_IMAGE_PIXELS)"
+        )
 
 
 def to_8bit(img: np.ndarray) -> np.ndarray:

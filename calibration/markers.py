@@ -6,6 +6,9 @@ markers:
   - {id: m01, xyz: [1.25, 0.80, 0.0]}   # scene frame, metres; z defaults to 0 (the floor)
   - {id: m02, xyz: [2.10, 0.75]}
 ```
+
+An id is an id (letters, digits, '-', '_') or a whole number (`id: 7`); positions are
+range-checked against `MARKER_BOUNDS`.
 """
 
 from __future__ import annotations
@@ -18,9 +21,15 @@ from typing import Any
 import numpy as np
 
 from calibration.errors import CalibrationError
-from plans.fields import FieldReader, key_path, load_yaml
+from plans.fields import Bounds, FieldReader, key_path, load_yaml
 
 MARKERS_FORMAT = "micad-markers/1"
+#: The physical range of the numbers of a markers file.
+MARKER_BOUNDS: dict[str, Bounds] = {
+    "xy": Bounds(-100.0, 100.0, "m", "within 100 m of the world origin"),
+    "z": Bounds(-1.0, 10.0, "m", "height above the floor"),
+    "id": Bounds(0, 999_999, "", "a marker number"),
+}
 
 
 @dataclass(frozen=True)
@@ -31,7 +40,7 @@ class Marker:
 
 def load_markers(path: str | Path) -> tuple[Marker, ...]:
     """Read and validate a markers file; duplicate ids and wrong values raise CalibrationError."""
-    return markers_from_dict(load_yaml(path, CalibrationError), str(path))
+    return markers_from_dict(load_yaml(path, CalibrationError, "markers"), str(path))
 
 
 def markers_from_dict(data: Any, source: str) -> tuple[Marker, ...]:
@@ -47,8 +56,10 @@ def markers_from_dict(data: Any, source: str) -> tuple[Marker, ...]:
     for i, item in enumerate(r.sequence(d["markers"], "markers", min_length=1)):
         p = key_path("markers", i)
         m = r.mapping(item, p, required=["id", "xyz"])
-        mid = m["id"] if isinstance(m["id"], int) and not isinstance(m["id"], bool) else None
-        mid = str(mid) if mid is not None else r.identifier(m["id"], key_path(p, "id"))
+        if isinstance(m["id"], int) and not isinstance(m["id"], bool):
+            mid = str(r.integer(m["id"], key_path(p, "id"), bounds=MARKER_BOUNDS["id"]))
+        else:
+            mid = r.identifier(m["id"], key_path(p, "id"))
         if mid in seen:
             r.fail(
                 key_path(p, "id"),
@@ -58,7 +69,12 @@ def markers_from_dict(data: Any, source: str) -> tuple[Marker, ...]:
         values = r.sequence(m["xyz"], key_path(p, "xyz"))
         if len(values) not in (2, 3):
             r.fail(key_path(p, "xyz"), f"expected [x, y] or [x, y, z] (m), got {len(values)} items")
-        xyz = [r.number(v, key_path(key_path(p, "xyz"), j)) for j, v in enumerate(values)]
+        xyz = [
+            r.number(
+                v, key_path(key_path(p, "xyz"), j), bounds=MARKER_BOUNDS["xy" if j < 2 else "z"]
+            )
+            for j, v in enumerate(values)
+        ]
         if len(xyz) == 2:
             xyz.append(0.0)
         out.append(Marker(mid, (xyz[0], xyz[1], xyz[2])))

@@ -13,6 +13,8 @@ cameras:
     settings: {fps: 15, exposure_us: 2000}   # optional
 ```
 
+Every number is range-checked against `RIG_BOUNDS` (the unit in the message).
+
 `mount`: the camera looks roughly straight down from (x, y, height); yaw is the direction of the
 image's +x (column) axis on the floor, counter-clockwise from world +x. LED patterns must pass
 `check_patterns` (see calibration/led_patterns.py).
@@ -20,6 +22,7 @@ image's +x (column) axis on the floor, counter-clockwise from world +x. LED patt
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,7 +31,7 @@ import numpy as np
 
 from calibration.camera_file import CalibrationError, CameraCalibration, load_camera, save_camera
 from calibration.led_patterns import LedPattern, PatternError, check_patterns
-from plans.fields import FieldReader, key_path, load_yaml, write_atomic
+from plans.fields import Bounds, FieldReader, key_path, load_yaml, write_atomic
 
 __all__ = [
     "RIG_FORMAT",
@@ -43,6 +46,25 @@ __all__ = [
 ]
 
 RIG_FORMAT = "micad-rig/1"
+#: The physical range of every number of a rig file; `settings.*` of the camera settings that
+#: are numbers (drivers/camera/video_source.py's SETTINGS and latency_s).
+RIG_BOUNDS: dict[str, Bounds] = {
+    "led_height_m": Bounds(0.01, 3.0, "m", "the LED plane above the floor"),
+    "led_xy_m": Bounds(-1.0, 1.0, "m", "an LED on the robot, from its centre"),
+    "mount_xy_m": Bounds(-100.0, 100.0, "m", "within 100 m of the world origin"),
+    "mount_height_m": Bounds(0.1, 20.0, "m", "a camera above the floor"),
+    "mount_yaw_rad": Bounds(-2 * math.pi, 2 * math.pi, "rad"),
+    "settings.fps": Bounds(0.1, 1000.0, "1/s", "a frame rate"),
+    "settings.exposure_us": Bounds(1.0, 1e6, "us"),
+    "settings.width": Bounds(16, 20_000, "px"),
+    "settings.height": Bounds(16, 20_000, "px"),
+    "settings.gain": Bounds(-1e4, 1e4, "", "the backend's unit"),
+    "settings.brightness": Bounds(-1e4, 1e4, "", "the backend's unit"),
+    "settings.contrast": Bounds(-1e4, 1e4, "", "the backend's unit"),
+    "settings.buffer_size": Bounds(1, 100, "frames"),
+    "settings.latency_s": Bounds(0.0, 10.0, "s", "from exposure to arrival"),
+}
+_MOUNT_BOUNDS = ("mount_xy_m", "mount_xy_m", "mount_height_m", "mount_yaw_rad")
 
 
 class RigError(CalibrationError):
@@ -94,7 +116,7 @@ def load_rig(path: str | Path, *, require_pose: bool = True) -> Rig:
     file); raises RigError / CalibrationError, one line each."""
     path = Path(path)
     return rig_from_dict(
-        load_yaml(path, RigError), str(path), path.parent, require_pose=require_pose
+        load_yaml(path, RigError, "rig"), str(path), path.parent, require_pose=require_pose
     )
 
 
@@ -106,7 +128,9 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
     d = r.mapping(data, "", required=["format", "led_height_m", "robots", "cameras"])
     if d["format"] != RIG_FORMAT:
         r.fail("format", f"expected {RIG_FORMAT!r}, got {d['format']!r}")
-    led_height = r.number(d["led_height_m"], "led_height_m", positive=True)
+    led_height = r.number(
+        d["led_height_m"], "led_height_m", positive=True, bounds=RIG_BOUNDS["led_height_m"]
+    )
 
     patterns = []
     for i, item in enumerate(r.sequence(d["robots"], "robots", min_length=1)):
@@ -117,10 +141,18 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
             r.fail(key_path(p, "id"), f"robot id {rid!r} is used twice; expected unique ids")
         lp = key_path(p, "leds")
         leds = r.sequence(m["leds"], lp, min_length=3)
-        xy = np.array([r.vector(v, key_path(lp, k), 2) for k, v in enumerate(leds)], dtype=float)
+        xy = np.array(
+            [r.vector(v, key_path(lp, k), 2, RIG_BOUNDS["led_xy_m"]) for k, v in enumerate(leds)],
+            dtype=float,
+        )
         height = led_height
         if m.get("height_m") is not None:
-            height = r.number(m["height_m"], key_path(p, "height_m"), positive=True)
+            height = r.number(
+                m["height_m"],
+                key_path(p, "height_m"),
+                positive=True,
+                bounds=RIG_BOUNDS["led_height_m"],
+            )
         patterns.append(LedPattern(rid, xy, height))
     try:
         check_patterns(patterns, source=source)
@@ -154,32 +186,42 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
         if isinstance(src, int) and not isinstance(src, bool) and src >= 0:
             src = str(src)  # a device index
         src = r.string(src, key_path(p, "source"))
-        mount = None
-        if m.get("mount") is not None:
-            mount = r.vector(m["mount"], key_path(p, "mount"), 4)
-            if mount[2] <= 0:
-                r.fail(
-                    key_path(key_path(p, "mount"), 2),
-                    f"expected a mounting height > 0 m, got {mount[2]}",
-                )
-        settings = {}
-        if m.get("settings") is not None:
-            sp = key_path(p, "settings")
-            if not isinstance(m["settings"], dict):
-                r.fail(sp, f"expected a mapping of settings, got {type(m['settings']).__name__}")
-            settings = dict(m["settings"])
-            for key, v in settings.items():
-                if isinstance(v, bool) or not isinstance(v, (int, float, str)):
-                    r.fail(
-                        key_path(sp, str(key)),
-                        f"expected a number or a string, got {type(v).__name__}",
-                    )
-            fps = settings.get("fps")
-            if fps is not None and not (isinstance(fps, (int, float)) and fps > 0):
-                # the frame period judges frames' stamps (drivers/camera/grabber.py)
-                r.fail(key_path(sp, "fps"), f"expected a frame rate > 0 (1/s), got {fps!r}")
+        mount = _read_mount(r, m.get("mount"), key_path(p, "mount"))
+        settings = _read_settings(r, m.get("settings"), key_path(p, "settings"))
         cameras.append(RigCamera(cid, cal, cal_path, src, mount, settings))
     return Rig(led_height, tuple(patterns), tuple(cameras), source)
+
+
+def _read_mount(r: FieldReader, value: Any, path: str) -> tuple[float, ...] | None:
+    if value is None:
+        return None
+    mount = r.vector(value, path, 4)
+    if mount[2] <= 0:
+        r.fail(key_path(path, 2), f"expected a mounting height > 0 m, got {mount[2]}")
+    for i, (v, name) in enumerate(zip(mount, _MOUNT_BOUNDS)):
+        r.number(v, key_path(path, i), bounds=RIG_BOUNDS[name])
+    return mount
+
+
+def _read_settings(r: FieldReader, value: Any, path: str) -> dict:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        r.fail(path, f"expected a mapping of settings, got {type(value).__name__}")
+    settings = dict(value)
+    for key, v in settings.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+            r.fail(
+                key_path(path, str(key)), f"expected a number or a string, got {type(v).__name__}"
+            )
+        bounds = RIG_BOUNDS.get(f"settings.{key}")
+        if bounds is not None and not isinstance(v, str):
+            r.number(v, key_path(path, str(key)), bounds=bounds)
+    fps = settings.get("fps")
+    if fps is not None and not (isinstance(fps, (int, float)) and fps > 0):
+        # the frame period judges frames' stamps (drivers/camera/grabber.py)
+        r.fail(key_path(path, "fps"), f"expected a frame rate > 0 (1/s), got {fps!r}")
+    return settings
 
 
 def rig_to_yaml(rig: Rig, calibration_files: dict[str, str] | None = None) -> str:

@@ -13,7 +13,16 @@ differently from how it reads to a person moves robots:
   out of stack (a RecursionError is still caught, should the caller's stack be deep already);
 * characters YAML does not allow (a NUL byte, other control characters) are reported with
   their line and column, on one line;
+* a scalar its tag cannot construct (`2025-02-30`, `!!float abc`, `!!timestamp x`, an integer
+  of more digits than Python converts) is reported with its line and column;
 * every message is one line: control characters in names and values are escaped.
+
+Every file is read through `read_bounded`: only a regular file (a device such as /dev/zero, a
+FIFO or a socket is refused from `os.stat`, before it is opened, so nothing blocks), at most
+`MAX_FILE_BYTES[kind]` bytes (refused from its size, before a byte is parsed).
+
+`FieldReader.number(..., bounds=Bounds(low, high, unit))` range-checks a number a person writes
+against physical bounds, the unit in the message; each format keeps its bounds in one table.
 
 `FieldReader.mapping` refuses anything but a mapping where one is expected; `section` is the
 same for optional sections, where only an absent (or empty, `key:`) section means "defaults"
@@ -34,6 +43,8 @@ from __future__ import annotations
 import math
 import os
 import re
+import stat
+import sys
 import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -55,6 +66,22 @@ def key_path(parent: str, key: str | int) -> str:
     if isinstance(key, int):
         return f"{parent}[{key}]"
     return f"{parent}.{key}" if parent else str(key)
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The physical range of a number a person writes in a file: `low` <= x <= `high`, in
+    `unit`; `note` says why, briefly, in the message (e.g. "a Scout's is 0.345 m")."""
+
+    low: float
+    high: float
+    unit: str
+    note: str = ""
+
+    def __str__(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        note = f" ({self.note})" if self.note else ""
+        return f"{self.low:g} to {self.high:g}{unit}{note}"
 
 
 @dataclass(frozen=True)
@@ -120,24 +147,43 @@ class FieldReader:
         return value
 
     def number(
-        self, value: Any, path: str, *, positive: bool = False, non_negative: bool = False
+        self,
+        value: Any,
+        path: str,
+        *,
+        positive: bool = False,
+        non_negative: bool = False,
+        bounds: Bounds | None = None,
     ) -> float:
+        """A finite number; with `bounds`, within them (the unit in the message)."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(path, f"expected a number, got {type_name(value)}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer of hundreds of digits
+            self.fail(path, f"expected a finite number, got {shown(value)}")
         if not math.isfinite(x):
             self.fail(path, f"expected a finite number, got {x}")
         if positive and x <= 0:
             self.fail(path, f"expected a number > 0, got {x}")
         if non_negative and x < 0:
             self.fail(path, f"expected a number >= 0, got {x}")
+        if bounds is not None and not bounds.low <= x <= bounds.high:
+            unit = f" {bounds.unit}" if bounds.unit else ""
+            self.fail(path, f"expected {bounds}, got {x:g}{unit}")
         return x
 
-    def integer(self, value: Any, path: str, *, minimum: int | None = None) -> int:
+    def integer(
+        self, value: Any, path: str, *, minimum: int | None = None, bounds: Bounds | None = None
+    ) -> int:
+        """An integer; with `bounds`, within them (the unit in the message)."""
         if isinstance(value, bool) or not isinstance(value, int):
             self.fail(path, f"expected an integer, got {type_name(value)}")
         if minimum is not None and value < minimum:
-            self.fail(path, f"expected an integer >= {minimum}, got {value}")
+            self.fail(path, f"expected an integer >= {minimum}, got {shown(value)}")
+        if bounds is not None and not bounds.low <= value <= bounds.high:
+            unit = f" {bounds.unit}" if bounds.unit else ""
+            self.fail(path, f"expected an integer from {bounds}, got {shown(value)}{unit}")
         return int(value)
 
     def sequence(
@@ -151,9 +197,11 @@ class FieldReader:
             self.fail(path, f"expected at least {min_length} items, got {len(value)}")
         return list(value)
 
-    def vector(self, value: Any, path: str, length: int) -> tuple[float, ...]:
+    def vector(
+        self, value: Any, path: str, length: int, bounds: Bounds | None = None
+    ) -> tuple[float, ...]:
         items = self.sequence(value, path, length=length)
-        return tuple(self.number(v, key_path(path, i)) for i, v in enumerate(items))
+        return tuple(self.number(v, key_path(path, i), bounds=bounds) for i, v in enumerate(items))
 
 
 #: The data files of the project: format -> (what it is, what takes it; `{file}` is the path).
@@ -192,6 +240,13 @@ def type_name(value: Any) -> str:
     }.get(type(value), type(value).__name__)
 
 
+def shown(value: Any) -> str:
+    """`value` for a message: an integer of many digits by its number of digits."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**20:
+        return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    return repr(value)
+
+
 #: Deepest nesting of mappings and lists a data file may have (ours need fewer than 10).
 MAX_NESTING = 64
 
@@ -212,6 +267,15 @@ class _YamlProblem(Exception):
         self.mark, self.problem = mark, problem
 
 
+#: What a YAML tag's scalar must look like (a scalar its constructor refuses names it).
+_TAG_EXPECTED = {
+    "timestamp": "a date (YYYY-MM-DD) or a date and time that exists",
+    "float": "a number",
+    "int": f"an integer (at most {sys.get_int_max_str_digits()} digits)",
+    "bool": "true or false",
+}
+
+
 class StrictLoader(yaml.SafeLoader):
     """`yaml.SafeLoader` that refuses nesting deeper than `MAX_NESTING` while composing and
     duplicate keys (checked on the composed node graph, with their key paths)."""
@@ -229,6 +293,21 @@ class StrictLoader(yaml.SafeLoader):
             return super().compose_node(parent, index)
         finally:
             self._depth -= 1
+
+    def construct_object(self, node, deep=False):
+        """The constructor's own errors (a date that does not exist, `!!float abc`, an integer of
+        more digits than Python converts) as a problem at the node, not a traceback."""
+        try:
+            return super().construct_object(node, deep)
+        except (ValueError, TypeError, AttributeError, ArithmeticError, LookupError) as exc:
+            what = "this value"
+            if isinstance(node, yaml.ScalarNode):
+                v = node.value
+                what = repr(v) if len(v) <= 40 else f"{v[:20]!r}... ({len(v)} characters)"
+            tag = node.tag.rsplit(":", 1)[-1]
+            expected = _TAG_EXPECTED.get(tag, f"a valid {tag}")
+            reason = f" ({exc})" if tag == "timestamp" and isinstance(exc, ValueError) else ""
+            raise _YamlProblem(node.start_mark, f"{what} is not {expected}{reason}") from None
 
     def get_single_data(self):
         node = self.get_single_node()
@@ -275,19 +354,100 @@ def _line_column(text: str, position: int) -> str:
     return f"line {line} column {column}"
 
 
-def load_yaml(path: str | os.PathLike, error: type[DataFileError] = DataFileError) -> Any:
-    """Parse a YAML file; unreadable files and syntax errors raise `error` naming file and line."""
+#: The largest file of each kind (bytes), refused from its size before it is parsed. The YAML
+#: reader takes about 5 s per MB on a busy lab computer; each cap is at least ten times the
+#: largest file of its kind the project ships (a plan: 70 KB, a scene 1.4 KB, a fleet 3 KB, a
+#: rig 1.6 KB, a camera 0.6 KB). A frames index grows with a recording (about 90 bytes a frame:
+#: 64 MB is some 700 000 frames, over four hours of three cameras at 15 fps); each of its lines
+#: is at most MAX_LINE_BYTES. An image file: a 5000 x 5000 16-bit PNG stored raw is 50 MB.
+MAX_FILE_BYTES: dict[str, int] = {
+    "YAML": 1 << 20,
+    "plan": 1 << 20,
+    "scene": 1 << 20,
+    "markers": 1 << 20,
+    "rig": 256 << 10,
+    "fleet": 256 << 10,
+    "camera": 64 << 10,
+    "frames index": 64 << 20,
+    "image": 64 << 20,
+}
+#: The longest line of a line-oriented file (bytes): a frames index line is about 90.
+MAX_LINE_BYTES: dict[str, int] = {"frames index": 4096}
+
+_NOT_REGULAR = (
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _size_text(n: int) -> str:
+    return f"{n / 1e6:.1f} MB" if n >= 100_000 else f"{n} bytes"
+
+
+def _refuse_not_regular(mode: int, path: Path, kind: str, error: type[DataFileError]) -> None:
+    if stat.S_ISDIR(mode):
+        raise error(one_line(f"{path}: is a directory, expected a {kind} file"))
+    if not stat.S_ISREG(mode):
+        what = next((name for test, name in _NOT_REGULAR if test(mode)), "not a regular file")
+        raise error(one_line(f"{path}: is {what}, expected a regular {kind} file"))
+
+
+def _refuse_size(size: int, path: Path, kind: str, error: type[DataFileError]) -> None:
+    cap = MAX_FILE_BYTES[kind]
+    if size > cap:
+        raise error(
+            one_line(
+                f"{path}: {_size_text(size)}, larger than a {kind} file may be "
+                f"({_size_text(cap)}, plans.fields.MAX_FILE_BYTES); expected a {kind} file"
+            )
+        )
+
+
+def read_bounded(
+    path: str | os.PathLike, kind: str, error: type[DataFileError] = DataFileError
+) -> bytes:
+    """The bytes of the regular file `path`, at most `MAX_FILE_BYTES[kind]`: a device, FIFO,
+    socket or folder is refused from `os.stat` before it is opened (a FIFO would block the
+    open, /dev/zero never end), a larger file from its size; every problem raises `error` in
+    one line naming the file. Opened non-blocking, so a file swapped for a FIFO after the check
+    does not block either, and checked again on the open descriptor."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        _refuse_not_regular(os.stat(path).st_mode, path, kind, error)
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
     except FileNotFoundError:
-        raise error(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise error(f"{path}: is a directory, expected a YAML file") from None
+        raise error(one_line(f"{path}: no such file")) from None
+    except NotADirectoryError as exc:
+        raise error(one_line(f"{path}: no such file ({_why(exc, path)})")) from None
+    except OSError as exc:
+        raise error(one_line(f"{path}: cannot read ({exc.strerror or exc})")) from None
+    try:
+        st = os.fstat(fd)
+        _refuse_not_regular(st.st_mode, path, kind, error)
+        _refuse_size(st.st_size, path, kind, error)
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            data = f.read(MAX_FILE_BYTES[kind] + 1)  # a file growing as it is read: still capped
+    except OSError as exc:
+        raise error(one_line(f"{path}: cannot read ({exc.strerror or exc})")) from None
+    finally:
+        os.close(fd)
+    _refuse_size(len(data), path, kind, error)
+    return data
+
+
+def load_yaml(
+    path: str | os.PathLike, error: type[DataFileError] = DataFileError, kind: str = "YAML"
+) -> Any:
+    """Parse a YAML file of `kind` (a key of `MAX_FILE_BYTES`) read by `read_bounded`;
+    unreadable files and syntax errors raise `error` naming file and line."""
+    path = Path(path)
+    data = read_bounded(path, kind, error)
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise error(f"{path}: byte {exc.start}: not UTF-8 text") from None
-    except OSError as exc:
-        raise error(f"{path}: cannot read ({exc.strerror})") from None
     return parse_yaml(text, str(path), error)
 
 

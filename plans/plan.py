@@ -206,7 +206,7 @@ def _scalar(v: Any) -> Any:
 
 def load_plan(path: str | os.PathLike) -> Plan:
     """Read and validate a plan file; raises PlanError naming file, key path and problem."""
-    data = load_yaml(path, PlanError)
+    data = load_yaml(path, PlanError, "plan")
     return plan_from_dict(data, str(path))
 
 

@@ -118,7 +118,7 @@ def polygon_dict(p: Polygon) -> dict[str, Any]:
 
 def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene file; raises `SceneError`."""
-    data = load_yaml(path, SceneError)
+    data = load_yaml(path, SceneError, "scene")
     return scene_from_dict(data, str(path))
 
 

@@ -35,6 +35,7 @@ from urllib.parse import urlsplit
 from drivers.scout import defaults as scout
 from plans.fields import (
     ID_PATTERN,
+    Bounds,
     DataFileError,
     FieldReader,
     key_path,
@@ -49,8 +50,33 @@ ROBOT_COUNT = 3
 SIM_URL = "sim"
 #: Wheel speed limit of a Scout (docs/operator-guide.md); a faster setting is a unit mistake.
 MAX_WHEEL_SPEED_MPS = 1.0
-#: Plausible range of a wheel track (m): a Scout's is 0.345 m; 345 would be millimetres.
-MAX_TRACK_WIDTH_M = 2.0
+#: The physical range of every number of a fleet file (the unit in each message): a value
+#: outside is a unit mistake or a typo (a track of 1e-300 m stalls a run, a fix timeout of
+#: 1e308 s overflows the clock), refused before anything starts.
+FLEET_BOUNDS: dict[str, Bounds] = {
+    "track_width_m": Bounds(0.1, 1.0, "m", "a wheel track in metres; a Scout's is 0.345"),
+    "speed_mps": Bounds(0.01, MAX_WHEEL_SPEED_MPS, "m/s", "a Scout's wheel speed limit"),
+    "accel_mps2": Bounds(0.01, 5.0, "m/s^2"),
+    "turn_speed_radps": Bounds(0.01, 2 * MAX_WHEEL_SPEED_MPS / 0.1, "rad/s"),
+    "turn_accel_radps2": Bounds(0.01, 50.0, "rad/s^2"),
+    # odometry: uncertainty growth (runtime/execution/uncertainty.py)
+    "growth_per_m": Bounds(0.0, 1.0, "m/m"),
+    "growth_per_rad": Bounds(0.0, 1.0, "m/rad"),
+    "growth_per_step_m": Bounds(0.0, 1.0, "m"),
+    "heading_per_rad": Bounds(0.0, 1.0, "rad/rad"),
+    "heading_per_m": Bounds(0.0, 1.0, "rad/m"),
+    "initial_m": Bounds(0.0, 1.0, "m"),
+    "initial_heading_rad": Bounds(0.0, 3.15, "rad"),
+    # gating
+    "budget_m": Bounds(1e-4, 1.0, "m"),
+    "hard_cap_m": Bounds(1e-4, 1.0, "m"),
+    "fix_timeout_s": Bounds(0.01, 3600.0, "s"),
+    # timeouts
+    "reply_s": Bounds(0.01, 60.0, "s"),
+    "connect_s": Bounds(0.01, 3600.0, "s"),
+    "motion_slack_s": Bounds(0.01, 3600.0, "s"),
+    "heartbeat_s": Bounds(0.01, 10.0, "s"),
+}
 #: conf_tm takes whole seconds in one byte (0 would disable the watchdog, which we never want).
 WATCHDOG_RANGE_S = (1, 255)
 BUDGET_FROM_PLAN = "plan"
@@ -195,7 +221,7 @@ class Fleet:
 
 def load_fleet(path: str | Path) -> Fleet:
     """Read and validate a fleet file; raises FleetError naming file, key path and expectation."""
-    return fleet_from_dict(load_yaml(path, FleetError), str(path))
+    return fleet_from_dict(load_yaml(path, FleetError, "fleet"), str(path))
 
 
 def default_fleet() -> Fleet:
@@ -259,7 +285,10 @@ def _read_odometry(
 ) -> OdometryErrorModel:
     s = _section(r, value, path, base)
     return OdometryErrorModel(
-        **{k: r.number(s[k], key_path(path, k), non_negative=True) for k in base}
+        **{
+            k: r.number(s[k], key_path(path, k), non_negative=True, bounds=FLEET_BOUNDS[k])
+            for k in base
+        }
     )
 
 
@@ -286,9 +315,7 @@ def _read_robot(
     url = _read_url(r, d["url"], key_path(path, "url"))
     wheel_order = r.string(*setting("wheel_order"), choices=scout.WHEEL_ORDERS)
     track_value, track_path = setting("track_width_m")
-    track = r.number(track_value, track_path, positive=True)
-    if track > MAX_TRACK_WIDTH_M:
-        r.fail(track_path, f"expected a wheel track in metres (a Scout's is 0.345), got {track}")
+    track = r.number(track_value, track_path, positive=True, bounds=FLEET_BOUNDS["track_width_m"])
     layers = [
         (defaults.get("limits"), "defaults.limits"),
         (d.get("limits"), key_path(path, "limits")),
@@ -381,13 +408,7 @@ def _read_limits(r: FieldReader, layers: list[tuple[Any, str]], track_width_m: f
             for k, v in r.mapping(value, path, required=(), optional=keys).items():
                 chosen[k] = (v, key_path(path, k))
     v = {k: r.number(value, path, positive=True) for k, (value, path) in chosen.items()}
-    speed_path, turn_path = chosen["speed_mps"][1], chosen["turn_speed_radps"][1]
-    if v["speed_mps"] > MAX_WHEEL_SPEED_MPS:
-        r.fail(
-            speed_path,
-            f"expected at most {MAX_WHEEL_SPEED_MPS} m/s (a Scout's wheel speed limit), "
-            f"got {v['speed_mps']}",
-        )
+    turn_path = chosen["turn_speed_radps"][1]
     max_turn = 2 * MAX_WHEEL_SPEED_MPS / track_width_m
     if v["turn_speed_radps"] > max_turn:
         r.fail(
@@ -395,6 +416,8 @@ def _read_limits(r: FieldReader, layers: list[tuple[Any, str]], track_width_m: f
             f"expected at most {max_turn:.2f} rad/s (both wheels at {MAX_WHEEL_SPEED_MPS} m/s "
             f"on a {track_width_m} m track; is it in degrees?), got {v['turn_speed_radps']}",
         )
+    for k, (value, path) in chosen.items():
+        r.number(value, path, bounds=FLEET_BOUNDS[k])
     return Limits(**v)
 
 
@@ -432,18 +455,33 @@ def _read_gating(r: FieldReader, value: Any, path: str) -> GatingConfig:
                 key_path(path, "budget_m"),
                 f"expected a number of metres or {BUDGET_FROM_PLAN!r}, got {s['budget_m']!r}",
             )
-        budget = r.number(s["budget_m"], key_path(path, "budget_m"), positive=True)
-    cap = r.number(s["hard_cap_m"], key_path(path, "hard_cap_m"), positive=True)
+        budget = r.number(
+            s["budget_m"],
+            key_path(path, "budget_m"),
+            positive=True,
+            bounds=FLEET_BOUNDS["budget_m"],
+        )
+    cap = r.number(
+        s["hard_cap_m"],
+        key_path(path, "hard_cap_m"),
+        positive=True,
+        bounds=FLEET_BOUNDS["hard_cap_m"],
+    )
     if budget is not None and cap < budget:
         r.fail(key_path(path, "hard_cap_m"), f"expected at least budget_m ({budget} m), got {cap}")
-    timeout = r.number(s["fix_timeout_s"], key_path(path, "fix_timeout_s"), positive=True)
+    timeout = r.number(
+        s["fix_timeout_s"],
+        key_path(path, "fix_timeout_s"),
+        positive=True,
+        bounds=FLEET_BOUNDS["fix_timeout_s"],
+    )
     return GatingConfig(budget_m=budget, hard_cap_m=cap, fix_timeout_s=timeout)
 
 
 def _read_timeouts(r: FieldReader, value: Any, path: str) -> Timeouts:
     s = _section(r, value, path, _DEFAULTS["timeouts"])
     v = {
-        k: r.number(s[k], key_path(path, k), positive=True)
+        k: r.number(s[k], key_path(path, k), positive=True, bounds=FLEET_BOUNDS[k])
         for k in ("reply_s", "connect_s", "motion_slack_s", "heartbeat_s")
     }
     wd_path = key_path(path, "watchdog_s")

@@ -8,6 +8,12 @@ atomically (temp file + rename) and appends its index line only once the PNG exi
 a reader of a folder being recorded sees whole frames only. A last line without its newline is a
 line still being written and is skipped; any other bad line is an error naming file and line.
 
+The index is read through `plans.fields.read_bounded` (a regular file, at most
+`MAX_FILE_BYTES["frames index"]`), each line at most `MAX_LINE_BYTES["frames index"]` before it
+is parsed (deep nesting, numbers of thousands of digits); its numbers are range-checked
+(`INDEX_BOUNDS`). Images are sized from their headers before they are decoded
+(calibration/images.py): `load_frame` refuses one of another size than its camera's.
+
 Frames of different cameras whose t_s differ by less than half a frame period form a frame set
 (`frame_sets`): the views the localizer fuses.
 """
@@ -24,12 +30,28 @@ from typing import Any
 import cv2
 import numpy as np
 
+from calibration.images import load_gray
 from drivers.camera.frame import Frame
-from plans.fields import ID_PATTERN, DataFileError, write_atomic_bytes
+from plans.fields import (
+    ID_PATTERN,
+    MAX_LINE_BYTES,
+    Bounds,
+    DataFileError,
+    FieldReader,
+    read_bounded,
+    write_atomic_bytes,
+)
 
 FRAMES_INDEX = "frames.jsonl"
 _KEYS = ("camera", "t_s", "file")
 _OPTIONAL_KEYS = ("index", "set")
+#: The range of the numbers of an index line: t_s on the executive's clock (monotonic seconds;
+#: 1e10 s is three centuries), frame and frame set numbers.
+INDEX_BOUNDS = {
+    "t_s": Bounds(-1e10, 1e10, "s", "a time on the executive's clock"),
+    "index": Bounds(0, 10**12, "", "a frame number"),
+    "set": Bounds(0, 10**12, "", "a frame set number"),
+}
 
 
 class FramesError(DataFileError):
@@ -130,14 +152,10 @@ def read_frames_index(folder: str | os.PathLike) -> list[dict[str, Any]]:
     [{"camera": str, "t_s": float, "file": str}, ...]. Raises FramesError "FILE: line N: ..."."""
     folder = Path(folder)
     index = folder / FRAMES_INDEX
-    try:
-        text = index.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    if not index.exists() and not index.is_symlink():
         what = "no such folder" if not folder.exists() else f"no {FRAMES_INDEX} in it"
-        raise FramesError(f"{folder}: {what}; expected a frames folder") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FramesError(f"{index}: cannot read ({exc})") from None
-    lines = text.split("\n")
+        raise FramesError(f"{folder}: {what}; expected a frames folder")
+    lines = read_bounded(index, "frames index", FramesError).split(b"\n")
     torn = lines.pop()  # text after the last newline: a line still being written, or ""
     entries = []
     for n, line in enumerate(lines, start=1):
@@ -151,12 +169,24 @@ def read_frames_index(folder: str | os.PathLike) -> list[dict[str, Any]]:
     return entries
 
 
-def _entry(line: str, index: Path, n: int, folder: Path) -> dict[str, Any]:
+def _entry(raw: bytes, index: Path, n: int, folder: Path) -> dict[str, Any]:
     where = f"{index}: line {n}"
+    cap = MAX_LINE_BYTES["frames index"]
+    if len(raw) > cap:
+        raise FramesError(
+            f"{where}: {len(raw)} bytes, longer than an index line may be ({cap} bytes); "
+            f"expected one JSON object per line"
+        )
     try:
-        d = json.loads(line)
+        d = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise FramesError(f"{where}: byte {exc.start}: not UTF-8 text") from None
     except json.JSONDecodeError as exc:
         raise FramesError(f"{where}: not JSON ({exc.msg})") from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise FramesError(f"{where}: not JSON we read ({str(exc).split(':')[0]})") from None
+    except RecursionError:
+        raise FramesError(f"{where}: not JSON we read (nested too deep)") from None
     if not isinstance(d, dict):
         raise FramesError(f"{where}: expected an object with keys {list(_KEYS)}")
     for key in d:
@@ -165,43 +195,47 @@ def _entry(line: str, index: Path, n: int, folder: Path) -> dict[str, Any]:
     for key in _KEYS:
         if key not in d:
             raise FramesError(f"{where}: missing key {key!r}")
+    r = FieldReader(where, FramesError)
     camera, t_s, file = d["camera"], d["t_s"], d["file"]
     if not isinstance(camera, str) or not ID_PATTERN.fullmatch(camera):
-        raise FramesError(f"{where}: camera: expected a camera id, got {camera!r}")
-    if isinstance(t_s, bool) or not isinstance(t_s, (int, float)) or not math.isfinite(t_s):
-        raise FramesError(f"{where}: t_s: expected a finite number of seconds, got {t_s!r}")
+        r.fail("camera", f"expected a camera id, got {camera!r}")
+    if isinstance(t_s, bool) or not isinstance(t_s, (int, float)):
+        r.fail("t_s", f"expected a finite number of seconds, got {t_s!r}")
+    t_s = r.number(t_s, "t_s", bounds=INDEX_BOUNDS["t_s"])
     if (
         not isinstance(file, str)
         or not file
         or Path(file).is_absolute()
         or ".." in Path(file).parts
     ):
-        raise FramesError(f"{where}: file: expected a path inside the folder, got {file!r}")
+        r.fail("file", f"expected a path inside the folder, got {file!r}")
     if not (folder / file).is_file():
-        raise FramesError(f"{where}: file: {file} does not exist in {folder}")
-    out: dict[str, Any] = {"camera": camera, "t_s": float(t_s), "file": file}
+        r.fail("file", f"{file} does not exist in {folder}")
+    out: dict[str, Any] = {"camera": camera, "t_s": t_s, "file": file}
     if "index" in d:
-        if isinstance(d["index"], bool) or not isinstance(d["index"], int):
-            raise FramesError(f"{where}: index: expected an integer, got {d['index']!r}")
-        out["index"] = d["index"]
+        out["index"] = r.integer(d["index"], "index", bounds=INDEX_BOUNDS["index"])
     if "set" in d:
         if isinstance(d["set"], bool) or not isinstance(d["set"], int):
-            raise FramesError(f"{where}: set: expected an integer (a frame set), got {d['set']!r}")
-        out["set"] = d["set"]
+            r.fail("set", f"expected an integer (a frame set), got {d['set']!r}")
+        out["set"] = r.integer(d["set"], "set", bounds=INDEX_BOUNDS["set"])
     return out
 
 
-def load_frame(folder: str | os.PathLike, entry: dict[str, Any]) -> Frame:
-    """The frame of an index entry: its PNG read as 8- or 16-bit grayscale."""
+def load_frame(
+    folder: str | os.PathLike,
+    entry: dict[str, Any],
+    expected_size: tuple[int, int] | None = None,
+) -> Frame:
+    """The frame of an index entry: its image read as 8- or 16-bit grayscale. `expected_size`
+    (width, height px: its camera's `image_size`) given, an image of another size is refused
+    from its header, before it is decoded."""
     path = Path(folder) / entry["file"]
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise FramesError(f"{path}: cannot read it as an image")
-    if image.ndim == 3:
-        code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
-        image = cv2.cvtColor(image, code)
-    if image.dtype not in (np.uint8, np.uint16):
-        raise FramesError(f"{path}: expected an 8- or 16-bit image, got {image.dtype}")
+    image = load_gray(
+        path,
+        expected_size=expected_size,
+        error=FramesError,
+        whose=f"the image_size of camera {entry['camera']}",
+    )
     index = entry.get("index")
     if index is None:
         stem = Path(entry["file"]).stem

@@ -165,13 +165,13 @@ BAD = [
     (_set("robots.0.track_width_m", 0), r"robots\[0\].track_width_m: expected a number > 0"),
     (
         _set("robots.0.track_width_m", 345),
-        r"robots\[0\].track_width_m: expected a wheel track in metres",
+        r"robots\[0\].track_width_m: expected 0.1 to 1 m \(a wheel track in metres",
     ),
     (_set("defaults.track_width_m", -1), r"defaults.track_width_m: expected a number > 0"),
     (_set("robots.0.limits.speed_mps", 0), r"robots\[0\].limits.speed_mps: expected a number > 0"),
     (
         _set("robots.0.limits.speed_mps", 300),
-        r"robots\[0\].limits.speed_mps: expected at most 1.0 m/s",
+        r"robots\[0\].limits.speed_mps: expected 0.01 to 1 m/s",
     ),
     (
         _set("robots.0.limits.accel_mps2", -0.1),

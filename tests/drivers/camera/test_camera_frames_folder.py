@@ -102,7 +102,7 @@ def test_a_folder_without_an_index_and_a_bad_png_are_frames_errors(tmp_path):
         read_frames_index(tmp_path / "nope")
     (tmp_path / "cam-1").mkdir()
     (tmp_path / "cam-1" / "000000.png").write_bytes(b"not a png")
-    with pytest.raises(FramesError, match="cannot read it as an image"):
+    with pytest.raises(FramesError, match="cannot read as an image"):
         load_frame(tmp_path, {"camera": "cam-1", "t_s": 0.0, "file": "cam-1/000000.png"})
     with FramesWriter(tmp_path / "w") as w, pytest.raises(FramesError, match="2-D uint8"):
         w.write(Frame("cam-1", 0.0, np.zeros((4, 4, 3), np.uint8)))
