@@ -89,6 +89,26 @@ def decode_gray(
     return img
 
 
+#: Bytes read to size an image without reading all of it (a JPEG's frame header may follow
+#: EXIF and ICC segments of up to 64 KB each; such a file is then read whole).
+HEADER_BYTES = 1 << 16
+
+
+def image_file_size(
+    path: str | Path, error: type[DataFileError] = CalibrationError
+) -> tuple[int, int]:
+    """(width, height) px of the image file at `path`, from its header; `error` in one line
+    when it is not an image file read here."""
+    try:
+        header = read_header(read_bounded(path, "image", error, head=HEADER_BYTES))
+    except ImageHeaderError:
+        try:
+            header = read_header(read_bounded(path, "image", error))
+        except ImageHeaderError as exc:
+            raise error(f"{path}: cannot read as an image ({exc})") from None
+    return header.width_px, header.height_px
+
+
 def check_image_size(
     size: tuple[int, int],
     source: str,

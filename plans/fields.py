@@ -157,7 +157,7 @@ class FieldReader:
     ) -> float:
         """A finite number; with `bounds`, within them (the unit in the message)."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(path, f"expected a number, got {type_name(value)}")
+            self.fail(path, f"expected a number, got {type_name(value)}{_number_hint(value)}")
         try:
             x = float(value)
         except OverflowError:  # an integer of hundreds of digits
@@ -238,6 +238,13 @@ def type_name(value: Any) -> str:
         list: "a list",
         dict: "a mapping",
     }.get(type(value), type(value).__name__)
+
+
+def _number_hint(value: Any) -> str:
+    """Why a number written like `1e-300` is text: YAML 1.1 floats need a dot (`1.0e-300`)."""
+    if isinstance(value, str) and re.fullmatch(r"[-+]?[0-9]+[eE][-+]?[0-9]+", value.strip()):
+        return f" {value!r} (YAML reads it as text: write {value.lower().replace('e', '.0e', 1)})"
+    return ""
 
 
 def shown(value: Any) -> str:
@@ -406,13 +413,17 @@ def _refuse_size(size: int, path: Path, kind: str, error: type[DataFileError]) -
 
 
 def read_bounded(
-    path: str | os.PathLike, kind: str, error: type[DataFileError] = DataFileError
+    path: str | os.PathLike,
+    kind: str,
+    error: type[DataFileError] = DataFileError,
+    head: int | None = None,
 ) -> bytes:
-    """The bytes of the regular file `path`, at most `MAX_FILE_BYTES[kind]`: a device, FIFO,
-    socket or folder is refused from `os.stat` before it is opened (a FIFO would block the
-    open, /dev/zero never end), a larger file from its size; every problem raises `error` in
-    one line naming the file. Opened non-blocking, so a file swapped for a FIFO after the check
-    does not block either, and checked again on the open descriptor."""
+    """The bytes of the regular file `path`, at most `MAX_FILE_BYTES[kind]` (only its first
+    `head` bytes when given, e.g. an image's header): a device, FIFO, socket or folder is
+    refused from `os.stat` before it is opened (a FIFO would block the open, /dev/zero never
+    end), a larger file from its size; every problem raises `error` in one line naming the
+    file. Opened non-blocking, so a file swapped for a FIFO after the check does not block
+    either, and checked again on the open descriptor."""
     path = Path(path)
     try:
         _refuse_not_regular(os.stat(path).st_mode, path, kind, error)
@@ -428,7 +439,8 @@ def read_bounded(
         _refuse_not_regular(st.st_mode, path, kind, error)
         _refuse_size(st.st_size, path, kind, error)
         with os.fdopen(fd, "rb", closefd=False) as f:
-            data = f.read(MAX_FILE_BYTES[kind] + 1)  # a file growing as it is read: still capped
+            # a file growing as it is read: still capped
+            data = f.read(MAX_FILE_BYTES[kind] + 1 if head is None else head)
     except OSError as exc:
         raise error(one_line(f"{path}: cannot read ({exc.strerror or exc})")) from None
     finally:

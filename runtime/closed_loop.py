@@ -92,7 +92,8 @@ class ClosedLoop:
 
 def load_rig_for(fleet: Any, rig_path: str | Path):
     """The rig at `rig_path`, refused (RigError, one line) when it has no LED pattern for a
-    robot of `fleet`: checked before anything starts."""
+    robot of `fleet`, and (real robots: their cameras are the rig's sources) when a camera
+    cannot be opened (CameraError, `check_camera_sources`): checked before anything starts."""
     from calibration.rig import RigError, load_rig
 
     rig = load_rig(rig_path)  # RigError: one line naming the file and key
@@ -101,7 +102,53 @@ def load_rig_for(fleet: Any, rig_path: str | Path):
         raise RigError(
             f"{rig.source}: robots: no LED pattern for {', '.join(missing)} of the fleet"
         )
+    if not fleet.is_sim:
+        check_camera_sources(rig)
     return rig
+
+
+def check_camera_sources(rig: Any) -> None:
+    """Open every camera of `rig` and close it again: CameraError (one line) for the first
+    that cannot be opened, before a run makes its run folder. (A run may instead keep the
+    sources `open_rig_cameras` opens and hand them to `build_closed_loop`.)"""
+    for source in open_rig_cameras(rig):
+        source.close()
+
+
+def open_rig_cameras(rig: Any, *, clock: Callable[[], float] = time.monotonic) -> list[Any]:
+    """The camera sources of `rig` (not `sim`: those open on a running simulator), opened:
+    a camera that cannot be opened is a CameraError (one line, exit 2) with nothing left open.
+    A run calls it before its run folder exists, so that a camera it cannot open leaves no run
+    folder behind, and hands the sources to `build_closed_loop(..., sources=...)`; a frames
+    folder used as a source is checked to hold images of its camera's image_size."""
+    from drivers.camera.folder_source import FolderSource
+    from drivers.camera.frames_folder import FramesError, check_frame_sizes
+    from drivers.camera.source import CameraError, open_camera
+
+    sources: list[Any] = []
+    try:
+        for cam in rig.cameras:
+            source = open_camera(
+                cam.source,
+                cam.id,
+                clock=clock,
+                settings=cam.settings,
+                base_dir=Path(rig.source).parent,
+            )
+            sources.append(source)
+            if isinstance(source, FolderSource):
+                whose = f"the image_size of {cam.calibration_path}"
+                try:
+                    check_frame_sizes(
+                        source.folder, source.entries, {cam.id: (cam.calibration.image_size, whose)}
+                    )
+                except FramesError as exc:
+                    raise CameraError(f"camera {cam.id}: {exc}") from None
+    except BaseException:
+        for s in sources:
+            s.close()
+        raise
+    return sources
 
 
 def _calibrated(rig: Any, seed: int, rig_dir: Path):
@@ -131,13 +178,15 @@ def build_closed_loop(
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
     rig_dir: str | Path | None = None,
+    sources: Sequence[Any] | None = None,
 ) -> ClosedLoop:
     """The localizer over the cameras of `rig` (from `load_rig_for`): simulated ones on `sim`
     (a running `SimulatedFleet`), else the rig's sources. A camera that cannot be opened: a
     one-line error (exit 2). With `recorder` and `frames_dir` the frame sets are recorded,
     through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
     the localizer uses the rig calibrated for `seed`, written to `rig_dir` (see the module
-    docstring; `ClosedLoop.rig_path` names it)."""
+    docstring; `ClosedLoop.rig_path` names it). `sources`: the rig's cameras already opened by
+    `open_rig_cameras` (real robots), then owned by the loop."""
     from runtime.localization.led_localizer import LedLocalizer
     from runtime.records.camera_views import CameraViewLog
 
@@ -148,25 +197,8 @@ def build_closed_loop(
         sources = [factory.open(cam.id, clock) for cam in rig.cameras]
         if rig_dir is not None and is_shipped(rig):
             rig = _calibrated(rig, seed, Path(rig_dir))
-    else:
-        from drivers.camera.source import open_camera
-
-        sources = []
-        try:
-            for cam in rig.cameras:
-                sources.append(
-                    open_camera(
-                        cam.source,
-                        cam.id,
-                        clock=clock,
-                        settings=cam.settings,
-                        base_dir=Path(rig.source).parent,
-                    )
-                )
-        except BaseException:
-            for s in sources:
-                s.close()
-            raise
+    elif sources is None:
+        sources = open_rig_cameras(rig, clock=clock)
     views = (
         CameraViewLog(recorder, frames_dir)
         if recorder is not None and frames_dir is not None

@@ -10,7 +10,9 @@ given a value of an impossible type. At least 40 bad files per format.
 from __future__ import annotations
 
 import copy
+import os
 import shutil
+import socket
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -217,3 +219,298 @@ def test_a_bad_utf8_byte_is_named_by_its_offset(tmp_path):
         path.write_bytes(text.encode()[:30] + b"\xff\xfe" + text.encode()[30:])
         with pytest.raises(DataFileError, match=r"byte 30: not UTF-8"):
             loader(path)
+
+
+# --- Every input bounded, through the real command line -------------------------------------
+#
+# Each format is given to the command that reads it (a scene to `plan`, a plan, fleet, rig or
+# camera file to `run`, markers to `calibrate floor`, a frames index to `localize`); every bad
+# one is exit status 2 with one line on stderr naming the file, no traceback, and `run` leaves
+# no run folder behind.
+
+OPEN_PLAN = ROOT / "plans/examples/open.yaml"
+OPEN_RIG = ROOT / "plans/rigs/open.yaml"
+OPEN_CAMERA = ROOT / "plans/rigs/open/cam-1.yaml"
+FORMATS = ["scene", "plan", "fleet", "rig", "camera", "markers", "frames index"]
+
+
+def frames_folder(tmp: Path) -> Path:
+    """A frames folder of one frame of cam-1 of the open rig (1280x1024, black)."""
+    import cv2
+    import numpy as np
+
+    folder = tmp / "frames"
+    (folder / "cam-1").mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(folder / "cam-1/000000.png"), np.zeros((1024, 1280), np.uint8))
+    return folder
+
+
+def valid_text(kind: str) -> str:
+    if kind == "frames index":
+        return '{"camera": "cam-1", "t_s": 1.0, "file": "cam-1/000000.png"}\n'
+    return KINDS[kind][1]
+
+
+def command(kind: str, file: Path, tmp: Path) -> list[str]:
+    """The command line that reads `file` as a file of `kind` (a frames index: `file` is the
+    folder's frames.jsonl)."""
+    runs = ["--runs-dir", str(tmp / "runs")]
+    if kind == "scene":
+        return ["plan", str(file), "-o", str(tmp / "out.yaml")]
+    if kind == "plan":
+        return ["run", str(file), *runs]
+    if kind == "fleet":
+        return ["run", str(OPEN_PLAN), "--fleet", str(file), *runs]
+    if kind == "rig":
+        return ["run", str(OPEN_PLAN), "--rig", str(file), *runs]
+    if kind == "camera":  # the open rig with cam-1's calibration replaced by `file`
+        rig = yaml.safe_load(OPEN_RIG.read_text())
+        for cam in rig["cameras"]:
+            cam["calibration"] = str(ROOT / "plans/rigs" / cam["calibration"])
+        rig["cameras"][0]["calibration"] = str(file)
+        (tmp / "camera-rig.yaml").write_text(yaml.safe_dump(rig, sort_keys=False))
+        return ["run", str(OPEN_PLAN), "--rig", str(tmp / "camera-rig.yaml"), *runs]
+    if kind == "markers":
+        return ["calibrate", "floor", str(OPEN_CAMERA), "--markers", str(file), "--image", "x.png"]
+    return ["localize", str(OPEN_RIG), str(file.parent)]
+
+
+def file_of(kind: str, tmp: Path) -> Path:
+    """Where the file of `kind` goes (a rig beside a copy of its camera files)."""
+    if kind == "frames index":
+        return frames_folder(tmp) / "frames.jsonl"
+    if kind == "rig":
+        shutil.copytree(ROOT / "plans/rigs/open", tmp / "open", dirs_exist_ok=True)
+    return tmp / f"{kind}.yaml"
+
+
+def refused(kind: str, file: Path, tmp: Path, capsys, named: str | None = None) -> str:
+    """Run the command of `kind` on `file`: exit 2, one line naming `named` (default `file`),
+    no run folder; returns the message."""
+    from runtime.cli import main
+
+    capsys.readouterr()
+    status = main(command(kind, file, tmp))
+    err = capsys.readouterr().err
+    assert status == 2, f"{kind}: exit {status}: {err}"
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("micad: error: "), f"{kind}: {err!r}"
+    assert "Traceback" not in err
+    assert (named or str(file)) in lines[0], f"{kind}: does not name the file: {lines[0]}"
+    runs = tmp / "runs"
+    assert not runs.exists() or not any(
+        p.is_dir() and not p.name.startswith(".") for p in runs.iterdir()
+    )
+    return lines[0]
+
+
+def make_fifo(path: Path) -> Path:
+    os.mkfifo(path)
+    return path
+
+
+def make_socket(path: Path) -> Path:
+    s = socket.socket(socket.AF_UNIX)
+    s.bind(str(path))
+    s.close()  # the socket file stays
+    return path
+
+
+NOT_REGULAR = {
+    "a FIFO": (make_fifo, "is a FIFO"),
+    "/dev/zero": (lambda p: p.symlink_to("/dev/zero") or p, "is a character device"),
+    "/dev/urandom": (lambda p: p.symlink_to("/dev/urandom") or p, "is a character device"),
+    "a socket": (make_socket, "is a socket"),
+}
+
+
+@pytest.mark.timeout(60)  # a FIFO that is opened blocks forever: the timeout says so
+@pytest.mark.parametrize("what", sorted(NOT_REGULAR))
+@pytest.mark.parametrize("kind", FORMATS)
+def test_a_device_fifo_or_socket_is_refused_without_reading_it(kind, what, tmp_path, capsys):
+    make, expected = NOT_REGULAR[what]
+    file = make(file_of(kind, tmp_path))
+    message = refused(kind, file, tmp_path, capsys)
+    if kind != "camera":  # a rig names a camera file that is not a file as not found
+        assert expected in message, message
+
+
+@pytest.mark.parametrize("kind", FORMATS)
+def test_a_file_larger_than_its_kind_may_be_is_refused_from_its_size(kind, tmp_path, capsys):
+    from plans.fields import MAX_FILE_BYTES
+
+    file = file_of(kind, tmp_path)
+    cap = MAX_FILE_BYTES["camera" if kind == "camera" else kind]
+    with open(file, "w") as f:  # the valid file, then comment lines past the cap (sparse)
+        f.write(valid_text(kind))
+        f.truncate(cap + 1)
+    message = refused(kind, file, tmp_path, capsys)
+    assert "larger than" in message and "MAX_FILE_BYTES" in message
+
+
+def test_a_9_6_mb_plan_is_refused_from_its_size_before_it_is_parsed(tmp_path, capsys):
+    file = tmp_path / "huge.yaml"
+    file.write_text(valid_text("plan") + ("# " + "x" * 98 + "\n") * 95_000)
+    assert file.stat().st_size > 9_600_000
+    assert "9.6 MB, larger than a plan file may be" in refused("plan", file, tmp_path, capsys)
+
+
+#: YAML scalars their tag's constructor cannot make (PyYAML raises ValueError & co. for them).
+YAML_CONSTRUCTOR_ERRORS = {
+    "a date that does not exist": ("2025-02-30", "is not a date"),
+    "!!float abc": ("!!float abc", "'abc' is not a number"),
+    "a 5000-digit integer": ("1" * 5000, "is not an integer (at most"),
+    "!!timestamp x": ("!!timestamp x", "'x' is not a date"),
+    "!!bool maybe": ("!!bool maybe", "is not true or false"),
+    "!!int nothing": ("!!int ''", "'' is not an integer"),
+}
+
+
+@pytest.mark.parametrize("what", sorted(YAML_CONSTRUCTOR_ERRORS))
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_a_yaml_value_its_tag_cannot_construct_is_named_by_line_and_column(
+    kind, what, tmp_path, capsys
+):
+    value, expected = YAML_CONSTRUCTOR_ERRORS[what]
+    file = file_of(kind, tmp_path)
+    text = valid_text(kind)
+    file.write_text(text + f"extra: {value}\n")
+    line = text.count("\n") + 1
+    message = refused(kind, file, tmp_path, capsys)
+    assert f"line {line} column 8: " in message and expected in message, message
+
+
+#: Frames index lines that break the JSON reader or a number.
+INDEX_LINES = {
+    "200000 nested [": ("[" * 200_000 + "]" * 200_000, "longer than an index line may be"),
+    "2000 nested [ (within the line cap)": ("[" * 2000 + "]" * 2000, "nested too deep"),
+    "a 5000-digit t_s": (
+        '{"camera": "cam-1", "t_s": ' + "1" * 5000 + ', "file": "cam-1/000000.png"}',
+        "longer than an index line may be",
+    ),
+    "a 4000-digit t_s (within the line cap)": (
+        '{"camera": "cam-1", "t_s": ' + "1" * 4000 + ', "file": "cam-1/000000.png"}',
+        "t_s: expected a finite number, got an integer of about 4000 digits",
+    ),
+    "t_s 1e308": (
+        '{"camera": "cam-1", "t_s": 1e308, "file": "cam-1/000000.png"}',
+        "t_s: expected -1e+10 to 1e+10 s",
+    ),
+    "a frame number of 10^15": (
+        '{"camera": "cam-1", "t_s": 1.0, "file": "cam-1/000000.png", "index": 1000000000000000}',
+        "index: expected an integer from 0 to 1e+12",
+    ),
+    "bad UTF-8": (b'{"camera": "cam-\xff"}'.decode("latin-1"), "not UTF-8"),
+}
+
+
+@pytest.mark.parametrize("what", sorted(INDEX_LINES))
+def test_a_frames_index_line_is_bounded_before_it_is_parsed(what, tmp_path, capsys):
+    line, expected = INDEX_LINES[what]
+    file = file_of("frames index", tmp_path)
+    file.write_bytes((valid_text("frames index") + line + "\n").encode("latin-1"))
+    message = refused("frames index", file, tmp_path, capsys)
+    assert f"{file}: line 2: " in message and expected in message, message
+
+
+#: Numbers out of their physical range, per format: (edit of the valid text, key path, unit).
+OUT_OF_RANGE = {
+    "camera": [
+        (("698.4, 0.0, 641.5]", "1.0e+308, 0.0, 641.5]"), "camera_matrix[0][0]", "px"),
+        (("[0.0, 698.4, 508.5]", "[0.0, 1.0e+308, 508.5]"), "camera_matrix[1][1]", "px"),
+        (("[-0.224,", "[1.0e+12,"), "dist_coeffs[0]", "expected -100 to 100"),
+        (("tvec: [-1.971953368", "tvec: [1.0e+308"), "tvec[0]", " m"),
+        (("rvec: [-3.136326826", "rvec: [180.0"), "rvec[0]", "rad"),
+        (("[1280, 1024]", "[30000, 1024]"), "image_size[0]", "px"),
+        (("[1280, 1024]", "[8000, 8000]"), "image_size", "million pixels"),
+    ],
+    "fleet": [
+        (("speed_mps: 0.3", "speed_mps: 1.0e-300"), "defaults.limits.speed_mps", "m/s"),
+        (("track_width_m: 0.345", "track_width_m: 1.0e-300"), "defaults.track_width_m", " m"),
+        (("track_width_m: 0.345", "track_width_m: " + "1" * 4000), "track_width_m", "digits"),
+        (("hard_cap_m: 0.1", "hard_cap_m: 0.1\n  fix_timeout_s: 1.0e+308"), "fix_timeout_s", "s"),
+        (("reply_s: 1.0", "reply_s: 1.0e+308"), "timeouts.reply_s", " s"),
+        (("growth_per_m: 0.006", "growth_per_m: 1.0e+308"), "odometry.growth_per_m", "m/m"),
+    ],
+    "rig": [
+        (("led_height_m: 0.45", "led_height_m: 1.0e+308"), "led_height_m", " m"),
+        (("[0.117, -0.02]", "[1.0e+308, -0.02]"), "robots[0].leds[0][0]", " m"),
+        (("[2.0, 2.0, 3.2, 0.0]", "[2.0, 2.0, 1.0e+308, 0.0]"), "cameras[0].mount[2]", " m"),
+        (("{fps: 15,", "{fps: 1.0e+308,"), "cameras[0].settings.fps", "1/s"),
+    ],
+    "markers": [
+        (("[0.5, 0.5, 0.0]", "[1.0e+308, 0.5, 0.0]"), "markers[0].xyz[0]", " m"),
+        (("id: m01", "id: 100000000000000000000000"), "markers[0].id", "digits"),
+    ],
+}
+
+
+@pytest.mark.parametrize(
+    "kind,edit,key,unit",
+    [(k, *case) for k, cases in OUT_OF_RANGE.items() for case in cases],
+    ids=[f"{k}-{c[1]}" for k, cases in OUT_OF_RANGE.items() for c in cases],
+)
+def test_a_number_out_of_its_physical_range_is_refused_with_its_unit(
+    kind, edit, key, unit, tmp_path, capsys
+):
+    file = file_of(kind, tmp_path)
+    text = valid_text(kind)
+    assert edit[0] in text
+    file.write_text(text.replace(edit[0], edit[1], 1))
+    message = refused(kind, file, tmp_path, capsys)
+    assert f"{key}: expected" in message and unit in message, message
+
+
+def png_header(width: int, height: int) -> bytes:
+    """The first bytes of an 8-bit RGB PNG of width x height (signature and IHDR): all a
+    decoder needs to allocate the image."""
+    import struct
+    import zlib
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    chunk = b"IHDR" + ihdr
+    return (
+        b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + chunk + struct.pack(">I", zlib.crc32(chunk))
+    )
+
+
+def test_a_30000_square_png_frame_is_refused_from_its_header(tmp_path, capsys):
+    file = file_of("frames index", tmp_path)
+    file.write_text(valid_text("frames index"))
+    (tmp_path / "frames/cam-1/000000.png").write_bytes(png_header(30_000, 30_000) + b"\0" * 64)
+    message = refused("frames index", file, tmp_path, capsys, named="cam-1/000000.png")
+    assert "image is 30000x30000 px, expected 1280x1024 px (the image_size of" in message
+
+
+def test_a_calibration_image_beyond_the_pixel_cap_is_refused_from_its_header(tmp_path, capsys):
+    from runtime.cli import main
+
+    image = tmp_path / "floor.png"
+    image.write_bytes(png_header(30_000, 30_000) + b"\0" * 64)
+    markers = tmp_path / "markers.yaml"
+    markers.write_text(MARKERS)
+    argv = [
+        "calibrate",
+        "floor",
+        str(OPEN_CAMERA),
+        "--markers",
+        str(markers),
+        "--image",
+        str(image),
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"micad: error: {image}: image is 30000x30000 px, expected 1 to 40")
+    assert "\n" not in err
+
+
+def test_micad_localize_refuses_frames_of_another_size_than_the_camera_file(tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    file = file_of("frames index", tmp_path)
+    file.write_text(valid_text("frames index"))
+    cv2.imwrite(str(tmp_path / "frames/cam-1/000000.png"), np.zeros((512, 640), np.uint8))
+    message = refused("frames index", file, tmp_path, capsys, named="cam-1/000000.png")
+    assert "image is 640x512 px, expected 1280x1024 px (the image_size of" in message
+    assert "open/cam-1.yaml" in message

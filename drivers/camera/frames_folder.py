@@ -30,7 +30,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from calibration.images import load_gray
+from calibration.images import check_image_size, image_file_size, load_gray
 from drivers.camera.frame import Frame
 from plans.fields import (
     ID_PATTERN,
@@ -241,6 +241,22 @@ def load_frame(
         stem = Path(entry["file"]).stem
         index = int(stem) if stem.isdigit() else 0
     return Frame(camera=entry["camera"], t_s=entry["t_s"], image=image, index=int(index))
+
+
+def check_frame_sizes(
+    folder: str | os.PathLike,
+    entries: list[dict[str, Any]],
+    sizes: dict[str, tuple[tuple[int, int], str]],
+) -> None:
+    """Refuse (FramesError, one line naming the image) a frame whose image is not the size of
+    its camera: `sizes` maps camera id -> ((width, height) px, where that size comes from).
+    Reads the images' headers only."""
+    for e in entries:
+        if e["camera"] in sizes:
+            size, whose = sizes[e["camera"]]
+            path = Path(folder) / e["file"]
+            got = image_file_size(path, FramesError)
+            check_image_size(got, str(path), expected_size=size, error=FramesError, whose=whose)
 
 
 def frame_sets(entries: list[dict[str, Any]], period_s: float) -> list[dict[str, dict[str, Any]]]:

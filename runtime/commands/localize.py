@@ -20,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="replay a frames folder through the IR-LED localizer",
         description="Localize the robots in every frame set of a frames folder (frames.jsonl + "
         "images) with the rig's calibrations and LED patterns. One fix per robot found per frame "
-        "set; robots not found are absent. Exit 2 on an unreadable rig or frames folder.",
+        "set; robots not found are absent. Exit 2 on an unreadable rig or frames folder, or "
+        "images of another size than their camera's image_size.",
     )
     p.add_argument("rig", metavar="RIG.yaml", help="a micad-rig/1 file (cameras with poses)")
     p.add_argument("frames", metavar="FRAMES_DIR", help="a frames folder (frames.jsonl)")
@@ -39,7 +40,13 @@ def localize_folder(
 ) -> list[dict]:
     """The fixes of every frame set of a frames folder, in time order (plain values)."""
     from calibration.rig import load_rig
-    from drivers.camera.frames_folder import FramesError, frame_sets, load_frame, read_frames_index
+    from drivers.camera.frames_folder import (
+        FramesError,
+        check_frame_sizes,
+        frame_sets,
+        load_frame,
+        read_frames_index,
+    )
     from runtime.localization.led_localizer import localize_frame_set, rig_frame_period_s
 
     rig = load_rig(rig_path, require_pose=True)
@@ -51,6 +58,11 @@ def localize_folder(
         raise FramesError(f"--fps {fps}: expected a positive frame rate")
     period = 1.0 / fps if fps else rig_frame_period_s(rig)
     known = {c.id for c in rig.cameras}
+    sizes = {
+        c.id: (c.calibration.image_size, f"the image_size of {c.calibration_path}")
+        for c in rig.cameras
+    }
+    check_frame_sizes(folder, entries, sizes)  # every image, before any is localized
     out = []
     for group in frame_sets(entries, period):
         unknown = sorted(set(group) - known)
@@ -59,7 +71,7 @@ def localize_folder(
                 f"{folder / 'frames.jsonl'}: camera {unknown[0]!r} is not in the rig "
                 f"{rig.source} (it has {sorted(known)})"
             )
-        frames = {cid: load_frame(folder, e) for cid, e in group.items()}
+        frames = {cid: load_frame(folder, e, sizes[cid][0]) for cid, e in group.items()}
         result = localize_frame_set(rig, frames)
         for rid in sorted(result.fixes):
             f = result.fixes[rid]

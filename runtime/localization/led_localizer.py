@@ -38,6 +38,7 @@ from calibration.projection import camera_centre_m
 from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
+from drivers.camera.sized_source import SizedSource
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
 from runtime.localization.fix_bound import (
     DEFAULT_BOUND,
@@ -464,7 +465,11 @@ class LedLocalizer:
             if hasattr(c, "frame_after"):
                 g = c
             else:
-                period = rig.camera(c.camera_id).frame_period_s
+                cam = rig.camera(c.camera_id)  # a frame of another size: the camera is dead
+                c = SizedSource(
+                    c, cam.calibration.image_size, f"image_size of {cam.calibration_path}"
+                )
+                period = cam.frame_period_s
                 g = FrameGrabber(c, read_timeout_s=read_timeout_s, period_s=period)
                 self._own.append(g)
                 g.start()
