@@ -109,8 +109,8 @@ def load_rig_for(fleet: Any, rig_path: str | Path):
 
 def check_camera_sources(rig: Any) -> None:
     """Open every camera of `rig` and close it again: CameraError (one line) for the first
-    that cannot be opened, before a run makes its run folder. (A run may instead keep the
-    sources `open_rig_cameras` opens and hand them to `build_closed_loop`.)"""
+    that cannot be opened, so that a run refuses it before it makes its run folder (the run
+    opens them again in `build_closed_loop`)."""
     for source in open_rig_cameras(rig):
         source.close()
 
@@ -118,9 +118,7 @@ def check_camera_sources(rig: Any) -> None:
 def open_rig_cameras(rig: Any, *, clock: Callable[[], float] = time.monotonic) -> list[Any]:
     """The camera sources of `rig` (not `sim`: those open on a running simulator), opened:
     a camera that cannot be opened is a CameraError (one line, exit 2) with nothing left open.
-    A run calls it before its run folder exists, so that a camera it cannot open leaves no run
-    folder behind, and hands the sources to `build_closed_loop(..., sources=...)`; a frames
-    folder used as a source is checked to hold images of its camera's image_size."""
+    A frames folder used as a source is checked to hold images of its camera's image_size."""
     from drivers.camera.folder_source import FolderSource
     from drivers.camera.frames_folder import FramesError, check_frame_sizes
     from drivers.camera.source import CameraError, open_camera
@@ -178,15 +176,13 @@ def build_closed_loop(
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
     rig_dir: str | Path | None = None,
-    sources: Sequence[Any] | None = None,
 ) -> ClosedLoop:
     """The localizer over the cameras of `rig` (from `load_rig_for`): simulated ones on `sim`
     (a running `SimulatedFleet`), else the rig's sources. A camera that cannot be opened: a
     one-line error (exit 2). With `recorder` and `frames_dir` the frame sets are recorded,
     through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
     the localizer uses the rig calibrated for `seed`, written to `rig_dir` (see the module
-    docstring; `ClosedLoop.rig_path` names it). `sources`: the rig's cameras already opened by
-    `open_rig_cameras` (real robots), then owned by the loop."""
+    docstring; `ClosedLoop.rig_path` names it)."""
     from runtime.localization.led_localizer import LedLocalizer
     from runtime.records.camera_views import CameraViewLog
 
@@ -197,7 +193,7 @@ def build_closed_loop(
         sources = [factory.open(cam.id, clock) for cam in rig.cameras]
         if rig_dir is not None and is_shipped(rig):
             rig = _calibrated(rig, seed, Path(rig_dir))
-    elif sources is None:
+    else:
         sources = open_rig_cameras(rig, clock=clock)
     views = (
         CameraViewLog(recorder, frames_dir)

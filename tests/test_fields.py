@@ -12,7 +12,9 @@ import pytest
 
 from plans.fields import (
     FILE_KINDS,
+    MAX_FILE_BYTES,
     MAX_NESTING,
+    Bounds,
     DataFileError,
     FieldReader,
     OutputError,
@@ -21,6 +23,7 @@ from plans.fields import (
     one_line,
     output_dir,
     parse_yaml,
+    read_bounded,
     write_atomic,
     write_atomic_bytes,
 )
@@ -236,3 +239,68 @@ def test_every_other_known_format_is_named_with_what_takes_it(got):
 )
 def test_the_right_format_or_an_unknown_one_is_left_to_the_reader(data):
     FieldReader("f.yaml", SomeError).expect_format(data, "micad-scene/1")
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        (
+            "when: 2025-02-30\n",
+            r"line 1 column 7: '2025-02-30' is not a date .*day is out of range",
+        ),
+        ("x: !!float abc\n", r"line 1 column 4: 'abc' is not a number$"),
+        (
+            "x: " + "7" * 5000 + "\n",
+            r"line 1 column 4: '7{20}'\.\.\. \(5000 characters\) is not an integer",
+        ),
+        ("x: !!timestamp x\n", r"line 1 column 4: 'x' is not a date"),
+        ("x: [1, !!bool maybe]\n", r"line 1 column 8: 'maybe' is not true or false"),
+        ("2025-13-01: a\n", r"line 1 column 1: '2025-13-01' is not a date"),
+    ],
+)
+def test_a_scalar_its_tag_cannot_construct_is_named_by_line_and_column(text, match):
+    fails(text, match)
+
+
+def test_a_number_out_of_its_bounds_names_the_range_and_the_unit():
+    r = FieldReader("f.yaml", SomeError)
+    speed = Bounds(0.01, 1.0, "m/s", "a Scout's wheel speed limit")
+    assert r.number(0.3, "limits.speed_mps", bounds=speed) == 0.3
+    with pytest.raises(SomeError) as e:
+        r.number(1e-300, "limits.speed_mps", bounds=speed)
+    assert str(e.value) == (
+        "f.yaml: limits.speed_mps: expected 0.01 to 1 m/s (a Scout's wheel speed limit), "
+        "got 1e-300 m/s"
+    )
+    with pytest.raises(
+        SomeError, match=r"x: expected a finite number, got an integer of about 4000"
+    ):
+        r.number(10**3999, "x")
+    with pytest.raises(
+        SomeError, match=r"n: expected an integer from 0 to 10 frames, got an integer"
+    ):
+        r.integer(10**30, "n", bounds=Bounds(0, 10, "frames"))
+    with pytest.raises(
+        SomeError, match=r"got a string '1e-3' \(YAML reads it as text: write 1.0e-3\)"
+    ):
+        r.number("1e-3", "x")
+
+
+def test_read_bounded_reads_regular_files_up_to_their_kinds_cap(tmp_path, monkeypatch):
+    p = tmp_path / "f.yaml"
+    p.write_bytes(b"a: 1\n" * 10)
+    assert read_bounded(p, "fleet", SomeError) == b"a: 1\n" * 10
+    assert read_bounded(p, "fleet", SomeError, head=4) == b"a: 1"
+    monkeypatch.setitem(MAX_FILE_BYTES, "fleet", 49)
+    with pytest.raises(SomeError, match=r"f.yaml: 50 bytes, larger than a fleet file may be \(49"):
+        read_bounded(p, "fleet", SomeError)
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)  # nobody writes: opening it for reading would block
+    with pytest.raises(
+        SomeError, match=r"pipe: is a FIFO \(named pipe\), expected a regular fleet"
+    ):
+        read_bounded(fifo, "fleet", SomeError)
+    with pytest.raises(
+        SomeError, match=r"f.yaml/x: no such file \(.*f.yaml is a file, not a folder\)"
+    ):
+        read_bounded(p / "x", "fleet", SomeError)
