@@ -283,15 +283,24 @@ _TAG_EXPECTED = {
 }
 
 
-class StrictLoader(yaml.SafeLoader):
-    """`yaml.SafeLoader` that refuses nesting deeper than `MAX_NESTING` while composing and
-    duplicate keys (checked on the composed node graph, with their key paths)."""
+#: libyaml's parser (about seven times faster than PyYAML's own) when PyYAML was built with it;
+#: it refuses nesting beyond 1000 levels itself, without recursing in Python.
+_BASE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+#: libyaml's word for the nesting it refuses (reported as nesting deeper than MAX_NESTING).
+_LIBYAML_TOO_DEEP = "exceeded maximum nesting depth"
+
+
+class StrictLoader(_BASE_LOADER):
+    """A safe loader (libyaml's when there is one) that refuses nesting deeper than
+    `MAX_NESTING` and duplicate keys (both checked on the composed node graph, the keys with
+    their key paths), and reports a scalar its tag cannot construct at its line and column."""
 
     def __init__(self, stream):
         super().__init__(stream)
         self._depth = 0
 
     def compose_node(self, parent, index):
+        # PyYAML's own composer (no libyaml) recurses per level: stop it before the stack does
         self._depth += 1
         try:
             if self._depth > MAX_NESTING:
@@ -320,24 +329,27 @@ class StrictLoader(yaml.SafeLoader):
         node = self.get_single_node()
         if node is None:
             return None
-        self._check_duplicate_keys(node)
+        self._check_nodes(node)
         return self.construct_document(node)
 
-    def _check_duplicate_keys(self, root) -> None:
+    def _check_nodes(self, root) -> None:
+        """Nesting depth and duplicate keys, walking the node graph without recursion."""
         seen: set[int] = set()  # each node once: aliases share nodes (no exponential walk)
-        stack = [(root, "")]
+        stack = [(root, "", 1)]
         while stack:
-            node, path = stack.pop()
+            node, path, depth = stack.pop()
             if id(node) in seen:
                 continue
             seen.add(id(node))
+            if depth > MAX_NESTING:
+                raise _YamlProblem(node.start_mark, f"nested more than {MAX_NESTING} levels deep")
             if isinstance(node, yaml.SequenceNode):
-                stack.extend((v, key_path(path, i)) for i, v in enumerate(node.value))
+                stack.extend((v, key_path(path, i), depth + 1) for i, v in enumerate(node.value))
             elif isinstance(node, yaml.MappingNode):
                 first: dict = {}
                 for k, v in node.value:
                     if k.tag == "tag:yaml.org,2002:merge" or not isinstance(k, yaml.ScalarNode):
-                        stack.append((v, path))
+                        stack.extend([(k, path, depth + 1), (v, path, depth + 1)])
                         continue
                     key = self.construct_object(k)
                     try:
@@ -351,7 +363,7 @@ class StrictLoader(yaml.SafeLoader):
                         raise _YamlProblem(
                             None, f"{child}: key given {lines}; expected each key once"
                         )
-                    stack.append((v, child))
+                    stack.append((v, child, depth + 1))
         self.constructed_objects.clear()
 
 
@@ -478,15 +490,20 @@ def parse_yaml(text: str, source: str, error: type[DataFileError] = DataFileErro
         raise error(one_line(f"{source}: {where}{exc.problem}")) from None
     except yaml.reader.ReaderError as exc:
         char = f"U+{exc.character:04X}" if isinstance(exc.character, int) else "a byte"
+        position = exc.position
+        if _BASE_LOADER is not yaml.SafeLoader:  # libyaml counts bytes of the UTF-8 text
+            position = len(text.encode("utf-8")[:position].decode("utf-8", "ignore"))
         raise error(
             one_line(
-                f"{source}: {_line_column(text, exc.position)}: character {char} is not "
+                f"{source}: {_line_column(text, position)}: character {char} is not "
                 f"allowed in YAML text"
             )
         ) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         where = f"line {mark.line + 1} column {mark.column + 1}" if mark else "?"
+        if exc.problem == _LIBYAML_TOO_DEEP:
+            raise error(f"{source}: {where}: nested more than {MAX_NESTING} levels deep") from None
         raise error(one_line(f"{source}: {where}: not valid YAML ({exc.problem})")) from None
     except yaml.YAMLError as exc:
         raise error(one_line(f"{source}: not valid YAML ({exc})")) from None

@@ -92,7 +92,8 @@ def test_nesting_up_to_the_limit_is_read():
     assert data == []
 
 
-def test_a_recursion_error_from_a_deep_caller_stack_is_one_line():
+def test_a_deep_caller_stack_gives_the_value_or_one_line_never_a_recursion_error():
+    # libyaml's composer does not recurse in Python; PyYAML's own does, and is caught
     limit = sys.getrecursionlimit()
 
     def deep(n):
@@ -100,8 +101,13 @@ def test_a_recursion_error_from_a_deep_caller_stack_is_one_line():
 
     sys.setrecursionlimit(400)
     try:
-        with pytest.raises(SomeError, match=r"f.yaml: nested too deep for the YAML parser"):
-            deep(250)
+        data = deep(250)
+    except SomeError as e:
+        assert str(e) == "f.yaml: nested too deep for the YAML parser"
+    else:
+        for _ in range(59):
+            data = data[0]
+        assert data == []
     finally:
         sys.setrecursionlimit(limit)
 
