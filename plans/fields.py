@@ -1,6 +1,7 @@
 """Reading validated fields out of YAML data files, with errors that name file and key path.
 
-Every data file the program reads (scene, plan, fleet, rig, camera, markers) is parsed by
+Every data file the program reads (scene, plan, fleet, rig, camera, markers; the frames index
+and images through `read_bounded` too) is parsed by
 `parse_yaml` and validated through a `FieldReader`, so a wrong value always produces one line of
 the form ``FILE: key.path[2]: expected ...``.
 
@@ -9,8 +10,9 @@ differently from how it reads to a person moves robots:
 
 * a key given twice in one mapping is refused (PyYAML keeps the last one); `<<` merges are
   fine, their keys may be overridden;
-* nesting deeper than `MAX_NESTING` levels is refused before PyYAML's recursive composer runs
-  out of stack (a RecursionError is still caught, should the caller's stack be deep already);
+* nesting deeper than `MAX_NESTING` levels is refused (libyaml's parser, used when PyYAML has
+  it, composes without recursing in Python; PyYAML's own composer is stopped at the limit, and
+  a RecursionError is still caught, should the caller's stack be deep already);
 * characters YAML does not allow (a NUL byte, other control characters) are reported with
   their line and column, on one line;
 * a scalar its tag cannot construct (`2025-02-30`, `!!float abc`, `!!timestamp x`, an integer

@@ -482,7 +482,7 @@ def test_a_30000_square_png_frame_is_refused_from_its_header(tmp_path, capsys):
     assert "image is 30000x30000 px, expected 1280x1024 px (the image_size of" in message
 
 
-def test_a_calibration_image_beyond_the_pixel_cap_is_refused_from_its_header(tmp_path, capsys):
+def test_a_floor_image_of_another_size_than_its_camera_is_refused_from_its_header(tmp_path, capsys):
     from runtime.cli import main
 
     image = tmp_path / "floor.png"
@@ -500,7 +500,10 @@ def test_a_calibration_image_beyond_the_pixel_cap_is_refused_from_its_header(tmp
     ]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith(f"micad: error: {image}: image is 30000x30000 px, expected 1 to 40")
+    assert err == (
+        f"micad: error: {image}: image is 30000x30000 px, expected 1280x1024 px (the size in "
+        f"{OPEN_CAMERA})"
+    )
     assert "\n" not in err
 
 
@@ -514,3 +517,19 @@ def test_micad_localize_refuses_frames_of_another_size_than_the_camera_file(tmp_
     message = refused("frames index", file, tmp_path, capsys, named="cam-1/000000.png")
     assert "image is 640x512 px, expected 1280x1024 px (the image_size of" in message
     assert "open/cam-1.yaml" in message
+
+
+def test_a_board_view_beyond_the_pixel_cap_is_refused_from_its_header(tmp_path, capsys):
+    from runtime.cli import main
+
+    image = tmp_path / "view.png"
+    image.write_bytes(png_header(30_000, 30_000) + b"\0" * 64)
+    out = tmp_path / "cam.yaml"
+    argv = ["calibrate", "intrinsics", str(image), "--board", "chessboard:9x6:0.06"]
+    assert main([*argv, "--camera", "cam-1", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        f"micad: error: {image}: image is 30000x30000 px, expected 1 to 40 million pixels "
+        "(calibration.image_header.MAX_IMAGE_PIXELS)"
+    )
+    assert not out.exists()

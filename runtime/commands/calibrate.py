@@ -119,7 +119,7 @@ def run_intrinsics(args: argparse.Namespace) -> int:
 
 
 def run_floor(args: argparse.Namespace) -> int:
-    from calibration.camera_file import CalibrationError, load_camera, save_camera
+    from calibration.camera_file import load_camera, save_camera
     from calibration.floor import calibrate_floor, parse_mount
     from calibration.images import load_gray
     from calibration.markers import load_markers
@@ -127,12 +127,10 @@ def run_floor(args: argparse.Namespace) -> int:
     cal = load_camera(args.camera_file)
     markers = load_markers(args.markers)
     mount = parse_mount(args.mount) if args.mount else None
-    image = load_gray(args.image)
-    if (image.shape[1], image.shape[0]) != tuple(cal.image_size):
-        raise CalibrationError(
-            f"{args.image}: image is {image.shape[1]}x{image.shape[0]} px, expected "
-            f"{cal.image_size[0]}x{cal.image_size[1]} (the size in {args.camera_file})"
-        )
+    # sized from its header, before it is decoded
+    image = load_gray(
+        args.image, expected_size=cal.image_size, whose=f"the size in {args.camera_file}"
+    )
     res = calibrate_floor(cal, image, markers, mount=mount, source=args.image, progress=_progress)
     out = args.output or args.camera_file
     save_camera(res.calibration, out)
