@@ -171,9 +171,10 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
         cal_rel = r.string(m["calibration"], key_path(p, "calibration"))
         cal_path = (base_dir / cal_rel) if not Path(cal_rel).is_absolute() else Path(cal_rel)
         if not cal_path.is_file():
+            found = "is not a regular file" if cal_path.exists() else "not found"
             r.fail(
                 key_path(p, "calibration"),
-                f"calibration file {cal_rel} not found (looked at {cal_path}); expected a "
+                f"calibration file {cal_rel} {found} (looked at {cal_path}); expected a "
                 f"micad-camera/1 file (run `micad calibrate intrinsics` and `floor`)",
             )
         cal = load_camera(cal_path, require_pose=require_pose)

@@ -5,6 +5,15 @@ The corpus is made by mutating a valid file of each kind systematically: broken 
 bad UTF-8, YAML syntax, deep nesting, duplicate keys), wrong top-level shapes, the wrong kind of
 file, an unknown key, and every key of the file (down to three levels) removed where required or
 given a value of an impossible type. At least 40 bad files per format.
+
+Then every input is bounded, through the real command line (scene, plan, fleet, rig, camera,
+markers, frames index): a device, FIFO or socket is refused without being read (a FIFO never
+blocks), a file larger than its kind may be is refused from its size (a 9.6 MB plan too), YAML
+scalars no constructor can make (impossible dates, bad tags, 5000-digit integers) and frames
+index lines that break the JSON reader (200000 nested brackets, huge numbers) are one line
+naming the line, numbers outside their physical range are refused with their unit, and images
+are sized from their header (a 30000 x 30000 PNG, a frame of another size than its camera's
+`image_size`) before they are decoded. `micad run` leaves no run folder for any of them.
 """
 
 from __future__ import annotations
@@ -331,8 +340,9 @@ def test_a_device_fifo_or_socket_is_refused_without_reading_it(kind, what, tmp_p
     make, expected = NOT_REGULAR[what]
     file = make(file_of(kind, tmp_path))
     message = refused(kind, file, tmp_path, capsys)
-    if kind != "camera":  # a rig names a camera file that is not a file as not found
-        assert expected in message, message
+    if kind == "camera":  # the rig that names it says so
+        expected = "is not a regular file"
+    assert expected in message, message
 
 
 @pytest.mark.parametrize("kind", FORMATS)
