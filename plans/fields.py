@@ -418,10 +418,13 @@ def _refuse_not_regular(mode: int, path: Path, kind: str, error: type[DataFileEr
 def _refuse_size(size: int, path: Path, kind: str, error: type[DataFileError]) -> None:
     cap = MAX_FILE_BYTES[kind]
     if size > cap:
+        got, most = _size_text(size), _size_text(cap)
+        if got == most:  # just over the cap: in bytes
+            got, most = f"{size} bytes", f"{cap} bytes"
         raise error(
             one_line(
-                f"{path}: {_size_text(size)}, larger than a {kind} file may be "
-                f"({_size_text(cap)}, plans.fields.MAX_FILE_BYTES); expected a {kind} file"
+                f"{path}: {got}, larger than a {kind} file may be "
+                f"({most}, plans.fields.MAX_FILE_BYTES); expected a {kind} file"
             )
         )
 
