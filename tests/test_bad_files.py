@@ -307,9 +307,7 @@ def refused(kind: str, file: Path, tmp: Path, capsys, named: str | None = None) 
     assert "Traceback" not in err
     assert (named or str(file)) in lines[0], f"{kind}: does not name the file: {lines[0]}"
     runs = tmp / "runs"
-    assert not runs.exists() or not any(
-        p.is_dir() and not p.name.startswith(".") for p in runs.iterdir()
-    )
+    assert not runs.exists() or not any(runs.iterdir()), f"{kind}: {list(runs.iterdir())}"
     return lines[0]
 
 
