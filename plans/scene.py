@@ -10,7 +10,8 @@ cameras looking past it). Without it obstacles are `DEFAULT_OBSTACLE_HEIGHT_M` (
 desk) and the object `DEFAULT_OBJECT_HEIGHT_M` tall.
 
 Values that look like the wrong unit are refused with a hint: an angle beyond +-2 pi
-("degrees?") and a robot radius above `MAX_ROBOT_RADIUS_M` ("millimetres?").
+("degrees?") and a robot radius above `MAX_ROBOT_RADIUS_M` ("millimetres?"); every other number
+is range-checked against `SCENE_BOUNDS` (the unit in the message).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 from shapely.geometry import LinearRing
 from shapely.geometry import Polygon as ShapelyPolygon
 
-from plans.fields import DataFileError, FieldReader, key_path, load_yaml
+from plans.fields import Bounds, DataFileError, FieldReader, key_path, load_yaml
 
 SCENE_FORMAT = "micad-scene/1"
 #: Vertices closer than this (metres) count as repeated.
@@ -39,6 +40,13 @@ DEFAULT_OBJECT_HEIGHT_M = 0.3
 MAX_ROBOT_RADIUS_M = 1.0
 #: Largest angle (rad) a pose may give: beyond one turn it is almost surely in degrees.
 MAX_ANGLE_RAD = 2.0 * math.pi
+#: The physical range of the numbers of a scene (a lab floor; poses lie inside the workspace).
+SCENE_BOUNDS: dict[str, Bounds] = {
+    "robot_radius": Bounds(0.05, MAX_ROBOT_RADIUS_M, "m", "a Scout's is about 0.2"),
+    "coordinate": Bounds(-100.0, 100.0, "m", "within 100 m of the origin"),
+    "height_m": Bounds(0.001, 10.0, "m"),
+    "clearance": Bounds(0.0, 10.0, "m"),
+}
 
 
 class SceneError(DataFileError):
@@ -160,6 +168,7 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
             f"expected a radius in metres of at most {MAX_ROBOT_RADIUS_M:g} (a Scout's is about "
             f"0.2), got {radius:g}; millimetres?",
         )
+    r.number(radius, key_path(prefix, "robot_radius"), bounds=SCENE_BOUNDS["robot_radius"])
 
     obj_path = key_path(prefix, "object")
     obj = read_polygon(r, d["object"], obj_path)
@@ -170,7 +179,7 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
         )
 
     ws_path = key_path(prefix, "workspace")
-    ws = r.vector(d["workspace"], ws_path, 4)
+    ws = r.vector(d["workspace"], ws_path, 4, SCENE_BOUNDS["coordinate"])
     if not (ws[0] < ws[2] and ws[1] < ws[3]):
         r.fail(
             ws_path,
@@ -206,7 +215,12 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
 
     clearance = None
     if d.get("clearance") is not None:
-        clearance = r.number(d["clearance"], key_path(prefix, "clearance"), non_negative=True)
+        clearance = r.number(
+            d["clearance"],
+            key_path(prefix, "clearance"),
+            non_negative=True,
+            bounds=SCENE_BOUNDS["clearance"],
+        )
 
     return Scene(
         name=name,
@@ -251,7 +265,9 @@ def read_polygon(r: FieldReader, value: Any, path: str) -> Polygon:
     name = r.string(d["name"], key_path(path, "name"))
     vpath = key_path(path, "vertices")
     items = r.sequence(d["vertices"], vpath, min_length=3)
-    pts = [r.vector(v, key_path(vpath, i), 2) for i, v in enumerate(items)]
+    pts = [
+        r.vector(v, key_path(vpath, i), 2, SCENE_BOUNDS["coordinate"]) for i, v in enumerate(items)
+    ]
     a = np.asarray(pts, dtype=float)
     n = len(a)
     for i in range(n):
@@ -273,7 +289,12 @@ def read_polygon(r: FieldReader, value: Any, path: str) -> Polygon:
         a = a[::-1]
     height = None
     if d.get("height_m") is not None:
-        height = r.number(d["height_m"], key_path(path, "height_m"), positive=True)
+        height = r.number(
+            d["height_m"],
+            key_path(path, "height_m"),
+            positive=True,
+            bounds=SCENE_BOUNDS["height_m"],
+        )
     return Polygon(name=name, vertices=tuple((float(x), float(y)) for x, y in a), height_m=height)
 
 

@@ -423,6 +423,11 @@ def test_a_frames_index_line_is_bounded_before_it_is_parsed(what, tmp_path, caps
 
 #: Numbers out of their physical range, per format: (edit of the valid text, key path, unit).
 OUT_OF_RANGE = {
+    "scene": [
+        (("robot_radius: 0.2", "robot_radius: 1.0e-300"), "robot_radius", " m"),
+        (("[0.0, 0.0, 6.0, 4.0]", "[0.0, 0.0, 1.0e+300, 4.0]"), "workspace[2]", " m"),
+        (("[[-0.5, -0.288675]", "[[-1.0e+300, -0.288675]"), "object.vertices[0][0]", " m"),
+    ],
     "camera": [
         (("698.4, 0.0, 641.5]", "1.0e+308, 0.0, 641.5]"), "camera_matrix[0][0]", "px"),
         (("[0.0, 698.4, 508.5]", "[0.0, 1.0e+308, 508.5]"), "camera_matrix[1][1]", "px"),
