@@ -10,7 +10,7 @@ PIP := $(BIN)/python -m pip --quiet
 UV_VERSION := 0.13.15
 COMPILE := $(BIN)/uv pip compile pyproject.toml --generate-hashes --python-version 3.11 --quiet
 
-.PHONY: demo test lint bench lock clean
+.PHONY: demo test test-fast lint bench lock clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,10 @@ test: $(TEST_STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
+
+# The unit tests alone (no simulator, CLI, subprocess or real-time wait): tests/conftest.py
+test-fast: $(TEST_STAMP)
+	MICAD_TEST_TIER=fast $(BIN)/python -m pytest -q -m "not full"
 
 lint: $(TEST_STAMP)
 	$(BIN)/ruff check .

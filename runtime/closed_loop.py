@@ -103,7 +103,8 @@ class ClosedLoop:
 
 def load_rig_for(fleet: Fleet, rig_path: str | Path) -> Rig:
     """The rig at `rig_path`, refused (RigError, one line) when it has no LED pattern for a
-    robot of `fleet`: checked before anything starts."""
+    robot of `fleet`, and (real robots: their cameras are the rig's sources) when a camera
+    cannot be opened (CameraError, `check_camera_sources`): checked before anything starts."""
     from calibration.rig import RigError, load_rig
 
     rig = load_rig(rig_path)  # RigError: one line naming the file and key
@@ -112,7 +113,53 @@ def load_rig_for(fleet: Fleet, rig_path: str | Path) -> Rig:
         raise RigError(
             f"{rig.source}: robots: no LED pattern for {', '.join(missing)} of the fleet"
         )
+    if not fleet.is_sim:
+        check_camera_sources(rig)
     return rig
+
+
+def check_camera_sources(rig: Rig) -> None:
+    """Open every camera of `rig` and close it again: CameraError (one line) for the first
+    that cannot be opened, so that a run refuses it before it makes its run folder (the run
+    opens them again in `build_closed_loop`)."""
+    for source in open_rig_cameras(rig):
+        source.close()
+
+
+def open_rig_cameras(
+    rig: Rig, *, clock: Callable[[], float] = time.monotonic
+) -> list[CameraSource]:
+    """The camera sources of `rig` (not `sim`: those open on a running simulator), opened:
+    a camera that cannot be opened is a CameraError (one line, exit 2) with nothing left open.
+    A frames folder used as a source is checked to hold images of its camera's image_size."""
+    from drivers.camera.folder_source import FolderSource
+    from drivers.camera.frames_folder import FramesError, check_frame_sizes
+    from drivers.camera.source import CameraError, open_camera
+
+    sources: list[CameraSource] = []
+    try:
+        for cam in rig.cameras:
+            source = open_camera(
+                cam.source,
+                cam.id,
+                clock=clock,
+                settings=cam.settings,
+                base_dir=Path(rig.source).parent,
+            )
+            sources.append(source)
+            if isinstance(source, FolderSource):
+                whose = f"the image_size of {cam.calibration_path}"
+                try:
+                    check_frame_sizes(
+                        source.folder, source.entries, {cam.id: (cam.calibration.image_size, whose)}
+                    )
+                except FramesError as exc:
+                    raise CameraError(f"camera {cam.id}: {exc}") from None
+    except BaseException:
+        for s in sources:
+            s.close()
+        raise
+    return sources
 
 
 def _calibrated(rig: Rig, seed: int, rig_dir: Path) -> Rig:
@@ -160,24 +207,7 @@ def build_closed_loop(
         if rig_dir is not None and is_shipped(rig):
             rig = _calibrated(rig, seed, Path(rig_dir))
     else:
-        from drivers.camera.source import open_camera
-
-        sources = []
-        try:
-            for cam in rig.cameras:
-                sources.append(
-                    open_camera(
-                        cam.source,
-                        cam.id,
-                        clock=clock,
-                        settings=cam.settings,
-                        base_dir=Path(rig.source).parent,
-                    )
-                )
-        except BaseException:
-            for s in sources:
-                s.close()
-            raise
+        sources = open_rig_cameras(rig, clock=clock)
     views = (
         CameraViewLog(recorder, frames_dir)
         if recorder is not None and frames_dir is not None
