@@ -11,6 +11,10 @@ To add a section (the cameras of the localizer stage), add its key to `_OPTIONAL
 `rig` (optional): the path of the lab's camera rig file (`micad-rig/1`), relative to the fleet
 file; only checked to be a path here (`Fleet.rig_path`), loaded by whoever needs the cameras.
 
+`token_file` (optional, per robot or in `defaults`; socket:// robots only): the path of the file
+holding the secret a `micad scout-bridge --token-file` asks its controller to prove, relative to
+the fleet file; only the path is kept (and recorded), the secret never leaves its file.
+
 Two robots may not share an address: URLs are compared after canonicalising them, without any
 network access. socket:// hosts: IPv4 literals in every spelling the C library accepts (`127.1`,
 `0177.0.0.1`, `2130706433`), IPv6 literals (compressed, IPv4-mapped), and `localhost`; every
@@ -122,6 +126,9 @@ class RobotConfig:
     limits: Limits
     odometry: OdometryErrorModel
     baud: int = scout.BAUD
+    #: The file holding the secret a token bridge asks us to prove (`token_file:`); only its
+    #: path is kept, the secret is read when a link opens (drivers/scout/handshake.py).
+    token_file: Path | None = None
 
     @property
     def is_sim(self) -> bool:
@@ -208,7 +215,7 @@ def default_fleet() -> Fleet:
 _DEFAULTS: dict[str, Any] = parse_yaml(DEFAULT_FLEET_YAML, "<default fleet>", FleetError)
 _REQUIRED_KEYS = ("format", "robots")
 _OPTIONAL_KEYS = ("defaults", "odometry", "gating", "timeouts", "rig")
-_ROBOT_SETTINGS = ("wheel_order", "track_width_m", "limits", "baud", "odometry")
+_ROBOT_SETTINGS = ("wheel_order", "track_width_m", "limits", "baud", "odometry", "token_file")
 
 
 def fleet_from_dict(data: Any, source: str) -> Fleet:
@@ -240,13 +247,18 @@ def fleet_from_dict(data: Any, source: str) -> Fleet:
 
 
 def _read_rig_path(r: FieldReader, value: Any, path: str, source: str) -> Path:
+    return _read_path(r, value, path, source, f"a {RIG_FORMAT} file")
+
+
+def _read_path(r: FieldReader, value: Any, path: str, source: str, what: str) -> Path:
+    """A file's path, relative to the fleet file's folder (not opened here)."""
     text = r.string(value, path)
     if any(ord(c) < 32 or ord(c) == 127 for c in text) or text != text.strip():
-        r.fail(path, f"expected the path of a {RIG_FORMAT} file, got {text!r}")
-    rig = Path(text).expanduser()
-    if not rig.is_absolute() and not source.startswith("<"):
-        rig = Path(source).parent / rig
-    return rig
+        r.fail(path, f"expected the path of {what}, got {text!r}")
+    file = Path(text).expanduser()
+    if not file.is_absolute() and not source.startswith("<"):
+        file = Path(source).parent / file
+    return file
 
 
 def _section(r: FieldReader, value: Any, path: str, defaults: dict[str, Any]) -> dict[str, Any]:
@@ -267,6 +279,7 @@ def _read_robot(
     r: FieldReader, value: Any, path: str, defaults: dict[str, Any], odometry: OdometryErrorModel
 ) -> RobotConfig:
     d = r.mapping(value, path, required=("id", "url"), optional=_ROBOT_SETTINGS)
+    source = r.source
 
     # A setting the robot leaves out comes from `defaults`; its key path then names where it came from.
     def setting(key: str) -> tuple[Any, str]:
@@ -309,6 +322,12 @@ def _read_robot(
     model = odometry
     if "odometry" in d:
         model = _read_odometry(r, d["odometry"], key_path(path, "odometry"), odometry.__dict__)
+    token_value, token_path = setting("token_file")
+    token_file = None
+    if token_value is not None:
+        if not url.startswith("socket://"):
+            r.fail(token_path, f"applies to socket:// robots (a scout-bridge), not to {url!r}")
+        token_file = _read_path(r, token_value, token_path, source, "a token file")
     return RobotConfig(
         id=rid,
         url=url,
@@ -317,6 +336,7 @@ def _read_robot(
         limits=limits,
         odometry=model,
         baud=baud,
+        token_file=token_file,
     )
 
 
@@ -490,4 +510,6 @@ def _robot_dict(robot: RobotConfig) -> dict[str, Any]:
     }
     if robot.is_serial:
         out["baud"] = robot.baud
+    if robot.token_file is not None:  # the path only: the secret stays in its file
+        out["token_file"] = str(robot.token_file.resolve())
     return out

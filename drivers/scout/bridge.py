@@ -1,19 +1,23 @@
 """Serial-to-TCP bridge for a Scout's onboard computer (`micad scout-bridge`).
 
-Relays whole Ndirect frames between one TCP controller and the serial base: bytes that do not
+Relays whole Ndirect frames between TCP controllers and the serial base: bytes that do not
 form a frame are dropped (and logged) in either direction, so a confused controller cannot
 feed garbage to the motors. Loopback by default; any other address must be asked for.
 
-* One controller at a time: a second connection is closed (logged) unless the first goes away
-  within half a second (a reconnecting controller; see `exclusive.py`).
-* Controller lost (EOF, reset): the bridge sends st() to the base at once.
-* Stop from anywhere: `st` frames that head a second connection's stream (while the first
-  controller holds the robot) go to the base at once, and st's reply goes back to that
-  connection (`micad fleet stop`; `exclusive.py`).
-* Replies are matched to commands first-in first-out; replies still owed to a controller that
-  has gone (and the reply to the bridge's own st) are swallowed instead of reaching the next
-  controller. An expectation lapses after the command's reply deadline (ws: its timeout + 1 s,
-  zr: 120 s, others 2 s), so a reply the base never sends does not shift the matching.
+* Who may drive (`drivers/scout/access.py`): any connection may read the robot and stop it;
+  moving it is the holder's alone (other connections' motion commands get NAK, logged); a
+  holder whose link drops keeps the robot reserved for `reserve_s` (its reconnect proves its
+  claim token); with `secret` (`--token-file`) only a controller that proves the secret by
+  challenge-response may move it.
+* Holder gone (EOF, reset, or it let go): the bridge sends st() to the base at once.
+* Holder silent: the bridge keeps the holder's conf_tm watchdog itself (armed when the holder's
+  request is answered, disarmed when its next one arrives) and sends st() when it fires, since
+  the base's own watchdog is fed by every reader's gs too.
+* Replies are matched to commands first-in first-out and go back to the connection that sent
+  the command; replies owed to a connection that has gone (and the reply to the bridge's own
+  st) are swallowed. An expectation lapses after the command's reply deadline (ws: its
+  timeout + 1 s, zr: 120 s, others 2 s), so a reply the base never sends does not shift the
+  matching.
 * Losing the serial line ends `serve()` with `LinkLost` (let the service manager restart it).
 """
 
@@ -28,10 +32,10 @@ from dataclasses import dataclass
 import serial
 
 from drivers.scout import defaults
+from drivers.scout.access import DEFAULT_RESERVE_S, RobotAccess
 from drivers.scout.client import close_port
 from drivers.scout.errors import LinkLost, ProtocolError
-from drivers.scout.exclusive import OneController
-from drivers.scout.protocol import ST, WS, ZR, Frame, FrameParser, frame_bytes
+from drivers.scout.protocol import CONF_TM, ST, WS, ZR, Frame, FrameParser, frame_bytes
 
 log = logging.getLogger("micad.bridge")
 
@@ -42,9 +46,8 @@ ZERO_DEADLINE_S = 120.0
 @dataclass
 class _Owed:
     deadline: float
-    orphaned: bool = False
-    #: The reply goes here instead of to the controller (an st from a stop-only connection).
-    route: asyncio.Transport | None = None
+    #: Where the reply goes (None: the bridge's own st, swallowed).
+    reply: asyncio.Future | None = None
 
 
 def _deadline_s(frame: Frame) -> float:
@@ -55,38 +58,13 @@ def _deadline_s(frame: Frame) -> float:
     return REPLY_DEADLINE_S
 
 
-class _Controller(asyncio.Protocol):
-    def __init__(self, bridge: ScoutBridge):
-        self.bridge = bridge
-        self.transport: asyncio.Transport | None = None
-        self.parser = FrameParser()
-
-    def connection_made(self, transport) -> None:
-        self.transport = transport
-        self.bridge._controller_made(self)
-
-    def data_received(self, data: bytes) -> None:
-        self.parser.feed(data)
-        while True:
-            try:
-                frame = self.parser.next_frame()
-            except ProtocolError as exc:
-                log.warning("controller sent garbage, dropped: %s", exc)
-                continue
-            if frame is None:
-                return
-            self.bridge._to_base(frame)
-
-    def connection_lost(self, exc) -> None:
-        self.bridge._controller_lost(self)
-
-
 class ScoutBridge:
     """Relay between `serial_url` (a device or any pyserial URL) and a TCP listener.
 
     `await start()` opens both ends; `port` is the bound TCP port (listen port 0 picks one);
-    `idle` is an event set while no controller is connected; `await serve()` runs until the
-    serial line is lost (raises `LinkLost`) or `close()` is called.
+    `idle` is an event set while nobody holds the robot; `await serve()` runs until the serial
+    line is lost (raises `LinkLost`) or `close()` is called. `reserve_s` and `secret`: the
+    access rules (drivers/scout/access.py).
     """
 
     def __init__(
@@ -96,29 +74,37 @@ class ScoutBridge:
         baud: int = defaults.BAUD,
         host: str = "127.0.0.1",
         port: int = defaults.TCP_PORT,
+        reserve_s: float = DEFAULT_RESERVE_S,
+        secret: bytes | None = None,
     ):
         self.serial_url, self.baud, self.host, self.port = serial_url, baud, host, port
         self._serial: serial.SerialBase | None = None
         self._server: asyncio.AbstractServer | None = None
-        self._controller: _Controller | None = None
         self._parser = FrameParser()
         self._owed: collections.deque[_Owed] = collections.deque()
         self._done: asyncio.Future | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._admission = OneController(
-            lambda: _Controller(self), "scout-bridge", on_stop=self._stop_for
+        self.access = RobotAccess(
+            "scout-bridge",
+            self._exchange,
+            reserve_s=reserve_s,
+            secret=secret,
+            on_holder_gone=self._holder_gone,
         )
+        self._watchdog_s = 0
+        self._watchdog: asyncio.TimerHandle | None = None
         self.relayed_to_base = 0
         self.relayed_to_controller = 0
 
     @property
     def idle(self) -> asyncio.Event:
-        """Set while no controller is connected."""
-        return self._admission.idle
+        """Set while nobody holds the robot."""
+        return self.access.idle
 
     @property
     def refused(self) -> int:
-        return self._admission.refused
+        """Holder-only commands NAKed and claims refused."""
+        return self.access.refused
 
     async def start(self) -> None:
         loop = self._loop = asyncio.get_running_loop()
@@ -136,7 +122,7 @@ class ScoutBridge:
             ) from None
         loop.add_reader(self._serial.fileno(), self._on_serial)
         try:
-            self._server = await loop.create_server(self._admission.factory, self.host, self.port)
+            self._server = await loop.create_server(self.access.factory, self.host, self.port)
         except OSError as exc:
             self._close_serial()
             raise LinkLost(
@@ -153,8 +139,7 @@ class ScoutBridge:
     async def close(self) -> None:
         if self._server is not None:
             self._server.close()
-        if self._controller is not None and self._controller.transport is not None:
-            self._controller.transport.close()
+        self._close_connections()
         if self._serial is not None:
             self._send_stop()
         self._close_serial()
@@ -164,34 +149,65 @@ class ScoutBridge:
         if self._done is not None and not self._done.done():
             self._done.set_result(None)
 
-    # ------------------------------------------------------------------- controller
+    def _close_connections(self) -> None:
+        for conn in list(self.access.connections):
+            if conn.transport is not None:
+                conn.transport.close()
 
-    def _controller_made(self, c: _Controller) -> None:
-        self._controller = c
-        log.info("controller connected from %s", c.transport.get_extra_info("peername"))
+    # ------------------------------------------------------------------- controllers
 
-    def _controller_lost(self, c: _Controller) -> None:
-        if self._controller is not c:
-            return
-        self._controller = None
-        for owed in self._owed:
-            owed.orphaned = True
-        log.warning("controller gone: sending st() to the base")
+    async def _exchange(self, frame: Frame, conn) -> bytes | None:
+        """One frame to the base; its reply (None: none within the command's deadline)."""
+        holder = conn is self.access.holder
+        if holder:
+            self._disarm_watchdog()
+            if frame.type == CONF_TM and len(frame.payload) == 1:
+                self._watchdog_s = frame.payload[0]
+        reply = asyncio.get_running_loop().create_future()
+        deadline_s = _deadline_s(frame)
+        try:
+            if not self._write(frame_bytes(frame.type, frame.payload)):
+                return None
+            self._owed.append(_Owed(time.monotonic() + deadline_s, reply))
+            self.relayed_to_base += 1
+            try:
+                async with asyncio.timeout(deadline_s):
+                    data = await reply
+            except TimeoutError:
+                log.info("no reply from the base to a packet of type %d", frame.type)
+                return None
+            self.relayed_to_controller += 1
+            return data
+        finally:
+            reply.cancel()  # a reply arriving after this is swallowed
+            if holder and conn is self.access.holder:
+                self._arm_watchdog()
+
+    def _holder_gone(self) -> None:
+        self._disarm_watchdog()
+        self._watchdog_s = 0
+        log.warning("holder gone: sending st() to the base")
+        self._send_stop()
+
+    def _arm_watchdog(self) -> None:
+        if self._watchdog_s and self._loop is not None:
+            self._watchdog = self._loop.call_later(self._watchdog_s, self._watchdog_fire)
+
+    def _disarm_watchdog(self) -> None:
+        if self._watchdog is not None:
+            self._watchdog.cancel()
+            self._watchdog = None
+
+    def _watchdog_fire(self) -> None:
+        self._watchdog = None
+        log.warning(
+            "holder silent for %d s (its conf_tm): sending st() to the base", self._watchdog_s
+        )
         self._send_stop()
 
     def _send_stop(self) -> None:
         if self._write(frame_bytes(ST)):
-            self._owed.append(_Owed(time.monotonic() + REPLY_DEADLINE_S, orphaned=True))
-
-    def _stop_for(self, transport: asyncio.Transport) -> None:
-        """st from a stop-only connection: to the base now, its reply back to that connection."""
-        if self._write(frame_bytes(ST)):
-            self._owed.append(_Owed(time.monotonic() + REPLY_DEADLINE_S, route=transport))
-
-    def _to_base(self, frame: Frame) -> None:
-        if self._write(frame_bytes(frame.type, frame.payload)):
-            self._owed.append(_Owed(time.monotonic() + _deadline_s(frame)))
-            self.relayed_to_base += 1
+            self._owed.append(_Owed(time.monotonic() + REPLY_DEADLINE_S))
 
     def _write(self, data: bytes) -> bool:
         if self._serial is None:
@@ -229,25 +245,19 @@ class ScoutBridge:
         while self._owed and self._owed[0].deadline < now:
             self._owed.popleft()
         owed = self._owed.popleft() if self._owed else None
-        if owed is not None and owed.route is not None:
-            if not owed.route.is_closing():
-                owed.route.write(frame_bytes(frame.type, frame.payload))
-            return
-        if owed is not None and owed.orphaned:
+        if owed is None:
+            log.info("dropped a packet of type %d from the base: no command owed it", frame.type)
+        elif owed.reply is None:
+            log.info("swallowed the reply (type %d) to the bridge's own st", frame.type)
+        elif owed.reply.done():
             log.info("swallowed a reply (type %d) owed to a controller that has gone", frame.type)
-            return
-        c = self._controller
-        if c is None or c.transport is None:
-            log.info("dropped a packet of type %d from the base: no controller", frame.type)
-            return
-        c.transport.write(frame_bytes(frame.type, frame.payload))
-        self.relayed_to_controller += 1
+        else:
+            owed.reply.set_result(frame_bytes(frame.type, frame.payload))
 
     def _serial_lost(self, exc: BaseException) -> None:
         log.error("serial line %s lost: %s", self.serial_url, exc)
         self._close_serial()
-        if self._controller is not None and self._controller.transport is not None:
-            self._controller.transport.close()
+        self._close_connections()
         if self._server is not None:
             self._server.close()
         if self._done is not None and not self._done.done():

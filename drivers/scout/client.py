@@ -32,6 +32,14 @@ Rules the client keeps (see docs/protocol.md):
 * Wheel order: a Scout takes (right, left) in pr/vm/sp/ac/mv per Nomadic's header; carmen's
   driver sends left first. `wheel_order` picks one; positive angles turn counter-clockwise.
 * Leaving `async with` because of an exception sends st() (best effort) before closing.
+* Access (docs/protocol.md, "Who may drive a robot"): over TCP, with `claim` the client takes
+  the robot in the optional access handshake (drivers/scout/handshake.py) when it connects and
+  keeps the claim token it is granted; `reconnect()` presents it (an HMAC over the listener's
+  fresh nonce), so a robot reserved for us after a link loss is ours again at once. With
+  `token_file` it proves the listener's secret the same way. `look` only asks (`access`: free,
+  held or reserved). A refused claim raises `RobotHeld` (`SecretRefused` for the secret);
+  `close()` lets a claimed robot go (RELEASE), so no reservation is kept. A listener that does
+  not answer the handshake within `reply_timeout_s` is a plain robot: `access` stays None.
 
 `on_traffic(direction, name, value)` is called for every command sent ("tx", command name,
 the `Command`) and every reply decoded ("rx", the name of the command answered, a
@@ -41,7 +49,8 @@ or "garbage" reports stray packets and `ProtocolError`s. It runs on the event lo
 Errors (from `drivers/scout/errors.py`, importable from here; all are `ScoutError`s):
 `ProtocolError` (bad bytes; `.offset`), `CommandRangeError` (an argument the wire cannot
 carry), `SettingsError` (bad URL or setting): bad input; `LinkLost`, `ReplyTimeout`,
-`CommandRejected` (NAK), `MotionTimeout` (`.state`: the last state seen): the robot.
+`CommandRejected` (NAK), `MotionTimeout` (`.state`: the last state seen), `RobotHeld`: the
+robot; `SecretRefused` (a `SettingsError`): a wrong token file.
 """
 
 from __future__ import annotations
@@ -49,6 +58,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import os
 import re
 import socket
 from collections.abc import Callable
@@ -57,6 +67,7 @@ from dataclasses import dataclass, field
 import serial
 
 from drivers.scout import defaults
+from drivers.scout import handshake as hs
 from drivers.scout.errors import (
     CommandRangeError,
     CommandRejected,
@@ -64,7 +75,9 @@ from drivers.scout.errors import (
     MotionTimeout,
     ProtocolError,
     ReplyTimeout,
+    RobotHeld,
     ScoutError,
+    SecretRefused,
     SettingsError,
 )
 from drivers.scout.protocol import (
@@ -78,6 +91,7 @@ from drivers.scout.protocol import (
     command,
     decode_reply,
     expected_reply_type,
+    frame_bytes,
     m_to_tenth_inch,
     rad_to_tenth_degree,
 )
@@ -94,6 +108,8 @@ __all__ = [
     "MotionTimeout",
     "CommandRangeError",
     "SettingsError",
+    "RobotHeld",
+    "SecretRefused",
     "normalise_url",
 ]
 
@@ -153,7 +169,8 @@ class ScoutClient:
     request), `connect_timeout_s`, `zero_timeout_s` (zr; Nomadic's code allows 120 s),
     `on_traffic` (observer of every command and reply), `on_lost` (called with the `LinkLost`
     when the link breaks, on the event loop, whether a request was waiting or not; not for
-    `close()` or `reconnect()`), `name` (for messages).
+    `close()` or `reconnect()`), `name` (for messages), `claim` / `token_file` / `look` (the
+    access handshake over TCP; see the module docstring).
     """
 
     def __init__(
@@ -169,6 +186,9 @@ class ScoutClient:
         on_traffic: Traffic | None = None,
         on_lost: Callable[[LinkLost], None] | None = None,
         name: str | None = None,
+        claim: bool = False,
+        token_file: str | os.PathLike | None = None,
+        look: bool = False,
     ):
         if wheel_order not in defaults.WHEEL_ORDERS:
             raise SettingsError(
@@ -199,6 +219,13 @@ class ScoutClient:
         self._drive_limits: tuple[int, int] | None = None
         self._turn_limits: tuple[int, int] | None = None
         self._active_limits: tuple[int, int] | None = None
+        self.claim, self.token_file, self.look = bool(claim), token_file, bool(look)
+        #: What the listener said in the handshake (None: no handshake, or a plain robot).
+        self.access: hs.AccessStatus | None = None
+        #: The claim token the listener granted (kept across `reconnect()`).
+        self.claim_token: str | None = None
+        self._hs: bytearray | None = None  # bytes of the handshake's answer lines
+        self._hs_event = asyncio.Event()
 
     # ------------------------------------------------------------------------ connection
 
@@ -207,7 +234,9 @@ class ScoutClient:
         return self._serial is not None
 
     async def connect(self) -> None:
-        """Open the link (nothing is sent: a Scout has no handshake). Raises `LinkLost`."""
+        """Open the link (nothing is sent, as a Scout has no handshake, unless `claim`,
+        `token_file` or `look` asks for the access handshake over TCP). Raises `LinkLost`,
+        and `RobotHeld` / `SecretRefused` for a refused claim."""
         if self._serial is not None:
             return
         loop = asyncio.get_running_loop()
@@ -228,6 +257,12 @@ class ScoutClient:
         self._parser = FrameParser()
         loop.add_reader(self._fd, self._on_readable)
         log.debug("%s: connected", self.name)
+        if self.url.startswith("socket://") and (self.claim or self.look or self.token_file):
+            try:
+                await self._handshake()
+            except BaseException:
+                self._detach()
+                raise
 
     def _open(self) -> serial.SerialBase:
         kwargs = dict(
@@ -243,8 +278,66 @@ class ScoutClient:
         return serial.serial_for_url(self.url, **kwargs)
 
     async def close(self) -> None:
-        """Close the link (no command is sent). Idempotent."""
+        """Close the link (no command is sent; a robot we claimed is let go: RELEASE).
+        Idempotent."""
+        if self.claim_token is not None and self._serial is not None:
+            try:
+                self._serial.write(frame_bytes(hs.RELEASE))
+            except (serial.SerialException, OSError):
+                pass
+        self.claim_token = None
         self._detach()
+
+    # ------------------------------------------------------------------------- access
+
+    async def _handshake(self) -> None:
+        """The access handshake (drivers/scout/handshake.py): HELLO, then READ or CLAIM."""
+        self._hs = bytearray()
+        try:
+            self.access, self.claim_token = await hs.client_handshake(
+                self._send_line,
+                self._answer_line,
+                name=self.name,
+                url=self.url,
+                claim=self.claim,
+                token_file=self.token_file,
+                claim_token=self.claim_token,
+                reply_timeout_s=self.reply_timeout_s,
+            )
+        finally:
+            rest, self._hs = self._hs, None
+            if rest:
+                self._parser.feed(bytes(rest))
+
+    def _send_line(self, data: bytes) -> None:
+        try:
+            self._serial.write(data)
+        except (serial.SerialException, OSError) as exc:
+            self._link_lost(f"{self.name}: link lost during the access handshake ({exc})")
+            raise self._lost from None
+
+    async def _answer_line(self, timeout_s: float) -> list[str] | None:
+        """The listener's next handshake line, or None when none came within `timeout_s`."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while True:
+            i = self._hs.find(b"\n")
+            if i >= 0:
+                raw = bytes(self._hs[: i + 1])
+                del self._hs[: i + 1]
+                return hs.parse_line(raw)
+            if len(self._hs) >= hs.MAX_LINE:
+                raise ProtocolError(
+                    f"{self.name}: no access handshake line in {hs.MAX_LINE} bytes", 0
+                )
+            if self._serial is None:
+                raise self._lost or LinkLost(f"{self.name}: not connected")
+            self._hs_event.clear()
+            try:
+                async with asyncio.timeout(max(0.0, deadline - loop.time())):
+                    await self._hs_event.wait()
+            except TimeoutError:
+                return None
 
     def _detach(self) -> None:
         ser, self._serial = self._serial, None
@@ -295,6 +388,10 @@ class ScoutClient:
             self._link_lost(f"{self.name}: link lost ({exc})")
             return
         if not data:
+            return
+        if self._hs is not None:  # the handshake's answer lines
+            self._hs += data
+            self._hs_event.set()
             return
         self._parser.feed(data)
         self._parse()
@@ -349,6 +446,7 @@ class ScoutClient:
         log.warning("%s", message)
         self._detach()
         self._lost = LinkLost(message)
+        self._hs_event.set()  # a handshake waiting for its answer sees the loss
         pending = self._pending
         if pending is not None and not pending.future.done():
             pending.future.set_exception(LinkLost(message))

@@ -51,3 +51,13 @@ class MotionTimeout(ScoutError):
 
 class SettingsError(ScoutError, ValueError):
     """A client setting that cannot work: a malformed URL, an unknown wheel order."""
+
+
+class RobotHeld(ScoutError):
+    """The robot's listener refused our claim: another controller holds the robot, or it is
+    reserved for one whose link dropped. Nothing that moves the robot was sent."""
+
+
+class SecretRefused(SettingsError):
+    """The robot's listener did not accept our proof of its token file's secret (a wrong token
+    file, or none where the listener has one)."""

@@ -67,7 +67,7 @@ class SimScout:
         self.base = base
         self.world = world
         self.name = name or f"scout-{index}"
-        self.controller = None  # the active link (one controller at a time)
+        self.controller = None  # the holder's link (else the newest), for fault injection
         self.watchdog_s = 0
         self.watchdog_fired = 0  # how often the watchdog stopped the base
         self.sonar_rate = 0
@@ -75,13 +75,16 @@ class SimScout:
         self.baud = defaults.BAUD
         self.commands_received = 0
         self._watchdog: asyncio.TimerHandle | None = None
-        self._motion_waiter: tuple[bool, bool, asyncio.Future] | None = None
+        self._motion_waiters: list[tuple[bool, bool, asyncio.Future]] = []
 
     # --------------------------------------------------------------------- protocol
 
-    async def respond(self, frame: Frame) -> bytes:
-        """The reply to one frame (always exactly one packet)."""
-        self._disarm_watchdog()
+    async def respond(self, frame: Frame, heartbeat: bool = True) -> bytes:
+        """The reply to one frame (always exactly one packet). `heartbeat`: the frame comes from
+        the controller holding the robot, so it counts for the watchdog (a reader's gs must not
+        keep the robot going when its holder has gone silent)."""
+        if heartbeat:
+            self._disarm_watchdog()
         self.commands_received += 1
         try:
             cmd = decode_command(frame)
@@ -94,7 +97,8 @@ class SimScout:
             except UnsupportedCommand as exc:
                 log.info("%s: NAK: %s", self.name, exc)
                 reply = Nak().encode()
-        self._arm_watchdog()
+        if heartbeat:
+            self._arm_watchdog()
         return reply
 
     async def _answer(self, cmd: Command) -> bytes:
@@ -168,24 +172,26 @@ class SimScout:
         if timeout_s == 0 or not self.base.moving_axes(right, left):
             return
         fut = asyncio.get_running_loop().create_future()
-        self._motion_waiter = (right, left, fut)
+        waiter = (right, left, fut)
+        self._motion_waiters.append(waiter)
         try:
             await asyncio.wait_for(fut, timeout_s)
         except TimeoutError:
             pass
         finally:
-            self._motion_waiter = None
+            self._motion_waiters.remove(waiter)
 
     @property
     def waiting(self) -> bool:
         """True while a ws waits for the end of a motion (checked by the physics loop)."""
-        return self._motion_waiter is not None
+        return bool(self._motion_waiters)
 
     def check_motion(self) -> None:
-        """Called after physics steps while `waiting`: release ws when the motion has ended."""
-        w = self._motion_waiter
-        if w is not None and not w[2].done() and not self.base.moving_axes(w[0], w[1]):
-            w[2].set_result(None)
+        """Called after physics steps while `waiting`: release each ws whose motion has ended
+        (a holder that came back on a new connection may wait beside its old one)."""
+        for right, left, fut in self._motion_waiters:
+            if not fut.done() and not self.base.moving_axes(right, left):
+                fut.set_result(None)
 
     def _arm_watchdog(self) -> None:
         if self.watchdog_s:
@@ -208,6 +214,6 @@ class SimScout:
 
     def shutdown(self) -> None:
         self._disarm_watchdog()
-        w = self._motion_waiter
-        if w is not None and not w[2].done():
-            w[2].cancel()
+        for _r, _l, fut in self._motion_waiters:
+            if not fut.done():
+                fut.cancel()

@@ -1,16 +1,18 @@
 """How a controller reaches a simulated Scout: a TCP listener or a pseudo-terminal.
 
-TCP (`socket://127.0.0.1:PORT`, loopback unless told otherwise): one controller at a time; a
-second connection while one is active is closed (and logged) unless the first goes away within
-half a second (a reconnecting controller; `drivers/scout/exclusive.py`), so its first request
-sees the link drop; `st` frames heading such a connection's stream are answered at once (it
-stops the robot: `micad fleet stop` from another terminal during a run). A pty (`/dev/pts/N`) exercises the serial path through
-pyserial for real; the simulator holds the slave end open itself (in raw mode) so the pty
-survives controllers coming and going, and, like a real serial line, cannot tell two
-processes opening it apart.
+TCP (`socket://127.0.0.1:PORT`, loopback unless told otherwise): any number of connections
+(up to 16) under the access rules of `drivers/scout/access.py`: anyone may read the robot and
+stop it (`micad scout state`, `micad fleet stop` from another terminal during a run); moving it
+is the holder's alone, other connections' motion commands are answered with NAK and logged; a
+holder whose link drops keeps the robot reserved for `reserve_s` (its reconnect proves its claim
+token); with `secret`, motion needs the token file's secret. A pty (`/dev/pts/N`) exercises the
+serial path through pyserial for real; the simulator holds the slave end open itself (in raw
+mode) so the pty survives controllers coming and going, and, like a real serial line, cannot
+tell two processes opening it apart.
 
-Each link parses the byte stream with the shared `FrameParser` (garbage is dropped without an
-answer) and answers frames strictly one after another, as a robot's firmware does.
+Each connection parses its byte stream with the shared `FrameParser` (garbage is dropped
+without an answer) and has its frames answered strictly one after another, as a robot's
+firmware does.
 """
 
 from __future__ import annotations
@@ -20,15 +22,15 @@ import logging
 import os
 import tty
 
-from drivers.scout.exclusive import OneController
-from drivers.scout.protocol import ST, Frame, FrameParser, ProtocolError
+from drivers.scout.access import DEFAULT_RESERVE_S, RobotAccess
+from drivers.scout.protocol import Frame, FrameParser, ProtocolError
 from drivers.sim.scout import SimScout
 
 log = logging.getLogger("micad.sim")
 
 
 class ScoutLink(asyncio.Protocol):
-    """One controller's byte stream to one `SimScout`."""
+    """The byte stream of a pty to one `SimScout` (whoever opened the pty is the controller)."""
 
     def __init__(self, scout: SimScout, label: str):
         self.scout = scout
@@ -88,42 +90,52 @@ class ScoutLink(asyncio.Protocol):
 
 
 class TcpEndpoint:
-    """Listens on host:port (port 0: an ephemeral port) for the controller of one SimScout."""
+    """Listens on host:port (port 0: an ephemeral port) for the controllers of one SimScout,
+    under the access rules of `drivers/scout/access.py` (`reserve_s`, `secret`)."""
 
-    def __init__(self, scout: SimScout, host: str = "127.0.0.1", port: int = 0):
+    def __init__(
+        self,
+        scout: SimScout,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        *,
+        reserve_s: float = DEFAULT_RESERVE_S,
+        secret: bytes | None = None,
+    ):
         self.scout, self.host, self.port = scout, host, port
+        self.reserve_s, self.secret = reserve_s, secret
         self._server: asyncio.AbstractServer | None = None
-        self._admission: OneController | None = None
-        self._stops: set[asyncio.Task] = set()
+        self.access: RobotAccess | None = None
 
     @property
     def refused(self) -> int:
-        return self._admission.refused if self._admission else 0
+        """Holder-only commands NAKed and claims refused."""
+        return self.access.refused if self.access else 0
 
     @property
     def stops(self) -> int:
-        """How many st frames a second (stop-only) connection had answered."""
-        return self._admission.stops if self._admission else 0
+        """How many st frames came from another connection while one held the robot."""
+        return self.access.stops if self.access else 0
 
-    def _stop_now(self, transport: asyncio.Transport) -> None:
-        """st from a connection waiting behind the controller: answered beside its link (a
-        pending ws on that link must not hold the stop back)."""
+    async def _serve(self, frame: Frame, conn) -> bytes:
+        # Only the holder's commands count as the controller's heartbeat (conf_tm watchdog).
+        return await self.scout.respond(frame, heartbeat=conn is self.access.holder)
 
-        async def answer() -> None:
-            reply = await self.scout.respond(Frame(ST, b"", 0))
-            if not transport.is_closing():
-                transport.write(reply)
-
-        task = asyncio.get_running_loop().create_task(answer())
-        self._stops.add(task)
-        task.add_done_callback(self._stops.discard)
+    def _changed(self) -> None:
+        """`scout.controller`: the holder's connection, else the newest (for `cut_link`)."""
+        a = self.access
+        self.scout.controller = a.holder or (a.connections[-1] if a.connections else None)
 
     async def start(self) -> None:
-        self._admission = OneController(
-            lambda: ScoutLink(self.scout, "tcp"), self.scout.name, on_stop=self._stop_now
+        self.access = RobotAccess(
+            self.scout.name,
+            self._serve,
+            reserve_s=self.reserve_s,
+            secret=self.secret,
+            on_change=self._changed,
         )
         self._server = await asyncio.get_running_loop().create_server(
-            self._admission.factory, self.host, self.port
+            self.access.factory, self.host, self.port
         )
         self.port = self._server.sockets[0].getsockname()[1]
 
@@ -135,10 +147,9 @@ class TcpEndpoint:
     async def close(self) -> None:
         if self._server is not None:
             self._server.close()
-            link = self.scout.controller
-            if isinstance(link, ScoutLink):
-                link.abort()
-                await link.closed
+            for conn in list(self.access.connections):
+                conn.abort()
+                await conn.closed
             await self._server.wait_closed()
             self._server = None
 

@@ -5,13 +5,14 @@
     micad scout jog /dev/ttyUSB0 --forward 0.2         # place a robot by hand: 20 cm forward
     micad scout jog socket://10.0.0.11:65001 --turn -90
 
-`stop` goes through while a `micad run` holds the robot: a simulated Scout's listener and
-scout-bridge answer st from a second connection at once (runtime/execution/remote_stop.py). `jog`
-refuses while a run (or any other controller) is active, and the robot itself is what tells:
-its listener serves one controller at a time and closes a second connection unanswered, and a
-serial line is locked by the process that has it open; either way jog's first request fails
-before anything moved, and jog says the robot is busy (exit 2). While jogging, the Scout's
-watchdog is armed (2 s): if jog dies the robot stops; Ctrl-C sends st.
+`state`, `ping` and `stop` go through while a `micad run` holds the robot: a simulated Scout's
+listener and scout-bridge let anyone read a robot and stop it (drivers/scout/access.py). `jog`
+claims the robot first (the access handshake) and refuses while a run (or any other
+controller) holds it or it is reserved for one whose link dropped: the robot's listener is what
+tells, and jog says the robot is busy in one line before anything moved (exit 2); a serial line
+is locked by the process that has it open, with the same result. `--token-file F` proves the
+secret of a bridge started with `--token-file`. While jogging, the Scout's watchdog is armed
+(2 s): if jog dies the robot stops; Ctrl-C sends st.
 """
 
 from __future__ import annotations
@@ -102,6 +103,11 @@ def register(subparsers) -> None:
         "went. Refused (exit 2) when another controller holds the robot, e.g. a `micad run`.",
     )
     common(jog)
+    jog.add_argument(
+        "--token-file",
+        metavar="F",
+        help="the secret of a scout-bridge started with --token-file (the same file)",
+    )
     how = jog.add_mutually_exclusive_group(required=True)
     how.add_argument(
         "--forward",
@@ -200,18 +206,26 @@ def run_stop(args: argparse.Namespace) -> int:
 def run_jog(args: argparse.Namespace) -> int:
     import asyncio
 
-    from drivers.scout.client import LinkLost, ScoutClient
+    from drivers.scout.client import LinkLost, RobotHeld, ScoutClient
     from runtime.execution.preflight import link_cause, quiet_driver_log
 
     quiet_driver_log()
 
     async def main() -> str:
-        scout = ScoutClient(args.url, baud=args.baud, reply_timeout_s=args.timeout)
+        scout = ScoutClient(
+            args.url,
+            baud=args.baud,
+            reply_timeout_s=args.timeout,
+            claim=True,
+            token_file=args.token_file,
+        )
         opened = False
         try:
-            await scout.connect()
+            await scout.connect()  # a robot another controller holds refuses the claim here
             opened = True
-            before = await scout.state()  # a busy robot's listener refuses us here
+            before = await scout.state()
+        except RobotHeld as exc:
+            raise RobotBusy(f"{exc}; jog does not move a robot another controller holds") from None
         except LinkLost as exc:
             await scout.close()
             cause = link_cause(exc, scout.url, opened=opened)

@@ -1,4 +1,6 @@
-"""`micad scout-bridge --serial DEV`: relay one TCP controller to a Scout's serial base."""
+"""`micad scout-bridge --serial DEV [--token-file F] [--reserve S]`: relay TCP controllers to a
+Scout's serial base; anyone may read and stop the robot, moving it is its holder's alone
+(drivers/scout/access.py)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import signal
 import sys
 
 from drivers.scout import defaults
+from drivers.scout.access import DEFAULT_RESERVE_S
 from runtime import arguments
 
 LISTEN = f"127.0.0.1:{defaults.TCP_PORT}"
@@ -27,9 +30,11 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "scout-bridge",
         help="relay a TCP controller to a Scout's serial base (run on the robot)",
-        description="Run on a Scout's onboard computer: relay whole Ndirect frames between one TCP "
-        "controller and the serial base. One controller at a time; when it goes away the "
-        "bridge sends st() to the base.",
+        description="Run on a Scout's onboard computer: relay whole Ndirect frames between TCP "
+        "controllers and the serial base. Anyone may read the robot's state and stop it; moving "
+        "it is the holder's alone (other connections' motion commands get NAK, logged). When the "
+        "holder goes away the bridge sends st() to the base and keeps the robot reserved for it "
+        "for --reserve seconds.",
     )
     p.add_argument(
         "--serial", required=True, metavar="DEV", help="the base's serial device, e.g. /dev/ttyS0"
@@ -46,14 +51,30 @@ def register(subparsers) -> None:
         metavar="HOST:PORT",
         help=f"TCP address to listen on (default {LISTEN}, loopback only)",
     )
+    p.add_argument(
+        "--token-file",
+        metavar="F",
+        help="admit motion only from a controller that proves the secret in F by "
+        "challenge-response (the fleet file names the same file: token_file)",
+    )
+    p.add_argument(
+        "--reserve",
+        type=arguments.non_negative_float,
+        default=DEFAULT_RESERVE_S,
+        metavar="S",
+        help=f"keep the robot reserved for a holder whose link dropped this long "
+        f"(default {DEFAULT_RESERVE_S:g} s; 0: free at once)",
+    )
     p.add_argument("--verbose", action="store_true", help="log every connection and dropped packet")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from drivers.scout.bridge import ScoutBridge
+    from drivers.scout.handshake import read_token_file
 
     host, port = parse_listen(args.listen)
+    secret = read_token_file(args.token_file) if args.token_file else None  # bad: exit 2
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(asctime)s %(name)s: %(message)s",
@@ -61,10 +82,19 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
 
     async def main() -> int:
-        bridge = ScoutBridge(args.serial, baud=args.baud, host=host, port=port)
+        bridge = ScoutBridge(
+            args.serial,
+            baud=args.baud,
+            host=host,
+            port=port,
+            reserve_s=args.reserve,
+            secret=secret,
+        )
         await bridge.start()
+        motion = "motion needs the token file's secret" if secret else "no token file"
         print(
-            f"relaying {args.serial} ({args.baud} baud) <-> {host}:{bridge.port}; Ctrl-C to stop",
+            f"relaying {args.serial} ({args.baud} baud) <-> {host}:{bridge.port}; {motion}; "
+            f"reserve {args.reserve:g} s; Ctrl-C to stop",
             flush=True,
         )
         try:

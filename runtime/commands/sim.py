@@ -11,6 +11,7 @@ import sys
 import threading
 
 from drivers.scout import defaults
+from drivers.scout.access import DEFAULT_RESERVE_S
 from runtime import arguments
 
 
@@ -85,6 +86,20 @@ def register(subparsers) -> None:
         help="with --cameras: write the rig as `micad run --rig FILE` needs it against this "
         "simulator (each camera's source its stream URL, calibrations copied beside FILE)",
     )
+    p.add_argument(
+        "--token-file",
+        metavar="F",
+        help="as scout-bridge --token-file: the robots move only for a controller that proves "
+        "the secret in F",
+    )
+    p.add_argument(
+        "--reserve",
+        type=arguments.non_negative_float,
+        default=DEFAULT_RESERVE_S,
+        metavar="S",
+        help=f"keep a robot whose holder's link dropped reserved for it this long "
+        f"(default {DEFAULT_RESERVE_S:g} s; 0: free at once)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -114,6 +129,9 @@ def run(args: argparse.Namespace) -> int:
             raise arguments.UsageError(f"--camera-port {args.camera_port}: expected 0..65535")
     elif args.write_rig:
         raise arguments.UsageError("--write-rig needs --cameras RIG.yaml (the rig to serve)")
+    from drivers.scout.handshake import read_token_file
+
+    secret = read_token_file(args.token_file) if args.token_file else None  # bad: exit 2
     fleet = SimulatedFleet(
         scene,
         speed=speed,
@@ -122,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
         host=args.listen,
         base_port=args.base_port,
         transport="pty" if args.pty else "tcp",
+        reserve_s=args.reserve,
+        secret=secret,
     )
     from runtime.config import default_fleet
 

@@ -190,6 +190,9 @@ class RobotLink:
             connect_timeout_s=timeouts.connect_s,
             on_traffic=self._traffic,
             name=robot.id,
+            # take the robot in the access handshake; reconnect() proves the claim token
+            claim=True,
+            token_file=robot.token_file,
         )
         self.on_lost = on_lost
         self.client.on_lost = self._link_lost

@@ -46,6 +46,13 @@ from runtime.config import Fleet, FleetError, RobotConfig
 #: A Scout's 12 V lead-acid pack reads about 12.0-12.8 V charged; below this it is nearly flat
 #: and the motors sag under load: charge it before a run.
 LOW_BATTERY_V = 11.5
+#: What a listener's access status (drivers/scout/handshake.py) means for a check.
+BUSY = {
+    "held": "busy: another controller holds it (a `micad run`, `micad scout jog`, or another "
+    "program); reading and stopping it are allowed, moving it is not",
+    "reserved": "busy: reserved for the controller whose link dropped (its run may reconnect); "
+    "wait for the reservation to run out",
+}
 #: Extra wall time (s) on top of connect_s + reply_s before a robot's check is given up.
 CHECK_MARGIN_S = 1.0
 
@@ -275,12 +282,22 @@ async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -
         reply_timeout_s=t.reply_s,
         connect_timeout_s=t.connect_s,
         name=robot.id,
+        look=True,  # ask the listener whether another controller holds the robot
     )
     opened = False
     try:
-        async with asyncio.timeout(t.connect_s + max(t.reply_s, 1.5) + CHECK_MARGIN_S):
+        async with asyncio.timeout(t.connect_s + 2 * max(t.reply_s, 1.5) + CHECK_MARGIN_S):
             await client.connect()
             opened = True
+            if client.access is not None and client.access.robot != "free":
+                cause = BUSY[client.access.robot]
+                return RobotCheck(
+                    robot.id,
+                    url,
+                    reached=False,
+                    cause=cause,
+                    problems=(f"{robot.id} ({url}): {cause}",),
+                )
             t0 = time.perf_counter()
             state = await _first_state(client, url, t.reply_s)
             ms = (time.perf_counter() - t0) * 1000.0
@@ -324,10 +341,10 @@ async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -
 
 
 async def _first_state(client, url: str, reply_s: float):
-    """gs once. Over TCP the deadline is at least the listener's admission grace plus a margin:
-    a busy listener closes our connection only after that grace, and a deadline that ran out
-    first would call a busy robot silent."""
-    from drivers.scout.exclusive import RECONNECT_GRACE_S
+    """gs once. Over TCP the deadline is at least the listener's admission grace plus a margin
+    (a listener that does not speak the access handshake may still be one that closes a second
+    connection after that grace)."""
+    from drivers.scout.access import RECONNECT_GRACE_S
     from drivers.scout.protocol import command
     from drivers.scout.state import ScoutState
 

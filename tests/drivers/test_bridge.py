@@ -8,7 +8,7 @@ import math
 import pytest
 
 from drivers.scout.bridge import ScoutBridge
-from drivers.scout.client import LinkLost, ScoutClient
+from drivers.scout.client import CommandRejected, ScoutClient
 from drivers.scout.protocol import StatePacket, command, decode_reply, parse_frame
 
 pytestmark = pytest.mark.timeout(60)
@@ -63,7 +63,7 @@ def test_bridge_stops_the_base_when_its_controller_goes_away(make_fleet, aio):
     assert fleet.scouts[0].watchdog_fired == 0
 
 
-def test_bridge_refuses_a_second_controller(make_fleet, aio):
+def test_bridge_answers_a_second_controllers_reads_and_refuses_its_motion(make_fleet, aio):
     fleet = bridged_fleet(make_fleet)
 
     async def go():
@@ -72,17 +72,17 @@ def test_bridge_refuses_a_second_controller(make_fleet, aio):
         url = f"socket://127.0.0.1:{bridge.port}"
         try:
             async with ScoutClient(url) as first:
-                second = ScoutClient(url)
-                await second.connect()
-                with pytest.raises(LinkLost):
-                    await second.state()
-                await second.close()
-                return await first.state(), bridge.refused
+                await first.set_watchdog(2.0)  # a holder-only command: first holds the robot
+                async with ScoutClient(url) as second:
+                    read = await second.state()
+                    with pytest.raises(CommandRejected):
+                        await second.drive(0.2)
+                return read, await first.state(), bridge.refused
         finally:
             await bridge.close()
 
-    st, refused = aio(go())
-    assert st.reply_type == 7 and refused == 1
+    read, st, refused = aio(go())
+    assert read.reply_type == 7 and st.reply_type == 7 and not st.moving and refused == 1
 
 
 def test_bridge_drops_garbage_from_the_controller_and_relays_the_frame_after_it(make_fleet, aio):

@@ -194,20 +194,19 @@ def test_cutting_the_link_raises_linklost_in_the_pending_call_and_reconnect_rear
     assert st.moving  # the robot kept going: nothing stopped it
 
 
-def test_a_second_controller_is_refused_while_one_is_connected(make_fleet, aio):
+def test_a_second_controller_reads_but_cannot_move_a_robot_another_holds(make_fleet, aio):
     fleet = make_fleet()
 
     async def go():
-        async with ScoutClient(fleet.urls[2]) as first:
-            await first.state()
-            second = ScoutClient(fleet.urls[2], reply_timeout_s=2.0)
-            await second.connect()
-            with pytest.raises(LinkLost):
-                await second.state()
-            await second.close()
-            return await first.state()
+        async with ScoutClient(fleet.urls[2], claim=True) as first:
+            async with ScoutClient(fleet.urls[2], reply_timeout_s=2.0) as second:
+                read = await second.state()
+                with pytest.raises(CommandRejected):
+                    await second.velocity(0.1, 0.0)
+            return read, await first.state()
 
-    assert aio(go()).reply_type == 7
+    read, st = aio(go())
+    assert read.reply_type == 7 and st.reply_type == 7 and not st.moving
 
 
 def test_every_scout_command_gets_the_reply_type_the_table_gives(make_fleet, aio):

@@ -56,7 +56,8 @@ def write_fleet(tmp_path: Path, urls) -> Path:
 
 
 class HeldRobot:
-    """A controller on its own thread that drives one robot and keeps its link, like a run."""
+    """A controller on its own thread that holds one robot (it claims it, as a run does), drives
+    it and keeps its link."""
 
     def __init__(self, url: str, v_mps: float = 0.0):
         self.url, self.v_mps = url, v_mps
@@ -71,7 +72,7 @@ class HeldRobot:
         self.thread.start()
 
         async def start():
-            self.client = ScoutClient(self.url)
+            self.client = ScoutClient(self.url, claim=True)
             await self.client.connect()
             if self.v_mps:
                 await self.client.velocity(self.v_mps, 0.0)
@@ -219,36 +220,37 @@ def test_fleet_misuse_is_one_line_and_exit_2(args, message, tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1 and message in proc.stderr
 
 
-def _raw_exchange(url: str, chunks: list[bytes], timeout_s: float = 2.0) -> bytes:
-    """Send `chunks` on a fresh TCP connection and read until the far end closes it."""
+def _raw_exchange(url: str, chunks: list[bytes], replies: int, timeout_s: float = 5.0) -> list[int]:
+    """Send `chunks` on a fresh TCP connection; the types of the first `replies` frames back."""
     import socket
     from urllib.parse import urlsplit
 
+    from drivers.scout.protocol import FrameParser
+
     u = urlsplit(url)
+    parser, types = FrameParser(), []
     with socket.create_connection((u.hostname, u.port), timeout=timeout_s) as s:
         for c in chunks:
             s.sendall(c)
-        data = b""
-        while True:
-            try:
-                got = s.recv(4096)
-            except TimeoutError:
-                break
+        while len(types) < replies:
+            got = s.recv(4096)
             if not got:
                 break
-            data += got
-    return data
+            parser.feed(got)
+            while (f := parser.next_frame()) is not None:
+                types.append(f.type)
+    return types
 
 
-def test_a_second_connection_gets_st_answered_at_once_and_nothing_else(sim):
-    from drivers.scout.exclusive import ST_FRAME
-    from drivers.scout.protocol import GS, ST, frame_bytes, parse_frame
+def test_a_second_connection_is_answered_its_reads_and_st_and_refused_its_motion(sim):
+    from drivers.scout.access import ST_FRAME
+    from drivers.scout.protocol import GS, NAK, ST, command, frame_bytes
 
     with HeldRobot(sim.urls[1], v_mps=0.1) as held:
-        # st split across two writes is still one st; the gs after it waits and is refused.
-        data = _raw_exchange(sim.urls[1], [ST_FRAME[:3], ST_FRAME[3:], frame_bytes(GS)])
-        assert parse_frame(data).type == ST  # exactly one reply: st's state packet
-        # A stream that does not start with st gets nothing served out of order.
-        assert _raw_exchange(sim.urls[1], [frame_bytes(GS), ST_FRAME]) == b""
-        assert held.state().v_mps < 0.1  # stopped by the first connection's st
-    assert sim._endpoints[1].stops == 1
+        # st split across two writes is still one st; the gs after it is answered too.
+        types = _raw_exchange(sim.urls[1], [ST_FRAME[:3], ST_FRAME[3:], frame_bytes(GS)], 2)
+        assert types == [ST, GS]
+        # A motion command from a connection that does not hold the robot: NAK, nothing else.
+        assert _raw_exchange(sim.urls[1], [command("vm", 300, 300, 0).encode()], 1) == [NAK]
+        assert held.state().v_mps < 0.1  # stopped by the first connection's st, not restarted
+    assert sim._endpoints[1].stops == 1 and sim._endpoints[1].refused == 1

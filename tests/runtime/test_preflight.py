@@ -56,7 +56,7 @@ class Holder:
         self.url, self.drive_mps = url, drive_mps
 
     async def __aenter__(self):
-        self.client = ScoutClient(self.url)
+        self.client = ScoutClient(self.url, claim=True)
         await self.client.connect()
         await self.client.state()
         if self.drive_mps:
