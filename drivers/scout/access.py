@@ -63,6 +63,12 @@ def anyone_may(frame: Frame) -> bool:
         return False
 
 
+def refusal(why: str) -> tuple[str, str]:
+    """A refusal's kind (held, reserved, secret) and its sentence ("held by another ...")."""
+    kind, _, rest = why.partition(": ")
+    return kind, (rest if kind == "secret" else f"{kind} {rest}")
+
+
 def _what(frame: Frame) -> str:
     try:
         return str(decode_command(frame))
@@ -206,7 +212,7 @@ class RobotAccess:
 
     def refuse(self, conn: Connection, what: str, why: str) -> None:
         self.refused += 1
-        log.warning("%s: refused %s from %s: %s", self.name, what, conn.peer, why)
+        log.warning("%s: refused %s from %s: %s", self.name, what, conn.peer, refusal(why)[1])
 
     # -- connections ---------------------------------------------------------------------------
     def opened(self, conn: Connection) -> bool:
@@ -369,7 +375,7 @@ class Connection(asyncio.Protocol):
                     self.write(hs.line("GRANTED", a.token))
                 else:
                     a.refuse(self, "a claim", why)
-                    self.write(hs.line("REFUSED", why))
+                    self.write(hs.line("REFUSED", *refusal(why)))
             else:
                 reply = await self._answer(item[1])
                 if reply is not None:

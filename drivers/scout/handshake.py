@@ -198,5 +198,5 @@ async def client_handshake(
         if words[1] == "secret":
             where = f" ({token_file})" if token_file is not None else ""
             raise SecretRefused(f"{name}: {url} refused the claim: {reason}{where}")
-        raise RobotHeld(f"{name}: busy: the robot is {words[1]} {reason}")
+        raise RobotHeld(f"{name}: busy: the robot is {reason}")
     raise ProtocolError(f"malformed answer to the access claim: {' '.join(words)[:80]!r}", 0)
