@@ -6,7 +6,8 @@
   into the reservation (connect, handshake, claim proved, gs) against a plain reconnect to a
   listener without reservations (connect, gs), and the ratio;
 * how fast an intruder's pr is answered with NAK during the reservation;
-* the holder's gs round trip alone and with four readers polling the same robot without pause.
+* the holder's gs round trip alone and with four readers (other processes) polling the same
+  robot without pause.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -35,7 +37,7 @@ async def _reconnects(fleet: SimulatedFleet, rounds: int, claim: bool) -> tuple[
     lost = asyncio.Event()
     holder = ScoutClient(url, claim=claim, on_lost=lambda exc: lost.set())
     await holder.connect()
-    await holder.state()
+    await holder.set_watchdog(5.0)  # a holder-only command: a plain client takes the robot here
     admits, naks = [], []
     async with ScoutClient(url) as intruder:
         for _ in range(rounds):
@@ -49,30 +51,43 @@ async def _reconnects(fleet: SimulatedFleet, rounds: int, claim: bool) -> tuple[
                 except Exception:  # noqa: BLE001 - CommandRejected: the NAK being timed
                     naks.append((time.perf_counter() - t0) * 1000.0)
             t0 = time.perf_counter()
-            await holder.reconnect()
+            await holder.reconnect()  # conf_tm again: the plain client takes the free robot
             admits.append((time.perf_counter() - t0) * 1000.0)
     await holder.close()
     return admits, naks
 
 
+#: A reader in its own process (as another terminal's `micad scout state` loop would be): plain
+#: gs requests over a raw socket, without pause, until killed.
+READER = """
+import socket, sys
+s = socket.create_connection(("127.0.0.1", int(sys.argv[1])))
+gs = bytes.fromhex("0102 0007 0A5C")
+while True:
+    s.sendall(gs)
+    got = 0
+    while got < 48:
+        got += len(s.recv(48 - got))
+"""
+
+
 async def _polls(url: str, n: int, readers: int) -> float:
-    """Median ms of the holder's gs while `readers` other connections poll gs without pause."""
-    stop = asyncio.Event()
-
-    async def reader():
-        async with ScoutClient(url) as c:
-            while not stop.is_set():
-                await c.state()
-
-    tasks = [asyncio.create_task(reader()) for _ in range(readers)]
-    times = []
-    async with ScoutClient(url, claim=True) as holder:
-        for _ in range(n):
-            t0 = time.perf_counter()
-            await holder.state()
-            times.append((time.perf_counter() - t0) * 1000.0)
-    stop.set()
-    await asyncio.gather(*tasks)
+    """Median ms of the holder's gs while `readers` other processes poll gs without pause."""
+    port = url.rsplit(":", 1)[1]
+    procs = [subprocess.Popen([sys.executable, "-c", READER, port]) for _ in range(readers)]
+    try:
+        times = []
+        async with ScoutClient(url, claim=True) as holder:
+            for _ in range(50):  # the readers are under way
+                await holder.state()
+            for _ in range(n):
+                t0 = time.perf_counter()
+                await holder.state()
+                times.append((time.perf_counter() - t0) * 1000.0)
+    finally:
+        for proc in procs:
+            proc.kill()
+            proc.wait()
     return statistics.median(times)
 
 

@@ -21,6 +21,9 @@
 * **Secret.** With `secret` (the contents of the listener's token file), a connection may move
   the robot only after proving it knows the secret in the handshake; a plain client can then
   read and stop only.
+* **Readers are paced**: their reads (not their st, not the holder's requests) get one slot per
+  `read_interval_s` among all of them; a connection that piles up more than `MAX_QUEUED` frames
+  unanswered is closed.
 
 The listener-specific part is `serve(frame, connection)`: it returns the robot's reply bytes
 (None: no reply). Each connection's frames are answered strictly one after another (as a
@@ -47,6 +50,12 @@ ANYONE = frozenset({"gs", "get_sn", "get_rc", "get_rv", "get_ra", "get_bp", "st"
 DEFAULT_RESERVE_S = 10.0
 RECONNECT_GRACE_S = hs.RECONNECT_GRACE_S
 MAX_CONNECTIONS = 16
+#: Readers (connections that do not hold the robot) share one pace: at most one of their reads
+#: per this many seconds, all together, so a crowd of pollers cannot crowd out the holder's
+#: heartbeat (a scout-bridge's serial line carries only ~80 state packets per second).
+READ_INTERVAL_S = 0.005
+#: A connection with more frames than this waiting for their answers is closed (a flood).
+MAX_QUEUED = 64
 #: The whole st frame (st has no payload, so its bytes never vary).
 ST_FRAME = frame_bytes(ST)
 NAK_FRAME = Nak().encode()
@@ -95,12 +104,14 @@ class RobotAccess:
         secret: bytes | None = None,
         grace_s: float = RECONNECT_GRACE_S,
         max_connections: int = MAX_CONNECTIONS,
+        read_interval_s: float = READ_INTERVAL_S,
         on_holder_gone: Callable[[], None] | None = None,
         on_change: Callable[[], None] | None = None,
     ):
         self.name, self.serve = name, serve
         self.reserve_s, self.secret, self.grace_s = float(reserve_s), secret, float(grace_s)
-        self.max_connections = max_connections
+        self.max_connections, self.read_interval_s = max_connections, float(read_interval_s)
+        self._next_read = 0.0
         self.on_holder_gone, self.on_change = on_holder_gone, on_change
         self.connections: list[Connection] = []
         self.holder: Connection | None = None
@@ -209,6 +220,14 @@ class RobotAccess:
             self._set_holder(conn, secrets.token_hex(hs.TOKEN_BYTES))
             log.info("%s: %s claimed the robot", self.name, conn.peer)
         return why
+
+    async def pace(self) -> None:
+        """Wait for a reader's slot (see READ_INTERVAL_S)."""
+        now = time.monotonic()
+        slot = max(now, self._next_read)
+        self._next_read = slot + self.read_interval_s
+        if slot > now:
+            await asyncio.sleep(slot - now)
 
     def refuse(self, conn: Connection, what: str, why: str) -> None:
         self.refused += 1
@@ -356,6 +375,15 @@ class Connection(asyncio.Protocol):
                 return
             if self.hello and frame.type == hs.RELEASE and not frame.payload:
                 self.released = True  # seen now: a link that ends right after keeps no reservation
+            if self._items.qsize() >= MAX_QUEUED:
+                log.warning(
+                    "%s: closed %s: over %d frames waiting for answers",
+                    self.access.name,
+                    self.peer,
+                    MAX_QUEUED,
+                )
+                self.transport.close()
+                return
             self._items.put_nowait(("frame", frame))
 
     # -- answers -------------------------------------------------------------------------------

@@ -40,6 +40,9 @@ from drivers.scout.protocol import CONF_TM, ST, WS, ZR, Frame, FrameParser, fram
 log = logging.getLogger("micad.bridge")
 
 REPLY_DEADLINE_S = 2.0
+#: Readers' reads, all together, at most one per this many seconds: a 38400-baud line carries
+#: about 80 state packets per second, and the holder's heartbeat needs most of them.
+READ_INTERVAL_S = 0.05
 ZERO_DEADLINE_S = 120.0
 
 
@@ -90,6 +93,7 @@ class ScoutBridge:
             reserve_s=reserve_s,
             secret=secret,
             on_holder_gone=self._holder_gone,
+            read_interval_s=READ_INTERVAL_S,
         )
         self._watchdog_s = 0
         self._watchdog: asyncio.TimerHandle | None = None

@@ -418,3 +418,65 @@ def test_the_fleet_names_a_token_file_per_robot_or_in_defaults_relative_to_itsel
     serial["robots"][0]["token_file"] = "t"
     with pytest.raises(FleetError, match=r"robots\[0\]\.token_file: applies to socket://"):
         fleet_from_dict(serial, source)
+
+
+# -- readers cannot crowd out the holder -----------------------------------------------------------
+
+
+def test_a_silent_holder_is_stopped_by_the_bridge_though_a_reader_keeps_polling(serial_fleet, aio):
+    async def go():
+        bridge = ScoutBridge(serial_fleet.urls[0], port=0)
+        await bridge.start()
+        url = f"socket://127.0.0.1:{bridge.port}"
+        try:
+            holder = ScoutClient(url, claim=True)
+            await holder.connect()
+            await holder.set_watchdog(1.0)
+            await holder.velocity(0.1, 0.0)  # then silence, the link kept open
+            reader = await PlainClient().open(url)
+            await reader.until_motor(moving=True)
+            await reader.until_motor(moving=False)  # the reader's gs alone would feed the base
+            reader.close()
+            await holder.close()
+        finally:
+            await bridge.close()
+
+    aio(go())
+    assert serial_fleet.scouts[0].watchdog_fired == 0  # the bridge stopped it, not the base
+
+
+def test_a_flooding_reader_is_closed_and_the_holder_is_still_answered(make_fleet, aio):
+    fleet = make_fleet(odometry_errors=False)
+    url = fleet.urls[1]
+
+    async def go():
+        async with ScoutClient(url, claim=True) as holder:
+            u = urlsplit(url)
+            reader, writer = await asyncio.open_connection(u.hostname, u.port)
+            writer.write(GS * 500)  # pipelined, never read: more than a reader may have waiting
+            await writer.drain()
+            data = b""
+            async with asyncio.timeout(10.0):
+                while chunk := await reader.read(65536):
+                    data += chunk
+            writer.close()
+            return len(data) // 48, await holder.state()
+
+    answered, st = aio(go())
+    assert answered < 500 and st.reply_type == 7
+
+
+def test_a_readers_polls_do_not_feed_a_simulated_scouts_watchdog(make_fleet, aio):
+    fleet = make_fleet(odometry_errors=False)
+
+    async def go():
+        async with ScoutClient(fleet.urls[2], claim=True) as holder:
+            await holder.set_watchdog(1.0)
+            await holder.velocity(0.1, 0.0)  # then silence, the link kept open
+            reader = await PlainClient().open(fleet.urls[2])
+            await reader.until_motor(moving=True)
+            await reader.until_motor(moving=False)
+            reader.close()
+
+    aio(go())
+    assert fleet.scouts[2].watchdog_fired == 1
