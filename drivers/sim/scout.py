@@ -11,9 +11,10 @@ Time: robot-internal physics (motion, odometry, the state packet's clock) runs o
 time; what a controller measures with its own clock runs on wall time: the conf_tm watchdog
 and ws's timeout (docs/protocol.md, "Time in the simulator").
 
-Watchdog (conf_tm, s): armed each time the robot finishes answering, disarmed when a command
-arrives; it fires (stops the base, logs) when the controller stays silent that long. While a ws
-is pending the controller is waiting on the robot, so the watchdog is not running.
+Watchdog (conf_tm, s): armed each time the robot finishes answering its holder, disarmed when
+the holder's next command arrives (other connections' reads do not count: `respond(...,
+heartbeat=False)`); it fires (stops the base, logs) when the holder stays silent that long.
+While a ws is pending the controller is waiting on the robot, so the watchdog is not running.
 
 ws(t, s, r, timeout): answers with a state packet (type 31) once the selected wheels (t: right,
 s: left; r, the turret, does not exist) have finished their motion, or after `timeout` seconds

@@ -480,3 +480,38 @@ def test_a_readers_polls_do_not_feed_a_simulated_scouts_watchdog(make_fleet, aio
 
     aio(go())
     assert fleet.scouts[2].watchdog_fired == 1
+
+
+def test_simulated_scouts_with_a_token_file_move_only_for_the_secret(make_fleet, aio, tmp_path):
+    secret = token_file(tmp_path, "sim-secret-" + "3" * 20)
+    fleet = make_fleet(odometry_errors=False, secret=hs.read_token_file(secret))
+    url = fleet.urls[0]
+
+    async def go():
+        plain = await PlainClient().open(url)
+        nak = await plain.request(pr(100, 100))
+        with pytest.raises(SecretRefused):
+            await ScoutClient(url, claim=True).connect()  # claiming without the secret
+        before = fleet.ground_truth()
+        async with ScoutClient(url, token_file=secret) as authed:
+            await authed.drive(0.05)
+            await authed.wait_stopped(5.0)
+        stop = await plain.request(ST)
+        plain.close()
+        return nak, stop, moved_m(before, fleet.ground_truth(), 0)
+
+    nak, stop, moved = aio(go())
+    assert nak == NAK and stop[3] == 9 and moved == pytest.approx(0.05, abs=0.005)
+
+
+@pytest.mark.parametrize("command", ["scout-bridge", "sim"])
+def test_a_bad_token_file_on_the_command_line_is_one_line_and_exit_2(command, tmp_path, capsys):
+    from runtime.cli import main
+
+    loose = tmp_path / "loose.token"
+    loose.write_text("x" * 40)
+    loose.chmod(0o644)
+    first = ["--serial", "/dev/null"] if command == "scout-bridge" else ["plans/scenes/lab.yaml"]
+    assert main([command, *first, "--token-file", str(loose)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "loose.token" in err and "chmod 600" in err
