@@ -229,6 +229,19 @@ class RobotAccess:
         if slot > now:
             await asyncio.sleep(slot - now)
 
+    def check_secret(self, conn: Connection, secret_proof: str) -> str:
+        """A READ's secret proof: ok (the connection may then move the robot too), wrong, open
+        (no secret here), or - (none given)."""
+        if self.secret is None:
+            return "open"
+        if secret_proof == "-":
+            return "-"
+        if hs.proof_matches(secret_proof, self.secret, conn.nonce, "secret"):
+            conn.authenticated = True
+            return "ok"
+        log.warning("%s: %s proved a wrong secret", self.name, conn.peer)
+        return "wrong"
+
     def refuse(self, conn: Connection, what: str, why: str) -> None:
         self.refused += 1
         log.warning("%s: refused %s from %s: %s", self.name, what, conn.peer, refusal(why)[1])
@@ -345,9 +358,9 @@ class Connection(asyncio.Protocol):
             if not self.hello and words == ["HELLO"]:
                 self.hello = True
                 self._items.put_nowait(("hello",))
-            elif self.hello and words == ["READ"]:
+            elif self.hello and words[0] == "READ" and len(words) == 2:
                 self._mode = "frames"
-                self._items.put_nowait(("read",))
+                self._items.put_nowait(("read", words[1]))
             elif self.hello and words[0] == "CLAIM" and len(words) == 3:
                 self._mode = "frames"
                 self._items.put_nowait(("claim", words[1], words[2]))
@@ -396,7 +409,7 @@ class Connection(asyncio.Protocol):
                 auth = "open" if a.secret is None else "secret"
                 self.write(hs.line("CHALLENGE", self.nonce, a.status(), auth))
             elif item[0] == "read":
-                self.write(hs.line("READING"))
+                self.write(hs.line("READING", a.check_secret(self, item[1])))
             elif item[0] == "claim":
                 why = await a.claim(self, item[1], item[2])
                 if why is None:

@@ -37,7 +37,7 @@ Rules the client keeps (see docs/protocol.md):
   keeps the claim token it is granted; `reconnect()` presents it (an HMAC over the listener's
   fresh nonce), so a robot reserved for us after a link loss is ours again at once. With
   `token_file` it proves the listener's secret the same way. `look` only asks (`access`: free,
-  held or reserved). A refused claim raises `RobotHeld` (`SecretRefused` for the secret);
+  held or reserved; with `token_file`, `access.secret` says whether the secret was right). A refused claim raises `RobotHeld` (`SecretRefused` for the secret);
   `close()` lets a claimed robot go (RELEASE), so no reservation is kept. A listener that does
   not answer the handshake within `reply_timeout_s` is a plain robot: `access` stays None.
 
@@ -257,7 +257,7 @@ class ScoutClient:
         self._parser = FrameParser()
         loop.add_reader(self._fd, self._on_readable)
         log.debug("%s: connected", self.name)
-        if self.url.startswith("socket://") and (self.claim or self.look or self.token_file):
+        if self.url.startswith("socket://") and (self.claim or self.look):
             try:
                 await self._handshake()
             except BaseException:

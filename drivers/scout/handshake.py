@@ -6,9 +6,11 @@ never sees them. Every line starts with `MAGIC` and ends with a newline:
 
     client: MICAD-ACCESS/1 HELLO
     robot:  MICAD-ACCESS/1 CHALLENGE <nonce: 64 hex> <free|held|reserved> <open|secret>
-    client: MICAD-ACCESS/1 READ                                   (only looking)
+    client: MICAD-ACCESS/1 READ <secret proof|->                  (only looking)
         or  MICAD-ACCESS/1 CLAIM <token proof|-> <secret proof|->  (taking the robot)
-    robot:  MICAD-ACCESS/1 READING | GRANTED <token: 32 hex> | REFUSED <kind> <reason ...>
+    robot:  MICAD-ACCESS/1 READING <ok|wrong|open|->              (the secret proof: right,
+                                                                   wrong, no secret here, none)
+        or  MICAD-ACCESS/1 GRANTED <token: 32 hex> | REFUSED <kind> <reason ...>
 
 (`kind`: held, reserved or secret)
 
@@ -34,7 +36,7 @@ import hmac
 import os
 import stat
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from drivers.scout.errors import (
@@ -99,11 +101,13 @@ def proof_matches(given: str, key: bytes, nonce_hex: str, label: str) -> bool:
 class AccessStatus:
     """What a listener said in its CHALLENGE: `robot` is free, held (a controller has it) or
     reserved (its holder's link dropped; kept for it); `auth` is open or secret (motion needs
-    the token file's secret)."""
+    the token file's secret); after a READ with a secret proof, `secret` is its verdict (ok,
+    wrong, or open: the listener has no secret)."""
 
     robot: str
     auth: str
     nonce: str
+    secret: str = "-"
 
 
 def parse_challenge(words: list[str]) -> AccessStatus:
@@ -162,8 +166,9 @@ async def client_handshake(
     claim_token: str | None,
     reply_timeout_s: float,
 ) -> tuple[AccessStatus | None, str | None]:
-    """The client's side: HELLO, then READ (only looking) or CLAIM (with `claim` or a token
-    file; `claim_token` is proved when we hold one). `send(line)` writes a line, `receive(s)`
+    """The client's side: HELLO, then READ (only looking; the token file's secret is proved
+    when given, so a pre-flight can tell a wrong file) or CLAIM (with `claim`; `claim_token`
+    is proved when we hold one). `send(line)` writes a line, `receive(s)`
     returns the next line's words or None after s seconds. Returns (the listener's status, the
     claim token granted); (None, None) for a listener that does not answer HELLO (a plain
     robot). Raises RobotHeld, SecretRefused, SettingsError (a token file for a plain robot)."""
@@ -177,15 +182,17 @@ async def client_handshake(
             )
         return None, None
     status = parse_challenge(words)
-    if not (claim or token_file is not None):
-        send(line("READ"))
-        await receive(reply_timeout_s)
-        return status, None
     token_proof = secret_proof = "-"
-    if claim_token is not None:
-        token_proof = proof(bytes.fromhex(claim_token), status.nonce, "token")
     if token_file is not None:
         secret_proof = proof(read_token_file(token_file), status.nonce, "secret")
+    if not claim:
+        send(line("READ", secret_proof))
+        words = await receive(reply_timeout_s)
+        if words is None or len(words) != 2 or words[0] != "READING":
+            raise ProtocolError(f"{name}: no or a malformed answer to the access READ", 0)
+        return replace(status, secret=words[1]), None
+    if claim_token is not None:
+        token_proof = proof(bytes.fromhex(claim_token), status.nonce, "token")
     send(line("CLAIM", token_proof, secret_proof))
     wait_s = reply_timeout_s + RECONNECT_GRACE_S
     words = await receive(wait_s)

@@ -245,6 +245,19 @@ def require_ready(report: PreflightReport) -> None:
         )
 
 
+def _access_cause(access, robot: RobotConfig) -> str | None:
+    """Why the robot's listener (its access handshake) says it cannot be driven, or None."""
+    if access is None:
+        return None
+    if access.robot != "free":
+        return BUSY[access.robot]
+    if access.secret == "wrong":
+        return f"its listener refused the secret of token_file {robot.token_file} (another file?)"
+    if access.auth == "secret" and robot.token_file is None:
+        return "its listener moves it only for the secret of a token file: set token_file"
+    return None
+
+
 def _placements(
     fleet: Fleet, plan, start_poses, problems: list[str]
 ) -> tuple[tuple[Placement, ...], str]:
@@ -283,14 +296,15 @@ async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -
         connect_timeout_s=t.connect_s,
         name=robot.id,
         look=True,  # ask the listener whether another controller holds the robot
+        token_file=robot.token_file,  # and whether the fleet's token file has its secret
     )
     opened = False
     try:
         async with asyncio.timeout(t.connect_s + 2 * max(t.reply_s, 1.5) + CHECK_MARGIN_S):
             await client.connect()
             opened = True
-            if client.access is not None and client.access.robot != "free":
-                cause = BUSY[client.access.robot]
+            cause = _access_cause(client.access, robot)
+            if cause is not None:
                 return RobotCheck(
                     robot.id,
                     url,

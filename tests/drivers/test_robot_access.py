@@ -229,7 +229,7 @@ def test_a_token_bridge_refuses_an_unauthenticated_pr_and_obeys_its_st(serial_fl
             alone = await plain.request(
                 pr(200, 200)
             )  # nobody holds it: still not without the secret
-            async with ScoutClient(url, token_file=secret) as authed:
+            async with ScoutClient(url, claim=True, token_file=secret) as authed:
                 await authed.velocity(0.1, 0.0)  # runs until told otherwise
                 await plain.until_motor(moving=True)
                 nak = await plain.request(pr(200, 200))
@@ -268,8 +268,8 @@ def test_a_wrong_secret_is_refused_and_the_secret_never_goes_on_the_wire(
         try:
             before = serial_fleet.ground_truth()
             with pytest.raises(SecretRefused) as refused:
-                await ScoutClient(url, token_file=wrong).connect()
-            async with ScoutClient(url, token_file=right) as authed:
+                await ScoutClient(url, claim=True, token_file=wrong).connect()
+            async with ScoutClient(url, claim=True, token_file=right) as authed:
                 await authed.drive(0.05)
                 await authed.wait_stopped(5.0)
             return str(refused.value), before, serial_fleet.ground_truth()
@@ -493,7 +493,7 @@ def test_simulated_scouts_with_a_token_file_move_only_for_the_secret(make_fleet,
         with pytest.raises(SecretRefused):
             await ScoutClient(url, claim=True).connect()  # claiming without the secret
         before = fleet.ground_truth()
-        async with ScoutClient(url, token_file=secret) as authed:
+        async with ScoutClient(url, claim=True, token_file=secret) as authed:
             await authed.drive(0.05)
             await authed.wait_stopped(5.0)
         stop = await plain.request(ST)

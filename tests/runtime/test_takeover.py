@@ -6,7 +6,9 @@ in-process simulated Scouts, the intruder's bytes written by hand from the proto
 from __future__ import annotations
 
 import socket
+import sys
 import threading
+from pathlib import Path
 from urllib.parse import urlsplit
 
 import pytest
@@ -17,6 +19,8 @@ from runtime.records.review import read_rows
 from runtime.session import execute_plan
 
 pytestmark = pytest.mark.timeout(120)
+
+ROOT = Path(__file__).resolve().parents[2]
 
 GS = bytes.fromhex("01 02 00 07 0A 5C")
 NAK = bytes.fromhex("01 02 00 08 0B 5C")
@@ -91,3 +95,40 @@ def test_a_takeover_during_a_runs_reconnect_is_refused_and_the_run_completes(tmp
     ]
     assert [c[0] for c in changes] == ["queued", "underway", "paused", "underway", "completed"]
     assert "scout-2 reconnected after" in changes[3][1]  # the run's own reconnect was admitted
+
+
+def _token_file(path, secret: str):
+    path.write_text(secret + "\n")
+    path.chmod(0o600)
+    return path
+
+
+def test_a_run_proves_its_fleets_token_file_and_a_wrong_one_is_refused_before_anything_moves(
+    tmp_path,
+):
+    from drivers.scout.handshake import read_token_file
+    from drivers.sim.fleet import SimulatedFleet
+    from runtime.execution.preflight import preflight
+
+    sys.path.insert(0, str(ROOT))  # for tests.tools
+    from tests.tools.link_cut import socket_fleet
+
+    plan = push_plan(tmp_path / "push.yaml", dx_m=0.3, n_push=2)
+    right = _token_file(tmp_path / "right.token", "right-" + "5" * 30)
+    wrong = _token_file(tmp_path / "wrong.token", "wrong-" + "5" * 30)
+    starts = [tuple(p) for p in plan.steps[0].robots]
+    with SimulatedFleet(plan.scene, starts, speed=2.0, secret=read_token_file(right)) as sim:
+        refused = preflight(socket_fleet(sim.urls, defaults={"token_file": str(wrong)}), plan)
+        unset = preflight(socket_fleet(sim.urls), plan)
+        outcome = execute_plan(
+            plan.source,
+            fleet=socket_fleet(sim.urls, defaults={"token_file": str(right)}),
+            runs_dir=tmp_path / "runs",
+            no_guarantee=True,
+        )
+    assert len(refused.problems) == 3
+    assert all(
+        "refused the secret of token_file" in p and "wrong.token" in p for p in refused.problems
+    )
+    assert all("set token_file" in p for p in unset.problems) and len(unset.problems) == 3
+    assert outcome.result.state == "completed", outcome.result.reason
