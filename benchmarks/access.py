@@ -22,7 +22,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from drivers.scout.client import ScoutClient  # noqa: E402
+from drivers.scout.access import AccessRules  # noqa: E402
+from drivers.scout.client import AccessRequest, ScoutClient  # noqa: E402
 from drivers.scout.protocol import command  # noqa: E402
 from drivers.sim.fleet import SimulatedFleet  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
@@ -35,7 +36,9 @@ async def _reconnects(fleet: SimulatedFleet, rounds: int, claim: bool) -> tuple[
     """ms per reconnect (cut from the robot's side, then reconnect and gs), and ms per NAK."""
     url = fleet.urls[0]
     lost = asyncio.Event()
-    holder = ScoutClient(url, claim=claim, on_lost=lambda exc: lost.set())
+    holder = ScoutClient(
+        url, access_request=AccessRequest(claim=claim), on_lost=lambda exc: lost.set()
+    )
     await holder.connect()
     await holder.set_watchdog(5.0)  # a holder-only command: a plain client takes the robot here
     admits, naks = [], []
@@ -77,7 +80,7 @@ async def _polls(url: str, n: int, readers: int) -> float:
     procs = [subprocess.Popen([sys.executable, "-c", READER, port]) for _ in range(readers)]
     try:
         times = []
-        async with ScoutClient(url, claim=True) as holder:
+        async with ScoutClient(url, access_request=AccessRequest(claim=True)) as holder:
             for _ in range(50):  # the readers are under way
                 await holder.state()
             for _ in range(n):
@@ -100,7 +103,7 @@ def main() -> None:
         token, naks = asyncio.run(_reconnects(fleet, args.rounds, claim=True))
         alone = asyncio.run(_polls(fleet.urls[1], 300, 0))
         crowded = asyncio.run(_polls(fleet.urls[1], 300, 4))
-    with SimulatedFleet(scene, speed=1.0, reserve_s=0) as fleet:
+    with SimulatedFleet(scene, speed=1.0, access=AccessRules(reserve_s=0)) as fleet:
         plain, _ = asyncio.run(_reconnects(fleet, args.rounds, claim=False))
     t, p = statistics.median(token), statistics.median(plain)
     print(f"{args.rounds} reconnects each, median:")

@@ -38,6 +38,7 @@ import logging
 import secrets
 import time
 from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
 
 from drivers.scout import handshake as hs
 from drivers.scout.errors import ProtocolError
@@ -62,6 +63,15 @@ NAK_FRAME = Nak().encode()
 _WAIT = "wait"
 
 Serve = Callable[[Frame, "Connection"], Awaitable[bytes | None]]
+
+
+@dataclass(frozen=True)
+class AccessRules:
+    """A listener's settings: how long a robot whose holder's link dropped stays reserved for
+    it (`reserve_s`, 0: not at all), and the secret motion needs (a token file's contents)."""
+
+    reserve_s: float = DEFAULT_RESERVE_S
+    secret: bytes | None = None
 
 
 def anyone_may(frame: Frame) -> bool:

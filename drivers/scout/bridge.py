@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import serial
 
 from drivers.scout import defaults
-from drivers.scout.access import DEFAULT_RESERVE_S, RobotAccess
+from drivers.scout.access import AccessRules, RobotAccess
 from drivers.scout.client import close_port
 from drivers.scout.errors import LinkLost, ProtocolError
 from drivers.scout.protocol import CONF_TM, ST, WS, ZR, Frame, FrameParser, frame_bytes
@@ -66,8 +66,8 @@ class ScoutBridge:
 
     `await start()` opens both ends; `port` is the bound TCP port (listen port 0 picks one);
     `idle` is an event set while nobody holds the robot; `await serve()` runs until the serial
-    line is lost (raises `LinkLost`) or `close()` is called. `reserve_s` and `secret`: the
-    access rules (drivers/scout/access.py).
+    line is lost (raises `LinkLost`) or `close()` is called. `access`: the listener's
+    `AccessRules` (drivers/scout/access.py).
     """
 
     def __init__(
@@ -77,8 +77,7 @@ class ScoutBridge:
         baud: int = defaults.BAUD,
         host: str = "127.0.0.1",
         port: int = defaults.TCP_PORT,
-        reserve_s: float = DEFAULT_RESERVE_S,
-        secret: bytes | None = None,
+        access: AccessRules = AccessRules(),  # noqa: B008 (frozen)
     ):
         self.serial_url, self.baud, self.host, self.port = serial_url, baud, host, port
         self._serial: serial.SerialBase | None = None
@@ -90,8 +89,8 @@ class ScoutBridge:
         self.access = RobotAccess(
             "scout-bridge",
             self._exchange,
-            reserve_s=reserve_s,
-            secret=secret,
+            reserve_s=access.reserve_s,
+            secret=access.secret,
             on_holder_gone=self._holder_gone,
             read_interval_s=READ_INTERVAL_S,
         )

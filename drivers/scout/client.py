@@ -32,7 +32,8 @@ Rules the client keeps (see docs/protocol.md):
 * Wheel order: a Scout takes (right, left) in pr/vm/sp/ac/mv per Nomadic's header; carmen's
   driver sends left first. `wheel_order` picks one; positive angles turn counter-clockwise.
 * Leaving `async with` because of an exception sends st() (best effort) before closing.
-* Access (docs/protocol.md, "Who may drive a robot"): over TCP, with `claim` the client takes
+* Access (docs/protocol.md, "Who may drive a robot"): over TCP, with
+  `access_request=AccessRequest(claim=True)` the client takes
   the robot in the optional access handshake (drivers/scout/handshake.py) when it connects and
   keeps the claim token it is granted; `reconnect()` presents it (an HMAC over the listener's
   fresh nonce), so a robot reserved for us after a link loss is ours again at once. With
@@ -58,7 +59,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import os
 import re
 import socket
 from collections.abc import Callable
@@ -97,6 +97,8 @@ from drivers.scout.protocol import (
 )
 from drivers.scout.state import ScoutState
 
+AccessRequest = hs.AccessRequest
+
 __all__ = [
     "ScoutClient",
     "ScoutState",
@@ -110,6 +112,7 @@ __all__ = [
     "SettingsError",
     "RobotHeld",
     "SecretRefused",
+    "AccessRequest",
     "normalise_url",
 ]
 
@@ -166,11 +169,13 @@ class ScoutClient:
     Arguments: `url` (device path or socket://host:port), `wheel_order` ("right-first" as
     Nomadic, or "left-first"), `track_width_m` (Nomadic's 0.345 m by default, used to turn
     angles into wheel travel), `baud` (serial only), `reply_timeout_s` (deadline of an ordinary
-    request), `connect_timeout_s`, `zero_timeout_s` (zr; Nomadic's code allows 120 s),
+    request), `connect_timeout_s`,
     `on_traffic` (observer of every command and reply), `on_lost` (called with the `LinkLost`
     when the link breaks, on the event loop, whether a request was waiting or not; not for
-    `close()` or `reconnect()`), `name` (for messages), `claim` / `token_file` / `look` (the
-    access handshake over TCP; see the module docstring).
+    `close()` or `reconnect()`), `name` (for messages), `access_request` (an `AccessRequest`:
+    claim the robot or look, and the token file, in the access handshake over TCP; see the
+    module docstring). `zero_timeout_s` (zr's deadline; Nomadic's code allows 120 s) is an
+    attribute.
     """
 
     def __init__(
@@ -182,13 +187,10 @@ class ScoutClient:
         baud: int = defaults.BAUD,
         reply_timeout_s: float = 1.0,
         connect_timeout_s: float = 10.0,
-        zero_timeout_s: float = 120.0,
         on_traffic: Traffic | None = None,
         on_lost: Callable[[LinkLost], None] | None = None,
         name: str | None = None,
-        claim: bool = False,
-        token_file: str | os.PathLike | None = None,
-        look: bool = False,
+        access_request: hs.AccessRequest = hs.AccessRequest(),  # noqa: B008 (frozen)
     ):
         if wheel_order not in defaults.WHEEL_ORDERS:
             raise SettingsError(
@@ -205,7 +207,7 @@ class ScoutClient:
         self.baud = int(baud)
         self.reply_timeout_s = float(reply_timeout_s)
         self.connect_timeout_s = float(connect_timeout_s)
-        self.zero_timeout_s = float(zero_timeout_s)
+        self.zero_timeout_s = 120.0
         self.on_traffic = on_traffic
         self.on_lost = on_lost
         self._serial: serial.SerialBase | None = None
@@ -219,7 +221,7 @@ class ScoutClient:
         self._drive_limits: tuple[int, int] | None = None
         self._turn_limits: tuple[int, int] | None = None
         self._active_limits: tuple[int, int] | None = None
-        self.claim, self.token_file, self.look = bool(claim), token_file, bool(look)
+        self.access_request = access_request
         #: What the listener said in the handshake (None: no handshake, or a plain robot).
         self.access: hs.AccessStatus | None = None
         #: The claim token the listener granted (kept across `reconnect()`).
@@ -257,7 +259,7 @@ class ScoutClient:
         self._parser = FrameParser()
         loop.add_reader(self._fd, self._on_readable)
         log.debug("%s: connected", self.name)
-        if self.url.startswith("socket://") and (self.claim or self.look):
+        if self.url.startswith("socket://") and self.access_request.wanted:
             try:
                 await self._handshake()
             except BaseException:
@@ -299,8 +301,8 @@ class ScoutClient:
                 self._answer_line,
                 name=self.name,
                 url=self.url,
-                claim=self.claim,
-                token_file=self.token_file,
+                claim=self.access_request.claim,
+                token_file=self.access_request.token_file,
                 claim_token=self.claim_token,
                 reply_timeout_s=self.reply_timeout_s,
             )

@@ -98,6 +98,22 @@ def proof_matches(given: str, key: bytes, nonce_hex: str, label: str) -> bool:
 
 
 @dataclass(frozen=True)
+class AccessRequest:
+    """What a client asks of the handshake: `claim` the robot (take it; the claim token is kept
+    and proved on reconnect), or only `look` (is it free, held or reserved?); `token_file`: the
+    file whose secret is proved (a bridge started with --token-file). Neither claim nor look:
+    no handshake, the plain protocol."""
+
+    claim: bool = False
+    look: bool = False
+    token_file: str | os.PathLike | None = None
+
+    @property
+    def wanted(self) -> bool:
+        return self.claim or self.look
+
+
+@dataclass(frozen=True)
 class AccessStatus:
     """What a listener said in its CHALLENGE: `robot` is free, held (a controller has it) or
     reserved (its holder's link dropped; kept for it); `auth` is open or secret (motion needs

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.scout.access import DEFAULT_RESERVE_S
+from drivers.scout.access import AccessRules
 from drivers.scout.protocol import NOMADIC_TRACK_WIDTH_M
 from drivers.sim.base import DiffDriveBase
 from drivers.sim.odometry import Odometry, OdometryErrors
@@ -79,9 +79,9 @@ class SimulatedFleet:
     `robot_headings_rad`: three headings (default 0); `speed`: K (sim seconds per wall second)
     or None for as fast as possible; `seed`: draws each robot's odometry errors and slip;
     `odometry_errors`: False for perfect encoders; `host`/`base_port`: robot i listens on
-    base_port + i (0: ephemeral ports); `transport`: "tcp" or "pty"; `reserve_s` and `secret`:
-    the TCP listeners' access rules (drivers/scout/access.py: how long a robot whose holder's
-    link dropped stays reserved for it; the token file's secret that motion needs).
+    base_port + i (0: ephemeral ports); `transport`: "tcp" or "pty"; `access`: the TCP
+    listeners' `AccessRules` (drivers/scout/access.py: how long a robot whose holder's link
+    dropped stays reserved for it; the token file's secret that motion needs).
     Use as a context manager, or `start()` / `close()`.
     """
 
@@ -99,8 +99,7 @@ class SimulatedFleet:
         transport: str = "tcp",
         params: WorldParams = WorldParams(),  # noqa: B008 (frozen)
         object_pose: Sequence[float] | None = None,
-        reserve_s: float = DEFAULT_RESERVE_S,
-        secret: bytes | None = None,
+        access: AccessRules = AccessRules(),  # noqa: B008 (frozen)
     ):
         if transport not in TRANSPORTS:
             raise SimError(f"transport {transport!r}: expected one of {list(TRANSPORTS)}")
@@ -123,10 +122,7 @@ class SimulatedFleet:
         self.scene = scene
         self.speed = speed
         self.host, self.base_port, self.transport = host, base_port, transport
-        self.reserve_s, self.secret = (
-            reserve_s,
-            secret,
-        )  # TCP access rules (drivers/scout/access.py)
+        self.access = access  # the TCP listeners' rules (drivers/scout/access.py)
         self.world = World(
             scene,
             [(p[0], p[1], h) for p, h in zip(starts, headings)],
@@ -248,9 +244,7 @@ class SimulatedFleet:
             for i, scout in enumerate(self.scouts):
                 if self.transport == "tcp":
                     port = self.base_port + i if self.base_port else 0
-                    ep = TcpEndpoint(
-                        scout, self.host, port, reserve_s=self.reserve_s, secret=self.secret
-                    )
+                    ep = TcpEndpoint(scout, self.host, port, self.access)
                 else:
                     ep = PtyEndpoint(scout)
                 await ep.start()

@@ -22,7 +22,7 @@ import logging
 import os
 import tty
 
-from drivers.scout.access import DEFAULT_RESERVE_S, RobotAccess
+from drivers.scout.access import AccessRules, RobotAccess
 from drivers.scout.protocol import Frame, FrameParser, ProtocolError
 from drivers.sim.scout import SimScout
 
@@ -91,19 +91,16 @@ class ScoutLink(asyncio.Protocol):
 
 class TcpEndpoint:
     """Listens on host:port (port 0: an ephemeral port) for the controllers of one SimScout,
-    under the access rules of `drivers/scout/access.py` (`reserve_s`, `secret`)."""
+    under the access rules of `drivers/scout/access.py` (`rules`: reservation, secret)."""
 
     def __init__(
         self,
         scout: SimScout,
         host: str = "127.0.0.1",
         port: int = 0,
-        *,
-        reserve_s: float = DEFAULT_RESERVE_S,
-        secret: bytes | None = None,
+        rules: AccessRules = AccessRules(),  # noqa: B008 (frozen)
     ):
-        self.scout, self.host, self.port = scout, host, port
-        self.reserve_s, self.secret = reserve_s, secret
+        self.scout, self.host, self.port, self.rules = scout, host, port, rules
         self._server: asyncio.AbstractServer | None = None
         self.access: RobotAccess | None = None
 
@@ -130,8 +127,8 @@ class TcpEndpoint:
         self.access = RobotAccess(
             self.scout.name,
             self._serve,
-            reserve_s=self.reserve_s,
-            secret=self.secret,
+            reserve_s=self.rules.reserve_s,
+            secret=self.rules.secret,
             on_change=self._changed,
         )
         self._server = await asyncio.get_running_loop().create_server(

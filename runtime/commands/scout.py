@@ -206,7 +206,7 @@ def run_stop(args: argparse.Namespace) -> int:
 def run_jog(args: argparse.Namespace) -> int:
     import asyncio
 
-    from drivers.scout.client import LinkLost, RobotHeld, ScoutClient
+    from drivers.scout.client import AccessRequest, LinkLost, RobotHeld, ScoutClient
     from runtime.execution.preflight import link_cause, quiet_driver_log
 
     quiet_driver_log()
@@ -216,8 +216,7 @@ def run_jog(args: argparse.Namespace) -> int:
             args.url,
             baud=args.baud,
             reply_timeout_s=args.timeout,
-            claim=True,
-            token_file=args.token_file,
+            access_request=AccessRequest(claim=True, token_file=args.token_file),
         )
         opened = False
         try:

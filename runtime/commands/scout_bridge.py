@@ -11,7 +11,7 @@ import signal
 import sys
 
 from drivers.scout import defaults
-from drivers.scout.access import DEFAULT_RESERVE_S
+from drivers.scout.access import DEFAULT_RESERVE_S, AccessRules
 from runtime import arguments
 
 LISTEN = f"127.0.0.1:{defaults.TCP_PORT}"
@@ -87,8 +87,7 @@ def run(args: argparse.Namespace) -> int:
             baud=args.baud,
             host=host,
             port=port,
-            reserve_s=args.reserve,
-            secret=secret,
+            access=AccessRules(args.reserve, secret),
         )
         await bridge.start()
         motion = "motion needs the token file's secret" if secret else "no token file"

@@ -11,7 +11,7 @@ import sys
 import threading
 
 from drivers.scout import defaults
-from drivers.scout.access import DEFAULT_RESERVE_S
+from drivers.scout.access import DEFAULT_RESERVE_S, AccessRules
 from runtime import arguments
 
 
@@ -140,8 +140,7 @@ def run(args: argparse.Namespace) -> int:
         host=args.listen,
         base_port=args.base_port,
         transport="pty" if args.pty else "tcp",
-        reserve_s=args.reserve,
-        secret=secret,
+        access=AccessRules(args.reserve, secret),
     )
     from runtime.config import default_fleet
 

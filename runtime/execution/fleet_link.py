@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from drivers.scout.client import (
+    AccessRequest,
     CommandRejected,
     LinkLost,
     MotionTimeout,
@@ -191,8 +192,7 @@ class RobotLink:
             on_traffic=self._traffic,
             name=robot.id,
             # take the robot in the access handshake; reconnect() proves the claim token
-            claim=True,
-            token_file=robot.token_file,
+            access_request=AccessRequest(claim=True, token_file=robot.token_file),
         )
         self.on_lost = on_lost
         self.client.on_lost = self._link_lost

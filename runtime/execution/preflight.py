@@ -284,7 +284,7 @@ def _placements(
 async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -> RobotCheck:
     if url == "sim":
         return RobotCheck(robot.id, url, reached=True)
-    from drivers.scout.client import ScoutClient, ScoutError
+    from drivers.scout.client import AccessRequest, ScoutClient, ScoutError
 
     t = fleet.timeouts
     client = ScoutClient(
@@ -295,8 +295,9 @@ async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -
         reply_timeout_s=t.reply_s,
         connect_timeout_s=t.connect_s,
         name=robot.id,
-        look=True,  # ask the listener whether another controller holds the robot
-        token_file=robot.token_file,  # and whether the fleet's token file has its secret
+        # ask the listener whether another controller holds the robot, and whether the fleet's
+        # token file has its secret
+        access_request=AccessRequest(look=True, token_file=robot.token_file),
     )
     opened = False
     try:

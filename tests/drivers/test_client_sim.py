@@ -9,6 +9,7 @@ import socket
 import pytest
 
 from drivers.scout.client import (
+    AccessRequest,
     CommandRejected,
     LinkLost,
     MotionTimeout,
@@ -198,7 +199,7 @@ def test_a_second_controller_reads_but_cannot_move_a_robot_another_holds(make_fl
     fleet = make_fleet()
 
     async def go():
-        async with ScoutClient(fleet.urls[2], claim=True) as first:
+        async with ScoutClient(fleet.urls[2], access_request=AccessRequest(claim=True)) as first:
             async with ScoutClient(fleet.urls[2], reply_timeout_s=2.0) as second:
                 read = await second.state()
                 with pytest.raises(CommandRejected):

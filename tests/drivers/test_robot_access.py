@@ -20,8 +20,9 @@ from urllib.parse import urlsplit
 import pytest
 
 from drivers.scout import handshake as hs
+from drivers.scout.access import AccessRules
 from drivers.scout.bridge import ScoutBridge
-from drivers.scout.client import RobotHeld, ScoutClient, SecretRefused, SettingsError
+from drivers.scout.client import AccessRequest, RobotHeld, ScoutClient, SecretRefused, SettingsError
 from runtime.config import FleetError, fleet_from_dict, fleet_to_dict
 
 pytestmark = pytest.mark.timeout(90)
@@ -108,7 +109,7 @@ def token_file(tmp_path: Path, secret: str, name: str = "scout.token") -> Path:
 
 
 async def status(url: str) -> str:
-    async with ScoutClient(url, look=True) as c:
+    async with ScoutClient(url, access_request=AccessRequest(look=True)) as c:
         return c.access.robot
 
 
@@ -124,7 +125,9 @@ def test_a_takeover_in_the_reconnect_window_is_refused_and_the_holders_reconnect
 
     async def go():
         lost = asyncio.Event()
-        holder = ScoutClient(url, claim=True, on_lost=lambda exc: lost.set())
+        holder = ScoutClient(
+            url, access_request=AccessRequest(claim=True), on_lost=lambda exc: lost.set()
+        )
         await holder.connect()
         granted = holder.claim_token
         intruder = await PlainClient().open(url)  # waiting on the robot's port
@@ -163,12 +166,14 @@ def test_a_takeover_in_the_reconnect_window_is_refused_and_the_holders_reconnect
 
 
 def test_reserve_0_frees_the_robot_at_once_as_before(make_fleet, aio):
-    fleet = make_fleet(odometry_errors=False, reserve_s=0)
+    fleet = make_fleet(odometry_errors=False, access=AccessRules(reserve_s=0))
     url = fleet.urls[1]
 
     async def go():
         lost = asyncio.Event()
-        holder = ScoutClient(url, claim=True, on_lost=lambda exc: lost.set())
+        holder = ScoutClient(
+            url, access_request=AccessRequest(claim=True), on_lost=lambda exc: lost.set()
+        )
         await holder.connect()
         other = await PlainClient().open(url)
         fleet.cut_link(1)
@@ -194,7 +199,7 @@ def test_a_holder_that_closes_its_link_leaves_no_reservation(make_fleet, aio):
     url = fleet.urls[2]
 
     async def go():
-        async with ScoutClient(url, claim=True) as holder:
+        async with ScoutClient(url, access_request=AccessRequest(claim=True)) as holder:
             await holder.state()
         seen = await status(url)
         other = await PlainClient().open(url)
@@ -221,7 +226,9 @@ def test_a_token_bridge_refuses_an_unauthenticated_pr_and_obeys_its_st(serial_fl
     secret = token_file(tmp_path, "a5" * 32)
 
     async def go():
-        bridge = ScoutBridge(serial_fleet.urls[0], port=0, secret=hs.read_token_file(secret))
+        bridge = ScoutBridge(
+            serial_fleet.urls[0], port=0, access=AccessRules(secret=hs.read_token_file(secret))
+        )
         await bridge.start()
         url = f"socket://127.0.0.1:{bridge.port}"
         try:
@@ -229,7 +236,9 @@ def test_a_token_bridge_refuses_an_unauthenticated_pr_and_obeys_its_st(serial_fl
             alone = await plain.request(
                 pr(200, 200)
             )  # nobody holds it: still not without the secret
-            async with ScoutClient(url, claim=True, token_file=secret) as authed:
+            async with ScoutClient(
+                url, access_request=AccessRequest(claim=True, token_file=secret)
+            ) as authed:
                 await authed.velocity(0.1, 0.0)  # runs until told otherwise
                 await plain.until_motor(moving=True)
                 nak = await plain.request(pr(200, 200))
@@ -262,14 +271,20 @@ def test_a_wrong_secret_is_refused_and_the_secret_never_goes_on_the_wire(
     caplog.set_level(logging.WARNING, logger="micad.access")
 
     async def go():
-        bridge = ScoutBridge(serial_fleet.urls[1], port=0, secret=hs.read_token_file(right))
+        bridge = ScoutBridge(
+            serial_fleet.urls[1], port=0, access=AccessRules(secret=hs.read_token_file(right))
+        )
         await bridge.start()
         url = f"socket://127.0.0.1:{bridge.port}"
         try:
             before = serial_fleet.ground_truth()
             with pytest.raises(SecretRefused) as refused:
-                await ScoutClient(url, claim=True, token_file=wrong).connect()
-            async with ScoutClient(url, claim=True, token_file=right) as authed:
+                await ScoutClient(
+                    url, access_request=AccessRequest(claim=True, token_file=wrong)
+                ).connect()
+            async with ScoutClient(
+                url, access_request=AccessRequest(claim=True, token_file=right)
+            ) as authed:
                 await authed.drive(0.05)
                 await authed.wait_stopped(5.0)
             return str(refused.value), before, serial_fleet.ground_truth()
@@ -363,7 +378,9 @@ def test_scout_state_answers_during_a_run_and_jog_is_refused_in_one_line(make_fl
         return proc.returncode, out.decode(), err.decode()
 
     async def go():
-        async with ScoutClient(url, claim=True) as run:  # holds the robot, as a run does
+        async with ScoutClient(
+            url, access_request=AccessRequest(claim=True)
+        ) as run:  # holds the robot, as a run does
             await run.set_watchdog(5.0)
             before = fleet.ground_truth()
             state = await cli("state", url)
@@ -429,7 +446,7 @@ def test_a_silent_holder_is_stopped_by_the_bridge_though_a_reader_keeps_polling(
         await bridge.start()
         url = f"socket://127.0.0.1:{bridge.port}"
         try:
-            holder = ScoutClient(url, claim=True)
+            holder = ScoutClient(url, access_request=AccessRequest(claim=True))
             await holder.connect()
             await holder.set_watchdog(1.0)
             await holder.velocity(0.1, 0.0)  # then silence, the link kept open
@@ -450,7 +467,7 @@ def test_a_flooding_reader_is_closed_and_the_holder_is_still_answered(make_fleet
     url = fleet.urls[1]
 
     async def go():
-        async with ScoutClient(url, claim=True) as holder:
+        async with ScoutClient(url, access_request=AccessRequest(claim=True)) as holder:
             u = urlsplit(url)
             reader, writer = await asyncio.open_connection(u.hostname, u.port)
             writer.write(GS * 500)  # pipelined, never read: more than a reader may have waiting
@@ -470,7 +487,7 @@ def test_a_readers_polls_do_not_feed_a_simulated_scouts_watchdog(make_fleet, aio
     fleet = make_fleet(odometry_errors=False)
 
     async def go():
-        async with ScoutClient(fleet.urls[2], claim=True) as holder:
+        async with ScoutClient(fleet.urls[2], access_request=AccessRequest(claim=True)) as holder:
             await holder.set_watchdog(1.0)
             await holder.velocity(0.1, 0.0)  # then silence, the link kept open
             reader = await PlainClient().open(fleet.urls[2])
@@ -484,16 +501,20 @@ def test_a_readers_polls_do_not_feed_a_simulated_scouts_watchdog(make_fleet, aio
 
 def test_simulated_scouts_with_a_token_file_move_only_for_the_secret(make_fleet, aio, tmp_path):
     secret = token_file(tmp_path, "sim-secret-" + "3" * 20)
-    fleet = make_fleet(odometry_errors=False, secret=hs.read_token_file(secret))
+    fleet = make_fleet(odometry_errors=False, access=AccessRules(secret=hs.read_token_file(secret)))
     url = fleet.urls[0]
 
     async def go():
         plain = await PlainClient().open(url)
         nak = await plain.request(pr(100, 100))
         with pytest.raises(SecretRefused):
-            await ScoutClient(url, claim=True).connect()  # claiming without the secret
+            await ScoutClient(
+                url, access_request=AccessRequest(claim=True)
+            ).connect()  # claiming without the secret
         before = fleet.ground_truth()
-        async with ScoutClient(url, claim=True, token_file=secret) as authed:
+        async with ScoutClient(
+            url, access_request=AccessRequest(claim=True, token_file=secret)
+        ) as authed:
             await authed.drive(0.05)
             await authed.wait_stopped(5.0)
         stop = await plain.request(ST)

@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from drivers.scout.bridge import ScoutBridge
-from drivers.scout.client import ScoutClient
+from drivers.scout.client import AccessRequest, ScoutClient
 from drivers.sim.fleet import SimulatedFleet
 from plans.plan import load_plan
 from runtime.cli import main
@@ -72,7 +72,7 @@ class HeldRobot:
         self.thread.start()
 
         async def start():
-            self.client = ScoutClient(self.url, claim=True)
+            self.client = ScoutClient(self.url, access_request=AccessRequest(claim=True))
             await self.client.connect()
             if self.v_mps:
                 await self.client.velocity(self.v_mps, 0.0)

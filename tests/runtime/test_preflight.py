@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import serial
 
-from drivers.scout.client import ScoutClient
+from drivers.scout.client import AccessRequest, ScoutClient
 from drivers.sim.fleet import SimulatedFleet
 from plans.plan import load_plan
 from runtime.cli import exit_status
@@ -56,7 +56,7 @@ class Holder:
         self.url, self.drive_mps = url, drive_mps
 
     async def __aenter__(self):
-        self.client = ScoutClient(self.url, claim=True)
+        self.client = ScoutClient(self.url, access_request=AccessRequest(claim=True))
         await self.client.connect()
         await self.client.state()
         if self.drive_mps:

@@ -106,6 +106,7 @@ def _token_file(path, secret: str):
 def test_a_run_proves_its_fleets_token_file_and_a_wrong_one_is_refused_before_anything_moves(
     tmp_path,
 ):
+    from drivers.scout.access import AccessRules
     from drivers.scout.handshake import read_token_file
     from drivers.sim.fleet import SimulatedFleet
     from runtime.execution.preflight import preflight
@@ -117,7 +118,9 @@ def test_a_run_proves_its_fleets_token_file_and_a_wrong_one_is_refused_before_an
     right = _token_file(tmp_path / "right.token", "right-" + "5" * 30)
     wrong = _token_file(tmp_path / "wrong.token", "wrong-" + "5" * 30)
     starts = [tuple(p) for p in plan.steps[0].robots]
-    with SimulatedFleet(plan.scene, starts, speed=2.0, secret=read_token_file(right)) as sim:
+    with SimulatedFleet(
+        plan.scene, starts, speed=2.0, access=AccessRules(secret=read_token_file(right))
+    ) as sim:
         refused = preflight(socket_fleet(sim.urls, defaults={"token_file": str(wrong)}), plan)
         unset = preflight(socket_fleet(sim.urls), plan)
         outcome = execute_plan(
