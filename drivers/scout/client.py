@@ -137,8 +137,8 @@ def normalise_url(url: str) -> str:
 
 def close_port(ser: serial.SerialBase) -> None:
     """Close a pyserial port without blocking: pyserial's socket:// handler sleeps 0.3 s in
-    close() "to give the server time", which would stall the event loop; a listener that
-    serves one controller at a time here lets a reconnecting controller in anyway."""
+    close() "to give the server time", which would stall the event loop; our listeners take a
+    reconnecting controller in at once anyway (drivers/scout/access.py)."""
     sock = getattr(ser, "_socket", None)
     try:
         if sock is not None:

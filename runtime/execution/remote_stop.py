@@ -1,13 +1,13 @@
 """Stop robots from any terminal: `st` to each, all at once, even while a run holds their links.
 
 How it reaches a robot that a `micad run` is driving: a simulated Scout's listener and
-`micad scout-bridge` serve one controller at a time, but answer the `st` frames that head a
-second connection's stream at once (drivers/scout/exclusive.py): the robot stops and the reply
-comes back on that connection, while everything else from it waits for its turn as before. So
-`stop_robots` just opens an ordinary link, sends `st` and reads the reply, whether or not the
-robot is free. A Scout wired straight to a serial port (`url: /dev/ttyUSB0`) is locked by the
-run's process and cannot be reached from another one: stop that run (Ctrl-C, or `kill PID`:
-SIGTERM stops every robot) or run `micad scout-bridge` on the robot's computer instead.
+`micad scout-bridge` answer `st` (and reads) on any connection, beside the holder's link, while
+motion stays the holder's (drivers/scout/access.py): the robot stops and the reply comes back
+on that connection. So `stop_robots` just opens an ordinary link, sends `st` and reads the
+reply, whether or not the robot is free. A Scout wired straight to a serial port
+(`url: /dev/ttyUSB0`) is locked by the run's process and cannot be reached from another one:
+stop that run (Ctrl-C, or `kill PID`: SIGTERM stops every robot) or run `micad scout-bridge` on
+the robot's computer instead.
 
 `st` is idempotent, so a garbled, NAKed or lost reply is answered by sending it again (up to
 `STOP_ATTEMPTS` times); the link is never left open.
