@@ -22,6 +22,7 @@ defaults:                      # every robot's settings unless the robot says ot
   wheel_order: right-first     # vm/pr wheel order (Nomadic's header: right wheel first)
   track_width_m: 0.345         # distance between the wheels
   limits: {speed_mps: 0.3, accel_mps2: 0.3, turn_speed_radps: 1.0, turn_accel_radps2: 1.0}
+  # token_file: keys/scout.token  # the secret of bridges started with --token-file (chmod 600)
 odometry:                      # uncertainty-disc growth per step (runtime/execution/uncertainty.py):
                                # the built-in fleet's model, the one the lab plan is certified
                                # with; a cruder one (e.g. 0.005 m per rad turned) makes the
