@@ -32,6 +32,15 @@ Rules the client keeps (see docs/protocol.md):
 * Wheel order: a Scout takes (right, left) in pr/vm/sp/ac/mv per Nomadic's header; carmen's
   driver sends left first. `wheel_order` picks one; positive angles turn counter-clockwise.
 * Leaving `async with` because of an exception sends st() (best effort) before closing.
+* Access (docs/protocol.md, "Who may drive a robot"): over TCP, with
+  `access_request=AccessRequest(claim=True)` the client takes
+  the robot in the optional access handshake (drivers/scout/handshake.py) when it connects and
+  keeps the claim token it is granted; `reconnect()` presents it (an HMAC over the listener's
+  fresh nonce), so a robot reserved for us after a link loss is ours again at once. With
+  `token_file` it proves the listener's secret the same way. `look` only asks (`access`: free,
+  held or reserved; with `token_file`, `access.secret` says whether the secret was right). A refused claim raises `RobotHeld` (`SecretRefused` for the secret);
+  `close()` lets a claimed robot go (RELEASE), so no reservation is kept. A listener that does
+  not answer the handshake within `reply_timeout_s` is a plain robot: `access` stays None.
 
 `on_traffic(direction, name, value)` is called for every command sent ("tx", command name,
 the `Command`) and every reply decoded ("rx", the name of the command answered, a
@@ -41,7 +50,8 @@ or "garbage" reports stray packets and `ProtocolError`s. It runs on the event lo
 Errors (from `drivers/scout/errors.py`, importable from here; all are `ScoutError`s):
 `ProtocolError` (bad bytes; `.offset`), `CommandRangeError` (an argument the wire cannot
 carry), `SettingsError` (bad URL or setting): bad input; `LinkLost`, `ReplyTimeout`,
-`CommandRejected` (NAK), `MotionTimeout` (`.state`: the last state seen): the robot.
+`CommandRejected` (NAK), `MotionTimeout` (`.state`: the last state seen), `RobotHeld`: the
+robot; `SecretRefused` (a `SettingsError`): a wrong token file.
 """
 
 from __future__ import annotations
@@ -57,6 +67,7 @@ from dataclasses import dataclass, field
 import serial
 
 from drivers.scout import defaults
+from drivers.scout import handshake as hs
 from drivers.scout.errors import (
     CommandRangeError,
     CommandRejected,
@@ -64,7 +75,9 @@ from drivers.scout.errors import (
     MotionTimeout,
     ProtocolError,
     ReplyTimeout,
+    RobotHeld,
     ScoutError,
+    SecretRefused,
     SettingsError,
 )
 from drivers.scout.protocol import (
@@ -78,10 +91,13 @@ from drivers.scout.protocol import (
     command,
     decode_reply,
     expected_reply_type,
+    frame_bytes,
     m_to_tenth_inch,
     rad_to_tenth_degree,
 )
 from drivers.scout.state import ScoutState
+
+AccessRequest = hs.AccessRequest
 
 __all__ = [
     "ScoutClient",
@@ -94,6 +110,9 @@ __all__ = [
     "MotionTimeout",
     "CommandRangeError",
     "SettingsError",
+    "RobotHeld",
+    "SecretRefused",
+    "AccessRequest",
     "normalise_url",
 ]
 
@@ -118,8 +137,8 @@ def normalise_url(url: str) -> str:
 
 def close_port(ser: serial.SerialBase) -> None:
     """Close a pyserial port without blocking: pyserial's socket:// handler sleeps 0.3 s in
-    close() "to give the server time", which would stall the event loop; a listener that
-    serves one controller at a time here lets a reconnecting controller in anyway."""
+    close() "to give the server time", which would stall the event loop; our listeners take a
+    reconnecting controller in at once anyway (drivers/scout/access.py)."""
     sock = getattr(ser, "_socket", None)
     try:
         if sock is not None:
@@ -150,10 +169,13 @@ class ScoutClient:
     Arguments: `url` (device path or socket://host:port), `wheel_order` ("right-first" as
     Nomadic, or "left-first"), `track_width_m` (Nomadic's 0.345 m by default, used to turn
     angles into wheel travel), `baud` (serial only), `reply_timeout_s` (deadline of an ordinary
-    request), `connect_timeout_s`, `zero_timeout_s` (zr; Nomadic's code allows 120 s),
+    request), `connect_timeout_s`,
     `on_traffic` (observer of every command and reply), `on_lost` (called with the `LinkLost`
     when the link breaks, on the event loop, whether a request was waiting or not; not for
-    `close()` or `reconnect()`), `name` (for messages).
+    `close()` or `reconnect()`), `name` (for messages), `access_request` (an `AccessRequest`:
+    claim the robot or look, and the token file, in the access handshake over TCP; see the
+    module docstring). `zero_timeout_s` (zr's deadline; Nomadic's code allows 120 s) is an
+    attribute.
     """
 
     def __init__(
@@ -165,10 +187,10 @@ class ScoutClient:
         baud: int = defaults.BAUD,
         reply_timeout_s: float = 1.0,
         connect_timeout_s: float = 10.0,
-        zero_timeout_s: float = 120.0,
         on_traffic: Traffic | None = None,
         on_lost: Callable[[LinkLost], None] | None = None,
         name: str | None = None,
+        access_request: hs.AccessRequest = hs.AccessRequest(),  # noqa: B008 (frozen)
     ):
         if wheel_order not in defaults.WHEEL_ORDERS:
             raise SettingsError(
@@ -185,7 +207,7 @@ class ScoutClient:
         self.baud = int(baud)
         self.reply_timeout_s = float(reply_timeout_s)
         self.connect_timeout_s = float(connect_timeout_s)
-        self.zero_timeout_s = float(zero_timeout_s)
+        self.zero_timeout_s = 120.0
         self.on_traffic = on_traffic
         self.on_lost = on_lost
         self._serial: serial.SerialBase | None = None
@@ -199,6 +221,13 @@ class ScoutClient:
         self._drive_limits: tuple[int, int] | None = None
         self._turn_limits: tuple[int, int] | None = None
         self._active_limits: tuple[int, int] | None = None
+        self.access_request = access_request
+        #: What the listener said in the handshake (None: no handshake, or a plain robot).
+        self.access: hs.AccessStatus | None = None
+        #: The claim token the listener granted (kept across `reconnect()`).
+        self.claim_token: str | None = None
+        self._hs: bytearray | None = None  # bytes of the handshake's answer lines
+        self._hs_event = asyncio.Event()
 
     # ------------------------------------------------------------------------ connection
 
@@ -207,7 +236,9 @@ class ScoutClient:
         return self._serial is not None
 
     async def connect(self) -> None:
-        """Open the link (nothing is sent: a Scout has no handshake). Raises `LinkLost`."""
+        """Open the link (nothing is sent, as a Scout has no handshake, unless `claim`,
+        `token_file` or `look` asks for the access handshake over TCP). Raises `LinkLost`,
+        and `RobotHeld` / `SecretRefused` for a refused claim."""
         if self._serial is not None:
             return
         loop = asyncio.get_running_loop()
@@ -228,6 +259,12 @@ class ScoutClient:
         self._parser = FrameParser()
         loop.add_reader(self._fd, self._on_readable)
         log.debug("%s: connected", self.name)
+        if self.url.startswith("socket://") and self.access_request.wanted:
+            try:
+                await self._handshake()
+            except BaseException:
+                self._detach()
+                raise
 
     def _open(self) -> serial.SerialBase:
         kwargs = dict(
@@ -243,8 +280,66 @@ class ScoutClient:
         return serial.serial_for_url(self.url, **kwargs)
 
     async def close(self) -> None:
-        """Close the link (no command is sent). Idempotent."""
+        """Close the link (no command is sent; a robot we claimed is let go: RELEASE).
+        Idempotent."""
+        if self.claim_token is not None and self._serial is not None:
+            try:
+                self._serial.write(frame_bytes(hs.RELEASE))
+            except (serial.SerialException, OSError):
+                pass
+        self.claim_token = None
         self._detach()
+
+    # ------------------------------------------------------------------------- access
+
+    async def _handshake(self) -> None:
+        """The access handshake (drivers/scout/handshake.py): HELLO, then READ or CLAIM."""
+        self._hs = bytearray()
+        try:
+            self.access, self.claim_token = await hs.client_handshake(
+                self._send_line,
+                self._answer_line,
+                name=self.name,
+                url=self.url,
+                claim=self.access_request.claim,
+                token_file=self.access_request.token_file,
+                claim_token=self.claim_token,
+                reply_timeout_s=self.reply_timeout_s,
+            )
+        finally:
+            rest, self._hs = self._hs, None
+            if rest:
+                self._parser.feed(bytes(rest))
+
+    def _send_line(self, data: bytes) -> None:
+        try:
+            self._serial.write(data)
+        except (serial.SerialException, OSError) as exc:
+            self._link_lost(f"{self.name}: link lost during the access handshake ({exc})")
+            raise self._lost from None
+
+    async def _answer_line(self, timeout_s: float) -> list[str] | None:
+        """The listener's next handshake line, or None when none came within `timeout_s`."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while True:
+            i = self._hs.find(b"\n")
+            if i >= 0:
+                raw = bytes(self._hs[: i + 1])
+                del self._hs[: i + 1]
+                return hs.parse_line(raw)
+            if len(self._hs) >= hs.MAX_LINE:
+                raise ProtocolError(
+                    f"{self.name}: no access handshake line in {hs.MAX_LINE} bytes", 0
+                )
+            if self._serial is None:
+                raise self._lost or LinkLost(f"{self.name}: not connected")
+            self._hs_event.clear()
+            try:
+                async with asyncio.timeout(max(0.0, deadline - loop.time())):
+                    await self._hs_event.wait()
+            except TimeoutError:
+                return None
 
     def _detach(self) -> None:
         ser, self._serial = self._serial, None
@@ -295,6 +390,10 @@ class ScoutClient:
             self._link_lost(f"{self.name}: link lost ({exc})")
             return
         if not data:
+            return
+        if self._hs is not None:  # the handshake's answer lines
+            self._hs += data
+            self._hs_event.set()
             return
         self._parser.feed(data)
         self._parse()
@@ -349,6 +448,7 @@ class ScoutClient:
         log.warning("%s", message)
         self._detach()
         self._lost = LinkLost(message)
+        self._hs_event.set()  # a handshake waiting for its answer sees the loss
         pending = self._pending
         if pending is not None and not pending.future.done():
             pending.future.set_exception(LinkLost(message))

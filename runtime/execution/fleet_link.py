@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from drivers.scout.client import (
+    AccessRequest,
     CommandRejected,
     LinkLost,
     MotionTimeout,
@@ -178,6 +179,8 @@ class RobotLink:
             connect_timeout_s=timeouts.connect_s,
             on_traffic=self._traffic,
             name=robot.id,
+            # take the robot in the access handshake; reconnect() proves the claim token
+            access_request=AccessRequest(claim=True, token_file=robot.token_file),
         )
         self.on_lost = on_lost
         self.client.on_lost = self._link_lost
