@@ -47,13 +47,8 @@ _SAMPLE_COLS = 6
 #: half-width `_BATCH_HALF_PX` (an LED's spot; larger ones are measured one by one).
 _BATCH_BOX_PX = 9
 _BATCH_HALF_PX = 7
-#: Spots whose box centres lie closer than this (px), or whose boxes touch, are measured
-#: together (deblended): beyond it a neighbour's weight in the centroid window is negligible.
-_CROWD_PX = 9.0
 #: Bright pixels are grouped in cells of this size (px); touching cells form one group.
 _CELL_PX = 4
-#: More occupied cells than this: group by contours instead (cost grows as cells^2).
-_MAX_CELLS = 600
 #: Pixel integration adds 1/12 px^2 to a spot's variance per axis.
 _PIXEL_VAR = 1.0 / 12.0
 #: Steps of the windowed centroid (each is exact for a Gaussian spot; the rest is headroom).
@@ -128,17 +123,28 @@ def background_level(image: np.ndarray) -> tuple[float, float]:
     the few bright ones (LEDs, reflections: beyond 5 robust sigmas) are left out: an rms, not a
     MAD, because a MAD of the integer counts of an 8-bit image is 1 or 2, never in between.
     Floored at half a count (a noiseless image)."""
+    return _background_levels([image])[0]
+
+
+def _background_levels(images: Sequence[np.ndarray]) -> list[tuple[float, float]]:
+    """`background_level` of images of one shape and dtype, in one pass over all their samples
+    (the counts are integers, so every sum is exact and the figures are each image's own)."""
     # a few whole rows, sampled along them: few cache lines for many pixels
-    sample = image[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS]
-    flat = sample.ravel()
-    half = len(flat) // 2
-    bg = float(np.partition(flat, half)[half])
-    d = np.diff(sample.astype(np.int32), axis=1).ravel()
+    sample = np.stack([im[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS] for im in images])
+    flat = sample.reshape(len(images), -1)
+    half = flat.shape[1] // 2
+    bg = np.partition(flat, half, axis=1)[:, half]
+    d = np.diff(sample.astype(np.int32), axis=2).reshape(len(images), -1)
     ad = np.abs(d)
-    mad = float(np.partition(ad, len(ad) // 2)[len(ad) // 2])
-    kept = d[ad <= 5.0 * 1.4826 * max(mad, 1.0)].astype(np.float64)
-    noise = math.sqrt(float(kept @ kept) / (2 * len(kept))) if len(kept) else 0.0
-    return bg, max(noise, 0.5)
+    mad = np.partition(ad, ad.shape[1] // 2, axis=1)[:, ad.shape[1] // 2]
+    kept = ad <= (5.0 * 1.4826 * np.maximum(mad, 1.0))[:, None]
+    d = d.astype(np.float64)
+    n_kept = kept.sum(axis=1)
+    sq = np.where(kept, d * d, 0.0).sum(axis=1)
+    return [
+        (float(b), max(math.sqrt(float(q) / (2 * int(n))) if n else 0.0, 0.5))
+        for b, q, n in zip(bg, sq, n_kept)
+    ]
 
 
 def detect_blobs(
@@ -158,9 +164,10 @@ def detect_blobs_in(
     *,
     keep_rejected: bool = False,
 ) -> list[list[Blob]]:
-    """`detect_blobs` of several images (a frame set), the same blobs: the lone spots of all of
-    them are measured in one batch (the per-spot arithmetic costs per numpy call, not per spot)."""
-    scans = [_scan(image, params, keep_rejected) for image in images]
+    """`detect_blobs` of several images (a frame set), the same blobs: their bright pixels are
+    grouped, and the lone spots of all of them measured, in one batch (the per-spot arithmetic
+    costs per numpy call, not per spot)."""
+    scans = _scan(images, params, keep_rejected)
     batch = [
         (ctx, boxes[np.maximum(boxes[:, 2], boxes[:, 3]) <= _BATCH_BOX_PX])
         for ctx, boxes in scans
@@ -178,36 +185,54 @@ def detect_blobs_in(
     return out
 
 
-def _scan(image: np.ndarray, params: BlobParams, keep_rejected: bool):
-    """(context, boxes (k, 4) of the groups of bright pixels) of one image, or (None, None)
-    when nothing in it rises above the threshold."""
+def _check_image(image: np.ndarray) -> None:
     if not isinstance(image, np.ndarray) or image.ndim != 2:
         raise ValueError(f"expected a 2-D grayscale image, got {getattr(image, 'shape', image)!r}")
     if image.dtype not in (np.uint8, np.uint16):
         raise ValueError(f"expected a uint8 or uint16 image, got {image.dtype}")
-    eight = image.dtype == np.uint8
-    sat = float(params.saturation if params.saturation is not None else (255 if eight else 65535))
-    bg, noise = background_level(image)
-    contrast = params.min_contrast_8bit * (1.0 if eight else 256.0)
-    thr = bg + max(params.snr_threshold * noise, contrast)
-    if thr >= sat:
-        return None, None
-    # the one full-image pass: each row's maximum; only the rows with a bright pixel are
-    # thresholded (spots cover a few rows each)
-    rows = np.flatnonzero(image.max(axis=1) > thr)
-    if len(rows) == 0:
-        return None, None
-    mask = cv2.compare(image[rows], thr, cv2.CMP_GT)
-    groups = _bright_groups(mask, rows)
-    if groups is None:  # a very bright image: fall back on contours grouped by distance
-        mask = cv2.compare(image, thr, cv2.CMP_GT)
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        boxes = np.array([cv2.boundingRect(c) for c in contours], dtype=np.int64).reshape(-1, 4)
-        groups = [_union_box(boxes[g]) for g in _crowds(boxes)]
-    if not groups:
-        return None, None
-    ctx = _Context(image, bg, noise, thr, sat, params, keep_rejected)
-    return ctx, np.array(groups, dtype=np.int64).reshape(-1, 4)
+
+
+def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool):
+    """Per image: (context, boxes (k, 4) of the groups of bright pixels), or (None, None) when
+    nothing in it rises above the threshold."""
+    for image in images:
+        _check_image(image)
+    alike = len({(im.shape, im.dtype) for im in images}) == 1
+    levels = _background_levels(images) if alike else [background_level(im) for im in images]
+    ctxs: list[_Context | None] = []
+    rows: list[np.ndarray] = []
+    masks: list[np.ndarray] = []
+    for image, (bg, noise) in zip(images, levels):
+        eight = image.dtype == np.uint8
+        sat = float(
+            params.saturation if params.saturation is not None else (255 if eight else 65535)
+        )
+        contrast = params.min_contrast_8bit * (1.0 if eight else 256.0)
+        thr = bg + max(params.snr_threshold * noise, contrast)
+        # the one full-image pass: each row's maximum; only the rows with a bright pixel are
+        # thresholded (spots cover a few rows each)
+        r = np.flatnonzero(image.max(axis=1) > thr) if thr < sat else np.zeros(0, np.int64)
+        ctxs.append(_Context(image, bg, noise, thr, sat, params, keep_rejected) if len(r) else None)
+        if len(r):
+            rows.append(r)
+            masks.append(cv2.compare(image[r], thr, cv2.CMP_GT))
+    lit = [k for k, c in enumerate(ctxs) if c is not None]
+    if not lit:
+        return [(None, None)] * len(images)
+    # the images' rows one above the other, cell rows apart: one grouping for all of them
+    stride = (-(-max(im.shape[0] for im in images) // _CELL_PX) + 2) * _CELL_PX
+    width = max(im.shape[1] for im in images)
+    pad = [np.pad(m, ((0, 0), (0, width - m.shape[1]))) if m.shape[1] < width else m for m in masks]
+    boxes = _bright_groups(
+        np.concatenate(pad), np.concatenate([r + k * stride for k, r in zip(lit, rows)])
+    )
+    which = boxes[:, 1] // stride
+    boxes[:, 1] -= which * stride
+    out: list = [(None, None)] * len(images)
+    for k in lit:
+        mine = boxes[which == k]
+        out[k] = (ctxs[k], mine) if len(mine) else (None, None)
+    return out
 
 
 def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blob]:
@@ -233,89 +258,36 @@ def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blo
     return out
 
 
-def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> list[tuple[int, int, int, int]] | None:
-    """Boxes (x, y, w, h) of the groups of above-threshold pixels, pixels less than about
-    `_CELL_PX` apart in one group (a spot, or spots whose wings overlap: a crowd to deblend).
+def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Boxes (k, 4: x, y, w, h) of the groups of above-threshold pixels, pixels less than about
+    `_CELL_PX` apart in one group (a spot, or spots whose wings overlap: a crowd to deblend),
+    in the raster order of their first cell.
 
     `mask` holds the image rows `rows`. The bright pixels are few: they are binned into cells
-    of `_CELL_PX`, and touching cells joined, instead of tracing contours over the whole image.
-    None when there are too many."""
+    of `_CELL_PX`, and touching cells (8-connected) joined by OpenCV's connected components on
+    a grid of the occupied cell rows only (an empty row between rows that are not adjacent).
+    A large bright region is one group of its own: it takes in only the spots whose cells
+    touch it."""
     nz = cv2.findNonZero(mask)
     if nz is None:
-        return []
+        return np.zeros((0, 4), dtype=np.int64)
     xy = nz.reshape(-1, 2)
     x = xy[:, 0].astype(np.int64)
     y = rows[xy[:, 1]]
-    cols = mask.shape[1] // _CELL_PX + 3
-    cell = (y // _CELL_PX + 1) * cols + x // _CELL_PX + 1  # cell ids with an empty border
-    ucell, inv = np.unique(cell, return_inverse=True)
-    n = len(ucell)
-    if n > _MAX_CELLS:
-        return None
-    # the occupied ones among each cell's 8 neighbours, looked up in the sorted cell ids
-    nb = ucell[:, None] + _NEIGHBOURS * cols + _NEIGHBOURS_X
-    pos = np.minimum(np.searchsorted(ucell, nb), n - 1)
-    hit = (ucell[pos] == nb).ravel()
-    a = np.repeat(np.arange(n), 8)[hit]
-    b = pos.ravel()[hit]
-    labels = np.arange(n)
-    while True:  # the smallest label spreads along touching cells (with pointer jumping)
-        new = labels.copy()
-        np.minimum.at(new, a, labels[b])
-        new = new[new]
-        if not (new != labels).any():
-            break
-        labels = new
-    group = labels[inv]
-    order = np.argsort(group, kind="stable")
-    g, x, y = group[order], x[order], y[order]
+    cx = x // _CELL_PX
+    urow, row_of = np.unique(y // _CELL_PX, return_inverse=True)
+    grid_row = np.arange(len(urow)) + np.cumsum(np.diff(urow, prepend=urow[0]) > 1)
+    gr = grid_row[row_of]
+    grid = np.zeros((int(grid_row[-1]) + 1, mask.shape[1] // _CELL_PX + 1), np.uint8)
+    grid[gr, cx] = 1
+    labels = cv2.connectedComponents(grid, connectivity=8, ltype=cv2.CV_32S)[1][gr, cx]
+    order = np.argsort(labels, kind="stable")
+    g, x, y, first = labels[order], x[order], y[order], (gr * grid.shape[1] + cx)[order]
     starts = np.concatenate(([0], np.flatnonzero(g[1:] != g[:-1]) + 1))
     x0, x1 = np.minimum.reduceat(x, starts), np.maximum.reduceat(x, starts)
     y0, y1 = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
-    return list(zip(x0, y0, x1 - x0 + 1, y1 - y0 + 1))
-
-
-#: Row and column offsets of a cell's 8 neighbours.
-_NEIGHBOURS = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
-_NEIGHBOURS_X = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
-
-
-def _union_box(boxes: np.ndarray) -> tuple[int, int, int, int]:
-    x0, y0 = boxes[:, 0].min(), boxes[:, 1].min()
-    x1, y1 = (boxes[:, 0] + boxes[:, 2]).max(), (boxes[:, 1] + boxes[:, 3]).max()
-    return int(x0), int(y0), int(x1 - x0), int(y1 - y0)
-
-
-def _crowds(boxes: np.ndarray) -> list[list[int]]:
-    """The components grouped into crowds: boxes that touch or whose centres lie closer than
-    `_CROWD_PX`, transitively (their spots' wings overlap, so they are deblended together)."""
-    n = len(boxes)
-    x0, y0 = boxes[:, 0], boxes[:, 1]
-    x1, y1 = x0 + boxes[:, 2], y0 + boxes[:, 3]
-    gap = np.maximum(
-        np.maximum(x0[:, None] - x1[None, :], x0[None, :] - x1[:, None]),
-        np.maximum(y0[:, None] - y1[None, :], y0[None, :] - y1[:, None]),
-    )
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    dist = np.hypot(cx[:, None] - cx[None, :], cy[:, None] - cy[None, :])
-    side = np.maximum(boxes[:, 2], boxes[:, 3])
-    reach = np.maximum(_CROWD_PX, side[:, None] + side[None, :])  # bright spots reach further
-    near = (gap < 1) | (dist < reach)
-    np.fill_diagonal(near, False)
-    parent = list(range(n))
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for i, j in zip(*np.nonzero(np.triu(near))):
-        parent[root(int(i))] = root(int(j))
-    groups: dict[int, list[int]] = {}
-    for i in range(n):
-        groups.setdefault(root(i), []).append(i)
-    return list(groups.values())
+    boxes = np.column_stack([x0, y0, x1 - x0 + 1, y1 - y0 + 1])
+    return boxes[np.argsort(np.minimum.reduceat(first, starts))]
 
 
 @dataclass
