@@ -360,23 +360,77 @@ def _measure_windows(items, parts, r: int, results) -> None:
     owner = np.concatenate([np.full(len(b), k) for k, b, _ in parts])
     boxes = np.concatenate([b for _, b, _ in parts])
     win = np.concatenate([w for _, _, w in parts])
-    ctxs = [items[k][0] for k in range(len(items))]
-    sat = np.array([ctxs[k].sat for k in owner], dtype=np.float32)
-    rel_thr = np.array([ctxs[k].thr - ctxs[k].bg for k in owner], dtype=np.float32)
-    noise2 = np.array([ctxs[k].noise ** 2 for k in owner])
-    shot_var = np.array([ctxs[k].shot_var for k in owner])
-    p = ctxs[owner[0]].p
-    n = len(boxes)
+    ctxs = [items[k][0] for k in owner.tolist()]
+    sat = np.array([c.sat for c in ctxs], dtype=np.float32)
+    rel_thr = np.array([c.thr - c.bg for c in ctxs], dtype=np.float32)
+    noise2 = np.array([c.noise**2 for c in ctxs])
+    shot_var = np.array([c.shot_var for c in ctxs])
     cx = boxes[:, 0] + boxes[:, 2] // 2
     cy = boxes[:, 1] + boxes[:, 3] // 2
     sat_px = win >= sat[:, None, None]
     nsat = sat_px.sum(axis=(1, 2))
     v = win - _border_median(win)[:, None, None]
-    flat = v.reshape(n, -1)
+    flat = v.reshape(len(boxes), -1)
     peak = flat.max(axis=1)
-    off = np.arange(-r, r + 1, dtype=np.float32)
     area = (flat > rel_thr[:, None]).sum(axis=1)
     total = np.maximum(flat.sum(axis=1), 1e-3)
+    # start at the component's box centre (the brightest pixel of the window may be another's)
+    x0 = (boxes[:, 0] + (boxes[:, 2] - 1) / 2 - cx).astype(np.float32)[:, None]
+    y0 = (boxes[:, 1] + (boxes[:, 3] - 1) / 2 - cy).astype(np.float32)[:, None]
+    w = _windowed_centroids(v, x0, y0, total, peak, r)
+    sigma, elong = _window_shapes(w, v)
+    flux = np.where(nsat > 0, total, w.fw * (1.0 + (sigma**2 + _PIXEL_VAR) / w.sw2))
+    ratio = flux / np.maximum(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
+    sig_xy = _window_noise(w, v, noise2, shot_var)
+    # a clipped core hides the profile: allow for a slightly asymmetric PSF
+    sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
+    p = ctxs[0].p
+    split = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
+    columns = (
+        (cx + w.x).tolist(),
+        (cy + w.y).tolist(),
+        flux.tolist(),
+        area.tolist(),
+        nsat.tolist(),
+        peak.tolist(),
+        sigma.tolist(),
+        elong.tolist(),
+        sig_xy.tolist(),
+        ratio.tolist(),
+    )
+    for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(zip(*columns)):
+        blobs, rest = results[owner[i]]
+        if split[i]:
+            rest.append(boxes[i][None])
+            continue
+        if ns:
+            why = _saturated_problem(p, a, ns, el, sat_px[i])
+        else:
+            why = _shape_problem(p, a, sg, el, rt)
+        blob = Blob(bx, by, f, a, bool(ns), pk, sg, el, sigma_xy_px=sxy, rejected=why)
+        blobs.extend(ctxs[i].keep(blob))
+
+
+@dataclass
+class _Windowed:
+    """The Gaussian-windowed moments of a batch of windows (one row per window)."""
+
+    x: np.ndarray  # centroid in window coordinates (px from the window's centre)
+    y: np.ndarray
+    dx: np.ndarray  # (n, 2r+1) offsets of the window's columns / rows from the centroid
+    dy: np.ndarray
+    gx: np.ndarray  # (n, 2r+1) the Gaussian window along x / y
+    gy: np.ndarray
+    mx: np.ndarray  # (n, 2r+1) window-weighted column / row sums times the window
+    my: np.ndarray
+    fw: np.ndarray  # (n,) windowed flux
+    sw2: np.ndarray  # (n,) the window's variance (px^2)
+    gain: np.ndarray  # (n,) the step's scale 1 + (s^2 + 1/12) / sw^2
+
+
+def _windowed_centroids(v, x, y, total, peak, r: int) -> _Windowed:
+    """Iterated Gaussian-windowed centroids of background-subtracted windows `v` (n, 2r+1, 2r+1)
+    from (x, y) (n, 1): `_STEPS` steps, then the window's moments at the result."""
     # first guess of the spot's width from flux / peak (Gaussian: flux = 2 pi sigma^2 peak; for a
     # saturated spot this is the width of its clipped profile, which is what the window must hold)
     s0 = np.sqrt(
@@ -387,9 +441,7 @@ def _measure_windows(items, parts, r: int, results) -> None:
     sw2 = ((1.5 * s0) ** 2)[:, None]  # the window's sigma: robust, yet cutting noise
     k_exp = -0.5 / sw2
     gain = 1.0 + (s0[:, None] ** 2 + _PIXEL_VAR) / sw2
-    # start at the component's box centre (the brightest pixel of the window may be another's)
-    x = (boxes[:, 0] + (boxes[:, 2] - 1) / 2 - cx).astype(np.float32)[:, None]
-    y = (boxes[:, 1] + (boxes[:, 3] - 1) / 2 - cy).astype(np.float32)[:, None]
+    off = np.arange(-r, r + 1, dtype=np.float32)
     lim = r - 1.0
     for it in range(_STEPS + 1):
         dx = off - x
@@ -405,12 +457,17 @@ def _measure_windows(items, parts, r: int, results) -> None:
             break
         x = np.clip(x + gain * (mx * dx).sum(axis=1, keepdims=True) / fw, -lim, lim)
         y = np.clip(y + gain * (my * dy).sum(axis=1, keepdims=True) / fw, -lim, lim)
-    fw = fw[:, 0]
-    vxx = (mx * dx * dx).sum(axis=1) / fw
-    vyy = (my * dy * dy).sum(axis=1) / fw
-    vxy = np.matmul((gy * dy)[:, None, :], np.matmul(v, (gx * dx)[:, :, None]))[:, 0, 0] / fw
+    return _Windowed(x[:, 0], y[:, 0], dx, dy, gx, gy, mx, my, fw[:, 0], sw2[:, 0], gain[:, 0])
+
+
+def _window_shapes(w: _Windowed, v) -> tuple[np.ndarray, np.ndarray]:
+    """(PSF width sigma, elongation) per window from its windowed second moments."""
+    vxx = (w.mx * w.dx * w.dx).sum(axis=1) / w.fw
+    vyy = (w.my * w.dy * w.dy).sum(axis=1) / w.fw
+    vxy = np.matmul((w.gy * w.dy)[:, None, :], np.matmul(v, (w.gx * w.dx)[:, :, None]))[:, 0, 0]
+    vxy = vxy / w.fw
     # the windowed variance of a Gaussian spot is s^2 sw^2 / (s^2 + sw^2): invert it for s^2
-    sw2 = sw2[:, 0]
+    sw2 = w.sw2
     cap = 0.95 * sw2
     cxx = np.clip(vxx, 1e-3, cap)
     cyy = np.clip(vyy, 1e-3, cap)
@@ -421,12 +478,14 @@ def _measure_windows(items, parts, r: int, results) -> None:
     rad = np.sqrt(np.maximum((axx - ayy) ** 2 / 4 + axy**2, 0.0))
     elong = np.sqrt((half_tr + rad) / np.maximum(half_tr - rad, 1e-3))
     sigma = np.sqrt(np.maximum(half_tr - _PIXEL_VAR, 1e-4))
-    flux = np.where(nsat > 0, total, fw * (1.0 + (sigma**2 + _PIXEL_VAR) / sw2))
-    ratio = flux / np.maximum(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
-    # centroid noise (px, per axis) of the windowed estimate: the image's background noise and
-    # the spot's own shot noise (variance shot_var per count), linearised: gain^2 sum w^2 d^2 var
-    wx2, wy2 = gx * gx, gy * gy
-    ax, ay = wx2 * dx * dx, wy2 * dy * dy
+    return sigma, elong
+
+
+def _window_noise(w: _Windowed, v, noise2: np.ndarray, shot_var: np.ndarray) -> np.ndarray:
+    """Centroid noise (px, per axis) of the windowed estimate: the image's background noise and
+    the spot's own shot noise (variance shot_var per count), linearised: gain^2 sum w^2 d^2 var."""
+    wx2, wy2 = w.gx * w.gx, w.gy * w.gy
+    ax, ay = wx2 * w.dx * w.dx, wy2 * w.dy * w.dy
     sx, sy = wx2.sum(axis=1), wy2.sum(axis=1)
     g2 = (ax.sum(axis=1) * sy + ay.sum(axis=1) * sx) / 2
     vp = np.maximum(v, 0.0)
@@ -434,35 +493,7 @@ def _measure_windows(items, parts, r: int, results) -> None:
         (np.matmul(wy2[:, None, :], vp)[:, 0, :] * ax).sum(axis=1)
         + (np.matmul(vp, wx2[:, :, None])[:, :, 0] * ay).sum(axis=1)
     ) / 2
-    sig_xy = gain[:, 0] * np.sqrt(noise2 * g2 + shot_var * shot) / fw
-    # a clipped core hides the profile: allow for a slightly asymmetric PSF
-    sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
-    x, y = x[:, 0], y[:, 0]
-    for i in range(n):
-        blobs, rest = results[owner[i]]
-        if elong[i] > p.max_elongation:
-            rest.append(boxes[i][None])  # two spots in one component? split one by one
-            continue
-        if nsat[i]:
-            why = _saturated_problem(p, int(area[i]), int(nsat[i]), float(elong[i]), sat_px[i])
-        else:
-            why = _shape_problem(p, int(area[i]), float(sigma[i]), float(elong[i]), float(ratio[i]))
-        blobs.extend(
-            ctxs[owner[i]].keep(
-                Blob(
-                    x_px=float(cx[i] + x[i]),
-                    y_px=float(cy[i] + y[i]),
-                    flux=float(flux[i]),
-                    area_px=int(area[i]),
-                    saturated=bool(nsat[i]),
-                    peak=float(peak[i]),
-                    sigma_px=float(sigma[i]),
-                    elongation=float(elong[i]),
-                    sigma_xy_px=float(sig_xy[i]),
-                    rejected=why,
-                )
-            )
-        )
+    return w.gain * np.sqrt(noise2 * g2 + shot_var * shot) / w.fw
 
 
 def _saturated_problem(p: BlobParams, area: int, n_core: int, elong: float, core) -> str | None:
