@@ -23,14 +23,30 @@ bound) and median bound / median error, and the time per three-camera 1280x1024 
 core (thread CPU time and wall time, median over the sets, each set timed `--repeat` times).
 
 Run: .venv/bin/python benchmarks/localize.py [--sets 300] [--bits 8 16] [--seed 0 [1 ...]]
+
+Speed against the code before (`--speed [--against REV] [--sets 40] [--rounds 5]`): the same
+8-bit frame sets of the "declared" case, localized by this tree and by commit REV (default
+BASELINE, unpacked by `git archive` into a temporary directory), each in its own worker process
+(benchmarks/localize_worker.py) on one core, rounds alternating between the two; printed: each
+round's median thread CPU time per frame set, the median over rounds and the ratio, and the
+largest difference between the two trees' fixes (position, heading, bound; robots fixed by
+only one of them are counted).
+
+With `--sunlit` the same trees localize the same sets and each set again with a sunlit floor
+patch (240x160 px, drivers/sim/sunlit_patch.py) at a random place in every camera's image; printed:
+the robots each tree finds, and of those whose LEDs all lie 20 px or more from every patch, how
+many it still finds with the patches.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -52,6 +68,7 @@ from drivers.sim.ir_camera import (  # noqa: E402
     seeded_strays,
     true_camera,
 )
+from drivers.sim.sunlit_patch import add_sunlit_patch, distance_to_rect_px  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
 from runtime.localization.led_localizer import localize_frame_set  # noqa: E402
 
@@ -61,6 +78,8 @@ SCENE = ROOT / "plans" / "scenes" / "lab.yaml"
 FALSE_M = 0.02
 #: an LED counts as seen when its image lies this far inside the image border (px)
 MARGIN_PX = 6.0
+#: the localizer before the speed work, which `--speed` times beside this tree's
+BASELINE = "1292010"
 
 
 def random_poses(rng, scene, ids, robot_radius_m):
@@ -188,10 +207,24 @@ def main() -> None:
         help="exact cameras; the simulator's calibration error, declared in the files (floor "
         "rms_m) or not",
     )
+    ap.add_argument(
+        "--speed", action="store_true", help="time this tree against --against, side by side"
+    )
+    ap.add_argument("--against", default=BASELINE, metavar="REV", help="the older commit")
+    ap.add_argument("--rounds", type=int, default=5, help="--speed: rounds per tree")
+    ap.add_argument(
+        "--sunlit",
+        action="store_true",
+        help="--speed on the sets with and without a sunlit floor patch (240x160 px) in each "
+        "camera's image: robots found by each tree",
+    )
     args = ap.parse_args()
     cv2.setNumThreads(1)  # one core, as the target says
     rig_file = load_rig(RIG)
     scene = load_scene(SCENE)
+    if args.speed or args.sunlit:
+        speed(rig_file, scene, args)
+        return
     print(
         f"rig {RIG.relative_to(ROOT)}: {len(rig_file.cameras)} cameras "
         f"{rig_file.cameras[0].calibration.image_size[0]}x{rig_file.cameras[0].calibration.image_size[1]},"
@@ -207,8 +240,8 @@ def main() -> None:
                 )
 
 
-def one_case(rig_file, scene, bits: int, case: str, seed: int, args) -> dict:
-    """One case's frame sets for `seed`, reported and returned."""
+def models_of(rig_file, scene, bits: int, case: str, seed: int) -> dict:
+    """The simulated cameras of one case: exact, or off by the simulator's calibration error."""
     params = IrCameraParams(bit_depth=bits, seed=seed)
     err_model = None if case == "exact" else DEFAULT_CALIBRATION_ERROR
     strays = seeded_strays(scene, params, np.random.default_rng([seed, 1]))
@@ -216,6 +249,138 @@ def one_case(rig_file, scene, bits: int, case: str, seed: int, args) -> dict:
     for i, cam in enumerate(rig_file.cameras):
         true, crng = true_camera(cam.calibration, err_model, seed, i)
         models[cam.id] = IrCameraModel(true, rig_file, scene, params, strays, crng)
+    return models
+
+
+def speed(rig_file, scene, args) -> None:
+    """This tree's localizer and `args.against`'s on the same 8-bit frame sets, side by side."""
+    seed = args.seed[0]
+    models = models_of(rig_file, scene, 8, "declared", seed)
+    ids = [p.robot_id for p in rig_file.patterns]
+    rng = np.random.default_rng([seed, 7])
+    with tempfile.TemporaryDirectory() as tmp:
+        frames = {}
+        clear: list[set[str]] = []  # per set: the robots whose LEDs are all >= 20 px off a patch
+        for k in range(args.sets):
+            poses = random_poses(rng, scene, ids, scene.robot_radius_m)
+            frames.update({f"{k}/{cid}": m.render(poses, rng) for cid, m in models.items()})
+            if args.sunlit:
+                clear.append(add_patches(frames, k, args.sets + k, models, poses, rng))
+        np.savez(Path(tmp) / "frames.npz", **frames)
+        old = Path(tmp) / "old"
+        old.mkdir()
+        archive = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", args.against], capture_output=True, check=True
+        )
+        subprocess.run(["tar", "-x", "-C", str(old)], input=archive.stdout, check=True)
+        trees = {args.against: old, "this tree": ROOT}
+        worker = ROOT / "benchmarks" / "localize_worker.py"
+        procs = {
+            name: subprocess.Popen(
+                [sys.executable, str(worker), str(tree), str(Path(tmp) / "frames.npz"), str(seed)],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            for name, tree in trees.items()
+        }
+        rounds: dict[str, list[dict]] = {name: [] for name in trees}
+        try:
+            for r in range(args.rounds):
+                order = list(procs) if r % 2 == 0 else list(procs)[::-1]
+                for name in order:
+                    procs[name].stdin.write("round\n")
+                    procs[name].stdin.flush()
+                    rounds[name].append(json.loads(procs[name].stdout.readline()))
+        finally:
+            for p in procs.values():
+                p.stdin.close()
+                p.wait()
+    if args.sunlit:
+        print_sunlit(rounds, clear, args)
+    else:
+        print_speed(rounds, args)
+
+
+#: the sunlit patch (px) and its level over the floor (8-bit counts: bright, or clipped)
+PATCH_PX = (240, 160)
+PATCH_LEVELS = (90.0, 400.0)
+#: LEDs this far from a patch (px) must still be found
+PATCH_CLEAR_PX = 20.0
+
+
+def add_patches(frames: dict, k: int, k_lit: int, models: dict, poses: dict, rng) -> set[str]:
+    """Frame set `k` again as set `k_lit`, a sunlit patch at a random place in each camera's
+    image; the robots none of whose LEDs lies within PATCH_CLEAR_PX of a patch."""
+    near: set[str] = set()
+    for cid, m in models.items():
+        w, h = PATCH_PX
+        rect = (int(rng.integers(0, m.width_px - w)), int(rng.integers(0, m.height_px - h)), w, h)
+        level = PATCH_LEVELS[k % len(PATCH_LEVELS)]
+        frames[f"{k_lit}/{cid}"] = add_sunlit_patch(frames[f"{k}/{cid}"], rect, level, rng)
+        v = m.visible_leds(poses)
+        seen = v["in_image"] & ~v["hidden"]
+        gap = distance_to_rect_px(v["pixel"], rect)
+        near |= {r for r, s, g in zip(v["robot"], seen, gap) if s and g < PATCH_CLEAR_PX}
+    return set(poses) - near
+
+
+def print_sunlit(rounds: dict[str, list[dict]], clear: list[set[str]], args) -> None:
+    """Robots found by each tree with and without a sunlit patch in every camera's image."""
+    n = args.sets
+    print(
+        f"{n} frame sets (8-bit, declared calibration, seed {args.seed[0]}), each again with a "
+        f"{PATCH_PX[0]}x{PATCH_PX[1]} px sunlit patch at a random place in every camera's image "
+        f"(half {PATCH_LEVELS[0]:g} counts over the floor, half clipped)"
+    )
+    for name, rs in rounds.items():
+        fixes = rs[-1]["fixes"]
+        clean, lit = fixes[:n], fixes[n:]
+        base = sum(len(set(c) & ok) for c, ok in zip(clean, clear))
+        kept = sum(len(set(c) & set(f) & ok) for c, f, ok in zip(clean, lit, clear))
+        print(
+            f"  {name:<10} robots found: {sum(map(len, clean))} without the patch, "
+            f"{sum(map(len, lit))} with it; of those >= {PATCH_CLEAR_PX:g} px from every patch "
+            f"{kept}/{base}"
+        )
+
+
+def print_speed(rounds: dict[str, list[dict]], args) -> None:
+    """Each round's median CPU time per frame set per tree, the medians, and the fix difference."""
+    print(
+        f"{args.sets} frame sets (8-bit, 3 cameras 1280x1024, declared calibration, seed "
+        f"{args.seed[0]}), {args.rounds} rounds alternating, thread CPU ms per frame set (median "
+        f"over the sets; each set the least of 3)"
+    )
+    names = list(rounds)
+    print(f"  {'round':<6}" + "".join(f"{n:>14}" for n in names))
+    med = {n: [1e3 * statistics.median(r["cpu_s"]) for r in rounds[n]] for n in names}
+    for k in range(args.rounds):
+        print(f"  {k:<6}" + "".join(f"{med[n][k]:14.3f}" for n in names))
+    m = {n: statistics.median(med[n]) for n in names}
+    print(f"  {'median':<6}" + "".join(f"{m[n]:14.3f}" for n in names))
+    print(f"  this tree / {names[0]}: {m[names[1]] / m[names[0]]:.3f}")
+    a, b = rounds[names[0]][-1]["fixes"], rounds[names[1]][-1]["fixes"]
+    pos = head = bound = 0.0
+    only = n_fix = 0
+    for fa, fb in zip(a, b):
+        only += len(set(fa) ^ set(fb))
+        for rid in set(fa) & set(fb):
+            (xa, ya, ha, ba), (xb, yb, hb, bb) = fa[rid], fb[rid]
+            n_fix += 1
+            pos = max(pos, math.hypot(xa - xb, ya - yb))
+            head = max(head, abs((ha - hb + math.pi) % (2 * math.pi) - math.pi))
+            bound = max(bound, abs(ba - bb))
+    print(
+        f"  fixes: {n_fix} in both, {only} in one only; largest difference: position "
+        f"{pos:.3g} m, heading {head:.3g} rad, bound {bound:.3g} m"
+    )
+
+
+def one_case(rig_file, scene, bits: int, case: str, seed: int, args) -> dict:
+    """One case's frame sets for `seed`, reported and returned."""
+    err_model = None if case == "exact" else DEFAULT_CALIBRATION_ERROR
+    models = models_of(rig_file, scene, bits, case, seed)
     # exact and declared: the files state their error (what calibrating the cameras measures)
     rig = rig_file if case == "perturbed" else calibrated_rig(rig_file, seed, err_model)
     if case != "exact":

@@ -1,0 +1,61 @@
+"""One tree's localizer, timed on frame sets from a file: the worker of `localize.py --speed`.
+
+Run as `python localize_worker.py TREE FRAMES.npz SEED` (TREE: a checkout of the project, the
+current one or an old commit unpacked by `git archive`). It imports the localizer from TREE,
+builds the lab rig as `localize.py`'s "declared" case does (each camera file stating its own
+calibration error for SEED), then for every line `round` on stdin localizes every frame set
+(`REPEAT` times, the least thread CPU time kept) and prints one JSON line: the CPU time per set
+(s) and the fixes of every set (robot -> x, y, heading, bound). It exits on end of input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+#: timings per frame set in a round (the least is kept: a scheduler's interruption is not work)
+REPEAT = 3
+
+
+def main() -> int:
+    tree, frames_file, seed = Path(sys.argv[1]).resolve(), sys.argv[2], int(sys.argv[3])
+    sys.path.insert(0, str(tree))
+    import cv2
+    import numpy as np
+
+    from calibration.rig import load_rig
+    from drivers.camera.frame import Frame
+    from drivers.sim.calibrated_rig import calibrated_rig
+    from drivers.sim.ir_camera import DEFAULT_CALIBRATION_ERROR
+    from runtime.localization.led_localizer import localize_frame_set
+
+    cv2.setNumThreads(1)  # one core, as the target says
+    rig = calibrated_rig(
+        load_rig(tree / "plans" / "rigs" / "lab.yaml"), seed, DEFAULT_CALIBRATION_ERROR
+    )
+    data = np.load(frames_file)
+    ids = [c.id for c in rig.cameras]
+    n_sets = len(data.files) // len(ids)
+    sets = [{cid: Frame(cid, 10.0, data[f"{k}/{cid}"]) for cid in ids} for k in range(n_sets)]
+    for line in sys.stdin:
+        if line.strip() != "round":
+            continue
+        cpu, fixes = [], []
+        for frames in sets:
+            best = float("inf")
+            for _ in range(REPEAT):
+                c0 = time.thread_time()
+                result = localize_frame_set(rig, frames)
+                best = min(best, time.thread_time() - c0)
+            cpu.append(best)
+            fixes.append(
+                {r: [f.x_m, f.y_m, f.heading_rad, f.bound_m] for r, f in result.fixes.items()}
+            )
+        print(json.dumps({"cpu_s": cpu, "fixes": fixes}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
