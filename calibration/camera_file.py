@@ -8,8 +8,9 @@ camera_matrix: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]   # px
 dist_coeffs: [k1, k2, p1, p2, k3]     # OpenCV order
 rvec: [rx, ry, rz]                    # world -> camera (X_cam = R(rvec) X_world + tvec), radians
 tvec: [tx, ty, tz]                    # metres
-intrinsics: {rms_px: 0.12, views: 20, board: "chessboard:9x6:0.06", date: "2025-01-01"}
-floor: {rms_px: 0.08, rms_m: 0.0004, markers: 9, date: "2025-01-01"}
+intrinsics: {rms_px: 0.12, views: 20, board: "chessboard:9x6:0.06", date: "2025-01-01",
+             predicted_error_px: 0.2, warnings: []}   # what the views leave uncertain
+floor: {rms_px: 0.08, rms_m: 0.0004, markers: 9, outliers: 0, date: "2025-01-01"}
 ```
 
 `rvec`/`tvec` come together or not at all: an intrinsics-only file is valid input to
@@ -42,8 +43,8 @@ __all__ = [
 ]
 
 CAMERA_FORMAT = "micad-camera/1"
-_INTRINSICS_KEYS = ("rms_px", "views", "board", "date")
-_FLOOR_KEYS = ("rms_px", "rms_m", "markers", "date")
+_INTRINSICS_KEYS = ("rms_px", "views", "board", "date", "predicted_error_px", "warnings")
+_FLOOR_KEYS = ("rms_px", "rms_m", "markers", "outliers", "date")
 
 
 @dataclass(frozen=True)
@@ -162,10 +163,12 @@ def _read_record(r: FieldReader, value: Any, path: str, keys: tuple[str, ...]) -
     out: dict = {}
     for key, v in d.items():
         p = key_path(path, key)
-        if key in ("views", "markers"):
+        if key in ("views", "markers", "outliers"):
             out[key] = r.integer(v, p, minimum=0)
-        elif key in ("rms_px", "rms_m"):
+        elif key in ("rms_px", "rms_m", "predicted_error_px"):
             out[key] = r.number(v, p, non_negative=True)
+        elif key == "warnings":
+            out[key] = [r.string(w, key_path(p, i)) for i, w in enumerate(r.sequence(v, p))]
         elif key == "date" and isinstance(v, (datetime.date, datetime.datetime)):
             out[key] = v.isoformat()  # YAML reads an unquoted 2025-01-01 as a date
         else:
@@ -192,6 +195,8 @@ def _record_yaml(d: dict) -> str:
     for key, v in d.items():
         if isinstance(v, str):
             parts.append(f"{key}: {json.dumps(v)}")
+        elif isinstance(v, list):
+            parts.append(f"{key}: [" + ", ".join(json.dumps(str(w)) for w in v) + "]")
         elif isinstance(v, int) and not isinstance(v, bool):
             parts.append(f"{key}: {v}")
         else:

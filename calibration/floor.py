@@ -12,7 +12,7 @@ from __future__ import annotations
 import datetime
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -30,6 +30,8 @@ MAX_RESIDUAL_PX = 3.0
 MAX_DROPPED_FRACTION = 0.2
 #: After the first pose, a spot within this distance (px) of a projected marker is that marker.
 ASSOCIATE_PX = 4.0
+#: A surveyed marker the pose puts this far (px) inside the image is in view: it must have a spot.
+IN_VIEW_MARGIN_PX = 10.0
 #: Search of the identification around the rough mount: rotation (deg) and scale (height) range.
 MOUNT_TOLERANCE = {"position_m": 0.3, "yaw_deg": 15.0}
 _ROT_DEG = np.arange(-20.0, 20.01, 2.0)
@@ -46,6 +48,10 @@ class FloorResult:
     rms_m: float
     spots: list[Spot]
     ignored_spots: int
+    #: markers in view left out of the pose, id -> why (far off it, or no spot where it lands)
+    outliers: dict[str, str] = field(default_factory=dict)
+    #: the spot (index into `spots`) each used marker was identified with
+    spot_of: dict[str, int] = field(default_factory=dict)
 
 
 def mount_pose(cal: CameraCalibration, mount) -> CameraCalibration:
@@ -167,7 +173,8 @@ def calibrate_floor(
     progress: Callable[[str], None] = lambda s: None,
 ) -> FloorResult:
     """Pose of `cal` (intrinsics kept) from an image of surveyed markers; CalibrationError when
-    fewer than MIN_MARKERS are identified or the residuals say the pose is wrong."""
+    fewer than MIN_MARKERS are identified, too many markers in view are outliers (far off the
+    pose, or with no spot where the pose puts them) or the residuals say the pose is wrong."""
     if mount is not None:
         rough = mount_pose(cal, mount)
     elif cal.has_pose:
@@ -180,92 +187,140 @@ def calibrate_floor(
     spots = detect_spots(image)
     spots_px = spot_array(spots)
     progress(f"{source}: {len(spots)} bright spots")
-    xyz = marker_array(markers)
+    fit = _Fit(cal, markers, marker_array(markers), spots_px, source)
     pairs = identify_markers(rough, spots_px, markers)
     progress(f"{source}: {len(pairs)} spots identified from the rough mount")
-
-    def refuse_few(found: list[tuple[int, int]]):
-        ids = ", ".join(markers[a].id for a, _ in found) or "none"
+    est, pairs = fit.first_pose(pairs)
+    est, pairs, outliers = fit.drop_far(est, pairs)
+    if outliers:
+        progress(f"{source}: left out {', '.join(outliers)} (residual > {MAX_RESIDUAL_PX:g} px)")
+    for mid in fit.unassociated(est, pairs):
+        outliers[mid] = f"no spot within {ASSOCIATE_PX:g} px of where the pose puts it"
+    in_view = len(pairs) + len(outliers)
+    if len(outliers) > MAX_DROPPED_FRACTION * in_view:
         raise CalibrationError(
-            f"{source}: {len(found)} marker(s) identified ({ids}), expected at least {MIN_MARKERS}: "
-            f"check --mount (within 0.3 m and 15 deg), the survey and that the markers are lit"
+            f"{source}: pose refused: {len(outliers)} of the {in_view} markers in view are "
+            f"outliers ({', '.join(outliers)}), expected at most {MAX_DROPPED_FRACTION:.0%} "
+            f"(wrong intrinsics, a mis-surveyed marker, or markers not lit)"
+        )
+    return fit.judged(est, pairs, outliers, spots)
+
+
+@dataclass
+class _Fit:
+    """The pieces of one floor calibration: intrinsics, survey, spots, and where they came from."""
+
+    cal: CameraCalibration
+    markers: tuple[Marker, ...]
+    xyz: np.ndarray
+    spots_px: np.ndarray
+    source: str
+
+    def refuse_few(self, found: list[tuple[int, int]]):
+        ids = ", ".join(self.markers[a].id for a, _ in found) or "none"
+        raise CalibrationError(
+            f"{self.source}: {len(found)} marker(s) identified ({ids}), expected at least "
+            f"{MIN_MARKERS}: check --mount (within 0.3 m and 15 deg), the survey and that the "
+            f"markers are lit"
         )
 
-    if len(pairs) < MIN_MARKERS:
-        refuse_few(pairs)
-    obj = xyz[[a for a, _ in pairs]]
-    img = spots_px[[i for _, i in pairs]]
-    ok, rvec, tvec, inliers = cv2.solvePnPRansac(
-        obj,
-        img,
-        cal.camera_matrix,
-        cal.dist_coeffs,
-        reprojectionError=12.0,
-        iterationsCount=500,
-        flags=cv2.SOLVEPNP_SQPNP,
-    )
-    if not ok or inliers is None or len(inliers) < MIN_MARKERS:
-        refuse_few(pairs if inliers is None else [pairs[j] for j in inliers.ravel()])
-    est = _solve(cal, obj[inliers.ravel()], img[inliers.ravel()], cal.with_pose(rvec, tvec))
-    for _ in range(3):  # with a good pose every marker in view finds its spot
+    def points(self, pairs):
+        return self.xyz[[a for a, _ in pairs]], self.spots_px[[i for _, i in pairs]]
+
+    def first_pose(self, pairs):
+        """The pose from the identified pairs (RANSAC, refined), then re-associated with every
+        marker in view, a few times."""
+        if len(pairs) < MIN_MARKERS:
+            self.refuse_few(pairs)
+        obj, img = self.points(pairs)
+        k, d = self.cal.camera_matrix, self.cal.dist_coeffs
+        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+            obj, img, k, d, reprojectionError=12.0, iterationsCount=500, flags=cv2.SOLVEPNP_SQPNP
+        )
+        if not ok or inliers is None or len(inliers) < MIN_MARKERS:
+            self.refuse_few(pairs if inliers is None else [pairs[j] for j in inliers.ravel()])
+        keep = inliers.ravel()
+        est = _solve(self.cal, obj[keep], img[keep], self.cal.with_pose(rvec, tvec))
+        for _ in range(3):  # with a good pose every marker in view finds its spot
+            if est is None:
+                break
+            pairs = _associate(est, self.spots_px, self.xyz)
+            if len(pairs) < MIN_MARKERS:
+                self.refuse_few(pairs)
+            est = _solve(self.cal, *self.points(pairs), est)
         if est is None:
-            break
-        pairs = _associate(est, spots_px, xyz)
-        if len(pairs) < MIN_MARKERS:
-            refuse_few(pairs)
-        obj = xyz[[a for a, _ in pairs]]
-        img = spots_px[[i for _, i in pairs]]
-        est = _solve(cal, obj, img, est)
-    if est is None:
-        raise CalibrationError(f"{source}: solvePnP found no pose for {len(pairs)} markers")
-    # a stray reflection merged with a marker's spot pulls its centroid: leave out the few
-    # markers far off the others' pose (at most MAX_DROPPED_FRACTION), then refit
-    dropped: list[str] = []
-    for _ in range(len(pairs)):
-        obj = xyz[[a for a, _ in pairs]]
-        img = spots_px[[i for _, i in pairs]]
-        res = np.linalg.norm(project_points(est, obj) - img, axis=1)
-        worst = int(np.argmax(res))
-        if res[worst] <= MAX_RESIDUAL_PX or len(dropped) + 1 > MAX_DROPPED_FRACTION * len(pairs):
-            break
-        dropped.append(markers[pairs[worst][0]].id)
-        pairs = pairs[:worst] + pairs[worst + 1 :]
-        if len(pairs) < MIN_MARKERS:
-            refuse_few(pairs)
-        est = _solve(cal, xyz[[a for a, _ in pairs]], spots_px[[i for _, i in pairs]], est)
-    if dropped:
-        progress(f"{source}: left out {', '.join(dropped)} (residual > {MAX_RESIDUAL_PX:g} px)")
-    obj = xyz[[a for a, _ in pairs]]
-    img = spots_px[[i for _, i in pairs]]
+            raise CalibrationError(
+                f"{self.source}: solvePnP found no pose for {len(pairs)} markers"
+            )
+        return est, pairs
 
-    proj = project_points(est, obj)
-    res_px = np.linalg.norm(proj - img, axis=1)
-    res_m = np.empty(len(obj))
-    for j, (p, z) in enumerate(zip(img, obj[:, 2])):
-        res_m[j] = np.linalg.norm(backproject_to_plane(est, p[None], float(z))[0] - obj[j, :2])
-    ids = [markers[a].id for a, _ in pairs]
-    rms_px = float(np.sqrt(np.mean(res_px**2)))
-    rms_m = float(np.sqrt(np.mean(res_m**2)))
-    worst = int(np.argmax(res_px))
-    if rms_px > MAX_RMS_PX or res_px[worst] > MAX_RESIDUAL_PX:
-        raise CalibrationError(
-            f"{source}: pose refused: reprojection rms {rms_px:.2f} px, worst {res_px[worst]:.2f} px "
-            f"at {ids[worst]}; expected rms <= {MAX_RMS_PX:g} px and every residual <= "
-            f"{MAX_RESIDUAL_PX:g} px (a marker misidentified or mis-surveyed, or wrong intrinsics)"
+    def drop_far(self, est, pairs):
+        """A stray reflection merged with a marker's spot pulls its centroid: leave out the few
+        markers far off the others' pose (at most MAX_DROPPED_FRACTION), refitting each time."""
+        dropped: dict[str, str] = {}
+        for _ in range(len(pairs)):
+            obj, img = self.points(pairs)
+            res = np.linalg.norm(project_points(est, obj) - img, axis=1)
+            worst = int(np.argmax(res))
+            if res[worst] <= MAX_RESIDUAL_PX or len(dropped) + 1 > MAX_DROPPED_FRACTION * len(
+                pairs
+            ):
+                break
+            dropped[self.markers[pairs[worst][0]].id] = f"residual {res[worst]:.1f} px"
+            pairs = pairs[:worst] + pairs[worst + 1 :]
+            if len(pairs) < MIN_MARKERS:
+                self.refuse_few(pairs)
+            est = _solve(self.cal, *self.points(pairs), est)
+        return est, pairs, dropped
+
+    def unassociated(self, est: CameraCalibration, pairs) -> list[str]:
+        """Ids of the surveyed markers the pose puts inside the image (IN_VIEW_MARGIN_PX in) that
+        have no spot: outliers too, never silently ignored."""
+        used = {a for a, _ in pairs}
+        w, h = est.image_size
+        cam = self.xyz @ est.rotation.T + np.asarray(est.tvec).reshape(3)
+        px = project_points(est, self.xyz)
+        m = IN_VIEW_MARGIN_PX
+        seen = (cam[:, 2] > 0) & np.all((px >= m) & (px <= [w - 1 - m, h - 1 - m]), axis=1)
+        return [self.markers[a].id for a in np.flatnonzero(seen) if a not in used]
+
+    def judged(self, est, pairs, outliers: dict[str, str], spots) -> FloorResult:
+        """The result with its residuals; CalibrationError when they say the pose is wrong."""
+        obj, img = self.points(pairs)
+        res_px = np.linalg.norm(project_points(est, obj) - img, axis=1)
+        res_m = np.array(
+            [
+                np.linalg.norm(backproject_to_plane(est, p[None], float(z))[0] - q[:2])
+                for p, z, q in zip(img, obj[:, 2], obj)
+            ]
         )
-    floor = {
-        "rms_px": round(rms_px, 4),
-        "rms_m": round(rms_m, 6),
-        "markers": len(ids),
-        "date": datetime.date.today().isoformat(),
-    }
-    return FloorResult(
-        calibration=est.with_pose(est.rvec, est.tvec, floor),
-        markers_used=ids,
-        residuals_px=dict(zip(ids, map(float, res_px))),
-        residuals_m=dict(zip(ids, map(float, res_m))),
-        rms_px=rms_px,
-        rms_m=rms_m,
-        spots=spots,
-        ignored_spots=len(spots) - len(ids),
-    )
+        ids = [self.markers[a].id for a, _ in pairs]
+        rms_px = float(np.sqrt(np.mean(res_px**2)))
+        rms_m = float(np.sqrt(np.mean(res_m**2)))
+        worst = int(np.argmax(res_px))
+        if rms_px > MAX_RMS_PX or res_px[worst] > MAX_RESIDUAL_PX:
+            raise CalibrationError(
+                f"{self.source}: pose refused: reprojection rms {rms_px:.2f} px, worst "
+                f"{res_px[worst]:.2f} px at {ids[worst]}; expected rms <= {MAX_RMS_PX:g} px and "
+                f"every residual <= {MAX_RESIDUAL_PX:g} px (a marker misidentified or "
+                f"mis-surveyed, or wrong intrinsics)"
+            )
+        floor = {
+            "rms_px": round(rms_px, 4),
+            "rms_m": round(rms_m, 6),
+            "markers": len(ids),
+            "outliers": len(outliers),
+            "date": datetime.date.today().isoformat(),
+        }
+        return FloorResult(
+            calibration=est.with_pose(est.rvec, est.tvec, floor),
+            markers_used=ids,
+            residuals_px=dict(zip(ids, map(float, res_px))),
+            residuals_m=dict(zip(ids, map(float, res_m))),
+            rms_px=rms_px,
+            rms_m=rms_m,
+            spots=spots,
+            ignored_spots=len(spots) - len(ids),
+            outliers=outliers,
+            spot_of={self.markers[a].id: int(i) for a, i in pairs},
+        )

@@ -16,6 +16,7 @@ from calibration.board_detection import detect_board
 from calibration.boards import Board
 from calibration.camera_file import CalibrationError, CameraCalibration
 from calibration.images import load_gray, to_8bit
+from calibration.lens_uncertainty import intrinsics_covariance, predicted_error_px
 
 #: A view is an outlier when its rms exceeds both OUTLIER_FACTOR x the median and the median +
 #: OUTLIER_MARGIN_PX (the margin keeps excellent views from being dropped over 0.05 px).
@@ -25,8 +26,18 @@ MIN_VIEWS = 3
 #: Views should tilt the board at least this much (deg) for the focal length to be well defined.
 GOOD_TILT_DEG = 20.0
 MIN_TILTED_VIEWS = 3
-#: The image is cut into COVERAGE_CELLS x COVERAGE_CELLS cells; every cell should hold corners.
+#: A view tilted less than this (deg) is fronto-parallel; at most this share of them is fine.
+FRONTAL_DEG = 10.0
+MAX_FRONTAL_SHARE = 0.5
+#: The tilted views' tilt directions must spread: the smaller over the larger principal spread.
+MIN_TILT_SPREAD = 0.1
+#: The image is cut into COVERAGE_CELLS x COVERAGE_CELLS cells at these fractions of its width and
+#: height: the eight outer cells are the image's outer third (beyond two thirds of the way from
+#: the centre to the edge), where the lens model is least held; every one should hold corners.
 COVERAGE_CELLS = 3
+COVERAGE_EDGES = (0.0, 1.0 / 6.0, 5.0 / 6.0, 1.0)
+#: A calibration whose predicted error (px) exceeds this is refused unless accepted as weak.
+MAX_PREDICTED_ERROR_PX = 1.0
 _CELL_NAMES = {
     (0, 0): "top-left corner",
     (1, 0): "top edge",
@@ -50,6 +61,10 @@ class IntrinsicsResult:
     points_px: dict[str, np.ndarray]  # detected points per used view
     tilts_deg: dict[str, float]
     warnings: list[str] = field(default_factory=list)
+    #: the 95th percentile over the image of the lens model's one-sigma error (px)
+    predicted_error_px: float = 0.0
+    #: each used view's board normal in the camera frame (for the tilt-variety warning)
+    normals: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _calibrate(obj, img_pts, size, flags=0):
@@ -60,15 +75,9 @@ def _calibrate(obj, img_pts, size, flags=0):
     return float(rms), k, d.reshape(-1)[:5], rvecs, tvecs, per_view.reshape(-1)
 
 
-def calibrate_intrinsics(
-    files: list[Path],
-    board: Board,
-    camera_id: str,
-    *,
-    progress: Callable[[str], None] = lambda s: None,
-) -> IntrinsicsResult:
-    """Calibrate one camera from board views; CalibrationError (one line) when unreadable or
-    mixed-size images are given or too few views show the board."""
+def _detect_views(files: list[Path], board: Board, progress: Callable[[str], None]):
+    """(image size, {file: detected points}, [{file, why}] rejected) of the board views;
+    CalibrationError when sizes differ or fewer than MIN_VIEWS show the board."""
     size = None
     first = None
     detections: dict[str, np.ndarray] = {}
@@ -98,6 +107,19 @@ def calibrate_intrinsics(
             f"({'; '.join(reasons) or 'no views'}); check --board (COLSxROWS counts inner corners)"
         )
 
+    return size, detections, rejected
+
+
+def calibrate_intrinsics(
+    files: list[Path],
+    board: Board,
+    camera_id: str,
+    *,
+    progress: Callable[[str], None] = lambda s: None,
+) -> IntrinsicsResult:
+    """Calibrate one camera from board views; CalibrationError (one line) when unreadable or
+    mixed-size images are given or too few views show the board."""
+    size, detections, rejected = _detect_views(files, board, progress)
     obj = board.object_points()
     names = list(detections)
     per_view_all: dict[str, float] = {}
@@ -118,10 +140,8 @@ def calibrate_intrinsics(
             progress(f"{n}: dropped ({why})")
         names = [n for n in names if n not in bad]
 
-    tilts = {}
-    for n, rv in zip(names, rvecs):
-        normal = cv2.Rodrigues(rv)[0][:, 2]
-        tilts[n] = math.degrees(math.acos(min(1.0, abs(float(normal[2])))))
+    normals = {n: cv2.Rodrigues(rv)[0][:, 2] for n, rv in zip(names, rvecs)}
+    tilts = {n: math.degrees(math.acos(min(1.0, abs(float(v[2]))))) for n, v in normals.items()}
     cal = CameraCalibration(
         camera=camera_id,
         image_size=(int(size[0]), int(size[1])),
@@ -137,6 +157,7 @@ def calibrate_intrinsics(
         },
     )
     points = {n: detections[n] for n in names}
+    cov = intrinsics_covariance(cal, obj, [points[n] for n in names], rvecs, tvecs)
     result = IntrinsicsResult(
         calibration=cal,
         rms_px=rms,
@@ -145,33 +166,58 @@ def calibrate_intrinsics(
         per_view_rms_px=per_view_all,
         points_px=points,
         tilts_deg=tilts,
+        predicted_error_px=predicted_error_px(cal, cov),
+        normals=normals,
     )
     result.warnings = coverage_warnings(result)
+    cal.intrinsics["predicted_error_px"] = round(result.predicted_error_px, 4)
+    cal.intrinsics["warnings"] = list(result.warnings)
     return result
 
 
-def coverage_warnings(result: IntrinsicsResult) -> list[str]:
-    """What the used views lack: image regions with no corners, too little tilt, a lens model
-    that folds back inside the image."""
+def missing_cells(result: IntrinsicsResult) -> list[str]:
+    """Names of the cells of the image's outer third that no corner of the used views falls in."""
     w, h = result.calibration.image_size
     pts = np.vstack(list(result.points_px.values()))
-    cx = np.clip((pts[:, 0] / w * COVERAGE_CELLS).astype(int), 0, COVERAGE_CELLS - 1)
-    cy = np.clip((pts[:, 1] / h * COVERAGE_CELLS).astype(int), 0, COVERAGE_CELLS - 1)
+    cx = np.clip(np.searchsorted(COVERAGE_EDGES, pts[:, 0] / w, side="right") - 1, 0, 2)
+    cy = np.clip(np.searchsorted(COVERAGE_EDGES, pts[:, 1] / h, side="right") - 1, 0, 2)
     hit = {(int(a), int(b)) for a, b in zip(cx, cy)}
-    missing = [name for cell, name in _CELL_NAMES.items() if cell not in hit]
+    return [name for cell, name in _CELL_NAMES.items() if cell not in hit and cell != (1, 1)]
+
+
+def coverage_warnings(result: IntrinsicsResult) -> list[str]:
+    """What the used views lack: corners in the image's outer third, tilted views, tilts in more
+    than one direction, views that are not fronto-parallel, a lens model that folds back."""
     out = []
+    missing = missing_cells(result)
     if missing:
         out.append(
-            "views do not cover the image: no corners in the "
+            "views do not reach the image's outer third: no corners in the "
             + ", ".join(missing)
             + " (add views with the board there; the lens model is extrapolated)"
         )
-    tilted = sum(t >= GOOD_TILT_DEG for t in result.tilts_deg.values())
-    if tilted < MIN_TILTED_VIEWS:
+    tilts = result.tilts_deg
+    tilted = [n for n, t in tilts.items() if t >= GOOD_TILT_DEG]
+    if len(tilted) < MIN_TILTED_VIEWS:
         out.append(
-            f"views tilt too little: {tilted} view(s) tilted >= {GOOD_TILT_DEG:g} deg, expected "
-            f">= {MIN_TILTED_VIEWS} (tilt the board 20-50 deg; frontal views leave the focal "
-            f"length uncertain)"
+            f"views tilt too little: {len(tilted)} view(s) tilted >= {GOOD_TILT_DEG:g} deg, "
+            f"expected >= {MIN_TILTED_VIEWS} (tilt the board 20-50 deg; frontal views leave the "
+            f"focal length uncertain)"
+        )
+    elif result.normals:
+        d = np.array([result.normals[n][:2] for n in tilted])
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        ev = np.linalg.eigvalsh(np.vstack([d, -d]).T @ np.vstack([d, -d]))
+        if ev[0] < MIN_TILT_SPREAD * ev[1]:
+            out.append(
+                "views tilt one way only: every tilted view turns the board about the same "
+                "axis (tilt it about the other image axis too)"
+            )
+    frontal = sum(t < FRONTAL_DEG for t in tilts.values())
+    if frontal > MAX_FRONTAL_SHARE * len(tilts):
+        out.append(
+            f"views are mostly fronto-parallel: {frontal} of {len(tilts)} tilted less than "
+            f"{FRONTAL_DEG:g} deg (the focal length trades against the board's distance)"
         )
     fold = lens_fold_px(result.calibration)
     if fold is not None:
@@ -180,6 +226,19 @@ def coverage_warnings(result: IntrinsicsResult) -> list[str]:
             f"(distortion poorly constrained: add views near the image corners)"
         )
     return out
+
+
+def views_to_add(result: IntrinsicsResult) -> str:
+    """Which views a weak set needs, in a few words."""
+    wants = []
+    missing = missing_cells(result)
+    if missing:
+        wants.append("boards reaching the " + ", ".join(missing))
+    if any("tilt" in w or "fronto" in w for w in result.warnings):
+        wants.append("boards tilted 20-50 deg about both image axes")
+    if not wants:
+        wants.append("more views, tilted 20-50 deg, with the board in every corner of the image")
+    return "; ".join(wants)
 
 
 def lens_fold_px(cal: CameraCalibration) -> float | None:

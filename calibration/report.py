@@ -1,5 +1,7 @@
-"""The intrinsics report PNG: where the corners fell in the image, each view's rms, and the lens'
-distortion field (how far the lens moves each pixel from where a pinhole would put it)."""
+"""The calibration report PNGs. Intrinsics: where the corners fell in the image, each view's rms,
+and the lens' distortion field (how far the lens moves each pixel from where a pinhole would put
+it). Floor: the IR image with the markers identified, their residuals, the outliers and the
+strays."""
 
 from __future__ import annotations
 
@@ -9,8 +11,11 @@ import cv2
 import numpy as np
 
 from calibration.errors import CalibrationError
-from calibration.intrinsics import COVERAGE_CELLS, IntrinsicsResult
-from calibration.projection import undistort_pixels
+from calibration.floor import FloorResult
+from calibration.images import to_8bit
+from calibration.intrinsics import COVERAGE_CELLS, COVERAGE_EDGES, IntrinsicsResult
+from calibration.markers import Marker
+from calibration.projection import project_points, undistort_pixels
 from plans.fields import OutputError, write_atomic_bytes
 
 PANEL = 460
@@ -66,7 +71,8 @@ def render_report(result: IntrinsicsResult) -> np.ndarray:
         img,
         f"Intrinsic calibration of {cal.camera}: rms {result.rms_px:.3f} px, "
         f"{len(result.views_used)} views used, {len(result.views_rejected)} rejected "
-        f"({cal.intrinsics.get('board', '') if cal.intrinsics else ''})",
+        f"({cal.intrinsics.get('board', '') if cal.intrinsics else ''}); predicted lens error "
+        f"{result.predicted_error_px:.2f} px",
         (30, 30),
         0.7,
         thick=2,
@@ -78,16 +84,27 @@ def render_report(result: IntrinsicsResult) -> np.ndarray:
         (30, 55),
         0.5,
     )
-
-    # 1. coverage
     x0, y0 = 70, _TOP + 30
+    _coverage_panel(img, result, x0, y0, scale)
+    _rms_panel(img, result, x0 + PANEL + 40, y0, panel_h)
+    _distortion_panel(img, cal, x0 + 2 * (PANEL + 40), y0, scale)
+    for line_no, wtext in enumerate(result.warnings):
+        yy = y0 + panel_h + 78 + 18 * line_no
+        _text(img, "warning: " + wtext[:170], (30, yy), 0.45, (0, 90, 200))
+    return img
+
+
+def _coverage_panel(img, result: IntrinsicsResult, x0: int, y0: int, scale: float) -> None:
+    """Where the corners fell, per view, over the cells of the image's outer third."""
+    size = result.calibration.image_size
     _text(img, "Coverage: detected corners per view", (x0, y0 - 12), 0.55, thick=1)
-    w, h = int(size[0] * scale), int(size[1] * scale)
+    h = int(size[1] * scale)
     pts_all = np.vstack(list(result.points_px.values()))
+    edges = COVERAGE_EDGES
     for cx in range(COVERAGE_CELLS):
         for cy in range(COVERAGE_CELLS):
-            xa, xb = size[0] * cx / COVERAGE_CELLS, size[0] * (cx + 1) / COVERAGE_CELLS
-            ya, yb = size[1] * cy / COVERAGE_CELLS, size[1] * (cy + 1) / COVERAGE_CELLS
+            xa, xb = size[0] * edges[cx], size[0] * edges[cx + 1]
+            ya, yb = size[1] * edges[cy], size[1] * edges[cy + 1]
             inside = np.any(
                 (pts_all[:, 0] >= xa)
                 & (pts_all[:, 0] < xb)
@@ -104,14 +121,15 @@ def render_report(result: IntrinsicsResult) -> np.ndarray:
         for x, y in pts:
             cv2.circle(img, (int(x0 + x * scale), int(y0 + y * scale)), 2, col, -1, cv2.LINE_AA)
     _image_panel(img, x0, y0, size, scale)
-    _text(img, "red cell = no corners there", (x0, y0 + h + 54), 0.42, (40, 40, 200))
+    _text(img, "red cell = no corners in that part of the outer third", (x0, y0 + h + 54), 0.42,
+          (40, 40, 200))  # fmt: skip
 
-    # 2. per-view rms
-    x1 = x0 + PANEL + 40
+
+def _rms_panel(img, result: IntrinsicsResult, x1: int, y0: int, ph: int) -> None:
+    """Each view's reprojection rms, used and dropped, with the median."""
     _text(img, "Reprojection rms per view", (x1, y0 - 12), 0.55)
     names = list(result.per_view_rms_px)
     errs = np.array([result.per_view_rms_px[nm] for nm in names])
-    ph = h
     pw = PANEL - 60
     top = max(float(errs.max()) * 1.15, 0.1)
     _frame(img, x1, y0, pw, ph)
@@ -142,8 +160,11 @@ def render_report(result: IntrinsicsResult) -> np.ndarray:
         0.42,
     )
 
-    # 3. distortion field
-    x2 = x1 + PANEL + 40
+
+def _distortion_panel(img, cal, x2: int, y0: int, scale: float) -> None:
+    """How far the lens moves each pixel from where a pinhole would put it: colour and arrows."""
+    size, k = cal.image_size, cal.camera_matrix
+    w, h = int(size[0] * scale), int(size[1] * scale)
     _text(img, "Distortion: displacement from a pinhole (px)", (x2, y0 - 12), 0.55)
     gx, gy = np.meshgrid(np.linspace(0, size[0] - 1, w), np.linspace(0, size[1] - 1, h))
     pix = np.column_stack([gx.ravel(), gy.ravel()])
@@ -162,8 +183,7 @@ def render_report(result: IntrinsicsResult) -> np.ndarray:
             b = (int(a[0] + dvec[0]), int(a[1] + dvec[1]))
             cv2.arrowedLine(img, a, b, (255, 255, 255), 1, cv2.LINE_AA, tipLength=0.25)
     _image_panel(img, x2, y0, size, scale)
-    # colour bar
-    cb_x = x2 + w + 12
+    cb_x = x2 + w + 12  # colour bar
     bar = cv2.applyColorMap(
         np.uint8(np.linspace(255, 0, h)).reshape(-1, 1).repeat(12, 1), cv2.COLORMAP_VIRIDIS
     )
@@ -177,17 +197,90 @@ def render_report(result: IntrinsicsResult) -> np.ndarray:
         (x2, y0 + h + 54),
         0.42,
     )
-    for line_no, wtext in enumerate(result.warnings):
-        yy = y0 + panel_h + 78 + 18 * line_no
-        _text(img, "warning: " + wtext[:170], (30, yy), 0.45, (0, 90, 200))
 
+
+#: residual arrows of the floor report are drawn this many times their length
+RESIDUAL_SCALE = 20.0
+#: the floor report shows a smaller image enlarged to this width (px)
+FLOOR_WIDTH_PX = 1280
+_GREEN, _RED, _ORANGE = (40, 160, 40), (40, 40, 220), (0, 140, 255)
+
+
+def render_floor_report(
+    result: FloorResult, image: np.ndarray, markers: tuple[Marker, ...]
+) -> np.ndarray:
+    """BGR picture of a floor calibration over its IR image (enlarged to FLOOR_WIDTH_PX when
+    smaller): each identified marker (green circle on its spot, its id and residual, an arrow to
+    where the pose puts it, x20), each outlier (red circle where the pose puts it, and why), the
+    strays (orange crosses)."""
+    cal = result.calibration
+    zoom = max(1.0, FLOOR_WIDTH_PX / image.shape[1])
+    gray = cv2.normalize(to_8bit(image), None, 0, 200, cv2.NORM_MINMAX)
+    gray = cv2.resize(gray, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_LINEAR)
+    head = 64
+    img = np.full((gray.shape[0] + head, gray.shape[1], 3), 255, np.uint8)
+    img[head:] = cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
+
+    def at(xy) -> tuple[int, int]:
+        return int(round(xy[0] * zoom)), int(round(xy[1] * zoom)) + head
+
+    where = {m.id: project_points(cal, np.array([m.xyz_m]))[0] for m in markers}
+    used = set(result.spot_of.values())
+    for i, sp in enumerate(result.spots):
+        if i not in used:
+            cv2.drawMarker(img, at((sp.x_px, sp.y_px)), _ORANGE, cv2.MARKER_TILTED_CROSS, 16, 2)
+    for mid, i in result.spot_of.items():
+        spot = np.array([result.spots[i].x_px, result.spots[i].y_px])
+        a = at(spot)
+        cv2.circle(img, a, 11, _GREEN, 2, cv2.LINE_AA)
+        tip = at(spot + (where[mid] - spot) * RESIDUAL_SCALE)
+        cv2.arrowedLine(img, a, tip, _RED, 2, cv2.LINE_AA, tipLength=0.3)
+        _label(img, f"{mid} {result.residuals_px[mid]:.2f} px", a, _GREEN)
+    for mid, why in result.outliers.items():
+        p = at(where[mid])
+        cv2.circle(img, p, 15, _RED, 2, cv2.LINE_AA)
+        _label(img, f"{mid}: {why.split(' within')[0]}", p, _RED)
+    _text(
+        img,
+        f"Floor calibration of {cal.camera}: {len(result.markers_used)} markers used, "
+        f"{len(result.outliers)} outlier(s), {result.ignored_spots} other spots; rms "
+        f"{result.rms_px:.3f} px, {1e3 * result.rms_m:.2f} mm",
+        (12, 24),
+        0.65,
+        thick=2,
+    )
+    _text(
+        img,
+        f"green: marker on its spot (id, residual; arrow: residual x{RESIDUAL_SCALE:g}); red: "
+        f"outlier, where the pose puts it; orange x: stray spot",
+        (12, 50),
+        0.5,
+    )
     return img
+
+
+def _label(img, s: str, at: tuple[int, int], color) -> None:
+    """A marker's label beside it: to its right, or to its left near the picture's right edge."""
+    right = at[0] + 150 > img.shape[1]
+    _text(img, s, (at[0] + (-18 if right else 18), at[1] - 9), 0.45, color,
+          anchor="right" if right else "left")  # fmt: skip
+
+
+def save_floor_report(
+    result: FloorResult, image: np.ndarray, markers: tuple[Marker, ...], path: str | Path
+) -> Path:
+    """Write the floor report PNG atomically."""
+    return _save_png(render_floor_report(result, image, markers), path)
 
 
 def save_report(result: IntrinsicsResult, path: str | Path) -> Path:
     """Write the report PNG atomically."""
+    return _save_png(render_report(result), path)
+
+
+def _save_png(picture: np.ndarray, path: str | Path) -> Path:
     path = Path(path)
-    ok, buf = cv2.imencode(".png", render_report(result))
+    ok, buf = cv2.imencode(".png", picture)
     if not ok:
         raise CalibrationError(f"{path}: cannot encode the report PNG")
     try:  # the one atomic writer: a reader sees the old report or the new, with the user's umask

@@ -183,11 +183,18 @@ def board_poses(
     *,
     fill: tuple[float, float] = (0.4, 0.6),
     tilt_deg: tuple[float, float] = (20.0, 50.0),
+    region: float = 1.0,
+    frontal: bool = False,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """n board poses (rvec, tvec; board -> camera, m) whose views cover the image: board centres
     cycle over the corners, edges and centre of the image, the board spans `fill` of the image
     width, tilted by `tilt_deg` about a random axis in its plane; every pose keeps the whole
-    sheet inside the image. The tilt is measured from the line of sight to the board."""
+    sheet inside the image. The tilt is measured from the line of sight to the board, or with
+    `frontal` from the image plane (a board held square to the camera).
+
+    Weak sets, as an operator might take them: `region` < 1 keeps every sheet inside that
+    fraction of the image's width and height about its centre (boards never near the edges);
+    `frontal` with `tilt_deg=(0, 0)` gives fronto-parallel views only."""
     board = parse_board(board) if isinstance(board, str) else board
     w, h = cal.image_size
     k = cal.camera_matrix
@@ -209,6 +216,7 @@ def board_poses(
     # constrained there (distortion grows fastest)
     anchors = [(fx_, fy_) for fy_ in (0.04, 0.5, 0.96) for fx_ in (0.04, 0.5, 0.96)]
     anchors += [(fx_, fy_) for fy_ in (0.04, 0.96) for fx_ in (0.04, 0.96)]  # corners twice
+    anchors = [(0.5 + (a - 0.5) * region, 0.5 + (b - 0.5) * region) for a, b in anchors]
     order: list[tuple[float, float]] = []
     while len(order) < n:
         order += [anchors[i] for i in rng.permutation(len(anchors))]
@@ -230,7 +238,7 @@ def board_poses(
             # face the line of sight first, so that the tilt is relative to it: a board in an
             # image corner is never seen at grazing incidence
             sight = centre_c / np.linalg.norm(centre_c)
-            axis = np.cross([0.0, 0.0, 1.0], sight)
+            axis = np.cross([0.0, 0.0, 1.0], sight) * (0.0 if frontal else 1.0)
             face = _rotation(
                 axis / max(np.linalg.norm(axis), 1e-12), math.asin(min(1.0, np.linalg.norm(axis)))
             )
@@ -247,7 +255,10 @@ def board_poses(
                 continue
             rvec = cv2.Rodrigues(r)[0].reshape(3)
             px, _ = cv2.projectPoints(outline, rvec, t, k, cal.dist_coeffs)
-            if _inside_image(cal, px.reshape(-1, 2), 2.0):
+            px = px.reshape(-1, 2)
+            if _inside_image(cal, px, 2.0) and np.all(
+                np.abs(px - [(w - 1) / 2, (h - 1) / 2]) <= [region * w / 2, region * h / 2]
+            ):
                 poses.append((rvec, t))
                 break
         else:

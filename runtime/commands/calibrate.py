@@ -38,6 +38,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     pi.add_argument("--report", metavar="PNG", help="also draw coverage, per-view rms, distortion")
     pi.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    pi.add_argument(
+        "--accept-weak",
+        action="store_true",
+        help="write the file even when the predicted error exceeds 1 px (the views cannot pin "
+        "the lens)",
+    )
     pi.set_defaults(handler=run_intrinsics)
 
     pf = sub.add_parser("floor", help="camera pose from an image of surveyed floor markers")
@@ -53,7 +59,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "default: the pose already in CAM.yaml",
     )
     pf.add_argument("-o", "--output", metavar="OUT.yaml", help="write here (default: CAM.yaml)")
+    pf.add_argument(
+        "--report",
+        metavar="PNG",
+        help="the report picture: markers identified, strays, residuals (default: OUT.yaml's "
+        "name with .floor.png)",
+    )
     pf.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    pf.add_argument(
+        "--accept-weak",
+        action="store_true",
+        help="use intrinsics whose predicted error exceeds 1 px",
+    )
     pf.set_defaults(handler=run_floor)
 
     pc = sub.add_parser("check", help="do overlapping cameras see the markers at the same place")
@@ -77,13 +94,21 @@ def run_intrinsics(args: argparse.Namespace) -> int:
     from calibration.boards import parse_board
     from calibration.camera_file import save_camera
     from calibration.images import expand_images
-    from calibration.intrinsics import calibrate_intrinsics
+    from calibration.intrinsics import MAX_PREDICTED_ERROR_PX, calibrate_intrinsics, views_to_add
 
     board = parse_board(args.board)
     files = expand_images(args.images)
     res = calibrate_intrinsics(files, board, args.camera, progress=_progress)
     for w in res.warnings:
         _progress(f"warning: {w}")
+    weak = res.predicted_error_px > MAX_PREDICTED_ERROR_PX
+    if weak and not args.accept_weak:
+        _progress(
+            f"refused: the views predict a lens error of {res.predicted_error_px:.2f} px (95th "
+            f"percentile over the image), expected <= {MAX_PREDICTED_ERROR_PX:g} px; add "
+            f"{views_to_add(res)} (or --accept-weak); {args.output} not written"
+        )
+        return 1
     save_camera(res.calibration, args.output)
     if args.report:
         from calibration.report import save_report
@@ -101,6 +126,8 @@ def run_intrinsics(args: argparse.Namespace) -> int:
                     "rms_px": res.rms_px,
                     "views_used": len(res.views_used),
                     "views_rejected": res.views_rejected,
+                    "predicted_error_px": res.predicted_error_px,
+                    "warnings": res.warnings,
                 }
             )
         )
@@ -110,6 +137,10 @@ def run_intrinsics(args: argparse.Namespace) -> int:
     print(f"  fx {k[0, 0]:.3f}  fy {k[1, 1]:.3f}  cx {k[0, 2]:.3f}  cy {k[1, 2]:.3f}  (px)")
     print(f"  k1 {d[0]:+.5f}  k2 {d[1]:+.5f}  p1 {d[2]:+.6f}  p2 {d[3]:+.6f}  k3 {d[4]:+.5f}")
     print(f"  rms {res.rms_px:.3f} px over {len(res.views_used)} views")
+    print(
+        f"  predicted lens error {res.predicted_error_px:.3f} px (95th percentile over the image)"
+        + ("  WEAK, accepted" if weak else "")
+    )
     for r in res.views_rejected:
         print(f"  rejected {r['file']}: {r['why']}")
     for w in res.warnings:
@@ -119,12 +150,29 @@ def run_intrinsics(args: argparse.Namespace) -> int:
 
 
 def run_floor(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from calibration.camera_file import CalibrationError, load_camera, save_camera
     from calibration.floor import calibrate_floor, parse_mount
     from calibration.images import load_gray
+    from calibration.intrinsics import MAX_PREDICTED_ERROR_PX
     from calibration.markers import load_markers
+    from calibration.report import save_floor_report
 
     cal = load_camera(args.camera_file)
+    predicted = (cal.intrinsics or {}).get("predicted_error_px")
+    if predicted is None:
+        _progress(
+            f"warning: {args.camera_file}: intrinsics: no predicted_error_px (calibrated before "
+            f"the lens error was predicted); used as it is"
+        )
+    elif predicted > MAX_PREDICTED_ERROR_PX and not args.accept_weak:
+        _progress(
+            f"refused: {args.camera_file}: intrinsics: predicted_error_px {predicted:g} px, "
+            f"expected <= {MAX_PREDICTED_ERROR_PX:g} px (recalibrate the intrinsics with the "
+            f"views its warnings name, or --accept-weak)"
+        )
+        return 1
     markers = load_markers(args.markers)
     mount = parse_mount(args.mount) if args.mount else None
     image = load_gray(args.image)
@@ -136,6 +184,8 @@ def run_floor(args: argparse.Namespace) -> int:
     res = calibrate_floor(cal, image, markers, mount=mount, source=args.image, progress=_progress)
     out = args.output or args.camera_file
     save_camera(res.calibration, out)
+    report = args.report or str(Path(out).with_suffix(".floor.png"))
+    save_floor_report(res, image, markers, report)
     c = res.calibration
     if args.json:
         print(
@@ -148,20 +198,24 @@ def run_floor(args: argparse.Namespace) -> int:
                     "rms_m": res.rms_m,
                     "markers_used": res.markers_used,
                     "residuals_m": res.residuals_m,
+                    "outliers": res.outliers,
+                    "report": report,
                 }
             )
         )
         return 0
     print(
-        f"camera {c.camera}: pose from {len(res.markers_used)} markers "
-        f"({res.ignored_spots} other spots ignored)"
+        f"camera {c.camera}: pose from {len(res.markers_used)} markers, {len(res.outliers)} "
+        f"outlier(s) ({res.ignored_spots} other spots ignored)"
     )
     print(f"  rvec {c.rvec.round(6).tolist()}  tvec {c.tvec.round(4).tolist()} m")
     print(f"  {'marker':<10} {'px':>7} {'mm':>7}")
     for mid in res.markers_used:
         print(f"  {mid:<10} {res.residuals_px[mid]:7.3f} {res.residuals_m[mid] * 1000:7.2f}")
+    for mid, why in res.outliers.items():
+        print(f"  {mid:<10} outlier: {why}")
     print(f"  rms {res.rms_px:.3f} px, {res.rms_m * 1000:.2f} mm")
-    print(f"wrote {out}")
+    print(f"wrote {out} and {report}")
     return 0
 
 

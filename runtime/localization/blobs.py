@@ -7,9 +7,12 @@ centroid (pixel coordinates, OpenCV convention: the centre of pixel (0, 0) is (0
 Speed matters (three 1280x1024 frames in a few ms), so the only full-image work is one pass
 taking each row's maximum (on the image's own 8- or 16-bit counts, never converted); only the
 rows holding a bright pixel are thresholded, and the bright pixels (a few hundred) are grouped
-into spots by binning them into small cells. The background and noise level come from a sparse
-sample of the image, and all per-blob arithmetic runs in small float windows, batched with
-numpy over all the images of a frame set (`detect_blobs_in`: numpy's cost is per call).
+into spots by binning them into small cells, touching cells joined by OpenCV's connected
+components (a large bright region, sunlight on the floor, is one group of its own and rejected:
+it takes in only the spots whose cells touch it). The background and noise level come from a
+sparse sample of the image, and the grouping and all per-blob arithmetic (in small float
+windows) run once for all the images of a frame set (`detect_blobs_in`: numpy's cost is per
+call, not per pixel).
 
 Per blob:
 - the local background is the median of its window's border, subtracted before any moment;
@@ -386,19 +389,10 @@ def _measure_windows(items, parts, r: int, results) -> None:
     sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
     p = ctxs[0].p
     split = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
-    columns = (
-        (cx + w.x).tolist(),
-        (cy + w.y).tolist(),
-        flux.tolist(),
-        area.tolist(),
-        nsat.tolist(),
-        peak.tolist(),
-        sigma.tolist(),
-        elong.tolist(),
-        sig_xy.tolist(),
-        ratio.tolist(),
-    )
-    for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(zip(*columns)):
+    columns = (cx + w.x, cy + w.y, flux, area, nsat, peak, sigma, elong, sig_xy, ratio)
+    for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(
+        zip(*(c.tolist() for c in columns))
+    ):
         blobs, rest = results[owner[i]]
         if split[i]:
             rest.append(boxes[i][None])
@@ -413,19 +407,23 @@ def _measure_windows(items, parts, r: int, results) -> None:
 
 @dataclass
 class _Windowed:
-    """The Gaussian-windowed moments of a batch of windows (one row per window)."""
+    """The Gaussian-windowed moments of a batch of windows (one row per window): the centroid
+    (x, y, px from the window's centre), the offsets of the window's columns and rows from it
+    (dx, dy), the Gaussian window along each (gx, gy), the window-weighted column and row sums
+    times the window (mx, my), the windowed flux fw, the window's variance sw2 (px^2) and the
+    step's scale gain = 1 + (s^2 + 1/12) / sw^2."""
 
-    x: np.ndarray  # centroid in window coordinates (px from the window's centre)
+    x: np.ndarray
     y: np.ndarray
-    dx: np.ndarray  # (n, 2r+1) offsets of the window's columns / rows from the centroid
+    dx: np.ndarray
     dy: np.ndarray
-    gx: np.ndarray  # (n, 2r+1) the Gaussian window along x / y
+    gx: np.ndarray
     gy: np.ndarray
-    mx: np.ndarray  # (n, 2r+1) window-weighted column / row sums times the window
+    mx: np.ndarray
     my: np.ndarray
-    fw: np.ndarray  # (n,) windowed flux
-    sw2: np.ndarray  # (n,) the window's variance (px^2)
-    gain: np.ndarray  # (n,) the step's scale 1 + (s^2 + 1/12) / sw^2
+    fw: np.ndarray
+    sw2: np.ndarray
+    gain: np.ndarray
 
 
 def _windowed_centroids(v, x, y, total, peak, r: int) -> _Windowed:
@@ -588,21 +586,10 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     if not n_core:  # the windowed centroid is less noisy than the plain one
         ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
         x, y, _ = _windowed_centroid(v, xs, ys, x, y, min(max(sigma, 0.5), 4.0), steps=4)
-    return ctx.keep(
-        Blob(
-            x_px=ox + x,
-            y_px=oy + y,
-            flux=flux,
-            area_px=area,
-            saturated=bool(n_core),
-            peak=peak,
-            sigma_px=sigma,
-            elongation=elong,
-            # the clipped core hides the profile: allow for a slightly asymmetric PSF
-            sigma_xy_px=float(max(sig_xy, 0.015 if n_core else 0.0)),
-            rejected=why,
-        )
-    )
+    # the clipped core hides the profile: allow for a slightly asymmetric PSF
+    sig_xy = float(max(sig_xy, 0.015 if n_core else 0.0))
+    blob = Blob(ox + x, oy + y, flux, area, bool(n_core), peak, sigma, elong, False, sig_xy, why)
+    return ctx.keep(blob)
 
 
 def _box_blob(x0: int, y0: int, w: int, h: int, why: str) -> Blob:
@@ -693,36 +680,15 @@ def _split_crowd(ctx: _Context, v, cores, peaks, psf: float, ox: int, oy: int, a
         f = max(f, 1e-3)
         bg_part = ctx.noise * 4.0 * math.pi * psf * psf
         sig = 2.0 * math.sqrt(bg_part**2 + ctx.shot_var * f * psf * psf) / f
-        out.extend(
-            ctx.keep(
-                Blob(
-                    x_px=ox + x,
-                    y_px=oy + y,
-                    flux=f,
-                    area_px=area // (len(parts) + len(cores)),
-                    saturated=False,
-                    peak=pk,
-                    sigma_px=psf,
-                    merged=True,
-                    sigma_xy_px=float(max(sig, 0.05)),
-                )
-            )
-        )
+        part_area = area // (len(parts) + len(cores))
+        sig = float(max(sig, 0.05))
+        out.extend(ctx.keep(Blob(ox + x, oy + y, f, part_area, False, pk, psf, 1.0, True, sig)))
     for core in cores:
         ys, xs = np.nonzero(core)
-        out.extend(
-            ctx.keep(
-                Blob(
-                    x_px=float(ox + xs.mean()),
-                    y_px=float(oy + ys.mean()),
-                    flux=float(v[ys, xs].sum()),
-                    area_px=len(xs),
-                    saturated=True,
-                    peak=float(v[ys, xs].max()),
-                    merged=True,
-                    sigma_xy_px=0.15,
-                    rejected=None if len(xs) >= 2 else "tiny saturated core beside another spot",
-                )
-            )
+        x, y, f, pk = ox + xs.mean(), oy + ys.mean(), v[ys, xs].sum(), v[ys, xs].max()
+        why = None if len(xs) >= 2 else "tiny saturated core beside another spot"
+        blob = Blob(
+            float(x), float(y), float(f), len(xs), True, float(pk), 0.0, 1.0, True, 0.15, why
         )
+        out.extend(ctx.keep(blob))
     return out

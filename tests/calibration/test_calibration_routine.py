@@ -3,6 +3,7 @@ the floor pose from a marker image with strays, and the cross-camera check."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -51,7 +52,7 @@ def views(tmp_path_factory):
     board = parse_board(BOARD)
     rng = np.random.default_rng(7)
     renderer = BoardRenderer(cal, board)
-    for k, (rvec, tvec) in enumerate(board_poses(cal, 12, rng, board)):
+    for k, (rvec, tvec) in enumerate(board_poses(cal, 16, rng, board)):
         write_png(folder / f"view_{k:02d}.png", renderer.render(rvec, tvec, rng))
     return folder
 
@@ -91,7 +92,11 @@ def test_intrinsics_are_recovered_from_rendered_views(views, tmp_path, capsys):
         "rms_px",
         "views_used",
         "views_rejected",
+        "predicted_error_px",
+        "warnings",
     }
+    # a good set (16 tilted views reaching the image's edges) pins the lens
+    assert data["predicted_error_px"] <= 0.5 and data["warnings"] == []
     assert data["image_size"] == [640, 512] and data["camera"] == "cam-1"
     k = np.array(data["camera_matrix"])
     assert abs(k[0, 0] / K[0, 0] - 1) < 0.003 and abs(k[1, 1] / K[1, 1] - 1) < 0.003
@@ -101,6 +106,8 @@ def test_intrinsics_are_recovered_from_rendered_views(views, tmp_path, capsys):
     assert all(set(r) == {"file", "why"} for r in data["views_rejected"])
     cal = load_camera(out_file)
     assert not cal.has_pose and cal.intrinsics["views"] == data["views_used"]
+    assert cal.intrinsics["predicted_error_px"] == round(data["predicted_error_px"], 4)
+    assert cal.intrinsics["warnings"] == []
     picture = cv2.imread(str(report))
     assert picture is not None and picture.shape[1] > 1000
     assert "calibrating from" in err  # progress on stderr
@@ -239,11 +246,25 @@ def test_floor_pose_is_recovered_from_a_marker_image_with_strays(tmp_path, capsy
     )
     assert code == 0, err
     data = json.loads(out)
-    assert set(data) == {"camera", "rvec", "tvec", "rms_px", "rms_m", "markers_used", "residuals_m"}
+    assert set(data) == {
+        "camera",
+        "rvec",
+        "tvec",
+        "rms_px",
+        "rms_m",
+        "markers_used",
+        "residuals_m",
+        "outliers",
+        "report",
+    }
     assert len(data["markers_used"]) >= 10 and set(data["residuals_m"]) == set(data["markers_used"])
     assert data["rms_px"] < 0.2 and data["rms_m"] < 0.002
     est = load_camera(tmp_path / "out.yaml", require_pose=True)
     assert est.floor["markers"] == len(data["markers_used"])
+    assert est.floor["outliers"] == len(data["outliers"]) <= 1
+    assert "predicted_error_px" in err  # an old intrinsics file is used, with a warning
+    picture = cv2.imread(data["report"])
+    assert data["report"] == str(tmp_path / "out.floor.png") and picture.shape[1] == 1280
     assert floor_error_mm(true, est, 0.0) < 2.0 and floor_error_mm(true, est, 0.45) < 2.0
     assert not load_camera(tmp_path / "cam.yaml").has_pose  # -o leaves the input alone
 
@@ -331,3 +352,96 @@ def test_check_passes_on_true_poses_and_fails_on_a_perturbed_camera(tmp_path, ca
     )
     assert code == 1 and "DISAGREE" in out
     assert project_points(bumped, xyz[:1]).shape == (1, 2)
+
+
+def weak_views(folder, kind: str):
+    """A calibration set that cannot pin the lens: fronto-parallel boards only (within 5 deg of
+    square to the camera), or boards only in the middle 55 % of the image."""
+    cal = true_camera()
+    board = parse_board(BOARD)
+    rng = np.random.default_rng(11)
+    renderer = BoardRenderer(cal, board)
+    if kind == "frontal":
+        poses = board_poses(cal, 16, rng, board, tilt_deg=(0.0, 5.0), frontal=True)
+    else:
+        poses = board_poses(cal, 16, rng, board, fill=(0.3, 0.45), region=0.55)
+    for k, (rvec, tvec) in enumerate(poses):
+        write_png(folder / f"view_{k:02d}.png", renderer.render(rvec, tvec, rng))
+    return folder
+
+
+def intrinsics_cli(views, out_file, *extra):
+    return ["calibrate", "intrinsics", str(views), "--board", BOARD, "--camera", "cam-1", "-o",
+            str(out_file), *extra]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "kind, warning",
+    [("frontal", "fronto-parallel"), ("middle", "outer third")],
+)
+def test_a_weak_view_set_is_refused_naming_the_views_to_add(kind, warning, tmp_path, capsys):
+    (tmp_path / "views").mkdir()
+    views = weak_views(tmp_path / "views", kind)
+    out_file = tmp_path / "cam.yaml"
+    code, _, err = run_cli(intrinsics_cli(views, out_file), capsys)
+    last = err.strip().splitlines()[-1]
+    assert code == 1 and not out_file.exists()
+    assert last.startswith("refused: the views predict a lens error of") and "add boards" in last
+    assert warning in err
+    code, out, err = run_cli(intrinsics_cli(views, out_file, "--accept-weak", "--json"), capsys)
+    data = json.loads(out)
+    assert code == 0 and data["predicted_error_px"] > 1.0
+    assert any(warning in w for w in data["warnings"])
+    cal = load_camera(out_file)
+    assert cal.intrinsics["predicted_error_px"] > 1.0 and cal.intrinsics["warnings"]
+
+
+def floor_case(tmp_path, *, leave_out: int = 0, predicted: float | None = None):
+    """A floor calibration's inputs: the intrinsics file (with `predicted` as its predicted
+    error), the survey, and an IR image in which `leave_out` surveyed markers in view are dark."""
+    true = true_camera()
+    rng = np.random.default_rng(5)
+    markers = grid_markers(0.0, 4.2, -0.3, 3.4, 0.7, rng)
+    px = project_points(true, np.array([m.xyz_m for m in markers]))
+    inside = [k for k, p in enumerate(px) if 12 <= p[0] <= 627 and 12 <= p[1] <= 499]
+    dark = set(inside[:: max(1, len(inside) // max(leave_out, 1))][:leave_out])
+    lit = np.array([m.xyz_m for k, m in enumerate(markers) if k not in dark])
+    write_png(tmp_path / "floor.png", render_marker_image(true, lit, rng))
+    write_atomic(tmp_path / "markers.yaml", markers_to_yaml(markers))
+    cal = intrinsics_only(true)
+    if predicted is not None:
+        cal = dataclasses.replace(cal, intrinsics={"rms_px": 0.1, "predicted_error_px": predicted})
+    save_camera(cal, tmp_path / "cam.yaml")
+    argv = ["calibrate", "floor", str(tmp_path / "cam.yaml"), "--markers",
+            str(tmp_path / "markers.yaml"), "--image", str(tmp_path / "floor.png"), "--mount",
+            "2.25,1.3,3.2,0.55", "-o", str(tmp_path / "out.yaml")]  # fmt: skip
+    return argv, [markers[k].id for k in sorted(dark)], len(inside)
+
+
+def test_floor_counts_every_surveyed_marker_without_its_spot_as_an_outlier(tmp_path, capsys):
+    argv, dark, _ = floor_case(tmp_path, leave_out=1, predicted=0.2)
+    code, out, err = run_cli([*argv, "--json"], capsys)
+    assert code == 0, err
+    data = json.loads(out)
+    assert dark[0] in data["outliers"] and "no spot" in data["outliers"][dark[0]]
+    assert dark[0] not in data["markers_used"]
+    assert load_camera(tmp_path / "out.yaml").floor["outliers"] == len(data["outliers"])
+
+
+def test_floor_refuses_a_pose_when_many_markers_in_view_have_no_spot(tmp_path, capsys):
+    argv, dark, in_view = floor_case(tmp_path, leave_out=9, predicted=0.2)
+    assert len(dark) / in_view > 0.2
+    code, _, err = run_cli(argv, capsys)
+    last = err.strip().splitlines()[-1]
+    assert code == 2 and "outliers" in last and all(mid in last for mid in dark)
+    assert not (tmp_path / "out.yaml").exists()
+
+
+def test_floor_refuses_weak_intrinsics_unless_accepted(tmp_path, capsys):
+    argv, _, _ = floor_case(tmp_path, predicted=2.5)
+    code, _, err = run_cli(argv, capsys)
+    assert code == 1 and "predicted_error_px 2.5 px" in err.strip().splitlines()[-1]
+    assert not (tmp_path / "out.yaml").exists()
+    code, _, err = run_cli([*argv, "--accept-weak"], capsys)
+    assert code == 0, err
+    assert load_camera(tmp_path / "out.yaml").intrinsics["predicted_error_px"] == 2.5
