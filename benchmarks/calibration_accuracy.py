@@ -13,6 +13,13 @@ result with the TRUE camera:
 * floor pose: pixels of a grid are back-projected by the true and by the fitted camera onto the
   floor (z = 0) and onto the LED plane (z = 0.45 m); rms and max distance (mm).
 
+Weak view sets, as an operator might take them, are calibrated too (the same trials): boards
+held fronto-parallel (within 5 deg of square to the camera), and boards only in the middle 55 % of
+the image. For every set the routine's own `predicted_error_px` (calibration/lens_uncertainty.py)
+is printed beside the true lens model error it predicts, with its warnings and whether
+`micad calibrate intrinsics` would refuse it (predicted error > 1 px) and what `calibrate floor`
+then makes of the lens.
+
 Run: .venv/bin/python benchmarks/calibration_accuracy.py [--trials N]
 """
 
@@ -34,9 +41,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from calibration.boards import parse_board  # noqa: E402
-from calibration.camera_file import CameraCalibration  # noqa: E402
+from calibration.camera_file import CalibrationError, CameraCalibration  # noqa: E402
 from calibration.floor import calibrate_floor, mount_pose  # noqa: E402
-from calibration.intrinsics import calibrate_intrinsics  # noqa: E402
+from calibration.intrinsics import MAX_PREDICTED_ERROR_PX, calibrate_intrinsics  # noqa: E402
 from calibration.projection import (  # noqa: E402
     backproject_to_plane,
     distort_normalized,
@@ -111,14 +118,23 @@ def plane_error_mm(
     return float(np.sqrt(np.mean(e**2))), float(e.max())
 
 
-def trial(seed: int, views: int) -> dict:
+#: the view sets: good (tilted, reaching the image's edges) and two weak ones
+VIEW_SETS = {
+    "good": {},
+    "fronto-parallel": {"tilt_deg": (0.0, 5.0), "frontal": True},
+    "middle 55 %": {"fill": (0.3, 0.45), "region": 0.55},
+}
+
+
+def trial(seed: int, views: int, kind: str = "good") -> dict:
     true = true_camera()
     board = parse_board(BOARD)
     rng = np.random.default_rng(seed)
     renderer = BoardRenderer(true, board)
     with tempfile.TemporaryDirectory() as tmp:
         files = []
-        for k, (rvec, tvec) in enumerate(board_poses(true, views, rng, board)):
+        poses = board_poses(true, views, rng, board, **VIEW_SETS[kind])
+        for k, (rvec, tvec) in enumerate(poses):
             p = Path(tmp) / f"view_{k:02d}.png"
             write_png(p, renderer.render(rvec, tvec, rng))
             files.append(p)
@@ -135,11 +151,20 @@ def trial(seed: int, views: int) -> dict:
     xyz = np.array([m.xyz_m for m in markers])
     image = render_marker_image(true, xyz, rng)
     rough = (4.0 + 0.2, 3.0 - 0.15, 3.2 + 0.1, math.radians(25 + 10))
-    floor = calibrate_floor(fit, image, markers, mount=rough)
+    out = {
+        "predicted_px": res.predicted_error_px,
+        "warnings": res.warnings,
+        "floor_refused": None,
+    }
+    try:
+        floor = calibrate_floor(fit, image, markers, mount=rough)
+    except CalibrationError as exc:
+        return out | {"focal_pct": focal, "lens_px": lens_aligned, "lens_raw_px": lens_raw,
+                      "rms_px": res.rms_px, "floor_refused": str(exc)}  # fmt: skip
     est = floor.calibration
     f_rms, f_max = plane_error_mm(true, est, 0.0)
     l_rms, l_max = plane_error_mm(true, est, LED_PLANE_M)
-    return {
+    return out | {
         "focal_pct": focal,
         "pp_px": pp,
         "lens_raw_px": lens_raw,
@@ -149,6 +174,7 @@ def trial(seed: int, views: int) -> dict:
         "views_used": len(res.views_used),
         "views_rejected": len(res.views_rejected),
         "markers": len(floor.markers_used),
+        "outliers": len(floor.outliers),
         "floor_rms_mm": f_rms,
         "floor_max_mm": f_max,
         "led_rms_mm": l_rms,
@@ -213,7 +239,38 @@ def main() -> int:
         "rotation\n    between fitted and true model; without it the figure also holds the "
         "principal point error"
     )
+    weak_sets(rows, args)
     return 0 if ok else 1
+
+
+def weak_sets(good: list[dict], args) -> None:
+    """predicted_error_px beside the true lens error, for the good and the weak view sets."""
+    print(
+        f"\npredicted vs true lens model error ({args.views} views per set; refused: predicted "
+        f"> {MAX_PREDICTED_ERROR_PX:g} px)"
+    )
+    print(
+        f"  {'set':<16} {'seed':>4} {'predicted':>10} {'true [1]':>10} {'raw':>10} {'focal %':>8}"
+        f"  verdict; what calibrate floor makes of it"
+    )
+    for kind in VIEW_SETS:
+        for seed in range(args.trials):
+            r = good[seed] if kind == "good" else trial(seed, args.views, kind)
+            verdict = "refused" if r["predicted_px"] > MAX_PREDICTED_ERROR_PX else "accepted"
+            if r["floor_refused"]:
+                floor = "refused: " + r["floor_refused"].split(": ", 1)[1][:90]
+            else:
+                floor = (
+                    f"LED plane {r['led_rms_mm']:.1f} mm rms, {r['led_max_mm']:.1f} max, "
+                    f"{r['outliers']} outliers"
+                )
+            print(
+                f"  {kind:<16} {seed:>4} {r['predicted_px']:10.3f} {r['lens_px']:10.3f} "
+                f"{r['lens_raw_px']:10.3f} {r['focal_pct']:8.3f}  {verdict}; {floor}",
+                flush=True,
+            )
+            for w in r["warnings"]:
+                print(f"  {'':<16} warning: {w[:110]}")
 
 
 if __name__ == "__main__":
