@@ -278,10 +278,10 @@ def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
     x = xy[:, 0].astype(np.int64)
     y = rows[xy[:, 1]]
     cx = x // _CELL_PX
-    urow, row_of = np.unique(y // _CELL_PX, return_inverse=True)
-    grid_row = np.arange(len(urow)) + np.cumsum(np.diff(urow, prepend=urow[0]) > 1)
-    gr = grid_row[row_of]
-    grid = np.zeros((int(grid_row[-1]) + 1, mask.shape[1] // _CELL_PX + 1), np.uint8)
+    # findNonZero goes row by row, so the cell rows never decrease: a grid row per cell row, and
+    # an empty one before a cell row that does not follow on
+    gr = np.cumsum(np.minimum(np.diff(y // _CELL_PX, prepend=y[0] // _CELL_PX), 2))
+    grid = np.zeros((int(gr[-1]) + 1, mask.shape[1] // _CELL_PX + 1), np.uint8)
     grid[gr, cx] = 1
     labels = cv2.connectedComponents(grid, connectivity=8, ltype=cv2.CV_32S)[1][gr, cx]
     order = np.argsort(labels, kind="stable")
@@ -585,7 +585,9 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     x, y = m["m10"] / m["m00"], m["m01"] / m["m00"]
     if not n_core:  # the windowed centroid is less noisy than the plain one
         ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
-        x, y, _ = _windowed_centroid(v, xs, ys, x, y, min(max(sigma, 0.5), 4.0), steps=4)
+        s = min(max(sigma, 0.5), 4.0)
+        wx, wy, _ = _windowed_centroid(v[None], xs, ys, np.array([x]), np.array([y]), s, steps=4)
+        x, y = float(wx[0]), float(wy[0])
     # the clipped core hides the profile: allow for a slightly asymmetric PSF
     sig_xy = float(max(sig_xy, 0.015 if n_core else 0.0))
     blob = Blob(ox + x, oy + y, flux, area, bool(n_core), peak, sigma, elong, False, sig_xy, why)
@@ -631,17 +633,22 @@ def _separate_peaks(v: np.ndarray, floor: float) -> list[tuple[int, int]]:
     return kept
 
 
-def _windowed_centroid(v, xs, ys, x, y, s, steps=3):
-    """Iterated Gaussian-windowed centroid of one spot of PSF width `s` (px) from (x, y)."""
+def _windowed_centroid(v, xs, ys, x, y, s: float, steps: int):
+    """Iterated Gaussian-windowed centroids of spots of PSF width `s` (px) from (x, y): spot k in
+    window v[k] (k, h, w), all at once (x, y: (k,) float64). (x, y, flux) arrays; when a spot's
+    windowed flux is not positive, the centroids reached and no flux (zeros)."""
     sw2 = (1.5 * s) ** 2
     gain = 1.0 + (s * s + _PIXEL_VAR) / sw2
+    n = len(x)
     for _ in range(steps):
-        wts = v * np.exp(-((xs - x) ** 2 + (ys - y) ** 2) / (2 * sw2))
-        fw = float(wts.sum())
-        if fw <= 0:
-            return x, y, 0.0
-        x += gain * (float((wts * xs).sum()) / fw - x)
-        y += gain * (float((wts * ys).sum()) / fw - y)
+        dx = xs - x.astype(np.float32)[:, None, None]
+        dy = ys - y.astype(np.float32)[:, None, None]
+        wts = (v * np.exp(-(dx**2 + dy**2) / (2 * sw2))).reshape(n, -1)
+        fw = wts.sum(axis=1).astype(np.float64)
+        if (fw <= 0).any():
+            return x, y, np.zeros(n)
+        x = x + gain * ((wts * xs.reshape(-1)).sum(axis=1) / fw - x)
+        y = y + gain * ((wts * ys.reshape(-1)).sum(axis=1) / fw - y)
     return x, y, fw * gain
 
 
@@ -651,19 +658,23 @@ def _deblend(v: np.ndarray, peaks, psf: float):
     [(x, y, flux, peak)] in window pixels, or None if a spot loses its flux."""
     ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
     s2 = psf * psf + _PIXEL_VAR
-    spots = [[float(c), float(r), float(v[r, c]) * 2 * math.pi * s2] for r, c in peaks]
+    x = np.array([float(c) for _, c in peaks])
+    y = np.array([float(r) for r, _ in peaks])
+    f = np.array([float(v[r, c]) * 2 * math.pi * s2 for r, c in peaks])
     for _ in range(4):
-        models = [
-            f / (2 * math.pi * s2) * np.exp(-((xs - x) ** 2 + (ys - y) ** 2) / (2 * s2))
-            for x, y, f in spots
-        ]
-        total = sum(models)
-        for k, (x, y, _f) in enumerate(spots):
-            x, y, f = _windowed_centroid(v - (total - models[k]), xs, ys, x, y, psf, steps=2)
-            if f <= 0:
-                return None
-            spots[k] = [x, y, f]
-    return [(x, y, f, f / (2 * math.pi * s2)) for x, y, f in spots]
+        dx = xs - x.astype(np.float32)[:, None, None]
+        dy = ys - y.astype(np.float32)[:, None, None]
+        height = (f / (2 * math.pi * s2)).astype(np.float32)[:, None, None]
+        models = height * np.exp(-(dx**2 + dy**2) / (2 * s2))
+        total = 0 + models[0]
+        for m in models[1:]:
+            total = total + m
+        x, y, f = _windowed_centroid(v - (total - models), xs, ys, x, y, psf, steps=2)
+        if (f <= 0).any():
+            return None
+    return [
+        (a, b, c, c / (2 * math.pi * s2)) for a, b, c in zip(x.tolist(), y.tolist(), f.tolist())
+    ]
 
 
 def _split_crowd(ctx: _Context, v, cores, peaks, psf: float, ox: int, oy: int, area: int):
