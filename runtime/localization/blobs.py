@@ -6,13 +6,11 @@ centroid (pixel coordinates, OpenCV convention: the centre of pixel (0, 0) is (0
 
 Speed matters (three 1280x1024 frames in a few ms), so the only full-image work is one pass
 taking each row's maximum (on the image's own 8- or 16-bit counts, never converted); only the
-rows holding a bright pixel are thresholded, and the bright pixels (a few hundred) are grouped
-into spots by binning them into small cells, touching cells joined by OpenCV's connected
-components (a large bright region, sunlight on the floor, is one group of its own and rejected:
-it takes in only the spots whose cells touch it). The background and noise level come from a
-sparse sample of the image, and the grouping and all per-blob arithmetic (in small float
-windows) run once for all the images of a frame set (`detect_blobs_in`: numpy's cost is per
-call, not per pixel).
+rows holding a bright pixel are thresholded, and the bright pixels (a few hundred) are binned
+into small cells, touching cells joined by OpenCV's connected components (a large bright region,
+sunlight on the floor, is one group, rejected, taking in only the spots whose cells touch it).
+The background and noise come from a sparse sample; the grouping and all per-blob arithmetic
+run once for all the images of a frame set (`detect_blobs_in`: numpy's cost is per call).
 
 Per blob:
 - the local background is the median of its window's border, subtracted before any moment;
@@ -188,18 +186,15 @@ def detect_blobs_in(
     return out
 
 
-def _check_image(image: np.ndarray) -> None:
-    if not isinstance(image, np.ndarray) or image.ndim != 2:
-        raise ValueError(f"expected a 2-D grayscale image, got {getattr(image, 'shape', image)!r}")
-    if image.dtype not in (np.uint8, np.uint16):
-        raise ValueError(f"expected a uint8 or uint16 image, got {image.dtype}")
-
-
 def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool):
     """Per image: (context, boxes (k, 4) of the groups of bright pixels), or (None, None) when
     nothing in it rises above the threshold."""
     for image in images:
-        _check_image(image)
+        if not isinstance(image, np.ndarray) or image.ndim != 2:
+            shape = getattr(image, "shape", image)
+            raise ValueError(f"expected a 2-D grayscale image, got {shape!r}")
+        if image.dtype not in (np.uint8, np.uint16):
+            raise ValueError(f"expected a uint8 or uint16 image, got {image.dtype}")
     alike = len({(im.shape, im.dtype) for im in images}) == 1
     levels = _background_levels(images) if alike else [background_level(im) for im in images]
     ctxs: list[_Context | None] = []
@@ -207,9 +202,7 @@ def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool)
     masks: list[np.ndarray] = []
     for image, (bg, noise) in zip(images, levels):
         eight = image.dtype == np.uint8
-        sat = float(
-            params.saturation if params.saturation is not None else (255 if eight else 65535)
-        )
+        sat = float(np.iinfo(image.dtype).max if params.saturation is None else params.saturation)
         contrast = params.min_contrast_8bit * (1.0 if eight else 256.0)
         thr = bg + max(params.snr_threshold * noise, contrast)
         # the one full-image pass: each row's maximum; only the rows with a bright pixel are
@@ -595,10 +588,7 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
 
 
 def _box_blob(x0: int, y0: int, w: int, h: int, why: str) -> Blob:
-    return Blob(
-        x_px=x0 + (w - 1) / 2, y_px=y0 + (h - 1) / 2, flux=0.0, area_px=w * h, saturated=False,
-        rejected=why,
-    )  # fmt: skip
+    return Blob(x0 + (w - 1) / 2, y0 + (h - 1) / 2, 0.0, w * h, False, rejected=why)
 
 
 def _core_elongation(core: np.ndarray) -> float:
@@ -633,6 +623,14 @@ def _separate_peaks(v: np.ndarray, floor: float) -> list[tuple[int, int]]:
     return kept
 
 
+def _sq_dist(xs, ys, x, y) -> np.ndarray:
+    """(k, h, w) float32 squared distances of a window's pixels (grids xs, ys) from (x, y) (k,),
+    from its column and row offsets: the values over the whole grid, in fewer operations."""
+    dx = xs[None, :1, :] - x.astype(np.float32)[:, None, None]
+    dy = ys[None, :, :1] - y.astype(np.float32)[:, None, None]
+    return dx**2 + dy**2
+
+
 def _windowed_centroid(v, xs, ys, x, y, s: float, steps: int):
     """Iterated Gaussian-windowed centroids of spots of PSF width `s` (px) from (x, y): spot k in
     window v[k] (k, h, w), all at once (x, y: (k,) float64). (x, y, flux) arrays; when a spot's
@@ -641,9 +639,7 @@ def _windowed_centroid(v, xs, ys, x, y, s: float, steps: int):
     gain = 1.0 + (s * s + _PIXEL_VAR) / sw2
     n = len(x)
     for _ in range(steps):
-        dx = xs - x.astype(np.float32)[:, None, None]
-        dy = ys - y.astype(np.float32)[:, None, None]
-        wts = (v * np.exp(-(dx**2 + dy**2) / (2 * sw2))).reshape(n, -1)
+        wts = (v * np.exp(-_sq_dist(xs, ys, x, y) / (2 * sw2))).reshape(n, -1)
         fw = wts.sum(axis=1).astype(np.float64)
         if (fw <= 0).any():
             return x, y, np.zeros(n)
@@ -662,10 +658,8 @@ def _deblend(v: np.ndarray, peaks, psf: float):
     y = np.array([float(r) for r, _ in peaks])
     f = np.array([float(v[r, c]) * 2 * math.pi * s2 for r, c in peaks])
     for _ in range(4):
-        dx = xs - x.astype(np.float32)[:, None, None]
-        dy = ys - y.astype(np.float32)[:, None, None]
         height = (f / (2 * math.pi * s2)).astype(np.float32)[:, None, None]
-        models = height * np.exp(-(dx**2 + dy**2) / (2 * s2))
+        models = height * np.exp(-_sq_dist(xs, ys, x, y) / (2 * s2))
         total = 0 + models[0]
         for m in models[1:]:
             total = total + m
