@@ -602,24 +602,24 @@ def _core_elongation(core: np.ndarray) -> float:
 
 def _separate_peaks(v: np.ndarray, floor: float) -> list[tuple[int, int]]:
     """(row, col) of the local maxima above `floor` that are separate spots: at least 2 px apart
-    with a dip of at least 15 % between each and the brightest one."""
+    with a dip of at least 15 % on the line to the nearest kept one (plain Python: a few dozen)."""
     dil = cv2.dilate(v, np.ones((3, 3), np.uint8))
     cand = np.argwhere((v >= dil) & (v > floor))
     if len(cand) < 2:
-        return [tuple(c) for c in cand]
-    cand = sorted((tuple(c) for c in cand), key=lambda c: -v[c])
-    kept = [cand[0]]
-    ts = np.linspace(0.0, 1.0, 11)
-    for c in cand[1:]:
-        k = min(kept, key=lambda k: math.hypot(c[0] - k[0], c[1] - k[1]))
-        if math.hypot(c[0] - k[0], c[1] - k[1]) < 2.0:
+        return [(int(r), int(c)) for r, c in cand]
+    vals = v[cand[:, 0], cand[:, 1]]
+    order = np.argsort(-vals, kind="stable")  # brightest first, ties in raster order
+    cand, dip = cand[order].tolist(), (vals[order] * 0.85).tolist()  # float32, as v is
+    rows = v.tolist()
+    ts = np.linspace(0.0, 1.0, 11).tolist()
+    kept = [tuple(cand[0])]
+    for (r, c), limit in zip(cand[1:], dip[1:]):
+        k = min(kept, key=lambda k: math.hypot(r - k[0], c - k[1]))
+        if math.hypot(r - k[0], c - k[1]) < 2.0:
             continue
-        line = v[
-            np.round(k[0] + ts * (c[0] - k[0])).astype(int),
-            np.round(k[1] + ts * (c[1] - k[1])).astype(int),
-        ]
-        if line.min() < 0.85 * v[c]:
-            kept.append(c)
+        line = [rows[round(k[0] + t * (r - k[0]))][round(k[1] + t * (c - k[1]))] for t in ts]
+        if min(line) < limit:
+            kept.append((r, c))
     return kept
 
 
