@@ -28,8 +28,9 @@ Speed against the code before (`--speed [--against REV] [--sets 40] [--rounds 5]
 8-bit frame sets of the "declared" case, localized by this tree and by commit REV (default
 BASELINE, unpacked by `git archive` into a temporary directory), each in its own worker process
 (benchmarks/localize_worker.py) on one core, rounds alternating between the two; printed: each
-round's median thread CPU time per frame set, the median over rounds and the ratio, and the
-largest difference between the two trees' fixes (position, heading, bound; robots fixed by
+round's median thread CPU time per frame set, the median over rounds and the ratio, each set's
+least time over the rounds (median over the sets: robust to a loaded machine), and the largest
+difference between the two trees' fixes (position, heading, bound; robots fixed by
 only one of them are counted).
 
 With `--sunlit` the same trees localize the same sets and each set again with a sunlit floor
@@ -360,6 +361,16 @@ def print_speed(rounds: dict[str, list[dict]], args) -> None:
     m = {n: statistics.median(med[n]) for n in names}
     print(f"  {'median':<6}" + "".join(f"{m[n]:14.3f}" for n in names))
     print(f"  this tree / {names[0]}: {m[names[1]] / m[names[0]]:.3f}")
+    # a loaded machine slows whole rounds: each set's least time over the rounds is its cost
+    least = {
+        n: 1e3 * statistics.median(min(vals) for vals in zip(*(r["cpu_s"] for r in rounds[n])))
+        for n in names
+    }
+    print(
+        "  each set's least over the rounds, median over the sets: "
+        + ", ".join(f"{n} {least[n]:.3f} ms" for n in names)
+        + f"; ratio {least[names[1]] / least[names[0]]:.3f}"
+    )
     a, b = rounds[names[0]][-1]["fixes"], rounds[names[1]][-1]["fixes"]
     pos = head = bound = 0.0
     only = n_fix = 0
