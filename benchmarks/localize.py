@@ -29,8 +29,8 @@ Speed against the code before (`--speed [--against REV] [--sets 40] [--rounds 5]
 BASELINE, unpacked by `git archive` into a temporary directory), each in its own worker process
 (benchmarks/localize_worker.py) on one core, rounds alternating between the two; printed: each
 round's median thread CPU time per frame set, the median over rounds and the ratio, each set's
-least time over the rounds (median over the sets: robust to a loaded machine), and the largest
-difference between the two trees' fixes (position, heading, bound; robots fixed by
+least time over the rounds (median over the sets: robust to a loaded machine) and that of its
+blob detection alone, and the largest difference between the two trees' fixes (position, heading, bound; robots fixed by
 only one of them are counted).
 
 With `--sunlit` the same trees localize the same sets and each set again with a sunlit floor
@@ -370,6 +370,15 @@ def print_speed(rounds: dict[str, list[dict]], args) -> None:
         "  each set's least over the rounds, median over the sets: "
         + ", ".join(f"{n} {least[n]:.3f} ms" for n in names)
         + f"; ratio {least[names[1]] / least[names[0]]:.3f}"
+    )
+    blobs = {
+        n: 1e3 * statistics.median(min(v) for v in zip(*(r["blobs_cpu_s"] for r in rounds[n])))
+        for n in names
+    }
+    print(
+        "  of which blob detection (detect_blobs_in, the same way): "
+        + ", ".join(f"{n} {blobs[n]:.3f} ms" for n in names)
+        + f"; ratio {blobs[names[1]] / blobs[names[0]]:.3f}"
     )
     a, b = rounds[names[0]][-1]["fixes"], rounds[names[1]][-1]["fixes"]
     pos = head = bound = 0.0

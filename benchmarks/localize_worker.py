@@ -5,7 +5,8 @@ current one or an old commit unpacked by `git archive`). It imports the localize
 builds the lab rig as `localize.py`'s "declared" case does (each camera file stating its own
 calibration error for SEED), then for every line `round` on stdin localizes every frame set
 (`REPEAT` times, the least thread CPU time kept) and prints one JSON line: the CPU time per set
-(s) and the fixes of every set (robot -> x, y, heading, bound). It exits on end of input.
+(s), that of its blob detection alone (`detect_blobs_in`, the localizer's first step), and the
+fixes of every set (robot -> x, y, heading, bound). It exits on end of input.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ def main() -> int:
     from drivers.camera.frame import Frame
     from drivers.sim.calibrated_rig import calibrated_rig
     from drivers.sim.ir_camera import DEFAULT_CALIBRATION_ERROR
+    from runtime.localization.blobs import detect_blobs_in
     from runtime.localization.led_localizer import localize_frame_set
 
     cv2.setNumThreads(1)  # one core, as the target says
@@ -42,18 +44,23 @@ def main() -> int:
     for line in sys.stdin:
         if line.strip() != "round":
             continue
-        cpu, fixes = [], []
+        cpu, blob_cpu, fixes = [], [], []
         for frames in sets:
-            best = float("inf")
+            best = best_blobs = float("inf")
+            images = [f.image for f in frames.values()]
             for _ in range(REPEAT):
                 c0 = time.thread_time()
                 result = localize_frame_set(rig, frames)
-                best = min(best, time.thread_time() - c0)
+                c1 = time.thread_time()
+                detect_blobs_in(images)
+                best = min(best, c1 - c0)
+                best_blobs = min(best_blobs, time.thread_time() - c1)
             cpu.append(best)
+            blob_cpu.append(best_blobs)
             fixes.append(
                 {r: [f.x_m, f.y_m, f.heading_rad, f.bound_m] for r, f in result.fixes.items()}
             )
-        print(json.dumps({"cpu_s": cpu, "fixes": fixes}), flush=True)
+        print(json.dumps({"cpu_s": cpu, "blobs_cpu_s": blob_cpu, "fixes": fixes}), flush=True)
     return 0
 
 
