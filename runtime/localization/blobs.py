@@ -54,6 +54,7 @@ _CELL_PX = 4
 _PIXEL_VAR = 1.0 / 12.0
 #: Steps of the windowed centroid (each is exact for a Gaussian spot; the rest is headroom).
 _STEPS = 2
+_LINE_TS = np.linspace(0.0, 1.0, 11).tolist()  #: samples of the line between two peaks
 
 
 @dataclass(frozen=True)
@@ -577,7 +578,7 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     sig_xy = math.sqrt(ctx.noise**2 * max(area, 1) * spread + ctx.shot_var * flux * spread) / flux
     x, y = m["m10"] / m["m00"], m["m01"] / m["m00"]
     if not n_core:  # the windowed centroid is less noisy than the plain one
-        ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
+        ys, xs = np.indices(v.shape, dtype=np.float32)
         s = min(max(sigma, 0.5), 4.0)
         wx, wy, _ = _windowed_centroid(v[None], xs, ys, np.array([x]), np.array([y]), s, steps=4)
         x, y = float(wx[0]), float(wy[0])
@@ -611,13 +612,12 @@ def _separate_peaks(v: np.ndarray, floor: float) -> list[tuple[int, int]]:
     order = np.argsort(-vals, kind="stable")  # brightest first, ties in raster order
     cand, dip = cand[order].tolist(), (vals[order] * 0.85).tolist()  # float32, as v is
     rows = v.tolist()
-    ts = np.linspace(0.0, 1.0, 11).tolist()
     kept = [tuple(cand[0])]
     for (r, c), limit in zip(cand[1:], dip[1:]):
         k = min(kept, key=lambda k: math.hypot(r - k[0], c - k[1]))
         if math.hypot(r - k[0], c - k[1]) < 2.0:
             continue
-        line = [rows[round(k[0] + t * (r - k[0]))][round(k[1] + t * (c - k[1]))] for t in ts]
+        line = [rows[round(k[0] + t * (r - k[0]))][round(k[1] + t * (c - k[1]))] for t in _LINE_TS]
         if min(line) < limit:
             kept.append((r, c))
     return kept
@@ -652,7 +652,7 @@ def _deblend(v: np.ndarray, peaks, psf: float):
     """Split a component made of several LED spots of PSF width `psf` (px): each spot's centroid
     is measured on the image minus Gaussian models of the others, a few times over.
     [(x, y, flux, peak)] in window pixels, or None if a spot loses its flux."""
-    ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
+    ys, xs = np.indices(v.shape, dtype=np.float32)
     s2 = psf * psf + _PIXEL_VAR
     x = np.array([float(c) for _, c in peaks])
     y = np.array([float(r) for r, _ in peaks])
