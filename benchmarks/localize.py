@@ -27,11 +27,11 @@ Run: .venv/bin/python benchmarks/localize.py [--sets 300] [--bits 8 16] [--seed 
 Speed against the code before (`--speed [--against REV] [--sets 40] [--rounds 5]`): the same
 8-bit frame sets of the "declared" case, localized by this tree and by commit REV (default
 BASELINE, unpacked by `git archive` into a temporary directory), each in its own worker process
-(benchmarks/localize_worker.py) on one core, rounds alternating between the two; printed: each
-round's median thread CPU time per frame set, the median over rounds and the ratio, each set's
-least time over the rounds (median over the sets: robust to a loaded machine) and that of its
-blob detection alone, and the largest difference between the two trees' fixes (position, heading, bound; robots fixed by
-only one of them are counted).
+(benchmarks/tools/localize_worker.py) on one core, rounds alternating between the two. Printed:
+each round's median thread CPU time per frame set, the median over rounds and the ratio; each
+set's least time over the rounds (median over the sets: robust to a loaded machine) and that of
+its blob detection alone; and the largest difference between the two trees' fixes (position,
+heading, bound; robots fixed by only one of them are counted).
 
 With `--sunlit` the same trees localize the same sets and each set again with a sunlit floor
 patch (240x160 px, drivers/sim/sunlit_patch.py) at a random place in every camera's image; printed:
@@ -275,7 +275,7 @@ def speed(rig_file, scene, args) -> None:
         )
         subprocess.run(["tar", "-x", "-C", str(old)], input=archive.stdout, check=True)
         trees = {args.against: old, "this tree": ROOT}
-        worker = ROOT / "benchmarks" / "localize_worker.py"
+        worker = ROOT / "benchmarks" / "tools" / "localize_worker.py"
         procs = {
             name: subprocess.Popen(
                 [sys.executable, str(worker), str(tree), str(Path(tmp) / "frames.npz"), str(seed)],

@@ -1,4 +1,5 @@
-"""One tree's localizer, timed on frame sets from a file: the worker of `localize.py --speed`.
+"""One tree's localizer, timed on frame sets from a file: the worker of `benchmarks/localize.py
+--speed` (in tools/, so that `make bench` does not run it bare).
 
 Run as `python localize_worker.py TREE FRAMES.npz SEED` (TREE: a checkout of the project, the
 current one or an old commit unpacked by `git archive`). It imports the localizer from TREE,
