@@ -8,8 +8,9 @@ camera_matrix: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]   # px
 dist_coeffs: [k1, k2, p1, p2, k3]     # OpenCV order
 rvec: [rx, ry, rz]                    # world -> camera (X_cam = R(rvec) X_world + tvec), radians
 tvec: [tx, ty, tz]                    # metres
-intrinsics: {rms_px: 0.12, views: 20, board: "chessboard:9x6:0.06", date: "2025-01-01"}
-floor: {rms_px: 0.08, rms_m: 0.0004, markers: 9, date: "2025-01-01"}
+intrinsics: {rms_px: 0.12, views: 20, board: "chessboard:9x6:0.06", date: "2025-01-01",
+             predicted_error_px: 0.2, warnings: []}   # what the views leave uncertain
+floor: {rms_px: 0.08, rms_m: 0.0004, markers: 9, outliers: 0, date: "2025-01-01"}
 ```
 
 Every number is range-checked against `CAMERA_BOUNDS` (the unit in the message): a focal
@@ -46,8 +47,8 @@ __all__ = [
 ]
 
 CAMERA_FORMAT = "micad-camera/1"
-_INTRINSICS_KEYS = ("rms_px", "views", "board", "date")
-_FLOOR_KEYS = ("rms_px", "rms_m", "markers", "date")
+_INTRINSICS_KEYS = ("rms_px", "views", "board", "date", "predicted_error_px", "warnings")
+_FLOOR_KEYS = ("rms_px", "rms_m", "markers", "outliers", "date")
 #: The physical range of every number of a camera file.
 CAMERA_BOUNDS: dict[str, Bounds] = {
     "image_size": Bounds(16, 20_000, "px", "a side of the image"),
@@ -59,7 +60,8 @@ CAMERA_BOUNDS: dict[str, Bounds] = {
     "tvec": Bounds(-100.0, 100.0, "m", "a camera within 100 m of the world origin"),
     "rms_px": Bounds(0.0, 100.0, "px"),
     "rms_m": Bounds(0.0, 1.0, "m"),
-    "count": Bounds(0, 1_000_000, "", "views or markers"),
+    "predicted_error_px": Bounds(0.0, 1e6, "px", "the lens model's predicted pixel error"),
+    "count": Bounds(0, 1_000_000, "", "views, markers or outliers"),
 }
 _DIST_BOUNDS = ("radial", "radial", "tangential", "tangential", "radial")  # k1 k2 p1 p2 k3
 
@@ -195,10 +197,12 @@ def _read_record(r: FieldReader, value: Any, path: str, keys: tuple[str, ...]) -
     out: dict = {}
     for key, v in d.items():
         p = key_path(path, key)
-        if key in ("views", "markers"):
+        if key in ("views", "markers", "outliers"):
             out[key] = r.integer(v, p, minimum=0, bounds=CAMERA_BOUNDS["count"])
-        elif key in ("rms_px", "rms_m"):
+        elif key in ("rms_px", "rms_m", "predicted_error_px"):
             out[key] = r.number(v, p, non_negative=True, bounds=CAMERA_BOUNDS[key])
+        elif key == "warnings":
+            out[key] = [r.string(w, key_path(p, i)) for i, w in enumerate(r.sequence(v, p))]
         elif key == "date" and isinstance(v, (datetime.date, datetime.datetime)):
             out[key] = v.isoformat()  # YAML reads an unquoted 2025-01-01 as a date
         else:
@@ -225,6 +229,8 @@ def _record_yaml(d: dict) -> str:
     for key, v in d.items():
         if isinstance(v, str):
             parts.append(f"{key}: {json.dumps(v)}")
+        elif isinstance(v, list):
+            parts.append(f"{key}: [" + ", ".join(json.dumps(str(w)) for w in v) + "]")
         elif isinstance(v, int) and not isinstance(v, bool):
             parts.append(f"{key}: {v}")
         else:

@@ -6,10 +6,11 @@ centroid (pixel coordinates, OpenCV convention: the centre of pixel (0, 0) is (0
 
 Speed matters (three 1280x1024 frames in a few ms), so the only full-image work is one pass
 taking each row's maximum (on the image's own 8- or 16-bit counts, never converted); only the
-rows holding a bright pixel are thresholded, and the bright pixels (a few hundred) are grouped
-into spots by binning them into small cells. The background and noise level come from a sparse
-sample of the image, and all per-blob arithmetic runs in small float windows, batched with
-numpy over all the images of a frame set (`detect_blobs_in`: numpy's cost is per call).
+rows holding a bright pixel are thresholded, and the bright pixels (a few hundred) are binned
+into small cells, touching cells joined by OpenCV's connected components (a large bright region,
+sunlight on the floor, is one group, rejected, taking in only the spots whose cells touch it).
+The background and noise come from a sparse sample; the grouping and all per-blob arithmetic
+run once for all the images of a frame set (`detect_blobs_in`: numpy's cost is per call).
 
 Per blob:
 - the local background is the median of its window's border, subtracted before any moment;
@@ -47,17 +48,13 @@ _SAMPLE_COLS = 6
 #: half-width `_BATCH_HALF_PX` (an LED's spot; larger ones are measured one by one).
 _BATCH_BOX_PX = 9
 _BATCH_HALF_PX = 7
-#: Spots whose box centres lie closer than this (px), or whose boxes touch, are measured
-#: together (deblended): beyond it a neighbour's weight in the centroid window is negligible.
-_CROWD_PX = 9.0
 #: Bright pixels are grouped in cells of this size (px); touching cells form one group.
 _CELL_PX = 4
-#: More occupied cells than this: group by contours instead (cost grows as cells^2).
-_MAX_CELLS = 600
 #: Pixel integration adds 1/12 px^2 to a spot's variance per axis.
 _PIXEL_VAR = 1.0 / 12.0
 #: Steps of the windowed centroid (each is exact for a Gaussian spot; the rest is headroom).
 _STEPS = 2
+_LINE_TS = np.linspace(0.0, 1.0, 11).tolist()  #: samples of the line between two peaks
 
 
 @dataclass(frozen=True)
@@ -128,17 +125,28 @@ def background_level(image: np.ndarray) -> tuple[float, float]:
     the few bright ones (LEDs, reflections: beyond 5 robust sigmas) are left out: an rms, not a
     MAD, because a MAD of the integer counts of an 8-bit image is 1 or 2, never in between.
     Floored at half a count (a noiseless image)."""
+    return _background_levels([image])[0]
+
+
+def _background_levels(images: Sequence[np.ndarray]) -> list[tuple[float, float]]:
+    """`background_level` of images of one shape and dtype, in one pass over all their samples
+    (the counts are integers, so every sum is exact and the figures are each image's own)."""
     # a few whole rows, sampled along them: few cache lines for many pixels
-    sample = image[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS]
-    flat = sample.ravel()
-    half = len(flat) // 2
-    bg = float(np.partition(flat, half)[half])
-    d = np.diff(sample.astype(np.int32), axis=1).ravel()
+    sample = np.stack([im[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS] for im in images])
+    flat = sample.reshape(len(images), -1)
+    half = flat.shape[1] // 2
+    bg = np.partition(flat, half, axis=1)[:, half]
+    d = np.diff(sample.astype(np.int32), axis=2).reshape(len(images), -1)
     ad = np.abs(d)
-    mad = float(np.partition(ad, len(ad) // 2)[len(ad) // 2])
-    kept = d[ad <= 5.0 * 1.4826 * max(mad, 1.0)].astype(np.float64)
-    noise = math.sqrt(float(kept @ kept) / (2 * len(kept))) if len(kept) else 0.0
-    return bg, max(noise, 0.5)
+    mad = np.partition(ad, ad.shape[1] // 2, axis=1)[:, ad.shape[1] // 2]
+    kept = ad <= (5.0 * 1.4826 * np.maximum(mad, 1.0))[:, None]
+    d = d.astype(np.float64)
+    n_kept = kept.sum(axis=1)
+    sq = np.where(kept, d * d, 0.0).sum(axis=1)
+    return [
+        (float(b), max(math.sqrt(float(q) / (2 * int(n))) if n else 0.0, 0.5))
+        for b, q, n in zip(bg, sq, n_kept)
+    ]
 
 
 def detect_blobs(
@@ -158,9 +166,10 @@ def detect_blobs_in(
     *,
     keep_rejected: bool = False,
 ) -> list[list[Blob]]:
-    """`detect_blobs` of several images (a frame set), the same blobs: the lone spots of all of
-    them are measured in one batch (the per-spot arithmetic costs per numpy call, not per spot)."""
-    scans = [_scan(image, params, keep_rejected) for image in images]
+    """`detect_blobs` of several images (a frame set), the same blobs: their bright pixels are
+    grouped, and the lone spots of all of them measured, in one batch (the per-spot arithmetic
+    costs per numpy call, not per spot)."""
+    scans = _scan(images, params, keep_rejected)
     batch = [
         (ctx, boxes[np.maximum(boxes[:, 2], boxes[:, 3]) <= _BATCH_BOX_PX])
         for ctx, boxes in scans
@@ -178,36 +187,49 @@ def detect_blobs_in(
     return out
 
 
-def _scan(image: np.ndarray, params: BlobParams, keep_rejected: bool):
-    """(context, boxes (k, 4) of the groups of bright pixels) of one image, or (None, None)
-    when nothing in it rises above the threshold."""
-    if not isinstance(image, np.ndarray) or image.ndim != 2:
-        raise ValueError(f"expected a 2-D grayscale image, got {getattr(image, 'shape', image)!r}")
-    if image.dtype not in (np.uint8, np.uint16):
-        raise ValueError(f"expected a uint8 or uint16 image, got {image.dtype}")
-    eight = image.dtype == np.uint8
-    sat = float(params.saturation if params.saturation is not None else (255 if eight else 65535))
-    bg, noise = background_level(image)
-    contrast = params.min_contrast_8bit * (1.0 if eight else 256.0)
-    thr = bg + max(params.snr_threshold * noise, contrast)
-    if thr >= sat:
-        return None, None
-    # the one full-image pass: each row's maximum; only the rows with a bright pixel are
-    # thresholded (spots cover a few rows each)
-    rows = np.flatnonzero(image.max(axis=1) > thr)
-    if len(rows) == 0:
-        return None, None
-    mask = cv2.compare(image[rows], thr, cv2.CMP_GT)
-    groups = _bright_groups(mask, rows)
-    if groups is None:  # a very bright image: fall back on contours grouped by distance
-        mask = cv2.compare(image, thr, cv2.CMP_GT)
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        boxes = np.array([cv2.boundingRect(c) for c in contours], dtype=np.int64).reshape(-1, 4)
-        groups = [_union_box(boxes[g]) for g in _crowds(boxes)]
-    if not groups:
-        return None, None
-    ctx = _Context(image, bg, noise, thr, sat, params, keep_rejected)
-    return ctx, np.array(groups, dtype=np.int64).reshape(-1, 4)
+def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool):
+    """Per image: (context, boxes (k, 4) of the groups of bright pixels), or (None, None) when
+    nothing in it rises above the threshold."""
+    for image in images:
+        if not isinstance(image, np.ndarray) or image.ndim != 2:
+            shape = getattr(image, "shape", image)
+            raise ValueError(f"expected a 2-D grayscale image, got {shape!r}")
+        if image.dtype not in (np.uint8, np.uint16):
+            raise ValueError(f"expected a uint8 or uint16 image, got {image.dtype}")
+    alike = len({(im.shape, im.dtype) for im in images}) == 1
+    levels = _background_levels(images) if alike else [background_level(im) for im in images]
+    ctxs: list[_Context | None] = []
+    rows: list[np.ndarray] = []
+    masks: list[np.ndarray] = []
+    for image, (bg, noise) in zip(images, levels):
+        eight = image.dtype == np.uint8
+        sat = float(np.iinfo(image.dtype).max if params.saturation is None else params.saturation)
+        contrast = params.min_contrast_8bit * (1.0 if eight else 256.0)
+        thr = bg + max(params.snr_threshold * noise, contrast)
+        # the one full-image pass: each row's maximum; only the rows with a bright pixel are
+        # thresholded (spots cover a few rows each)
+        r = np.flatnonzero(image.max(axis=1) > thr) if thr < sat else np.zeros(0, np.int64)
+        ctxs.append(_Context(image, bg, noise, thr, sat, params, keep_rejected) if len(r) else None)
+        if len(r):
+            rows.append(r)
+            masks.append(cv2.compare(image[r], thr, cv2.CMP_GT))
+    lit = [k for k, c in enumerate(ctxs) if c is not None]
+    if not lit:
+        return [(None, None)] * len(images)
+    # the images' rows one above the other, cell rows apart: one grouping for all of them
+    stride = (-(-max(im.shape[0] for im in images) // _CELL_PX) + 2) * _CELL_PX
+    width = max(im.shape[1] for im in images)
+    pad = [np.pad(m, ((0, 0), (0, width - m.shape[1]))) if m.shape[1] < width else m for m in masks]
+    boxes = _bright_groups(
+        np.concatenate(pad), np.concatenate([r + k * stride for k, r in zip(lit, rows)])
+    )
+    which = boxes[:, 1] // stride
+    boxes[:, 1] -= which * stride
+    out: list = [(None, None)] * len(images)
+    for k in lit:
+        mine = boxes[which == k]
+        out[k] = (ctxs[k], mine) if len(mine) else (None, None)
+    return out
 
 
 def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blob]:
@@ -233,89 +255,36 @@ def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blo
     return out
 
 
-def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> list[tuple[int, int, int, int]] | None:
-    """Boxes (x, y, w, h) of the groups of above-threshold pixels, pixels less than about
-    `_CELL_PX` apart in one group (a spot, or spots whose wings overlap: a crowd to deblend).
+def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Boxes (k, 4: x, y, w, h) of the groups of above-threshold pixels, pixels less than about
+    `_CELL_PX` apart in one group (a spot, or spots whose wings overlap: a crowd to deblend),
+    in the raster order of their first cell.
 
     `mask` holds the image rows `rows`. The bright pixels are few: they are binned into cells
-    of `_CELL_PX`, and touching cells joined, instead of tracing contours over the whole image.
-    None when there are too many."""
+    of `_CELL_PX`, and touching cells (8-connected) joined by OpenCV's connected components on
+    a grid of the occupied cell rows only (an empty row between rows that are not adjacent).
+    A large bright region is one group of its own: it takes in only the spots whose cells
+    touch it."""
     nz = cv2.findNonZero(mask)
     if nz is None:
-        return []
+        return np.zeros((0, 4), dtype=np.int64)
     xy = nz.reshape(-1, 2)
     x = xy[:, 0].astype(np.int64)
     y = rows[xy[:, 1]]
-    cols = mask.shape[1] // _CELL_PX + 3
-    cell = (y // _CELL_PX + 1) * cols + x // _CELL_PX + 1  # cell ids with an empty border
-    ucell, inv = np.unique(cell, return_inverse=True)
-    n = len(ucell)
-    if n > _MAX_CELLS:
-        return None
-    # the occupied ones among each cell's 8 neighbours, looked up in the sorted cell ids
-    nb = ucell[:, None] + _NEIGHBOURS * cols + _NEIGHBOURS_X
-    pos = np.minimum(np.searchsorted(ucell, nb), n - 1)
-    hit = (ucell[pos] == nb).ravel()
-    a = np.repeat(np.arange(n), 8)[hit]
-    b = pos.ravel()[hit]
-    labels = np.arange(n)
-    while True:  # the smallest label spreads along touching cells (with pointer jumping)
-        new = labels.copy()
-        np.minimum.at(new, a, labels[b])
-        new = new[new]
-        if not (new != labels).any():
-            break
-        labels = new
-    group = labels[inv]
-    order = np.argsort(group, kind="stable")
-    g, x, y = group[order], x[order], y[order]
+    cx = x // _CELL_PX
+    # findNonZero goes row by row, so the cell rows never decrease: a grid row per cell row, and
+    # an empty one before a cell row that does not follow on
+    gr = np.cumsum(np.minimum(np.diff(y // _CELL_PX, prepend=y[0] // _CELL_PX), 2))
+    grid = np.zeros((int(gr[-1]) + 1, mask.shape[1] // _CELL_PX + 1), np.uint8)
+    grid[gr, cx] = 1
+    labels = cv2.connectedComponents(grid, connectivity=8, ltype=cv2.CV_32S)[1][gr, cx]
+    order = np.argsort(labels, kind="stable")
+    g, x, y, first = labels[order], x[order], y[order], (gr * grid.shape[1] + cx)[order]
     starts = np.concatenate(([0], np.flatnonzero(g[1:] != g[:-1]) + 1))
     x0, x1 = np.minimum.reduceat(x, starts), np.maximum.reduceat(x, starts)
     y0, y1 = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
-    return list(zip(x0, y0, x1 - x0 + 1, y1 - y0 + 1))
-
-
-#: Row and column offsets of a cell's 8 neighbours.
-_NEIGHBOURS = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
-_NEIGHBOURS_X = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
-
-
-def _union_box(boxes: np.ndarray) -> tuple[int, int, int, int]:
-    x0, y0 = boxes[:, 0].min(), boxes[:, 1].min()
-    x1, y1 = (boxes[:, 0] + boxes[:, 2]).max(), (boxes[:, 1] + boxes[:, 3]).max()
-    return int(x0), int(y0), int(x1 - x0), int(y1 - y0)
-
-
-def _crowds(boxes: np.ndarray) -> list[list[int]]:
-    """The components grouped into crowds: boxes that touch or whose centres lie closer than
-    `_CROWD_PX`, transitively (their spots' wings overlap, so they are deblended together)."""
-    n = len(boxes)
-    x0, y0 = boxes[:, 0], boxes[:, 1]
-    x1, y1 = x0 + boxes[:, 2], y0 + boxes[:, 3]
-    gap = np.maximum(
-        np.maximum(x0[:, None] - x1[None, :], x0[None, :] - x1[:, None]),
-        np.maximum(y0[:, None] - y1[None, :], y0[None, :] - y1[:, None]),
-    )
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    dist = np.hypot(cx[:, None] - cx[None, :], cy[:, None] - cy[None, :])
-    side = np.maximum(boxes[:, 2], boxes[:, 3])
-    reach = np.maximum(_CROWD_PX, side[:, None] + side[None, :])  # bright spots reach further
-    near = (gap < 1) | (dist < reach)
-    np.fill_diagonal(near, False)
-    parent = list(range(n))
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for i, j in zip(*np.nonzero(np.triu(near))):
-        parent[root(int(i))] = root(int(j))
-    groups: dict[int, list[int]] = {}
-    for i in range(n):
-        groups.setdefault(root(i), []).append(i)
-    return list(groups.values())
+    boxes = np.column_stack([x0, y0, x1 - x0 + 1, y1 - y0 + 1])
+    return boxes[np.argsort(np.minimum.reduceat(first, starts))]
 
 
 @dataclass
@@ -388,23 +357,72 @@ def _measure_windows(items, parts, r: int, results) -> None:
     owner = np.concatenate([np.full(len(b), k) for k, b, _ in parts])
     boxes = np.concatenate([b for _, b, _ in parts])
     win = np.concatenate([w for _, _, w in parts])
-    ctxs = [items[k][0] for k in range(len(items))]
-    sat = np.array([ctxs[k].sat for k in owner], dtype=np.float32)
-    rel_thr = np.array([ctxs[k].thr - ctxs[k].bg for k in owner], dtype=np.float32)
-    noise2 = np.array([ctxs[k].noise ** 2 for k in owner])
-    shot_var = np.array([ctxs[k].shot_var for k in owner])
-    p = ctxs[owner[0]].p
-    n = len(boxes)
+    ctxs = [items[k][0] for k in owner.tolist()]
+    sat = np.array([c.sat for c in ctxs], dtype=np.float32)
+    rel_thr = np.array([c.thr - c.bg for c in ctxs], dtype=np.float32)
+    noise2 = np.array([c.noise**2 for c in ctxs])
+    shot_var = np.array([c.shot_var for c in ctxs])
     cx = boxes[:, 0] + boxes[:, 2] // 2
     cy = boxes[:, 1] + boxes[:, 3] // 2
     sat_px = win >= sat[:, None, None]
     nsat = sat_px.sum(axis=(1, 2))
     v = win - _border_median(win)[:, None, None]
-    flat = v.reshape(n, -1)
+    flat = v.reshape(len(boxes), -1)
     peak = flat.max(axis=1)
-    off = np.arange(-r, r + 1, dtype=np.float32)
     area = (flat > rel_thr[:, None]).sum(axis=1)
     total = np.maximum(flat.sum(axis=1), 1e-3)
+    # start at the component's box centre (the brightest pixel of the window may be another's)
+    x0 = (boxes[:, 0] + (boxes[:, 2] - 1) / 2 - cx).astype(np.float32)[:, None]
+    y0 = (boxes[:, 1] + (boxes[:, 3] - 1) / 2 - cy).astype(np.float32)[:, None]
+    w = _windowed_centroids(v, x0, y0, total, peak, r)
+    sigma, elong = _window_shapes(w, v)
+    flux = np.where(nsat > 0, total, w.fw * (1.0 + (sigma**2 + _PIXEL_VAR) / w.sw2))
+    ratio = flux / np.maximum(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
+    sig_xy = _window_noise(w, v, noise2, shot_var)
+    # a clipped core hides the profile: allow for a slightly asymmetric PSF
+    sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
+    p = ctxs[0].p
+    split = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
+    columns = (cx + w.x, cy + w.y, flux, area, nsat, peak, sigma, elong, sig_xy, ratio)
+    for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(
+        zip(*(c.tolist() for c in columns))
+    ):
+        blobs, rest = results[owner[i]]
+        if split[i]:
+            rest.append(boxes[i][None])
+            continue
+        if ns:
+            why = _saturated_problem(p, a, ns, el, sat_px[i])
+        else:
+            why = _shape_problem(p, a, sg, el, rt)
+        blob = Blob(bx, by, f, a, bool(ns), pk, sg, el, sigma_xy_px=sxy, rejected=why)
+        blobs.extend(ctxs[i].keep(blob))
+
+
+@dataclass
+class _Windowed:
+    """The Gaussian-windowed moments of a batch of windows (one row per window): the centroid
+    (x, y, px from the window's centre), the offsets of the window's columns and rows from it
+    (dx, dy), the Gaussian window along each (gx, gy), the window-weighted column and row sums
+    times the window (mx, my), the windowed flux fw, the window's variance sw2 (px^2) and the
+    step's scale gain = 1 + (s^2 + 1/12) / sw^2."""
+
+    x: np.ndarray
+    y: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+    gx: np.ndarray
+    gy: np.ndarray
+    mx: np.ndarray
+    my: np.ndarray
+    fw: np.ndarray
+    sw2: np.ndarray
+    gain: np.ndarray
+
+
+def _windowed_centroids(v, x, y, total, peak, r: int) -> _Windowed:
+    """Iterated Gaussian-windowed centroids of background-subtracted windows `v` (n, 2r+1, 2r+1)
+    from (x, y) (n, 1): `_STEPS` steps, then the window's moments at the result."""
     # first guess of the spot's width from flux / peak (Gaussian: flux = 2 pi sigma^2 peak; for a
     # saturated spot this is the width of its clipped profile, which is what the window must hold)
     s0 = np.sqrt(
@@ -415,9 +433,7 @@ def _measure_windows(items, parts, r: int, results) -> None:
     sw2 = ((1.5 * s0) ** 2)[:, None]  # the window's sigma: robust, yet cutting noise
     k_exp = -0.5 / sw2
     gain = 1.0 + (s0[:, None] ** 2 + _PIXEL_VAR) / sw2
-    # start at the component's box centre (the brightest pixel of the window may be another's)
-    x = (boxes[:, 0] + (boxes[:, 2] - 1) / 2 - cx).astype(np.float32)[:, None]
-    y = (boxes[:, 1] + (boxes[:, 3] - 1) / 2 - cy).astype(np.float32)[:, None]
+    off = np.arange(-r, r + 1, dtype=np.float32)
     lim = r - 1.0
     for it in range(_STEPS + 1):
         dx = off - x
@@ -433,12 +449,17 @@ def _measure_windows(items, parts, r: int, results) -> None:
             break
         x = np.clip(x + gain * (mx * dx).sum(axis=1, keepdims=True) / fw, -lim, lim)
         y = np.clip(y + gain * (my * dy).sum(axis=1, keepdims=True) / fw, -lim, lim)
-    fw = fw[:, 0]
-    vxx = (mx * dx * dx).sum(axis=1) / fw
-    vyy = (my * dy * dy).sum(axis=1) / fw
-    vxy = np.matmul((gy * dy)[:, None, :], np.matmul(v, (gx * dx)[:, :, None]))[:, 0, 0] / fw
+    return _Windowed(x[:, 0], y[:, 0], dx, dy, gx, gy, mx, my, fw[:, 0], sw2[:, 0], gain[:, 0])
+
+
+def _window_shapes(w: _Windowed, v) -> tuple[np.ndarray, np.ndarray]:
+    """(PSF width sigma, elongation) per window from its windowed second moments."""
+    vxx = (w.mx * w.dx * w.dx).sum(axis=1) / w.fw
+    vyy = (w.my * w.dy * w.dy).sum(axis=1) / w.fw
+    vxy = np.matmul((w.gy * w.dy)[:, None, :], np.matmul(v, (w.gx * w.dx)[:, :, None]))[:, 0, 0]
+    vxy = vxy / w.fw
     # the windowed variance of a Gaussian spot is s^2 sw^2 / (s^2 + sw^2): invert it for s^2
-    sw2 = sw2[:, 0]
+    sw2 = w.sw2
     cap = 0.95 * sw2
     cxx = np.clip(vxx, 1e-3, cap)
     cyy = np.clip(vyy, 1e-3, cap)
@@ -449,12 +470,14 @@ def _measure_windows(items, parts, r: int, results) -> None:
     rad = np.sqrt(np.maximum((axx - ayy) ** 2 / 4 + axy**2, 0.0))
     elong = np.sqrt((half_tr + rad) / np.maximum(half_tr - rad, 1e-3))
     sigma = np.sqrt(np.maximum(half_tr - _PIXEL_VAR, 1e-4))
-    flux = np.where(nsat > 0, total, fw * (1.0 + (sigma**2 + _PIXEL_VAR) / sw2))
-    ratio = flux / np.maximum(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
-    # centroid noise (px, per axis) of the windowed estimate: the image's background noise and
-    # the spot's own shot noise (variance shot_var per count), linearised: gain^2 sum w^2 d^2 var
-    wx2, wy2 = gx * gx, gy * gy
-    ax, ay = wx2 * dx * dx, wy2 * dy * dy
+    return sigma, elong
+
+
+def _window_noise(w: _Windowed, v, noise2: np.ndarray, shot_var: np.ndarray) -> np.ndarray:
+    """Centroid noise (px, per axis) of the windowed estimate: the image's background noise and
+    the spot's own shot noise (variance shot_var per count), linearised: gain^2 sum w^2 d^2 var."""
+    wx2, wy2 = w.gx * w.gx, w.gy * w.gy
+    ax, ay = wx2 * w.dx * w.dx, wy2 * w.dy * w.dy
     sx, sy = wx2.sum(axis=1), wy2.sum(axis=1)
     g2 = (ax.sum(axis=1) * sy + ay.sum(axis=1) * sx) / 2
     vp = np.maximum(v, 0.0)
@@ -462,35 +485,7 @@ def _measure_windows(items, parts, r: int, results) -> None:
         (np.matmul(wy2[:, None, :], vp)[:, 0, :] * ax).sum(axis=1)
         + (np.matmul(vp, wx2[:, :, None])[:, :, 0] * ay).sum(axis=1)
     ) / 2
-    sig_xy = gain[:, 0] * np.sqrt(noise2 * g2 + shot_var * shot) / fw
-    # a clipped core hides the profile: allow for a slightly asymmetric PSF
-    sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
-    x, y = x[:, 0], y[:, 0]
-    for i in range(n):
-        blobs, rest = results[owner[i]]
-        if elong[i] > p.max_elongation:
-            rest.append(boxes[i][None])  # two spots in one component? split one by one
-            continue
-        if nsat[i]:
-            why = _saturated_problem(p, int(area[i]), int(nsat[i]), float(elong[i]), sat_px[i])
-        else:
-            why = _shape_problem(p, int(area[i]), float(sigma[i]), float(elong[i]), float(ratio[i]))
-        blobs.extend(
-            ctxs[owner[i]].keep(
-                Blob(
-                    x_px=float(cx[i] + x[i]),
-                    y_px=float(cy[i] + y[i]),
-                    flux=float(flux[i]),
-                    area_px=int(area[i]),
-                    saturated=bool(nsat[i]),
-                    peak=float(peak[i]),
-                    sigma_px=float(sigma[i]),
-                    elongation=float(elong[i]),
-                    sigma_xy_px=float(sig_xy[i]),
-                    rejected=why,
-                )
-            )
-        )
+    return w.gain * np.sqrt(noise2 * g2 + shot_var * shot) / w.fw
 
 
 def _saturated_problem(p: BlobParams, area: int, n_core: int, elong: float, core) -> str | None:
@@ -583,30 +578,18 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     sig_xy = math.sqrt(ctx.noise**2 * max(area, 1) * spread + ctx.shot_var * flux * spread) / flux
     x, y = m["m10"] / m["m00"], m["m01"] / m["m00"]
     if not n_core:  # the windowed centroid is less noisy than the plain one
-        ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
-        x, y, _ = _windowed_centroid(v, xs, ys, x, y, min(max(sigma, 0.5), 4.0), steps=4)
-    return ctx.keep(
-        Blob(
-            x_px=ox + x,
-            y_px=oy + y,
-            flux=flux,
-            area_px=area,
-            saturated=bool(n_core),
-            peak=peak,
-            sigma_px=sigma,
-            elongation=elong,
-            # the clipped core hides the profile: allow for a slightly asymmetric PSF
-            sigma_xy_px=float(max(sig_xy, 0.015 if n_core else 0.0)),
-            rejected=why,
-        )
-    )
+        ys, xs = np.indices(v.shape, dtype=np.float32)
+        s = min(max(sigma, 0.5), 4.0)
+        wx, wy, _ = _windowed_centroid(v[None], xs, ys, np.array([x]), np.array([y]), s, steps=4)
+        x, y = float(wx[0]), float(wy[0])
+    # the clipped core hides the profile: allow for a slightly asymmetric PSF
+    sig_xy = float(max(sig_xy, 0.015 if n_core else 0.0))
+    blob = Blob(ox + x, oy + y, flux, area, bool(n_core), peak, sigma, elong, False, sig_xy, why)
+    return ctx.keep(blob)
 
 
 def _box_blob(x0: int, y0: int, w: int, h: int, why: str) -> Blob:
-    return Blob(
-        x_px=x0 + (w - 1) / 2, y_px=y0 + (h - 1) / 2, flux=0.0, area_px=w * h, saturated=False,
-        rejected=why,
-    )  # fmt: skip
+    return Blob(x0 + (w - 1) / 2, y0 + (h - 1) / 2, 0.0, w * h, False, rejected=why)
 
 
 def _core_elongation(core: np.ndarray) -> float:
@@ -620,38 +603,48 @@ def _core_elongation(core: np.ndarray) -> float:
 
 def _separate_peaks(v: np.ndarray, floor: float) -> list[tuple[int, int]]:
     """(row, col) of the local maxima above `floor` that are separate spots: at least 2 px apart
-    with a dip of at least 15 % between each and the brightest one."""
+    with a dip of at least 15 % on the line to the nearest kept one (plain Python: a few dozen)."""
     dil = cv2.dilate(v, np.ones((3, 3), np.uint8))
     cand = np.argwhere((v >= dil) & (v > floor))
     if len(cand) < 2:
-        return [tuple(c) for c in cand]
-    cand = sorted((tuple(c) for c in cand), key=lambda c: -v[c])
-    kept = [cand[0]]
-    ts = np.linspace(0.0, 1.0, 11)
-    for c in cand[1:]:
-        k = min(kept, key=lambda k: math.hypot(c[0] - k[0], c[1] - k[1]))
-        if math.hypot(c[0] - k[0], c[1] - k[1]) < 2.0:
+        return [(int(r), int(c)) for r, c in cand]
+    vals = v[cand[:, 0], cand[:, 1]]
+    order = np.argsort(-vals, kind="stable")  # brightest first, ties in raster order
+    cand, dip = cand[order].tolist(), (vals[order] * 0.85).tolist()  # float32, as v is
+    rows = v.tolist()
+    kept = [tuple(cand[0])]
+    for (r, c), limit in zip(cand[1:], dip[1:]):
+        k = min(kept, key=lambda k: math.hypot(r - k[0], c - k[1]))
+        if math.hypot(r - k[0], c - k[1]) < 2.0:
             continue
-        line = v[
-            np.round(k[0] + ts * (c[0] - k[0])).astype(int),
-            np.round(k[1] + ts * (c[1] - k[1])).astype(int),
-        ]
-        if line.min() < 0.85 * v[c]:
-            kept.append(c)
+        line = [rows[round(k[0] + t * (r - k[0]))][round(k[1] + t * (c - k[1]))] for t in _LINE_TS]
+        if min(line) < limit:
+            kept.append((r, c))
     return kept
 
 
-def _windowed_centroid(v, xs, ys, x, y, s, steps=3):
-    """Iterated Gaussian-windowed centroid of one spot of PSF width `s` (px) from (x, y)."""
+def _sq_dist(xs, ys, x, y) -> np.ndarray:
+    """(k, h, w) float32 squared distances of a window's pixels (grids xs, ys) from (x, y) (k,),
+    from its column and row offsets: the values over the whole grid, in fewer operations."""
+    dx = xs[None, :1, :] - x.astype(np.float32)[:, None, None]
+    dy = ys[None, :, :1] - y.astype(np.float32)[:, None, None]
+    return dx**2 + dy**2
+
+
+def _windowed_centroid(v, xs, ys, x, y, s: float, steps: int):
+    """Iterated Gaussian-windowed centroids of spots of PSF width `s` (px) from (x, y): spot k in
+    window v[k] (k, h, w), all at once (x, y: (k,) float64). (x, y, flux) arrays; when a spot's
+    windowed flux is not positive, the centroids reached and no flux (zeros)."""
     sw2 = (1.5 * s) ** 2
     gain = 1.0 + (s * s + _PIXEL_VAR) / sw2
+    n = len(x)
     for _ in range(steps):
-        wts = v * np.exp(-((xs - x) ** 2 + (ys - y) ** 2) / (2 * sw2))
-        fw = float(wts.sum())
-        if fw <= 0:
-            return x, y, 0.0
-        x += gain * (float((wts * xs).sum()) / fw - x)
-        y += gain * (float((wts * ys).sum()) / fw - y)
+        wts = (v * np.exp(-_sq_dist(xs, ys, x, y) / (2 * sw2))).reshape(n, -1)
+        fw = wts.sum(axis=1).astype(np.float64)
+        if (fw <= 0).any():
+            return x, y, np.zeros(n)
+        x = x + gain * ((wts * xs.reshape(-1)).sum(axis=1) / fw - x)
+        y = y + gain * ((wts * ys.reshape(-1)).sum(axis=1) / fw - y)
     return x, y, fw * gain
 
 
@@ -659,21 +652,23 @@ def _deblend(v: np.ndarray, peaks, psf: float):
     """Split a component made of several LED spots of PSF width `psf` (px): each spot's centroid
     is measured on the image minus Gaussian models of the others, a few times over.
     [(x, y, flux, peak)] in window pixels, or None if a spot loses its flux."""
-    ys, xs = np.mgrid[0 : v.shape[0], 0 : v.shape[1]].astype(np.float32)
+    ys, xs = np.indices(v.shape, dtype=np.float32)
     s2 = psf * psf + _PIXEL_VAR
-    spots = [[float(c), float(r), float(v[r, c]) * 2 * math.pi * s2] for r, c in peaks]
+    x = np.array([float(c) for _, c in peaks])
+    y = np.array([float(r) for r, _ in peaks])
+    f = np.array([float(v[r, c]) * 2 * math.pi * s2 for r, c in peaks])
     for _ in range(4):
-        models = [
-            f / (2 * math.pi * s2) * np.exp(-((xs - x) ** 2 + (ys - y) ** 2) / (2 * s2))
-            for x, y, f in spots
-        ]
-        total = sum(models)
-        for k, (x, y, _f) in enumerate(spots):
-            x, y, f = _windowed_centroid(v - (total - models[k]), xs, ys, x, y, psf, steps=2)
-            if f <= 0:
-                return None
-            spots[k] = [x, y, f]
-    return [(x, y, f, f / (2 * math.pi * s2)) for x, y, f in spots]
+        height = (f / (2 * math.pi * s2)).astype(np.float32)[:, None, None]
+        models = height * np.exp(-_sq_dist(xs, ys, x, y) / (2 * s2))
+        total = 0 + models[0]
+        for m in models[1:]:
+            total = total + m
+        x, y, f = _windowed_centroid(v - (total - models), xs, ys, x, y, psf, steps=2)
+        if (f <= 0).any():
+            return None
+    return [
+        (a, b, c, c / (2 * math.pi * s2)) for a, b, c in zip(x.tolist(), y.tolist(), f.tolist())
+    ]
 
 
 def _split_crowd(ctx: _Context, v, cores, peaks, psf: float, ox: int, oy: int, area: int):
@@ -690,36 +685,15 @@ def _split_crowd(ctx: _Context, v, cores, peaks, psf: float, ox: int, oy: int, a
         f = max(f, 1e-3)
         bg_part = ctx.noise * 4.0 * math.pi * psf * psf
         sig = 2.0 * math.sqrt(bg_part**2 + ctx.shot_var * f * psf * psf) / f
-        out.extend(
-            ctx.keep(
-                Blob(
-                    x_px=ox + x,
-                    y_px=oy + y,
-                    flux=f,
-                    area_px=area // (len(parts) + len(cores)),
-                    saturated=False,
-                    peak=pk,
-                    sigma_px=psf,
-                    merged=True,
-                    sigma_xy_px=float(max(sig, 0.05)),
-                )
-            )
-        )
+        part_area = area // (len(parts) + len(cores))
+        sig = float(max(sig, 0.05))
+        out.extend(ctx.keep(Blob(ox + x, oy + y, f, part_area, False, pk, psf, 1.0, True, sig)))
     for core in cores:
         ys, xs = np.nonzero(core)
-        out.extend(
-            ctx.keep(
-                Blob(
-                    x_px=float(ox + xs.mean()),
-                    y_px=float(oy + ys.mean()),
-                    flux=float(v[ys, xs].sum()),
-                    area_px=len(xs),
-                    saturated=True,
-                    peak=float(v[ys, xs].max()),
-                    merged=True,
-                    sigma_xy_px=0.15,
-                    rejected=None if len(xs) >= 2 else "tiny saturated core beside another spot",
-                )
-            )
+        x, y, f, pk = ox + xs.mean(), oy + ys.mean(), v[ys, xs].sum(), v[ys, xs].max()
+        why = None if len(xs) >= 2 else "tiny saturated core beside another spot"
+        blob = Blob(
+            float(x), float(y), float(f), len(xs), True, float(pk), 0.0, 1.0, True, 0.15, why
         )
+        out.extend(ctx.keep(blob))
     return out
