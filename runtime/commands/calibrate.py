@@ -160,6 +160,13 @@ def run_floor(args: argparse.Namespace) -> int:
     from calibration.report import save_floor_report
 
     cal = load_camera(args.camera_file)
+    markers = load_markers(args.markers)
+    mount = parse_mount(args.mount) if args.mount else None
+    # sized from its header, before it is decoded
+    image = load_gray(
+        args.image, expected_size=cal.image_size, whose=f"the size in {args.camera_file}"
+    )
+    # every input read and checked first: a bad one is the only line said
     predicted = (cal.intrinsics or {}).get("predicted_error_px")
     if predicted is None:
         _progress(
@@ -173,12 +180,6 @@ def run_floor(args: argparse.Namespace) -> int:
             f"views its warnings name, or --accept-weak)"
         )
         return 1
-    markers = load_markers(args.markers)
-    mount = parse_mount(args.mount) if args.mount else None
-    # sized from its header, before it is decoded
-    image = load_gray(
-        args.image, expected_size=cal.image_size, whose=f"the size in {args.camera_file}"
-    )
     res = calibrate_floor(cal, image, markers, mount=mount, source=args.image, progress=_progress)
     out = args.output or args.camera_file
     save_camera(res.calibration, out)
