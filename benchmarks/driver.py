@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from drivers.scout.client import ScoutClient  # noqa: E402
 from drivers.scout.protocol import FrameParser, StatePacket, decode_reply  # noqa: E402
-from drivers.sim.fleet import SimulatedFleet  # noqa: E402
+from drivers.sim.fleet import Serving, SimulatedFleet  # noqa: E402
 from drivers.sim.world import World  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
 
@@ -39,7 +39,7 @@ def round_trips(transport: str, n: int, runs: int) -> tuple[float, float, float]
     """(median ms, p99 ms, commands/s) over `runs` runs of `n` sequential gs()."""
     scene = load_scene(SCENE)
     medians, p99s, rates = [], [], []
-    with SimulatedFleet(scene, speed=1.0, transport=transport) as fleet:
+    with SimulatedFleet(scene, speed=1.0, serving=Serving(transport)) as fleet:
 
         async def one_run():
             async with ScoutClient(fleet.urls[0]) as scout:

@@ -52,7 +52,7 @@ from drivers.scout.client import (  # noqa: E402
     ReplyTimeout,
     ScoutClient,
 )
-from drivers.sim.fleet import SimulatedFleet  # noqa: E402
+from drivers.sim.fleet import Serving, SimulatedFleet  # noqa: E402
 from drivers.sim.world import WorldParams  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
 from runtime.config import default_fleet  # noqa: E402
@@ -79,7 +79,7 @@ def admission(cycles: int, runs: int) -> None:
                 fleet = SimulatedFleet(SCENE, speed=None, odometry_errors=False).start()
                 addr, stop = _addr(fleet.urls[0]), fleet.close
             else:
-                fleet = SimulatedFleet(SCENE, speed=None, transport="pty").start()
+                fleet = SimulatedFleet(SCENE, speed=None, serving=Serving("pty")).start()
                 bridge = ScoutBridge(fleet.urls[0], port=0)
                 loop = asyncio.new_event_loop()
                 thread = threading.Thread(target=loop.run_forever, daemon=True)

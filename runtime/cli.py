@@ -66,7 +66,7 @@ EXIT_STATUS: dict[str, ExitStatus] = {
     "drivers.scout.errors.CommandRangeError": ExitStatus.BAD_INPUT,
     "drivers.scout.errors.SettingsError": ExitStatus.BAD_INPUT,
     "drivers.sim.fleet.SimError": ExitStatus.BAD_INPUT,
-    "drivers.camera.source.CameraError": ExitStatus.BAD_INPUT,
+    "drivers.camera.errors.CameraError": ExitStatus.BAD_INPUT,
     "runtime.records.drawing.DrawingError": ExitStatus.BAD_INPUT,
     "runtime.arguments.UsageError": ExitStatus.BAD_INPUT,
     "runtime.commands.scout.RobotBusy": ExitStatus.BAD_INPUT,

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from drivers.camera.errors import CameraError
 from drivers.camera.frame import Frame
 from drivers.camera.frames_folder import FramesError, load_frame, read_frames_index
-from drivers.camera.source import CameraError
 
 
 class FolderSource:

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+#: The clock frames are stamped on (seconds): the executive's, or time.monotonic.
+Clock = Callable[[], float]
 
 
 @dataclass(frozen=True)

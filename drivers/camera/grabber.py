@@ -26,8 +26,9 @@ import math
 import threading
 from collections.abc import Callable
 
+from drivers.camera.errors import CameraError, CameraTimeout
 from drivers.camera.frame import Frame
-from drivers.camera.source import CameraError, CameraSource, CameraTimeout
+from drivers.camera.source import CameraSource
 
 log = logging.getLogger("micad.camera")
 

@@ -18,22 +18,15 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-from drivers.camera.frame import Frame
+from drivers.camera.errors import CameraError, CameraTimeout
+from drivers.camera.frame import Clock, Frame
 
-Clock = Callable[[], float]
+__all__ = ["CameraError", "CameraSource", "CameraTimeout", "Clock", "open_camera", "source_kind"]
+
 _DEVICE_INDEX = re.compile(r"^\d+$")
-
-
-class CameraError(Exception):
-    """A camera that cannot be opened, or that died; the CLI prints it and exits with 2."""
-
-
-class CameraTimeout(CameraError):
-    """No frame arrived within the read timeout (a stalled camera, or a dead stream)."""
 
 
 @runtime_checkable

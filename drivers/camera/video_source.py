@@ -20,8 +20,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from drivers.camera.frame import Frame
-from drivers.camera.source import CameraError, CameraTimeout, Clock
+from drivers.camera.errors import CameraError, CameraTimeout
+from drivers.camera.frame import Clock, Frame
 
 #: Rig `settings` keys -> (CAP_PROP, conversion). exposure_us goes to CAP_PROP_EXPOSURE in the
 #: V4L2 unit (100 us, `exposure_time_absolute`) after switching auto exposure off (V4L2: 1 = manual).

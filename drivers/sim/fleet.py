@@ -64,6 +64,24 @@ def default_robot_starts(scene: Scene) -> list[tuple[float, float]]:
     return [tuple(map(float, p)) for p in to_world(scene.start, np.asarray(micads.contacts))]
 
 
+@dataclass(frozen=True)
+class Serving:
+    """How the simulated robots are reached: `transport` "tcp" (robot i listens on `host`,
+    port `base_port` + i; 0: ephemeral ports) or "pty" (a pseudo-terminal each)."""
+
+    transport: str = "tcp"
+    host: str = "127.0.0.1"
+    base_port: int = 0
+
+    def __post_init__(self):
+        if self.transport not in TRANSPORTS:
+            raise SimError(f"transport {self.transport!r}: expected one of {list(TRANSPORTS)}")
+        if not 0 <= self.base_port <= 65535 - 2:
+            raise SimError(
+                f"base port {self.base_port}: expected 0 (ephemeral) or a port number up to 65533"
+            )
+
+
 @dataclass
 class _TruthHook:
     callback: Callable[[GroundTruth], None]
@@ -77,8 +95,8 @@ class SimulatedFleet:
     `robot_starts`: three (x_m, y_m) (default `default_robot_starts(scene)`);
     `robot_headings_rad`: three headings (default 0); `speed`: K (sim seconds per wall second)
     or None for as fast as possible; `seed`: draws each robot's odometry errors and slip;
-    `odometry_errors`: False for perfect encoders; `host`/`base_port`: robot i listens on
-    base_port + i (0: ephemeral ports); `transport`: "tcp" or "pty".
+    `odometry_errors`: False for perfect encoders; `serving`: how the robots are reached
+    (`Serving`: TCP on loopback, ephemeral ports, by default).
     Use as a context manager, or `start()` / `close()`.
     """
 
@@ -91,21 +109,13 @@ class SimulatedFleet:
         speed: float | None = 1.0,
         seed: int = 0,
         odometry_errors: bool = True,
-        host: str = "127.0.0.1",
-        base_port: int = 0,
-        transport: str = "tcp",
+        serving: Serving = Serving(),  # noqa: B008 (frozen)
         params: WorldParams = WorldParams(),  # noqa: B008 (frozen)
         object_pose: Sequence[float] | None = None,
     ):
-        if transport not in TRANSPORTS:
-            raise SimError(f"transport {transport!r}: expected one of {list(TRANSPORTS)}")
         if speed is not None and not (speed > 0 and math.isfinite(speed)):
             raise SimError(
                 f"speed {speed}: expected a positive factor, or None for as fast as possible"
-            )
-        if not 0 <= base_port <= 65535 - 2:
-            raise SimError(
-                f"base port {base_port}: expected 0 (ephemeral) or a port number up to 65533"
             )
         starts = list(robot_starts) if robot_starts is not None else default_robot_starts(scene)
         headings = (
@@ -117,7 +127,12 @@ class SimulatedFleet:
             )
         self.scene = scene
         self.speed = speed
-        self.host, self.base_port, self.transport = host, base_port, transport
+        self.serving = serving
+        self.host, self.base_port, self.transport = (
+            serving.host,
+            serving.base_port,
+            serving.transport,
+        )
         self.world = World(
             scene,
             [(p[0], p[1], h) for p, h in zip(starts, headings)],

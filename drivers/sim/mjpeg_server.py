@@ -22,7 +22,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import cv2
 import numpy as np
 
-from drivers.camera.source import CameraError
+from drivers.camera.errors import CameraError
 
 log = logging.getLogger("micad.sim.mjpeg")
 

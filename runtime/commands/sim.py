@@ -100,7 +100,7 @@ def _format_truth(t, names) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drivers.sim.fleet import SimulatedFleet
+    from drivers.sim.fleet import Serving, SimulatedFleet
     from plans.scene import load_scene
 
     scene = load_scene(args.scene)
@@ -119,9 +119,7 @@ def run(args: argparse.Namespace) -> int:
         speed=speed,
         seed=args.seed,
         odometry_errors=not args.no_odometry_errors,
-        host=args.listen,
-        base_port=args.base_port,
-        transport="pty" if args.pty else "tcp",
+        serving=Serving("pty" if args.pty else "tcp", args.listen, args.base_port),
     )
     from runtime.config import default_fleet
 

@@ -11,6 +11,7 @@ import pytest
 
 from drivers.scout.bridge import ScoutBridge
 from drivers.scout.client import ScoutClient
+from drivers.sim.fleet import Serving
 from tests.tools.admission_race import abortive_cycles
 
 pytestmark = pytest.mark.timeout(120)
@@ -55,7 +56,7 @@ class _BridgeThread:
 
 
 def test_resets_of_waiting_controllers_never_wedge_scout_bridge(make_fleet):
-    fleet = make_fleet(transport="pty", odometry_errors=False)
+    fleet = make_fleet(serving=Serving("pty"), odometry_errors=False)
     with _BridgeThread(fleet.urls[0]) as bt:
         survived = abortive_cycles(("127.0.0.1", bt.bridge.port), CYCLES, seed=1)
         assert survived == CYCLES

@@ -10,12 +10,13 @@ import pytest
 from drivers.scout.bridge import ScoutBridge
 from drivers.scout.client import LinkLost, ScoutClient
 from drivers.scout.protocol import StatePacket, command, decode_reply, parse_frame
+from drivers.sim.fleet import Serving
 
 pytestmark = pytest.mark.timeout(60)
 
 
 def bridged_fleet(make_fleet):
-    return make_fleet(transport="pty", odometry_errors=False)
+    return make_fleet(serving=Serving("pty"), odometry_errors=False)
 
 
 def test_bridge_relays_a_drive_to_the_base_and_its_replies_back(make_fleet, aio):

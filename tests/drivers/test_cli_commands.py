@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from drivers.scout.client import ScoutClient
+from drivers.sim.fleet import Serving
 from runtime.cli import main
 
 pytestmark = pytest.mark.timeout(60)
@@ -28,7 +29,7 @@ def test_scout_state_json_reports_the_simulated_robots_odometry(make_fleet, caps
 
 
 def test_scout_state_text_and_ping_talk_to_one_robot(make_fleet, capsys):
-    fleet = make_fleet(transport="pty")
+    fleet = make_fleet(serving=Serving("pty"))
     assert main(["scout", "state", fleet.urls[0]]) == 0
     out = capsys.readouterr().out
     assert "heading" in out and "battery" in out

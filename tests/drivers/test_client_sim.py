@@ -26,6 +26,7 @@ from drivers.scout.protocol import (
     frame_bytes,
     parse_frame,
 )
+from drivers.sim.fleet import Serving
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -41,7 +42,7 @@ def turned(before, after, i=0):
 
 @pytest.mark.parametrize("transport", ["tcp", "pty"])
 def test_drive_one_metre_moves_ground_truth_one_metre(make_fleet, aio, transport):
-    fleet = make_fleet(odometry_errors=False, transport=transport)
+    fleet = make_fleet(odometry_errors=False, serving=Serving(transport))
 
     async def go():
         async with ScoutClient(fleet.urls[0]) as scout:
@@ -58,7 +59,7 @@ def test_drive_one_metre_moves_ground_truth_one_metre(make_fleet, aio, transport
 
 @pytest.mark.parametrize("transport", ["tcp", "pty"])
 def test_turn_quarter_turn_turns_ground_truth_a_quarter_turn(make_fleet, aio, transport):
-    fleet = make_fleet(odometry_errors=False, transport=transport)
+    fleet = make_fleet(odometry_errors=False, serving=Serving(transport))
 
     async def go():
         async with ScoutClient(fleet.urls[1]) as scout:

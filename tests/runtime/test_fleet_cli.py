@@ -20,7 +20,7 @@ import yaml
 
 from drivers.scout.bridge import ScoutBridge
 from drivers.scout.client import ScoutClient
-from drivers.sim.fleet import SimulatedFleet
+from drivers.sim.fleet import Serving, SimulatedFleet
 from plans.plan import load_plan
 from runtime.cli import main
 
@@ -167,7 +167,7 @@ def test_scout_jog_moves_a_free_robot_by_the_distance_and_angle_asked(sim, capsy
 
 
 def test_scout_stop_goes_through_scout_bridge_while_a_controller_holds_it(plan, capsys):
-    with SimulatedFleet(plan.scene, speed=None, transport="pty") as sim:
+    with SimulatedFleet(plan.scene, speed=None, serving=Serving("pty")) as sim:
         loop = asyncio.new_event_loop()
         thread = threading.Thread(target=loop.run_forever, daemon=True)
         thread.start()

@@ -13,7 +13,7 @@ import pytest
 import serial
 
 from drivers.scout.client import ScoutClient
-from drivers.sim.fleet import SimulatedFleet
+from drivers.sim.fleet import Serving, SimulatedFleet
 from plans.plan import load_plan
 from runtime.cli import exit_status
 from runtime.config import default_fleet, fleet_from_dict
@@ -135,7 +135,7 @@ def test_a_low_battery_is_named_with_its_voltage(sim, plan, monkeypatch):
 
 
 def test_a_serial_line_held_by_another_process_is_busy(plan):
-    with SimulatedFleet(plan.scene, speed=None, transport="pty") as sim:
+    with SimulatedFleet(plan.scene, speed=None, serving=Serving("pty")) as sim:
         held = serial.serial_for_url(sim.urls[1], exclusive=True, timeout=0)
         try:
             report = preflight(fleet_for(sim.urls), plan)
