@@ -1,14 +1,20 @@
 """Simulated cameras served as MJPEG over HTTP, the way IP cameras serve their streams, so
 `cv2.VideoCapture("http://127.0.0.1:PORT/cam-1.mjpg")` (and `open_camera`) reads them.
 
-    GET /                 a plain-text list of the streams
+    GET /                 a plain-text list of the streams, with their readers (now / cap)
     GET /<camera>.mjpg    multipart/x-mixed-replace stream of JPEG frames, one per frame tick
     GET /<camera>.jpg     one JPEG frame
 
-Each connection opens its own simulated camera source (`SimCameraFactory.open`), which renders a
-frame at every tick of the camera's fps while the client reads; 16-bit renders are sent as their
-top 8 bits (JPEG is 8-bit). The server listens on loopback unless told otherwise, one thread
-per connection (`http.server.ThreadingHTTPServer`).
+Each camera is rendered and JPEG-encoded once per frame, however many clients read it
+(`drivers.sim.frame_broadcast`: rendering only while someone reads); 16-bit renders are sent as
+their top 8 bits (JPEG is 8-bit). Each frame carries `X-Timestamp` (its stamp, s) and `X-Frame`
+(the camera's frame counter). A camera serves at most `max_readers` readers at once (streams
+and single frames); a client beyond that gets 503 with `Retry-After`. A reader that does not
+take a frame within `slow_reader_s` (its socket stays full) is dropped; one that is merely slow
+gets the newest frame each time and skips the rest, so no reader slows the camera, the other
+readers or the physics. A client that has not sent its request within `REQUEST_TIMEOUT_S` is
+disconnected. The server listens on loopback unless told otherwise, one thread per connection
+(`http.server.ThreadingHTTPServer`).
 """
 
 from __future__ import annotations
@@ -23,12 +29,24 @@ import cv2
 import numpy as np
 
 from drivers.camera.errors import CameraError
+from drivers.camera.frame import Frame
+from drivers.sim.frame_broadcast import FrameBroadcast, Reader
 
 log = logging.getLogger("micad.sim.mjpeg")
 
 BOUNDARY = "micadframe"
 #: A client gets no frame for this long (s) -> the stream is ended.
 READ_TIMEOUT_S = 5.0
+#: Readers each camera serves at once (`micad sim --camera-readers`).
+DEFAULT_MAX_READERS = 8
+#: A frame a reader's socket has not taken within this long (s): the reader is dropped.
+SLOW_READER_S = 2.0
+#: A client that has not sent its request line and headers within this long (s) is dropped.
+REQUEST_TIMEOUT_S = 10.0
+#: What a refused client is told to wait before trying again (s).
+RETRY_AFTER_S = 5
+#: Connections the kernel queues before the server accepts them (many clients at once).
+LISTEN_BACKLOG = 128
 
 
 def jpeg_bytes(image: np.ndarray, quality: int) -> bytes:
@@ -40,19 +58,52 @@ def jpeg_bytes(image: np.ndarray, quality: int) -> bytes:
     return buf.tobytes()
 
 
-class MjpegServer:
-    """Serves every camera of `factory` (a `SimCameraFactory`) on http://host:port/."""
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+    request_queue_size = LISTEN_BACKLOG
 
-    def __init__(self, factory, host: str = "127.0.0.1", port: int = 0, quality: int = 90):
+
+class MjpegServer:
+    """Serves every camera of `factory` (a `SimCameraFactory`) on http://host:port/, each to at
+    most `max_readers` readers at once; readers that stall `slow_reader_s` are dropped."""
+
+    def __init__(
+        self,
+        factory,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        quality: int = 90,
+        *,
+        max_readers: int = DEFAULT_MAX_READERS,
+        slow_reader_s: float = SLOW_READER_S,
+    ):
+        if max_readers < 1:
+            raise CameraError(f"camera readers {max_readers}: expected at least 1 per camera")
+        if not slow_reader_s > 0:
+            raise CameraError(f"slow_reader_s {slow_reader_s}: expected a positive time (s)")
         self.factory = factory
         self.quality = quality
+        self.max_readers = int(max_readers)
+        self.slow_reader_s = float(slow_reader_s)
         self.camera_ids = [c.id for c in factory.rig.cameras]
+        self.broadcasts = {
+            c: FrameBroadcast(
+                c,
+                lambda c=c: factory.open(c, time.monotonic),
+                self._encode,
+                self.max_readers,
+            )
+            for c in self.camera_ids
+        }
         self._stop = threading.Event()
+        self._count_lock = threading.Lock()
         self.frames_sent = 0
+        self.dropped_slow = 0
         server = self
 
         class Handler(BaseHTTPRequestHandler):
             protocol_version = "HTTP/1.0"
+            timeout = REQUEST_TIMEOUT_S  # the socket's; a stream sets slow_reader_s instead
 
             def log_message(self, fmt, *args):  # the log, not stderr
                 log.debug("%s " + fmt, self.address_string(), *args)
@@ -61,14 +112,16 @@ class MjpegServer:
                 server._serve(self)
 
         try:
-            self._http = ThreadingHTTPServer((host, port), Handler)
+            self._http = _Server((host, port), Handler)
         except OSError as exc:
             raise CameraError(
                 f"cannot serve the cameras on {host}:{port} ({exc.strerror or exc})"
             ) from None
-        self._http.daemon_threads = True
         self.host, self.port = self._http.server_address[:2]
         self._thread: threading.Thread | None = None
+
+    def _encode(self, frame: Frame) -> bytes:
+        return jpeg_bytes(frame.image, self.quality)
 
     def url(self, camera_id: str) -> str:
         return f"http://{self.host}:{self.port}/{camera_id}.mjpg"
@@ -96,6 +149,8 @@ class MjpegServer:
             self._thread.join(5.0)
             self._thread = None
         self._http.server_close()
+        for b in self.broadcasts.values():
+            b.close()
 
     def __enter__(self) -> MjpegServer:
         return self.start()
@@ -104,11 +159,17 @@ class MjpegServer:
         self.close()
 
     # ------------------------------------------------------------------------ requests
+    def index_text(self) -> str:
+        """The streams, one line each: camera, URL, readers now / the cap."""
+        return "".join(
+            f"{c} {self.url(c)} readers {self.broadcasts[c].readers}/{self.max_readers}\n"
+            for c in self.camera_ids
+        )
+
     def _serve(self, req: BaseHTTPRequestHandler) -> None:
         path = req.path.split("?", 1)[0]
         if path in ("/", "/index.txt"):
-            body = "".join(f"{c} {self.url(c)}\n" for c in self.camera_ids).encode()
-            self._reply(req, "text/plain; charset=utf-8", body)
+            self._reply(req, "text/plain; charset=utf-8", self.index_text().encode())
             return
         name, _, ext = path.lstrip("/").rpartition(".")
         if name not in self.camera_ids or ext not in ("mjpg", "jpg"):
@@ -116,17 +177,37 @@ class MjpegServer:
                 HTTPStatus.NOT_FOUND, f"no such stream; try {self.url(self.camera_ids[0])}"
             )
             return
-        source = self.factory.open(name, time.monotonic)
         try:
-            if ext == "jpg":
-                frame = source.read(READ_TIMEOUT_S)
-                self._reply(req, "image/jpeg", jpeg_bytes(frame.image, self.quality))
-                return
-            self._stream(req, source)
-        except CameraError as exc:
+            reader = self.broadcasts[name].join()
+        except CameraError as exc:  # the camera cannot be opened
             log.warning("%s: %s", name, exc)
-        finally:
-            source.close()
+            self._refuse(req, f"camera {name}: {exc}")
+            return
+        if reader is None:
+            self._refuse(req, f"camera {name} serves at most {self.max_readers} readers")
+            return
+        with reader:
+            if ext == "jpg":
+                shot = reader.next(READ_TIMEOUT_S)
+                if shot is None:
+                    self._refuse(req, f"camera {name}: no frame within {READ_TIMEOUT_S:g} s")
+                else:
+                    self._reply(req, "image/jpeg", shot.data)
+                return
+            self._stream(req, name, reader)
+
+    @staticmethod
+    def _refuse(req: BaseHTTPRequestHandler, why: str) -> None:
+        body = (why + "\n").encode()
+        try:
+            req.send_response(HTTPStatus.SERVICE_UNAVAILABLE)
+            req.send_header("Content-Type", "text/plain; charset=utf-8")
+            req.send_header("Content-Length", str(len(body)))
+            req.send_header("Retry-After", str(RETRY_AFTER_S))
+            req.end_headers()
+            req.wfile.write(body)
+        except OSError:
+            pass  # the client went away first
 
     @staticmethod
     def _reply(req: BaseHTTPRequestHandler, kind: str, body: bytes) -> None:
@@ -136,22 +217,37 @@ class MjpegServer:
         req.end_headers()
         req.wfile.write(body)
 
-    def _stream(self, req: BaseHTTPRequestHandler, source) -> None:
+    def _stream(self, req: BaseHTTPRequestHandler, name: str, reader: Reader) -> None:
         req.send_response(HTTPStatus.OK)
         req.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
         req.send_header("Cache-Control", "no-cache")
         req.send_header("Connection", "close")
         req.end_headers()
+        # A frame the client's socket cannot take within slow_reader_s ends its stream.
+        req.connection.settimeout(self.slow_reader_s)
         while not self._stop.is_set():
-            frame = source.read(READ_TIMEOUT_S)
-            data = jpeg_bytes(frame.image, self.quality)
+            shot = reader.next(READ_TIMEOUT_S)
+            if shot is None:
+                return  # the camera stalled, died or is closing
             head = (
-                f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(data)}\r\n"
-                f"X-Timestamp: {frame.t_s:.6f}\r\n\r\n"
+                f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(shot.data)}"
+                f"\r\nX-Timestamp: {shot.t_s:.6f}\r\nX-Frame: {shot.index}\r\n\r\n"
             ).encode()
             try:
-                req.wfile.write(head + data + b"\r\n")
-                req.wfile.flush()
-            except (BrokenPipeError, ConnectionResetError, OSError):
+                req.wfile.write(head)
+                req.wfile.write(shot.data)
+                req.wfile.write(b"\r\n")
+            except TimeoutError:
+                with self._count_lock:
+                    self.dropped_slow += 1
+                log.info(
+                    "%s: dropped a reader (%s) that took no frame within %g s",
+                    name,
+                    req.address_string(),
+                    self.slow_reader_s,
+                )
+                return
+            except OSError:
                 return  # the client went away
-            self.frames_sent += 1
+            with self._count_lock:
+                self.frames_sent += 1

@@ -13,6 +13,9 @@ import threading
 from drivers.scout import defaults
 from runtime import arguments
 
+#: The most readers per camera `--camera-readers` may ask for.
+MAX_CAMERA_READERS = 1000
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -74,6 +77,14 @@ def register(subparsers) -> None:
         help="HTTP port of the camera streams (default 8081; 0 = ephemeral)",
     )
     p.add_argument(
+        "--camera-readers",
+        type=arguments.positive_int,
+        default=None,
+        metavar="N",
+        help="readers each camera stream serves at once (default 8, at most 1000); more get "
+        "HTTP 503, and a reader that stops taking frames is dropped",
+    )
+    p.add_argument(
         "--exact-cameras",
         action="store_true",
         help="simulated cameras exactly as their calibration files say (default: a small "
@@ -112,8 +123,13 @@ def run(args: argparse.Namespace) -> int:
         rig = load_rig(args.cameras)  # before anything starts: a bad rig is one line, exit 2
         if not 0 <= args.camera_port <= 65535:
             raise arguments.UsageError(f"--camera-port {args.camera_port}: expected 0..65535")
-    elif args.write_rig:
-        raise arguments.UsageError("--write-rig needs --cameras RIG.yaml (the rig to serve)")
+        if args.camera_readers is not None and args.camera_readers > MAX_CAMERA_READERS:
+            raise arguments.UsageError(
+                f"--camera-readers {args.camera_readers}: expected 1..{MAX_CAMERA_READERS}"
+            )
+    elif args.write_rig or args.camera_readers is not None:
+        option = "--write-rig" if args.write_rig else "--camera-readers"
+        raise arguments.UsageError(f"{option} needs --cameras RIG.yaml (the rig to serve)")
     fleet = SimulatedFleet(
         scene,
         speed=speed,
@@ -160,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
 def _serve_cameras(fleet, rig, scene, args):
     """Serve the rig's cameras over the running fleet; prints one line per camera."""
     from drivers.sim.ir_camera import DEFAULT_CALIBRATION_ERROR, SimCameraFactory
-    from drivers.sim.mjpeg_server import MjpegServer
+    from drivers.sim.mjpeg_server import DEFAULT_MAX_READERS, MjpegServer
     from runtime.config import default_fleet
 
     factory = SimCameraFactory(
@@ -170,14 +186,20 @@ def _serve_cameras(fleet, rig, scene, args):
         seed=args.seed,
         calibration_error=None if args.exact_cameras else DEFAULT_CALIBRATION_ERROR,
     )
-    server = MjpegServer(factory, host=args.listen, port=args.camera_port).start()
+    readers = DEFAULT_MAX_READERS if args.camera_readers is None else args.camera_readers
+    server = MjpegServer(factory, host=args.listen, port=args.camera_port, max_readers=readers)
+    server.start()
     names = default_fleet().ids
     ids = ", ".join(
         f"{name} wears the LEDs of {rid}" for name, rid in zip(names, factory.robot_ids)
     )
     for cam in rig.cameras:
         fps = factory.models[cam.id].params.fps
-        print(f"{cam.id}  {server.url(cam.id)}  (simulated IR camera, {fps:g} fps)", flush=True)
+        print(
+            f"{cam.id}  {server.url(cam.id)}  (simulated IR camera, {fps:g} fps, "
+            f"at most {readers} readers)",
+            flush=True,
+        )
     print(f"rig {rig.source}: {ids}", flush=True)
     return server
 
