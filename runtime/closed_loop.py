@@ -79,6 +79,7 @@ class ClosedLoop:
             grace_s=old.grace_s,
             params=old.params,
             on_result=old.on_result,
+            on_camera=old.on_camera,
         )
         old.close()
 
@@ -186,5 +187,30 @@ def build_closed_loop(
         clock=clock,
         fix_timeout_s=fleet.gating.fix_timeout_s,
         on_result=on_result,
+        on_camera=None if events is None else camera_health_messages(events),
     )
     return ClosedLoop(localizer, views, Path(rig.source))
+
+
+def camera_health_messages(events: Any) -> Callable[[str, str | None], None]:
+    """The localizer's `on_camera` hook for a run: a camera lost (skipped) and back (delivering
+    on its clock again) become lines of the run's event log (`events`, a
+    `runtime.events.EventStream`: the recorder keeps them), kinds `camera-lost`, `camera-back`.
+    The localizer's log says the same on stderr."""
+
+    def tell(camera_id: str, why: str | None) -> None:
+        if why is None:
+            events.message(
+                f"camera {camera_id} is back: its frames are on its clock again",
+                kind="camera-back",
+                camera=camera_id,
+            )
+        else:
+            events.message(
+                f"camera {camera_id} lost: {why}",
+                level="WARN",
+                kind="camera-lost",
+                camera=camera_id,
+            )
+
+    return tell

@@ -8,12 +8,20 @@ condition with a timeout. Each frame is stamped on the given clock right after `
 Live sources (devices, URLs) keep only the newest frame: a slow reader gets the latest view,
 never a stale backlog. A video file is read without dropping a frame (the thread waits until the
 previous frame is taken), as fast as the caller reads; its end is a CameraError.
+
+A live stream that ends or fails after it was opened (an IP camera rebooting, a server
+restarted, a cable pulled) is reopened by the reader thread with backoff (`REOPEN_FIRST_S`
+doubling up to `REOPEN_MAX_S`, each try bounded by the open timeout) for as long as the source
+is open: meanwhile `read` times out (CameraTimeout, saying the stream is being reopened), and
+once it is open again frames flow as before (`reopened` counts the times).
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +45,12 @@ SETTINGS: dict[str, tuple[int, Any]] = {
     "fourcc": (cv2.CAP_PROP_FOURCC, lambda s: float(cv2.VideoWriter_fourcc(*str(s)[:4]))),
 }
 MANUAL_EXPOSURE_V4L2 = 1.0
+#: The first wait (s) before reopening a live stream that ended; doubled per failed try up to
+#: REOPEN_MAX_S.
+REOPEN_FIRST_S = 0.25
+REOPEN_MAX_S = 2.0
+
+log = logging.getLogger("micad.camera")
 #: Not a CAP_PROP: seconds from exposure to arrival (an IP camera's encode and transfer, measured
 #: e.g. with benchmarks/cameras.py), subtracted from every grab stamp.
 LATENCY_SETTING = "latency_s"
@@ -91,12 +105,17 @@ class VideoSource:
         clock: Clock,
         where: str,
         latency_s: float = 0.0,
+        reopen: Callable[[], cv2.VideoCapture | None] | None = None,
     ):
         self.camera_id = camera_id
         self.where = where
         self.live = live
         self.refused_settings: tuple[str, ...] = ()
         self.latency_s = float(latency_s)
+        #: times the live stream was reopened after it ended; why it is down now (else None)
+        self.reopened = 0
+        self.lost: str | None = None
+        self._reopen = reopen if live else None
         self._cap = cap
         self._clock = clock
         self._cond = threading.Condition()
@@ -143,8 +162,23 @@ class VideoSource:
         ):
             cap.release()
             raise CameraError(f"{where}: settings.{LATENCY_SETTING}: expected seconds in [0, 10)")
+
+        def reopen() -> cv2.VideoCapture | None:
+            again = cls._capture(target, kind, ms)
+            if not again.isOpened():
+                again.release()
+                return None
+            apply_settings(again, settings, where)
+            return again
+
         source = cls(
-            cap, camera_id, live=kind != "video", clock=clock, where=where, latency_s=latency
+            cap,
+            camera_id,
+            live=kind != "video",
+            clock=clock,
+            where=where,
+            latency_s=latency,
+            reopen=reopen,
         )
         source.refused_settings = refused
         return source
@@ -183,8 +217,14 @@ class VideoSource:
                         if not self.live
                         else f"the stream ended after {self._count} frames"
                     )
-                    error = CameraError(f"{self.where}: {what}")
-                    break
+                    if self._reopen is None:
+                        error = CameraError(f"{self.where}: {what}")
+                        break
+                    cap.release()
+                    cap = self._reopened(what)
+                    if cap is None:
+                        break  # closed meanwhile
+                    continue
                 frame = Frame(self.camera_id, t_s, to_gray(image), self._count)
                 with self._cond:
                     self._frame = frame
@@ -193,10 +233,36 @@ class VideoSource:
         except Exception as exc:  # noqa: BLE001 - an OpenCV failure becomes a dead camera
             error = CameraError(f"{self.where}: {type(exc).__name__}: {exc}".splitlines()[0])
         finally:
-            cap.release()
+            if cap is not None:
+                cap.release()
             with self._cond:
                 self._error = error or CameraError(f"{self.where}: closed")
                 self._cond.notify_all()
+
+    def _reopened(self, why: str) -> cv2.VideoCapture | None:
+        """The live stream opened again after `why`, trying with backoff until it opens; None
+        when the source is closed first."""
+        with self._cond:
+            self.lost = why
+        log.info("%s: %s; reopening it", self.where, why)  # the grabber reports the stall
+        wait_s, tries = REOPEN_FIRST_S, 0
+        while True:
+            with self._cond:
+                if self._cond.wait_for(lambda: self._closed, wait_s):
+                    return None
+            tries += 1
+            try:
+                cap = self._reopen()
+            except CameraError:
+                cap = None
+            if cap is not None:
+                with self._cond:
+                    self.lost = None
+                    self.reopened += 1
+                log.info("%s: stream reopened (after %d tries)", self.where, tries)
+                self._cap = cap
+                return cap
+            wait_s = min(2.0 * wait_s, REOPEN_MAX_S)
 
     def read(self, timeout_s: float) -> Frame:
         with self._cond:
@@ -212,6 +278,10 @@ class VideoSource:
                 raise self._error
             if self._closed:
                 raise CameraError(f"{self.where}: closed")
+            if self.lost is not None:
+                raise CameraTimeout(
+                    f"{self.where}: no frame within {timeout_s:g} s ({self.lost}; reopening it)"
+                )
             raise CameraTimeout(f"{self.where}: no frame within {timeout_s:g} s")
 
     def close(self, join_timeout_s: float = 2.0) -> None:

@@ -431,6 +431,9 @@ class LedLocalizer:
     `fix_timeout_s` bounds the wait for a frame set; once one camera has delivered, the others
     get `grace_s` more (default 3 frame periods: a camera one frame late, or rendering slowly on
     a busy simulator, still joins), then they are skipped for this set.
+    `on_camera(camera_id, why)` is told (on the caller's event loop) when a camera is first
+    skipped (`why` says why) and when it delivers into a frame set again (`why` None): its
+    frames are on its clock again, after a stall or a stream reopened.
     """
 
     def __init__(
@@ -444,6 +447,7 @@ class LedLocalizer:
         params: LocalizerParams = DEFAULT_LOCALIZER,
         on_result: Callable[[FrameSetResult], None] | None = None,
         read_timeout_s: float = 1.0,
+        on_camera: Callable[[str, str | None], None] | None = None,
     ) -> None:
         if not fix_timeout_s > 0:
             raise ValueError(f"fix_timeout_s {fix_timeout_s}: expected a positive time (s)")
@@ -453,6 +457,7 @@ class LedLocalizer:
         self.fix_timeout_s = float(fix_timeout_s)
         self.params = params
         self.on_result = on_result
+        self.on_camera = on_camera
         self.grace_s = 3.0 * rig_frame_period_s(rig) if grace_s is None else float(grace_s)
         items = cameras.values() if isinstance(cameras, Mapping) else cameras
         self._grabbers: dict[str, FrameGrabber] = {}
@@ -568,14 +573,23 @@ class LedLocalizer:
         return frames, missing
 
     def _report(self, frames: Mapping[str, Frame], missing: Mapping[str, str]) -> None:
-        """Log a camera's failure once, and its recovery."""
+        """Log a camera's failure once, and its recovery (both to `on_camera` too)."""
         for cid, why in missing.items():
             if cid not in self._reported:
                 log.warning("localizer: skipping %s", why)
                 self._reported[cid] = why
+                self._tell(cid, why)
         for cid in frames:
             if self._reported.pop(cid, None) is not None:
-                log.info("localizer: camera %s delivers frames again", cid)
+                log.warning("localizer: camera %s is back: its frames are on its clock again", cid)
+                self._tell(cid, None)
+
+    def _tell(self, camera_id: str, why: str | None) -> None:
+        if self.on_camera is not None:
+            try:
+                self.on_camera(camera_id, why)
+            except Exception:  # a reporting hook must not cost the fix
+                log.exception("on_camera hook failed")
 
     @property
     def reported(self) -> dict[str, str]:

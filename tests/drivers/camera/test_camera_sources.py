@@ -153,20 +153,37 @@ def test_an_mjpeg_stream_on_loopback_delivers_stamped_frames_of_the_simulated_ca
         assert math.hypot(cu - u, cv - v) < 0.3
 
 
-def test_a_server_that_goes_away_ends_the_stream_within_the_timeout(server):
+def test_a_stream_whose_server_goes_away_is_reopened_once_a_server_is_back(server):
     cam = open_camera(server.url("cam-1"), "cam-1", open_timeout_s=2.0)
-    cam.read(2.0)
-    server.close()
-    start = time.monotonic()
-    with pytest.raises(CameraError):
-        for _ in range(100):
-            cam.read(1.0)
-    assert time.monotonic() - start < 3.5
-    cam.close()
-    start = time.monotonic()
-    with pytest.raises(CameraError, match="cannot be opened"):
+    try:
+        before = cam.read(2.0)
+        port = server.port
+        server.close()
+        # reads time out (a stall, not a dead camera) while the stream is being reopened
+        with pytest.raises(CameraTimeout, match="the stream ended after .* reopening it"):
+            for _ in range(100):
+                cam.read(1.0)
+        assert cam.lost is not None and cam.reopened == 0
+        again = MjpegServer(server.factory, port=port).start()
+        try:
+            frames = []
+            for _ in range(30):  # reopening waits 0.25 s, 0.5 s, ... between tries
+                try:
+                    frames.append(cam.read(1.0))
+                except CameraTimeout:
+                    continue
+                if len(frames) == 5:
+                    break
+            assert len(frames) == 5
+            assert cam.reopened == 1 and cam.lost is None
+            assert frames[0].index > before.index and frames[0].t_s > before.t_s
+            assert all(f.image.shape == (1024, 1280) for f in frames)
+        finally:
+            again.close()
+    finally:
+        cam.close()
+    with pytest.raises(CameraError, match="cannot be opened"):  # never opened: an error at once
         open_camera(server.url("cam-1"), "cam-1", open_timeout_s=1.0)
-    assert time.monotonic() - start < 2.0
 
 
 def test_a_stalled_stream_times_out_instead_of_hanging():
