@@ -160,7 +160,8 @@ def execute_plan(
                 poses = (
                     None if last is None else [(b.x_m, b.y_m, b.heading_rad) for b in last.beliefs]
                 )
-                require_ready(preflight(fleet, plan, start_poses=poses))
+                start = 0 if last is None else last.step + 1  # at the object after a grasp
+                require_ready(preflight(fleet, plan, start_poses=poses, start_step=start))
         except BaseException:
             journal.close()
             raise

@@ -173,14 +173,19 @@ def preflight(
     *,
     start_poses: Sequence[Sequence[float]] | None = None,
     urls: Sequence[str] | None = None,
+    start_step: int = 0,
 ) -> PreflightReport:
     """Check `fleet` (and its fit to `plan`, a `plans.plan.Plan`, when given) before anything
     moves; see the module docstring. `start_poses`: three (x_m, y_m, heading_rad) instead of the
-    plan's first step (a resumed run: the journal's last beliefs). `urls`: where to reach the
+    plan's first step (a resumed run: the journal's last beliefs); `start_step`: the step the
+    run begins with (a resumed run: the one after the last completed; its kind says whether
+    the robots stand at the object, bumpers pressed). `urls`: where to reach the
     robots instead of the fleet's (tests; a simulated fleet's robots are otherwise not opened:
     `micad run` starts them itself). Runs its own event loop: call it from synchronous code, or
     await `preflight_async` from a coroutine."""
-    return asyncio.run(preflight_async(fleet, plan, start_poses=start_poses, urls=urls))
+    return asyncio.run(
+        preflight_async(fleet, plan, start_poses=start_poses, urls=urls, start_step=start_step)
+    )
 
 
 async def preflight_async(
@@ -189,6 +194,7 @@ async def preflight_async(
     *,
     start_poses: Sequence[Sequence[float]] | None = None,
     urls: Sequence[str] | None = None,
+    start_step: int = 0,
 ) -> PreflightReport:
     """`preflight` for callers already inside an event loop."""
     problems: list[str] = []
@@ -196,7 +202,7 @@ async def preflight_async(
     placements: tuple[Placement, ...] = ()
     first_step = None
     if plan is not None:
-        placements, first_step = _placements(fleet, plan, start_poses, problems)
+        placements, first_step = _placements(fleet, plan, start_poses, problems, start_step)
         try:
             fleet.budget_for(plan.margin_m)
         except FleetError as exc:
@@ -239,7 +245,7 @@ def require_ready(report: PreflightReport) -> None:
 
 
 def _placements(
-    fleet: Fleet, plan, start_poses, problems: list[str]
+    fleet: Fleet, plan, start_poses, problems: list[str], start_step: int = 0
 ) -> tuple[tuple[Placement, ...], str]:
     step = plan.steps[0]
     if len(step.robots) != len(fleet.robots):
@@ -258,7 +264,7 @@ def _placements(
         Placement(rid, i, float(p[0]), float(p[1]), float(p[2]))
         for i, (rid, p) in enumerate(zip(ids, start_poses))
     )
-    return placements, step.kind
+    return placements, plan.steps[min(max(start_step, 0), len(plan.steps) - 1)].kind
 
 
 async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -> RobotCheck:

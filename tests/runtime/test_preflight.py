@@ -163,3 +163,14 @@ def test_simulated_robots_are_not_opened_and_resume_poses_replace_the_first_step
 def test_without_a_plan_only_the_robots_are_checked(sim):
     report = preflight(fleet_for(sim.urls))
     assert report.ok and report.placements == () and report.plan is None
+
+
+def test_a_resumed_run_is_checked_for_the_step_it_resumes_at(sim, plan):
+    """A run resumed after its grasp finds the robots at the object (bumpers pressed): that is a
+    note for a push step, a problem only when the step resumed at is an approach."""
+    kinds = [s.kind for s in plan.steps]
+    push = kinds.index("push")
+    poses = [(x, y, 0.0) for x, y in plan.steps[push - 1].robots]
+    report = preflight(fleet_for(sim.urls), plan, start_poses=poses, start_step=push)
+    assert report.first_step == "push"
+    assert preflight(fleet_for(sim.urls), plan, start_poses=poses).first_step == kinds[0]
