@@ -35,6 +35,8 @@ class StreamReader:
     status: int | None = None
     #: the X-Frame of every frame received, in order
     frames: list[int] = field(default_factory=list)
+    #: when each of them arrived (time.monotonic, s)
+    arrived: list[float] = field(default_factory=list)
     closed: bool = False
     attempts: int = 0
     retry_at: float | None = None
@@ -68,6 +70,7 @@ class StreamReader:
             frame = _FRAME.search(head)
             if frame is not None:
                 self.frames.append(int(frame.group(1)))
+                self.arrived.append(time.monotonic())
             self._skip = int(length.group(1)) + 2 if length else 0
 
 
@@ -176,6 +179,12 @@ class ReaderCrowd:
     def answered(self, status: int | None = None) -> int:
         """Readers whose reply status has arrived (that status only, when given)."""
         return sum(1 for r in self.readers if r.status is not None and status in (None, r.status))
+
+    def fps(self, reader: StreamReader) -> float:
+        """The frames per second `reader` received, from its first frame to its last."""
+        with self.cond:
+            t = reader.arrived
+            return (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 and t[-1] > t[0] else 0.0
 
     def served(self) -> list[StreamReader]:
         return [r for r in self.readers if r.status == 200 and not r.closed]
