@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import statistics
 import subprocess
@@ -109,6 +110,12 @@ def peak_rss_mb(pid: int) -> float:
     return float("nan")
 
 
+def cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) process `pid` has used so far."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def one_round(scene: Path, plan: Path, tmp: Path, crowd_size: int, camera_readers: int) -> dict:
     sim, fleet, cameras = start_sim(scene, tmp, camera_readers)
     host, port = re.match(r"http://([^:/]+):(\d+)/", next(iter(cameras.values()))).groups()
@@ -135,6 +142,7 @@ def one_round(scene: Path, plan: Path, tmp: Path, crowd_size: int, camera_reader
         started = time.monotonic()
         while run.poll() is None and min(readers_now(index).values()) < 1:
             time.sleep(0.05)  # the run's own readers first: they are the ones that matter
+        sim_cpu0, own_cpu0 = cpu_s(sim.pid), time.process_time()
         crowd = ReaderCrowd(host, int(port), retry_s=1.0)
         probes = {c: crowd.add(c)[0] for c in cameras}
         ids = sorted(cameras)
@@ -150,6 +158,7 @@ def one_round(scene: Path, plan: Path, tmp: Path, crowd_size: int, camera_reader
                 refused = sum(r.attempts for r in others) - served
         summary = json.loads(out) if out.strip() else {"state": f"no summary: {err[-300:]}"}
         rss = peak_rss_mb(sim.pid)
+        sim_cpu, crowd_cpu = cpu_s(sim.pid) - sim_cpu0, time.process_time() - own_cpu0
     finally:
         sim.terminate()
         sim.wait(10)
@@ -161,6 +170,9 @@ def one_round(scene: Path, plan: Path, tmp: Path, crowd_size: int, camera_reader
         "served": served,
         "refused": refused,
         "rss_mb": rss,
+        "sim_cpu_s": sim_cpu,
+        "crowd_cpu_s": crowd_cpu,
+        "load": os.getloadavg()[0],
     }
 
 
@@ -182,7 +194,9 @@ def main() -> None:
                 print(
                     f"{name:8s} round {k + 1}: {r['state']}, run {r['duration_s']} s "
                     f"(wall {r['wall_s']:.1f} s), probe {fps}, crowd served {r['served']} / "
-                    f"refused {r['refused']} requests, sim peak RSS {r['rss_mb']:.0f} MB",
+                    f"refused {r['refused']} requests, sim peak RSS {r['rss_mb']:.0f} MB, "
+                    f"CPU of the sim {r['sim_cpu_s']:.1f} s and of the readers "
+                    f"{r['crowd_cpu_s']:.1f} s, load average {r['load']:.1f}",
                     flush=True,
                 )
     med = {}
@@ -193,7 +207,8 @@ def main() -> None:
         fps = "  ".join(f"{c} {statistics.median(r['fps'][c] for r in rs):.1f} fps" for c in cams)
         print(
             f"{name}: {len(ok)}/{len(rs)} completed, median run {med[name]:.2f} s, probe {fps}, "
-            f"median sim peak RSS {statistics.median(r['rss_mb'] for r in rs):.0f} MB"
+            f"median sim peak RSS {statistics.median(r['rss_mb'] for r in rs):.0f} MB, "
+            f"median sim CPU {statistics.median(r['sim_cpu_s'] for r in rs):.1f} s"
         )
     ratio = med["crowd"] / med["baseline"]
     print(

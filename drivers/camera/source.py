@@ -10,8 +10,9 @@
 - a frames folder (has `frames.jsonl`): replayed in time order (`drivers.camera.folder_source`).
 Relative paths are relative to `base_dir` (the rig file's folder).
 
-Every read is bounded: no frame within `timeout_s` raises `CameraTimeout`; a camera that cannot
-be opened or has died raises `CameraError`, one line naming the camera and its source.
+Every read is bounded: no frame within `timeout_s` raises `CameraTimeout` (a stall, or a live
+stream being reopened after it ended); a camera that cannot be opened, or a recording that has
+ended, raises `CameraError`, one line naming the camera and its source.
 """
 
 from __future__ import annotations

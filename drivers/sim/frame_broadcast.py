@@ -120,6 +120,13 @@ class FrameBroadcast:
         #: why the camera died (its source raised CameraError), else None
         self.error: str | None = None
 
+    def refuse(self) -> bool:
+        """Whether a new reader would be refused now (and if so, count it as refused)."""
+        with self._cond:
+            full = self._closed or self.error is not None or self.readers >= self.max_readers
+            self.refused += full
+            return full
+
     def join(self) -> Reader | None:
         """A new reader of the frames published from now on, or None when `max_readers` are
         joined already (or the broadcast is closed or its camera dead)."""

@@ -20,8 +20,11 @@ disconnected. The server listens on loopback unless told otherwise, one thread p
 from __future__ import annotations
 
 import logging
+import re
+import socket
 import threading
 import time
+from collections.abc import Callable
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
@@ -58,9 +61,19 @@ def jpeg_bytes(image: np.ndarray, quality: int) -> bytes:
     return buf.tobytes()
 
 
+#: A request for a stream, as the start of what a client sent: camera and extension.
+_REQUEST = re.compile(rb"GET /([A-Za-z0-9_-]+)\.(mjpg|jpg)[ ?]")
+
+
 class _Server(ThreadingHTTPServer):
     daemon_threads = True
     request_queue_size = LISTEN_BACKLOG
+    refuse_early: Callable[[socket.socket], bool] = staticmethod(lambda request: False)
+
+    def verify_request(self, request, client_address) -> bool:
+        # Refusing a full camera here costs no thread and no parsing: a crowd of clients
+        # retrying costs the server (and the physics beside it) next to nothing.
+        return not self.refuse_early(request)
 
 
 class MjpegServer:
@@ -117,6 +130,7 @@ class MjpegServer:
             raise CameraError(
                 f"cannot serve the cameras on {host}:{port} ({exc.strerror or exc})"
             ) from None
+        self._http.refuse_early = self._refuse_early
         self.host, self.port = self._http.server_address[:2]
         self._thread: threading.Thread | None = None
 
@@ -195,6 +209,33 @@ class MjpegServer:
                     self._reply(req, "image/jpeg", shot.data)
                 return
             self._stream(req, name, reader)
+
+    def _refuse_early(self, request: socket.socket) -> bool:
+        """On accepting: when the client's request has arrived already and asks for a camera
+        that serves all the readers it may, answer 503 at once and close (True); else (False)
+        the request goes to a handler thread as usual."""
+        try:
+            head = request.recv(1024, socket.MSG_PEEK | socket.MSG_DONTWAIT)
+        except OSError:  # nothing yet (BlockingIOError) or gone: the handler finds out
+            return False
+        m = _REQUEST.match(head)
+        if m is None or not head.endswith(b"\r\n\r\n"):
+            return False
+        broadcast = self.broadcasts.get(m.group(1).decode())
+        if broadcast is None or not broadcast.refuse():
+            return False
+        name = broadcast.camera_id
+        body = f"camera {name} serves at most {self.max_readers} readers\n".encode()
+        reply = (
+            f"HTTP/1.0 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\n"
+            f"Content-Length: {len(body)}\r\nRetry-After: {RETRY_AFTER_S}\r\n\r\n"
+        ).encode() + body
+        try:
+            request.recv(len(head), socket.MSG_DONTWAIT)  # taken, so closing sends no reset
+            request.send(reply, socket.MSG_DONTWAIT)
+        except OSError:
+            pass
+        return True
 
     @staticmethod
     def _refuse(req: BaseHTTPRequestHandler, why: str) -> None:
