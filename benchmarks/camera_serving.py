@@ -41,7 +41,7 @@ from tests.tools.mjpeg_readers import ReaderCrowd  # noqa: E402
 PYTHON = sys.executable
 SCENE = ROOT / "plans" / "scenes" / "open.yaml"
 RIG = ROOT / "plans" / "rigs" / "open.yaml"
-SHORT_GOAL = [2.3, 2.0, 0.4]
+SHORT_GOAL = [2.1, 2.0, 0.3]
 
 
 def micad(*args: str) -> list[str]:

@@ -65,6 +65,15 @@ def jpeg_bytes(image: np.ndarray, quality: int) -> bytes:
 _REQUEST = re.compile(rb"GET /([A-Za-z0-9_-]+)\.(mjpg|jpg)[ ?]")
 
 
+def send_parts(sock: socket.socket, parts: tuple[bytes, ...]) -> None:
+    """Send `parts` in one system call when the socket takes them all (the usual case: one
+    frame per call, no copy), else the rest after it; the socket's timeout bounds the whole."""
+    sent = sock.sendmsg(parts)
+    total = sum(len(p) for p in parts)
+    if sent < total:
+        sock.sendall(memoryview(b"".join(parts))[sent:])
+
+
 class _Server(ThreadingHTTPServer):
     daemon_threads = True
     request_queue_size = LISTEN_BACKLOG
@@ -275,9 +284,7 @@ class MjpegServer:
                 f"\r\nX-Timestamp: {shot.t_s:.6f}\r\nX-Frame: {shot.index}\r\n\r\n"
             ).encode()
             try:
-                req.wfile.write(head)
-                req.wfile.write(shot.data)
-                req.wfile.write(b"\r\n")
+                send_parts(req.connection, (head, shot.data, b"\r\n"))
             except TimeoutError:
                 with self._count_lock:
                     self.dropped_slow += 1
