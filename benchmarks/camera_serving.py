@@ -4,7 +4,7 @@ at `micad sim --cameras` (median of a few rounds).
     .venv/bin/python benchmarks/camera_serving.py [--rounds 2] [--readers 200] [--camera-readers 8]
 
 Each round starts `micad sim` on a short scene (the open scene with a nearer goal: the object
-moves 0.8 m and turns 0.4 rad; planned once into a temporary folder) serving its two cameras,
+moves 0.6 m and turns 0.3 rad; planned once into a temporary folder) serving its two cameras,
 and `micad run` of that plan against it (`--fleet` over TCP, `--rig` the served streams), at
 real time, closed loop. Once the run's own readers hold their streams (the server's index
 counts them), a probe reader per camera measures the frames it receives per second; in the

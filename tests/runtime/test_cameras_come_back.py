@@ -13,6 +13,8 @@ from drivers.camera.source import open_camera
 from drivers.sim.ir_camera import IrCameraParams, SimCameraFactory
 from drivers.sim.mjpeg_server import MjpegServer
 from plans.scene import load_scene
+from runtime.closed_loop import camera_health_messages
+from runtime.events import EventMessage, EventStream
 from runtime.localization.led_localizer import LedLocalizer
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -52,9 +54,16 @@ def test_a_camera_server_that_restarts_gives_the_localizer_fixes_again():
     port = server.port
     sources = [open_camera(server.url(c.id), c.id, open_timeout_s=2.0) for c in RIG.cameras]
     health: list[tuple[str, str | None]] = []
-    localizer = LedLocalizer(
-        RIG, sources, fix_timeout_s=1.0, on_camera=lambda cid, why: health.append((cid, why))
-    )
+    events = EventStream()
+    log: list[EventMessage] = []
+    events.subscribe(log.append, EventMessage)
+    run_hook = camera_health_messages(events)
+
+    def on_camera(cid: str, why: str | None) -> None:
+        health.append((cid, why))
+        run_hook(cid, why)
+
+    localizer = LedLocalizer(RIG, sources, fix_timeout_s=1.0, on_camera=on_camera)
     try:
         first = fixes_until(localizer, "scout-1", lambda f: f is not None)
         assert first is not None, "no fix before the server stopped"
@@ -70,6 +79,14 @@ def test_a_camera_server_that_restarts_gives_the_localizer_fixes_again():
         assert all(s.reopened == 1 for s in sources)
         assert {cid for cid, why in health if why is None} == {c.id for c in RIG.cameras}
         assert back[-1].cameras_used
+        # the run's event log (the recorder's) says each camera was lost, then that it is back
+        for cam in RIG.cameras:
+            kinds = [m.kind for m in log if m.fields.get("camera") == cam.id]
+            # lost and back in turn (a stall on a loaded machine may add a pair), back at the end
+            assert kinds[0::2] == ["camera-lost"] * len(kinds[0::2]), (cam.id, kinds)
+            assert kinds[1::2] == ["camera-back"] * len(kinds[1::2]), (cam.id, kinds)
+            assert kinds and kinds[-1] == "camera-back", (cam.id, kinds)
+        assert all(m.level == "WARN" for m in log if m.kind == "camera-lost")
     finally:
         localizer.close()
         for s in sources:
