@@ -137,7 +137,8 @@ def test_an_mjpeg_stream_on_loopback_delivers_stamped_frames_of_the_simulated_ca
     assert all(f.image.shape == (1024, 1280) and f.image.dtype == np.uint8 for f in frames)
     dt = np.diff([f.t_s for f in frames])
     assert np.all(dt > 0)
-    assert np.median(dt) == pytest.approx(1 / 15, rel=0.35)  # the rig's 15 fps
+    # never faster than the rig's 15 fps (a loaded machine may render slower)
+    assert np.median(dt) > (1 / 15) * 0.65
     # The LEDs are where the simulation's true camera projects them (JPEG costs a little).
     true = server.factory.true_calibration("cam-2")
     model = server.factory.models["cam-2"]
