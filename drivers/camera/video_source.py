@@ -140,12 +140,7 @@ class VideoSource:
     ) -> VideoSource:
         where = f"camera {camera_id} ({description})"
         ms = int(max(1.0, open_timeout_s * 1000.0))
-        level = cv2.utils.logging.getLogLevel()
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # no WARN on failure
-        try:
-            cap = cls._capture(target, kind, ms)
-        finally:
-            cv2.utils.logging.setLogLevel(level)
+        cap = cls._capture(target, kind, ms)
         if not cap.isOpened():
             cap.release()
             raise CameraError(f"{where}: cannot be opened (OpenCV VideoCapture failed)")
@@ -185,6 +180,15 @@ class VideoSource:
 
     @staticmethod
     def _capture(target: int | str | Path, kind: str, timeout_ms: int) -> cv2.VideoCapture:
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # no WARN on failure
+        try:
+            return VideoSource._open_capture(target, kind, timeout_ms)
+        finally:
+            cv2.utils.logging.setLogLevel(level)
+
+    @staticmethod
+    def _open_capture(target: int | str | Path, kind: str, timeout_ms: int) -> cv2.VideoCapture:
         if kind == "url":
             # ffmpeg's own timeouts keep opening and reading a dead URL bounded.
             params = [
