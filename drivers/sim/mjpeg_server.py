@@ -61,6 +61,7 @@ def jpeg_bytes(image: np.ndarray, quality: int) -> bytes:
     return buf.tobytes()
 
 
+_DONTWAIT = getattr(socket, "MSG_DONTWAIT", None)
 #: A request for a stream, as the start of what a client sent: camera and extension.
 _REQUEST = re.compile(rb"GET /([A-Za-z0-9_-]+)\.(mjpg|jpg)[ ?]")
 
@@ -223,8 +224,10 @@ class MjpegServer:
         """On accepting: when the client's request has arrived already and asks for a camera
         that serves all the readers it may, answer 503 at once and close (True); else (False)
         the request goes to a handler thread as usual."""
+        if _DONTWAIT is None:  # no non-blocking peek on this platform: the handler answers
+            return False
         try:
-            head = request.recv(1024, socket.MSG_PEEK | socket.MSG_DONTWAIT)
+            head = request.recv(1024, socket.MSG_PEEK | _DONTWAIT)
         except OSError:  # nothing yet (BlockingIOError) or gone: the handler finds out
             return False
         m = _REQUEST.match(head)
@@ -240,8 +243,8 @@ class MjpegServer:
             f"Content-Length: {len(body)}\r\nRetry-After: {RETRY_AFTER_S}\r\n\r\n"
         ).encode() + body
         try:
-            request.recv(len(head), socket.MSG_DONTWAIT)  # taken, so closing sends no reset
-            request.send(reply, socket.MSG_DONTWAIT)
+            request.recv(len(head), _DONTWAIT)  # taken, so closing sends no reset
+            request.send(reply, _DONTWAIT)
         except OSError:
             pass
         return True
