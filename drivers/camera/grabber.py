@@ -4,8 +4,8 @@
     frame = grabber.frame_after(since_s, timeout_s=0.5)   # first frame taken at or after since_s
 
 A camera that stops delivering is reported once (`failed`, the log, `on_failed`) rather than
-waited on: a stall (a read timing out) clears when frames come back, a dead camera (CameraError)
-ends the grabber. Sources with `on_demand = True` (the simulated cameras, which render each
+waited on: a stall (a read timing out, as while a live stream is being reopened) clears when
+frames come back, a dead camera (CameraError: a recording's end) ends the grabber. Sources with `on_demand = True` (the simulated cameras, which render each
 frame when it is read) are read only while someone waits in `frame_after`, so an idle run costs
 nothing; others are read continuously, as a camera's driver delivers.
 
