@@ -9,7 +9,8 @@ Each camera is rendered and JPEG-encoded once per frame, however many clients re
 (`drivers.sim.frame_broadcast`: rendering only while someone reads); 16-bit renders are sent as
 their top 8 bits (JPEG is 8-bit). Each frame carries `X-Timestamp` (its stamp, s) and `X-Frame`
 (the camera's frame counter). A camera serves at most `max_readers` readers at once (streams
-and single frames); a client beyond that gets 503 with `Retry-After`. A reader that does not
+and single frames); a client beyond that gets 503 with `Retry-After`, at most
+1 / `REFUSAL_SPACING_S` a second (the others wait in the kernel's queue). A reader that does not
 take a frame within `slow_reader_s` (its socket stays full) is dropped; one that is merely slow
 gets the newest frame each time and skips the rest, so no reader slows the camera, the other
 readers or the physics. A client that has not sent its request within `REQUEST_TIMEOUT_S` is
@@ -48,6 +49,9 @@ SLOW_READER_S = 2.0
 REQUEST_TIMEOUT_S = 10.0
 #: What a refused client is told to wait before trying again (s).
 RETRY_AFTER_S = 5
+#: Time (s) the server takes after each refusal of a full camera before accepting again: at
+#: most 1 / REFUSAL_SPACING_S refusals per second, however many clients try.
+REFUSAL_SPACING_S = 0.02
 #: Connections the kernel queues before the server accepts them (many clients at once).
 LISTEN_BACKLOG = 128
 
@@ -81,9 +85,13 @@ class _Server(ThreadingHTTPServer):
     refuse_early: Callable[[socket.socket], bool] = staticmethod(lambda request: False)
 
     def verify_request(self, request, client_address) -> bool:
-        # Refusing a full camera here costs no thread and no parsing: a crowd of clients
-        # retrying costs the server (and the physics beside it) next to nothing.
-        return not self.refuse_early(request)
+        # Refusing a full camera here costs no thread and no parsing, and refusals are spaced
+        # (the others wait in the kernel's queue): a crowd of clients retrying as fast as they
+        # can costs the server, and the physics beside it, a bounded share of a core.
+        if not self.refuse_early(request):
+            return True
+        time.sleep(REFUSAL_SPACING_S)
+        return False
 
 
 class MjpegServer:

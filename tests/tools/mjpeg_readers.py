@@ -15,6 +15,7 @@ tries again that long after (a client that keeps trying). Counters are read unde
 
 from __future__ import annotations
 
+import errno
 import re
 import selectors
 import socket
@@ -39,6 +40,7 @@ class StreamReader:
     arrived: list[float] = field(default_factory=list)
     closed: bool = False
     attempts: int = 0
+    connecting: bool = False
     retry_at: float | None = None
     _buf: bytearray = field(default_factory=bytearray)
     _skip: int = 0  # body bytes of the current frame still to skip
@@ -104,25 +106,48 @@ class ReaderCrowd:
         s = socket.socket()
         if self.rcvbuf or not r.reads:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.rcvbuf or 4096)
+        if r.reads:  # connect without waiting: a server's full queue holds only this reader
+            s.setblocking(False)
+            if s.connect_ex((self.host, self.port)) not in (0, errno.EINPROGRESS):
+                self._failed(r, s)
+                return
+            r.sock, r.connecting = s, True
+            self._sel.register(s, selectors.EVENT_WRITE, r)
+            return
         s.settimeout(5.0)
         try:
             s.connect((self.host, self.port))
-            s.sendall(f"GET /{r.camera}.mjpg HTTP/1.0\r\n\r\n".encode())
+            s.sendall(self._request(r))
         except OSError:
-            s.close()
-            r.closed = True
-            r.retry_at = None if self.retry_s is None else time.monotonic() + self.retry_s
+            self._failed(r, s)
             return
-        s.setblocking(False)
         r.sock = s
-        if r.reads:
-            self._sel.register(s, selectors.EVENT_READ, r)
-        else:  # read only its status line, then let its socket fill up
-            r.status = _status_blocking(s)
+        r.status = _status_blocking(s)  # its status line only, then its socket fills up
+
+    def _request(self, r: StreamReader) -> bytes:
+        return f"GET /{r.camera}.mjpg HTTP/1.0\r\n\r\n".encode()
+
+    def _failed(self, r: StreamReader, s: socket.socket) -> None:
+        s.close()
+        r.sock, r.closed = None, True
+        r.retry_at = None if self.retry_s is None else time.monotonic() + self.retry_s
+
+    def _connected(self, r: StreamReader) -> None:
+        """A connect that was under way has ended: send the request, or give up and retry."""
+        r.connecting = False
+        self._sel.unregister(r.sock)
+        try:
+            if r.sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR):
+                raise ConnectionRefusedError
+            r.sock.send(self._request(r))
+        except OSError:
+            self._failed(r, r.sock)
+            return
+        self._sel.register(r.sock, selectors.EVENT_READ, r)
 
     def _close(self, r: StreamReader) -> None:
         if r.sock is not None:
-            if r.reads:
+            if r.reads and not r.connecting:
                 self._sel.unregister(r.sock)
             r.sock.close()
             r.sock = None
@@ -145,6 +170,9 @@ class ReaderCrowd:
             with self.cond:
                 for key, _ in events:
                     r = key.data
+                    if r.connecting:
+                        self._connected(r)
+                        continue
                     try:
                         data = r.sock.recv(1 << 18)
                     except (BlockingIOError, InterruptedError):
