@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from drivers.scout.access import AccessRules  # noqa: E402
 from drivers.scout.client import AccessRequest, ScoutClient  # noqa: E402
 from drivers.scout.protocol import command  # noqa: E402
-from drivers.sim.fleet import SimulatedFleet  # noqa: E402
+from drivers.sim.fleet import Serving, SimulatedFleet  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
 
 SCENE = Path(__file__).resolve().parents[1] / "plans" / "scenes" / "lab.yaml"
@@ -103,7 +103,9 @@ def main() -> None:
         token, naks = asyncio.run(_reconnects(fleet, args.rounds, claim=True))
         alone = asyncio.run(_polls(fleet.urls[1], 300, 0))
         crowded = asyncio.run(_polls(fleet.urls[1], 300, 4))
-    with SimulatedFleet(scene, speed=1.0, access=AccessRules(reserve_s=0)) as fleet:
+    with SimulatedFleet(
+        scene, speed=1.0, serving=Serving(access=AccessRules(reserve_s=0))
+    ) as fleet:
         plain, _ = asyncio.run(_reconnects(fleet, args.rounds, claim=False))
     t, p = statistics.median(token), statistics.median(plain)
     print(f"{args.rounds} reconnects each, median:")

@@ -10,30 +10,24 @@
 - a frames folder (has `frames.jsonl`): replayed in time order (`drivers.camera.folder_source`).
 Relative paths are relative to `base_dir` (the rig file's folder).
 
-Every read is bounded: no frame within `timeout_s` raises `CameraTimeout`; a camera that cannot
-be opened or has died raises `CameraError`, one line naming the camera and its source.
+Every read is bounded: no frame within `timeout_s` raises `CameraTimeout` (a stall, or a live
+stream being reopened after it ended); a camera that cannot be opened, or a recording that has
+ended, raises `CameraError`, one line naming the camera and its source.
 """
 
 from __future__ import annotations
 
 import re
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-from drivers.camera.frame import Frame
+from drivers.camera.errors import CameraError, CameraTimeout
+from drivers.camera.frame import Clock, Frame
 
-Clock = Callable[[], float]
+__all__ = ["CameraError", "CameraSource", "CameraTimeout", "Clock", "open_camera", "source_kind"]
+
 _DEVICE_INDEX = re.compile(r"^\d+$")
-
-
-class CameraError(Exception):
-    """A camera that cannot be opened, or that died; the CLI prints it and exits with 2."""
-
-
-class CameraTimeout(CameraError):
-    """No frame arrived within the read timeout (a stalled camera, or a dead stream)."""
 
 
 @runtime_checkable

@@ -23,6 +23,7 @@ from drivers.scout import handshake as hs
 from drivers.scout.access import AccessRules
 from drivers.scout.bridge import ScoutBridge
 from drivers.scout.client import AccessRequest, RobotHeld, ScoutClient, SecretRefused, SettingsError
+from drivers.sim.fleet import Serving
 from runtime.config import FleetError, fleet_from_dict, fleet_to_dict
 
 pytestmark = pytest.mark.timeout(90)
@@ -166,7 +167,7 @@ def test_a_takeover_in_the_reconnect_window_is_refused_and_the_holders_reconnect
 
 
 def test_reserve_0_frees_the_robot_at_once_as_before(make_fleet, aio):
-    fleet = make_fleet(odometry_errors=False, access=AccessRules(reserve_s=0))
+    fleet = make_fleet(odometry_errors=False, serving=Serving(access=AccessRules(reserve_s=0)))
     url = fleet.urls[1]
 
     async def go():
@@ -501,7 +502,10 @@ def test_a_readers_polls_do_not_feed_a_simulated_scouts_watchdog(make_fleet, aio
 
 def test_simulated_scouts_with_a_token_file_move_only_for_the_secret(make_fleet, aio, tmp_path):
     secret = token_file(tmp_path, "sim-secret-" + "3" * 20)
-    fleet = make_fleet(odometry_errors=False, access=AccessRules(secret=hs.read_token_file(secret)))
+    fleet = make_fleet(
+        odometry_errors=False,
+        serving=Serving(access=AccessRules(secret=hs.read_token_file(secret))),
+    )
     url = fleet.urls[0]
 
     async def go():

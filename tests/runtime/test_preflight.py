@@ -13,7 +13,7 @@ import pytest
 import serial
 
 from drivers.scout.client import AccessRequest, ScoutClient
-from drivers.sim.fleet import SimulatedFleet
+from drivers.sim.fleet import Serving, SimulatedFleet
 from plans.plan import load_plan
 from runtime.cli import exit_status
 from runtime.config import default_fleet, fleet_from_dict
@@ -135,7 +135,7 @@ def test_a_low_battery_is_named_with_its_voltage(sim, plan, monkeypatch):
 
 
 def test_a_serial_line_held_by_another_process_is_busy(plan):
-    with SimulatedFleet(plan.scene, speed=None, transport="pty") as sim:
+    with SimulatedFleet(plan.scene, speed=None, serving=Serving("pty")) as sim:
         held = serial.serial_for_url(sim.urls[1], exclusive=True, timeout=0)
         try:
             report = preflight(fleet_for(sim.urls), plan)
@@ -163,3 +163,14 @@ def test_simulated_robots_are_not_opened_and_resume_poses_replace_the_first_step
 def test_without_a_plan_only_the_robots_are_checked(sim):
     report = preflight(fleet_for(sim.urls))
     assert report.ok and report.placements == () and report.plan is None
+
+
+def test_a_resumed_run_is_checked_for_the_step_it_resumes_at(sim, plan):
+    """A run resumed after its grasp finds the robots at the object (bumpers pressed): that is a
+    note for a push step, a problem only when the step resumed at is an approach."""
+    kinds = [s.kind for s in plan.steps]
+    push = kinds.index("push")
+    poses = [(x, y, 0.0) for x, y in plan.steps[push - 1].robots]
+    report = preflight(fleet_for(sim.urls), plan, start_poses=poses, start_step=push)
+    assert report.first_step == "push"
+    assert preflight(fleet_for(sim.urls), plan, start_poses=poses).first_step == kinds[0]

@@ -108,7 +108,7 @@ def test_a_run_proves_its_fleets_token_file_and_a_wrong_one_is_refused_before_an
 ):
     from drivers.scout.access import AccessRules
     from drivers.scout.handshake import read_token_file
-    from drivers.sim.fleet import SimulatedFleet
+    from drivers.sim.fleet import Serving, SimulatedFleet
     from runtime.execution.preflight import preflight
 
     sys.path.insert(0, str(ROOT))  # for tests.tools
@@ -119,7 +119,10 @@ def test_a_run_proves_its_fleets_token_file_and_a_wrong_one_is_refused_before_an
     wrong = _token_file(tmp_path / "wrong.token", "wrong-" + "5" * 30)
     starts = [tuple(p) for p in plan.steps[0].robots]
     with SimulatedFleet(
-        plan.scene, starts, speed=2.0, access=AccessRules(secret=read_token_file(right))
+        plan.scene,
+        starts,
+        speed=2.0,
+        serving=Serving(access=AccessRules(secret=read_token_file(right))),
     ) as sim:
         refused = preflight(socket_fleet(sim.urls, defaults={"token_file": str(wrong)}), plan)
         unset = preflight(socket_fleet(sim.urls), plan)
