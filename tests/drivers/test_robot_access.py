@@ -220,7 +220,7 @@ def test_a_holder_that_closes_its_link_leaves_no_reservation(make_fleet, aio):
 
 @pytest.fixture
 def serial_fleet(make_fleet):
-    return make_fleet(transport="pty", odometry_errors=False)
+    return make_fleet(serving=Serving("pty"), odometry_errors=False)
 
 
 def test_a_token_bridge_refuses_an_unauthenticated_pr_and_obeys_its_st(serial_fleet, aio, tmp_path):
