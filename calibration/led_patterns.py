@@ -29,6 +29,15 @@ from calibration.errors import CalibrationError
 #: Two LED triples closer than this (m, worst LED after rigid alignment) count as the same.
 PATTERN_TOLERANCE_M = 0.010
 MIN_LEDS = 3
+#: What a Scout's LED mount can do unless the rig says otherwise (`led_height_tolerance_m`,
+#: `lean_tolerance_rad`). Height: the LED board is screwed to the top plate and its height
+#: measured with a rule to about 1 mm; the solid tyres and the pushing load move it by up to
+#: another 1 mm. Lean: the Scout stands on two wheels and a caster about 0.3 m apart, and a lab
+#: floor flat to 0.6 mm over that footprint leans it by 0.002 rad (0.11 deg: 0.9 mm at the
+#: 0.45 m LED plane). A floor with bumps or a worn caster needs larger figures; a lab that
+#: measured its robots writes smaller ones.
+DEFAULT_LED_HEIGHT_TOLERANCE_M = 0.002
+DEFAULT_LEAN_TOLERANCE_RAD = 0.002
 
 
 class PatternError(CalibrationError):
@@ -40,6 +49,9 @@ class LedPattern:
     robot_id: str
     leds_m: np.ndarray  # (n, 2) LED centres in the robot frame (m), x forward
     height_m: float  # LED plane above the floor (robot override or the rig's led_height_m)
+    #: how far the LEDs may really lie from `height_m` (m), and the robot lean from upright (rad)
+    height_tolerance_m: float = DEFAULT_LED_HEIGHT_TOLERANCE_M
+    lean_tolerance_rad: float = DEFAULT_LEAN_TOLERANCE_RAD
 
 
 def rigid_residual_m(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:

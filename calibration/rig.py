@@ -3,6 +3,9 @@
 ```yaml
 format: micad-rig/1
 led_height_m: 0.45            # LED plane above the floor (a robot may override: height_m)
+led_height_tolerance_m: 0.002 # optional: how far the LEDs may really be from it (robot override)
+lean_tolerance_rad: 0.002     # optional: how far a robot may lean from upright (robot override)
+beacons: beacons.yaml         # optional: always-lit floor markers (micad-markers/1, relative)
 robots:
   - {id: scout-1, leds: [[x, y], ...]}   # LED centres in the robot frame (m), x forward
 cameras:
@@ -15,7 +18,11 @@ cameras:
 
 `mount`: the camera looks roughly straight down from (x, y, height); yaw is the direction of the
 image's +x (column) axis on the floor, counter-clockwise from world +x. LED patterns must pass
-`check_patterns` (see calibration/led_patterns.py).
+`check_patterns` (see calibration/led_patterns.py). The two tolerances enter every fix's
+bound through the camera's viewing angle (runtime/localization/lab_tolerance.py); their
+defaults are what a Scout's LED mount can do (calibration/led_patterns.py). Beacons are
+checked in every frame set: a camera that no longer sees them where its calibration says has
+moved (runtime/localization/beacons.py).
 """
 
 from __future__ import annotations
@@ -27,7 +34,14 @@ from typing import Any
 import numpy as np
 
 from calibration.camera_file import CalibrationError, CameraCalibration, load_camera, save_camera
-from calibration.led_patterns import LedPattern, PatternError, check_patterns
+from calibration.led_patterns import (
+    DEFAULT_LEAN_TOLERANCE_RAD,
+    DEFAULT_LED_HEIGHT_TOLERANCE_M,
+    LedPattern,
+    PatternError,
+    check_patterns,
+)
+from calibration.markers import Marker, load_markers, markers_to_yaml
 from plans.fields import FieldReader, key_path, load_yaml, write_atomic
 
 __all__ = [
@@ -71,6 +85,9 @@ class Rig:
     patterns: tuple[LedPattern, ...]
     cameras: tuple[RigCamera, ...]
     source: str = "<rig>"
+    #: always-lit floor markers at surveyed positions (`beacons:`), and their file
+    beacons: tuple[Marker, ...] = ()
+    beacons_path: Path | None = None
 
     def pattern(self, robot_id: str) -> LedPattern:
         for p in self.patterns:
@@ -103,15 +120,18 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
     if data is None:
         r.fail("", f"empty; expected a {RIG_FORMAT} mapping")
     r.expect_format(data, RIG_FORMAT)
-    d = r.mapping(data, "", required=["format", "led_height_m", "robots", "cameras"])
+    d = r.mapping(
+        data, "", required=["format", "led_height_m", "robots", "cameras"], optional=_OPTIONAL
+    )
     if d["format"] != RIG_FORMAT:
         r.fail("format", f"expected {RIG_FORMAT!r}, got {d['format']!r}")
     led_height = r.number(d["led_height_m"], "led_height_m", positive=True)
+    rig_tol = _tolerances(r, d, "", (DEFAULT_LED_HEIGHT_TOLERANCE_M, DEFAULT_LEAN_TOLERANCE_RAD))
 
     patterns = []
     for i, item in enumerate(r.sequence(d["robots"], "robots", min_length=1)):
         p = key_path("robots", i)
-        m = r.mapping(item, p, required=["id", "leds"], optional=["height_m"])
+        m = r.mapping(item, p, required=["id", "leds"], optional=["height_m", *_TOLERANCES])
         rid = r.identifier(m["id"], key_path(p, "id"))
         if rid in [q.robot_id for q in patterns]:
             r.fail(key_path(p, "id"), f"robot id {rid!r} is used twice; expected unique ids")
@@ -121,7 +141,7 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
         height = led_height
         if m.get("height_m") is not None:
             height = r.number(m["height_m"], key_path(p, "height_m"), positive=True)
-        patterns.append(LedPattern(rid, xy, height))
+        patterns.append(LedPattern(rid, xy, height, *_tolerances(r, m, p, rig_tol)))
     try:
         check_patterns(patterns, source=source)
     except PatternError as exc:
@@ -179,17 +199,54 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
                 # the frame period judges frames' stamps (drivers/camera/grabber.py)
                 r.fail(key_path(sp, "fps"), f"expected a frame rate > 0 (1/s), got {fps!r}")
         cameras.append(RigCamera(cid, cal, cal_path, src, mount, settings))
-    return Rig(led_height, tuple(patterns), tuple(cameras), source)
+    beacons, beacons_path = _beacons(r, d.get("beacons"), base_dir)
+    return Rig(led_height, tuple(patterns), tuple(cameras), source, beacons, beacons_path)
+
+
+_TOLERANCES = ("led_height_tolerance_m", "lean_tolerance_rad")
+_OPTIONAL = ("beacons", *_TOLERANCES)
+
+
+def _tolerances(
+    r: FieldReader, m: dict, path: str, default: tuple[float, float]
+) -> tuple[float, float]:
+    """(LED height tolerance m, lean tolerance rad) of a rig or robot mapping `m`."""
+    out = []
+    for key, value in zip(_TOLERANCES, default):
+        if m.get(key) is not None:
+            value = r.number(m[key], key_path(path, key), non_negative=True)
+        out.append(value)
+    return out[0], out[1]
+
+
+def _beacons(r: FieldReader, value, base_dir: Path) -> tuple[tuple[Marker, ...], Path | None]:
+    """The rig's floor beacons (`beacons: FILE`, micad-markers/1 relative to the rig)."""
+    if value is None:
+        return (), None
+    rel = r.string(value, "beacons")
+    path = base_dir / rel if not Path(rel).is_absolute() else Path(rel)
+    if not path.is_file():
+        r.fail(
+            "beacons",
+            f"beacons file {rel} not found (looked at {path}); expected a micad-markers/1 file",
+        )
+    return load_markers(path), path
 
 
 def rig_to_yaml(rig: Rig, calibration_files: dict[str, str] | None = None) -> str:
     """The rig as a `micad-rig/1` file; `calibration_files` (camera id -> path relative to the
-    new file) replaces the cameras' calibration entries (default: the files they came from)."""
+    new file, and "beacons" -> the beacons file) replaces the cameras' calibration entries
+    (default: the files they came from). Each robot's tolerances are written out."""
     names = calibration_files or {}
-    lines = [f"format: {RIG_FORMAT}", f"led_height_m: {float(rig.led_height_m)!r}", "robots:"]
+    lines = [f"format: {RIG_FORMAT}", f"led_height_m: {float(rig.led_height_m)!r}"]
+    if rig.beacons_path is not None:
+        lines.append(f"beacons: {names.get('beacons', str(rig.beacons_path))}")
+    lines.append("robots:")
     for p in rig.patterns:
         leds = ", ".join(f"[{float(x)!r}, {float(y)!r}]" for x, y in np.asarray(p.leds_m))
         height = "" if p.height_m == rig.led_height_m else f", height_m: {float(p.height_m)!r}"
+        height += f", led_height_tolerance_m: {float(p.height_tolerance_m)!r}"
+        height += f", lean_tolerance_rad: {float(p.lean_tolerance_rad)!r}"
         lines.append(f"  - {{id: {p.robot_id}, leds: [{leds}]{height}}}")
     lines.append("cameras:")
     for c in rig.cameras:
@@ -214,5 +271,8 @@ def save_rig(rig: Rig, path: str | Path, header: str = "") -> Path:
     names = {c.id: f"{c.id}.yaml" for c in rig.cameras}
     for c in rig.cameras:
         save_camera(c.calibration, path.parent / names[c.id])
+    if rig.beacons_path is not None:
+        names["beacons"] = f"{path.stem}-beacons.yaml"
+        write_atomic(path.parent / names["beacons"], markers_to_yaml(rig.beacons))
     write_atomic(path, header + rig_to_yaml(rig, names))
     return path

@@ -12,9 +12,10 @@ at unit gain (a 16-bit camera delivers the same scaled by 257):
   (cos^vignetting_exp of the field angle);
 * LEDs whose line of sight passes through an obstacle or the object (prisms up to their
   `height_m`, `drivers.sim.led_occlusion`) are not drawn;
+* the rig's floor beacons (always-lit IR markers on the floor, drawn like LEDs, hidden like them);
 * static stray reflections (seeded spots on the floor and obstacle tops: some LED-sized, some
-  larger blobs, some streaks; each camera sees a seeded subset), a dim ambient background with
-  the lens' falloff, the black level;
+  larger blobs, some streaks; each camera sees a seeded subset: drivers/sim/stray_reflections.py),
+  a dim ambient background with the lens' falloff, the black level;
 * noise: shot noise on the LEDs (Gaussian approximation of Poisson, per window) and the
   background's shot + read noise from a precomputed bank of normal deviates read at a random
   offset each frame (generating 1.3 M fresh deviates would cost more than the whole render);
@@ -29,10 +30,12 @@ The simulated TRUE camera differs from the rig's calibration file by a seeded pe
 (`CalibrationErrorModel`: by default 1 mm of position and 0.05 deg of rotation per axis,
 0.05 % of focal length, 0.3 px of principal point, standard deviations), so a localizer using
 the file sees a realistic calibration error. Pass `calibration_error=None` for exact cameras.
+A camera may be bumped mid-run (`SimCameraFactory.bumps`, drivers/sim/camera_bump.py).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import threading
@@ -46,11 +49,14 @@ import numpy as np
 from scipy.special import erf
 
 from calibration.camera_file import CameraCalibration
+from calibration.markers import marker_array
 from calibration.projection import backproject_to_plane, camera_centre_m, undistort_pixels
 from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.source import CameraError, CameraTimeout
+from drivers.sim.camera_bump import CameraBump, bumped_calibration
 from drivers.sim.led_occlusion import Prism, occluded
+from drivers.sim.stray_reflections import StrayReflection, seeded_strays
 from plans.geometry import to_world
 from plans.scene import Scene
 
@@ -66,18 +72,6 @@ _FALLOFF_STEP_PX = 32
 #: How often (s of wall time) a camera waiting for its next frame tick reads a clock that is
 #: not time.monotonic.
 CLOCK_LOOK_S = 0.002
-
-
-@dataclass(frozen=True)
-class StrayReflection:
-    """A static bright spot: at `xyz_m` (world, m), total `flux_dn` (8-bit DN at unit gain),
-    Gaussian of `sigma_px`; a streak of `length_px` along image angle `angle_rad` when > 0."""
-
-    xyz_m: tuple[float, float, float]
-    flux_dn: float
-    sigma_px: float
-    length_px: float = 0.0
-    angle_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -247,48 +241,6 @@ def add_spot(
     return True
 
 
-def seeded_strays(
-    scene: Scene | None, params: IrCameraParams, rng: np.random.Generator
-) -> list[StrayReflection]:
-    """`params.stray_reflections` static spots: on the floor of the workspace, or on obstacle
-    tops; a third LED-like, a third larger blobs, a third streaks."""
-    if scene is None or params.stray_reflections <= 0:
-        return []
-    xmin, ymin, xmax, ymax = scene.workspace
-    heights = scene.obstacle_heights_m()
-    out = []
-    for k in range(params.stray_reflections):
-        if scene.obstacles and rng.random() < 0.25:
-            i = int(rng.integers(len(scene.obstacles)))
-            v = scene.obstacles[i].array()
-            w = rng.dirichlet(np.ones(len(v)))
-            x, y = w @ v
-            z = heights[i]
-        else:
-            x, y, z = rng.uniform(xmin, xmax), rng.uniform(ymin, ymax), 0.0
-        kind = k % 3
-        if kind == 0:  # looks like an LED
-            s = StrayReflection(
-                (x, y, z),
-                params.led_flux_dn * rng.uniform(0.3, 1.2),
-                params.psf_sigma_px * rng.uniform(1.0, 1.4),
-            )
-        elif kind == 1:  # a larger, softer glint
-            s = StrayReflection(
-                (x, y, z), params.led_flux_dn * rng.uniform(1.0, 4.0), rng.uniform(2.5, 5.0)
-            )
-        else:  # a streak off a shiny edge
-            s = StrayReflection(
-                (x, y, z),
-                params.led_flux_dn * rng.uniform(1.0, 3.0),
-                params.psf_sigma_px * 1.5,
-                length_px=rng.uniform(8.0, 24.0),
-                angle_rad=rng.uniform(0.0, math.pi),
-            )
-        out.append(s)
-    return out
-
-
 class IrCameraModel:
     """One simulated camera: its true calibration, the scene's prisms and the static part of its
     image (background, strays, noise levels), prepared once; `render` makes a frame."""
@@ -302,17 +254,12 @@ class IrCameraModel:
         strays: Sequence[StrayReflection] = (),
         stray_rng: np.random.Generator | None = None,
     ):
-        self.cal = cal_true
         self.rig = rig
         self.scene = scene
         self.params = params
         self.width_px, self.height_px = (int(v) for v in cal_true.image_size)
-        self.rotation = cal_true.rotation
-        self.centre_m = camera_centre_m(cal_true)
-        self._rvec = np.asarray(cal_true.rvec, dtype=float).reshape(3, 1)
-        self._tvec = np.asarray(cal_true.tvec, dtype=float).reshape(3, 1)
-        self._k = np.asarray(cal_true.camera_matrix, dtype=float)
-        self._dist = np.asarray(cal_true.dist_coeffs, dtype=float)
+        self._set_pose(cal_true)
+        self.beacons_m = marker_array(rig.beacons)  # always lit, on the floor
         self.obstacles = (
             [Prism(o.array(), h) for o, h in zip(scene.obstacles, scene.obstacle_heights_m())]
             if scene is not None
@@ -322,6 +269,23 @@ class IrCameraModel:
         self._bank = noise_bank(self.height_px, self.width_px)
         self._per_dn = params.gain / params.electrons_per_dn  # shot variance per DN of signal
         self._build_static(strays, stray_rng)
+
+    def _set_pose(self, cal_true: CameraCalibration) -> None:
+        self.cal = cal_true
+        self.rotation = cal_true.rotation
+        self.centre_m = camera_centre_m(cal_true)
+        self._rvec = np.asarray(cal_true.rvec, dtype=float).reshape(3, 1)
+        self._tvec = np.asarray(cal_true.tvec, dtype=float).reshape(3, 1)
+        self._k = np.asarray(cal_true.camera_matrix, dtype=float)
+        self._dist = np.asarray(cal_true.dist_coeffs, dtype=float)
+
+    def moved(self, cal_true: CameraCalibration) -> IrCameraModel:
+        """This camera turned or shifted to `cal_true` (drivers/sim/camera_bump.py): the same
+        sensor and reflections, seen from there."""
+        out = copy.copy(self)
+        out._set_pose(cal_true)
+        out._build_static([s for s, _ in self._stray_gains], None, self._stray_gains)
+        return out
 
     # ------------------------------------------------------------------ static part
     def falloff(self) -> np.ndarray:
@@ -340,14 +304,17 @@ class IrCameraModel:
         )
         return np.ascontiguousarray(full[: self.height_px, : self.width_px])
 
-    def _build_static(self, strays, stray_rng) -> None:
+    def _build_static(self, strays, stray_rng, gains=None) -> None:
         p = self.params
         light = p.gain * p.background_dn * self.falloff()
         self.strays_seen: list[StrayReflection] = []
-        for s in strays:
+        self._stray_gains: list[tuple[StrayReflection, float]] = []
+        for k, s in enumerate(strays):
             if stray_rng is not None and stray_rng.random() > p.stray_visible_prob:
                 continue
             brightness = stray_rng.uniform(0.5, 1.5) if stray_rng is not None else 1.0
+            brightness = gains[k][1] if gains is not None else brightness
+            self._stray_gains.append((s, brightness))
             if self._add_stray(light, s, p.gain * brightness):
                 self.strays_seen.append(s)
         # sigma of the background noise: its shot noise plus read noise (DN)
@@ -419,6 +386,17 @@ class IrCameraModel:
         )
         return {"robot": ids, "world_m": pts, "pixel": px, "hidden": hidden, "in_image": inside}
 
+    def visible_beacons(self, object_pose: Sequence[float] | None = None) -> dict[str, Any]:
+        """Where the rig's floor beacons land: {"world_m", "pixel", "hidden"} as for LEDs."""
+        pts = self.beacons_m
+        prisms = list(self.obstacles)
+        if object_pose is not None and self.scene is not None:
+            obj = to_world(tuple(object_pose), self.scene.object.array())
+            prisms.append(Prism(obj, self.scene.object_height_m))
+        hidden = occluded(pts, self.centre_m, prisms) if len(pts) else np.zeros(0, dtype=bool)
+        px = self.project(pts)[0] if len(pts) else np.zeros((0, 2))
+        return {"world_m": pts, "pixel": px, "hidden": hidden}
+
     # ----------------------------------------------------------------------- render
     def render(
         self,
@@ -434,9 +412,12 @@ class IrCameraModel:
         image = self._sigma * self._bank[dy : dy + h, dx : dx + w]
         image += self._static
         leds = self.visible_leds(poses, object_pose)
-        pts, px = leds["world_m"], leds["pixel"]
+        beacons = self.visible_beacons(object_pose)
+        pts = np.vstack([leds["world_m"], beacons["world_m"]])
+        px = np.vstack([leds["pixel"], beacons["pixel"]])
+        hidden = np.concatenate([leds["hidden"], beacons["hidden"]])
         f = float(self._k[0, 0])
-        for i in np.flatnonzero(~leds["hidden"]):
+        for i in np.flatnonzero(~hidden):
             d_vec = self.centre_m - pts[i]
             dist = float(np.linalg.norm(d_vec))
             depth = float((pts[i] - self.centre_m) @ self.rotation[2])
@@ -566,6 +547,7 @@ class SimCameraSource:
                 continue
             truth = self._factory.truth()
             poses = self._factory.poses(truth)
+            self.model = self._factory.model_at(self.camera_id, truth)
             image = self.model.render(poses, self._rng, truth.object_pose if truth else None)
             stamp = tick + float(self._rng.normal(0.0, p.jitter_s)) if p.jitter_s > 0 else tick
             if self._rng.random() < p.late_prob:
@@ -612,6 +594,8 @@ class SimCameraFactory:
     robot_ids: Sequence[str] | None = None
     calibration_error: CalibrationErrorModel | None = DEFAULT_CALIBRATION_ERROR
     strays: Sequence[StrayReflection] | None = None
+    #: cameras knocked out of place mid-run (drivers/sim/camera_bump.py)
+    bumps: Sequence[CameraBump] = ()
 
     def __post_init__(self):
         if self.scene is None:
@@ -638,11 +622,27 @@ class SimCameraFactory:
             )
             self._phases[cam.id] = float(rng.uniform(0.0, params.sync_skew_s))
         self._opened = 0
+        for b in self.bumps:
+            _camera_index(self.rig, b.camera_id)
+        self._bumped: dict[str, IrCameraModel] = {}
+
+    def model_at(self, camera_id: str, truth) -> IrCameraModel:
+        """Camera `camera_id` as it is at `truth`'s simulated time (bumped from its bump's time)."""
+        done = self._bumped.get(camera_id)
+        if done is not None:
+            return done
+        model = self.models[camera_id]
+        now = getattr(truth, "sim_time_s", None)
+        for b in self.bumps:
+            if b.camera_id == camera_id and now is not None and now >= b.at_s:
+                moved = bumped_calibration(model.cal, b.roll_rad, b.tilt_rad)
+                model = self._bumped[camera_id] = model.moved(moved)
+        return model
 
     def true_calibration(self, camera_id: str) -> CameraCalibration:
         """The simulation's true camera (for tests and benchmarks; the localizer never sees it)."""
         _camera_index(self.rig, camera_id)
-        return self.models[camera_id].cal
+        return self._bumped.get(camera_id, self.models[camera_id]).cal
 
     def truth(self):
         return self.fleet.ground_truth()

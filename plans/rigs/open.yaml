@@ -4,6 +4,7 @@
 # design poses; the simulated cameras differ from them by a small seeded calibration error.
 format: micad-rig/1
 led_height_m: 0.45
+beacons: open/beacons.yaml   # always-lit floor markers: every frame set checks each camera's pose against them
 robots:   # 5 IR LEDs on each robot's top, robot frame (m, x forward), all within 0.16 m
   - {id: scout-1, leds: [[0.117, -0.02], [-0.075, 0.09], [0.034, 0.13], [-0.004, -0.159], [0.136, 0.084]]}
   - {id: scout-2, leds: [[0.009, -0.104], [-0.046, 0.07], [-0.107, 0.03], [0.138, -0.039], [-0.117, -0.041]]}

@@ -34,11 +34,14 @@ import cv2
 import numpy as np
 
 from calibration.camera_file import CameraCalibration
+from calibration.markers import marker_array
 from calibration.projection import camera_centre_m
 from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
+from runtime.localization.beacons import DEFAULT_BEACONS, BeaconCheck, BeaconParams, check_beacons
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
+from runtime.localization.camera_health import CameraHealth
 from runtime.localization.fix_bound import (
     DEFAULT_BOUND,
     BoundParams,
@@ -48,6 +51,14 @@ from runtime.localization.fix_bound import (
 )
 from runtime.localization.led_matching import DEFAULT_MATCH, MatchParams, identify
 from runtime.localization.localizer import Fix
+from runtime.localization.overlap_check import (
+    DEFAULT_OVERLAP,
+    OverlapParams,
+    PairVerdict,
+    compare,
+    per_camera_positions,
+    single_fault_bound_m,
+)
 
 log = logging.getLogger("micad.localizer")
 
@@ -80,6 +91,8 @@ class LocalizerParams:
     #: 1.275, within 1 x inside r = 1.05 (runtime/localization/fix_bound.py)
     cal_corner_start: float = 1.05
     cal_corner_slope: float = 10.0
+    beacons: BeaconParams = DEFAULT_BEACONS
+    overlap: OverlapParams = DEFAULT_OVERLAP
 
 
 DEFAULT_LOCALIZER = LocalizerParams()
@@ -118,6 +131,13 @@ class FrameSetResult:
     missing: dict[str, str] = field(default_factory=dict)
     #: chi^2 / dof of the fits against the expected LED noise (1: noise as expected), and dof
     noise_scale: tuple[float, float] = (1.0, 0.0)
+    #: each camera's beacon check (runtime/localization/beacons.py)
+    beacons: dict[str, BeaconCheck] = field(default_factory=dict)
+    #: what every two cameras that saw the same robot said (runtime/localization/overlap_check.py)
+    verdicts: tuple[PairVerdict, ...] = ()
+    #: the cameras moved so far and why, and those first found moved in this frame set
+    moved: dict[str, str] = field(default_factory=dict)
+    newly_moved: dict[str, str] = field(default_factory=dict)
 
 
 def _inv2(a: np.ndarray) -> np.ndarray:
@@ -326,45 +346,130 @@ def fuse_cameras(
 
 
 def localize_frame_set(
-    rig: Rig, frames: Mapping[str, Frame], params: LocalizerParams = DEFAULT_LOCALIZER
+    rig: Rig,
+    frames: Mapping[str, Frame],
+    params: LocalizerParams = DEFAULT_LOCALIZER,
+    health: CameraHealth | None = None,
 ) -> FrameSetResult:
     """Fixes of the robots that one frame set (camera id -> frame) shows, with the blobs and
-    matched LEDs of each camera. Pure: the same frames give the same result."""
+    matched LEDs of each camera. `health` carries the moved cameras and overlap verdicts from
+    one frame set to the next (updated here; a fresh one when None). Pure otherwise: the same
+    frames and health give the same result."""
     if not frames:
         raise ValueError("a frame set needs at least one frame")
     cams = {cid: rig.camera(cid).calibration for cid in frames}
     found_blobs = detect_blobs_in([f.image for f in frames.values()], params.blobs)
     blobs = dict(zip(frames, found_blobs))
-    seen = {cid: camera_blobs(cams[cid], b, params) for cid, b in blobs.items() if b}
-    heights = sorted({p.height_m for p in rig.patterns})
-    found = []  # (plane points, match)
+    health = CameraHealth() if health is None else health
+    checks, newly, rows = _beacon_checks(rig, cams, blobs, health, params)
+    led_blobs = {cid: [blobs[cid][i] for i in r] for cid, r in rows.items() if len(r)}
+    seen = {cid: camera_blobs(cams[cid], b, params) for cid, b in led_blobs.items()}
+    found = []  # (plane points, match, each camera's own position of the robot)
     refused: list[str] = []
-    for h in heights:
+    verdicts: list[PairVerdict] = []
+    for h in sorted({p.height_m for p in rig.patterns}):
         patterns = {p.robot_id: p.leds_m for p in rig.patterns if p.height_m == h}
         per_camera = [
-            (cid, *plane_points(cams[cid], seen[cid], h), seen[cid].cal_scale)
-            for cid in frames
-            if blobs[cid]
+            (cid, *plane_points(cams[cid], seen[cid], h), seen[cid].cal_scale) for cid in seen
         ]
         if not per_camera:
             continue
         # cameras that disagree (their calibration error) need wider merging and association
         cal = max(_cal_rms_m(cams[c[0]], params) for c in per_camera)
-        pts = fuse_cameras(per_camera, max(params.merge_m, params.cal_merge_factor * cal))
-        if len(pts.xy) < params.match.min_leds:
-            continue
         tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
         match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
+        own = {c[0]: (c[1], _sigma(c[2]), c[3]) for c in per_camera}
+        positions = per_camera_positions(own, patterns, _rms_of(cams, params), match)
+        plane_verdicts = compare(positions, params.overlap)
+        verdicts += plane_verdicts
+        newly.update(health.note_pairs(plane_verdicts))
+        unclear = health.unresolved(plane_verdicts)
+        per_camera = [c for c in per_camera if c[0] not in health.moved]
+        pts = fuse_cameras(per_camera, max(params.merge_m, params.cal_merge_factor * cal))
+        if len(pts.xy) < params.match.min_leds:
+            refused += unclear.values()
+            continue
         res = identify(pts.xy, pts.sigma, patterns, match)
-        refused += res.refused
-        found += [(pts, m) for m in res.matches]
+        refused += res.refused + list(unclear.values())
+        found += [
+            (pts, m, positions.get(m.robot_id, []))
+            for m in res.matches
+            if m.robot_id not in unclear
+        ]
+    fixes, matched, chi2, dof = _fixes(rig, frames, cams, found, params, refused)
+    views = {
+        cid: CameraView(cid, f, tuple(blobs[cid]), tuple(_blob_index(matched[cid], rows.get(cid))))
+        for cid, f in frames.items()
+    }
+    return FrameSetResult(
+        t_s=min(f.t_s for f in frames.values()),
+        fixes=fixes,
+        views=views,
+        refused=tuple(refused),
+        noise_scale=(chi2 / dof if dof else 1.0, float(dof)),
+        beacons=checks,
+        verdicts=tuple(verdicts),
+        moved=dict(health.moved),
+        newly_moved=newly,
+    )
+
+
+def _sigma(cov: np.ndarray) -> np.ndarray:
+    return np.sqrt(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]))
+
+
+def _rms_of(cams: Mapping[str, CameraCalibration], params: LocalizerParams) -> dict[str, float]:
+    return {cid: _cal_rms_m(cal, params) for cid, cal in cams.items()}
+
+
+def _blob_index(matched: list[MatchedLed], rows) -> list[MatchedLed]:
+    """Matches of a camera's LED blobs, their blob index into all its blobs (beacons too)."""
+    if rows is None:
+        return matched
+    return [replace(m, blob_index=int(rows[m.blob_index])) for m in matched]
+
+
+def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerParams):
+    """Each camera's beacon check (runtime/localization/beacons.py), the cameras newly found
+    moved (and why), and per camera the indices of its blobs that may be robots' LEDs (none of
+    a moved camera's; never a beacon's)."""
+    beacons = marker_array(rig.beacons)
+    checks: dict[str, BeaconCheck] = {}
+    rows: dict[str, np.ndarray] = {}
+    for cid, found in blobs.items():
+        if len(beacons) and found:
+            cal = cams[cid]
+            px = np.array([(b.x_px, b.y_px) for b in found], dtype=np.float64)
+            sig = np.array([b.sigma_xy_px for b in found], dtype=np.float64)
+            checks[cid] = check_beacons(
+                cid,
+                cal,
+                px,
+                sig,
+                beacons,
+                _cal_rms_m(cal, params),
+                lambda q, cal=cal: calibration_scale(cal, q, params),
+                params.beacons,
+            )
+        taken = set(checks[cid].blob_indices) if cid in checks else set()
+        rows[cid] = np.array([i for i in range(len(found)) if i not in taken], dtype=int)
+    newly = health.note_beacons(checks.values())
+    for cid in health.moved:
+        if cid in rows:
+            rows[cid] = np.zeros(0, dtype=int)
+    return checks, newly, rows
+
+
+def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]):
+    """The fixes of the matches `found` (plane points, match, cameras' own positions), the
+    matched LEDs per camera, and the frame set's chi^2 and degrees of freedom."""
     # one noise scale for the frame set: the robots share cameras and noise
-    chi2 = sum(float(np.sum((m.residuals_m / p.sigma[m.point_index]) ** 2)) for p, m in found)
-    dof = sum(2 * m.n_leds - 3 for _, m in found)
+    chi2 = sum(float(np.sum((m.residuals_m / p.sigma[m.point_index]) ** 2)) for p, m, _ in found)
+    dof = sum(2 * m.n_leds - 3 for _, m, _ in found)
     scale2, dof_all = pooled_scale(chi2, dof, params.bound.prior_dof)
     fixes: dict[str, Fix] = {}
     matched: dict[str, list[MatchedLed]] = {cid: [] for cid in frames}
-    for pts, m in found:
+    for pts, m, positions in found:
         idx = np.asarray(m.point_index, dtype=int)
         cols = np.flatnonzero(np.any(pts.info[idx, :, 0, 0] != 0, axis=0))  # cameras used
         used = sorted(pts.cameras[c] for c in cols)
@@ -380,6 +485,8 @@ def localize_frame_set(
             [_cal_rms_m(cams[c], params) for c in used],
             params.bound,
         )
+        xy = np.array([m.x_m, m.y_m])
+        bound = max(bound, single_fault_bound_m(xy, tuple(used), positions, params.overlap))
         fixes[m.robot_id] = Fix(
             robot_id=m.robot_id,
             x_m=float(m.x_m),
@@ -394,16 +501,7 @@ def localize_frame_set(
         for i, led in zip(m.point_index, m.led_index):
             for c, b in pts.sources[int(i)]:
                 matched[c].append(MatchedLed(b, m.robot_id, int(led)))
-    views = {
-        cid: CameraView(cid, f, tuple(blobs[cid]), tuple(matched[cid])) for cid, f in frames.items()
-    }
-    return FrameSetResult(
-        t_s=min(f.t_s for f in frames.values()),
-        fixes=fixes,
-        views=views,
-        refused=tuple(refused),
-        noise_scale=(chi2 / dof if dof else 1.0, float(dof)),
-    )
+    return fixes, matched, chi2, dof
 
 
 def heading_bound_rad(leds_m: np.ndarray, bound_m: float) -> float:

@@ -119,7 +119,10 @@ def test_each_point_carries_its_pixel_noise_through_the_lens_onto_its_plane():
             assert np.allclose(c, 0.01 * jac @ jac.T, rtol=0, atol=1e-4 * np.abs(c).max())
 
 
-def test_a_robot_in_an_overlap_averages_the_calibration_errors_of_both_cameras():
+def test_a_robot_in_an_overlap_is_bounded_as_if_either_camera_alone_might_be_off():
+    """The average of two cameras would halve their calibration errors, but its bound also
+    covers one of them being off by as much as the overlap test lets pass
+    (runtime/localization/overlap_check.py): about one camera's own bound."""
     declared = dataclasses.replace(
         RIG,
         cameras=tuple(
@@ -135,7 +138,9 @@ def test_a_robot_in_an_overlap_averages_the_calibration_errors_of_both_cameras()
     assert alone.fixes["scout-1"].cameras_used == ("cam-1",)
     assert one_camera < alone.fixes["scout-1"].bound_m < 1.05 * one_camera
     assert both.fixes["scout-2"].cameras_used == ("cam-1", "cam-2")
-    assert both.fixes["scout-2"].bound_m < 0.85 * one_camera
+    assert one_camera < both.fixes["scout-2"].bound_m < 1.1 * one_camera
+    (verdict,) = both.verdicts
+    assert verdict.agree and (verdict.a, verdict.b) == ("cam-1", "cam-2")
 
 
 def test_a_stray_reflection_inside_a_robot_disc_is_not_taken():
@@ -151,7 +156,7 @@ def test_a_stray_reflection_inside_a_robot_disc_is_not_taken():
 
 
 def test_a_partly_occluded_robot_gets_a_larger_bound_and_two_leds_give_none():
-    pose = POSES["scout-2"]
+    pose = (6.35, 4.0, -1.2)  # under cam-2 only: one camera's bound
     full = localize_frame_set(RIG, render_set({"scout-2": pose})).fixes["scout-2"]
     three = with_pattern("scout-2", RIG.pattern("scout-2").leds_m[[0, 1, 3]])
     fix = localize_frame_set(RIG, render_set({"scout-2": pose}, rig=three)).fixes["scout-2"]

@@ -1,0 +1,169 @@
+"""Floor beacons: always-lit markers at surveyed positions that check each camera's pose.
+
+A rig may name beacons (`beacons: FILE`, micad-markers/1). In every frame set each camera's
+blobs are matched to where its calibration projects the beacons it should see, and where the
+calibration puts the matched spots on the floor is compared with where they were surveyed:
+
+1. every beacon inside the image takes the nearest blob within `search_px` (a camera rolled by
+   3 deg moves its image corners by ~40 px);
+2. the matches must move together: a similarity of the image (a roll turns it about the
+   principal point, a tilt shifts it) is fitted to them and a match off it by more than
+   `inlier_px` (or a quarter of its own displacement) is dropped, worst first (a robot's LED
+   that happened to lie near a beacon's spot), so that a moved camera's beacons are still found;
+3. each match's floor offset over its stated error there (the camera's `floor.rms_m` times its
+   corner scale, with the spot's own noise and `floor_m` in quadrature): their rms over `k`
+   says the camera moved.
+
+The matched blobs are beacons and are never taken for robots' LEDs
+(runtime/localization/led_localizer.py drops them before the LED planes). The verdict is a
+`BeaconCheck`; runtime/localization/camera_health.py keeps the moved cameras.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from calibration.camera_file import CameraCalibration
+from calibration.projection import backproject_to_plane, camera_centre_m, project_points
+
+
+@dataclass(frozen=True)
+class BeaconParams:
+    """How beacons are matched and judged (px, m)."""
+
+    #: a beacon takes the nearest blob this close to where the calibration projects it
+    search_px: float = 64.0
+    #: a match farther than this (and a quarter of its displacement) from the matches' common
+    #: image motion is not the beacon
+    inlier_px: float = 3.0
+    #: beacons this close to the image border are not expected to be seen whole
+    border_px: float = 8.0
+    #: a camera whose beacons are off by more than k times their stated error (rms) moved; at
+    #: 4 a calibration error of the stated size passes with P < 1e-6 (2-D Gaussian)
+    k: float = 4.0
+    #: an offset below this is never a move (m: what the survey of a beacon may be off by)
+    floor_m: float = 0.0005
+    #: least beacons matched for a verdict
+    min_beacons: int = 2
+
+
+DEFAULT_BEACONS = BeaconParams()
+
+
+@dataclass(frozen=True)
+class BeaconCheck:
+    """One camera's beacons in one frame: `expected` inside its image, `blob_indices` the blobs
+    matched to them (never robots' LEDs), `offset_m` the rms of their floor offsets, `stated_m`
+    the rms of their stated errors, `ratio` the rms of offset / stated per beacon, `moved`."""
+
+    camera: str
+    expected: int
+    blob_indices: tuple[int, ...]
+    offset_m: float
+    stated_m: float
+    ratio: float
+    moved: bool
+
+    @property
+    def matched(self) -> int:
+        return len(self.blob_indices)
+
+    def describe(self) -> str:
+        return (
+            f"beacons {self.offset_m * 1000:.1f} mm off (stated {self.stated_m * 1000:.1f} mm, "
+            f"{self.matched} of {self.expected} seen)"
+        )
+
+
+def _similarity_inliers(src: np.ndarray, dst: np.ndarray, p: BeaconParams) -> np.ndarray:
+    """Indices of the matches (src -> dst pixels, n x 2) that one similarity of the image takes
+    within tolerance, dropping the worst while one is off (complex least squares z' = a z + b)."""
+    keep = np.arange(len(src))
+    zs = src[:, 0] + 1j * src[:, 1]
+    zd = dst[:, 0] + 1j * dst[:, 1]
+    while len(keep) >= 3:
+        a_mat = np.column_stack([zs[keep], np.ones(len(keep))])
+        coef = np.linalg.lstsq(a_mat, zd[keep], rcond=None)[0]
+        res = np.abs(a_mat @ coef - zd[keep])
+        tol = np.maximum(p.inlier_px, 0.25 * np.abs(zd[keep] - zs[keep]))
+        worst = int(np.argmax(res / tol))
+        if res[worst] <= tol[worst]:
+            return keep
+        keep = np.delete(keep, worst)
+    # two matches: a roll or tilt keeps their distance; one: only where it is expected
+    if len(keep) == 2:
+        d_src, d_dst = abs(zs[keep[0]] - zs[keep[1]]), abs(zd[keep[0]] - zd[keep[1]])
+        if abs(d_dst - d_src) <= p.inlier_px:
+            return keep
+    near = np.abs(zd[keep] - zs[keep]) <= p.inlier_px
+    return keep[near]
+
+
+def check_beacons(
+    camera: str,
+    cal: CameraCalibration,
+    blob_px: np.ndarray,
+    blob_sigma_px: np.ndarray,
+    beacons_xyz: np.ndarray,
+    stated_rms_m: float,
+    scale: Callable[[np.ndarray], np.ndarray],
+    params: BeaconParams = DEFAULT_BEACONS,
+) -> BeaconCheck:
+    """The beacon check of one camera's frame: its blobs (n, 2 px; centroid sigma px), the
+    rig's beacons (m, 3; m), the camera's stated calibration rms (m) and `scale(px)` its
+    corner scale at pixels (runtime/localization/led_localizer.py `calibration_scale`)."""
+    p = params
+    none = BeaconCheck(camera, 0, (), 0.0, 0.0, 0.0, False)
+    if len(beacons_xyz) == 0:
+        return none
+    w, h = cal.image_size
+    pred = project_points(cal, beacons_xyz)
+    depth = (beacons_xyz - camera_centre_m(cal)) @ cal.rotation[2]
+    b = p.border_px
+    inside = (
+        (depth > 0)
+        & (pred[:, 0] >= b)
+        & (pred[:, 0] <= w - 1 - b)
+        & (pred[:, 1] >= b)
+        & (pred[:, 1] <= h - 1 - b)
+    )
+    which = np.flatnonzero(inside)
+    expected = len(which)
+    if expected == 0 or len(blob_px) == 0:
+        return BeaconCheck(camera, expected, (), 0.0, 0.0, 0.0, False)
+    d = np.linalg.norm(pred[which, None, :] - blob_px[None, :, :], axis=2)
+    nearest = d.argmin(axis=1)
+    ok = d[np.arange(expected), nearest] <= p.search_px
+    # a blob is one beacon at most: the closer one keeps it
+    for j in np.unique(nearest[ok]):
+        rivals = np.flatnonzero(ok & (nearest == j))
+        if len(rivals) > 1:
+            ok[rivals[rivals != rivals[np.argmin(d[rivals, j])]]] = False
+    beacon, blob = which[ok], nearest[ok]
+    inl = _similarity_inliers(pred[beacon], blob_px[blob], p)
+    beacon, blob = beacon[inl], blob[inl]
+    if len(beacon) < p.min_beacons:
+        return BeaconCheck(camera, expected, tuple(int(i) for i in blob), 0.0, 0.0, 0.0, False)
+    px = blob_px[blob]
+    offsets = np.empty(len(beacon))
+    for z in np.unique(beacons_xyz[beacon, 2]):
+        at = beacons_xyz[beacon, 2] == z
+        floor = backproject_to_plane(cal, px[at], float(z))
+        offsets[at] = np.linalg.norm(floor - beacons_xyz[beacon][at, :2], axis=1)
+    m_per_px = depth[beacon] / (0.5 * float(cal.camera_matrix[0, 0] + cal.camera_matrix[1, 1]))
+    noise = np.asarray(blob_sigma_px, float)[blob] * m_per_px * math.sqrt(2.0)
+    stated = np.sqrt((stated_rms_m * scale(px)) ** 2 + noise**2 + p.floor_m**2)
+    ratio = float(np.sqrt(np.mean((offsets / stated) ** 2)))
+    return BeaconCheck(
+        camera,
+        expected,
+        tuple(int(i) for i in blob),
+        float(np.sqrt(np.mean(offsets**2))),
+        float(np.sqrt(np.mean(stated**2))),
+        ratio,
+        ratio > p.k,
+    )

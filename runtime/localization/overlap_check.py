@@ -1,0 +1,122 @@
+"""Overlap consistency: where two cameras see the same robot, they must agree on where it is.
+
+Each camera's own LED points are matched to the robots alone (`per_camera_positions`: the
+same matcher, one camera at a time), and every two cameras that found the same robot are
+compared: their positions must lie within `k` times the root sum of squares of their stated
+errors there (each camera's `floor.rms_m` times its corner scale, with its fit's noise), or they
+disagree (`PairVerdict`). A robot whose cameras disagree is not averaged: which camera moved is
+decided from all the verdicts (runtime/localization/camera_health.py), and while it is not
+clear the robot gets no fix.
+
+Cameras that agree are averaged; the bound of their average then also covers one of them being
+off by as much as the test let pass (`single_fault_bound_m`): if camera g is right within its own
+bound R_g, the average is off by at most R_g + |average - p_g|.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from runtime.localization.led_matching import MatchParams, identify
+
+
+@dataclass(frozen=True)
+class OverlapParams:
+    #: cameras agree when their positions of a robot lie within k rms radii of their combined
+    #: error: a 2-D Gaussian of that rms radius exceeds k = 3.5 with P = exp(-k^2) = 5e-6
+    k: float = 3.5
+    #: disagreements below this are never one (m)
+    floor_m: float = 0.001
+    #: a camera's own bound of a robot, per rms radius of its error (the 99 % radius of a
+    #: circular 2-D Gaussian per rms radius: sqrt(ln 100))
+    radius_factor: float = 2.146
+
+
+DEFAULT_OVERLAP = OverlapParams()
+
+
+@dataclass(frozen=True)
+class CameraPosition:
+    """Where one camera alone puts a robot: position (m), its error's rms radius (m), LEDs."""
+
+    camera: str
+    xy: np.ndarray
+    rms_m: float
+    leds: int
+
+
+@dataclass(frozen=True)
+class PairVerdict:
+    """Cameras `a` and `b` on robot `robot_id`: `distance_m` apart, `allowed_m` allowed."""
+
+    a: str
+    b: str
+    robot_id: str
+    distance_m: float
+    allowed_m: float
+
+    @property
+    def agree(self) -> bool:
+        return self.distance_m <= self.allowed_m
+
+    def describe(self) -> str:
+        return (
+            f"{self.a} and {self.b} put {self.robot_id} {self.distance_m * 1000:.1f} mm apart "
+            f"(allowed {self.allowed_m * 1000:.1f} mm)"
+        )
+
+
+def per_camera_positions(
+    points: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    patterns: dict[str, np.ndarray],
+    cal_rms_m: Mapping[str, float],
+    match: MatchParams,
+) -> dict[str, list[CameraPosition]]:
+    """robot id -> where each camera alone puts it. `points`: camera -> (xy (n, 2), sigma (n,),
+    calibration scale (n,)) of its LED points on one plane."""
+    out: dict[str, list[CameraPosition]] = {}
+    for cid, (xy, sigma, scale) in points.items():
+        ok = np.isfinite(xy).all(axis=1)
+        if ok.sum() < match.min_leds:
+            continue
+        idx = np.flatnonzero(ok)
+        for m in identify(xy[idx], sigma[idx], patterns, match).matches:
+            pi = idx[m.point_index]
+            cal = cal_rms_m[cid] * float(np.sqrt(np.mean(scale[pi] ** 2)))
+            noise2 = 2.0 * float(np.mean(sigma[pi] ** 2)) / m.n_leds
+            pos = CameraPosition(
+                cid, np.array([m.x_m, m.y_m]), math.sqrt(cal**2 + noise2), m.n_leds
+            )
+            out.setdefault(m.robot_id, []).append(pos)
+    return out
+
+
+def compare(
+    positions: Mapping[str, list[CameraPosition]], params: OverlapParams = DEFAULT_OVERLAP
+) -> list[PairVerdict]:
+    """Every two cameras that found the same robot, compared (see the module docstring)."""
+    out = []
+    for rid, seen in positions.items():
+        for i, a in enumerate(seen):
+            for b in seen[i + 1 :]:
+                allowed = max(params.k * math.hypot(a.rms_m, b.rms_m), params.floor_m)
+                dist = float(np.linalg.norm(a.xy - b.xy))
+                first, second = sorted((a.camera, b.camera))
+                out.append(PairVerdict(first, second, rid, dist, allowed))
+    return out
+
+
+def single_fault_bound_m(
+    xy: np.ndarray, cameras: tuple[str, ...], positions: list[CameraPosition], params=None
+) -> float:
+    """The bound of an average `xy` of `cameras` when one of them may be off (0 when fewer
+    than two of them placed the robot alone): max over g of R_g + |xy - p_g|."""
+    p = params or DEFAULT_OVERLAP
+    own = [c for c in positions if c.camera in cameras]
+    if len(own) < 2:
+        return 0.0
+    return max(p.radius_factor * c.rms_m + float(np.linalg.norm(xy - c.xy)) for c in own)
