@@ -82,3 +82,20 @@ def speed_factor(text: str) -> float | None:
     if not (k > 0 and math.isfinite(k)):
         raise UsageError(f"--speed {text!r}: expected a positive factor (1 = real time) or 'max'")
     return k
+
+
+def camera_bump(text: str):
+    """`--bump-camera ID:ROLL_DEG,TILT_DEG@T_S` (drivers/sim/camera_bump.py)."""
+    from drivers.sim.camera_bump import parse_bump
+
+    try:
+        return parse_bump(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--bump-camera ")) from None
+
+
+BUMP_HELP = (
+    "simulated cameras only: from T_S s of simulated time on, camera ID is rolled by ROLL_DEG "
+    "about its optical axis and tilted by TILT_DEG, its calibration file unchanged (a fault: "
+    "the localizer must find it moved); may be given for several cameras"
+)

@@ -61,6 +61,9 @@ class ClosedLoop:
     async def fix(self, robot_id: str, since_s: float):
         return await self.localizer.fix(robot_id, since_s)
 
+    def why_no_fix(self, robot_id: str) -> str | None:
+        return self.localizer.why_no_fix(robot_id)
+
     def use_cameras(self, sources: Sequence[Any]) -> None:
         """Localize from `sources` (camera sources of the same rig) instead of the cameras
         opened by `build_closed_loop`, keeping the rig, clock, fix timeout, parameters and the
@@ -104,6 +107,27 @@ def load_rig_for(fleet: Any, rig_path: str | Path):
     return rig
 
 
+def check_bumps(rig: Any, bumps: Sequence[Any], *, simulated: bool = True) -> None:
+    """Refuse camera bumps (drivers/sim/camera_bump.py) that cannot apply: real robots (their
+    cameras are real), no rig (open loop), a camera the rig does not have (UsageError, one
+    line, before anything starts)."""
+    from runtime.arguments import UsageError
+
+    if not bumps:
+        return
+    if not simulated:
+        raise UsageError("--bump-camera applies to simulated cameras only; the fleet is real")
+    if rig is None:
+        raise UsageError("--bump-camera needs cameras: the run has no rig (open loop)")
+    ids = [c.id for c in rig.cameras]
+    for b in bumps:
+        if b.camera_id not in ids:
+            raise UsageError(
+                f"--bump-camera {b.camera_id}: the rig {rig.source} has no such camera "
+                f"(it has {', '.join(ids)})"
+            )
+
+
 def _calibrated(rig: Any, seed: int, rig_dir: Path):
     """The shipped `rig` as calibrating the simulated cameras of `seed` leaves it, written to
     `rig_dir` and read back."""
@@ -131,6 +155,7 @@ def build_closed_loop(
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
     rig_dir: str | Path | None = None,
+    bumps: Sequence[Any] = (),
 ) -> ClosedLoop:
     """The localizer over the cameras of `rig` (from `load_rig_for`): simulated ones on `sim`
     (a running `SimulatedFleet`), else the rig's sources. A camera that cannot be opened: a
@@ -144,7 +169,9 @@ def build_closed_loop(
     if sim is not None:
         from drivers.sim.ir_camera import SimCameraFactory
 
-        factory = SimCameraFactory(sim, rig, plan.scene, seed=seed, robot_ids=fleet.ids)
+        factory = SimCameraFactory(
+            sim, rig, plan.scene, seed=seed, robot_ids=fleet.ids, bumps=tuple(bumps)
+        )
         sources = [factory.open(cam.id, clock) for cam in rig.cameras]
         if rig_dir is not None and is_shipped(rig):
             rig = _calibrated(rig, seed, Path(rig_dir))
@@ -174,10 +201,12 @@ def build_closed_loop(
     )
     on_result = views
     if views is not None and events is not None:
-        from runtime.events import FrameSetLocalized
+        from runtime.events import CameraStatus, FrameSetLocalized
 
         def on_result(result) -> None:  # the views follow the stream
             events.publish(FrameSetLocalized(result))
+            for cid, why in result.newly_moved.items():
+                events.publish(CameraStatus(cid, "moved", why))
 
         views.follow(events)
     localizer = LedLocalizer(

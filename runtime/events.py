@@ -139,6 +139,16 @@ class FrameSetLocalized:
 
 
 @dataclass(frozen=True)
+class CameraStatus:
+    """Camera `camera_id` is now `status` ("moved": no fix from it until it is recalibrated),
+    and why (runtime/localization/camera_health.py)."""
+
+    camera_id: str
+    status: str
+    reason: str
+
+
+@dataclass(frozen=True)
 class StateChanged:
     """The task state changed (runtime/execution/task_state.py), and why."""
 

@@ -103,6 +103,7 @@ def execute_plan(
     closed_loop: bool = False,
     rig_path: str | Path | None = None,
     on_warning: Callable[[str], None] | None = None,
+    camera_bumps: tuple = (),
 ) -> RunOutcome:
     """Load, check, run and summarise a plan (the module docstring has the order).
 
@@ -126,7 +127,8 @@ def execute_plan(
     `closed_loop` (with no `localizer`): fixes from the IR-LED localizer over the cameras of
     `rig_path`, the fleet's rig or, simulated, the scene's shipped rig (runtime/closed_loop.py:
     simulated over a shipped rig, its cameras calibrated for `seed` into RUN_DIR/rig/); with no
-    rig at all the run is open loop and `on_warning` is told why.
+    rig at all the run is open loop and `on_warning` is told why. `camera_bumps`
+    (drivers/sim/camera_bump.py `CameraBump`s) knock simulated cameras out of place mid-run.
     """
     from plans.fields import output_dir
     from plans.plan import load_plan
@@ -148,6 +150,10 @@ def execute_plan(
     rig = None  # the loaded rig (calibration.rig.Rig) of a closed loop
     if closed_loop and localizer is None:
         rig = _rig_of(plan, fleet, rig_path, on_warning)
+    if camera_bumps:
+        from runtime.closed_loop import check_bumps
+
+        check_bumps(rig, camera_bumps, simulated=fleet.is_sim)
     if rrd is not None:
         output_dir(Path(rrd).parent, "folder of the recording")
     if resume is not None:
@@ -199,6 +205,7 @@ def execute_plan(
             localizer=localizer,
             rig=rig,
             on_started=on_started,
+            camera_bumps=camera_bumps,
         )
         outcome.summary["plan"] = str(plan_path)  # what a resume names
         return outcome
@@ -227,7 +234,19 @@ def _rig_of(plan, fleet, rig_path, on_warning):
 
 
 def _execute(
-    plan, fleet, journal, options, *, speed, seed, rrd, on_progress, localizer, rig, on_started
+    plan,
+    fleet,
+    journal,
+    options,
+    *,
+    speed,
+    seed,
+    rrd,
+    on_progress,
+    localizer,
+    rig,
+    on_started,
+    camera_bumps=(),
 ) -> RunOutcome:
     """Steps 3 to 6 of the life cycle, once the inputs are checked and the journal is open."""
     import dataclasses
@@ -276,6 +295,7 @@ def _execute(
                 events=events,
                 seed=seed,
                 rig_dir=journal.run_dir / "rig",
+                bumps=camera_bumps,
             )
         executive = Executive(
             plan,

@@ -106,6 +106,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="cameras and LED patterns for the fixes (micad-rig/1); default: the fleet file's "
         "`rig:`, or for simulated robots plans/rigs/<scene>.yaml",
     )
+    p.add_argument(
+        "--bump-camera",
+        type=arguments.camera_bump,
+        action="append",
+        default=[],
+        metavar="ID:ROLL_DEG,TILT_DEG@T_S",
+        help=arguments.BUMP_HELP,
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.set_defaults(handler=run)
 
@@ -137,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
         on_progress=progress.update,
         closed_loop=not args.open_loop,
         rig_path=args.rig,
+        camera_bumps=tuple(args.bump_camera),
         on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
     )
     progress.finish()

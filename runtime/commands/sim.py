@@ -85,6 +85,14 @@ def register(subparsers) -> None:
         help="with --cameras: write the rig as `micad run --rig FILE` needs it against this "
         "simulator (each camera's source its stream URL, calibrations copied beside FILE)",
     )
+    p.add_argument(
+        "--bump-camera",
+        type=arguments.camera_bump,
+        action="append",
+        default=[],
+        metavar="ID:ROLL_DEG,TILT_DEG@T_S",
+        help=arguments.BUMP_HELP + " (with --cameras)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -108,12 +116,15 @@ def run(args: argparse.Namespace) -> int:
     rig = None
     if args.cameras:
         from calibration.rig import load_rig
+        from runtime.closed_loop import check_bumps
 
         rig = load_rig(args.cameras)  # before anything starts: a bad rig is one line, exit 2
         if not 0 <= args.camera_port <= 65535:
             raise arguments.UsageError(f"--camera-port {args.camera_port}: expected 0..65535")
-    elif args.write_rig:
-        raise arguments.UsageError("--write-rig needs --cameras RIG.yaml (the rig to serve)")
+        check_bumps(rig, args.bump_camera)
+    elif args.write_rig or args.bump_camera:
+        what = "--write-rig" if args.write_rig else "--bump-camera"
+        raise arguments.UsageError(f"{what} needs --cameras RIG.yaml (the rig to serve)")
     fleet = SimulatedFleet(
         scene,
         speed=speed,
@@ -171,6 +182,7 @@ def _serve_cameras(fleet, rig, scene, args):
         scene,
         seed=args.seed,
         calibration_error=None if args.exact_cameras else DEFAULT_CALIBRATION_ERROR,
+        bumps=tuple(args.bump_camera),
     )
     server = MjpegServer(factory, host=args.listen, port=args.camera_port).start()
     names = default_fleet().ids

@@ -536,9 +536,12 @@ class Gate:
         rid = belief.robot_id
         fix, timed_out = await self._request(rid, since)
         if fix is None:
+            why_none = getattr(self.localizer, "why_no_fix", None)  # e.g. a moved camera
             why = (
                 f"the localizer gave no fix within {self.fix_timeout_s:g} s"
                 if timed_out
+                else f"the localizer had no fix: {why_none(rid)}"
+                if callable(why_none) and why_none(rid)
                 else "the localizer had no fix"
             )
             return belief, FixAttempt(

@@ -27,7 +27,7 @@ import asyncio
 import concurrent.futures
 import logging
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -41,7 +41,9 @@ from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
 from runtime.localization.beacons import DEFAULT_BEACONS, BeaconCheck, BeaconParams, check_beacons
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
+from runtime.localization.camera_fusion import fuse_cameras, inv2
 from runtime.localization.camera_health import CameraHealth
+from runtime.localization.check_coverage import unchecked_floor
 from runtime.localization.fix_bound import (
     DEFAULT_BOUND,
     BoundParams,
@@ -140,43 +142,6 @@ class FrameSetResult:
     newly_moved: dict[str, str] = field(default_factory=dict)
 
 
-def _inv2(a: np.ndarray) -> np.ndarray:
-    """Inverses of (..., 2, 2) matrices (closed form: many small ones)."""
-    det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
-    out = np.empty_like(a)
-    out[..., 0, 0] = a[..., 1, 1]
-    out[..., 1, 1] = a[..., 0, 0]
-    out[..., 0, 1] = -a[..., 0, 1]
-    out[..., 1, 0] = -a[..., 1, 0]
-    return out / det[..., None, None]
-
-
-@dataclass
-class _Points:
-    """LED points on one plane, fused over the cameras `cameras` (m): position `xy` (n, 2, m),
-    noise covariance `cov` (n, 2, 2, m^2), each camera's information `info` (n, m, 2, 2, 1/m^2;
-    zero where a camera did not see the point: its share of the fused point) and calibration
-    scale `cal_scale` (n, m: its calibration error there over its floor.rms_m), the
-    contributing (camera, blob) pairs, and `sigma` (n,) the rms of each covariance's axes (m)."""
-
-    cameras: tuple[str, ...]
-    xy: np.ndarray
-    cov: np.ndarray
-    info: np.ndarray
-    cal_scale: np.ndarray
-    sources: list[list[tuple[str, int]]]
-
-    @property
-    def sigma(self) -> np.ndarray:
-        return np.sqrt(0.5 * (self.cov[:, 0, 0] + self.cov[:, 1, 1]))
-
-    def shares(self, points: np.ndarray, cameras: np.ndarray) -> np.ndarray:
-        """(k, j, 2, 2) cov_i info_ic scale_ic of these points and cameras: fused point i moves
-        by shares[i, c] @ d when camera c's calibration is off by d (times floor.rms_m)."""
-        share = self.cov[points][:, None] @ self.info[points][:, cameras]
-        return share * self.cal_scale[points][:, cameras, None, None]
-
-
 def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
     floor = cal.floor or {}
     value = floor.get("rms_m")
@@ -254,7 +219,7 @@ def camera_blobs(
     rays = np.column_stack([x, y, np.ones(len(x))]) @ g.rotation  # rows: R^T d
     return CameraBlobs(
         rays=rays,
-        d_norm_d_px=_inv2(dist_jac) @ g.k_inv,
+        d_norm_d_px=inv2(dist_jac) @ g.k_inv,
         var_px=rows[:, 2] ** 2 + params.floor_px**2,
         cal_scale=calibration_scale(cal, px, params),
     )
@@ -292,57 +257,6 @@ def calibration_scale(cal: CameraCalibration, px: np.ndarray, params: LocalizerP
     k = _geometry(cal).k
     r = np.hypot(px[:, 0] - k[0, 2], px[:, 1] - k[1, 2]) / (0.5 * cal.image_size[0])
     return 1.0 + params.cal_corner_slope * np.maximum(r - params.cal_corner_start, 0.0)
-
-
-def fuse_cameras(
-    per_camera: Iterable[tuple[str, np.ndarray, np.ndarray, np.ndarray]], merge_m: float
-) -> _Points:
-    """Points of several cameras on one plane (camera, xy (n, 2), covariance (n, 2, 2),
-    calibration scale (n,)), an LED seen by two cameras merged into one (closest pairs first,
-    at most one point per camera in each LED, information-weighted mean)."""
-    per_camera = list(per_camera)
-    cameras = tuple(c[0] for c in per_camera)
-    fused_xy = np.zeros((0, 2))  # per fused point, so far
-    fused_info = np.zeros((0, 2, 2))
-    fused_eta = np.zeros((0, 2))  # sum of info_c xy_c
-    members: list[list[tuple[int, int, int]]] = []  # per fused point: (camera, blob, row)
-    rows = []  # per camera: (valid blob indices, info, scale)
-    for k, (_, xy, cov, scale) in enumerate(per_camera):
-        ok = np.flatnonzero(np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2)))
-        inf = _inv2(cov[ok])
-        rows.append((ok, inf, scale[ok]))
-        if len(ok) == 0:
-            continue
-        pts = xy[ok]
-        eta = np.einsum("nij,nj->ni", inf, pts)
-        new = np.ones(len(ok), dtype=bool)
-        if len(fused_xy):
-            d = np.linalg.norm(pts[:, None, :] - fused_xy[None, :, :], axis=2)
-            pairs = np.argwhere(d < merge_m)
-            taken: set[int] = set()
-            for j in np.argsort(d[pairs[:, 0], pairs[:, 1]]):
-                a, b = (int(v) for v in pairs[j])
-                if not new[a] or b in taken or any(c == k for c, _, _ in members[b]):
-                    continue
-                new[a] = False
-                taken.add(b)
-                fused_info[b] += inf[a]
-                fused_eta[b] += eta[a]
-                fused_xy[b] = np.linalg.solve(fused_info[b], fused_eta[b])
-                members[b].append((k, int(ok[a]), a))
-        fused_xy = np.concatenate([fused_xy, pts[new]])
-        fused_info = np.concatenate([fused_info, inf[new]])
-        fused_eta = np.concatenate([fused_eta, eta[new]])
-        members += [[(k, int(ok[a]), a)] for a in np.flatnonzero(new)]
-    n, m = len(members), len(cameras)
-    info = np.zeros((n, m, 2, 2))
-    cal_scale = np.zeros((n, m))
-    for i, mem in enumerate(members):
-        for k, _, a in mem:
-            info[i, k] = rows[k][1][a]
-            cal_scale[i, k] = rows[k][2][a]
-    sources = [[(cameras[k], b) for k, b, _ in mem] for mem in members]
-    return _Points(cameras, fused_xy, _inv2(fused_info), info, cal_scale, sources)
 
 
 def localize_frame_set(
@@ -504,6 +418,14 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
     return fixes, matched, chi2, dof
 
 
+def no_fix_reason(result: FrameSetResult, robot_id: str) -> str:
+    """Why a frame set gave `robot_id` no fix: its refusals, the moved and missing cameras."""
+    parts = [r for r in result.refused if r.startswith(f"{robot_id}:")]
+    parts += [f"{cid} moved (no fix from it until it is recalibrated)" for cid in result.moved]
+    parts += [f"{cid} missing" for cid in result.missing]
+    return "; ".join(parts) if parts else f"{robot_id}: not found by the cameras"
+
+
 def heading_bound_rad(leds_m: np.ndarray, bound_m: float) -> float:
     """A bound on a fit's heading error (rad): a heading error of a rotates the LEDs about their
     centroid by a * r, so LEDs known within `bound_m` pin it to bound_m / r_rms (r_rms: the
@@ -575,6 +497,12 @@ class LedLocalizer:
         self._lock: tuple[asyncio.AbstractEventLoop, asyncio.Lock] | None = None
         self.latest: FrameSetResult | None = None
         self.frame_sets = 0
+        #: the moved cameras and overlap verdicts so far (runtime/localization/camera_health.py)
+        self.health = CameraHealth()
+        #: what no beacon and no overlap can check (said once, at the start)
+        self.unchecked = unchecked_floor(rig)
+        if self.unchecked.area_m2 > 0:
+            log.warning("localizer: %s", self.unchecked.describe())
         #: executive-clock seconds from `since_s` to the last fix answered (the fix latency)
         self.last_latency_s: float | None = None
 
@@ -585,6 +513,14 @@ class LedLocalizer:
         result = await self.frame_set_after(since_s)
         self.last_latency_s = self.clock() - since_s
         return None if result is None else result.fixes.get(robot_id)
+
+    def why_no_fix(self, robot_id: str) -> str | None:
+        """Why the latest frame set gave `robot_id` no fix, naming moved cameras (None: it
+        gave one, or there was no frame set)."""
+        result = self.latest
+        if result is None or robot_id in result.fixes:
+            return None
+        return no_fix_reason(result, robot_id)
 
     async def frame_set_after(self, since_s: float) -> FrameSetResult | None:
         """The processed frame set taken at or after `since_s` (shared by concurrent callers:
@@ -599,9 +535,11 @@ class LedLocalizer:
             if not frames:
                 return None
             result = await loop.run_in_executor(
-                self._executor, localize_frame_set, self.rig, frames, self.params
+                self._executor, localize_frame_set, self.rig, frames, self.params, self.health
             )
             result = replace(result, missing=missing)
+            for why in result.newly_moved.values():
+                log.warning("%s", why)  # once per camera: it stays moved
             self.latest = result
             self.frame_sets += 1
             if self.on_result is not None:

@@ -21,6 +21,7 @@ Entity paths (`micad review`, runtime/records/review.py, reads them back, so the
     events                                     TextLog + AnyValues kind (event, state, step,
                                                fix-accepted, fix-rejected, fix-none, summary, ...)
     state                                      StateChange: the task state (queued, underway, ...)
+    cameras/<id>/status                        TextLog: a camera found moved, and why
     plots/disc_radius/<id>, plots/progress     Scalars (progress = steps done / steps;
                                                AnyValues steps_done, steps beside it)
     plots/guarantee/<id>/{radius,radius_plus_growth,start_slack,target_slack}
@@ -238,6 +239,11 @@ class Recorder:
             time_s=time_s,
             step=step,
         )
+
+    def log_camera_status(self, camera_id: str, status: str, reason: str) -> None:
+        """A camera's health changed (`cameras/<id>/status`), and an event line saying why."""
+        self._log(f"cameras/{camera_id}/status", rr.TextLog(f"{status}: {reason}", level="WARN"))
+        self.log_event(reason, level="WARN", kind="camera", camera=camera_id, status=status)
 
     def log_localization(self, summary: Mapping[str, Any], *, time_s: float, step: int) -> None:
         """What one frame set gave: fixes per robot, refusals, cameras missing (text + JSON)."""
@@ -591,6 +597,7 @@ class Recorder:
                 e.text, level=e.level, kind=e.kind, **e.fields
             ),
             ev.RunEnded: lambda e: self.flush(),
+            ev.CameraStatus: lambda e: self.log_camera_status(e.camera_id, e.status, e.reason),
         }
         for kind, handler in handlers.items():
             events.subscribe(handler, kind)

@@ -98,7 +98,8 @@ def test_an_led_straight_below_at_the_reference_distance_gives_the_stated_flux()
     pose = (5.0, 3.0, 0.0)
     led = RIG.pattern("scout-1").leds_m[0] + np.array(pose[:2])
     cal = straight_down_camera(led[0], led[1], led_h + REFERENCE_DISTANCE_M)
-    model = IrCameraModel(cal, RIG, None, CLEAN)
+    no_beacons = dataclasses.replace(RIG, beacons=())  # the LEDs' light alone
+    model = IrCameraModel(cal, no_beacons, None, CLEAN)
     image = model.render({"scout-1": pose}, np.random.default_rng(0)).astype(float) / 257.0
     u, v = 639.5, 511.5
     window = image[int(v) - 8 : int(v) + 10, int(u) - 8 : int(u) + 10]
