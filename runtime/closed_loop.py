@@ -163,7 +163,10 @@ def build_closed_loop(
     through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
     the localizer uses the rig calibrated for `seed`, written to `rig_dir` (see the module
     docstring; `ClosedLoop.rig_path` names it)."""
-    from runtime.localization.led_localizer import LedLocalizer
+    from dataclasses import replace
+
+    from drivers.scout.defaults import SPEED_MPS
+    from runtime.localization.led_localizer import DEFAULT_LOCALIZER, LedLocalizer
     from runtime.records.camera_views import CameraViewLog
 
     if sim is not None:
@@ -209,11 +212,13 @@ def build_closed_loop(
                 events.publish(CameraStatus(cid, "moved", why))
 
         views.follow(events)
+    speed = max((r.limits.speed_mps for r in fleet.robots), default=None)
     localizer = LedLocalizer(
         rig,
         sources,
         clock=clock,
         fix_timeout_s=fleet.gating.fix_timeout_s,
         on_result=on_result,
+        params=replace(DEFAULT_LOCALIZER, robot_speed_m_s=speed or SPEED_MPS),
     )
     return ClosedLoop(localizer, views, Path(rig.source))

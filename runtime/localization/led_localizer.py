@@ -39,6 +39,7 @@ from calibration.projection import camera_centre_m
 from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
+from drivers.scout.defaults import SPEED_MPS
 from runtime.localization.beacons import DEFAULT_BEACONS, BeaconCheck, BeaconParams, check_beacons
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
 from runtime.localization.camera_fusion import fuse_cameras, inv2
@@ -51,6 +52,7 @@ from runtime.localization.fix_bound import (
     gaussian_radius_m,
     pooled_scale,
 )
+from runtime.localization.lab_tolerance import motion_m, tolerance_m
 from runtime.localization.led_matching import DEFAULT_MATCH, MatchParams, identify
 from runtime.localization.localizer import Fix
 from runtime.localization.overlap_check import (
@@ -95,6 +97,11 @@ class LocalizerParams:
     cal_corner_slope: float = 10.0
     beacons: BeaconParams = DEFAULT_BEACONS
     overlap: OverlapParams = DEFAULT_OVERLAP
+    #: a robot may move this fast (m/s) between the frames of one set (runtime/localization/
+    #: lab_tolerance.py; a run passes its fleet's speed), and frames farther apart than
+    #: `max_spread_s` are not one set
+    robot_speed_m_s: float = SPEED_MPS
+    max_spread_s: float = 0.1
 
 
 DEFAULT_LOCALIZER = LocalizerParams()
@@ -401,6 +408,16 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
         )
         xy = np.array([m.x_m, m.y_m])
         bound = max(bound, single_fault_bound_m(xy, tuple(used), positions, params.overlap))
+        times = [frames[c].t_s for c in used]
+        if max(times) - min(times) > params.max_spread_s:
+            refused.append(
+                f"{m.robot_id}: frames of {', '.join(used)} {1e3 * (max(times) - min(times)):.0f}"
+                f" ms apart (at most {1e3 * params.max_spread_s:.0f} ms): not fused"
+            )
+            continue
+        centres = [_geometry(cams[c]).centre_m for c in used]
+        bound += tolerance_m(rig.pattern(m.robot_id), pts.xy[idx], centres)
+        bound += motion_m(times, params.robot_speed_m_s)
         fixes[m.robot_id] = Fix(
             robot_id=m.robot_id,
             x_m=float(m.x_m),

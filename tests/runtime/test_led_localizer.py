@@ -75,7 +75,7 @@ def with_pattern(robot_id: str, leds_m) -> object:
 def assert_fix_is_right(fix, pose):
     err = math.hypot(fix.x_m - pose[0], fix.y_m - pose[1])
     assert err <= fix.bound_m, (err, fix)
-    assert fix.bound_m < 0.002
+    assert fix.bound_m < 0.003  # with the rig's LED height and lean tolerances, and overlaps
     assert abs((fix.heading_rad - pose[2] + math.pi) % (2 * math.pi) - math.pi) < math.radians(0.3)
 
 
@@ -125,6 +125,11 @@ def test_a_robot_in_an_overlap_is_bounded_as_if_either_camera_alone_might_be_off
     (runtime/localization/overlap_check.py): about one camera's own bound."""
     declared = dataclasses.replace(
         RIG,
+        # the calibration part alone: LEDs exactly at their height, robots upright
+        patterns=tuple(
+            dataclasses.replace(p, height_tolerance_m=0.0, lean_tolerance_rad=0.0)
+            for p in RIG.patterns
+        ),
         cameras=tuple(
             dataclasses.replace(
                 c, calibration=dataclasses.replace(c.calibration, floor={"rms_m": 0.001})

@@ -1,0 +1,53 @@
+"""What the lab varies and no residual shows: LED height, robot lean, motion within a frame set.
+
+Each enters a fix's bound as the largest shift it can cause (added to the statistical bound of
+runtime/localization/fix_bound.py: the errors are bounded, not random):
+
+* **LED height.** An LED `dh` above its stated plane is seen along a ray that meets the stated
+  plane `dh tan(a)` farther from the camera's nadir (a: the ray's angle from the vertical, up
+  to ~50 deg in the corners of the lab's lenses), so the fix moves by up to
+  `led_height_tolerance_m x tan(a)`; the largest over the fix's cameras and LEDs.
+* **Lean.** A robot leaning by `phi` (a bump under a wheel, a worn caster) carries its LED plate
+  sideways by `height_m x sin(phi)` (its floor position is what the fix gives) and lifts LEDs at
+  radius r from its centre by up to `r sin(phi)`, which the viewing angle turns into
+  `r sin(phi) tan(a)` more.
+* **Time spread.** The frames of a fused fix may have been exposed `spread` seconds apart; a robot
+  moving at up to `speed_m_s` has moved `speed_m_s x spread` between them.
+
+The tolerances are the rig's (`led_height_tolerance_m`, `lean_tolerance_rad`, per robot:
+calibration/rig.py; defaults from what a Scout's LED mount can do: calibration/led_patterns.py).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from calibration.led_patterns import LedPattern
+
+
+def tan_view(centre_m: np.ndarray, points_xy: np.ndarray, height_m: float) -> float:
+    """The largest tan of the angle from the vertical at which a camera at `centre_m` (3,)
+    sees points (n, 2) of the plane z = `height_m`."""
+    horiz = np.linalg.norm(np.asarray(points_xy, float) - centre_m[:2], axis=1)
+    return float(horiz.max(initial=0.0)) / max(float(centre_m[2]) - height_m, 1e-6)
+
+
+def tolerance_m(
+    pattern: LedPattern, points_xy: np.ndarray, camera_centres_m: Sequence[np.ndarray]
+) -> float:
+    """The largest shift (m) of a fix of `pattern` whose LED points (n, 2) the cameras at
+    `camera_centres_m` saw, from the LED height and lean the pattern's tolerances allow."""
+    t = max((tan_view(c, points_xy, pattern.height_m) for c in camera_centres_m), default=0.0)
+    reach = float(np.linalg.norm(np.asarray(pattern.leds_m), axis=1).max(initial=0.0))
+    lean = math.sin(pattern.lean_tolerance_rad)
+    return pattern.height_tolerance_m * t + pattern.height_m * lean + reach * lean * t
+
+
+def motion_m(frame_times_s: Sequence[float], speed_m_s: float) -> float:
+    """How far a robot at up to `speed_m_s` moves between the frames of a fused fix (m)."""
+    if len(frame_times_s) < 2:
+        return 0.0
+    return speed_m_s * (max(frame_times_s) - min(frame_times_s))
