@@ -12,12 +12,20 @@ the image border). So every set of three LEDs must fix both the robot and its he
   would give two headings).
 
 "Match" means: after the best rigid alignment (rotation + translation, no mirror: an overhead
-camera never sees a robot mirrored) every LED lies within `PATTERN_TOLERANCE_M` of its
+camera never sees a robot itself mirrored) every LED lies within `PATTERN_TOLERANCE_M` of its
 counterpart.
+
+A reflection does show a robot mirrored (a glossy wall, a shiny obstacle side, a wet floor seen at
+an angle): three LEDs of such a ghost can match three LEDs of a pattern, and a robot hidden from a
+camera would be found where its ghost is. `mirror_triples` names the triples of every pattern that
+match a mirrored triple of any pattern (their own mirror image too, for a nearly isosceles
+triple); the localizer takes no fix from three LEDs alone that form one of them
+(runtime/localization/led_matching.py): it demands four.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -146,3 +154,33 @@ def check_patterns(patterns, *, source: str = "<rig>", tol_m: float = PATTERN_TO
                 f"{math.degrees(angle):.0f} deg within {tol:g} mm: a view of only those 3 "
                 f"gives two headings (expected every 3 LEDs to be unique)",
             )
+
+
+def mirror_triples(patterns, tol_m: float = PATTERN_TOLERANCE_M) -> dict[str, frozenset]:
+    """robot id -> the LED index triples (frozensets) of its pattern that match, after a rigid
+    motion, the mirror image of a triple of any of `patterns` (within `tol_m`, worst LED)."""
+    key = tuple((p.robot_id, np.asarray(p.leds_m, dtype=float).tobytes()) for p in patterns)
+    return _mirror_triples(key, tol_m)
+
+
+@functools.lru_cache(maxsize=16)
+def _mirror_triples(key, tol_m: float) -> dict[str, frozenset]:
+    pats = [(rid, np.frombuffer(data, dtype=float).reshape(-1, 2)) for rid, data in key]
+    mirrored = [
+        leds[list(t)] * np.array([1.0, -1.0])
+        for _, leds in pats
+        for t in itertools.combinations(range(len(leds)), 3)
+    ]
+    out: dict[str, frozenset] = {}
+    for rid, leds in pats:
+        found = set()
+        for t in itertools.combinations(range(len(leds)), 3):
+            a = leds[list(t)]
+            if any(
+                rigid_residual_m(m[list(perm)], a)[0] <= tol_m
+                for m in mirrored
+                for perm in itertools.permutations(range(3))
+            ):
+                found.add(frozenset(t))
+        out[rid] = frozenset(found)
+    return out

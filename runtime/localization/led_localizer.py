@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from calibration.camera_file import CameraCalibration
+from calibration.led_patterns import mirror_triples
 from calibration.markers import marker_array
 from calibration.projection import camera_centre_m
 from calibration.rig import Rig
@@ -300,7 +301,9 @@ def localize_frame_set(
         tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
         match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
         own = {c[0]: (c[1], _sigma(c[2]), c[3]) for c in per_camera}
-        positions = per_camera_positions(own, patterns, _rms_of(cams, params), match)
+        positions = per_camera_positions(
+            own, patterns, _rms_of(cams, params), match, mirror_triples(rig.patterns)
+        )
         plane_verdicts = compare(positions, params.overlap)
         verdicts += plane_verdicts
         newly.update(health.note_pairs(plane_verdicts))
@@ -310,7 +313,7 @@ def localize_frame_set(
         if len(pts.xy) < params.match.min_leds:
             refused += unclear.values()
             continue
-        res = identify(pts.xy, pts.sigma, patterns, match)
+        res = identify(pts.xy, pts.sigma, patterns, match, mirror_triples(rig.patterns))
         refused += res.refused + list(unclear.values())
         found += [
             (pts, m, positions.get(m.robot_id, []))
@@ -485,6 +488,7 @@ class LedLocalizer:
         if not fix_timeout_s > 0:
             raise ValueError(f"fix_timeout_s {fix_timeout_s}: expected a positive time (s)")
         gaussian_radius_m(np.eye(2), params.bound.quantile)  # tabulated now, not at the 1st fix
+        mirror_triples(rig.patterns)  # likewise
         self.rig = rig
         self.clock = clock
         self.fix_timeout_s = float(fix_timeout_s)

@@ -16,13 +16,16 @@ How:
    another, explains the same points about as well (`ambiguity_margin`, in LEDs; the quality of
    a pose is its LED count minus its squared residuals in units of the association tolerance),
    or when the pattern leaves as many bright points unexplained inside its own footprint as it
-   explains (an unknown constellation that happens to contain three LEDs of a pattern).
+   explains (an unknown constellation that happens to contain three LEDs of a pattern), or when
+   it rests on three LEDs that a mirrored robot (a reflection) could show as well
+   (calibration/led_patterns.py `mirror_triples`: those need a fourth).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -269,11 +272,13 @@ def identify(
     sigmas_m: np.ndarray,
     patterns: dict[str, np.ndarray],
     params: MatchParams = DEFAULT_MATCH,
+    mirror: Mapping[str, frozenset] | None = None,
 ) -> MatchResult:
     """The robots that the observed points (n, 2) identify, with their least-squares poses.
 
     `sigmas_m` is each point's expected noise (m; weights of the fit); `patterns` maps robot id
-    to its LED positions (robot frame). Each point is used by one robot at most."""
+    to its LED positions (robot frame); `mirror` robot id -> its LED triples a reflection could
+    fake (no fix from those three alone). Each point is used by one robot at most."""
     p = params
     result = MatchResult()
     points = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
@@ -323,6 +328,12 @@ def identify(
         accepted.append(PatternMatch(rid, tx, ty, _wrap(theta), pt, led, res, quality))
     # an identification must explain most bright points inside the robot's own footprint
     for m in accepted:
+        if m.n_leds == 3 and frozenset(m.led_index.tolist()) in (mirror or {}).get(m.robot_id, ()):
+            result.refused.append(
+                f"{m.robot_id}: none: only LEDs {sorted(m.led_index.tolist())}, which a mirrored "
+                "robot (a reflection) could show as well: a fourth LED is needed"
+            )
+            continue
         leds = np.asarray(patterns[m.robot_id], dtype=np.float64)
         reach = float(np.linalg.norm(leds, axis=1).max()) + p.footprint_margin_m
         d = np.hypot(points[:, 0] - m.x_m, points[:, 1] - m.y_m)

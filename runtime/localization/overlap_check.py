@@ -75,6 +75,7 @@ def per_camera_positions(
     patterns: dict[str, np.ndarray],
     cal_rms_m: Mapping[str, float],
     match: MatchParams,
+    mirror: Mapping[str, frozenset] | None = None,
 ) -> dict[str, list[CameraPosition]]:
     """robot id -> where each camera alone puts it. `points`: camera -> (xy (n, 2), sigma (n,),
     calibration scale (n,)) of its LED points on one plane."""
@@ -84,7 +85,7 @@ def per_camera_positions(
         if ok.sum() < match.min_leds:
             continue
         idx = np.flatnonzero(ok)
-        for m in identify(xy[idx], sigma[idx], patterns, match).matches:
+        for m in identify(xy[idx], sigma[idx], patterns, match, mirror).matches:
             pi = idx[m.point_index]
             cal = cal_rms_m[cid] * float(np.sqrt(np.mean(scale[pi] ** 2)))
             noise2 = 2.0 * float(np.mean(sigma[pi] ** 2)) / m.n_leds
