@@ -5,10 +5,11 @@
 format: micad-rig/1
 led_height_m: 0.45
 beacons: lab/beacons.yaml   # always-lit floor markers: every frame set checks each camera's pose against them
-# the simulated Scouts carry their LEDs exactly at led_height_m and stand upright: a lab writes what
-# it measured (the defaults, 2 mm and 0.002 rad, are what a Scout's LED mount can do: calibration/led_patterns.py)
-led_height_tolerance_m: 0.0005
-lean_tolerance_rad: 0.0005
+# the simulated Scouts carry their LEDs exactly at led_height_m and stand upright, so this rig declares
+# no tolerance; a lab writes what it measured, or leaves the keys out for what a Scout's LED mount can
+# do (2 mm, 0.002 rad: calibration/led_patterns.py)
+led_height_tolerance_m: 0.0
+lean_tolerance_rad: 0.0
 robots:   # 5 IR LEDs on each robot's top, robot frame (m, x forward), all within 0.16 m
   - {id: scout-1, leds: [[0.117, -0.02], [-0.075, 0.09], [0.034, 0.13], [-0.004, -0.159], [0.136, 0.084]]}
   - {id: scout-2, leds: [[0.009, -0.104], [-0.046, 0.07], [-0.107, 0.03], [0.138, -0.039], [-0.117, -0.041]]}

@@ -8,7 +8,8 @@ Evidence, frame set by frame set (runtime/localization/led_localizer.py gathers 
   saw the same robot. A camera that disagrees with every neighbour, at least two of them, while
   none of those neighbours disagrees with another camera, has moved (in a row of three, the
   middle camera disagreeing on both sides). An end camera and its one neighbour disagreeing is
-  not clear: neither gives a fix for the robots they disagree on, and beacons would decide it.
+  not clear: neither gives a fix for the robots they disagree on, nor any other while their latest
+  verdict disagrees (`disputed`), and beacons would decide it.
 
 A moved camera stays moved for the life of the localizer (until it is recalibrated: a new rig);
 `note` returns the cameras newly found moved, each with one line saying why (the localizer
@@ -70,6 +71,18 @@ class CameraHealth:
 
     def _gone(self, pair: tuple[str, str]) -> bool:
         return pair[0] in self.moved or pair[1] in self.moved
+
+    def disputed(self) -> dict[str, str]:
+        """Cameras whose latest verdict with a camera not known to have moved is a
+        disagreement: it is not clear which of the two moved, so neither gives a fix."""
+        out: dict[str, str] = {}
+        for (a, b), v in sorted(self.pairs.items()):
+            if v.agree or self._gone((a, b)):
+                continue
+            why = f"{v.describe()}: not clear which moved (beacons would decide it)"
+            out.setdefault(a, why)
+            out.setdefault(b, why)
+        return out
 
     def unresolved(self, verdicts: Iterable[PairVerdict]) -> dict[str, str]:
         """robot id -> why it gets no fix: two cameras disagree on it and neither is known to

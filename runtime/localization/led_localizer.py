@@ -148,6 +148,8 @@ class FrameSetResult:
     #: the cameras moved so far and why, and those first found moved in this frame set
     moved: dict[str, str] = field(default_factory=dict)
     newly_moved: dict[str, str] = field(default_factory=dict)
+    #: cameras in a disagreement that does not say which moved (no points from them), and why
+    disputed: dict[str, str] = field(default_factory=dict)
 
 
 def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
@@ -302,13 +304,20 @@ def localize_frame_set(
         match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
         own = {c[0]: (c[1], _sigma(c[2]), c[3]) for c in per_camera}
         positions = per_camera_positions(
-            own, patterns, _rms_of(cams, params), match, mirror_triples(rig.patterns)
+            own,
+            patterns,
+            _rms_of(cams, params),
+            match,
+            mirror_triples(rig.patterns),
+            lambda c, rid, xy: tolerance_m(rig.pattern(rid), xy, [_geometry(cams[c]).centre_m]),
+            {cid: frames[cid].t_s for cid in own},
         )
-        plane_verdicts = compare(positions, params.overlap)
+        plane_verdicts = compare(positions, params.overlap, params.robot_speed_m_s)
         verdicts += plane_verdicts
         newly.update(health.note_pairs(plane_verdicts))
         unclear = health.unresolved(plane_verdicts)
-        per_camera = [c for c in per_camera if c[0] not in health.moved]
+        disputed = health.disputed()  # not clear which moved: neither gives a point
+        per_camera = [c for c in per_camera if c[0] not in health.moved and c[0] not in disputed]
         pts = fuse_cameras(per_camera, max(params.merge_m, params.cal_merge_factor * cal))
         if len(pts.xy) < params.match.min_leds:
             refused += unclear.values()
@@ -316,7 +325,7 @@ def localize_frame_set(
         res = identify(pts.xy, pts.sigma, patterns, match, mirror_triples(rig.patterns))
         refused += res.refused + list(unclear.values())
         found += [
-            (pts, m, positions.get(m.robot_id, []))
+            (pts, m, positions.get(m.robot_id, []), plane_verdicts)
             for m in res.matches
             if m.robot_id not in unclear
         ]
@@ -335,6 +344,7 @@ def localize_frame_set(
         verdicts=tuple(verdicts),
         moved=dict(health.moved),
         newly_moved=newly,
+        disputed=health.disputed(),
     )
 
 
@@ -385,15 +395,15 @@ def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerPara
 
 
 def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]):
-    """The fixes of the matches `found` (plane points, match, cameras' own positions), the
-    matched LEDs per camera, and the frame set's chi^2 and degrees of freedom."""
+    """The fixes of the matches `found` (plane points, match, cameras' own positions and their
+    verdicts), the matched LEDs per camera, and the frame set's chi^2 and degrees of freedom."""
     # one noise scale for the frame set: the robots share cameras and noise
-    chi2 = sum(float(np.sum((m.residuals_m / p.sigma[m.point_index]) ** 2)) for p, m, _ in found)
-    dof = sum(2 * m.n_leds - 3 for _, m, _ in found)
+    chi2 = sum(float(np.sum((m.residuals_m / p.sigma[m.point_index]) ** 2)) for p, m, _, _ in found)
+    dof = sum(2 * m.n_leds - 3 for _, m, _, _ in found)
     scale2, dof_all = pooled_scale(chi2, dof, params.bound.prior_dof)
     fixes: dict[str, Fix] = {}
     matched: dict[str, list[MatchedLed]] = {cid: [] for cid in frames}
-    for pts, m, positions in found:
+    for pts, m, positions, verdicts in found:
         idx = np.asarray(m.point_index, dtype=int)
         cols = np.flatnonzero(np.any(pts.info[idx, :, 0, 0] != 0, axis=0))  # cameras used
         used = sorted(pts.cameras[c] for c in cols)
@@ -410,7 +420,9 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
             params.bound,
         )
         xy = np.array([m.x_m, m.y_m])
-        bound = max(bound, single_fault_bound_m(xy, tuple(used), positions, params.overlap))
+        bound = max(
+            bound, single_fault_bound_m(xy, tuple(used), positions, verdicts, params.overlap)
+        )
         times = [frames[c].t_s for c in used]
         if max(times) - min(times) > params.max_spread_s:
             refused.append(
@@ -442,6 +454,7 @@ def no_fix_reason(result: FrameSetResult, robot_id: str) -> str:
     """Why a frame set gave `robot_id` no fix: its refusals, the moved and missing cameras."""
     parts = [r for r in result.refused if r.startswith(f"{robot_id}:")]
     parts += [f"{cid} moved (no fix from it until it is recalibrated)" for cid in result.moved]
+    parts += [f"no fix from {cid}: {why}" for cid, why in result.disputed.items()]
     parts += [f"{cid} missing" for cid in result.missing]
     return "; ".join(parts) if parts else f"{robot_id}: not found by the cameras"
 

@@ -3,20 +3,23 @@
 Each camera's own LED points are matched to the robots alone (`per_camera_positions`: the
 same matcher, one camera at a time), and every two cameras that found the same robot are
 compared: their positions must lie within `k` times the root sum of squares of their stated
-errors there (each camera's `floor.rms_m` times its corner scale, with its fit's noise), or they
+errors there (each camera's `floor.rms_m` times its corner scale, with its fit's noise), plus
+the shifts the lab's tolerances allow each of them (LED height and lean through its viewing
+angle, the robot's motion between their frames: runtime/localization/lab_tolerance.py), or they
 disagree (`PairVerdict`). A robot whose cameras disagree is not averaged: which camera moved is
 decided from all the verdicts (runtime/localization/camera_health.py), and while it is not
 clear the robot gets no fix.
 
-Cameras that agree are averaged; the bound of their average then also covers one of them being
-off by as much as the test let pass (`single_fault_bound_m`): if camera g is right within its own
-bound R_g, the average is off by at most R_g + |average - p_g|.
+Cameras that agree are averaged. Two cameras farther apart than `suspect_k` rms radii (a clean
+pair is, with P = exp(-suspect_k^2) = 2 %) neither clearly agree nor disagree: their average's bound
+then also covers one of them being off (`single_fault_bound_m`): if camera g is right within
+its own bound R_g, the average is off by at most R_g + |average - p_g|.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +32,8 @@ class OverlapParams:
     #: cameras agree when their positions of a robot lie within k rms radii of their combined
     #: error: a 2-D Gaussian of that rms radius exceeds k = 3.5 with P = exp(-k^2) = 5e-6
     k: float = 3.5
+    #: beyond this many rms radii apart, the average is bounded as if one camera may be off
+    suspect_k: float = 2.0
     #: disagreements below this are never one (m)
     floor_m: float = 0.001
     #: a camera's own bound of a robot, per rms radius of its error (the 99 % radius of a
@@ -47,6 +52,9 @@ class CameraPosition:
     xy: np.ndarray
     rms_m: float
     leds: int
+    #: the largest shift the lab's tolerances allow this camera's position (m), and its frame's time
+    tol_m: float = 0.0
+    t_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -58,6 +66,8 @@ class PairVerdict:
     robot_id: str
     distance_m: float
     allowed_m: float
+    #: beyond this distance the average is bounded as if one camera may be off
+    suspect_m: float = math.inf
 
     @property
     def agree(self) -> bool:
@@ -76,9 +86,12 @@ def per_camera_positions(
     cal_rms_m: Mapping[str, float],
     match: MatchParams,
     mirror: Mapping[str, frozenset] | None = None,
+    tolerance: Callable[[str, str, np.ndarray], float] | None = None,
+    times: Mapping[str, float] | None = None,
 ) -> dict[str, list[CameraPosition]]:
     """robot id -> where each camera alone puts it. `points`: camera -> (xy (n, 2), sigma (n,),
-    calibration scale (n,)) of its LED points on one plane."""
+    calibration scale (n,)) of its LED points on one plane; `tolerance(camera, robot, points)`
+    the shift the lab's tolerances allow (m); `times` each camera's frame time (s)."""
     out: dict[str, list[CameraPosition]] = {}
     for cid, (xy, sigma, scale) in points.items():
         ok = np.isfinite(xy).all(axis=1)
@@ -89,35 +102,49 @@ def per_camera_positions(
             pi = idx[m.point_index]
             cal = cal_rms_m[cid] * float(np.sqrt(np.mean(scale[pi] ** 2)))
             noise2 = 2.0 * float(np.mean(sigma[pi] ** 2)) / m.n_leds
-            pos = CameraPosition(
-                cid, np.array([m.x_m, m.y_m]), math.sqrt(cal**2 + noise2), m.n_leds
-            )
+            tol = 0.0 if tolerance is None else tolerance(cid, m.robot_id, xy[pi])
+            t_s = 0.0 if times is None else times[cid]
+            rms = math.sqrt(cal**2 + noise2)
+            pos = CameraPosition(cid, np.array([m.x_m, m.y_m]), rms, m.n_leds, tol, t_s)
             out.setdefault(m.robot_id, []).append(pos)
     return out
 
 
 def compare(
-    positions: Mapping[str, list[CameraPosition]], params: OverlapParams = DEFAULT_OVERLAP
+    positions: Mapping[str, list[CameraPosition]],
+    params: OverlapParams = DEFAULT_OVERLAP,
+    speed_m_s: float = 0.0,
 ) -> list[PairVerdict]:
-    """Every two cameras that found the same robot, compared (see the module docstring)."""
+    """Every two cameras that found the same robot, compared (see the module docstring); a
+    robot may move at up to `speed_m_s` between their frames."""
     out = []
     for rid, seen in positions.items():
         for i, a in enumerate(seen):
             for b in seen[i + 1 :]:
-                allowed = max(params.k * math.hypot(a.rms_m, b.rms_m), params.floor_m)
+                spread = a.tol_m + b.tol_m + speed_m_s * abs(a.t_s - b.t_s)
+                rms = math.hypot(a.rms_m, b.rms_m)
+                allowed = max(params.k * rms, params.floor_m) + spread
                 dist = float(np.linalg.norm(a.xy - b.xy))
                 first, second = sorted((a.camera, b.camera))
-                out.append(PairVerdict(first, second, rid, dist, allowed))
+                suspect = params.suspect_k * rms + spread
+                out.append(PairVerdict(first, second, rid, dist, allowed, suspect))
     return out
 
 
 def single_fault_bound_m(
-    xy: np.ndarray, cameras: tuple[str, ...], positions: list[CameraPosition], params=None
+    xy: np.ndarray,
+    cameras: tuple[str, ...],
+    positions: list[CameraPosition],
+    verdicts: list[PairVerdict],
+    params: OverlapParams = DEFAULT_OVERLAP,
 ) -> float:
-    """The bound of an average `xy` of `cameras` when one of them may be off (0 when fewer
-    than two of them placed the robot alone): max over g of R_g + |xy - p_g|."""
-    p = params or DEFAULT_OVERLAP
+    """The bound of an average `xy` of `cameras` when one of them may be off: max over g of
+    R_g + |xy - p_g| (R_g: its own bound, with its tolerances); 0 unless two of them placed
+    the robot alone farther apart than their `suspect_m`."""
     own = [c for c in positions if c.camera in cameras]
-    if len(own) < 2:
+    names = {c.camera for c in own}
+    if not any(v.a in names and v.b in names and v.distance_m > v.suspect_m for v in verdicts):
         return 0.0
-    return max(p.radius_factor * c.rms_m + float(np.linalg.norm(xy - c.xy)) for c in own)
+    return max(
+        params.radius_factor * c.rms_m + c.tol_m + float(np.linalg.norm(xy - c.xy)) for c in own
+    )

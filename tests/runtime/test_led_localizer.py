@@ -119,10 +119,9 @@ def test_each_point_carries_its_pixel_noise_through_the_lens_onto_its_plane():
             assert np.allclose(c, 0.01 * jac @ jac.T, rtol=0, atol=1e-4 * np.abs(c).max())
 
 
-def test_a_robot_in_an_overlap_is_bounded_as_if_either_camera_alone_might_be_off():
-    """The average of two cameras would halve their calibration errors, but its bound also
-    covers one of them being off by as much as the overlap test lets pass
-    (runtime/localization/overlap_check.py): about one camera's own bound."""
+def test_a_robot_in_an_overlap_averages_the_calibration_errors_of_both_cameras():
+    """Two cameras that agree on the robot (runtime/localization/overlap_check.py) are
+    averaged: their independent calibration errors partly cancel."""
     declared = dataclasses.replace(
         RIG,
         # the calibration part alone: LEDs exactly at their height, robots upright
@@ -143,7 +142,7 @@ def test_a_robot_in_an_overlap_is_bounded_as_if_either_camera_alone_might_be_off
     assert alone.fixes["scout-1"].cameras_used == ("cam-1",)
     assert one_camera < alone.fixes["scout-1"].bound_m < 1.05 * one_camera
     assert both.fixes["scout-2"].cameras_used == ("cam-1", "cam-2")
-    assert one_camera < both.fixes["scout-2"].bound_m < 1.1 * one_camera
+    assert both.fixes["scout-2"].bound_m < 0.85 * one_camera
     (verdict,) = both.verdicts
     assert verdict.agree and (verdict.a, verdict.b) == ("cam-1", "cam-2")
 
