@@ -55,6 +55,7 @@ def summarise(result: Any) -> dict[str, Any]:
         "cameras": sorted(result.views),
         "missing": dict(result.missing),
         "refused": list(result.refused),
+        "moved": sorted(getattr(result, "moved", {})),
         "fixes": {
             rid: {
                 "x_m": round(f.x_m, 5),

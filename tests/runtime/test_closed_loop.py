@@ -129,12 +129,14 @@ class Run:
         return self.truths[t]
 
 
-def closed_loop_run(tmp, *, stop_after=None, fail=None, robot_ids=IDS, strays=None, seed=0) -> Run:
+def closed_loop_run(
+    tmp, *, stop_after=None, fail=None, robot_ids=IDS, strays=None, seed=0, bumps=()
+) -> Run:
     """`micad run plans/examples/open.yaml --speed max` closed loop over tapped simulated
     cameras. `stop_after`: interrupt the run (as Ctrl-C does) after that many steps; `fail`:
     (camera id, frames, "dead" | "stall"); `robot_ids`: what each robot is to the cameras (an
     id without an LED pattern: its LEDs are dark); `strays`: the reflections (default: the
-    simulator's seeded ones)."""
+    simulator's seeded ones); `bumps`: cameras knocked out of place (drivers/sim/camera_bump.py)."""
     truths: dict[float, dict] = {}
     cameras: dict[str, TappedCamera] = {}
     running = []
@@ -147,7 +149,13 @@ def closed_loop_run(tmp, *, stop_after=None, fail=None, robot_ids=IDS, strays=No
         running.append(executive)
         loop = executive.localizer  # runtime.closed_loop.ClosedLoop
         factory = SimCameraFactory(
-            sim, loop.localizer.rig, PLAN.scene, seed=seed, robot_ids=robot_ids, strays=strays
+            sim,
+            loop.localizer.rig,
+            PLAN.scene,
+            seed=seed,
+            robot_ids=robot_ids,
+            strays=strays,
+            bumps=bumps,
         )
         for cam in RIG.cameras:
             f = fail if fail is not None and fail[0] == cam.id else (None, None, "dead")
