@@ -16,8 +16,9 @@ the first), and false fixes (> 2 cm off: a ghost, a wrong robot). Then the targe
 Poses: "floor": three robots anywhere on the floor (apart, off the obstacles); "overlap": one in
 cam-1/cam-2's overlap, one in cam-2/cam-3's, one anywhere.
 
-Run: .venv/bin/python benchmarks/integrity.py [--sets 100] [--clean-sets 1000] [--seed 0]
-(default: 100 frame sets per row, 1000 clean frame sets over 5 seeds; ~4 min on one core)
+Run: .venv/bin/python benchmarks/integrity.py [--sets 60] [--clean-sets 1000] [--seed 0]
+(default: 60 frame sets per row, 1000 clean frame sets over 5 seeds: ~1700 frame sets at ~0.12 s
+each on an idle core, ~3.5 min)
 """
 
 from __future__ import annotations
@@ -154,7 +155,7 @@ def line(name: str, r: dict) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sets", type=int, default=100, help="frame sets per row (default 100)")
+    ap.add_argument("--sets", type=int, default=60, help="frame sets per row (default 60)")
     ap.add_argument(
         "--clean-sets", type=int, default=1000, help="clean frame sets, over 5 seeds (1000)"
     )

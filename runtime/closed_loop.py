@@ -20,7 +20,7 @@ faults through it).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -153,7 +153,6 @@ def build_closed_loop(
     frames_dir: str | Path | None = None,
     events: Any = None,
     seed: int = 0,
-    clock: Callable[[], float] = time.monotonic,
     rig_dir: str | Path | None = None,
     bumps: Sequence[Any] = (),
 ) -> ClosedLoop:
@@ -162,11 +161,15 @@ def build_closed_loop(
     one-line error (exit 2). With `recorder` and `frames_dir` the frame sets are recorded,
     through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
     the localizer uses the rig calibrated for `seed`, written to `rig_dir` (see the module
-    docstring; `ClosedLoop.rig_path` names it)."""
+    docstring; `ClosedLoop.rig_path` names it). `bumps`: simulated cameras knocked out of
+    place mid-run (drivers/sim/camera_bump.py). The localizer's clock is the executive's,
+    time.monotonic."""
     from dataclasses import replace
 
     from drivers.scout.defaults import SPEED_MPS
     from runtime.localization.led_localizer import DEFAULT_LOCALIZER, LedLocalizer
+
+    clock = time.monotonic
     from runtime.records.camera_views import CameraViewLog
 
     if sim is not None:

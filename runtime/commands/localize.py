@@ -40,6 +40,7 @@ def localize_folder(
     """The fixes of every frame set of a frames folder, in time order (plain values)."""
     from calibration.rig import load_rig
     from drivers.camera.frames_folder import FramesError, frame_sets, load_frame, read_frames_index
+    from runtime.localization.camera_health import CameraHealth
     from runtime.localization.led_localizer import localize_frame_set, rig_frame_period_s
 
     rig = load_rig(rig_path, require_pose=True)
@@ -52,6 +53,7 @@ def localize_folder(
     period = 1.0 / fps if fps else rig_frame_period_s(rig)
     known = {c.id for c in rig.cameras}
     out = []
+    health = CameraHealth()  # a camera found moved stays moved, as in the run
     for group in frame_sets(entries, period):
         unknown = sorted(set(group) - known)
         if unknown:
@@ -60,7 +62,7 @@ def localize_folder(
                 f"{rig.source} (it has {sorted(known)})"
             )
         frames = {cid: load_frame(folder, e) for cid, e in group.items()}
-        result = localize_frame_set(rig, frames)
+        result = localize_frame_set(rig, frames, health=health)
         for rid in sorted(result.fixes):
             f = result.fixes[rid]
             out.append(

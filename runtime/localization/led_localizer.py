@@ -3,22 +3,33 @@
 Per frame set (one frame per camera, taken at about the same time):
 
 1. blobs in each image (`runtime.localization.blobs`: sub-pixel centroids, shape checks);
-2. each blob undistorted and back-projected onto each LED plane the rig's patterns use (the
+2. each camera's floor beacons found among its blobs and its pose checked against them
+   (`runtime.localization.beacons`); beacon blobs are never LEDs, and a camera found moved
+   (`runtime.localization.camera_health`) gives no LED points from then on;
+3. each blob undistorted and back-projected onto each LED plane the rig's patterns use (the
    robots' `height_m`), with its noise covariance in m^2 (the blob's centroid noise through the
    Jacobian of the pixel -> plane map there: lens distortion and obliquity) and its camera's
    calibration scale there (the calibration error grows towards the image corners);
-3. the cameras fused: points of different cameras closer than `merge_m` on a plane are one LED
-   (an overlap), merged with information (inverse-covariance) weights;
-4. robots identified and their poses fitted (`runtime.localization.led_matching`), each with a bound
-   (`runtime.localization.fix_bound`: the fit's noise, its noise scale pooled over the robots of the frame
-   set, and each contributing camera's calibration error, root sum of squares).
+4. each camera's robots identified on their own and every two cameras that found the same robot
+   compared (`runtime.localization.overlap_check`): a camera that disagrees with all its
+   neighbours is moved; a disagreement that names neither camera gives neither a fix;
+5. the other cameras fused (`runtime.localization.camera_fusion`): points of different cameras
+   closer than `merge_m` on a plane are one LED (an overlap), merged with information weights;
+6. robots identified and their poses fitted (`runtime.localization.led_matching`; no fix from
+   three LEDs a mirrored robot could show), each with a bound (`runtime.localization.fix_bound`:
+   the fit's noise, its noise scale pooled over the robots of the frame set, and each
+   contributing camera's calibration error, root sum of squares; an average of two suspect
+   cameras as if one were off; plus the LED height and lean tolerances and the motion the frames'
+   time spread allows: `runtime.localization.lab_tolerance`).
 
-`localize_frame_set(rig, frames)` does that, pure (for replay, `micad localize`, tests);
+`localize_frame_set(rig, frames, health=...)` does that, pure but for the `CameraHealth` it
+carries from one frame set to the next (for replay, `micad localize`, tests);
 `LedLocalizer` runs it on live cameras behind `runtime.localization.localizer.Localizer`:
 ``await localizer.fix(robot_id, since_s)`` waits (in worker threads, never on the event loop)
 for a frame set taken at or after `since_s`, skips a camera that stalls or dies (reported once,
-in the log and in the result), and gives that robot's fix or None. Every processed frame set is
-handed to `on_result` (the executive records its images, blobs and fixes).
+in the log and in the result), reports a camera found moved once (a warning: stderr), and gives
+that robot's fix or None (`why_no_fix` says why not). Every processed frame set is handed to
+`on_result` (the executive records its images, blobs and fixes).
 """
 
 from __future__ import annotations
