@@ -103,6 +103,33 @@ def _similarity_inliers(src: np.ndarray, dst: np.ndarray, p: BeaconParams) -> np
     return keep[near]
 
 
+_EXPECTED: dict[tuple, tuple] = {}
+
+
+def _expected(cal: CameraCalibration, beacons_xyz: np.ndarray, border_px: float):
+    """Where the calibration projects the beacons (px), their depth (m) and which lie inside
+    the image: the same for every frame of a camera, so computed once per calibration."""
+    key = (id(cal), beacons_xyz.tobytes(), border_px)
+    hit = _EXPECTED.get(key)
+    if hit is not None and hit[0] is cal:
+        return hit[1:]
+    w, h = cal.image_size
+    pred = project_points(cal, beacons_xyz)
+    depth = (beacons_xyz - camera_centre_m(cal)) @ cal.rotation[2]
+    b = border_px
+    inside = (
+        (depth > 0)
+        & (pred[:, 0] >= b)
+        & (pred[:, 0] <= w - 1 - b)
+        & (pred[:, 1] >= b)
+        & (pred[:, 1] <= h - 1 - b)
+    )
+    if len(_EXPECTED) > 64:
+        _EXPECTED.clear()
+    _EXPECTED[key] = (cal, pred, depth, np.flatnonzero(inside))
+    return pred, depth, np.flatnonzero(inside)
+
+
 def check_beacons(
     camera: str,
     cal: CameraCalibration,
@@ -120,18 +147,7 @@ def check_beacons(
     none = BeaconCheck(camera, 0, (), 0.0, 0.0, 0.0, False)
     if len(beacons_xyz) == 0:
         return none
-    w, h = cal.image_size
-    pred = project_points(cal, beacons_xyz)
-    depth = (beacons_xyz - camera_centre_m(cal)) @ cal.rotation[2]
-    b = p.border_px
-    inside = (
-        (depth > 0)
-        & (pred[:, 0] >= b)
-        & (pred[:, 0] <= w - 1 - b)
-        & (pred[:, 1] >= b)
-        & (pred[:, 1] <= h - 1 - b)
-    )
-    which = np.flatnonzero(inside)
+    pred, depth, which = _expected(cal, beacons_xyz, p.border_px)
     expected = len(which)
     if expected == 0 or len(blob_px) == 0:
         return BeaconCheck(camera, expected, (), 0.0, 0.0, 0.0, False)

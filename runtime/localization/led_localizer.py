@@ -73,8 +73,12 @@ from runtime.localization.overlap_check import (
     PairVerdict,
     compare,
     per_camera_positions,
+    seen_by_another,
     single_fault_bound_m,
 )
+
+#: a robot's LEDs lie within this of any of its LEDs (m): the lab patterns' 0.32 m across
+_REACH_M = 0.35
 
 log = logging.getLogger("micad.localizer")
 
@@ -313,7 +317,12 @@ def localize_frame_set(
         cal = max(_cal_rms_m(cams[c[0]], params) for c in per_camera)
         tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
         match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
-        own = {c[0]: (c[1], _sigma(c[2]), c[3]) for c in per_camera}
+        # only points another camera may see too need a camera's own identification
+        own = {
+            c[0]: (np.where(near[:, None], c[1], np.nan), _sigma(c[2]), c[3])
+            for c in per_camera
+            if (near := seen_by_another(cams, c[0], c[1], h, _REACH_M)).sum() >= 3
+        }
         positions = per_camera_positions(
             own,
             patterns,

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calibration.camera_file import CameraCalibration
+from calibration.projection import camera_centre_m, project_points
 from runtime.localization.led_matching import MatchParams, identify
 
 
@@ -148,3 +150,34 @@ def single_fault_bound_m(
     return max(
         params.radius_factor * c.rms_m + c.tol_m + float(np.linalg.norm(xy - c.xy)) for c in own
     )
+
+
+def seen_by_another(
+    cams: Mapping[str, CameraCalibration],
+    camera: str,
+    xy: np.ndarray,
+    height_m: float,
+    reach_m: float,
+) -> np.ndarray:
+    """(n,) which of `camera`'s points (n, 2) on the plane z = `height_m` lie within `reach_m`
+    of another camera's image (only robots there can be compared: the others' points need no
+    identification of their own)."""
+    out = np.zeros(len(xy), dtype=bool)
+    ok = np.isfinite(xy).all(axis=1)
+    pts = np.column_stack([xy[ok], np.full(int(ok.sum()), height_m)])
+    for cid, cal in cams.items():
+        if cid == camera or not len(pts):
+            continue
+        px = project_points(cal, pts)
+        depth = (pts - camera_centre_m(cal)) @ cal.rotation[2]
+        margin = float(cal.camera_matrix[0, 0]) * reach_m / np.maximum(depth, 1e-6)
+        w, h = cal.image_size
+        inside = (
+            (depth > 0)
+            & (px[:, 0] > -margin)
+            & (px[:, 0] < w + margin)
+            & (px[:, 1] > -margin)
+            & (px[:, 1] < h + margin)
+        )
+        out[np.flatnonzero(ok)[inside]] = True
+    return out

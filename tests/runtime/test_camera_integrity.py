@@ -291,3 +291,32 @@ def test_a_closed_loop_run_with_a_camera_bumped_mid_run_goes_on_from_the_others(
     for f in run.localizer_fixes():  # every fix the localizer made, before and after the bump
         err = math.dist((f["x_m"], f["y_m"]), f["truth"][:2])
         assert err <= f["bound_m"] + 1e-5, (f["robot"], err, f["bound_m"])
+
+
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["run", "plans/examples/open.yaml", "--bump-camera", "cam-9:1,0@2"], "no such camera"),
+        (
+            ["run", "plans/examples/open.yaml", "--open-loop", "--bump-camera", "cam-2:1,0@2"],
+            "no rig",
+        ),
+        (["sim", "plans/scenes/open.yaml", "--bump-camera", "cam-2:1,0@2"], "needs --cameras"),
+        (["run", "plans/examples/open.yaml", "--bump-camera", "cam-2:1@2"], "ROLL_DEG,TILT_DEG"),
+    ],
+    ids=["unknown-camera", "open-loop", "sim-without-cameras", "malformed"],
+)
+def test_a_bump_that_cannot_apply_is_one_line_exit_2_before_anything_starts(
+    args, says, capsys, tmp_path, monkeypatch
+):
+    from runtime import cli
+
+    monkeypatch.chdir(ROOT)
+    try:
+        status = cli.main([*args, "--runs-dir", str(tmp_path)] if args[0] == "run" else args)
+    except SystemExit as exc:  # argparse's own usage error
+        status = exc.code
+    assert status == 2
+    err = capsys.readouterr().err
+    assert says in err and "Traceback" not in err
+    assert not list(tmp_path.iterdir())  # no run folder
