@@ -11,8 +11,9 @@ calibration puts the matched spots on the floor is compared with where they were
    `inlier_px` (or a quarter of its own displacement) is dropped, worst first (a robot's LED
    that happened to lie near a beacon's spot), so that a moved camera's beacons are still found;
 3. each match's floor offset over its stated error there (the camera's `floor.rms_m` times its
-   corner scale, with the spot's own noise and `floor_m` in quadrature): their rms over `k`
-   says the camera moved.
+   corner scale, with the spot's own noise and `floor_m` in quadrature): their median over `k`
+   says the camera moved (a roll or tilt moves most beacons; one spot pulled by a reflection
+   beside it moves one).
 
 The matched blobs are beacons and are never taken for robots' LEDs
 (runtime/localization/led_localizer.py drops them before the LED planes). The verdict is a
@@ -42,8 +43,8 @@ class BeaconParams:
     inlier_px: float = 3.0
     #: beacons this close to the image border are not expected to be seen whole
     border_px: float = 8.0
-    #: a camera whose beacons are off by more than k times their stated error (rms) moved; at
-    #: 4 a calibration error of the stated size passes with P < 1e-6 (2-D Gaussian)
+    #: a camera whose beacons are off by more than k times their stated error (the median over
+    #: its beacons) moved; at 4 a calibration error of the stated size passes with P < 1e-6
     k: float = 4.0
     #: an offset below this is never a move (m: what the survey of a beacon may be off by)
     floor_m: float = 0.0005
@@ -57,8 +58,9 @@ DEFAULT_BEACONS = BeaconParams()
 @dataclass(frozen=True)
 class BeaconCheck:
     """One camera's beacons in one frame: `expected` inside its image, `blob_indices` the blobs
-    matched to them (never robots' LEDs), `offset_m` the rms of their floor offsets, `stated_m`
-    the rms of their stated errors, `ratio` the rms of offset / stated per beacon, `moved`."""
+    matched to them (never robots' LEDs), `offset_m` the median of their floor offsets,
+    `stated_m` the median of their stated errors, `ratio` the median of offset / stated per
+    beacon, `moved`."""
 
     camera: str
     expected: int
@@ -173,13 +175,13 @@ def check_beacons(
     m_per_px = depth[beacon] / (0.5 * float(cal.camera_matrix[0, 0] + cal.camera_matrix[1, 1]))
     noise = np.asarray(blob_sigma_px, float)[blob] * m_per_px * math.sqrt(2.0)
     stated = np.sqrt((stated_rms_m * scale(px)) ** 2 + noise**2 + p.floor_m**2)
-    ratio = float(np.sqrt(np.mean((offsets / stated) ** 2)))
+    ratio = float(np.median(offsets / stated))
     return BeaconCheck(
         camera,
         expected,
         tuple(int(i) for i in blob),
-        float(np.sqrt(np.mean(offsets**2))),
-        float(np.sqrt(np.mean(stated**2))),
+        float(np.median(offsets)),
+        float(np.median(stated)),
         ratio,
         ratio > p.k,
     )
