@@ -51,3 +51,20 @@ def motion_m(frame_times_s: Sequence[float], speed_m_s: float) -> float:
     if len(frame_times_s) < 2:
         return 0.0
     return speed_m_s * (max(frame_times_s) - min(frame_times_s))
+
+
+def worst_tolerance_m(rig) -> float:
+    """The largest shift (m) the rig's LED height and lean tolerances can add to a fix's bound
+    anywhere in its cameras' images (at their corners): what a margin derived from the rig
+    (`micad plan --rig`) has to allow for them."""
+    from calibration.projection import camera_centre_m, footprint_on_plane
+
+    out = 0.0
+    for cam in rig.cameras:
+        if not cam.calibration.has_pose:
+            continue
+        centre = camera_centre_m(cam.calibration)
+        for p in rig.patterns:
+            corners = footprint_on_plane(cam.calibration, p.height_m)
+            out = max(out, tolerance_m(p, corners, [centre]))
+    return out

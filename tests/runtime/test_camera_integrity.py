@@ -320,3 +320,12 @@ def test_a_bump_that_cannot_apply_is_one_line_exit_2_before_anything_starts(
     err = capsys.readouterr().err
     assert says in err and "Traceback" not in err
     assert not list(tmp_path.iterdir())  # no run folder
+
+
+def test_the_worst_tolerance_a_rig_adds_is_what_its_image_corners_allow():
+    from runtime.localization.lab_tolerance import worst_tolerance_m
+
+    assert worst_tolerance_m(LAB) == 0.0  # the simulated rig declares exact LEDs
+    scout = with_tolerances(LAB, 0.002, 0.002)  # the Scout defaults
+    # 2 mm x tan(58.8 deg) in the corners + 0.45 m x 0.002 + 0.16 m x 0.002 x tan
+    assert 0.0045 < worst_tolerance_m(scout) < 0.0049
