@@ -164,10 +164,7 @@ def build_closed_loop(
     docstring; `ClosedLoop.rig_path` names it). `bumps`: simulated cameras knocked out of
     place mid-run (drivers/sim/camera_bump.py). The localizer's clock is the executive's,
     time.monotonic."""
-    from dataclasses import replace
-
-    from drivers.scout.defaults import SPEED_MPS
-    from runtime.localization.led_localizer import DEFAULT_LOCALIZER, LedLocalizer
+    from runtime.localization.led_localizer import LedLocalizer
 
     clock = time.monotonic
     from runtime.records.camera_views import CameraViewLog
@@ -215,13 +212,11 @@ def build_closed_loop(
                 events.publish(CameraStatus(cid, "moved", why))
 
         views.follow(events)
-    speed = max((r.limits.speed_mps for r in fleet.robots), default=None)
     localizer = LedLocalizer(
         rig,
         sources,
         clock=clock,
         fix_timeout_s=fleet.gating.fix_timeout_s,
         on_result=on_result,
-        params=replace(DEFAULT_LOCALIZER, robot_speed_m_s=speed or SPEED_MPS),
     )
     return ClosedLoop(localizer, views, Path(rig.source))

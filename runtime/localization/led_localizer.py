@@ -37,6 +37,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import logging
+import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
@@ -114,8 +115,8 @@ class LocalizerParams:
     beacons: BeaconParams = DEFAULT_BEACONS
     overlap: OverlapParams = DEFAULT_OVERLAP
     #: a robot may move this fast (m/s) between the frames of one set (runtime/localization/
-    #: lab_tolerance.py; a run passes its fleet's speed), and frames farther apart than
-    #: `max_spread_s` are not one set
+    #: lab_tolerance.py; `LedLocalizer` serves robots standing still since `since_s`: 0 there),
+    #: and frames farther apart than `max_spread_s` are not one set
     robot_speed_m_s: float = SPEED_MPS
     max_spread_s: float = 0.1
 
@@ -526,6 +527,9 @@ class LedLocalizer:
         self.clock = clock
         self.fix_timeout_s = float(fix_timeout_s)
         self.params = params
+        # every frame it serves was taken at or after `since_s`, when the robot asking had
+        # stopped (the seam's contract): no motion between the frames of a set to allow for
+        self._still = replace(params, robot_speed_m_s=0.0, max_spread_s=math.inf)
         self.on_result = on_result
         self.grace_s = 3.0 * rig_frame_period_s(rig) if grace_s is None else float(grace_s)
         items = cameras.values() if isinstance(cameras, Mapping) else cameras
@@ -589,7 +593,7 @@ class LedLocalizer:
             if not frames:
                 return None
             result = await loop.run_in_executor(
-                self._executor, localize_frame_set, self.rig, frames, self.params, self.health
+                self._executor, localize_frame_set, self.rig, frames, self._still, self.health
             )
             result = replace(result, missing=missing)
             for why in result.newly_moved.values():
