@@ -41,7 +41,12 @@ def localize_folder(
     from calibration.rig import load_rig
     from drivers.camera.frames_folder import FramesError, frame_sets, load_frame, read_frames_index
     from runtime.localization.camera_health import CameraHealth
-    from runtime.localization.led_localizer import localize_frame_set, rig_frame_period_s
+    from runtime.localization.led_localizer import (
+        DEFAULT_LOCALIZER,
+        localize_frame_set,
+        rig_frame_period_s,
+        still,
+    )
 
     rig = load_rig(rig_path, require_pose=True)
     folder = Path(folder)
@@ -54,6 +59,8 @@ def localize_folder(
     known = {c.id for c in rig.cameras}
     out = []
     health = CameraHealth()  # a camera found moved stays moved, as in the run
+    # a run's frames (each naming its set) show robots that had stopped, as the run took them
+    params = still(DEFAULT_LOCALIZER) if all("set" in e for e in entries) else DEFAULT_LOCALIZER
     for group in frame_sets(entries, period):
         unknown = sorted(set(group) - known)
         if unknown:
@@ -62,7 +69,7 @@ def localize_folder(
                 f"{rig.source} (it has {sorted(known)})"
             )
         frames = {cid: load_frame(folder, e) for cid, e in group.items()}
-        result = localize_frame_set(rig, frames, health=health)
+        result = localize_frame_set(rig, frames, params, health)
         for rid in sorted(result.fixes):
             f = result.fixes[rid]
             out.append(

@@ -141,10 +141,13 @@ def check_beacons(
     stated_rms_m: float,
     scale: Callable[[np.ndarray], np.ndarray],
     params: BeaconParams = DEFAULT_BEACONS,
+    to_plane: Callable[[np.ndarray, float], np.ndarray] | None = None,
 ) -> BeaconCheck:
     """The beacon check of one camera's frame: its blobs (n, 2 px; centroid sigma px), the
     rig's beacons (m, 3; m), the camera's stated calibration rms (m) and `scale(px)` its
-    corner scale at pixels (runtime/localization/led_localizer.py `calibration_scale`)."""
+    corner scale at pixels (runtime/localization/led_localizer.py `calibration_scale`);
+    `to_plane(px, z)` where the calibration puts pixels on the plane z (default
+    calibration.projection.backproject_to_plane)."""
     p = params
     none = BeaconCheck(camera, 0, (), 0.0, 0.0, 0.0, False)
     if len(beacons_xyz) == 0:
@@ -170,7 +173,11 @@ def check_beacons(
     offsets = np.empty(len(beacon))
     for z in np.unique(beacons_xyz[beacon, 2]):
         at = beacons_xyz[beacon, 2] == z
-        floor = backproject_to_plane(cal, px[at], float(z))
+        floor = (
+            to_plane(px[at], float(z))
+            if to_plane is not None
+            else backproject_to_plane(cal, px[at], float(z))
+        )
         offsets[at] = np.linalg.norm(floor - beacons_xyz[beacon][at, :2], axis=1)
     m_per_px = depth[beacon] / (0.5 * float(cal.camera_matrix[0, 0] + cal.camera_matrix[1, 1]))
     noise = np.asarray(blob_sigma_px, float)[blob] * m_per_px * math.sqrt(2.0)

@@ -405,6 +405,7 @@ def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerPara
                 _cal_rms_m(cal, params),
                 lambda q, cal=cal: calibration_scale(cal, q, params),
                 params.beacons,
+                lambda q, z, cal=cal: _plane_xy(cal, q, z),
             )
         taken = set(checks[cid].blob_indices) if cid in checks else set()
         rows[cid] = np.array([i for i in range(len(found)) if i not in taken], dtype=int)
@@ -413,6 +414,15 @@ def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerPara
         if cid in rows:
             rows[cid] = np.zeros(0, dtype=int)
     return checks, newly, rows
+
+
+def _plane_xy(cal: CameraCalibration, px: np.ndarray, z_m: float) -> np.ndarray:
+    """(n, 2) where the calibration puts pixels (n, 2) on the plane z = z_m (m)."""
+    g = _geometry(cal)
+    xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)[:, 0]
+    rays = np.column_stack([xy, np.ones(len(xy))]) @ g.rotation
+    s = (z_m - g.centre_m[2]) / rays[:, 2]
+    return g.centre_m[:2] + s[:, None] * rays[:, :2]
 
 
 def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]):
@@ -471,6 +481,13 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
     return fixes, matched, chi2, dof
 
 
+def still(params: LocalizerParams) -> LocalizerParams:
+    """`params` for frame sets of robots standing still: every frame `LedLocalizer` serves was
+    taken at or after `since_s`, when the robot asking had stopped (the seam's contract), so
+    there is no motion between the frames of a set to allow for (a run's RUN_DIR/frames too)."""
+    return replace(params, robot_speed_m_s=0.0, max_spread_s=math.inf)
+
+
 def no_fix_reason(result: FrameSetResult, robot_id: str) -> str:
     """Why a frame set gave `robot_id` no fix: its refusals, the moved and missing cameras."""
     parts = [r for r in result.refused if r.startswith(f"{robot_id}:")]
@@ -527,9 +544,7 @@ class LedLocalizer:
         self.clock = clock
         self.fix_timeout_s = float(fix_timeout_s)
         self.params = params
-        # every frame it serves was taken at or after `since_s`, when the robot asking had
-        # stopped (the seam's contract): no motion between the frames of a set to allow for
-        self._still = replace(params, robot_speed_m_s=0.0, max_spread_s=math.inf)
+        self._still = still(params)
         self.on_result = on_result
         self.grace_s = 3.0 * rig_frame_period_s(rig) if grace_s is None else float(grace_s)
         items = cameras.values() if isinstance(cameras, Mapping) else cameras
