@@ -536,12 +536,13 @@ class Gate:
         rid = belief.robot_id
         fix, timed_out = await self._request(rid, since)
         if fix is None:
-            why_none = getattr(self.localizer, "why_no_fix", None)  # e.g. a moved camera
+            ask_why = getattr(self.localizer, "why_no_fix", None)  # e.g. a moved camera
+            said = ask_why(rid) if callable(ask_why) and not timed_out else None
             why = (
                 f"the localizer gave no fix within {self.fix_timeout_s:g} s"
                 if timed_out
-                else f"the localizer had no fix: {why_none(rid)}"
-                if callable(why_none) and why_none(rid)
+                else f"the localizer had no fix: {said}"
+                if said
                 else "the localizer had no fix"
             )
             return belief, FixAttempt(

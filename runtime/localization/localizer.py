@@ -6,6 +6,9 @@ robot stopped); the executive bounds that wait with `gating.fix_timeout_s`. A lo
 nothing (no camera sees the robot, no frame new enough) returns None; it raises only for faults
 the operator must fix (a missing calibration, a camera that cannot be opened).
 
+A localizer may also say why it had no fix: `localizer.why_no_fix(robot_id) -> str | None`
+(optional; the gate puts it in the fix attempt's reason, so a pause names e.g. a moved camera).
+
 Times (`since_s`, `Fix.time_s`) are seconds on the executive's clock (`time.monotonic()` unless
 the executive injects another clock); a localizer converts its frame timestamps to that clock.
 

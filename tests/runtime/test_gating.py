@@ -328,3 +328,13 @@ def test_a_robot_goes_only_certified_and_only_fixes_consistent_with_its_disc_are
         if a.status == FixStatus.ACCEPTED:
             assert math.hypot(dx, dy) <= radius + bound + 1e-12
             assert d.belief.radius_m == pytest.approx(bound + POSE_ROUNDING_M)
+
+
+def test_a_pause_without_a_fix_says_why_the_localizer_had_none():
+    class MovedCamera(ScriptedLocalizer):
+        def why_no_fix(self, robot_id):
+            return "cam-2 moved (no fix from it until it is recalibrated)"
+
+    d = before(gate(MovedCamera(None, None)), start_belief(0.012))
+    assert d.kind == Decision.PAUSE and [a.status for a in d.attempts] == [FixStatus.NONE] * 2
+    assert "the localizer had no fix: cam-2 moved" in d.reason
