@@ -329,3 +329,24 @@ def test_the_worst_tolerance_a_rig_adds_is_what_its_image_corners_allow():
     scout = with_tolerances(LAB, 0.002, 0.002)  # the Scout defaults
     # 2 mm x tan(58.8 deg) in the corners + 0.45 m x 0.002 + 0.16 m x 0.002 x tan
     assert 0.0045 < worst_tolerance_m(scout) < 0.0049
+
+
+def test_a_simulated_camera_is_bumped_from_its_bump_time_on():
+    from types import SimpleNamespace
+
+    from drivers.sim.ir_camera import SimCameraFactory
+
+    truth = SimpleNamespace(sim_time_s=1.0, robot_poses=[(2.2, 1.8, 0.4)], object_pose=None)
+    fleet = SimpleNamespace(ground_truth=lambda: truth, scene=SCENE)
+    bump = CameraBump("cam-2", math.radians(1.0), 0.0, 5.0)
+    factory = SimCameraFactory(fleet, LAB, seed=0, robot_ids=["scout-1"], bumps=(bump,))
+    before = factory.true_calibration("cam-2")
+    assert factory.model_at("cam-2", truth).cal is before  # not yet
+    truth.sim_time_s = 5.0
+    after = factory.model_at("cam-2", truth).cal
+    assert factory.true_calibration("cam-2") is after and after is not before
+    # turned about its optical centre by the roll, the other cameras as they were
+    assert np.allclose(after.tvec @ after.rotation, before.tvec @ before.rotation)
+    turn = after.rotation @ before.rotation.T
+    assert math.degrees(math.acos((np.trace(turn) - 1) / 2)) == pytest.approx(1.0)
+    assert factory.model_at("cam-1", truth).cal is factory.true_calibration("cam-1")
