@@ -12,12 +12,20 @@ the image border). So every set of three LEDs must fix both the robot and its he
   would give two headings).
 
 "Match" means: after the best rigid alignment (rotation + translation, no mirror: an overhead
-camera never sees a robot mirrored) every LED lies within `PATTERN_TOLERANCE_M` of its
+camera never sees a robot itself mirrored) every LED lies within `PATTERN_TOLERANCE_M` of its
 counterpart.
+
+A reflection does show a robot mirrored (a glossy wall, a shiny obstacle side, a wet floor seen at
+an angle): three LEDs of such a ghost can match three LEDs of a pattern, and a robot hidden from a
+camera would be found where its ghost is. `mirror_triples` names the triples of every pattern that
+match a mirrored triple of any pattern (their own mirror image too, for a nearly isosceles
+triple); the localizer takes no fix from three LEDs alone that form one of them
+(runtime/localization/led_matching.py): it demands four.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -29,6 +37,15 @@ from calibration.errors import CalibrationError
 #: Two LED triples closer than this (m, worst LED after rigid alignment) count as the same.
 PATTERN_TOLERANCE_M = 0.010
 MIN_LEDS = 3
+#: What a Scout's LED mount can do unless the rig says otherwise (`led_height_tolerance_m`,
+#: `lean_tolerance_rad`). Height: the LED board is screwed to the top plate and its height
+#: measured with a rule to about 1 mm; the solid tyres and the pushing load move it by up to
+#: another 1 mm. Lean: the Scout stands on two wheels and a caster about 0.3 m apart, and a lab
+#: floor flat to 0.6 mm over that footprint leans it by 0.002 rad (0.11 deg: 0.9 mm at the
+#: 0.45 m LED plane). A floor with bumps or a worn caster needs larger figures; a lab that
+#: measured its robots writes smaller ones.
+DEFAULT_LED_HEIGHT_TOLERANCE_M = 0.002
+DEFAULT_LEAN_TOLERANCE_RAD = 0.002
 
 
 class PatternError(CalibrationError):
@@ -40,6 +57,9 @@ class LedPattern:
     robot_id: str
     leds_m: np.ndarray  # (n, 2) LED centres in the robot frame (m), x forward
     height_m: float  # LED plane above the floor (robot override or the rig's led_height_m)
+    #: how far the LEDs may really lie from `height_m` (m), and the robot lean from upright (rad)
+    height_tolerance_m: float = DEFAULT_LED_HEIGHT_TOLERANCE_M
+    lean_tolerance_rad: float = DEFAULT_LEAN_TOLERANCE_RAD
 
 
 def rigid_residual_m(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -134,3 +154,33 @@ def check_patterns(patterns, *, source: str = "<rig>", tol_m: float = PATTERN_TO
                 f"{math.degrees(angle):.0f} deg within {tol:g} mm: a view of only those 3 "
                 f"gives two headings (expected every 3 LEDs to be unique)",
             )
+
+
+def mirror_triples(patterns, tol_m: float = PATTERN_TOLERANCE_M) -> dict[str, frozenset]:
+    """robot id -> the LED index triples (frozensets) of its pattern that match, after a rigid
+    motion, the mirror image of a triple of any of `patterns` (within `tol_m`, worst LED)."""
+    key = tuple((p.robot_id, np.asarray(p.leds_m, dtype=float).tobytes()) for p in patterns)
+    return _mirror_triples(key, tol_m)
+
+
+@functools.lru_cache(maxsize=16)
+def _mirror_triples(key, tol_m: float) -> dict[str, frozenset]:
+    pats = [(rid, np.frombuffer(data, dtype=float).reshape(-1, 2)) for rid, data in key]
+    mirrored = [
+        leds[list(t)] * np.array([1.0, -1.0])
+        for _, leds in pats
+        for t in itertools.combinations(range(len(leds)), 3)
+    ]
+    out: dict[str, frozenset] = {}
+    for rid, leds in pats:
+        found = set()
+        for t in itertools.combinations(range(len(leds)), 3):
+            a = leds[list(t)]
+            if any(
+                rigid_residual_m(m[list(perm)], a)[0] <= tol_m
+                for m in mirrored
+                for perm in itertools.permutations(range(3))
+            ):
+                found.add(frozenset(t))
+        out[rid] = frozenset(found)
+    return out

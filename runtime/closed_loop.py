@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # types only: the CLI starts without loading OpenCV or rerun
     from calibration.rig import Rig
     from drivers.camera.source import CameraSource
+    from drivers.sim.camera_bump import CameraBump
     from drivers.sim.fleet import SimulatedFleet
     from plans.plan import Plan
     from runtime.config import Fleet
@@ -71,6 +72,9 @@ class ClosedLoop:
 
     async def fix(self, robot_id: str, since_s: float):
         return await self.localizer.fix(robot_id, since_s)
+
+    def why_no_fix(self, robot_id: str) -> str | None:
+        return self.localizer.why_no_fix(robot_id)
 
     def use_cameras(self, sources: Sequence[CameraSource]) -> None:
         """Localize from `sources` (camera sources of the same rig) instead of the cameras
@@ -117,6 +121,27 @@ def load_rig_for(fleet: Fleet, rig_path: str | Path) -> Rig:
     if not fleet.is_sim:
         check_camera_sources(rig)
     return rig
+
+
+def check_bumps(rig: Rig | None, bumps: Sequence[CameraBump], *, simulated: bool = True) -> None:
+    """Refuse camera bumps (drivers/sim/camera_bump.py) that cannot apply: real robots (their
+    cameras are real), no rig (open loop), a camera the rig does not have (UsageError, one
+    line, before anything starts)."""
+    from runtime.arguments import UsageError
+
+    if not bumps:
+        return
+    if not simulated:
+        raise UsageError("--bump-camera applies to simulated cameras only; the fleet is real")
+    if rig is None:
+        raise UsageError("--bump-camera needs cameras: the run has no rig (open loop)")
+    ids = [c.id for c in rig.cameras]
+    for b in bumps:
+        if b.camera_id not in ids:
+            raise UsageError(
+                f"--bump-camera {b.camera_id}: the rig {rig.source} has no such camera "
+                f"(it has {', '.join(ids)})"
+            )
 
 
 def check_camera_sources(rig: Rig) -> None:
@@ -188,22 +213,28 @@ def build_closed_loop(
     frames_dir: str | Path | None = None,
     events: EventStream | None = None,
     seed: int = 0,
-    clock: Callable[[], float] = time.monotonic,
     rig_dir: str | Path | None = None,
+    bumps: Sequence[CameraBump] = (),
 ) -> ClosedLoop:
     """The localizer over the cameras of `rig` (from `load_rig_for`): simulated ones on `sim`
     (a running `SimulatedFleet`), else the rig's sources. A camera that cannot be opened: a
     one-line error (exit 2). With `recorder` and `frames_dir` the frame sets are recorded,
     through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
     the localizer uses the rig calibrated for `seed`, written to `rig_dir` (see the module
-    docstring; `ClosedLoop.rig_path` names it)."""
+    docstring; `ClosedLoop.rig_path` names it). `bumps`: simulated cameras knocked out of
+    place mid-run (drivers/sim/camera_bump.py). The localizer's clock is the executive's,
+    time.monotonic."""
     from runtime.localization.led_localizer import LedLocalizer
     from runtime.records.camera_views import CameraViewLog
+
+    clock = time.monotonic
 
     if sim is not None:
         from drivers.sim.ir_camera import SimCameraFactory
 
-        factory = SimCameraFactory(sim, rig, plan.scene, seed=seed, robot_ids=fleet.ids)
+        factory = SimCameraFactory(
+            sim, rig, plan.scene, seed=seed, robot_ids=fleet.ids, bumps=tuple(bumps)
+        )
         sources = [factory.open(cam.id, clock) for cam in rig.cameras]
         if rig_dir is not None and is_shipped(rig):
             rig = _calibrated(rig, seed, Path(rig_dir))
@@ -216,10 +247,12 @@ def build_closed_loop(
     )
     on_result = views
     if views is not None and events is not None:
-        from runtime.events import FrameSetLocalized
+        from runtime.events import CameraStatus, FrameSetLocalized
 
         def on_result(result) -> None:  # the views follow the stream
             events.publish(FrameSetLocalized(result))
+            for cid, why in result.newly_moved.items():
+                events.publish(CameraStatus(cid, "moved", why))
 
         views.follow(events)
     localizer = LedLocalizer(

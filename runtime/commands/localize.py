@@ -47,7 +47,13 @@ def localize_folder(
         load_frame,
         read_frames_index,
     )
-    from runtime.localization.led_localizer import localize_frame_set, rig_frame_period_s
+    from runtime.localization.camera_health import CameraHealth
+    from runtime.localization.led_localizer import (
+        DEFAULT_LOCALIZER,
+        localize_frame_set,
+        rig_frame_period_s,
+        still,
+    )
 
     rig = load_rig(rig_path, require_pose=True)
     folder = Path(folder)
@@ -64,6 +70,9 @@ def localize_folder(
     }
     check_frame_sizes(folder, entries, sizes)  # every image, before any is localized
     out = []
+    health = CameraHealth()  # a camera found moved stays moved, as in the run
+    # a run's frames (each naming its set) show robots that had stopped, as the run took them
+    params = still(DEFAULT_LOCALIZER) if all("set" in e for e in entries) else DEFAULT_LOCALIZER
     for group in frame_sets(entries, period):
         unknown = sorted(set(group) - known)
         if unknown:
@@ -72,7 +81,7 @@ def localize_folder(
                 f"{rig.source} (it has {sorted(known)})"
             )
         frames = {cid: load_frame(folder, e, sizes[cid][0]) for cid, e in group.items()}
-        result = localize_frame_set(rig, frames)
+        result = localize_frame_set(rig, frames, params, health)
         for rid in sorted(result.fixes):
             f = result.fixes[rid]
             out.append(

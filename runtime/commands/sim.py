@@ -111,6 +111,14 @@ def register(subparsers) -> None:
         help=f"keep a robot whose holder's link dropped reserved for it this long "
         f"(default {DEFAULT_RESERVE_S:g} s; 0: free at once)",
     )
+    p.add_argument(
+        "--bump-camera",
+        type=arguments.camera_bump,
+        action="append",
+        default=[],
+        metavar="ID:ROLL_DEG,TILT_DEG@T_S",
+        help=arguments.BUMP_HELP + " (with --cameras)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -134,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
     rig = None
     if args.cameras:
         from calibration.rig import load_rig
+        from runtime.closed_loop import check_bumps
 
         rig = load_rig(args.cameras)  # before anything starts: a bad rig is one line, exit 2
         if not 0 <= args.camera_port <= 65535:
@@ -142,8 +151,15 @@ def run(args: argparse.Namespace) -> int:
             raise arguments.UsageError(
                 f"--camera-readers {args.camera_readers}: expected 1..{MAX_CAMERA_READERS}"
             )
-    elif args.write_rig or args.camera_readers is not None:
-        option = "--write-rig" if args.write_rig else "--camera-readers"
+        check_bumps(rig, args.bump_camera)
+    elif args.write_rig or args.camera_readers is not None or args.bump_camera:
+        option = (
+            "--write-rig"
+            if args.write_rig
+            else "--camera-readers"
+            if args.camera_readers is not None
+            else "--bump-camera"
+        )
         raise arguments.UsageError(f"{option} needs --cameras RIG.yaml (the rig to serve)")
     from drivers.scout.handshake import read_token_file
 
@@ -208,6 +224,7 @@ def _serve_cameras(fleet, rig, scene, args):
         scene,
         seed=args.seed,
         calibration_error=None if args.exact_cameras else DEFAULT_CALIBRATION_ERROR,
+        bumps=tuple(args.bump_camera),
     )
     readers = DEFAULT_MAX_READERS if args.camera_readers is None else args.camera_readers
     server = MjpegServer(factory, host=args.listen, port=args.camera_port, max_readers=readers)

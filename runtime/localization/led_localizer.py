@@ -3,22 +3,33 @@
 Per frame set (one frame per camera, taken at about the same time):
 
 1. blobs in each image (`runtime.localization.blobs`: sub-pixel centroids, shape checks);
-2. each blob undistorted and back-projected onto each LED plane the rig's patterns use (the
+2. each camera's floor beacons found among its blobs and its pose checked against them
+   (`runtime.localization.beacons`); beacon blobs are never LEDs, and a camera found moved
+   (`runtime.localization.camera_health`) gives no LED points from then on;
+3. each blob undistorted and back-projected onto each LED plane the rig's patterns use (the
    robots' `height_m`), with its noise covariance in m^2 (the blob's centroid noise through the
    Jacobian of the pixel -> plane map there: lens distortion and obliquity) and its camera's
    calibration scale there (the calibration error grows towards the image corners);
-3. the cameras fused: points of different cameras closer than `merge_m` on a plane are one LED
-   (an overlap), merged with information (inverse-covariance) weights;
-4. robots identified and their poses fitted (`runtime.localization.led_matching`), each with a bound
-   (`runtime.localization.fix_bound`: the fit's noise, its noise scale pooled over the robots of the frame
-   set, and each contributing camera's calibration error, root sum of squares).
+4. each camera's robots identified on their own and every two cameras that found the same robot
+   compared (`runtime.localization.overlap_check`): a camera that disagrees with all its
+   neighbours is moved; a disagreement that names neither camera gives neither a fix;
+5. the other cameras fused (`runtime.localization.camera_fusion`): points of different cameras
+   closer than `merge_m` on a plane are one LED (an overlap), merged with information weights;
+6. robots identified and their poses fitted (`runtime.localization.led_matching`; no fix from
+   three LEDs a mirrored robot could show), each with a bound (`runtime.localization.fix_bound`:
+   the fit's noise, its noise scale pooled over the robots of the frame set, and each
+   contributing camera's calibration error, root sum of squares; an average of two suspect
+   cameras as if one were off; plus the LED height and lean tolerances and the motion the frames'
+   time spread allows: `runtime.localization.lab_tolerance`).
 
-`localize_frame_set(rig, frames)` does that, pure (for replay, `micad localize`, tests);
+`localize_frame_set(rig, frames, health=...)` does that, pure but for the `CameraHealth` it
+carries from one frame set to the next (for replay, `micad localize`, tests);
 `LedLocalizer` runs it on live cameras behind `runtime.localization.localizer.Localizer`:
 ``await localizer.fix(robot_id, since_s)`` waits (in worker threads, never on the event loop)
 for a frame set taken at or after `since_s`, skips a camera that stalls or dies (reported once,
-in the log and in the result), and gives that robot's fix or None. Every processed frame set is
-handed to `on_result` (the executive records its images, blobs and fixes).
+in the log and in the result), reports a camera found moved once (a warning: stderr), and gives
+that robot's fix or None (`why_no_fix` says why not). Every processed frame set is handed to
+`on_result` (the executive records its images, blobs and fixes).
 """
 
 from __future__ import annotations
@@ -26,20 +37,28 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import logging
+import math
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
 
 from calibration.camera_file import CameraCalibration
+from calibration.led_patterns import mirror_triples
+from calibration.markers import marker_array
 from calibration.projection import camera_centre_m
 from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
 from drivers.camera.sized_source import SizedSource
+from drivers.scout.defaults import SPEED_MPS
+from runtime.localization.beacons import DEFAULT_BEACONS, BeaconCheck, BeaconParams, check_beacons
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
+from runtime.localization.camera_fusion import fuse_cameras, inv2
+from runtime.localization.camera_health import CameraHealth
+from runtime.localization.check_coverage import unchecked_floor
 from runtime.localization.fix_bound import (
     DEFAULT_BOUND,
     BoundParams,
@@ -47,8 +66,21 @@ from runtime.localization.fix_bound import (
     gaussian_radius_m,
     pooled_scale,
 )
+from runtime.localization.lab_tolerance import motion_m, tolerance_m
 from runtime.localization.led_matching import DEFAULT_MATCH, MatchParams, identify
 from runtime.localization.localizer import Fix
+from runtime.localization.overlap_check import (
+    DEFAULT_OVERLAP,
+    OverlapParams,
+    PairVerdict,
+    compare,
+    per_camera_positions,
+    seen_by_another,
+    single_fault_bound_m,
+)
+
+#: a robot's LEDs lie within this of any of its LEDs (m): the lab patterns' 0.32 m across
+_REACH_M = 0.35
 
 log = logging.getLogger("micad.localizer")
 
@@ -81,6 +113,13 @@ class LocalizerParams:
     #: 1.275, within 1 x inside r = 1.05 (runtime/localization/fix_bound.py)
     cal_corner_start: float = 1.05
     cal_corner_slope: float = 10.0
+    beacons: BeaconParams = DEFAULT_BEACONS
+    overlap: OverlapParams = DEFAULT_OVERLAP
+    #: a robot may move this fast (m/s) between the frames of one set (runtime/localization/
+    #: lab_tolerance.py; `LedLocalizer` serves robots standing still since `since_s`: 0 there),
+    #: and frames farther apart than `max_spread_s` are not one set
+    robot_speed_m_s: float = SPEED_MPS
+    max_spread_s: float = 0.1
 
 
 DEFAULT_LOCALIZER = LocalizerParams()
@@ -119,43 +158,15 @@ class FrameSetResult:
     missing: dict[str, str] = field(default_factory=dict)
     #: chi^2 / dof of the fits against the expected LED noise (1: noise as expected), and dof
     noise_scale: tuple[float, float] = (1.0, 0.0)
-
-
-def _inv2(a: np.ndarray) -> np.ndarray:
-    """Inverses of (..., 2, 2) matrices (closed form: many small ones)."""
-    det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
-    out = np.empty_like(a)
-    out[..., 0, 0] = a[..., 1, 1]
-    out[..., 1, 1] = a[..., 0, 0]
-    out[..., 0, 1] = -a[..., 0, 1]
-    out[..., 1, 0] = -a[..., 1, 0]
-    return out / det[..., None, None]
-
-
-@dataclass
-class _Points:
-    """LED points on one plane, fused over the cameras `cameras` (m): position `xy` (n, 2, m),
-    noise covariance `cov` (n, 2, 2, m^2), each camera's information `info` (n, m, 2, 2, 1/m^2;
-    zero where a camera did not see the point: its share of the fused point) and calibration
-    scale `cal_scale` (n, m: its calibration error there over its floor.rms_m), the
-    contributing (camera, blob) pairs, and `sigma` (n,) the rms of each covariance's axes (m)."""
-
-    cameras: tuple[str, ...]
-    xy: np.ndarray
-    cov: np.ndarray
-    info: np.ndarray
-    cal_scale: np.ndarray
-    sources: list[list[tuple[str, int]]]
-
-    @property
-    def sigma(self) -> np.ndarray:
-        return np.sqrt(0.5 * (self.cov[:, 0, 0] + self.cov[:, 1, 1]))
-
-    def shares(self, points: np.ndarray, cameras: np.ndarray) -> np.ndarray:
-        """(k, j, 2, 2) cov_i info_ic scale_ic of these points and cameras: fused point i moves
-        by shares[i, c] @ d when camera c's calibration is off by d (times floor.rms_m)."""
-        share = self.cov[points][:, None] @ self.info[points][:, cameras]
-        return share * self.cal_scale[points][:, cameras, None, None]
+    #: each camera's beacon check (runtime/localization/beacons.py)
+    beacons: dict[str, BeaconCheck] = field(default_factory=dict)
+    #: what every two cameras that saw the same robot said (runtime/localization/overlap_check.py)
+    verdicts: tuple[PairVerdict, ...] = ()
+    #: the cameras moved so far and why, and those first found moved in this frame set
+    moved: dict[str, str] = field(default_factory=dict)
+    newly_moved: dict[str, str] = field(default_factory=dict)
+    #: cameras in a disagreement that does not say which moved (no points from them), and why
+    disputed: dict[str, str] = field(default_factory=dict)
 
 
 def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
@@ -235,7 +246,7 @@ def camera_blobs(
     rays = np.column_stack([x, y, np.ones(len(x))]) @ g.rotation  # rows: R^T d
     return CameraBlobs(
         rays=rays,
-        d_norm_d_px=_inv2(dist_jac) @ g.k_inv,
+        d_norm_d_px=inv2(dist_jac) @ g.k_inv,
         var_px=rows[:, 2] ** 2 + params.floor_px**2,
         cal_scale=calibration_scale(cal, px, params),
     )
@@ -275,97 +286,156 @@ def calibration_scale(cal: CameraCalibration, px: np.ndarray, params: LocalizerP
     return 1.0 + params.cal_corner_slope * np.maximum(r - params.cal_corner_start, 0.0)
 
 
-def fuse_cameras(
-    per_camera: Iterable[tuple[str, np.ndarray, np.ndarray, np.ndarray]], merge_m: float
-) -> _Points:
-    """Points of several cameras on one plane (camera, xy (n, 2), covariance (n, 2, 2),
-    calibration scale (n,)), an LED seen by two cameras merged into one (closest pairs first,
-    at most one point per camera in each LED, information-weighted mean)."""
-    per_camera = list(per_camera)
-    cameras = tuple(c[0] for c in per_camera)
-    fused_xy = np.zeros((0, 2))  # per fused point, so far
-    fused_info = np.zeros((0, 2, 2))
-    fused_eta = np.zeros((0, 2))  # sum of info_c xy_c
-    members: list[list[tuple[int, int, int]]] = []  # per fused point: (camera, blob, row)
-    rows = []  # per camera: (valid blob indices, info, scale)
-    for k, (_, xy, cov, scale) in enumerate(per_camera):
-        ok = np.flatnonzero(np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2)))
-        inf = _inv2(cov[ok])
-        rows.append((ok, inf, scale[ok]))
-        if len(ok) == 0:
-            continue
-        pts = xy[ok]
-        eta = np.einsum("nij,nj->ni", inf, pts)
-        new = np.ones(len(ok), dtype=bool)
-        if len(fused_xy):
-            d = np.linalg.norm(pts[:, None, :] - fused_xy[None, :, :], axis=2)
-            pairs = np.argwhere(d < merge_m)
-            taken: set[int] = set()
-            for j in np.argsort(d[pairs[:, 0], pairs[:, 1]]):
-                a, b = (int(v) for v in pairs[j])
-                if not new[a] or b in taken or any(c == k for c, _, _ in members[b]):
-                    continue
-                new[a] = False
-                taken.add(b)
-                fused_info[b] += inf[a]
-                fused_eta[b] += eta[a]
-                fused_xy[b] = np.linalg.solve(fused_info[b], fused_eta[b])
-                members[b].append((k, int(ok[a]), a))
-        fused_xy = np.concatenate([fused_xy, pts[new]])
-        fused_info = np.concatenate([fused_info, inf[new]])
-        fused_eta = np.concatenate([fused_eta, eta[new]])
-        members += [[(k, int(ok[a]), a)] for a in np.flatnonzero(new)]
-    n, m = len(members), len(cameras)
-    info = np.zeros((n, m, 2, 2))
-    cal_scale = np.zeros((n, m))
-    for i, mem in enumerate(members):
-        for k, _, a in mem:
-            info[i, k] = rows[k][1][a]
-            cal_scale[i, k] = rows[k][2][a]
-    sources = [[(cameras[k], b) for k, b, _ in mem] for mem in members]
-    return _Points(cameras, fused_xy, _inv2(fused_info), info, cal_scale, sources)
-
-
 def localize_frame_set(
-    rig: Rig, frames: Mapping[str, Frame], params: LocalizerParams = DEFAULT_LOCALIZER
+    rig: Rig,
+    frames: Mapping[str, Frame],
+    params: LocalizerParams = DEFAULT_LOCALIZER,
+    health: CameraHealth | None = None,
 ) -> FrameSetResult:
     """Fixes of the robots that one frame set (camera id -> frame) shows, with the blobs and
-    matched LEDs of each camera. Pure: the same frames give the same result."""
+    matched LEDs of each camera. `health` carries the moved cameras and overlap verdicts from
+    one frame set to the next (updated here; a fresh one when None). Pure otherwise: the same
+    frames and health give the same result."""
     if not frames:
         raise ValueError("a frame set needs at least one frame")
     cams = {cid: rig.camera(cid).calibration for cid in frames}
     found_blobs = detect_blobs_in([f.image for f in frames.values()], params.blobs)
     blobs = dict(zip(frames, found_blobs))
-    seen = {cid: camera_blobs(cams[cid], b, params) for cid, b in blobs.items() if b}
-    heights = sorted({p.height_m for p in rig.patterns})
-    found = []  # (plane points, match)
+    health = CameraHealth() if health is None else health
+    checks, newly, rows = _beacon_checks(rig, cams, blobs, health, params)
+    led_blobs = {cid: [blobs[cid][i] for i in r] for cid, r in rows.items() if len(r)}
+    seen = {cid: camera_blobs(cams[cid], b, params) for cid, b in led_blobs.items()}
+    found = []  # (plane points, match, each camera's own position of the robot)
     refused: list[str] = []
-    for h in heights:
+    verdicts: list[PairVerdict] = []
+    for h in sorted({p.height_m for p in rig.patterns}):
         patterns = {p.robot_id: p.leds_m for p in rig.patterns if p.height_m == h}
         per_camera = [
-            (cid, *plane_points(cams[cid], seen[cid], h), seen[cid].cal_scale)
-            for cid in frames
-            if blobs[cid]
+            (cid, *plane_points(cams[cid], seen[cid], h), seen[cid].cal_scale) for cid in seen
         ]
         if not per_camera:
             continue
         # cameras that disagree (their calibration error) need wider merging and association
         cal = max(_cal_rms_m(cams[c[0]], params) for c in per_camera)
-        pts = fuse_cameras(per_camera, max(params.merge_m, params.cal_merge_factor * cal))
-        if len(pts.xy) < params.match.min_leds:
-            continue
         tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
         match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
-        res = identify(pts.xy, pts.sigma, patterns, match)
-        refused += res.refused
-        found += [(pts, m) for m in res.matches]
+        # only points another camera may see too need a camera's own identification
+        own = {
+            c[0]: (np.where(near[:, None], c[1], np.nan), _sigma(c[2]), c[3])
+            for c in per_camera
+            if (near := seen_by_another(cams, c[0], c[1], h, _REACH_M)).sum() >= 3
+        }
+        positions = per_camera_positions(
+            own,
+            patterns,
+            _rms_of(cams, params),
+            match,
+            mirror_triples(rig.patterns),
+            lambda c, rid, xy: tolerance_m(rig.pattern(rid), xy, [_geometry(cams[c]).centre_m]),
+            {cid: frames[cid].t_s for cid in own},
+        )
+        plane_verdicts = compare(positions, params.overlap, params.robot_speed_m_s)
+        verdicts += plane_verdicts
+        newly.update(health.note_pairs(plane_verdicts))
+        unclear = health.unresolved(plane_verdicts)
+        disputed = health.disputed()  # not clear which moved: neither gives a point
+        per_camera = [c for c in per_camera if c[0] not in health.moved and c[0] not in disputed]
+        pts = fuse_cameras(per_camera, max(params.merge_m, params.cal_merge_factor * cal))
+        if len(pts.xy) < params.match.min_leds:
+            refused += unclear.values()
+            continue
+        res = identify(pts.xy, pts.sigma, patterns, match, mirror_triples(rig.patterns))
+        refused += res.refused + list(unclear.values())
+        found += [
+            (pts, m, positions.get(m.robot_id, []), plane_verdicts)
+            for m in res.matches
+            if m.robot_id not in unclear
+        ]
+    fixes, matched, chi2, dof = _fixes(rig, frames, cams, found, params, refused)
+    views = {
+        cid: CameraView(cid, f, tuple(blobs[cid]), tuple(_blob_index(matched[cid], rows.get(cid))))
+        for cid, f in frames.items()
+    }
+    return FrameSetResult(
+        t_s=min(f.t_s for f in frames.values()),
+        fixes=fixes,
+        views=views,
+        refused=tuple(refused),
+        noise_scale=(chi2 / dof if dof else 1.0, float(dof)),
+        beacons=checks,
+        verdicts=tuple(verdicts),
+        moved=dict(health.moved),
+        newly_moved=newly,
+        disputed=health.disputed(),
+    )
+
+
+def _sigma(cov: np.ndarray) -> np.ndarray:
+    return np.sqrt(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]))
+
+
+def _rms_of(cams: Mapping[str, CameraCalibration], params: LocalizerParams) -> dict[str, float]:
+    return {cid: _cal_rms_m(cal, params) for cid, cal in cams.items()}
+
+
+def _blob_index(matched: list[MatchedLed], rows) -> list[MatchedLed]:
+    """Matches of a camera's LED blobs, their blob index into all its blobs (beacons too)."""
+    if rows is None:
+        return matched
+    return [replace(m, blob_index=int(rows[m.blob_index])) for m in matched]
+
+
+def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerParams):
+    """Each camera's beacon check (runtime/localization/beacons.py), the cameras newly found
+    moved (and why), and per camera the indices of its blobs that may be robots' LEDs (none of
+    a moved camera's; never a beacon's)."""
+    beacons = marker_array(rig.beacons)
+    checks: dict[str, BeaconCheck] = {}
+    rows: dict[str, np.ndarray] = {}
+    for cid, found in blobs.items():
+        if len(beacons) and found:
+            cal = cams[cid]
+            px = np.array([(b.x_px, b.y_px) for b in found], dtype=np.float64)
+            sig = np.array([b.sigma_xy_px for b in found], dtype=np.float64)
+            checks[cid] = check_beacons(
+                cid,
+                cal,
+                px,
+                sig,
+                beacons,
+                _cal_rms_m(cal, params),
+                lambda q, cal=cal: calibration_scale(cal, q, params),
+                params.beacons,
+                lambda q, z, cal=cal: _plane_xy(cal, q, z),
+            )
+        taken = set(checks[cid].blob_indices) if cid in checks else set()
+        rows[cid] = np.array([i for i in range(len(found)) if i not in taken], dtype=int)
+    newly = health.note_beacons(checks.values())
+    for cid in health.moved:
+        if cid in rows:
+            rows[cid] = np.zeros(0, dtype=int)
+    return checks, newly, rows
+
+
+def _plane_xy(cal: CameraCalibration, px: np.ndarray, z_m: float) -> np.ndarray:
+    """(n, 2) where the calibration puts pixels (n, 2) on the plane z = z_m (m)."""
+    g = _geometry(cal)
+    xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)[:, 0]
+    rays = np.column_stack([xy, np.ones(len(xy))]) @ g.rotation
+    s = (z_m - g.centre_m[2]) / rays[:, 2]
+    return g.centre_m[:2] + s[:, None] * rays[:, :2]
+
+
+def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]):
+    """The fixes of the matches `found` (plane points, match, cameras' own positions and their
+    verdicts), the matched LEDs per camera, and the frame set's chi^2 and degrees of freedom."""
     # one noise scale for the frame set: the robots share cameras and noise
-    chi2 = sum(float(np.sum((m.residuals_m / p.sigma[m.point_index]) ** 2)) for p, m in found)
-    dof = sum(2 * m.n_leds - 3 for _, m in found)
+    chi2 = sum(float(np.sum((m.residuals_m / p.sigma[m.point_index]) ** 2)) for p, m, _, _ in found)
+    dof = sum(2 * m.n_leds - 3 for _, m, _, _ in found)
     scale2, dof_all = pooled_scale(chi2, dof, params.bound.prior_dof)
     fixes: dict[str, Fix] = {}
     matched: dict[str, list[MatchedLed]] = {cid: [] for cid in frames}
-    for pts, m in found:
+    for pts, m, positions, verdicts in found:
         idx = np.asarray(m.point_index, dtype=int)
         cols = np.flatnonzero(np.any(pts.info[idx, :, 0, 0] != 0, axis=0))  # cameras used
         used = sorted(pts.cameras[c] for c in cols)
@@ -381,6 +451,20 @@ def localize_frame_set(
             [_cal_rms_m(cams[c], params) for c in used],
             params.bound,
         )
+        xy = np.array([m.x_m, m.y_m])
+        bound = max(
+            bound, single_fault_bound_m(xy, tuple(used), positions, verdicts, params.overlap)
+        )
+        times = [frames[c].t_s for c in used]
+        if max(times) - min(times) > params.max_spread_s:
+            refused.append(
+                f"{m.robot_id}: frames of {', '.join(used)} {1e3 * (max(times) - min(times)):.0f}"
+                f" ms apart (at most {1e3 * params.max_spread_s:.0f} ms): not fused"
+            )
+            continue
+        centres = [_geometry(cams[c]).centre_m for c in used]
+        bound += tolerance_m(rig.pattern(m.robot_id), pts.xy[idx], centres)
+        bound += motion_m(times, params.robot_speed_m_s)
         fixes[m.robot_id] = Fix(
             robot_id=m.robot_id,
             x_m=float(m.x_m),
@@ -395,16 +479,23 @@ def localize_frame_set(
         for i, led in zip(m.point_index, m.led_index):
             for c, b in pts.sources[int(i)]:
                 matched[c].append(MatchedLed(b, m.robot_id, int(led)))
-    views = {
-        cid: CameraView(cid, f, tuple(blobs[cid]), tuple(matched[cid])) for cid, f in frames.items()
-    }
-    return FrameSetResult(
-        t_s=min(f.t_s for f in frames.values()),
-        fixes=fixes,
-        views=views,
-        refused=tuple(refused),
-        noise_scale=(chi2 / dof if dof else 1.0, float(dof)),
-    )
+    return fixes, matched, chi2, dof
+
+
+def still(params: LocalizerParams) -> LocalizerParams:
+    """`params` for frame sets of robots standing still: every frame `LedLocalizer` serves was
+    taken at or after `since_s`, when the robot asking had stopped (the seam's contract), so
+    there is no motion between the frames of a set to allow for (a run's RUN_DIR/frames too)."""
+    return replace(params, robot_speed_m_s=0.0, max_spread_s=math.inf)
+
+
+def no_fix_reason(result: FrameSetResult, robot_id: str) -> str:
+    """Why a frame set gave `robot_id` no fix: its refusals, the moved and missing cameras."""
+    parts = [r for r in result.refused if r.startswith(f"{robot_id}:")]
+    parts += [f"{cid} moved (no fix from it until it is recalibrated)" for cid in result.moved]
+    parts += [f"no fix from {cid}: {why}" for cid, why in result.disputed.items()]
+    parts += [f"{cid} missing" for cid in result.missing]
+    return "; ".join(parts) if parts else f"{robot_id}: not found by the cameras"
 
 
 def heading_bound_rad(leds_m: np.ndarray, bound_m: float) -> float:
@@ -453,10 +544,12 @@ class LedLocalizer:
         if not fix_timeout_s > 0:
             raise ValueError(f"fix_timeout_s {fix_timeout_s}: expected a positive time (s)")
         gaussian_radius_m(np.eye(2), params.bound.quantile)  # tabulated now, not at the 1st fix
+        mirror_triples(rig.patterns)  # likewise
         self.rig = rig
         self.clock = clock
         self.fix_timeout_s = float(fix_timeout_s)
         self.params = params
+        self._still = still(params)
         self.on_result = on_result
         self.on_camera = on_camera
         self.grace_s = 3.0 * rig_frame_period_s(rig) if grace_s is None else float(grace_s)
@@ -487,6 +580,12 @@ class LedLocalizer:
         self._lock: tuple[asyncio.AbstractEventLoop, asyncio.Lock] | None = None
         self.latest: FrameSetResult | None = None
         self.frame_sets = 0
+        #: the moved cameras and overlap verdicts so far (runtime/localization/camera_health.py)
+        self.health = CameraHealth()
+        #: what no beacon and no overlap can check (said once, at the start)
+        self.unchecked = unchecked_floor(rig)
+        if self.unchecked.area_m2 > 0:
+            log.warning("localizer: %s", self.unchecked.describe())
         #: executive-clock seconds from `since_s` to the last fix answered (the fix latency)
         self.last_latency_s: float | None = None
 
@@ -497,6 +596,14 @@ class LedLocalizer:
         result = await self.frame_set_after(since_s)
         self.last_latency_s = self.clock() - since_s
         return None if result is None else result.fixes.get(robot_id)
+
+    def why_no_fix(self, robot_id: str) -> str | None:
+        """Why the latest frame set gave `robot_id` no fix, naming moved cameras (None: it
+        gave one, or there was no frame set)."""
+        result = self.latest
+        if result is None or robot_id in result.fixes:
+            return None
+        return no_fix_reason(result, robot_id)
 
     async def frame_set_after(self, since_s: float) -> FrameSetResult | None:
         """The processed frame set taken at or after `since_s` (shared by concurrent callers:
@@ -511,9 +618,11 @@ class LedLocalizer:
             if not frames:
                 return None
             result = await loop.run_in_executor(
-                self._executor, localize_frame_set, self.rig, frames, self.params
+                self._executor, localize_frame_set, self.rig, frames, self._still, self.health
             )
             result = replace(result, missing=missing)
+            for why in result.newly_moved.values():
+                log.warning("%s", why)  # once per camera: it stays moved
             self.latest = result
             self.frame_sets += 1
             if self.on_result is not None:

@@ -75,7 +75,7 @@ def with_pattern(robot_id: str, leds_m) -> object:
 def assert_fix_is_right(fix, pose):
     err = math.hypot(fix.x_m - pose[0], fix.y_m - pose[1])
     assert err <= fix.bound_m, (err, fix)
-    assert fix.bound_m < 0.002
+    assert fix.bound_m < 0.003  # with the rig's LED height and lean tolerances, and overlaps
     assert abs((fix.heading_rad - pose[2] + math.pi) % (2 * math.pi) - math.pi) < math.radians(0.3)
 
 
@@ -120,8 +120,15 @@ def test_each_point_carries_its_pixel_noise_through_the_lens_onto_its_plane():
 
 
 def test_a_robot_in_an_overlap_averages_the_calibration_errors_of_both_cameras():
+    """Two cameras that agree on the robot (runtime/localization/overlap_check.py) are
+    averaged: their independent calibration errors partly cancel."""
     declared = dataclasses.replace(
         RIG,
+        # the calibration part alone: LEDs exactly at their height, robots upright
+        patterns=tuple(
+            dataclasses.replace(p, height_tolerance_m=0.0, lean_tolerance_rad=0.0)
+            for p in RIG.patterns
+        ),
         cameras=tuple(
             dataclasses.replace(
                 c, calibration=dataclasses.replace(c.calibration, floor={"rms_m": 0.001})
@@ -136,6 +143,8 @@ def test_a_robot_in_an_overlap_averages_the_calibration_errors_of_both_cameras()
     assert one_camera < alone.fixes["scout-1"].bound_m < 1.05 * one_camera
     assert both.fixes["scout-2"].cameras_used == ("cam-1", "cam-2")
     assert both.fixes["scout-2"].bound_m < 0.85 * one_camera
+    (verdict,) = both.verdicts
+    assert verdict.agree and (verdict.a, verdict.b) == ("cam-1", "cam-2")
 
 
 def test_a_stray_reflection_inside_a_robot_disc_is_not_taken():
@@ -151,7 +160,7 @@ def test_a_stray_reflection_inside_a_robot_disc_is_not_taken():
 
 
 def test_a_partly_occluded_robot_gets_a_larger_bound_and_two_leds_give_none():
-    pose = POSES["scout-2"]
+    pose = (6.35, 4.0, -1.2)  # under cam-2 only: one camera's bound
     full = localize_frame_set(RIG, render_set({"scout-2": pose})).fixes["scout-2"]
     three = with_pattern("scout-2", RIG.pattern("scout-2").leds_m[[0, 1, 3]])
     fix = localize_frame_set(RIG, render_set({"scout-2": pose}, rig=three)).fixes["scout-2"]
