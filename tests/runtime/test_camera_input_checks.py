@@ -65,6 +65,8 @@ def rig_with_sources(tmp: Path, source: str) -> Path:
     for cam in rig["cameras"]:
         cam["calibration"] = str(ROOT / "plans/rigs" / cam["calibration"])
         cam["source"] = source
+    if "beacons" in rig:
+        rig["beacons"] = str(ROOT / "plans/rigs" / rig["beacons"])
     path = tmp / "rig.yaml"
     path.write_text(yaml.safe_dump(rig, sort_keys=False))
     return path
