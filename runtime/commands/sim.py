@@ -64,6 +64,13 @@ def register(subparsers) -> None:
         metavar="SECONDS",
         help="print the ground truth every SECONDS of simulated time (default: never)",
     )
+    _add_camera_options(p)
+    _add_access_options(p)
+    p.set_defaults(handler=run)
+
+
+def _add_camera_options(p: argparse.ArgumentParser) -> None:
+    """The simulated overhead cameras: what is served, how, and the faults."""
     p.add_argument(
         "--cameras",
         metavar="RIG.yaml",
@@ -97,6 +104,10 @@ def register(subparsers) -> None:
         help="with --cameras: write the rig as `micad run --rig FILE` needs it against this "
         "simulator (each camera's source its stream URL, calibrations copied beside FILE)",
     )
+
+
+def _add_access_options(p: argparse.ArgumentParser) -> None:
+    """Who may drive the simulated robots (drivers/scout/access.py)."""
     p.add_argument(
         "--token-file",
         metavar="F",
@@ -119,7 +130,6 @@ def register(subparsers) -> None:
         metavar="ID:ROLL_DEG,TILT_DEG@T_S",
         help=arguments.BUMP_HELP + " (with --cameras)",
     )
-    p.set_defaults(handler=run)
 
 
 def _format_truth(t, names) -> str:
