@@ -11,7 +11,8 @@ below it. Names go beside what they name: `label_beside` puts a label off a disc
 away from a given point and off the labels placed before it; `polygon_label` names a polygon
 inside it when it fits, else above it. Every label stays inside the picture. Margins may differ
 per side (left, top, right, bottom), so each of these has room. Robots have the same colour
-(`ROBOT_COLORS`, by fleet index) in every picture. A canvas larger than `MAX_SIDE_PX` a side or `MAX_PIXELS` in all is refused
+(`ROBOT_COLORS`, by fleet index, from runtime/records/palette.py) in every picture and in the
+rerun views. A canvas larger than `MAX_SIDE_PX` a side or `MAX_PIXELS` in all is refused
 (`DrawingError`, exit 2) before anything is allocated: `--px-per-m 100000` would need terabytes.
 """
 
@@ -27,6 +28,7 @@ import cv2
 import numpy as np
 
 from plans.fields import OutputError, write_atomic_bytes
+from runtime.records import palette
 
 if TYPE_CHECKING:
     from shapely.geometry.base import BaseGeometry
@@ -44,8 +46,15 @@ RED: Color = (40, 40, 220)
 GREEN: Color = (60, 170, 60)
 BLUE: Color = (200, 110, 30)
 ORANGE: Color = (30, 140, 250)
-#: Robots' colours by fleet index: a robot has the same colour in every picture we draw.
-ROBOT_COLORS: tuple[Color, ...] = ((200, 110, 30), (40, 150, 40), (40, 40, 210))
+#: Robots' colours by fleet index (BGR): a robot has the same colour in every picture we draw.
+ROBOT_COLORS: tuple[Color, ...] = tuple(palette.bgr(c) for c in palette.ROBOTS)
+#: The other things every picture draws (BGR, from the same palette).
+PATH_COLOR: Color = palette.bgr(palette.PATH)
+OBJECT_COLOR: Color = palette.bgr(palette.OBJECT)
+OBSTACLE_COLOR: Color = palette.bgr(palette.OBSTACLE)
+TRUTH_COLOR: Color = palette.bgr(palette.TRUTH)
+PROBLEM_COLOR: Color = palette.bgr(palette.PROBLEM)
+BLOB_COLOR: Color = palette.bgr(palette.BLOB)
 #: Text scale of legends and notes, and the legend's swatch and line geometry (px).
 LEGEND_SCALE = 0.45
 _SWATCH_PX, _SWATCH_GAP_PX, _LEGEND_PAD_PX, _LEGEND_ROW_PX = 18, 8, 12, 22

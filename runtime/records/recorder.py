@@ -8,6 +8,8 @@ Entity paths (`micad review`, runtime/records/review.py, reads them back, so the
     world/object/nominal, world/object/micads  the object and its MICaDs at the current step
     world/robots/<id>/believed                 believed pose (arrow) and uncertainty disc;
                                                AnyValues x_m, y_m, heading_rad, radius_m (float64)
+    world/robots/<id>/body                     the robot's body (its radius) at the believed pose
+    world/robots/<id>/slack                    the slack circle its disc must fit (before a step)
     world/robots/<id>/target                   the step's target
     world/robots/<id>/fix                      the last fix asked for (accepted or not) and its bound
     fixes/<id>                                 every fix request: TextLog (why) + AnyValues status
@@ -38,10 +40,11 @@ method sets both timelines right before it logs: any thread (the simulated world
 logger, say) may call any method; it logs at the step set last with `set_step`.
 
 What a run records comes from its event stream (runtime/events.py): `follow(events)` maps each
-event to the `log_*` call of its entity paths; the session (runtime/session.py) logs the
-simulator's ground truth and the summary itself.
+event to its `log_*` call; the session logs the simulator's ground truth and the summary.
 
-Units: metres and radians, as everywhere; the 2D view shows rerun's screen axes (y down).
+Units: metres and radians; the 2D view shows rerun's screen axes (y down). To the file at `path`
+and, with `stream_url` (runtime/records/web_viewer.py), live to a viewer too: a viewer gone
+mid-run costs the live view only (one warning). Layout: blueprint.py; colours: palette.py.
 """
 
 from __future__ import annotations
@@ -58,10 +61,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from plans.geometry import to_world
 from runtime import events as ev
+from runtime.records import palette
+from runtime.records.blueprint import blueprint
 
 if TYPE_CHECKING:
     from plans.plan import Plan
@@ -76,10 +80,8 @@ FLUSH_TICK_S = 2.0
 FLUSH_TIMEOUT_S = 10.0
 #: Text log levels rerun knows.
 LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
-_ROBOT_COLORS = ((230, 85, 60), (60, 150, 230), (90, 190, 80))
-_OBSTACLE_COLOR = (140, 140, 140)
-_OBJECT_COLOR = (240, 200, 40)
-_SIM_COLOR = (200, 80, 200)
+#: Opacity (0..255) of a robot's body drawn at its believed pose (its disc and arrow show on it).
+BODY_ALPHA = 170
 
 Pose = Sequence[float]  # (x_m, y_m, theta_rad)
 Point = Sequence[float]  # (x_m, y_m)
@@ -88,28 +90,6 @@ Point = Sequence[float]  # (x_m, y_m)
 def closed(vertices: np.ndarray) -> np.ndarray:
     """A polygon's outline as a line strip that returns to its first vertex."""
     return np.vstack([vertices, vertices[:1]])
-
-
-def blueprint(robot_ids: Sequence[str]) -> rrb.Blueprint:
-    """The layout the viewer opens on: the world, the disc radii and progress, the event log."""
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial2DView(origin="/", contents=["+ /world/**", "+ /sim/**"], name="World"),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="/plots/disc_radius", name="Uncertainty disc radius (m)"),
-                rrb.TimeSeriesView(origin="/plots/guarantee", name="Radius vs slack (m)"),
-                rrb.TimeSeriesView(origin="/plots/progress", name="Progress"),
-                rrb.StateTimelineView(origin="/state", name="Task state"),
-                rrb.Tabs(
-                    rrb.TextLogView(origin="/events", name="Events"),
-                    *[rrb.TextLogView(origin=f"/robots/{rid}", name=rid) for rid in robot_ids],
-                ),
-                row_shares=[3, 3, 1, 1, 4],
-            ),
-            column_shares=[3, 2],
-        ),
-        collapse_panels=True,
-    )
 
 
 class Recorder:
@@ -131,6 +111,8 @@ class Recorder:
         start_step: int = 0,
         application_id: str = APPLICATION_ID,
         flush_tick_s: float = FLUSH_TICK_S,
+        stream_url: str | None = None,
+        camera_ids: Sequence[str] = (),
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -144,12 +126,20 @@ class Recorder:
         self._object: np.ndarray | None = None  # object polygon (object frame), from log_plan
         self._micads: tuple[np.ndarray, float] | None = None  # centres (object frame), radius
         self._robot_radius_m = 0.2
+        self._camera_ids = list(camera_ids)
+        self._colors = palette.robot_colors(self.robot_ids)
+        self._believed: dict[str, tuple[float, float]] = {}
+        self.stream_url = stream_url
+        self._stream_lost = False
         self._rec = rr.RecordingStream(
             application_id,
             recording_id=uuid.uuid4(),
             batcher_config=rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=flush_tick_s)),
         )
-        self._rec.save(self.path)
+        if stream_url is None:
+            self._rec.save(self.path)
+        else:  # one recording, two places: the file (complete) and the live viewer
+            self._rec.set_sinks(rr.FileSink(str(self.path)), rr.GrpcSink(stream_url))
         self._rec.send_recording_name(run_name)
         self._blueprint_sent = False
         self._log_identity()
@@ -167,7 +157,7 @@ class Recorder:
                     started_utc=datetime.now(UTC).isoformat(timespec="seconds"),
                 ),
             )
-            self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            self._flush_locked(FLUSH_TIMEOUT_S)
 
     # -- time ----------------------------------------------------------------------------------
     @property
@@ -211,33 +201,29 @@ class Recorder:
         step: int,
     ) -> None:
         """One camera's frame of a frame set the localizer used: the JPEG-encoded image, the
-        accepted blobs, the rejected ones (strays) and the blobs matched to robots' LEDs, under
-        `cameras/<camera_id>/`, on the step and time of the frame."""
+        accepted blobs, the rejected ones (strays) and the blobs matched to robots' LEDs (in the
+        robot's colour; labels `robot_id:led`), under `cameras/<camera_id>/`, on the step and
+        time of the frame. A camera the blueprint does not show yet is added to it."""
         base = f"cameras/{camera_id}"
-        self._log(
-            f"{base}/image",
-            rr.EncodedImage(contents=jpeg, media_type="image/jpeg"),
-            time_s=time_s,
-            step=step,
-        )
-        self._log(
-            f"{base}/blobs",
-            rr.Points2D(np.reshape(blobs_px, (-1, 2)), radii=6.0, colors=(255, 200, 0)),
-            time_s=time_s,
-            step=step,
-        )
-        self._log(
-            f"{base}/rejected",
-            rr.Points2D(np.reshape(rejected_px, (-1, 2)), radii=6.0, colors=(255, 60, 60)),
-            time_s=time_s,
-            step=step,
-        )
-        self._log(
-            f"{base}/leds",
-            rr.Points2D(np.reshape(leds_px, (-1, 2)), radii=3.0, labels=list(led_labels)),
-            time_s=time_s,
-            step=step,
-        )
+        if camera_id not in self._camera_ids:
+            self._camera_ids.append(camera_id)
+            self._resend_blueprint()
+        led_colors = [self._color(label.split(":", 1)[0]) for label in led_labels]
+        parts = {
+            "image": rr.EncodedImage(contents=jpeg, media_type="image/jpeg"),
+            "blobs": rr.Points2D(np.reshape(blobs_px, (-1, 2)), radii=6.0, colors=[palette.BLOB]),
+            "rejected": rr.Points2D(
+                np.reshape(rejected_px, (-1, 2)), radii=6.0, colors=[palette.PROBLEM]
+            ),
+            "leds": rr.Points2D(
+                np.reshape(leds_px, (-1, 2)),
+                radii=3.0,
+                labels=list(led_labels),
+                colors=led_colors or None,
+            ),
+        }
+        for leaf, archetype in parts.items():
+            self._log(f"{base}/{leaf}", archetype, time_s=time_s, step=step)
 
     def log_localization(self, summary: Mapping[str, Any], *, time_s: float, step: int) -> None:
         """What one frame set gave: fixes per robot, refusals, cameras missing (text + JSON)."""
@@ -276,7 +262,7 @@ class Recorder:
             "world/workspace",
             rr.LineStrips2D(
                 [closed(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float))],
-                colors=[(90, 90, 90)],
+                colors=[palette.WORKSPACE],
             ),
         )
         if scene.obstacles:
@@ -285,7 +271,7 @@ class Recorder:
                 rr.LineStrips2D(
                     [closed(o.array()) for o in scene.obstacles],
                     labels=[o.name for o in scene.obstacles],
-                    colors=[_OBSTACLE_COLOR],
+                    colors=[palette.OBSTACLE],
                 ),
             )
         if plan.path:
@@ -293,7 +279,7 @@ class Recorder:
                 "world/plan/path",
                 rr.LineStrips2D(
                     [np.asarray([(p[0], p[1]) for p in plan.path], dtype=float)],
-                    colors=[(120, 120, 220)],
+                    colors=[palette.PATH],
                 ),
             )
         centres = (
@@ -307,7 +293,7 @@ class Recorder:
             rr.Ellipses2D(
                 centers=centres,
                 half_sizes=np.full((len(centres), 2), r),
-                colors=[_ROBOT_COLORS[i % 3] + (60,) for i in range(len(centres))],
+                colors=[palette.robot_rgb(i) + (60,) for i in range(len(centres))],
                 line_radii=0.002,
             ),
         )
@@ -318,11 +304,22 @@ class Recorder:
         # short (SIGKILL) should hold the recording's properties and plan first.
         with self._lock:
             if not self._blueprint_sent and not self._closed:
-                self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-                self._rec.send_blueprint(
-                    blueprint(self.robot_ids), make_active=False, make_default=True
-                )
-                self._blueprint_sent = True
+                self._flush_locked(FLUSH_TIMEOUT_S)
+                self._send_blueprint_locked()
+
+    def _resend_blueprint(self) -> None:
+        """The layout again, now with a camera it did not show (once it was sent at all)."""
+        with self._lock:
+            if self._blueprint_sent and not self._closed:
+                self._send_blueprint_locked()
+
+    def _send_blueprint_locked(self) -> None:
+        self._rec.send_blueprint(
+            blueprint(self.robot_ids, self._camera_ids),
+            make_active=self.stream_url is not None,  # a live viewer opens on it at once
+            make_default=True,
+        )
+        self._blueprint_sent = True
 
     # -- per step ------------------------------------------------------------------------------
     def log_step(
@@ -341,7 +338,7 @@ class Recorder:
         parts: list[Any] = [rr.AnyValues(x_m=pose[0], y_m=pose[1], theta_rad=pose[2])]
         if self._object is not None:
             parts.append(
-                rr.LineStrips2D([closed(to_world(pose, self._object))], colors=[_OBJECT_COLOR])
+                rr.LineStrips2D([closed(to_world(pose, self._object))], colors=[palette.OBJECT])
             )
         self._log("world/object/nominal", *parts)
         if self._micads is not None:
@@ -351,7 +348,7 @@ class Recorder:
                 rr.Ellipses2D(
                     centers=c,
                     half_sizes=np.full((len(c), 2), self._micads[1]),
-                    colors=list(_ROBOT_COLORS[: len(c)]),
+                    colors=[palette.robot_rgb(i) for i in range(len(c))],
                 ),
             )
         if len(targets) != len(self.robot_ids):
@@ -381,11 +378,24 @@ class Recorder:
         )
 
     def log_belief(self, robot_id: str, pose: Pose, radius_m: float) -> None:
-        """The believed pose (x_m, y_m, heading_rad) and uncertainty disc of one robot."""
+        """The believed pose (x_m, y_m, heading_rad) and uncertainty disc of one robot, and its
+        body there (a disc of the robot's radius in its colour, under the rest)."""
         x, y, th = (float(v) for v in pose)
         r = float(radius_m)
         arrow = self._robot_radius_m
         color = self._color(robot_id)
+        self._believed[robot_id] = (x, y)
+        self._log(
+            f"world/robots/{robot_id}/body",
+            rr.Points2D(
+                [[x, y]],
+                radii=self._robot_radius_m,
+                colors=[color + (BODY_ALPHA,)],
+                labels=[robot_id],
+                show_labels=False,
+                draw_order=5.0,
+            ),
+        )
         self._log(
             f"world/robots/{robot_id}/believed",
             rr.Ellipses2D(centers=[[x, y]], half_sizes=[[r, r]], colors=[color]),
@@ -468,7 +478,8 @@ class Recorder:
 
     def log_guarantee(self, robot_id: str, check: Mapping[str, Any], *, kind: str = "") -> None:
         """The guarantee of one robot before a step (`runtime.execution.gating.Check.to_dict()`): values
-        under `guarantee/<id>` and radius vs slack plots under `plots/guarantee/<id>/`."""
+        under `guarantee/<id>`, radius vs slack plots under `plots/guarantee/<id>/`, and the
+        slack at the start as a circle around the believed position (the disc must fit in it)."""
         r = float(check["radius_m"])
         g = float(check["growth_m"])
         values: dict[str, Any] = {
@@ -489,6 +500,18 @@ class Recorder:
                 values[key] = float(v)
                 self._log(f"{base}/{key[:-2]}", rr.Scalars(float(v)))
         self._log(f"guarantee/{robot_id}", rr.AnyValues(**values))
+        slack = values.get("start_slack_m")
+        at = self._believed.get(robot_id)
+        if slack is not None and at is not None and math.isfinite(slack) and slack > 0:
+            self._log(
+                f"world/robots/{robot_id}/slack",
+                rr.Ellipses2D(
+                    centers=[at],
+                    half_sizes=[[slack, slack]],
+                    colors=[self._color(robot_id)],
+                    line_radii=0.003,
+                ),
+            )
 
     # -- robots' traffic -----------------------------------------------------------------------
     def log_command(self, robot_id: str, text: str, *, raw: bytes | None = None) -> None:
@@ -550,7 +573,9 @@ class Recorder:
         parts: list[Any] = [rr.AnyValues(x_m=x, y_m=y, theta_rad=th)]
         if self._object is not None:
             parts.append(
-                rr.LineStrips2D([closed(to_world((x, y, th), self._object))], colors=[_SIM_COLOR])
+                rr.LineStrips2D(
+                    [closed(to_world((x, y, th), self._object))], colors=[palette.TRUTH]
+                )
             )
         self._log("sim/object", *parts, time_s=time_s)
 
@@ -559,11 +584,11 @@ class Recorder:
         r = self._robot_radius_m
         self._log(
             f"sim/robots/{robot_id}",
-            rr.Ellipses2D(centers=[[x, y]], half_sizes=[[r, r]], colors=[_SIM_COLOR]),
+            rr.Ellipses2D(centers=[[x, y]], half_sizes=[[r, r]], colors=[palette.TRUTH]),
             rr.Arrows2D(
                 origins=[[x, y]],
                 vectors=[[r * math.cos(th), r * math.sin(th)]],
-                colors=[_SIM_COLOR],
+                colors=[palette.TRUTH],
             ),
             rr.AnyValues(x_m=x, y_m=y, heading_rad=th),
             time_s=time_s,
@@ -613,7 +638,24 @@ class Recorder:
         rerun raises past it)."""
         with self._lock:
             if not self._closed:
-                self._rec.flush(timeout_sec=timeout_s)
+                self._flush_locked(timeout_s)
+
+    def _flush_locked(self, timeout_s: float) -> None:
+        """Flush every sink. With a live stream, the viewer going away (rerun raises for the gRPC
+        sink, the file sink is flushed all the same) ends the live view, not the run: said once
+        in the event log, and later flushes ignore that sink's error."""
+        try:
+            self._rec.flush(timeout_sec=timeout_s)
+        except RuntimeError as exc:
+            if self.stream_url is None or "grpc" not in str(exc).lower():
+                raise
+            if not self._stream_lost:
+                self._stream_lost = True
+                self._rec.log(
+                    "events",
+                    rr.TextLog(f"live view lost ({self.stream_url}): {exc}", level="WARN"),
+                    rr.AnyValues(kind="live-view-lost"),
+                )
 
     def close(self) -> None:
         """Flush and close the file (writes rerun's footer). Idempotent; safe on every exit path."""
@@ -623,7 +665,7 @@ class Recorder:
                 return
             self._closed = True
             try:
-                self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+                self._flush_locked(FLUSH_TIMEOUT_S)
             finally:
                 self._rec.disconnect()
 
@@ -634,8 +676,7 @@ class Recorder:
         self.close()
 
     def _color(self, robot_id: str) -> tuple[int, int, int]:
-        i = self.robot_ids.index(robot_id) if robot_id in self.robot_ids else 0
-        return _ROBOT_COLORS[i % len(_ROBOT_COLORS)]
+        return self._colors.get(robot_id, palette.robot_rgb(0))
 
 
 def _with_raw(text: str, raw: bytes | None) -> str:

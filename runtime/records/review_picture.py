@@ -33,13 +33,7 @@ LEFT_PX, TOP_PX, BOTTOM_PX = 64, 56, 56
 #: About this many uncertainty discs along each robot's track.
 DISCS_PER_TRACK = 12
 #: Discs are magnified to draw the median one about this large (px radius).
-DISC_TARGET_PX = 8.0
-OBSTACLE_COLOR = (185, 185, 185)
-PATH_COLOR = (30, 140, 250)
-OBJECT_COLOR = (170, 210, 230)
-TRUTH_COLOR = (200, 80, 200)
-STOP_COLOR = (0, 0, 230)
-REJECTED_COLOR = (0, 0, 230)
+DISC_TARGET_PX = 12.0
 STOP_STATES = ("paused", "failed", "canceled")
 
 
@@ -220,43 +214,43 @@ def draw_run(picture: RunPicture, px_per_m: float | None = None) -> Canvas:
     if picture.workspace is not None:
         canvas.polyline(picture.workspace, drawing.BLACK, 2, closed=True)
     for _, outline in picture.obstacles:
-        canvas.polygon(outline, OBSTACLE_COLOR, fill=True)
+        canvas.polygon(outline, drawing.OBSTACLE_COLOR, fill=True)
         canvas.polygon(outline, (110, 110, 110), 1)
     for name, outline in picture.obstacles:
         canvas.polygon_label(outline, name)
     if picture.object_first is not None:
-        canvas.polygon(picture.object_first, OBJECT_COLOR, fill=True)
+        canvas.polygon(picture.object_first, drawing.OBJECT_COLOR, fill=True)
         canvas.polygon(picture.object_first, drawing.BLACK, 1)
     if picture.object_last is not None:
         canvas.polygon(picture.object_last, drawing.BLACK, 2)
     if picture.plan_path is not None:
-        canvas.polyline(picture.plan_path, PATH_COLOR, 2)
+        canvas.polyline(picture.plan_path, drawing.PATH_COLOR, 2)
     if picture.true_object is not None:
         canvas.dashed_polyline(
-            np.vstack([picture.true_object, picture.true_object[:1]]), TRUTH_COLOR, 2
+            np.vstack([picture.true_object, picture.true_object[:1]]), drawing.TRUTH_COLOR, 2
         )
     for track in picture.believed:
         canvas.polyline(track.xy_m, color.get(track.robot_id, drawing.BLACK), 2)
     for rid, x, y, r in drawn_discs(picture):
-        canvas.circle((x, y), r * magnify, color.get(rid, drawing.BLACK), 1)
+        canvas.circle((x, y), r * magnify, color.get(rid, drawing.BLACK), 2)
     for track in picture.truth:
-        canvas.dashed_polyline(track.xy_m, TRUTH_COLOR, 1, dash_px=6.0)
+        canvas.dashed_polyline(track.xy_m, drawing.TRUTH_COLOR, 1, dash_px=6.0)
     for f in picture.fixes:
         if f.status == "rejected":
-            canvas.marker((f.x_m, f.y_m), REJECTED_COLOR, "cross", 6)
+            canvas.marker((f.x_m, f.y_m), drawing.PROBLEM_COLOR, "cross", 6)
         else:
             canvas.marker((f.x_m, f.y_m), color.get(f.robot_id, drawing.BLACK), "plus", 5)
     middle = np.array([(xmin + xmax) / 2, (ymin + ymax) / 2])
     start = picture.object_first.mean(axis=0) if picture.object_first is not None else middle
     for stop in picture.stops:  # labelled away from where the object was meant to be then
         for rid, at in stop.at.items():
-            canvas.marker(at, STOP_COLOR, "square", 5)
+            canvas.marker(at, drawing.PROBLEM_COLOR, "square", 5)
             canvas.label_beside(
                 at,
                 picture.robot_radius_m / 2,
                 stop.object_xy_m if stop.object_xy_m is not None else middle,
                 f"{rid}: {stop.state} at step {stop.step}",
-                STOP_COLOR,
+                drawing.PROBLEM_COLOR,
                 0.45,
             )
     for track in picture.believed:  # names beside each track's start, away from the object
@@ -290,23 +284,23 @@ def _legend(picture: RunPicture, magnify: float) -> list[tuple[str, tuple[int, i
             )
         )
     if picture.truth:
-        entries.append(("true track (simulator)", TRUTH_COLOR, "dashed"))
+        entries.append(("true track (simulator)", drawing.TRUTH_COLOR, "dashed"))
     if picture.plan_path is not None:
-        entries.append(("planned object path", PATH_COLOR, "line"))
+        entries.append(("planned object path", drawing.PATH_COLOR, "line"))
     if picture.object_first is not None:
-        entries.append(("object at the first step", OBJECT_COLOR, "fill"))
+        entries.append(("object at the first step", drawing.OBJECT_COLOR, "fill"))
         entries.append(("object at the last step reached", drawing.BLACK, "line"))
     if picture.true_object is not None:
-        entries.append(("true object at the end (simulator)", TRUTH_COLOR, "dashed"))
+        entries.append(("true object at the end (simulator)", drawing.TRUTH_COLOR, "dashed"))
     accepted = sum(f.status != "rejected" for f in picture.fixes)
     rejected = len(picture.fixes) - accepted
     if picture.fixes:
         entries.append((f"fix accepted ({accepted})", drawing.BLACK, "plus"))
-        entries.append((f"fix rejected ({rejected})", REJECTED_COLOR, "cross"))
+        entries.append((f"fix rejected ({rejected})", drawing.PROBLEM_COLOR, "cross"))
     if picture.stops:
-        entries.append(("where the run stopped", STOP_COLOR, "square"))
+        entries.append(("where the run stopped", drawing.PROBLEM_COLOR, "square"))
     if picture.obstacles:
-        entries.append(("obstacle", OBSTACLE_COLOR, "fill"))
+        entries.append(("obstacle", drawing.OBSTACLE_COLOR, "fill"))
     return entries
 
 

@@ -21,10 +21,11 @@ from plans.step_counts import plan_step_counts
 from runtime.cli import main
 from runtime.config import DEFAULT_FLEET_YAML, fleet_from_dict
 from runtime.localization.localizer import Fix
-from runtime.records.drawing import MAX_SIDE_PX, ROBOT_COLORS
+from runtime.records.drawing import MAX_SIDE_PX, ROBOT_COLORS, TRUTH_COLOR
+from runtime.records.drawing import PROBLEM_COLOR as STOP_COLOR
 from runtime.records.recorder import Recorder
 from runtime.records.review import read_rows, review_recording
-from runtime.records.review_picture import LEFT_PX, STOP_COLOR, TOP_PX, TRUTH_COLOR
+from runtime.records.review_picture import LEFT_PX, TOP_PX
 
 try:  # the session layer (runtime/session.py); older trees kept it in the run command
     from runtime.session import execute_plan
