@@ -103,6 +103,7 @@ def execute_plan(
     closed_loop: bool = False,
     rig_path: str | Path | None = None,
     on_warning: Callable[[str], None] | None = None,
+    stream_url: str | None = None,
 ) -> RunOutcome:
     """Load, check, run and summarise a plan (the module docstring has the order).
 
@@ -127,6 +128,9 @@ def execute_plan(
     `rig_path`, the fleet's rig or, simulated, the scene's shipped rig (runtime/closed_loop.py:
     simulated over a shipped rig, its cameras calibrated for `seed` into RUN_DIR/rig/); with no
     rig at all the run is open loop and `on_warning` is told why.
+
+    `stream_url`: a rerun gRPC proxy (runtime/records/web_viewer.py) the recording is streamed
+    to live, besides its file.
     """
     from plans.fields import output_dir
     from plans.plan import load_plan
@@ -199,6 +203,7 @@ def execute_plan(
             localizer=localizer,
             rig=rig,
             on_started=on_started,
+            stream_url=stream_url,
         )
         outcome.summary["plan"] = str(plan_path)  # what a resume names
         return outcome
@@ -227,7 +232,19 @@ def _rig_of(plan, fleet, rig_path, on_warning):
 
 
 def _execute(
-    plan, fleet, journal, options, *, speed, seed, rrd, on_progress, localizer, rig, on_started
+    plan,
+    fleet,
+    journal,
+    options,
+    *,
+    speed,
+    seed,
+    rrd,
+    on_progress,
+    localizer,
+    rig,
+    on_started,
+    stream_url=None,
 ) -> RunOutcome:
     """Steps 3 to 6 of the life cycle, once the inputs are checked and the journal is open."""
     import dataclasses
@@ -245,6 +262,8 @@ def _execute(
         robot_ids=fleet.ids,
         start_s=start_s,
         start_step=journal.next_step(),
+        stream_url=stream_url,
+        camera_ids=[c.id for c in rig.cameras] if rig is not None else (),
     )
     events = EventStream(time_s=recorder.time_s)
     journal.follow(events)

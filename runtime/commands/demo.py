@@ -14,6 +14,8 @@ import json
 from importlib.resources import files
 from pathlib import Path
 
+from runtime.records.web_viewer import add_web_options
+
 EXAMPLE_PLANS = ("lab", "open", "corridor")
 
 
@@ -39,9 +41,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--speed",
-        default="max",
+        default=None,
         metavar="K|max",
-        help="simulated seconds per wall second (default: max, as fast as possible)",
+        help="simulated seconds per wall second (default: max, as fast as possible; with "
+        "--serve-web: 1, real time)",
     )
     p.add_argument(
         "--runs-dir",
@@ -50,6 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="where the run folder is made (default runs/)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    add_web_options(p, "the demonstration")
     p.set_defaults(handler=run)
 
 
@@ -59,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from plans.plan import PlanError
     from runtime.arguments import speed_factor
     from runtime.cli import run_status
+    from runtime.records.web_viewer import live_view
     from runtime.run_output import ProgressBar, format_summary
     from runtime.session import execute_plan
 
@@ -68,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
             f"{plan}: the example plan is missing; make it with "
             f"`micad plan plans/scenes/{args.plan}.yaml -o {plan}`"
         )
-    speed = speed_factor(args.speed)
+    speed = speed_factor(args.speed or ("1" if args.serve_web else "max"))
     print(
         f"micad demo: running {plan} on three simulated Scouts, closed loop with the "
         f"simulated overhead cameras "
@@ -76,14 +81,16 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     progress = ProgressBar(sys.stderr)
-    outcome = execute_plan(
-        plan,
-        speed=speed,
-        speed_given=True,
-        runs_dir=args.runs_dir,
-        on_progress=progress.update,
-        closed_loop=True,
-    )
+    with live_view(args, sys.stderr) as viewer:  # `view: URL` before anything moves
+        outcome = execute_plan(
+            plan,
+            speed=speed,
+            speed_given=True,
+            runs_dir=args.runs_dir,
+            on_progress=progress.update,
+            closed_loop=True,
+            stream_url=viewer.grpc_url if viewer is not None else None,
+        )
     progress.finish()
     if args.json:
         print(json.dumps(outcome.summary, indent=2))

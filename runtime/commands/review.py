@@ -1,6 +1,8 @@
-"""`micad review RUN.rrd [--json] [--open] [--png OUT.png [--px-per-m N]]`: what a recorded run
-did, in text (or JSON) and, with --png, in a picture for headless review
-(`runtime/records/review_picture.py`)."""
+"""`micad review RUN.rrd [--json] [--open] [--png OUT.png [--px-per-m N]] [--serve-web]`: what a
+recorded run did, in text (or JSON) and, with --png, in a picture for headless review
+(`runtime/records/review_picture.py`); with --serve-web, the recording(s) in rerun's web viewer
+served on this machine (runtime/records/web_viewer.py) until Ctrl-C or SIGTERM: the way to look
+at a finished or paused run without a display here."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import json
 import sys
 
 from runtime import arguments
+from runtime.records.web_viewer import add_web_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,6 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="scale of the picture in pixels per metre (default: the longest side is 1400 px)",
     )
+    add_web_options(p, "the recording (until Ctrl-C)")
     p.set_defaults(handler=run)
 
 
@@ -64,9 +68,28 @@ def run(args: argparse.Namespace) -> int:
     if args.open:
         ok, why = review.display_available()
         if not ok:
-            print(f"micad: cannot open the viewer: {why}", file=sys.stderr)
+            print(
+                f"micad: cannot open the viewer: {why}; or look at it in a browser: "
+                f"micad review {args.recording} --serve-web (--web-bind 0.0.0.0 to reach it "
+                "from another machine)",
+                file=sys.stderr,
+            )
         else:
             for path in review.recording_paths(args.recording):
                 review.open_viewer(path)
             print("micad: viewer started", file=sys.stderr)
+    if args.serve_web:
+        serve(args, review.recording_paths(args.recording))
     return 0
+
+
+def serve(args: argparse.Namespace, recordings) -> None:
+    """The recordings in the web viewer until Ctrl-C or SIGTERM (then it is ended, ports too)."""
+    from runtime.records.web_viewer import live_view
+
+    with live_view(args, sys.stderr, recordings) as viewer:
+        print("micad: serving the recording; Ctrl-C to stop", file=sys.stderr, flush=True)
+        try:
+            viewer.wait()
+        except KeyboardInterrupt:
+            pass

@@ -32,6 +32,7 @@ import math
 import sys
 
 from runtime import arguments
+from runtime.records.web_viewer import add_web_options
 
 NO_GUARANTEE_WARNING = (
     "micad run: --no-guarantee: steps whose uncertainty discs do not fit the plan's slack are "
@@ -107,11 +108,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "`rig:`, or for simulated robots plans/rigs/<scene>.yaml",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    add_web_options(p)
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from runtime.cli import run_status
+    from runtime.records.web_viewer import live_view
     from runtime.run_output import ProgressBar, format_summary
     from runtime.session import execute_plan
 
@@ -123,22 +126,24 @@ def run(args: argparse.Namespace) -> int:
     if args.no_guarantee:
         print(NO_GUARANTEE_WARNING, file=sys.stderr)
     progress = ProgressBar(sys.stderr)
-    outcome = execute_plan(
-        args.plan,
-        no_guarantee=args.no_guarantee,
-        fleet_path=args.fleet,
-        speed=speed,
-        speed_given=args.speed is not None,
-        seed=args.seed,
-        rrd=args.rrd,
-        resume=args.resume,
-        runs_dir=args.runs_dir,
-        wait_reconnect_s=args.wait_reconnect,
-        on_progress=progress.update,
-        closed_loop=not args.open_loop,
-        rig_path=args.rig,
-        on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
-    )
+    with live_view(args, sys.stderr) as viewer:  # `view: URL` before anything moves
+        outcome = execute_plan(
+            args.plan,
+            no_guarantee=args.no_guarantee,
+            fleet_path=args.fleet,
+            speed=speed,
+            speed_given=args.speed is not None,
+            seed=args.seed,
+            rrd=args.rrd,
+            resume=args.resume,
+            runs_dir=args.runs_dir,
+            wait_reconnect_s=args.wait_reconnect,
+            on_progress=progress.update,
+            closed_loop=not args.open_loop,
+            rig_path=args.rig,
+            on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
+            stream_url=viewer.grpc_url if viewer is not None else None,
+        )
     progress.finish()
     if args.json:
         print(json.dumps(outcome.summary, indent=2))

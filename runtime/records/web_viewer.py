@@ -18,6 +18,7 @@ are closed; it runs on every exit path through `with`.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import ctypes
 import os
@@ -29,9 +30,12 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TextIO
 from urllib.parse import quote
+
+from runtime.arguments import UsageError
 
 #: The port of the viewer's page unless --web-port says otherwise (rerun's own default).
 DEFAULT_WEB_PORT = 9090
@@ -45,8 +49,59 @@ _WEB_LINE = re.compile(r"Hosting a web-viewer at https?://(\S+?):(\d+)")
 _PR_SET_PDEATHSIG = 1
 
 
-class WebViewerError(RuntimeError):
-    """The viewer could not be started (port taken, binary missing) or did not stop."""
+class WebViewerError(UsageError):
+    """The viewer could not be started (port taken, binary missing) or did not stop (exit 2)."""
+
+
+def add_web_options(parser: argparse.ArgumentParser, what: str = "the run") -> None:
+    """--serve-web, --web-bind ADDR, --web-port P, the same for every command that serves."""
+    parser.add_argument(
+        "--serve-web",
+        action="store_true",
+        help=f"serve rerun's web viewer and show {what} in it live (prints `view: URL`)",
+    )
+    parser.add_argument(
+        "--web-bind",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="with --serve-web: the address the viewer listens on (default 127.0.0.1, this "
+        "machine only; 0.0.0.0 for the lab network)",
+    )
+    parser.add_argument(
+        "--web-port",
+        type=int,
+        default=DEFAULT_WEB_PORT,
+        metavar="P",
+        help=f"with --serve-web: the viewer page's port (default {DEFAULT_WEB_PORT}; 0: any "
+        "free port, the printed URL names it)",
+    )
+
+
+@contextlib.contextmanager
+def live_view(
+    args: argparse.Namespace, out: TextIO, recordings: Sequence[str | Path] = ()
+) -> Iterator[WebViewer | None]:
+    """With `args.serve_web`: the viewer started, `view: URL` printed on `out`, and ended (with
+    every process and port it opened) however the block ends; a SIGTERM meanwhile unwinds the
+    block like Ctrl-C does. Without: None."""
+    if not getattr(args, "serve_web", False):
+        yield None
+        return
+    previous = None
+    on_main = threading.current_thread() is threading.main_thread()
+    if on_main:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        with WebViewer(bind=args.web_bind, port=args.web_port, recordings=recordings) as viewer:
+            print(f"view: {viewer.url}", file=out, flush=True)
+            yield viewer
+    finally:
+        if on_main:
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+
+
+def _raise_terminated(signum, frame):
+    raise SystemExit(128 + signum)
 
 
 def rerun_binary() -> Path:
