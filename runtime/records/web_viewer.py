@@ -47,6 +47,8 @@ LOG_LINES = 20
 _GRPC_LINE = re.compile(r"Listening for gRPC connections on (\S+):(\d+)")
 _WEB_LINE = re.compile(r"Hosting a web-viewer at https?://(\S+?):(\d+)")
 _PR_SET_PDEATHSIG = 1
+#: Environment variable of the child: the pid of the process that started it.
+PARENT_ENV = "MICAD_WEB_VIEWER_PARENT"
 
 
 class WebViewerError(UsageError):
@@ -192,7 +194,8 @@ class WebViewer:
             "0",
             *self.recordings,
         ]
-        env = {**os.environ, "NO_COLOR": "1", "RUST_LOG": "info"}
+        # PARENT_ENV names who started it: a test can find every viewer a process left behind
+        env = {**os.environ, "NO_COLOR": "1", "RUST_LOG": "info", PARENT_ENV: str(os.getpid())}
         self._proc = subprocess.Popen(
             cmd,
             stdin=subprocess.DEVNULL,
