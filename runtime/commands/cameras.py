@@ -30,8 +30,6 @@ SIM_HINT = (
     "cameras with source 'sim' need a simulated world: give --scene SCENE.yaml, or run "
     "`micad sim SCENE --cameras RIG.yaml` and use the URLs it prints as the sources"
 )
-#: BGR colours of camera 1, 2, 3, ... on the floor map (then repeated).
-CAMERA_COLORS = ((200, 110, 30), (40, 150, 40), (40, 40, 210), (170, 60, 170), (20, 150, 200))
 
 
 def register(subparsers) -> None:
@@ -67,7 +65,7 @@ def register(subparsers) -> None:
         "preview",
         help="one frame per camera with its bright blobs marked, and a floor map of the rig",
         description="Grab one frame from every camera and write DIR/<camera>.png (the frame, "
-        "brightened for the eye, with each detected blob circled: green = LED-like, orange = "
+        "brightened for the eye, with each detected blob circled: yellow = LED-like, red = "
         "rejected, with why) and DIR/rig-map.png (the scene, each camera's footprint on the "
         "LED plane, their overlaps).",
     )
@@ -248,8 +246,9 @@ FRAME_TICK_PX = 256
 
 
 def draw_frame(frame, blobs) -> np.ndarray:
-    """The frame with accepted blobs circled green and rejected ones orange (with why), inside a
-    border with pixel axes, under a band saying what it is."""
+    """The frame with accepted blobs circled in the blob colour and rejected ones in the problem
+    colour (with why; runtime/records/palette.py), inside a border with pixel axes, under a band
+    saying what it is."""
     import cv2
     import numpy as np
 
@@ -257,11 +256,12 @@ def draw_frame(frame, blobs) -> np.ndarray:
     h, w = frame.image.shape
     img = np.full((h + top + bottom, w + left + right, 3), 255, np.uint8)
     img[top : top + h, left : left + w] = display_image(frame.image)
-    green, orange = (60, 220, 60), (0, 160, 255)
+    from runtime.records.drawing import BLOB_COLOR, PROBLEM_COLOR
+
     font = cv2.FONT_HERSHEY_SIMPLEX
     for k, b in enumerate(blobs):
         c = (left + int(round(b.x_px)), top + int(round(b.y_px)))
-        color = green if b.rejected is None else orange
+        color = BLOB_COLOR if b.rejected is None else PROBLEM_COLOR
         r = max(10, int(round(3 * max(b.sigma_px, 1.0))) + 6)
         cv2.circle(img, c, r, color, 2, cv2.LINE_AA)
         label = str(k) if b.rejected is None else f"{k}: {b.rejected}"
@@ -298,8 +298,8 @@ def draw_frame(frame, blobs) -> np.ndarray:
                 (255, 255, 255),
             ),
             (
-                f"{good} LED-like blobs (green, numbered), {len(blobs) - good} rejected "
-                f"(orange, with why); brightness shown square-root stretched",
+                f"{good} LED-like blobs (yellow, numbered), {len(blobs) - good} rejected "
+                f"(red, with why); brightness shown square-root stretched",
                 (255, 255, 255),
             ),
         ],
@@ -325,143 +325,129 @@ def save_png(image: np.ndarray, path: Path) -> None:
 
 def draw_rig_map(rig, scene, plan=None, *, title: str, px_per_m: float = 80.0) -> np.ndarray:
     """The floor plan with each camera's footprint on the LED plane and their overlaps (the
-    paper's Fig. 21(a)): title, axes in metres and a legend, all inside the picture."""
-    import cv2
-    import numpy as np
+    paper's Fig. 21(a)), the scene and the plan's robot targets in the robots' colours: title,
+    axes in metres and a legend, all inside the picture."""
     from shapely.geometry import Polygon as ShapelyPolygon
 
-    from calibration.projection import camera_centre_m, footprint_on_plane
-    from runtime.records.drawing import BLACK, GREY, Canvas
+    from calibration.projection import footprint_on_plane
+    from runtime.records import drawing
+    from runtime.records.drawing import Canvas, legend_width_px
 
     feet = [
         ShapelyPolygon(footprint_on_plane(c.calibration, rig.led_height_m)) for c in rig.cameras
     ]
-    boxes = [f.bounds for f in feet]
-    if scene is not None:
-        boxes.append(scene.workspace)
-    xmin = math.floor(min(b[0] for b in boxes)) - 0.5
-    ymin = math.floor(min(b[1] for b in boxes)) - 0.5
-    xmax = math.ceil(max(b[2] for b in boxes)) + 0.5
-    ymax = math.ceil(max(b[3] for b in boxes)) + 0.5
-    margin = 70
-    canvas = Canvas((xmin, ymin, xmax, ymax), px_per_m, margin_px=margin)
-
-    # grid and axes (metres)
-    for x in range(math.ceil(xmin), math.floor(xmax) + 1):
-        canvas.polyline([(x, ymin), (x, ymax)], (235, 235, 235), 1)
-    for y in range(math.ceil(ymin), math.floor(ymax) + 1):
-        canvas.polyline([(xmin, y), (xmax, y)], (235, 235, 235), 1)
+    boxes = [f.bounds for f in feet] + ([scene.workspace] if scene is not None else [])
+    bounds = (
+        math.floor(min(b[0] for b in boxes)) - 0.5,
+        math.floor(min(b[1] for b in boxes)) - 0.5,
+        math.ceil(max(b[2] for b in boxes)) + 0.5,
+        math.ceil(max(b[3] for b in boxes)) + 0.5,
+    )
+    overlaps = [
+        (rig.cameras[i].id, rig.cameras[j].id, feet[i].intersection(feet[j]))
+        for i in range(len(feet))
+        for j in range(i + 1, len(feet))
+        if feet[i].intersection(feet[j]).area > 0
+    ]
+    entries = _rig_legend(rig, scene, plan, overlaps)
+    canvas = Canvas(
+        bounds, px_per_m, margin_px=(70, 56, legend_width_px(entries), 56), scale="px_per_m"
+    )
+    for x in range(math.ceil(bounds[0]), math.floor(bounds[2]) + 1):  # a grid every metre
+        canvas.polyline([(x, bounds[1]), (x, bounds[3])], (235, 235, 235), 1)
+    for y in range(math.ceil(bounds[1]), math.floor(bounds[3]) + 1):
+        canvas.polyline([(bounds[0], y), (bounds[2], y)], (235, 235, 235), 1)
     for i, foot in enumerate(feet):
-        color = CAMERA_COLORS[i % len(CAMERA_COLORS)]
-        canvas.shape(foot, color, fill=True, alpha=0.12)
-    overlap_area = []
-    labels = []
-    for i in range(len(feet)):
-        for j in range(i + 1, len(feet)):
-            inter = feet[i].intersection(feet[j])
-            if inter.area > 0:
-                canvas.shape(inter, (110, 60, 110), fill=True, alpha=0.25)
-                overlap_area.append((rig.cameras[i].id, rig.cameras[j].id, inter.area))
+        canvas.shape(foot, camera_color(i), fill=True, alpha=0.12)
+    for _, _, inter in overlaps:
+        canvas.shape(inter, OVERLAP_COLOR, fill=True, alpha=0.25)
     if scene is not None:
-        x0, y0, x1, y1 = scene.workspace
-        canvas.polygon([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], BLACK, 2)
-        for o in scene.obstacles:
-            canvas.polygon(o.array(), (120, 120, 120), fill=True)
-        from plans.geometry import to_world
+        _draw_scene(canvas, scene)
+    if plan is not None:
+        for step in plan.steps:
+            for k, p in enumerate(step.robots):
+                canvas.point(p, drawing.ROBOT_COLORS[k % 3], 1.5)
+    _draw_cameras(canvas, rig, feet)
+    canvas.title(f"{title}: camera footprints on the LED plane (z = {rig.led_height_m:g} m)")
+    canvas.axes(1.0)
+    canvas.legend(entries)
+    return canvas.image
 
-        canvas.polygon(
-            to_world(scene.start, scene.object.array()), (90, 200, 250), fill=True, alpha=0.8
+
+#: Cameras' colours on the floor map (BGR), not those of robots: cam-1 is not scout-1.
+CAMERA_COLORS = ((189, 103, 148), (75, 86, 140), (194, 119, 227), (34, 189, 188), (127, 127, 127))
+OVERLAP_COLOR = (110, 60, 110)
+GOAL_COLOR = (60, 60, 60)
+
+
+def camera_color(index: int) -> tuple[int, int, int]:
+    return CAMERA_COLORS[index % len(CAMERA_COLORS)]
+
+
+def _rig_legend(rig, scene, plan, overlaps) -> list[tuple[str, tuple[int, int, int], str]]:
+    from runtime.records import drawing
+    from runtime.robot_names import fleet_robot_ids
+
+    entries = [
+        (
+            f"{c.id}: {c.calibration.image_size[0]}x{c.calibration.image_size[1]} px, {c.source}",
+            camera_color(i),
+            "line",
         )
-        canvas.polygon(to_world(scene.goal, scene.object.array()), (0, 120, 220), 2)
+        for i, c in enumerate(rig.cameras)
+    ]
+    entries.append(("camera centre: id, height above the floor", drawing.BLACK, "dot"))
+    entries += [
+        (f"overlap {a} / {b}: {inter.area:.1f} m^2", OVERLAP_COLOR, "fill")
+        for a, b, inter in overlaps
+    ]
+    if scene is not None:
+        entries += [
+            ("obstacle", drawing.OBSTACLE_COLOR, "fill"),
+            ("object at start", drawing.OBJECT_COLOR, "fill"),
+            ("object at goal", GOAL_COLOR, "line"),
+        ]
+    if plan is not None:
+        entries += [
+            (f"{rid}: its targets in the plan", drawing.ROBOT_COLORS[k % 3], "dot")
+            for k, rid in enumerate(fleet_robot_ids())
+        ]
+    return entries
+
+
+def _draw_scene(canvas, scene) -> None:
+    from plans.geometry import to_world
+    from runtime.records import drawing
+
+    x0, y0, x1, y1 = scene.workspace
+    canvas.polygon([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], drawing.BLACK, 2)
+    for o in scene.obstacles:
+        canvas.polygon(o.array(), drawing.OBSTACLE_COLOR, fill=True)
+    body = scene.object.array()
+    canvas.polygon(to_world(scene.start, body), drawing.OBJECT_COLOR, fill=True, alpha=0.8)
+    canvas.polygon(to_world(scene.goal, body), GOAL_COLOR, 2)
+
+
+def _draw_cameras(canvas, rig, feet) -> None:
+    """Each footprint's outline, and each camera's centre labelled with its id and height, on a
+    white box over everything else."""
+    import cv2
+
+    from calibration.projection import camera_centre_m
+
+    font = cv2.FONT_HERSHEY_SIMPLEX
     for i, (cam, foot) in enumerate(zip(rig.cameras, feet)):
-        color = CAMERA_COLORS[i % len(CAMERA_COLORS)]
+        color = camera_color(i)
         canvas.shape(foot.exterior, color, 3)
         c = camera_centre_m(cam.calibration)
         canvas.point(c[:2], color, 6)
-        labels.append((canvas.to_px([c[:2]])[0], f"{cam.id}, {c[2]:.2f} m up", color))
-    if plan is not None:
-        for step in plan.steps:
-            for p in step.robots:
-                canvas.point(p, BLACK, 1.5)
-    img = canvas.image
-    h, w = img.shape[:2]
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    for (col, row), text, color in labels:  # on a white box, over everything else
+        col, row = canvas.to_px([c[:2]])[0]
+        text = f"{cam.id}, {c[2]:.2f} m up"
         (tw, th), _ = cv2.getTextSize(text, font, 0.6, 2)
         x, y = int(col) + 10, int(row) - 10
-        cv2.rectangle(img, (x - 3, y - th - 4), (x + tw + 3, y + 5), (255, 255, 255), -1)
-        cv2.rectangle(img, (x - 3, y - th - 4), (x + tw + 3, y + 5), color, 1)
-        cv2.putText(img, text, (x, y), font, 0.6, color, 2, cv2.LINE_AA)
-    # axis labels every metre, in the margins
-    for x in range(math.ceil(xmin), math.floor(xmax) + 1):
-        col, row = canvas.to_px([(x, ymin)])[0]
-        cv2.line(img, (int(col), int(row)), (int(col), int(row) + 6), BLACK, 1)
-        label = f"{x}"
-        (tw, _), _ = cv2.getTextSize(label, font, 0.5, 1)
-        cv2.putText(
-            img, label, (int(col) - tw // 2, int(row) + 22), font, 0.5, BLACK, 1, cv2.LINE_AA
-        )
-    for y in range(math.ceil(ymin), math.floor(ymax) + 1):
-        col, row = canvas.to_px([(xmin, y)])[0]
-        cv2.line(img, (int(col) - 6, int(row)), (int(col), int(row)), BLACK, 1)
-        label = f"{y}"
-        (tw, th), _ = cv2.getTextSize(label, font, 0.5, 1)
-        cv2.putText(
-            img, label, (int(col) - 10 - tw, int(row) + th // 2), font, 0.5, BLACK, 1, cv2.LINE_AA
-        )
-    col, row = canvas.to_px([(xmax, ymin)])[0]
-    cv2.putText(img, "x (m)", (int(col) - 50, int(row) + 45), font, 0.55, BLACK, 1, cv2.LINE_AA)
-    col, row = canvas.to_px([(xmin, ymax)])[0]
-    cv2.putText(img, "y (m)", (int(col) - 55, int(row) - 15), font, 0.55, BLACK, 1, cv2.LINE_AA)
-    cv2.rectangle(
-        img,
-        tuple(int(v) for v in canvas.to_px([(xmin, ymax)])[0]),
-        tuple(int(v) for v in canvas.to_px([(xmax, ymin)])[0]),
-        GREY,
-        1,
-    )
-
-    # legend band on the right, title band on top
-    legend: list[tuple[str, tuple[int, int, int], str]] = []
-    for i, cam in enumerate(rig.cameras):
-        color = CAMERA_COLORS[i % len(CAMERA_COLORS)]
-        cw, ch = cam.calibration.image_size
-        legend.append((f"{cam.id}: {cw}x{ch} px, {cam.source}", color, "outline"))
-    legend.append(("camera centre: id, height above the floor", BLACK, "dot"))
-    for a, b, area in overlap_area:
-        legend.append((f"overlap {a} / {b}: {area:.1f} m^2", (110, 60, 110), "fill"))
-    if scene is not None:
-        legend += [
-            ("obstacle", (120, 120, 120), "fill"),
-            ("object at start", (90, 200, 250), "fill"),
-            ("object at goal", (0, 120, 220), "outline"),
-        ]
-    if plan is not None:
-        legend.append(("robot targets of the plan", BLACK, "small"))
-    legend_w = 20 + max(cv2.getTextSize(t, font, 0.55, 1)[0][0] for t, _, _ in legend) + 50
-    band = np.full((h, legend_w, 3), 255, np.uint8)
-    for k, (text, color, kind) in enumerate(legend):
-        y = margin + 30 * k
-        if kind == "fill":
-            cv2.rectangle(band, (10, y - 12), (34, y + 4), color, -1)
-        elif kind == "outline":
-            cv2.rectangle(band, (10, y - 12), (34, y + 4), color, 3)
-        else:
-            cv2.circle(band, (22, y - 4), 6 if kind == "dot" else 2, color, -1, cv2.LINE_AA)
-        cv2.putText(band, text, (44, y + 2), font, 0.55, BLACK, 1, cv2.LINE_AA)
-    body = np.hstack([img, band])
-    title_band = np.full((60, body.shape[1], 3), 255, np.uint8)
-    cv2.putText(
-        title_band,
-        f"{title}: camera footprints on the LED plane (z = {rig.led_height_m:g} m)",
-        (margin, 40),
-        font,
-        0.8,
-        BLACK,
-        2,
-        cv2.LINE_AA,
-    )
-    return np.vstack([title_band, body])
+        cv2.rectangle(canvas.image, (x - 3, y - th - 4), (x + tw + 3, y + 5), (255, 255, 255), -1)
+        cv2.rectangle(canvas.image, (x - 3, y - th - 4), (x + tw + 3, y + 5), color, 1)
+        cv2.putText(canvas.image, text, (x, y), font, 0.6, color, 2, cv2.LINE_AA)
 
 
 # ------------------------------------------------------------------------------- record

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from runtime import arguments
 from runtime.records.web_viewer import add_web_options
@@ -85,11 +86,15 @@ def run(args: argparse.Namespace) -> int:
 
 def serve(args: argparse.Namespace, recordings) -> None:
     """The recordings in the web viewer until Ctrl-C or SIGTERM (then it is ended, ports too)."""
-    from runtime.records.web_viewer import live_view
+    import tempfile
 
-    with live_view(args, sys.stderr, recordings) as viewer:
-        print("micad: serving the recording; Ctrl-C to stop", file=sys.stderr, flush=True)
-        try:
-            viewer.wait()
-        except KeyboardInterrupt:
-            pass
+    from runtime.records.web_viewer import compacted_copies, live_view
+
+    with tempfile.TemporaryDirectory(prefix="micad-review-") as folder:
+        copies = compacted_copies(recordings, Path(folder))
+        with live_view(args, sys.stderr, copies) as viewer:
+            print("micad: serving the recording; Ctrl-C to stop", file=sys.stderr, flush=True)
+            try:
+                viewer.wait()
+            except KeyboardInterrupt:
+                pass

@@ -24,10 +24,6 @@ if TYPE_CHECKING:  # numpy, OpenCV and the plan model load when the command runs
     from plans.plan import Plan
     from runtime.records.drawing import Canvas
 
-PATH_COLOR = (30, 140, 250)
-OBJECT_COLOR = (200, 200, 120)
-GRASP_COLOR = (120, 200, 120)
-OBSTACLE_COLOR = (170, 170, 170)
 #: Longest side of the workspace in the picture (px) when --px-per-m is not given.
 AUTO_SIZE_PX = 1600
 #: Margins (px) left (y tick labels), top (title), bottom (x tick labels); the right margin is
@@ -98,39 +94,68 @@ def render_plan(
     large picture is refused (`DrawingError`, exit 2) before drawing."""
     from pathlib import Path
 
-    import numpy as np
-
-    from plans.geometry import to_world
     from plans.plan import object_path
     from plans.step_counts import plan_step_counts
     from runtime.records import drawing
-    from runtime.records.drawing import ROBOT_COLORS, Canvas, legend_width_px
+    from runtime.records.drawing import Canvas, legend_width_px
     from runtime.robot_names import fleet_robot_ids
 
     ids = tuple(robot_ids) if robot_ids is not None else fleet_robot_ids()
-    scene, micads = plan.scene, plan.micads
+    scene = plan.scene
     xmin, ymin, xmax, ymax = scene.workspace
     if px_per_m is None:
         px_per_m = AUTO_SIZE_PX / max(xmax - xmin, ymax - ymin)
-
-    # Which steps show the object: start (g(0)), every K-th push, the final grasp.
     pushes = [i for i, s in enumerate(plan.steps) if s.kind == "push"]
     if every is None:
         every = max(1, math.ceil(len(pushes) / AUTO_OBJECTS))
+    shown = shown_steps(plan, every)
+    entries = _legend(plan, ids, every)
+    margins = (LEFT_PX, TOP_PX, legend_width_px(entries), BOTTOM_PX)
+    canvas = Canvas(scene.workspace, px_per_m=px_per_m, margin_px=margins, scale="--px-per-m")
+    canvas.polygon([(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)], drawing.BLACK, 2)
+    for o in scene.obstacles:
+        canvas.polygon(o.vertices, drawing.OBSTACLE_COLOR, fill=True)
+        canvas.polygon(o.vertices, (90, 90, 90), 1)
+    _draw_configurations(canvas, plan, shown)
+    p = object_path(plan)  # the reference point's path (exact: linear between waypoints)
+    canvas.polyline(p.waypoints[:, :2], drawing.PATH_COLOR, 2)
+    _draw_tracks_and_names(canvas, plan, ids)
+    name = Path(plan.source).name if plan.source and plan.source != "<plan>" else "plan"
+    canvas.title(
+        f"{name}: scene {scene.name}, {plan_step_counts(plan).phrase()}; object path "
+        f"{p.length_m:.2f} m, {p.length_m / max(len(pushes), 1):.3f} m per push step"
+    )
+    canvas.axes()
+    canvas.legend(entries)
+    return canvas, len(shown)
+
+
+def shown_steps(plan: Plan, every: int) -> list[int]:
+    """The steps whose object is drawn: the start (g(0)), every `every`-th push, the grasp."""
+    pushes = [i for i, s in enumerate(plan.steps) if s.kind == "push"]
     first_push = next(
         (i for i, s in enumerate(plan.steps) if s.kind != "approach"), len(plan.steps) - 1
     )
-    shown = sorted(
-        {first_push - 1 if first_push > 0 else 0, *pushes[every - 1 :: every], len(plan.steps) - 1}
-    )
+    start = first_push - 1 if first_push > 0 else 0
+    return sorted({start, *pushes[every - 1 :: every], len(plan.steps) - 1})
 
+
+def _legend(plan: Plan, ids: Sequence[str], every: int) -> list[tuple[str, tuple, str]]:
+    from runtime.records import drawing
+    from runtime.records.drawing import ROBOT_COLORS
+
+    scene, micads = plan.scene, plan.micads
     entries = [
         (f"{ids[k]}: start (thick), targets, track", ROBOT_COLORS[k], "disc") for k in range(3)
     ]
-    entries += [
-        ("object path (reference point)", PATH_COLOR, "line"),
-        (f"object every {every} push step{'s' if every > 1 else ''}", _half(OBJECT_COLOR), "fill"),
-        ("object at the grasp (goal)", _half(GRASP_COLOR), "fill"),
+    return entries + [
+        ("object path (reference point)", drawing.PATH_COLOR, "line"),
+        (
+            f"object every {every} push step{'s' if every > 1 else ''}",
+            _half(drawing.OBJECT_COLOR),
+            "fill",
+        ),
+        ("object at the grasp (goal)", drawing.OBJECT_COLOR, "fill"),
         ("object heading", drawing.BLACK, "arrow"),
         (f"small ring: MICaD, r = {micads.radius_m * 1000:.1f} mm", drawing.GREY, "disc"),
         (
@@ -138,61 +163,54 @@ def render_plan(
             drawing.GREY,
             "disc",
         ),
-        ("obstacle", OBSTACLE_COLOR, "fill"),
+        ("obstacle", drawing.OBSTACLE_COLOR, "fill"),
     ]
-    margins = (LEFT_PX, TOP_PX, legend_width_px(entries), BOTTOM_PX)
-    canvas = Canvas(scene.workspace, px_per_m=px_per_m, margin_px=margins, scale="--px-per-m")
-    canvas.polygon([(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)], drawing.BLACK, 2)
-    for o in scene.obstacles:
-        canvas.polygon(o.vertices, OBSTACLE_COLOR, fill=True)
-        canvas.polygon(o.vertices, (90, 90, 90), 1)
 
+
+def _draw_configurations(canvas: Canvas, plan: Plan, shown: Sequence[int]) -> None:
+    """The object (half-tone; the goal full) with its heading, MICaDs and robot targets at each
+    step of `shown`."""
+    import numpy as np
+
+    from plans.geometry import to_world
+    from runtime.records import drawing
+    from runtime.records.drawing import ROBOT_COLORS
+
+    scene, micads = plan.scene, plan.micads
     vertices = scene.object.array()
     centers = np.asarray(micads.centers)
     for i in shown:
         s = plan.steps[i]
-        last = i == len(plan.steps) - 1
         body = to_world(s.object, vertices)
-        canvas.polygon(body, GRASP_COLOR if last else OBJECT_COLOR, fill=True, alpha=0.5)
+        alpha = 1.0 if i == len(plan.steps) - 1 else 0.5
+        canvas.polygon(body, drawing.OBJECT_COLOR, fill=True, alpha=alpha)
         canvas.polygon(body, drawing.BLACK, 1)
-        canvas.arrow(
-            s.object[:2],
-            to_world(s.object, np.array([[0.6 * _reach(vertices), 0.0]]))[0],
-            drawing.BLACK,
-            1,
-        )
+        tip = to_world(s.object, np.array([[0.6 * _reach(vertices), 0.0]]))[0]
+        canvas.arrow(s.object[:2], tip, drawing.BLACK, 1)
         for k, c in enumerate(to_world(s.object, centers)):
             canvas.circle(c, micads.radius_m, ROBOT_COLORS[k], 1)
         for k, q in enumerate(s.robots):
             canvas.circle(q, scene.robot_radius_m, ROBOT_COLORS[k], 1)
             canvas.point(q, ROBOT_COLORS[k], 2)
 
-    # The reference point's path (exact: p(t) is linear in x, y between waypoints).
-    p = object_path(plan)
-    canvas.polyline(p.waypoints[:, :2], PATH_COLOR, 2)
-    # Robot tracks: straight segments between consecutive targets, the approach included.
+
+def _draw_tracks_and_names(canvas: Canvas, plan: Plan, ids: Sequence[str]) -> None:
+    """Each robot's track through its targets (the approach included) and its start; names last,
+    on a halo, beside what they name: obstacles, then robots (away from the object)."""
+    from plans.geometry import to_world
+    from runtime.records.drawing import ROBOT_COLORS
+
+    scene = plan.scene
     for k in range(3):
-        track = [s.robots[k] for s in plan.steps]
-        canvas.polyline(track, ROBOT_COLORS[k], 1)
+        canvas.polyline([s.robots[k] for s in plan.steps], ROBOT_COLORS[k], 1)
     starts = scene.robots_start if scene.robots_start is not None else plan.steps[0].robots
     for k, q in enumerate(starts):
         canvas.circle(q, scene.robot_radius_m, ROBOT_COLORS[k], 2)
-    # Names last, on a halo, beside what they name: obstacles, then robots (away from the object).
     for o in scene.obstacles:
         canvas.polygon_label(o.vertices, o.name)
-    centre = to_world(plan.steps[0].object, vertices).mean(axis=0)
+    centre = to_world(plan.steps[0].object, scene.object.array()).mean(axis=0)
     for k, q in enumerate(starts):
         canvas.label_beside(q, scene.robot_radius_m, centre, ids[k], ROBOT_COLORS[k])
-
-    n_push = len(pushes)
-    name = Path(plan.source).name if plan.source and plan.source != "<plan>" else "plan"
-    canvas.title(
-        f"{name}: scene {scene.name}, {plan_step_counts(plan).phrase()}; object path "
-        f"{p.length_m:.2f} m, {p.length_m / max(n_push, 1):.3f} m per push step"
-    )
-    canvas.axes()
-    canvas.legend(entries)
-    return canvas, len(shown)
 
 
 def _half(color: tuple[int, int, int]) -> tuple[int, int, int]:

@@ -116,6 +116,27 @@ def rerun_binary() -> Path:
     return path
 
 
+def compacted_copies(recordings: Sequence[str | Path], folder: Path) -> list[Path]:
+    """Each recording compacted into `folder` by `rerun rrd optimize` (the same data in a few
+    dozen chunks instead of thousands: the web viewer takes in about one chunk per frame it
+    draws, so a run's file written as it went loads many times faster compacted)."""
+    out = []
+    for i, path in enumerate(recordings):
+        target = Path(folder) / f"{i:02d}-{Path(path).name}"
+        done = subprocess.run(
+            [str(rerun_binary()), "rrd", "optimize", str(path), "-o", str(target)],
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            env={**os.environ, "NO_COLOR": "1"},
+        )
+        if done.returncode != 0 or not target.is_file():
+            last = (done.stderr.strip().splitlines() or ["nothing said"])[-1]
+            raise WebViewerError(f"{path}: rerun could not compact the recording: {last}")
+        out.append(target)
+    return out
+
+
 def viewer_url(host: str, web_port: int, grpc_port: int) -> str:
     """The page that opens the stream of the proxy at `host:grpc_port`."""
     return f"http://{host}:{web_port}/?url={quote(grpc_url(host, grpc_port), safe='')}"

@@ -20,7 +20,7 @@ from runtime.commands.cameras import FRAME_BORDER_PX, draw_frame, draw_rig_map
 from runtime.commands.show import render_plan
 from runtime.config import default_fleet
 from runtime.execution.preflight import preflight
-from runtime.records.drawing import BLACK, MAX_PIXELS, MAX_SIDE_PX, RED, Canvas
+from runtime.records.drawing import BLACK, BLOB_COLOR, MAX_PIXELS, MAX_SIDE_PX, RED, Canvas
 from runtime.records.placement_picture import draw_placements
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -100,8 +100,8 @@ def test_camera_preview_frame_keeps_a_blob_at_its_edge_whole_with_pixel_axes():
         [[cx + r * math.cos(a), cy + r * math.sin(a)] for a in np.linspace(0, 6.28, 64)]
     )
     assert all(0 <= x < below.shape[1] and 0 <= y < below.shape[0] for x, y in ring)
-    green = np.all(np.abs(below.astype(int) - (60, 220, 60)) < 60, axis=2)
-    assert green[cy + r - 3 : cy + r + 3, cx - 3 : cx + 3].any()  # the ring's bottom, in the border
+    blob = np.all(np.abs(below.astype(int) - BLOB_COLOR) < 60, axis=2)
+    assert blob[cy + r - 3 : cy + r + 3, cx - 3 : cx + 3].any()  # the ring's bottom, in the border
     # pixel axes in the border, and nothing at the picture's edge
     drawn = ink(below)
     assert drawn[top + 512 + 4 : -EDGE_PX, left:].any() and drawn[top:, EDGE_PX : left - 4].any()
