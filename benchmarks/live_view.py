@@ -39,20 +39,24 @@ class RecorderClock:
 
     def __init__(self) -> None:
         self.by_step: dict[int, float] = defaultdict(float)
+        self.flush_by_step: dict[int, float] = defaultdict(float)
         self._originals = {n: getattr(recorder_module.Recorder, n) for n in LEAVES}
 
     def __enter__(self) -> RecorderClock:
         main = threading.main_thread()
         for name, original in self._originals.items():
 
-            def timed(rec, *args, _original=original, **kwargs):
+            def timed(rec, *args, _original=original, _name=name, **kwargs):
                 if threading.current_thread() is not main:
                     return _original(rec, *args, **kwargs)
                 t0 = time.perf_counter()
                 try:
                     return _original(rec, *args, **kwargs)
                 finally:
-                    self.by_step[rec.step] += time.perf_counter() - t0
+                    dt = time.perf_counter() - t0
+                    self.by_step[rec.step] += dt
+                    if _name == "flush":
+                        self.flush_by_step[rec.step] += dt
 
             setattr(recorder_module.Recorder, name, timed)
         return self
@@ -62,8 +66,8 @@ class RecorderClock:
             setattr(recorder_module.Recorder, name, original)
 
 
-def one_run(stream: bool, runs: Path) -> tuple[list[float], list[float]]:
-    """(recorder s per step, wall s per step) of one run."""
+def one_run(stream: bool, runs: Path) -> tuple[list[float], list[float], list[float]]:
+    """(recorder s per step, of it flushing, wall s per step) of one run."""
     marks: list[float] = []
     viewer = WebViewer(port=0).start() if stream else None
     try:
@@ -81,7 +85,9 @@ def one_run(stream: bool, runs: Path) -> tuple[list[float], list[float]]:
         if viewer is not None:
             viewer.close()
     walls = [b - a for a, b in zip(marks, marks[1:])]
-    return list(clock.by_step.values()), walls
+    steps = sorted(clock.by_step)
+    flushes = [clock.flush_by_step.get(k, 0.0) for k in steps]
+    return [clock.by_step[k] for k in steps], flushes, walls
 
 
 def p90(values: list[float]) -> float:
@@ -92,31 +98,34 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=2, help="runs of each kind (default 2)")
     args = ap.parse_args()
-    figures: dict[str, tuple[list[float], list[float]]] = {
-        "file only": ([], []),
-        "streamed": ([], []),
+    figures: dict[str, tuple[list[float], list[float], list[float]]] = {
+        "file only": ([], [], []),
+        "streamed": ([], [], []),
     }
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.rounds):
             for kind in figures:  # alternated, so that the machine's load falls on both
-                rec, wall = one_run(kind == "streamed", Path(tmp) / f"{kind}-{i}".replace(" ", "-"))
-                figures[kind][0].extend(rec)
-                figures[kind][1].extend(wall)
+                rec, flushes, wall = one_run(
+                    kind == "streamed", Path(tmp) / f"{kind}-{i}".replace(" ", "-")
+                )
+                for into, values in zip(figures[kind], (rec, flushes, wall)):
+                    into.extend(values)
                 print(f"round {i + 1} {kind}: {len(wall) + 1} steps", flush=True)
     print(f"\nper step, {args.rounds} run(s) of each of {PLAN.name} (closed loop, --speed max):")
-    print(
-        f"{'':12} {'recorder median':>16} {'recorder p90':>13} {'wall median':>12} {'wall p90':>9}"
-    )
-    for kind, (rec, wall) in figures.items():
+    print(f"{'':12} {'recorder':>22} {'of it flushing':>22} {'wall':>18}")
+    print(f"{'':12} {'median':>10} {'p90':>11} {'median':>10} {'p90':>11} {'median':>8} {'p90':>9}")
+    for kind, (rec, flushes, wall) in figures.items():
         print(
-            f"{kind:12} {statistics.median(rec) * 1e3:13.2f} ms {p90(rec) * 1e3:10.2f} ms "
-            f"{statistics.median(wall):10.3f} s {p90(wall):7.3f} s"
+            f"{kind:12} {statistics.median(rec) * 1e3:7.1f} ms {p90(rec) * 1e3:8.1f} ms "
+            f"{statistics.median(flushes) * 1e3:7.1f} ms {p90(flushes) * 1e3:8.1f} ms "
+            f"{statistics.median(wall):6.2f} s {p90(wall):7.2f} s"
         )
-    (r0, w0), (r1, w1) = figures["file only"], figures["streamed"]
+    (r0, _, w0), (r1, _, w1) = figures["file only"], figures["streamed"]
     print(
-        f"streaming adds {(statistics.median(r1) - statistics.median(r0)) * 1e3:+.2f} ms median "
-        f"({(p90(r1) - p90(r0)) * 1e3:+.2f} ms p90) of recorder time per step; wall time per "
-        f"step ratio streamed/file only: median {statistics.median(w1) / statistics.median(w0):.2f}"
+        f"streaming adds {(statistics.median(r1) - statistics.median(r0)) * 1e3:+.1f} ms median "
+        f"({(p90(r1) - p90(r0)) * 1e3:+.1f} ms p90) of recorder time per step; wall time per "
+        f"step, streamed / file only: median {statistics.median(w1) / statistics.median(w0):.2f}, "
+        f"p90 {p90(w1) / p90(w0):.2f}"
     )
     return 0
 

@@ -98,6 +98,7 @@ def draw(results: list[dict], out: Path) -> None:
     errors = [r["error_m"] for r in results if r["error_m"] > 0]
     lo = 10 ** math.floor(math.log10(min(errors))) if errors else 1e-3
     hi = 10 ** math.ceil(math.log10(max(errors))) if errors else 1.0
+    hi = max(hi, 10 * lo)
     xmax = max(16.0, max(r["length_m"] for r in results) + 1)
 
     def px(x: float, y: float) -> tuple[int, int]:
@@ -167,7 +168,7 @@ def main() -> int:
                         f"{r['error_m']:10.4f}  {r['held']}",
                         flush=True,
                     )
-    draw(results, Path(args.png))
+                    draw(results, Path(args.png))  # after every run: a cut-short sweep still shows
     print(f"wrote {args.png}")
     return 0
 

@@ -17,9 +17,6 @@ if TYPE_CHECKING:
     from runtime.execution.preflight import PreflightReport
     from runtime.records.drawing import Canvas
 
-OBJECT_COLOR = (170, 210, 230)
-OBSTACLE_COLOR = (185, 185, 185)
-PROBLEM_COLOR = (0, 0, 230)
 #: Longest side of the workspace in the picture (px).
 SIZE_PX = 1100
 #: Margins (left, top, right, bottom) in px: axis labels, title, legend.
@@ -41,12 +38,12 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
     )
     canvas.polygon([(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)], drawing.BLACK, 2)
     for o in scene.obstacles:
-        canvas.polygon(o.vertices, OBSTACLE_COLOR, fill=True)
+        canvas.polygon(o.vertices, drawing.OBSTACLE_COLOR, fill=True)
         canvas.polygon(o.vertices, (110, 110, 110), 1)
         canvas.polygon_label(o.vertices, o.name)
     step0 = plan.steps[0]
     body = to_world(step0.object, scene.object.array())
-    canvas.polygon(body, OBJECT_COLOR, fill=True)
+    canvas.polygon(body, drawing.OBJECT_COLOR, fill=True)
     canvas.polygon(body, drawing.BLACK, 1)
     centre = body.mean(axis=0)
     r = scene.robot_radius_m
@@ -59,7 +56,7 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
         canvas.polyline([at, next_targets[p.index]], color, 1)
         canvas.point(next_targets[p.index], color, 3)
         canvas.circle(at, r, color, fill=True, alpha=0.25)
-        canvas.circle(at, r, color if reached.get(p.robot_id, True) else PROBLEM_COLOR, 2)
+        canvas.circle(at, r, color if reached.get(p.robot_id, True) else drawing.PROBLEM_COLOR, 2)
         canvas.arrow(at, tip, drawing.BLACK, 2, tip_fraction=0.3)
         label = p.robot_id if reached.get(p.robot_id, True) else f"{p.robot_id} (problem)"
         canvas.label_beside(at, r, centre, label, color)
@@ -75,12 +72,12 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
     entries += [
         ("heading to face (+x: 0 deg)", drawing.BLACK, "arrow"),
         ("robot's target of step 1", (90, 90, 90), "line"),
-        ("object at step 0", OBJECT_COLOR, "fill"),
-        ("obstacle", OBSTACLE_COLOR, "fill"),
+        ("object at step 0", drawing.OBJECT_COLOR, "fill"),
+        ("obstacle", drawing.OBSTACLE_COLOR, "fill"),
     ]
     if not report.ok:
         entries.append(
-            (f"{len(report.problems)} problem(s): see the report", PROBLEM_COLOR, "disc")
+            (f"{len(report.problems)} problem(s): see the report", drawing.PROBLEM_COLOR, "disc")
         )
     canvas.legend(entries)
     return canvas

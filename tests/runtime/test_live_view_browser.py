@@ -46,6 +46,8 @@ PLACE_TOLERANCE_M = 0.12
 #: Longest wait (s) for the browser to draw a recording served from a file.
 REVIEW_DRAW_S = 180.0
 REVIEW_SHOTS = 3
+#: Pause (s) between two screenshots of the review page that did not show the end yet.
+REVIEW_POLL_S = 10.0
 LIVE_SHOTS = 2
 
 
@@ -53,9 +55,7 @@ def floor_map(rgb: np.ndarray, plan) -> tuple[float, float, float, float, float]
     """Where the floor map is on screen, from the planned path drawn in it (palette.PATH, the
     left part of the picture): (px per m, column and row of the path's lowest x and y, and that
     x and y in metres). rerun's 2D view keeps metres square, y down."""
-    region = rgb[:, : int(rgb.shape[1] * 0.6)].astype(int)
-    path_px = np.abs(region - np.array(palette.PATH)).max(axis=2) < 40
-    rows, cols = np.nonzero(path_px)
+    rows, cols = np.nonzero(_path_pixels(rgb))
     assert len(cols) > 100, "no planned path drawn: the floor map is not on screen"
     xy = np.array([(p[0], p[1]) for p in plan.path])
     (x0, y0), (x1, y1) = xy.min(axis=0), xy.max(axis=0)
@@ -65,6 +65,16 @@ def floor_map(rgb: np.ndarray, plan) -> tuple[float, float, float, float, float]
         scale = (rows.max() - rows.min()) / (y1 - y0)
     # the path line is a few pixels thick: its middle is where the path is
     return float(scale), float(cols.min()), float(rows.min() + 1), float(x0), float(y0)
+
+
+def _path_pixels(rgb: np.ndarray) -> np.ndarray:
+    region = rgb[:, : int(rgb.shape[1] * 0.6)].astype(int)
+    return np.abs(region - np.array(palette.PATH)).max(axis=2) < 40
+
+
+def path_drawn(rgb: np.ndarray) -> bool:
+    """Whether the floor map is drawn yet (not the viewer's loading splash)."""
+    return int(_path_pixels(rgb).sum()) > 100
 
 
 def robot_places(rgb: np.ndarray, floor, radius_m: float) -> dict[int, tuple]:
@@ -168,10 +178,16 @@ def test_the_browser_shows_the_run_live_and_after_the_grasp(tmp_path):
             deadline = time.monotonic() + REVIEW_DRAW_S
             for _ in range(REVIEW_SHOTS):  # the file loads in one go; right once it is drawn
                 after = keep(page.screenshot(), tmp_path, "after-grasp.png")
-                places = robot_places(after, floor_map(after, plan), plan.scene.robot_radius_m)
+                drawn = path_drawn(after)
+                places = (
+                    robot_places(after, floor_map(after, plan), plan.scene.robot_radius_m)
+                    if drawn
+                    else {}
+                )
                 shown = steps_shown(places, by_step)
                 if len(plan.steps) - 1 in shown or time.monotonic() > deadline:
                     break
+                time.sleep(REVIEW_POLL_S)  # polling the page: it says nothing when it has drawn
             review.proc.terminate()
             review.finish()
             assert_nothing_left(review, url)
@@ -180,5 +196,6 @@ def test_the_browser_shows_the_run_live_and_after_the_grasp(tmp_path):
             if s.proc.poll() is None:
                 s.proc.kill()
                 s.proc.wait()
+    assert drawn, "the viewer never drew the finished run"
     assert sorted(places) == [0, 1, 2], f"robot colours on screen: {places}"
     assert len(plan.steps) - 1 in shown, (places, shown)  # the end: after the grasp
