@@ -92,10 +92,9 @@ def run_once(plan_path: Path, loop: str, seed: int, runs: Path) -> dict:
 
 def draw(results: list[dict], out: Path) -> None:
     """Final object error (log scale) against path length; a filled marker: guarantee held."""
-    w, h, left, top, bottom, right = 980, 560, 80, 56, 60, 260
+    w, h, left, top, bottom, right = 1040, 560, 80, 56, 60, 320
     img = np.full((h, w, 3), 255, np.uint8)
-    results = [r for r in results if math.isfinite(r["error_m"])]
-    errors = [r["error_m"] for r in results if r["error_m"] > 0]
+    errors = [r["error_m"] for r in results if math.isfinite(r["error_m"]) and r["error_m"] > 0]
     lo = 10 ** math.floor(math.log10(min(errors))) if errors else 1e-3
     hi = 10 ** math.ceil(math.log10(max(errors))) if errors else 1.0
     hi = max(hi, 10 * lo)
@@ -122,21 +121,48 @@ def draw(results: list[dict], out: Path) -> None:
     cv2.putText(img, title, (left, 28), font, 0.55, ink, 1, cv2.LINE_AA)
     for r in results:
         c = COLORS[r["loop"]]
-        at = px(r["length_m"] + (0.15 if r["loop"] == "closed" else -0.15), r["error_m"])
-        cv2.circle(img, at, 7, c, -1 if r["held"] else 2, cv2.LINE_AA)
+        x = r["length_m"] + (0.15 if r["loop"] == "closed" else -0.15)
+        if not math.isfinite(r["error_m"]):  # no final error: the run failed or paused
+            cx, cy = px(x, hi)
+            cv2.drawMarker(img, (cx, cy + 10), c, cv2.MARKER_TILTED_CROSS, 16, 2, cv2.LINE_AA)
+            continue
+        cv2.circle(img, px(x, r["error_m"]), 7, c, -1 if r["held"] else 2, cv2.LINE_AA)
     legend = [
         ("closed loop", COLORS["closed"], True),
         ("open loop", COLORS["open"], True),
         ("filled: guarantee held", ink, True),
         ("ring: steps taken uncertified", ink, False),
+        ("x at the top: stopped short (robot fault)", ink, None),
     ]
     for k, (text, c, fill) in enumerate(legend):
         y = top + 20 + 26 * k
-        cv2.circle(img, (w - right + 24, y - 5), 7, c, -1 if fill else 2, cv2.LINE_AA)
+        if fill is None:
+            cv2.drawMarker(img, (w - right + 24, y - 5), c, cv2.MARKER_TILTED_CROSS, 14, 2)
+        else:
+            cv2.circle(img, (w - right + 24, y - 5), 7, c, -1 if fill else 2, cv2.LINE_AA)
         cv2.putText(img, text, (w - right + 40, y), font, 0.45, ink, 1, cv2.LINE_AA)
     ok, buf = cv2.imencode(".png", img)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(buf.tobytes())
+
+
+def read_table(path: Path) -> list[dict]:
+    """The rows of a table printed by `main` (other lines are skipped)."""
+    rows = []
+    for line in path.read_text().splitlines():
+        f = line.split()
+        if len(f) == 7 and f[1] in LOOPS and f[6] in ("True", "False"):
+            rows.append(
+                {
+                    "length_m": float(f[0]),
+                    "loop": f[1],
+                    "seed": int(f[2]),
+                    "state": f[3],
+                    "error_m": float(f[5]),
+                    "held": f[6] == "True",
+                }
+            )
+    return rows
 
 
 def main() -> int:
@@ -144,7 +170,16 @@ def main() -> int:
     ap.add_argument("--lengths", default="1,4,8,13", help="path lengths in m (comma separated)")
     ap.add_argument("--seeds", default="1,2", help="odometry error seeds (comma separated)")
     ap.add_argument("--png", default=str(ROOT / "docs" / "open_vs_closed.png"))
+    ap.add_argument(
+        "--replot",
+        metavar="TABLE",
+        help="only draw the picture from a table this script printed (a sweep cut short)",
+    )
     args = ap.parse_args()
+    if args.replot:
+        draw(read_table(Path(args.replot)), Path(args.png))
+        print(f"wrote {args.png}")
+        return 0
     lengths = [float(v) for v in args.lengths.split(",")]
     seeds = [int(v) for v in args.seeds.split(",")]
     results = []
@@ -155,10 +190,13 @@ def main() -> int:
             f"{'error (m)':>10}  guarantee held",
             flush=True,
         )
-        for length in lengths:
-            plan_path = plan_of_length(length, folder)
-            real = object_path(load_plan(plan_path)).length_m
-            for seed in seeds:
+        plans = {}
+        for seed in seeds:  # every length with one seed before the next seed
+            for length in lengths:
+                if length not in plans:
+                    plan_path = plan_of_length(length, folder)
+                    plans[length] = (plan_path, object_path(load_plan(plan_path)).length_m)
+                plan_path, real = plans[length]
                 for loop in LOOPS:
                     r = run_once(plan_path, loop, seed, folder / "runs")
                     r.update(length_m=real, loop=loop, seed=seed)

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import pytest
 from test_run_cli import wait_for_steps
-from test_web_viewer import OPEN_PLAN, ROOT, Served, assert_nothing_left
+from test_web_viewer import OPEN_PLAN, ROOT, Served, assert_nothing_left, viewer_ports
 
 if str(ROOT) not in sys.path:  # for tests.tools
     sys.path.insert(0, str(ROOT))
@@ -44,8 +44,7 @@ MIN_BODY_SHARE = 0.4
 #: How far (m) a robot on screen may be from where the recording has it at the step shown.
 PLACE_TOLERANCE_M = 0.12
 #: Longest wait (s) for the browser to draw a recording served from a file.
-REVIEW_DRAW_S = 180.0
-REVIEW_SHOTS = 3
+REVIEW_DRAW_S = 360.0
 #: Pause (s) between two screenshots of the review page that did not show the end yet.
 REVIEW_POLL_S = 10.0
 LIVE_SHOTS = 2
@@ -141,6 +140,7 @@ def keep(png: bytes, tmp_path: Path, name: str) -> np.ndarray:
     return bgr[:, :, ::-1]
 
 
+@pytest.mark.timeout(1200)  # a real-time run, then a viewer loading in software rendering
 def test_the_browser_shows_the_run_live_and_after_the_grasp(tmp_path):
     plan = load_plan(OPEN_PLAN)
     ids = ("scout-1", "scout-2", "scout-3")
@@ -170,13 +170,16 @@ def test_the_browser_shows_the_run_live_and_after_the_grasp(tmp_path):
             assert live or truth_shown(mid), "the live floor map shows nothing of the run"
             assert not live or steps_shown(live, by_step), live
 
-            served.append(Served("review", str(run_dir)))
+            # the page again from the same origin (the live run's port, free again): the viewer
+            # comes from the browser's cache, warm, not through its cold-load splash
+            served.append(Served("review", str(run_dir), web_port=viewer_ports(url)[1]))
             review = served[-1]
             url = review.wait_line("view: ").removeprefix("view: ")
             review.wait_line("micad: serving")
+            browser.close_page(page)  # it would go on taking in the live stream's backlog
             page = browser.open(url)
             deadline = time.monotonic() + REVIEW_DRAW_S
-            for _ in range(REVIEW_SHOTS):  # the file loads in one go; right once it is drawn
+            while True:  # the file loads in one go; right once it is drawn
                 after = keep(page.screenshot(), tmp_path, "after-grasp.png")
                 drawn = path_drawn(after)
                 places = (

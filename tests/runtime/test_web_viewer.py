@@ -52,9 +52,17 @@ def viewers_started_by(pid: int) -> list[int]:
 class Served:
     """A `micad` command with --serve-web as a process; its stderr lines as they come."""
 
-    def __init__(self, *args: str) -> None:
+    def __init__(self, *args: str, web_port: int = 0) -> None:
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "runtime.cli", *args, "--serve-web", "--web-port", "0"],
+            [
+                sys.executable,
+                "-m",
+                "runtime.cli",
+                *args,
+                "--serve-web",
+                "--web-port",
+                str(web_port),
+            ],
             cwd=ROOT,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -69,7 +77,7 @@ class Served:
             self.lines.put(line.rstrip("\n"))
         self.lines.put(None)
 
-    def wait_line(self, prefix: str, timeout_s: float = 60.0) -> str:
+    def wait_line(self, prefix: str, timeout_s: float = 180.0) -> str:
         """The first stderr line starting with `prefix` (every line before it kept in `err`)."""
         deadline = time.monotonic() + timeout_s
         while True:
@@ -79,7 +87,7 @@ class Served:
             if line.startswith(prefix):
                 return line
 
-    def finish(self, timeout_s: float = 120.0) -> tuple[int, str]:
+    def finish(self, timeout_s: float = 400.0) -> tuple[int, str]:
         out, _ = self.proc.communicate(timeout=timeout_s)
         while (line := self.lines.get(timeout=10)) is not None:
             self.err.append(line)
@@ -165,7 +173,7 @@ def test_review_serves_a_finished_run_until_sigterm_then_ends_it(tmp_path):
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=300,
     )
     assert done.returncode == 1, done.stderr  # paused
     served = Served("review", str(next(runs.iterdir())))

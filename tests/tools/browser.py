@@ -95,7 +95,15 @@ class Chromium:
         conn.request("PUT", "/json/new?" + quote(url, safe=""))
         target = json.loads(conn.getresponse().read())
         conn.close()
-        return Page(target["webSocketDebuggerUrl"])
+        return Page(target["webSocketDebuggerUrl"], target["id"])
+
+    def close_page(self, page: Page) -> None:
+        """Close a tab (a viewer still taking in a stream keeps a CPU busy otherwise)."""
+        page.close()
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
+        conn.request("GET", f"/json/close/{page.target_id}")
+        conn.getresponse().read()
+        conn.close()
 
     def close(self) -> None:
         with contextlib.suppress(ProcessLookupError):
@@ -112,8 +120,9 @@ class Chromium:
 class Page:
     """A DevTools session with one tab."""
 
-    def __init__(self, ws_url: str) -> None:
+    def __init__(self, ws_url: str, target_id: str = "") -> None:
         self.ws = WebSocket(ws_url)
+        self.target_id = target_id
         self._id = 0
 
     def call(self, method: str, params: dict | None = None, timeout_s: float = 120.0) -> dict:
