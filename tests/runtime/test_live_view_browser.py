@@ -120,7 +120,9 @@ def believed_by_step(rows, ids) -> dict[int, dict[int, np.ndarray]]:
 def steps_shown(places, by_step) -> list[int]:
     """The steps at which every robot on screen is within PLACE_TOLERANCE_M of a position the
     recording has for it then."""
-    ok = []
+    ok: list[int] = []
+    if not places:
+        return ok  # nothing on screen matches nothing
     for step, tracks in sorted(by_step.items()):
         if all(
             i in tracks and np.hypot(*(tracks[i] - np.array(p)).T).min() <= PLACE_TOLERANCE_M
