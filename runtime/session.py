@@ -104,6 +104,7 @@ def execute_plan(
     rig_path: str | Path | None = None,
     on_warning: Callable[[str], None] | None = None,
     camera_bumps: tuple = (),
+    stream_url: str | None = None,
 ) -> RunOutcome:
     """Load, check, run and summarise a plan (the module docstring has the order).
 
@@ -129,6 +130,9 @@ def execute_plan(
     simulated over a shipped rig, its cameras calibrated for `seed` into RUN_DIR/rig/); with no
     rig at all the run is open loop and `on_warning` is told why. `camera_bumps`
     (drivers/sim/camera_bump.py `CameraBump`s) knock simulated cameras out of place mid-run.
+
+    `stream_url`: a rerun gRPC proxy (runtime/records/web_viewer.py) the recording is streamed
+    to live, besides its file.
     """
     from plans.fields import output_dir
     from plans.plan import load_plan
@@ -207,6 +211,7 @@ def execute_plan(
             rig=rig,
             on_started=on_started,
             camera_bumps=camera_bumps,
+            stream_url=stream_url,
         )
         outcome.summary["plan"] = str(plan_path)  # what a resume names
         return outcome
@@ -248,6 +253,7 @@ def _execute(
     rig,
     on_started,
     camera_bumps=(),
+    stream_url=None,
 ) -> RunOutcome:
     """Steps 3 to 6 of the life cycle, once the inputs are checked and the journal is open."""
     import dataclasses
@@ -265,6 +271,8 @@ def _execute(
         robot_ids=fleet.ids,
         start_s=start_s,
         start_step=journal.next_step(),
+        stream_url=stream_url,
+        camera_ids=[c.id for c in rig.cameras] if rig is not None else (),
     )
     events = EventStream(time_s=recorder.time_s)
     journal.follow(events)
