@@ -1,10 +1,10 @@
-"""Figures of CLEAR (plans/envelope.py): time per call on the lab scene, and how often it is
+"""Figures of CLEAR (plans/clear.py): time per call on the lab scene, and how often it is
 needlessly cautious against the brute-force judge.
 
     .venv/bin/python benchmarks/clear_caution.py [--quick] [--runs N]
 
 * time: the lab scene's object path (OMPL, seed 0) walked with the planner's own Algorithm 1
-  (plans/stepping.py), every CLEAR call timed. Per-call times are reported as median / p90 /
+  (plans/algorithm1.py), every CLEAR call timed. Per-call times are reported as median / p90 /
   mean over all calls, median of runs.
 * caution: the random cases of tests/plans/test_envelope.py (robot segments in the MICaDs, random
   obstacles near the judge's envelope) with the judge at 0.5 degrees, the ambiguous answers judged
@@ -26,13 +26,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from plans.envelope import ObstacleIndex, clear  # noqa: E402
+from plans.algorithm1 import Stepper  # noqa: E402
+from plans.clear import ObstacleIndex  # noqa: E402
 from plans.micad import scene_micads  # noqa: E402
 from plans.modified import modified_object  # noqa: E402
 from plans.path import plan_object_path  # noqa: E402
 from plans.planner import DEFAULT_MARGIN_M  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
-from plans.stepping import Stepper  # noqa: E402
 
 SCENE = ROOT / "plans" / "scenes" / "lab.yaml"
 
@@ -49,16 +49,7 @@ class TimedStepper(Stepper):
         target = self.closest(t, delta)
         theta = float(self.path.pose(t)[2])
         t0 = time.perf_counter()
-        ok = clear(
-            self.obstacles,
-            self.scene.object.array(),
-            self.scene.robot_radius_m,
-            self.micads.edges,
-            q,
-            target,
-            theta,
-            tol_m=self.clear_tol_m,
-        )
+        ok = self.clear_check.clear(q, target, theta)
         self.times.append(time.perf_counter() - t0)
         self.outcomes.append(ok)
         return ok

@@ -33,12 +33,12 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon as ShapelyPolygon
 
+from plans.algorithm1 import PushStep, StepBlocked, Stepper
 from plans.geometry import to_world
 from plans.micad import Micads
 from plans.modified import modified_object
 from plans.path import ObjectPath, PlanningError, plan_object_path, rotation_radius_m
 from plans.scene import Scene
-from plans.stepping import PushStep, StepBlocked, Stepper
 
 #: Clearance factors for the local re-planning, tried in order.
 LOCAL_FACTORS = (1.5, 2.0, 3.0)

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from plans.algorithm1 import Stepper
 from plans.micad import Micads
 from plans.path import ObjectPath, PlanningError
 from plans.scene import Scene
-from plans.stepping import Stepper
 
 #: The margins (m) of the table `micad plan` prints.
 TABLE_MARGINS_M = (0.002, 0.005, 0.01)

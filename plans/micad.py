@@ -10,6 +10,7 @@ import numpy as np
 
 from plans.geometry import grown_edges, inward_normals, positively_span, project_to_line
 from plans.homotopy import solve_all
+from plans.ics import encloses
 
 
 class MicadMethod(enum.StrEnum):
@@ -256,15 +257,11 @@ def enclosure_capped_radius(
 ) -> float:
     """The largest radius <= r_max for which every configuration of a grid on the three disc
     boundaries (grid^3 configurations, offset so the grid hits no symmetry line)
-    satisfies the enclosure condition (CLEAR's closed-form ICS, plans/envelope.py): bisection.
+    satisfies the enclosure condition (the closed-form ICS, plans/ics.py): bisection.
 
     Equation 1 bounds only a uniform spreading of the robots; the enclosure check catches the
     critical configurations it misses. It is a dense check, not a proof: the tests judge the
     result with the brute-force capture judge."""
-    from plans.envelope import (
-        encloses,  # envelope builds on geometry only; imported late for clarity
-    )
-
     k = np.arange(grid) * 2 * np.pi / grid
     ang = np.array(np.meshgrid(k + 0.1234, k + 0.4321, k + 0.2468, indexing="ij")).reshape(3, -1).T
     ring = np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # (m, 3, 2)

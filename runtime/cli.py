@@ -59,7 +59,7 @@ EXIT_STATUS: dict[str, ExitStatus] = {
     "plans.fields.DataFileError": ExitStatus.BAD_INPUT,
     "plans.micad.MicadError": ExitStatus.BAD_INPUT,
     "plans.modified.ModifiedObjectError": ExitStatus.BAD_INPUT,
-    "plans.stepping.MarginError": ExitStatus.BAD_INPUT,
+    "plans.algorithm1.MarginError": ExitStatus.BAD_INPUT,
     "plans.path.PlanningError": ExitStatus.NOT_POSSIBLE,
     "drivers.scout.errors.ScoutError": ExitStatus.NOT_POSSIBLE,
     "drivers.scout.errors.ProtocolError": ExitStatus.BAD_INPUT,

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
+from plans.algorithm1 import StepBlocked
 from plans.completion import _why_not
 from plans.path import PlanningError
 from plans.planner import make_plan
 from plans.scene import load_scene
-from plans.stepping import StepBlocked
 from plans.verify import verify_plan
 
 ROOT = Path(__file__).resolve().parents[2]

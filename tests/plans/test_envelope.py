@@ -1,4 +1,4 @@
-"""CLEAR (plans/envelope.py) against the brute-force capture judge (plans/cage.py), which shares no
+"""CLEAR (plans/clear.py) against the brute-force capture judge (plans/cage.py), which shares no
 code with it: the closed-form ICS has the judge's orientation range and slices, and on thousands
 of random obstacles near the object CLEAR never says clear where the judge's envelope touches.
 
@@ -24,17 +24,15 @@ from shapely.geometry import MultiPoint, Polygon
 from shapely.geometry.polygon import orient
 
 from plans.cage import judge_capture
-from plans.envelope import (
+from plans.clear import (
     CONTACT_TOL_M,
+    ClearCheck,
     ObstacleIndex,
-    clear,
     corner_configurations,
-    envelope_clear,
-    envelope_polygon,
-    ics,
     robots_clear,
 )
 from plans.geometry import rotation, to_world
+from plans.ics import envelope_polygon, ics
 from plans.micad import MicadMethod, compute_micads
 from plans.scene import Polygon as ScenePolygon
 from plans.scene import Scene, load_scene
@@ -239,15 +237,9 @@ def run_cases(
             shape = Polygon(ob)
             if not shape.is_valid or shape.area <= 0:
                 continue
-            ok = envelope_clear(
-                ObstacleIndex.from_polygons([ob], FAR),
-                obj.vertices,
-                obj.rho,
-                obj.micads.edges,
-                q_from,
-                q_to,
-                pose[2],
-            )
+            ok = ClearCheck(
+                ObstacleIndex.from_polygons([ob], FAR), obj.vertices, obj.rho, obj.micads.edges
+            ).envelope_clear(q_from, q_to, pose[2])
             touching = len(tree.query(shape, predicate="intersects")) > 0
             st.cases += 1
             st.clear_true += ok
@@ -372,15 +364,12 @@ def test_clear_is_exact_against_dense_sampling_of_the_closed_form_envelope(objec
                         [c + 0.2 * u, c + 1e-7 * side, c - 1e-7 * side]
                     )  # a spike ending at c
                     for ob in (long_seg, poke):
-                        got = envelope_clear(
+                        got = ClearCheck(
                             ObstacleIndex.from_polygons([ob], FAR),
                             obj.vertices,
                             obj.rho,
                             obj.micads.edges,
-                            q,
-                            q,
-                            pose[2],
-                        )
+                        ).envelope_clear(q, q, pose[2])
                         assert got == expect, (obj.name, eps, "long" if ob is long_seg else "poke")
 
 
@@ -401,16 +390,12 @@ def lab_case(objects):
     )
 
 
-def call(obj, obstacles, q_from, q_to, pose, workspace=FAR, fn=clear):
-    return fn(
-        ObstacleIndex.from_polygons(obstacles, workspace),
-        obj.vertices,
-        obj.rho,
-        obj.micads.edges,
-        q_from,
-        q_to,
-        pose[2],
+def call(obj, obstacles, q_from, q_to, pose, workspace=FAR, fn="clear"):
+    """ClearCheck's `fn` ("clear" or "envelope_clear") for one step among `obstacles`."""
+    check = ClearCheck(
+        ObstacleIndex.from_polygons(obstacles, workspace), obj.vertices, obj.rho, obj.micads.edges
     )
+    return getattr(check, fn)(q_from, q_to, pose[2])
 
 
 def square(c, half):
@@ -438,11 +423,11 @@ def test_an_obstacle_wholly_inside_the_envelope_is_not_clear(lab_case):
     # tiny obstacles inside the object's body at its current pose, and inside a double-contact
     # configuration at the middle of the ICS
     body = to_world(pose, obj.vertices.mean(axis=0))
-    assert not call(obj, [square(body, 1e-4)], a, b, pose, fn=envelope_clear)
+    assert not call(obj, [square(body, 1e-4)], a, b, pose, fn="envelope_clear")
     mine = ics(obj.vertices, obj.rho, obj.micads.edges, a, pose[2])
     theta = sum(mine.theta_range) / 2
     corner = mine.triangle(theta)[1] + rotation(theta) @ obj.vertices.mean(axis=0)
-    assert not call(obj, [square(corner, 1e-4)], a, a, pose, fn=envelope_clear)
+    assert not call(obj, [square(corner, 1e-4)], a, a, pose, fn="envelope_clear")
     assert envelope_polygon(mine).contains(Polygon(square(corner, 1e-4)))
 
 
@@ -450,9 +435,9 @@ def test_an_obstacle_enclosing_everything_is_not_clear(lab_case):
     obj, pose, a, b = lab_case
     big = [square(pose[:2], 3.0)]
     assert not call(obj, big, a, b, pose)
-    assert not call(obj, big, a, b, pose, fn=envelope_clear)  # the object alone, too
+    assert not call(obj, big, a, b, pose, fn="envelope_clear")  # the object alone, too
     outside = (50.0, 50.0, 60.0, 60.0)  # a workspace that holds nothing of the step
-    assert not call(obj, [], a, b, pose, workspace=outside, fn=envelope_clear)
+    assert not call(obj, [], a, b, pose, workspace=outside, fn="envelope_clear")
 
 
 def test_robot_discs_are_checked_along_their_segments(lab_case):

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from plans.algorithm1 import Stepper
 from plans.geometry import to_world
 from plans.micad import scene_micads
 from plans.modified import modified_object
@@ -20,7 +21,6 @@ from plans.path import plan_object_path
 from plans.plan import load_plan
 from plans.planner import make_plan
 from plans.scene import load_scene
-from plans.stepping import Stepper
 from plans.verify import verify_plan
 
 ROOT = Path(__file__).resolve().parents[2]

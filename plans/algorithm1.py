@@ -1,6 +1,7 @@
-"""Algorithm 1 of the paper: the object path cut into the largest steps whose MICaDs overlap
-(MaxDelta, Sec. III-B) and whose motions are CLEAR of obstacles (Sec. IV), each robot moving
-to the point of its disc overlap closest to its edge (Closest, Sec. III-A, Fig. 11).
+"""Algorithm 1 of the paper (Sec. III-IV): the object path cut into the largest steps whose
+MICaDs overlap (MaxDelta, Sec. III-B) and whose motions are CLEAR of obstacles (Sec. IV,
+plans/clear.py), each robot moving to the point of its disc overlap closest to its edge
+(Closest, Sec. III-A, Fig. 11).
 
 Targets are chosen in the discs shrunk by the safety `margin_m`, so a robot that misses its
 target by up to the margin is still inside its true disc; the runtime relies on that.
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plans.envelope import CONTACT_TOL_M, ObstacleIndex, clear
+from plans.clear import CONTACT_TOL_M, ClearCheck, ObstacleIndex
 from plans.geometry import grown_edges, inward_normals, rotation, to_world
 from plans.micad import Micads
 from plans.path import ObjectPath, PlanningError, place
@@ -75,7 +76,10 @@ class Stepper:
         self.obstacles = ObstacleIndex(scene)
         # CLEAR keeps more distance than the certificate's between-slice slack (x 1.25), so that
         # every plan made here passes `micad verify`
-        self.clear_tol_m = CONTACT_TOL_M + 1.25 * certificate_slack_m(scene.object.array())
+        self.clear_tol_m = CONTACT_TOL_M + 1.25 * certificate_slack_m(v)
+        self.clear_check = ClearCheck(
+            self.obstacles, v, scene.robot_radius_m, micads.edges, tol_m=self.clear_tol_m
+        )
         w = path.waypoints
         # bound on |d u_i / d t| for the piecewise linear path: per segment, translation speed
         # plus the largest disc-centre lever arm times the rotation speed
@@ -172,16 +176,7 @@ class Stepper:
         the robots into an obstacle."""
         target = self.closest(t, delta)
         theta = float(self.path.pose(t)[2])
-        return clear(
-            self.obstacles,
-            self.scene.object.array(),
-            self.scene.robot_radius_m,
-            self.micads.edges,
-            q,
-            target,
-            theta,
-            tol_m=self.clear_tol_m,
-        )
+        return self.clear_check.clear(q, target, theta)
 
     def run(self, progress=None) -> list[PushStep]:
         """Algorithm 1 from q = g(0) to t = 1, then the final grasp g(1)."""
@@ -220,16 +215,7 @@ class Stepper:
             if progress:
                 progress(t, len(steps))
         final = self.grasp(1.0)
-        if not clear(
-            self.obstacles,
-            self.scene.object.array(),
-            self.scene.robot_radius_m,
-            self.micads.edges,
-            q,
-            final,
-            float(self.path.pose(1.0)[2]),
-            tol_m=self.clear_tol_m,
-        ):
+        if not self.clear_check.clear(q, final, float(self.path.pose(1.0)[2])):
             raise StepBlocked(
                 "the final grasp g(1) is not clear of obstacles", 1.0, self.path.pose(1.0)
             )
