@@ -18,7 +18,7 @@ The judge errs only towards "escape": the rounded corners of G are chords inside
 (the c-obstacles are a little smaller than the truth), and two slices count as connected when
 they come within the largest distance any c-obstacle boundary point can move between them.
 
-Speed (issue 11), without giving up any of that: slices may be adaptive (`coarse_step_rad`:
+Speed, without giving up any of that: slices may be adaptive (`coarse_step_rad`:
 as far apart as the proof holds with each step's own slack, finer where it does not or where
 the caller's `step_limit` asks), many robot configurations are followed in lock step so that
 every shapely 2 call handles all of them, and a slice is first computed on the c-obstacles
@@ -199,36 +199,21 @@ def judge_captures(
     slicers = [_Slicer(v, robot_radius_m, q, quad_segs) for q in configs]
     g, arm = slicers[0].g, slicers[0].arm
     theta0 = float(pose[2])
-    p0 = Point(float(pose[0]), float(pose[1]))
-    placed = Polygon(v @ _rot(theta0).T + np.array(pose[:2], dtype=float))
-    depth = robot_radius_m - shapely.distance(placed, shapely.points(configs)).min(axis=1)
-    verdicts: list[CageVerdict | None] = [None] * len(configs)
+    verdicts = _starting_verdicts(v, robot_radius_m, configs, pose)
     # per configuration and direction: theta -> [region, largest gap to a judged neighbour]
     kept: dict[tuple[int, int], dict] = {}
     todo: list[_Follow] = []
     for c, sl in enumerate(slicers):
-        if depth[c] > TOUCH_M:
+        if verdicts[c] is not None:
+            continue
+        region = _start_region(sl, pose)
+        if region is None:
             verdicts[c] = CageVerdict(
                 False,
-                f"the robots overlap the object at the given pose (by {depth[c]:.2e} m)",
+                "the object is in the unbounded free region: it escapes at once",
                 (theta0, theta0),
             )
             continue
-        holes, shells, _ = sl.slice(theta0)
-        start = holes[shapely.distance(holes, p0) <= TOUCH_M] if len(holes) else _NONE
-        if not len(start):
-            seed = p0.buffer(TOUCH_M, quad_segs=2)
-            if not shells.covers(seed):
-                verdicts[c] = CageVerdict(
-                    False,
-                    "the object is in the unbounded free region: it escapes at once",
-                    (theta0, theta0),
-                )
-                continue
-            # no free area around p0 and enclosed: robots touch the object there (an
-            # immobilizing grasp is an isolated free point); follow the point itself
-            start = [seed]
-        region = shapely.union_all(start)
         # Both directions at once; the minus side only counts when the plus side closes
         # (a region that survives a whole turn is caged whatever the other side does).
         for direction in (+1, -1):
@@ -243,37 +228,76 @@ def judge_captures(
         # the minus side is moot once the plus side escaped or survived a whole turn
         moot = {f.config for f in todo if f.direction == +1 and f.status in ("escape", "turn")}
         todo = [f for f in todo if not f.status and not (f.direction == -1 and f.config in moot)]
-    for c in range(len(configs)):
-        if verdicts[c] is not None:
-            continue
-        plus = finished[c, +1]
-        sides = [plus] if plus.status != "closed" else [plus, finished[c, -1]]
-        escaped = next((f for f in sides if f.status == "escape"), None)
-        if escaped is not None:
-            verdicts[c] = CageVerdict(
-                False,
-                f"escapes near theta = {escaped.end:.4f} rad",
-                (min(escaped.end, theta0), max(escaped.end, theta0)),
-            )
-            continue
-        ends = [f.end for f in sides]
-        lo, hi = min(ends + [theta0]), max(ends + [theta0])
-        if not keep_slices:
-            verdicts[c] = CageVerdict(True, "caged", (lo, hi))
-            continue
-        merged = {t: list(e) for t, e in kept[c, +1].items()}
-        if len(sides) == 2:
-            for t, e in kept[c, -1].items():
-                merged[t] = [e[0], max(e[1], merged[t][1])] if t in merged else list(e)
-        order = sorted(merged)
-        verdicts[c] = CageVerdict(
-            True,
-            "caged",
-            (lo, hi),
-            tuple((t, merged[t][0]) for t in order),
-            tuple(merged[t][1] for t in order),
+    return [
+        verdict
+        if verdict is not None
+        else _followed_verdict(finished, kept, c, theta0, keep_slices)
+        for c, verdict in enumerate(verdicts)
+    ]
+
+
+def _starting_verdicts(v: np.ndarray, robot_radius_m: float, configs, pose) -> list:
+    """Per configuration: a "not caged" verdict when its robots overlap the object at `pose`,
+    else None (to be followed)."""
+    theta0 = float(pose[2])
+    placed = Polygon(v @ _rot(theta0).T + np.array(pose[:2], dtype=float))
+    depth = robot_radius_m - shapely.distance(placed, shapely.points(configs)).min(axis=1)
+    return [
+        CageVerdict(
+            False,
+            f"the robots overlap the object at the given pose (by {d:.2e} m)",
+            (theta0, theta0),
         )
-    return verdicts  # type: ignore[return-value]
+        if d > TOUCH_M
+        else None
+        for d in depth
+    ]
+
+
+def _start_region(slicer: _Slicer, pose):
+    """The free region the object's reference point starts in at `pose`: the holes of the slice
+    that hold it, or (robots touching the object, an immobilizing grasp is an isolated free
+    point) a TOUCH_M disc around it when it is enclosed; None when it is in the unbounded free
+    region."""
+    p0 = Point(float(pose[0]), float(pose[1]))
+    holes, shells, _ = slicer.slice(float(pose[2]))
+    start = holes[shapely.distance(holes, p0) <= TOUCH_M] if len(holes) else _NONE
+    if not len(start):
+        seed = p0.buffer(TOUCH_M, quad_segs=2)
+        if not shells.covers(seed):
+            return None
+        start = [seed]  # follow the point itself
+    return shapely.union_all(start)
+
+
+def _followed_verdict(finished, kept, c: int, theta0: float, keep_slices: bool) -> CageVerdict:
+    """The verdict of configuration c from its finished follows (the minus side only counts when
+    the plus side closed), with its slices merged from both sides when asked for."""
+    plus = finished[c, +1]
+    sides = [plus] if plus.status != "closed" else [plus, finished[c, -1]]
+    escaped = next((f for f in sides if f.status == "escape"), None)
+    if escaped is not None:
+        return CageVerdict(
+            False,
+            f"escapes near theta = {escaped.end:.4f} rad",
+            (min(escaped.end, theta0), max(escaped.end, theta0)),
+        )
+    ends = [f.end for f in sides]
+    lo, hi = min(ends + [theta0]), max(ends + [theta0])
+    if not keep_slices:
+        return CageVerdict(True, "caged", (lo, hi))
+    merged = {t: list(e) for t, e in kept[c, +1].items()}
+    if len(sides) == 2:
+        for t, e in kept[c, -1].items():
+            merged[t] = [e[0], max(e[1], merged[t][1])] if t in merged else list(e)
+    order = sorted(merged)
+    return CageVerdict(
+        True,
+        "caged",
+        (lo, hi),
+        tuple((t, merged[t][0]) for t in order),
+        tuple(merged[t][1] for t in order),
+    )
 
 
 def _advance(follows, slicers, configs, g, arm, fine, coarse, theta0, kept, step_limit) -> None:

@@ -1,5 +1,5 @@
 """Plan whenever a plan can be found: what a user would do when Algorithm 1 cannot step, done
-automatically and reported (issue 11).
+automatically and reported.
 
 The paper's guarantee needs a modified object that holds every envelope; our default (object
 united with the robots' discs, grown by epsilon) is smaller, so an object path can pass where
@@ -83,64 +83,90 @@ def plan_push(
 ) -> Found:
     """An object path and its Algorithm 1 steps (see the module docstring). With
     `complete=False` only the defaults are tried and their error is raised as it is."""
-    timings = {"modified_object": 0.0, "path": 0.0, "algorithm1": 0.0}
-    attempts: list[str] = []
-    shapes: dict[tuple[float, str], ShapelyPolygon] = {}
-
-    def modified(eps: float, f: str) -> ShapelyPolygon:
-        if (eps, f) not in shapes:
-            t0 = time.perf_counter()
-            shapes[eps, f] = modified_object(scene, micads, clearance_m=eps, form=f)
-            timings["modified_object"] += time.perf_counter() - t0
-        return shapes[eps, f]
-
-    def object_path(sc: Scene, eps: float, f: str, s: int) -> ObjectPath:
-        shape = modified(eps, f)
-        t0 = time.perf_counter()
-        try:
-            return plan_object_path(sc, shape, seed=s, time_limit_s=time_limit_s)
-        finally:
-            timings["path"] += time.perf_counter() - t0
-
-    def steps(path: ObjectPath) -> tuple[Stepper, list[PushStep]]:
-        t0 = time.perf_counter()
-        try:
-            stepper = Stepper(scene, micads, path, margin_m)
-            return stepper, stepper.run(
-                progress=lambda t, n: (
-                    log(f"\rAlgorithm 1: push step {n}, t = {t:.3f}") if n % 10 == 0 else None
-                )
-            )
-        finally:
-            timings["algorithm1"] += time.perf_counter() - t0
-
-    def found(path, stepper, push, eps, f, s, strategy) -> Found:
-        attempts.append(f"{strategy}: planned, {len(push)} push steps")
-        return Found(path, stepper, push, eps, f, s, strategy, attempts, timings)
-
-    # 1. the defaults
+    search = _Search(scene, micads, margin_m, time_limit_s, log)
     label = f"defaults (clearance {clearance_m:g} m, form {form}, seed {seed})"
-    blocked: StepBlocked | None = None
-    last_error: PlanningError | None = None
     path = None
     try:
-        path = object_path(scene, clearance_m, form, seed)
-        stepper, push = steps(path)
-        return found(path, stepper, push, clearance_m, form, seed, label)
+        path = search.object_path(scene, clearance_m, form, seed)
+        return search.step_along(path, clearance_m, form, seed, label)
     except PlanningError as exc:
         if not complete:
             raise
-        attempts.append(f"{label}: {exc}")
-        log(f"{label}: {exc}")
-        last_error = exc
-        blocked = exc if isinstance(exc, StepBlocked) else None
+        search.failed(label, exc)
+        search.last_error = exc
+    blocked = search.last_error if isinstance(search.last_error, StepBlocked) else None
+    found = search.local(path, blocked, clearance_m, form, seed)
+    return found or search.global_(clearance_m, form, seed)
 
-    # 2. locally, more clearance where Algorithm 1 got stuck
-    current = path
-    rounds = 0
-    while blocked is not None and current is not None and rounds < LOCAL_ROUNDS:
-        rounds += 1
-        progressed = False
+
+class _Search:
+    """One `plan_push` search: the attempts so far, the time per phase, the modified objects
+    made (one per clearance and form) and the last error."""
+
+    def __init__(self, scene: Scene, micads: Micads, margin_m: float, time_limit_s: float, log):
+        self.scene, self.micads, self.margin_m = scene, micads, margin_m
+        self.time_limit_s, self.log = time_limit_s, log
+        self.timings = {"modified_object": 0.0, "path": 0.0, "algorithm1": 0.0}
+        self.attempts: list[str] = []
+        self.shapes: dict[tuple[float, str], ShapelyPolygon] = {}
+        self.last_error: PlanningError | None = None
+
+    def modified(self, eps: float, form: str) -> ShapelyPolygon:
+        if (eps, form) not in self.shapes:
+            t0 = time.perf_counter()
+            self.shapes[eps, form] = modified_object(
+                self.scene, self.micads, clearance_m=eps, form=form
+            )
+            self.timings["modified_object"] += time.perf_counter() - t0
+        return self.shapes[eps, form]
+
+    def object_path(self, scene: Scene, eps: float, form: str, seed: int) -> ObjectPath:
+        shape = self.modified(eps, form)
+        t0 = time.perf_counter()
+        try:
+            return plan_object_path(scene, shape, seed=seed, time_limit_s=self.time_limit_s)
+        finally:
+            self.timings["path"] += time.perf_counter() - t0
+
+    def step_along(self, path: ObjectPath, eps: float, form: str, seed: int, label: str) -> Found:
+        """Algorithm 1 along `path`: the Found (attempt recorded), or StepBlocked."""
+        t0 = time.perf_counter()
+        try:
+            stepper = Stepper(self.scene, self.micads, path, self.margin_m)
+            push = stepper.run(progress=self._progress)
+        finally:
+            self.timings["algorithm1"] += time.perf_counter() - t0
+        self.attempts.append(f"{label}: planned, {len(push)} push steps")
+        return Found(path, stepper, push, eps, form, seed, label, self.attempts, self.timings)
+
+    def _progress(self, t: float, n: int) -> None:
+        if n % 10 == 0:
+            self.log(f"\rAlgorithm 1: push step {n}, t = {t:.3f}")
+
+    def failed(self, label: str, exc: PlanningError) -> None:
+        self.attempts.append(f"{label}: {exc}")
+        self.log(f"{label}: {exc}")
+
+    def local(self, path, blocked: StepBlocked | None, clearance_m, form, seed) -> Found | None:
+        """Step 2: the stretch around each stuck place re-planned with more clearance."""
+        current, rounds = path, 0
+        while blocked is not None and current is not None and rounds < LOCAL_ROUNDS:
+            rounds += 1
+            outcome = self._local_round(current, blocked, clearance_m, form, seed)
+            if isinstance(outcome, Found):
+                return outcome
+            if outcome is None:
+                break
+            current, blocked = outcome
+        if rounds:
+            self.log(
+                f"local re-planning did not help ({rounds} place(s)); trying global re-planning"
+            )
+        return None
+
+    def _local_round(self, current, blocked: StepBlocked, clearance_m, form, seed):
+        """One stuck place: a Found, or (path, next stuck place) when Algorithm 1 got past the
+        window but stuck further on, or None when nothing got past it."""
         for factor in LOCAL_FACTORS:
             eps = _more(clearance_m, factor)
             for half_m in LOCAL_WINDOWS_M:
@@ -150,34 +176,54 @@ def plan_push(
                 )
                 try:
                     spliced, t_end = _replan_window(
-                        scene,
+                        self.scene,
                         current,
                         blocked.t,
                         half_m,
-                        lambda sc, eps=eps: object_path(sc, eps, form, seed),
+                        lambda sc, eps=eps: self.object_path(sc, eps, form, seed),
                     )
                 except PlanningError as exc:
-                    attempts.append(f"{label}: {exc}")
+                    self.attempts.append(f"{label}: {exc}")
                     continue
                 try:
-                    stepper, push = steps(spliced)
-                    return found(spliced, stepper, push, clearance_m, form, seed, label)
+                    return self.step_along(spliced, clearance_m, form, seed, label)
                 except StepBlocked as exc:
-                    attempts.append(f"{label}: {exc}")
-                    last_error = exc
+                    self.attempts.append(f"{label}: {exc}")
+                    self.last_error = exc
                     if exc.t > t_end:  # past the window: fix the next place on this path
-                        current, blocked, progressed = spliced, exc, True
-                        break
-            if progressed:
-                break
-        if not progressed:
-            break
-    if rounds:
-        log(f"local re-planning did not help ({rounds} place(s)); trying global re-planning")
+                        return spliced, exc
+        return None
 
-    # 3. globally: seeds, clearances, the grown form. When no object path was found at some
-    # clearance, larger ones of that form are skipped (a larger modified object passes less).
-    no_path = isinstance(last_error, PlanningError) and not isinstance(last_error, StepBlocked)
+    def global_(self, clearance_m: float, form: str, seed: int) -> Found:
+        """Step 3: seeds, clearances, the grown form. When no object path was found at some
+        clearance, larger ones of that form are skipped (a larger modified object passes
+        less). Raises PlanningError naming why when every attempt fails."""
+        no_path = isinstance(self.last_error, PlanningError) and not isinstance(
+            self.last_error, StepBlocked
+        )
+        tried = {(clearance_m, form, seed)}
+        pathless: dict[str, float] = {form: clearance_m} if no_path else {}
+        for eps, f, s in _global_ladder(clearance_m, form, seed, no_path):
+            if (eps, f, s) in tried or eps > pathless.get(f, math.inf):
+                continue
+            tried.add((eps, f, s))
+            label = f"clearance {eps:g} m, form {f}, seed {s}"
+            try:
+                return self.step_along(self.object_path(self.scene, eps, f, s), eps, f, s, label)
+            except PlanningError as exc:
+                self.failed(label, exc)
+                if isinstance(exc, StepBlocked):
+                    self.last_error = exc
+                else:
+                    pathless[f] = min(pathless.get(f, math.inf), eps)
+        error = PlanningError(_why_not(self.scene, self.last_error, len(self.attempts), pathless))
+        error.attempts = self.attempts  # type: ignore[attr-defined]
+        raise error
+
+
+def _global_ladder(clearance_m: float, form: str, seed: int, no_path: bool) -> list:
+    """The (clearance, form, seed) attempts of the global re-planning, in order: other seeds,
+    larger then smaller clearances (smaller first when no path was found), the grown form."""
     smaller = [f for f in GLOBAL_CLEARANCE_FACTORS if f < 1]
     larger = [f for f in GLOBAL_CLEARANCE_FACTORS if f >= 1]
     order = smaller + larger if no_path else larger + smaller
@@ -188,27 +234,7 @@ def plan_push(
     if no_path:
         ladder += [(clearance_m, form, seed + k) for k in GLOBAL_SEEDS[1:]]
     ladder += [(clearance_m, "grown", seed + k) for k in GLOBAL_SEEDS[:2]]
-    tried = {(clearance_m, form, seed)}
-    pathless: dict[str, float] = {form: clearance_m} if no_path else {}
-    for eps, f, s in ladder:
-        if (eps, f, s) in tried or eps > pathless.get(f, math.inf):
-            continue
-        tried.add((eps, f, s))
-        label = f"clearance {eps:g} m, form {f}, seed {s}"
-        try:
-            path = object_path(scene, eps, f, s)
-            stepper, push = steps(path)
-            return found(path, stepper, push, eps, f, s, label)
-        except PlanningError as exc:
-            attempts.append(f"{label}: {exc}")
-            log(f"{label}: {exc}")
-            if isinstance(exc, StepBlocked):
-                last_error = exc
-            else:
-                pathless[f] = min(pathless.get(f, math.inf), eps)
-    error = PlanningError(_why_not(scene, last_error, len(attempts), pathless))
-    error.attempts = attempts  # type: ignore[attr-defined]
-    raise error
+    return ladder
 
 
 def _more(eps: float, factor: float) -> float:

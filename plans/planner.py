@@ -10,11 +10,13 @@ from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
 
+from plans.algorithm1 import PushStep, Stepper
 from plans.approach import approach_paths
-from plans.completion import plan_push
+from plans.completion import Found, plan_push
 from plans.defaults import DEFAULT_MARGIN_M
-from plans.micad import scene_micads
+from plans.micad import Micads, scene_micads
 from plans.modified import FORMS, ModifiedObjectError, resolve_clearance
+from plans.path import ObjectPath
 from plans.plan import Plan, Step, StepKind
 from plans.scene import Scene
 
@@ -74,36 +76,7 @@ def make_plan(
     log(f"object path: {len(path.waypoints)} waypoints, {path.length_m:.3f} m")
 
     t0 = time.perf_counter()
-    steps: list[Step] = []
-    g0 = stepper.grasp(0.0)
-    p0 = tuple(float(x) for x in path.pose(0.0))
-    if scene.robots_start is not None:
-        where = np.array(scene.robots_start, dtype=float)
-        steps.append(Step(0.0, p0, _robots(where), StepKind.APPROACH))
-        for i, way in approach_paths(scene, where, stepper.disc_centers(0.0), g0, seed=seed):
-            for point in way[1:]:
-                where = where.copy()
-                where[i] = point
-                steps.append(Step(0.0, p0, _robots(where), StepKind.APPROACH))
-    else:
-        steps.append(Step(0.0, p0, _robots(g0), StepKind.APPROACH))
-    for s in push:
-        steps.append(
-            Step(
-                float(s.t),
-                tuple(float(x) for x in path.pose(s.t)),
-                _robots(s.robots),
-                StepKind.PUSH,
-            )
-        )
-    steps.append(
-        Step(
-            1.0,
-            tuple(float(x) for x in path.pose(1.0)),
-            _robots(stepper.grasp(1.0)),
-            StepKind.GRASP,
-        )
-    )
+    steps = plan_steps(scene, path, stepper, push, seed)
     timings["algorithm1"] += time.perf_counter() - t0
 
     plan = Plan(
@@ -120,20 +93,51 @@ def make_plan(
             "options": _options(eps, form, seed, found),
         },
     )
-    report = {
+    return plan, _report(found, micads, timings, free_bound)
+
+
+def plan_steps(
+    scene: Scene, path: ObjectPath, stepper: Stepper, push: list[PushStep], seed: int
+) -> list[Step]:
+    """The plan's steps: the approach (robots from the scene's `robots_start` to the grasp at
+    p(0), or standing there already), the Algorithm 1 push steps, the final grasp g(1)."""
+    g0 = stepper.grasp(0.0)
+    p0 = tuple(float(x) for x in path.pose(0.0))
+    steps: list[Step] = []
+    if scene.robots_start is not None:
+        where = np.array(scene.robots_start, dtype=float)
+        steps.append(Step(0.0, p0, _robots(where), StepKind.APPROACH))
+        for i, way in approach_paths(scene, where, stepper.disc_centers(0.0), g0, seed=seed):
+            for point in way[1:]:
+                where = where.copy()
+                where[i] = point
+                steps.append(Step(0.0, p0, _robots(where), StepKind.APPROACH))
+    else:
+        steps.append(Step(0.0, p0, _robots(g0), StepKind.APPROACH))
+    for s in push:
+        pose = tuple(float(x) for x in path.pose(s.t))
+        steps.append(Step(float(s.t), pose, _robots(s.robots), StepKind.PUSH))
+    end = tuple(float(x) for x in path.pose(1.0))
+    steps.append(Step(1.0, end, _robots(stepper.grasp(1.0)), StepKind.GRASP))
+    return steps
+
+
+def _report(found: Found, micads: Micads, timings: dict, free_bound: bool) -> dict:
+    """make_plan's report (see there)."""
+    path, push = found.path, found.push
+    return {
         "steps": len(push),
         "path_length_m": path.length_m,
         "efficiency_m_per_step": path.length_m / max(len(push), 1),
         "radius_m": micads.radius_m,
-        "free_steps_bound": stepper.free_steps_bound() if free_bound else None,
+        "free_steps_bound": found.stepper.free_steps_bound() if free_bound else None,
         "timings_s": timings,
         "attempts": list(found.attempts),
         "strategy": found.strategy,
     }
-    return plan, report
 
 
-def _options(eps: float, form: str, seed: int, found) -> dict:
+def _options(eps: float, form: str, seed: int, found: Found) -> dict:
     """planner.options: the options asked for, and (when the first attempt failed) what the
     plan was made with."""
     out = {"clearance_m": float(eps), "form": form}
