@@ -1,7 +1,10 @@
 """The plan certificate, from the brute-force capture judge (plans/cage.py) only: it shares
 no code with MaxDelta, Closest or CLEAR.
 
-For every push (and the final grasp) step, from the robots' previous positions q to the targets
+First the plan's declared discs (`micads.centers`, `micads.radius_m`): the judge proves them
+capture discs for the plan's object and robot radius (plans/disc_proof.py) or refuses the plan,
+naming the field and the radius the geometry allows; nothing below trusts a radius it has not
+proven. Then, for every push (and the final grasp) step, from the robots' previous positions q to the targets
 q', with p, p' the object configurations of the two steps:
 
 1. each q_i lies in its disc Omega_i(p) and each q'_i in Omega_i(p) and Omega_i(p') shrunk by the
@@ -35,6 +38,7 @@ import shapely
 from shapely.geometry import LineString, MultiPoint, Polygon, box
 
 from plans.cage import DEFAULT_STEP_RAD, judge_captures
+from plans.disc_proof import declared_discs_problem
 from plans.fields import write_atomic
 from plans.geometry import to_world
 from plans.plan import Plan, content_hash, plan_content
@@ -54,13 +58,13 @@ VERIFY_COARSE_STEP_RAD = 16 * VERIFY_STEP_RAD
 class Certificate:
     certified: bool
     steps_checked: int
-    first_failure: int | None = None  # index into plan.steps
+    first_failure: int | None = None  # index into plan.steps; None: the discs were refused
     reason: str = ""
 
 
 CERTIFICATE_FORMAT = "micad-certificate/1"
 #: The files whose code decides a certificate: a change in any of them invalidates the cache.
-JUDGE_SOURCES = ("cage.py", "verify.py", "geometry.py")
+JUDGE_SOURCES = ("cage.py", "disc_proof.py", "verify.py", "geometry.py")
 
 
 def judge_version() -> str:
@@ -134,9 +138,14 @@ class _Context:
 
 def verify_plan(plan: Plan, progress=None, workers: int = 1) -> Certificate:
     """The certificate of `plan`; `workers` > 1 checks push steps in that many processes (the
-    answer is the same: the first failing step in plan order)."""
+    answer is the same: the first failing step in plan order). Discs the judge cannot prove
+    capture discs refuse the plan before any step (`first_failure` None, the reason names the
+    field and the radius the geometry allows)."""
     ctx = _Context.of(plan)
     rho = plan.scene.robot_radius_m
+    discs = declared_discs_problem(ctx.v, rho, ctx.centers, plan.micads.radius_m)
+    if discs:
+        return Certificate(False, 0, None, discs)
     checked = 0
     first_push = next(
         (k for k, s in enumerate(plan.steps) if s.kind != "approach"), len(plan.steps)

@@ -18,10 +18,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "verify",
         help="certify a plan: every step keeps the object caged and clear of obstacles",
-        description="Check every step of a plan with the brute-force capture judge (independent of the "
-        "planner's CLEAR): targets inside their discs up to the margin, the object caged at the 8 "
+        description="Check a plan with the brute-force capture judge (independent of the planner's "
+        "MICaDs and CLEAR): its declared discs proven capture discs for its object and robot "
+        "radius, targets inside their discs up to the margin, the object caged at the 8 "
         "corner configurations of every step, its envelope and the robots clear of obstacles. "
-        "Exit 0 certified, 1 not certified (naming the first failing step), 2 unreadable plan.",
+        "Exit 0 certified, 1 not certified (naming the refused disc field and the radius the "
+        "geometry allows, or the first failing step), 2 unreadable plan.",
     )
     p.add_argument("plan", metavar="PLAN.yaml")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -90,8 +92,6 @@ def run(args: argparse.Namespace) -> int:
         )
     else:
         k = cert.first_failure
-        print(
-            f"{args.plan}: NOT certified ({counts.phrase()}): step {k} "
-            f"({plan.steps[k].kind}): {reason}"
-        )
+        where = "" if k is None else f"step {k} ({plan.steps[k].kind}): "
+        print(f"{args.plan}: NOT certified ({counts.phrase()}): {where}{reason}")
     return 0 if cert.certified else 1
