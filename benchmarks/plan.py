@@ -6,16 +6,30 @@ time per step. `--verify` also times the certificate once. `--margins` prints th
 of lab, corridor and a hexagon (MICaD radius 0.0124 m, a 7.4 m path) for margins of 2, 5 and
 10 mm along each scene's own object path.
 
-Run: .venv/bin/python benchmarks/plan.py [--runs N] [--verify] [--margins]
+`--compare REV` (default baseline 1292010) times the code of commit REV and the working tree
+side by side, alternating, in fresh processes on the same machine: Algorithm 1's time per step
+on the lab scene (the plan's own object path, median of 3 passes per process) and `micad plan
+plans/scenes/lab.yaml -o X` end to end (wall and CPU time of the whole process), median of
+`--runs` rounds each, the ratio old / new, and whether the plans the two write are identical
+(every field but planner.created, planner.timings_s and the hash, which covers those).
+
+Run: .venv/bin/python benchmarks/plan.py [--runs N] [--verify] [--margins] [--compare [REV]]
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import math
+import os
 import statistics
+import sys
+import tempfile
 import time
 from pathlib import Path
+
+import yaml
 
 from plans.margins import TABLE_MARGINS_M, steps_for_margins
 from plans.plan import object_path
@@ -23,6 +37,10 @@ from plans.planner import make_plan
 from plans.scene import load_scene, scene_from_dict
 from plans.verify import verify_plan
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from baseline_code import checkout, run_python  # noqa: E402
+
+BASELINE_REV = "1292010"
 PAPER = {"micads": 2.02, "modified_object": 293.44, "path": 2.71, "algorithm1": 23.31}
 SCENES = Path(__file__).resolve().parents[1] / "plans" / "scenes"
 #: A regular hexagon (circumradius 0.4 m) pushed 7.4 m and turned: MICaD radius 0.0124 m.
@@ -61,12 +79,109 @@ def margin_rows() -> None:
         print(f"   {name:<10} {plan.micads.radius_m:>7.4f} {cells}")
 
 
+#: Run in a fresh process of either tree: Algorithm 1 along the lab plan's own object path, s
+#: per push step, wall and CPU (median of 3 passes after one warm-up pass); both trees' names.
+ALGORITHM1_SNIPPET = """
+import json, statistics, time
+try:
+    from plans.algorithm1 import Stepper
+except ImportError:
+    from plans.stepping import Stepper
+from plans.planner import make_plan
+from plans.plan import object_path
+from plans.scene import load_scene
+scene = load_scene("plans/scenes/lab.yaml")
+plan, _ = make_plan(scene, seed=0)
+path = object_path(plan)
+def once():
+    t0, c0 = time.perf_counter(), time.process_time()
+    n = len(Stepper(scene, plan.micads, path, plan.margin_m).run())
+    return (time.perf_counter() - t0) / n, (time.process_time() - c0) / n
+once()
+runs = [once() for _ in range(3)]
+print(json.dumps([statistics.median(r[k] for r in runs) for k in (0, 1)]))
+"""
+
+
+def plan_digest(path: Path) -> str:
+    """sha256 of a plan file's content without planner.created, planner.timings_s and hash."""
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    data["planner"].pop("created", None)
+    data["planner"].pop("timings_s", None)
+    data.pop("hash", None)
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def timed_plan_command(tree: Path, out: Path) -> tuple[float, float]:
+    """(wall s, CPU s of the child) of `micad plan plans/scenes/lab.yaml -o out` in `tree`."""
+    before = os.times()
+    t0 = time.perf_counter()
+    proc = run_python(tree, ["-m", "runtime.cli", "plan", "plans/scenes/lab.yaml", "-o", str(out)])
+    wall = time.perf_counter() - t0
+    after = os.times()
+    if proc.returncode != 0:
+        raise SystemExit(f"micad plan failed in {tree}: {proc.stderr.strip()[-400:]}")
+    cpu = (after.children_user - before.children_user) + (
+        after.children_system - before.children_system
+    )
+    return wall, cpu
+
+
+def compare(rev: str, runs: int) -> None:
+    """Old (commit rev) and new code side by side; see the module docstring."""
+    print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} (other work slows both)")
+    figures: dict[str, dict[str, list[float]]] = {
+        k: {"a1": [], "a1_cpu": [], "wall": [], "cpu": []} for k in ("old", "new")
+    }
+    digests: dict[str, set[str]] = {"old": set(), "new": set()}
+    with checkout(rev) as old, tempfile.TemporaryDirectory() as tmp:
+        trees = {"old": old, "new": Path(__file__).resolve().parents[1]}
+        for i in range(runs):
+            for label, tree in trees.items():
+                proc = run_python(tree, ["-c", ALGORITHM1_SNIPPET])
+                if proc.returncode != 0:
+                    raise SystemExit(f"{label}: {proc.stderr.strip()[-400:]}")
+                wall_s, cpu_s = json.loads(proc.stdout)
+                figures[label]["a1"].append(wall_s * 1e3)
+                figures[label]["a1_cpu"].append(cpu_s * 1e3)
+                out = Path(tmp) / f"{label}-{i}.yaml"
+                wall, cpu = timed_plan_command(tree, out)
+                figures[label]["wall"].append(wall)
+                figures[label]["cpu"].append(cpu)
+                digests[label].add(plan_digest(out))
+            print(
+                f"  round {i + 1}: Algorithm 1 {figures['old']['a1'][-1]:.2f} / "
+                f"{figures['new']['a1'][-1]:.2f} ms per step, micad plan "
+                f"{figures['old']['wall'][-1]:.2f} / {figures['new']['wall'][-1]:.2f} s wall "
+                "(old / new)",
+                file=sys.stderr,
+            )
+    med = {k: {f: statistics.median(v) for f, v in d.items()} for k, d in figures.items()}
+    same = len(digests["old"]) == 1 and digests["old"] == digests["new"]
+    print(f"== lab, old = {rev}, new = working tree, median of {runs} rounds")
+    for key, name, unit, goal in (
+        ("a1", "Algorithm 1 per push step", "ms", "goal <= 3 ms"),
+        ("a1_cpu", "  the same, CPU time", "ms", ""),
+        ("wall", "micad plan lab, wall", "s", "goal <= 1.0 s"),
+        ("cpu", "micad plan lab, CPU", "s", ""),
+    ):
+        o, n = med["old"][key], med["new"][key]
+        print(
+            f"   {name:<26} old {o:>7.3f} {unit}  new {n:>7.3f} {unit}  ratio {o / n:.2f}x  {goal}"
+        )
+    print(f"   plans written: {'identical' if same else 'DIFFERENT'} (old and new, every round)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--verify", action="store_true")
     ap.add_argument("--margins", action="store_true")
+    ap.add_argument("--compare", nargs="?", const=BASELINE_REV, default=None, metavar="REV")
     args = ap.parse_args()
+    if args.compare:
+        compare(args.compare, args.runs)
+        return
     for name in ("lab", "corridor", "open"):
         scene = load_scene(SCENES / f"{name}.yaml")
         runs = []

@@ -9,6 +9,8 @@ target by up to the margin is still inside its true disc; the runtime relies on 
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,10 +93,19 @@ class Stepper:
                 dt > 0, (np.hypot(dw[:, 0], dw[:, 1]) + arm * np.abs(dw[:, 2])) / dt, 0.0
             )
         self.center_speed = float(np.max(speed)) if len(speed) else 0.0
+        self._centers_at: dict[float, np.ndarray] = {}
+        self._closest_at: dict[tuple[float, float], np.ndarray] = {}
 
     def disc_centers(self, t: float) -> np.ndarray:
-        """u_i(p(t)), (3, 2) world."""
-        return to_world(self.path.pose(t), self.centers)
+        """u_i(p(t)), (3, 2) world (read-only: Algorithm 1 asks again and again for the same
+        t while it bisects, so the answers are kept for the step)."""
+        hit = self._centers_at.get(t)
+        if hit is None:
+            if len(self._centers_at) > 256:
+                self._centers_at.clear()
+            hit = self._centers_at[t] = to_world(self.path.pose(t), self.centers)
+            hit.setflags(write=False)
+        return hit
 
     def grasp(self, t: float) -> np.ndarray:
         """g(p(t)): the immobilizing robot positions, (3, 2) world."""
@@ -130,8 +141,17 @@ class Stepper:
         if hi is None:
             return 1.0 - t
 
+        bound = limit - slack
+        moved_at = _CentreMotion(self.path, self.centers, u0)
+
         def ok(x: float) -> bool:
-            return bool(np.max(np.linalg.norm(self.disc_centers(x) - u0, axis=1)) <= limit - slack)
+            # the float arithmetic below is within ~1e-15 m of to_world's (which may fuse
+            # multiply-adds); only answers that close to the bound need the exact one
+            moved = moved_at(x)
+            if abs(moved - bound) > _FILTER_M:
+                return moved <= bound
+            exact = np.linalg.norm(to_world(self.path.pose(x), self.centers) - u0, axis=1)
+            return bool(np.max(exact) <= bound)
 
         if not ok(lo):
             return max(lo - t, 0.0)
@@ -144,23 +164,29 @@ class Stepper:
         """Closest(t, delta): for each robot the point of Omega_i(t) ∩ Omega_i(t + delta) (shrunk
         discs) closest to the line E_i(t + delta): one of the four points of Fig. 11 (each disc's
         point nearest the line, the two circle intersections) that lies in both discs."""
+        key = (t, delta)
+        hit = self._closest_at.get(key)
+        if hit is None:
+            if len(self._closest_at) > 64:
+                self._closest_at.clear()
+            hit = self._closest_at[key] = self._closest(t, delta)
+            hit.setflags(write=False)
+        return hit
+
+    def _closest(self, t: float, delta: float) -> np.ndarray:
         a, b = self.disc_centers(t), self.disc_centers(t + delta)
         pose = self.path.pose(t + delta)
         normals = self.edge_normals @ rotation(pose[2]).T  # inward, world
         line_pts = to_world(pose, self.edge_lines[:, 0])
         out = np.empty((3, 2))
+        reach = self.r * (1 + 1e-9) + 1e-12
         for i in range(3):
             cands = [
                 a[i] + self.r * normals[i],
                 b[i] + self.r * normals[i],
                 *_circle_pair(a[i], b[i], self.r),
             ]
-            inside = [
-                c
-                for c in cands
-                if np.linalg.norm(c - a[i]) <= self.r * (1 + 1e-9) + 1e-12
-                and np.linalg.norm(c - b[i]) <= self.r * (1 + 1e-9) + 1e-12
-            ]
+            inside = [c for c in cands if _norm(c - a[i]) <= reach and _norm(c - b[i]) <= reach]
             if not inside:
                 raise PlanningError(
                     f"discs of robot {i} no longer overlap at t = {t:.6f} + {delta:.3g}"
@@ -233,9 +259,45 @@ class Stepper:
         return n
 
 
+def _norm(v: np.ndarray) -> float:
+    """|v| of a 2-vector exactly as np.linalg.norm computes it (sqrt of v . v), without its
+    argument checks."""
+    return math.sqrt(v.dot(v))
+
+
+#: How far (m) the fast float arithmetic of _CentreMotion may be from to_world's and still
+#: decide a comparison alone (the two differ by a few 1e-16 m).
+_FILTER_M = 1e-12
+
+
+class _CentreMotion:
+    """max_i |u_i(p(x)) - u0_i| for scalar x in plain float arithmetic: MaxDelta's bisection
+    asks it 30 times per step, where numpy's per-call overhead dominated."""
+
+    def __init__(self, path: ObjectPath, centers: np.ndarray, u0: np.ndarray):
+        self.params = path.params.tolist()
+        self.waypoints = path.waypoints.tolist()
+        self.centers = centers.tolist()
+        self.u0 = u0.tolist()
+
+    def __call__(self, x: float) -> float:
+        params, w = self.params, self.waypoints
+        tc = min(max(float(x), 0.0), 1.0)
+        i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
+        span = params[i + 1] - params[i]
+        f = (tc - params[i]) / span if span > 0 else 0.0
+        a, b = w[i], w[i + 1]
+        px, py, th = (a[k] + f * (b[k] - a[k]) for k in range(3))
+        c, s = math.cos(th), math.sin(th)
+        return max(
+            math.sqrt((cx * c - cy * s + px - ux) ** 2 + (cx * s + cy * c + py - uy) ** 2)
+            for (cx, cy), (ux, uy) in zip(self.centers, self.u0)
+        )
+
+
 def _circle_pair(a: np.ndarray, b: np.ndarray, r: float) -> list[np.ndarray]:
     """The intersection points of two circles of equal radius r centred at a and b."""
-    d = float(np.linalg.norm(b - a))
+    d = _norm(b - a)
     if d == 0 or d > 2 * r:
         return []
     mid = 0.5 * (a + b)

@@ -57,6 +57,8 @@ PAIRS = ((0, 1), (1, 2), (2, 0))
 _QUAD_SEGS = 8
 _OUTER = 1.0 / math.cos(1.5 * (math.pi / 2 / _QUAD_SEGS) / 2)
 _TWO_PI = 2.0 * math.pi
+_PAIR_FIRST = np.array([i for i, _ in PAIRS])
+_PAIR_SECOND = np.array([j for _, j in PAIRS])
 #: (corner of T, robot) of the enclosure test: robot r's contact at each corner of T it makes.
 _COMBOS = (
     np.array([p for p, pair in enumerate(PAIRS) for _ in pair]),
@@ -224,7 +226,7 @@ def corner_ics(m: IcsModel, q: np.ndarray, theta_ref: float, tol_m: float) -> Co
     centre = theta_ref + np.mod(phi - theta_ref, _TWO_PI) - np.pi
     lo = np.where(full, theta_ref - np.pi, centre - half)
     hi = np.where(full, theta_ref + np.pi, centre + half)
-    pi_, pj_ = np.array([i for i, _ in PAIRS]), np.array([j for _, j in PAIRS])
+    pi_, pj_ = _PAIR_FIRST, _PAIR_SECOND
     ycos = m.u[:, 0] * alpha[:, pi_] + m.u[:, 1] * alpha[:, pj_]
     ysin = m.u[:, 0] * beta[:, pi_] + m.u[:, 1] * beta[:, pj_]
     # enclosure: at corner (i, j) of T, robot r in {i, j} sits at p_r = R^T q_r - Y_ij (object
@@ -238,17 +240,22 @@ def corner_ics(m: IcsModel, q: np.ndarray, theta_ref: float, tol_m: float) -> Co
     s0 = -np.real(ct * (m.y0[pr] + m.start[rr]))
     mn, mx = _sinusoid_range(sc, ss, s0, lo[:, None], hi[:, None], full[:, None])
     enclosed = np.all((mn >= tol_m) & (mx <= m.length[rr] - tol_m), axis=1)
-    why = [
-        None
-        if (ne and en)
-        else (
-            "the robots leave no room for the object at theta_ref"
-            if not ne
-            else "the robots do not enclose the object (a double contact leaves its edge)"
-        )
-        for ne, en in zip(nonempty, enclosed)
-    ]
-    return CornerIcs(ok=nonempty & enclosed, why=why, lo=lo, hi=hi, full=full, ycos=ycos, ysin=ysin)
+    ok = nonempty & enclosed
+    why = (
+        [None] * len(ok)  # the reasons only when some configuration fails
+        if ok.all()
+        else [
+            None
+            if (ne and en)
+            else (
+                "the robots leave no room for the object at theta_ref"
+                if not ne
+                else "the robots do not enclose the object (a double contact leaves its edge)"
+            )
+            for ne, en in zip(nonempty, enclosed)
+        ]
+    )
+    return CornerIcs(ok=ok, why=why, lo=lo, hi=hi, full=full, ycos=ycos, ysin=ysin)
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,4 +1,4 @@
-"""The safety margin against the steps it costs (issue 11).
+"""The safety margin against the steps it costs.
 
 Every target lies `margin_m` inside its discs, so Algorithm 1 steps with discs of radius
 r - margin: the step length shrinks with the margin and the step count grows. The margin is the
@@ -33,11 +33,17 @@ class MarginSteps:
 
 
 def steps_for_margins(
-    scene: Scene, micads: Micads, path: ObjectPath, margins_m
+    scene: Scene, micads: Micads, path: ObjectPath, margins_m, known: dict | None = None
 ) -> list[MarginSteps]:
-    """Algorithm 1 run along the same object path for each margin (m)."""
+    """Algorithm 1 run along the same object path for each margin (m); `known` maps margins
+    to push-step counts already found along that path (the plan's own), which are not run
+    again (Algorithm 1 is deterministic: the run would give the same count)."""
+    known = known or {}
     out = []
     for m in margins_m:
+        if m in known:
+            out.append(MarginSteps(float(m), int(known[m])))
+            continue
         if not 0 <= m < micads.radius_m:
             out.append(MarginSteps(float(m), None, f"not below r = {micads.radius_m:.4f} m"))
             continue

@@ -205,7 +205,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"planned after {len(report['attempts'])} attempts: {report['strategy']}")
     radius = report["radius_m"]
     margins = sorted({*TABLE_MARGINS_M, margin, 0.5 * radius})
-    rows = steps_for_margins(scene, plan.micads, object_path(plan), margins)
+    rows = steps_for_margins(
+        scene, plan.micads, object_path(plan), margins, known={margin: counts.count("push")}
+    )
     print(margin_table(rows, report["path_length_m"], margin))
     half = next((r.steps for r in rows if abs(r.margin_m - 0.5 * radius) < 1e-12), None)
     warning = margin_warning(margin, radius, counts.count("push"), half)

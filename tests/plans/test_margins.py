@@ -15,7 +15,7 @@ from plans.margins import margin_table, margin_warning, steps_for_margins
 from plans.micad import scene_micads
 from plans.modified import modified_object
 from plans.path import plan_object_path
-from plans.plan import load_plan
+from plans.plan import load_plan, object_path
 from plans.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -119,3 +119,14 @@ def test_plan_cli_adds_the_localizer_bound_of_the_rig(tmp_path):
     expected = b.cal_factor * rms + b.floor_m + 0.001 + odometry
     assert load_plan(out).margin_m == pytest.approx(expected, rel=1e-9)
     assert "localizer" in proc.stderr
+
+
+def test_a_known_step_count_is_the_count_a_fresh_run_gives():
+    plan = load_plan(Path(__file__).resolve().parents[2] / "plans" / "examples" / "open.yaml")
+    pushes = sum(1 for s in plan.steps if s.kind == "push")
+    path = object_path(plan)
+    fresh = steps_for_margins(plan.scene, plan.micads, path, [plan.margin_m])
+    reused = steps_for_margins(
+        plan.scene, plan.micads, path, [plan.margin_m], known={plan.margin_m: pushes}
+    )
+    assert fresh[0].steps == reused[0].steps == pushes
