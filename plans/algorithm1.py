@@ -178,6 +178,9 @@ class Stepper:
         pose = self.path.pose(t + delta)
         normals = self.edge_normals @ rotation(pose[2]).T  # inward, world
         line_pts = to_world(pose, self.edge_lines[:, 0])
+        fast = _closest_points(a, b, normals, line_pts, self.r)
+        if fast is not None:
+            return fast
         out = np.empty((3, 2))
         reach = self.r * (1 + 1e-9) + 1e-12
         for i in range(3):
@@ -293,6 +296,41 @@ class _CentreMotion:
             math.sqrt((cx * c - cy * s + px - ux) ** 2 + (cx * s + cy * c + py - uy) ** 2)
             for (cx, cy), (ux, uy) in zip(self.centers, self.u0)
         )
+
+
+def _closest_points(a, b, normals, line_pts, r: float) -> np.ndarray | None:
+    """Closest for the three robots in plain float arithmetic (a, b: (3, 2) disc centres at t
+    and t + delta): the same candidates as Stepper.closest's loop, computed by the same
+    operations (|b - a| by the same dot product), and its choice; None when a comparison is
+    too close to call here (the distances below may differ from np.dot's by a few 1e-16) or
+    a robot has no candidate: the loop decides then."""
+    reach = r * (1 + 1e-9) + 1e-12
+    out = []
+    for (ax, ay), (bx, by), (nx, ny), (lx, ly), d in zip(
+        a.tolist(), b.tolist(), normals.tolist(), line_pts.tolist(), (_norm(v) for v in b - a)
+    ):
+        cands = [(ax + r * nx, ay + r * ny), (bx + r * nx, by + r * ny)]
+        if not (d == 0 or d > 2 * r):  # the two circle intersections, as _circle_pair
+            mx, my = 0.5 * (ax + bx), 0.5 * (ay + by)
+            h = math.sqrt(max(r * r - 0.25 * d * d, 0.0))
+            px, py = -(by - ay) / d, (bx - ax) / d
+            cands += [(mx + h * px, my + h * py), (mx - h * px, my - h * py)]
+        best, best_side, second = None, -math.inf, -math.inf
+        for cx, cy in cands:
+            da = math.sqrt((cx - ax) * (cx - ax) + (cy - ay) * (cy - ay))
+            db = math.sqrt((cx - bx) * (cx - bx) + (cy - by) * (cy - by))
+            if min(abs(da - reach), abs(db - reach)) <= _FILTER_M:
+                return None
+            if da <= reach and db <= reach:
+                side = (cx - lx) * nx + (cy - ly) * ny
+                if side > best_side:
+                    best, best_side, second = (cx, cy), side, best_side
+                elif side > second:
+                    second = side
+        if best is None or best_side - second <= _FILTER_M:
+            return None  # no candidate, or two (nearly) as close to the edge: the loop decides
+        out.append(best)
+    return np.array(out)
 
 
 def _circle_pair(a: np.ndarray, b: np.ndarray, r: float) -> list[np.ndarray]:

@@ -103,6 +103,26 @@ class IcsModel:
     u: np.ndarray  # (3, 2) Y_ij = u[p, 0] c_i + u[p, 1] c_j (columns of [n_i; n_j]^-1)
     y0: np.ndarray  # (3,) constant part of Y_ij(theta)
     pair_of_vertex: np.ndarray  # (n,) index into PAIRS of the corner of T that vertex k rides on
+    # constants of `corner_ics`, computed once
+    conj_cn: np.ndarray = field(repr=False, default=None)  # conj(cn)
+    weighted_cb: float = 0.0  # cb . weights
+    weight_sum: float = 0.0
+    combo_tangent: np.ndarray = field(repr=False, default=None)  # conj(tangent) per _COMBOS
+    combo_s0: np.ndarray = field(repr=False, default=None)  # constant of the enclosure sinusoid
+    combo_length: np.ndarray = field(repr=False, default=None)  # length per _COMBOS
+
+    def __post_init__(self) -> None:
+        pr, rr = _COMBOS
+        ct = np.conj(self.tangent[rr])
+        for name, value in (
+            ("conj_cn", np.conj(self.cn)),
+            ("weighted_cb", float(self.cb @ self.weights)),
+            ("weight_sum", float(self.weights.sum())),
+            ("combo_tangent", ct),
+            ("combo_s0", -np.real(ct * (self.y0[pr] + self.start[rr]))),
+            ("combo_length", self.length[rr]),
+        ):
+            object.__setattr__(self, name, value)
 
 
 _MODELS: dict[tuple, IcsModel] = {}
@@ -209,12 +229,12 @@ def _sinusoid_range(a, b, c, lo, hi, full):
 def corner_ics(m: IcsModel, q: np.ndarray, theta_ref: float, tol_m: float) -> CornerIcs:
     """ICS data of C robot configurations q (C, 3) complex (world frame), leaning tol_m to "not
     caged"."""
-    g = np.conj(m.cn) * q  # alpha + i beta = n . q + i n x q
+    g = m.conj_cn * q  # alpha + i beta = n . q + i n x q
     alpha, beta = g.real, g.imag
     A = alpha @ m.weights
     B = beta @ m.weights
     # lambda = C - A cos - B sin >= 0; leaning to a larger ICS by tol_m of robot penetration
-    C = float(m.cb @ m.weights) + tol_m * float(m.weights.sum())
+    C = m.weighted_cb + tol_m * m.weight_sum
     amp = np.hypot(A, B)
     nonempty = C - A * math.cos(theta_ref) - B * math.sin(theta_ref) >= 0.0
     full = C >= amp
@@ -233,13 +253,12 @@ def corner_ics(m: IcsModel, q: np.ndarray, theta_ref: float, tol_m: float) -> Co
     # frame), which must stay on grown edge r: s = tangent_r . (p_r - start_r) within
     # [tol, length_r - tol] over the whole arc (R^T q = cos q + sin (-i q))
     pr, rr = _COMBOS
-    ct = np.conj(m.tangent[rr])
+    ct = m.combo_tangent
     qr = q[:, rr]
     sc = np.real(ct * (qr - ycos[:, pr]))
     ss = np.real(ct * (-1j * qr - ysin[:, pr]))
-    s0 = -np.real(ct * (m.y0[pr] + m.start[rr]))
-    mn, mx = _sinusoid_range(sc, ss, s0, lo[:, None], hi[:, None], full[:, None])
-    enclosed = np.all((mn >= tol_m) & (mx <= m.length[rr] - tol_m), axis=1)
+    mn, mx = _sinusoid_range(sc, ss, m.combo_s0, lo[:, None], hi[:, None], full[:, None])
+    enclosed = np.all((mn >= tol_m) & (mx <= m.combo_length - tol_m), axis=1)
     ok = nonempty & enclosed
     why = (
         [None] * len(ok)  # the reasons only when some configuration fails
