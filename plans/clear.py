@@ -49,7 +49,14 @@ import numpy as np
 from plans.ics import CONTACT_TOL_M, IcsModel, as_complex, as_xy, corner_ics, ics_model
 from plans.obstacle_index import ObstacleIndex
 
-__all__ = ["CONTACT_TOL_M", "ClearCheck", "ObstacleIndex", "corner_configurations"]
+__all__ = [
+    "CONTACT_TOL_M",
+    "ClearCheck",
+    "ObstacleIndex",
+    "corner_configurations",
+    "robots_blocked",
+    "robots_clear",
+]
 
 #: Orientations at which each corner's K(theta) is sampled for its bounding box and for the
 #: coarse (Lipschitz-certified) pass that spares the exact test to segments far from it.
