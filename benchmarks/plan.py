@@ -9,11 +9,13 @@ of lab, corridor and a hexagon (MICaD radius 0.0124 m, a 7.4 m path) for margins
 `--compare REV` (default baseline 1292010) times the code of commit REV and the working tree
 side by side, alternating, in fresh processes on the same machine: Algorithm 1's time per step
 on the lab scene (the plan's own object path, median of 3 passes per process) and `micad plan
-plans/scenes/lab.yaml -o X` end to end (wall and CPU time of the whole process), median of
+plans/scenes/lab.yaml -o X` end to end (wall and CPU time of the whole process; and its wall
+with --json, which skips the margin table's extra Algorithm 1 runs), median of
 `--runs` rounds each, the ratio old / new, and whether the plans the two write are identical
 (every field but planner.created, planner.timings_s and the hash, which covers those).
 
-Run: .venv/bin/python benchmarks/plan.py [--runs N] [--verify] [--margins] [--compare [REV]]
+Run: .venv/bin/python benchmarks/plan.py [--runs N] [--verify] [--margins]
+         [--compare [REV] [--no-cli]]
 """
 
 from __future__ import annotations
@@ -82,11 +84,12 @@ def margin_rows() -> None:
 #: Run in a fresh process of either tree: Algorithm 1 along the lab plan's own object path, s
 #: per push step, wall and CPU (median of 3 passes after one warm-up pass); both trees' names.
 ALGORITHM1_SNIPPET = """
-import json, statistics, time
-try:
-    from plans.algorithm1 import Stepper
-except ImportError:
+import inspect, json, os, statistics, time
+try:  # the old tree's name first: the editable install finds the new tree's modules by name
     from plans.stepping import Stepper
+except ImportError:
+    from plans.algorithm1 import Stepper
+assert inspect.getfile(Stepper).startswith(os.getcwd()), inspect.getfile(Stepper)
 from plans.planner import make_plan
 from plans.plan import object_path
 from plans.scene import load_scene
@@ -112,11 +115,12 @@ def plan_digest(path: Path) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
-def timed_plan_command(tree: Path, out: Path) -> tuple[float, float]:
+def timed_plan_command(tree: Path, out: Path, *extra: str) -> tuple[float, float]:
     """(wall s, CPU s of the child) of `micad plan plans/scenes/lab.yaml -o out` in `tree`."""
     before = os.times()
     t0 = time.perf_counter()
-    proc = run_python(tree, ["-m", "runtime.cli", "plan", "plans/scenes/lab.yaml", "-o", str(out)])
+    args = ["-m", "runtime.cli", "plan", "plans/scenes/lab.yaml", "-o", str(out), *extra]
+    proc = run_python(tree, args)
     wall = time.perf_counter() - t0
     after = os.times()
     if proc.returncode != 0:
@@ -127,11 +131,11 @@ def timed_plan_command(tree: Path, out: Path) -> tuple[float, float]:
     return wall, cpu
 
 
-def compare(rev: str, runs: int) -> None:
+def compare(rev: str, runs: int, cli: bool = True) -> None:
     """Old (commit rev) and new code side by side; see the module docstring."""
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} (other work slows both)")
     figures: dict[str, dict[str, list[float]]] = {
-        k: {"a1": [], "a1_cpu": [], "wall": [], "cpu": []} for k in ("old", "new")
+        k: {"a1": [], "a1_cpu": [], "wall": [], "cpu": [], "json": []} for k in ("old", "new")
     }
     digests: dict[str, set[str]] = {"old": set(), "new": set()}
     with checkout(rev) as old, tempfile.TemporaryDirectory() as tmp:
@@ -144,19 +148,22 @@ def compare(rev: str, runs: int) -> None:
                 wall_s, cpu_s = json.loads(proc.stdout)
                 figures[label]["a1"].append(wall_s * 1e3)
                 figures[label]["a1_cpu"].append(cpu_s * 1e3)
+                if not cli:
+                    continue
                 out = Path(tmp) / f"{label}-{i}.yaml"
                 wall, cpu = timed_plan_command(tree, out)
                 figures[label]["wall"].append(wall)
                 figures[label]["cpu"].append(cpu)
                 digests[label].add(plan_digest(out))
+                figures[label]["json"].append(timed_plan_command(tree, out, "--json")[0])
             print(
                 f"  round {i + 1}: Algorithm 1 {figures['old']['a1'][-1]:.2f} / "
-                f"{figures['new']['a1'][-1]:.2f} ms per step, micad plan "
-                f"{figures['old']['wall'][-1]:.2f} / {figures['new']['wall'][-1]:.2f} s wall "
-                "(old / new)",
+                f"{figures['new']['a1'][-1]:.2f} ms per step (old / new)",
                 file=sys.stderr,
             )
-    med = {k: {f: statistics.median(v) for f, v in d.items()} for k, d in figures.items()}
+    med = {
+        k: {f: statistics.median(v or [math.nan]) for f, v in d.items()} for k, d in figures.items()
+    }
     same = len(digests["old"]) == 1 and digests["old"] == digests["new"]
     print(f"== lab, old = {rev}, new = working tree, median of {runs} rounds")
     for key, name, unit, goal in (
@@ -164,12 +171,16 @@ def compare(rev: str, runs: int) -> None:
         ("a1_cpu", "  the same, CPU time", "ms", ""),
         ("wall", "micad plan lab, wall", "s", "goal <= 1.0 s"),
         ("cpu", "micad plan lab, CPU", "s", ""),
+        ("json", "micad plan lab --json, wall", "s", "(no margin table, no free bound)"),
     ):
         o, n = med["old"][key], med["new"][key]
         print(
             f"   {name:<26} old {o:>7.3f} {unit}  new {n:>7.3f} {unit}  ratio {o / n:.2f}x  {goal}"
         )
-    print(f"   plans written: {'identical' if same else 'DIFFERENT'} (old and new, every round)")
+    if cli:
+        print(
+            f"   plans written: {'identical' if same else 'DIFFERENT'} (old and new, every round)"
+        )
 
 
 def main() -> None:
@@ -178,9 +189,10 @@ def main() -> None:
     ap.add_argument("--verify", action="store_true")
     ap.add_argument("--margins", action="store_true")
     ap.add_argument("--compare", nargs="?", const=BASELINE_REV, default=None, metavar="REV")
+    ap.add_argument("--no-cli", action="store_true", help="with --compare: Algorithm 1 only")
     args = ap.parse_args()
     if args.compare:
-        compare(args.compare, args.runs)
+        compare(args.compare, args.runs, cli=not args.no_cli)
         return
     for name in ("lab", "corridor", "open"):
         scene = load_scene(SCENES / f"{name}.yaml")
