@@ -1,6 +1,7 @@
-"""Algorithm 1 of the paper: the object path cut into the largest steps whose MICaDs overlap
-(MaxDelta, Sec. III-B) and whose motions are CLEAR of obstacles (Sec. IV), each robot moving
-to the point of its disc overlap closest to its edge (Closest, Sec. III-A, Fig. 11).
+"""Algorithm 1 of the paper (Sec. III-IV): the object path cut into the largest steps whose
+MICaDs overlap (MaxDelta, Sec. III-B) and whose motions are CLEAR of obstacles (Sec. IV,
+plans/clear.py), each robot moving to the point of its disc overlap closest to its edge
+(Closest, Sec. III-A, Fig. 11).
 
 Targets are chosen in the discs shrunk by the safety `margin_m`, so a robot that misses its
 target by up to the margin is still inside its true disc; the runtime relies on that.
@@ -8,11 +9,13 @@ target by up to the margin is still inside its true disc; the runtime relies on 
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from plans.envelope import CONTACT_TOL_M, ObstacleIndex, clear
+from plans.clear import CONTACT_TOL_M, ClearCheck, ObstacleIndex
 from plans.geometry import grown_edges, inward_normals, rotation, to_world
 from plans.micad import Micads
 from plans.path import ObjectPath, PlanningError, place
@@ -75,7 +78,10 @@ class Stepper:
         self.obstacles = ObstacleIndex(scene)
         # CLEAR keeps more distance than the certificate's between-slice slack (x 1.25), so that
         # every plan made here passes `micad verify`
-        self.clear_tol_m = CONTACT_TOL_M + 1.25 * certificate_slack_m(scene.object.array())
+        self.clear_tol_m = CONTACT_TOL_M + 1.25 * certificate_slack_m(v)
+        self.clear_check = ClearCheck(
+            self.obstacles, v, scene.robot_radius_m, micads.edges, tol_m=self.clear_tol_m
+        )
         w = path.waypoints
         # bound on |d u_i / d t| for the piecewise linear path: per segment, translation speed
         # plus the largest disc-centre lever arm times the rotation speed
@@ -87,10 +93,19 @@ class Stepper:
                 dt > 0, (np.hypot(dw[:, 0], dw[:, 1]) + arm * np.abs(dw[:, 2])) / dt, 0.0
             )
         self.center_speed = float(np.max(speed)) if len(speed) else 0.0
+        self._centers_at: dict[float, np.ndarray] = {}
+        self._closest_at: dict[tuple[float, float], np.ndarray] = {}
 
     def disc_centers(self, t: float) -> np.ndarray:
-        """u_i(p(t)), (3, 2) world."""
-        return to_world(self.path.pose(t), self.centers)
+        """u_i(p(t)), (3, 2) world (read-only: Algorithm 1 asks again and again for the same
+        t while it bisects, so the answers are kept for the step)."""
+        hit = self._centers_at.get(t)
+        if hit is None:
+            if len(self._centers_at) > 256:
+                self._centers_at.clear()
+            hit = self._centers_at[t] = to_world(self.path.pose(t), self.centers)
+            hit.setflags(write=False)
+        return hit
 
     def grasp(self, t: float) -> np.ndarray:
         """g(p(t)): the immobilizing robot positions, (3, 2) world."""
@@ -126,8 +141,17 @@ class Stepper:
         if hi is None:
             return 1.0 - t
 
+        bound = limit - slack
+        moved_at = _CentreMotion(self.path, self.centers, u0)
+
         def ok(x: float) -> bool:
-            return bool(np.max(np.linalg.norm(self.disc_centers(x) - u0, axis=1)) <= limit - slack)
+            # the float arithmetic below is within ~1e-15 m of to_world's (which may fuse
+            # multiply-adds); only answers that close to the bound need the exact one
+            moved = moved_at(x)
+            if abs(moved - bound) > _FILTER_M:
+                return moved <= bound
+            exact = np.linalg.norm(to_world(self.path.pose(x), self.centers) - u0, axis=1)
+            return bool(np.max(exact) <= bound)
 
         if not ok(lo):
             return max(lo - t, 0.0)
@@ -140,23 +164,32 @@ class Stepper:
         """Closest(t, delta): for each robot the point of Omega_i(t) ∩ Omega_i(t + delta) (shrunk
         discs) closest to the line E_i(t + delta): one of the four points of Fig. 11 (each disc's
         point nearest the line, the two circle intersections) that lies in both discs."""
+        key = (t, delta)
+        hit = self._closest_at.get(key)
+        if hit is None:
+            if len(self._closest_at) > 64:
+                self._closest_at.clear()
+            hit = self._closest_at[key] = self._closest(t, delta)
+            hit.setflags(write=False)
+        return hit
+
+    def _closest(self, t: float, delta: float) -> np.ndarray:
         a, b = self.disc_centers(t), self.disc_centers(t + delta)
         pose = self.path.pose(t + delta)
         normals = self.edge_normals @ rotation(pose[2]).T  # inward, world
         line_pts = to_world(pose, self.edge_lines[:, 0])
+        fast = _closest_points(a, b, normals, line_pts, self.r)
+        if fast is not None:
+            return fast
         out = np.empty((3, 2))
+        reach = self.r * (1 + 1e-9) + 1e-12
         for i in range(3):
             cands = [
                 a[i] + self.r * normals[i],
                 b[i] + self.r * normals[i],
                 *_circle_pair(a[i], b[i], self.r),
             ]
-            inside = [
-                c
-                for c in cands
-                if np.linalg.norm(c - a[i]) <= self.r * (1 + 1e-9) + 1e-12
-                and np.linalg.norm(c - b[i]) <= self.r * (1 + 1e-9) + 1e-12
-            ]
+            inside = [c for c in cands if _norm(c - a[i]) <= reach and _norm(c - b[i]) <= reach]
             if not inside:
                 raise PlanningError(
                     f"discs of robot {i} no longer overlap at t = {t:.6f} + {delta:.3g}"
@@ -172,16 +205,7 @@ class Stepper:
         the robots into an obstacle."""
         target = self.closest(t, delta)
         theta = float(self.path.pose(t)[2])
-        return clear(
-            self.obstacles,
-            self.scene.object.array(),
-            self.scene.robot_radius_m,
-            self.micads.edges,
-            q,
-            target,
-            theta,
-            tol_m=self.clear_tol_m,
-        )
+        return self.clear_check.clear(q, target, theta)
 
     def run(self, progress=None) -> list[PushStep]:
         """Algorithm 1 from q = g(0) to t = 1, then the final grasp g(1)."""
@@ -220,16 +244,7 @@ class Stepper:
             if progress:
                 progress(t, len(steps))
         final = self.grasp(1.0)
-        if not clear(
-            self.obstacles,
-            self.scene.object.array(),
-            self.scene.robot_radius_m,
-            self.micads.edges,
-            q,
-            final,
-            float(self.path.pose(1.0)[2]),
-            tol_m=self.clear_tol_m,
-        ):
+        if not self.clear_check.clear(q, final, float(self.path.pose(1.0)[2])):
             raise StepBlocked(
                 "the final grasp g(1) is not clear of obstacles", 1.0, self.path.pose(1.0)
             )
@@ -247,9 +262,80 @@ class Stepper:
         return n
 
 
+def _norm(v: np.ndarray) -> float:
+    """|v| of a 2-vector exactly as np.linalg.norm computes it (sqrt of v . v), without its
+    argument checks."""
+    return math.sqrt(v.dot(v))
+
+
+#: How far (m) the fast float arithmetic of _CentreMotion may be from to_world's and still
+#: decide a comparison alone (the two differ by a few 1e-16 m).
+_FILTER_M = 1e-12
+
+
+class _CentreMotion:
+    """max_i |u_i(p(x)) - u0_i| for scalar x in plain float arithmetic: MaxDelta's bisection
+    asks it 30 times per step, where numpy's per-call overhead dominated."""
+
+    def __init__(self, path: ObjectPath, centers: np.ndarray, u0: np.ndarray):
+        self.params = path.params.tolist()
+        self.waypoints = path.waypoints.tolist()
+        self.centers = centers.tolist()
+        self.u0 = u0.tolist()
+
+    def __call__(self, x: float) -> float:
+        params, w = self.params, self.waypoints
+        tc = min(max(float(x), 0.0), 1.0)
+        i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
+        span = params[i + 1] - params[i]
+        f = (tc - params[i]) / span if span > 0 else 0.0
+        a, b = w[i], w[i + 1]
+        px, py, th = (a[k] + f * (b[k] - a[k]) for k in range(3))
+        c, s = math.cos(th), math.sin(th)
+        return max(
+            math.sqrt((cx * c - cy * s + px - ux) ** 2 + (cx * s + cy * c + py - uy) ** 2)
+            for (cx, cy), (ux, uy) in zip(self.centers, self.u0)
+        )
+
+
+def _closest_points(a, b, normals, line_pts, r: float) -> np.ndarray | None:
+    """Closest for the three robots in plain float arithmetic (a, b: (3, 2) disc centres at t
+    and t + delta): the same candidates as Stepper.closest's loop, computed by the same
+    operations (|b - a| by the same dot product), and its choice; None when a comparison is
+    too close to call here (the distances below may differ from np.dot's by a few 1e-16) or
+    a robot has no candidate: the loop decides then."""
+    reach = r * (1 + 1e-9) + 1e-12
+    out = []
+    for (ax, ay), (bx, by), (nx, ny), (lx, ly), d in zip(
+        a.tolist(), b.tolist(), normals.tolist(), line_pts.tolist(), (_norm(v) for v in b - a)
+    ):
+        cands = [(ax + r * nx, ay + r * ny), (bx + r * nx, by + r * ny)]
+        if not (d == 0 or d > 2 * r):  # the two circle intersections, as _circle_pair
+            mx, my = 0.5 * (ax + bx), 0.5 * (ay + by)
+            h = math.sqrt(max(r * r - 0.25 * d * d, 0.0))
+            px, py = -(by - ay) / d, (bx - ax) / d
+            cands += [(mx + h * px, my + h * py), (mx - h * px, my - h * py)]
+        best, best_side, second = None, -math.inf, -math.inf
+        for cx, cy in cands:
+            da = math.sqrt((cx - ax) * (cx - ax) + (cy - ay) * (cy - ay))
+            db = math.sqrt((cx - bx) * (cx - bx) + (cy - by) * (cy - by))
+            if min(abs(da - reach), abs(db - reach)) <= _FILTER_M:
+                return None
+            if da <= reach and db <= reach:
+                side = (cx - lx) * nx + (cy - ly) * ny
+                if side > best_side:
+                    best, best_side, second = (cx, cy), side, best_side
+                elif side > second:
+                    second = side
+        if best is None or best_side - second <= _FILTER_M:
+            return None  # no candidate, or two (nearly) as close to the edge: the loop decides
+        out.append(best)
+    return np.array(out)
+
+
 def _circle_pair(a: np.ndarray, b: np.ndarray, r: float) -> list[np.ndarray]:
     """The intersection points of two circles of equal radius r centred at a and b."""
-    d = float(np.linalg.norm(b - a))
+    d = _norm(b - a)
     if d == 0 or d > 2 * r:
         return []
     mid = 0.5 * (a + b)
