@@ -186,32 +186,14 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
             f"expected [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax, got {list(ws)}",
         )
 
-    obs_path = key_path(prefix, "obstacles")
-    obstacles = tuple(
-        read_polygon(r, o, key_path(obs_path, i))
-        for i, o in enumerate(
-            r.sequence([] if d["obstacles"] is None else d["obstacles"], obs_path)
-        )
-    )
-    names = [o.name for o in obstacles]
-    for i, n in enumerate(names):
-        if n in names[:i]:
-            r.fail(key_path(key_path(obs_path, i), "name"), f"obstacle name {n!r} is used twice")
+    obstacles = _read_obstacles(r, d["obstacles"], key_path(prefix, "obstacles"))
 
     start = _read_pose(r, d["start"], key_path(prefix, "start"), ws)
     goal = _read_pose(r, d["goal"], key_path(prefix, "goal"), ws)
 
-    robots_start = None
-    if d.get("robots_start") is not None:
-        rs_path = key_path(prefix, "robots_start")
-        items = r.sequence(d["robots_start"], rs_path, length=3)
-        robots_start = tuple(r.vector(p, key_path(rs_path, i), 2) for i, p in enumerate(items))
-        for i, p in enumerate(robots_start):
-            if not _inside(ws, p):
-                r.fail(
-                    key_path(rs_path, i),
-                    f"robot start {list(p)} is outside the workspace {list(ws)}",
-                )
+    robots_start = _read_robots_start(
+        r, d.get("robots_start"), key_path(prefix, "robots_start"), ws
+    )
 
     clearance = None
     if d.get("clearance") is not None:
@@ -234,6 +216,35 @@ def read_scene(r: FieldReader, data: Any, prefix: str) -> Scene:
         clearance_m=clearance,
         source=r.source,
     )
+
+
+def _read_obstacles(r: FieldReader, value: Any, obs_path: str) -> tuple[Polygon, ...]:
+    """The obstacle polygons (none for a null list), each name used once."""
+    obstacles = tuple(
+        read_polygon(r, o, key_path(obs_path, i))
+        for i, o in enumerate(r.sequence([] if value is None else value, obs_path))
+    )
+    names = [o.name for o in obstacles]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            r.fail(key_path(key_path(obs_path, i), "name"), f"obstacle name {n!r} is used twice")
+    return obstacles
+
+
+def _read_robots_start(
+    r: FieldReader, value: Any, rs_path: str, ws: tuple[float, ...]
+) -> tuple[tuple[float, ...], ...] | None:
+    """Three robot start positions inside the workspace, or None when the scene gives none."""
+    if value is None:
+        return None
+    items = r.sequence(value, rs_path, length=3)
+    robots_start = tuple(r.vector(p, key_path(rs_path, i), 2) for i, p in enumerate(items))
+    for i, p in enumerate(robots_start):
+        if not _inside(ws, p):
+            r.fail(
+                key_path(rs_path, i), f"robot start {list(p)} is outside the workspace {list(ws)}"
+            )
+    return robots_start
 
 
 def _inside(ws: tuple[float, ...], p: tuple[float, ...]) -> bool:

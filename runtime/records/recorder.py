@@ -160,7 +160,6 @@ class Recorder:
             )
             self._flush_locked(FLUSH_TIMEOUT_S)
 
-    # -- time ----------------------------------------------------------------------------------
     @property
     def step(self) -> int:
         return self._step
@@ -188,7 +187,6 @@ class Recorder:
             if not self._closed:
                 self._rec.log(path, *archetypes, static=True)
 
-    # -- what the cameras saw (runtime/records/camera_views.py) --------------------------------------------
     def log_camera_view(
         self,
         camera_id: str,
@@ -240,7 +238,6 @@ class Recorder:
             step=step,
         )
 
-    # -- the plan (static) ---------------------------------------------------------------------
     def log_plan(self, plan: Plan, *, plan_name: str) -> None:
         """Workspace, obstacles, planned path and the MICaDs along it; the recording properties."""
         scene = plan.scene
@@ -327,7 +324,6 @@ class Recorder:
         )
         self._blueprint_sent = True
 
-    # -- per step ------------------------------------------------------------------------------
     def log_step(
         self,
         step: int,
@@ -519,7 +515,6 @@ class Recorder:
                 ),
             )
 
-    # -- robots' traffic -----------------------------------------------------------------------
     def log_command(self, robot_id: str, text: str, *, raw: bytes | None = None) -> None:
         """A command sent to a robot, as text (`turn(0.5236 rad)`) and optionally its bytes."""
         self._log(f"robots/{robot_id}/commands", rr.TextLog(_with_raw(text, raw), level="DEBUG"))
@@ -539,7 +534,6 @@ class Recorder:
             parts.append(rr.AnyValues(**values))
         self._log(f"robots/{robot_id}/replies", *parts)
 
-    # -- events --------------------------------------------------------------------------------
     def log_event(
         self, text: str, *, level: str = "INFO", kind: str = "event", **fields: Any
     ) -> None:
@@ -573,7 +567,6 @@ class Recorder:
         self._log_static("summary", rr.AnyValues(**flat))
         self.log_event("summary: " + ", ".join(f"{k}={v}" for k, v in flat.items()), kind="summary")
 
-    # -- simulated ground truth ----------------------------------------------------------------
     def log_sim_object(self, pose: Pose, *, time_s: float | None = None) -> None:
         x, y, th = (float(v) for v in pose)
         parts: list[Any] = [rr.AnyValues(x_m=x, y_m=y, theta_rad=th)]
@@ -600,7 +593,6 @@ class Recorder:
             time_s=time_s,
         )
 
-    # -- the run's event stream (runtime/events.py) --------------------------------------------
     def follow(self, events: ev.EventStream) -> None:
         """Record what `events` carries, at the entity paths of the module docstring (the
         journal's own events too: a completed step is a row of beliefs and progress)."""
@@ -639,7 +631,6 @@ class Recorder:
             self.log_fix(d.robot_id, "pause", d.reason)
         self.log_guarantee(d.check.robot_id, d.check.to_dict(), kind=d.kind)
 
-    # -- closing -------------------------------------------------------------------------------
     def flush(self, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
         """Push everything logged so far to the file (blocks until written, at most `timeout_s`;
         rerun raises past it)."""
