@@ -20,7 +20,8 @@ from plans.geometry import to_world
 from runtime.localization.blobs import Blob, background_level, detect_blobs, detect_blobs_in
 
 ROOT = Path(__file__).resolve().parents[2]
-RIG = load_rig(ROOT / "plans" / "rigs" / "lab.yaml")
+# the LEDs alone: the shipped rig's floor beacons are lit spots of their own
+RIG = dataclasses.replace(load_rig(ROOT / "plans" / "rigs" / "lab.yaml"), beacons=())
 CAM = RIG.cameras[0].calibration
 POSES = {"scout-1": (2.0, 1.9, 0.4), "scout-2": (2.6, 2.5, -1.2), "scout-3": (1.3, 2.6, 2.5)}
 
