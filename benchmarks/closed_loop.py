@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/closed_loop.py [--seeds 5] [--corridor-seeds 2] [--quick]
 
-Every run is `runtime.session.execute_plan` as `micad run` makes it: three simulated Scouts,
+Every run is `runtime.session.run_plan` as `micad run` makes it: three simulated Scouts,
 the scene's simulated rig (three 15 fps IR cameras rendering the simulator's world), the
 localizer seeing only images. The benchmark alone reads the simulator's ground truth, to judge.
 
@@ -53,7 +53,7 @@ from plans.plan import load_plan  # noqa: E402
 from runtime.closed_loop import shipped_rig  # noqa: E402
 from runtime.execution.executive import closes_grasp  # noqa: E402
 from runtime.execution.gating import FixStatus  # noqa: E402
-from runtime.session import execute_plan  # noqa: E402
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
 #: The issue's targets for the object's final pose (m, rad) and the fix latency (s).
@@ -296,15 +296,15 @@ def one_run(
     say(f"{probe.label}, --speed {'max' if speed is None else speed}: starting")
     rig = shipped_cal_rig(plan, runs_dir / f"rig-{plan}") if shipped_cal else None
     t0 = time.perf_counter()
-    outcome = execute_plan(
-        EXAMPLES / f"{plan}.yaml",
-        speed=speed,
-        seed=seed,
-        runs_dir=runs_dir,
-        closed_loop=closed,
-        rig_path=rig,
-        on_started=probe.on_started,
-        on_progress=probe.on_progress,
+    outcome = run_plan(
+        RunRequest(
+            EXAMPLES / f"{plan}.yaml",
+            runs_dir=runs_dir,
+            closed_loop=closed,
+            rig_path=rig,
+            sim=SimSettings(speed=speed, seed=seed),
+            hooks=RunHooks(on_started=probe.on_started, on_progress=probe.on_progress),
+        )
     )
     wall = time.perf_counter() - t0
     shutil.rmtree(outcome.run_dir, ignore_errors=True)  # a lab run records ~200 MB of frames

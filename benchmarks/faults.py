@@ -211,7 +211,7 @@ def corrupted_links(n: int) -> None:
 
 def stop_latency(cuts: int, per_run: int = 10) -> None:
     """Cut robot 2's link again and again during the open plan at real time; st latencies."""
-    from runtime.session import execute_plan
+    from runtime.session import RunHooks, RunRequest, run_plan
 
     plan_path = ROOT / "plans" / "examples" / "open.yaml"
     from plans.plan import load_plan
@@ -231,13 +231,15 @@ def stop_latency(cuts: int, per_run: int = 10) -> None:
         with SimulatedFleet(plan.scene, starts, speed=1.0) as sim, relays_for(sim.urls) as relays:
             probe = LinkCutProbe(relays, victim=1, cuts=n, seed=run, interrupt_after_s=0.5)
             with tempfile.TemporaryDirectory() as tmp:
-                outcome = execute_plan(
-                    plan_path,
-                    fleet=socket_fleet([r.url for r in relays]),
-                    runs_dir=Path(tmp) / "runs",
-                    wait_reconnect_s=5.0,
-                    on_started=probe,
-                    no_guarantee=True,  # the redone steps may grow the discs: not the point here
+                outcome = run_plan(
+                    RunRequest(
+                        plan_path,
+                        fleet=socket_fleet([r.url for r in relays]),
+                        runs_dir=Path(tmp) / "runs",
+                        wait_reconnect_s=5.0,
+                        no_guarantee=True,
+                        hooks=RunHooks(on_started=probe),
+                    )
                 )
             probe.cancel()
         got = probe.latencies_s

@@ -4,7 +4,7 @@ after the settle, in full runs and replayed by robot-object friction.
     .venv/bin/python benchmarks/grasp.py [--plans lab open corridor] [--seeds 5]
         [--corridor-seeds 2] [--frictions 0.36 0.25 0.15 0.1] [--no-replay] [--real-time]
 
-Full runs: `execute_plan` (simulated Scouts, closed loop, --speed max), one per plan and seed.
+Full runs: `run_plan` (simulated Scouts, closed loop, --speed max), one per plan and seed.
 The settle is wrapped so that the benchmark (never the executive) reads the simulator's truth at
 rest when the grasp has closed and the settle begins ("before": what a run left before the
 settle existed) and when the run has ended ("after": the run's `object_final_error`). Per seed:
@@ -46,7 +46,7 @@ from drivers.sim.world import WorldParams  # noqa: E402
 from plans.plan import Plan, Step, load_plan, save_plan  # noqa: E402
 from runtime.execution.grasp_settle import SETTLE, grasp_geometry  # noqa: E402
 from runtime.records.final_error import object_final_error  # noqa: E402
-from runtime.session import execute_plan, wait_for_rest  # noqa: E402
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan, wait_for_rest  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
 #: Robot-object friction products replayed (the simulator's default is 0.6 * 0.6 = 0.36).
@@ -133,14 +133,14 @@ def run_probed(path: Path, *, seed: int, speed, runs_dir: Path, friction=None, l
     executive_module.settle_grasp = watched
     t0 = time.perf_counter()
     try:
-        out = execute_plan(
-            path,
-            speed=speed,
-            seed=seed,
-            runs_dir=runs_dir,
-            closed_loop=True,
-            on_started=probe.on_started,
-            on_progress=probe.on_progress,
+        out = run_plan(
+            RunRequest(
+                path,
+                runs_dir=runs_dir,
+                closed_loop=True,
+                sim=SimSettings(speed=speed, seed=seed),
+                hooks=RunHooks(on_started=probe.on_started, on_progress=probe.on_progress),
+            )
         )
     finally:
         executive_module.settle_grasp = real

@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from runtime.config import default_fleet  # noqa: E402
 from runtime.records.final_error import format_object_error  # noqa: E402
-from runtime.session import execute_plan  # noqa: E402
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan  # noqa: E402
 
 EXAMPLES = ROOT / "plans" / "examples"
 
@@ -67,7 +67,15 @@ def _object_error(summary: dict) -> tuple[float, float]:
 
 def timed_run(plan: Path, runs: Path, *, speed=None, fleet=None, seed=0):
     cap = Capture()
-    outcome = execute_plan(plan, speed=speed, seed=seed, runs_dir=runs, fleet=fleet, on_started=cap)
+    outcome = run_plan(
+        RunRequest(
+            plan,
+            runs_dir=runs,
+            fleet=fleet,
+            sim=SimSettings(speed=speed, seed=seed),
+            hooks=RunHooks(on_started=cap),
+        )
+    )
     sim_s = cap.sim.ground_truth().sim_time_s
     return outcome, sim_s
 
@@ -144,13 +152,13 @@ def ctrl_c(tmp: Path, runs_n: int, speed) -> None:
                 )
                 threading.Timer(delay, fire).start()
 
-        outcome = execute_plan(
-            plan,
-            speed=speed,
-            seed=i,
-            runs_dir=tmp / "ctrlc",
-            on_progress=on_progress,
-            on_started=cap,
+        outcome = run_plan(
+            RunRequest(
+                plan,
+                runs_dir=tmp / "ctrlc",
+                sim=SimSettings(speed=speed, seed=i),
+                hooks=RunHooks(on_progress=on_progress, on_started=cap),
+            )
         )
         r = outcome.result
         if r.state != "canceled" or "t" not in fired:
@@ -202,7 +210,14 @@ def recording_rate(tmp: Path, seconds: float) -> None:
             state["timer"] = threading.Timer(seconds, lambda: os.kill(os.getpid(), signal.SIGINT))
             state["timer"].start()
 
-    outcome = execute_plan(plan, speed=1.0, runs_dir=tmp / "size", on_progress=on_progress)
+    outcome = run_plan(
+        RunRequest(
+            plan,
+            runs_dir=tmp / "size",
+            sim=SimSettings(speed=1.0),
+            hooks=RunHooks(on_progress=on_progress),
+        )
+    )
     size = outcome.rrd.stat().st_size
     d = outcome.result.duration_s
     print(

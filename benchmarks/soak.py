@@ -44,7 +44,7 @@ from drivers.sim.ir_camera import SimCameraFactory  # noqa: E402
 from runtime.execution.task_state import TaskState  # noqa: E402
 from runtime.records.journal import read_journal  # noqa: E402
 from runtime.records.review import read_rows, review_recording  # noqa: E402
-from runtime.session import execute_plan  # noqa: E402
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan  # noqa: E402
 
 PLAN = ROOT / "plans" / "examples" / "lab.yaml"
 WAIT_RECONNECT_S = 5.0
@@ -106,7 +106,7 @@ class LinkDropper(threading.Thread):
 
 @dataclass
 class Session:
-    """One execute_plan call of a run (the first, or a resume) and what was injected."""
+    """One run_plan call of a run (the first, or a resume) and what was injected."""
 
     state: str
     reason: str
@@ -181,15 +181,16 @@ def soak_run(seed: int, tmp: Path, args) -> RunReport:
         inject = Injector(rng, args.drop_every, args.dropout_every)
         t0 = time.monotonic()
         try:
-            out = execute_plan(
-                PLAN,
-                speed=None,
-                seed=seed,
-                closed_loop=True,
-                wait_reconnect_s=WAIT_RECONNECT_S,
-                runs_dir=tmp / "runs",
-                resume=run_dir,
-                on_started=inject,
+            out = run_plan(
+                RunRequest(
+                    PLAN,
+                    closed_loop=True,
+                    wait_reconnect_s=WAIT_RECONNECT_S,
+                    runs_dir=tmp / "runs",
+                    resume=run_dir,
+                    sim=SimSettings(speed=None, seed=seed),
+                    hooks=RunHooks(on_started=inject),
+                )
             )
         finally:
             drops, dropouts = inject.finish()

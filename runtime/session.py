@@ -1,7 +1,13 @@
 """The run session: one plan driven from its files to its summary (what `micad run` does).
 
-    outcome = execute_plan("plans/examples/open.yaml", speed=None, runs_dir="runs")
+    outcome = run_plan(RunRequest("plans/examples/open.yaml", sim=SimSettings(speed=None)))
     outcome.result.state, outcome.summary["steps_done"], outcome.run_dir, outcome.rrd
+
+A `RunRequest` says what to run (the plan, the fleet, the rig, a run folder to resume, where to
+record), how (the guarantee's settings, the simulator's), and the caller's hooks (`RunHooks`).
+A `RunSession` runs one request and owns everything it opens through one `ExitStack`, so every
+exit path closes, in reverse order of opening: localizer, simulator, recording, journal, the
+SIGTERM handler.
 
 The life cycle, in order:
 
@@ -9,36 +15,48 @@ The life cycle, in order:
    (runtime/closed_loop.py); each refused in one line (exit 2 through runtime/cli.py) before
    anything is started;
 2. checks before anything moves: a resume's journal first (cheap), then the plan's certificate
-   (plans/verify.py, cached by plan content hash beside the run folders), then real robots
-   (runtime/execution/preflight.py). A run that never started leaves no run folder behind;
-3. the run folder and its journal (runtime/records/journal.py), the recording (runtime/records/recorder.py),
-   and the run's event stream (runtime/events.py) they both follow: the journal first, so a
-   completed step is durable before the recording shows it; `on_progress` follows it too;
+   (plans/verify.py, judged afresh every session: nothing on disk vouches for a plan), then real
+   robots (runtime/execution/preflight.py). A run that never started leaves no run folder behind;
+3. the run folder and its journal (runtime/records/journal.py), the recording
+   (runtime/records/recorder.py), and the run's event stream (runtime/events.py) they both follow:
+   the journal first, so a completed step is durable before the recording shows it;
+   `RunHooks.on_progress` follows it too;
 4. a simulated fleet (all `sim` robots): the plan's scene is started in this process, three
    simulated Scouts on loopback TCP at `steps[0].robots` facing +x (or, resuming, at the beliefs
    the journal saved, the object at the last completed step's nominal pose). The executive
    drives them through the real driver, exactly as it would drive hardware. Only this module
    reads the simulator's ground truth: to record it under `sim/` and to measure the object's
    final error;
-5. the localizer (a given one, or the IR-LED localizer over the rig's cameras), the executive
-   (runtime/execution/executive.py) and its run;
-6. the summary (`RunOutcome.summary`, what `micad run --json` prints), recorded too; then
-   everything is closed on every exit path: localizer, simulator, recording, journal.
+5. the localizer (the hooks' factory, or the IR-LED localizer over the rig's cameras), the
+   executive (runtime/execution/executive.py) and its run;
+6. the summary (`RunOutcome.summary`, what `micad run --json` prints), recorded too.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import dataclasses
 import math
 import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from runtime.records.final_error import object_error
+
+if TYPE_CHECKING:  # the CLI imports this module; the heavy ones load when a run starts
+    from calibration.rig import Rig
+    from drivers.sim.fleet import SimulatedFleet
+    from plans.plan import Plan
+    from runtime.config import Fleet
+    from runtime.execution.executive import Executive, ExecutiveOptions, RunResult
+    from runtime.localization.localizer import Localizer
+    from runtime.records.journal import Journal
+    from runtime.records.recorder import Recorder
 
 #: Ground truth is logged every this many seconds of simulated time.
 GROUND_TRUTH_EVERY_S = 0.2
@@ -49,31 +67,101 @@ MAX_SPEED_POLL_S = 0.01
 REST_TOLERANCE = 1e-4
 REST_SIM_S = 0.2
 REST_TIMEOUT_S = 5.0
-#: Where the certificates of the plans run from a runs folder are kept (by plan content hash).
-CERTIFICATES_DIR = ".certificates"
+
+#: Builds a run's localizer once the simulated fleet (None for real robots) is running, e.g. to
+#: open simulated cameras on it: `factory(plan, fleet, sim) -> Localizer`. A class whose
+#: constructor takes those three is one.
+LocalizerFactory = Callable[["Plan", "Fleet", "SimulatedFleet | None"], "Localizer"]
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """The in-process simulator: `speed` simulated seconds per wall second (None: as fast as it
+    goes); `speed_given`: the operator asked for a speed (real robots refuse it); `seed`: the
+    simulator's odometry errors (and the simulated cameras' calibration errors)."""
+
+    speed: float | None = 1.0
+    speed_given: bool = False
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class RunHooks:
+    """What the caller follows or injects. `on_progress(done, steps, first, elapsed_s)` after
+    every completed step; `on_started(executive, sim_or_None)` just before the executive runs
+    (tests inject faults through it); `on_warning(text)` once per warning (no rig: open loop);
+    `localizer`: a `LocalizerFactory` instead of the rig's IR-LED localizer."""
+
+    on_progress: Callable[[int, int, int, float], None] | None = None
+    on_started: Callable[[Executive, SimulatedFleet | None], None] | None = None
+    on_warning: Callable[[str], None] | None = None
+    localizer: LocalizerFactory | None = None
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """One `micad run`. `plan_path`: the plan; `fleet_path` or `fleet` (a loaded Fleet, which
+    wins): the robots, three simulated Scouts when neither is given; `closed_loop` (with no
+    `hooks.localizer`): fixes from the IR-LED localizer over the cameras of `rig_path`, the
+    fleet's rig or, simulated, the scene's shipped rig, open loop without any (and
+    `hooks.on_warning` is told); `resume`: a run folder to continue; `runs_dir`: where new run
+    folders are made; `rrd`: the recording's path (default RUN_DIR/recording.rrd);
+    `wait_reconnect_s`: on a lost robot, pause and try to reconnect this long; `no_guarantee`,
+    `fix_attempts`, `contact_slack_m`: the guarantee (runtime/execution/gating.py,
+    plans/slack.py)."""
+
+    plan_path: str | Path
+    fleet_path: str | Path | None = None
+    fleet: Fleet | None = None
+    rig_path: str | Path | None = None
+    closed_loop: bool = False
+    resume: str | Path | None = None
+    runs_dir: str | Path = "runs"
+    rrd: str | Path | None = None
+    sim: SimSettings = field(default_factory=SimSettings)
+    wait_reconnect_s: float | None = None
+    no_guarantee: bool = False
+    fix_attempts: int = 2
+    contact_slack_m: float | None = None
+    hooks: RunHooks = field(default_factory=RunHooks)
 
 
 @dataclass(frozen=True)
 class RunOutcome:
-    """What `execute_plan` did: the summary (plain JSON values), the executive's result
-    (`runtime.execution.executive.RunResult`), the run folder and the recording. Its exit status is
-    `runtime.cli.run_status(outcome.result)`."""
+    """What a session did: the summary (plain JSON values), the executive's result, the run
+    folder and the recording. Its exit status is `runtime.cli.run_status(outcome.result)`."""
 
     summary: dict[str, Any]
-    result: Any
+    result: RunResult
     run_dir: Path
     rrd: Path
 
 
-def check_certificate(plan, plan_path, cache_dir: Path) -> None:
+@dataclass(frozen=True)
+class _Inputs:
+    """The checked inputs of a session (step 1 of the life cycle)."""
+
+    plan: Plan
+    fleet: Fleet
+    rig: Rig | None  # the rig of a closed loop over the IR-LED localizer
+
+
+def run_plan(request: RunRequest) -> RunOutcome:
+    """Load, check, run and summarise `request` (the module docstring has the order). Input
+    errors (plan, fleet, journal, rig, arguments) raise before any robot or simulator starts."""
+    with RunSession(request) as session:
+        return session.run()
+
+
+def check_certificate(plan: Plan, plan_path: str | Path) -> None:
     """Refuse a plan whose certificate (plans/verify.py, the independent judge) fails: one line
-    naming the step (PlanError). Computed once per plan content, then read from `cache_dir`."""
+    naming the step (PlanError). Judged every time: a file cannot vouch for a plan."""
     import os
 
     from plans.plan import PlanError
-    from plans.verify import verify_plan_cached
+    from plans.verify import verify_plan
 
-    cert = verify_plan_cached(plan, cache_dir, workers=min(2, os.cpu_count() or 1))
+    cert = verify_plan(plan, workers=min(2, os.cpu_count() or 1))
     if not cert.certified:
         raise PlanError(
             f"{plan_path}: step {cert.first_failure}: not certified ({cert.reason}); micad run "
@@ -82,79 +170,94 @@ def check_certificate(plan, plan_path, cache_dir: Path) -> None:
         )
 
 
-def execute_plan(
-    plan_path: str | Path,
-    *,
-    fleet_path: str | Path | None = None,
-    speed: float | None = 1.0,
-    speed_given: bool = False,
-    seed: int = 0,
-    rrd: str | Path | None = None,
-    resume: str | Path | None = None,
-    runs_dir: str | Path = "runs",
-    wait_reconnect_s: float | None = None,
-    on_progress: Callable | None = None,
-    localizer=None,
-    fleet=None,
-    on_started: Callable[[Any, Any], None] | None = None,
-    no_guarantee: bool = False,
-    fix_attempts: int = 2,
-    contact_slack_m: float | None = None,
-    closed_loop: bool = False,
-    rig_path: str | Path | None = None,
-    on_warning: Callable[[str], None] | None = None,
-) -> RunOutcome:
-    """Load, check, run and summarise a plan (the module docstring has the order).
+class RunSession:
+    """One request run once; a context manager that closes everything the run opened."""
 
-    `speed`: simulated seconds per wall second, None as fast as possible (simulation only;
-    `speed_given` says the caller asked for it, which real robots refuse); `seed`: the
-    simulator's odometry errors; `rrd`: the recording's path (default RUN_DIR/recording.rrd);
-    `resume`: a run folder to continue; `runs_dir`: where new run folders are made;
-    `wait_reconnect_s`: on a lost robot, pause and try to reconnect this long.
+    def __init__(self, request: RunRequest):
+        self.request = request
+        self._stack = contextlib.ExitStack()
 
-    Input errors (plan, fleet, journal, rig, arguments) raise before any robot or simulator is
-    started. `fleet` (a Fleet) overrides `fleet_path`; `on_started(executive, sim_fleet_or_None)`
-    is called when everything is set up, just before the executive runs (tests inject faults
-    through it); `on_progress(done, steps, first, elapsed_s)` after every completed step.
+    def __enter__(self) -> RunSession:
+        return self
 
-    `localizer`: anything with `async fix(robot_id, since_s) -> Fix | None` (runtime/localization/localizer.py),
-    or a callable `localizer(plan, fleet, sim)` returning one (called once the simulated fleet,
-    if any, is running, e.g. to open simulated cameras on it); None: open loop. A localizer with a
-    `close()` method is closed when the run ends. `no_guarantee`, `fix_attempts` and
-    `contact_slack_m` go to the executive (runtime/execution/gating.py, plans/slack.py).
+    def __exit__(self, *exc: object) -> None:
+        self._stack.close()
 
-    `closed_loop` (with no `localizer`): fixes from the IR-LED localizer over the cameras of
-    `rig_path`, the fleet's rig or, simulated, the scene's shipped rig (runtime/closed_loop.py:
-    simulated over a shipped rig, its cameras calibrated for `seed` into RUN_DIR/rig/); with no
-    rig at all the run is open loop and `on_warning` is told why.
-    """
-    from plans.fields import output_dir
-    from plans.plan import load_plan
-    from runtime.arguments import UsageError
-    from runtime.config import default_fleet, load_fleet
-    from runtime.execution.executive import ExecutiveOptions
-    from runtime.execution.preflight import preflight, require_ready
-    from runtime.records.journal import Journal
+    def run(self) -> RunOutcome:
+        inputs = self._inputs()
+        journal = self._open_journal(inputs)
+        self._stack.callback(journal.close)
+        self._catch_sigterm()
+        outcome = self._drive(inputs, journal)
+        outcome.summary["plan"] = str(self.request.plan_path)  # what a resume names
+        return outcome
 
-    plan = load_plan(plan_path)  # PlanError: one line, exit 2, nothing connected
-    if fleet is None:
-        fleet = load_fleet(fleet_path) if fleet_path is not None else default_fleet()
-    fleet.budget_for(plan.margin_m)  # FleetError when the hard cap is below the plan's margin
-    if not fleet.is_sim and speed_given:
-        raise UsageError(
-            f"--speed applies to the simulator only; {fleet.source} drives real robots"
-        )
-    plan_name = Path(plan_path).stem
-    rig = None  # the loaded rig (calibration.rig.Rig) of a closed loop
-    if closed_loop and localizer is None:
-        rig = _rig_of(plan, fleet, rig_path, on_warning)
-    if rrd is not None:
-        output_dir(Path(rrd).parent, "folder of the recording")
-    if resume is not None:
-        journal = Journal.open_resume(resume, plan_hash=plan.hash, robot_ids=fleet.ids)
+    # -- 1. and 2.: inputs and checks ----------------------------------------------------------
+    def _inputs(self) -> _Inputs:
+        from plans.fields import output_dir
+        from plans.plan import load_plan
+        from runtime.arguments import UsageError
+        from runtime.config import default_fleet, load_fleet
+
+        req = self.request
+        plan = load_plan(req.plan_path)  # PlanError: one line, exit 2, nothing connected
+        fleet = req.fleet
+        if fleet is None:
+            fleet = load_fleet(req.fleet_path) if req.fleet_path is not None else default_fleet()
+        fleet.budget_for(plan.margin_m)  # FleetError when the hard cap is below the plan's margin
+        if not fleet.is_sim and req.sim.speed_given:
+            raise UsageError(
+                f"--speed applies to the simulator only; {fleet.source} drives real robots"
+            )
+        rig = None
+        if req.closed_loop and req.hooks.localizer is None:
+            rig = self._rig_of(plan, fleet)
+        if req.rrd is not None:
+            output_dir(Path(req.rrd).parent, "folder of the recording")
+        return _Inputs(plan, fleet, rig)
+
+    def _rig_of(self, plan: Plan, fleet: Fleet) -> Rig | None:
+        """The rig a closed loop uses (loaded and checked against the fleet: a bad rig is bad
+        input, one line, before anything starts), or None, and `on_warning` says the run is
+        open loop."""
+        from runtime.closed_loop import load_rig_for, rig_for_run
+
+        found = rig_for_run(plan, fleet, self.request.rig_path)
+        if found is None:
+            warn = self.request.hooks.on_warning
+            if warn is not None:
+                warn(
+                    f"{fleet.source} names no rig (rig: RIG.yaml) and --rig was not given: "
+                    "running open loop, no fixes"
+                )
+            return None
+        return load_rig_for(fleet, found)
+
+    def _open_journal(self, inputs: _Inputs) -> Journal:
+        """The checks before anything moves, then the run folder: a new one, or the resumed
+        one reopened (closed again when a check refuses)."""
+        from plans.fields import output_dir
+        from runtime.execution.preflight import preflight, require_ready
+        from runtime.records.journal import Journal
+
+        req, plan, fleet = self.request, inputs.plan, inputs.fleet
+        if req.resume is None:
+            output_dir(req.runs_dir, "runs folder")
+            if not req.no_guarantee:
+                check_certificate(plan, req.plan_path)
+            if not fleet.is_sim:
+                require_ready(preflight(fleet, plan))
+            return Journal.create(
+                req.plan_path,
+                plan_name=Path(req.plan_path).stem,
+                plan_hash=plan.hash,
+                robot_ids=fleet.ids,
+                root=req.runs_dir,
+            )
+        journal = Journal.open_resume(req.resume, plan_hash=plan.hash, robot_ids=fleet.ids)
         try:
-            if not no_guarantee:
-                check_certificate(plan, plan_path, Path(resume).parent / CERTIFICATES_DIR)
+            if not req.no_guarantee:
+                check_certificate(plan, req.plan_path)
             if not fleet.is_sim:  # real robots must answer, and stand where the journal left them
                 last = journal.last
                 poses = (
@@ -164,170 +267,123 @@ def execute_plan(
         except BaseException:
             journal.close()
             raise
-        plan_name = journal.header.plan_name  # the run's name, not that of its plan copy
-    else:
-        runs = output_dir(runs_dir, "runs folder")
-        if not no_guarantee:
-            check_certificate(plan, plan_path, runs / CERTIFICATES_DIR)
-        if not fleet.is_sim:
-            require_ready(preflight(fleet, plan))
-        journal = Journal.create(
-            plan_path, plan_name=plan_name, plan_hash=plan.hash, robot_ids=fleet.ids, root=runs_dir
-        )
-    options = ExecutiveOptions(
-        plan_name=plan_name,
-        wait_reconnect_s=wait_reconnect_s,
-        no_guarantee=no_guarantee,
-        fix_attempts=fix_attempts,
-        contact_slack_m=contact_slack_m,
-    )
-    previous_term = signal.getsignal(signal.SIGTERM)
-    if (
-        _on_main_thread()
-    ):  # SIGTERM outside the executive's own handling still unwinds (closes files)
+        return journal
+
+    def _catch_sigterm(self) -> None:
+        """SIGTERM outside the executive's own handling still unwinds (closes files)."""
+        if not _on_main_thread():
+            return
+        previous = signal.getsignal(signal.SIGTERM)
         signal.signal(signal.SIGTERM, _raise_terminated)
-    try:
-        outcome = _execute(
-            plan,
-            fleet,
-            journal,
-            options,
-            speed=speed,
-            seed=seed,
-            rrd=rrd,
-            on_progress=on_progress,
-            localizer=localizer,
-            rig=rig,
-            on_started=on_started,
+        self._stack.callback(
+            signal.signal, signal.SIGTERM, previous if previous is not None else signal.SIG_DFL
         )
-        outcome.summary["plan"] = str(plan_path)  # what a resume names
-        return outcome
-    finally:
-        journal.close()
-        if _on_main_thread():
-            signal.signal(
-                signal.SIGTERM, previous_term if previous_term is not None else signal.SIG_DFL
+
+    # -- 3. to 6.: the run ---------------------------------------------------------------------
+    def _drive(self, inputs: _Inputs, journal: Journal) -> RunOutcome:
+        from runtime.events import EventStream, Progress
+        from runtime.execution.executive import Executive
+
+        req, plan, fleet = self.request, inputs.plan, inputs.fleet
+        recorder = self._recorder(fleet, journal)
+        events = EventStream(time_s=recorder.time_s)
+        journal.follow(events)
+        recorder.follow(events)
+        on_progress = req.hooks.on_progress
+        if on_progress is not None:
+            events.subscribe(
+                lambda p: on_progress(p.steps_done, p.steps, p.first, p.elapsed_s), Progress
             )
-
-
-def _rig_of(plan, fleet, rig_path, on_warning):
-    """The rig a closed loop uses (loaded and checked against the fleet: a bad rig is bad input,
-    one line, before anything starts), or None, and `on_warning` says the run is open loop."""
-    from runtime.closed_loop import load_rig_for, rig_for_run
-
-    found = rig_for_run(plan, fleet, rig_path)
-    if found is None:
-        if on_warning is not None:
-            on_warning(
-                f"{fleet.source} names no rig (rig: RIG.yaml) and --rig was not given: "
-                "running open loop, no fixes"
-            )
-        return None
-    return load_rig_for(fleet, found)
-
-
-def _execute(
-    plan, fleet, journal, options, *, speed, seed, rrd, on_progress, localizer, rig, on_started
-) -> RunOutcome:
-    """Steps 3 to 6 of the life cycle, once the inputs are checked and the journal is open."""
-    import dataclasses
-
-    from runtime.events import EventStream, Progress
-    from runtime.execution.executive import Executive
-    from runtime.records.recorder import Recorder
-
-    last = journal.last
-    rrd_path = Path(rrd) if rrd is not None else journal.recording_path
-    start_s = None if journal.session == 1 else time.monotonic() - journal.elapsed_s
-    recorder = Recorder(
-        rrd_path,
-        run_name=journal.run_dir.name,
-        robot_ids=fleet.ids,
-        start_s=start_s,
-        start_step=journal.next_step(),
-    )
-    events = EventStream(time_s=recorder.time_s)
-    journal.follow(events)
-    recorder.follow(events)
-    if on_progress is not None:
-        events.subscribe(
-            lambda p: on_progress(p.steps_done, p.steps, p.first, p.elapsed_s), Progress
-        )
-    sim = None
-    try:
+        options = self._options(journal)
+        sim = None
         if fleet.is_sim:
-            sim = _start_sim(plan, fleet, last, speed=speed, seed=seed, recorder=recorder)
+            sim = _start_sim(plan, journal.last, req.sim, recorder)
+            self._stack.callback(sim.close)
             urls = sim.urls
-            options = dataclasses.replace(options, **_sim_timing(fleet, speed))
+            options = dataclasses.replace(options, **_sim_timing(fleet, req.sim.speed))
         else:
             urls = [r.url for r in fleet.robots]
-        if localizer is not None and (isinstance(localizer, type) or not hasattr(localizer, "fix")):
-            localizer = localizer(plan, fleet, sim)  # a factory (or a class): build it now
-        elif localizer is None and rig is not None:
-            from runtime.closed_loop import build_closed_loop
-
-            localizer = build_closed_loop(
-                plan,
-                fleet,
-                sim,
-                rig,
-                recorder=recorder,
-                frames_dir=journal.run_dir / "frames",
-                events=events,
-                seed=seed,
-                rig_dir=journal.run_dir / "rig",
-            )
+        localizer = self._localizer(inputs, sim, recorder, events, journal)
         executive = Executive(
             plan,
             fleet,
             urls,
             events=events,
-            resume_from=last,
+            resume_from=journal.last,
             run_dir=journal.run_dir,
             localizer=localizer,
             options=options,
         )
-        if on_started is not None:
-            on_started(executive, sim)
+        if req.hooks.on_started is not None:
+            req.hooks.on_started(executive, sim)
         result = asyncio.run(executive.run())
         journal.record_end(recorder.time_s(), result.state)
-        summary = _summary(result, plan, journal, rrd_path, localizer, rig, options.no_guarantee)
+        summary = _summary(result, plan, journal, recorder.path, localizer, inputs.rig)
+        if req.no_guarantee:
+            summary["no_guarantee"] = True
+            summary["uncertified_steps"] = list(result.uncertified_steps)
         if sim is not None:
-            truth = wait_for_rest(sim)
-            for rid, pose in zip(fleet.ids, truth.robot_poses):  # the resting truth, recorded
-                recorder.log_sim_robot(rid, pose)
-            recorder.log_sim_object(truth.object_pose)
-            error = object_error(result.state, truth.object_pose, plan, result.steps_done)
-            if error is not None:
-                summary["sim"] = error
-        recorder.log_summary(
-            {
-                **{k: v for k, v in summary.items() if k != "uncertified_steps"},
-                "reason": result.reason,
-                "first_step": result.first_step,
-                "session_s": round(result.session_s, 3),
-                **(
-                    {"stop_latency_s": result.stop_latency_s}
-                    if result.stop_latency_s is not None
-                    else {}
-                ),
-            }
+            _record_truth(sim, fleet, recorder, result, plan, summary)
+        recorder.log_summary(_recorded_summary(summary, result))
+        return RunOutcome(
+            summary=summary, result=result, run_dir=journal.run_dir, rrd=recorder.path
         )
-    finally:
-        try:
-            close = getattr(localizer, "close", None)
-            if callable(close):
-                close()
-        finally:
-            try:
-                if sim is not None:
-                    sim.close()
-            finally:
-                recorder.close()
-    return RunOutcome(summary=summary, result=result, run_dir=journal.run_dir, rrd=rrd_path)
+
+    def _recorder(self, fleet: Fleet, journal: Journal) -> Recorder:
+        from runtime.records.recorder import Recorder
+
+        rrd = self.request.rrd
+        recorder = Recorder(
+            Path(rrd) if rrd is not None else journal.recording_path,
+            run_name=journal.run_dir.name,
+            robot_ids=fleet.ids,
+            start_s=None if journal.session == 1 else time.monotonic() - journal.elapsed_s,
+            start_step=journal.next_step(),
+        )
+        self._stack.callback(recorder.close)
+        return recorder
+
+    def _options(self, journal: Journal) -> ExecutiveOptions:
+        from runtime.execution.executive import ExecutiveOptions
+
+        req = self.request
+        return ExecutiveOptions(
+            plan_name=journal.header.plan_name,  # the run's name, not that of its plan copy
+            wait_reconnect_s=req.wait_reconnect_s,
+            no_guarantee=req.no_guarantee,
+            fix_attempts=req.fix_attempts,
+            contact_slack_m=req.contact_slack_m,
+        )
+
+    def _localizer(self, inputs, sim, recorder, events, journal) -> Localizer | None:
+        """The hooks' localizer, the IR-LED one over the rig's cameras, or None (open loop);
+        closed with the session when it has a `close()`."""
+        factory = self.request.hooks.localizer
+        if factory is not None:
+            localizer = factory(inputs.plan, inputs.fleet, sim)
+        elif inputs.rig is not None:
+            from runtime.closed_loop import build_closed_loop
+
+            localizer = build_closed_loop(
+                inputs.plan,
+                inputs.fleet,
+                sim,
+                inputs.rig,
+                recorder=recorder,
+                frames_dir=journal.run_dir / "frames",
+                events=events,
+                seed=self.request.sim.seed,
+                rig_dir=journal.run_dir / "rig",
+            )
+        else:
+            return None
+        close = getattr(localizer, "close", None)
+        if callable(close):
+            self._stack.callback(close)
+        return localizer
 
 
-def _sim_timing(fleet, speed: float | None) -> dict[str, float]:
+def _sim_timing(fleet: Fleet, speed: float | None) -> dict[str, float]:
     """The executive's poll period and motion time scale for a simulator at `speed` (None: as
     fast as it goes): polls no faster than MAX_SPEED_POLL_S of wall time, deadlines stretched
     for a simulator slower than real time."""
@@ -340,7 +396,7 @@ def _sim_timing(fleet, speed: float | None) -> dict[str, float]:
     }
 
 
-def _summary(result, plan, journal, rrd_path: Path, localizer, rig, no_guarantee: bool) -> dict:
+def _summary(result: RunResult, plan: Plan, journal: Journal, rrd_path: Path, localizer, rig):
     """What `micad run --json` prints (see runtime/commands/run.py), without the simulation's
     errors."""
     from plans.step_counts import plan_step_counts
@@ -364,13 +420,33 @@ def _summary(result, plan, journal, rrd_path: Path, localizer, rig, no_guarantee
     }
     if result.state in (TaskState.PAUSED, TaskState.FAILED, TaskState.CANCELED):
         summary["reason"] = result.reason
-    if no_guarantee:
-        summary["no_guarantee"] = True
-        summary["uncertified_steps"] = list(result.uncertified_steps)
     return summary
 
 
-def _start_sim(plan, fleet, last, *, speed, seed, recorder):
+def _recorded_summary(summary: dict[str, Any], result: RunResult) -> dict[str, Any]:
+    """The summary as the recording keeps it (with the session's own figures)."""
+    return {
+        **{k: v for k, v in summary.items() if k != "uncertified_steps"},
+        "reason": result.reason,
+        "first_step": result.first_step,
+        "session_s": round(result.session_s, 3),
+        **({"stop_latency_s": result.stop_latency_s} if result.stop_latency_s is not None else {}),
+    }
+
+
+def _record_truth(sim, fleet: Fleet, recorder: Recorder, result, plan: Plan, summary) -> None:
+    """The simulator's resting ground truth, recorded, and the object's final error in
+    `summary["sim"]`."""
+    truth = wait_for_rest(sim)
+    for rid, pose in zip(fleet.ids, truth.robot_poses):
+        recorder.log_sim_robot(rid, pose)
+    recorder.log_sim_object(truth.object_pose)
+    error = object_error(result.state, truth.object_pose, plan, result.steps_done)
+    if error is not None:
+        summary["sim"] = error
+
+
+def _start_sim(plan: Plan, last, settings: SimSettings, recorder: Recorder) -> SimulatedFleet:
     """The simulated world of the plan's scene: robots at steps[0] facing +x (or at the saved
     beliefs when resuming, the object at the last completed step's nominal pose), its ground
     truth recorded every GROUND_TRUTH_EVERY_S of simulated time."""
@@ -389,11 +465,11 @@ def _start_sim(plan, fleet, last, *, speed, seed, recorder):
         plan.scene,
         starts,
         robot_headings_rad=headings,
-        speed=speed,
-        seed=seed,
+        speed=settings.speed,
+        seed=settings.seed,
         object_pose=object_pose,
     )
-    ids = fleet.ids
+    ids = recorder.robot_ids
 
     def log_truth(truth) -> None:  # on the simulator's thread; the recorder is thread-safe
         recorder.log_sim_object(truth.object_pose)

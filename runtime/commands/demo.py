@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from runtime.arguments import speed_factor
     from runtime.cli import run_status
     from runtime.run_output import ProgressBar, format_summary
-    from runtime.session import execute_plan
+    from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
     plan = example_plan(args.plan)
     if not plan.is_file():
@@ -76,13 +76,14 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     progress = ProgressBar(sys.stderr)
-    outcome = execute_plan(
-        plan,
-        speed=speed,
-        speed_given=True,
-        runs_dir=args.runs_dir,
-        on_progress=progress.update,
-        closed_loop=True,
+    outcome = run_plan(
+        RunRequest(
+            plan,
+            closed_loop=True,
+            runs_dir=args.runs_dir,
+            sim=SimSettings(speed=speed, speed_given=True),
+            hooks=RunHooks(on_progress=progress.update),
+        )
     )
     progress.finish()
     if args.json:

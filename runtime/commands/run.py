@@ -113,7 +113,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from runtime.cli import run_status
     from runtime.run_output import ProgressBar, format_summary
-    from runtime.session import execute_plan
+    from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
     speed = 1.0 if args.speed is None else arguments.speed_factor(args.speed)
     if args.wait_reconnect is not None and not (
@@ -123,21 +123,23 @@ def run(args: argparse.Namespace) -> int:
     if args.no_guarantee:
         print(NO_GUARANTEE_WARNING, file=sys.stderr)
     progress = ProgressBar(sys.stderr)
-    outcome = execute_plan(
-        args.plan,
-        no_guarantee=args.no_guarantee,
-        fleet_path=args.fleet,
-        speed=speed,
-        speed_given=args.speed is not None,
-        seed=args.seed,
-        rrd=args.rrd,
-        resume=args.resume,
-        runs_dir=args.runs_dir,
-        wait_reconnect_s=args.wait_reconnect,
-        on_progress=progress.update,
-        closed_loop=not args.open_loop,
-        rig_path=args.rig,
-        on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
+    outcome = run_plan(
+        RunRequest(
+            args.plan,
+            fleet_path=args.fleet,
+            rig_path=args.rig,
+            closed_loop=not args.open_loop,
+            resume=args.resume,
+            runs_dir=args.runs_dir,
+            rrd=args.rrd,
+            sim=SimSettings(speed=speed, speed_given=args.speed is not None, seed=args.seed),
+            wait_reconnect_s=args.wait_reconnect,
+            no_guarantee=args.no_guarantee,
+            hooks=RunHooks(
+                on_progress=progress.update,
+                on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
+            ),
+        )
     )
     progress.finish()
     if args.json:

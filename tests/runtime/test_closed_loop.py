@@ -32,7 +32,7 @@ from runtime import cli
 from runtime.localization.blobs import detect_blobs
 from runtime.records.journal import read_journal
 from runtime.records.review import read_rows
-from runtime.session import execute_plan
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
 ROOT = Path(__file__).resolve().parents[2]
 PLAN_PATH = ROOT / "plans" / "examples" / "open.yaml"
@@ -159,14 +159,14 @@ def closed_loop_run(tmp, *, stop_after=None, fail=None, robot_ids=IDS, strays=No
     log = logging.getLogger("micad")
     log.addHandler(handler)
     try:
-        out = execute_plan(
-            PLAN_PATH,
-            speed=None,
-            on_progress=on_progress,
-            runs_dir=tmp / "runs",
-            closed_loop=True,
-            on_started=on_started,
-            seed=seed,
+        out = run_plan(
+            RunRequest(
+                PLAN_PATH,
+                runs_dir=tmp / "runs",
+                closed_loop=True,
+                sim=SimSettings(speed=None, seed=seed),
+                hooks=RunHooks(on_progress=on_progress, on_started=on_started),
+            )
         )
     finally:
         log.removeHandler(handler)

@@ -24,7 +24,7 @@ from runtime.execution.gating import POSE_ROUNDING_M
 from runtime.localization.localizer import Fix
 from runtime.records.journal import read_journal
 from runtime.records.review import read_rows, review_recording
-from runtime.session import execute_plan
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
 ROOT = Path(__file__).resolve().parents[2]
 IDS = ("scout-1", "scout-2", "scout-3")
@@ -99,8 +99,14 @@ def completed_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("completed")
     plan = push_plan(tmp / "push.yaml")
     cap = Captured()
-    outcome = execute_plan(
-        plan.source, speed=None, runs_dir=tmp / "runs", on_started=cap, no_guarantee=True
+    outcome = run_plan(
+        RunRequest(
+            plan.source,
+            runs_dir=tmp / "runs",
+            no_guarantee=True,
+            sim=SimSettings(speed=None),
+            hooks=RunHooks(on_started=cap),
+        )
     )
     return plan, outcome, cap.sim
 
@@ -133,7 +139,7 @@ def test_short_simulated_run_completes_and_the_robots_end_at_the_last_targets(co
         "sim",
         "plan",
     }
-    assert outcome.summary["closed_loop"] is False  # execute_plan's default: no localizer
+    assert outcome.summary["closed_loop"] is False  # the request's default: no localizer
     # the plan cannot be certified: it was run with --no-guarantee, and the run says so
     assert outcome.summary["no_guarantee"] is True and outcome.summary["guarantee_held"] is False
     assert outcome.summary["uncertified_steps"]
@@ -229,8 +235,14 @@ def test_recording_has_plan_beliefs_discs_targets_traffic_states_and_ground_trut
 def test_hard_cap_pauses_before_the_step_that_would_pass_it_even_without_the_guarantee(tmp_path):
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = make_fleet(gating={"hard_cap_m": 0.012})
-    outcome = execute_plan(
-        plan.source, fleet=fleet, speed=None, runs_dir=tmp_path / "runs", no_guarantee=True
+    outcome = run_plan(
+        RunRequest(
+            plan.source,
+            fleet=fleet,
+            runs_dir=tmp_path / "runs",
+            no_guarantee=True,
+            sim=SimSettings(speed=None),
+        )
     )
     assert run_status(outcome.result) == 1
     r = outcome.result
@@ -251,14 +263,15 @@ def test_lost_robot_stops_every_robot_and_fails_the_run(tmp_path):
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = make_fleet(timeouts={"reply_s": 0.3, "heartbeat_s": 0.1, "watchdog_s": 1})
     cut = CutLinkDuringStep(robot=1, step=2)
-    outcome = execute_plan(
-        plan.source,
-        fleet=fleet,
-        speed=20.0,
-        runs_dir=tmp_path / "runs",
-        on_progress=cut.on_progress,
-        on_started=cut,
-        no_guarantee=True,
+    outcome = run_plan(
+        RunRequest(
+            plan.source,
+            fleet=fleet,
+            runs_dir=tmp_path / "runs",
+            no_guarantee=True,
+            sim=SimSettings(speed=20.0),
+            hooks=RunHooks(on_progress=cut.on_progress, on_started=cut),
+        )
     )
     r = outcome.result
     assert cut.done.is_set()
@@ -286,15 +299,16 @@ def test_lost_robot_that_reconnects_within_the_wait_pauses_then_completes(tmp_pa
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = make_fleet(timeouts={"reply_s": 0.3, "heartbeat_s": 0.1, "watchdog_s": 1})
     cut = CutLinkDuringStep(robot=1, step=2)
-    outcome = execute_plan(
-        plan.source,
-        fleet=fleet,
-        speed=20.0,
-        runs_dir=tmp_path / "runs",
-        wait_reconnect_s=5.0,
-        on_progress=cut.on_progress,
-        on_started=cut,
-        no_guarantee=True,
+    outcome = run_plan(
+        RunRequest(
+            plan.source,
+            fleet=fleet,
+            runs_dir=tmp_path / "runs",
+            wait_reconnect_s=5.0,
+            no_guarantee=True,
+            sim=SimSettings(speed=20.0),
+            hooks=RunHooks(on_progress=cut.on_progress, on_started=cut),
+        )
     )
     assert cut.done.is_set()
     assert outcome.result.state == "completed", outcome.result.reason
@@ -358,17 +372,20 @@ def test_localizer_fixes_inside_the_disc_are_taken_and_the_odometry_follows_them
     loc = TruthLocalizer()
     fleet = make_fleet(gating={"budget_m": 0.004, "hard_cap_m": 0.1})
 
-    def attach(executive, sim):
+    def on_sim(plan, fleet, sim):  # the localizer factory: this one sees the simulator
         loc.sim = sim
+        return loc
 
-    outcome = execute_plan(
-        plan.source,
-        fleet=fleet,
-        speed=None,
-        runs_dir=tmp_path / "runs",
-        localizer=loc,
-        on_started=attach,
-        no_guarantee=True,
+    hooks = RunHooks(localizer=on_sim)
+    outcome = run_plan(
+        RunRequest(
+            plan.source,
+            fleet=fleet,
+            runs_dir=tmp_path / "runs",
+            no_guarantee=True,
+            sim=SimSettings(speed=None),
+            hooks=hooks,
+        )
     )
     assert outcome.result.state == "completed"
     assert loc.asked
@@ -414,12 +431,14 @@ def test_fleet_of_socket_urls_is_driven_as_hardware_without_a_simulator_of_its_o
             + "".join(f"  - {{id: {rid}, url: '{url}'}}\n" for rid, url in zip(IDS, robots.urls))
         )
         rrd = tmp_path / "elsewhere" / "run.rrd"
-        outcome = execute_plan(
-            plan.source,
-            fleet_path=fleet_file,
-            runs_dir=tmp_path / "runs",
-            rrd=rrd,
-            no_guarantee=True,
+        outcome = run_plan(
+            RunRequest(
+                plan.source,
+                fleet_path=fleet_file,
+                runs_dir=tmp_path / "runs",
+                rrd=rrd,
+                no_guarantee=True,
+            )
         )
         truth = robots.ground_truth()
     assert outcome.result.state == "completed", outcome.result.reason

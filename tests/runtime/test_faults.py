@@ -19,7 +19,7 @@ from drivers.scout.client import ScoutClient  # noqa: E402
 from drivers.sim.fleet import SimulatedFleet  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
 from runtime.records.review import read_rows  # noqa: E402
-from runtime.session import execute_plan  # noqa: E402
+from runtime.session import RunHooks, RunRequest, run_plan  # noqa: E402
 from tests.tools.fault_relay import FaultRelay  # noqa: E402
 from tests.tools.link_cut import LinkCutProbe, relays_for, socket_fleet  # noqa: E402
 
@@ -36,13 +36,15 @@ def run_with_cuts(tmp_path, probe_args, *, timeouts, speed=2.0, wait_reconnect_s
         with relays_for(sim.urls) as relays:
             probe = LinkCutProbe(relays, **probe_args)
             try:
-                outcome = execute_plan(
-                    plan.source,
-                    fleet=socket_fleet([r.url for r in relays], timeouts=timeouts),
-                    runs_dir=tmp_path / "runs",
-                    wait_reconnect_s=wait_reconnect_s,
-                    on_started=probe,
-                    no_guarantee=True,
+                outcome = run_plan(
+                    RunRequest(
+                        plan.source,
+                        fleet=socket_fleet([r.url for r in relays], timeouts=timeouts),
+                        runs_dir=tmp_path / "runs",
+                        wait_reconnect_s=wait_reconnect_s,
+                        no_guarantee=True,
+                        hooks=RunHooks(on_started=probe),
+                    )
                 )
             finally:
                 probe.cancel()

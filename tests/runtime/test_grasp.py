@@ -29,7 +29,7 @@ from plans.micad import compute_micads
 from plans.plan import Plan, Step, save_plan
 from plans.scene import load_scene
 from runtime.config import default_fleet
-from runtime.session import execute_plan, wait_for_rest
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan, wait_for_rest
 
 ROOT = Path(__file__).resolve().parents[2]
 GOAL = (3.0, 2.0, 0.3)
@@ -131,13 +131,15 @@ def close_grasp(
     if prior is not None:
         mp.setattr(grasp_settle, "lag_sign", lambda plan_: prior)
     try:
-        outcome = execute_plan(
-            plan.source,
-            speed=SPEED,
-            runs_dir=tmp_path / "runs",
-            on_started=place,
-            fleet=fleet,
-            closed_loop=closed_loop,
+        outcome = run_plan(
+            RunRequest(
+                plan.source,
+                runs_dir=tmp_path / "runs",
+                fleet=fleet,
+                closed_loop=closed_loop,
+                sim=SimSettings(speed=SPEED),
+                hooks=RunHooks(on_started=place),
+            )
         )
     finally:
         mp.undo()

@@ -18,7 +18,7 @@ from runtime.config import DEFAULT_FLEET_YAML, fleet_from_dict
 from runtime.localization.localizer import Fix
 from runtime.records.journal import read_journal
 from runtime.records.review import read_rows, review_recording
-from runtime.session import execute_plan
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
 ROOT = Path(__file__).resolve().parents[2]
 PLAN_PATH = ROOT / "plans" / "examples" / "open.yaml"
@@ -127,10 +127,11 @@ class SlowLocalizer(TruthLocalizer):
         await asyncio.Event().wait()
 
 
-def run(tmp_path, **kw):
-    kw.setdefault("speed", None)
+def run(tmp_path, localizer=None, **kw):
+    """The open plan as fast as the simulator goes, `localizer` (a factory) closing the loop."""
     kw.setdefault("runs_dir", tmp_path / "runs")
-    return execute_plan(PLAN_PATH, **kw)
+    hooks = RunHooks(localizer=localizer)
+    return run_plan(RunRequest(PLAN_PATH, sim=SimSettings(speed=None), hooks=hooks, **kw))
 
 
 def fix_rows(rrd):

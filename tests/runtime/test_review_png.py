@@ -25,11 +25,7 @@ from runtime.records.drawing import MAX_SIDE_PX, ROBOT_COLORS
 from runtime.records.recorder import Recorder
 from runtime.records.review import read_rows, review_recording
 from runtime.records.review_picture import LEFT_PX, STOP_COLOR, TOP_PX, TRUTH_COLOR
-
-try:  # the session layer (runtime/session.py); older trees kept it in the run command
-    from runtime.session import execute_plan
-except ImportError:  # pragma: no cover
-    from runtime.commands.run import execute_plan
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
 ROOT = Path(__file__).resolve().parents[2]
 PLAN_PATH = ROOT / "plans" / "examples" / "open.yaml"
@@ -60,15 +56,19 @@ class TruthLocalizer:
 @pytest.fixture(scope="module")
 def resumed_run(tmp_path_factory):
     runs = tmp_path_factory.mktemp("review-png") / "runs"
-    first = execute_plan(PLAN_PATH, speed=None, runs_dir=runs, fleet=open_loop_fleet())
+    first = run_plan(
+        RunRequest(PLAN_PATH, runs_dir=runs, fleet=open_loop_fleet(), sim=SimSettings(speed=None))
+    )
     assert first.result.state == "paused"
-    second = execute_plan(
-        PLAN_PATH,
-        speed=None,
-        runs_dir=runs,
-        fleet=open_loop_fleet(),
-        resume=first.run_dir,
-        localizer=TruthLocalizer,
+    second = run_plan(
+        RunRequest(
+            PLAN_PATH,
+            runs_dir=runs,
+            fleet=open_loop_fleet(),
+            resume=first.run_dir,
+            sim=SimSettings(speed=None),
+            hooks=RunHooks(localizer=TruthLocalizer),
+        )
     )
     assert second.result.state == "completed"
     return first, second

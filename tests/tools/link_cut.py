@@ -3,8 +3,8 @@
     sim = SimulatedFleet(scene, starts, speed=1.0).start()
     with relays_for(sim.urls) as relays:                 # one fault relay per robot
         probe = LinkCutProbe(relays, victim=1, cuts=3)
-        execute_plan(plan, fleet=socket_fleet([r.url for r in relays]), wait_reconnect_s=5,
-                     on_started=probe)
+        run_plan(RunRequest(plan, fleet=socket_fleet([r.url for r in relays]), wait_reconnect_s=5,
+                            hooks=RunHooks(on_started=probe)))
     probe.latencies_s                                     # one figure per cut
 
 `LinkCutProbe` is an `on_started(executive, sim)` hook. It watches every link's traffic (the
