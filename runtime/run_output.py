@@ -40,7 +40,7 @@ def format_summary(outcome: Any, *, hints: bool = True) -> str:
     if error is not None:
         lines.append(f"simulation: {error}")
     if s["state"] in ("paused", "failed", "canceled"):
-        lines.append(f"resume:     micad run {s.get('plan', 'PLAN.yaml')} --resume {s['run_dir']}")
+        lines.append(f"resume:     micad run --resume {s['run_dir']}")
     if hints:
         lines.append(f"review:     micad review {s['rrd']}   (viewer: rerun {s['rrd']})")
     return "\n".join(lines)

@@ -100,8 +100,9 @@ class RunHooks:
 
 @dataclass(frozen=True)
 class RunRequest:
-    """One `micad run`. `plan_path`: the plan; `fleet_path` or `fleet` (a loaded Fleet, which
-    wins): the robots, three simulated Scouts when neither is given; `closed_loop` (with no
+    """One `micad run`. `plan_path`: the plan (None with `resume`: the run's copy); `fleet_path`
+    or `fleet` (a loaded Fleet, which wins): the robots, three simulated Scouts when neither is
+    given (resuming: the run's fleet and rig, runtime/records/session_inputs.py); `closed_loop` (with no
     `hooks.localizer`): fixes from the IR-LED localizer over the cameras of `rig_path`, the
     fleet's rig or, simulated, the scene's shipped rig, open loop without any (and
     `hooks.on_warning` is told); `resume`: a run folder to continue; `runs_dir`: where new run
@@ -110,7 +111,7 @@ class RunRequest:
     `fix_attempts`, `contact_slack_m`: the guarantee (runtime/execution/gating.py,
     plans/slack.py)."""
 
-    plan_path: str | Path
+    plan_path: str | Path | None = None
     fleet_path: str | Path | None = None
     fleet: Fleet | None = None
     rig_path: str | Path | None = None
@@ -141,6 +142,7 @@ class RunOutcome:
 class _Inputs:
     """The checked inputs of a session (step 1 of the life cycle)."""
 
+    plan_path: Path
     plan: Plan
     fleet: Fleet
     rig: Rig | None  # the rig of a closed loop over the IR-LED localizer
@@ -187,10 +189,9 @@ class RunSession:
         inputs = self._inputs()
         journal = self._open_journal(inputs)
         self._stack.callback(journal.close)
+        self._record_inputs(inputs, journal)
         self._catch_sigterm()
-        outcome = self._drive(inputs, journal)
-        outcome.summary["plan"] = str(self.request.plan_path)  # what a resume names
-        return outcome
+        return self._drive(inputs, journal)
 
     # -- 1. and 2.: inputs and checks ----------------------------------------------------------
     def _inputs(self) -> _Inputs:
@@ -200,10 +201,17 @@ class RunSession:
         from runtime.config import default_fleet, load_fleet
 
         req = self.request
-        plan = load_plan(req.plan_path)  # PlanError: one line, exit 2, nothing connected
-        fleet = req.fleet
-        if fleet is None:
-            fleet = load_fleet(req.fleet_path) if req.fleet_path is not None else default_fleet()
+        rig_path = req.rig_path
+        if req.resume is not None:
+            chosen = self._resume_inputs()
+            plan_path, fleet, rig_path = chosen.plan_path, chosen.fleet, chosen.rig_path
+        elif req.plan_path is None:
+            raise UsageError("give PLAN.yaml, or --resume RUN_DIR to continue a run")
+        else:
+            plan_path, fleet = Path(req.plan_path), req.fleet
+            if fleet is None:
+                fleet = load_fleet(req.fleet_path) if req.fleet_path else default_fleet()
+        plan = load_plan(plan_path)  # PlanError: one line, exit 2, nothing connected
         fleet.budget_for(plan.margin_m)  # FleetError when the hard cap is below the plan's margin
         if not fleet.is_sim and req.sim.speed_given:
             raise UsageError(
@@ -211,18 +219,40 @@ class RunSession:
             )
         rig = None
         if req.closed_loop and req.hooks.localizer is None:
-            rig = self._rig_of(plan, fleet)
+            rig = self._rig_of(plan, fleet, rig_path)
         if req.rrd is not None:
             output_dir(Path(req.rrd).parent, "folder of the recording")
-        return _Inputs(plan, fleet, rig)
+        return _Inputs(plan_path, plan, fleet, rig)
 
-    def _rig_of(self, plan: Plan, fleet: Fleet) -> Rig | None:
+    def _resume_inputs(self):
+        """The plan, fleet and rig of a resume: the run's own unless the operator named them
+        (runtime/records/session_inputs.py refuses what is not the run's); notes are warned."""
+        from runtime.records.journal import PLAN_COPY_NAME, read_journal
+        from runtime.records.session_inputs import resume_inputs
+
+        req = self.request
+        run_dir = Path(req.resume)
+        contents = read_journal(run_dir)  # JournalError: no run folder, no journal
+        chosen = resume_inputs(
+            run_dir,
+            contents.inputs[-1] if contents.inputs else None,
+            Path(req.plan_path) if req.plan_path is not None else run_dir / PLAN_COPY_NAME,
+            req.fleet_path,
+            req.fleet,
+            req.rig_path,
+        )
+        for note in chosen.notes:
+            if req.hooks.on_warning is not None:
+                req.hooks.on_warning(note)
+        return chosen
+
+    def _rig_of(self, plan: Plan, fleet: Fleet, rig_path) -> Rig | None:
         """The rig a closed loop uses (loaded and checked against the fleet: a bad rig is bad
         input, one line, before anything starts), or None, and `on_warning` says the run is
         open loop."""
         from runtime.closed_loop import load_rig_for, rig_for_run
 
-        found = rig_for_run(plan, fleet, self.request.rig_path)
+        found = rig_for_run(plan, fleet, rig_path)
         if found is None:
             warn = self.request.hooks.on_warning
             if warn is not None:
@@ -244,12 +274,12 @@ class RunSession:
         if req.resume is None:
             output_dir(req.runs_dir, "runs folder")
             if not req.no_guarantee:
-                check_certificate(plan, req.plan_path)
+                check_certificate(plan, inputs.plan_path)
             if not fleet.is_sim:
                 require_ready(preflight(fleet, plan))
             return Journal.create(
-                req.plan_path,
-                plan_name=Path(req.plan_path).stem,
+                inputs.plan_path,
+                plan_name=inputs.plan_path.stem,
                 plan_hash=plan.hash,
                 robot_ids=fleet.ids,
                 root=req.runs_dir,
@@ -257,7 +287,7 @@ class RunSession:
         journal = Journal.open_resume(req.resume, plan_hash=plan.hash, robot_ids=fleet.ids)
         try:
             if not req.no_guarantee:
-                check_certificate(plan, req.plan_path)
+                check_certificate(plan, inputs.plan_path)
             if not fleet.is_sim:  # real robots must answer, and stand where the journal left them
                 last = journal.last
                 poses = (
@@ -268,6 +298,13 @@ class RunSession:
             journal.close()
             raise
         return journal
+
+    def _record_inputs(self, inputs: _Inputs, journal: Journal) -> None:
+        """The session's fleet, rig and robots into the run folder (copies and a record)."""
+        from runtime.records.session_inputs import save_inputs
+
+        rig = None if inputs.rig is None else inputs.rig.source
+        journal.record_inputs(save_inputs(journal.run_dir, journal.session, inputs.fleet, rig))
 
     def _catch_sigterm(self) -> None:
         """SIGTERM outside the executive's own handling still unwinds (closes files)."""
@@ -319,6 +356,7 @@ class RunSession:
         result = asyncio.run(executive.run())
         journal.record_end(recorder.time_s(), result.state)
         summary = _summary(result, plan, journal, recorder.path, localizer, inputs.rig)
+        summary["plan"] = str(inputs.plan_path)
         if req.no_guarantee:
             summary["no_guarantee"] = True
             summary["uncertified_steps"] = list(result.uncertified_steps)

@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from runtime.records import review  # rerun and pyarrow load only when a recording is read
 
     rows, props, truncated = review.read_rows(args.recording)
-    rv = review.review_rows(args.recording, rows, props, truncated)
+    rv = review.review_read(args.recording, rows, props, truncated)
     if args.png:
         from runtime.records.review_picture import NothingToDraw, draw_run, picture_of_run
 

@@ -2,7 +2,7 @@
 
     micad run plans/examples/open.yaml --speed max
     micad run PLAN.yaml --fleet lab-fleet.yaml --wait-reconnect 10
-    micad run PLAN.yaml --resume runs/20250304T050607Z-open
+    micad run --resume runs/20250304T050607Z-open
 
 This command parses the arguments and prints; the run itself, from the files to the summary, is
 the session's (runtime/session.py): without `--fleet` (or with a fleet whose robots are all
@@ -49,7 +49,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "rerun and journals every completed step so that --resume continues it. Exit status: "
         "0 completed, 1 paused or failed, 2 bad input, 130/143 canceled (Ctrl-C/SIGTERM).",
     )
-    p.add_argument("plan", metavar="PLAN.yaml", help="plan file (micad-plan/1)")
+    p.add_argument(
+        "plan",
+        metavar="PLAN.yaml",
+        nargs="?",
+        help="plan file (micad-plan/1); with --resume optional (given, it must be the run's plan)",
+    )
     p.add_argument(
         "--fleet",
         metavar="FLEET.yaml",
@@ -73,7 +78,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--resume",
         metavar="RUN_DIR",
-        help="continue the run in RUN_DIR after its last completed step",
+        help="continue the run in RUN_DIR after its last completed step, with the run's plan, "
+        "fleet and rig (a --rig with the same cameras may update their calibrations)",
     )
     p.add_argument(
         "--runs-dir",

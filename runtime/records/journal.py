@@ -6,7 +6,9 @@ Each run gets a folder `<root>/<UTC timestamp>-<plan name>/` (root `runs/` by de
   hash, robot ids, creation time); then per step a `start` record when its motions are sent and a
   `step` record when it is completed (step index, time, each robot's belief: pose and disc
   radius), and a `resume` record each time the run is resumed. A `start` without its `step`
-  says the robots may have moved part or all of that step when the run stopped. A `beliefs`
+  says the robots may have moved part or all of that step when the run stopped. An `inputs`
+  record after the header and after each `resume` names the session's fleet, rig and robots
+  (runtime/records/session_inputs.py; the copies are in `session-N/`). A `beliefs`
   record (after the step it names) replaces that step's beliefs: the executive asks for one when
   it pauses before a step after fixes or an in-place turn changed what it believes, so that a
   resume starts from there. During a run the records come from the executive's event stream
@@ -36,6 +38,7 @@ from typing import Any
 from plans.fields import DataFileError, FieldReader, key_path, write_atomic
 from runtime.events import BeliefsSaved, EventStream, StepCompleted, StepMoving
 from runtime.execution.uncertainty import Belief
+from runtime.records.session_inputs import SessionInputs, read_inputs
 
 try:  # POSIX only; on other systems two processes are not kept from sharing a run folder
     import fcntl
@@ -95,6 +98,7 @@ class JournalContents:
     torn_bytes: int
     in_progress: int | None = None  # a step started and not completed (the last `start`)
     elapsed_s: float = 0.0  # the run clock at the latest record (s): where a resume goes on
+    inputs: tuple[SessionInputs, ...] = ()  # the sessions' inputs, in order (older runs: none)
 
     @property
     def last(self) -> StepRecord | None:
@@ -273,6 +277,10 @@ class Journal:
         self.in_progress = int(step)
         self.elapsed_s = max(self.elapsed_s, float(time_s))
 
+    def record_inputs(self, inputs: SessionInputs) -> None:
+        """What this session runs with (durable before returning)."""
+        self._append({"kind": "inputs", **inputs.to_json(), "wall_time": _now_iso()})
+
     def record_end(self, time_s: float, state: str) -> None:
         """This session is over in `state` at `time_s` (run clock): a resume continues the
         clock from here rather than from the last completed step."""
@@ -424,12 +432,16 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     resumes = 0
     in_progress: int | None = None
     elapsed = 0.0
+    inputs: list[SessionInputs] = []
     for n, raw in enumerate(lines[1:], start=2):
         r = FieldReader(f"{path}: line {n}", JournalError)
         obj = _parse_line(r, raw)
         kind = r.string(
-            obj.get("kind"), "kind", choices=("start", "step", "resume", "beliefs", "end")
+            obj.get("kind"), "kind", choices=("start", "step", "resume", "beliefs", "end", "inputs")
         )
+        if kind == "inputs":
+            inputs.append(read_inputs(r, obj))
+            continue
         if kind == "resume":
             resumes += 1
             continue
@@ -479,6 +491,7 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
         torn_bytes=torn,
         in_progress=in_progress,
         elapsed_s=elapsed,
+        inputs=tuple(inputs),
     )
 
 

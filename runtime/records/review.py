@@ -95,6 +95,9 @@ class RunReview:
     note: str | None = None  # how far a run killed at its very start got (else None)
     step_kinds: dict[str, int] | None = None  # steps of each kind (None: not recorded)
     sessions: int = 1  # recordings read: the first run and each resume
+    #: Each session's fleet, rig and robots as the run folder's journal names them (none for a
+    #: lone recording or an older run).
+    session_inputs: tuple[str, ...] = ()
     entities: tuple[str, ...] = field(default=(), repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -182,7 +185,19 @@ def _read_one(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
 
 def review_recording(path: str | os.PathLike) -> RunReview:
     """Summarise the run recorded at `path` (a `.rrd` file, or a run folder: all its recordings)."""
-    return review_rows(path, *read_rows(path))
+    return review_read(path, *read_rows(path))
+
+
+def review_read(
+    path: str | os.PathLike,
+    rows: list[Row],
+    props: dict[str, dict[str, Any]],
+    truncated: bool,
+) -> RunReview:
+    """The review of rows read from `path` (`read_rows`), with what the run folder's journal
+    says of each session's inputs."""
+    review = review_rows(path, rows, props, truncated)
+    return replace(review, session_inputs=_journal_inputs(path))
 
 
 def review_rows(
@@ -334,6 +349,21 @@ def _journal_plan_name(path: str | os.PathLike) -> str | None:
         return None
 
 
+def _journal_inputs(path: str | os.PathLike) -> tuple[str, ...]:
+    """`session k: fleet F (robots on the wire), rig R` per session of the run folder at (or
+    holding) `path`, from its journal; () when there is none or it says nothing of them."""
+    from runtime.records.journal import JOURNAL_NAME, JournalError, read_journal
+
+    folder = Path(path) if Path(path).is_dir() else Path(path).parent
+    if not (folder / JOURNAL_NAME).is_file():
+        return ()
+    try:
+        inputs = read_journal(folder).inputs
+    except (JournalError, OSError):
+        return ()
+    return tuple(f"session {i.session}: {i.describe()}" for i in inputs)
+
+
 def format_review(rv: RunReview) -> str:
     """The review as text for a person."""
     lines = [
@@ -356,6 +386,7 @@ def format_review(rv: RunReview) -> str:
             f"sessions:  {rv.sessions} (the first run and {resumes} resume"
             f"{'s' if resumes > 1 else ''}, joined: step and time only go forward)"
         )
+    lines.extend(f"inputs:    {line}" for line in rv.session_inputs)
     counts = step_counts(rv)
     lines.append(
         f"steps:     {counts.progress(rv.steps_done) if counts else f'{rv.steps_done} done'}"
