@@ -53,7 +53,8 @@ if TYPE_CHECKING:  # the CLI imports this module; the heavy ones load when a run
     from drivers.sim.fleet import SimulatedFleet
     from plans.plan import Plan
     from runtime.config import Fleet
-    from runtime.execution.executive import Executive, ExecutiveOptions, RunResult
+    from runtime.execution.executive import Executive
+    from runtime.execution.run_terms import ExecutiveOptions, RunResult
     from runtime.localization.localizer import Localizer
     from runtime.records.journal import Journal
     from runtime.records.recorder import Recorder
@@ -382,7 +383,7 @@ class RunSession:
         return recorder
 
     def _options(self, journal: Journal) -> ExecutiveOptions:
-        from runtime.execution.executive import ExecutiveOptions
+        from runtime.execution.run_terms import ExecutiveOptions
 
         req = self.request
         return ExecutiveOptions(
