@@ -2,6 +2,7 @@
 
 ```yaml
 format: micad-rig/1
+scene: lab                    # optional: the only scene this rig serves (default: any)
 led_height_m: 0.45            # LED plane above the floor (a robot may override: height_m)
 robots:
   - {id: scout-1, leds: [[x, y], ...]}   # LED centres in the robot frame (m), x forward
@@ -71,6 +72,7 @@ class Rig:
     patterns: tuple[LedPattern, ...]
     cameras: tuple[RigCamera, ...]
     source: str = "<rig>"
+    scene: str | None = None  # the scene these cameras look at (None: any)
 
     def pattern(self, robot_id: str) -> LedPattern:
         for p in self.patterns:
@@ -103,7 +105,9 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
     if data is None:
         r.fail("", f"empty; expected a {RIG_FORMAT} mapping")
     r.expect_format(data, RIG_FORMAT)
-    d = r.mapping(data, "", required=["format", "led_height_m", "robots", "cameras"])
+    d = r.mapping(
+        data, "", required=["format", "led_height_m", "robots", "cameras"], optional=["scene"]
+    )
     if d["format"] != RIG_FORMAT:
         r.fail("format", f"expected {RIG_FORMAT!r}, got {d['format']!r}")
     led_height = r.number(d["led_height_m"], "led_height_m", positive=True)
@@ -179,14 +183,18 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
                 # the frame period judges frames' stamps (drivers/camera/grabber.py)
                 r.fail(key_path(sp, "fps"), f"expected a frame rate > 0 (1/s), got {fps!r}")
         cameras.append(RigCamera(cid, cal, cal_path, src, mount, settings))
-    return Rig(led_height, tuple(patterns), tuple(cameras), source)
+    scene = None if d.get("scene") is None else r.string(d["scene"], "scene")
+    return Rig(led_height, tuple(patterns), tuple(cameras), source, scene)
 
 
 def rig_to_yaml(rig: Rig, calibration_files: dict[str, str] | None = None) -> str:
     """The rig as a `micad-rig/1` file; `calibration_files` (camera id -> path relative to the
     new file) replaces the cameras' calibration entries (default: the files they came from)."""
     names = calibration_files or {}
-    lines = [f"format: {RIG_FORMAT}", f"led_height_m: {float(rig.led_height_m)!r}", "robots:"]
+    lines = [f"format: {RIG_FORMAT}"]
+    if rig.scene is not None:
+        lines.append(f"scene: {rig.scene}")
+    lines += [f"led_height_m: {float(rig.led_height_m)!r}", "robots:"]
     for p in rig.patterns:
         leds = ", ".join(f"[{float(x)!r}, {float(y)!r}]" for x, y in np.asarray(p.leds_m))
         height = "" if p.height_m == rig.led_height_m else f", height_m: {float(p.height_m)!r}"

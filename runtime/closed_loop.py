@@ -104,6 +104,18 @@ def load_rig_for(fleet: Any, rig_path: str | Path):
     return rig
 
 
+def check_rig_scene(rig: Any, plan: Any) -> None:
+    """Refuse (RigError, one line) a rig that names another scene than the plan's: its cameras
+    look at another floor (`micad sim --write-rig` names the scene it serves)."""
+    from calibration.rig import RigError
+
+    if rig.scene is not None and rig.scene != plan.scene.name:
+        raise RigError(
+            f"{rig.source}: scene: the rig serves scene {rig.scene!r}, the plan "
+            f"{plan.source} is for scene {plan.scene.name!r}; give the rig of that scene"
+        )
+
+
 def _calibrated(rig: Any, seed: int, rig_dir: Path):
     """The shipped `rig` as calibrating the simulated cameras of `seed` leaves it, written to
     `rig_dir` and read back."""

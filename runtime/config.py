@@ -86,6 +86,7 @@ gating:
   budget_m: plan               # ask for a fix past this radius; `plan` = the plan's margin_m
   hard_cap_m: 0.1              # pause the run past this radius
   fix_timeout_s: 1.0           # how long to wait for the localizer
+  placement_tolerance_m: 0.05  # with a rig: how far from its start a robot may stand
 timeouts:
   reply_s: 1.0                 # deadline of each request to a robot
   connect_s: 5.0               # deadline to open a robot's link
@@ -139,6 +140,8 @@ class GatingConfig:
     budget_m: float | None
     hard_cap_m: float
     fix_timeout_s: float
+    #: How far (m) from its start (an approach step's) a robot may stand when a session begins.
+    placement_tolerance_m: float = 0.05
 
     def budget_for(self, plan_margin_m: float, source: str = "<fleet>") -> float:
         """The budget (m) for a plan with safety margin `plan_margin_m`; FleetError when the hard
@@ -437,7 +440,12 @@ def _read_gating(r: FieldReader, value: Any, path: str) -> GatingConfig:
     if budget is not None and cap < budget:
         r.fail(key_path(path, "hard_cap_m"), f"expected at least budget_m ({budget} m), got {cap}")
     timeout = r.number(s["fix_timeout_s"], key_path(path, "fix_timeout_s"), positive=True)
-    return GatingConfig(budget_m=budget, hard_cap_m=cap, fix_timeout_s=timeout)
+    tolerance = r.number(
+        s["placement_tolerance_m"], key_path(path, "placement_tolerance_m"), positive=True
+    )
+    return GatingConfig(
+        budget_m=budget, hard_cap_m=cap, fix_timeout_s=timeout, placement_tolerance_m=tolerance
+    )
 
 
 def _read_timeouts(r: FieldReader, value: Any, path: str) -> Timeouts:
@@ -473,6 +481,7 @@ def fleet_to_dict(fleet: Fleet) -> dict[str, Any]:
             else fleet.gating.budget_m,
             "hard_cap_m": fleet.gating.hard_cap_m,
             "fix_timeout_s": fleet.gating.fix_timeout_s,
+            "placement_tolerance_m": fleet.gating.placement_tolerance_m,
         },
         "timeouts": dict(fleet.timeouts.__dict__),
         **({"rig": str(fleet.rig_path.resolve())} if fleet.rig_path is not None else {}),

@@ -87,6 +87,18 @@ class BeliefsSaved:
 
 
 @dataclass(frozen=True)
+class StepStopped:
+    """Step `step` was under way when the run stopped (Ctrl-C, SIGTERM, a fault, an outside
+    stop): every robot was stopped and its odometry read after it stood still; `beliefs` are
+    those poses with the discs grown by the part of the step driven (a resume starts there)."""
+
+    step: int
+    beliefs: tuple[Belief, ...]
+    time_s: float
+    reason: str
+
+
+@dataclass(frozen=True)
 class CommandSent:
     """A command to a robot, as text (`turn(0.5236 rad)`) and, when known, its bytes."""
 

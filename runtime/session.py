@@ -54,7 +54,9 @@ if TYPE_CHECKING:  # the CLI imports this module; the heavy ones load when a run
     from plans.plan import Plan
     from runtime.config import Fleet
     from runtime.execution.executive import Executive
+    from runtime.execution.run_start import KnownStart
     from runtime.execution.run_terms import ExecutiveOptions, RunResult
+    from runtime.execution.uncertainty import Belief
     from runtime.localization.localizer import Localizer
     from runtime.records.journal import Journal
     from runtime.records.recorder import Recorder
@@ -188,11 +190,11 @@ class RunSession:
 
     def run(self) -> RunOutcome:
         inputs = self._inputs()
-        journal = self._open_journal(inputs)
+        journal, known = self._open_journal(inputs)
         self._stack.callback(journal.close)
         self._record_inputs(inputs, journal)
         self._catch_sigterm()
-        return self._drive(inputs, journal)
+        return self._drive(inputs, journal, known)
 
     # -- 1. and 2.: inputs and checks ----------------------------------------------------------
     def _inputs(self) -> _Inputs:
@@ -251,7 +253,7 @@ class RunSession:
         """The rig a closed loop uses (loaded and checked against the fleet: a bad rig is bad
         input, one line, before anything starts), or None, and `on_warning` says the run is
         open loop."""
-        from runtime.closed_loop import load_rig_for, rig_for_run
+        from runtime.closed_loop import check_rig_scene, load_rig_for, rig_for_run
 
         found = rig_for_run(plan, fleet, rig_path)
         if found is None:
@@ -262,43 +264,69 @@ class RunSession:
                     "running open loop, no fixes"
                 )
             return None
-        return load_rig_for(fleet, found)
+        rig = load_rig_for(fleet, found)
+        check_rig_scene(rig, plan)
+        return rig
 
-    def _open_journal(self, inputs: _Inputs) -> Journal:
+    def _open_journal(self, inputs: _Inputs) -> tuple[Journal, KnownStart | None]:
         """The checks before anything moves, then the run folder: a new one, or the resumed
-        one reopened (closed again when a check refuses)."""
+        one reopened. Returns it with where the robots are known to stand (None: where the plan
+        or the journal's last step says). A refused check leaves no new folder, and a resumed
+        one as it was."""
         from plans.fields import output_dir
         from runtime.execution.preflight import preflight, require_ready
-        from runtime.records.journal import Journal
+        from runtime.execution.run_start import KnownStart
+        from runtime.records.journal import Journal, check_resume
 
         req, plan, fleet = self.request, inputs.plan, inputs.fleet
+        contents = None
         if req.resume is None:
             output_dir(req.runs_dir, "runs folder")
-            if not req.no_guarantee:
-                check_certificate(plan, inputs.plan_path)
-            if not fleet.is_sim:
-                require_ready(preflight(fleet, plan))
-            return Journal.create(
+        else:
+            contents = check_resume(req.resume, plan_hash=plan.hash, robot_ids=fleet.ids)
+        if not req.no_guarantee:
+            check_certificate(plan, inputs.plan_path)
+        step, stood, cut_short = _where_stopped(contents)
+        if not fleet.is_sim:  # real robots must answer, fit for the step they start with
+            poses = None if stood is None else [(b.x_m, b.y_m, b.heading_rad) for b in stood]
+            require_ready(preflight(fleet, plan, start_poses=poses, step=step))
+        known = self._placement(inputs, step, stood)
+        if known is None and cut_short and not fleet.is_sim:  # where the odometry said they stopped
+            known = KnownStart(stood, f"where the robots stopped during step {step} (odometry)")
+        if contents is None:
+            journal = Journal.create(
                 inputs.plan_path,
                 plan_name=inputs.plan_path.stem,
                 plan_hash=plan.hash,
                 robot_ids=fleet.ids,
                 root=req.runs_dir,
             )
-        journal = Journal.open_resume(req.resume, plan_hash=plan.hash, robot_ids=fleet.ids)
-        try:
-            if not req.no_guarantee:
-                check_certificate(plan, inputs.plan_path)
-            if not fleet.is_sim:  # real robots must answer, and stand where the journal left them
-                last = journal.last
-                poses = (
-                    None if last is None else [(b.x_m, b.y_m, b.heading_rad) for b in last.beliefs]
+        else:
+            journal = Journal.open_resume(req.resume, plan_hash=plan.hash, robot_ids=fleet.ids)
+        return journal, known
+
+    def _placement(self, inputs: _Inputs, step: int, stood) -> KnownStart | None:
+        """Robots on the wire with a rig: a fix of each before anything moves, refused
+        (PlacementError, exit 2) unless each stands where step `step` needs it (`stood`: the
+        poses the journal recorded; None: the plan's step 0). The fixes are the beliefs the
+        executive starts from. In-process robots are placed by the session itself."""
+        from runtime.execution.placement import measure_with_rig, placement_needs, require_placed
+        from runtime.execution.run_start import KnownStart
+
+        req, plan, fleet = self.request, inputs.plan, inputs.fleet
+        if fleet.is_sim:
+            return None
+        if inputs.rig is None:
+            if req.hooks.on_warning is not None:
+                req.hooks.on_warning(
+                    "placement not verified (no rig, no cameras): the robots are taken to stand "
+                    + ("where the plan's step 0 starts" if stood is None else "where they stopped")
                 )
-                require_ready(preflight(fleet, plan, start_poses=poses))
-        except BaseException:
-            journal.close()
-            raise
-        return journal
+            return None
+        needs = placement_needs(plan, fleet, stood, step=step, contact_slack_m=req.contact_slack_m)
+        report = measure_with_rig(plan, fleet, inputs.rig, needs)
+        require_placed(report)
+        return KnownStart(tuple(report.beliefs()), "where the cameras saw the robots")
 
     def _record_inputs(self, inputs: _Inputs, journal: Journal) -> None:
         """The session's fleet, rig and robots into the run folder (copies and a record)."""
@@ -318,7 +346,7 @@ class RunSession:
         )
 
     # -- 3. to 6.: the run ---------------------------------------------------------------------
-    def _drive(self, inputs: _Inputs, journal: Journal) -> RunOutcome:
+    def _drive(self, inputs: _Inputs, journal: Journal, known) -> RunOutcome:
         from runtime.events import EventStream, Progress
         from runtime.execution.executive import Executive
 
@@ -351,6 +379,7 @@ class RunSession:
             run_dir=journal.run_dir,
             localizer=localizer,
             options=options,
+            known_start=known,
         )
         if req.hooks.on_started is not None:
             req.hooks.on_started(executive, sim)
@@ -422,6 +451,17 @@ class RunSession:
         return localizer
 
 
+def _where_stopped(contents) -> tuple[int, tuple[Belief, ...] | None, bool]:
+    """The step a session starts with, where the journal says the robots stand (None: at the
+    plan's step 0 starts) and whether that is where a step was cut short, from a resumed run's
+    journal contents (None: a new run)."""
+    if contents is not None and contents.stopped is not None:
+        return contents.in_progress, tuple(contents.stopped), True
+    if contents is None or contents.last is None:
+        return 0, None, False
+    return contents.last.step + 1, tuple(contents.last.beliefs), False
+
+
 def _sim_timing(fleet: Fleet, speed: float | None) -> dict[str, float]:
     """The executive's poll period and motion time scale for a simulator at `speed` (None: as
     fast as it goes): polls no faster than MAX_SPEED_POLL_S of wall time, deadlines stretched
@@ -490,7 +530,7 @@ def _start_sim(plan: Plan, last, settings: SimSettings, recorder: Recorder) -> S
     beliefs when resuming, the object at the last completed step's nominal pose), its ground
     truth recorded every GROUND_TRUTH_EVERY_S of simulated time."""
     from drivers.sim.fleet import SimulatedFleet
-    from runtime.execution.executive import START_HEADING_RAD
+    from runtime.execution.run_start import START_HEADING_RAD
 
     if last is None:
         starts = [tuple(p) for p in plan.steps[0].robots]

@@ -46,6 +46,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.add_argument(
         "--png", metavar="OUT.png", help="draw where each robot must stand (needs PLAN.yaml)"
     )
+    check.add_argument(
+        "--rig",
+        metavar="RIG.yaml",
+        help="with PLAN.yaml: measure where each robot stands with these cameras (default: the "
+        "fleet's `rig:`) and check it against the plan's step 0, as `micad run` does",
+    )
     check.set_defaults(handler=run_check)
 
     stop = sub.add_parser(
@@ -75,18 +81,45 @@ def run_check(args: argparse.Namespace) -> int:
         plan = load_plan(args.plan)
     quiet_driver_log()
     report = preflight(fleet, plan)
+    placed = _placement(fleet, plan, args.rig) if plan is not None else None
     if args.png:
         from runtime.records.placement_picture import draw_placements
 
-        out = draw_placements(plan, report).save_png(args.png)
+        out = draw_placements(plan, report, placed).save_png(args.png)
         print(f"wrote {out}", file=sys.stderr)
+    ok = report.ok and (placed is None or placed.ok)
     if args.json:
-        print(json.dumps(report.to_dict(), indent=2))
+        print(json.dumps({**report.to_dict(), "placement": placed and placed.to_dict()}, indent=2))
     else:
         print(report.text())
-        if report.ok and plan is not None:
-            print(f"then:  micad run {args.plan} --fleet {args.fleet}")
-    return ExitStatus.OK if report.ok else ExitStatus.BAD_INPUT
+        if placed is not None:
+            print("placement (measured by the cameras):")
+            print("\n".join(f"  {line}" for line in placed.lines()))
+        if ok and plan is not None:
+            rig = f" --rig {args.rig}" if args.rig else ""
+            print(f"then:  micad run {args.plan} --fleet {args.fleet}{rig}")
+    return ExitStatus.OK if ok else ExitStatus.BAD_INPUT
+
+
+def _placement(fleet, plan, rig_path):
+    """Where the cameras of the rig see the robots, against the plan's step 0 (None: no rig, or
+    the robots are `sim`, placed by the run itself)."""
+    from runtime.closed_loop import check_rig_scene, is_shipped, load_rig_for
+    from runtime.execution.placement import measure_with_rig, placement_needs
+
+    rig_path = rig_path or fleet.rig_path
+    if rig_path is None or fleet.is_sim:
+        return None
+    rig = load_rig_for(fleet, rig_path)
+    check_rig_scene(rig, plan)
+    if is_shipped(rig):
+        print(
+            f"placement not measured: {rig.source} is simulated in-process (give --rig of the "
+            "rig `micad sim --write-rig` wrote)",
+            file=sys.stderr,
+        )
+        return None
+    return measure_with_rig(plan, fleet, rig, placement_needs(plan, fleet))
 
 
 def run_stop(args: argparse.Namespace) -> int:

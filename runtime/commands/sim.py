@@ -190,7 +190,9 @@ def _write_served_rig(rig, server, scene, path) -> None:
     from calibration.rig import save_rig
 
     served = dataclasses.replace(
-        rig, cameras=tuple(dataclasses.replace(c, source=server.url(c.id)) for c in rig.cameras)
+        rig,
+        cameras=tuple(dataclasses.replace(c, source=server.url(c.id)) for c in rig.cameras),
+        scene=scene.name,  # these streams show this scene only
     )
     header = (
         f"# {rig.source} as `micad sim --cameras` serves it (scene {scene.name}): each "

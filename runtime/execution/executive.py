@@ -13,8 +13,9 @@ its motions through `RobotLink`, and its heartbeat whenever it has nothing to do
 supervisor (`Executive._supervise`), which runs the plan:
 
 1. queued: connect the three robots, arm their watchdogs (`timeouts.watchdog_s`), send the motion
-   limits, and define each robot's odometry origin: position = `steps[0].robots[i]` (or the belief
-   saved by the journal when resuming), heading `START_HEADING_RAD` = 0: **the robots are placed
+   limits, and define each robot's odometry origin (run_start.py): position = `steps[0].robots[i]`
+   (or the belief saved by the journal when resuming, or where the session's placement fixes saw
+   the robot), heading `START_HEADING_RAD` = 0: **the robots are placed
    facing the world's +x axis** (the simulated ones start so). Everything after that is computed
    from the believed pose, i.e. the odometry the robot reports.
 2. underway, for each step k: log the step (object nominal pose, targets); **the guarantee
@@ -76,6 +77,7 @@ from runtime.events import (
     StepCompleted,
     StepMoving,
     StepStarted,
+    StepStopped,
 )
 from runtime.execution.fleet_link import (
     FaultKind,
@@ -87,21 +89,20 @@ from runtime.execution.fleet_link import (
 from runtime.execution.gating import Decision, FixStatus, Gate, GateDecision, GateOptions
 from runtime.execution.grasp_geometry import closes_grasp
 from runtime.execution.grasp_settle import settle_grasp
+from runtime.execution.interrupted_step import beliefs_moved, read_after_stop
+from runtime.execution.pause_reasons import outside_stop_reason, uncertified_reason
 from runtime.execution.reconnection import ReconnectFailed, reconnect_lost
 from runtime.execution.robot_worker import RobotWorker, all_at_once, unless_fault
+from runtime.execution.run_start import KnownStart, run_start
 from runtime.execution.run_terms import ExecutiveOptions, RunResult
 from runtime.execution.stop_signals import SIGNAL_NAMES, install_stop_signals
 from runtime.execution.stopping import stop_every_robot
 from runtime.execution.task_state import TaskState, TaskStateMachine
-from runtime.execution.uncertainty import Belief, initial_belief
+from runtime.execution.uncertainty import Belief
 from runtime.localization.localizer import Localizer, NullLocalizer
 
 if TYPE_CHECKING:
     from runtime.records.journal import StepRecord
-
-#: Heading (rad) every robot's odometry is defined with at the start of a run: robots are placed
-#: facing the world's +x axis (simulated robots start that way).
-START_HEADING_RAD = 0.0
 
 
 class Executive:
@@ -112,6 +113,9 @@ class Executive:
     run); `run_dir`: the run folder, named in the resume hints. `localizer`: the seam for closed
     loop (`runtime/localization/localizer.py`), `NullLocalizer()` by default. `options`: how
     (`ExecutiveOptions`); `clock`: the time fixes are judged by (seconds, monotonic).
+    `known_start`: where the robots are known to stand as the session begins (run_start.py:
+    placement fixes, or the poses read when a step was cut short), instead of the plan's step 0
+    or the journal's beliefs.
     """
 
     def __init__(
@@ -126,6 +130,7 @@ class Executive:
         localizer: Localizer | None = None,
         options: ExecutiveOptions = ExecutiveOptions(),  # noqa: B008 (frozen)
         clock: Callable[[], float] = time.monotonic,
+        known_start: KnownStart | None = None,
     ):
         if len(urls) != len(fleet.robots):
             raise ValueError(f"{len(urls)} urls for {len(fleet.robots)} robots")
@@ -138,6 +143,7 @@ class Executive:
         self._last_beliefs: tuple[Belief, ...] = (
             () if resume_from is None else tuple(resume_from.beliefs)
         )
+        self._known_start = known_start
         self.plan_name = options.plan_name or plan.scene.name
         self.localizer = localizer if localizer is not None else NullLocalizer()
         self.budget_m = fleet.budget_for(plan.margin_m)
@@ -164,6 +170,7 @@ class Executive:
         self.beliefs: list[Belief] = []
         self.max_radius_m = 0.0
         self._in_step = False
+        self._current_step: int | None = None  # the step whose motions are under way
         # When the last step's motions were seen to end (clock()): the robots have stood still
         # since, so a frame taken after it serves the next step's fixes (None: not known).
         self._still_since: float | None = None
@@ -219,7 +226,14 @@ class Executive:
                 pass  # the final state is recorded already
             except RobotFault as fault:
                 await self._stop_all()
-                self._change(TaskState.FAILED, f"{fault}; all robots stopped")
+                if fault.kind == FaultKind.STOPPED:
+                    what = without_robot_prefix(fault, fault.robot_id)
+                    why = outside_stop_reason(
+                        fault.robot_id, what, self._current_step, self.run_dir
+                    )
+                    self._change(TaskState.PAUSED, why)
+                else:
+                    self._change(TaskState.FAILED, f"{fault}; all robots stopped")
             except BaseException as exc:
                 await self._stop_all()
                 self._change(
@@ -243,6 +257,8 @@ class Executive:
                 await self._finish_stop()
                 if self._stop_task is None or self._workers:
                     await self._stop_all()
+                if self._in_step:
+                    await self._journal_stop_poses()
                 for link in self.links:
                     await link.close()
             finally:
@@ -283,31 +299,17 @@ class Executive:
         plan, events = self.plan, self.events
         n = len(plan.steps)
         events.publish(PlanStarted(plan, self.plan_name))
-        resumed = self._last_step is not None
-        if resumed:
-            self.beliefs = list(self._last_beliefs)
-            where = f"resuming after step {self._last_step} from the saved beliefs"
-        else:
-            models = [r.odometry for r in self.fleet.robots]
-            self.beliefs = [
-                initial_belief(r.id, *plan.steps[0].robots[i], START_HEADING_RAD, models[i])
-                for i, r in enumerate(self.fleet.robots)
-            ]
-            where = "starting at step 0"
+        start = run_start(plan, self.fleet, self._last_step, self._last_beliefs, self._known_start)
+        self.beliefs = list(start.beliefs)
         self.max_radius_m = max(b.radius_m for b in self.beliefs)
         self._change(
             TaskState.QUEUED,
-            f"plan {self.plan_name} ({plan_step_counts(plan).phrase()}, hash {plan.hash[:12]}): {where}",
+            f"plan {self.plan_name} ({plan_step_counts(plan).phrase()}, hash {plan.hash[:12]}): {start.where}",
         )
         if first >= n:
             self._change(TaskState.COMPLETED, f"nothing to do: all {n} steps were completed before")
             return
         await self._start_robots()
-        origin = (
-            "the saved beliefs"
-            if resumed
-            else f"the first step's positions, heading {START_HEADING_RAD} rad (facing +x)"
-        )
         guarantee = (
             "WITHOUT the guarantee (--no-guarantee): uncertified steps are taken anyway"
             if self.no_guarantee
@@ -316,7 +318,7 @@ class Executive:
         self._change(
             TaskState.UNDERWAY,
             f"robots connected, watchdogs armed ({self.fleet.timeouts.watchdog_s} s), "
-            f"odometry defined at {origin}; {guarantee}; budget {self.budget_m:.4f} m, "
+            f"odometry defined at {start.origin}; {guarantee}; budget {self.budget_m:.4f} m, "
             f"hard cap {self.fleet.gating.hard_cap_m:.4f} m, "
             f"{'open loop' if self.gate.open_loop else 'localizer ' + type(self.localizer).__name__}",
         )
@@ -341,13 +343,8 @@ class Executive:
                     redo = True
             if paused:
                 await self._stop_all()
-                self._change(
-                    TaskState.PAUSED,
-                    "; ".join(paused)
-                    + f"; all robots stopped, step {k} not driven; add a localizer (or improve "
-                    f"the fix), then resume with --resume {self.run_dir}, or resume with "
-                    "--no-guarantee to go on without the guarantee",
-                )
+                why = uncertified_reason(paused, k, self.run_dir, self.gate.open_loop)
+                self._change(TaskState.PAUSED, why)
                 return
             events.publish(Progress(k + 1, n, first, time.perf_counter() - session_t0))
         self._change(TaskState.COMPLETED, f"all {n} steps done")
@@ -406,7 +403,7 @@ class Executive:
         if not redo:
             for link in self.links:
                 link.begin_step()
-        self._in_step = True
+        self._in_step, self._current_step = True, k
         t_wait = time.perf_counter()
         turners = [i for i, d in enumerate(decisions) if d.kind == Decision.TURN_FIRST]
         if turners:
@@ -466,15 +463,7 @@ class Executive:
         """After step k's motions: every belief moves to its robot's odometry, its disc grown by
         the path the robot reported; a disc past its target slack is said (the next step's check
         asks for a fix)."""
-        self.beliefs = [
-            b.moved(
-                *link.pose,
-                distance_m=link.moved_m,
-                angle_rad=link.turned_rad,
-                model=link.robot.odometry,
-            )
-            for b, link in zip(self.beliefs, self.links)
-        ]
+        self.beliefs = beliefs_moved(self.beliefs, self.links)
         for i, (b, d) in enumerate(zip(self.beliefs, decisions)):
             slack = self.slack.at(k, i).target_slack_m
             if slack is not None and b.radius_m > slack and not d.moves_uncertified:
@@ -595,6 +584,17 @@ class Executive:
         if self.state.state is None and to_state != TaskState.QUEUED:
             self.state.change(TaskState.QUEUED, "run started")
         self.state.change(to_state, reason)
+
+    async def _journal_stop_poses(self) -> None:
+        """The step under way was cut short: read where every robot stopped and journal it
+        (the beliefs a resume starts that step from)."""
+        self._in_step = False
+        await read_after_stop(self.links)
+        self.beliefs = beliefs_moved(self.beliefs, self.links)
+        self.max_radius_m = max(self.max_radius_m, *(b.radius_m for b in self.beliefs))
+        k = self._current_step
+        why = self.state.reason or "stopped"
+        self.events.publish(StepStopped(k, tuple(self.beliefs), self.events.time_s(), why))
 
     def _on_fault(self, fault: RobotFault) -> None:
         if self._fault is None:

@@ -58,6 +58,7 @@ from runtime.execution.motion_thresholds import (
     END_POLL_S,
     MIN_DRIVE_M,
     MIN_TURN_ARC_M,
+    OUTSIDE_STOP_FACTOR,
     SETTLED_M,
     SETTLED_RAD,
     STALL_PROGRESS_M,
@@ -85,6 +86,9 @@ class FaultKind(enum.StrEnum):
     MOTION = "motion"
     #: a bug of ours while driving the robot (the run stops all the same)
     INTERNAL = "internal"
+    #: a motion that ended short of its goal though nobody here sent st: stopped from outside
+    #: (another terminal's `fleet stop` / `scout stop`, the bridge, a hardware e-stop)
+    STOPPED = "stopped"
 
 
 class Halted(Exception):
@@ -376,6 +380,7 @@ class RobotLink:
                 lambda st: math.hypot(gx - st.x_m, gy - st.y_m),
                 SETTLED_M,
                 STALL_PROGRESS_M,
+                lambda st: (gx - st.x_m) * math.cos(h) + (gy - st.y_m) * math.sin(h),
             )
         return None
 
@@ -518,6 +523,7 @@ class RobotLink:
         remaining: Callable[[ScoutState], float],
         settled_within: float,
         progress: float,
+        short_of: Callable[[ScoutState], float] | None = None,
     ) -> str | None:
         """Start a motion and poll until the base reports it ended (None). While it moves, it is
         progressing as long as `remaining(state)` (distance or angle to its goal) shrinks by
@@ -565,6 +571,16 @@ class RobotLink:
                     )
                 await self.stop()
                 return f"{what} stalled at {where} against the object: in contact, stopped there"
+        left = (short_of or remaining)(state)  # ended: at its goal, unless stopped by another
+        if not (contact_ok or self.halted) and left > OUTSIDE_STOP_FACTOR * settled_within:
+            short = f"{left:.3f} m" if what == "drive" else f"{math.degrees(left):.1f} deg"
+            raise RobotFault(
+                self.id,
+                FaultKind.STOPPED,
+                f"its {what} ended {short} short of its goal at ({state.x_m:.3f}, "
+                f"{state.y_m:.3f}) m though this run sent no st (another terminal's `micad "
+                "fleet stop` or `scout stop`, the bridge, or an e-stop)",
+            )
         return None
 
     def _next_poll_s(self, progress: float, elapsed_ms: int, left: float) -> float:

@@ -37,6 +37,10 @@ STALL_PROGRESS_RAD = 0.005
 #: held off its last half millimetre by a contact (one wire tick of 1/10 in; 0.01 rad of turn).
 SETTLED_M = POSITION_RESOLUTION_M
 SETTLED_RAD = 0.01
+#: A motion that ends farther than this many times its settled tolerance short of its goal (a
+#: drive along its heading: the odometry's sideways drift is no stop), with no st of ours, was
+#: stopped from outside (a Scout's position loop otherwise reaches its goal).
+OUTSIDE_STOP_FACTOR = 4.0
 
 #: Poll period (wall s) near a motion's predicted end, so its stop is seen soon (a state request
 #: and its 48-byte reply take about 14 ms at 38400 baud, so a serial link keeps up).

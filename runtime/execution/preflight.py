@@ -173,14 +173,16 @@ def preflight(
     *,
     start_poses: Sequence[Sequence[float]] | None = None,
     urls: Sequence[str] | None = None,
+    step: int = 0,
 ) -> PreflightReport:
     """Check `fleet` (and its fit to `plan`, a `plans.plan.Plan`, when given) before anything
     moves; see the module docstring. `start_poses`: three (x_m, y_m, heading_rad) instead of the
-    plan's first step (a resumed run: the journal's last beliefs). `urls`: where to reach the
+    plan's first step (a resumed run: the journal's last beliefs), and `step` the step the session
+    starts with (a resume: bumpers are judged against its kind). `urls`: where to reach the
     robots instead of the fleet's (tests; a simulated fleet's robots are otherwise not opened:
     `micad run` starts them itself). Runs its own event loop: call it from synchronous code, or
     await `preflight_async` from a coroutine."""
-    return asyncio.run(preflight_async(fleet, plan, start_poses=start_poses, urls=urls))
+    return asyncio.run(preflight_async(fleet, plan, start_poses=start_poses, urls=urls, step=step))
 
 
 async def preflight_async(
@@ -189,6 +191,7 @@ async def preflight_async(
     *,
     start_poses: Sequence[Sequence[float]] | None = None,
     urls: Sequence[str] | None = None,
+    step: int = 0,
 ) -> PreflightReport:
     """`preflight` for callers already inside an event loop."""
     problems: list[str] = []
@@ -196,7 +199,7 @@ async def preflight_async(
     placements: tuple[Placement, ...] = ()
     first_step = None
     if plan is not None:
-        placements, first_step = _placements(fleet, plan, start_poses, problems)
+        placements, first_step = _placements(fleet, plan, start_poses, problems, step)
         try:
             fleet.budget_for(plan.margin_m)
         except FleetError as exc:
@@ -239,19 +242,19 @@ def require_ready(report: PreflightReport) -> None:
 
 
 def _placements(
-    fleet: Fleet, plan, start_poses, problems: list[str]
+    fleet: Fleet, plan, start_poses, problems: list[str], first: int = 0
 ) -> tuple[tuple[Placement, ...], str]:
-    step = plan.steps[0]
+    step = plan.steps[min(first, len(plan.steps) - 1)]
     if len(step.robots) != len(fleet.robots):
         problems.append(
-            f"{plan.source}: steps[0] has {len(step.robots)} robot targets, the fleet "
+            f"{plan.source}: steps[{first}] has {len(step.robots)} robot targets, the fleet "
             f"{fleet.source} has {len(fleet.robots)} robots ({', '.join(fleet.ids)})"
         )
     ids = fleet.ids
     if len(set(ids)) != len(ids):
         problems.append(f"{fleet.source}: robot ids {list(ids)} are not unique")
     if start_poses is None:
-        from runtime.execution.executive import START_HEADING_RAD  # the pose the executive defines
+        from runtime.execution.run_start import START_HEADING_RAD  # the pose the executive defines
 
         start_poses = [(x, y, START_HEADING_RAD) for x, y in step.robots]
     placements = tuple(
@@ -307,7 +310,9 @@ async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -
         if first_step in (None, "approach"):
             problems.append(text + "; it must stand free")
         else:
-            notes.append(text + f" (the plan starts with a {first_step} step: at the object, fine)")
+            notes.append(
+                text + f" (the session starts with a {first_step} step: at the object, fine)"
+            )
     return RobotCheck(
         robot.id,
         url,

@@ -8,7 +8,9 @@ Each run gets a folder `<root>/<UTC timestamp>-<plan name>/` (root `runs/` by de
   radius), and a `resume` record each time the run is resumed. A `start` without its `step`
   says the robots may have moved part or all of that step when the run stopped. An `inputs`
   record after the header and after each `resume` names the session's fleet, rig and robots
-  (runtime/records/session_inputs.py; the copies are in `session-N/`). A `beliefs`
+  (runtime/records/session_inputs.py; the copies are in `session-N/`). A `stopped` record after
+  a `start` says where the robots stood when the run stopped during that step (their odometry
+  once still, the discs grown by the part driven): a resume starts that step from there. A `beliefs`
   record (after the step it names) replaces that step's beliefs: the executive asks for one when
   it pauses before a step after fixes or an in-place turn changed what it believes, so that a
   resume starts from there. During a run the records come from the executive's event stream
@@ -36,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from plans.fields import DataFileError, FieldReader, key_path, write_atomic
-from runtime.events import BeliefsSaved, EventStream, StepCompleted, StepMoving
+from runtime.events import BeliefsSaved, EventStream, StepCompleted, StepMoving, StepStopped
 from runtime.execution.uncertainty import Belief
 from runtime.records.session_inputs import SessionInputs, read_inputs
 
@@ -51,6 +53,7 @@ PLAN_COPY_NAME = "plan.yaml"
 RECORDING_NAME = "recording.rrd"
 DEFAULT_ROOT = "runs"
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_NOTES = ("wall_time", "reason")
 _RECORDING_FILE = re.compile(r"^recording(?:-([0-9]+))?\.rrd$")
 
 
@@ -99,6 +102,8 @@ class JournalContents:
     in_progress: int | None = None  # a step started and not completed (the last `start`)
     elapsed_s: float = 0.0  # the run clock at the latest record (s): where a resume goes on
     inputs: tuple[SessionInputs, ...] = ()  # the sessions' inputs, in order (older runs: none)
+    #: Where the robots stood when the run stopped during step `in_progress` (None: not said).
+    stopped: tuple[Belief, ...] | None = None
 
     @property
     def last(self) -> StepRecord | None:
@@ -216,19 +221,8 @@ class Journal:
         plan with another hash, or (when `robot_ids` is given) for other robots. A torn last line is
         cut off so that the next record starts on a line of its own.
         """
-        contents = read_journal(run_dir)
+        contents = check_resume(run_dir, plan_hash=plan_hash, robot_ids=robot_ids)
         h = contents.header
-        if h.plan_hash != plan_hash:
-            raise JournalError(
-                f"{contents.path}: the run was made for plan {h.plan_name!r} with hash {h.plan_hash[:16]}..., "
-                f"not for this plan (hash {plan_hash[:16]}...); resume with the plan it was started with "
-                f"({Path(run_dir) / PLAN_COPY_NAME})"
-            )
-        if robot_ids is not None and tuple(robot_ids) != h.robots:
-            raise JournalError(
-                f"{contents.path}: the run was made for robots {list(h.robots)}, "
-                f"not {list(robot_ids)}; use the fleet it was started with"
-            )
         fd = os.open(contents.path, os.O_WRONLY | os.O_APPEND)
         journal = cls(
             Path(run_dir),
@@ -275,6 +269,24 @@ class Journal:
             {"kind": "start", "step": int(step), "time_s": float(time_s), "wall_time": _now_iso()}
         )
         self.in_progress = int(step)
+        self.elapsed_s = max(self.elapsed_s, float(time_s))
+
+    def record_stopped(self, step: int, beliefs: Iterable[Belief], time_s: float, reason: str):
+        """The run stopped during step `step` (the one in progress) with the robots at
+        `beliefs` (durable before returning)."""
+        beliefs = tuple(beliefs)
+        if step != self.in_progress or tuple(b.robot_id for b in beliefs) != self.header.robots:
+            raise ValueError(f"stopped in step {step}: not the step in progress or other robots")
+        self._append(
+            {
+                "kind": "stopped",
+                "step": int(step),
+                "time_s": float(time_s),
+                "wall_time": _now_iso(),
+                "reason": str(reason),
+                "beliefs": _beliefs_dict(beliefs),
+            }
+        )
         self.elapsed_s = max(self.elapsed_s, float(time_s))
 
     def record_inputs(self, inputs: SessionInputs) -> None:
@@ -374,6 +386,9 @@ class Journal:
             lambda e: self.record_beliefs(e.after_step, e.beliefs, e.time_s, e.reason),
             BeliefsSaved,
         )
+        events.subscribe(
+            lambda e: self.record_stopped(e.step, e.beliefs, e.time_s, e.reason), StepStopped
+        )
 
     def close(self) -> None:
         if self._fd is not None:
@@ -406,6 +421,27 @@ class Journal:
             raise JournalError(f"{self.path}: in use by another micad run; stop it first") from None
 
 
+def check_resume(
+    run_dir: str | os.PathLike, *, plan_hash: str, robot_ids: Iterable[str] | None = None
+) -> JournalContents:
+    """The journal of `run_dir`, read without changing it, refused (JournalError) when it was
+    made for a plan with another hash or (when `robot_ids` is given) for other robots."""
+    contents = read_journal(run_dir)
+    h = contents.header
+    if h.plan_hash != plan_hash:
+        raise JournalError(
+            f"{contents.path}: the run was made for plan {h.plan_name!r} with hash {h.plan_hash[:16]}..., "
+            f"not for this plan (hash {plan_hash[:16]}...); resume with the plan it was started with "
+            f"({Path(run_dir) / PLAN_COPY_NAME})"
+        )
+    if robot_ids is not None and tuple(robot_ids) != h.robots:
+        raise JournalError(
+            f"{contents.path}: the run was made for robots {list(h.robots)}, "
+            f"not {list(robot_ids)}; use the fleet it was started with"
+        )
+    return contents
+
+
 def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     """Read and validate a run folder's journal without changing it."""
     path = Path(run_dir) / JOURNAL_NAME
@@ -433,12 +469,22 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     in_progress: int | None = None
     elapsed = 0.0
     inputs: list[SessionInputs] = []
+    stopped: tuple[Belief, ...] | None = None
     for n, raw in enumerate(lines[1:], start=2):
         r = FieldReader(f"{path}: line {n}", JournalError)
         obj = _parse_line(r, raw)
         kind = r.string(
-            obj.get("kind"), "kind", choices=("start", "step", "resume", "beliefs", "end", "inputs")
+            obj.get("kind"),
+            "kind",
+            choices=("start", "step", "resume", "beliefs", "end", "inputs", "stopped"),
         )
+        if kind == "stopped":
+            r.mapping(obj, "", required=("kind", "step", "time_s", "beliefs"), optional=_NOTES)
+            if r.integer(obj["step"], "step", minimum=0) != in_progress:
+                r.fail("step", f"expected the step in progress ({in_progress})")
+            stopped = _read_beliefs(r, obj["beliefs"], header)
+            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
+            continue
         if kind == "inputs":
             inputs.append(read_inputs(r, obj))
             continue
@@ -471,7 +517,7 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
                     "step",
                     f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {step}",
                 )
-            in_progress = step
+            in_progress, stopped = step, None
             continue
         rec = _read_step(r, obj, header)
         if steps and rec.step != steps[-1].step + 1:
@@ -480,7 +526,7 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
                 f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {rec.step}",
             )
         steps.append(rec)
-        in_progress = None
+        in_progress, stopped = None, None
         elapsed = max(elapsed, rec.time_s)
     return JournalContents(
         path=path,
@@ -492,6 +538,7 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
         in_progress=in_progress,
         elapsed_s=elapsed,
         inputs=tuple(inputs),
+        stopped=stopped,
     )
 
 

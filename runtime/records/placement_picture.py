@@ -5,7 +5,9 @@ each robot's disc (the scene's radius) at its place with an arrow along the head
 face and its fleet id beside it (placed outward from the object, so it covers neither the disc
 nor the object), the first step's target of each robot as a dot joined by a thin line; the
 title inside the image, the legend in the right margin. A robot the check could not reach is
-drawn dashed-red and its label says so.
+drawn dashed-red and its label says so. With a placement measured by the cameras
+(runtime/execution/placement.py), where each robot really stands is drawn too: a thin circle
+joined to its place by a dashed line, red when it is too far.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import math
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from runtime.execution.placement import PlacementReport
     from runtime.execution.preflight import PreflightReport
     from runtime.records.drawing import Canvas
 
@@ -26,8 +29,9 @@ SIZE_PX = 1100
 MARGINS_PX = (70, 56, 290, 56)
 
 
-def draw_placements(plan, report: PreflightReport) -> Canvas:
-    """The picture for `report` (made with `plan`); `report.placements` must not be empty."""
+def draw_placements(plan, report: PreflightReport, placed: PlacementReport | None = None) -> Canvas:
+    """The picture for `report` (made with `plan`); `report.placements` must not be empty;
+    `placed`: where the cameras saw the robots (None: not measured)."""
     import numpy as np
 
     from plans.geometry import to_world
@@ -63,12 +67,13 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
         canvas.arrow(at, tip, drawing.BLACK, 2, tip_fraction=0.3)
         label = p.robot_id if reached.get(p.robot_id, True) else f"{p.robot_id} (problem)"
         canvas.label_beside(at, r, centre, label, color)
+    entries = _draw_measured(canvas, placed, r)
     canvas.axes()
     canvas.title(
         f"fleet check: place the robots for {_name(report.plan)} step 0 ({report.first_step}), "
         f"each facing its arrow"
     )
-    entries = [
+    entries += [
         (f"{p.robot_id} at ({p.x_m:.2f}, {p.y_m:.2f}) m", ROBOT_COLORS[p.index % 3], "disc")
         for p in report.placements
     ]
@@ -84,6 +89,26 @@ def draw_placements(plan, report: PreflightReport) -> Canvas:
         )
     canvas.legend(entries)
     return canvas
+
+
+def _draw_measured(canvas, placed: PlacementReport | None, radius_m: float) -> list:
+    """Where the cameras saw each robot; the legend entries it needs."""
+    if placed is None:
+        return []
+    from runtime.records.drawing import ROBOT_COLORS
+
+    entries = []
+    for i, p in enumerate(placed.robots):
+        if p.fix is None:
+            entries.append((f"{p.robot_id}: not seen by the cameras", PROBLEM_COLOR, "disc"))
+            continue
+        color = ROBOT_COLORS[i % 3] if p.ok else PROBLEM_COLOR
+        at = (p.fix.x_m, p.fix.y_m)
+        canvas.circle(at, radius_m, color, 1)
+        canvas.dashed_polyline([at, (p.needed.x_m, p.needed.y_m)], color, 2)
+        state = "ok" if p.ok else "too far"
+        entries.append((f"{p.robot_id} stands {p.off_m:.3f} m off ({state})", color, "dashed"))
+    return entries
 
 
 def _name(path: str | None) -> str:

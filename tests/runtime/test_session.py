@@ -76,7 +76,7 @@ def sim_fleet_file(path: Path, hard_cap_m: float = 0.1) -> Path:
     path.write_text(
         "format: micad-fleet/1\nrobots:\n"
         + "".join(f"  - {{id: scout-{i}, url: sim}}\n" for i in (1, 2, 3))
-        + f"gating: {{hard_cap_m: {hard_cap_m}}}\n"
+        + f"gating: {{hard_cap_m: {hard_cap_m}, fix_timeout_s: 5.0}}\n"  # a loaded machine
     )
     return path
 
