@@ -17,7 +17,7 @@ def format_summary(outcome: Any, *, hints: bool = True) -> str:
     """The summary of `outcome` (a `RunOutcome`) for a person; `hints`: how to review it."""
     s, r = outcome.summary, outcome.result
     lines = [
-        f"state:      {s['state']}: {r.reason}",
+        wrap_reason(f"state:      {s['state']}: {r.reason}"),
         f"steps:      {StepCounts.from_json(s).progress(s['steps_done'])}"
         + (f" (this session from step {r.first_step})" if r.first_step else ""),
         f"duration:   {s['duration_s']:.1f} s (this session {r.session_s:.1f} s of wall time)",
@@ -83,6 +83,22 @@ class ProgressBar:
         if self.tty and self._shown:
             self.stream.write("\n")
             self.stream.flush()
+
+
+#: The longest line of a reason on screen; longer ones are broken after a "; ".
+REASON_WIDTH = 300
+
+
+def wrap_reason(text: str, width: int = REASON_WIDTH, indent: str = " " * 12) -> str:
+    """`text` broken into lines of at most `width` characters after its "; " separators (a
+    part longer than that stays whole), continuation lines indented."""
+    lines: list[str] = []
+    for part in text.split("; "):
+        if lines and len(lines[-1]) + 2 + len(part) <= width:
+            lines[-1] += "; " + part
+        else:
+            lines.append(part if not lines else indent + part)
+    return "\n".join(lines)
 
 
 def format_mm(value) -> str:

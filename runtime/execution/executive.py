@@ -228,9 +228,7 @@ class Executive:
                 await self._stop_all()
                 if fault.kind == FaultKind.STOPPED:
                     what = without_robot_prefix(fault, fault.robot_id)
-                    why = outside_stop_reason(
-                        fault.robot_id, what, self._current_step, self.run_dir
-                    )
+                    why = outside_stop_reason(fault.robot_id, what, self._current_step)
                     self._change(TaskState.PAUSED, why)
                 else:
                     self._change(TaskState.FAILED, f"{fault}; all robots stopped")

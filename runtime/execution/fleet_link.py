@@ -577,9 +577,9 @@ class RobotLink:
             raise RobotFault(
                 self.id,
                 FaultKind.STOPPED,
-                f"its {what} ended {short} short of its goal at ({state.x_m:.3f}, "
-                f"{state.y_m:.3f}) m though this run sent no st (another terminal's `micad "
-                "fleet stop` or `scout stop`, the bridge, or an e-stop)",
+                f"its {what} stopped {short} short of its goal, at ({state.x_m:.3f}, "
+                f"{state.y_m:.3f}) m, with no st from this run (`fleet stop`/`scout stop` "
+                "elsewhere, the bridge or an e-stop)",
             )
         return None
 

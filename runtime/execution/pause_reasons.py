@@ -3,7 +3,7 @@
 The state reasons `micad run` prints and the recording keeps: a step the gate could not certify
 (each robot's reason, its rejected fixes once each, then what to do: with no localizer, add one;
 with one running, the fixes could not bring the disc within the slack), and a robot stopped from
-outside. Each ends with the resume command, which runs verbatim.
+outside. The summary prints the resume command after them (runtime/run_output.py).
 """
 
 from __future__ import annotations
@@ -26,9 +26,9 @@ def uncertified_reason(paused: Sequence[str], k: int, run_dir, open_loop: bool) 
     )
 
 
-def outside_stop_reason(robot_id: str, what: str, k: int | None, run_dir) -> str:
+def outside_stop_reason(robot_id: str, what: str, k: int | None) -> str:
     """`robot_id` was stopped by someone else during step `k` (`what`: what was seen)."""
     return (
         f"{robot_id} was stopped from outside at step {k}: {what}; all robots stopped, step "
-        f"{k} not completed; resume: micad run --resume {run_dir}"
+        f"{k} not completed (where each stopped is journaled: the resume starts it from there)"
     )

@@ -456,90 +456,84 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     except OSError as exc:
         raise JournalError(f"{path}: cannot read ({exc.strerror})") from None
     good_length = data.rfind(b"\n") + 1
-    torn = len(data) - good_length
     lines = data[:good_length].split(b"\n")[:-1]
     if not lines:
         raise JournalError(
             f"{path}: no complete header line (the run was stopped before it began); "
             f"start a new run instead"
         )
-    header = _read_header(path, lines[0])
-    steps: list[StepRecord] = []
-    resumes = 0
-    in_progress: int | None = None
-    elapsed = 0.0
-    inputs: list[SessionInputs] = []
-    stopped: tuple[Belief, ...] | None = None
+    records = _Records(_read_header(path, lines[0]))
     for n, raw in enumerate(lines[1:], start=2):
         r = FieldReader(f"{path}: line {n}", JournalError)
-        obj = _parse_line(r, raw)
-        kind = r.string(
-            obj.get("kind"),
-            "kind",
-            choices=("start", "step", "resume", "beliefs", "end", "inputs", "stopped"),
-        )
-        if kind == "stopped":
-            r.mapping(obj, "", required=("kind", "step", "time_s", "beliefs"), optional=_NOTES)
-            if r.integer(obj["step"], "step", minimum=0) != in_progress:
-                r.fail("step", f"expected the step in progress ({in_progress})")
-            stopped = _read_beliefs(r, obj["beliefs"], header)
-            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
-            continue
-        if kind == "inputs":
-            inputs.append(read_inputs(r, obj))
-            continue
-        if kind == "resume":
-            resumes += 1
-            continue
-        if kind == "end":
-            r.mapping(obj, "", required=("kind", "time_s"), optional=("state", "wall_time"))
-            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
-            continue
-        if kind == "beliefs":
-            r.mapping(
-                obj,
-                "",
-                required=("kind", "after_step", "time_s", "beliefs"),
-                optional=("wall_time", "reason"),
-            )
-            after = r.integer(obj["after_step"], "after_step", minimum=0)
-            if not steps or after != steps[-1].step:
-                r.fail("after_step", f"expected the last completed step, got {after}")
-            steps[-1] = replace(steps[-1], beliefs=_read_beliefs(r, obj["beliefs"], header))
-            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
-            continue
-        if kind == "start":
-            r.mapping(obj, "", required=("kind", "step", "time_s"), optional=("wall_time",))
-            step = r.integer(obj["step"], "step", minimum=0)
-            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
-            if steps and step != steps[-1].step + 1:
-                r.fail(
-                    "step",
-                    f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {step}",
-                )
-            in_progress, stopped = step, None
-            continue
-        rec = _read_step(r, obj, header)
-        if steps and rec.step != steps[-1].step + 1:
-            r.fail(
-                "step",
-                f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {rec.step}",
-            )
-        steps.append(rec)
-        in_progress, stopped = None, None
-        elapsed = max(elapsed, rec.time_s)
+        records.take(r, _parse_line(r, raw))
     return JournalContents(
         path=path,
-        header=header,
-        steps=tuple(steps),
-        resumes=resumes,
+        header=records.header,
+        steps=tuple(records.steps),
+        resumes=records.resumes,
         good_length=good_length,
-        torn_bytes=torn,
-        in_progress=in_progress,
-        elapsed_s=elapsed,
-        inputs=tuple(inputs),
-        stopped=stopped,
+        torn_bytes=len(data) - good_length,
+        in_progress=records.in_progress,
+        elapsed_s=records.elapsed,
+        inputs=tuple(records.inputs),
+        stopped=records.stopped,
     )
+
+
+class _Records:
+    """The journal's records after its header, taken in order (`read_journal`)."""
+
+    KINDS = ("start", "step", "resume", "beliefs", "end", "inputs", "stopped")
+
+    def __init__(self, header: JournalHeader):
+        self.header = header
+        self.steps: list[StepRecord] = []
+        self.resumes = 0
+        self.in_progress: int | None = None
+        self.elapsed = 0.0
+        self.inputs: list[SessionInputs] = []
+        self.stopped: tuple[Belief, ...] | None = None
+
+    def take(self, r: FieldReader, obj: dict) -> None:
+        kind = r.string(obj.get("kind"), "kind", choices=self.KINDS)
+        if kind == "inputs":
+            self.inputs.append(read_inputs(r, obj))
+        elif kind == "resume":
+            self.resumes += 1
+        elif kind == "end":
+            r.mapping(obj, "", required=("kind", "time_s"), optional=("state", "wall_time"))
+        elif kind == "stopped":
+            r.mapping(obj, "", required=("kind", "step", "time_s", "beliefs"), optional=_NOTES)
+            if r.integer(obj["step"], "step", minimum=0) != self.in_progress:
+                r.fail("step", f"expected the step in progress ({self.in_progress})")
+            self.stopped = _read_beliefs(r, obj["beliefs"], self.header)
+        elif kind == "beliefs":
+            r.mapping(
+                obj, "", required=("kind", "after_step", "time_s", "beliefs"), optional=_NOTES
+            )
+            after = r.integer(obj["after_step"], "after_step", minimum=0)
+            if not self.steps or after != self.steps[-1].step:
+                r.fail("after_step", f"expected the last completed step, got {after}")
+            beliefs = _read_beliefs(r, obj["beliefs"], self.header)
+            self.steps[-1] = replace(self.steps[-1], beliefs=beliefs)
+        elif kind == "start":
+            r.mapping(obj, "", required=("kind", "step", "time_s"), optional=("wall_time",))
+            self.in_progress, self.stopped = self._next(r, obj["step"]), None
+        else:
+            rec = _read_step(r, obj, self.header)
+            self._next(r, rec.step)
+            self.steps.append(rec)
+            self.in_progress, self.stopped = None, None
+        if "time_s" in obj and kind not in ("inputs", "resume"):
+            self.elapsed = max(self.elapsed, r.number(obj["time_s"], "time_s"))
+
+    def _next(self, r: FieldReader, value: Any) -> int:
+        """`value` as the step after the last completed one."""
+        step = r.integer(value, "step", minimum=0)
+        if self.steps and step != self.steps[-1].step + 1:
+            last = self.steps[-1].step
+            r.fail("step", f"expected step {last + 1} after step {last}, got {step}")
+        return step
 
 
 def recording_name(session: int) -> str:

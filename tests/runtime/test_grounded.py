@@ -142,8 +142,8 @@ def test_fleet_stop_pauses_the_run_another_fleet_is_refused_and_the_resume_compl
                 continue
         assert proc.returncode == 1, err[-2000:]
         state = next(x for x in out.splitlines() if x.startswith("state:"))
-        assert "was stopped from outside at step" in state and len(state) <= 320
         (run_dir,) = runs.iterdir()
+        assert "was stopped from outside at step" in state and len(state) <= 300, state
         contents = read_journal(run_dir)
         assert contents.in_progress is not None and contents.stopped is not None
         # another fleet: one line, exit 2, the run folder as it was
