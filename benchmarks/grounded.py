@@ -7,7 +7,8 @@ simulated Scouts on TCP, the rig's cameras as MJPEG over HTTP; tests/tools/wire_
 `micad run plans/examples/open.yaml --fleet F --rig R` in its own process, as an operator does,
 after one mistake drawn at random (seeded: the same cases for the same --seed):
 
-* `misplaced`: one robot jogged 0.08-0.5 m (`micad scout jog`, away from the object) before the
+* `misplaced`: one robot jogged 0.08-0.5 m (`micad scout jog` along its heading, away from the
+  object's side it stands on) before the
   run: expected refused before anything moved (exit 2, no run folder, every robot where it was);
 * `inside`: one robot jogged 0.01-0.04 m (inside the placement tolerance): expected completed;
 * `ctrl-c`: SIGINT 2-40 s into the run, then the printed resume line, verbatim: expected
@@ -75,7 +76,6 @@ def draw_cases(rng: random.Random, count: int, kinds) -> list[dict]:
             case["distance_m"] = rng.uniform(0.01, 0.04)
         elif kind in ("ctrl-c", "outside-stop"):
             case["after_s"] = rng.uniform(2.0, 40.0)
-        case["turn_deg"] = rng.uniform(-60.0, 60.0)
         out.append(case)
     return out
 
@@ -93,17 +93,14 @@ def run_args(lab: WireLab, runs: Path) -> list[str]:
     ]
 
 
-def jog_away(lab: WireLab, rid: str, distance_m: float, turn_deg: float) -> None:
-    """Jog `rid` `distance_m` away from the object, `turn_deg` off the straight line out."""
+def jog_away(lab: WireLab, rid: str, distance_m: float) -> None:
+    """Jog `rid` `distance_m` straight along its heading (+x), away from the object's side it
+    stands on: a turn in place at a contact would shove the object."""
     truth = lab.fresh_truth()
-    (ox, oy, _), (x, y, h) = truth["object"], truth[rid]
-    out = math.degrees(math.atan2(y - oy, x - ox))
-    turn = math.remainder(out + turn_deg - h, 360.0)
-    if abs(turn) > 0.5:
-        lab.jog(rid, turn_deg=turn)
+    sign = 1.0 if truth[rid][0] >= truth["object"][0] else -1.0
     left = distance_m
     while left > 1e-3:
-        lab.jog(rid, forward_m=min(left, 1.0))
+        lab.jog(rid, forward_m=sign * min(left, 1.0))
         left -= min(left, 1.0)
 
 
@@ -180,7 +177,7 @@ def run_case(spec: dict, tmp: Path, speed: float) -> Case:
     runs = tmp / "runs"
     with WireLab(tmp / "lab", scene, speed=speed) as lab:
         if kind in ("misplaced", "inside"):
-            jog_away(lab, spec["robot"], spec["distance_m"], spec["turn_deg"])
+            jog_away(lab, spec["robot"], spec["distance_m"])
         if kind in ("misplaced", "wrong-scene"):
             refused(lab, run_args(lab, runs), runs, case)
         elif kind == "inside":

@@ -58,6 +58,10 @@ def mount_pose(cal: CameraCalibration, mount) -> CameraCalibration:
     return cal.with_pose(cv2.Rodrigues(r)[0].reshape(3), t)
 
 
+#: A ceiling camera higher than this (m) was given in another unit.
+MAX_MOUNT_HEIGHT_M = 20.0
+
+
 def parse_mount(text: str, source: str = "--mount") -> tuple[float, float, float, float]:
     try:
         vals = tuple(float(v) for v in text.split(","))
@@ -66,6 +70,16 @@ def parse_mount(text: str, source: str = "--mount") -> tuple[float, float, float
     if len(vals) != 4 or not all(math.isfinite(v) for v in vals) or vals[2] <= 0:
         raise CalibrationError(
             f"{source}: {text!r}: expected X,Y,HEIGHT,YAW (m, m, m > 0, rad), e.g. 2.5,4.0,3.2,1.571"
+        )
+    if abs(vals[3]) > 2 * math.pi:
+        raise CalibrationError(
+            f"{source}: {text!r}: yaw {vals[3]:g} rad is more than a turn; is it in degrees? "
+            f"(expected radians: {math.radians(vals[3]):.3f})"
+        )
+    if vals[2] > MAX_MOUNT_HEIGHT_M:
+        raise CalibrationError(
+            f"{source}: {text!r}: a camera {vals[2]:g} m above the floor; are they centimetres? "
+            f"(expected metres: X,Y,HEIGHT {', '.join(f'{v / 100:g}' for v in vals[:3])})"
         )
     return vals  # type: ignore[return-value]
 

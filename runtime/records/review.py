@@ -98,6 +98,7 @@ class RunReview:
     #: Each session's fleet, rig and robots as the run folder's journal names them (none for a
     #: lone recording or an older run).
     session_inputs: tuple[str, ...] = ()
+    running: bool = False  # a `micad run` holds the run folder: the run is still going
     entities: tuple[str, ...] = field(default=(), repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -197,7 +198,31 @@ def review_read(
     """The review of rows read from `path` (`read_rows`), with what the run folder's journal
     says of each session's inputs."""
     review = review_rows(path, rows, props, truncated)
-    return replace(review, session_inputs=_journal_inputs(path))
+    running = truncated and _still_going(path)
+    return replace(review, session_inputs=_journal_inputs(path), running=running)
+
+
+def _still_going(path: str | os.PathLike) -> bool:
+    """Whether a `micad run` holds the journal of the run folder at (or holding) `path` (its
+    advisory lock, runtime/records/journal.py): a recording not closed yet is then not cut short."""
+    from runtime.records.journal import JOURNAL_NAME
+
+    journal = (Path(path) if Path(path).is_dir() else Path(path).parent) / JOURNAL_NAME
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - no locks, no way to tell
+        return False
+    try:
+        fd = os.open(journal, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 def review_rows(
@@ -366,10 +391,14 @@ def _journal_inputs(path: str | os.PathLike) -> tuple[str, ...]:
 
 def format_review(rv: RunReview) -> str:
     """The review as text for a person."""
-    lines = [
-        f"recording: {rv.path}"
-        + ("  (cut short: the run was killed; showing what was saved)" if rv.truncated else "")
-    ]
+    shown = (
+        "  (the run is still going: showing what it recorded so far)"
+        if rv.running
+        else "  (cut short: the run was killed; showing what was saved)"
+        if rv.truncated
+        else ""
+    )
+    lines = [f"recording: {rv.path}{shown}"]
     if rv.note:
         lines.append(f"note:      the run was {rv.note}")
     lines.append(

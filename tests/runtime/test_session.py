@@ -118,3 +118,39 @@ def test_resume_alone_continues_with_the_run_s_fleet_and_another_fleet_is_refuse
     assert main(["review", str(first.run_dir)]) == 0
     review = capsys.readouterr().out
     assert f"session 2: fleet {fleet_file.resolve()} (robots simulated in-process)" in review
+
+
+def test_review_of_a_run_still_going_says_so_not_killed(tmp_path):
+    from runtime.records.journal import Journal
+    from runtime.records.recorder import Recorder
+    from runtime.records.review import format_review, review_recording
+
+    plan = load_plan(OPEN_PLAN)
+    ids = ("scout-1", "scout-2", "scout-3")
+    journal = Journal.create(
+        OPEN_PLAN, plan_name="open", plan_hash=plan.hash, robot_ids=ids, root=tmp_path
+    )
+    recorder = Recorder(journal.recording_path, run_name=journal.run_dir.name, robot_ids=ids)
+    try:
+        recorder.log_plan(plan, plan_name="open")
+        recorder.log_progress(1, len(plan.steps))
+        going = review_recording(journal.run_dir)
+        assert going.running and "still going" in format_review(going)
+    finally:
+        recorder.close()
+        journal.close()
+    done = review_recording(journal.run_dir)
+    assert not done.running and "still going" not in format_review(done)
+
+
+def test_a_rig_of_another_scene_is_refused_before_anything_starts(tmp_path, capsys):
+    from calibration.rig import load_rig, save_rig
+
+    rig = load_rig(ROOT / "plans" / "rigs" / "open.yaml")
+    other = save_rig(dataclasses.replace(rig, scene="lab"), tmp_path / "rig" / "open.yaml")
+    runs = tmp_path / "runs"
+    code = main(["run", str(OPEN_PLAN), "--rig", str(other), "--runs-dir", str(runs)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert "the rig serves scene 'lab'" in err[0] and "for scene 'open'" in err[0]
+    assert not runs.exists()
