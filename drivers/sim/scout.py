@@ -201,8 +201,14 @@ class SimScout:
     def _watchdog_fire(self) -> None:
         self._watchdog = None
         self.watchdog_fired += 1
-        log.warning(
-            "%s: watchdog: no command for %d s, stopping the base", self.name, self.watchdog_s
+        # a controller that left its robot at rest (a run that ended) is no news: say it only
+        # when the watchdog really stopped a motion
+        level = logging.WARNING if self.base.moving_axes(True, True) else logging.INFO
+        log.log(
+            level,
+            "%s: watchdog: no command for %d s, stopping the base",
+            self.name,
+            self.watchdog_s,
         )
         self.base.stop()
 
