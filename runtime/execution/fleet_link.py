@@ -25,9 +25,8 @@
   since `begin_step()` (position and heading increments between successive states), which is
   what the uncertainty disc grows by, including motions that were interrupted and redone.
 
-Every command sent and every reply decoded is published on the run's event stream
-(runtime/events.py: CommandSent with the command's real bytes, ReplyReceived); the recorder
-keeps them under `robots/<id>/commands` and `robots/<id>/replies`.
+Every command sent (its real bytes) and every reply decoded is published on the run's event
+stream (runtime/events.py); the recorder keeps them under `robots/<id>/commands` and `/replies`.
 """
 
 from __future__ import annotations
@@ -70,7 +69,6 @@ T = TypeVar("T")
 
 #: Extra time (s) on top of the client's own deadline for the outer timeout of each request.
 OUTER_DEADLINE_MARGIN_S = 0.5
-
 #: How many times `stop()` sends st when the reply is garbled, NAKed or missing.
 STOP_ATTEMPTS = 3
 #: How many times `poll()` sends gs when the reply is garbled or NAKed.
@@ -343,6 +341,7 @@ class RobotLink:
             lambda st: abs(wrap_angle(goal_h - st.heading_rad)),
             SETTLED_RAD,
             STALL_PROGRESS_RAD,
+            lambda a, b: abs(angle) - abs(wrap_angle(b.heading_rad - a.heading_rad)),
         )
 
     async def move_to(self, target: tuple[float, float], *, contact_ok: bool = False) -> str | None:
@@ -380,7 +379,7 @@ class RobotLink:
                 lambda st: math.hypot(gx - st.x_m, gy - st.y_m),
                 SETTLED_M,
                 STALL_PROGRESS_M,
-                lambda st: (gx - st.x_m) * math.cos(h) + (gy - st.y_m) * math.sin(h),
+                lambda a, b: distance - math.hypot(b.x_m - a.x_m, b.y_m - a.y_m),
             )
         return None
 
@@ -523,17 +522,18 @@ class RobotLink:
         remaining: Callable[[ScoutState], float],
         settled_within: float,
         progress: float,
-        short_of: Callable[[ScoutState], float] | None = None,
+        short_of: Callable[[ScoutState, ScoutState], float],
     ) -> str | None:
         """Start a motion and poll until the base reports it ended (None). While it moves, it is
         progressing as long as `remaining(state)` (distance or angle to its goal) shrinks by
         `progress` within `STALL_S` of robot time; otherwise it is stalled: settled (within
         `settled_within` of its end: the position loop held off its last tick by a contact) ->
         stopped, None; else stopped and the reason returned when `contact_ok`, else a MOTION
-        fault. A motion still progressing after `bound_s` (wall) is a MOTION fault too."""
+        fault. A motion still progressing after `bound_s` (wall) is a MOTION fault too. Ended
+        `short_of(first state, last)` short of the commanded motion with no st of ours: STOPPED."""
         loop = asyncio.get_running_loop()
         t0 = loop.time()
-        state = self.took(await self._call(what, start, 2 * self.timeouts.reply_s))
+        state = first = self.took(await self._call(what, start, 2 * self.timeouts.reply_s))
         ref, best = state, remaining(state)  # the last state that showed progress
         prev, wait_s, near_end = state, self.poll_s, False
         while state.moving:
@@ -571,7 +571,7 @@ class RobotLink:
                     )
                 await self.stop()
                 return f"{what} stalled at {where} against the object: in contact, stopped there"
-        left = (short_of or remaining)(state)  # ended: at its goal, unless stopped by another
+        left = short_of(first, state)  # how far short of the commanded motion it ended
         if not (contact_ok or self.halted) and left > OUTSIDE_STOP_FACTOR * settled_within:
             short = f"{left:.3f} m" if what == "drive" else f"{math.degrees(left):.1f} deg"
             raise RobotFault(
