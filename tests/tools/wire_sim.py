@@ -74,7 +74,7 @@ class WireLab:
             "format: micad-fleet/1\nrobots:\n"
             + "".join(f"  - {{id: {rid}, url: '{self.urls[rid]}'}}\n" for rid in IDS)
             # a machine shared with other work answers late now and then: room for it
-            + "timeouts: {reply_s: 3.0}\ngating: {fix_timeout_s: 3.0}\n"
+            + "timeouts: {reply_s: 3.0, watchdog_s: 5}\ngating: {fix_timeout_s: 3.0}\n"
         )
         threading.Thread(target=self._read_truth, daemon=True).start()
         return self
