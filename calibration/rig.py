@@ -2,6 +2,7 @@
 
 ```yaml
 format: micad-rig/1
+scene: lab                    # optional: the only scene this rig serves (default: any)
 led_height_m: 0.45            # LED plane above the floor (a robot may override: height_m)
 led_height_tolerance_m: 0.002 # optional: how far the LEDs may really be from it (robot override)
 lean_tolerance_rad: 0.002     # optional: how far a robot may lean from upright (robot override)
@@ -110,6 +111,7 @@ class Rig:
     #: always-lit floor markers at surveyed positions (`beacons:`), and their file
     beacons: tuple[Marker, ...] = ()
     beacons_path: Path | None = None
+    scene: str | None = None  # the scene these cameras look at (None: any)
 
     def pattern(self, robot_id: str) -> LedPattern:
         for p in self.patterns:
@@ -211,11 +213,12 @@ def rig_from_dict(data: Any, source: str, base_dir: Path, *, require_pose: bool 
         settings = _read_settings(r, m.get("settings"), key_path(p, "settings"))
         cameras.append(RigCamera(cid, cal, cal_path, src, mount, settings))
     beacons, beacons_path = _beacons(r, d.get("beacons"), base_dir)
-    return Rig(led_height, tuple(patterns), tuple(cameras), source, beacons, beacons_path)
+    scene = None if d.get("scene") is None else r.string(d["scene"], "scene")
+    return Rig(led_height, tuple(patterns), tuple(cameras), source, beacons, beacons_path, scene)
 
 
 _TOLERANCES = ("led_height_tolerance_m", "lean_tolerance_rad")
-_OPTIONAL = ("beacons", *_TOLERANCES)
+_OPTIONAL = ("beacons", "scene", *_TOLERANCES)
 
 
 def _tolerances(
@@ -281,7 +284,10 @@ def rig_to_yaml(rig: Rig, calibration_files: dict[str, str] | None = None) -> st
     new file, and "beacons" -> the beacons file) replaces the cameras' calibration entries
     (default: the files they came from). Each robot's tolerances are written out."""
     names = calibration_files or {}
-    lines = [f"format: {RIG_FORMAT}", f"led_height_m: {float(rig.led_height_m)!r}"]
+    lines = [f"format: {RIG_FORMAT}"]
+    if rig.scene is not None:
+        lines.append(f"scene: {rig.scene}")
+    lines.append(f"led_height_m: {float(rig.led_height_m)!r}")
     if rig.beacons_path is not None:
         lines.append(f"beacons: {names.get('beacons', str(rig.beacons_path))}")
     lines.append("robots:")

@@ -19,6 +19,7 @@ faults through it).
 
 from __future__ import annotations
 
+import asyncio
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ if TYPE_CHECKING:  # types only: the CLI starts without loading OpenCV or rerun
     from plans.plan import Plan
     from runtime.config import Fleet
     from runtime.events import EventStream
+    from runtime.execution.placement import PlacementNeeds, PlacementReport
     from runtime.localization.led_localizer import LedLocalizer
     from runtime.records.camera_views import CameraViewLog
     from runtime.records.recorder import Recorder
@@ -188,6 +190,18 @@ def open_rig_cameras(
     return sources
 
 
+def check_rig_scene(rig: Rig, plan: Plan) -> None:
+    """Refuse (RigError, one line) a rig that names another scene than the plan's: its cameras
+    look at another floor (`micad sim --write-rig` names the scene it serves)."""
+    from calibration.rig import RigError
+
+    if rig.scene is not None and rig.scene != plan.scene.name:
+        raise RigError(
+            f"{rig.source}: scene: the rig serves scene {rig.scene!r}, the plan "
+            f"{plan.source} is for scene {plan.scene.name!r}; give the rig of that scene"
+        )
+
+
 def _calibrated(rig: Rig, seed: int, rig_dir: Path) -> Rig:
     """The shipped `rig` as calibrating the simulated cameras of `seed` leaves it, written to
     `rig_dir` and read back."""
@@ -288,3 +302,15 @@ def camera_health_messages(events: EventStream) -> Callable[[str, str | None], N
             )
 
     return tell
+
+
+def measure_with_rig(plan: Plan, fleet: Fleet, rig: Rig, needs: PlacementNeeds) -> PlacementReport:
+    """`measure_placement` over the cameras of `rig` (a loaded Rig, robots on the wire),
+    opened for the measurement and closed after it."""
+    from runtime.execution.placement import measure_placement
+
+    loop = build_closed_loop(plan, fleet, None, rig)
+    try:
+        return asyncio.run(measure_placement(loop, fleet, needs))
+    finally:
+        loop.close()

@@ -75,6 +75,7 @@ FLEET_BOUNDS: dict[str, Bounds] = {
     "budget_m": Bounds(1e-4, 1.0, "m"),
     "hard_cap_m": Bounds(1e-4, 1.0, "m"),
     "fix_timeout_s": Bounds(0.01, 3600.0, "s"),
+    "placement_tolerance_m": Bounds(1e-3, 1.0, "m", "how far from its start a robot may stand"),
     # timeouts
     "reply_s": Bounds(0.01, 60.0, "s"),
     "connect_s": Bounds(0.01, 3600.0, "s"),
@@ -116,6 +117,7 @@ gating:
   budget_m: plan               # ask for a fix past this radius; `plan` = the plan's margin_m
   hard_cap_m: 0.1              # pause the run past this radius
   fix_timeout_s: 1.0           # how long to wait for the localizer
+  placement_tolerance_m: 0.05  # with a rig: how far from its start a robot may stand
 timeouts:
   reply_s: 1.0                 # deadline of each request to a robot
   connect_s: 5.0               # deadline to open a robot's link
@@ -172,6 +174,8 @@ class GatingConfig:
     budget_m: float | None
     hard_cap_m: float
     fix_timeout_s: float
+    #: How far (m) from its start (an approach step's) a robot may stand when a session begins.
+    placement_tolerance_m: float = 0.05
 
     def budget_for(self, plan_margin_m: float, source: str = "<fleet>") -> float:
         """The budget (m) for a plan with safety margin `plan_margin_m`; FleetError when the hard
@@ -495,7 +499,15 @@ def _read_gating(r: FieldReader, value: Any, path: str) -> GatingConfig:
         positive=True,
         bounds=FLEET_BOUNDS["fix_timeout_s"],
     )
-    return GatingConfig(budget_m=budget, hard_cap_m=cap, fix_timeout_s=timeout)
+    tolerance = r.number(
+        s["placement_tolerance_m"],
+        key_path(path, "placement_tolerance_m"),
+        positive=True,
+        bounds=FLEET_BOUNDS["placement_tolerance_m"],
+    )
+    return GatingConfig(
+        budget_m=budget, hard_cap_m=cap, fix_timeout_s=timeout, placement_tolerance_m=tolerance
+    )
 
 
 def _read_timeouts(r: FieldReader, value: Any, path: str) -> Timeouts:
@@ -531,6 +543,7 @@ def fleet_to_dict(fleet: Fleet) -> dict[str, Any]:
             else fleet.gating.budget_m,
             "hard_cap_m": fleet.gating.hard_cap_m,
             "fix_timeout_s": fleet.gating.fix_timeout_s,
+            "placement_tolerance_m": fleet.gating.placement_tolerance_m,
         },
         "timeouts": dict(fleet.timeouts.__dict__),
         **({"rig": str(fleet.rig_path.resolve())} if fleet.rig_path is not None else {}),

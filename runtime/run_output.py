@@ -20,7 +20,7 @@ def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
     """The summary of `outcome` (a `RunOutcome`) for a person; `hints`: how to review it."""
     s, r = outcome.summary, outcome.result
     lines = [
-        f"state:      {s['state']}: {r.reason}",
+        wrap_reason(f"state:      {s['state']}: {r.reason}"),
         f"steps:      {StepCounts.from_json(s).progress(s['steps_done'])}"
         + (f" (this session from step {r.first_step})" if r.first_step else ""),
         f"duration:   {s['duration_s']:.1f} s (this session {r.session_s:.1f} s of wall time)",
@@ -43,7 +43,7 @@ def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
     if error is not None:
         lines.append(f"simulation: {error}")
     if s["state"] in ("paused", "failed", "canceled"):
-        lines.append(f"resume:     micad run {s.get('plan', 'PLAN.yaml')} --resume {s['run_dir']}")
+        lines.append(f"resume:     micad run --resume {s['run_dir']}")
     if hints:
         lines.append(f"review:     micad review {s['rrd']}   (viewer: rerun {s['rrd']})")
     return "\n".join(lines)
@@ -86,6 +86,22 @@ class ProgressBar:
         if self.tty and self._shown:
             self.stream.write("\n")
             self.stream.flush()
+
+
+#: The longest line of a reason on screen; longer ones are broken after a "; ".
+REASON_WIDTH = 300
+
+
+def wrap_reason(text: str, width: int = REASON_WIDTH, indent: str = " " * 12) -> str:
+    """`text` broken into lines of at most `width` characters after its "; " separators (a
+    part longer than that stays whole), continuation lines indented."""
+    lines: list[str] = []
+    for part in text.split("; "):
+        if lines and len(lines[-1]) + 2 + len(part) <= width:
+            lines[-1] += "; " + part
+        else:
+            lines.append(part if not lines else indent + part)
+    return "\n".join(lines)
 
 
 def format_mm(value) -> str:

@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from runtime.cli import run_status
     from runtime.records.web_viewer import live_view
     from runtime.run_output import ProgressBar, format_summary
-    from runtime.session import execute_plan
+    from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
     plan = example_plan(args.plan)
     if not plan.is_file():
@@ -82,14 +82,15 @@ def run(args: argparse.Namespace) -> int:
     )
     progress = ProgressBar(sys.stderr)
     with live_view(args, sys.stderr) as viewer:  # `view: URL` before anything moves
-        outcome = execute_plan(
-            plan,
-            speed=speed,
-            speed_given=True,
-            runs_dir=args.runs_dir,
-            on_progress=progress.update,
-            closed_loop=True,
-            stream_url=viewer.grpc_url if viewer is not None else None,
+        outcome = run_plan(
+            RunRequest(
+                plan,
+                closed_loop=True,
+                runs_dir=args.runs_dir,
+                sim=SimSettings(speed=speed, speed_given=True),
+                hooks=RunHooks(on_progress=progress.update),
+                stream_url=viewer.grpc_url if viewer is not None else None,
+            )
         )
     progress.finish()
     if args.json:

@@ -2,7 +2,7 @@
 
     micad run plans/examples/open.yaml --speed max
     micad run PLAN.yaml --fleet lab-fleet.yaml --wait-reconnect 10
-    micad run PLAN.yaml --resume runs/20250304T050607Z-open
+    micad run --resume runs/20250304T050607Z-open
 
 This command parses the arguments and prints; the run itself, from the files to the summary, is
 the session's (runtime/session.py): without `--fleet` (or with a fleet whose robots are all
@@ -50,7 +50,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "rerun and journals every completed step so that --resume continues it. Exit status: "
         "0 completed, 1 paused or failed, 2 bad input, 130/143 canceled (Ctrl-C/SIGTERM).",
     )
-    p.add_argument("plan", metavar="PLAN.yaml", help="plan file (micad-plan/1)")
+    p.add_argument(
+        "plan",
+        metavar="PLAN.yaml",
+        nargs="?",
+        help="plan file (micad-plan/1); with --resume optional (given, it must be the run's plan)",
+    )
     p.add_argument(
         "--fleet",
         metavar="FLEET.yaml",
@@ -74,7 +79,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--resume",
         metavar="RUN_DIR",
-        help="continue the run in RUN_DIR after its last completed step",
+        help="continue the run in RUN_DIR after its last completed step, with the run's plan, "
+        "fleet and rig (a --rig with the same cameras may update their calibrations)",
     )
     p.add_argument(
         "--runs-dir",
@@ -124,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
     from runtime.cli import run_status
     from runtime.records.web_viewer import live_view
     from runtime.run_output import ProgressBar, format_summary
-    from runtime.session import execute_plan
+    from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
     speed = 1.0 if args.speed is None else arguments.speed_factor(args.speed)
     if args.wait_reconnect is not None and not (
@@ -135,23 +141,25 @@ def run(args: argparse.Namespace) -> int:
         print(NO_GUARANTEE_WARNING, file=sys.stderr)
     progress = ProgressBar(sys.stderr)
     with live_view(args, sys.stderr) as viewer:  # `view: URL` before anything moves
-        outcome = execute_plan(
-            args.plan,
-            no_guarantee=args.no_guarantee,
-            fleet_path=args.fleet,
-            speed=speed,
-            speed_given=args.speed is not None,
-            seed=args.seed,
-            rrd=args.rrd,
-            resume=args.resume,
-            runs_dir=args.runs_dir,
-            wait_reconnect_s=args.wait_reconnect,
-            on_progress=progress.update,
-            closed_loop=not args.open_loop,
-            rig_path=args.rig,
-            camera_bumps=tuple(args.bump_camera),
-            on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
-            stream_url=viewer.grpc_url if viewer is not None else None,
+        outcome = run_plan(
+            RunRequest(
+                args.plan,
+                fleet_path=args.fleet,
+                rig_path=args.rig,
+                closed_loop=not args.open_loop,
+                resume=args.resume,
+                runs_dir=args.runs_dir,
+                rrd=args.rrd,
+                sim=SimSettings(speed=speed, speed_given=args.speed is not None, seed=args.seed),
+                wait_reconnect_s=args.wait_reconnect,
+                no_guarantee=args.no_guarantee,
+                hooks=RunHooks(
+                    on_progress=progress.update,
+                    on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
+                ),
+                camera_bumps=tuple(args.bump_camera),
+                stream_url=viewer.grpc_url if viewer is not None else None,
+            )
         )
     progress.finish()
     if args.json:

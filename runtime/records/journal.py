@@ -6,7 +6,11 @@ Each run gets a folder `<root>/<UTC timestamp>-<plan name>/` (root `runs/` by de
   hash, robot ids, creation time); then per step a `start` record when its motions are sent and a
   `step` record when it is completed (step index, time, each robot's belief: pose and disc
   radius), and a `resume` record each time the run is resumed. A `start` without its `step`
-  says the robots may have moved part or all of that step when the run stopped. A `beliefs`
+  says the robots may have moved part or all of that step when the run stopped. An `inputs`
+  record after the header and after each `resume` names the session's fleet, rig and robots
+  (runtime/records/session_inputs.py; the copies are in `session-N/`). A `stopped` record after
+  a `start` says where the robots stood when the run stopped during that step (their odometry
+  once still, the discs grown by the part driven): a resume starts that step from there. A `beliefs`
   record (after the step it names) replaces that step's beliefs: the executive asks for one when
   it pauses before a step after fixes or an in-place turn changed what it believes, so that a
   resume starts from there. During a run the records come from the executive's event stream
@@ -34,8 +38,9 @@ from pathlib import Path
 from typing import Any
 
 from plans.fields import DataFileError, FieldReader, key_path, write_atomic
-from runtime.events import BeliefsSaved, EventStream, StepCompleted, StepMoving
+from runtime.events import BeliefsSaved, EventStream, StepCompleted, StepMoving, StepStopped
 from runtime.execution.uncertainty import Belief
+from runtime.records.session_inputs import SessionInputs, read_inputs
 
 try:  # POSIX only; on other systems two processes are not kept from sharing a run folder
     import fcntl
@@ -48,6 +53,7 @@ PLAN_COPY_NAME = "plan.yaml"
 RECORDING_NAME = "recording.rrd"
 DEFAULT_ROOT = "runs"
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_NOTES = ("wall_time", "reason")
 _RECORDING_FILE = re.compile(r"^recording(?:-([0-9]+))?\.rrd$")
 
 
@@ -95,6 +101,9 @@ class JournalContents:
     torn_bytes: int
     in_progress: int | None = None  # a step started and not completed (the last `start`)
     elapsed_s: float = 0.0  # the run clock at the latest record (s): where a resume goes on
+    inputs: tuple[SessionInputs, ...] = ()  # the sessions' inputs, in order (older runs: none)
+    #: Where the robots stood when the run stopped during step `in_progress` (None: not said).
+    stopped: tuple[Belief, ...] | None = None
 
     @property
     def last(self) -> StepRecord | None:
@@ -212,19 +221,8 @@ class Journal:
         plan with another hash, or (when `robot_ids` is given) for other robots. A torn last line is
         cut off so that the next record starts on a line of its own.
         """
-        contents = read_journal(run_dir)
+        contents = check_resume(run_dir, plan_hash=plan_hash, robot_ids=robot_ids)
         h = contents.header
-        if h.plan_hash != plan_hash:
-            raise JournalError(
-                f"{contents.path}: the run was made for plan {h.plan_name!r} with hash {h.plan_hash[:16]}..., "
-                f"not for this plan (hash {plan_hash[:16]}...); resume with the plan it was started with "
-                f"({Path(run_dir) / PLAN_COPY_NAME})"
-            )
-        if robot_ids is not None and tuple(robot_ids) != h.robots:
-            raise JournalError(
-                f"{contents.path}: the run was made for robots {list(h.robots)}, "
-                f"not {list(robot_ids)}; use the fleet it was started with"
-            )
         fd = os.open(contents.path, os.O_WRONLY | os.O_APPEND)
         journal = cls(
             Path(run_dir),
@@ -272,6 +270,28 @@ class Journal:
         )
         self.in_progress = int(step)
         self.elapsed_s = max(self.elapsed_s, float(time_s))
+
+    def record_stopped(self, step: int, beliefs: Iterable[Belief], time_s: float, reason: str):
+        """The run stopped during step `step` (the one in progress) with the robots at
+        `beliefs` (durable before returning)."""
+        beliefs = tuple(beliefs)
+        if step != self.in_progress or tuple(b.robot_id for b in beliefs) != self.header.robots:
+            raise ValueError(f"stopped in step {step}: not the step in progress or other robots")
+        self._append(
+            {
+                "kind": "stopped",
+                "step": int(step),
+                "time_s": float(time_s),
+                "wall_time": _now_iso(),
+                "reason": str(reason),
+                "beliefs": _beliefs_dict(beliefs),
+            }
+        )
+        self.elapsed_s = max(self.elapsed_s, float(time_s))
+
+    def record_inputs(self, inputs: SessionInputs) -> None:
+        """What this session runs with (durable before returning)."""
+        self._append({"kind": "inputs", **inputs.to_json(), "wall_time": _now_iso()})
 
     def record_end(self, time_s: float, state: str) -> None:
         """This session is over in `state` at `time_s` (run clock): a resume continues the
@@ -366,6 +386,9 @@ class Journal:
             lambda e: self.record_beliefs(e.after_step, e.beliefs, e.time_s, e.reason),
             BeliefsSaved,
         )
+        events.subscribe(
+            lambda e: self.record_stopped(e.step, e.beliefs, e.time_s, e.reason), StepStopped
+        )
 
     def close(self) -> None:
         if self._fd is not None:
@@ -398,6 +421,27 @@ class Journal:
             raise JournalError(f"{self.path}: in use by another micad run; stop it first") from None
 
 
+def check_resume(
+    run_dir: str | os.PathLike, *, plan_hash: str, robot_ids: Iterable[str] | None = None
+) -> JournalContents:
+    """The journal of `run_dir`, read without changing it, refused (JournalError) when it was
+    made for a plan with another hash or (when `robot_ids` is given) for other robots."""
+    contents = read_journal(run_dir)
+    h = contents.header
+    if h.plan_hash != plan_hash:
+        raise JournalError(
+            f"{contents.path}: the run was made for plan {h.plan_name!r} with hash {h.plan_hash[:16]}..., "
+            f"not for this plan (hash {plan_hash[:16]}...); resume with the plan it was started with "
+            f"({Path(run_dir) / PLAN_COPY_NAME})"
+        )
+    if robot_ids is not None and tuple(robot_ids) != h.robots:
+        raise JournalError(
+            f"{contents.path}: the run was made for robots {list(h.robots)}, "
+            f"not {list(robot_ids)}; use the fleet it was started with"
+        )
+    return contents
+
+
 def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     """Read and validate a run folder's journal without changing it."""
     path = Path(run_dir) / JOURNAL_NAME
@@ -412,74 +456,84 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     except OSError as exc:
         raise JournalError(f"{path}: cannot read ({exc.strerror})") from None
     good_length = data.rfind(b"\n") + 1
-    torn = len(data) - good_length
     lines = data[:good_length].split(b"\n")[:-1]
     if not lines:
         raise JournalError(
             f"{path}: no complete header line (the run was stopped before it began); "
             f"start a new run instead"
         )
-    header = _read_header(path, lines[0])
-    steps: list[StepRecord] = []
-    resumes = 0
-    in_progress: int | None = None
-    elapsed = 0.0
+    records = _Records(_read_header(path, lines[0]))
     for n, raw in enumerate(lines[1:], start=2):
         r = FieldReader(f"{path}: line {n}", JournalError)
-        obj = _parse_line(r, raw)
-        kind = r.string(
-            obj.get("kind"), "kind", choices=("start", "step", "resume", "beliefs", "end")
-        )
-        if kind == "resume":
-            resumes += 1
-            continue
-        if kind == "end":
-            r.mapping(obj, "", required=("kind", "time_s"), optional=("state", "wall_time"))
-            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
-            continue
-        if kind == "beliefs":
-            r.mapping(
-                obj,
-                "",
-                required=("kind", "after_step", "time_s", "beliefs"),
-                optional=("wall_time", "reason"),
-            )
-            after = r.integer(obj["after_step"], "after_step", minimum=0)
-            if not steps or after != steps[-1].step:
-                r.fail("after_step", f"expected the last completed step, got {after}")
-            steps[-1] = replace(steps[-1], beliefs=_read_beliefs(r, obj["beliefs"], header))
-            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
-            continue
-        if kind == "start":
-            r.mapping(obj, "", required=("kind", "step", "time_s"), optional=("wall_time",))
-            step = r.integer(obj["step"], "step", minimum=0)
-            elapsed = max(elapsed, r.number(obj["time_s"], "time_s"))
-            if steps and step != steps[-1].step + 1:
-                r.fail(
-                    "step",
-                    f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {step}",
-                )
-            in_progress = step
-            continue
-        rec = _read_step(r, obj, header)
-        if steps and rec.step != steps[-1].step + 1:
-            r.fail(
-                "step",
-                f"expected step {steps[-1].step + 1} after step {steps[-1].step}, got {rec.step}",
-            )
-        steps.append(rec)
-        in_progress = None
-        elapsed = max(elapsed, rec.time_s)
+        records.take(r, _parse_line(r, raw))
     return JournalContents(
         path=path,
-        header=header,
-        steps=tuple(steps),
-        resumes=resumes,
+        header=records.header,
+        steps=tuple(records.steps),
+        resumes=records.resumes,
         good_length=good_length,
-        torn_bytes=torn,
-        in_progress=in_progress,
-        elapsed_s=elapsed,
+        torn_bytes=len(data) - good_length,
+        in_progress=records.in_progress,
+        elapsed_s=records.elapsed,
+        inputs=tuple(records.inputs),
+        stopped=records.stopped,
     )
+
+
+class _Records:
+    """The journal's records after its header, taken in order (`read_journal`)."""
+
+    KINDS = ("start", "step", "resume", "beliefs", "end", "inputs", "stopped")
+
+    def __init__(self, header: JournalHeader):
+        self.header = header
+        self.steps: list[StepRecord] = []
+        self.resumes = 0
+        self.in_progress: int | None = None
+        self.elapsed = 0.0
+        self.inputs: list[SessionInputs] = []
+        self.stopped: tuple[Belief, ...] | None = None
+
+    def take(self, r: FieldReader, obj: dict) -> None:
+        kind = r.string(obj.get("kind"), "kind", choices=self.KINDS)
+        if kind == "inputs":
+            self.inputs.append(read_inputs(r, obj))
+        elif kind == "resume":
+            self.resumes += 1
+        elif kind == "end":
+            r.mapping(obj, "", required=("kind", "time_s"), optional=("state", "wall_time"))
+        elif kind == "stopped":
+            r.mapping(obj, "", required=("kind", "step", "time_s", "beliefs"), optional=_NOTES)
+            if r.integer(obj["step"], "step", minimum=0) != self.in_progress:
+                r.fail("step", f"expected the step in progress ({self.in_progress})")
+            self.stopped = _read_beliefs(r, obj["beliefs"], self.header)
+        elif kind == "beliefs":
+            r.mapping(
+                obj, "", required=("kind", "after_step", "time_s", "beliefs"), optional=_NOTES
+            )
+            after = r.integer(obj["after_step"], "after_step", minimum=0)
+            if not self.steps or after != self.steps[-1].step:
+                r.fail("after_step", f"expected the last completed step, got {after}")
+            beliefs = _read_beliefs(r, obj["beliefs"], self.header)
+            self.steps[-1] = replace(self.steps[-1], beliefs=beliefs)
+        elif kind == "start":
+            r.mapping(obj, "", required=("kind", "step", "time_s"), optional=("wall_time",))
+            self.in_progress, self.stopped = self._next(r, obj["step"]), None
+        else:
+            rec = _read_step(r, obj, self.header)
+            self._next(r, rec.step)
+            self.steps.append(rec)
+            self.in_progress, self.stopped = None, None
+        if "time_s" in obj and kind not in ("inputs", "resume"):
+            self.elapsed = max(self.elapsed, r.number(obj["time_s"], "time_s"))
+
+    def _next(self, r: FieldReader, value: Any) -> int:
+        """`value` as the step after the last completed one."""
+        step = r.integer(value, "step", minimum=0)
+        if self.steps and step != self.steps[-1].step + 1:
+            last = self.steps[-1].step
+            r.fail("step", f"expected step {last + 1} after step {last}, got {step}")
+        return step
 
 
 def recording_name(session: int) -> str:

@@ -95,6 +95,10 @@ class RunReview:
     note: str | None = None  # how far a run killed at its very start got (else None)
     step_kinds: dict[str, int] | None = None  # steps of each kind (None: not recorded)
     sessions: int = 1  # recordings read: the first run and each resume
+    #: Each session's fleet, rig and robots as the run folder's journal names them (none for a
+    #: lone recording or an older run).
+    session_inputs: tuple[str, ...] = ()
+    running: bool = False  # a `micad run` holds the run folder: the run is still going
     entities: tuple[str, ...] = field(default=(), repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -182,7 +186,43 @@ def _read_one(path: Path) -> tuple[list[Row], dict[str, dict[str, Any]], bool]:
 
 def review_recording(path: str | os.PathLike) -> RunReview:
     """Summarise the run recorded at `path` (a `.rrd` file, or a run folder: all its recordings)."""
-    return review_rows(path, *read_rows(path))
+    return review_read(path, *read_rows(path))
+
+
+def review_read(
+    path: str | os.PathLike,
+    rows: list[Row],
+    props: dict[str, dict[str, Any]],
+    truncated: bool,
+) -> RunReview:
+    """The review of rows read from `path` (`read_rows`), with what the run folder's journal
+    says of each session's inputs."""
+    review = review_rows(path, rows, props, truncated)
+    running = truncated and _still_going(path)
+    return replace(review, session_inputs=_journal_inputs(path), running=running)
+
+
+def _still_going(path: str | os.PathLike) -> bool:
+    """Whether a `micad run` holds the journal of the run folder at (or holding) `path` (its
+    advisory lock, runtime/records/journal.py): a recording not closed yet is then not cut short."""
+    from runtime.records.journal import JOURNAL_NAME
+
+    journal = (Path(path) if Path(path).is_dir() else Path(path).parent) / JOURNAL_NAME
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - no locks, no way to tell
+        return False
+    try:
+        fd = os.open(journal, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 def review_rows(
@@ -212,34 +252,7 @@ def review_rows(
         )
         meta["plan_name"] = _journal_plan_name(path)  # the run folder's journal still knows it
     times = [r.time_s for r in rows if r.time_s is not None]
-    events = [r for r in rows if r.entity == "events"]
-    state_changes = tuple(
-        {
-            "step": r.step,
-            "time_s": r.time_s,
-            "from": r.values.get("from_state") or None,
-            "to": r.values.get("to_state"),
-            "reason": r.values.get("reason"),
-        }
-        for r in events
-        if r.values.get("kind") == "state"
-    )
-    rejected = tuple(
-        {
-            "step": r.step,
-            "time_s": r.time_s,
-            "robot_id": r.values.get("robot_id"),
-            "reason": r.values.get("TextLog:text"),
-        }
-        for r in events
-        if r.values.get("kind") == "fix-rejected"
-    )
-    warns = tuple(
-        f"step {r.step}: {r.values.get('TextLog:text')}"
-        for r in events
-        if r.values.get("TextLog:level") in ("WARN", "ERROR", "CRITICAL")
-        and r.values.get("kind") not in ("fix-rejected", "state")
-    )
+    state_changes, rejected, warns = _event_lines([r for r in rows if r.entity == "events"])
     done = [
         r.values["steps_done"]
         for r in rows
@@ -257,18 +270,7 @@ def review_rows(
     sim_final = {k.split(".", 1)[1]: v for k, v in summary.items() if k.startswith("sim.")}
     final = {k: v for k, v in summary.items() if not k.startswith("sim.")}
     state = state_changes[-1]["to"] if state_changes else final.get("state")
-    fixes = {"asked": 0, "accepted": 0, "rejected": 0, "none": 0}
-    margins, uncertified = [], False
-    for r in rows:
-        if r.entity.startswith("fixes/") and r.values.get("status") in fixes:
-            fixes["asked"] += 1
-            fixes[r.values["status"]] += 1
-        elif r.entity.startswith("guarantee/") and "margin_m" in r.values:
-            decision = r.values.get("decision")
-            if decision == "overridden":
-                uncertified = True
-            elif decision != "pause" and r.values.get("claim") != "none":
-                margins.append(float(r.values["margin_m"]))
+    fixes, margins, uncertified = _fixes_and_margins(rows)
     held = final.get("guarantee_held")
     if held is None and (margins or uncertified):
         held = not uncertified
@@ -299,6 +301,56 @@ def review_rows(
         sessions=len(recording_paths(path)),
         entities=tuple(sorted({r.entity for r in rows})),
     )
+
+
+def _event_lines(events: list[Row]) -> tuple[tuple[dict, ...], tuple[dict, ...], tuple[str, ...]]:
+    """The state changes, the rejected fixes and the warnings of the event log."""
+    state_changes = tuple(
+        {
+            "step": r.step,
+            "time_s": r.time_s,
+            "from": r.values.get("from_state") or None,
+            "to": r.values.get("to_state"),
+            "reason": r.values.get("reason"),
+        }
+        for r in events
+        if r.values.get("kind") == "state"
+    )
+    rejected = tuple(
+        {
+            "step": r.step,
+            "time_s": r.time_s,
+            "robot_id": r.values.get("robot_id"),
+            "reason": r.values.get("TextLog:text"),
+        }
+        for r in events
+        if r.values.get("kind") == "fix-rejected"
+    )
+    warns = tuple(
+        f"step {r.step}: {r.values.get('TextLog:text')}"
+        for r in events
+        if r.values.get("TextLog:level") in ("WARN", "ERROR", "CRITICAL")
+        and r.values.get("kind") not in ("fix-rejected", "state")
+    )
+    return state_changes, rejected, warns
+
+
+def _fixes_and_margins(rows: list[Row]) -> tuple[dict[str, int], list[float], bool]:
+    """Fix requests by status, the slack margins of certified robot-steps with a claim, and
+    whether any step moved uncertified."""
+    fixes = {"asked": 0, "accepted": 0, "rejected": 0, "none": 0}
+    margins, uncertified = [], False
+    for r in rows:
+        if r.entity.startswith("fixes/") and r.values.get("status") in fixes:
+            fixes["asked"] += 1
+            fixes[r.values["status"]] += 1
+        elif r.entity.startswith("guarantee/") and "margin_m" in r.values:
+            decision = r.values.get("decision")
+            if decision == "overridden":
+                uncertified = True
+            elif decision != "pause" and r.values.get("claim") != "none":
+                margins.append(float(r.values["margin_m"]))
+    return fixes, margins, uncertified
 
 
 def _step_kinds(meta: Mapping[str, Any]) -> dict[str, int] | None:
@@ -334,12 +386,31 @@ def _journal_plan_name(path: str | os.PathLike) -> str | None:
         return None
 
 
+def _journal_inputs(path: str | os.PathLike) -> tuple[str, ...]:
+    """`session k: fleet F (robots on the wire), rig R` per session of the run folder at (or
+    holding) `path`, from its journal; () when there is none or it says nothing of them."""
+    from runtime.records.journal import JOURNAL_NAME, JournalError, read_journal
+
+    folder = Path(path) if Path(path).is_dir() else Path(path).parent
+    if not (folder / JOURNAL_NAME).is_file():
+        return ()
+    try:
+        inputs = read_journal(folder).inputs
+    except (JournalError, OSError):
+        return ()
+    return tuple(f"session {i.session}: {i.describe()}" for i in inputs)
+
+
 def format_review(rv: RunReview) -> str:
     """The review as text for a person."""
-    lines = [
-        f"recording: {rv.path}"
-        + ("  (cut short: the run was killed; showing what was saved)" if rv.truncated else "")
-    ]
+    shown = (
+        "  (the run is still going: showing what it recorded so far)"
+        if rv.running
+        else "  (cut short: the run was killed; showing what was saved)"
+        if rv.truncated
+        else ""
+    )
+    lines = [f"recording: {rv.path}{shown}"]
     if rv.note:
         lines.append(f"note:      the run was {rv.note}")
     lines.append(
@@ -356,6 +427,7 @@ def format_review(rv: RunReview) -> str:
             f"sessions:  {rv.sessions} (the first run and {resumes} resume"
             f"{'s' if resumes > 1 else ''}, joined: step and time only go forward)"
         )
+    lines.extend(f"inputs:    {line}" for line in rv.session_inputs)
     counts = step_counts(rv)
     lines.append(
         f"steps:     {counts.progress(rv.steps_done) if counts else f'{rv.steps_done} done'}"

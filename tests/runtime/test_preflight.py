@@ -171,6 +171,6 @@ def test_a_resumed_run_is_checked_for_the_step_it_resumes_at(sim, plan):
     kinds = [s.kind for s in plan.steps]
     push = kinds.index("push")
     poses = [(x, y, 0.0) for x, y in plan.steps[push - 1].robots]
-    report = preflight(fleet_for(sim.urls), plan, start_poses=poses, start_step=push)
+    report = preflight(fleet_for(sim.urls), plan, start_poses=poses, step=push)
     assert report.first_step == "push"
     assert preflight(fleet_for(sim.urls), plan, start_poses=poses).first_step == kinds[0]
