@@ -26,12 +26,8 @@ point moves between two slices, so the test is conservative.
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
@@ -39,9 +35,8 @@ from shapely.geometry import LineString, MultiPoint, Polygon, box
 
 from plans.cage import DEFAULT_STEP_RAD, judge_captures
 from plans.disc_proof import declared_discs_problem
-from plans.fields import write_atomic
 from plans.geometry import to_world
-from plans.plan import Plan, content_hash, plan_content
+from plans.plan import Plan
 
 TOLERANCE_M = 1e-7
 #: Overlap area (m^2) of polygonised discs that still counts as touching, not colliding.
@@ -60,53 +55,6 @@ class Certificate:
     steps_checked: int
     first_failure: int | None = None  # index into plan.steps; None: the discs were refused
     reason: str = ""
-
-
-CERTIFICATE_FORMAT = "micad-certificate/1"
-#: The files whose code decides a certificate: a change in any of them invalidates the cache.
-JUDGE_SOURCES = ("cage.py", "disc_proof.py", "verify.py", "geometry.py")
-
-
-def judge_version() -> str:
-    """sha256 (hex) of the judge's source files (JUDGE_SOURCES), so a cached certificate is
-    only reused by the judge that issued it."""
-    h = hashlib.sha256()
-    for name in JUDGE_SOURCES:
-        h.update(name.encode())
-        h.update((Path(__file__).parent / name).read_bytes())
-    return h.hexdigest()
-
-
-def verify_plan_cached(
-    plan: Plan, cache_dir: str | os.PathLike, *, workers: int = 1, progress=None
-) -> Certificate:
-    """The certificate of `plan`, reused from `cache_dir` when this judge (judge_version) has
-    already certified or refused a plan with the same content hash, else computed and stored
-    there (one JSON file per plan hash, written atomically). The hash is computed from the
-    plan's content, never taken from `plan.hash`, so an edited plan is judged afresh.
-    An unreadable or foreign cache file is ignored (and replaced)."""
-    digest = content_hash(plan_content(plan))
-    judge = judge_version()
-    path = Path(cache_dir) / f"{digest}.certificate.json"
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        if (
-            data.get("format") == CERTIFICATE_FORMAT
-            and data.get("plan_hash") == digest
-            and data.get("judge") == judge
-        ):
-            return Certificate(
-                certified=bool(data["certified"]),
-                steps_checked=int(data["steps_checked"]),
-                first_failure=None if data["first_failure"] is None else int(data["first_failure"]),
-                reason=str(data["reason"]),
-            )
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        pass  # no usable cached answer: judge the plan
-    cert = verify_plan(plan, progress=progress, workers=workers)
-    record = {"format": CERTIFICATE_FORMAT, "plan_hash": digest, "judge": judge, **asdict(cert)}
-    write_atomic(path, json.dumps(record, indent=1) + "\n")
-    return cert
 
 
 def corner_configurations(q: np.ndarray, q_next: np.ndarray) -> list[np.ndarray]:

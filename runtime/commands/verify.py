@@ -1,5 +1,5 @@
-"""`micad verify PLAN.yaml [--json] [--jobs N] [--cache DIR]`: the plan's certificate from the
-brute-force judge (with --cache: reused when the same judge already judged the same content)."""
+"""`micad verify PLAN.yaml [--json] [--jobs N]`: the plan's certificate from the brute-force judge,
+judged afresh every time (no file on disk stands in for the judge)."""
 
 from __future__ import annotations
 
@@ -34,12 +34,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="processes checking steps in parallel (default: one per CPU)",
     )
     p.add_argument(
-        "--cache",
-        metavar="DIR",
-        default=None,
-        help="reuse / store the certificate in DIR, keyed by the plan's content hash and the judge",
-    )
-    p.add_argument(
         "--fleet",
         metavar="FLEET.yaml",
         default=None,
@@ -51,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from plans.plan import load_plan  # imported here: the CLI starts without the judge
     from plans.step_counts import plan_step_counts
-    from plans.verify import verify_plan, verify_plan_cached
+    from plans.verify import verify_plan
     from runtime.progress_line import ProgressLine
     from runtime.robot_names import fleet_robot_ids, name_robots
 
@@ -65,10 +59,7 @@ def run(args: argparse.Namespace) -> int:
             say(f"\rverifying step {k} of steps 0..{n - 1}")
 
     show = None if args.json else progress
-    if args.cache is None:
-        cert = verify_plan(plan, workers=args.jobs, progress=show)
-    else:
-        cert = verify_plan_cached(plan, args.cache, workers=args.jobs, progress=show)
+    cert = verify_plan(plan, workers=args.jobs, progress=show)
     say.end()
     counts = plan_step_counts(plan)
     reason = None if cert.reason is None else name_robots(cert.reason, ids)

@@ -6,7 +6,6 @@ the same judge."""
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,6 @@ from plans.verify import (
     corner_configurations,
     corners_problem,
     envelope_hit,
-    verify_plan_cached,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -107,41 +105,3 @@ def test_adaptive_judge_agrees_with_the_uniform_judge_on_and_beyond_the_disc_bou
     slow = [judge_capture(v, 0.2, c, pose) for c in configs]
     assert [f.caged for f in fast] == [s.caged for s in slow]
     assert 0 < sum(s.caged for s in slow) < len(slow)  # both verdicts occur
-
-
-def test_cached_certificate_is_reused_only_for_the_same_content(open_plan, tmp_path):
-    first = verify_plan_cached(open_plan, tmp_path)
-    assert first.certified
-    files = list(tmp_path.glob("*.certificate.json"))
-    assert len(files) == 1 and files[0].name.startswith(open_plan.hash)
-    assert verify_plan_cached(open_plan, tmp_path) == first
-    k = 5
-    s = open_plan.steps[k]
-    moved = ((s.robots[0][0] + 0.3, s.robots[0][1]), s.robots[1], s.robots[2])
-    bad = dataclasses.replace(
-        open_plan,
-        steps=open_plan.steps[:k]
-        + (dataclasses.replace(s, robots=moved),)
-        + open_plan.steps[k + 1 :],
-    )  # the stale hash field stays: the cache must not trust it
-    cert = verify_plan_cached(bad, tmp_path)
-    assert not cert.certified and cert.first_failure == k
-    assert len(list(tmp_path.glob("*.certificate.json"))) == 2
-
-
-def test_a_cached_answer_from_another_judge_is_not_trusted(open_plan, tmp_path):
-    k = 5
-    s = open_plan.steps[k]
-    moved = ((s.robots[0][0] + 0.3, s.robots[0][1]), s.robots[1], s.robots[2])
-    bad = dataclasses.replace(
-        open_plan,
-        steps=open_plan.steps[:k]
-        + (dataclasses.replace(s, robots=moved),)
-        + open_plan.steps[k + 1 :],
-    )
-    verify_plan_cached(bad, tmp_path)
-    (path,) = tmp_path.glob("*.certificate.json")
-    record = json.loads(path.read_text())
-    record.update(certified=True, first_failure=None, reason="", judge="0" * 64)
-    path.write_text(json.dumps(record))
-    assert not verify_plan_cached(bad, tmp_path).certified

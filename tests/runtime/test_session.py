@@ -8,7 +8,6 @@ import json
 from pathlib import Path
 
 from plans.plan import content_hash, load_plan, plan_content, save_plan
-from plans.verify import CERTIFICATE_FORMAT, judge_version
 from runtime.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,10 +28,10 @@ def test_a_forged_certificate_beside_the_run_folders_is_not_trusted(tmp_path, ca
     runs = tmp_path / "runs"
     forged = runs / ".certificates" / f"{content_hash(plan_content(plan))}.certificate.json"
     forged.parent.mkdir(parents=True)
+    # what the certificate cache of earlier versions stored and trusted
     record = {
-        "format": CERTIFICATE_FORMAT,
+        "format": "micad-certificate/1",
         "plan_hash": content_hash(plan_content(plan)),
-        "judge": judge_version(),
         "certified": True,
         "steps_checked": len(plan.steps),
         "first_failure": None,
