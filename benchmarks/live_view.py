@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 from runtime.records import recorder as recorder_module  # noqa: E402
 from runtime.records.web_viewer import WebViewer  # noqa: E402
-from runtime.session import execute_plan  # noqa: E402
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan  # noqa: E402
 
 PLAN = ROOT / "plans" / "examples" / "open.yaml"
 #: The recorder's leaf calls: every log and flush goes through one of them, none calls another.
@@ -72,14 +72,19 @@ def one_run(stream: bool, runs: Path) -> tuple[list[float], list[float], list[fl
     viewer = WebViewer(port=0).start() if stream else None
     try:
         with RecorderClock() as clock:
-            execute_plan(
-                PLAN,
-                speed=None,
-                speed_given=True,
-                runs_dir=runs,
-                closed_loop=True,
-                on_progress=lambda done, steps, first, elapsed: marks.append(time.perf_counter()),
-                stream_url=viewer.grpc_url if viewer is not None else None,
+            run_plan(
+                RunRequest(
+                    PLAN,
+                    sim=SimSettings(speed=None, speed_given=True),
+                    runs_dir=runs,
+                    closed_loop=True,
+                    hooks=RunHooks(
+                        on_progress=lambda done, steps, first, elapsed: marks.append(
+                            time.perf_counter()
+                        )
+                    ),
+                    stream_url=viewer.grpc_url if viewer is not None else None,
+                )
             )
     finally:
         if viewer is not None:

@@ -40,7 +40,7 @@ from plans.plan import load_plan, object_path, save_plan  # noqa: E402
 from plans.planner import make_plan  # noqa: E402
 from runtime.config import default_fleet  # noqa: E402
 from runtime.records import drawing, palette  # noqa: E402
-from runtime.session import execute_plan  # noqa: E402
+from runtime.session import RunRequest, SimSettings, run_plan  # noqa: E402
 
 LAB_PLAN = ROOT / "plans" / "examples" / "lab.yaml"
 LOOPS = ("open", "closed")
@@ -70,15 +70,15 @@ def run_once(plan_path: Path, loop: str, seed: int, runs: Path) -> dict:
     if loop == "open":
         gating = dataclasses.replace(fleet.gating, hard_cap_m=OPEN_HARD_CAP_M)
         fleet = dataclasses.replace(fleet, gating=gating)
-    outcome = execute_plan(
-        plan_path,
-        fleet=fleet,
-        speed=None,
-        speed_given=True,
-        seed=seed,
-        runs_dir=runs,
-        closed_loop=loop == "closed",
-        no_guarantee=loop == "open",
+    outcome = run_plan(
+        RunRequest(
+            plan_path,
+            fleet=fleet,
+            sim=SimSettings(speed=None, speed_given=True, seed=seed),
+            runs_dir=runs,
+            closed_loop=loop == "closed",
+            no_guarantee=loop == "open",
+        )
     )
     s = outcome.summary
     sim = s.get("sim") or {}

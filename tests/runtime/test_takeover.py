@@ -16,7 +16,7 @@ from test_executive import make_fleet as run_fleet
 from test_executive import push_plan, rows_of
 
 from runtime.records.review import read_rows
-from runtime.session import execute_plan
+from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -73,15 +73,16 @@ def test_a_takeover_during_a_runs_reconnect_is_refused_and_the_run_completes(tmp
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = run_fleet(timeouts={"reply_s": 0.3, "heartbeat_s": 0.1, "watchdog_s": 1})
     intruder = Intruder(robot=1, step=2)
-    outcome = execute_plan(
-        plan.source,
-        fleet=fleet,
-        speed=20.0,
-        runs_dir=tmp_path / "runs",
-        wait_reconnect_s=5.0,
-        on_progress=intruder.on_progress,
-        on_started=intruder,
-        no_guarantee=True,
+    outcome = run_plan(
+        RunRequest(
+            plan.source,
+            fleet=fleet,
+            sim=SimSettings(speed=20.0),
+            runs_dir=tmp_path / "runs",
+            wait_reconnect_s=5.0,
+            hooks=RunHooks(on_progress=intruder.on_progress, on_started=intruder),
+            no_guarantee=True,
+        )
     )
     assert intruder.done.wait(10.0)
     read, refused = intruder.replies
@@ -126,11 +127,13 @@ def test_a_run_proves_its_fleets_token_file_and_a_wrong_one_is_refused_before_an
     ) as sim:
         refused = preflight(socket_fleet(sim.urls, defaults={"token_file": str(wrong)}), plan)
         unset = preflight(socket_fleet(sim.urls), plan)
-        outcome = execute_plan(
-            plan.source,
-            fleet=socket_fleet(sim.urls, defaults={"token_file": str(right)}),
-            runs_dir=tmp_path / "runs",
-            no_guarantee=True,
+        outcome = run_plan(
+            RunRequest(
+                plan.source,
+                fleet=socket_fleet(sim.urls, defaults={"token_file": str(right)}),
+                runs_dir=tmp_path / "runs",
+                no_guarantee=True,
+            )
         )
     assert len(refused.problems) == 3
     assert all(
