@@ -472,6 +472,10 @@ def _check_robots(r: FieldReader, robots: tuple[RobotConfig, ...]) -> None:
 
 def _read_gating(r: FieldReader, value: Any, path: str) -> GatingConfig:
     s = _section(r, value, path, _DEFAULTS["gating"])
+
+    def positive(key: str) -> float:
+        return r.number(s[key], key_path(path, key), positive=True, bounds=FLEET_BOUNDS[key])
+
     budget: float | None = None
     if s["budget_m"] != BUDGET_FROM_PLAN:
         if isinstance(s["budget_m"], str):
@@ -479,32 +483,12 @@ def _read_gating(r: FieldReader, value: Any, path: str) -> GatingConfig:
                 key_path(path, "budget_m"),
                 f"expected a number of metres or {BUDGET_FROM_PLAN!r}, got {s['budget_m']!r}",
             )
-        budget = r.number(
-            s["budget_m"],
-            key_path(path, "budget_m"),
-            positive=True,
-            bounds=FLEET_BOUNDS["budget_m"],
-        )
-    cap = r.number(
-        s["hard_cap_m"],
-        key_path(path, "hard_cap_m"),
-        positive=True,
-        bounds=FLEET_BOUNDS["hard_cap_m"],
-    )
+        budget = positive("budget_m")
+    cap = positive("hard_cap_m")
     if budget is not None and cap < budget:
         r.fail(key_path(path, "hard_cap_m"), f"expected at least budget_m ({budget} m), got {cap}")
-    timeout = r.number(
-        s["fix_timeout_s"],
-        key_path(path, "fix_timeout_s"),
-        positive=True,
-        bounds=FLEET_BOUNDS["fix_timeout_s"],
-    )
-    tolerance = r.number(
-        s["placement_tolerance_m"],
-        key_path(path, "placement_tolerance_m"),
-        positive=True,
-        bounds=FLEET_BOUNDS["placement_tolerance_m"],
-    )
+    timeout = positive("fix_timeout_s")
+    tolerance = positive("placement_tolerance_m")
     return GatingConfig(
         budget_m=budget, hard_cap_m=cap, fix_timeout_s=timeout, placement_tolerance_m=tolerance
     )

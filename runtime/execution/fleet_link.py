@@ -172,18 +172,12 @@ class RobotLink:
         self.timing = timing
         self.events = events
         self.on_state = on_state
-        self.client = client or ScoutClient(
-            url,
-            wheel_order=robot.wheel_order,
-            track_width_m=robot.track_width_m,
-            baud=robot.baud,
-            reply_timeout_s=timeouts.reply_s,
-            connect_timeout_s=timeouts.connect_s,
-            on_traffic=self._traffic,
-            name=robot.id,
-            # take the robot in the access handshake; reconnect() proves the claim token
-            access_request=AccessRequest(claim=True, token_file=robot.token_file),
-        )
+        if client is None:  # take the robot in the access handshake; reconnect() proves the token
+            client = scout_client(
+                robot, url, timeouts, AccessRequest(claim=True, token_file=robot.token_file)
+            )
+            client.on_traffic = self._traffic
+        self.client = client
         self.on_lost = on_lost
         self.client.on_lost = self._link_lost
         self.pose: tuple[float, float, float] | None = None
@@ -658,6 +652,23 @@ class RobotLink:
             events.publish(reply)
         else:
             events.publish(ReplyReceived(self.id, f"{name}: {value}"))
+
+
+def scout_client(
+    robot: RobotConfig, url: str, timeouts: Timeouts, access: AccessRequest
+) -> ScoutClient:
+    """The Scout client of one robot of a fleet at `url`, with the fleet's wheel order, track,
+    baud and deadlines, asking the listener for `access`."""
+    return ScoutClient(
+        url,
+        wheel_order=robot.wheel_order,
+        track_width_m=robot.track_width_m,
+        baud=robot.baud,
+        reply_timeout_s=timeouts.reply_s,
+        connect_timeout_s=timeouts.connect_s,
+        name=robot.id,
+        access_request=access,
+    )
 
 
 def _retrieve(fut: asyncio.Future) -> None:

@@ -287,21 +287,13 @@ def _placements(
 async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -> RobotCheck:
     if url == "sim":
         return RobotCheck(robot.id, url, reached=True)
-    from drivers.scout.client import AccessRequest, ScoutClient, ScoutError
+    from drivers.scout.client import AccessRequest, ScoutError
+    from runtime.execution.fleet_link import scout_client
 
     t = fleet.timeouts
-    client = ScoutClient(
-        url,
-        wheel_order=robot.wheel_order,
-        track_width_m=robot.track_width_m,
-        baud=robot.baud,
-        reply_timeout_s=t.reply_s,
-        connect_timeout_s=t.connect_s,
-        name=robot.id,
-        # ask the listener whether another controller holds the robot, and whether the fleet's
-        # token file has its secret
-        access_request=AccessRequest(look=True, token_file=robot.token_file),
-    )
+    # ask the listener whether another controller holds the robot, and whether the fleet's token
+    # file has its secret
+    client = scout_client(robot, url, t, AccessRequest(look=True, token_file=robot.token_file))
     opened = False
     try:
         async with asyncio.timeout(t.connect_s + 2 * max(t.reply_s, 1.5) + CHECK_MARGIN_S):
