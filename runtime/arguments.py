@@ -99,3 +99,16 @@ BUMP_HELP = (
     "about its optical axis and tilted by TILT_DEG, its calibration file unchanged (a fault: "
     "the localizer must find it moved); may be given for several cameras"
 )
+
+
+def add_bump_camera(p: argparse.ArgumentParser, *, where: str = "") -> None:
+    """The `--bump-camera ID:ROLL_DEG,TILT_DEG@T_S` fault option (repeatable); `where` says
+    what it needs (e.g. " (with --cameras)")."""
+    p.add_argument(
+        "--bump-camera",
+        type=camera_bump,
+        action="append",
+        default=[],
+        metavar="ID:ROLL_DEG,TILT_DEG@T_S",
+        help=BUMP_HELP + where,
+    )

@@ -113,14 +113,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="cameras and LED patterns for the fixes (micad-rig/1); default: the fleet file's "
         "`rig:`, or for simulated robots plans/rigs/<scene>.yaml",
     )
-    p.add_argument(
-        "--bump-camera",
-        type=arguments.camera_bump,
-        action="append",
-        default=[],
-        metavar="ID:ROLL_DEG,TILT_DEG@T_S",
-        help=arguments.BUMP_HELP,
-    )
+    arguments.add_bump_camera(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     add_web_options(p)
     p.set_defaults(handler=run)

@@ -122,14 +122,7 @@ def _add_access_options(p: argparse.ArgumentParser) -> None:
         help=f"keep a robot whose holder's link dropped reserved for it this long "
         f"(default {DEFAULT_RESERVE_S:g} s; 0: free at once)",
     )
-    p.add_argument(
-        "--bump-camera",
-        type=arguments.camera_bump,
-        action="append",
-        default=[],
-        metavar="ID:ROLL_DEG,TILT_DEG@T_S",
-        help=arguments.BUMP_HELP + " (with --cameras)",
-    )
+    arguments.add_bump_camera(p, where=" (with --cameras)")
 
 
 def _format_truth(t, names) -> str:
