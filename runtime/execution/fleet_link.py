@@ -53,6 +53,7 @@ from drivers.scout.protocol import TENTH_DEGREE_RAD, TENTH_INCH_M, Command, m_to
 from drivers.scout.state import wrap_angle
 from runtime.config import Limits, RobotConfig, Timeouts
 from runtime.events import CommandSent, EventStream, ReplyReceived
+from runtime.execution.fleet_client import scout_client
 from runtime.execution.motion_thresholds import (
     ARRIVED_M,
     END_POLL_S,
@@ -652,23 +653,6 @@ class RobotLink:
             events.publish(reply)
         else:
             events.publish(ReplyReceived(self.id, f"{name}: {value}"))
-
-
-def scout_client(
-    robot: RobotConfig, url: str, timeouts: Timeouts, access: AccessRequest
-) -> ScoutClient:
-    """The Scout client of one robot of a fleet at `url`, with the fleet's wheel order, track,
-    baud and deadlines, asking the listener for `access`."""
-    return ScoutClient(
-        url,
-        wheel_order=robot.wheel_order,
-        track_width_m=robot.track_width_m,
-        baud=robot.baud,
-        reply_timeout_s=timeouts.reply_s,
-        connect_timeout_s=timeouts.connect_s,
-        name=robot.id,
-        access_request=access,
-    )
 
 
 def _retrieve(fut: asyncio.Future) -> None:

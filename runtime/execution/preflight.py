@@ -288,7 +288,7 @@ async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -
     if url == "sim":
         return RobotCheck(robot.id, url, reached=True)
     from drivers.scout.client import AccessRequest, ScoutError
-    from runtime.execution.fleet_link import scout_client
+    from runtime.execution.fleet_client import scout_client
 
     t = fleet.timeouts
     # ask the listener whether another controller holds the robot, and whether the fleet's token
