@@ -41,6 +41,10 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from runtime.localization.gaussian_spots import PIXEL_VAR as _PIXEL_VAR
+from runtime.localization.gaussian_spots import deblend, windowed_centroid
+from runtime.localization.glints import Glint, broad_glints, glint_model
+
 #: Sparse sample (every n-th row, every m-th pixel along it) for the image's background and noise.
 _SAMPLE_ROWS = 48
 _SAMPLE_COLS = 6
@@ -50,8 +54,6 @@ _BATCH_BOX_PX = 9
 _BATCH_HALF_PX = 7
 #: Bright pixels are grouped in cells of this size (px); touching cells form one group.
 _CELL_PX = 4
-#: Pixel integration adds 1/12 px^2 to a spot's variance per axis.
-_PIXEL_VAR = 1.0 / 12.0
 #: Steps of the windowed centroid (each is exact for a Gaussian spot; the rest is headroom).
 _STEPS = 2
 _LINE_TS = np.linspace(0.0, 1.0, 11).tolist()  #: samples of the line between two peaks
@@ -557,7 +559,18 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     if len(cores) + len(peaks) == 0:
         return ctx.keep(_box_blob(x0, y0, w, h, "no peak"))
     if len(cores) + len(peaks) >= 2:
-        return _split_crowd(ctx, v, cores, peaks, psf, ox, oy, area)
+        glints = broad_glints(free, psf, p.max_sigma_ratio * psf, ctx.thr - ctx.bg)
+        if not glints:
+            return _split_crowd(ctx, v, cores, peaks, psf, ox, oy, area)
+        # one broad glint, not its many noise peaks; the LEDs beside it measured without it
+        model = glint_model(v.shape, glints)
+        # a bright glint's own shot noise must not make LEDs either
+        peaks = _separate_peaks(free - model - 5 * np.sqrt(ctx.shot_var * model), ctx.thr - ctx.bg)
+        # (an LED in the window outside this group is measured in its own)
+        peaks = [(r, c) for r, c in peaks if pad <= r < pad + h and pad <= c < pad + w]
+        out = [_glint_blob(ox, oy, g) for g in glints if ctx.keep_rejected]
+        leds = _split_crowd(ctx, v - model, cores, peaks, psf, ox, oy, area)
+        return out + (leds if peaks or cores else [])
     # core + wings: every pixel clearly above the noise, weighted by its value
     m = cv2.moments(np.where(v > 3.0 * ctx.noise, v, 0.0).astype(np.float32))
     if m["m00"] <= 0:
@@ -580,12 +593,17 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     if not n_core:  # the windowed centroid is less noisy than the plain one
         ys, xs = np.indices(v.shape, dtype=np.float32)
         s = min(max(sigma, 0.5), 4.0)
-        wx, wy, _ = _windowed_centroid(v[None], xs, ys, np.array([x]), np.array([y]), s, steps=4)
+        wx, wy, _ = windowed_centroid(v[None], xs, ys, np.array([x]), np.array([y]), s, steps=4)
         x, y = float(wx[0]), float(wy[0])
     # the clipped core hides the profile: allow for a slightly asymmetric PSF
     sig_xy = float(max(sig_xy, 0.015 if n_core else 0.0))
     blob = Blob(ox + x, oy + y, flux, area, bool(n_core), peak, sigma, elong, False, sig_xy, why)
     return ctx.keep(blob)
+
+
+def _glint_blob(ox: int, oy: int, g: Glint) -> Blob:
+    why = f"PSF width {g.sigma_px:.2f} px: a glint, not an LED"
+    return Blob(ox + g.x_px, oy + g.y_px, g.flux, 0, False, g.peak, g.sigma_px, rejected=why)
 
 
 def _box_blob(x0: int, y0: int, w: int, h: int, why: str) -> Blob:
@@ -623,60 +641,12 @@ def _separate_peaks(v: np.ndarray, floor: float) -> list[tuple[int, int]]:
     return kept
 
 
-def _sq_dist(xs, ys, x, y) -> np.ndarray:
-    """(k, h, w) float32 squared distances of a window's pixels (grids xs, ys) from (x, y) (k,),
-    from its column and row offsets: the values over the whole grid, in fewer operations."""
-    dx = xs[None, :1, :] - x.astype(np.float32)[:, None, None]
-    dy = ys[None, :, :1] - y.astype(np.float32)[:, None, None]
-    return dx**2 + dy**2
-
-
-def _windowed_centroid(v, xs, ys, x, y, s: float, steps: int):
-    """Iterated Gaussian-windowed centroids of spots of PSF width `s` (px) from (x, y): spot k in
-    window v[k] (k, h, w), all at once (x, y: (k,) float64). (x, y, flux) arrays; when a spot's
-    windowed flux is not positive, the centroids reached and no flux (zeros)."""
-    sw2 = (1.5 * s) ** 2
-    gain = 1.0 + (s * s + _PIXEL_VAR) / sw2
-    n = len(x)
-    for _ in range(steps):
-        wts = (v * np.exp(-_sq_dist(xs, ys, x, y) / (2 * sw2))).reshape(n, -1)
-        fw = wts.sum(axis=1).astype(np.float64)
-        if (fw <= 0).any():
-            return x, y, np.zeros(n)
-        x = x + gain * ((wts * xs.reshape(-1)).sum(axis=1) / fw - x)
-        y = y + gain * ((wts * ys.reshape(-1)).sum(axis=1) / fw - y)
-    return x, y, fw * gain
-
-
-def _deblend(v: np.ndarray, peaks, psf: float):
-    """Split a component made of several LED spots of PSF width `psf` (px): each spot's centroid
-    is measured on the image minus Gaussian models of the others, a few times over.
-    [(x, y, flux, peak)] in window pixels, or None if a spot loses its flux."""
-    ys, xs = np.indices(v.shape, dtype=np.float32)
-    s2 = psf * psf + _PIXEL_VAR
-    x = np.array([float(c) for _, c in peaks])
-    y = np.array([float(r) for r, _ in peaks])
-    f = np.array([float(v[r, c]) * 2 * math.pi * s2 for r, c in peaks])
-    for _ in range(4):
-        height = (f / (2 * math.pi * s2)).astype(np.float32)[:, None, None]
-        models = height * np.exp(-_sq_dist(xs, ys, x, y) / (2 * s2))
-        total = 0 + models[0]
-        for m in models[1:]:
-            total = total + m
-        x, y, f = _windowed_centroid(v - (total - models), xs, ys, x, y, psf, steps=2)
-        if (f <= 0).any():
-            return None
-    return [
-        (a, b, c, c / (2 * math.pi * s2)) for a, b, c in zip(x.tolist(), y.tolist(), f.tolist())
-    ]
-
-
 def _split_crowd(ctx: _Context, v, cores, peaks, psf: float, ox: int, oy: int, area: int):
     """Several spots in one window: unsaturated ones deblended against Gaussian models of their
     unsaturated neighbours, saturated ones at their core's centroid (a neighbour's wings shift
     that a little). All are flagged merged, with a larger centroid noise."""
     out: list[Blob] = []
-    parts = _deblend(v, peaks, psf) if peaks else []
+    parts = deblend(v, peaks, psf) if peaks else []
     if parts is None:
         return []
     for x, y, f, pk in parts:
