@@ -190,13 +190,15 @@ def build_closed_loop(
     seed: int = 0,
     clock: Callable[[], float] = time.monotonic,
     rig_dir: str | Path | None = None,
+    keep_frames: str = "all",
 ) -> ClosedLoop:
     """The localizer over the cameras of `rig` (from `load_rig_for`): simulated ones on `sim`
     (a running `SimulatedFleet`), else the rig's sources. A camera that cannot be opened: a
     one-line error (exit 2). With `recorder` and `frames_dir` the frame sets are recorded,
     through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
     the localizer uses the rig calibrated for `seed`, written to `rig_dir` (see the module
-    docstring; `ClosedLoop.rig_path` names it)."""
+    docstring; `ClosedLoop.rig_path` names it). `keep_frames`: which sets' frames are written
+    (runtime/records/camera_views.py)."""
     from runtime.localization.led_localizer import LedLocalizer
     from runtime.records.camera_views import CameraViewLog
 
@@ -210,7 +212,7 @@ def build_closed_loop(
     else:
         sources = open_rig_cameras(rig, clock=clock)
     views = (
-        CameraViewLog(recorder, frames_dir)
+        CameraViewLog(recorder, frames_dir, keep_frames)
         if recorder is not None and frames_dir is not None
         else None
     )

@@ -103,6 +103,7 @@ def execute_plan(
     closed_loop: bool = False,
     rig_path: str | Path | None = None,
     on_warning: Callable[[str], None] | None = None,
+    keep_frames: str = "all",
 ) -> RunOutcome:
     """Load, check, run and summarise a plan (the module docstring has the order).
 
@@ -126,7 +127,8 @@ def execute_plan(
     `closed_loop` (with no `localizer`): fixes from the IR-LED localizer over the cameras of
     `rig_path`, the fleet's rig or, simulated, the scene's shipped rig (runtime/closed_loop.py:
     simulated over a shipped rig, its cameras calibrated for `seed` into RUN_DIR/rig/); with no
-    rig at all the run is open loop and `on_warning` is told why.
+    rig at all the run is open loop and `on_warning` is told why. `keep_frames` (all, fixes,
+    none): which frame sets go to RUN_DIR/frames; a run the disk cannot hold is refused.
     """
     from plans.fields import output_dir
     from plans.plan import load_plan
@@ -148,6 +150,10 @@ def execute_plan(
     rig = None  # the loaded rig (calibration.rig.Rig) of a closed loop
     if closed_loop and localizer is None:
         rig = _rig_of(plan, fleet, rig_path, on_warning)
+    if rig is not None:
+        from runtime.records.camera_views import check_free_disk
+
+        check_free_disk(Path(resume).parent if resume else Path(runs_dir), plan, rig, keep_frames)
     if rrd is not None:
         output_dir(Path(rrd).parent, "folder of the recording")
     if resume is not None:
@@ -200,6 +206,7 @@ def execute_plan(
             localizer=localizer,
             rig=rig,
             on_started=on_started,
+            keep_frames=keep_frames,
         )
         outcome.summary["plan"] = str(plan_path)  # what a resume names
         return outcome
@@ -228,7 +235,19 @@ def _rig_of(plan, fleet, rig_path, on_warning):
 
 
 def _execute(
-    plan, fleet, journal, options, *, speed, seed, rrd, on_progress, localizer, rig, on_started
+    plan,
+    fleet,
+    journal,
+    options,
+    *,
+    speed,
+    seed,
+    rrd,
+    on_progress,
+    localizer,
+    rig,
+    on_started,
+    keep_frames="all",
 ) -> RunOutcome:
     """Steps 3 to 6 of the life cycle, once the inputs are checked and the journal is open."""
     import dataclasses
@@ -277,6 +296,7 @@ def _execute(
                 events=events,
                 seed=seed,
                 rig_dir=journal.run_dir / "rig",
+                keep_frames=keep_frames,
             )
         executive = Executive(
             plan,

@@ -106,6 +106,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="cameras and LED patterns for the fixes (micad-rig/1); default: the fleet file's "
         "`rig:`, or for simulated robots plans/rigs/<scene>.yaml",
     )
+    p.add_argument(
+        "--keep-frames",
+        choices=("all", "fixes", "none"),
+        default="all",
+        help="which camera frame sets go losslessly to RUN_DIR/frames for `micad localize`: all "
+        "the localizer used (default), only those that gave a fix, or none",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.set_defaults(handler=run)
 
@@ -137,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
         on_progress=progress.update,
         closed_loop=not args.open_loop,
         rig_path=args.rig,
+        keep_frames=args.keep_frames,
         on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
     )
     progress.finish()

@@ -10,7 +10,12 @@ under way comes from `StepStarted`. For every frame set it
 - writes the frames losslessly to `RUN_DIR/frames/` (`frames.jsonl` + PNGs, the frames-folder
   format of `drivers/camera/frames_folder.py`), each line naming its frame set, so that
   `micad localize RIG RUN_DIR/frames` replays exactly the sets the run used, e.g. after a
-  better calibration.
+  better calibration. `keep` chooses which: "all" (every set the localizer used, whatever its
+  fix's fate), "fixes" (the sets that gave at least one fix), "none". When the disk's free
+  space falls below `LOW_DISK_BYTES` the frames stop (said once, in the log and the recording):
+  the journal and the recording, small, keep that room.
+
+`frames_need_bytes` estimates what a run's frames take, for refusing a run the disk cannot hold.
 
 Encoding and writing take tens of milliseconds per frame set; they run on a worker thread so
 the executive's loop never waits for them. `close()` drains the queue.
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import queue
+import shutil
 import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -41,6 +47,45 @@ JPEG_QUALITY = 85
 #: At most this many frame sets wait for the worker; past it the oldest views are not recorded
 #: (the run never blocks on its own bookkeeping), and the drop is logged.
 MAX_QUEUED = 16
+#: Which frame sets are written to RUN_DIR/frames (`micad run --keep-frames`).
+KEEP_FRAMES = ("all", "fixes", "none")
+#: Below this much free disk no more frames are written (the journal and recording need little).
+LOW_DISK_BYTES = 200_000_000
+#: A lossless PNG of a noisy 8-bit IR frame takes ~0.46 byte per pixel (measured: 600 KB for
+#: 1280 x 1024); its JPEG in the recording ~0.1.
+PNG_BYTES_PER_PX = 0.5
+JPEG_BYTES_PER_PX = 0.12
+#: Frame sets per plan step (measured: 24-40 sets over the open plan's 28 steps): with headroom.
+SETS_PER_STEP = 3.0
+
+
+def frames_need_bytes(steps: int, image_sizes: list[tuple[int, int]], keep: str) -> int:
+    """Disk a run of `steps` plan steps takes for its frames (`keep`) and camera views, with
+    cameras of `image_sizes` (w, h px), plus the free space it keeps."""
+    px = sum(w * h for w, h in image_sizes)
+    per_px = JPEG_BYTES_PER_PX + (0.0 if keep == "none" else PNG_BYTES_PER_PX)
+    return int(steps * SETS_PER_STEP * px * per_px) + LOW_DISK_BYTES
+
+
+def check_free_disk(runs_dir: Path, plan, rig, keep: str) -> None:
+    """Refuse (UsageError: one line, exit 2, before anything starts) a run of `plan` over the
+    cameras of `rig` whose frames `runs_dir`'s disk cannot hold."""
+    from runtime.arguments import UsageError
+
+    if keep not in KEEP_FRAMES:
+        raise UsageError(f"--keep-frames {keep}: expected one of {', '.join(KEEP_FRAMES)}")
+    where = Path(runs_dir).absolute()
+    while not where.exists() and where != where.parent:
+        where = where.parent
+    sizes = [tuple(int(v) for v in c.calibration.image_size) for c in rig.cameras]
+    need = frames_need_bytes(len(plan.steps), sizes, keep)
+    free = shutil.disk_usage(where).free
+    if free < need:
+        raise UsageError(
+            f"{where}: {free / 1e6:.0f} MB free, but this run needs about {need / 1e6:.0f} MB "
+            f"({len(plan.steps)} steps, {len(sizes)} cameras, --keep-frames {keep}); free some "
+            "space or keep fewer frames (--keep-frames fixes|none)"
+        )
 
 
 def to_8bit(image: np.ndarray) -> np.ndarray:
@@ -77,9 +122,13 @@ class CameraViewLog:
     """Records frame sets to `recorder` and writes their frames into `frames_dir`, on the step
     and run time of the fix request (`follow` the run's events for them)."""
 
-    def __init__(self, recorder: Recorder, frames_dir: str | Path):
+    def __init__(self, recorder: Recorder, frames_dir: str | Path, keep: str = "all"):
+        if keep not in KEEP_FRAMES:
+            raise ValueError(f"keep frames {keep!r}: expected one of {', '.join(KEEP_FRAMES)}")
         self.recorder = recorder
         self.frames_dir = Path(frames_dir)
+        self.keep = keep
+        self.disk_low = False
         self._step = recorder.step  # until a step begins: where the recorder starts
         self._writer: FramesWriter | None = None
         self._queue: queue.Queue = queue.Queue(maxsize=MAX_QUEUED)
@@ -122,14 +171,32 @@ class CameraViewLog:
             except Exception:  # bookkeeping must never take the run down
                 log.exception("camera views: could not record a frame set")
 
+    def _keeps(self, result: FrameSetResult, time_s: float, step: int) -> bool:
+        """Whether this set's frames go to disk (once the disk runs low, never again)."""
+        if self.keep == "none" or (self.keep == "fixes" and not result.fixes) or self.disk_low:
+            return False
+        free = shutil.disk_usage(self.frames_dir.parent).free
+        if free >= LOW_DISK_BYTES:
+            return True
+        self.disk_low = True
+        text = (
+            f"disk low ({free / 1e6:.0f} MB free in {self.frames_dir.parent}): frames are no "
+            "longer kept; the journal and recording go on"
+        )
+        log.warning("camera views: %s", text)
+        self.recorder.log_localization({"warning": text}, time_s=time_s, step=step)
+        return False
+
     def _record(self, result: FrameSetResult, time_s: float, step: int) -> None:
-        if self._writer is None:
+        keep = self._keeps(result, time_s, step)
+        if self._writer is None and keep:
             self._writer = FramesWriter(self.frames_dir)
         # the set's id: its time in microseconds on the executive's clock (monotonic, shared by
         # the sessions of a resumed run, so their sets never collide in one frames folder)
         set_id = round(result.t_s * 1e6)
         for camera_id, view in sorted(result.views.items()):
-            self._writer.write(view.frame, frame_set=set_id)
+            if keep and self._writer is not None:
+                self._writer.write(view.frame, frame_set=set_id)
             ok, jpeg = cv2.imencode(
                 ".jpg", to_8bit(view.frame.image), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
             )

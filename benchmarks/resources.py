@@ -1,0 +1,153 @@
+"""Resources of closed-loop runs in simulation: memory over runs in one process, run-folder size
+per minute of run, and a seed sweep.
+
+    .venv/bin/python benchmarks/resources.py memory [--plan lab] [--runs N] [--types]
+    .venv/bin/python benchmarks/resources.py folder [--plan open] [--seeds 0 1 2]
+    .venv/bin/python benchmarks/resources.py sweep [--open N] [--lab M]
+
+Every run is `runtime.session.execute_plan(plan, speed=None, closed_loop=True, seed=s)` (what
+`micad run PLAN --speed max --seed s` does), in a temporary runs folder.
+
+* memory: the process's RSS after each of N consecutive runs (gc collected), and the growth
+  after the first (warm-up) run; with --types, the Python object types whose count or numpy
+  bytes grew most since the previous run.
+* folder: per run, the run folder's size (all of it: frames, recording, journal, rig) and per
+  part, over the run's simulated duration, in MB per minute.
+* sweep: open plan seeds 0..N-1 and lab plan seeds 0..M-1: each completes, or pauses safely
+  with a reason (printed). The sweep's size is an option: a loaded machine fits only a few.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import gc
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from runtime.session import execute_plan  # noqa: E402
+
+PLANS = {"open": ROOT / "plans/examples/open.yaml", "lab": ROOT / "plans/examples/lab.yaml"}
+
+
+def rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def run(plan: str, seed: int, runs_dir: Path):
+    return execute_plan(PLANS[plan], speed=None, seed=seed, runs_dir=runs_dir, closed_loop=True)
+
+
+def census() -> tuple[collections.Counter, collections.Counter]:
+    """(objects per type, numpy bytes per array shape) of everything the gc tracks."""
+    import numpy as np
+
+    counts: collections.Counter = collections.Counter()
+    nbytes: collections.Counter = collections.Counter()
+    for o in gc.get_objects():
+        counts[type(o).__qualname__] += 1
+        if isinstance(o, np.ndarray) and o.base is None:
+            nbytes[str(o.shape)] += o.nbytes
+    return counts, nbytes
+
+
+def memory(args) -> None:
+    sizes = []
+    before = census() if args.types else None
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.runs):
+            t0 = time.monotonic()
+            out = run(args.plan, i, Path(tmp))
+            gc.collect()
+            sizes.append(rss_mb())
+            print(
+                f"run {i}: {out.result.state}, {out.result.fixes['accepted']} fixes, "
+                f"RSS {sizes[-1]:.0f} MB ({time.monotonic() - t0:.0f} s)",
+                flush=True,
+            )
+            if before is not None:
+                after = census()
+                grown = (after[0] - before[0]).most_common(8)
+                big = (after[1] - before[1]).most_common(4)
+                print("   objects grown:", grown, "\n   numpy bytes grown:", big, flush=True)
+                before = after
+    if len(sizes) > 1:
+        print(
+            f"{args.plan} x{args.runs}: RSS {' '.join(f'{s:.0f}' for s in sizes)} MB; "
+            f"growth after warm-up {sizes[-1] - sizes[0]:+.1f} MB "
+            f"(max {max(sizes[1:]) - sizes[0]:+.1f})"
+        )
+
+
+def folder_mb(path: Path) -> float:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / 1e6
+
+
+def folder(args) -> None:
+    rates = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in args.seeds:
+            out = run(args.plan, seed, Path(tmp))
+            d = Path(out.run_dir)
+            minutes = out.summary["duration_s"] / 60.0
+            parts = {
+                p.name: folder_mb(p) if p.is_dir() else p.stat().st_size / 1e6 for p in d.iterdir()
+            }
+            total = folder_mb(d)
+            rates.append(total / minutes)
+            detail = ", ".join(f"{k} {v:.1f}" for k, v in sorted(parts.items()))
+            print(
+                f"{args.plan} seed {seed}: {out.result.state}, {minutes * 60:.0f} s of run, "
+                f"{total:.1f} MB = {rates[-1]:.1f} MB/min ({detail} MB)",
+                flush=True,
+            )
+    rates.sort()
+    print(f"median {rates[len(rates) // 2]:.1f} MB/min over {len(rates)} runs")
+
+
+def sweep(args) -> None:
+    pauses = []
+    n = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for plan, count in (("open", args.open), ("lab", args.lab)):
+            for seed in range(count):
+                out = run(plan, seed, Path(tmp))
+                n += 1
+                line = f"{plan} seed {seed}: {out.result.state}"
+                if out.result.state != "completed":
+                    line += f" — {out.result.reason}"
+                    pauses.append(line)
+                print(line, flush=True)
+    print(f"{n} runs, {n - len(pauses)} completed, {len(pauses)} paused/failed")
+    for line in pauses:
+        print("  ", line)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    m = sub.add_parser("memory")
+    m.add_argument("--plan", choices=sorted(PLANS), default="lab")
+    m.add_argument("--runs", type=int, default=5)
+    m.add_argument("--types", action="store_true")
+    f = sub.add_parser("folder")
+    f.add_argument("--plan", choices=sorted(PLANS), default="open")
+    f.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    s = sub.add_parser("sweep")
+    s.add_argument("--open", type=int, default=50)
+    s.add_argument("--lab", type=int, default=10)
+    args = ap.parse_args()
+    {"memory": memory, "folder": folder, "sweep": sweep}[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
