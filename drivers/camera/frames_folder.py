@@ -16,6 +16,11 @@ is parsed (deep nesting, numbers of thousands of digits); its numbers are range-
 
 Frames of different cameras whose t_s differ by less than half a frame period form a frame set
 (`frame_sets`): the views the localizer fuses.
+
+A frame written with `pixels` (a mask) keeps only those pixels, the others 0, and its line says
+`"pixels": "read"`: a run keeps only what its localizer read (the background sample and the
+windows around bright spots), ~25 KB instead of ~600 KB for a noisy 1280 x 1024 frame, and a
+replay of those pixels gives the very same blobs (runtime/localization/blobs.py `pixels_read`).
 """
 
 from __future__ import annotations
@@ -44,7 +49,7 @@ from plans.fields import (
 
 FRAMES_INDEX = "frames.jsonl"
 _KEYS = ("camera", "t_s", "file")
-_OPTIONAL_KEYS = ("index", "set")
+_OPTIONAL_KEYS = ("index", "set", "pixels")
 #: The range of the numbers of an index line: t_s on the executive's clock (monotonic seconds;
 #: 1e10 s is three centuries), frame and frame set numbers.
 INDEX_BOUNDS = {
@@ -67,13 +72,14 @@ def check_camera_id(camera: str) -> str:
     return camera
 
 
-def encode_png(image: np.ndarray, what: str) -> bytes:
-    """A 2-D uint8 or uint16 image as PNG bytes (16-bit PNG for uint16)."""
+def encode_png(image: np.ndarray, what: str, level: int = 1) -> bytes:
+    """A 2-D uint8 or uint16 image as PNG bytes (16-bit PNG for uint16), zlib `level` (1: fast;
+    noise does not compress anyway; 9 for a frame mostly of zeros)."""
     if image.ndim != 2 or image.dtype not in (np.uint8, np.uint16):
         raise FramesError(
             f"{what}: expected a 2-D uint8 or uint16 image, got {image.dtype} {image.shape}"
         )
-    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, level])
     if not ok:
         raise FramesError(f"{what}: OpenCV could not encode the image as PNG")
     return buf.tobytes()
@@ -109,14 +115,23 @@ class FramesWriter:
         self._next[camera] = n + 1
         return n
 
-    def write(self, frame: Frame, *, frame_set: int | None = None) -> Path:
+    def write(
+        self, frame: Frame, *, frame_set: int | None = None, pixels: np.ndarray | None = None
+    ) -> Path:
         """Write one frame (PNG, then its index line); returns the PNG's path. `frame_set`
         (optional) names the frame set the frame was used in (a localizer's), so that a replay
-        groups exactly those frames, whatever their time stamps."""
+        groups exactly those frames, whatever their time stamps. `pixels` (optional, a bool mask
+        of the image's shape): only those pixels are kept, the others written as 0."""
         check_camera_id(frame.camera)
         if not math.isfinite(frame.t_s):
             raise FramesError(f"frame of {frame.camera}: t_s {frame.t_s} is not a finite time")
-        data = encode_png(frame.image, f"frame {frame.index} of {frame.camera}")
+        what = f"frame {frame.index} of {frame.camera}"
+        if pixels is None:
+            data = encode_png(frame.image, what)
+        elif pixels.shape != frame.image.shape:
+            raise FramesError(f"{what}: pixel mask {pixels.shape} is not the image's shape")
+        else:
+            data = encode_png(np.where(pixels, frame.image, 0).astype(frame.image.dtype), what, 9)
         with self._lock:
             if self._index.closed:
                 raise FramesError(f"{self.folder}: the frames writer is closed")
@@ -128,6 +143,8 @@ class FramesWriter:
                 record = {"camera": frame.camera, "t_s": float(frame.t_s), "file": rel}
                 if frame_set is not None:
                     record["set"] = int(frame_set)
+                if pixels is not None:
+                    record["pixels"] = "read"
                 line = json.dumps(record)
                 self._index.write(line + "\n")
                 self._index.flush()
@@ -218,6 +235,12 @@ def _entry(raw: bytes, index: Path, n: int, folder: Path) -> dict[str, Any]:
         if isinstance(d["set"], bool) or not isinstance(d["set"], int):
             r.fail("set", f"expected an integer (a frame set), got {d['set']!r}")
         out["set"] = r.integer(d["set"], "set", bounds=INDEX_BOUNDS["set"])
+    if "pixels" in d:
+        if d["pixels"] != "read":
+            r.fail(
+                "pixels", f'expected "read" (only the pixels a localizer read), got {d["pixels"]!r}'
+            )
+        out["pixels"] = "read"
     return out
 
 

@@ -189,6 +189,24 @@ def detect_blobs_in(
     return out
 
 
+def pixels_read(
+    images: Sequence[np.ndarray], params: BlobParams = DEFAULT_PARAMS
+) -> list[np.ndarray]:
+    """Per image, a bool mask holding every pixel `detect_blobs_in` reads: the background
+    sample, and each group of bright pixels with the windows measured around it (a margin past
+    any window's reach; a group too large for an LED only itself). Every other pixel may be
+    anything at or below the background: the blobs come out the same."""
+    out = []
+    for image, (ctx, boxes) in zip(images, _scan(images, params, True)):
+        mask = np.zeros(image.shape, bool)
+        mask[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS] = True
+        for x, y, w, h in [] if ctx is None else boxes.tolist():
+            m = 0 if w * h > 4 * params.max_area_px else max(16, max(w, h) // 2 + 2)
+            mask[max(0, y - m) : y + h + m, max(0, x - m) : x + w + m] = True
+        out.append(mask)
+    return out
+
+
 def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool):
     """Per image: (context, boxes (k, 4) of the groups of bright pixels), or (None, None) when
     nothing in it rises above the threshold."""

@@ -39,11 +39,14 @@ import numpy as np
 
 from drivers.camera.frames_folder import FramesWriter
 from runtime.events import EventStream, FrameSetLocalized, StepStarted
+from runtime.localization.blobs import pixels_read
 
 log = logging.getLogger("micad.camera-views")
 
-#: JPEG quality of the images in the recording (the lossless frames are on disk).
-JPEG_QUALITY = 85
+#: JPEG quality of the images in the recording, for viewing (the pixels the localizer read are
+#: on disk, lossless): a noisy 1280 x 1024 frame takes 17 KB at 60, 58 KB at 85, and the LEDs
+#: and overlays look the same.
+JPEG_QUALITY = 60
 #: At most this many frame sets wait for the worker; past it the oldest views are not recorded
 #: (the run never blocks on its own bookkeeping), and the drop is logged.
 MAX_QUEUED = 16
@@ -51,10 +54,11 @@ MAX_QUEUED = 16
 KEEP_FRAMES = ("all", "fixes", "none")
 #: Below this much free disk no more frames are written (the journal and recording need little).
 LOW_DISK_BYTES = 200_000_000
-#: A lossless PNG of a noisy 8-bit IR frame takes ~0.46 byte per pixel (measured: 600 KB for
-#: 1280 x 1024); its JPEG in the recording ~0.1.
-PNG_BYTES_PER_PX = 0.5
-JPEG_BYTES_PER_PX = 0.12
+#: Bytes per pixel of a frame's read pixels as PNG (measured ~0.02: 24 KB for 1280 x 1024 with
+#: a robot or two in view) and of its JPEG in the recording (~0.013), with headroom for crowded
+#: or glinting views.
+PNG_BYTES_PER_PX = 0.05
+JPEG_BYTES_PER_PX = 0.03
 #: Frame sets per plan step (measured: 24-40 sets over the open plan's 28 steps): with headroom.
 SETS_PER_STEP = 3.0
 
@@ -194,9 +198,12 @@ class CameraViewLog:
         # the set's id: its time in microseconds on the executive's clock (monotonic, shared by
         # the sessions of a resumed run, so their sets never collide in one frames folder)
         set_id = round(result.t_s * 1e6)
-        for camera_id, view in sorted(result.views.items()):
+        views = sorted(result.views.items())
+        # only the pixels the localizer read: a replay gives the same blobs, at ~4 % of the bytes
+        read = pixels_read([v.frame.image for _, v in views]) if keep else []
+        for k, (camera_id, view) in enumerate(views):
             if keep and self._writer is not None:
-                self._writer.write(view.frame, frame_set=set_id)
+                self._writer.write(view.frame, frame_set=set_id, pixels=read[k])
             ok, jpeg = cv2.imencode(
                 ".jpg", to_8bit(view.frame.image), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
             )
