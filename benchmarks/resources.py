@@ -12,7 +12,7 @@ Every run is `runtime.session.execute_plan(plan, speed=None, closed_loop=True, s
   after the first (warm-up) run; with --types, the Python object types whose count or numpy
   bytes grew most since the previous run.
 * folder: per run, the run folder's size (all of it: frames, recording, journal, rig) and per
-  part, over the run's simulated duration, in MB per minute.
+  part, over the run's duration on its own clock (simulated seconds), in MB per minute.
 * sweep: open plan seeds 0..N-1 and lab plan seeds 0..M-1: each completes, or pauses safely
   with a reason (printed). The sweep's size is an option: a loaded machine fits only a few.
 """
@@ -47,17 +47,10 @@ def run(plan: str, seed: int, runs_dir: Path):
     return execute_plan(PLANS[plan], speed=None, seed=seed, runs_dir=runs_dir, closed_loop=True)
 
 
-def census() -> tuple[collections.Counter, collections.Counter]:
-    """(objects per type, numpy bytes per array shape) of everything the gc tracks."""
-    import numpy as np
-
-    counts: collections.Counter = collections.Counter()
-    nbytes: collections.Counter = collections.Counter()
-    for o in gc.get_objects():
-        counts[type(o).__qualname__] += 1
-        if isinstance(o, np.ndarray) and o.base is None:
-            nbytes[str(o.shape)] += o.nbytes
-    return counts, nbytes
+def census() -> collections.Counter:
+    """Objects per type of everything the gc tracks (numpy arrays are not tracked: their
+    holders are)."""
+    return collections.Counter(type(o).__qualname__ for o in gc.get_objects())
 
 
 def memory(args) -> None:
@@ -76,9 +69,7 @@ def memory(args) -> None:
             )
             if before is not None:
                 after = census()
-                grown = (after[0] - before[0]).most_common(8)
-                big = (after[1] - before[1]).most_common(4)
-                print("   objects grown:", grown, "\n   numpy bytes grown:", big, flush=True)
+                print("   objects grown:", (after - before).most_common(8), flush=True)
                 before = after
     if len(sizes) > 1:
         print(
