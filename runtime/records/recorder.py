@@ -59,6 +59,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+import rerun_bindings
 
 from plans.geometry import to_world
 from runtime import events as ev
@@ -626,6 +627,9 @@ class Recorder:
                 self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
             finally:
                 self._rec.disconnect()
+                # rerun keeps a dropped stream's threads and buffers until orphans are swept
+                # (its own sweep on drop misses the blueprint's): one run's worth per run
+                rerun_bindings.flush_and_cleanup_orphaned_recordings()
 
     def __enter__(self) -> Recorder:
         return self
