@@ -43,7 +43,7 @@ import numpy as np
 
 from runtime.localization.gaussian_spots import PIXEL_VAR as _PIXEL_VAR
 from runtime.localization.gaussian_spots import deblend, windowed_centroid
-from runtime.localization.glints import Glint, broad_glints, glint_model
+from runtime.localization.glints import Glint, broad_glints, glint_model, segment_distance, streaks
 
 #: Sparse sample (every n-th row, every m-th pixel along it) for the image's background and noise.
 _SAMPLE_ROWS = 48
@@ -578,15 +578,22 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
         return ctx.keep(_box_blob(x0, y0, w, h, "no peak"))
     if len(cores) + len(peaks) >= 2:
         glints = broad_glints(free, psf, p.max_sigma_ratio * psf, ctx.thr - ctx.bg)
-        if not glints:
+        lines = streaks(free, psf, ctx.thr - ctx.bg)
+        if not glints and not lines:
             return _split_crowd(ctx, v, cores, peaks, psf, ox, oy, area)
-        # one broad glint, not its many noise peaks; the LEDs beside it measured without it
+        # one glint or streak, not its noise peaks; the LEDs beside it measured without it
         model = glint_model(v.shape, glints)
-        # a bright glint's own shot noise must not make LEDs either
         peaks = _separate_peaks(free - model - 5 * np.sqrt(ctx.shot_var * model), ctx.thr - ctx.bg)
         # (an LED in the window outside this group is measured in its own)
-        peaks = [(r, c) for r, c in peaks if pad <= r < pad + h and pad <= c < pad + w]
+        peaks = [
+            (r, c)
+            for r, c in peaks
+            if pad <= r < pad + h
+            and pad <= c < pad + w
+            and all(segment_distance(seg, c, r) >= 2 * psf + 1 for seg in lines)
+        ]
         out = [_glint_blob(ox, oy, g) for g in glints if ctx.keep_rejected]
+        out += [_streak_blob(ox, oy, seg) for seg in lines if ctx.keep_rejected]
         leds = _split_crowd(ctx, v - model, cores, peaks, psf, ox, oy, area)
         return out + (leds if peaks or cores else [])
     # core + wings: every pixel clearly above the noise, weighted by its value
@@ -622,6 +629,12 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
 def _glint_blob(ox: int, oy: int, g: Glint) -> Blob:
     why = f"PSF width {g.sigma_px:.2f} px: a glint, not an LED"
     return Blob(ox + g.x_px, oy + g.y_px, g.flux, 0, False, g.peak, g.sigma_px, rejected=why)
+
+
+def _streak_blob(ox: int, oy: int, seg) -> Blob:
+    x0, y0, x1, y1 = seg
+    why = f"streak {math.hypot(x1 - x0, y1 - y0):.0f} px long: a reflection, not LEDs"
+    return Blob(ox + (x0 + x1) / 2, oy + (y0 + y1) / 2, 0.0, 0, False, rejected=why)
 
 
 def _box_blob(x0: int, y0: int, w: int, h: int, why: str) -> Blob:

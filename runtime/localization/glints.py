@@ -7,6 +7,10 @@ its shape, a glint barely changes) it is one peak again, and the curvature at th
 wide the spot under it is: `-value / curvature` is sigma^2 of a Gaussian. A peak wider than an LED
 can be along its sharpest direction (two merged LEDs are sharp across their axis) is a glint; its
 Gaussian model is subtracted so that the LEDs beside it are measured on the image without it.
+
+A streak off a shiny edge is narrow across but long: its smoothed peaks lie on a ridge that stays
+high along its flattest direction for longer than two merged LEDs can (`streaks`); the peaks on
+it are parts of it, not LEDs.
 """
 
 from __future__ import annotations
@@ -110,3 +114,53 @@ def _broad_peak(s: np.ndarray, r: int, c: int, psf: float) -> Glint | None:
     y = r - float(s[r + 1, c] - s[r - 1, c]) / (2.0 * dyy)
     # smoothing a Gaussian of variance var by psf^2 lowers its peak by var / (var + psf^2)
     return Glint(x, y, math.sqrt(var), val * (var + psf * psf) / var)
+
+
+#: A ridge this long (px, end to end at half its peak) is a streak: two merged LEDs span ~6 px.
+MIN_STREAK_PX = 9.0
+
+
+def streaks(v: np.ndarray, psf: float, floor: float) -> list[tuple[float, float, float, float]]:
+    """The streaks in the background-subtracted float32 window `v`: segments (x0, y0, x1, y1,
+    px in the window) along which `v` smoothed at `psf` stays above half its peak for at least
+    `MIN_STREAK_PX`."""
+    s = cv2.GaussianBlur(v, (0, 0), psf)
+    h, w = s.shape
+    dil = cv2.dilate(s, np.ones((3, 3), np.uint8))
+    cand = np.argwhere((s >= dil) & (s > 0.5 * floor))
+    cand = cand[(cand[:, 0] > 0) & (cand[:, 0] < h - 1) & (cand[:, 1] > 0) & (cand[:, 1] < w - 1)]
+    out: list[tuple[float, float, float, float]] = []
+    for r, c in sorted(cand.tolist(), key=lambda rc: -float(s[rc[0], rc[1]])):
+        if any(segment_distance(seg, c, r) < 2.0 * psf + 1.0 for seg in out):
+            continue
+        val = float(s[r, c])
+        dxx = float(s[r, c + 1] + s[r, c - 1]) - 2.0 * val
+        dyy = float(s[r + 1, c] + s[r - 1, c]) - 2.0 * val
+        dxy = float(s[r + 1, c + 1] - s[r + 1, c - 1] - s[r - 1, c + 1] + s[r - 1, c - 1]) / 4.0
+        # the flattest direction: the eigenvector of the Hessian's larger eigenvalue
+        angle = 0.5 * math.atan2(2.0 * dxy, dxx - dyy)
+        ux, uy = math.cos(angle), math.sin(angle)
+        ends = []
+        for sign in (1.0, -1.0):
+            t = 0.0
+            while t < max(h, w):
+                x, y = c + sign * (t + 1.0) * ux, r + sign * (t + 1.0) * uy
+                if (
+                    not (0 <= round(y) < h and 0 <= round(x) < w)
+                    or s[round(y), round(x)] < 0.5 * val
+                ):
+                    break
+                t += 1.0
+            ends.append((c + sign * t * ux, r + sign * t * uy))
+        if math.dist(*ends) >= MIN_STREAK_PX:
+            out.append((*ends[0], *ends[1]))
+    return out
+
+
+def segment_distance(seg: tuple[float, float, float, float], x: float, y: float) -> float:
+    """Distance (px) from (x, y) to the segment (x0, y0, x1, y1)."""
+    x0, y0, x1, y1 = seg
+    dx, dy = x1 - x0, y1 - y0
+    t = ((x - x0) * dx + (y - y0) * dy) / max(dx * dx + dy * dy, 1e-9)
+    t = min(max(t, 0.0), 1.0)
+    return math.hypot(x - x0 - t * dx, y - y0 - t * dy)

@@ -45,9 +45,10 @@ def render(glint: StrayReflection | None, seed: int = 0):
     return image, leds["pixel"][leds["in_image"] & ~leds["hidden"]], model
 
 
-def glint_at(spot: str, sigma_px: float, flux_leds: float) -> StrayReflection:
+def glint_at(spot: str, sigma_px: float, flux_leds: float, **streak) -> StrayReflection:
     x, y = to_world(POSES["scout-1"], np.array([SPOTS_M[spot]]))[0]
-    return StrayReflection((float(x), float(y), 0.0), PARAMS.led_flux_dn * flux_leds, sigma_px)
+    flux = PARAMS.led_flux_dn * flux_leds
+    return StrayReflection((float(x), float(y), 0.0), flux, sigma_px, **streak)
 
 
 CASES = [
@@ -88,3 +89,21 @@ def test_the_localizer_finds_the_robot_with_a_soft_glint_in_its_footprint(
         x, y, _ = POSES[rid]
         assert math.hypot(fix.x_m - x, fix.y_m - y) <= fix.bound_m
         assert fix.leds_used == clean.fixes[rid].leds_used
+
+
+@pytest.mark.parametrize("spot", sorted(SPOTS_M))
+@pytest.mark.parametrize(("length_px", "angle_rad"), [(10.0, 0.3), (16.0, 1.2), (24.0, 2.4)])
+def test_a_streak_beside_the_leds_is_no_crowd_of_leds_and_the_robot_is_found(
+    spot, length_px, angle_rad
+):
+    # the simulator's third kind of stray: a streak off a shiny edge (1-3 LEDs' flux)
+    streak = glint_at(
+        spot, 1.5 * PARAMS.psf_sigma_px, 2.0, length_px=length_px, angle_rad=angle_rad
+    )
+    image, leds_px, model = render(streak)
+    blobs = detect_blobs(image, keep_rejected=True)
+    found = np.array([[b.x_px, b.y_px] for b in blobs if b.rejected is None])
+    dist = np.linalg.norm(found[:, None] - leds_px[None], axis=2)
+    assert (dist.min(axis=1) < 0.5).all(), found[dist.min(axis=1) >= 0.5]
+    lit = localize_frame_set(RIG, {CAM.id: Frame(CAM.id, 1.0, image)})
+    assert sorted(lit.fixes) == sorted(POSES), lit.refused
