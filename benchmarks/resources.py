@@ -2,7 +2,7 @@
 per minute of run, and a seed sweep.
 
     .venv/bin/python benchmarks/resources.py memory [--plan lab] [--runs N] [--types]
-    .venv/bin/python benchmarks/resources.py folder [--plan open] [--seeds 0 1 2]
+    .venv/bin/python benchmarks/resources.py folder [--plan open] [--seeds 0 1 2] [--speed 1]
     .venv/bin/python benchmarks/resources.py sweep [--open N] [--lab M]
 
 Every run is `runtime.session.execute_plan(plan, speed=None, closed_loop=True, seed=s)` (what
@@ -12,7 +12,9 @@ Every run is `runtime.session.execute_plan(plan, speed=None, closed_loop=True, s
   after the first (warm-up) run; with --types, the Python object types whose count or numpy
   bytes grew most since the previous run.
 * folder: per run, the run folder's size (all of it: frames, recording, journal, rig) and per
-  part, over the run's duration on its own clock (simulated seconds), in MB per minute.
+  part, over the run's duration, in MB per minute. A run folder's bytes come per frame set
+  (per fix asked), not per second: at --speed max the run takes less time than at real time
+  (`--speed 1`), and its MB per minute overstate a real run's.
 * sweep: open plan seeds 0..N-1 and lab plan seeds 0..M-1: each completes, or pauses safely
   with a reason (printed). The sweep's size is an option: a loaded machine fits only a few.
 """
@@ -43,8 +45,8 @@ def rss_mb() -> float:
     return float("nan")
 
 
-def run(plan: str, seed: int, runs_dir: Path):
-    return execute_plan(PLANS[plan], speed=None, seed=seed, runs_dir=runs_dir, closed_loop=True)
+def run(plan: str, seed: int, runs_dir: Path, speed: float | None = None):
+    return execute_plan(PLANS[plan], speed=speed, seed=seed, runs_dir=runs_dir, closed_loop=True)
 
 
 def census() -> collections.Counter:
@@ -87,7 +89,7 @@ def folder(args) -> None:
     rates = []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in args.seeds:
-            out = run(args.plan, seed, Path(tmp))
+            out = run(args.plan, seed, Path(tmp), args.speed)
             d = Path(out.run_dir)
             minutes = out.summary["duration_s"] / 60.0
             parts = {
@@ -133,6 +135,9 @@ def main() -> None:
     f = sub.add_parser("folder")
     f.add_argument("--plan", choices=sorted(PLANS), default="open")
     f.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    f.add_argument(
+        "--speed", type=float, default=None, help="simulated s per wall s (default: max)"
+    )
     s = sub.add_parser("sweep")
     s.add_argument("--open", type=int, default=50)
     s.add_argument("--lab", type=int, default=10)
