@@ -3,7 +3,7 @@ per minute of run, and a seed sweep.
 
     .venv/bin/python benchmarks/resources.py memory [--plan lab] [--runs N] [--types]
     .venv/bin/python benchmarks/resources.py folder [--plan open] [--seeds 0 1 2] [--speed 1]
-    .venv/bin/python benchmarks/resources.py sweep [--open N] [--lab M]
+    .venv/bin/python benchmarks/resources.py sweep [--open N] [--lab M] [--first F]
 
 Every run is `runtime.session.execute_plan(plan, speed=None, closed_loop=True, seed=s)` (what
 `micad run PLAN --speed max --seed s` does), in a temporary runs folder.
@@ -15,7 +15,7 @@ Every run is `runtime.session.execute_plan(plan, speed=None, closed_loop=True, s
   part, over the run's duration, in MB per minute. A run folder's bytes come per frame set
   (per fix asked), not per second: at --speed max the run takes less time than at real time
   (`--speed 1`), and its MB per minute overstate a real run's.
-* sweep: open plan seeds 0..N-1 and lab plan seeds 0..M-1: each completes, or pauses safely
+* sweep: open plan seeds F..F+N-1 and lab plan seeds F..F+M-1 (F: --first, default 0): each completes, or pauses safely
   with a reason (printed). The sweep's size is an option: a loaded machine fits only a few.
 """
 
@@ -112,7 +112,7 @@ def sweep(args) -> None:
     n = 0
     with tempfile.TemporaryDirectory() as tmp:
         for plan, count in (("open", args.open), ("lab", args.lab)):
-            for seed in range(count):
+            for seed in range(args.first, args.first + count):
                 out = run(plan, seed, Path(tmp))
                 n += 1
                 line = f"{plan} seed {seed}: {out.result.state}"
@@ -141,6 +141,7 @@ def main() -> None:
     s = sub.add_parser("sweep")
     s.add_argument("--open", type=int, default=50)
     s.add_argument("--lab", type=int, default=10)
+    s.add_argument("--first", type=int, default=0, help="the sweep's first seed")
     args = ap.parse_args()
     {"memory": memory, "folder": folder, "sweep": sweep}[args.what](args)
 
