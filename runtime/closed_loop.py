@@ -37,7 +37,6 @@ if TYPE_CHECKING:  # types only: the CLI starts without loading OpenCV or rerun
     from runtime.execution.placement import PlacementNeeds, PlacementReport
     from runtime.localization.led_localizer import LedLocalizer
     from runtime.records.camera_views import CameraViewLog
-    from runtime.records.recorder import Recorder
 
 RIGS_DIR = Path(__file__).resolve().parents[1] / "plans" / "rigs"
 
@@ -223,8 +222,7 @@ def build_closed_loop(
     sim: SimulatedFleet | None,
     rig: Rig,
     *,
-    recorder: Recorder | None = None,
-    frames_dir: str | Path | None = None,
+    views: CameraViewLog | None = None,
     events: EventStream | None = None,
     seed: int = 0,
     rig_dir: str | Path | None = None,
@@ -232,14 +230,13 @@ def build_closed_loop(
 ) -> ClosedLoop:
     """The localizer over the cameras of `rig` (from `load_rig_for`): simulated ones on `sim`
     (a running `SimulatedFleet`), else the rig's sources. A camera that cannot be opened: a
-    one-line error (exit 2). With `recorder` and `frames_dir` the frame sets are recorded,
-    through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
+    one-line error (exit 2). With `views` (runtime/records/camera_views.py) the frame sets are
+    recorded, through `events` (a `runtime.events.EventStream`) when given. Simulated over a shipped rig,
     the localizer uses the rig calibrated for `seed`, written to `rig_dir` (see the module
     docstring; `ClosedLoop.rig_path` names it). `bumps`: simulated cameras knocked out of
     place mid-run (drivers/sim/camera_bump.py). The localizer's clock is the executive's,
     time.monotonic."""
     from runtime.localization.led_localizer import LedLocalizer
-    from runtime.records.camera_views import CameraViewLog
 
     clock = time.monotonic
 
@@ -254,11 +251,6 @@ def build_closed_loop(
             rig = _calibrated(rig, seed, Path(rig_dir))
     else:
         sources = open_rig_cameras(rig, clock=clock)
-    views = (
-        CameraViewLog(recorder, frames_dir)
-        if recorder is not None and frames_dir is not None
-        else None
-    )
     on_result = views
     if views is not None and events is not None:
         from runtime.events import CameraStatus, FrameSetLocalized

@@ -115,7 +115,8 @@ class RunRequest:
     `fix_attempts`, `contact_slack_m`: the guarantee (runtime/execution/gating.py,
     plans/slack.py); `camera_bumps`: simulated cameras knocked out of place mid-run
     (drivers/sim/camera_bump.py); `stream_url`: a rerun gRPC proxy the recording is streamed to
-    live besides its file (runtime/records/web_viewer.py)."""
+    live besides its file (runtime/records/web_viewer.py); `keep_frames` (all, fixes, none):
+    which frame sets go to RUN_DIR/frames (a run the disk cannot hold is refused)."""
 
     plan_path: str | Path | None = None
     fleet_path: str | Path | None = None
@@ -133,6 +134,7 @@ class RunRequest:
     hooks: RunHooks = field(default_factory=RunHooks)
     camera_bumps: tuple[CameraBump, ...] = ()
     stream_url: str | None = None
+    keep_frames: str = "all"
 
 
 @dataclass(frozen=True)
@@ -232,6 +234,11 @@ class RunSession:
             from runtime.closed_loop import check_bumps
 
             check_bumps(rig, req.camera_bumps, simulated=fleet.is_sim)
+        if rig is not None:
+            from runtime.records.camera_views import check_free_disk
+
+            where = Path(req.resume).parent if req.resume else Path(req.runs_dir)
+            check_free_disk(where, plan, rig, req.keep_frames)
         if req.rrd is not None:
             output_dir(Path(req.rrd).parent, "folder of the recording")
         return _Inputs(plan_path, plan, fleet, rig)
@@ -443,14 +450,15 @@ class RunSession:
             localizer = factory(inputs.plan, inputs.fleet, sim)
         elif inputs.rig is not None:
             from runtime.closed_loop import build_closed_loop
+            from runtime.records.camera_views import CameraViewLog
 
+            views = CameraViewLog(recorder, journal.run_dir / "frames", self.request.keep_frames)
             localizer = build_closed_loop(
                 inputs.plan,
                 inputs.fleet,
                 sim,
                 inputs.rig,
-                recorder=recorder,
-                frames_dir=journal.run_dir / "frames",
+                views=views,
                 events=events,
                 seed=self.request.sim.seed,
                 rig_dir=journal.run_dir / "rig",

@@ -114,6 +114,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "`rig:`, or for simulated robots plans/rigs/<scene>.yaml",
     )
     arguments.add_bump_camera(p)
+    p.add_argument(
+        "--keep-frames",
+        choices=("all", "fixes", "none"),
+        default="all",
+        help="which camera frame sets go losslessly to RUN_DIR/frames for `micad localize`: all "
+        "the localizer used (default), only those that gave a fix, or none",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     add_web_options(p)
     p.set_defaults(handler=run)
@@ -152,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
                 ),
                 camera_bumps=tuple(args.bump_camera),
                 stream_url=viewer.grpc_url if viewer is not None else None,
+                keep_frames=args.keep_frames,
             )
         )
     progress.finish()
