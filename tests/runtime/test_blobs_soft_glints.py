@@ -21,9 +21,11 @@ from runtime.localization.led_localizer import localize_frame_set
 
 ROOT = Path(__file__).resolve().parents[2]
 RIG = load_rig(ROOT / "plans" / "rigs" / "lab.yaml")
-# the simulated cameras are exactly their files, and the files say so (floor rms_m 0)
+# the simulated cameras are exactly their files, and the files say so (floor rms_m 0); the LEDs
+# alone (the shipped rig's floor beacons are lit spots of their own)
 RIG = dataclasses.replace(
     RIG,
+    beacons=(),
     cameras=tuple(
         dataclasses.replace(c, calibration=dataclasses.replace(c.calibration, floor={"rms_m": 0.0}))
         for c in RIG.cameras
