@@ -3,7 +3,6 @@ it are still found, in the blobs and through the localizer, on rendered frames o
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
@@ -11,25 +10,15 @@ import numpy as np
 import pytest
 
 from calibration.projection import backproject_to_plane
-from calibration.rig import load_rig
 from drivers.camera.frame import Frame
 from drivers.sim.ir_camera import IrCameraModel, IrCameraParams
 from drivers.sim.sunlit_patch import add_sunlit_patch, distance_to_rect_px
 from runtime.localization.blobs import detect_blobs
 from runtime.localization.led_localizer import localize_frame_set
+from tests.tools.exact_rig import exact_led_rig
 
 ROOT = Path(__file__).resolve().parents[2]
-RIG = load_rig(ROOT / "plans" / "rigs" / "lab.yaml")
-# the simulated cameras are exactly their files, and the files say so (floor rms_m 0); the LEDs
-# alone (the shipped rig's floor beacons are lit spots of their own)
-RIG = dataclasses.replace(
-    RIG,
-    beacons=(),
-    cameras=tuple(
-        dataclasses.replace(c, calibration=dataclasses.replace(c.calibration, floor={"rms_m": 0.0}))
-        for c in RIG.cameras
-    ),
-)
+RIG = exact_led_rig()
 CAM = RIG.cameras[0]
 PARAMS = IrCameraParams(bit_depth=8, stray_reflections=0, seed=4)
 #: the issue's patch: 240 x 160 px in the middle of cam-1's image

@@ -5,32 +5,21 @@ rendered frames of the lab rig."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from calibration.rig import load_rig
 from drivers.camera.frame import Frame
 from drivers.sim.ir_camera import IrCameraModel, IrCameraParams, StrayReflection
 from plans.geometry import to_world
 from runtime.localization.blobs import detect_blobs
 from runtime.localization.led_localizer import localize_frame_set
+from tests.tools.exact_rig import exact_led_rig
 
 ROOT = Path(__file__).resolve().parents[2]
-RIG = load_rig(ROOT / "plans" / "rigs" / "lab.yaml")
-# the simulated cameras are exactly their files, and the files say so (floor rms_m 0); the LEDs
-# alone (the shipped rig's floor beacons are lit spots of their own)
-RIG = dataclasses.replace(
-    RIG,
-    beacons=(),
-    cameras=tuple(
-        dataclasses.replace(c, calibration=dataclasses.replace(c.calibration, floor={"rms_m": 0.0}))
-        for c in RIG.cameras
-    ),
-)
+RIG = exact_led_rig()
 CAM = RIG.cameras[0]
 PARAMS = IrCameraParams(bit_depth=8, stray_reflections=0, seed=4)
 POSES = {"scout-1": (2.1, 2.0, 0.4), "scout-2": (2.7, 1.6, 2.0), "scout-3": (1.5, 2.5, -1.0)}
