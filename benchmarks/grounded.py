@@ -80,19 +80,6 @@ def draw_cases(rng: random.Random, count: int, kinds) -> list[dict]:
     return out
 
 
-def run_args(lab: WireLab, runs: Path) -> list[str]:
-    return [
-        "run",
-        str(PLAN),
-        "--fleet",
-        str(lab.fleet),
-        "--rig",
-        str(lab.rig),
-        "--runs-dir",
-        str(runs),
-    ]
-
-
 def jog_away(lab: WireLab, rid: str, distance_m: float) -> None:
     """Jog `rid` `distance_m` straight along its heading (+x), away from the object's side it
     stands on: a turn in place at a contact would shove the object."""
@@ -119,7 +106,7 @@ def completed(lab: WireLab, runs: Path, case: Case, stop=None, after_s: float = 
     """Run the plan; with `stop` ("ctrl-c" / "outside-stop") cut it short `after_s` in, then
     run the printed resume line, verbatim, until the run completes (at most 3 resumes)."""
     proc = subprocess.Popen(
-        [*micad_command(), *run_args(lab, runs)],
+        [*micad_command(), *lab.run_args(PLAN, runs)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -179,7 +166,7 @@ def run_case(spec: dict, tmp: Path, speed: float) -> Case:
         if kind in ("misplaced", "inside"):
             jog_away(lab, spec["robot"], spec["distance_m"])
         if kind in ("misplaced", "wrong-scene"):
-            refused(lab, run_args(lab, runs), runs, case)
+            refused(lab, lab.run_args(PLAN, runs), runs, case)
         elif kind == "inside":
             completed(lab, runs, case)
         else:

@@ -25,19 +25,6 @@ SPEED = 2.0
 pytestmark = pytest.mark.timeout(400)
 
 
-def run_command(lab: WireLab, runs: Path) -> list[str]:
-    return [
-        "run",
-        str(PLAN),
-        "--fleet",
-        str(lab.fleet),
-        "--rig",
-        str(lab.rig),
-        "--runs-dir",
-        str(runs),
-    ]
-
-
 def start_run(args: list[str]) -> subprocess.Popen:
     return subprocess.Popen(
         [*micad_command(), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
@@ -82,7 +69,7 @@ def test_a_misplaced_robot_is_refused_before_anything_moves_and_the_jog_lines_pl
         assert lab.jog("scout-2", forward_m=0.35).returncode == 0
         before = robots_at(lab)
         runs = tmp_path / "runs"
-        refused = cli(run_command(lab, runs))
+        refused = cli(lab.run_args(PLAN, runs))
         assert refused.returncode == 2, refused.stderr
         text = refused.stderr
         assert "scout-2 stands at" in text and "placement tolerance 0.050 m" in text
@@ -113,7 +100,7 @@ def test_ctrl_c_mid_push_then_the_printed_resume_line_completes_on_the_same_wire
 ):
     with WireLab(tmp_path / "lab", speed=SPEED) as lab:
         runs = tmp_path / "runs"
-        proc = start_run(run_command(lab, runs))
+        proc = start_run(lab.run_args(PLAN, runs))
         wait_for_step(proc, 4)
         proc.send_signal(signal.SIGINT)  # while step 5 or so is under way (a push step)
         out, err = proc.communicate(timeout=120)
@@ -131,7 +118,7 @@ def test_ctrl_c_mid_push_then_the_printed_resume_line_completes_on_the_same_wire
 def test_fleet_stop_pauses_the_run_another_fleet_is_refused_and_the_resume_completes(tmp_path):
     with WireLab(tmp_path / "lab", speed=SPEED) as lab:
         runs = tmp_path / "runs"
-        proc = start_run(run_command(lab, runs))
+        proc = start_run(lab.run_args(PLAN, runs))
         wait_for_step(proc, 3)
         while True:  # an operator pressing the stop button until the run obeys
             assert lab.fleet_stop().returncode == 0

@@ -118,6 +118,19 @@ class WireLab:
     def fleet_stop(self):
         return cli(["fleet", "stop", str(self.fleet)])
 
+    def run_args(self, plan: Path, runs: Path) -> list[str]:
+        """`micad run PLAN` on these robots and cameras (the arguments after `micad`)."""
+        return [
+            "run",
+            str(plan),
+            "--fleet",
+            str(self.fleet),
+            "--rig",
+            str(self.rig),
+            "--runs-dir",
+            str(runs),
+        ]
+
 
 def micad_command() -> list[str]:
     return [sys.executable, "-m", "runtime.cli"]
