@@ -2,7 +2,8 @@
 [--clearance E] [--form F] [--time-limit S] [--no-replan] [--json]`.
 
 With --fleet / --rig the safety margin is the execution's error budget (execution_margin_m):
-the localizer's bound (from the rig's camera calibrations) plus one step of odometry growth
+the localizer's bound (from the rig's camera calibrations, and its LED height and lean
+tolerances at the worst image corner) plus one step of odometry growth
 (the fleet's worst error model for the longest in-disc drive, 2 r, after a half turn). The
 planner gets only that number (plans never read fleets). Unless --json, a table of step counts
 for other margins is printed so the user can choose, and a warning when the margin takes more
@@ -38,10 +39,11 @@ class ExecutionMargin:
 
 
 def execution_margin_m(fleet, rig, radius_m: float) -> ExecutionMargin:
-    """Localizer bound (cal_factor x the worst camera's floor rms + floor + NOISE_ALLOWANCE_M;
-    0 without a rig) plus the largest one-step odometry growth of the fleet's robots for a drive
+    """Localizer bound (cal_factor x the worst camera's floor rms + floor + NOISE_ALLOWANCE_M +
+    the rig's LED height and lean tolerances at the worst image corner; 0 without a rig) plus the largest one-step odometry growth of the fleet's robots for a drive
     of 2 r (the farthest a robot moves inside its disc) after a turn of STEP_TURN_RAD."""
     from runtime.localization.fix_bound import BoundParams
+    from runtime.localization.lab_tolerance import worst_tolerance_m
     from runtime.localization.led_localizer import DEFAULT_LOCALIZER
 
     bound = BoundParams()
@@ -50,9 +52,11 @@ def execution_margin_m(fleet, rig, radius_m: float) -> ExecutionMargin:
         for cam in rig.cameras:
             floor = cam.calibration.floor or {}
             rms.append(float(floor.get("rms_m", DEFAULT_LOCALIZER.unknown_cal_rms_m)))
-        localizer = bound.cal_factor * max(rms) + bound.floor_m + NOISE_ALLOWANCE_M
+        lab = worst_tolerance_m(rig)  # LED height and lean: bounded shifts, not averaged away
+        localizer = bound.cal_factor * max(rms) + bound.floor_m + NOISE_ALLOWANCE_M + lab
         note = (
-            f"localizer {localizer * 1e3:.2f} mm (worst camera floor rms {max(rms) * 1e3:.2f} mm)"
+            f"localizer {localizer * 1e3:.2f} mm (worst camera floor rms {max(rms) * 1e3:.2f} mm, "
+            f"LED height and lean tolerances {lab * 1e3:.2f} mm)"
         )
     else:
         localizer = 0.0

@@ -130,3 +130,29 @@ def test_a_known_step_count_is_the_count_a_fresh_run_gives():
         plan.scene, plan.micads, path, [plan.margin_m], known={plan.margin_m: pushes}
     )
     assert fresh[0].steps == reused[0].steps == pushes
+
+
+def test_the_rigs_led_height_and_lean_tolerances_widen_the_derived_margin():
+    import dataclasses
+
+    from calibration.rig import load_rig
+    from runtime.commands.plan import execution_margin_m
+    from runtime.config import default_fleet
+    from runtime.localization.lab_tolerance import worst_tolerance_m
+
+    exact = load_rig(ROOT / "plans" / "rigs" / "open.yaml")  # the simulator's LEDs: 0 tolerance
+    loose = dataclasses.replace(
+        exact,
+        patterns=tuple(
+            dataclasses.replace(p, height_tolerance_m=0.005, lean_tolerance_rad=0.0)
+            for p in exact.patterns
+        ),
+    )
+    r = scene_micads(load_scene(SCENES / "open.yaml")).radius_m
+    fleet = default_fleet()
+    widened = (
+        execution_margin_m(fleet, loose, r).margin_m - execution_margin_m(fleet, exact, r).margin_m
+    )
+    assert widened == pytest.approx(worst_tolerance_m(loose), rel=1e-12)
+    # 5 mm of LED height seen from above at the corners of a wide lens: well above 1 mm
+    assert widened > 0.001

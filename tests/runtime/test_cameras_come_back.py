@@ -68,9 +68,13 @@ def test_a_camera_server_that_restarts_gives_the_localizer_fixes_again():
         first = fixes_until(localizer, "scout-1", lambda f: f is not None)
         assert first is not None, "no fix before the server stopped"
         server.close()
-        lost = fixes_until(localizer, "scout-1", lambda f: f is None)
-        assert lost is not None, "fixes went on with the server stopped"
-        assert {cid for cid, why in health if why is not None} == {c.id for c in RIG.cameras}
+        # scout-1's fixes end with its own cameras; keep asking until every camera is reported
+        every = {c.id for c in RIG.cameras}
+        lost = fixes_until(
+            localizer, "scout-1", lambda f: f is None and set(localizer.reported) == every
+        )
+        assert lost is not None, f"fixes went on with the server stopped: {localizer.reported}"
+        assert {cid for cid, why in health if why is not None} == every
         assert all("reopening" in why or "stalled" in why for _, why in health if why)
         server = MjpegServer(factory, port=port).start()
         # every camera delivers into the frame sets again (none reported), scout-1 is fixed

@@ -197,7 +197,11 @@ def test_a_killed_micad_takes_its_viewer_with_it(tmp_path):
     served.proc.kill()  # SIGKILL: no clean-up of ours runs; the kernel tells the child
     served.finish()
     host, page, grpc = viewer_ports(url)
+    # the kernel ends the child on its own time: its environment goes before its last thread
+    # closes the sockets, so wait for both the process and its ports to be gone
     deadline = time.monotonic() + 10.0
-    while viewers_started_by(served.proc.pid) and time.monotonic() < deadline:
-        time.sleep(0.05)  # the child handles its SIGTERM
+    while time.monotonic() < deadline and (
+        viewers_started_by(served.proc.pid) or port_open(host, page) or port_open(host, grpc)
+    ):
+        time.sleep(0.05)
     assert_nothing_left(served, url)
