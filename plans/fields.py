@@ -391,9 +391,10 @@ MAX_FILE_BYTES: dict[str, int] = {
     "camera": 64 << 10,
     "frames index": 64 << 20,
     "image": 64 << 20,
+    "journal": 64 << 20,
 }
 #: The longest line of a line-oriented file (bytes): a frames index line is about 90.
-MAX_LINE_BYTES: dict[str, int] = {"frames index": 4096}
+MAX_LINE_BYTES: dict[str, int] = {"frames index": 4096, "journal": 64 << 10}
 
 _NOT_REGULAR = (
     (stat.S_ISCHR, "a character device"),

@@ -31,10 +31,7 @@ def _bounded(kind: type, lowest, *, strict: bool, what: str) -> Callable[[str], 
     return parse
 
 
-positive_int = _bounded(int, 1, strict=False, what="a whole number >= 1")
 non_negative_int = _bounded(int, 0, strict=False, what="a whole number >= 0")
-positive_float = _bounded(float, 0.0, strict=True, what="a number > 0")
-non_negative_float = _bounded(float, 0.0, strict=False, what="a number >= 0")
 
 
 def seed(text: str) -> int:
@@ -70,6 +67,60 @@ def bounded_float(
     return parse
 
 
+#: The physical bounds of every number a person types on the command line: option ->
+#: (lowest, highest, unit, lowest excluded). Beyond them a value is a typo or an attack (a
+#: `--px-per-m 1e9` picture, `--timeout 1e308` overflowing a deadline, `--jobs 100000`
+#: processes), refused in one line (exit 2) before anything starts. `within(option)` parses.
+CLI_BOUNDS: dict[str, tuple[float, float, str, bool]] = {
+    "--speed": (0.0, 1000.0, "x real time", True),
+    "--timeout": (0.0, 600.0, "seconds", True),
+    "--wait-reconnect": (0.0, 3600.0, "seconds", False),
+    "--reserve": (0.0, 3600.0, "seconds", False),
+    "--print-truth": (0.0, 3600.0, "seconds", False),
+    "--time-limit": (0.0, 3600.0, "seconds", True),
+    "--seconds": (0.0, 3600.0, "seconds", True),
+    "--margin": (0.0, 1.0, "metres", False),
+    "--clearance": (0.0, 1.0, "metres", False),
+    "--px-per-m": (1.0, 10000.0, "pixels per metre", False),  # and the picture size
+    "--fps": (0.0, 1000.0, "frames per second", True),
+    "--threshold-mm": (0.0, 1000.0, "millimetres", True),
+    "--jobs": (1, 256, "processes", False),
+    "--views": (1, 500, "views", False),
+    "--camera-readers": (1, 1000, "readers", False),
+    "--count": (1, 100_000, "requests", False),
+    "--every": (1, 100_000, "steps", False),
+    "--baud": (300, 4_000_000, "baud", False),
+    "--base-port": (1, 65533, "TCP port (three robots: PORT, PORT+1, PORT+2)", False),
+    "--camera-port": (1, 65535, "TCP port", False),
+    "--web-port": (0, 65535, "TCP port (0: any free one)", False),
+}
+
+
+def within(option: str) -> Callable[[str], float | int]:
+    """The parser of `option`'s value in its CLI_BOUNDS range: an int where the bounds are ints."""
+    lowest, highest, unit, low_open = CLI_BOUNDS[option]
+    if isinstance(lowest, int) and isinstance(highest, int):
+        return _whole(lowest, highest, unit)
+    return bounded_float(lowest, highest, unit, low_open=low_open)
+
+
+def _whole(lowest: int, highest: int, unit: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number of {unit}, got {text!r}"
+            ) from None
+        if not lowest <= value <= highest:
+            raise argparse.ArgumentTypeError(
+                f"expected {unit} in [{lowest}, {highest}], got {value}"
+            )
+        return value
+
+    return parse
+
+
 def speed_factor(text: str) -> float | None:
     """`--speed`: 'max' (as fast as possible: None) or a positive factor K (simulated seconds
     per wall second); anything else is a UsageError."""
@@ -79,8 +130,11 @@ def speed_factor(text: str) -> float | None:
         k = float(text)
     except ValueError:
         k = float("nan")
-    if not (k > 0 and math.isfinite(k)):
-        raise UsageError(f"--speed {text!r}: expected a positive factor (1 = real time) or 'max'")
+    highest = CLI_BOUNDS["--speed"][1]
+    if not (0 < k <= highest):
+        raise UsageError(
+            f"--speed {text!r}: expected a factor in (0, {highest:g}] (1 = real time) or 'max'"
+        )
     return k
 
 

@@ -10,6 +10,8 @@ import argparse
 import json
 import sys
 
+from runtime import arguments
+
 
 def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
@@ -81,7 +83,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     pc.add_argument("--markers", metavar="MARKERS.yaml", help="survey: identify markers by id")
     pc.add_argument(
         "--threshold-mm",
-        type=float,
+        type=arguments.within("--threshold-mm"),
         default=None,
         help="fail past this rms disagreement per camera pair (default: the routine's "
         "threshold, calibration/check.py CHECK_THRESHOLD_M, 5 mm)",

@@ -55,7 +55,7 @@ def register(subparsers) -> None:
         )
         sp.add_argument(
             "--timeout",
-            type=arguments.positive_float,
+            type=arguments.within("--timeout"),
             default=3.0,
             metavar="S",
             help="give up on a camera that sends no frame for S seconds (default 3)",
@@ -90,7 +90,7 @@ def register(subparsers) -> None:
         "and the PNGs beside it) that `micad localize` replays.",
     )
     common(pr)
-    pr.add_argument("--seconds", type=arguments.positive_float, required=True, metavar="S")
+    pr.add_argument("--seconds", type=arguments.within("--seconds"), required=True, metavar="S")
     pr.add_argument("-o", "--output", required=True, metavar="DIR", help="frames folder to write")
     pr.set_defaults(handler=run_record)
 
@@ -111,7 +111,7 @@ def register(subparsers) -> None:
     pn.add_argument("--seed", type=arguments.seed, default=0, help="seed (default 0)")
     pn.add_argument(
         "--views",
-        type=arguments.positive_int,
+        type=arguments.within("--views"),
         default=20,
         help="board views per camera (default 20)",
     )

@@ -13,6 +13,8 @@ import json
 import math
 from pathlib import Path
 
+from runtime import arguments
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -25,7 +27,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("rig", metavar="RIG.yaml", help="a micad-rig/1 file (cameras with poses)")
     p.add_argument("frames", metavar="FRAMES_DIR", help="a frames folder (frames.jsonl)")
-    p.add_argument("--fps", type=float, help="frame rate for grouping (default: the rig's)")
+    p.add_argument(
+        "--fps", type=arguments.within("--fps"), help="frame rate for grouping (default: the rig's)"
+    )
     p.add_argument(
         "--json",
         action="store_true",

@@ -87,7 +87,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--margin",
-        type=arguments.non_negative_float,
+        type=arguments.within("--margin"),
         default=None,
         help="safety margin in metres: targets lie this far inside their discs (default: from "
         f"--fleet/--rig, else {DEFAULT_MARGIN_M})",
@@ -106,7 +106,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--clearance",
-        type=arguments.non_negative_float,
+        type=arguments.within("--clearance"),
         default=None,
         help="clearance epsilon of the modified object in metres (default: the scene's, else 0.1)",
     )
@@ -118,7 +118,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--time-limit",
-        type=arguments.positive_float,
+        type=arguments.within("--time-limit"),
         default=5.0,
         help="path planner time limit in seconds (per attempt)",
     )

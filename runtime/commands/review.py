@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--px-per-m",
         metavar="N",
-        type=arguments.positive_float,
+        type=arguments.within("--px-per-m"),
         default=None,
         help="scale of the picture in pixels per metre (default: the longest side is 1400 px)",
     )

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
 from runtime import arguments
@@ -90,7 +89,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--wait-reconnect",
-        type=float,
+        type=arguments.within("--wait-reconnect"),
         default=None,
         metavar="S",
         help="on a robot that stops answering, pause and try to reconnect for S seconds "
@@ -133,10 +132,6 @@ def run(args: argparse.Namespace) -> int:
     from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
     speed = 1.0 if args.speed is None else arguments.speed_factor(args.speed)
-    if args.wait_reconnect is not None and not (
-        args.wait_reconnect >= 0 and math.isfinite(args.wait_reconnect)
-    ):
-        raise arguments.UsageError(f"--wait-reconnect {args.wait_reconnect}: expected seconds >= 0")
     if args.no_guarantee:
         print(NO_GUARANTEE_WARNING, file=sys.stderr)
     progress = ProgressBar(sys.stderr)

@@ -53,13 +53,13 @@ def register(subparsers) -> None:
         sp.add_argument("url", help="serial device (/dev/ttyUSB0) or socket://host:port")
         sp.add_argument(
             "--baud",
-            type=arguments.positive_int,
+            type=arguments.within("--baud"),
             default=defaults.BAUD,
             help=f"serial baud rate (default {defaults.BAUD})",
         )
         sp.add_argument(
             "--timeout",
-            type=arguments.positive_float,
+            type=arguments.within("--timeout"),
             default=1.0,
             metavar="S",
             help="reply deadline (default 1 s)",
@@ -72,7 +72,7 @@ def register(subparsers) -> None:
     )
     common(ping)
     ping.add_argument(
-        "--count", type=arguments.positive_int, default=4, help="how many requests (default 4)"
+        "--count", type=arguments.within("--count"), default=4, help="how many requests (default 4)"
     )
     ping.set_defaults(handler=run_ping)
 

@@ -41,7 +41,7 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--baud",
-        type=arguments.positive_int,
+        type=arguments.within("--baud"),
         default=defaults.BAUD,
         help=f"serial baud rate (default {defaults.BAUD})",
     )
@@ -59,7 +59,7 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--reserve",
-        type=arguments.non_negative_float,
+        type=arguments.within("--reserve"),
         default=DEFAULT_RESERVE_S,
         metavar="S",
         help=f"keep the robot reserved for a holder whose link dropped this long "

@@ -47,14 +47,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--every",
         metavar="K",
-        type=arguments.positive_int,
+        type=arguments.within("--every"),
         default=None,
         help=f"draw the object every K push steps (default: about {AUTO_OBJECTS} along the path)",
     )
     p.add_argument(
         "--px-per-m",
         metavar="N",
-        type=arguments.positive_float,
+        type=arguments.within("--px-per-m"),
         default=None,
         help=f"scale in pixels per metre (default: the longest side is {AUTO_SIZE_PX} px)",
     )

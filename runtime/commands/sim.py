@@ -35,7 +35,7 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--base-port",
-        type=int,
+        type=arguments.within("--base-port"),
         default=defaults.TCP_PORT,
         metavar="PORT",
         help=f"TCP port of robot 0; robot i gets PORT + i (default {defaults.TCP_PORT}; "
@@ -59,7 +59,7 @@ def register(subparsers) -> None:
     p.add_argument("--no-odometry-errors", action="store_true", help="perfect encoders (no drift)")
     p.add_argument(
         "--print-truth",
-        type=arguments.non_negative_float,
+        type=arguments.within("--print-truth"),
         default=0.0,
         metavar="SECONDS",
         help="print the ground truth every SECONDS of simulated time (default: never)",
@@ -79,14 +79,14 @@ def _add_camera_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--camera-port",
-        type=int,
+        type=arguments.within("--camera-port"),
         default=8081,
         metavar="PORT",
         help="HTTP port of the camera streams (default 8081; 0 = ephemeral)",
     )
     p.add_argument(
         "--camera-readers",
-        type=arguments.positive_int,
+        type=arguments.within("--camera-readers"),
         default=None,
         metavar="N",
         help="readers each camera stream serves at once (default 8, at most 1000); more get "
@@ -116,7 +116,7 @@ def _add_access_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--reserve",
-        type=arguments.non_negative_float,
+        type=arguments.within("--reserve"),
         default=DEFAULT_RESERVE_S,
         metavar="S",
         help=f"keep a robot whose holder's link dropped reserved for it this long "

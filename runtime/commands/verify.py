@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument(
         "--jobs",
-        type=arguments.positive_int,
+        type=arguments.within("--jobs"),
         default=os.cpu_count() or 1,
         help="processes checking steps in parallel (default: one per CPU)",
     )

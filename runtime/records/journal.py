@@ -37,7 +37,15 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from plans.fields import DataFileError, FieldReader, key_path, write_atomic
+from plans.fields import (
+    MAX_LINE_BYTES,
+    DataFileError,
+    FieldReader,
+    key_path,
+    one_line,
+    read_bounded,
+    write_atomic,
+)
 from runtime.events import BeliefsSaved, EventStream, StepCompleted, StepMoving, StepStopped
 from runtime.execution.uncertainty import Belief
 from runtime.records.session_inputs import SessionInputs, read_inputs
@@ -447,14 +455,11 @@ def read_journal(run_dir: str | os.PathLike) -> JournalContents:
     path = Path(run_dir) / JOURNAL_NAME
     if not Path(run_dir).is_dir():
         raise JournalError(f"{run_dir}: no such run folder")
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
+    if not os.path.lexists(path):
         raise JournalError(
             f"{path}: no journal in this folder; expected a run folder made by micad run"
-        ) from None
-    except OSError as exc:
-        raise JournalError(f"{path}: cannot read ({exc.strerror})") from None
+        )
+    data = read_bounded(path, "journal", JournalError)  # a FIFO or /dev/zero: one line, no hang
     good_length = data.rfind(b"\n") + 1
     lines = data[:good_length].split(b"\n")[:-1]
     if not lines:
@@ -555,10 +560,17 @@ def recording_files(run_dir: str | os.PathLike) -> list[Path]:
 
 
 def _parse_line(r: FieldReader, raw: bytes) -> dict:
+    if len(raw) > MAX_LINE_BYTES["journal"]:
+        r.fail(
+            "",
+            f"a line of {len(raw)} bytes (at most {MAX_LINE_BYTES['journal']}); the journal is damaged",
+        )
     try:
         obj = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        r.fail("", f"not a JSON record ({exc}); the journal is damaged")
+    except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError, or a 5000-digit number
+        r.fail("", f"not a JSON record ({one_line(str(exc))}); the journal is damaged")
+    except RecursionError:
+        r.fail("", "not a JSON record (nested too deeply); the journal is damaged")
     if not isinstance(obj, dict):
         r.fail("", "expected a JSON object")
     return obj

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import TextIO
 from urllib.parse import quote
 
-from runtime.arguments import UsageError
+from runtime.arguments import UsageError, within
 
 #: The port of the viewer's page unless --web-port says otherwise (rerun's own default).
 DEFAULT_WEB_PORT = 9090
@@ -71,7 +71,7 @@ def add_web_options(parser: argparse.ArgumentParser, what: str = "the run") -> N
     )
     parser.add_argument(
         "--web-port",
-        type=int,
+        type=within("--web-port"),
         default=DEFAULT_WEB_PORT,
         metavar="P",
         help=f"with --serve-web: the viewer page's port (default {DEFAULT_WEB_PORT}; 0: any "

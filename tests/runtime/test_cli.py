@@ -156,9 +156,9 @@ def test_progress_redraws_with_carriage_returns_only_on_a_terminal(tty):
 
 def test_an_absurd_picture_scale_is_refused_before_allocating(tmp_path):
     out = tmp_path / "x.png"
-    proc = micad("show", "plans/examples/open.yaml", "--png", str(out), "--px-per-m", "100000")
+    proc = micad("show", "plans/examples/open.yaml", "--png", str(out), "--px-per-m", "10000")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert proc.stderr.startswith("micad: error: --px-per-m 100000: the picture would be ")
+    assert proc.stderr.startswith("micad: error: --px-per-m 10000: the picture would be ")
     assert not out.exists()
 
 

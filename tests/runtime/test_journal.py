@@ -205,6 +205,43 @@ def test_unusable_journal_is_one_line_error(tmp_path, content, message):
     assert "\n" not in str(e.value)
 
 
+HEADER = (
+    b'{"kind": "run", "format": "micad-journal/1", "plan_name": "p", "plan_hash": "h", '
+    b'"robots": ["a"], "created": "t"}\n'
+)
+
+
+@pytest.mark.parametrize(
+    "line,message",
+    [
+        (b"[" * 200_000 + b"\n", r"line 2: a line of 200000 bytes \(at most 65536\)"),
+        (b"[" * 20_000 + b"\n", r"line 2: not a JSON record \(nested too deeply\)"),
+        (b'{"kind": "step", "step": ' + b"9" * 5000 + b"}\n", r"line 2: not a JSON record"),
+    ],
+    ids=["long-line", "deep-nesting", "5000-digit-number"],
+)
+def test_a_hostile_journal_line_is_one_line_error(tmp_path, line, message):
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / JOURNAL_NAME).write_bytes(HEADER + line)
+    with pytest.raises(JournalError, match=message) as e:
+        read_journal(d)
+    assert "\n" not in str(e.value) and len(str(e.value)) < 400
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_a_journal_that_is_not_a_regular_file_is_refused_without_reading_it(tmp_path, kind):
+    d = tmp_path / "run"
+    d.mkdir()
+    if kind == "fifo":
+        os.mkfifo(d / JOURNAL_NAME)  # opening it to read would wait for a writer forever
+    else:
+        os.symlink("/dev/zero", d / JOURNAL_NAME)  # reading it would never end
+    with pytest.raises(JournalError, match=JOURNAL_NAME) as e:
+        read_journal(d)
+    assert "\n" not in str(e.value)
+
+
 def test_missing_run_folder_is_named(tmp_path):
     with pytest.raises(JournalError, match=r"nowhere: no such run folder"):
         read_journal(tmp_path / "nowhere")
