@@ -5,8 +5,8 @@ per minute of run, and a seed sweep.
     .venv/bin/python benchmarks/resources.py folder [--plan open] [--seeds 0 1 2] [--speed 1]
     .venv/bin/python benchmarks/resources.py sweep [--open N] [--lab M] [--first F]
 
-Every run is `runtime.session.execute_plan(plan, speed=None, closed_loop=True, seed=s)` (what
-`micad run PLAN --speed max --seed s` does), in a temporary runs folder.
+Every run is `runtime.session.run_plan` of a closed-loop `RunRequest` at `speed=None` with seed
+s (what `micad run PLAN --speed max --seed s` does), in a temporary runs folder.
 
 * memory: the process's RSS after each of N consecutive runs (gc collected), and the growth
   after the first (warm-up) run; with --types, the Python object types whose count or numpy
@@ -32,7 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from runtime.session import execute_plan  # noqa: E402
+from runtime.session import RunRequest, SimSettings, run_plan  # noqa: E402
 
 PLANS = {"open": ROOT / "plans/examples/open.yaml", "lab": ROOT / "plans/examples/lab.yaml"}
 
@@ -46,7 +46,13 @@ def rss_mb() -> float:
 
 
 def run(plan: str, seed: int, runs_dir: Path, speed: float | None = None):
-    return execute_plan(PLANS[plan], speed=speed, seed=seed, runs_dir=runs_dir, closed_loop=True)
+    request = RunRequest(
+        plan_path=PLANS[plan],
+        closed_loop=True,
+        runs_dir=runs_dir,
+        sim=SimSettings(speed=speed, seed=seed),
+    )
+    return run_plan(request)
 
 
 def census() -> collections.Counter:

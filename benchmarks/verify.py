@@ -2,7 +2,8 @@
 judge on every step) for each example plan, median of several runs, beside the baseline of
 23 s for lab on 2 cores (uniform 0.5 degree slices, before adaptive slices and vectorised
 shapely); also the in-process time with one worker, the judge's proof of the plan's declared
-discs alone (plans/disc_proof.py) and a cached re-check.
+discs alone (plans/disc_proof.py). There is no cached re-check: no file on disk stands in for
+the judge.
 
 `--compare [REV]` (default baseline 1292010, before the disc proof) runs `micad verify` of each
 plan with the code of commit REV and with the working tree side by side, alternating, median of
@@ -19,13 +20,12 @@ import os
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from plans.disc_proof import declared_discs_problem
 from plans.plan import load_plan
-from plans.verify import verify_plan, verify_plan_cached
+from plans.verify import verify_plan
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from baseline_code import checkout, run_python  # noqa: E402
@@ -115,11 +115,6 @@ def main() -> None:
             t0 = time.perf_counter()
             cert = verify_plan(plan, workers=1)
             inproc.append(time.perf_counter() - t0)
-        with tempfile.TemporaryDirectory() as cache:
-            verify_plan_cached(plan, cache)
-            t0 = time.perf_counter()
-            verify_plan_cached(plan, cache)
-            cached = time.perf_counter() - t0
         med = statistics.median(cli)
         base = BASELINE_S.get(name)
         ratio = f", {base / med:.1f}x faster than the {base:.0f} s baseline" if base else ""
@@ -129,7 +124,7 @@ def main() -> None:
             f"micad verify --jobs {args.jobs}: median {med:.2f} s of {args.runs} "
             f"(min {min(cli):.2f}, max {max(cli):.2f}){ratio}; "
             f"in process, 1 worker: {statistics.median(inproc):.2f} s (the disc proof "
-            f"{disc_proof_seconds(plan, args.runs) * 1e3:.0f} ms of it); cached: {cached * 1e3:.1f} ms"
+            f"{disc_proof_seconds(plan, args.runs) * 1e3:.0f} ms of it)"
         )
 
 

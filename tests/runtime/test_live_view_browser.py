@@ -5,7 +5,7 @@ planned path drawn in it) with the robots' colours (runtime/records/palette.py) 
 recording puts the robots: live, at the step the viewer has got to; after the run, all three at
 the grasp that ends it.
 
-Slow (a real-time run, a browser rendering in software): two screenshots in all. Skipped, with
+Slow (a run at twice real time, a browser rendering in software): two screenshots in all. Skipped, with
 the reason, where Chromium is not installed (.ci/run installs Debian's `chromium`). Set
 MICAD_SCREENSHOTS=DIR to keep the screenshots.
 """
@@ -150,7 +150,7 @@ def test_the_browser_shows_the_run_live_and_after_the_grasp(tmp_path):
     served: list[Served] = []
     try:
         with Chromium(tmp_path / "profile", size=SIZE) as browser:
-            served.append(Served("run", str(OPEN_PLAN), "--speed", "1", "--runs-dir", str(runs)))
+            served.append(Served("run", str(OPEN_PLAN), "--speed", "2", "--runs-dir", str(runs)))
             run = served[-1]
             url = run.wait_line("view: ").removeprefix("view: ")
             page = browser.open(url)
