@@ -418,7 +418,8 @@ def test_a_camera_that_stops_mid_run_is_reported_once_skipped_and_the_run_goes_o
     }
     assert len(said["micad.camera"]) == 1, said
     assert ("(dead)" if mode == "dead" else "(stalled)") in said["micad.camera"][0]
-    assert len(said["micad.localizer"]) == spells, (said, spells)
+    skipped = [m for m in said["micad.localizer"] if "skipping camera" in m]  # not "is back"
+    assert len(skipped) == spells, (said, spells)
     assert_went_on_or_paused_safely(run, FIRST_STEPS)
     assert run.out.summary["steps_done"] >= sets[fault]["step"] + 5  # and steps after it
     assert assert_every_executed_step_was_certified(run) > 0

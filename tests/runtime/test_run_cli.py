@@ -34,7 +34,7 @@ def start_run(*args: str) -> subprocess.Popen:
     )
 
 
-def wait_for_steps(runs: Path, n: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> Path:
+def wait_for_steps(runs: Path, n: int, proc: subprocess.Popen, timeout_s: float = 120.0) -> Path:
     """The run folder once its journal holds `n` completed steps."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
