@@ -29,10 +29,12 @@ $(TEST_STAMP): requirements-test.lock pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/micad demo
 
+# The full suite on every core (pytest-xdist): each test module whole on one worker, the
+# real-time modules one after another on one worker (tests/conftest.py REAL_TIME).
 test: $(TEST_STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup
 
 # The unit tests alone (no simulator, CLI, subprocess or real-time wait): tests/conftest.py
 test-fast: $(TEST_STAMP)

@@ -31,10 +31,28 @@ FAST_TIER = {
     "test_layers.py",
 }
 FAST = os.environ.get("MICAD_TEST_TIER") == "fast"
+#: Modules whose tests run at real time (robots on the wire, camera streams, a browser, signals
+#: timed against a running process): one after another on one worker of `pytest -n`
+#: (`--dist loadgroup`), so two of them never share the cores; every other module runs whole
+#: on one worker (its module fixtures are made once).
+REAL_TIME = {
+    "drivers/camera/test_camera_serving.py",
+    "runtime/test_cameras_come_back.py",
+    "runtime/test_faults.py",
+    "runtime/test_grounded.py",
+    "runtime/test_live_view_browser.py",
+    "runtime/test_run_cli.py",
+    "runtime/test_takeover.py",
+    "runtime/test_web_viewer.py",
+}
 
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "full: the full tier only (simulator, CLI, subprocess)")
+    config.addinivalue_line("markers", "xdist_group(name): tests pytest -n runs on one worker")
+    missing = sorted(m for m in FAST_TIER | REAL_TIME if not (HERE / m).is_file())
+    if missing:  # a renamed module would silently leave its tier
+        raise pytest.UsageError(f"tests/conftest.py names test modules that are gone: {missing}")
 
 
 def pytest_collection_modifyitems(config, items):
@@ -42,6 +60,7 @@ def pytest_collection_modifyitems(config, items):
         rel = Path(str(item.fspath)).resolve().relative_to(HERE).as_posix()
         if rel not in FAST_TIER:
             item.add_marker(pytest.mark.full)
+        item.add_marker(pytest.mark.xdist_group("real-time" if rel in REAL_TIME else rel))
 
 
 @pytest.fixture(autouse=FAST)
