@@ -7,10 +7,11 @@ simulated Scouts on TCP, the rig's cameras as MJPEG over HTTP; tests/tools/wire_
 `micad run plans/examples/open.yaml --fleet F --rig R` in its own process, as an operator does,
 after one mistake drawn at random (seeded: the same cases for the same --seed):
 
-* `misplaced`: one robot jogged 0.08-0.5 m (`micad scout jog` along its heading, away from the
-  object's side it stands on) before the
-  run: expected refused before anything moved (exit 2, no run folder, every robot where it was);
-* `inside`: one robot jogged 0.01-0.04 m (inside the placement tolerance): expected completed;
+* `misplaced`: one robot (scout-2 or scout-3, see JOGGED) jogged 0.08-0.5 m along its heading,
+  away from the object (`micad scout jog --forward`), before the run: expected refused before
+  anything moved (exit 2, no run folder, every robot where it was);
+* `inside`: one robot jogged 0.01-0.04 m the same way (inside the placement tolerance, its disc
+  free of the object): expected completed;
 * `ctrl-c`: SIGINT 2-40 s into the run, then the printed resume line, verbatim: expected
   completed;
 * `outside-stop`: `micad fleet stop FLEET` from another process 2-40 s into the run (repeated
@@ -48,6 +49,12 @@ PLAN = ROOT / "plans" / "examples" / "open.yaml"
 KINDS = ("misplaced", "inside", "ctrl-c", "outside-stop", "wrong-scene")
 #: How often each kind is drawn (the refusals are quick, the completed runs are not).
 WEIGHTS = (5, 3, 5, 5, 2)
+#: The robots a misplacement jogs. The simulator starts every robot touching the object,
+#: heading +x: scout-2 and scout-3 leave it straight along their headings, but scout-1 stands on
+#: the edge parallel to its heading. Driven along it, it slides along the object and presses
+#: it; turned in place, the contact drags the object into the other two and their bumpers stay
+#: pressed (0x10, 0x01). Either way the pre-flight refuses the run for a pressed bumper.
+JOGGED = ("scout-2", "scout-3")
 #: A robot "did not move" when the simulator's truth moved less than this (m).
 STILL_M = 0.002
 
@@ -69,7 +76,9 @@ def draw_cases(rng: random.Random, count: int, kinds) -> list[dict]:
     out = []
     for _ in range(count):
         kind = rng.choices(chosen, weights)[0]
-        case = {"kind": kind, "robot": rng.choice(IDS)}
+        case = {"kind": kind}
+        if kind in ("misplaced", "inside"):
+            case["robot"] = rng.choice(JOGGED)
         if kind == "misplaced":
             case["distance_m"] = rng.uniform(0.08, 0.5)
         elif kind == "inside":
@@ -81,13 +90,18 @@ def draw_cases(rng: random.Random, count: int, kinds) -> list[dict]:
 
 
 def jog_away(lab: WireLab, rid: str, distance_m: float) -> None:
-    """Jog `rid` `distance_m` straight along its heading (+x), away from the object's side it
-    stands on: a turn in place at a contact would shove the object."""
+    """Jog `rid` `distance_m` straight along its heading, forward or backward, whichever leaves
+    the object (the direction from the object's centre through the robot): its disc comes free
+    of the object at once and ends `distance_m` from where it stood."""
     truth = lab.fresh_truth()
-    sign = 1.0 if truth[rid][0] >= truth["object"][0] else -1.0
+    (x, y, heading_deg), (ox, oy, _) = truth[rid], truth["object"]
+    outward = math.atan2(y - oy, x - ox)
+    along = math.cos(outward - math.radians(heading_deg))
+    if abs(along) < 0.5:
+        raise ValueError(f"{rid} cannot leave the object along its heading: see JOGGED")
     left = distance_m
     while left > 1e-3:
-        lab.jog(rid, forward_m=sign * min(left, 1.0))
+        lab.jog(rid, forward_m=math.copysign(min(left, 1.0), along))
         left -= min(left, 1.0)
 
 
