@@ -14,13 +14,23 @@ restarted, a cable pulled) is reopened by the reader thread with backoff (`REOPE
 doubling up to `REOPEN_MAX_S`, each try bounded by the open timeout) for as long as the source
 is open: meanwhile `read` times out (CameraTimeout, saying the stream is being reopened), and
 once it is open again frames flow as before (`reopened` counts the times).
+
+At interpreter exit every source still open is closed and its reader joined (an `atexit` hook,
+which runs before the interpreter starts finalizing): a reader thread returning from OpenCV
+(`grab`, `retrieve`, `release`) after finalization began would be ended by CPython with
+`pthread_exit`, whose forced unwinding OpenCV's Python binding catches (`catch (...)`) without
+rethrowing, and the process dies of SIGABRT ("FATAL: exception not rethrown"). A source left
+open by a KeyboardInterrupt between being opened and being handed to its owner is one way to
+get there; a close whose join timed out is another.
 """
 
 from __future__ import annotations
 
+import atexit
 import logging
 import os
 import threading
+import weakref
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -54,6 +64,12 @@ log = logging.getLogger("micad.camera")
 #: Not a CAP_PROP: seconds from exposure to arrival (an IP camera's encode and transfer, measured
 #: e.g. with benchmarks/cameras.py), subtracted from every grab stamp.
 LATENCY_SETTING = "latency_s"
+
+#: How long the exit hook waits (beyond the open timeout, which bounds a grab and a reopen try)
+#: for each reader still running to leave OpenCV.
+EXIT_JOIN_MARGIN_S = 1.0
+#: The sources whose reader thread may still run (closed by the exit hook).
+_RUNNING: weakref.WeakSet[VideoSource] = weakref.WeakSet()
 
 # ffmpeg prints every refused connection on stderr; the CameraError says it in one line instead.
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
@@ -106,8 +122,11 @@ class VideoSource:
         where: str,
         latency_s: float = 0.0,
         reopen: Callable[[], cv2.VideoCapture | None] | None = None,
+        blocking_s: float = 5.0,
     ):
         self.camera_id = camera_id
+        #: the longest one OpenCV call of the reader may block (a grab, a reopen try)
+        self.blocking_s = float(blocking_s)
         self.where = where
         self.live = live
         self.refused_settings: tuple[str, ...] = ()
@@ -124,6 +143,7 @@ class VideoSource:
         self._closed = False
         self._count = 0
         self._thread = threading.Thread(target=self._run, name=f"camera-{camera_id}", daemon=True)
+        _RUNNING.add(self)
         self._thread.start()
 
     @classmethod
@@ -174,6 +194,7 @@ class VideoSource:
             where=where,
             latency_s=latency,
             reopen=reopen,
+            blocking_s=open_timeout_s,
         )
         source.refused_settings = refused
         return source
@@ -296,9 +317,18 @@ class VideoSource:
             self._cond.notify_all()
         if threading.current_thread() is not self._thread:
             self._thread.join(join_timeout_s)
+        if not self._thread.is_alive():
+            _RUNNING.discard(self)
 
     def __enter__(self) -> VideoSource:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@atexit.register
+def _close_running_sources() -> None:
+    """Close every source still open and wait for its reader to leave OpenCV (module doc)."""
+    for source in list(_RUNNING):
+        source.close(join_timeout_s=source.blocking_s + EXIT_JOIN_MARGIN_S)
