@@ -33,6 +33,12 @@ if TYPE_CHECKING:  # argparse itself is imported only when a parser is built
     import argparse
 
 
+#: Commands that take SIGINT themselves from their first line, whatever the parent left it
+#: (runtime/execution/run_sigint.py): Ctrl-C and `kill -INT` stop a run the same way whether it
+#: was started in a terminal, as a background job or under nohup.
+OWN_SIGINT = ("run",)
+
+
 class ExitStatus(enum.IntEnum):
     """What the `micad` process tells its caller."""
 
@@ -168,8 +174,17 @@ def main(argv: list[str] | None = None) -> int:
     if argv == ["--version"]:  # nothing to import: answer at once
         print(f"micad {package_version()}")
         return 0
-    parser = build_parser(requested_module(argv))
-    args = parser.parse_args(argv)
+    requested = requested_module(argv)
+    if requested in OWN_SIGINT:
+        from runtime.execution.run_sigint import take_sigint
+
+        take_sigint()
+    try:  # a command that takes SIGINT (OWN_SIGINT) may get it while its module is imported
+        parser = build_parser(requested)
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        print("micad: interrupted", file=sys.stderr)
+        return ExitStatus.INTERRUPTED
     if not getattr(args, "handler", None):
         parser.print_help(sys.stderr)
         return ExitStatus.BAD_INPUT

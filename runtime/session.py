@@ -188,6 +188,7 @@ class RunSession:
     def __init__(self, request: RunRequest):
         self.request = request
         self._stack = contextlib.ExitStack()
+        self._ended = False  # the journal has this session's end
 
     def __enter__(self) -> RunSession:
         return self
@@ -196,12 +197,24 @@ class RunSession:
         self._stack.close()
 
     def run(self) -> RunOutcome:
+        from runtime.execution.run_sigint import RunInterrupted, sigint_deferred
+
         inputs = self._inputs()
-        journal, known = self._open_journal(inputs)
-        self._stack.callback(journal.close)
-        self._record_inputs(inputs, journal)
-        self._catch_sigterm()
-        return self._drive(inputs, journal, known)
+        contents, known = self._checks(inputs)
+        journal = None
+        try:
+            with sigint_deferred():  # Ctrl-C meanwhile: once the folder names its inputs
+                journal = self._open_journal(inputs, contents)
+                self._stack.callback(journal.close)
+                self._record_inputs(inputs, journal)
+            self._catch_sigterm()
+            return self._drive(inputs, journal, known)
+        except RunInterrupted as exc:  # outside the executive: no robot moves (run_sigint.py)
+            if journal is not None:
+                exc.run_dir = journal.run_dir
+                if not self._ended:
+                    journal.record_end(journal.elapsed_s, "canceled")
+            raise
 
     # -- 1. and 2.: inputs and checks ----------------------------------------------------------
     def _inputs(self) -> _Inputs:
@@ -284,15 +297,15 @@ class RunSession:
         check_rig_scene(rig, plan)
         return rig
 
-    def _open_journal(self, inputs: _Inputs) -> tuple[Journal, KnownStart | None]:
-        """The checks before anything moves, then the run folder: a new one, or the resumed
-        one reopened. Returns it with where the robots are known to stand (None: where the plan
-        or the journal's last step says). A refused check leaves no new folder, and a resumed
-        one as it was."""
+    def _checks(self, inputs: _Inputs) -> tuple[Any, KnownStart | None]:
+        """The checks before anything moves. Returns a resume's journal contents (None for a
+        new run) and where the robots are known to stand (None: where the plan or the
+        journal's last step says). A refused check leaves no new folder, and a resumed one as
+        it was."""
         from plans.fields import output_dir
         from runtime.execution.preflight import preflight, require_ready
         from runtime.execution.run_start import KnownStart
-        from runtime.records.journal import Journal, check_resume
+        from runtime.records.journal import check_resume
 
         req, plan, fleet = self.request, inputs.plan, inputs.fleet
         contents = None
@@ -309,6 +322,13 @@ class RunSession:
         known = self._placement(inputs, step, stood)
         if known is None and cut_short and not fleet.is_sim:  # where the odometry said they stopped
             known = KnownStart(stood, f"where the robots stopped during step {step} (odometry)")
+        return contents, known
+
+    def _open_journal(self, inputs: _Inputs, contents) -> Journal:
+        """The run folder: a new one (`contents` None), or the resumed one reopened."""
+        from runtime.records.journal import Journal
+
+        req, plan, fleet = self.request, inputs.plan, inputs.fleet
         if contents is None:
             journal = Journal.create(
                 inputs.plan_path,
@@ -319,7 +339,7 @@ class RunSession:
             )
         else:
             journal = Journal.open_resume(req.resume, plan_hash=plan.hash, robot_ids=fleet.ids)
-        return journal, known
+        return journal
 
     def _placement(self, inputs: _Inputs, step: int, stood) -> KnownStart | None:
         """Robots on the wire with a rig: a fix of each before anything moves, refused
@@ -402,6 +422,7 @@ class RunSession:
             req.hooks.on_started(executive, sim)
         result = asyncio.run(executive.run())
         journal.record_end(recorder.time_s(), result.state)
+        self._ended = True
         summary = _summary(result, plan, journal, recorder.path, localizer, inputs.rig)
         summary["plan"] = str(inputs.plan_path)
         if req.no_guarantee:

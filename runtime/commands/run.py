@@ -128,9 +128,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from runtime.cli import run_status
+    from runtime.execution.run_sigint import RunInterrupted
     from runtime.records.web_viewer import live_view
     from runtime.run_output import ProgressBar, format_summary
-    from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
 
     speed = 1.0 if args.speed is None else arguments.speed_factor(args.speed)
     if args.wait_reconnect is not None and not (
@@ -140,31 +140,51 @@ def run(args: argparse.Namespace) -> int:
     if args.no_guarantee:
         print(NO_GUARANTEE_WARNING, file=sys.stderr)
     progress = ProgressBar(sys.stderr)
-    with live_view(args, sys.stderr) as viewer:  # `view: URL` before anything moves
-        outcome = run_plan(
-            RunRequest(
-                args.plan,
-                fleet_path=args.fleet,
-                rig_path=args.rig,
-                closed_loop=not args.open_loop,
-                resume=args.resume,
-                runs_dir=args.runs_dir,
-                rrd=args.rrd,
-                sim=SimSettings(speed=speed, speed_given=args.speed is not None, seed=args.seed),
-                wait_reconnect_s=args.wait_reconnect,
-                no_guarantee=args.no_guarantee,
-                hooks=RunHooks(
-                    on_progress=progress.update,
-                    on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
-                ),
-                camera_bumps=tuple(args.bump_camera),
-                stream_url=viewer.grpc_url if viewer is not None else None,
-                keep_frames=args.keep_frames,
+    try:
+        with live_view(args, sys.stderr) as viewer:  # `view: URL` before anything moves
+            outcome = _run_plan(args, speed, viewer, progress)
+    except RunInterrupted as exc:  # Ctrl-C while no robot moves (runtime/execution/run_sigint.py)
+        progress.finish()
+        if exc.run_dir is not None:
+            reason = "interrupted by SIGINT (Ctrl-C) while no robot was driving"
+            summary = {"state": "canceled", "reason": reason, "run_dir": str(exc.run_dir)}
+            print(
+                json.dumps(summary, indent=2)
+                if args.json
+                else f"state:      canceled: {reason}\nrun folder: {exc.run_dir}\n"
+                f"resume:     micad run --resume {exc.run_dir}",
+                flush=True,
             )
-        )
+        raise
     progress.finish()
     if args.json:
         print(json.dumps(outcome.summary, indent=2))
     else:
         print(format_summary(outcome))
     return run_status(outcome.result)
+
+
+def _run_plan(args: argparse.Namespace, speed: float, viewer, progress):
+    from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
+
+    return run_plan(
+        RunRequest(
+            args.plan,
+            fleet_path=args.fleet,
+            rig_path=args.rig,
+            closed_loop=not args.open_loop,
+            resume=args.resume,
+            runs_dir=args.runs_dir,
+            rrd=args.rrd,
+            sim=SimSettings(speed=speed, speed_given=args.speed is not None, seed=args.seed),
+            wait_reconnect_s=args.wait_reconnect,
+            no_guarantee=args.no_guarantee,
+            hooks=RunHooks(
+                on_progress=progress.update,
+                on_warning=lambda text: print(f"micad run: warning: {text}", file=sys.stderr),
+            ),
+            camera_bumps=tuple(args.bump_camera),
+            stream_url=viewer.grpc_url if viewer is not None else None,
+            keep_frames=args.keep_frames,
+        )
+    )

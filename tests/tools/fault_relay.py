@@ -18,7 +18,8 @@ Faults (each direction unless `directions` says otherwise):
   same port.
 
 Randomness comes from `seed`, so a failing test replays the same faults. Counters
-(`relayed_bytes`, `corrupted`, `dropped`, `connections`) tell a test what was injected.
+(`relayed_bytes`, `corrupted`, `dropped`, `connections`) tell a test what was injected;
+`connected` (a threading.Event) is set when the first connection is accepted.
 """
 
 from __future__ import annotations
@@ -147,6 +148,7 @@ class FaultRelay:
         self._reopen: asyncio.TimerHandle | None = None
         self.garble: dict[str, int] = {}
         self.relayed_bytes = self.corrupted = self.dropped = self.connections = 0
+        self.connected = threading.Event()
 
     @property
     def url(self) -> str:
@@ -168,6 +170,7 @@ class FaultRelay:
 
     async def _serve(self, c_reader, c_writer) -> None:
         self.connections += 1
+        self.connected.set()
         self._writers.add(c_writer)
         try:
             r_reader, r_writer = await asyncio.open_connection(*self.target)
