@@ -42,6 +42,7 @@ REAL_TIME = {
     "runtime/test_grounded.py",
     "runtime/test_live_view_browser.py",
     "runtime/test_run_cli.py",
+    "runtime/test_sigint_inherited_ignored.py",
     "runtime/test_takeover.py",
     "runtime/test_web_viewer.py",
 }
