@@ -15,7 +15,6 @@ from drivers.scout.access import DEFAULT_RESERVE_S, AccessRules
 from runtime import arguments
 
 #: The most readers per camera `--camera-readers` may ask for.
-MAX_CAMERA_READERS = 1000
 
 
 def register(subparsers) -> None:
@@ -148,12 +147,6 @@ def run(args: argparse.Namespace) -> int:
         from runtime.closed_loop import check_bumps
 
         rig = load_rig(args.cameras)  # before anything starts: a bad rig is one line, exit 2
-        if not 0 <= args.camera_port <= 65535:
-            raise arguments.UsageError(f"--camera-port {args.camera_port}: expected 0..65535")
-        if args.camera_readers is not None and args.camera_readers > MAX_CAMERA_READERS:
-            raise arguments.UsageError(
-                f"--camera-readers {args.camera_readers}: expected 1..{MAX_CAMERA_READERS}"
-            )
         check_bumps(rig, args.bump_camera)
     elif args.write_rig or args.camera_readers is not None or args.bump_camera:
         option = (

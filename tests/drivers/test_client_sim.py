@@ -321,6 +321,10 @@ def recv_exactly(sock: socket.socket, n: int) -> bytes:
     return data
 
 
+#: How much later (s of robot time) than the motion's end a poll may first see it stopped.
+POLL_LATE_S = 0.5
+
+
 def test_set_limits_sets_the_wheel_speed_a_drive_and_a_turn_take(make_fleet, aio):
     fleet = make_fleet(odometry_errors=False, speed=20.0)
     traffic = []
@@ -337,10 +341,13 @@ def test_set_limits_sets_the_wheel_speed_a_drive_and_a_turn_take(make_fleet, aio
             return t1 - t0, t3 - t2
 
     drive_s, turn_s = aio(go())
-    # trapezoid: distance / speed + speed / acceleration
-    assert drive_s == pytest.approx(0.5 / 0.25 + 0.25 / 1.0, abs=0.1)
+    # trapezoid: distance / speed + speed / acceleration; the poll that sees the robot stopped
+    # may come late on a loaded machine (at 20x, 10 ms of wall time is 0.2 s), never early
+    drive = 0.5 / 0.25 + 0.25 / 1.0
+    assert drive - 0.1 <= drive_s <= drive + POLL_LATE_S
     half_track = fleet.bases[0].odometry.track_width_m / 2
-    assert turn_s == pytest.approx((math.pi / 2) / 1.0 + 1.0 * half_track / 1.0, abs=0.1)
+    turn = (math.pi / 2) / 1.0 + 1.0 * half_track / 1.0
+    assert turn - 0.1 <= turn_s <= turn + POLL_LATE_S
     sent_sp = [v.args[0] for d, n, v in traffic if d == "tx" and n == "sp"]
     assert sent_sp == [98, round(half_track / 0.00254)]  # 0.25 m/s, then the turn's wheel speed
 

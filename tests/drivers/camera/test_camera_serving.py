@@ -123,8 +123,8 @@ def test_a_single_frame_beyond_the_cap_is_503_and_the_index_counts_the_readers()
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--camera-readers", "0"], "expected a whole number >= 1"),
-        (["--camera-readers", "5000"], "--camera-readers 5000: expected 1..1000"),
+        (["--camera-readers", "0"], "--camera-readers: expected readers in [1, 1000], got 0"),
+        (["--camera-readers", "5000"], "--camera-readers: expected readers in [1, 1000], got 5000"),
     ],
 )
 def test_camera_readers_out_of_range_is_a_usage_error(args, message, capsys):
