@@ -83,15 +83,17 @@ class BeaconCheck:
 
 def _similarity_inliers(src: np.ndarray, dst: np.ndarray, p: BeaconParams) -> np.ndarray:
     """Indices of the matches (src -> dst pixels, n x 2) that one similarity of the image takes
-    within tolerance, dropping the worst while one is off (complex least squares z' = a z + b)."""
+    within tolerance, dropping the worst while one is off (complex least squares z' = a z + b,
+    in closed form: a from the centred points, b through the centroids)."""
     keep = np.arange(len(src))
     zs = src[:, 0] + 1j * src[:, 1]
     zd = dst[:, 0] + 1j * dst[:, 1]
     while len(keep) >= 3:
-        a_mat = np.column_stack([zs[keep], np.ones(len(keep))])
-        coef = np.linalg.lstsq(a_mat, zd[keep], rcond=None)[0]
-        res = np.abs(a_mat @ coef - zd[keep])
-        tol = np.maximum(p.inlier_px, 0.25 * np.abs(zd[keep] - zs[keep]))
+        s, d = zs[keep], zd[keep]
+        s0, d0 = s - s.mean(), d - d.mean()
+        a = np.vdot(s0, d0) / np.vdot(s0, s0).real
+        res = np.abs(a * s0 - d0)
+        tol = np.maximum(p.inlier_px, 0.25 * np.abs(d - s))
         worst = int(np.argmax(res / tol))
         if res[worst] <= tol[worst]:
             return keep
@@ -160,7 +162,7 @@ def check_beacons(
     nearest = d.argmin(axis=1)
     ok = d[np.arange(expected), nearest] <= p.search_px
     # a blob is one beacon at most: the closer one keeps it
-    for j in np.unique(nearest[ok]):
+    for j in np.flatnonzero(np.bincount(nearest[ok], minlength=len(blob_px)) > 1):
         rivals = np.flatnonzero(ok & (nearest == j))
         if len(rivals) > 1:
             ok[rivals[rivals != rivals[np.argmin(d[rivals, j])]]] = False
@@ -170,25 +172,30 @@ def check_beacons(
     if len(beacon) < p.min_beacons:
         return BeaconCheck(camera, expected, tuple(int(i) for i in blob), 0.0, 0.0, 0.0, False)
     px = blob_px[blob]
+    at_z = beacons_xyz[beacon]
     offsets = np.empty(len(beacon))
-    for z in np.unique(beacons_xyz[beacon, 2]):
-        at = beacons_xyz[beacon, 2] == z
+    heights = [float(z) for z in at_z[:, 2]] if len(set(at_z[:, 2].tolist())) > 1 else [None]
+    for z in dict.fromkeys(heights):
+        at = slice(None) if z is None else at_z[:, 2] == z
+        z_m = float(at_z[0, 2]) if z is None else z
         floor = (
-            to_plane(px[at], float(z))
+            to_plane(px[at], z_m)
             if to_plane is not None
-            else backproject_to_plane(cal, px[at], float(z))
+            else backproject_to_plane(cal, px[at], z_m)
         )
-        offsets[at] = np.linalg.norm(floor - beacons_xyz[beacon][at, :2], axis=1)
+        offsets[at] = np.linalg.norm(floor - at_z[at, :2], axis=1)
     m_per_px = depth[beacon] / (0.5 * float(cal.camera_matrix[0, 0] + cal.camera_matrix[1, 1]))
     noise = np.asarray(blob_sigma_px, float)[blob] * m_per_px * math.sqrt(2.0)
     stated = np.sqrt((stated_rms_m * scale(px)) ** 2 + noise**2 + p.floor_m**2)
-    ratio = float(np.median(offsets / stated))
-    return BeaconCheck(
-        camera,
-        expected,
-        tuple(int(i) for i in blob),
-        float(np.median(offsets)),
-        float(np.median(stated)),
-        ratio,
-        ratio > p.k,
-    )
+    ratio, offset, stated_m = _medians(np.stack([offsets / stated, offsets, stated]))
+    return BeaconCheck(camera, expected, tuple(blob.tolist()), offset, stated_m, ratio, ratio > p.k)
+
+
+def _medians(rows: np.ndarray) -> list[float]:
+    """np.median of each row (k, n), in one sort (NaN: numpy's own answer)."""
+    if np.isnan(rows).any():
+        return [float(np.median(r)) for r in rows]
+    s = np.sort(rows, axis=1)
+    n = s.shape[1]
+    mid = s[:, n // 2] if n % 2 else (s[:, n // 2 - 1] + s[:, n // 2]) / 2
+    return mid.tolist()

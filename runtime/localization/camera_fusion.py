@@ -25,6 +25,14 @@ def inv2(a: np.ndarray) -> np.ndarray:
     return out / det[..., None, None]
 
 
+def _solve2(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """x with a x = b for one 2 x 2 matrix (Cramer's rule: a tenth of np.linalg.solve's cost)."""
+    (a00, a01), (a10, a11) = a.tolist()
+    b0, b1 = b.tolist()
+    det = a00 * a11 - a01 * a10
+    return (a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det
+
+
 @dataclass
 class PlanePoints:
     """LED points on one plane, fused over the cameras `cameras` (m): position `xy` (n, 2, m),
@@ -74,7 +82,8 @@ def fuse_cameras(
         eta = np.einsum("nij,nj->ni", inf, pts)
         new = np.ones(len(ok), dtype=bool)
         if len(fused_xy):
-            d = np.linalg.norm(pts[:, None, :] - fused_xy[None, :, :], axis=2)
+            gap = pts[:, None, :] - fused_xy[None, :, :]
+            d = np.sqrt((gap * gap).sum(axis=2))  # np.linalg.norm's arithmetic
             pairs = np.argwhere(d < merge_m)
             taken: set[int] = set()
             for j in np.argsort(d[pairs[:, 0], pairs[:, 1]]):
@@ -85,7 +94,7 @@ def fuse_cameras(
                 taken.add(b)
                 fused_info[b] += inf[a]
                 fused_eta[b] += eta[a]
-                fused_xy[b] = np.linalg.solve(fused_info[b], fused_eta[b])
+                fused_xy[b] = _solve2(fused_info[b], fused_eta[b])
                 members[b].append((k, int(ok[a]), a))
         fused_xy = np.concatenate([fused_xy, pts[new]])
         fused_info = np.concatenate([fused_info, inf[new]])

@@ -31,7 +31,8 @@ from calibration.led_patterns import LedPattern
 def tan_view(centre_m: np.ndarray, points_xy: np.ndarray, height_m: float) -> float:
     """The largest tan of the angle from the vertical at which a camera at `centre_m` (3,)
     sees points (n, 2) of the plane z = `height_m`."""
-    horiz = np.linalg.norm(np.asarray(points_xy, float) - centre_m[:2], axis=1)
+    d = np.asarray(points_xy, float) - centre_m[:2]
+    horiz = np.sqrt((d * d).sum(axis=1))  # np.linalg.norm's arithmetic, without its checks
     return float(horiz.max(initial=0.0)) / max(float(centre_m[2]) - height_m, 1e-6)
 
 
@@ -41,7 +42,8 @@ def tolerance_m(
     """The largest shift (m) of a fix of `pattern` whose LED points (n, 2) the cameras at
     `camera_centres_m` saw, from the LED height and lean the pattern's tolerances allow."""
     t = max((tan_view(c, points_xy, pattern.height_m) for c in camera_centres_m), default=0.0)
-    reach = float(np.linalg.norm(np.asarray(pattern.leds_m), axis=1).max(initial=0.0))
+    leds = np.asarray(pattern.leds_m, float)
+    reach = float(np.sqrt((leds * leds).sum(axis=1)).max(initial=0.0))
     lean = math.sin(pattern.lean_tolerance_rad)
     return pattern.height_tolerance_m * t + pattern.height_m * lean + reach * lean * t
 

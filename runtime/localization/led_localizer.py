@@ -48,7 +48,6 @@ import numpy as np
 from calibration.camera_file import CameraCalibration
 from calibration.led_patterns import mirror_triples
 from calibration.markers import marker_array
-from calibration.projection import camera_centre_m
 from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
@@ -57,6 +56,7 @@ from drivers.scout.defaults import SPEED_MPS
 from runtime.localization.beacons import DEFAULT_BEACONS, BeaconCheck, BeaconParams, check_beacons
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
 from runtime.localization.camera_fusion import fuse_cameras, inv2
+from runtime.localization.camera_geometry import geometry
 from runtime.localization.camera_health import CameraHealth
 from runtime.localization.check_coverage import unchecked_floor
 from runtime.localization.fix_bound import (
@@ -132,38 +132,6 @@ def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
     return float(value) if value is not None else params.unknown_cal_rms_m
 
 
-@dataclass(frozen=True)
-class _CameraGeometry:
-    k: np.ndarray
-    k_inv: np.ndarray  # inverse of the camera matrix's 2 x 2 part (px -> normalized)
-    dist: np.ndarray
-    rotation: np.ndarray  # world -> camera
-    centre_m: np.ndarray
-    f_px: float
-
-
-_GEOMETRY: dict[int, tuple[CameraCalibration, _CameraGeometry]] = {}
-
-
-def _geometry(cal: CameraCalibration) -> _CameraGeometry:
-    hit = _GEOMETRY.get(id(cal))
-    if hit is not None and hit[0] is cal:
-        return hit[1]
-    k = np.asarray(cal.camera_matrix, dtype=np.float64)
-    g = _CameraGeometry(
-        k=k,
-        k_inv=np.linalg.inv(k[:2, :2]),
-        dist=np.asarray(cal.dist_coeffs, dtype=np.float64),
-        rotation=np.asarray(cal.rotation, dtype=np.float64),
-        centre_m=camera_centre_m(cal),
-        f_px=0.5 * float(k[0, 0] + k[1, 1]),
-    )
-    if len(_GEOMETRY) > 64:
-        _GEOMETRY.clear()
-    _GEOMETRY[id(cal)] = (cal, g)
-    return g
-
-
 #: cv2.undistortPoints run to convergence: its default 5 iterations stop short (~0.5 px) in the
 #: corners of a wide-angle lens; 50 reach 1e-12 px, at a twentieth of the cost of a numpy Newton.
 _UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-14)
@@ -187,7 +155,7 @@ def camera_blobs(
     cal: CameraCalibration, blobs: list[Blob], params: LocalizerParams = DEFAULT_LOCALIZER
 ) -> CameraBlobs:
     """`CameraBlobs` of one camera's blobs (computed once per frame, used for every plane)."""
-    g = _geometry(cal)
+    g = geometry(cal)
     rows = np.array([(b.x_px, b.y_px, b.sigma_xy_px) for b in blobs], dtype=np.float64)
     px = rows[:, :2]
     xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)
@@ -200,7 +168,7 @@ def camera_blobs(
     dist_jac[:, 0, 0] = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
     dist_jac[:, 0, 1] = dist_jac[:, 1, 0] = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
     dist_jac[:, 1, 1] = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
-    rays = np.column_stack([x, y, np.ones(len(x))]) @ g.rotation  # rows: R^T d
+    rays = _rays(x, y, g.rotation)
     return CameraBlobs(
         rays=rays,
         d_norm_d_px=inv2(dist_jac) @ g.k_inv,
@@ -209,13 +177,21 @@ def camera_blobs(
     )
 
 
+def _rays(x: np.ndarray, y: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """(n, 3) world directions R^T (x, y, 1) of ideal normalized image points."""
+    d = np.ones((len(x), 3))
+    d[:, 0] = x
+    d[:, 1] = y
+    return d @ rotation
+
+
 def plane_points(
     cal: CameraCalibration, seen: CameraBlobs, height_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Blob centroids on the plane z = height_m (n, 2; NaN where a ray misses it) and their
     noise covariance (n, 2, 2) in m^2: the centroid noise through the Jacobian of the pixel ->
     plane map at each blob (lens distortion and the obliquity of the line of sight included)."""
-    g = _geometry(cal)
+    g = geometry(cal)
     c = g.centre_m
     dirs = seen.rays
     rz = dirs[:, 2]
@@ -238,7 +214,7 @@ def calibration_scale(cal: CameraCalibration, px: np.ndarray, params: LocalizerP
     Not divided by its own rms over the image (1.1 for the lab cameras): the centre keeps the
     file's whole-image rms, which the corners' excess already raised (renormalised, the bound
     is 8 % smaller and some seeds' honesty falls to 99.0 %)."""
-    k = _geometry(cal).k
+    k = geometry(cal).k
     r = np.hypot(px[:, 0] - k[0, 2], px[:, 1] - k[1, 2]) / (0.5 * cal.image_size[0])
     return 1.0 + params.cal_corner_slope * np.maximum(r - params.cal_corner_start, 0.0)
 
@@ -288,7 +264,7 @@ def localize_frame_set(
             _rms_of(cams, params),
             match,
             mirror_triples(rig.patterns),
-            lambda c, rid, xy: tolerance_m(rig.pattern(rid), xy, [_geometry(cams[c]).centre_m]),
+            lambda c, rid, xy: tolerance_m(rig.pattern(rid), xy, [geometry(cams[c]).centre_m]),
             {cid: frames[cid].t_s for cid in own},
         )
         plane_verdicts = compare(positions, params.overlap, params.robot_speed_m_s)
@@ -339,7 +315,7 @@ def _blob_index(matched: list[MatchedLed], rows) -> list[MatchedLed]:
     """Matches of a camera's LED blobs, their blob index into all its blobs (beacons too)."""
     if rows is None:
         return matched
-    return [replace(m, blob_index=int(rows[m.blob_index])) for m in matched]
+    return [MatchedLed(int(rows[m.blob_index]), m.robot_id, m.led_index) for m in matched]
 
 
 def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerParams):
@@ -376,9 +352,9 @@ def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerPara
 
 def _plane_xy(cal: CameraCalibration, px: np.ndarray, z_m: float) -> np.ndarray:
     """(n, 2) where the calibration puts pixels (n, 2) on the plane z = z_m (m)."""
-    g = _geometry(cal)
+    g = geometry(cal)
     xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)[:, 0]
-    rays = np.column_stack([xy, np.ones(len(xy))]) @ g.rotation
+    rays = _rays(xy[:, 0], xy[:, 1], g.rotation)
     s = (z_m - g.centre_m[2]) / rays[:, 2]
     return g.centre_m[:2] + s[:, None] * rays[:, :2]
 
@@ -419,7 +395,7 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
                 f" ms apart (at most {1e3 * params.max_spread_s:.0f} ms): not fused"
             )
             continue
-        centres = [_geometry(cams[c]).centre_m for c in used]
+        centres = [geometry(cams[c]).centre_m for c in used]
         bound += tolerance_m(rig.pattern(m.robot_id), pts.xy[idx], centres)
         bound += motion_m(times, params.robot_speed_m_s)
         fixes[m.robot_id] = Fix(
@@ -460,8 +436,9 @@ def heading_bound_rad(leds_m: np.ndarray, bound_m: float) -> float:
     centroid by a * r, so LEDs known within `bound_m` pin it to bound_m / r_rms (r_rms: the
     rms distance of the used LEDs from their centroid). Conservative: `bound_m` also holds the
     calibration error, which moves all LEDs alike and turns none of them."""
-    r = np.linalg.norm(leds_m - leds_m.mean(axis=0), axis=1)
-    return float(bound_m / max(float(np.sqrt(np.mean(r**2))), 1e-3))
+    d = leds_m - leds_m.sum(axis=0) / len(leds_m)
+    r = np.sqrt((d * d).sum(axis=1))
+    return float(bound_m / max(math.sqrt(float((r * r).sum()) / len(r)), 1e-3))
 
 
 def rig_frame_period_s(rig: Rig, default_fps: float = 15.0) -> float:

@@ -103,8 +103,16 @@ def rigid_fit(
     """Weighted least-squares rigid motion (heading, translation) taking `src` onto `dst`
     (2-D Kabsch/Procrustes), and the residual distances (m) after it."""
     w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
-    theta, t, res = rigid_fits(src, dst, w[None, :])
-    return float(theta[0]), t[0], res[0]
+    w = w / w.sum()
+    sc, dc = w @ src, w @ dst
+    a, b = src - sc, dst - dc
+    (m00, m01), (m10, m11) = ((a * w[:, None]).T @ b).tolist()  # sum w a_i b_j
+    theta = math.atan2(m01 - m10, m00 + m11)
+    c, s = math.cos(theta), math.sin(theta)
+    (sx, sy), (dx, dy) = sc.tolist(), dc.tolist()
+    t = np.array([dx - (c * sx - s * sy), dy - (s * sx + c * sy)])
+    r = a @ np.array([[c, s], [-s, c]]) - b  # R a_i - b_i (the centroids map onto each other)
+    return theta, t, np.hypot(r[:, 0], r[:, 1])
 
 
 def rigid_fits(
@@ -121,7 +129,9 @@ def rigid_fits(
     sxy = np.sum(w * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]), axis=1)
     theta = np.arctan2(sxy, sxx)
     c, s = np.cos(theta), np.sin(theta)
-    t = dc - np.column_stack([c * sc[:, 0] - s * sc[:, 1], s * sc[:, 0] + c * sc[:, 1]])
+    t = np.empty_like(dc)
+    t[:, 0] = dc[:, 0] - (c * sc[:, 0] - s * sc[:, 1])
+    t[:, 1] = dc[:, 1] - (s * sc[:, 0] + c * sc[:, 1])
     # the residual of point i: R a_i - b_i (the centroids map onto each other)
     c, s = c[:, None], s[:, None]
     res = np.hypot(
@@ -183,9 +193,11 @@ def _proposals(pairs, leds_m: np.ndarray, tol: float):
     # translation through the pairs' midpoints (splits the pair's noise evenly)
     ml = (la + lb) / 2
     mp = mid_pts[k_pts]
-    tx = mp[:, 0] - (c * ml[:, 0] - s * ml[:, 1])
-    ty = mp[:, 1] - (s * ml[:, 0] + c * ml[:, 1])
-    return np.column_stack([theta, tx, ty])
+    out = np.empty((len(theta), 3))
+    out[:, 0] = theta
+    out[:, 1] = mp[:, 0] - (c * ml[:, 0] - s * ml[:, 1])
+    out[:, 2] = mp[:, 1] - (s * ml[:, 0] + c * ml[:, 1])
+    return out
 
 
 def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
@@ -193,10 +205,10 @@ def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
     claimed by two LEDs goes to the closer one."""
     d = np.sqrt(((posed[:, None, :] - points[None, :, :]) ** 2).sum(axis=2))
     pt = d.argmin(axis=1)
-    dist = d[np.arange(len(posed)), pt]
-    led = np.flatnonzero(dist < tol)
+    dist = d.min(axis=1)
+    led = (dist < tol).nonzero()[0]
     pt, dist = pt[led], dist[led]
-    if len(np.unique(pt)) < len(pt):
+    if len(set(pt.tolist())) < len(pt):
         order = np.argsort(dist)
         _, first = np.unique(pt[order], return_index=True)
         keep = np.sort(order[first])
@@ -242,17 +254,18 @@ def _candidates(points, pairs, weights, leds_m, p: MatchParams):
     ) ** 2
     near = d2.min(axis=2) < p.assoc_tol_m**2
     score = near.sum(axis=1)
-    order = np.argsort(-score, kind="stable")
+    order = np.argsort(-score, kind="stable").tolist()
+    score, poses = score.tolist(), props.tolist()  # plain floats: the loop is Python's
     out = []
     tried: list[tuple[float, float, float]] = []
     for k in order:
         if score[k] < p.min_leds or len(out) >= p.keep_poses or len(tried) >= 4 * p.keep_poses:
             break
-        theta, tx, ty = props[k]
+        theta, tx, ty = poses[k]
         if any(_same_pose((theta, tx, ty), q, p) for q in tried):
             continue
         tried.append((theta, tx, ty))
-        r = _refine(points, weights, leds_m, props[k], p)
+        r = _refine(points, weights, leds_m, poses[k], p)
         if r is None or len(r[3]) < p.min_leds:
             continue
         if any(_same_pose(r[:3], q[1:4], p) for q in out):
@@ -299,14 +312,16 @@ def identify(
     claimed: dict[int, str] = {}
     taken: set[str] = set()
     accepted = []
+    pt_sets = [set(c[6].tolist()) for c in cands]
     for k, (rid, quality, theta, tx, ty, led, pt, res) in enumerate(cands):
-        if rid in taken or any(int(i) in claimed for i in pt):
+        if rid in taken or any(i in claimed for i in pt_sets[k]):
             continue
         rivals = [
             c
-            for c in cands[:k] + cands[k + 1 :]
-            if c[1] > quality - p.ambiguity_margin
-            and len(set(c[6].tolist()) & set(pt.tolist())) >= 2
+            for j, c in enumerate(cands)
+            if j != k
+            and c[1] > quality - p.ambiguity_margin
+            and len(pt_sets[j] & pt_sets[k]) >= 2
             and not (c[0] == rid and _same_pose(c[2:5], (theta, tx, ty), p))
             # another robot better explained elsewhere is no rival here
             and (c[0] == rid or c[1] > best[c[0]] - p.ambiguity_margin)
@@ -334,16 +349,19 @@ def identify(
                 "robot (a reflection) could show as well: a fourth LED is needed"
             )
             continue
-        leds = np.asarray(patterns[m.robot_id], dtype=np.float64)
-        reach = float(np.linalg.norm(leds, axis=1).max()) + p.footprint_margin_m
+        leds = patterns[m.robot_id]
+        reach = float(np.sqrt((leds * leds).sum(axis=1)).max()) + p.footprint_margin_m
         d = np.hypot(points[:, 0] - m.x_m, points[:, 1] - m.y_m)
-        mine = points[m.point_index]
+        near = (d <= reach).nonzero()[0]
+        # each point's distance to the nearest matched LED's point
+        gap = points[near, None, :] - points[m.point_index][None, :, :]
+        beside = np.sqrt((gap * gap).sum(axis=2)).min(axis=1, initial=np.inf).tolist()
         inside = [
             i
-            for i in np.flatnonzero(d <= reach)
-            if claimed.get(int(i)) != m.robot_id
+            for i, b in zip(near.tolist(), beside)
+            if claimed.get(i) != m.robot_id
             # right beside a matched LED: that LED again (another camera's view, a reflection)
-            and np.min(np.linalg.norm(mine - points[i], axis=1)) > 2 * p.assoc_tol_m
+            and b > 2 * p.assoc_tol_m
         ]
         if len(inside) >= max(2, m.n_leds - 1):
             result.refused.append(

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calibration.camera_file import CameraCalibration
-from calibration.projection import camera_centre_m, project_points
+from runtime.localization.camera_geometry import geometry, project
 from runtime.localization.led_matching import MatchParams, identify
 
 
@@ -102,8 +102,9 @@ def per_camera_positions(
         idx = np.flatnonzero(ok)
         for m in identify(xy[idx], sigma[idx], patterns, match, mirror).matches:
             pi = idx[m.point_index]
-            cal = cal_rms_m[cid] * float(np.sqrt(np.mean(scale[pi] ** 2)))
-            noise2 = 2.0 * float(np.mean(sigma[pi] ** 2)) / m.n_leds
+            s_pi, n_pi = scale[pi], sigma[pi]
+            cal = cal_rms_m[cid] * math.sqrt(float((s_pi * s_pi).sum()) / len(pi))
+            noise2 = 2.0 * (float((n_pi * n_pi).sum()) / len(pi)) / m.n_leds
             tol = 0.0 if tolerance is None else tolerance(cid, m.robot_id, xy[pi])
             t_s = 0.0 if times is None else times[cid]
             rms = math.sqrt(cal**2 + noise2)
@@ -163,15 +164,20 @@ def seen_by_another(
     of another camera's image (only robots there can be compared: the others' points need no
     identification of their own)."""
     out = np.zeros(len(xy), dtype=bool)
-    ok = np.isfinite(xy).all(axis=1)
-    pts = np.column_stack([xy[ok], np.full(int(ok.sum()), height_m)])
+    ok = np.flatnonzero(np.isfinite(xy).all(axis=1))
+    if not len(ok):
+        return out
+    pts = np.empty((len(ok), 3))
+    pts[:, :2] = xy[ok]
+    pts[:, 2] = height_m
     for cid, cal in cams.items():
-        if cid == camera or not len(pts):
+        if cid == camera:
             continue
-        px = project_points(cal, pts)
-        depth = (pts - camera_centre_m(cal)) @ cal.rotation[2]
-        margin = float(cal.camera_matrix[0, 0]) * reach_m / np.maximum(depth, 1e-6)
-        w, h = cal.image_size
+        g = geometry(cal)
+        px = project(cal, pts)
+        depth = (pts - g.centre_m) @ g.rotation[2]
+        margin = float(g.k[0, 0]) * reach_m / np.maximum(depth, 1e-6)
+        w, h = g.size
         inside = (
             (depth > 0)
             & (px[:, 0] > -margin)
@@ -179,5 +185,5 @@ def seen_by_another(
             & (px[:, 1] > -margin)
             & (px[:, 1] < h + margin)
         )
-        out[np.flatnonzero(ok)[inside]] = True
+        out[ok[inside]] = True
     return out
