@@ -8,6 +8,7 @@ information) for the fix bound (runtime/localization/fix_bound.py).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -17,12 +18,12 @@ import numpy as np
 def inv2(a: np.ndarray) -> np.ndarray:
     """Inverses of (..., 2, 2) matrices (closed form: many small ones)."""
     det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
-    out = np.empty_like(a)
-    out[..., 0, 0] = a[..., 1, 1]
-    out[..., 1, 1] = a[..., 0, 0]
-    out[..., 0, 1] = -a[..., 0, 1]
-    out[..., 1, 0] = -a[..., 1, 0]
-    return out / det[..., None, None]
+    # the adjugate [[d, -b], [-c, a]]: the matrix turned half round, transposed, signs flipped
+    adj = np.swapaxes(a[..., ::-1, ::-1], -1, -2) * _ADJ_SIGNS
+    return adj / det[..., None, None]
+
+
+_ADJ_SIGNS = np.array([[1.0, -1.0], [-1.0, 1.0]])
 
 
 def _solve2(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -48,7 +49,7 @@ class PlanePoints:
     cal_scale: np.ndarray
     sources: list[list[tuple[str, int]]]
 
-    @property
+    @functools.cached_property
     def sigma(self) -> np.ndarray:
         return np.sqrt(0.5 * (self.cov[:, 0, 0] + self.cov[:, 1, 1]))
 
@@ -73,7 +74,7 @@ def fuse_cameras(
     members: list[list[tuple[int, int, int]]] = []  # per fused point: (camera, blob, row)
     rows = []  # per camera: (valid blob indices, info, scale)
     for k, (_, xy, cov, scale) in enumerate(per_camera):
-        ok = np.flatnonzero(np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2)))
+        ok = (np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2))).nonzero()[0]
         inf = inv2(cov[ok])
         rows.append((ok, inf, scale[ok]))
         if len(ok) == 0:
@@ -99,7 +100,7 @@ def fuse_cameras(
         fused_xy = np.concatenate([fused_xy, pts[new]])
         fused_info = np.concatenate([fused_info, inf[new]])
         fused_eta = np.concatenate([fused_eta, eta[new]])
-        members += [[(k, int(ok[a]), a)] for a in np.flatnonzero(new)]
+        members += [[(k, int(ok[a]), a)] for a in new.nonzero()[0].tolist()]
     n, m = len(members), len(cameras)
     info = np.zeros((n, m, 2, 2))
     cal_scale = np.zeros((n, m))
