@@ -8,6 +8,7 @@ information) for the fix bound (runtime/localization/fix_bound.py).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -17,12 +18,20 @@ import numpy as np
 def inv2(a: np.ndarray) -> np.ndarray:
     """Inverses of (..., 2, 2) matrices (closed form: many small ones)."""
     det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
-    out = np.empty_like(a)
-    out[..., 0, 0] = a[..., 1, 1]
-    out[..., 1, 1] = a[..., 0, 0]
-    out[..., 0, 1] = -a[..., 0, 1]
-    out[..., 1, 0] = -a[..., 1, 0]
-    return out / det[..., None, None]
+    # the adjugate [[d, -b], [-c, a]]: the matrix turned half round, transposed, signs flipped
+    adj = np.swapaxes(a[..., ::-1, ::-1], -1, -2) * _ADJ_SIGNS
+    return adj / det[..., None, None]
+
+
+_ADJ_SIGNS = np.array([[1.0, -1.0], [-1.0, 1.0]])
+
+
+def _solve2(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """x with a x = b for one 2 x 2 matrix (Cramer's rule: a tenth of np.linalg.solve's cost)."""
+    (a00, a01), (a10, a11) = a.tolist()
+    b0, b1 = b.tolist()
+    det = a00 * a11 - a01 * a10
+    return (a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det
 
 
 @dataclass
@@ -40,7 +49,7 @@ class PlanePoints:
     cal_scale: np.ndarray
     sources: list[list[tuple[str, int]]]
 
-    @property
+    @functools.cached_property
     def sigma(self) -> np.ndarray:
         return np.sqrt(0.5 * (self.cov[:, 0, 0] + self.cov[:, 1, 1]))
 
@@ -65,7 +74,7 @@ def fuse_cameras(
     members: list[list[tuple[int, int, int]]] = []  # per fused point: (camera, blob, row)
     rows = []  # per camera: (valid blob indices, info, scale)
     for k, (_, xy, cov, scale) in enumerate(per_camera):
-        ok = np.flatnonzero(np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2)))
+        ok = (np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2))).nonzero()[0]
         inf = inv2(cov[ok])
         rows.append((ok, inf, scale[ok]))
         if len(ok) == 0:
@@ -74,7 +83,8 @@ def fuse_cameras(
         eta = np.einsum("nij,nj->ni", inf, pts)
         new = np.ones(len(ok), dtype=bool)
         if len(fused_xy):
-            d = np.linalg.norm(pts[:, None, :] - fused_xy[None, :, :], axis=2)
+            gap = pts[:, None, :] - fused_xy[None, :, :]
+            d = np.sqrt((gap * gap).sum(axis=2))  # np.linalg.norm's arithmetic
             pairs = np.argwhere(d < merge_m)
             taken: set[int] = set()
             for j in np.argsort(d[pairs[:, 0], pairs[:, 1]]):
@@ -85,12 +95,12 @@ def fuse_cameras(
                 taken.add(b)
                 fused_info[b] += inf[a]
                 fused_eta[b] += eta[a]
-                fused_xy[b] = np.linalg.solve(fused_info[b], fused_eta[b])
+                fused_xy[b] = _solve2(fused_info[b], fused_eta[b])
                 members[b].append((k, int(ok[a]), a))
         fused_xy = np.concatenate([fused_xy, pts[new]])
         fused_info = np.concatenate([fused_info, inf[new]])
         fused_eta = np.concatenate([fused_eta, eta[new]])
-        members += [[(k, int(ok[a]), a)] for a in np.flatnonzero(new)]
+        members += [[(k, int(ok[a]), a)] for a in new.nonzero()[0].tolist()]
     n, m = len(members), len(cameras)
     info = np.zeros((n, m, 2, 2))
     cal_scale = np.zeros((n, m))

@@ -48,7 +48,6 @@ import numpy as np
 from calibration.camera_file import CameraCalibration
 from calibration.led_patterns import mirror_triples
 from calibration.markers import marker_array
-from calibration.projection import camera_centre_m
 from calibration.rig import Rig
 from drivers.camera.frame import Frame
 from drivers.camera.grabber import FrameGrabber
@@ -56,7 +55,8 @@ from drivers.camera.sized_source import SizedSource
 from drivers.scout.defaults import SPEED_MPS
 from runtime.localization.beacons import DEFAULT_BEACONS, BeaconCheck, BeaconParams, check_beacons
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
-from runtime.localization.camera_fusion import fuse_cameras, inv2
+from runtime.localization.camera_fusion import fuse_cameras
+from runtime.localization.camera_geometry import geometry
 from runtime.localization.camera_health import CameraHealth
 from runtime.localization.check_coverage import unchecked_floor
 from runtime.localization.fix_bound import (
@@ -76,7 +76,7 @@ from runtime.localization.overlap_check import (
     PairVerdict,
     compare,
     per_camera_positions,
-    seen_by_another,
+    seen_by_others,
     single_fault_bound_m,
 )
 
@@ -132,41 +132,10 @@ def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
     return float(value) if value is not None else params.unknown_cal_rms_m
 
 
-@dataclass(frozen=True)
-class _CameraGeometry:
-    k: np.ndarray
-    k_inv: np.ndarray  # inverse of the camera matrix's 2 x 2 part (px -> normalized)
-    dist: np.ndarray
-    rotation: np.ndarray  # world -> camera
-    centre_m: np.ndarray
-    f_px: float
-
-
-_GEOMETRY: dict[int, tuple[CameraCalibration, _CameraGeometry]] = {}
-
-
-def _geometry(cal: CameraCalibration) -> _CameraGeometry:
-    hit = _GEOMETRY.get(id(cal))
-    if hit is not None and hit[0] is cal:
-        return hit[1]
-    k = np.asarray(cal.camera_matrix, dtype=np.float64)
-    g = _CameraGeometry(
-        k=k,
-        k_inv=np.linalg.inv(k[:2, :2]),
-        dist=np.asarray(cal.dist_coeffs, dtype=np.float64),
-        rotation=np.asarray(cal.rotation, dtype=np.float64),
-        centre_m=camera_centre_m(cal),
-        f_px=0.5 * float(k[0, 0] + k[1, 1]),
-    )
-    if len(_GEOMETRY) > 64:
-        _GEOMETRY.clear()
-    _GEOMETRY[id(cal)] = (cal, g)
-    return g
-
-
 #: cv2.undistortPoints run to convergence: its default 5 iterations stop short (~0.5 px) in the
 #: corners of a wide-angle lens; 50 reach 1e-12 px, at a twentieth of the cost of a numpy Newton.
-_UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-14)
+#: A point stops once it reprojects within 1e-11 px (most well before 50: a third less work).
+_UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-11)
 
 
 @dataclass(frozen=True)
@@ -187,8 +156,17 @@ def camera_blobs(
     cal: CameraCalibration, blobs: list[Blob], params: LocalizerParams = DEFAULT_LOCALIZER
 ) -> CameraBlobs:
     """`CameraBlobs` of one camera's blobs (computed once per frame, used for every plane)."""
-    g = _geometry(cal)
-    rows = np.array([(b.x_px, b.y_px, b.sigma_xy_px) for b in blobs], dtype=np.float64)
+    return _camera_rows(cal, _blob_rows(blobs), params)
+
+
+def _blob_rows(blobs: list[Blob]) -> np.ndarray:
+    """(n, 3) x, y (px) and centroid sigma (px) of blobs."""
+    return np.array([(b.x_px, b.y_px, b.sigma_xy_px) for b in blobs], dtype=np.float64)
+
+
+def _camera_rows(cal: CameraCalibration, rows: np.ndarray, params: LocalizerParams):
+    """`camera_blobs` of blobs given as `_blob_rows`."""
+    g = geometry(cal)
     px = rows[:, :2]
     xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)
     x, y = xy[:, 0, 0], xy[:, 0, 1]
@@ -196,17 +174,30 @@ def camera_blobs(
     r2 = x * x + y * y
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
-    dist_jac = np.empty((len(x), 2, 2))  # d distorted / d ideal (normalized)
-    dist_jac[:, 0, 0] = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
-    dist_jac[:, 0, 1] = dist_jac[:, 1, 0] = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
-    dist_jac[:, 1, 1] = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
-    rays = np.column_stack([x, y, np.ones(len(x))]) @ g.rotation  # rows: R^T d
+    # d distorted / d ideal (normalized): [[a, b], [b, d]], inverted in closed form
+    a = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
+    b = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
+    d = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
+    inv_jac = np.empty((len(x), 2, 2))
+    inv_jac[:, 0, 0] = d
+    inv_jac[:, 1, 1] = a
+    inv_jac[:, 0, 1] = inv_jac[:, 1, 0] = -b
+    inv_jac /= (a * d - b * b)[:, None, None]
+    rays = _rays(x, y, g.rotation)
     return CameraBlobs(
         rays=rays,
-        d_norm_d_px=inv2(dist_jac) @ g.k_inv,
+        d_norm_d_px=inv_jac @ g.k_inv,
         var_px=rows[:, 2] ** 2 + params.floor_px**2,
         cal_scale=calibration_scale(cal, px, params),
     )
+
+
+def _rays(x: np.ndarray, y: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """(n, 3) world directions R^T (x, y, 1) of ideal normalized image points."""
+    d = np.ones((len(x), 3))
+    d[:, 0] = x
+    d[:, 1] = y
+    return d @ rotation
 
 
 def plane_points(
@@ -215,7 +206,7 @@ def plane_points(
     """Blob centroids on the plane z = height_m (n, 2; NaN where a ray misses it) and their
     noise covariance (n, 2, 2) in m^2: the centroid noise through the Jacobian of the pixel ->
     plane map at each blob (lens distortion and the obliquity of the line of sight included)."""
-    g = _geometry(cal)
+    g = geometry(cal)
     c = g.centre_m
     dirs = seen.rays
     rz = dirs[:, 2]
@@ -238,7 +229,7 @@ def calibration_scale(cal: CameraCalibration, px: np.ndarray, params: LocalizerP
     Not divided by its own rms over the image (1.1 for the lab cameras): the centre keeps the
     file's whole-image rms, which the corners' excess already raised (renormalised, the bound
     is 8 % smaller and some seeds' honesty falls to 99.0 %)."""
-    k = _geometry(cal).k
+    k = geometry(cal).k
     r = np.hypot(px[:, 0] - k[0, 2], px[:, 1] - k[1, 2]) / (0.5 * cal.image_size[0])
     return 1.0 + params.cal_corner_slope * np.maximum(r - params.cal_corner_start, 0.0)
 
@@ -259,9 +250,11 @@ def localize_frame_set(
     found_blobs = detect_blobs_in([f.image for f in frames.values()], params.blobs)
     blobs = dict(zip(frames, found_blobs))
     health = CameraHealth() if health is None else health
-    checks, newly, rows = _beacon_checks(rig, cams, blobs, health, params)
-    led_blobs = {cid: [blobs[cid][i] for i in r] for cid, r in rows.items() if len(r)}
-    seen = {cid: camera_blobs(cams[cid], b, params) for cid, b in led_blobs.items()}
+    table = {cid: _blob_rows(b) for cid, b in blobs.items() if b}
+    checks, newly, rows = _beacon_checks(rig, cams, blobs, table, health, params)
+    seen = {
+        cid: _camera_rows(cams[cid], table[cid][r], params) for cid, r in rows.items() if len(r)
+    }
     found = []  # (plane points, match, each camera's own position of the robot)
     refused: list[str] = []
     verdicts: list[PairVerdict] = []
@@ -276,21 +269,7 @@ def localize_frame_set(
         cal = max(_cal_rms_m(cams[c[0]], params) for c in per_camera)
         tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
         match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
-        # only points another camera may see too need a camera's own identification
-        own = {
-            c[0]: (np.where(near[:, None], c[1], np.nan), _sigma(c[2]), c[3])
-            for c in per_camera
-            if (near := seen_by_another(cams, c[0], c[1], h, _REACH_M)).sum() >= 3
-        }
-        positions = per_camera_positions(
-            own,
-            patterns,
-            _rms_of(cams, params),
-            match,
-            mirror_triples(rig.patterns),
-            lambda c, rid, xy: tolerance_m(rig.pattern(rid), xy, [_geometry(cams[c]).centre_m]),
-            {cid: frames[cid].t_s for cid in own},
-        )
+        positions = _own_positions(rig, cams, frames, per_camera, h, patterns, match, params)
         plane_verdicts = compare(positions, params.overlap, params.robot_speed_m_s)
         verdicts += plane_verdicts
         newly.update(health.note_pairs(plane_verdicts))
@@ -327,6 +306,33 @@ def localize_frame_set(
     )
 
 
+def _own_positions(rig, cams, frames, per_camera, height_m, patterns, match, params):
+    """Where each camera alone puts the robots it sees near another camera's image
+    (runtime/localization/overlap_check.py `per_camera_positions`), for the overlap verdicts."""
+    if len(per_camera) < 2:
+        return {}
+    # only points another camera may see too need a camera's own identification
+    near = seen_by_others(cams, {c[0]: c[1] for c in per_camera}, height_m, _REACH_M)
+    own = {
+        c[0]: (np.where(near[c[0]][:, None], c[1], np.nan), _sigma(c[2]), c[3])
+        for c in per_camera
+        if near[c[0]].sum() >= 3
+    }
+    # one camera's own positions meet no other's: no verdict, and no single-fault bound (that
+    # needs two cameras apart), so they need not be found
+    if len(own) < 2:
+        return {}
+    return per_camera_positions(
+        own,
+        patterns,
+        _rms_of(cams, params),
+        match,
+        mirror_triples(rig.patterns),
+        lambda c, rid, xy: tolerance_m(rig.pattern(rid), xy, [geometry(cams[c]).centre_m]),
+        {cid: frames[cid].t_s for cid in own},
+    )
+
+
 def _sigma(cov: np.ndarray) -> np.ndarray:
     return np.sqrt(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]))
 
@@ -339,34 +345,34 @@ def _blob_index(matched: list[MatchedLed], rows) -> list[MatchedLed]:
     """Matches of a camera's LED blobs, their blob index into all its blobs (beacons too)."""
     if rows is None:
         return matched
-    return [replace(m, blob_index=int(rows[m.blob_index])) for m in matched]
+    return [MatchedLed(int(rows[m.blob_index]), m.robot_id, m.led_index) for m in matched]
 
 
-def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerParams):
+def _beacon_checks(rig, cams, blobs, table, health: CameraHealth, params: LocalizerParams):
     """Each camera's beacon check (runtime/localization/beacons.py), the cameras newly found
     moved (and why), and per camera the indices of its blobs that may be robots' LEDs (none of
-    a moved camera's; never a beacon's)."""
-    beacons = marker_array(rig.beacons)
+    a moved camera's; never a beacon's). `table`: each camera's `_blob_rows`."""
+    beacons = _beacon_array(rig.beacons)
     checks: dict[str, BeaconCheck] = {}
     rows: dict[str, np.ndarray] = {}
     for cid, found in blobs.items():
         if len(beacons) and found:
             cal = cams[cid]
-            px = np.array([(b.x_px, b.y_px) for b in found], dtype=np.float64)
-            sig = np.array([b.sigma_xy_px for b in found], dtype=np.float64)
             checks[cid] = check_beacons(
                 cid,
                 cal,
-                px,
-                sig,
+                table[cid][:, :2],
+                table[cid][:, 2],
                 beacons,
                 _cal_rms_m(cal, params),
                 lambda q, cal=cal: calibration_scale(cal, q, params),
                 params.beacons,
                 lambda q, z, cal=cal: _plane_xy(cal, q, z),
             )
-        taken = set(checks[cid].blob_indices) if cid in checks else set()
-        rows[cid] = np.array([i for i in range(len(found)) if i not in taken], dtype=int)
+        keep = np.ones(len(found), dtype=bool)
+        if cid in checks:
+            keep[list(checks[cid].blob_indices)] = False
+        rows[cid] = keep.nonzero()[0]
     newly = health.note_beacons(checks.values())
     for cid in health.moved:
         if cid in rows:
@@ -374,11 +380,25 @@ def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerPara
     return checks, newly, rows
 
 
+_BEACONS: dict[int, tuple[object, np.ndarray]] = {}
+
+
+def _beacon_array(beacons) -> np.ndarray:
+    """`marker_array` of a rig's beacons, once per rig."""
+    hit = _BEACONS.get(id(beacons))
+    if hit is not None and hit[0] is beacons:
+        return hit[1]
+    if len(_BEACONS) > 16:
+        _BEACONS.clear()
+    _BEACONS[id(beacons)] = (beacons, marker_array(beacons))
+    return _BEACONS[id(beacons)][1]
+
+
 def _plane_xy(cal: CameraCalibration, px: np.ndarray, z_m: float) -> np.ndarray:
     """(n, 2) where the calibration puts pixels (n, 2) on the plane z = z_m (m)."""
-    g = _geometry(cal)
+    g = geometry(cal)
     xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)[:, 0]
-    rays = np.column_stack([xy, np.ones(len(xy))]) @ g.rotation
+    rays = _rays(xy[:, 0], xy[:, 1], g.rotation)
     s = (z_m - g.centre_m[2]) / rays[:, 2]
     return g.centre_m[:2] + s[:, None] * rays[:, :2]
 
@@ -394,7 +414,7 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
     matched: dict[str, list[MatchedLed]] = {cid: [] for cid in frames}
     for pts, m, positions, verdicts in found:
         idx = np.asarray(m.point_index, dtype=int)
-        cols = np.flatnonzero(np.any(pts.info[idx, :, 0, 0] != 0, axis=0))  # cameras used
+        cols = np.any(pts.info[idx, :, 0, 0] != 0, axis=0).nonzero()[0]  # cameras used
         used = sorted(pts.cameras[c] for c in cols)
         cols = np.array([pts.cameras.index(c) for c in used])
         leds = rig.pattern(m.robot_id).leds_m[m.led_index]
@@ -419,7 +439,7 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
                 f" ms apart (at most {1e3 * params.max_spread_s:.0f} ms): not fused"
             )
             continue
-        centres = [_geometry(cams[c]).centre_m for c in used]
+        centres = [geometry(cams[c]).centre_m for c in used]
         bound += tolerance_m(rig.pattern(m.robot_id), pts.xy[idx], centres)
         bound += motion_m(times, params.robot_speed_m_s)
         fixes[m.robot_id] = Fix(
@@ -433,9 +453,9 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
             cameras_used=tuple(used),
             heading_bound_rad=heading_bound_rad(leds, bound),
         )
-        for i, led in zip(m.point_index, m.led_index):
-            for c, b in pts.sources[int(i)]:
-                matched[c].append(MatchedLed(b, m.robot_id, int(led)))
+        for i, led in zip(m.point_index.tolist(), m.led_index.tolist()):
+            for c, b in pts.sources[i]:
+                matched[c].append(MatchedLed(b, m.robot_id, led))
     return fixes, matched, chi2, dof
 
 
@@ -460,8 +480,9 @@ def heading_bound_rad(leds_m: np.ndarray, bound_m: float) -> float:
     centroid by a * r, so LEDs known within `bound_m` pin it to bound_m / r_rms (r_rms: the
     rms distance of the used LEDs from their centroid). Conservative: `bound_m` also holds the
     calibration error, which moves all LEDs alike and turns none of them."""
-    r = np.linalg.norm(leds_m - leds_m.mean(axis=0), axis=1)
-    return float(bound_m / max(float(np.sqrt(np.mean(r**2))), 1e-3))
+    d = leds_m - leds_m.sum(axis=0) / len(leds_m)
+    r = np.sqrt((d * d).sum(axis=1))
+    return float(bound_m / max(math.sqrt(float((r * r).sum()) / len(r)), 1e-3))
 
 
 def rig_frame_period_s(rig: Rig, default_fps: float = 15.0) -> float:
