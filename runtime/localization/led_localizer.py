@@ -261,7 +261,9 @@ def localize_frame_set(
     for h in sorted({p.height_m for p in rig.patterns}):
         patterns = {p.robot_id: p.leds_m for p in rig.patterns if p.height_m == h}
         per_camera = [
-            (cid, *plane_points(cams[cid], seen[cid], h), seen[cid].cal_scale) for cid in seen
+            (cid, *plane_points(cams[cid], seen[cid], h), seen[cid].cal_scale)
+            + (_cal_rms_m(cams[cid], params),)
+            for cid in seen
         ]
         if not per_camera:
             continue
@@ -414,7 +416,7 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
     matched: dict[str, list[MatchedLed]] = {cid: [] for cid in frames}
     for pts, m, positions, verdicts in found:
         idx = np.asarray(m.point_index, dtype=int)
-        cols = np.any(pts.info[idx, :, 0, 0] != 0, axis=0).nonzero()[0]  # cameras used
+        cols = pts.used(idx)
         used = sorted(pts.cameras[c] for c in cols)
         cols = np.array([pts.cameras.index(c) for c in used])
         leds = rig.pattern(m.robot_id).leds_m[m.led_index]
