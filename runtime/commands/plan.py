@@ -1,12 +1,14 @@
 """`micad plan SCENE.yaml -o PLAN.yaml [--seed N] [--margin M | --fleet FLEET.yaml [--rig RIG.yaml]]
-[--clearance E] [--form F] [--time-limit S] [--no-replan] [--json]`.
+[--clearance E] [--form F] [--time-limit S] [--no-replan] [--margins] [--json]`.
 
 With --fleet / --rig the safety margin is the execution's error budget (execution_margin_m):
 the localizer's bound (from the rig's camera calibrations) plus one step of odometry growth
 (the fleet's worst error model for the longest in-disc drive, 2 r, after a half turn). The
-planner gets only that number (plans never read fleets). Unless --json, a table of step counts
-for other margins is printed so the user can choose, and a warning when the margin takes more
-than half of the MICaD radius.
+planner gets only that number (plans never read fleets). With --margins (and not --json) a
+table of step counts for other margins is printed so the user can choose, and the obstacle-free
+bound (the push steps MaxDelta alone would need); each runs Algorithm 1 or MaxDelta once more
+along the same object path, so they are asked for, not printed by default;
+a warning is printed when the margin takes more than half of the MICaD radius.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from dataclasses import dataclass
 
@@ -123,6 +126,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="fail at the first attempt instead of re-planning where Algorithm 1 gets stuck",
     )
+    p.add_argument(
+        "--margins",
+        action="store_true",
+        help="also print the push steps the same object path takes with margins of 2, 5 and 10 mm "
+        "and half the MICaD radius, and without obstacles (the obstacle-free bound); each is "
+        "one more pass of Algorithm 1 or MaxDelta along the path",
+    )
     p.add_argument("--json", action="store_true", help="print figures as JSON on stdout")
     p.set_defaults(handler=run)
 
@@ -143,10 +153,12 @@ def _margin(args, scene) -> tuple[float, ExecutionMargin | None]:
 
 
 def run(args: argparse.Namespace) -> int:
+    # The planner's matrices have a few elements: an OpenBLAS thread pool would only cost start-up
+    # time (set before numpy is first imported, else it has no effect).
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     # imported here: `micad --help` and the other commands start without the planner
-    from plans.margins import TABLE_MARGINS_M, margin_table, margin_warning, steps_for_margins
     from plans.path import PlanningError
-    from plans.plan import object_path, save_plan
+    from plans.plan import save_plan
     from plans.planner import make_plan
     from plans.scene import load_scene
     from plans.step_counts import plan_step_counts
@@ -173,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
             clearance_m=args.clearance,
             form=args.form,
             time_limit_s=args.time_limit,
-            free_bound=not args.json,
+            free_bound=args.margins and not args.json,
             complete=not args.no_replan,
             log=say,
         )
@@ -195,22 +207,41 @@ def run(args: argparse.Namespace) -> int:
         }
         print(json.dumps(out))
         return 0
+    bound = report["free_steps_bound"]
     print(
         f"wrote {args.output}: {counts.phrase()} over {report['path_length_m']:.3f} m "
-        f"({report['efficiency_m_per_step']:.4f} m per push step; obstacle-free bound "
-        f"{report['free_steps_bound']} push steps), r = {report['radius_m']:.4f} m, "
-        f"margin {margin:.4f} m"
+        f"({report['efficiency_m_per_step']:.4f} m per push step"
+        + ("" if bound is None else f"; obstacle-free bound {bound} push steps")
+        + f"), r = {report['radius_m']:.4f} m, margin {margin:.4f} m"
     )
     if len(report["attempts"]) > 1:
         print(f"planned after {len(report['attempts'])} attempts: {report['strategy']}")
-    radius = report["radius_m"]
-    margins = sorted({*TABLE_MARGINS_M, margin, 0.5 * radius})
-    rows = steps_for_margins(
-        scene, plan.micads, object_path(plan), margins, known={margin: counts.count("push")}
+    _margin_lines(args, scene, plan, report, margin, counts.count("push"))
+    return 0
+
+
+def _margin_lines(args, scene, plan, report: dict, margin: float, pushes: int) -> None:
+    """With --margins the table of push steps against the margin; the warning when the margin
+    takes more than half of the MICaD radius (Algorithm 1 is run for half the radius only
+    then, or for the table)."""
+    from plans.margins import (
+        TABLE_MARGINS_M,
+        WARN_SHARE,
+        margin_table,
+        margin_warning,
+        steps_for_margins,
     )
-    print(margin_table(rows, report["path_length_m"], margin))
+    from plans.plan import object_path
+
+    radius = report["radius_m"]
+    warn = margin > WARN_SHARE * radius
+    if not (args.margins or warn):
+        return
+    margins = sorted({*TABLE_MARGINS_M, margin, 0.5 * radius} if args.margins else {0.5 * radius})
+    rows = steps_for_margins(scene, plan.micads, object_path(plan), margins, known={margin: pushes})
+    if args.margins:
+        print(margin_table(rows, report["path_length_m"], margin))
     half = next((r.steps for r in rows if abs(r.margin_m - 0.5 * radius) < 1e-12), None)
-    warning = margin_warning(margin, radius, counts.count("push"), half)
+    warning = margin_warning(margin, radius, pushes, half)
     if warning:
         print(warning, file=sys.stderr)
-    return 0

@@ -72,6 +72,7 @@ def test_plan_cli_takes_the_margin_from_the_fleet_odometry(tmp_path):
             str(out),
             "--fleet",
             str(fleet),
+            "--margins",
         ],
         cwd=ROOT,
         capture_output=True,

@@ -81,6 +81,8 @@ def test_the_margin_table_and_attempts_count_push_steps_by_that_name(tmp_path, c
     pushes = report["step_kinds"]["push"]
     assert report["attempts"][-1].endswith(f"planned, {pushes} push steps")
     assert main(["plan", str(OPEN_SCENE), "-o", str(out)]) == 0
+    assert "margin (mm)" not in capsys.readouterr().out  # the table is asked for
+    assert main(["plan", str(OPEN_SCENE), "-o", str(out), "--margins"]) == 0
     assert "margin (mm)   push steps   m/push step" in capsys.readouterr().out
 
 
