@@ -29,6 +29,9 @@ SCAN_FRACTION = 0.02
 SCAN_CHUNK = 64
 #: Bisection rounds for the largest CLEAR step.
 BISECTION_ROUNDS = 14
+#: Rounds of that bisection decided together: CLEAR is asked at once for every midpoint the
+#: next rounds can reach (2^k - 1 of them), which costs far less than k separate asks.
+BISECTION_AHEAD = 3
 #: Steps shorter than this (in t) mean CLEAR cannot make progress.
 MIN_STEP_T = 1e-7
 
@@ -96,14 +99,16 @@ class Stepper:
         self._centers_at: dict[float, np.ndarray] = {}
         self._closest_at: dict[tuple[float, float], np.ndarray] = {}
 
-    def disc_centers(self, t: float) -> np.ndarray:
+    def disc_centers(self, t: float, known: np.ndarray | None = None) -> np.ndarray:
         """u_i(p(t)), (3, 2) world (read-only: Algorithm 1 asks again and again for the same
-        t while it bisects, so the answers are kept for the step)."""
+        t while it bisects, so the answers are kept for the step; `known`: the caller has
+        computed them already, as to_world does)."""
         hit = self._centers_at.get(t)
         if hit is None:
             if len(self._centers_at) > 256:
                 self._centers_at.clear()
-            hit = self._centers_at[t] = to_world(self.path.pose(t), self.centers)
+            hit = to_world(self.path.pose(t), self.centers) if known is None else known
+            self._centers_at[t] = hit
             hit.setflags(write=False)
         return hit
 
@@ -174,10 +179,13 @@ class Stepper:
         return hit
 
     def _closest(self, t: float, delta: float) -> np.ndarray:
-        a, b = self.disc_centers(t), self.disc_centers(t + delta)
         pose = self.path.pose(t + delta)
-        normals = self.edge_normals @ rotation(pose[2]).T  # inward, world
-        line_pts = to_world(pose, self.edge_lines[:, 0])
+        rot = rotation(pose[2]).T  # to_world's, computed once for the three uses below
+        a, b = self.disc_centers(t), self._centers_at.get(t + delta)
+        if b is None:
+            b = self.disc_centers(t + delta, self.centers @ rot + pose[:2])
+        normals = self.edge_normals @ rot  # inward, world
+        line_pts = self.edge_lines[:, 0] @ rot + pose[:2]
         fast = _closest_points(a, b, normals, line_pts, self.r)
         if fast is not None:
             return fast
@@ -207,6 +215,37 @@ class Stepper:
         theta = float(self.path.pose(t)[2])
         return self.clear_check.clear(q, target, theta)
 
+    def largest_clear(self, q: np.ndarray, t: float, d_max: float) -> float:
+        """The bisection of Algorithm 1 for the largest CLEAR step below d_max: BISECTION_ROUNDS
+        rounds of mid = (lo + hi) / 2, lo = mid when CLEAR(q, t, mid) else hi = mid, from
+        (0, d_max). The rounds go BISECTION_AHEAD at a time: the midpoints they can reach are
+        computed as those rounds would, CLEAR answers them together (ClearCheck.clear_steps),
+        and the rounds then follow the answers: the same midpoints, answers and result."""
+        lo, hi = 0.0, d_max
+        left = BISECTION_ROUNDS
+        theta = float(self.path.pose(t)[2])
+        while left > 0:
+            depth = min(BISECTION_AHEAD, left)
+            mids = _midpoint_tree(lo, hi, depth)
+            targets, failed = [], {}
+            for k, mid in enumerate(mids):
+                try:
+                    targets.append(self.closest(t, mid))
+                except PlanningError as exc:  # raised only if the bisection gets there
+                    failed[k] = exc
+            asked = [k for k in range(len(mids)) if k not in failed]
+            answers = dict(zip(asked, self.clear_check.clear_steps(q, targets, theta)))
+            node = 0
+            for _ in range(depth):
+                if node in failed:
+                    raise failed[node]
+                if answers[node]:
+                    lo, node = mids[node], 2 * node + 2
+                else:
+                    hi, node = mids[node], 2 * node + 1
+            left -= depth
+        return lo
+
     def run(self, progress=None) -> list[PushStep]:
         """Algorithm 1 from q = g(0) to t = 1, then the final grasp g(1)."""
         q = self.grasp(0.0)
@@ -223,11 +262,7 @@ class Stepper:
             if self.is_clear(q, t, d_max):
                 delta = d_max
             else:
-                lo, hi = 0.0, d_max
-                for _ in range(BISECTION_ROUNDS):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (mid, hi) if self.is_clear(q, t, mid) else (lo, mid)
-                delta = lo
+                delta = self.largest_clear(q, t, d_max)
                 if delta < MIN_STEP_T:
                     pose = self.path.pose(t)
                     raise StepBlocked(
@@ -260,6 +295,20 @@ class Stepper:
             t = min(1.0, t + d)
             n += 1
         return n
+
+
+def _midpoint_tree(lo: float, hi: float, depth: int) -> list[float]:
+    """The midpoints `depth` bisection rounds from (lo, hi) can ask, in heap order (node k's
+    are 2 k + 1 for the lower half and 2 k + 2 for the upper), each computed as its round
+    would: (lo + hi) / 2 of that round's interval."""
+    spans = [(lo, hi)]
+    mids: list[float] = []
+    for k in range(2**depth - 1):
+        a, b = spans[k]
+        mid = 0.5 * (a + b)
+        mids.append(mid)
+        spans += [(a, mid), (mid, b)]
+    return mids
 
 
 def _norm(v: np.ndarray) -> float:

@@ -46,7 +46,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from plans.ics import CONTACT_TOL_M, IcsModel, as_complex, as_xy, corner_ics, ics_model
+from plans.ics import (
+    CONTACT_TOL_M,
+    CornerIcs,
+    IcsModel,
+    as_complex,
+    as_xy,
+    corner_ics,
+    ics_model,
+)
 from plans.obstacle_index import ObstacleIndex
 
 __all__ = [
@@ -56,11 +64,13 @@ __all__ = [
     "corner_configurations",
     "robots_blocked",
     "robots_clear",
+    "robots_clear_steps",
 ]
 
 #: Orientations at which each corner's K(theta) is sampled for its bounding box and for the
 #: coarse (Lipschitz-certified) pass that spares the exact test to segments far from it.
 SAMPLES = 17
+_SAMPLE_FRACTIONS = np.linspace(0.0, 1.0, SAMPLES)
 #: Gaps (m) at or below this are contact (the object is already grown by tol_m; this absorbs
 #: rounding only).
 _ROUNDING_M = 1e-12
@@ -125,6 +135,47 @@ def robots_blocked(
     return None
 
 
+def robots_clear_steps(
+    obstacles: ObstacleIndex, robot_radius_m: float, q_from, q_tos, tol_m: float = CONTACT_TOL_M
+) -> np.ndarray:
+    """(K,) bool: `robots_blocked(..., q_from, q_tos[k], ...) is None` for K steps (q_tos (K, 3,
+    2)) at once, by the same tests: each step's ends in the workspace, no robot starting in an
+    obstacle, and the capsule distances to the segments whose boxes meet that step's box."""
+    a = np.asarray(q_from, dtype=float).reshape(-1, 2)
+    b = np.asarray(q_tos, dtype=float).reshape(-1, len(a), 2)
+    r = float(robot_radius_m) + tol_m
+    x0, y0, x1, y1 = obstacles.workspace
+
+    def in_workspace(p):
+        return (
+            (p[..., 0] >= x0 + r)
+            & (p[..., 0] <= x1 - r)
+            & (p[..., 1] >= y0 + r)
+            & (p[..., 1] <= y1 - r)
+        )
+
+    ok = np.all(in_workspace(b), axis=1) & bool(np.all(in_workspace(a)))
+    if not np.any(ok) or np.any(obstacles.blocked(a)):
+        return np.zeros(len(b), dtype=bool)
+    lo = np.minimum(a.min(axis=0), b.min(axis=1)) - r  # (K, 2): each step's box
+    hi = np.maximum(a.max(axis=0), b.max(axis=1)) + r
+    idx = obstacles.near((lo[ok, 0].min(), lo[ok, 1].min(), hi[ok, 0].max(), hi[ok, 1].max()))
+    if len(idx):
+        sb = obstacles.boxes[idx]
+        hit = (
+            (sb[None, :, 0] <= hi[:, None, 0])
+            & (sb[None, :, 2] >= lo[:, None, 0])
+            & (sb[None, :, 1] <= hi[:, None, 1])
+            & (sb[None, :, 3] >= lo[:, None, 1])
+        )
+        s = obstacles.complex_segments[idx]
+        d = _segment_distances(
+            as_complex(a)[None, :, None], as_complex(b)[:, :, None], s[:, 0], s[:, 1]
+        )  # (K, robots, segments)
+        ok &= ~np.any((d < r) & hit[:, None, :], axis=(1, 2))
+    return ok
+
+
 def robots_clear(
     obstacles: ObstacleIndex, robot_radius_m: float, q_from, q_to, tol_m: float = CONTACT_TOL_M
 ) -> bool:
@@ -137,13 +188,16 @@ def robots_clear(
 # The object's envelope at the 8 corner configurations.
 
 
+#: Bit r of corner configuration k: robot r at q_to (set) or q_from (clear), (8, 3).
+_CORNER_BITS = (np.arange(8)[:, None] >> np.arange(3)[None]) & 1
+
+
 def corner_configurations(q_from, q_to) -> np.ndarray:
     """The 8 configurations (8, 3, 2) of Lemma 7: robot r at q_from[r] where bit r of the index
     is clear, at q_to[r] where it is set."""
     a = np.asarray(q_from, dtype=float).reshape(3, 2)
     b = np.asarray(q_to, dtype=float).reshape(3, 2)
-    bits = (np.arange(8)[:, None] >> np.arange(3)[None]) & 1
-    return np.where(bits[..., None] == 1, b[None], a[None])
+    return np.where(_CORNER_BITS[..., None] == 1, b[None], a[None])
 
 
 _SAMPLE_ANGLES = np.arange(8) * (np.pi / 4)
@@ -158,6 +212,15 @@ _HARMONICS = np.stack(
 )  # (5, 8)
 
 
+#: theta = s + pi for each sample j (the largest |f|) and its e^{i s}, e^{2 i s}: s takes only
+#: these 8 values, so the exponentials are looked up instead of computed for every pair.
+_SHIFTS = _SAMPLE_ANGLES + np.pi
+_SHIFT_E1 = np.exp(1j * _SHIFTS)
+_SHIFT_E2 = np.exp(2j * _SHIFTS)
+#: The companion matrix's sub-diagonal of ones (its first row is set per quartic).
+_COMPANION = np.diag(np.ones(3), -1)
+
+
 def _quartic_candidates(coef: np.ndarray):
     """Orientations near the real roots of f = a0 + a1 cos + b1 sin + a2 cos 2t + b2 sin 2t,
     coef (..., 5) = (a0, a1, b1, a2, b2) -> (..., 4), and a flag where f vanishes identically.
@@ -166,24 +229,21 @@ def _quartic_candidates(coef: np.ndarray):
     largest |f| of 8 samples, gives (1 + t^2)^2 f = quartic in t with that value as leading
     coefficient. All 4 complex roots are returned by their real part: a spurious candidate costs
     one gap evaluation, and a near-double root (a tangency) is never lost."""
-    f = coef @ _HARMONICS
-    j = np.argmax(np.abs(f), axis=-1)
-    lead = np.take_along_axis(f, j[..., None], axis=-1)[..., 0]
-    a0, a1, b1, a2, b2 = np.moveaxis(coef, -1, 0)
+    size = np.abs(coef @ _HARMONICS)
+    j = np.argmax(size, axis=-1)
+    a0, a1, b1, a2, b2 = (coef[..., k] for k in range(5))
     scale = np.abs(a0) + np.hypot(a1, b1) + np.hypot(a2, b2)
-    degenerate = np.abs(lead) <= 1e-13 * (1.0 + scale)
-    s = _SAMPLE_ANGLES[j] + np.pi
-    e1, e2 = np.exp(1j * s), np.exp(2j * s)
-    g1 = (a1 - 1j * b1) * e1  # f(s + phi) = a0 + Re(g1 e^{i phi}) + Re(g2 e^{2 i phi})
-    g2 = (a2 - 1j * b2) * e2
+    degenerate = np.max(size, axis=-1) <= 1e-13 * (1.0 + scale)  # |f| at sample j
+    s = _SHIFTS[j]
+    g1 = (a1 - 1j * b1) * _SHIFT_E1[j]  # f(s + phi) = a0 + Re(g1 e^{i phi}) + Re(g2 e^{2 i phi})
+    g2 = (a2 - 1j * b2) * _SHIFT_E2[j]
     A1, B1, A2, B2 = g1.real, -g1.imag, g2.real, -g2.imag
     lead = np.where(degenerate, 1.0, a0 - A1 + A2)  # = f(s + pi), the largest sample
-    comp = np.zeros(a0.shape + (4, 4))
-    comp[..., 0, 0] = -(2 * B1 - 4 * B2) / lead
-    comp[..., 0, 1] = -(2 * a0 - 6 * A2) / lead
-    comp[..., 0, 2] = -(2 * B1 + 4 * B2) / lead
-    comp[..., 0, 3] = -(a0 + A1 + A2) / lead
-    comp[..., 1, 0] = comp[..., 2, 1] = comp[..., 3, 2] = 1.0
+    comp = np.repeat(_COMPANION[None], a0.size, axis=0).reshape(a0.shape + (4, 4))
+    comp[..., 0, :] = (
+        np.stack([-(2 * B1 - 4 * B2), -(2 * a0 - 6 * A2), -(2 * B1 + 4 * B2), -(a0 + A1 + A2)], -1)
+        / lead[..., None]
+    )
     roots = np.linalg.eigvals(comp)
     return s[..., None] + 2 * np.arctan(roots.real), degenerate
 
@@ -210,7 +270,9 @@ class _Pieces:
     z0: np.ndarray  # (n,)
 
 
-def _pieces(m: IcsModel, v: np.ndarray, ycos: np.ndarray, ysin: np.ndarray) -> _Pieces:
+def _pieces(m: IcsModel, v: np.ndarray, ycos: np.ndarray, ysin: np.ndarray, z0=None) -> _Pieces:
+    """The pieces of corners with Y_p = ycos cos + ysin sin + y0 ((C, 3) each) for the object
+    `v` (n,) complex; z0 = y0[pair_of_vertex] + v when the caller has it already."""
     zc = ycos[:, m.pair_of_vertex]
     zs = ysin[:, m.pair_of_vertex]
     return _Pieces(
@@ -218,8 +280,13 @@ def _pieces(m: IcsModel, v: np.ndarray, ycos: np.ndarray, ysin: np.ndarray) -> _
         zs=zs,
         alpha=(zc - 1j * zs) / 2,
         beta=(zc + 1j * zs) / 2,
-        z0=m.y0[m.pair_of_vertex] + v,
+        z0=m.y0[m.pair_of_vertex] + v if z0 is None else z0,
     )
+
+
+def _pairs(pc: _Pieces, ci: np.ndarray) -> _Pieces:
+    """The pieces of the corners `ci` (one per pair)."""
+    return _Pieces(zc=pc.zc[ci], zs=pc.zs[ci], alpha=pc.alpha[ci], beta=pc.beta[ci], z0=pc.z0)
 
 
 def _speed(pc: _Pieces) -> np.ndarray:
@@ -235,12 +302,12 @@ def _gap(m: IcsModel, pc: _Pieces, th: np.ndarray, p1, p2, mn, dd) -> np.ndarray
     line iff all its vertices do."""
     e = np.exp(1j * th)[..., None]  # (P, K, 1)
     w = pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)  # (P, K, n) world
-    z = w * np.conj(e)
-    cn = np.conj(m.normals)
-    h = np.real(cn * z)
+    ce = np.conj(e)
+    cn = m.conj_normals
+    h = np.real(cn * (w * ce))
     reach = np.maximum(
-        np.real(cn * (p1[:, None, None] * np.conj(e))),
-        np.real(cn * (p2[:, None, None] * np.conj(e))),
+        np.real(cn * (p1[:, None, None] * ce)),
+        np.real(cn * (p2[:, None, None] * ce)),
     )
     sep_e = np.max(h - reach, axis=-1)
     side = np.real(np.conj(mn)[:, None, None] * w) - dd[:, None, None]
@@ -266,20 +333,19 @@ def _touching(m: IcsModel, pc: _Pieces, lo, hi, full, p1, p2, theta_ref: float) 
         [np.real(cm * pc.beta) - dd[:, None], g1.real, -g1.imag, g2.real, -g2.imag], axis=-1
     )
     th_v, deg_v = _quartic_candidates(coef)  # (P, n, 4)
-    # segment ends on the edge lines of K (Lemma 8): Re(conj(n_e) (P e^{-it} - Z_e)) = 0, degree 1
-    cn = np.conj(m.normals)
-    th_e, deg_e = [], []
-    for p in (p1, p2):
-        p = p[:, None]
-        th, dg = _linear_candidates(
-            np.real(cn * (p - pc.zc)),
-            np.real(cn * (-1j * p - pc.zs)),
-            np.broadcast_to(-np.real(cn * pc.z0), pc.zc.shape),
-        )
-        th_e.append(th.reshape(len(p), -1))
-        deg_e.append(dg.any(axis=1))
+    # segment ends on the edge lines of K (Lemma 8): Re(conj(n_e) (P e^{-it} - Z_e)) = 0, degree 1;
+    # both ends at once, (2, P, n)
+    cn = m.conj_normals
+    p = np.stack([p1, p2])[:, :, None]
+    th_e, deg_e = _linear_candidates(
+        np.real(cn * (p - pc.zc)),
+        np.real(cn * (-1j * p - pc.zs)),
+        np.broadcast_to(-np.real(cn * pc.z0), p.shape[:2] + pc.zc.shape[1:]),
+    )
+    th_e = th_e.reshape(2, len(p1), -1)
+    deg_e = deg_e.any(axis=2)
     ends = np.where(full[:, None], theta_ref, np.stack([lo, hi], axis=1))
-    cand = np.concatenate([th_v.reshape(len(p1), -1), *th_e, ends], axis=1)  # (P, K)
+    cand = np.concatenate([th_v.reshape(len(p1), -1), th_e[0], th_e[1], ends], axis=1)  # (P, K)
     # into the arc; a root just outside it is a contact at theta_L / theta_H, also candidates
     u = lo[:, None] + np.mod(cand - lo[:, None], _TWO_PI)
     inside = u <= hi[:, None] + 1e-12
@@ -304,12 +370,14 @@ class ClearCheck:
     tol_m: float = CONTACT_TOL_M
     model: IcsModel = field(init=False, repr=False)
     grown: np.ndarray = field(init=False, repr=False)  # (n,) complex: B grown by tol_m, mitred
+    grown_z0: np.ndarray = field(init=False, repr=False)  # _Pieces.z0 of the grown object
 
     def __post_init__(self) -> None:
         m = ics_model(self.object_vertices, self.robot_radius_m, self.edges)
         object.__setattr__(self, "model", m)
         object.__setattr__(self, "edges", m.edges)
         object.__setattr__(self, "grown", m.v + self.tol_m * m.miter)
+        object.__setattr__(self, "grown_z0", m.y0[m.pair_of_vertex] + self.grown)
 
     def clear(self, q_from, q_to, theta_ref: float) -> bool:
         """CLEAR: True only when neither the robots (discs of radius rho swept along their
@@ -334,52 +402,87 @@ class ClearCheck:
     def envelope_blocked(self, q_from, q_to, theta_ref: float) -> str | None:
         """Why the object, caged at one of the 8 corner configurations of the step, may come
         within tol_m of an obstacle or wall (or is not caged there); None when clear."""
+        q_to = np.asarray(q_to, dtype=float).reshape(1, 3, 2)
+        return self.envelope_blocked_steps(q_from, q_to, theta_ref)[0]
+
+    def clear_steps(self, q_from, q_tos, theta_ref: float) -> list[bool]:
+        """CLEAR for K steps from the same q_from and orientation to q_tos (K, 3, 2) at once:
+        the answers `clear` gives one by one (Algorithm 1's bisection asks several ahead)."""
+        q_tos = np.asarray(q_tos, dtype=float).reshape(-1, 3, 2)
+        out = robots_clear_steps(
+            self.obstacles, self.robot_radius_m, q_from, q_tos, self.tol_m
+        ).tolist()
+        todo = [k for k, ok in enumerate(out) if ok]
+        if todo:
+            why = self.envelope_blocked_steps(q_from, q_tos[todo], theta_ref)
+            for k, w in zip(todo, why):
+                out[k] = w is None
+        return out
+
+    def envelope_blocked_steps(self, q_from, q_tos, theta_ref: float) -> list[str | None]:
+        """`envelope_blocked` for K steps from the same q_from and orientation to q_tos (K, 3,
+        2), computed together: each step's 8 corners are rows 8 k ... 8 k + 7 of one batch, and
+        every test below is per corner or per (corner, segment) pair, so each step gets the
+        answer it would get alone."""
         theta_ref = float(theta_ref)
-        q = corner_configurations(q_from, q_to)
-        cor = corner_ics(self.model, as_complex(q), theta_ref, self.tol_m)
-        if not np.all(cor.ok):
-            k = int(np.argmin(cor.ok))
-            return f"corner configuration {k}: {cor.why[k]}"
-        pc = _pieces(self.model, self.grown, cor.ycos, cor.ysin)  # per corner
+        a = np.asarray(q_from, dtype=float).reshape(3, 2)
+        b = np.asarray(q_tos, dtype=float).reshape(-1, 3, 2)
+        out: list[str | None] = [None] * len(b)
+        q = np.where(_CORNER_BITS[None, ..., None] == 1, b[:, None], a[None, None])
+        cor = corner_ics(self.model, as_complex(q.reshape(-1, 3, 2)), theta_ref, self.tol_m)
+        ok = cor.ok.reshape(-1, 8)
+        for st in np.flatnonzero(~ok.all(axis=1)):
+            k = int(np.argmin(ok[st]))
+            out[st] = f"corner configuration {k}: {cor.why[8 * st + k]}"
+        live = np.flatnonzero(ok.all(axis=1))
+        if not len(live):
+            return out
+        cor = _rows(cor, (8 * live[:, None] + np.arange(8)).reshape(-1))
+        pc = _pieces(self.model, self.grown, cor.ycos, cor.ysin, self.grown_z0)  # per corner
         # K at SAMPLES orientations: boxes, and a band no point of K leaves between samples
-        th = cor.lo[:, None] + (cor.hi - cor.lo)[:, None] * np.linspace(0.0, 1.0, SAMPLES)
+        th = cor.lo[:, None] + (cor.hi - cor.lo)[:, None] * _SAMPLE_FRACTIONS
         e = np.exp(1j * th)[..., None]
-        w = pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)  # (8, S, n)
+        w = pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)  # (8 L, S, n)
         band = _speed(pc) * (cor.hi - cor.lo) / (SAMPLES - 1) / 2 * (1 + 1e-9) + 1e-12
         # the envelope is connected: one point tells inside / outside when no boundary touches it
-        inside = self.obstacles.blocked(as_xy(w[:, 0, 0]))
-        if np.any(inside):
-            return (
-                f"corner configuration {int(np.argmax(inside))}: the object is inside an "
-                "obstacle or outside the workspace"
-            )
-        ci, seg = self._segments_near(w, band)
-        if not len(ci):
-            return None
-        touch = self._touching_segments(cor, ci, seg, th, band, theta_ref)
-        if not np.any(touch):
-            return None
-        k = int(np.argmax(touch))
-        a, b = seg[k, 0], seg[k, 1]
-        return (
-            f"corner configuration {int(ci[k])}: the object can touch the obstacle edge "
-            f"({a.real:.3f}, {a.imag:.3f})-({b.real:.3f}, {b.imag:.3f})"
-        )
+        inside = self.obstacles.blocked(as_xy(w[:, 0, 0])).reshape(-1, 8)
+        for st, row in zip(live, inside):
+            if np.any(row):
+                out[st] = (
+                    f"corner configuration {int(np.argmax(row))}: the object is inside an "
+                    "obstacle or outside the workspace"
+                )
+        keep = ~inside.any(axis=1)
+        ci, seg = self._segments_near(w, band, np.repeat(keep, 8))
+        if len(ci):
+            touch = self._touching_segments(cor, pc, ci, seg, th, band, theta_ref)
+            for k in _first_per_step(ci // 8, touch):
+                a, b = seg[k, 0], seg[k, 1]
+                out[live[ci[k] // 8]] = (
+                    f"corner configuration {int(ci[k] % 8)}: the object can touch the obstacle "
+                    f"edge ({a.real:.3f}, {a.imag:.3f})-({b.real:.3f}, {b.imag:.3f})"
+                )
+        return out
 
-    def _segments_near(self, w: np.ndarray, band: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(corner, obstacle segment) pairs whose boxes meet: each corner's sampled K (w, (8, S,
-        n)) boxed and grown by its band; the corner indices and the segments (P, 2) complex."""
+    def _segments_near(self, w: np.ndarray, band: np.ndarray, use: np.ndarray):
+        """(corner, obstacle segment) pairs whose boxes meet: each corner's sampled K (w, (C, S,
+        n)) boxed and grown by its band (only corners where `use`); the corner indices
+        (ascending, then the segments') and the segments (P, 2) complex."""
+        if not np.any(use):
+            return _NO_INDEX, _NO_SEGMENTS
+        wr, wi = w.real, w.imag
         boxes = np.stack(
             [
-                w.real.min(axis=(1, 2)) - band,
-                w.imag.min(axis=(1, 2)) - band,
-                w.real.max(axis=(1, 2)) + band,
-                w.imag.max(axis=(1, 2)) + band,
+                wr.min(axis=(1, 2)) - band,
+                wi.min(axis=(1, 2)) - band,
+                wr.max(axis=(1, 2)) + band,
+                wi.max(axis=(1, 2)) + band,
             ],
             axis=1,
         )
+        used = boxes[use]
         idx = self.obstacles.near(
-            (boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max())
+            (used[:, 0].min(), used[:, 1].min(), used[:, 2].max(), used[:, 3].max())
         )
         if len(idx) == 0:
             return _NO_INDEX, _NO_SEGMENTS
@@ -389,30 +492,52 @@ class ClearCheck:
             & (sb[None, :, 2] >= boxes[:, None, 0])
             & (sb[None, :, 1] <= boxes[:, None, 3])
             & (sb[None, :, 3] >= boxes[:, None, 1])
+            & use[:, None]
         )
         ci, si = np.nonzero(hit)
         return ci, self.obstacles.complex_segments[idx[si]]
 
-    def _touching_segments(self, cor, ci, seg, th, band, theta_ref: float) -> np.ndarray:
+    def _touching_segments(self, cor, pc, ci, seg, th, band, theta_ref: float) -> np.ndarray:
         """(P,) bool per (corner ci, segment seg) pair: the object at that corner can touch the
         segment. Coarse first: a gap <= 0 at a sample is a contact, gaps above the band at every
-        sample are clear; only the rest gets the exact test."""
+        sample are clear; only the rest gets the exact test (pc: the corners' pieces). Corners
+        8 k ... 8 k + 7 are one step's: a step with a contact at a sample is decided by it (its
+        other pairs are left at their samples' answer, as `envelope_blocked` alone does)."""
         p1, p2 = seg[:, 0], seg[:, 1]
-        pp = _pieces(self.model, self.grown, cor.ycos[ci], cor.ysin[ci])
+        pp = _pairs(pc, ci)
         gap = _gap(self.model, pp, th[ci], p1, p2, *_segment_frames(p1, p2))
         touch = np.any(gap <= _ROUNDING_M, axis=1)
-        if np.any(touch):
-            return touch
-        rest = np.nonzero(~np.all(gap > band[ci][:, None], axis=1))[0]
+        # a step with a contact at a sample is decided; the others' undecided pairs go on
+        step = ci // 8
+        open_ = ~np.isin(step, step[touch])
+        rest = np.nonzero(open_ & ~np.all(gap > band[ci][:, None], axis=1))[0]
         if len(rest):
-            sub = _Pieces(
-                zc=pp.zc[rest], zs=pp.zs[rest], alpha=pp.alpha[rest], beta=pp.beta[rest], z0=pp.z0
-            )
+            sub = _pairs(pp, rest)
             c = ci[rest]
             touch[rest] = _touching(
                 self.model, sub, cor.lo[c], cor.hi[c], cor.full[c], p1[rest], p2[rest], theta_ref
             )
         return touch
+
+
+def _rows(cor: CornerIcs, rows: np.ndarray) -> CornerIcs:
+    """The corners `rows` of `cor`."""
+    return CornerIcs(
+        ok=cor.ok[rows],
+        why=[cor.why[r] for r in rows],
+        lo=cor.lo[rows],
+        hi=cor.hi[rows],
+        full=cor.full[rows],
+        ycos=cor.ycos[rows],
+        ysin=cor.ysin[rows],
+    )
+
+
+def _first_per_step(step: np.ndarray, flag: np.ndarray) -> list[int]:
+    """For each step (ascending `step`, one per pair) with a flagged pair, its first one."""
+    hits = np.flatnonzero(flag)
+    _, first = np.unique(step[hits], return_index=True)
+    return [int(hits[f]) for f in first]
 
 
 _NO_INDEX = np.empty(0, dtype=int)

@@ -105,6 +105,7 @@ class IcsModel:
     pair_of_vertex: np.ndarray  # (n,) index into PAIRS of the corner of T that vertex k rides on
     # constants of `corner_ics`, computed once
     conj_cn: np.ndarray = field(repr=False, default=None)  # conj(cn)
+    conj_normals: np.ndarray = field(repr=False, default=None)  # conj(normals)
     weighted_cb: float = 0.0  # cb . weights
     weight_sum: float = 0.0
     combo_tangent: np.ndarray = field(repr=False, default=None)  # conj(tangent) per _COMBOS
@@ -116,6 +117,7 @@ class IcsModel:
         ct = np.conj(self.tangent[rr])
         for name, value in (
             ("conj_cn", np.conj(self.cn)),
+            ("conj_normals", np.conj(self.normals)),
             ("weighted_cb", float(self.cb @ self.weights)),
             ("weight_sum", float(self.weights.sum())),
             ("combo_tangent", ct),
@@ -217,8 +219,10 @@ def _sinusoid_range(a, b, c, lo, hi, full):
     """min and max of a cos + b sin + c over [lo, hi] (every angle where `full`)."""
     amp = np.hypot(a, b)
     phi = np.arctan2(b, a)
-    f_lo = a * np.cos(lo) + b * np.sin(lo)
-    f_hi = a * np.cos(hi) + b * np.sin(hi)
+    ends = np.stack([lo, hi])
+    cos, sin = np.cos(ends), np.sin(ends)
+    f_lo = a * cos[0] + b * sin[0]
+    f_hi = a * cos[1] + b * sin[1]
     has_max = full | (lo + np.mod(phi - lo, _TWO_PI) <= hi)
     has_min = full | (lo + np.mod(phi + np.pi - lo, _TWO_PI) <= hi)
     mx = np.where(has_max, amp, np.maximum(f_lo, f_hi))
@@ -246,9 +250,8 @@ def corner_ics(m: IcsModel, q: np.ndarray, theta_ref: float, tol_m: float) -> Co
     centre = theta_ref + np.mod(phi - theta_ref, _TWO_PI) - np.pi
     lo = np.where(full, theta_ref - np.pi, centre - half)
     hi = np.where(full, theta_ref + np.pi, centre + half)
-    pi_, pj_ = _PAIR_FIRST, _PAIR_SECOND
-    ycos = m.u[:, 0] * alpha[:, pi_] + m.u[:, 1] * alpha[:, pj_]
-    ysin = m.u[:, 0] * beta[:, pi_] + m.u[:, 1] * beta[:, pj_]
+    ab = np.stack([alpha, beta])  # ycos from alpha, ysin from beta, at once
+    ycos, ysin = m.u[:, 0] * ab[..., _PAIR_FIRST] + m.u[:, 1] * ab[..., _PAIR_SECOND]
     # enclosure: at corner (i, j) of T, robot r in {i, j} sits at p_r = R^T q_r - Y_ij (object
     # frame), which must stay on grown edge r: s = tangent_r . (p_r - start_r) within
     # [tol, length_r - tol] over the whole arc (R^T q = cos q + sin (-i q))
