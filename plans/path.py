@@ -48,6 +48,8 @@ DEFAULT_CHECK_MARGIN_M = 0.01
 INDEX_ABOVE = 32
 #: Clearances above this (m) are not computed exactly (see clearance_capped_m).
 CLEARANCE_CAP_M = 1.0
+#: Poses whose capped clearance a FreeSpaceChecker keeps (then it starts afresh).
+CAPPED_KEPT = 1 << 16
 #: The planner may turn the object this far (rad) beyond the start and goal orientations.
 THETA_SLACK_RAD = math.pi
 
@@ -173,6 +175,9 @@ class FreeSpaceChecker:
             shapely.prepare(self.union)
         # With many obstacles a spatial index picks the candidates; with a few a loop is faster.
         self.tree = shapely.STRtree(self.obstacles) if len(self.obstacles) > INDEX_ABOVE else None
+        # clearance_capped_m by pose: OMPL asks again for tree states (a state's validity, then
+        # every motion walked from it), and the answer for the same floats is the same
+        self._capped: dict[tuple[float, float, float], float] = {}
 
     def placed(self, pose: Sequence[float]) -> ShapelyPolygon:
         """The modified object at one pose, as a shapely polygon (world frame)."""
@@ -193,7 +198,15 @@ class FreeSpaceChecker:
     def clearance_capped_m(self, pose: Sequence[float]) -> float:
         """min(clearance, CLEARANCE_CAP_M) at one pose, fast: only obstacles whose bounding box
         comes within reach + cap of the reference point can be nearer than the cap."""
-        x, y, theta = float(pose[0]), float(pose[1]), float(pose[2])
+        key = (float(pose[0]), float(pose[1]), float(pose[2]))
+        hit = self._capped.get(key)
+        if hit is None:
+            if len(self._capped) >= CAPPED_KEPT:
+                self._capped.clear()
+            hit = self._capped[key] = self._clearance_capped_m(*key)
+        return hit
+
+    def _clearance_capped_m(self, x: float, y: float, theta: float) -> float:
         z = self.ring_c * complex(math.cos(theta), math.sin(theta)) + complex(x, y)
         xmin, ymin, xmax, ymax = self.scene.workspace
         best = float(
@@ -220,7 +233,7 @@ class FreeSpaceChecker:
             dy = max(by0 - y, y - by1, 0.0)
             if dx * dx + dy * dy < limit * limit:
                 if shape is None:
-                    shape = shapely.polygons(np.column_stack([z.real, z.imag]))
+                    shape = shapely.polygons(z.view(np.float64).reshape(-1, 2))
                 best = min(best, float(shapely.distance(self.obstacles[i], shape)))
                 limit = self.reach_m + best
         return best
