@@ -152,6 +152,11 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
     return content
 
 
+#: libyaml's emitter with PyYAML's safe representer (what yaml.safe_dump uses, written the same
+#: way, a few times faster); PyYAML's own where libyaml is missing.
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
 def save_plan(plan: Plan, path: str | os.PathLike) -> Plan:
     """Validate `plan` and write it to `path` atomically (the old file survives any failure).
 
@@ -165,8 +170,13 @@ def save_plan(plan: Plan, path: str | os.PathLike) -> Plan:
     data = {**content, "hash": digest}
     text = (
         f"# MICaD plan ({PLAN_FORMAT}); see docs/plan-format.md. Units: metres, radians.\n"
-        + yaml.safe_dump(
-            data, sort_keys=False, default_flow_style=None, allow_unicode=True, width=120
+        + yaml.dump(
+            data,
+            Dumper=_DUMPER,
+            sort_keys=False,
+            default_flow_style=None,
+            allow_unicode=True,
+            width=120,
         )
     )
     write_atomic(path, text)

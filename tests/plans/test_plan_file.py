@@ -363,7 +363,7 @@ def test_failing_serialisation_leaves_the_old_file_intact(plan, tmp_path, monkey
     def explode(*args, **kwargs):
         raise yaml.representer.RepresenterError("cannot represent")
 
-    monkeypatch.setattr(yaml, "safe_dump", explode)
+    monkeypatch.setattr(yaml, "dump", explode)  # what save_plan writes with
     with pytest.raises(yaml.representer.RepresenterError):
         save_plan(dataclasses.replace(plan, margin_m=0.02), out)
     assert out.read_bytes() == before
