@@ -10,7 +10,8 @@ of lab, corridor and a hexagon (MICaD radius 0.0124 m, a 7.4 m path) for margins
 side by side, alternating, in fresh processes on the same machine: Algorithm 1's time per step
 on the lab scene (the plan's own object path, median of 3 passes per process) and `micad plan
 plans/scenes/lab.yaml -o X` end to end (wall and CPU time of the whole process; and its wall
-with --json, which skips the margin table's extra Algorithm 1 runs), median of
+with --json; before 7eeac9c the plain command also ran the margin table's three extra
+Algorithm 1 passes and the obstacle-free bound, which are now asked for with --margins), median of
 `--runs` rounds each, the ratio old / new, and whether the plans the two write are identical
 (every field but planner.created, planner.timings_s and the hash, which covers those).
 
@@ -171,7 +172,7 @@ def compare(rev: str, runs: int, cli: bool = True) -> None:
         ("a1_cpu", "  the same, CPU time", "ms", ""),
         ("wall", "micad plan lab, wall", "s", "goal <= 1.0 s"),
         ("cpu", "micad plan lab, CPU", "s", ""),
-        ("json", "micad plan lab --json, wall", "s", "(no margin table, no free bound)"),
+        ("json", "micad plan lab --json, wall", "s", "(never a margin table or free bound)"),
     ):
         o, n = med["old"][key], med["new"][key]
         print(

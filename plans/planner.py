@@ -6,7 +6,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from datetime import UTC, datetime
-from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
 
@@ -19,13 +18,12 @@ from plans.modified import FORMS, ModifiedObjectError, resolve_clearance
 from plans.path import ObjectPath
 from plans.plan import Plan, Step, StepKind
 from plans.scene import Scene
+from plans.version import package_version
 
 
 def planner_version() -> str:
-    try:
-        return version("micad")
-    except PackageNotFoundError:
-        return "0+unknown"
+    """The version plan files record: the installed package's (plans.version)."""
+    return package_version()
 
 
 def make_plan(

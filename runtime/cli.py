@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import enum
 import importlib
-import os
 import pkgutil
 import sys
 from typing import TYPE_CHECKING, Any
 
+from plans.version import package_version
 from runtime import commands
 
 if TYPE_CHECKING:  # argparse itself is imported only when a parser is built
@@ -92,27 +92,6 @@ def run_status(result: Any) -> int:
     if result.state == TaskState.CANCELED and result.signal is not None:
         return 128 + int(result.signal)
     return ExitStatus.INCOMPLETE
-
-
-def package_version() -> str:
-    """The installed version: read from the name of the `micad-X.Y.Z.dist-info` folder on
-    sys.path (importing importlib.metadata alone costs more than the 0.15 s start budget on a
-    busy machine), else from importlib.metadata, else "0+unknown" (a source tree never
-    installed)."""
-    for entry in sys.path:
-        try:
-            names = os.listdir(entry or ".")
-        except OSError:
-            continue
-        for name in names:
-            if name.startswith("micad-") and name.endswith(".dist-info"):
-                return name[len("micad-") : -len(".dist-info")]
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("micad")
-    except PackageNotFoundError:
-        return "0+unknown"
 
 
 def command_modules() -> list[str]:

@@ -166,7 +166,9 @@ def run(args: argparse.Namespace) -> int:
     from runtime.robot_names import fleet_robot_ids, name_robots
 
     scene = load_scene(args.scene)
-    ids = fleet_robot_ids(args.fleet)
+    # a bad fleet file is bad input before planning; the built-in fleet's ids are looked up
+    # only to name robots in an error
+    ids = fleet_robot_ids(args.fleet) if args.fleet is not None else None
     margin, needed = _margin(args, scene)
     say = ProgressLine(sys.stderr)
 
@@ -190,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
             log=say,
         )
     except PlanningError as exc:  # the planner says "robot 0": the reader knows the fleet's ids
-        exc.args = (name_robots(str(exc), ids), *exc.args[1:])
+        exc.args = (name_robots(str(exc), ids or fleet_robot_ids()), *exc.args[1:])
         raise
     say.end()
     save_plan(plan, args.output)
