@@ -178,6 +178,8 @@ class FreeSpaceChecker:
         # clearance_capped_m by pose: OMPL asks again for tree states (a state's validity, then
         # every motion walked from it), and the answer for the same floats is the same
         self._capped: dict[tuple[float, float, float], float] = {}
+        self._scratch = shapely.polygons(self.ring)  # see _clearance_capped_m
+        self._closed = np.append(np.arange(len(self.ring)), 0)
 
     def placed(self, pose: Sequence[float]) -> ShapelyPolygon:
         """The modified object at one pose, as a shapely polygon (world frame)."""
@@ -208,16 +210,10 @@ class FreeSpaceChecker:
 
     def _clearance_capped_m(self, x: float, y: float, theta: float) -> float:
         z = self.ring_c * complex(math.cos(theta), math.sin(theta)) + complex(x, y)
+        xy = z.view(np.float64).reshape(-1, 2)  # the same numbers as (z.real, z.imag)
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
         xmin, ymin, xmax, ymax = self.scene.workspace
-        best = float(
-            min(
-                CLEARANCE_CAP_M,
-                z.real.min() - xmin,
-                xmax - z.real.max(),
-                z.imag.min() - ymin,
-                ymax - z.imag.max(),
-            )
-        )
+        best = float(min(CLEARANCE_CAP_M, lo[0] - xmin, xmax - hi[0], lo[1] - ymin, ymax - hi[1]))
         if best <= 0.0:
             return best
         shape = None
@@ -233,7 +229,9 @@ class FreeSpaceChecker:
             dy = max(by0 - y, y - by1, 0.0)
             if dx * dx + dy * dy < limit * limit:
                 if shape is None:
-                    shape = shapely.polygons(z.view(np.float64).reshape(-1, 2))
+                    # the polygon of these vertices (ring closed by the first), made by giving
+                    # the checker's scratch polygon new coordinates: cheaper than a new one
+                    shape = shapely.set_coordinates(self._scratch, xy[self._closed])
                 best = min(best, float(shapely.distance(self.obstacles[i], shape)))
                 limit = self.reach_m + best
         return best

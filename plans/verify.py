@@ -26,7 +26,6 @@ point moves between two slices, so the test is conservative.
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,6 +113,10 @@ def verify_plan(plan: Plan, progress=None, workers: int = 1) -> Certificate:
         checked += 1
     ks = range(first_push, len(plan.steps))
     if workers > 1 and len(ks) > 1:
+        # imported here: the planner imports this module for certificate_slack_m alone, and
+        # the process pool's modules (multiprocessing, sockets, logging) cost its start
+        from concurrent.futures import ProcessPoolExecutor
+
         with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(plan,)) as pool:
             for k, reason in zip(ks, pool.map(_worker_step, ks, chunksize=2)):
                 if reason:
