@@ -27,6 +27,10 @@ Jacobian = Callable[[np.ndarray], np.ndarray]
 
 #: Endpoint norm (in units of `scale`) above which a path counts as going to infinity.
 DIVERGED_NORM = 1e7
+#: The angle of gamma, numpy's default_rng(seed).uniform(0, 2 pi), for the seeds used: drawing
+#: it imports numpy.random, which costs the planner's start more than the number is worth
+#: (tests/plans/test_micad.py checks the values against the generator).
+GAMMA_ANGLES = {1: float.fromhex("0x1.9ba1a1c011fe0p+1")}
 
 
 def solve_all(
@@ -42,7 +46,10 @@ def solve_all(
     """All finite complex roots of f (deduplicated), each polished by Newton.
 
     `scale` is the typical magnitude of a root; `seed` fixes gamma so results repeat."""
-    gamma = np.exp(1j * np.random.default_rng(seed).uniform(0, 2 * np.pi))
+    angle = GAMMA_ANGLES.get(seed)
+    if angle is None:
+        angle = np.random.default_rng(seed).uniform(0, 2 * np.pi)
+    gamma = np.exp(1j * angle)
     deg = np.array(degrees, dtype=int)
     n = len(deg)
 

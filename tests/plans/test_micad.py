@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plans.homotopy import solve_all
+from plans.homotopy import GAMMA_ANGLES, solve_all
 from plans.micad import MicadMethod, compute_micads
 from plans.scene import load_scene
 
@@ -53,6 +53,11 @@ def test_discs_touch_their_grown_edges_from_outside_at_the_contacts(name):
         # the inward normal through the contact passes through the normal point
         to_p = np.array(m.normal_point) - g
         assert abs(to_p[0] * outward[1] - to_p[1] * outward[0]) < 1e-9
+
+
+def test_the_kept_gamma_angles_are_the_generator_s():
+    for seed, angle in GAMMA_ANGLES.items():
+        assert angle == np.random.default_rng(seed).uniform(0, 2 * np.pi)
 
 
 def test_homotopy_finds_every_root_of_a_system_with_eight_known_roots():
