@@ -50,6 +50,7 @@ mid-run costs the live view only (one warning). Layout: blueprint.py; colours: p
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import threading
@@ -151,6 +152,8 @@ class Recorder:
         at once: a run killed within its first second still leaves a recording that says which
         run it was (`log_plan` adds the plan to the same properties later)."""
         with self._lock:
+            if self._closed:
+                return
             self._rec.send_property(
                 PROPERTIES,
                 rr.AnyValues(
@@ -246,6 +249,8 @@ class Recorder:
         self._micads = (np.asarray(plan.micads.centers, dtype=float), float(plan.micads.radius_m))
         self._robot_radius_m = float(scene.robot_radius_m)
         with self._lock:
+            if self._closed:
+                return
             self._rec.send_property(
                 PROPERTIES,
                 rr.AnyValues(
@@ -666,9 +671,14 @@ class Recorder:
             try:
                 self._flush_locked(FLUSH_TIMEOUT_S)
             finally:
-                self._rec.disconnect()
-                # rerun keeps a dropped stream's threads and buffers until orphans are swept
-                # (its own sweep on drop misses the blueprint's): one run's worth per run
+                rec, self._rec = self._rec, None
+                rec.disconnect()
+                # rerun keeps a stream's threads and buffers (a batcher thread and its chunks)
+                # until its last Python reference is gone and orphans are swept: ours must be
+                # gone first, and the blueprint's stream (held in a reference cycle) collected,
+                # or every run leaves two streams behind (+10 MB and 4 threads a run)
+                del rec
+                gc.collect()
                 rerun_bindings.flush_and_cleanup_orphaned_recordings()
 
     def __enter__(self) -> Recorder:
