@@ -90,8 +90,8 @@ CLI_BOUNDS: dict[str, tuple[float, float, str, bool]] = {
     "--count": (1, 100_000, "requests", False),
     "--every": (1, 100_000, "steps", False),
     "--baud": (300, 4_000_000, "baud", False),
-    "--base-port": (1, 65533, "TCP port (three robots: PORT, PORT+1, PORT+2)", False),
-    "--camera-port": (1, 65535, "TCP port", False),
+    "--base-port": (0, 65533, "TCP port (three robots: PORT, PORT+1, PORT+2; 0: any free)", False),
+    "--camera-port": (0, 65535, "TCP port (0: any free one)", False),
     "--web-port": (0, 65535, "TCP port (0: any free one)", False),
 }
 
