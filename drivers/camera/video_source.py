@@ -15,13 +15,21 @@ doubling up to `REOPEN_MAX_S`, each try bounded by the open timeout) for as long
 is open: meanwhile `read` times out (CameraTimeout, saying the stream is being reopened), and
 once it is open again frames flow as before (`reopened` counts the times).
 
-At interpreter exit every source still open is closed and its reader joined (an `atexit` hook,
+At interpreter exit every source still open is closed and waited for (an `atexit` hook,
 which runs before the interpreter starts finalizing): a reader thread returning from OpenCV
 (`grab`, `retrieve`, `release`) after finalization began would be ended by CPython with
-`pthread_exit`, whose forced unwinding OpenCV's Python binding catches (`catch (...)`) without
-rethrowing, and the process dies of SIGABRT ("FATAL: exception not rethrown"). A source left
-open by a KeyboardInterrupt between being opened and being handed to its owner is one way to
-get there; a close whose join timed out is another.
+`pthread_exit`, whose forced unwinding OpenCV's Python binding either catches (`catch (...)`)
+without rethrowing ("FATAL: exception not rethrown") or meets in the destructor that takes the
+GIL back, which may not throw ("terminate called without an active exception"): SIGABRT either
+way. A source left open by a KeyboardInterrupt between being opened and being handed to its
+owner is one way to get there; a close whose wait timed out is another.
+
+The wait is on the reader's own `done` event, set once the reader has released its capture,
+never on `Thread.join`: in CPython 3.11 a KeyboardInterrupt (a Ctrl-C) that interrupts
+`join` marks the thread stopped although it still runs (bpo-45274's handler releases the lock
+the running thread holds), after which every later `join` and `is_alive` say it is gone. A
+Ctrl-C while a source was being closed would thus let the exit hook pass a reader still inside
+`release`.
 """
 
 from __future__ import annotations
@@ -142,9 +150,16 @@ class VideoSource:
         self._error: CameraError | None = None
         self._closed = False
         self._count = 0
+        #: set by the reader as it ends, its capture released: nothing of OpenCV runs on it after
+        self._done = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"camera-{camera_id}", daemon=True)
-        _RUNNING.add(self)
-        self._thread.start()
+        _RUNNING.add(self)  # first: a Ctrl-C in `start` (it waits) leaves it to the exit hook
+        try:
+            self._thread.start()
+        except RuntimeError:  # no thread started (can't start new thread): nothing will run
+            self._done.set()
+            _RUNNING.discard(self)
+            raise
 
     @classmethod
     def open(
@@ -263,6 +278,7 @@ class VideoSource:
             with self._cond:
                 self._error = error or CameraError(f"{self.where}: closed")
                 self._cond.notify_all()
+            self._done.set()
 
     def _reopened(self, why: str) -> cv2.VideoCapture | None:
         """The live stream opened again after `why`, trying with backoff until it opens; None
@@ -310,14 +326,16 @@ class VideoSource:
             raise CameraTimeout(f"{self.where}: no frame within {timeout_s:g} s")
 
     def close(self, join_timeout_s: float = 2.0) -> None:
-        """Stop the reader; the capture is released by the reader thread itself (never while it
-        is inside a blocking grab). A grab stuck in the driver is left to its daemon thread."""
+        """Stop the reader and wait up to `join_timeout_s` for it to end (its `done` event, not
+        `Thread.join`: module doc); the capture is released by the reader thread itself (never
+        while it is inside a blocking grab). A grab stuck in the driver is left to its daemon
+        thread (and to the exit hook)."""
         with self._cond:
             self._closed = True
             self._cond.notify_all()
         if threading.current_thread() is not self._thread:
-            self._thread.join(join_timeout_s)
-        if not self._thread.is_alive():
+            self._done.wait(join_timeout_s)
+        if self._done.is_set():
             _RUNNING.discard(self)
 
     def __enter__(self) -> VideoSource:
