@@ -23,10 +23,12 @@ the executive's loop never waits for them. `close()` drains the queue.
 
 from __future__ import annotations
 
+import atexit
 import logging
 import queue
 import shutil
 import threading
+import weakref
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -137,8 +139,16 @@ class CameraViewLog:
         self._step = recorder.step  # until a step begins: where the recorder starts
         self._writer: FramesWriter | None = None
         self._queue: queue.Queue = queue.Queue(maxsize=MAX_QUEUED)
+        self._done = threading.Event()  # set by the worker as it ends (not Thread.join: close)
+        self._closing = False
         self._thread = threading.Thread(target=self._work, name="camera-views", daemon=True)
-        self._thread.start()
+        _OPEN.add(self)  # first: a Ctrl-C in `start` leaves it to the exit hook
+        try:
+            self._thread.start()
+        except RuntimeError:  # no thread started: nothing will run
+            self._done.set()
+            _OPEN.discard(self)
+            raise
         self.recorded = 0
         self.dropped = 0
 
@@ -159,22 +169,32 @@ class CameraViewLog:
             self.dropped += 1
             log.warning("camera views: worker behind, frame set at %.3f s not recorded", result.t_s)
 
-    def close(self) -> None:
-        """Record what is queued, then stop the worker."""
-        self._queue.put(None)
-        self._thread.join()
-        if self._writer is not None:
-            self._writer.close()
+    def close(self, timeout_s: float | None = None) -> None:
+        """Record what is queued, then stop the worker: wait for its `done` event, not
+        `Thread.join` (a Ctrl-C inside a 3.11 join marks a thread ended that is still in
+        cv2.imencode; the interpreter finalizing under it aborts the process: the exit hook
+        below waits on the event instead, drivers/camera/video_source.py has the story)."""
+        if not self._closing:
+            self._closing = True
+            self._queue.put(None)
+        self._done.wait(timeout_s)
+        if self._done.is_set():
+            _OPEN.discard(self)
+            if self._writer is not None:
+                self._writer.close()
 
     def _work(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            try:
-                self._record(*item)
-            except Exception:  # bookkeeping must never take the run down
-                log.exception("camera views: could not record a frame set")
+        try:
+            while True:
+                item = self._queue.get()
+                if item is None:
+                    return
+                try:
+                    self._record(*item)
+                except Exception:  # bookkeeping must never take the run down
+                    log.exception("camera views: could not record a frame set")
+        finally:
+            self._done.set()
 
     def _keeps(self, result: FrameSetResult, time_s: float, step: int) -> bool:
         """Whether this set's frames go to disk (once the disk runs low, never again)."""
@@ -225,3 +245,17 @@ class CameraViewLog:
             )
         self.recorder.log_localization(summarise(result), time_s=time_s, step=step)
         self.recorded += 1
+
+
+#: Camera view logs whose worker has not ended (the exit hook finishes them).
+_OPEN: weakref.WeakSet[CameraViewLog] = weakref.WeakSet()
+#: Longest wait (s) at interpreter exit for a worker to write what is queued.
+EXIT_WAIT_S = 10.0
+
+
+@atexit.register
+def _finish_open_logs() -> None:
+    """Before the interpreter finalizes: every worker still running (a run cut short by
+    Ctrl-C) writes what is queued and ends outside OpenCV."""
+    for views in list(_OPEN):
+        views.close(timeout_s=EXIT_WAIT_S)

@@ -671,13 +671,10 @@ class Recorder:
             try:
                 self._flush_locked(FLUSH_TIMEOUT_S)
             finally:
-                rec, self._rec = self._rec, None
-                rec.disconnect()
-                # rerun keeps a stream's threads and buffers (a batcher thread and its chunks)
-                # until its last Python reference is gone and orphans are swept: ours must be
-                # gone first, and the blueprint's stream (held in a reference cycle) collected,
-                # or every run leaves two streams behind (+10 MB and 4 threads a run)
-                del rec
+                self._rec.disconnect()
+                # rerun frees a stream's threads and buffers once no Python object holds it and
+                # orphans are swept: ours goes first, and the blueprint's (in a reference cycle)
+                self._rec = None
                 gc.collect()
                 rerun_bindings.flush_and_cleanup_orphaned_recordings()
 
@@ -696,11 +693,7 @@ def _with_raw(text: str, raw: bytes | None) -> str:
 
 
 def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {}  # {"a": {"b": 1}} -> {"a.b": 1}
     for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
+        out.update(_flatten(v, f"{prefix}{k}.") if isinstance(v, Mapping) else {prefix + k: v})
     return out
