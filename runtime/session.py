@@ -186,6 +186,9 @@ class RunSession:
     """One request run once; a context manager that closes everything the run opened."""
 
     def __init__(self, request: RunRequest):
+        from runtime.malloc_arenas import few_malloc_arenas
+
+        few_malloc_arenas()  # a process that runs many sessions keeps its memory flat
         self.request = request
         self._stack = contextlib.ExitStack()
         self._ended = False  # the journal has this session's end
