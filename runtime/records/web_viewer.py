@@ -146,6 +146,18 @@ def grpc_url(host: str, grpc_port: int) -> str:
     return f"rerun+http://{host}:{grpc_port}/proxy"
 
 
+def port_free(bind: str, port: int) -> bool:
+    """Whether a server could listen on bind:port now (nothing listens there)."""
+    family = socket.AF_INET6 if ":" in bind else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as servers do: TIME_WAIT is free
+        try:
+            s.bind((bind, port))
+        except OSError:
+            return False
+    return True
+
+
 def port_open(host: str, port: int) -> bool:
     """Whether something accepts TCP connections on host:port."""
     with contextlib.suppress(OSError), socket.create_connection((host, port), timeout=1.0):
@@ -204,6 +216,13 @@ class WebViewer:
     def start(self) -> WebViewer:
         """Start the child and wait until it listens on both ports (WebViewerError if it does
         not within READY_TIMEOUT_S, with the last lines it logged)."""
+        if self.requested_port and not port_free(self.bind, self.requested_port):
+            # said before the child starts: it logs the port before it fails to bind it, and
+            # the port taken answers, so nothing later tells it from a viewer of its own
+            raise WebViewerError(
+                f"the rerun web viewer on {self.bind}:{self.requested_port}: the port is in use "
+                "(--web-port 0 picks a free one)"
+            )
         cmd = [
             str(rerun_binary()),
             "--serve-web",
@@ -228,11 +247,24 @@ class WebViewer:
         )
         self._reader = threading.Thread(target=self._read_log, name="rerun-web-log", daemon=True)
         self._reader.start()
-        if not self._ready.wait(READY_TIMEOUT_S) or self._proc.poll() is not None:
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        if not self._ready.wait(READY_TIMEOUT_S) or not self._accepting(deadline):
             why = self._why()
             self.close()
             raise WebViewerError(f"the rerun web viewer on {self.bind}:{self.requested_port} {why}")
         return self
+
+    def _accepting(self, deadline: float) -> bool:
+        """Whether both ports take connections before `deadline` (rerun logs a port before it
+        listens on it: the URL is printed only once a browser can open it)."""
+        assert self._proc is not None
+        while self._proc.poll() is None:
+            if all(port_open(self.host, p) for p in (self.web_port, self.grpc_port) if p):
+                return True
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.02)  # polling the child's sockets: it says nothing when they listen
+        return False
 
     def _read_log(self) -> None:
         """Reads the child's log to its end (a full pipe would stall it); takes the ports from it."""
