@@ -19,7 +19,7 @@ import pytest
 from test_executive import push_plan
 
 from runtime.records.review import review_recording
-from runtime.records.web_viewer import PARENT_ENV, WebViewer, port_open
+from runtime.records.web_viewer import PARENT_ENV, WebViewer, WebViewerError, port_open
 
 ROOT = Path(__file__).resolve().parents[2]
 OPEN_PLAN = ROOT / "plans" / "examples" / "open.yaml"
@@ -120,7 +120,7 @@ def test_port_0_names_listening_loopback_ports_and_close_ends_the_group():
 def test_a_taken_port_is_one_clear_error_and_leaves_nothing(tmp_path):
     with WebViewer(port=0) as first:
         _, page, _ = viewer_ports(first.url)
-        with pytest.raises(Exception, match=f"web viewer on 127.0.0.1:{page}"):
+        with pytest.raises(WebViewerError, match=f"web viewer on 127.0.0.1:{page}"):
             WebViewer(port=page).start()
         assert viewers_started_by(os.getpid()) == [first.pid]
 
