@@ -99,7 +99,7 @@ def per_camera_positions(
         ok = np.isfinite(xy).all(axis=1)
         if ok.sum() < match.min_leds:
             continue
-        idx = ok.nonzero()[0]
+        idx = np.flatnonzero(ok)
         for m in identify(xy[idx], sigma[idx], patterns, match, mirror).matches:
             pi = idx[m.point_index]
             s_pi, n_pi = scale[pi], sigma[pi]
@@ -153,25 +153,26 @@ def single_fault_bound_m(
     )
 
 
-def seen_by_others(
+def seen_by_another(
     cams: Mapping[str, CameraCalibration],
-    points: Mapping[str, np.ndarray],
+    camera: str,
+    xy: np.ndarray,
     height_m: float,
     reach_m: float,
-) -> dict[str, np.ndarray]:
-    """camera -> (n,) which of its points (n, 2, `points`) on the plane z = `height_m` lie
-    within `reach_m` of another camera's image (only robots there can be compared: the others'
-    points need no identification of their own). Each camera of `cams` projects the points of
-    all the others at once."""
-    out = {cid: np.zeros(len(xy), dtype=bool) for cid, xy in points.items()}
-    rows = {cid: np.isfinite(xy).all(axis=1).nonzero()[0] for cid, xy in points.items()}
-    for target, cal in cams.items():
-        sources = [c for c in points if c != target and len(rows[c])]
-        if not sources:
+) -> np.ndarray:
+    """(n,) which of `camera`'s points (n, 2) on the plane z = `height_m` lie within `reach_m`
+    of another camera's image (only robots there can be compared: the others' points need no
+    identification of their own)."""
+    out = np.zeros(len(xy), dtype=bool)
+    ok = np.flatnonzero(np.isfinite(xy).all(axis=1))
+    if not len(ok):
+        return out
+    pts = np.empty((len(ok), 3))
+    pts[:, :2] = xy[ok]
+    pts[:, 2] = height_m
+    for cid, cal in cams.items():
+        if cid == camera:
             continue
-        pts = np.empty((sum(len(rows[c]) for c in sources), 3))
-        pts[:, :2] = np.concatenate([points[c][rows[c]] for c in sources])
-        pts[:, 2] = height_m
         g = geometry(cal)
         px = project(cal, pts)
         depth = (pts - g.centre_m) @ g.rotation[2]
@@ -184,9 +185,5 @@ def seen_by_others(
             & (px[:, 1] > -margin)
             & (px[:, 1] < h + margin)
         )
-        start = 0
-        for c in sources:
-            n = len(rows[c])
-            out[c][rows[c][inside[start : start + n]]] = True
-            start += n
+        out[ok[inside]] = True
     return out
