@@ -13,7 +13,8 @@ calibration puts the matched spots on the floor is compared with where they were
 3. each match's floor offset over its stated error there (the camera's `floor.rms_m` times its
    corner scale, with the spot's own noise and `floor_m` in quadrature): their median over `k`
    says the camera moved (a roll or tilt moves most beacons; one spot pulled by a reflection
-   beside it moves one).
+   beside it moves one), from `min_beacons_moved` matches on (two prove nothing: any two spots
+   fit a similarity).
 
 The matched blobs are beacons and are never taken for robots' LEDs
 (runtime/localization/led_localizer.py drops them before the LED planes). The verdict is a
@@ -50,6 +51,10 @@ class BeaconParams:
     floor_m: float = 0.0005
     #: least beacons matched for a verdict
     min_beacons: int = 2
+    #: least beacons matched for a "moved" verdict: two spots always fit a similarity, so two
+    #: robot LEDs near two hidden beacons' spots (the object pushed over the others) could say a
+    #: still camera moved 15 cm; from three on the matches must move together
+    min_beacons_moved: int = 3
 
 
 DEFAULT_BEACONS = BeaconParams()
@@ -188,7 +193,8 @@ def check_beacons(
     noise = np.asarray(blob_sigma_px, float)[blob] * m_per_px * math.sqrt(2.0)
     stated = np.sqrt((stated_rms_m * scale(px)) ** 2 + noise**2 + p.floor_m**2)
     ratio, offset, stated_m = _medians(np.stack([offsets / stated, offsets, stated]))
-    return BeaconCheck(camera, expected, tuple(blob.tolist()), offset, stated_m, ratio, ratio > p.k)
+    moved = ratio > p.k and len(beacon) >= p.min_beacons_moved
+    return BeaconCheck(camera, expected, tuple(blob.tolist()), offset, stated_m, ratio, moved)
 
 
 def _medians(rows: np.ndarray) -> list[float]:

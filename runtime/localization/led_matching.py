@@ -326,6 +326,9 @@ def identify(
             # another robot better explained elsewhere is no rival here
             and (c[0] == rid or c[1] > best[c[0]] - p.ambiguity_margin)
         ]
+        taken.add(rid)  # ambiguous or not, the robot and its points are spoken for
+        for i in pt:
+            claimed[int(i)] = rid
         if rivals:
             rival = rivals[0]
             what = "another pose of it" if rival[0] == rid else f"{rival[0]!r}"
@@ -333,13 +336,7 @@ def identify(
                 f"{rid}: ambiguous: {len(pt)} LEDs (quality {quality:.2f}) also fit {what} "
                 f"(quality {rival[1]:.2f})"
             )
-            taken.add(rid)
-            for i in pt:
-                claimed[int(i)] = rid
             continue
-        taken.add(rid)
-        for i in pt:
-            claimed[int(i)] = rid
         accepted.append(PatternMatch(rid, tx, ty, _wrap(theta), pt, led, res, quality))
     # an identification must explain most bright points inside the robot's own footprint
     for m in accepted:
