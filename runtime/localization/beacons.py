@@ -91,33 +91,36 @@ def _similarity_inliers(src: np.ndarray, dst: np.ndarray, p: BeaconParams) -> np
     within tolerance, dropping the worst while one is off (complex least squares z' = a z + b,
     in closed form: a from the centred points, b through the centroids)."""
     keep = np.arange(len(src))
-    zs = src[:, 0] + 1j * src[:, 1]
-    zd = dst[:, 0] + 1j * dst[:, 1]
     while len(keep) >= 3:
-        s, d = zs[keep], zd[keep]
-        s0, d0 = s - s.mean(), d - d.mean()
-        a = np.vdot(s0, d0) / np.vdot(s0, s0).real
-        res = np.abs(a * s0 - d0)
-        tol = np.maximum(p.inlier_px, 0.25 * np.abs(d - s))
+        sk, dk = src[keep], dst[keep]
+        s0, d0 = sk - sk.sum(axis=0) / len(keep), dk - dk.sum(axis=0) / len(keep)
+        (m00, m01), (m10, m11) = (s0.T @ d0).tolist()
+        norm2 = float((s0 * s0).sum())
+        ar, ai = (m00 + m11) / norm2, (m01 - m10) / norm2  # z' - c' = (ar + i ai)(z - c)
+        r = s0 @ np.array([[ar, ai], [-ai, ar]]) - d0
+        res = np.hypot(r[:, 0], r[:, 1])
+        move = dk - sk
+        tol = np.maximum(p.inlier_px, 0.25 * np.hypot(move[:, 0], move[:, 1]))
         worst = int(np.argmax(res / tol))
         if res[worst] <= tol[worst]:
             return keep
         keep = np.delete(keep, worst)
     # two matches: a roll or tilt keeps their distance; one: only where it is expected
+    move = dst[keep] - src[keep]
     if len(keep) == 2:
-        d_src, d_dst = abs(zs[keep[0]] - zs[keep[1]]), abs(zd[keep[0]] - zd[keep[1]])
+        d_src = math.dist(src[keep[0]].tolist(), src[keep[1]].tolist())
+        d_dst = math.dist(dst[keep[0]].tolist(), dst[keep[1]].tolist())
         if abs(d_dst - d_src) <= p.inlier_px:
             return keep
-    near = np.abs(zd[keep] - zs[keep]) <= p.inlier_px
-    return keep[near]
+    return keep[np.hypot(move[:, 0], move[:, 1]) <= p.inlier_px]
 
 
 _EXPECTED: dict[tuple, tuple] = {}
 
 
 def _expected(cal: CameraCalibration, beacons_xyz: np.ndarray, border_px: float):
-    """Where the calibration projects the beacons (px), their depth (m) and which lie inside
-    the image: the same for every frame of a camera, so computed once per calibration."""
+    """Where the calibration projects the beacons (px), their depth over the focal length
+    (m per px) and which lie inside the image: the same for every frame of a camera, so computed once per calibration."""
     key = (id(cal), beacons_xyz.tobytes(), border_px)
     hit = _EXPECTED.get(key)
     if hit is not None and hit[0] is cal:
@@ -135,8 +138,9 @@ def _expected(cal: CameraCalibration, beacons_xyz: np.ndarray, border_px: float)
     )
     if len(_EXPECTED) > 64:
         _EXPECTED.clear()
-    _EXPECTED[key] = (cal, pred, depth, np.flatnonzero(inside))
-    return pred, depth, np.flatnonzero(inside)
+    m_per_px = depth / (0.5 * float(cal.camera_matrix[0, 0] + cal.camera_matrix[1, 1]))
+    _EXPECTED[key] = (cal, pred, m_per_px, inside.nonzero()[0])
+    return _EXPECTED[key][1:]
 
 
 def check_beacons(
@@ -159,16 +163,17 @@ def check_beacons(
     none = BeaconCheck(camera, 0, (), 0.0, 0.0, 0.0, False)
     if len(beacons_xyz) == 0:
         return none
-    pred, depth, which = _expected(cal, beacons_xyz, p.border_px)
+    pred, m_per_px, which = _expected(cal, beacons_xyz, p.border_px)
     expected = len(which)
     if expected == 0 or len(blob_px) == 0:
         return BeaconCheck(camera, expected, (), 0.0, 0.0, 0.0, False)
-    d = np.linalg.norm(pred[which, None, :] - blob_px[None, :, :], axis=2)
+    gap = pred[which, None, :] - blob_px[None, :, :]
+    d = np.sqrt((gap * gap).sum(axis=2))  # np.linalg.norm's arithmetic
     nearest = d.argmin(axis=1)
-    ok = d[np.arange(expected), nearest] <= p.search_px
+    ok = d.min(axis=1) <= p.search_px
     # a blob is one beacon at most: the closer one keeps it
-    for j in np.flatnonzero(np.bincount(nearest[ok], minlength=len(blob_px)) > 1):
-        rivals = np.flatnonzero(ok & (nearest == j))
+    for j in (np.bincount(nearest[ok], minlength=len(blob_px)) > 1).nonzero()[0]:
+        rivals = (ok & (nearest == j)).nonzero()[0]
         if len(rivals) > 1:
             ok[rivals[rivals != rivals[np.argmin(d[rivals, j])]]] = False
     beacon, blob = which[ok], nearest[ok]
@@ -188,9 +193,9 @@ def check_beacons(
             if to_plane is not None
             else backproject_to_plane(cal, px[at], z_m)
         )
-        offsets[at] = np.linalg.norm(floor - at_z[at, :2], axis=1)
-    m_per_px = depth[beacon] / (0.5 * float(cal.camera_matrix[0, 0] + cal.camera_matrix[1, 1]))
-    noise = np.asarray(blob_sigma_px, float)[blob] * m_per_px * math.sqrt(2.0)
+        off = floor - at_z[at, :2]
+        offsets[at] = np.sqrt((off * off).sum(axis=1))
+    noise = np.asarray(blob_sigma_px, float)[blob] * m_per_px[beacon] * math.sqrt(2.0)
     stated = np.sqrt((stated_rms_m * scale(px)) ** 2 + noise**2 + p.floor_m**2)
     ratio, offset, stated_m = _medians(np.stack([offsets / stated, offsets, stated]))
     moved = ratio > p.k and len(beacon) >= p.min_beacons_moved
@@ -199,9 +204,9 @@ def check_beacons(
 
 def _medians(rows: np.ndarray) -> list[float]:
     """np.median of each row (k, n), in one sort (NaN: numpy's own answer)."""
-    if np.isnan(rows).any():
+    s = np.sort(rows, axis=1)  # NaN sorts last
+    if any(map(math.isnan, s[:, -1].tolist())):
         return [float(np.median(r)) for r in rows]
-    s = np.sort(rows, axis=1)
     n = s.shape[1]
     mid = s[:, n // 2] if n % 2 else (s[:, n // 2 - 1] + s[:, n // 2]) / 2
     return mid.tolist()

@@ -138,13 +138,12 @@ def _background_levels(images: Sequence[np.ndarray]) -> list[tuple[float, float]
     flat = sample.reshape(len(images), -1)
     half = flat.shape[1] // 2
     bg = np.partition(flat, half, axis=1)[:, half]
-    d = np.diff(sample.astype(np.int32), axis=2).reshape(len(images), -1)
+    d = np.diff(sample.astype(np.int64), axis=2).reshape(len(images), -1)
     ad = np.abs(d)
     mad = np.partition(ad, ad.shape[1] // 2, axis=1)[:, ad.shape[1] // 2]
     kept = ad <= (5.0 * 1.4826 * np.maximum(mad, 1.0))[:, None]
-    d = d.astype(np.float64)
     n_kept = kept.sum(axis=1)
-    sq = np.where(kept, d * d, 0.0).sum(axis=1)
+    sq = np.where(kept, d * d, 0).sum(axis=1)  # integers: exact, as the float sum was
     return [
         (float(b), max(math.sqrt(float(q) / (2 * int(n))) if n else 0.0, 0.5))
         for b, q, n in zip(bg, sq, n_kept)
@@ -228,7 +227,7 @@ def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool)
         thr = bg + max(params.snr_threshold * noise, contrast)
         # the one full-image pass: each row's maximum; only the rows with a bright pixel are
         # thresholded (spots cover a few rows each)
-        r = np.flatnonzero(image.max(axis=1) > thr) if thr < sat else np.zeros(0, np.int64)
+        r = (image.max(axis=1) > thr).nonzero()[0] if thr < sat else np.zeros(0, np.int64)
         ctxs.append(_Context(image, bg, noise, thr, sat, params, keep_rejected) if len(r) else None)
         if len(r):
             rows.append(r)
@@ -300,7 +299,7 @@ def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
     labels = cv2.connectedComponents(grid, connectivity=8, ltype=cv2.CV_32S)[1][gr, cx]
     order = np.argsort(labels, kind="stable")
     g, x, y, first = labels[order], x[order], y[order], (gr * grid.shape[1] + cx)[order]
-    starts = np.concatenate(([0], np.flatnonzero(g[1:] != g[:-1]) + 1))
+    starts = np.concatenate(([0], (g[1:] != g[:-1]).nonzero()[0] + 1))
     x0, x1 = np.minimum.reduceat(x, starts), np.maximum.reduceat(x, starts)
     y0, y1 = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
     boxes = np.column_stack([x0, y0, x1 - x0 + 1, y1 - y0 + 1])
@@ -378,10 +377,11 @@ def _measure_windows(items, parts, r: int, results) -> None:
     boxes = np.concatenate([b for _, b, _ in parts])
     win = np.concatenate([w for _, _, w in parts])
     ctxs = [items[k][0] for k in owner.tolist()]
-    sat = np.array([c.sat for c in ctxs], dtype=np.float32)
-    rel_thr = np.array([c.thr - c.bg for c in ctxs], dtype=np.float32)
-    noise2 = np.array([c.noise**2 for c in ctxs])
-    shot_var = np.array([c.shot_var for c in ctxs])
+    per = [ctx for ctx, _ in items]  # per image (then per window, by `owner`)
+    sat = np.array([c.sat for c in per], dtype=np.float32)[owner]
+    rel_thr = np.array([c.thr - c.bg for c in per], dtype=np.float32)[owner]
+    noise2 = np.array([c.noise**2 for c in per])[owner]
+    shot_var = np.array([c.shot_var for c in per])[owner]
     cx = boxes[:, 0] + boxes[:, 2] // 2
     cy = boxes[:, 1] + boxes[:, 3] // 2
     sat_px = win >= sat[:, None, None]

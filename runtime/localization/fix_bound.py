@@ -196,12 +196,12 @@ def fit_position_cov_m2(
     cov_pts = np.asarray(point_cov_m2, float).reshape(n, 2, 2)
     w = 2.0 / np.maximum(cov_pts[:, 0, 0] + cov_pts[:, 1, 1], 1e-18)
     c, s = math.cos(heading_rad), math.sin(heading_rad)
-    g = np.column_stack([-s * leds[:, 0] - c * leds[:, 1], c * leds[:, 0] - s * leds[:, 1]])
-    wg = w @ g
+    g = np.empty((n, 2))
+    g[:, 0] = -s * leds[:, 0] - c * leds[:, 1]
+    g[:, 1] = c * leds[:, 0] - s * leds[:, 1]
+    wg0, wg1 = (w @ g).tolist()
     sw = float(w.sum())
-    info = np.array(
-        [[float(w @ (g * g).sum(axis=1)), wg[0], wg[1]], [wg[0], sw, 0.0], [wg[1], 0.0, sw]]
-    )
+    info = np.array([[float(w @ (g * g).sum(axis=1)), wg0, wg1], [wg0, sw, 0.0], [wg1, 0.0, sw]])
     m = np.linalg.inv(info)[1:]  # (2, 3): the position rows
     blocks = w[:, None, None] * (m[None, :, 0, None] * g[:, None, :] + m[None, :, 1:])  # G_i
     cov = (blocks @ cov_pts @ blocks.transpose(0, 2, 1)).sum(axis=0)

@@ -55,7 +55,7 @@ from drivers.camera.sized_source import SizedSource
 from drivers.scout.defaults import SPEED_MPS
 from runtime.localization.beacons import DEFAULT_BEACONS, BeaconCheck, BeaconParams, check_beacons
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
-from runtime.localization.camera_fusion import fuse_cameras, inv2
+from runtime.localization.camera_fusion import fuse_cameras
 from runtime.localization.camera_geometry import geometry
 from runtime.localization.camera_health import CameraHealth
 from runtime.localization.check_coverage import unchecked_floor
@@ -76,7 +76,7 @@ from runtime.localization.overlap_check import (
     PairVerdict,
     compare,
     per_camera_positions,
-    seen_by_another,
+    seen_by_others,
     single_fault_bound_m,
 )
 
@@ -134,7 +134,8 @@ def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
 
 #: cv2.undistortPoints run to convergence: its default 5 iterations stop short (~0.5 px) in the
 #: corners of a wide-angle lens; 50 reach 1e-12 px, at a twentieth of the cost of a numpy Newton.
-_UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-14)
+#: A point stops once it reprojects within 1e-11 px (most well before 50: a third less work).
+_UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-11)
 
 
 @dataclass(frozen=True)
@@ -155,8 +156,17 @@ def camera_blobs(
     cal: CameraCalibration, blobs: list[Blob], params: LocalizerParams = DEFAULT_LOCALIZER
 ) -> CameraBlobs:
     """`CameraBlobs` of one camera's blobs (computed once per frame, used for every plane)."""
+    return _camera_rows(cal, _blob_rows(blobs), params)
+
+
+def _blob_rows(blobs: list[Blob]) -> np.ndarray:
+    """(n, 3) x, y (px) and centroid sigma (px) of blobs."""
+    return np.array([(b.x_px, b.y_px, b.sigma_xy_px) for b in blobs], dtype=np.float64)
+
+
+def _camera_rows(cal: CameraCalibration, rows: np.ndarray, params: LocalizerParams):
+    """`camera_blobs` of blobs given as `_blob_rows`."""
     g = geometry(cal)
-    rows = np.array([(b.x_px, b.y_px, b.sigma_xy_px) for b in blobs], dtype=np.float64)
     px = rows[:, :2]
     xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)
     x, y = xy[:, 0, 0], xy[:, 0, 1]
@@ -164,14 +174,19 @@ def camera_blobs(
     r2 = x * x + y * y
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
-    dist_jac = np.empty((len(x), 2, 2))  # d distorted / d ideal (normalized)
-    dist_jac[:, 0, 0] = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
-    dist_jac[:, 0, 1] = dist_jac[:, 1, 0] = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
-    dist_jac[:, 1, 1] = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
+    # d distorted / d ideal (normalized): [[a, b], [b, d]], inverted in closed form
+    a = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
+    b = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
+    d = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
+    inv_jac = np.empty((len(x), 2, 2))
+    inv_jac[:, 0, 0] = d
+    inv_jac[:, 1, 1] = a
+    inv_jac[:, 0, 1] = inv_jac[:, 1, 0] = -b
+    inv_jac /= (a * d - b * b)[:, None, None]
     rays = _rays(x, y, g.rotation)
     return CameraBlobs(
         rays=rays,
-        d_norm_d_px=inv2(dist_jac) @ g.k_inv,
+        d_norm_d_px=inv_jac @ g.k_inv,
         var_px=rows[:, 2] ** 2 + params.floor_px**2,
         cal_scale=calibration_scale(cal, px, params),
     )
@@ -235,9 +250,11 @@ def localize_frame_set(
     found_blobs = detect_blobs_in([f.image for f in frames.values()], params.blobs)
     blobs = dict(zip(frames, found_blobs))
     health = CameraHealth() if health is None else health
-    checks, newly, rows = _beacon_checks(rig, cams, blobs, health, params)
-    led_blobs = {cid: [blobs[cid][i] for i in r] for cid, r in rows.items() if len(r)}
-    seen = {cid: camera_blobs(cams[cid], b, params) for cid, b in led_blobs.items()}
+    table = {cid: _blob_rows(b) for cid, b in blobs.items() if b}
+    checks, newly, rows = _beacon_checks(rig, cams, blobs, table, health, params)
+    seen = {
+        cid: _camera_rows(cams[cid], table[cid][r], params) for cid, r in rows.items() if len(r)
+    }
     found = []  # (plane points, match, each camera's own position of the robot)
     refused: list[str] = []
     verdicts: list[PairVerdict] = []
@@ -254,21 +271,7 @@ def localize_frame_set(
         cal = max(_cal_rms_m(cams[c[0]], params) for c in per_camera)
         tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
         match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
-        # only points another camera may see too need a camera's own identification
-        own = {
-            c[0]: (np.where(near[:, None], c[1], np.nan), _sigma(c[2]), c[3])
-            for c in per_camera
-            if (near := seen_by_another(cams, c[0], c[1], h, _REACH_M)).sum() >= 3
-        }
-        positions = per_camera_positions(
-            own,
-            patterns,
-            _rms_of(cams, params),
-            match,
-            mirror_triples(rig.patterns),
-            lambda c, rid, xy: tolerance_m(rig.pattern(rid), xy, [geometry(cams[c]).centre_m]),
-            {cid: frames[cid].t_s for cid in own},
-        )
+        positions = _own_positions(rig, cams, frames, per_camera, h, patterns, match, params)
         plane_verdicts = compare(positions, params.overlap, params.robot_speed_m_s)
         verdicts += plane_verdicts
         newly.update(health.note_pairs(plane_verdicts))
@@ -305,6 +308,33 @@ def localize_frame_set(
     )
 
 
+def _own_positions(rig, cams, frames, per_camera, height_m, patterns, match, params):
+    """Where each camera alone puts the robots it sees near another camera's image
+    (runtime/localization/overlap_check.py `per_camera_positions`), for the overlap verdicts."""
+    if len(per_camera) < 2:
+        return {}
+    # only points another camera may see too need a camera's own identification
+    near = seen_by_others(cams, {c[0]: c[1] for c in per_camera}, height_m, _REACH_M)
+    own = {
+        c[0]: (np.where(near[c[0]][:, None], c[1], np.nan), _sigma(c[2]), c[3])
+        for c in per_camera
+        if near[c[0]].sum() >= 3
+    }
+    # one camera's own positions meet no other's: no verdict, and no single-fault bound (that
+    # needs two cameras apart), so they need not be found
+    if len(own) < 2:
+        return {}
+    return per_camera_positions(
+        own,
+        patterns,
+        _rms_of(cams, params),
+        match,
+        mirror_triples(rig.patterns),
+        lambda c, rid, xy: tolerance_m(rig.pattern(rid), xy, [geometry(cams[c]).centre_m]),
+        {cid: frames[cid].t_s for cid in own},
+    )
+
+
 def _sigma(cov: np.ndarray) -> np.ndarray:
     return np.sqrt(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]))
 
@@ -320,36 +350,50 @@ def _blob_index(matched: list[MatchedLed], rows) -> list[MatchedLed]:
     return [MatchedLed(int(rows[m.blob_index]), m.robot_id, m.led_index) for m in matched]
 
 
-def _beacon_checks(rig, cams, blobs, health: CameraHealth, params: LocalizerParams):
+def _beacon_checks(rig, cams, blobs, table, health: CameraHealth, params: LocalizerParams):
     """Each camera's beacon check (runtime/localization/beacons.py), the cameras newly found
     moved (and why), and per camera the indices of its blobs that may be robots' LEDs (none of
-    a moved camera's; never a beacon's)."""
-    beacons = marker_array(rig.beacons)
+    a moved camera's; never a beacon's). `table`: each camera's `_blob_rows`."""
+    beacons = _beacon_array(rig.beacons)
     checks: dict[str, BeaconCheck] = {}
     rows: dict[str, np.ndarray] = {}
     for cid, found in blobs.items():
         if len(beacons) and found:
             cal = cams[cid]
-            px = np.array([(b.x_px, b.y_px) for b in found], dtype=np.float64)
-            sig = np.array([b.sigma_xy_px for b in found], dtype=np.float64)
             checks[cid] = check_beacons(
                 cid,
                 cal,
-                px,
-                sig,
+                table[cid][:, :2],
+                table[cid][:, 2],
                 beacons,
                 _cal_rms_m(cal, params),
                 lambda q, cal=cal: calibration_scale(cal, q, params),
                 params.beacons,
                 lambda q, z, cal=cal: _plane_xy(cal, q, z),
             )
-        taken = set(checks[cid].blob_indices) if cid in checks else set()
-        rows[cid] = np.array([i for i in range(len(found)) if i not in taken], dtype=int)
+        keep = np.ones(len(found), dtype=bool)
+        if cid in checks:
+            keep[list(checks[cid].blob_indices)] = False
+        rows[cid] = keep.nonzero()[0]
     newly = health.note_beacons(checks.values())
     for cid in health.moved:
         if cid in rows:
             rows[cid] = np.zeros(0, dtype=int)
     return checks, newly, rows
+
+
+_BEACONS: dict[int, tuple[object, np.ndarray]] = {}
+
+
+def _beacon_array(beacons) -> np.ndarray:
+    """`marker_array` of a rig's beacons, once per rig."""
+    hit = _BEACONS.get(id(beacons))
+    if hit is not None and hit[0] is beacons:
+        return hit[1]
+    if len(_BEACONS) > 16:
+        _BEACONS.clear()
+    _BEACONS[id(beacons)] = (beacons, marker_array(beacons))
+    return _BEACONS[id(beacons)][1]
 
 
 def _plane_xy(cal: CameraCalibration, px: np.ndarray, z_m: float) -> np.ndarray:
@@ -411,9 +455,9 @@ def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]
             cameras_used=tuple(used),
             heading_bound_rad=heading_bound_rad(leds, bound),
         )
-        for i, led in zip(m.point_index, m.led_index):
-            for c, b in pts.sources[int(i)]:
-                matched[c].append(MatchedLed(b, m.robot_id, int(led)))
+        for i, led in zip(m.point_index.tolist(), m.led_index.tolist()):
+            for c, b in pts.sources[i]:
+                matched[c].append(MatchedLed(b, m.robot_id, led))
     return fixes, matched, chi2, dof
 
 

@@ -179,14 +179,32 @@ def _point_pairs(points: np.ndarray, reach_m: float):
     return d[i, j], np.arctan2(dv[:, 1], dv[:, 0]), (points[i] + points[j]) / 2
 
 
-def _proposals(pairs, leds_m: np.ndarray, tol: float):
-    """Poses (heading, tx, ty) proposed by point pairs matching LED pairs in distance."""
+def _pair_tables(leds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`pair_table` of patterns of as many LEDs each (m, n, 2), one after the other: (pattern,
+    a, b, distance) of every LED pair."""
+    leds = np.ascontiguousarray(leds, dtype=np.float64)
+    return _stacked_pair_tables(leds.tobytes(), leds.shape[0], leds.shape[1])
+
+
+@functools.lru_cache(maxsize=64)
+def _stacked_pair_tables(data: bytes, m: int, n: int):
+    leds = np.frombuffer(data, dtype=np.float64).reshape(m, n, 2)
+    tables = [pair_table(one) for one in leds]
+    own = np.concatenate([np.full(len(t[0]), j) for j, t in enumerate(tables)])
+    return own, *(np.concatenate([t[k] for t in tables]) for k in range(3))
+
+
+def _proposals(pairs, leds: np.ndarray, tol: float):
+    """Poses (heading, tx, ty) proposed by point pairs matching LED pairs in distance, for
+    patterns of as many LEDs each (m, n, 2), and the pattern of each pose (in the patterns'
+    order; each pattern's poses in the order of its own LED pairs)."""
     d_pts, ang_pts, mid_pts = pairs
-    a, b, d_led = pair_table(leds_m)
+    own, a, b, d_led = _pair_tables(leds)
     k_pair, k_pts = np.nonzero(np.abs(d_led[:, None] - d_pts[None, :]) < tol)
     if len(k_pair) == 0:
-        return np.zeros((0, 3))
-    la, lb = leds_m[a[k_pair]], leds_m[b[k_pair]]
+        return np.zeros((0, 3)), np.zeros(0, dtype=int)
+    which = own[k_pair]
+    la, lb = leds[which, a[k_pair]], leds[which, b[k_pair]]
     ang_led = np.arctan2(lb[:, 1] - la[:, 1], lb[:, 0] - la[:, 0])
     theta = ang_pts[k_pts] - ang_led
     c, s = np.cos(theta), np.sin(theta)
@@ -197,7 +215,7 @@ def _proposals(pairs, leds_m: np.ndarray, tol: float):
     out[:, 0] = theta
     out[:, 1] = mp[:, 0] - (c * ml[:, 0] - s * ml[:, 1])
     out[:, 2] = mp[:, 1] - (s * ml[:, 0] + c * ml[:, 1])
-    return out
+    return out, which
 
 
 def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
@@ -240,20 +258,36 @@ def _refine(points, weights, leds_m, pose, p: MatchParams):
     return theta, tx, ty, led, pt, res, quality
 
 
-def _candidates(points, pairs, weights, leds_m, p: MatchParams):
-    """Distinct refined poses of one pattern, best first: (quality, theta, tx, ty, led, pt, res)."""
-    props = _proposals(pairs, leds_m, p.pair_tol_m)
-    if len(props) == 0:
-        return []
-    # score every proposal by the LEDs that land on a point, refine only the best few
-    c, s = np.cos(props[:, 0]), np.sin(props[:, 0])
-    lx = c[:, None] * leds_m[None, :, 0] - s[:, None] * leds_m[None, :, 1] + props[:, 1:2]
-    ly = s[:, None] * leds_m[None, :, 0] + c[:, None] * leds_m[None, :, 1] + props[:, 2:3]
-    d2 = (lx[:, :, None] - points[None, None, :, 0]) ** 2 + (
-        ly[:, :, None] - points[None, None, :, 1]
-    ) ** 2
-    near = d2.min(axis=2) < p.assoc_tol_m**2
-    score = near.sum(axis=1)
+def _candidates(points, pairs, weights, patterns: dict[str, np.ndarray], p: MatchParams):
+    """robot id -> distinct refined poses of its pattern, best first: (quality, theta, tx, ty,
+    led, pt, res). The proposals of patterns of as many LEDs are made and scored together."""
+    out: dict[str, list] = {rid: [] for rid in patterns}
+    groups: dict[int, list[str]] = {}
+    for rid, leds in patterns.items():
+        groups.setdefault(len(leds), []).append(rid)
+    for rids in groups.values():
+        stack = np.stack([patterns[rid] for rid in rids])
+        props, which = _proposals(pairs, stack, p.pair_tol_m)
+        if len(props) == 0:
+            continue
+        # score every proposal by the LEDs that land on a point, refine only the best few
+        c, s = np.cos(props[:, 0]), np.sin(props[:, 0])
+        leds = stack[which]
+        lx = c[:, None] * leds[:, :, 0] - s[:, None] * leds[:, :, 1] + props[:, 1:2]
+        ly = s[:, None] * leds[:, :, 0] + c[:, None] * leds[:, :, 1] + props[:, 2:3]
+        d2 = (lx[:, :, None] - points[None, None, :, 0]) ** 2 + (
+            ly[:, :, None] - points[None, None, :, 1]
+        ) ** 2
+        score = (d2.min(axis=2) < p.assoc_tol_m**2).sum(axis=1)
+        ends = np.searchsorted(which, np.arange(len(rids) + 1)).tolist()
+        for j, rid in enumerate(rids):
+            lo, hi = ends[j], ends[j + 1]
+            out[rid] = _refined(points, weights, patterns[rid], props[lo:hi], score[lo:hi], p)
+    return out
+
+
+def _refined(points, weights, leds_m, props, score, p: MatchParams):
+    """The distinct refined poses of one pattern from its proposals, best scored first."""
     order = np.argsort(-score, kind="stable").tolist()
     score, poses = score.tolist(), props.tolist()  # plain floats: the loop is Python's
     out = []
@@ -301,10 +335,11 @@ def identify(
     patterns = {rid: np.asarray(leds, dtype=np.float64) for rid, leds in patterns.items()}
     reach = max(float(pair_table(leds)[2].max(initial=0.0)) for leds in patterns.values())
     pairs = _point_pairs(points, reach + p.pair_tol_m)
-    cands = []
-    for rid, leds in patterns.items():
-        for q in _candidates(points, pairs, weights, leds, p):
-            cands.append((rid, *q))
+    cands = [
+        (rid, *q)
+        for rid, qs in _candidates(points, pairs, weights, patterns, p).items()
+        for q in qs
+    ]
     cands.sort(key=lambda c: -c[1])
     best = {}
     for c in cands:
@@ -346,20 +381,7 @@ def identify(
                 "robot (a reflection) could show as well: a fourth LED is needed"
             )
             continue
-        leds = patterns[m.robot_id]
-        reach = float(np.sqrt((leds * leds).sum(axis=1)).max()) + p.footprint_margin_m
-        d = np.hypot(points[:, 0] - m.x_m, points[:, 1] - m.y_m)
-        near = (d <= reach).nonzero()[0]
-        # each point's distance to the nearest matched LED's point
-        gap = points[near, None, :] - points[m.point_index][None, :, :]
-        beside = np.sqrt((gap * gap).sum(axis=2)).min(axis=1, initial=np.inf).tolist()
-        inside = [
-            i
-            for i, b in zip(near.tolist(), beside)
-            if claimed.get(i) != m.robot_id
-            # right beside a matched LED: that LED again (another camera's view, a reflection)
-            and b > 2 * p.assoc_tol_m
-        ]
+        inside = _strays_inside(m, points, patterns[m.robot_id], claimed, p)
         if len(inside) >= max(2, m.n_leds - 1):
             result.refused.append(
                 f"{m.robot_id}: {m.n_leds} LEDs fit, but {len(inside)} other bright points lie "
@@ -368,6 +390,22 @@ def identify(
             continue
         result.matches.append(m)
     return result
+
+
+def _strays_inside(m: PatternMatch, points, leds_m, claimed: dict[int, str], p: MatchParams):
+    """The bright points inside a match's footprint that no LED of it explains (not its own,
+    and not right beside one of its LEDs: that LED again, another camera's view, a reflection)."""
+    reach = float(np.sqrt((leds_m * leds_m).sum(axis=1)).max()) + p.footprint_margin_m
+    d = np.hypot(points[:, 0] - m.x_m, points[:, 1] - m.y_m)
+    near = (d <= reach).nonzero()[0]
+    # each point's distance to the nearest matched LED's point
+    gap = points[near, None, :] - points[m.point_index][None, :, :]
+    beside = np.sqrt((gap * gap).sum(axis=2)).min(axis=1, initial=np.inf).tolist()
+    return [
+        i
+        for i, b in zip(near.tolist(), beside)
+        if claimed.get(i) != m.robot_id and b > 2 * p.assoc_tol_m
+    ]
 
 
 def _wrap(a: float) -> float:

@@ -99,7 +99,7 @@ def per_camera_positions(
         ok = np.isfinite(xy).all(axis=1)
         if ok.sum() < match.min_leds:
             continue
-        idx = np.flatnonzero(ok)
+        idx = ok.nonzero()[0]
         for m in identify(xy[idx], sigma[idx], patterns, match, mirror).matches:
             pi = idx[m.point_index]
             s_pi, n_pi = scale[pi], sigma[pi]
@@ -153,26 +153,25 @@ def single_fault_bound_m(
     )
 
 
-def seen_by_another(
+def seen_by_others(
     cams: Mapping[str, CameraCalibration],
-    camera: str,
-    xy: np.ndarray,
+    points: Mapping[str, np.ndarray],
     height_m: float,
     reach_m: float,
-) -> np.ndarray:
-    """(n,) which of `camera`'s points (n, 2) on the plane z = `height_m` lie within `reach_m`
-    of another camera's image (only robots there can be compared: the others' points need no
-    identification of their own)."""
-    out = np.zeros(len(xy), dtype=bool)
-    ok = np.flatnonzero(np.isfinite(xy).all(axis=1))
-    if not len(ok):
-        return out
-    pts = np.empty((len(ok), 3))
-    pts[:, :2] = xy[ok]
-    pts[:, 2] = height_m
-    for cid, cal in cams.items():
-        if cid == camera:
+) -> dict[str, np.ndarray]:
+    """camera -> (n,) which of its points (n, 2, `points`) on the plane z = `height_m` lie
+    within `reach_m` of another camera's image (only robots there can be compared: the others'
+    points need no identification of their own). Each camera of `cams` projects the points of
+    all the others at once."""
+    out = {cid: np.zeros(len(xy), dtype=bool) for cid, xy in points.items()}
+    rows = {cid: np.isfinite(xy).all(axis=1).nonzero()[0] for cid, xy in points.items()}
+    for target, cal in cams.items():
+        sources = [c for c in points if c != target and len(rows[c])]
+        if not sources:
             continue
+        pts = np.empty((sum(len(rows[c]) for c in sources), 3))
+        pts[:, :2] = np.concatenate([points[c][rows[c]] for c in sources])
+        pts[:, 2] = height_m
         g = geometry(cal)
         px = project(cal, pts)
         depth = (pts - g.centre_m) @ g.rotation[2]
@@ -185,5 +184,9 @@ def seen_by_another(
             & (px[:, 1] > -margin)
             & (px[:, 1] < h + margin)
         )
-        out[ok[inside]] = True
+        start = 0
+        for c in sources:
+            n = len(rows[c])
+            out[c][rows[c][inside[start : start + n]]] = True
+            start += n
     return out
