@@ -190,7 +190,10 @@ def test_the_browser_shows_the_run_live_and_after_the_grasp(tmp_path):
                     else {}
                 )
                 shown = steps_shown(places, by_step)
-                if len(plan.steps) - 1 in shown or time.monotonic() > deadline:
+                # all three robots at the end: the file is drawn in pieces, and two robots at the
+                # grasp may be on screen before the third is
+                done = sorted(places) == [0, 1, 2] and len(plan.steps) - 1 in shown
+                if done or time.monotonic() > deadline:
                     break
                 time.sleep(REVIEW_POLL_S)  # polling the page: it says nothing when it has drawn
             review.proc.terminate()
