@@ -14,33 +14,6 @@ class UsageError(ValueError):
     `--speed` for real robots, `--listen` that is not HOST:PORT). The message names the option."""
 
 
-def _bounded(kind: type, lowest, *, strict: bool, what: str) -> Callable[[str], object]:
-    """A parser of `kind` values >= lowest (> lowest when strict), finite; `what` says which."""
-
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if isinstance(value, float) and not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
-        if value < lowest or (strict and value == lowest):
-            raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
-        return value
-
-    return parse
-
-
-non_negative_int = _bounded(int, 0, strict=False, what="a whole number >= 0")
-
-
-def seed(text: str) -> int:
-    value = non_negative_int(text)
-    if value > 2**32 - 2:
-        raise argparse.ArgumentTypeError(f"expected a seed in [0, 2^32 - 2], got {value}")
-    return value
-
-
 def bounded_float(
     lowest: float, highest: float, unit: str, *, low_open: bool = False
 ) -> Callable[[str], float]:
@@ -93,6 +66,7 @@ CLI_BOUNDS: dict[str, tuple[float, float, str, bool]] = {
     "--base-port": (0, 65533, "TCP port (three robots: PORT..PORT+2; 0: any free ones)", False),
     "--camera-port": (0, 65535, "TCP port (0: any free one)", False),
     "--web-port": (0, 65535, "TCP port (0: any free one)", False),
+    "--seed": (0, 2**32 - 2, "seed", False),  # numpy's and OMPL's seeds
 }
 
 
@@ -119,6 +93,10 @@ def _whole(lowest: int, highest: int, unit: str) -> Callable[[str], int]:
         return value
 
     return parse
+
+
+#: `--seed` of every command.
+seed = within("--seed")
 
 
 def speed_factor(text: str) -> float | None:
