@@ -50,6 +50,14 @@ def roll(deg: float, tilt: float = 0.0) -> LabFault:
     return LabFault(bump=CameraBump("cam-2", math.radians(deg), math.radians(tilt)))
 
 
+#: cam-2 knocked out of place after its calibration: rolled 0.3, 1 and 3 deg, tilted 0.5 deg.
+BUMPS = pytest.mark.parametrize(
+    "fault",
+    [roll(0.3), roll(1.0), roll(3.0), roll(0.0, 0.5)],
+    ids=["roll0.3", "roll1", "roll3", "tilt0.5"],
+)
+
+
 def localize_run(rig, fault: LabFault, poses_list, sets: int, seed: int = 0, **kw):
     """`sets` frame sets of `fault` through one localizer health: per set (result, truth),
     cycling through `poses_list`."""
@@ -81,11 +89,7 @@ def assert_every_fix_within_its_bound(run, least: int = 1) -> None:
 
 
 # -- 1. beacons --------------------------------------------------------------------------------
-@pytest.mark.parametrize(
-    "fault",
-    [roll(0.3), roll(1.0), roll(3.0), roll(0.0, 0.5)],
-    ids=["roll0.3", "roll1", "roll3", "tilt0.5"],
-)
+@BUMPS
 def test_a_bumped_camera_is_found_moved_by_its_beacons_in_the_first_frame_set(fault):
     run = localize_run(RIG, fault, FLOOR_POSES, 3)
     first = run[0][0]
@@ -108,11 +112,7 @@ def test_beacon_spots_are_never_taken_for_robot_leds():
 
 
 # -- 2. overlaps -------------------------------------------------------------------------------
-@pytest.mark.parametrize(
-    "fault",
-    [roll(0.3), roll(1.0), roll(3.0), roll(0.0, 0.5)],
-    ids=["roll0.3", "roll1", "roll3", "tilt0.5"],
-)
+@BUMPS
 def test_without_beacons_the_middle_camera_disagreeing_on_both_sides_is_moved(fault):
     run = localize_run(BARE, fault, OVERLAP_POSES, 4)
     moved_at = next(k for k, (r, _, _) in enumerate(run) if r.newly_moved)

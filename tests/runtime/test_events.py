@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from test_executive import IDS, Captured, push_plan
+from test_executive import IDS, Captured, push_plan, run_uncertified
 from test_recorder import make_plan
 
 from plans.plan import StepKind
@@ -18,7 +18,7 @@ from runtime.localization.localizer import Fix
 from runtime.records.journal import Journal, read_journal
 from runtime.records.recorder import Recorder
 from runtime.records.review import read_rows
-from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
+from runtime.session import RunHooks
 
 HASH = "ab" * 32
 
@@ -196,14 +196,8 @@ class Spy:
 def test_a_run_journals_each_step_before_the_next_starts_and_records_what_it_published(tmp_path):
     plan = push_plan(tmp_path / "push.yaml")
     spy = Spy()
-    outcome = run_plan(
-        RunRequest(
-            plan.source,
-            runs_dir=tmp_path / "runs",
-            no_guarantee=True,
-            sim=SimSettings(speed=None),
-            hooks=RunHooks(on_started=Captured(then=spy)),
-        )
+    outcome = run_uncertified(
+        plan, tmp_path / "runs", hooks=RunHooks(on_started=Captured(then=spy))
     )
     n = len(plan.steps)
     assert outcome.result.state == "completed", outcome.result.reason

@@ -68,6 +68,20 @@ def push_plan(path: Path, *, dx_m: float = 0.5, n_push: int = 3, scene: str = "o
     return save_plan(plan, path)
 
 
+def run_uncertified(plan: Plan, runs_dir: Path, *, speed: float | None = None, **request):
+    """`plan` (a `push_plan`: not certified, so `no_guarantee=True`) on the in-process simulator
+    at `speed` (None: as fast as it goes), the other RunRequest fields from `request`."""
+    return run_plan(
+        RunRequest(
+            plan.source,
+            runs_dir=runs_dir,
+            no_guarantee=True,
+            sim=SimSettings(speed=speed),
+            **request,
+        )
+    )
+
+
 def make_fleet(**sections):
     """The default (simulated) fleet with some sections overridden, e.g. gating={"hard_cap_m": 0.02}."""
     data = parse_yaml(DEFAULT_FLEET_YAML, "<test>", ValueError)
@@ -99,15 +113,7 @@ def completed_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("completed")
     plan = push_plan(tmp / "push.yaml")
     cap = Captured()
-    outcome = run_plan(
-        RunRequest(
-            plan.source,
-            runs_dir=tmp / "runs",
-            no_guarantee=True,
-            sim=SimSettings(speed=None),
-            hooks=RunHooks(on_started=cap),
-        )
-    )
+    outcome = run_uncertified(plan, tmp / "runs", hooks=RunHooks(on_started=cap))
     return plan, outcome, cap.sim
 
 
@@ -235,15 +241,7 @@ def test_recording_has_plan_beliefs_discs_targets_traffic_states_and_ground_trut
 def test_hard_cap_pauses_before_the_step_that_would_pass_it_even_without_the_guarantee(tmp_path):
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = make_fleet(gating={"hard_cap_m": 0.012})
-    outcome = run_plan(
-        RunRequest(
-            plan.source,
-            fleet=fleet,
-            runs_dir=tmp_path / "runs",
-            no_guarantee=True,
-            sim=SimSettings(speed=None),
-        )
-    )
+    outcome = run_uncertified(plan, tmp_path / "runs", fleet=fleet)
     assert run_status(outcome.result) == 1
     r = outcome.result
     assert r.state == "paused"
@@ -263,15 +261,12 @@ def test_lost_robot_stops_every_robot_and_fails_the_run(tmp_path):
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = make_fleet(timeouts={"reply_s": 0.3, "heartbeat_s": 0.1, "watchdog_s": 1})
     cut = CutLinkDuringStep(robot=1, step=2)
-    outcome = run_plan(
-        RunRequest(
-            plan.source,
-            fleet=fleet,
-            runs_dir=tmp_path / "runs",
-            no_guarantee=True,
-            sim=SimSettings(speed=20.0),
-            hooks=RunHooks(on_progress=cut.on_progress, on_started=cut),
-        )
+    outcome = run_uncertified(
+        plan,
+        tmp_path / "runs",
+        speed=20.0,
+        fleet=fleet,
+        hooks=RunHooks(on_progress=cut.on_progress, on_started=cut),
     )
     r = outcome.result
     assert cut.done.is_set()
@@ -299,16 +294,13 @@ def test_lost_robot_that_reconnects_within_the_wait_pauses_then_completes(tmp_pa
     plan = push_plan(tmp_path / "push.yaml", dx_m=0.6, n_push=4)
     fleet = make_fleet(timeouts={"reply_s": 0.3, "heartbeat_s": 0.1, "watchdog_s": 1})
     cut = CutLinkDuringStep(robot=1, step=2)
-    outcome = run_plan(
-        RunRequest(
-            plan.source,
-            fleet=fleet,
-            runs_dir=tmp_path / "runs",
-            wait_reconnect_s=5.0,
-            no_guarantee=True,
-            sim=SimSettings(speed=20.0),
-            hooks=RunHooks(on_progress=cut.on_progress, on_started=cut),
-        )
+    outcome = run_uncertified(
+        plan,
+        tmp_path / "runs",
+        speed=20.0,
+        fleet=fleet,
+        wait_reconnect_s=5.0,
+        hooks=RunHooks(on_progress=cut.on_progress, on_started=cut),
     )
     assert cut.done.is_set()
     assert outcome.result.state == "completed", outcome.result.reason
@@ -377,16 +369,7 @@ def test_localizer_fixes_inside_the_disc_are_taken_and_the_odometry_follows_them
         return loc
 
     hooks = RunHooks(localizer=on_sim)
-    outcome = run_plan(
-        RunRequest(
-            plan.source,
-            fleet=fleet,
-            runs_dir=tmp_path / "runs",
-            no_guarantee=True,
-            sim=SimSettings(speed=None),
-            hooks=hooks,
-        )
-    )
+    outcome = run_uncertified(plan, tmp_path / "runs", fleet=fleet, hooks=hooks)
     assert outcome.result.state == "completed"
     assert loc.asked
     rows = read_rows(outcome.rrd)[0]
