@@ -113,7 +113,9 @@ def completed_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("completed")
     plan = push_plan(tmp / "push.yaml")
     cap = Captured()
-    outcome = run_uncertified(plan, tmp / "runs", hooks=RunHooks(on_started=cap))
+    # 20x, not as fast as it goes: free-running on a loaded machine, scout-2 ended step 1 now and
+    # then 13 mm past its target (1 of 6 runs beside two busy loops; 0 of 4 at 20x)
+    outcome = run_uncertified(plan, tmp / "runs", speed=20.0, hooks=RunHooks(on_started=cap))
     return plan, outcome, cap.sim
 
 
