@@ -156,7 +156,7 @@ def check_beacons(
 ) -> BeaconCheck:
     """The beacon check of one camera's frame: its blobs (n, 2 px; centroid sigma px), the
     rig's beacons (m, 3; m), the camera's stated calibration rms (m) and `scale(px)` its
-    corner scale at pixels (runtime/localization/led_localizer.py `calibration_scale`);
+    corner scale at pixels (runtime/localization/calibration_scale.py);
     `to_plane(px, z)` where the calibration puts pixels on the plane z (default
     calibration.projection.backproject_to_plane)."""
     p = params

@@ -19,12 +19,14 @@ of (J^T W J)^-1 J^T W, J the pose Jacobian). The position error is the sum of tw
    the true camera sees it by d_c, which no residual shows (over a robot's 0.3 m footprint d_c
    is one vector: all its LEDs move together). The file states its size, floor.rms_m = rho_c
    (the rms of |d_c| over the image); d_c is modelled as a 2-D circular Gaussian of that rms
-   (covariance rho_c^2 / 2 I), independent between cameras, larger by k_c(u) towards the image
-   corners (k = 1 inside; runtime/localization/led_localizer.py `calibration_scale`). A fused point i moves
+   (covariance rho_c^2 / 2 I), independent between cameras, scaled by k_c(u): smaller inside,
+   larger towards the image corners, its rms over the image 1 as the file's figure means it
+   (runtime/localization/calibration_scale.py). A fused point i moves
    by S_ic d_c (S_ic = cov_i info_ic k_c(u_i): camera c's share of it), so e_c = sum_c A_c d_c
    with A_c = sum_i G_i S_ic and cov(e_c) = sum_c A_c A_c^T rho_c^2 / 2. Its radius r_c: seen
-   by one camera inside its corners A = I and r_c = sqrt(ln(1 / (1 - q))) rho = 2.146 rho at
-   q = 99 % (`cal_factor`); a robot seen by two cameras averages their independent errors
+   by one camera A = k I and r_c = sqrt(ln(1 / (1 - q))) k rho = 2.146 k rho at q = 99 %
+   (`cal_factor`; k = 0.91 inside the lab lenses' corners); a robot seen by two cameras
+   averages their independent errors
    (down to rho / sqrt(2)).
 
 The bound is sqrt(r_n^2 + r_c^2) + `floor_m` (what neither part sees: LED height, robot tilt).

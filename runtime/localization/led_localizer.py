@@ -55,6 +55,7 @@ from drivers.camera.sized_source import SizedSource
 from drivers.scout.defaults import SPEED_MPS
 from runtime.localization.beacons import DEFAULT_BEACONS, BeaconCheck, BeaconParams, check_beacons
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
+from runtime.localization.calibration_scale import calibration_scale
 from runtime.localization.camera_fusion import fuse_cameras
 from runtime.localization.camera_geometry import geometry
 from runtime.localization.camera_health import CameraHealth
@@ -107,11 +108,10 @@ class LocalizerParams:
     #: errors differ most in the corners, where the overlaps are)
     cal_merge_factor: float = 4.0
     #: the calibration error grows towards the image corners (the lens model is least held
-    #: there; a floor calibration's points thin out): at image radius r (px from the principal
-    #: point over half the image width) its rms is floor.rms_m x (1 + cal_corner_slope x
-    #: max(0, r - cal_corner_start)). Fitted to the simulated calibration error
-    #: (drivers/sim/ir_camera.py): rms 1.2, 1.6, 2.1, 2.7, 3.3 x floor.rms_m at r = 1.075 ..
-    #: 1.275, within 1 x inside r = 1.05 (runtime/localization/fix_bound.py)
+    #: there; a floor calibration's points thin out): its rms at image radius r (px from the
+    #: principal point over half the image width) goes as 1 + cal_corner_slope x max(0, r -
+    #: cal_corner_start), scaled to floor.rms_m over the image
+    #: (runtime/localization/calibration_scale.py)
     cal_corner_start: float = 1.05
     cal_corner_slope: float = 10.0
     beacons: BeaconParams = DEFAULT_BEACONS
@@ -188,7 +188,7 @@ def _camera_rows(cal: CameraCalibration, rows: np.ndarray, params: LocalizerPara
         rays=rays,
         d_norm_d_px=inv_jac @ g.k_inv,
         var_px=rows[:, 2] ** 2 + params.floor_px**2,
-        cal_scale=calibration_scale(cal, px, params),
+        cal_scale=calibration_scale(cal, px, params.cal_corner_start, params.cal_corner_slope),
     )
 
 
@@ -221,17 +221,6 @@ def plane_points(
         ).transpose(0, 2, 1)
     jac = d_plane @ seen.d_norm_d_px
     return xy, seen.var_px[:, None, None] * (jac @ jac.transpose(0, 2, 1))
-
-
-def calibration_scale(cal: CameraCalibration, px: np.ndarray, params: LocalizerParams):
-    """(n,) the calibration error's rms at pixels (n, 2) over the file's floor.rms_m: 1 inside
-    image radius `cal_corner_start`, growing by `cal_corner_slope` per half image width beyond.
-    Not divided by its own rms over the image (1.1 for the lab cameras): the centre keeps the
-    file's whole-image rms, which the corners' excess already raised (renormalised, the bound
-    is 8 % smaller and some seeds' honesty falls to 99.0 %)."""
-    k = geometry(cal).k
-    r = np.hypot(px[:, 0] - k[0, 2], px[:, 1] - k[1, 2]) / (0.5 * cal.image_size[0])
-    return 1.0 + params.cal_corner_slope * np.maximum(r - params.cal_corner_start, 0.0)
 
 
 def localize_frame_set(
@@ -367,7 +356,9 @@ def _beacon_checks(rig, cams, blobs, table, health: CameraHealth, params: Locali
                 table[cid][:, 2],
                 beacons,
                 _cal_rms_m(cal, params),
-                lambda q, cal=cal: calibration_scale(cal, q, params),
+                lambda q, cal=cal: calibration_scale(
+                    cal, q, params.cal_corner_start, params.cal_corner_slope
+                ),
                 params.beacons,
                 lambda q, z, cal=cal: _plane_xy(cal, q, z),
             )

@@ -24,6 +24,7 @@ from drivers.camera.source import CameraError, CameraTimeout
 from drivers.sim.ir_camera import IrCameraModel, IrCameraParams, StrayReflection, render_ir_image
 from plans.geometry import to_world
 from runtime.localization.blobs import Blob
+from runtime.localization.calibration_scale import image_rms
 from runtime.localization.fix_bound import DEFAULT_BOUND
 from runtime.localization.led_localizer import (
     DEFAULT_LOCALIZER,
@@ -138,7 +139,12 @@ def test_a_robot_in_an_overlap_averages_the_calibration_errors_of_both_cameras()
     )
     alone = localize_frame_set(declared, render_set({"scout-1": POSES["scout-1"]}))
     both = localize_frame_set(declared, render_set({"scout-2": (4.3, 3.0, 0.8)}))
-    one_camera = DEFAULT_BOUND.cal_factor * 0.001
+    # inside its corners one camera's error is the file's figure over the corner scale's rms
+    # over the image (runtime/localization/calibration_scale.py)
+    p = DEFAULT_LOCALIZER
+    spread = image_rms(declared.camera("cam-1").calibration, p.cal_corner_start, p.cal_corner_slope)
+    assert 1.05 < spread < 1.2
+    one_camera = DEFAULT_BOUND.cal_factor * 0.001 / spread
     assert alone.fixes["scout-1"].cameras_used == ("cam-1",)
     assert one_camera < alone.fixes["scout-1"].bound_m < 1.05 * one_camera
     assert both.fixes["scout-2"].cameras_used == ("cam-1", "cam-2")
