@@ -13,6 +13,8 @@ from collections.abc import Sequence
 
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun import bindings
+from rerun.recording_stream import get_application_id
 
 from runtime.records import palette
 
@@ -78,3 +80,31 @@ def series_styles(robot_ids: Sequence[str]) -> dict[str, rr.SeriesLines]:
             styles[f"/plots/guarantee/{rid}/{leaf}"] = rr.SeriesLines(colors=[color], names=[name])
     styles["/plots/progress"] = rr.SeriesLines(colors=[palette.PATH], names=["steps done / steps"])
     return styles
+
+
+def send_layout(
+    rec: rr.RecordingStream, layout: rrb.Blueprint, *, make_active: bool, make_default: bool
+) -> None:
+    """`rec.send_blueprint(layout, ...)`, without leaving a stream running per call.
+
+    rerun 0.46's send_blueprint logs the layout into an in-memory stream of its own, sends that,
+    and never stops the stream: one native thread and its buffers per call, for the process's
+    life (a process that runs many sessions grew ~2 threads and ~10 MB per run). The same steps
+    here, and the layout's stream is disconnected once its contents are sent."""
+    stream = rr.RecordingStream._from_native(
+        bindings.new_blueprint(
+            application_id=get_application_id(recording=rec),
+            make_default=False,
+            make_thread_default=False,
+            default_enabled=True,
+        )
+    )
+    try:
+        stream.set_time("blueprint", sequence=0)
+        layout.to_blueprint()._log_to_stream(stream)
+        memory = stream.memory_recording()
+        bindings.send_blueprint(
+            memory.storage, make_active, make_default, recording=rec.to_native()
+        )
+    finally:
+        stream.disconnect()

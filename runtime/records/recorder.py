@@ -68,7 +68,7 @@ import rerun_bindings
 from plans.geometry import to_world
 from runtime import events as ev
 from runtime.records import palette
-from runtime.records.blueprint import blueprint
+from runtime.records.blueprint import blueprint, send_layout
 
 if TYPE_CHECKING:
     from plans.plan import Plan
@@ -323,7 +323,8 @@ class Recorder:
                 self._send_blueprint_locked()
 
     def _send_blueprint_locked(self) -> None:
-        self._rec.send_blueprint(
+        send_layout(
+            self._rec,
             blueprint(self.robot_ids, self._camera_ids),
             make_active=self.stream_url is not None,  # a live viewer opens on it at once
             make_default=True,

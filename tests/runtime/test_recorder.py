@@ -313,3 +313,33 @@ def test_fix_requests_and_radius_vs_slack_land_under_fixes_guarantee_and_plots(t
         "plots/guarantee/scout-2/start_slack": pytest.approx(0.012),
         "plots/guarantee/scout-2/target_slack": pytest.approx(0.01),
     }
+
+
+def _rerun_stream_threads() -> int:
+    """Native threads rerun runs for its recording streams (one per live stream)."""
+    tasks = Path("/proc/self/task")
+    return sum(1 for t in tasks.iterdir() if (t / "comm").read_text().strip() == "RecordingStream")
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_recordings_opened_and_closed_leave_no_rerun_stream_running(tmp_path):
+    """Each run's layout goes into the file, and no stream (the layout's own included) outlives
+    its recorder: a process that runs many sessions keeps its threads and memory."""
+    before = _rerun_stream_threads()
+    for k in range(3):
+        rec = Recorder(tmp_path / f"run{k}.rrd", run_name="r", robot_ids=IDS, camera_ids=["cam-1"])
+        rec.log_plan(make_plan(), plan_name="p")
+        empty = np.zeros((0, 2))
+        rec.log_camera_view(  # a camera the layout did not show: the layout is sent again
+            "cam-2",
+            jpeg=b"",
+            blobs_px=empty,
+            rejected_px=empty,
+            leds_px=empty,
+            led_labels=[],
+            time_s=1.0,
+            step=1,
+        )
+        rec.close()
+        assert RrdReader(tmp_path / f"run{k}.rrd").blueprints(), "the layout is in the file"
+    assert _rerun_stream_threads() <= before
