@@ -8,6 +8,9 @@ STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 PIP := $(BIN)/python -m pip --quiet
 UV_VERSION := 0.13.15
+# pip writes the bytecode of what it installs, but not of an editable install: our own modules
+# are compiled here, or every start compiles them again where PYTHONDONTWRITEBYTECODE is set.
+COMPILE_OURS := $(BIN)/python -m compileall -q plans runtime drivers calibration
 COMPILE := $(BIN)/uv pip compile pyproject.toml --generate-hashes --python-version 3.11 --quiet
 
 .PHONY: demo test test-fast lint bench lock clean
@@ -19,11 +22,13 @@ $(BIN)/python:
 $(STAMP): requirements.lock pyproject.toml | $(BIN)/python
 	$(PIP) install --require-hashes --no-deps -r requirements.lock
 	$(PIP) install --no-deps -e .
+	$(COMPILE_OURS)
 	touch $@
 
 $(TEST_STAMP): requirements-test.lock pyproject.toml | $(BIN)/python
 	$(PIP) install --require-hashes --no-deps -r requirements-test.lock
 	$(PIP) install --no-deps -e .
+	$(COMPILE_OURS)
 	touch $@ $(STAMP)
 
 demo: $(STAMP)

@@ -37,3 +37,18 @@ def run_python(tree: Path, args: list[str], **kwargs) -> subprocess.CompletedPro
     return subprocess.run(
         [sys.executable, *args], cwd=tree, env=env, capture_output=True, text=True, **kwargs
     )
+
+
+PACKAGES = ("plans", "runtime", "drivers", "calibration")
+
+
+def compile_tree(tree: Path) -> None:
+    """Write the bytecode of `tree`'s packages, as installing them does (`make` compiles the
+    working tree): timings then never include compiling the project's own modules, which an
+    environment with PYTHONDONTWRITEBYTECODE set would otherwise redo in every process."""
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", *PACKAGES],
+        cwd=tree,
+        check=True,
+        capture_output=True,
+    )

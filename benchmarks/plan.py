@@ -13,7 +13,8 @@ plans/scenes/lab.yaml -o X` end to end (wall and CPU time of the whole process; 
 with --json; before 7eeac9c the plain command also ran the margin table's three extra
 Algorithm 1 passes and the obstacle-free bound, which are now asked for with --margins), median of
 `--runs` rounds each, the ratio old / new, and whether the plans the two write are identical
-(every field but planner.created, planner.timings_s and the hash, which covers those).
+(every field but planner.created, planner.timings_s and the hash, which covers those). Both
+trees' bytecode is written first (baseline_code.compile_tree), as installing them does.
 
 Run: .venv/bin/python benchmarks/plan.py [--runs N] [--verify] [--margins]
          [--compare [REV] [--no-cli]]
@@ -41,7 +42,7 @@ from plans.scene import load_scene, scene_from_dict
 from plans.verify import verify_plan
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from baseline_code import checkout, run_python  # noqa: E402
+from baseline_code import checkout, compile_tree, run_python  # noqa: E402
 
 BASELINE_REV = "1292010"
 PAPER = {"micads": 2.02, "modified_object": 293.44, "path": 2.71, "algorithm1": 23.31}
@@ -141,6 +142,8 @@ def compare(rev: str, runs: int, cli: bool = True) -> None:
     digests: dict[str, set[str]] = {"old": set(), "new": set()}
     with checkout(rev) as old, tempfile.TemporaryDirectory() as tmp:
         trees = {"old": old, "new": Path(__file__).resolve().parents[1]}
+        for tree in trees.values():
+            compile_tree(tree)
         for i in range(runs):
             for label, tree in trees.items():
                 proc = run_python(tree, ["-c", ALGORITHM1_SNIPPET])
