@@ -23,6 +23,7 @@ FAST_TIER = {
     "drivers/test_world.py",
     "plans/test_slack.py",
     "runtime/test_blobs.py",
+    "runtime/test_calibration_scale.py",
     "runtime/test_drawing.py",
     "runtime/test_led_fix_bound.py",
     "runtime/test_led_matching.py",
