@@ -115,6 +115,27 @@ def rigid_fit(
     return theta, t, np.hypot(r[:, 0], r[:, 1])
 
 
+def _fit_few(src: list, dst: list, w: list) -> tuple[float, float, float, list[float]]:
+    """`rigid_fit` of a few points (lists of (x, y), weights) in plain floats (numpy's cost is
+    per call, and a fit is of 3 to 10 LEDs): heading, translation x, y, residuals (m)."""
+    total = sum(w)
+    w = [v / total for v in w]
+    sx = sum(v * q[0] for v, q in zip(w, src))
+    sy = sum(v * q[1] for v, q in zip(w, src))
+    dx = sum(v * q[0] for v, q in zip(w, dst))
+    dy = sum(v * q[1] for v, q in zip(w, dst))
+    a = [(q[0] - sx, q[1] - sy) for q in src]
+    b = [(q[0] - dx, q[1] - dy) for q in dst]
+    dot = sum(v * (ax * bx + ay * by) for v, (ax, ay), (bx, by) in zip(w, a, b))
+    cross = sum(v * (ax * by - ay * bx) for v, (ax, ay), (bx, by) in zip(w, a, b))
+    theta = math.atan2(cross, dot)
+    c, s = math.cos(theta), math.sin(theta)
+    res = [
+        math.hypot(c * ax - s * ay - bx, s * ax + c * ay - by) for (ax, ay), (bx, by) in zip(a, b)
+    ]
+    return theta, dx - (c * sx - s * sy), dy - (s * sx + c * sy), res
+
+
 def rigid_fits(
     src: np.ndarray, dst: np.ndarray, weights: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -194,28 +215,78 @@ def _stacked_pair_tables(data: bytes, m: int, n: int):
     return own, *(np.concatenate([t[k] for t in tables]) for k in range(3))
 
 
-def _proposals(pairs, leds: np.ndarray, tol: float):
+@dataclass(frozen=True)
+class _PatternGroup:
+    """Patterns of as many LEDs each (`leds`: m, n, 2; m, robot frame) and their LED pairs,
+    one pattern after the other: each pair's pattern `own`, distance `d_led` (m), direction
+    angle from its first LED to its second `ang_led` (rad) and midpoint `mid` (k, 2; m)."""
+
+    rids: tuple[str, ...]
+    leds: np.ndarray
+    own: np.ndarray
+    d_led: np.ndarray
+    ang_led: np.ndarray
+    mid: np.ndarray
+
+
+@dataclass(frozen=True)
+class _PatternSet:
+    """What `identify` needs of its patterns, the same for every frame set: the groups of
+    patterns of as many LEDs, the longest LED pair (m) and each pattern's outermost LED's
+    distance from the robot's centre (m)."""
+
+    groups: tuple[_PatternGroup, ...]
+    reach_m: float
+    foot_m: dict[str, float]
+    #: each pattern's LEDs as a list of (x, y)
+    leds: dict[str, list]
+
+
+def _pattern_set(patterns: dict[str, np.ndarray]) -> _PatternSet:
+    """`_PatternSet` of robot id -> LEDs (n, 2; float64), computed once per set of patterns."""
+    return _pattern_set_of(
+        tuple((rid, len(leds), leds.tobytes()) for rid, leds in patterns.items())
+    )
+
+
+@functools.lru_cache(maxsize=16)
+def _pattern_set_of(key) -> _PatternSet:
+    patterns = {rid: np.frombuffer(data, dtype=np.float64).reshape(n, 2) for rid, n, data in key}
+    by_size: dict[int, list[str]] = {}
+    for rid, leds in patterns.items():
+        by_size.setdefault(len(leds), []).append(rid)
+    groups = []
+    for rids in by_size.values():
+        stack = np.stack([patterns[rid] for rid in rids])
+        own, a, b, d_led = _pair_tables(stack)
+        la, lb = stack[own, a], stack[own, b]
+        ang = np.arctan2(lb[:, 1] - la[:, 1], lb[:, 0] - la[:, 0])
+        groups.append(_PatternGroup(tuple(rids), stack, own, d_led, ang, (la + lb) / 2))
+    reach = max(float(pair_table(leds)[2].max(initial=0.0)) for leds in patterns.values())
+    foot = {rid: float(np.sqrt((leds * leds).sum(axis=1)).max()) for rid, leds in patterns.items()}
+    leds = {rid: leds.tolist() for rid, leds in patterns.items()}
+    return _PatternSet(tuple(groups), reach, foot, leds)
+
+
+def _proposals(pairs, group: _PatternGroup, tol: float):
     """Poses (heading, tx, ty) proposed by point pairs matching LED pairs in distance, for
-    patterns of as many LEDs each (m, n, 2), and the pattern of each pose (in the patterns'
-    order; each pattern's poses in the order of its own LED pairs)."""
+    a group of patterns of as many LEDs each, the cosine and sine of each heading, and the
+    pattern of each pose (in the group's order; each pattern's poses in the order of its own
+    LED pairs)."""
     d_pts, ang_pts, mid_pts = pairs
-    own, a, b, d_led = _pair_tables(leds)
-    k_pair, k_pts = np.nonzero(np.abs(d_led[:, None] - d_pts[None, :]) < tol)
+    k_pair, k_pts = np.nonzero(np.abs(group.d_led[:, None] - d_pts[None, :]) < tol)
     if len(k_pair) == 0:
-        return np.zeros((0, 3)), np.zeros(0, dtype=int)
-    which = own[k_pair]
-    la, lb = leds[which, a[k_pair]], leds[which, b[k_pair]]
-    ang_led = np.arctan2(lb[:, 1] - la[:, 1], lb[:, 0] - la[:, 0])
-    theta = ang_pts[k_pts] - ang_led
+        return np.zeros((0, 3)), None, None, np.zeros(0, dtype=int)
+    theta = ang_pts[k_pts] - group.ang_led[k_pair]
     c, s = np.cos(theta), np.sin(theta)
     # translation through the pairs' midpoints (splits the pair's noise evenly)
-    ml = (la + lb) / 2
+    ml = group.mid[k_pair]
     mp = mid_pts[k_pts]
     out = np.empty((len(theta), 3))
     out[:, 0] = theta
     out[:, 1] = mp[:, 0] - (c * ml[:, 0] - s * ml[:, 1])
     out[:, 2] = mp[:, 1] - (s * ml[:, 0] + c * ml[:, 1])
-    return out, which
+    return out, c, s, group.own[k_pair]
 
 
 def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
@@ -234,18 +305,46 @@ def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
     return led, pt
 
 
-def _refine(points, weights, leds_m, pose, p: MatchParams):
-    """Least-squares pose from a proposal: associate, fit, re-associate, fit, reject outliers."""
-    theta, tx, ty = pose
+def _associate_few(leds: list, points: list, pose, tol: float) -> tuple[list[int], list[int]]:
+    """`_associate` of a pattern's LEDs (list of (x, y), robot frame) posed at (heading, x, y)
+    with points (list of (x, y)), in plain floats (a few LEDs, a few dozen points)."""
+    c, s = math.cos(pose[0]), math.sin(pose[0])
+    tx, ty = pose[1], pose[2]
+    led, pt, dist = [], [], []
+    for i, (lx, ly) in enumerate(leds):
+        x, y = c * lx - s * ly + tx, s * lx + c * ly + ty
+        best, k = math.inf, -1
+        for j, (px, py) in enumerate(points):
+            d = math.sqrt((x - px) ** 2 + (y - py) ** 2)
+            if d < best:
+                best, k = d, j
+        if best < tol:
+            led.append(i)
+            pt.append(k)
+            dist.append(best)
+    if len(set(pt)) < len(pt):  # a point claimed by two LEDs goes to the closer one
+        first: dict[int, int] = {}
+        for n in sorted(range(len(pt)), key=dist.__getitem__):
+            first.setdefault(pt[n], n)
+        keep = sorted(first.values())
+        led, pt = [led[n] for n in keep], [pt[n] for n in keep]
+    return led, pt
+
+
+def _refine(points, weights, leds_m, pose, p: MatchParams, plain):
+    """Least-squares pose from a proposal: associate, fit, re-associate, fit, reject outliers.
+    `plain`: the points, their weights and the pattern's LEDs as lists."""
+    pts_l, w_l, leds_l = plain
     for _ in range(2):
-        led, pt = _associate(transform(leds_m, tx, ty, theta), points, p.assoc_tol_m)
+        led, pt = _associate_few(leds_l, pts_l, pose, p.assoc_tol_m)
         if len(led) < p.min_leds:
             return None
-        theta, t, res = rigid_fit(leds_m[led], points[pt], weights[pt])
-        tx, ty = float(t[0]), float(t[1])
+        pose = _fit_few([leds_l[i] for i in led], [pts_l[i] for i in pt], [w_l[i] for i in pt])
+    theta, tx, ty, res = pose
+    led, pt = np.array(led), np.array(pt)
     # drop the point that stands out most from a fit of the others (an outlier spreads its
     # error over the residuals of a fit that includes it), while one does
-    while len(led) > p.min_leds and res.max() > p.min_outlier_m:
+    while len(led) > p.min_leds and max(res) > p.min_outlier_m:
         r_out, sigma = leave_one_out(leds_m[led], points[pt], weights[pt])
         worst = int(np.argmax(r_out / sigma))
         if r_out[worst] <= max(p.outlier_sigmas * math.sqrt(2) * sigma[worst], p.min_outlier_m):
@@ -253,43 +352,45 @@ def _refine(points, weights, leds_m, pose, p: MatchParams):
         keep = np.arange(len(led)) != worst
         led, pt = led[keep], pt[keep]
         theta, t, res = rigid_fit(leds_m[led], points[pt], weights[pt])
-        tx, ty = float(t[0]), float(t[1])
-    quality = len(led) - float(np.sum((res / p.assoc_tol_m) ** 2))
-    return theta, tx, ty, led, pt, res, quality
+        tx, ty, res = float(t[0]), float(t[1]), res.tolist()
+    quality = len(led) - sum((r / p.assoc_tol_m) ** 2 for r in res)
+    return theta, tx, ty, led, pt, np.array(res), quality
 
 
-def _candidates(points, pairs, weights, patterns: dict[str, np.ndarray], p: MatchParams):
+def _candidates(points, pairs, weights, patterns: dict[str, np.ndarray], table, p: MatchParams):
     """robot id -> distinct refined poses of its pattern, best first: (quality, theta, tx, ty,
-    led, pt, res). The proposals of patterns of as many LEDs are made and scored together."""
+    led, pt, res). The proposals of patterns of as many LEDs are made and scored together
+    (`table`: the patterns' `_PatternSet`)."""
     out: dict[str, list] = {rid: [] for rid in patterns}
-    groups: dict[int, list[str]] = {}
-    for rid, leds in patterns.items():
-        groups.setdefault(len(leds), []).append(rid)
-    for rids in groups.values():
-        stack = np.stack([patterns[rid] for rid in rids])
-        props, which = _proposals(pairs, stack, p.pair_tol_m)
+    pts_l, w_l = points.tolist(), weights.tolist()
+    for group in table.groups:
+        props, c, s, which = _proposals(pairs, group, p.pair_tol_m)
         if len(props) == 0:
             continue
         # score every proposal by the LEDs that land on a point, refine only the best few
-        c, s = np.cos(props[:, 0]), np.sin(props[:, 0])
-        leds = stack[which]
+        leds = group.leds[which]
         lx = c[:, None] * leds[:, :, 0] - s[:, None] * leds[:, :, 1] + props[:, 1:2]
         ly = s[:, None] * leds[:, :, 0] + c[:, None] * leds[:, :, 1] + props[:, 2:3]
         d2 = (lx[:, :, None] - points[None, None, :, 0]) ** 2 + (
             ly[:, :, None] - points[None, None, :, 1]
         ) ** 2
-        score = (d2.min(axis=2) < p.assoc_tol_m**2).sum(axis=1)
-        ends = np.searchsorted(which, np.arange(len(rids) + 1)).tolist()
-        for j, rid in enumerate(rids):
+        score = (d2.min(axis=2) < p.assoc_tol_m**2).sum(axis=1).tolist()
+        ends = np.searchsorted(which, np.arange(len(group.rids) + 1)).tolist()
+        poses = props.tolist()  # plain floats: the loops are Python's
+        for j, rid in enumerate(group.rids):
             lo, hi = ends[j], ends[j + 1]
-            out[rid] = _refined(points, weights, patterns[rid], props[lo:hi], score[lo:hi], p)
+            if hi > lo and max(score[lo:hi]) >= p.min_leds:
+                plain = (pts_l, w_l, table.leds[rid])
+                out[rid] = _refined(
+                    points, weights, patterns[rid], poses[lo:hi], score[lo:hi], p, plain
+                )
     return out
 
 
-def _refined(points, weights, leds_m, props, score, p: MatchParams):
-    """The distinct refined poses of one pattern from its proposals, best scored first."""
-    order = np.argsort(-score, kind="stable").tolist()
-    score, poses = score.tolist(), props.tolist()  # plain floats: the loop is Python's
+def _refined(points, weights, leds_m, poses: list, score: list, p: MatchParams, plain):
+    """The distinct refined poses of one pattern from its proposals (lists of (heading, x, y)
+    and their scores), best scored first."""
+    order = sorted(range(len(score)), key=lambda k: -score[k])  # stable, as argsort's
     out = []
     tried: list[tuple[float, float, float]] = []
     for k in order:
@@ -299,7 +400,7 @@ def _refined(points, weights, leds_m, props, score, p: MatchParams):
         if any(_same_pose((theta, tx, ty), q, p) for q in tried):
             continue
         tried.append((theta, tx, ty))
-        r = _refine(points, weights, leds_m, poses[k], p)
+        r = _refine(points, weights, leds_m, poses[k], p, plain)
         if r is None or len(r[3]) < p.min_leds:
             continue
         if any(_same_pose(r[:3], q[1:4], p) for q in out):
@@ -333,11 +434,11 @@ def identify(
         return result
     weights = 1.0 / np.maximum(np.asarray(sigmas_m, dtype=np.float64), 1e-6) ** 2
     patterns = {rid: np.asarray(leds, dtype=np.float64) for rid, leds in patterns.items()}
-    reach = max(float(pair_table(leds)[2].max(initial=0.0)) for leds in patterns.values())
-    pairs = _point_pairs(points, reach + p.pair_tol_m)
+    table = _pattern_set(patterns)
+    pairs = _point_pairs(points, table.reach_m + p.pair_tol_m)
     cands = [
         (rid, *q)
-        for rid, qs in _candidates(points, pairs, weights, patterns, p).items()
+        for rid, qs in _candidates(points, pairs, weights, patterns, table, p).items()
         for q in qs
     ]
     cands.sort(key=lambda c: -c[1])
@@ -381,7 +482,7 @@ def identify(
                 "robot (a reflection) could show as well: a fourth LED is needed"
             )
             continue
-        inside = _strays_inside(m, points, patterns[m.robot_id], claimed, p)
+        inside = _strays_inside(m, points, table.foot_m[m.robot_id], claimed, p)
         if len(inside) >= max(2, m.n_leds - 1):
             result.refused.append(
                 f"{m.robot_id}: {m.n_leds} LEDs fit, but {len(inside)} other bright points lie "
@@ -392,10 +493,11 @@ def identify(
     return result
 
 
-def _strays_inside(m: PatternMatch, points, leds_m, claimed: dict[int, str], p: MatchParams):
-    """The bright points inside a match's footprint that no LED of it explains (not its own,
-    and not right beside one of its LEDs: that LED again, another camera's view, a reflection)."""
-    reach = float(np.sqrt((leds_m * leds_m).sum(axis=1)).max()) + p.footprint_margin_m
+def _strays_inside(m: PatternMatch, points, foot_m: float, claimed: dict[int, str], p: MatchParams):
+    """The bright points inside a match's footprint (`foot_m`: its outermost LED's distance
+    from its centre) that no LED of it explains (not its own, and not right beside one of its
+    LEDs: that LED again, another camera's view, a reflection)."""
+    reach = foot_m + p.footprint_margin_m
     d = np.hypot(points[:, 0] - m.x_m, points[:, 1] - m.y_m)
     near = (d <= reach).nonzero()[0]
     # each point's distance to the nearest matched LED's point
