@@ -86,33 +86,42 @@ class BeaconCheck:
         )
 
 
-def _similarity_inliers(src: np.ndarray, dst: np.ndarray, p: BeaconParams) -> np.ndarray:
-    """Indices of the matches (src -> dst pixels, n x 2) that one similarity of the image takes
-    within tolerance, dropping the worst while one is off (complex least squares z' = a z + b,
-    in closed form: a from the centred points, b through the centroids)."""
-    keep = np.arange(len(src))
+def _similarity_inliers(src: list, dst: list, p: BeaconParams) -> list[int]:
+    """Indices of the matches (src -> dst pixels, lists of (x, y)) that one similarity of the
+    image takes within tolerance, dropping the worst while one is off (complex least squares
+    z' = a z + b, in closed form: a from the centred points, b through the centroids). Plain
+    floats: a camera sees a handful of beacons."""
+    keep = list(range(len(src)))
     while len(keep) >= 3:
-        sk, dk = src[keep], dst[keep]
-        s0, d0 = sk - sk.sum(axis=0) / len(keep), dk - dk.sum(axis=0) / len(keep)
-        (m00, m01), (m10, m11) = (s0.T @ d0).tolist()
-        norm2 = float((s0 * s0).sum())
+        n = len(keep)
+        sx, sy = sum(src[k][0] for k in keep) / n, sum(src[k][1] for k in keep) / n
+        dx, dy = sum(dst[k][0] for k in keep) / n, sum(dst[k][1] for k in keep) / n
+        s0 = [(src[k][0] - sx, src[k][1] - sy) for k in keep]
+        d0 = [(dst[k][0] - dx, dst[k][1] - dy) for k in keep]
+        m00 = sum(a0 * b0 for (a0, _), (b0, _) in zip(s0, d0))
+        m01 = sum(a0 * b1 for (a0, _), (_, b1) in zip(s0, d0))
+        m10 = sum(a1 * b0 for (_, a1), (b0, _) in zip(s0, d0))
+        m11 = sum(a1 * b1 for (_, a1), (_, b1) in zip(s0, d0))
+        norm2 = sum(a0 * a0 + a1 * a1 for a0, a1 in s0)
         ar, ai = (m00 + m11) / norm2, (m01 - m10) / norm2  # z' - c' = (ar + i ai)(z - c)
-        r = s0 @ np.array([[ar, ai], [-ai, ar]]) - d0
-        res = np.hypot(r[:, 0], r[:, 1])
-        move = dk - sk
-        tol = np.maximum(p.inlier_px, 0.25 * np.hypot(move[:, 0], move[:, 1]))
-        worst = int(np.argmax(res / tol))
-        if res[worst] <= tol[worst]:
+        worst, worst_ratio, worst_ok = 0, -math.inf, True
+        for i, ((a0, a1), (b0, b1), k) in enumerate(zip(s0, d0, keep)):
+            res = math.hypot(a0 * ar - a1 * ai - b0, a0 * ai + a1 * ar - b1)
+            tol = max(p.inlier_px, 0.25 * math.hypot(dst[k][0] - src[k][0], dst[k][1] - src[k][1]))
+            if res / tol > worst_ratio:
+                worst, worst_ratio, worst_ok = i, res / tol, res <= tol
+        if worst_ok:
             return keep
-        keep = np.delete(keep, worst)
+        del keep[worst]
     # two matches: a roll or tilt keeps their distance; one: only where it is expected
-    move = dst[keep] - src[keep]
     if len(keep) == 2:
-        d_src = math.dist(src[keep[0]].tolist(), src[keep[1]].tolist())
-        d_dst = math.dist(dst[keep[0]].tolist(), dst[keep[1]].tolist())
+        d_src = math.dist(src[keep[0]], src[keep[1]])
+        d_dst = math.dist(dst[keep[0]], dst[keep[1]])
         if abs(d_dst - d_src) <= p.inlier_px:
             return keep
-    return keep[np.hypot(move[:, 0], move[:, 1]) <= p.inlier_px]
+    return [
+        k for k in keep if math.hypot(dst[k][0] - src[k][0], dst[k][1] - src[k][1]) <= p.inlier_px
+    ]
 
 
 _EXPECTED: dict[tuple, tuple] = {}
@@ -170,17 +179,20 @@ def check_beacons(
     gap = pred[which, None, :] - blob_px[None, :, :]
     d = np.sqrt((gap * gap).sum(axis=2))  # np.linalg.norm's arithmetic
     nearest = d.argmin(axis=1)
-    ok = d.min(axis=1) <= p.search_px
-    # a blob is one beacon at most: the closer one keeps it
-    for j in (np.bincount(nearest[ok], minlength=len(blob_px)) > 1).nonzero()[0]:
-        rivals = (ok & (nearest == j)).nonzero()[0]
-        if len(rivals) > 1:
-            ok[rivals[rivals != rivals[np.argmin(d[rivals, j])]]] = False
-    beacon, blob = which[ok], nearest[ok]
-    inl = _similarity_inliers(pred[beacon], blob_px[blob], p)
-    beacon, blob = beacon[inl], blob[inl]
+    dmin = d[np.arange(len(which)), nearest].tolist()
+    nearest, which = nearest.tolist(), which.tolist()
+    # a blob is one beacon at most: the closer one keeps it (the first of equals)
+    claim: dict[int, int] = {}
+    for i, (j, dist) in enumerate(zip(nearest, dmin)):
+        if dist <= p.search_px and (j not in claim or dist < dmin[claim[j]]):
+            claim[j] = i
+    ok = sorted(claim.values())
+    pred_l, blob_l = pred.tolist(), blob_px.tolist()
+    inl = _similarity_inliers([pred_l[which[i]] for i in ok], [blob_l[nearest[i]] for i in ok], p)
+    beacon = [which[ok[i]] for i in inl]
+    blob = [nearest[ok[i]] for i in inl]
     if len(beacon) < p.min_beacons:
-        return BeaconCheck(camera, expected, tuple(int(i) for i in blob), 0.0, 0.0, 0.0, False)
+        return BeaconCheck(camera, expected, tuple(blob), 0.0, 0.0, 0.0, False)
     px = blob_px[blob]
     at_z = beacons_xyz[beacon]
     offsets = np.empty(len(beacon))
@@ -199,7 +211,7 @@ def check_beacons(
     stated = np.sqrt((stated_rms_m * scale(px)) ** 2 + noise**2 + p.floor_m**2)
     ratio, offset, stated_m = _medians(np.stack([offsets / stated, offsets, stated]))
     moved = ratio > p.k and len(beacon) >= p.min_beacons_moved
-    return BeaconCheck(camera, expected, tuple(blob.tolist()), offset, stated_m, ratio, moved)
+    return BeaconCheck(camera, expected, tuple(blob), offset, stated_m, ratio, moved)
 
 
 def _medians(rows: np.ndarray) -> list[float]:
