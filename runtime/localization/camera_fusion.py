@@ -78,62 +78,110 @@ def fuse_cameras(
     calibration error there)."""
     per_camera = list(per_camera)
     cameras = tuple(c[0] for c in per_camera)
+    if not per_camera:
+        return _plane_points(cameras, np.zeros((0, 2)), np.zeros((0, 2, 2)), [], _Rows.empty())
+    # every camera's valid points in one table (numpy's cost is per call, not per point)
+    rows = _Rows.of(per_camera)
+    whole, eta = rows.whole, rows.eta
     fused_xy = np.zeros((0, 2))  # per fused point, so far
     fused_w = np.zeros((0, 2, 2))  # sum of M_c
     fused_eta = np.zeros((0, 2))  # sum of M_c xy_c
     members: list[list[tuple[int, int, int]]] = []  # per fused point: (camera, blob, row)
-    rows = []  # per camera: (valid blob indices, M, noise covariance, scale)
-    for k, (_, xy, cov, scale, rms_m) in enumerate(per_camera):
-        ok = (np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2))).nonzero()[0]
-        cal_var = 0.5 * np.square(float(rms_m) * scale[ok])
-        whole = inv2(cov[ok] + cal_var[:, None, None] * np.eye(2))
-        rows.append((ok, whole, cov[ok], scale[ok]))
-        if len(ok) == 0:
+    for k, (lo, hi) in enumerate(rows.spans):
+        if hi == lo:
             continue
-        pts = xy[ok]
-        eta = np.einsum("nij,nj->ni", whole, pts)
-        new = np.ones(len(ok), dtype=bool)
+        pts = rows.xy[lo:hi]
+        new = np.ones(hi - lo, dtype=bool)
         if len(fused_xy):
             gap = pts[:, None, :] - fused_xy[None, :, :]
             d = np.sqrt((gap * gap).sum(axis=2))  # np.linalg.norm's arithmetic
             pairs = np.argwhere(d < merge_m)
             taken: set[int] = set()
-            for j in np.argsort(d[pairs[:, 0], pairs[:, 1]]):
-                a, b = (int(v) for v in pairs[j])
+            for j in np.argsort(d[pairs[:, 0], pairs[:, 1]]).tolist():
+                a, b = pairs[j].tolist()
                 if not new[a] or b in taken or any(c == k for c, _, _ in members[b]):
                     continue
                 new[a] = False
                 taken.add(b)
-                fused_w[b] += whole[a]
-                fused_eta[b] += eta[a]
+                fused_w[b] += whole[lo + a]
+                fused_eta[b] += eta[lo + a]
                 fused_xy[b] = _solve2(fused_w[b], fused_eta[b])
-                members[b].append((k, int(ok[a]), a))
-        fused_xy = np.concatenate([fused_xy, pts[new]])
-        fused_w = np.concatenate([fused_w, whole[new]])
-        fused_eta = np.concatenate([fused_eta, eta[new]])
-        members += [[(k, int(ok[a]), a)] for a in new.nonzero()[0].tolist()]
+                members[b].append((k, rows.blob[lo + a], lo + a))
+        if new.all():
+            fresh, fresh_rows = slice(lo, hi), range(lo, hi)
+        else:
+            fresh = lo + new.nonzero()[0]
+            fresh_rows = fresh.tolist()
+        fused_xy = np.concatenate([fused_xy, rows.xy[fresh]])
+        fused_w = np.concatenate([fused_w, whole[fresh]])
+        fused_eta = np.concatenate([fused_eta, eta[fresh]])
+        members += [[(k, rows.blob[g], g)] for g in fresh_rows]
     return _plane_points(cameras, fused_xy, fused_w, members, rows)
 
 
-def _plane_points(cameras, xy, total, members, rows) -> PlanePoints:
+@dataclass(frozen=True)
+class _Rows:
+    """The valid points of all cameras, one camera after the other (camera k's rows are
+    `spans[k]`): blob index, xy, whole information M (the inverse of the noise and half the
+    calibration variance), M xy, noise covariance and calibration scale."""
+
+    spans: list[tuple[int, int]]
+    blob: list[int]
+    xy: np.ndarray
+    whole: np.ndarray
+    eta: np.ndarray
+    cov: np.ndarray
+    scale: np.ndarray
+
+    @staticmethod
+    def of(per_camera) -> _Rows:
+        xy = np.concatenate([c[1] for c in per_camera])
+        cov = np.concatenate([c[2] for c in per_camera])
+        scale = np.concatenate([c[3] for c in per_camera])
+        sizes = [len(c[1]) for c in per_camera]
+        rms = np.repeat(np.array([float(c[4]) for c in per_camera]), sizes)
+        ok = (np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2))).nonzero()[0]
+        starts = np.cumsum([0] + sizes).tolist()
+        # each camera's valid rows, and their blob indices within that camera
+        ends = np.searchsorted(ok, starts).tolist()
+        spans = list(zip(ends[:-1], ends[1:]))
+        owner = np.repeat(np.array(starts[:-1]), sizes)[ok]
+        blob = (ok - owner).tolist()
+        xy, cov, scale, rms = xy[ok], cov[ok], scale[ok], rms[ok]
+        cal_var = 0.5 * np.square(rms * scale)
+        whole = inv2(cov + cal_var[:, None, None] * np.eye(2))
+        eta = np.einsum("nij,nj->ni", whole, xy)
+        return _Rows(spans, blob, xy, whole, eta, cov, scale)
+
+    @staticmethod
+    def empty() -> _Rows:
+        z = np.zeros((0, 2, 2))
+        return _Rows([], [], np.zeros((0, 2)), z, np.zeros((0, 2)), z, np.zeros(0))
+
+
+def _plane_points(cameras, xy, total, members, rows: _Rows) -> PlanePoints:
     """Each fused point's camera weights W_c = total^-1 M_c and noise covariance sum W N W^T
     (a point one camera alone saw: W = I, its own covariance, exactly)."""
     n, m = len(members), len(cameras)
     weight = np.zeros((n, m, 2, 2))
-    cov = np.zeros((n, 2, 2))
     cal_scale = np.zeros((n, m))
-    inv_total = inv2(total) if n else total
-    for i, mem in enumerate(members):
-        if len(mem) == 1:
-            k, _, a = mem[0]
-            weight[i, k] = np.eye(2)
-            cov[i] = rows[k][2][a]
-            cal_scale[i, k] = rows[k][3][a]
-            continue
-        for k, _, a in mem:
-            w = inv_total[i] @ rows[k][1][a]
-            weight[i, k] = w
-            cov[i] += w @ rows[k][2][a] @ w.T
-            cal_scale[i, k] = rows[k][3][a]
+    # (fused point, camera, row) of every member, those of one-camera points apart
+    single = [(i, mem[0][0], mem[0][2]) for i, mem in enumerate(members) if len(mem) == 1]
+    multi = [(i, k, g) for i, mem in enumerate(members) if len(mem) > 1 for k, _, g in mem]
+    cov = np.zeros((n, 2, 2))
+    for which in (single, multi):
+        if which:
+            i, k, g = (np.array(c) for c in zip(*which))
+            cal_scale[i, k] = rows.scale[g]
+    if single:
+        i, k, g = (np.array(c) for c in zip(*single))
+        weight[i, k] = np.eye(2)
+        cov[i] = rows.cov[g]
+    if multi:
+        i, k, g = (np.array(c) for c in zip(*multi))
+        w = inv2(total[i]) @ rows.whole[g]
+        weight[i, k] = w
+        # in member order, as a sum from zero: each point's terms added one after the other
+        np.add.at(cov, i, w @ rows.cov[g] @ w.transpose(0, 2, 1))
     sources = [[(cameras[k], b) for k, b, _ in mem] for mem in members]
     return PlanePoints(cameras, xy, cov, weight, cal_scale, sources)
