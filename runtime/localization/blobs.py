@@ -218,34 +218,33 @@ def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool)
     alike = len({(im.shape, im.dtype) for im in images}) == 1
     levels = _background_levels(images) if alike else [background_level(im) for im in images]
     ctxs: list[_Context | None] = []
-    rows: list[np.ndarray] = []
-    masks: list[np.ndarray] = []
-    for image, (bg, noise) in zip(images, levels):
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    # the images' rows one above the other, cell rows apart: one grouping for all of them
+    stride = (-(-max(im.shape[0] for im in images) // _CELL_PX) + 2) * _CELL_PX
+    for k, (image, (bg, noise)) in enumerate(zip(images, levels)):
         eight = image.dtype == np.uint8
         sat = float(np.iinfo(image.dtype).max if params.saturation is None else params.saturation)
         contrast = params.min_contrast_8bit * (1.0 if eight else 256.0)
         thr = bg + max(params.snr_threshold * noise, contrast)
         # the one full-image pass: each row's maximum; only the rows with a bright pixel are
-        # thresholded (spots cover a few rows each)
+        # thresholded (spots cover a few rows each), one image at a time (a few small
+        # temporaries, not one large one: large ones cost page faults)
         r = (image.max(axis=1) > thr).nonzero()[0] if thr < sat else np.zeros(0, np.int64)
         ctxs.append(_Context(image, bg, noise, thr, sat, params, keep_rejected) if len(r) else None)
         if len(r):
-            rows.append(r)
-            masks.append(cv2.compare(image[r], thr, cv2.CMP_GT))
-    lit = [k for k, c in enumerate(ctxs) if c is not None]
-    if not lit:
+            # every such row holds a pixel above the threshold: never None
+            xy = cv2.findNonZero(cv2.compare(image[r], thr, cv2.CMP_GT)).reshape(-1, 2)
+            xs.append(xy[:, 0])
+            ys.append(r[xy[:, 1]] + k * stride)
+    if not xs:
         return [(None, None)] * len(images)
-    # the images' rows one above the other, cell rows apart: one grouping for all of them
-    stride = (-(-max(im.shape[0] for im in images) // _CELL_PX) + 2) * _CELL_PX
     width = max(im.shape[1] for im in images)
-    pad = [np.pad(m, ((0, 0), (0, width - m.shape[1]))) if m.shape[1] < width else m for m in masks]
-    boxes = _bright_groups(
-        np.concatenate(pad), np.concatenate([r + k * stride for k, r in zip(lit, rows)])
-    )
+    boxes = _bright_groups(np.concatenate(xs).astype(np.int64), np.concatenate(ys), width)
     which = boxes[:, 1] // stride
     boxes[:, 1] -= which * stride
     out: list = [(None, None)] * len(images)
-    for k in lit:
+    for k in (k for k, c in enumerate(ctxs) if c is not None):
         mine = boxes[which == k]
         out[k] = (ctxs[k], mine) if len(mine) else (None, None)
     return out
@@ -274,27 +273,25 @@ def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blo
     return out
 
 
-def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Boxes (k, 4: x, y, w, h) of the groups of above-threshold pixels, pixels less than about
-    `_CELL_PX` apart in one group (a spot, or spots whose wings overlap: a crowd to deblend),
-    in the raster order of their first cell.
+def _bright_groups(x: np.ndarray, y: np.ndarray, width: int) -> np.ndarray:
+    """Boxes (k, 4: x, y, w, h) of the groups of above-threshold pixels (x, y: in raster
+    order, of an image `width` px wide), pixels less than about `_CELL_PX` apart in one group
+    (a spot, or spots whose wings overlap: a crowd to deblend), in the raster order of their
+    first cell.
 
-    `mask` holds the image rows `rows`. The bright pixels are few: they are binned into cells
-    of `_CELL_PX`, and touching cells (8-connected) joined by OpenCV's connected components on
-    a grid of the occupied cell rows only (an empty row between rows that are not adjacent).
-    A large bright region is one group of its own: it takes in only the spots whose cells
-    touch it."""
-    nz = cv2.findNonZero(mask)
-    if nz is None:
-        return np.zeros((0, 4), dtype=np.int64)
-    xy = nz.reshape(-1, 2)
-    x = xy[:, 0].astype(np.int64)
-    y = rows[xy[:, 1]]
+    The bright pixels are few: they are binned into cells of `_CELL_PX`, and touching cells
+    (8-connected) joined by OpenCV's connected components on a grid of the occupied cell rows
+    only (an empty row between rows that are not adjacent). A large bright region is one group
+    of its own: it takes in only the spots whose cells touch it."""
     cx = x // _CELL_PX
-    # findNonZero goes row by row, so the cell rows never decrease: a grid row per cell row, and
-    # an empty one before a cell row that does not follow on
-    gr = np.cumsum(np.minimum(np.diff(y // _CELL_PX, prepend=y[0] // _CELL_PX), 2))
-    grid = np.zeros((int(gr[-1]) + 1, mask.shape[1] // _CELL_PX + 1), np.uint8)
+    # in raster order the cell rows never decrease: a grid row per cell row, and an empty one
+    # before a cell row that does not follow on
+    cy = y // _CELL_PX
+    step = np.empty_like(cy)
+    step[0] = 0
+    np.subtract(cy[1:], cy[:-1], out=step[1:])
+    gr = np.cumsum(np.minimum(step, 2))
+    grid = np.zeros((int(gr[-1]) + 1, width // _CELL_PX + 1), np.uint8)
     grid[gr, cx] = 1
     labels = cv2.connectedComponents(grid, connectivity=8, ltype=cv2.CV_32S)[1][gr, cx]
     order = np.argsort(labels, kind="stable")
