@@ -195,30 +195,39 @@ def check_beacons(
         return BeaconCheck(camera, expected, tuple(blob), 0.0, 0.0, 0.0, False)
     px = blob_px[blob]
     at_z = beacons_xyz[beacon]
-    offsets = np.empty(len(beacon))
-    heights = [float(z) for z in at_z[:, 2]] if len(set(at_z[:, 2].tolist())) > 1 else [None]
-    for z in dict.fromkeys(heights):
-        at = slice(None) if z is None else at_z[:, 2] == z
-        z_m = float(at_z[0, 2]) if z is None else z
+    surveyed = at_z.tolist()
+    zs = [q[2] for q in surveyed]
+    # the arithmetic per beacon in plain floats (a handful), as numpy's elementwise would
+    offsets = [0.0] * len(beacon)
+    for z in dict.fromkeys(zs if len(set(zs)) > 1 else [None]):
+        at = list(range(len(zs))) if z is None else [i for i, q in enumerate(zs) if q == z]
+        z_m = zs[0] if z is None else z
+        here = px if z is None else px[at]
         floor = (
-            to_plane(px[at], z_m)
-            if to_plane is not None
-            else backproject_to_plane(cal, px[at], z_m)
+            to_plane(here, z_m) if to_plane is not None else backproject_to_plane(cal, here, z_m)
         )
-        off = floor - at_z[at, :2]
-        offsets[at] = np.sqrt((off * off).sum(axis=1))
-    noise = np.asarray(blob_sigma_px, float)[blob] * m_per_px[beacon] * math.sqrt(2.0)
-    stated = np.sqrt((stated_rms_m * scale(px)) ** 2 + noise**2 + p.floor_m**2)
-    ratio, offset, stated_m = _medians(np.stack([offsets / stated, offsets, stated]))
+        for i, (fx, fy) in zip(at, floor.tolist()):
+            dx, dy = fx - surveyed[i][0], fy - surveyed[i][1]
+            offsets[i] = math.sqrt(dx * dx + dy * dy)
+    sigma = np.asarray(blob_sigma_px, float)[blob].tolist()
+    stated = []
+    for sg, mpp, sc in zip(sigma, m_per_px[beacon].tolist(), scale(px).tolist()):
+        noise = sg * mpp * math.sqrt(2.0)
+        cal_m = stated_rms_m * sc
+        stated.append(math.sqrt(cal_m * cal_m + noise * noise + p.floor_m**2))
+    ratios = [o / st for o, st in zip(offsets, stated)]
+    ratio, offset, stated_m = _medians([ratios, offsets, stated])
     moved = ratio > p.k and len(beacon) >= p.min_beacons_moved
     return BeaconCheck(camera, expected, tuple(blob), offset, stated_m, ratio, moved)
 
 
-def _medians(rows: np.ndarray) -> list[float]:
-    """np.median of each row (k, n), in one sort (NaN: numpy's own answer)."""
-    s = np.sort(rows, axis=1)  # NaN sorts last
-    if any(map(math.isnan, s[:, -1].tolist())):
-        return [float(np.median(r)) for r in rows]
-    n = s.shape[1]
-    mid = s[:, n // 2] if n % 2 else (s[:, n // 2 - 1] + s[:, n // 2]) / 2
-    return mid.tolist()
+def _medians(rows: list[list[float]]) -> list[float]:
+    """np.median of each row (lists of floats; NaN: numpy's own answer)."""
+    out = []
+    for row in rows:
+        if any(map(math.isnan, row)):
+            out.append(float(np.median(row)))
+            continue
+        s, n = sorted(row), len(row)
+        out.append(s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2)
+    return out
