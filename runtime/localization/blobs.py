@@ -323,16 +323,18 @@ class _Context:
 
 
 def _windows(image: np.ndarray, cx: np.ndarray, cy: np.ndarray, r: int):
-    """(n, 2r+1, 2r+1) float32 windows centred on (cx, cy) and whether each lies in the image."""
+    """(k, 2r+1, 2r+1) float32 windows centred on those of (cx, cy) whose window lies in the
+    image, and which those are."""
     h, w = image.shape
-    off = np.arange(-r, r + 1)
-    rows = cy[:, None] + off[None, :]
-    cols = cx[:, None] + off[None, :]
+    n = 2 * r + 1
     inside = (cy - r >= 0) & (cy + r < h) & (cx - r >= 0) & (cx + r < w)
-    rows = np.minimum(np.maximum(rows, 0), h - 1)
-    cols = np.minimum(np.maximum(cols, 0), w - 1)
-    win = image[rows[:, :, None], cols[:, None, :]]
-    return win.astype(np.float32), inside
+    if not inside.any():
+        return np.zeros((0, n, n), np.float32), inside
+    # every window of the image as a view: the fancy index copies only the ones asked for
+    view = np.lib.stride_tricks.as_strided(
+        image, (h - n + 1, w - n + 1, n, n), image.strides * 2, writeable=False
+    )
+    return view[cy[inside] - r, cx[inside] - r].astype(np.float32), inside
 
 
 def _border_median(win: np.ndarray) -> np.ndarray:
@@ -361,7 +363,7 @@ def _measure_batch(
         win, inside = _windows(ctx.image, cx, cy, r)
         results[k][1].append(boxes[~inside])
         if inside.any():
-            parts.append((k, boxes[inside], win[inside]))
+            parts.append((k, boxes[inside], win))
     if parts:
         _measure_windows(items, parts, r, results)
     empty = np.zeros((0, 4), dtype=np.int64)
