@@ -36,13 +36,19 @@ from __future__ import annotations
 import math
 import statistics
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import cv2
 import numpy as np
 
 from runtime.localization.gaussian_spots import PIXEL_VAR as _PIXEL_VAR
-from runtime.localization.gaussian_spots import deblend, windowed_centroid
+from runtime.localization.gaussian_spots import (
+    deblend,
+    window_noise,
+    window_shapes,
+    windowed_centroid,
+    windowed_centroids,
+)
 from runtime.localization.glints import Glint, broad_glints, glint_model, segment_distance, streaks
 
 #: Sparse sample (every n-th row, every m-th pixel along it) for the image's background and noise.
@@ -54,8 +60,6 @@ _BATCH_BOX_PX = 9
 _BATCH_HALF_PX = 7
 #: Bright pixels are grouped in cells of this size (px); touching cells form one group.
 _CELL_PX = 4
-#: Steps of the windowed centroid (each is exact for a Gaussian spot; the rest is headroom).
-_STEPS = 2
 _LINE_TS = np.linspace(0.0, 1.0, 11).tolist()  #: samples of the line between two peaks
 
 
@@ -372,15 +376,15 @@ def _measure_batch(
 
 def _measure_windows(items, parts, r: int, results) -> None:
     """The arithmetic of `_measure_batch` on the windows of all its images at once."""
-    owner = np.concatenate([np.full(len(b), k) for k, b, _ in parts])
+    counts = [len(b) for _, b, _ in parts]
+    owner = np.repeat([k for k, _, _ in parts], counts).tolist()
     boxes = np.concatenate([b for _, b, _ in parts])
     win = np.concatenate([w for _, _, w in parts])
-    ctxs = [items[k][0] for k in owner.tolist()]
-    per = [ctx for ctx, _ in items]  # per image (then per window, by `owner`)
-    sat = np.array([c.sat for c in per], dtype=np.float32)[owner]
-    rel_thr = np.array([c.thr - c.bg for c in per], dtype=np.float32)[owner]
-    noise2 = np.array([c.noise**2 for c in per])[owner]
-    shot_var = np.array([c.shot_var for c in per])[owner]
+    per = [items[k][0] for k, _, _ in parts]  # per image (then per window, repeated)
+    sat = np.repeat(np.array([c.sat for c in per], dtype=np.float32), counts)
+    rel_thr = np.repeat(np.array([c.thr - c.bg for c in per], dtype=np.float32), counts)
+    noise2 = np.repeat([c.noise**2 for c in per], counts)
+    shot_var = np.repeat([c.shot_var for c in per], counts)
     cx = boxes[:, 0] + boxes[:, 2] // 2
     cy = boxes[:, 1] + boxes[:, 3] // 2
     sat_px = win >= sat[:, None, None]
@@ -393,14 +397,14 @@ def _measure_windows(items, parts, r: int, results) -> None:
     # start at the component's box centre (the brightest pixel of the window may be another's)
     x0 = (boxes[:, 0] + (boxes[:, 2] - 1) / 2 - cx).astype(np.float32)[:, None]
     y0 = (boxes[:, 1] + (boxes[:, 3] - 1) / 2 - cy).astype(np.float32)[:, None]
-    w = _windowed_centroids(v, x0, y0, total, peak, r)
-    sigma, elong = _window_shapes(w, v)
+    w = windowed_centroids(v, x0, y0, total, peak, r)
+    sigma, elong = window_shapes(w, v)
     flux = np.where(nsat > 0, total, w.fw * (1.0 + (sigma**2 + _PIXEL_VAR) / w.sw2))
     ratio = flux / np.maximum(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
-    sig_xy = _window_noise(w, v, noise2, shot_var)
+    sig_xy = window_noise(w, v, noise2, shot_var)
     # a clipped core hides the profile: allow for a slightly asymmetric PSF
     sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
-    p = ctxs[0].p
+    p, keep_all = per[0].p, per[0].keep_rejected
     split = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
     columns = (cx + w.x, cy + w.y, flux, area, nsat, peak, sigma, elong, sig_xy, ratio)
     for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(
@@ -414,97 +418,20 @@ def _measure_windows(items, parts, r: int, results) -> None:
             why = _saturated_problem(p, a, ns, el, sat_px[i])
         else:
             why = _shape_problem(p, a, sg, el, rt)
-        blob = Blob(bx, by, f, a, bool(ns), pk, sg, el, sigma_xy_px=sxy, rejected=why)
-        blobs.extend(ctxs[i].keep(blob))
+        if why is None or keep_all:
+            blobs.append(_new_blob(bx, by, f, a, bool(ns), pk, sg, el, False, sxy, why))
 
 
-@dataclass
-class _Windowed:
-    """The Gaussian-windowed moments of a batch of windows (one row per window): the centroid
-    (x, y, px from the window's centre), the offsets of the window's columns and rows from it
-    (dx, dy), the Gaussian window along each (gx, gy), the window-weighted column and row sums
-    times the window (mx, my), the windowed flux fw, the window's variance sw2 (px^2) and the
-    step's scale gain = 1 + (s^2 + 1/12) / sw^2."""
-
-    x: np.ndarray
-    y: np.ndarray
-    dx: np.ndarray
-    dy: np.ndarray
-    gx: np.ndarray
-    gy: np.ndarray
-    mx: np.ndarray
-    my: np.ndarray
-    fw: np.ndarray
-    sw2: np.ndarray
-    gain: np.ndarray
+#: Blob's fields, in order (`_new_blob`)
+_BLOB_FIELDS = tuple(f.name for f in fields(Blob))
 
 
-def _windowed_centroids(v, x, y, total, peak, r: int) -> _Windowed:
-    """Iterated Gaussian-windowed centroids of background-subtracted windows `v` (n, 2r+1, 2r+1)
-    from (x, y) (n, 1): `_STEPS` steps, then the window's moments at the result."""
-    # first guess of the spot's width from flux / peak (Gaussian: flux = 2 pi sigma^2 peak; for a
-    # saturated spot this is the width of its clipped profile, which is what the window must hold)
-    s0 = np.sqrt(
-        np.minimum(
-            np.maximum(total / (2 * math.pi * np.maximum(peak, 1e-3)) - _PIXEL_VAR, 0.3), 25.0
-        )
-    )
-    sw2 = ((1.5 * s0) ** 2)[:, None]  # the window's sigma: robust, yet cutting noise
-    k_exp = -0.5 / sw2
-    gain = 1.0 + (s0[:, None] ** 2 + _PIXEL_VAR) / sw2
-    off = np.arange(-r, r + 1, dtype=np.float32)
-    lim = r - 1.0
-    for it in range(_STEPS + 1):
-        dx = off - x
-        dy = off - y
-        gx = np.exp(dx * dx * k_exp)
-        gy = np.exp(dy * dy * k_exp)
-        cols = np.matmul(gy[:, None, :], v)[:, 0, :]  # window-weighted column sums
-        rows = np.matmul(v, gx[:, :, None])[:, :, 0]
-        mx = cols * gx
-        my = rows * gy
-        fw = np.maximum(mx.sum(axis=1, keepdims=True), 1e-3)
-        if it == _STEPS:
-            break
-        x = np.clip(x + gain * (mx * dx).sum(axis=1, keepdims=True) / fw, -lim, lim)
-        y = np.clip(y + gain * (my * dy).sum(axis=1, keepdims=True) / fw, -lim, lim)
-    return _Windowed(x[:, 0], y[:, 0], dx, dy, gx, gy, mx, my, fw[:, 0], sw2[:, 0], gain[:, 0])
-
-
-def _window_shapes(w: _Windowed, v) -> tuple[np.ndarray, np.ndarray]:
-    """(PSF width sigma, elongation) per window from its windowed second moments."""
-    vxx = (w.mx * w.dx * w.dx).sum(axis=1) / w.fw
-    vyy = (w.my * w.dy * w.dy).sum(axis=1) / w.fw
-    vxy = np.matmul((w.gy * w.dy)[:, None, :], np.matmul(v, (w.gx * w.dx)[:, :, None]))[:, 0, 0]
-    vxy = vxy / w.fw
-    # the windowed variance of a Gaussian spot is s^2 sw^2 / (s^2 + sw^2): invert it for s^2
-    sw2 = w.sw2
-    cap = 0.95 * sw2
-    cxx = np.clip(vxx, 1e-3, cap)
-    cyy = np.clip(vyy, 1e-3, cap)
-    axx = cxx * sw2 / (sw2 - cxx)
-    ayy = cyy * sw2 / (sw2 - cyy)
-    axy = vxy * (axx / np.maximum(vxx, 1e-3) + ayy / np.maximum(vyy, 1e-3)) / 2
-    half_tr = (axx + ayy) / 2
-    rad = np.sqrt(np.maximum((axx - ayy) ** 2 / 4 + axy**2, 0.0))
-    elong = np.sqrt((half_tr + rad) / np.maximum(half_tr - rad, 1e-3))
-    sigma = np.sqrt(np.maximum(half_tr - _PIXEL_VAR, 1e-4))
-    return sigma, elong
-
-
-def _window_noise(w: _Windowed, v, noise2: np.ndarray, shot_var: np.ndarray) -> np.ndarray:
-    """Centroid noise (px, per axis) of the windowed estimate: the image's background noise and
-    the spot's own shot noise (variance shot_var per count), linearised: gain^2 sum w^2 d^2 var."""
-    wx2, wy2 = w.gx * w.gx, w.gy * w.gy
-    ax, ay = wx2 * w.dx * w.dx, wy2 * w.dy * w.dy
-    sx, sy = wx2.sum(axis=1), wy2.sum(axis=1)
-    g2 = (ax.sum(axis=1) * sy + ay.sum(axis=1) * sx) / 2
-    vp = np.maximum(v, 0.0)
-    shot = (
-        (np.matmul(wy2[:, None, :], vp)[:, 0, :] * ax).sum(axis=1)
-        + (np.matmul(vp, wx2[:, :, None])[:, :, 0] * ay).sum(axis=1)
-    ) / 2
-    return w.gain * np.sqrt(noise2 * g2 + shot_var * shot) / w.fw
+def _new_blob(*values) -> Blob:
+    """Blob(*values), every field in order, without the frozen dataclass's __init__: its
+    object.__setattr__ per field is most of the cost of a frame set's ~50 blobs."""
+    blob = object.__new__(Blob)
+    blob.__dict__.update(zip(_BLOB_FIELDS, values))
+    return blob
 
 
 def _saturated_problem(p: BlobParams, area: int, n_core: int, elong: float, core) -> str | None:
