@@ -36,13 +36,19 @@ from __future__ import annotations
 import math
 import statistics
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import cv2
 import numpy as np
 
 from runtime.localization.gaussian_spots import PIXEL_VAR as _PIXEL_VAR
-from runtime.localization.gaussian_spots import deblend, windowed_centroid
+from runtime.localization.gaussian_spots import (
+    deblend,
+    window_noise,
+    window_shapes,
+    windowed_centroid,
+    windowed_centroids,
+)
 from runtime.localization.glints import Glint, broad_glints, glint_model, segment_distance, streaks
 
 #: Sparse sample (every n-th row, every m-th pixel along it) for the image's background and noise.
@@ -54,8 +60,6 @@ _BATCH_BOX_PX = 9
 _BATCH_HALF_PX = 7
 #: Bright pixels are grouped in cells of this size (px); touching cells form one group.
 _CELL_PX = 4
-#: Steps of the windowed centroid (each is exact for a Gaussian spot; the rest is headroom).
-_STEPS = 2
 _LINE_TS = np.linspace(0.0, 1.0, 11).tolist()  #: samples of the line between two peaks
 
 
@@ -218,34 +222,33 @@ def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool)
     alike = len({(im.shape, im.dtype) for im in images}) == 1
     levels = _background_levels(images) if alike else [background_level(im) for im in images]
     ctxs: list[_Context | None] = []
-    rows: list[np.ndarray] = []
-    masks: list[np.ndarray] = []
-    for image, (bg, noise) in zip(images, levels):
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    # the images' rows one above the other, cell rows apart: one grouping for all of them
+    stride = (-(-max(im.shape[0] for im in images) // _CELL_PX) + 2) * _CELL_PX
+    for k, (image, (bg, noise)) in enumerate(zip(images, levels)):
         eight = image.dtype == np.uint8
         sat = float(np.iinfo(image.dtype).max if params.saturation is None else params.saturation)
         contrast = params.min_contrast_8bit * (1.0 if eight else 256.0)
         thr = bg + max(params.snr_threshold * noise, contrast)
         # the one full-image pass: each row's maximum; only the rows with a bright pixel are
-        # thresholded (spots cover a few rows each)
+        # thresholded (spots cover a few rows each), one image at a time (a few small
+        # temporaries, not one large one: large ones cost page faults)
         r = (image.max(axis=1) > thr).nonzero()[0] if thr < sat else np.zeros(0, np.int64)
         ctxs.append(_Context(image, bg, noise, thr, sat, params, keep_rejected) if len(r) else None)
         if len(r):
-            rows.append(r)
-            masks.append(cv2.compare(image[r], thr, cv2.CMP_GT))
-    lit = [k for k, c in enumerate(ctxs) if c is not None]
-    if not lit:
+            # every such row holds a pixel above the threshold: never None
+            xy = cv2.findNonZero(cv2.compare(image[r], thr, cv2.CMP_GT)).reshape(-1, 2)
+            xs.append(xy[:, 0])
+            ys.append(r[xy[:, 1]] + k * stride)
+    if not xs:
         return [(None, None)] * len(images)
-    # the images' rows one above the other, cell rows apart: one grouping for all of them
-    stride = (-(-max(im.shape[0] for im in images) // _CELL_PX) + 2) * _CELL_PX
     width = max(im.shape[1] for im in images)
-    pad = [np.pad(m, ((0, 0), (0, width - m.shape[1]))) if m.shape[1] < width else m for m in masks]
-    boxes = _bright_groups(
-        np.concatenate(pad), np.concatenate([r + k * stride for k, r in zip(lit, rows)])
-    )
+    boxes = _bright_groups(np.concatenate(xs).astype(np.int64), np.concatenate(ys), width)
     which = boxes[:, 1] // stride
     boxes[:, 1] -= which * stride
     out: list = [(None, None)] * len(images)
-    for k in lit:
+    for k in (k for k, c in enumerate(ctxs) if c is not None):
         mine = boxes[which == k]
         out[k] = (ctxs[k], mine) if len(mine) else (None, None)
     return out
@@ -274,27 +277,25 @@ def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blo
     return out
 
 
-def _bright_groups(mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Boxes (k, 4: x, y, w, h) of the groups of above-threshold pixels, pixels less than about
-    `_CELL_PX` apart in one group (a spot, or spots whose wings overlap: a crowd to deblend),
-    in the raster order of their first cell.
+def _bright_groups(x: np.ndarray, y: np.ndarray, width: int) -> np.ndarray:
+    """Boxes (k, 4: x, y, w, h) of the groups of above-threshold pixels (x, y: in raster
+    order, of an image `width` px wide), pixels less than about `_CELL_PX` apart in one group
+    (a spot, or spots whose wings overlap: a crowd to deblend), in the raster order of their
+    first cell.
 
-    `mask` holds the image rows `rows`. The bright pixels are few: they are binned into cells
-    of `_CELL_PX`, and touching cells (8-connected) joined by OpenCV's connected components on
-    a grid of the occupied cell rows only (an empty row between rows that are not adjacent).
-    A large bright region is one group of its own: it takes in only the spots whose cells
-    touch it."""
-    nz = cv2.findNonZero(mask)
-    if nz is None:
-        return np.zeros((0, 4), dtype=np.int64)
-    xy = nz.reshape(-1, 2)
-    x = xy[:, 0].astype(np.int64)
-    y = rows[xy[:, 1]]
+    The bright pixels are few: they are binned into cells of `_CELL_PX`, and touching cells
+    (8-connected) joined by OpenCV's connected components on a grid of the occupied cell rows
+    only (an empty row between rows that are not adjacent). A large bright region is one group
+    of its own: it takes in only the spots whose cells touch it."""
     cx = x // _CELL_PX
-    # findNonZero goes row by row, so the cell rows never decrease: a grid row per cell row, and
-    # an empty one before a cell row that does not follow on
-    gr = np.cumsum(np.minimum(np.diff(y // _CELL_PX, prepend=y[0] // _CELL_PX), 2))
-    grid = np.zeros((int(gr[-1]) + 1, mask.shape[1] // _CELL_PX + 1), np.uint8)
+    # in raster order the cell rows never decrease: a grid row per cell row, and an empty one
+    # before a cell row that does not follow on
+    cy = y // _CELL_PX
+    step = np.empty_like(cy)
+    step[0] = 0
+    np.subtract(cy[1:], cy[:-1], out=step[1:])
+    gr = np.cumsum(np.minimum(step, 2))
+    grid = np.zeros((int(gr[-1]) + 1, width // _CELL_PX + 1), np.uint8)
     grid[gr, cx] = 1
     labels = cv2.connectedComponents(grid, connectivity=8, ltype=cv2.CV_32S)[1][gr, cx]
     order = np.argsort(labels, kind="stable")
@@ -326,16 +327,18 @@ class _Context:
 
 
 def _windows(image: np.ndarray, cx: np.ndarray, cy: np.ndarray, r: int):
-    """(n, 2r+1, 2r+1) float32 windows centred on (cx, cy) and whether each lies in the image."""
+    """(k, 2r+1, 2r+1) float32 windows centred on those of (cx, cy) whose window lies in the
+    image, and which those are."""
     h, w = image.shape
-    off = np.arange(-r, r + 1)
-    rows = cy[:, None] + off[None, :]
-    cols = cx[:, None] + off[None, :]
+    n = 2 * r + 1
     inside = (cy - r >= 0) & (cy + r < h) & (cx - r >= 0) & (cx + r < w)
-    rows = np.minimum(np.maximum(rows, 0), h - 1)
-    cols = np.minimum(np.maximum(cols, 0), w - 1)
-    win = image[rows[:, :, None], cols[:, None, :]]
-    return win.astype(np.float32), inside
+    if not inside.any():
+        return np.zeros((0, n, n), np.float32), inside
+    # every window of the image as a view: the fancy index copies only the ones asked for
+    view = np.lib.stride_tricks.as_strided(
+        image, (h - n + 1, w - n + 1, n, n), image.strides * 2, writeable=False
+    )
+    return view[cy[inside] - r, cx[inside] - r].astype(np.float32), inside
 
 
 def _border_median(win: np.ndarray) -> np.ndarray:
@@ -364,7 +367,7 @@ def _measure_batch(
         win, inside = _windows(ctx.image, cx, cy, r)
         results[k][1].append(boxes[~inside])
         if inside.any():
-            parts.append((k, boxes[inside], win[inside]))
+            parts.append((k, boxes[inside], win))
     if parts:
         _measure_windows(items, parts, r, results)
     empty = np.zeros((0, 4), dtype=np.int64)
@@ -373,15 +376,15 @@ def _measure_batch(
 
 def _measure_windows(items, parts, r: int, results) -> None:
     """The arithmetic of `_measure_batch` on the windows of all its images at once."""
-    owner = np.concatenate([np.full(len(b), k) for k, b, _ in parts])
+    counts = [len(b) for _, b, _ in parts]
+    owner = np.repeat([k for k, _, _ in parts], counts).tolist()
     boxes = np.concatenate([b for _, b, _ in parts])
     win = np.concatenate([w for _, _, w in parts])
-    ctxs = [items[k][0] for k in owner.tolist()]
-    per = [ctx for ctx, _ in items]  # per image (then per window, by `owner`)
-    sat = np.array([c.sat for c in per], dtype=np.float32)[owner]
-    rel_thr = np.array([c.thr - c.bg for c in per], dtype=np.float32)[owner]
-    noise2 = np.array([c.noise**2 for c in per])[owner]
-    shot_var = np.array([c.shot_var for c in per])[owner]
+    per = [items[k][0] for k, _, _ in parts]  # per image (then per window, repeated)
+    sat = np.repeat(np.array([c.sat for c in per], dtype=np.float32), counts)
+    rel_thr = np.repeat(np.array([c.thr - c.bg for c in per], dtype=np.float32), counts)
+    noise2 = np.repeat([c.noise**2 for c in per], counts)
+    shot_var = np.repeat([c.shot_var for c in per], counts)
     cx = boxes[:, 0] + boxes[:, 2] // 2
     cy = boxes[:, 1] + boxes[:, 3] // 2
     sat_px = win >= sat[:, None, None]
@@ -394,14 +397,14 @@ def _measure_windows(items, parts, r: int, results) -> None:
     # start at the component's box centre (the brightest pixel of the window may be another's)
     x0 = (boxes[:, 0] + (boxes[:, 2] - 1) / 2 - cx).astype(np.float32)[:, None]
     y0 = (boxes[:, 1] + (boxes[:, 3] - 1) / 2 - cy).astype(np.float32)[:, None]
-    w = _windowed_centroids(v, x0, y0, total, peak, r)
-    sigma, elong = _window_shapes(w, v)
+    w = windowed_centroids(v, x0, y0, total, peak, r)
+    sigma, elong = window_shapes(w, v)
     flux = np.where(nsat > 0, total, w.fw * (1.0 + (sigma**2 + _PIXEL_VAR) / w.sw2))
     ratio = flux / np.maximum(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
-    sig_xy = _window_noise(w, v, noise2, shot_var)
+    sig_xy = window_noise(w, v, noise2, shot_var)
     # a clipped core hides the profile: allow for a slightly asymmetric PSF
     sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
-    p = ctxs[0].p
+    p, keep_all = per[0].p, per[0].keep_rejected
     split = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
     columns = (cx + w.x, cy + w.y, flux, area, nsat, peak, sigma, elong, sig_xy, ratio)
     for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(
@@ -415,97 +418,20 @@ def _measure_windows(items, parts, r: int, results) -> None:
             why = _saturated_problem(p, a, ns, el, sat_px[i])
         else:
             why = _shape_problem(p, a, sg, el, rt)
-        blob = Blob(bx, by, f, a, bool(ns), pk, sg, el, sigma_xy_px=sxy, rejected=why)
-        blobs.extend(ctxs[i].keep(blob))
+        if why is None or keep_all:
+            blobs.append(_new_blob(bx, by, f, a, bool(ns), pk, sg, el, False, sxy, why))
 
 
-@dataclass
-class _Windowed:
-    """The Gaussian-windowed moments of a batch of windows (one row per window): the centroid
-    (x, y, px from the window's centre), the offsets of the window's columns and rows from it
-    (dx, dy), the Gaussian window along each (gx, gy), the window-weighted column and row sums
-    times the window (mx, my), the windowed flux fw, the window's variance sw2 (px^2) and the
-    step's scale gain = 1 + (s^2 + 1/12) / sw^2."""
-
-    x: np.ndarray
-    y: np.ndarray
-    dx: np.ndarray
-    dy: np.ndarray
-    gx: np.ndarray
-    gy: np.ndarray
-    mx: np.ndarray
-    my: np.ndarray
-    fw: np.ndarray
-    sw2: np.ndarray
-    gain: np.ndarray
+#: Blob's fields, in order (`_new_blob`)
+_BLOB_FIELDS = tuple(f.name for f in fields(Blob))
 
 
-def _windowed_centroids(v, x, y, total, peak, r: int) -> _Windowed:
-    """Iterated Gaussian-windowed centroids of background-subtracted windows `v` (n, 2r+1, 2r+1)
-    from (x, y) (n, 1): `_STEPS` steps, then the window's moments at the result."""
-    # first guess of the spot's width from flux / peak (Gaussian: flux = 2 pi sigma^2 peak; for a
-    # saturated spot this is the width of its clipped profile, which is what the window must hold)
-    s0 = np.sqrt(
-        np.minimum(
-            np.maximum(total / (2 * math.pi * np.maximum(peak, 1e-3)) - _PIXEL_VAR, 0.3), 25.0
-        )
-    )
-    sw2 = ((1.5 * s0) ** 2)[:, None]  # the window's sigma: robust, yet cutting noise
-    k_exp = -0.5 / sw2
-    gain = 1.0 + (s0[:, None] ** 2 + _PIXEL_VAR) / sw2
-    off = np.arange(-r, r + 1, dtype=np.float32)
-    lim = r - 1.0
-    for it in range(_STEPS + 1):
-        dx = off - x
-        dy = off - y
-        gx = np.exp(dx * dx * k_exp)
-        gy = np.exp(dy * dy * k_exp)
-        cols = np.matmul(gy[:, None, :], v)[:, 0, :]  # window-weighted column sums
-        rows = np.matmul(v, gx[:, :, None])[:, :, 0]
-        mx = cols * gx
-        my = rows * gy
-        fw = np.maximum(mx.sum(axis=1, keepdims=True), 1e-3)
-        if it == _STEPS:
-            break
-        x = np.clip(x + gain * (mx * dx).sum(axis=1, keepdims=True) / fw, -lim, lim)
-        y = np.clip(y + gain * (my * dy).sum(axis=1, keepdims=True) / fw, -lim, lim)
-    return _Windowed(x[:, 0], y[:, 0], dx, dy, gx, gy, mx, my, fw[:, 0], sw2[:, 0], gain[:, 0])
-
-
-def _window_shapes(w: _Windowed, v) -> tuple[np.ndarray, np.ndarray]:
-    """(PSF width sigma, elongation) per window from its windowed second moments."""
-    vxx = (w.mx * w.dx * w.dx).sum(axis=1) / w.fw
-    vyy = (w.my * w.dy * w.dy).sum(axis=1) / w.fw
-    vxy = np.matmul((w.gy * w.dy)[:, None, :], np.matmul(v, (w.gx * w.dx)[:, :, None]))[:, 0, 0]
-    vxy = vxy / w.fw
-    # the windowed variance of a Gaussian spot is s^2 sw^2 / (s^2 + sw^2): invert it for s^2
-    sw2 = w.sw2
-    cap = 0.95 * sw2
-    cxx = np.clip(vxx, 1e-3, cap)
-    cyy = np.clip(vyy, 1e-3, cap)
-    axx = cxx * sw2 / (sw2 - cxx)
-    ayy = cyy * sw2 / (sw2 - cyy)
-    axy = vxy * (axx / np.maximum(vxx, 1e-3) + ayy / np.maximum(vyy, 1e-3)) / 2
-    half_tr = (axx + ayy) / 2
-    rad = np.sqrt(np.maximum((axx - ayy) ** 2 / 4 + axy**2, 0.0))
-    elong = np.sqrt((half_tr + rad) / np.maximum(half_tr - rad, 1e-3))
-    sigma = np.sqrt(np.maximum(half_tr - _PIXEL_VAR, 1e-4))
-    return sigma, elong
-
-
-def _window_noise(w: _Windowed, v, noise2: np.ndarray, shot_var: np.ndarray) -> np.ndarray:
-    """Centroid noise (px, per axis) of the windowed estimate: the image's background noise and
-    the spot's own shot noise (variance shot_var per count), linearised: gain^2 sum w^2 d^2 var."""
-    wx2, wy2 = w.gx * w.gx, w.gy * w.gy
-    ax, ay = wx2 * w.dx * w.dx, wy2 * w.dy * w.dy
-    sx, sy = wx2.sum(axis=1), wy2.sum(axis=1)
-    g2 = (ax.sum(axis=1) * sy + ay.sum(axis=1) * sx) / 2
-    vp = np.maximum(v, 0.0)
-    shot = (
-        (np.matmul(wy2[:, None, :], vp)[:, 0, :] * ax).sum(axis=1)
-        + (np.matmul(vp, wx2[:, :, None])[:, :, 0] * ay).sum(axis=1)
-    ) / 2
-    return w.gain * np.sqrt(noise2 * g2 + shot_var * shot) / w.fw
+def _new_blob(*values) -> Blob:
+    """Blob(*values), every field in order, without the frozen dataclass's __init__: its
+    object.__setattr__ per field is most of the cost of a frame set's ~50 blobs."""
+    blob = object.__new__(Blob)
+    blob.__dict__.update(zip(_BLOB_FIELDS, values))
+    return blob
 
 
 def _saturated_problem(p: BlobParams, area: int, n_core: int, elong: float, core) -> str | None:
