@@ -6,11 +6,12 @@ at `micad sim --cameras` (median of a few rounds).
 Each round starts `micad sim` on a short scene (the open scene with a nearer goal: the object
 moves 0.6 m and turns 0.3 rad; planned once into a temporary folder) serving its two cameras,
 and `micad run` of that plan against it (`--fleet` over TCP, `--rig` the served streams), at
-real time, closed loop. Once the run's own readers hold their streams (the server's index
-counts them), a probe reader per camera measures the frames it receives per second; in the
-crowd rounds `--readers` more readers (spread over the cameras, one thread of this process
-reading them all; a refused one tries again 1 s later) start at once, and keep trying until
-the run ends. Baseline and crowd rounds alternate.
+real time, closed loop. A probe reader per camera measures the frames it receives per second;
+in the crowd rounds `--readers` more readers (spread over the cameras, one thread of this
+process reading them all; a refused one tries again 1 s later) start first and hold every open
+place (the server's index counts them) before the run starts, and keep trying until it ends:
+the run's readers get in through the places the server keeps for the rig's URLs. Baseline and
+crowd rounds alternate.
 
 Prints per round: the run's state and duration (`duration_s` of its summary) and wall time,
 the probes' fps per camera, the readers served / refused, the simulator's peak RSS; then the
@@ -122,26 +123,6 @@ def one_round(scene: Path, plan: Path, tmp: Path, crowd_size: int, camera_reader
     index = f"http://{host}:{port}/"
     runs = tmp / "runs"
     try:
-        run = subprocess.Popen(
-            micad(
-                "run",
-                str(plan),
-                "--fleet",
-                str(fleet),
-                "--rig",
-                str(tmp / "rig" / "open.yaml"),
-                "--runs-dir",
-                str(runs),
-                "--json",
-            ),
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        started = time.monotonic()
-        while run.poll() is None and min(readers_now(index).values()) < 1:
-            time.sleep(0.05)  # the run's own readers first: they are the ones that matter
         sim_cpu0, own_cpu0 = cpu_s(sim.pid), time.process_time()
         crowd = ReaderCrowd(host, int(port), retry_s=1.0)
         probes = {c: crowd.add(c)[0] for c in cameras}
@@ -149,6 +130,30 @@ def one_round(scene: Path, plan: Path, tmp: Path, crowd_size: int, camera_reader
         for i in range(crowd_size):
             crowd.add(ids[i % len(ids)])
         with crowd:
+            # the crowd first: every open place is taken before the run opens its cameras,
+            # which it does through the places kept for the rig's URLs (mjpeg_server.py)
+            full = camera_readers if crowd_size else 1
+            deadline = time.monotonic() + 60
+            while min(readers_now(index).values()) < full and time.monotonic() < deadline:
+                time.sleep(0.05)
+            started = time.monotonic()
+            run = subprocess.Popen(
+                micad(
+                    "run",
+                    str(plan),
+                    "--fleet",
+                    str(fleet),
+                    "--rig",
+                    str(tmp / "rig" / "open.yaml"),
+                    "--runs-dir",
+                    str(runs),
+                    "--json",
+                ),
+                cwd=ROOT,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
             out, err = run.communicate(timeout=600)
             wall_s = time.monotonic() - started
             fps = {c: crowd.fps(probe) for c, probe in probes.items()}

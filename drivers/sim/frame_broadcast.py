@@ -10,7 +10,8 @@ camera renders nothing), encodes each frame once and publishes it. A reader take
 published frame it has not had: one that falls behind skips frames (`Reader.skipped`) and never
 holds the camera, the physics or the other readers back; what the broadcast keeps is one frame,
 whatever the number of readers. The number of readers is capped, so the work of serving a
-camera is bounded however many clients try.
+camera is bounded however many clients try; a few places beyond the cap can be kept for readers
+that claim them (`reserve`: the controller's, drivers/sim/mjpeg_server.py).
 """
 
 from __future__ import annotations
@@ -44,9 +45,11 @@ class Shot:
 class Reader:
     """One joined reader of a `FrameBroadcast` (made by `FrameBroadcast.join`)."""
 
-    def __init__(self, broadcast: FrameBroadcast, last_seq: int):
+    def __init__(self, broadcast: FrameBroadcast, last_seq: int, reserved: bool = False):
         self._broadcast = broadcast
         self._last = last_seq
+        #: whether it holds one of the places kept for the controller's readers
+        self.reserved = reserved
         self._left = False
         self.taken = 0
         #: frames published while this reader was busy with an earlier one (not sent to it)
@@ -81,6 +84,7 @@ class Reader:
             if not self._left:
                 self._left = True
                 b.readers -= 1
+                b.reserved_readers -= self.reserved
                 b._cond.notify_all()
 
     def __enter__(self) -> Reader:
@@ -92,7 +96,9 @@ class Reader:
 
 class FrameBroadcast:
     """Camera `camera_id` (its source made by `open_source()` at the first join) served to at
-    most `max_readers` readers at once; `encode(frame) -> bytes` runs once per frame."""
+    most `max_readers` readers at once, and besides them to at most `reserve` readers that
+    claim a reserved place (the controller's: however many others try, a run's own readers and
+    their reconnections get in); `encode(frame) -> bytes` runs once per frame."""
 
     def __init__(
         self,
@@ -100,11 +106,15 @@ class FrameBroadcast:
         open_source: Callable[[], object],
         encode: Callable[[Frame], bytes],
         max_readers: int,
+        reserve: int = 0,
     ):
         if max_readers < 1:
             raise ValueError(f"max_readers {max_readers}: expected at least 1 reader")
+        if reserve < 0:
+            raise ValueError(f"reserve {reserve}: expected 0 or more readers")
         self.camera_id = camera_id
         self.max_readers = int(max_readers)
+        self.reserve = int(reserve)
         self._open_source = open_source
         self._encode = encode
         self._source = None
@@ -112,26 +122,40 @@ class FrameBroadcast:
         self._shot: Shot | None = None
         self._closed = False
         self._thread: threading.Thread | None = None
-        #: readers joined now; frames published; readers served in all and refused (full)
+        #: readers joined now (of them in reserved places); frames published; readers served
+        #: in all and refused (full)
         self.readers = 0
+        self.reserved_readers = 0
         self.published = 0
         self.served = 0
         self.refused = 0
         #: why the camera died (its source raised CameraError), else None
         self.error: str | None = None
 
-    def refuse(self) -> bool:
-        """Whether a new reader would be refused now (and if so, count it as refused)."""
+    def _place(self, reserved: bool) -> bool | None:
+        """The place a new reader would get (True: a reserved one, False: an open one), or None
+        when there is none (or the broadcast is closed or its camera dead). Lock held."""
+        if self._closed or self.error is not None:
+            return None
+        if reserved and self.reserved_readers < self.reserve:
+            return True
+        return False if self.readers - self.reserved_readers < self.max_readers else None
+
+    def refuse(self, reserved: bool = False) -> bool:
+        """Whether a new reader (claiming a reserved place or not) would be refused now (and if
+        so, count it as refused)."""
         with self._cond:
-            full = self._closed or self.error is not None or self.readers >= self.max_readers
+            full = self._place(reserved) is None
             self.refused += full
             return full
 
-    def join(self) -> Reader | None:
-        """A new reader of the frames published from now on, or None when `max_readers` are
-        joined already (or the broadcast is closed or its camera dead)."""
+    def join(self, reserved: bool = False) -> Reader | None:
+        """A new reader of the frames published from now on, or None when the places it may
+        take are all held (or the broadcast is closed or its camera dead). A reader claiming a
+        reserved place takes an open one when the reserved ones are held."""
         with self._cond:
-            if self._closed or self.error is not None or self.readers >= self.max_readers:
+            place = self._place(reserved)
+            if place is None:
                 self.refused += 1
                 return None
             if self._thread is None:
@@ -141,9 +165,10 @@ class FrameBroadcast:
                 )
                 self._thread.start()
             self.readers += 1
+            self.reserved_readers += place
             self.served += 1
             self._cond.notify_all()
-            return Reader(self, self._shot.seq if self._shot is not None else 0)
+            return Reader(self, self._shot.seq if self._shot is not None else 0, place)
 
     def close(self) -> None:
         """Stop rendering, wake every reader (they get None), close the source."""

@@ -4,27 +4,38 @@
     GET /                 a plain-text list of the streams, with their readers (now / cap)
     GET /<camera>.mjpg    multipart/x-mixed-replace stream of JPEG frames, one per frame tick
     GET /<camera>.jpg     one JPEG frame
+    ...?key=KEY           the same, in a place kept for the controller (`controller_url`)
 
 Each camera is rendered and JPEG-encoded once per frame, however many clients read it
 (`drivers.sim.frame_broadcast`: rendering only while someone reads); 16-bit renders are sent as
 their top 8 bits (JPEG is 8-bit). Each frame carries `X-Timestamp` (its stamp, s) and `X-Frame`
 (the camera's frame counter). A camera serves at most `max_readers` readers at once (streams
-and single frames); a client beyond that gets 503 with `Retry-After`, at most
-1 / `REFUSAL_SPACING_S` a second (the others wait in the kernel's queue). A reader that does not
+and single frames); a client beyond that gets 503 with `Retry-After`, at once while refusals
+come at most `REFUSALS_PER_S` a second, beyond that rate spaced to it (the others wait in the
+kernel's queue, and so would a reader the server would admit). A reader that does not
 take a frame within `slow_reader_s` (its socket stays full) is dropped; one that is merely slow
 gets the newest frame each time and skips the rest, so no reader slows the camera, the other
 readers or the physics. A client that has not sent its request within `REQUEST_TIMEOUT_S` is
 disconnected. The server listens on loopback unless told otherwise, one thread per connection
 (`http.server.ThreadingHTTPServer`).
+
+A crowd that holds every place must not keep a run from its cameras (a run opens each camera to
+check it, then again to run, and reopens one whose stream dropped): each camera keeps
+`reserve` places (`CONTROLLER_PLACES`) beyond the cap for readers that show the server's key, a
+random string made when it starts. `controller_url` carries it and `micad sim --write-rig` writes
+those URLs into the rig the run reads; the index and the URLs printed for people do not.
 """
 
 from __future__ import annotations
 
+import hmac
 import logging
 import re
+import secrets
 import socket
 import threading
 import time
+import urllib.parse
 from collections.abc import Callable
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -49,11 +60,16 @@ SLOW_READER_S = 2.0
 REQUEST_TIMEOUT_S = 10.0
 #: What a refused client is told to wait before trying again (s).
 RETRY_AFTER_S = 5
-#: Time (s) the server takes after each refusal of a full camera before accepting again: at
-#: most 1 / REFUSAL_SPACING_S refusals per second, however many clients try.
-REFUSAL_SPACING_S = 0.02
+#: Refusals of a full camera per second the server answers at once (a crowd of a few hundred
+#: retrying every second); beyond that rate it waits after each, so however many clients try,
+#: refusing costs a bounded share of a core. Up to REFUSAL_BURST at once after a quiet spell.
+REFUSALS_PER_S = 250.0
+REFUSAL_BURST = 250.0
 #: Connections the kernel queues before the server accepts them (many clients at once).
 LISTEN_BACKLOG = 128
+#: Places per camera kept for readers that show the server's key (a run's own reader, its check
+#: before the run and a reconnection, with room to spare).
+CONTROLLER_PLACES = 4
 
 
 def jpeg_bytes(image: np.ndarray, quality: int) -> bytes:
@@ -67,7 +83,7 @@ def jpeg_bytes(image: np.ndarray, quality: int) -> bytes:
 
 _DONTWAIT = getattr(socket, "MSG_DONTWAIT", None)
 #: A request for a stream, as the start of what a client sent: camera and extension.
-_REQUEST = re.compile(rb"GET /([A-Za-z0-9_-]+)\.(mjpg|jpg)[ ?]")
+_REQUEST = re.compile(rb"GET /([A-Za-z0-9_-]+)\.(mjpg|jpg)(?:\?([^ ]*))? ")
 
 
 def send_parts(sock: socket.socket, parts: tuple[bytes, ...]) -> None:
@@ -83,14 +99,26 @@ class _Server(ThreadingHTTPServer):
     daemon_threads = True
     request_queue_size = LISTEN_BACKLOG
     refuse_early: Callable[[socket.socket], bool] = staticmethod(lambda request: False)
+    _tokens = REFUSAL_BURST
+    _filled_at = 0.0
 
     def verify_request(self, request, client_address) -> bool:
-        # Refusing a full camera here costs no thread and no parsing, and refusals are spaced
-        # (the others wait in the kernel's queue): a crowd of clients retrying as fast as they
-        # can costs the server, and the physics beside it, a bounded share of a core.
+        # Refusing a full camera here costs no thread and no parsing. Refusals beyond
+        # REFUSALS_PER_S are spaced (a token bucket; the others wait in the kernel's queue): a
+        # crowd retrying as fast as it can costs the server, and the physics beside it, a
+        # bounded share of a core, while one retrying at a human pace is answered at once and
+        # does not hold up the readers behind it in the queue.
         if not self.refuse_early(request):
             return True
-        time.sleep(REFUSAL_SPACING_S)
+        now = time.monotonic()
+        self._tokens = min(REFUSAL_BURST, self._tokens + (now - self._filled_at) * REFUSALS_PER_S)
+        self._filled_at = now
+        if self._tokens >= 1.0:
+            self._tokens -= 1.0
+        else:
+            time.sleep((1.0 - self._tokens) / REFUSALS_PER_S)
+            self._tokens = 0.0
+            self._filled_at = time.monotonic()
         return False
 
 
@@ -107,6 +135,7 @@ class MjpegServer:
         *,
         max_readers: int = DEFAULT_MAX_READERS,
         slow_reader_s: float = SLOW_READER_S,
+        reserve: int = CONTROLLER_PLACES,
     ):
         if max_readers < 1:
             raise CameraError(f"camera readers {max_readers}: expected at least 1 per camera")
@@ -116,6 +145,7 @@ class MjpegServer:
         self.quality = quality
         self.max_readers = int(max_readers)
         self.slow_reader_s = float(slow_reader_s)
+        self.key = secrets.token_urlsafe(18)  # shown by the controller's readers (module doc)
         self.camera_ids = [c.id for c in factory.rig.cameras]
         self.broadcasts = {
             c: FrameBroadcast(
@@ -123,6 +153,7 @@ class MjpegServer:
                 lambda c=c: factory.open(c, time.monotonic),
                 self._encode,
                 self.max_readers,
+                reserve,
             )
             for c in self.camera_ids
         }
@@ -156,7 +187,12 @@ class MjpegServer:
         return jpeg_bytes(frame.image, self.quality)
 
     def url(self, camera_id: str) -> str:
+        """The stream's URL for anyone (a place among the `max_readers`)."""
         return f"http://{self.host}:{self.port}/{camera_id}.mjpg"
+
+    def controller_url(self, camera_id: str) -> str:
+        """The stream's URL with the server's key: a place kept for the controller."""
+        return f"{self.url(camera_id)}?key={self.key}"
 
     @property
     def urls(self) -> dict[str, str]:
@@ -198,8 +234,12 @@ class MjpegServer:
             for c in self.camera_ids
         )
 
+    def _shows_key(self, query: str) -> bool:
+        given = urllib.parse.parse_qs(query).get("key", [""])[0]
+        return hmac.compare_digest(given.encode(), self.key.encode())
+
     def _serve(self, req: BaseHTTPRequestHandler) -> None:
-        path = req.path.split("?", 1)[0]
+        path, _, query = req.path.partition("?")
         if path in ("/", "/index.txt"):
             self._reply(req, "text/plain; charset=utf-8", self.index_text().encode())
             return
@@ -210,7 +250,7 @@ class MjpegServer:
             )
             return
         try:
-            reader = self.broadcasts[name].join()
+            reader = self.broadcasts[name].join(reserved=self._shows_key(query))
         except CameraError as exc:  # the camera cannot be opened
             log.warning("%s: %s", name, exc)
             self._refuse(req, f"camera {name}: {exc}")
@@ -242,7 +282,8 @@ class MjpegServer:
         if m is None or not head.endswith(b"\r\n\r\n"):
             return False
         broadcast = self.broadcasts.get(m.group(1).decode())
-        if broadcast is None or not broadcast.refuse():
+        reserved = self._shows_key((m.group(3) or b"").decode("ascii", "replace"))
+        if broadcast is None or not broadcast.refuse(reserved):
             return False
         name = broadcast.camera_id
         body = f"camera {name} serves at most {self.max_readers} readers\n".encode()

@@ -247,7 +247,11 @@ def _write_served_rig(rig, server, scene, path) -> None:
 
     served = dataclasses.replace(
         rig,
-        cameras=tuple(dataclasses.replace(c, source=server.url(c.id)) for c in rig.cameras),
+        # the URLs with the server's key: the run's readers always get in, however many
+        # others read the streams (drivers/sim/mjpeg_server.py)
+        cameras=tuple(
+            dataclasses.replace(c, source=server.controller_url(c.id)) for c in rig.cameras
+        ),
         scene=scene.name,  # these streams show this scene only
     )
     header = (

@@ -32,6 +32,8 @@ _LENGTH = re.compile(rb"Content-Length: (\d+)\r\n")
 class StreamReader:
     camera: str
     reads: bool = True
+    #: the URL's query (for example "key=..."), none when empty
+    query: str = ""
     sock: socket.socket | None = None
     status: int | None = None
     #: the X-Frame of every frame received, in order
@@ -89,8 +91,10 @@ class ReaderCrowd:
         self._stop = False
         self._thread: threading.Thread | None = None
 
-    def add(self, camera: str, n: int = 1, *, reads: bool = True) -> list[StreamReader]:
-        new = [StreamReader(camera, reads) for _ in range(n)]
+    def add(
+        self, camera: str, n: int = 1, *, reads: bool = True, query: str = ""
+    ) -> list[StreamReader]:
+        new = [StreamReader(camera, reads, query) for _ in range(n)]
         with self.cond:
             self.readers.extend(new)
             for r in new:
@@ -125,7 +129,8 @@ class ReaderCrowd:
         r.status = _status_blocking(s)  # its status line only, then its socket fills up
 
     def _request(self, r: StreamReader) -> bytes:
-        return f"GET /{r.camera}.mjpg HTTP/1.0\r\n\r\n".encode()
+        query = f"?{r.query}" if r.query else ""
+        return f"GET /{r.camera}.mjpg{query} HTTP/1.0\r\n\r\n".encode()
 
     def _failed(self, r: StreamReader, s: socket.socket) -> None:
         s.close()

@@ -140,9 +140,13 @@ def test_micad_sim_serves_each_camera_as_an_mjpeg_stream_that_opencv_opens(tmp_p
             if line.startswith("scene "):
                 break
         assert sorted(urls) == ["cam-1", "cam-2", "cam-3"]
-        # the rig written for `micad run --rig` names the streams and the same calibrations
+        # the rig written for `micad run --rig` names the streams, with the key to the places
+        # kept for the run (one key for the server, never printed), and the same calibrations
         served, shipped = load_rig(served_rig), load_rig(RIG)
-        assert {c.id: c.source for c in served.cameras} == urls
+        keyed = {c.id: c.source.partition("?key=") for c in served.cameras}
+        assert {cid: url for cid, (url, _, _) in keyed.items()} == urls
+        keys = {key for _, _, key in keyed.values()}
+        assert len(keys) == 1 and len(keys.pop()) >= 20
         for a, b in zip(served.cameras, shipped.cameras):
             assert a.calibration_path.parent == served_rig.parent
             assert np.allclose(a.calibration.camera_matrix, b.calibration.camera_matrix)

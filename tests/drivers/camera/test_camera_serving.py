@@ -13,8 +13,9 @@ from pathlib import Path
 import pytest
 
 from calibration.rig import load_rig
+from drivers.camera.source import open_camera
 from drivers.sim.ir_camera import IrCameraParams, SimCameraFactory
-from drivers.sim.mjpeg_server import MjpegServer
+from drivers.sim.mjpeg_server import CONTROLLER_PLACES, MjpegServer
 from plans.scene import load_scene
 from runtime.cli import main
 from tests.tools.mjpeg_readers import ReaderCrowd
@@ -76,6 +77,39 @@ def test_two_hundred_readers_at_once_get_the_cap_served_and_the_rest_503():
             # bounded: one handler thread per served reader, one frame kept per camera
             assert threading.active_count() <= threads_before + cap + 4
             assert rss_mb() - before_mb < 150
+    finally:
+        server.close()
+
+
+def test_the_controllers_readers_get_in_while_a_crowd_holds_every_open_place():
+    """A run opens its cameras (and reopens a dropped one) through the URLs with the server's
+    key: places kept beyond the cap. A wrong key, or no key, is one of the crowd."""
+    cap = 3
+    server = make_server(max_readers=cap)
+    try:
+        crowd = ReaderCrowd(server.host, server.port)
+        crowd.add("cam-1", cap + 5)
+        with crowd:
+            assert crowd.wait(lambda c: c.answered() == cap + 5, timeout_s=60)
+            assert crowd.answered(200) == cap
+            kept = crowd.add("cam-1", CONTROLLER_PLACES - 1, query=f"key={server.key}")
+            (wrong,) = crowd.add("cam-1", query="key=" + "x" * len(server.key))
+            assert crowd.wait(lambda c: c.answered() == cap + 5 + CONTROLLER_PLACES, timeout_s=60)
+            assert [r.status for r in kept] == [200] * (CONTROLLER_PLACES - 1)
+            assert wrong.status == 503
+            # the last kept place, as the run takes it: OpenCV through open_camera
+            source = open_camera(server.controller_url("cam-1"), "cam-1", open_timeout_s=10.0)
+            try:
+                assert source.read(timeout_s=10.0).image.shape == (1024, 1280)
+            finally:
+                source.close()
+            # every place taken, kept ones too: the next keyed reader is refused like any other
+            (late,) = crowd.add("cam-1", query=f"key={server.key}")
+            assert crowd.wait(lambda c: late.status is not None, timeout_s=60)
+            assert late.status == 503
+            assert crowd.wait(lambda c: all(len(r.frames) >= 5 for r in kept), timeout_s=60)
+        index = urllib.request.urlopen(f"http://{server.host}:{server.port}/", timeout=10)
+        assert server.key not in index.read().decode()  # the key is for the rig file alone
     finally:
         server.close()
 
