@@ -332,7 +332,11 @@ async def _check_robot(robot: RobotConfig, url: str, fleet: Fleet, first_step) -
     if state.bumpers:
         text = f"{where}: bumper pressed (0x{state.bumpers:06X}): something touches the robot"
         if first_step in (None, "approach"):
-            problems.append(text + "; it must stand free")
+            problems.append(
+                text + "; it must stand free: move it off by hand, or back it off with "
+                f"`micad scout jog {url} --forward -0.05` (`--forward 0.05` when it touches behind; "
+                f"`micad scout state {url}` shows the bumpers)"
+            )
         else:
             notes.append(
                 text + f" (the session starts with a {first_step} step: at the object, fine)"

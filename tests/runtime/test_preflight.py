@@ -174,3 +174,19 @@ def test_a_resumed_run_is_checked_for_the_step_it_resumes_at(sim, plan):
     report = preflight(fleet_for(sim.urls), plan, start_poses=poses, step=push)
     assert report.first_step == "push"
     assert preflight(fleet_for(sim.urls), plan, start_poses=poses).first_step == kinds[0]
+
+
+def test_a_pressed_bumper_before_an_approach_is_refused_with_a_way_to_free_it(sim, plan):
+    """scout-2's front bumper sector reports pressed (the simulated world's bumper bits, sent
+    as the protocol's gs bytes) when the plan starts with an approach: one problem, naming how
+    to back the robot off; the others are fine."""
+    world = sim.world
+    pressed = lambda index: 0b1 if index == 1 else 0  # noqa: E731
+    world.bumper_bits = pressed
+    report = preflight(fleet_for(sim.urls), plan)
+    assert report.first_step == "approach" and not report.ok
+    (problem,) = report.problems
+    url = sim.urls[1]
+    assert problem.startswith(f"scout-2 ({url}): bumper pressed (0x000001)")
+    assert f"`micad scout jog {url} --forward -0.05`" in problem
+    assert f"`micad scout state {url}`" in problem
