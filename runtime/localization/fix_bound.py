@@ -45,8 +45,10 @@ benchmarks/localize.py): the noise part's |e_n|^2 over its variance follows chi^
 moves the camera's centre, which the LED plane 0.45 m above the floor sees), 0.84-0.97 rho rms
 inside image radius 1, but 1.2-3.3 rho in the corners (radius 1.05-1.3); one-camera fixes have
 |e_c| / rho at 1.86 (99th percentile, the model: 2.146). Without the corner scale 13 of 14 fixes
-beyond their bound were in the corners (99.77 % honest, seeds down to 98.9 %); with it 100.00 %
-(8-bit) and 99.98 % (16-bit), median bound / median error 2.6.
+beyond their bound were in the corners (99.77 % honest, seeds down to 98.9 %). With it, scaled
+to the file's figure over the image (`benchmarks/localize.py --sets 200 --seed 0 1 2`, files
+stating each camera's own error): 99.83 % of fixes within their bound (8-bit; seeds 99.75-100 %)
+and 99.92 % (16-bit), median bound / median error 2.8.
 """
 
 from __future__ import annotations
