@@ -50,8 +50,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     pf = sub.add_parser("floor", help="camera pose from an image of surveyed floor markers")
     pf.add_argument("camera_file", metavar="CAM.yaml", help="camera file with intrinsics")
-    pf.add_argument(
-        "--markers", required=True, metavar="MARKERS.yaml", help="micad-markers/1 survey"
+    survey = pf.add_mutually_exclusive_group(required=True)
+    survey.add_argument("--markers", metavar="MARKERS.yaml", help="micad-markers/1 survey")
+    survey.add_argument(
+        "--beacons",
+        metavar="RIG.yaml",
+        help="re-pose a camera that moved from the rig's floor beacons (its `beacons:` survey); "
+        "the camera file's stated error is kept when larger than the beacons' residuals",
     )
     pf.add_argument("--image", required=True, metavar="IMG", help="IR image of the markers")
     pf.add_argument(
@@ -162,7 +167,7 @@ def run_floor(args: argparse.Namespace) -> int:
     from calibration.report import save_floor_report
 
     cal = load_camera(args.camera_file)
-    markers = load_markers(args.markers)
+    markers = load_markers(args.markers) if args.markers else _rig_beacons(args.beacons)
     mount = parse_mount(args.mount) if args.mount else None
     # sized from its header, before it is decoded
     image = load_gray(
@@ -183,6 +188,8 @@ def run_floor(args: argparse.Namespace) -> int:
         )
         return 1
     res = calibrate_floor(cal, image, markers, mount=mount, source=args.image, progress=_progress)
+    if args.beacons:
+        res = _kept_stated_error(res, cal)
     out = args.output or args.camera_file
     save_camera(res.calibration, out)
     report = args.report or str(Path(out).with_suffix(".floor.png"))
@@ -197,6 +204,7 @@ def run_floor(args: argparse.Namespace) -> int:
                     "tvec": c.tvec.tolist(),
                     "rms_px": res.rms_px,
                     "rms_m": res.rms_m,
+                    "stated_rms_m": c.floor["rms_m"],
                     "markers_used": res.markers_used,
                     "residuals_m": res.residuals_m,
                     "outliers": res.outliers,
@@ -215,9 +223,43 @@ def run_floor(args: argparse.Namespace) -> int:
         print(f"  {mid:<10} {res.residuals_px[mid]:7.3f} {res.residuals_m[mid] * 1000:7.2f}")
     for mid, why in res.outliers.items():
         print(f"  {mid:<10} outlier: {why}")
-    print(f"  rms {res.rms_px:.3f} px, {res.rms_m * 1000:.2f} mm")
+    print(
+        f"  rms {res.rms_px:.3f} px, {res.rms_m * 1000:.2f} mm; the file states "
+        f"{c.floor['rms_m'] * 1000:.2f} mm"
+    )
     print(f"wrote {out} and {report}")
     return 0
+
+
+def _rig_beacons(rig_path: str):
+    """The floor beacons of the rig at `rig_path` (CalibrationError when it names none)."""
+    from calibration.errors import CalibrationError
+    from calibration.rig import load_rig
+
+    rig = load_rig(rig_path, require_pose=False)
+    if not rig.beacons:
+        raise CalibrationError(
+            f"{rig_path}: beacons: the rig names no floor beacons (expected `beacons: FILE`, "
+            "micad-markers/1); give the survey with --markers instead"
+        )
+    return rig.beacons
+
+
+def _kept_stated_error(res, before):
+    """A re-pose from beacons: the pose is new, but a camera's few beacons cannot measure what
+    the lens adds over the whole image, so the stated error (floor.rms_m, which the localizer's
+    bound rests on) is the larger of the beacons' residuals and the file's figure before."""
+    import dataclasses
+
+    stated = (before.floor or {}).get("rms_m")
+    if stated is None or stated <= res.rms_m:
+        return res
+    _progress(
+        f"kept the stated error {stated * 1000:.2f} mm of {before.source} (the beacons' "
+        f"residuals: {res.rms_m * 1000:.2f} mm)"
+    )
+    floor = {**(res.calibration.floor or {}), "rms_m": stated}
+    return dataclasses.replace(res, calibration=dataclasses.replace(res.calibration, floor=floor))
 
 
 def run_check(args: argparse.Namespace) -> int:

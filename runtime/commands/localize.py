@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from runtime import arguments
@@ -40,9 +42,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def localize_folder(
-    rig_path: str | Path, folder: str | Path, fps: float | None = None
+    rig_path: str | Path,
+    folder: str | Path,
+    fps: float | None = None,
+    report: Callable[[str], None] = lambda line: None,
 ) -> list[dict]:
-    """The fixes of every frame set of a frames folder, in time order (plain values)."""
+    """The fixes of every frame set of a frames folder, in time order (plain values); a camera
+    found moved is `report`ed once, in the line a run prints."""
     from calibration.rig import load_rig
     from drivers.camera.frames_folder import (
         FramesError,
@@ -86,6 +92,8 @@ def localize_folder(
             )
         frames = {cid: load_frame(folder, e, sizes[cid][0]) for cid, e in group.items()}
         result = localize_frame_set(rig, frames, params, health)
+        for why in result.newly_moved.values():
+            report(why)
         for rid in sorted(result.fixes):
             f = result.fixes[rid]
             out.append(
@@ -104,7 +112,9 @@ def localize_folder(
 
 
 def run(args: argparse.Namespace) -> int:
-    fixes = localize_folder(args.rig, args.frames, args.fps)
+    fixes = localize_folder(
+        args.rig, args.frames, args.fps, report=lambda line: print(line, file=sys.stderr)
+    )
     if args.json:
         print(json.dumps(fixes))
         return 0

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -30,6 +31,7 @@ from runtime.cli import main
 BOARD = "chessboard:7x5:0.05"
 K = np.array([[430.0, 0.0, 322.4], [0.0, 430.3, 254.6], [0.0, 0.0, 1.0]])
 DIST = np.array([-0.25, 0.07, 3e-4, -2e-4, -0.003])
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def true_camera(cid="cam-1", x=2.0, y=1.5, yaw_deg=20.0) -> CameraCalibration:
@@ -207,7 +209,8 @@ def grid_markers(x0, x1, y0, y1, step, rng, prefix="m"):
 
 
 def floor_error_mm(true: CameraCalibration, est: CameraCalibration, z: float) -> float:
-    u, v = np.meshgrid(np.linspace(0, 639, 15), np.linspace(0, 511, 12))
+    w, h = true.image_size
+    u, v = np.meshgrid(np.linspace(0, w - 1, 15), np.linspace(0, h - 1, 12))
     px = np.column_stack([u.ravel(), v.ravel()])
     return float(
         np.max(
@@ -252,6 +255,7 @@ def test_floor_pose_is_recovered_from_a_marker_image_with_strays(tmp_path, capsy
         "tvec",
         "rms_px",
         "rms_m",
+        "stated_rms_m",
         "markers_used",
         "residuals_m",
         "outliers",
@@ -267,6 +271,70 @@ def test_floor_pose_is_recovered_from_a_marker_image_with_strays(tmp_path, capsy
     assert data["report"] == str(tmp_path / "out.floor.png") and picture.shape[1] == 1280
     assert floor_error_mm(true, est, 0.0) < 2.0 and floor_error_mm(true, est, 0.45) < 2.0
     assert not load_camera(tmp_path / "cam.yaml").has_pose  # -o leaves the input alone
+
+
+def test_a_camera_that_moved_is_re_posed_from_the_rigs_beacons(tmp_path, capsys):
+    """cam-2 of the lab rig rolled 1 deg and tilted 0.5 deg after its calibration: `calibrate
+    floor --beacons RIG` finds it again from one image of the rig's floor beacons, and keeps the
+    file's stated error (its few beacons cannot measure the lens over the whole image)."""
+    from calibration.rig import load_rig
+    from drivers.sim.camera_bump import bumped_calibration
+
+    rig_path = ROOT / "plans" / "rigs" / "lab.yaml"
+    cam = load_rig(rig_path).camera("cam-2")
+    moved = bumped_calibration(cam.calibration, math.radians(1.0), math.radians(0.5))
+    beacons = np.array([m.xyz_m for m in load_rig(rig_path).beacons])
+    write_png(tmp_path / "cam-2.png", render_marker_image(moved, beacons, np.random.default_rng(3)))
+    assert floor_error_mm(moved, cam.calibration, 0.45) > 20.0  # what the files would give
+    args = [
+        "calibrate",
+        "floor",
+        str(cam.calibration_path),
+        "--beacons",
+        str(rig_path),
+        "--image",
+        str(tmp_path / "cam-2.png"),
+        "-o",
+        str(tmp_path / "cam-2.yaml"),
+        "--json",
+    ]
+    code, out, err = run_cli(args, capsys)
+    assert code == 0, err
+    data = json.loads(out)
+    est = load_camera(tmp_path / "cam-2.yaml", require_pose=True)
+    assert floor_error_mm(moved, est, 0.45) < 1.0 and floor_error_mm(moved, est, 0.0) < 1.0
+    stated = cam.calibration.floor["rms_m"]
+    assert data["rms_m"] < stated == data["stated_rms_m"] == est.floor["rms_m"]
+    assert len(data["markers_used"]) >= 7 and not data["outliers"]
+
+
+def test_a_rig_without_beacons_cannot_re_pose_a_camera(tmp_path, capsys):
+    from calibration.rig import load_rig
+
+    rig_path = ROOT / "plans" / "rigs" / "lab.yaml"
+    bare = tmp_path / "rig.yaml"
+    bare.write_text(
+        "".join(
+            line
+            for line in rig_path.read_text().splitlines(keepends=True)
+            if not line.startswith("beacons:")
+        ).replace("lab/", f"{rig_path.parent}/lab/")
+    )
+    cam = load_rig(rig_path).camera("cam-1")
+    write_png(tmp_path / "x.png", np.zeros((1024, 1280), np.uint8))
+    code, _, err = run_cli(
+        [
+            "calibrate",
+            "floor",
+            str(cam.calibration_path),
+            "--beacons",
+            str(bare),
+            "--image",
+            str(tmp_path / "x.png"),
+        ],
+        capsys,
+    )
+    assert code == 2 and "names no floor beacons" in err and err.count("\n") == 1
 
 
 def test_fewer_than_four_identified_markers_are_refused(tmp_path, capsys):

@@ -91,3 +91,29 @@ def test_bad_rig_or_frames_is_one_line_and_exit_2(what, frames_dir, tmp_path, ca
     assert len(lines) == 1, err
     assert {"no rig": "missing.yaml", "no folder": "nothing-here", "bad index": "frames.jsonl",
             "unknown camera": "cam-7"}[what] in lines[0]  # fmt: skip
+
+
+def test_a_replay_names_a_camera_that_moved_once(tmp_path, capsys):
+    """cam-2 rolled 1 deg after its calibration (the rig's beacons show it): the replay says so
+    once, in the line a run prints, and takes no fix from it."""
+    from drivers.sim.camera_bump import bumped_calibration
+
+    rng = np.random.default_rng(1)
+    with FramesWriter(tmp_path) as writer:
+        for k, (t, poses) in enumerate(SETS):
+            for i, cam in enumerate(RIG.cameras):
+                true = cam.calibration
+                if cam.id == "cam-2":
+                    true = bumped_calibration(true, math.radians(1.0), 0.0)
+                image = render_ir_image(true, RIG, poses, None, PARAMS, rng)
+                writer.write(Frame(cam.id, t + 0.002 * i, image, k))
+    assert main(["localize", str(RIG_PATH), str(tmp_path), "--json"]) == 0
+    out = capsys.readouterr()
+    (line,) = out.err.splitlines()
+    assert line.startswith("cam-2 moved since its calibration: beacons ")
+    assert all("cam-2" not in f["cameras"] for f in json.loads(out.out))
+
+
+def test_a_replay_of_cameras_where_their_files_say_names_none_moved(frames_dir, capsys):
+    assert main(["localize", str(RIG_PATH), str(frames_dir), "--json"]) == 0
+    assert "moved" not in capsys.readouterr().err
