@@ -159,15 +159,16 @@ def check_beacons(
     blob_sigma_px: np.ndarray,
     beacons_xyz: np.ndarray,
     stated_rms_m: float,
-    scale: Callable[[np.ndarray], np.ndarray],
+    scale: Callable[[list[int]], np.ndarray],
     params: BeaconParams = DEFAULT_BEACONS,
-    to_plane: Callable[[np.ndarray, float], np.ndarray] | None = None,
+    to_plane: Callable[[list[int], float], np.ndarray] | None = None,
 ) -> BeaconCheck:
     """The beacon check of one camera's frame: its blobs (n, 2 px; centroid sigma px), the
-    rig's beacons (m, 3; m), the camera's stated calibration rms (m) and `scale(px)` its
-    corner scale at pixels (runtime/localization/calibration_scale.py);
-    `to_plane(px, z)` where the calibration puts pixels on the plane z (default
-    calibration.projection.backproject_to_plane)."""
+    rig's beacons (m, 3; m), the camera's stated calibration rms (m) and `scale(blobs)` its
+    corner scale at the blobs of those indices (runtime/localization/calibration_scale.py);
+    `to_plane(blobs, z)` where the calibration puts the blobs of those indices on the plane z
+    (m; default calibration.projection.backproject_to_plane). By index: the localizer has
+    undistorted and scaled all of a camera's blobs once, for its LED points too."""
     p = params
     none = BeaconCheck(camera, 0, (), 0.0, 0.0, 0.0, False)
     if len(beacons_xyz) == 0:
@@ -193,7 +194,6 @@ def check_beacons(
     blob = [nearest[ok[i]] for i in inl]
     if len(beacon) < p.min_beacons:
         return BeaconCheck(camera, expected, tuple(blob), 0.0, 0.0, 0.0, False)
-    px = blob_px[blob]
     at_z = beacons_xyz[beacon]
     surveyed = at_z.tolist()
     zs = [q[2] for q in surveyed]
@@ -202,16 +202,18 @@ def check_beacons(
     for z in dict.fromkeys(zs if len(set(zs)) > 1 else [None]):
         at = list(range(len(zs))) if z is None else [i for i, q in enumerate(zs) if q == z]
         z_m = zs[0] if z is None else z
-        here = px if z is None else px[at]
+        here = blob if z is None else [blob[i] for i in at]
         floor = (
-            to_plane(here, z_m) if to_plane is not None else backproject_to_plane(cal, here, z_m)
+            to_plane(here, z_m)
+            if to_plane is not None
+            else backproject_to_plane(cal, blob_px[here], z_m)
         )
         for i, (fx, fy) in zip(at, floor.tolist()):
             dx, dy = fx - surveyed[i][0], fy - surveyed[i][1]
             offsets[i] = math.sqrt(dx * dx + dy * dy)
     sigma = np.asarray(blob_sigma_px, float)[blob].tolist()
     stated = []
-    for sg, mpp, sc in zip(sigma, m_per_px[beacon].tolist(), scale(px).tolist()):
+    for sg, mpp, sc in zip(sigma, m_per_px[beacon].tolist(), scale(blob).tolist()):
         noise = sg * mpp * math.sqrt(2.0)
         cal_m = stated_rms_m * sc
         stated.append(math.sqrt(cal_m * cal_m + noise * noise + p.floor_m**2))

@@ -42,7 +42,6 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
-import cv2
 import numpy as np
 
 from calibration.camera_file import CameraCalibration
@@ -54,8 +53,14 @@ from drivers.camera.grabber import FrameGrabber
 from drivers.camera.sized_source import SizedSource
 from drivers.scout.defaults import SPEED_MPS
 from runtime.localization.beacons import DEFAULT_BEACONS, BeaconCheck, BeaconParams, check_beacons
+from runtime.localization.blob_rays import (
+    CameraBlobs,
+    camera_rows,
+    floor_xy,
+    plane_points,
+    undistorted_blobs,
+)
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
-from runtime.localization.calibration_scale import calibration_scale
 from runtime.localization.camera_fusion import fuse_cameras
 from runtime.localization.camera_geometry import geometry
 from runtime.localization.camera_health import CameraHealth
@@ -132,31 +137,12 @@ def _cal_rms_m(cal: CameraCalibration, params: LocalizerParams) -> float:
     return float(value) if value is not None else params.unknown_cal_rms_m
 
 
-#: cv2.undistortPoints run to convergence: its default 5 iterations stop short (~0.5 px) in the
-#: corners of a wide-angle lens; 50 reach 1e-12 px, at a twentieth of the cost of a numpy Newton.
-#: A point stops once it reprojects within 1e-11 px (most well before 50: a third less work).
-_UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-11)
-
-
-@dataclass(frozen=True)
-class CameraBlobs:
-    """One camera's blobs as the plane projection needs them (one row per blob): the world
-    directions of the rays through the centroids (n, 3), d (ideal normalized image coordinates)
-    / d pixel (n, 2, 2: the inverse of the lens distortion's Jacobian, through the camera
-    matrix), the centroid variance (n,: px^2 per axis, the floor added) and the calibration
-    scale there (n,: the calibration error's rms over the file's floor.rms_m)."""
-
-    rays: np.ndarray
-    d_norm_d_px: np.ndarray
-    var_px: np.ndarray
-    cal_scale: np.ndarray
-
-
 def camera_blobs(
     cal: CameraCalibration, blobs: list[Blob], params: LocalizerParams = DEFAULT_LOCALIZER
 ) -> CameraBlobs:
     """`CameraBlobs` of one camera's blobs (computed once per frame, used for every plane)."""
-    return _camera_rows(cal, _blob_rows(blobs), params)
+    und = _undistorted(cal, _blob_rows(blobs), params)
+    return camera_rows(cal, und, np.arange(len(blobs)), params.floor_px)
 
 
 def _blob_rows(blobs: list[Blob]) -> np.ndarray:
@@ -164,63 +150,8 @@ def _blob_rows(blobs: list[Blob]) -> np.ndarray:
     return np.array([(b.x_px, b.y_px, b.sigma_xy_px) for b in blobs], dtype=np.float64)
 
 
-def _camera_rows(cal: CameraCalibration, rows: np.ndarray, params: LocalizerParams):
-    """`camera_blobs` of blobs given as `_blob_rows`."""
-    g = geometry(cal)
-    px = rows[:, :2]
-    xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)
-    x, y = xy[:, 0, 0], xy[:, 0, 1]
-    k1, k2, p1, p2, k3 = g.dist
-    r2 = x * x + y * y
-    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
-    # d distorted / d ideal (normalized): [[a, b], [b, d]], inverted in closed form
-    a = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
-    b = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
-    d = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
-    inv_jac = np.empty((len(x), 2, 2))
-    inv_jac[:, 0, 0] = d
-    inv_jac[:, 1, 1] = a
-    inv_jac[:, 0, 1] = inv_jac[:, 1, 0] = -b
-    inv_jac /= (a * d - b * b)[:, None, None]
-    rays = _rays(x, y, g.rotation)
-    return CameraBlobs(
-        rays=rays,
-        d_norm_d_px=inv_jac @ g.k_inv,
-        var_px=rows[:, 2] ** 2 + params.floor_px**2,
-        cal_scale=calibration_scale(cal, px, params.cal_corner_start, params.cal_corner_slope),
-    )
-
-
-def _rays(x: np.ndarray, y: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """(n, 3) world directions R^T (x, y, 1) of ideal normalized image points."""
-    d = np.ones((len(x), 3))
-    d[:, 0] = x
-    d[:, 1] = y
-    return d @ rotation
-
-
-def plane_points(
-    cal: CameraCalibration, seen: CameraBlobs, height_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Blob centroids on the plane z = height_m (n, 2; NaN where a ray misses it) and their
-    noise covariance (n, 2, 2) in m^2: the centroid noise through the Jacobian of the pixel ->
-    plane map at each blob (lens distortion and the obliquity of the line of sight included)."""
-    g = geometry(cal)
-    c = g.centre_m
-    dirs = seen.rays
-    rz = dirs[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (height_m - c[2]) / rz
-        s = np.where(s > 0, s, np.nan)
-        xy = c[:2] + s[:, None] * dirs[:, :2]
-        # d plane point / d ideal normalized (x, y): the ray R^T (x, y, 1) moves by R^T e_k
-        e = g.rotation[:2]  # rows e_x, e_y
-        d_plane = s[:, None, None] * (
-            e[None, :, :2] - (e[None, :, 2] / rz[:, None])[:, :, None] * dirs[:, None, :2]
-        ).transpose(0, 2, 1)
-    jac = d_plane @ seen.d_norm_d_px
-    return xy, seen.var_px[:, None, None] * (jac @ jac.transpose(0, 2, 1))
+def _undistorted(cal: CameraCalibration, rows: np.ndarray, params: LocalizerParams):
+    return undistorted_blobs(cal, rows, params.cal_corner_start, params.cal_corner_slope)
 
 
 def localize_frame_set(
@@ -239,10 +170,12 @@ def localize_frame_set(
     found_blobs = detect_blobs_in([f.image for f in frames.values()], params.blobs)
     blobs = dict(zip(frames, found_blobs))
     health = CameraHealth() if health is None else health
-    table = {cid: _blob_rows(b) for cid, b in blobs.items() if b}
+    table = {cid: _undistorted(cams[cid], _blob_rows(b), params) for cid, b in blobs.items() if b}
     checks, newly, rows = _beacon_checks(rig, cams, blobs, table, health, params)
     seen = {
-        cid: _camera_rows(cams[cid], table[cid][r], params) for cid, r in rows.items() if len(r)
+        cid: camera_rows(cams[cid], table[cid], r, params.floor_px)
+        for cid, r in rows.items()
+        if len(r)
     }
     found = []  # (plane points, match, each camera's own position of the robot)
     refused: list[str] = []
@@ -342,25 +275,23 @@ def _blob_index(matched: list[MatchedLed], rows) -> list[MatchedLed]:
 def _beacon_checks(rig, cams, blobs, table, health: CameraHealth, params: LocalizerParams):
     """Each camera's beacon check (runtime/localization/beacons.py), the cameras newly found
     moved (and why), and per camera the indices of its blobs that may be robots' LEDs (none of
-    a moved camera's; never a beacon's). `table`: each camera's `_blob_rows`."""
+    a moved camera's; never a beacon's). `table`: each camera's `UndistortedBlobs`."""
     beacons = _beacon_array(rig.beacons)
     checks: dict[str, BeaconCheck] = {}
     rows: dict[str, np.ndarray] = {}
     for cid, found in blobs.items():
         if len(beacons) and found:
-            cal = cams[cid]
+            cal, und = cams[cid], table[cid]
             checks[cid] = check_beacons(
                 cid,
                 cal,
-                table[cid][:, :2],
-                table[cid][:, 2],
+                und.rows[:, :2],
+                und.rows[:, 2],
                 beacons,
                 _cal_rms_m(cal, params),
-                lambda q, cal=cal: calibration_scale(
-                    cal, q, params.cal_corner_start, params.cal_corner_slope
-                ),
+                lambda i, und=und: und.cal_scale[i],
                 params.beacons,
-                lambda q, z, cal=cal: _plane_xy(cal, q, z),
+                lambda i, z, cal=cal, und=und: floor_xy(cal, und, i, z),
             )
         keep = np.ones(len(found), dtype=bool)
         if cid in checks:
@@ -385,15 +316,6 @@ def _beacon_array(beacons) -> np.ndarray:
         _BEACONS.clear()
     _BEACONS[id(beacons)] = (beacons, marker_array(beacons))
     return _BEACONS[id(beacons)][1]
-
-
-def _plane_xy(cal: CameraCalibration, px: np.ndarray, z_m: float) -> np.ndarray:
-    """(n, 2) where the calibration puts pixels (n, 2) on the plane z = z_m (m)."""
-    g = geometry(cal)
-    xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=_UNDISTORT)[:, 0]
-    rays = _rays(xy[:, 0], xy[:, 1], g.rotation)
-    s = (z_m - g.centre_m[2]) / rays[:, 2]
-    return g.centre_m[:2] + s[:, None] * rays[:, :2]
 
 
 def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]):

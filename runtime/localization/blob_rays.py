@@ -1,0 +1,128 @@
+"""A camera's blobs as rays: undistorted once per frame, then onto the LED planes and the floor.
+
+Every blob of a camera is undistorted (cv2.undistortPoints to convergence) and its calibration
+scale taken (runtime/localization/calibration_scale.py) once per frame: the beacon check
+(runtime/localization/beacons.py) and the LED points (`camera_rows`, `plane_points`) take their
+rows of that. Undistortion is per point, so a row is the same whichever blobs it came with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from calibration.camera_file import CameraCalibration
+from runtime.localization.calibration_scale import calibration_scale
+from runtime.localization.camera_geometry import geometry
+
+#: cv2.undistortPoints run to convergence: its default 5 iterations stop short (~0.5 px) in the
+#: corners of a wide-angle lens; 50 reach 1e-12 px, at a twentieth of the cost of a numpy Newton.
+#: A point stops once it reprojects within 1e-11 px (most well before 50: a third less work).
+UNDISTORT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-11)
+
+
+@dataclass(frozen=True)
+class UndistortedBlobs:
+    """All of one camera's blobs of a frame (one row each): x, y (px) and centroid sigma (px)
+    (`rows`, n x 3), their ideal normalized image coordinates (`norm`, n x 2) and the
+    calibration scale there (`cal_scale`, n: the calibration error's rms over floor.rms_m)."""
+
+    rows: np.ndarray
+    norm: np.ndarray
+    cal_scale: np.ndarray
+
+
+def undistorted_blobs(
+    cal: CameraCalibration, rows: np.ndarray, corner_start: float, corner_slope: float
+) -> UndistortedBlobs:
+    """`UndistortedBlobs` of blobs given as rows (n, 3: x, y, sigma; px); `corner_start` and
+    `corner_slope` shape the calibration scale (calibration_scale.py)."""
+    g = geometry(cal)
+    px = rows[:, :2]
+    xy = cv2.undistortPoints(px.reshape(-1, 1, 2), g.k, g.dist, criteria=UNDISTORT)[:, 0]
+    return UndistortedBlobs(rows, xy, calibration_scale(cal, px, corner_start, corner_slope))
+
+
+@dataclass(frozen=True)
+class CameraBlobs:
+    """One camera's blobs as the plane projection needs them (one row per blob): the world
+    directions of the rays through the centroids (n, 3), d (ideal normalized image coordinates)
+    / d pixel (n, 2, 2: the inverse of the lens distortion's Jacobian, through the camera
+    matrix), the centroid variance (n,: px^2 per axis, the floor added) and the calibration
+    scale there (n,: the calibration error's rms over the file's floor.rms_m)."""
+
+    rays: np.ndarray
+    d_norm_d_px: np.ndarray
+    var_px: np.ndarray
+    cal_scale: np.ndarray
+
+
+def camera_rows(
+    cal: CameraCalibration, blobs: UndistortedBlobs, index: np.ndarray, floor_px: float
+) -> CameraBlobs:
+    """`CameraBlobs` of the blobs at `index` (into `blobs`); `floor_px` the centroid error
+    floor (px) added in quadrature to each blob's sigma."""
+    g = geometry(cal)
+    xy = blobs.norm[index]
+    x, y = xy[:, 0], xy[:, 1]
+    k1, k2, p1, p2, k3 = g.dist
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
+    # d distorted / d ideal (normalized): [[a, b], [b, d]], inverted in closed form
+    a = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
+    b = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
+    d = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
+    inv_jac = np.empty((len(x), 2, 2))
+    inv_jac[:, 0, 0] = d
+    inv_jac[:, 1, 1] = a
+    inv_jac[:, 0, 1] = inv_jac[:, 1, 0] = -b
+    inv_jac /= (a * d - b * b)[:, None, None]
+    return CameraBlobs(
+        rays=rays(x, y, g.rotation),
+        d_norm_d_px=inv_jac @ g.k_inv,
+        var_px=blobs.rows[index, 2] ** 2 + floor_px**2,
+        cal_scale=blobs.cal_scale[index],
+    )
+
+
+def rays(x: np.ndarray, y: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """(n, 3) world directions R^T (x, y, 1) of ideal normalized image points."""
+    d = np.ones((len(x), 3))
+    d[:, 0] = x
+    d[:, 1] = y
+    return d @ rotation
+
+
+def plane_points(
+    cal: CameraCalibration, seen: CameraBlobs, height_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Blob centroids on the plane z = height_m (n, 2; NaN where a ray misses it) and their
+    noise covariance (n, 2, 2) in m^2: the centroid noise through the Jacobian of the pixel ->
+    plane map at each blob (lens distortion and the obliquity of the line of sight included)."""
+    g = geometry(cal)
+    c = g.centre_m
+    dirs = seen.rays
+    rz = dirs[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (height_m - c[2]) / rz
+        s = np.where(s > 0, s, np.nan)
+        xy = c[:2] + s[:, None] * dirs[:, :2]
+        # d plane point / d ideal normalized (x, y): the ray R^T (x, y, 1) moves by R^T e_k
+        e = g.rotation[:2]  # rows e_x, e_y
+        d_plane = s[:, None, None] * (
+            e[None, :, :2] - (e[None, :, 2] / rz[:, None])[:, :, None] * dirs[:, None, :2]
+        ).transpose(0, 2, 1)
+    jac = d_plane @ seen.d_norm_d_px
+    return xy, seen.var_px[:, None, None] * (jac @ jac.transpose(0, 2, 1))
+
+
+def floor_xy(cal: CameraCalibration, blobs: UndistortedBlobs, index, z_m: float) -> np.ndarray:
+    """(n, 2) where the calibration puts the blobs at `index` on the plane z = z_m (m)."""
+    g = geometry(cal)
+    xy = blobs.norm[index]
+    d = rays(xy[:, 0], xy[:, 1], g.rotation)
+    s = (z_m - g.centre_m[2]) / d[:, 2]
+    return g.centre_m[:2] + s[:, None] * d[:, :2]
