@@ -110,10 +110,20 @@ def _radius_table(q: float) -> np.ndarray:
 
 def _eigenvalues(cov: np.ndarray) -> tuple[float, float]:
     """(smaller, larger) eigenvalue of a symmetric 2 x 2 matrix, floored at 0."""
-    a, b, d = float(cov[0, 0]), 0.5 * float(cov[0, 1] + cov[1, 0]), float(cov[1, 1])
+    return _eigen2(float(cov[0, 0]), 0.5 * float(cov[0, 1] + cov[1, 0]), float(cov[1, 1]))
+
+
+def _eigen2(a: float, b: float, d: float) -> tuple[float, float]:
+    """`_eigenvalues` of [[a, b], [b, d]]."""
     half_tr = 0.5 * (a + d)
     rad = math.sqrt(0.25 * (a - d) ** 2 + b * b)
     return max(half_tr - rad, 0.0), max(half_tr + rad, 0.0)
+
+
+@functools.lru_cache(maxsize=8)
+def _radius_list(q: float) -> tuple[float, ...]:
+    """`_radius_table` as plain floats (a lookup per fix)."""
+    return tuple(_radius_table(q).tolist())
 
 
 def gaussian_radius_m(cov: np.ndarray, q: float) -> float:
@@ -121,25 +131,36 @@ def gaussian_radius_m(cov: np.ndarray, q: float) -> float:
 
     Linear interpolation in the eigenvalue ratio: the radius is convex in it, so the chords
     lie above (by < 0.1 % with 65 nodes), never below."""
-    lo, hi = _eigenvalues(cov)
+    return _radius_of(*_eigenvalues(cov), q)
+
+
+def _radius_of(lo: float, hi: float, q: float) -> float:
+    """`gaussian_radius_m` of a covariance of eigenvalues lo <= hi (m^2)."""
     if hi <= 0:
         return 0.0
-    table = _radius_table(q)
+    table = _radius_list(q)
     at = min(lo / hi, 1.0) * (len(table) - 1)
     k = min(int(at), len(table) - 2)
-    return math.sqrt(hi) * float(table[k] + (at - k) * (table[k + 1] - table[k]))
+    return math.sqrt(hi) * (table[k] + (at - k) * (table[k + 1] - table[k]))
 
 
 def noise_radius_m(cov_pos: np.ndarray, scale2: float, dof: float, q: float) -> float:
     """The `q` radius of a 2-D Gaussian position error of covariance scale2 * cov_pos, the
     scale estimated with `dof` degrees of freedom: the exact radius for a known scale, widened
     by F(nu, dof) / (chi^2(nu) / nu) (nu: Patnaik's degrees of freedom of the shape)."""
-    l2, l1 = _eigenvalues(cov_pos)
+    a, d = float(cov_pos[0, 0]), float(cov_pos[1, 1])
+    return _noise_radius(a, float(cov_pos[0, 1]), float(cov_pos[1, 0]), d, scale2, dof, q)
+
+
+def _noise_radius(a, b, c, d, scale2: float, dof: float, q: float) -> float:
+    """`noise_radius_m` of the covariance [[a, b], [c, d]] (m^2)."""
+    l2, l1 = _eigen2(a, 0.5 * (b + c), d)
     if l1 <= 0:
         return 0.0
     nu = (l1 + l2) ** 2 / (l1 * l1 + l2 * l2)
     widen = float(fdtri(nu, dof, q)) * nu / float(chdtri(nu, 1 - q)) if math.isfinite(dof) else 1.0
-    return gaussian_radius_m(cov_pos * scale2, q) * math.sqrt(max(widen, 1.0))
+    lo, hi = _eigen2(a * scale2, 0.5 * (b * scale2 + c * scale2), d * scale2)
+    return _radius_of(lo, hi, q) * math.sqrt(max(widen, 1.0))
 
 
 def pooled_scale(chi2: float, dof: float, prior_dof: float) -> tuple[float, float]:
@@ -176,11 +197,64 @@ def fix_bound_m(
     2 / trace(cov_i), as `runtime.localization.led_matching.identify` does. `scale2` and `dof` come from
     `pooled_scale`. `cal_shares`: (n, m, 2, 2) each point's share of each of the m cameras that
     saw it, `cal_rms_m` (m,) those cameras' calibration rms on the LED plane (floor.rms_m)."""
-    cov_xy, gain = fit_position_cov_m2(leds_m, heading_rad, point_cov_m2)
-    noise = noise_radius_m(cov_xy, scale2, dof, params.quantile)
-    shares = np.asarray(cal_shares, float).reshape(gain.shape[1] // 2, -1, 2, 2)
-    cal = gaussian_radius_m(calibration_cov_m2(gain, shares, cal_rms_m), params.quantile)
+    leds = np.asarray(leds_m, float).tolist()
+    n = len(leds)
+    cov_pts = np.asarray(point_cov_m2, float).reshape(n, 2, 2).tolist()
+    cov, blocks = _fit_plain(leds, heading_rad, cov_pts)
+    noise = _noise_radius(*cov, scale2, dof, params.quantile)
+    shares = np.asarray(cal_shares, float).reshape(n, -1, 2, 2).tolist()
+    cal = _radius_of(*_eigen2(*_calibration_plain(blocks, shares, cal_rms_m)), params.quantile)
     return math.hypot(noise, cal) + params.floor_m
+
+
+def _fit_plain(leds: list, heading_rad: float, cov_pts: list):
+    """`fit_position_cov_m2` in plain floats (numpy's cost is per call, and a fit has 3 to 10
+    LEDs): the covariance as (xx, xy, yx, yy) and each point's gain block G_i as
+    ((g00, g01), (g10, g11))."""
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    w = [2.0 / max(q[0][0] + q[1][1], 1e-18) for q in cov_pts]
+    g = [(-s * lx - c * ly, c * lx - s * ly) for lx, ly in leds]
+    a = sum(wi * (gx * gx + gy * gy) for wi, (gx, gy) in zip(w, g))
+    b = sum(wi * gx for wi, (gx, _) in zip(w, g))
+    e = sum(wi * gy for wi, (_, gy) in zip(w, g))
+    sw = sum(w)
+    # the position rows of [[a, b, e], [b, sw, 0], [e, 0, sw]]^-1, by cofactors
+    det = a * sw - b * b - e * e
+    m0 = (-b / det, (a * sw - e * e) / (sw * det), b * e / (sw * det))
+    m1 = (-e / det, b * e / (sw * det), (a * sw - b * b) / (sw * det))
+    blocks = []
+    xx = xy = yx = yy = 0.0
+    for wi, (gx, gy), ((c00, c01), (c10, c11)) in zip(w, g, cov_pts):
+        g00, g01 = wi * (m0[0] * gx + m0[1]), wi * (m0[0] * gy + m0[2])
+        g10, g11 = wi * (m1[0] * gx + m1[1]), wi * (m1[0] * gy + m1[2])
+        blocks.append((g00, g01, g10, g11))
+        # G C G^T
+        t00, t01 = g00 * c00 + g01 * c10, g00 * c01 + g01 * c11
+        t10, t11 = g10 * c00 + g11 * c10, g10 * c01 + g11 * c11
+        xx += t00 * g00 + t01 * g01
+        xy += t00 * g10 + t01 * g11
+        yx += t10 * g00 + t11 * g01
+        yy += t10 * g10 + t11 * g11
+    return (xx, xy, yx, yy), blocks
+
+
+def _calibration_plain(blocks: list, shares: list, rms_m: Sequence[float]):
+    """`calibration_cov_m2` in plain floats from `_fit_plain`'s blocks and the shares (n, m, 2,
+    2, nested lists): (xx, xy, yy) of the covariance."""
+    xx = xy = yy = 0.0
+    for c, rho in enumerate(rms_m):
+        a00 = a01 = a10 = a11 = 0.0
+        for (g00, g01, g10, g11), point in zip(blocks, shares):
+            (s00, s01), (s10, s11) = point[c]
+            a00 += g00 * s00 + g01 * s10
+            a01 += g00 * s01 + g01 * s11
+            a10 += g10 * s00 + g11 * s10
+            a11 += g10 * s01 + g11 * s11
+        rho2 = float(rho) ** 2 / 2
+        xx += (a00 * a00 + a01 * a01) * rho2
+        xy += (a00 * a10 + a01 * a11) * rho2
+        yy += (a10 * a10 + a11 * a11) * rho2
+    return xx, xy, yy
 
 
 def fit_position_cov_m2(
