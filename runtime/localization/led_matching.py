@@ -23,6 +23,7 @@ How:
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 from collections.abc import Mapping
@@ -120,14 +121,19 @@ def _fit_few(src: list, dst: list, w: list) -> tuple[float, float, float, list[f
     per call, and a fit is of 3 to 10 LEDs): heading, translation x, y, residuals (m)."""
     total = sum(w)
     w = [v / total for v in w]
-    sx = sum(v * q[0] for v, q in zip(w, src))
-    sy = sum(v * q[1] for v, q in zip(w, src))
-    dx = sum(v * q[0] for v, q in zip(w, dst))
-    dy = sum(v * q[1] for v, q in zip(w, dst))
+    # one pass per sum kind, each added up in order (as sum() does)
+    sx = sy = dx = dy = 0.0
+    for v, (qx, qy), (px, py) in zip(w, src, dst):
+        sx += v * qx
+        sy += v * qy
+        dx += v * px
+        dy += v * py
     a = [(q[0] - sx, q[1] - sy) for q in src]
     b = [(q[0] - dx, q[1] - dy) for q in dst]
-    dot = sum(v * (ax * bx + ay * by) for v, (ax, ay), (bx, by) in zip(w, a, b))
-    cross = sum(v * (ax * by - ay * bx) for v, (ax, ay), (bx, by) in zip(w, a, b))
+    dot = cross = 0.0
+    for v, (ax, ay), (bx, by) in zip(w, a, b):
+        dot += v * (ax * bx + ay * by)
+        cross += v * (ax * by - ay * bx)
     theta = math.atan2(cross, dot)
     c, s = math.cos(theta), math.sin(theta)
     res = [
@@ -305,18 +311,24 @@ def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
     return led, pt
 
 
-def _associate_few(leds: list, points: list, pose, tol: float) -> tuple[list[int], list[int]]:
+def _associate_few(leds: list, points: list, pose, tol: float, by_x) -> tuple[list[int], list[int]]:
     """`_associate` of a pattern's LEDs (list of (x, y), robot frame) posed at (heading, x, y)
-    with points (list of (x, y)), in plain floats (a few LEDs, a few dozen points)."""
+    with points (list of (x, y)), in plain floats (a few LEDs, a few dozen points). `by_x`:
+    `_by_x` of the points; only those within 2 `tol` in x of a LED are measured (a point
+    farther in x is farther than `tol`, whatever the rounding), and of equally near ones the
+    first, as a scan of all would keep."""
+    xs, order = by_x
+    reach = 2 * tol
     c, s = math.cos(pose[0]), math.sin(pose[0])
     tx, ty = pose[1], pose[2]
     led, pt, dist = [], [], []
     for i, (lx, ly) in enumerate(leds):
         x, y = c * lx - s * ly + tx, s * lx + c * ly + ty
         best, k = math.inf, -1
-        for j, (px, py) in enumerate(points):
+        for j in order[bisect.bisect_left(xs, x - reach) : bisect.bisect_right(xs, x + reach)]:
+            px, py = points[j]
             d = math.sqrt((x - px) ** 2 + (y - py) ** 2)
-            if d < best:
+            if d < best or (d == best and j < k):
                 best, k = d, j
         if best < tol:
             led.append(i)
@@ -331,12 +343,19 @@ def _associate_few(leds: list, points: list, pose, tol: float) -> tuple[list[int
     return led, pt
 
 
+def _by_x(points: list) -> tuple[list[float], list[int]]:
+    """The x of points (list of (x, y)) in increasing order, and their indices in that order."""
+    order = sorted(range(len(points)), key=lambda j: points[j][0])
+    return [points[j][0] for j in order], order
+
+
 def _refine(points, weights, leds_m, pose, p: MatchParams, plain):
     """Least-squares pose from a proposal: associate, fit, re-associate, fit, reject outliers.
-    `plain`: the points, their weights and the pattern's LEDs as lists."""
-    pts_l, w_l, leds_l = plain
+    `plain`: the points, their weights and the pattern's LEDs as lists, and `_by_x` of the
+    points."""
+    pts_l, w_l, leds_l, by_x = plain
     for _ in range(2):
-        led, pt = _associate_few(leds_l, pts_l, pose, p.assoc_tol_m)
+        led, pt = _associate_few(leds_l, pts_l, pose, p.assoc_tol_m, by_x)
         if len(led) < p.min_leds:
             return None
         pose = _fit_few([leds_l[i] for i in led], [pts_l[i] for i in pt], [w_l[i] for i in pt])
@@ -363,6 +382,7 @@ def _candidates(points, pairs, weights, patterns: dict[str, np.ndarray], table, 
     (`table`: the patterns' `_PatternSet`)."""
     out: dict[str, list] = {rid: [] for rid in patterns}
     pts_l, w_l = points.tolist(), weights.tolist()
+    by_x = _by_x(pts_l)
     for group in table.groups:
         props, c, s, which = _proposals(pairs, group, p.pair_tol_m)
         if len(props) == 0:
@@ -380,7 +400,7 @@ def _candidates(points, pairs, weights, patterns: dict[str, np.ndarray], table, 
         for j, rid in enumerate(group.rids):
             lo, hi = ends[j], ends[j + 1]
             if hi > lo and max(score[lo:hi]) >= p.min_leds:
-                plain = (pts_l, w_l, table.leds[rid])
+                plain = (pts_l, w_l, table.leds[rid], by_x)
                 out[rid] = _refined(
                     points, weights, patterns[rid], poses[lo:hi], score[lo:hi], p, plain
                 )
@@ -390,7 +410,9 @@ def _candidates(points, pairs, weights, patterns: dict[str, np.ndarray], table, 
 def _refined(points, weights, leds_m, poses: list, score: list, p: MatchParams, plain):
     """The distinct refined poses of one pattern from its proposals (lists of (heading, x, y)
     and their scores), best scored first."""
-    order = sorted(range(len(score)), key=lambda k: -score[k])  # stable, as argsort's
+    # best first, stable (as argsort's); those below min_leds would end the loop at once
+    order = [k for k in range(len(score)) if score[k] >= p.min_leds]
+    order.sort(key=score.__getitem__, reverse=True)
     out = []
     tried: list[tuple[float, float, float]] = []
     for k in order:
