@@ -126,3 +126,74 @@ def floor_xy(cal: CameraCalibration, blobs: UndistortedBlobs, index, z_m: float)
     d = rays(xy[:, 0], xy[:, 1], g.rotation)
     s = (z_m - g.centre_m[2]) / d[:, 2]
     return g.centre_m[:2] + s[:, None] * d[:, :2]
+
+
+@dataclass(frozen=True)
+class RigBlobs:
+    """The LED blobs of several cameras as one table, camera `cameras[k]`'s rows
+    `spans[k]` (numpy's cost is per call, not per row): their `CameraBlobs`, and per row its
+    camera's optical centre (n, 3; m) and the first two rows of its rotation (n, 2, 3)."""
+
+    cameras: tuple[str, ...]
+    spans: tuple[tuple[int, int], ...]
+    seen: CameraBlobs
+    centre_m: np.ndarray
+    axes: np.ndarray
+
+
+def rig_rows(
+    cals: dict[str, CameraCalibration],
+    blobs: dict[str, UndistortedBlobs],
+    index: dict[str, np.ndarray],
+    floor_px: float,
+) -> RigBlobs:
+    """`camera_rows` of the blobs at `index[c]` of each camera c of `index`, in one table (each
+    row's arithmetic that of `camera_rows`: the cameras' numbers repeated per row)."""
+    ids = tuple(index)
+    geo = [geometry(cals[c]) for c in ids]
+    sizes = [len(index[c]) for c in ids]
+    ends = np.cumsum([0] + sizes).tolist()
+    xy = np.concatenate([blobs[c].norm[index[c]] for c in ids])
+    x, y = xy[:, 0], xy[:, 1]
+    k1, k2, p1, p2, k3 = np.repeat(np.array([g.dist for g in geo]), sizes, axis=0).T
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
+    # d distorted / d ideal (normalized): [[a, b], [b, d]], inverted in closed form
+    a = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
+    b = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
+    d = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
+    inv_jac = np.empty((len(x), 2, 2))
+    inv_jac[:, 0, 0] = d
+    inv_jac[:, 1, 1] = a
+    inv_jac[:, 0, 1] = inv_jac[:, 1, 0] = -b
+    inv_jac /= (a * d - b * b)[:, None, None]
+    k_inv = np.repeat(np.array([g.k_inv for g in geo]), sizes, axis=0)
+    seen = CameraBlobs(
+        rays=np.concatenate(
+            [rays(x[lo:hi], y[lo:hi], g.rotation) for g, lo, hi in zip(geo, ends, ends[1:])]
+        ),
+        d_norm_d_px=inv_jac @ k_inv,
+        var_px=np.concatenate([blobs[c].rows[index[c], 2] for c in ids]) ** 2 + floor_px**2,
+        cal_scale=np.concatenate([blobs[c].cal_scale[index[c]] for c in ids]),
+    )
+    centre = np.repeat(np.array([g.centre_m for g in geo]), sizes, axis=0)
+    axes = np.repeat(np.array([g.rotation[:2] for g in geo]), sizes, axis=0)
+    return RigBlobs(ids, tuple(zip(ends, ends[1:])), seen, centre, axes)
+
+
+def rig_plane_points(rows: RigBlobs, height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """`plane_points` of every row of `rows` on the plane z = height_m: (n, 2) m, (n, 2, 2) m^2."""
+    c = rows.centre_m
+    dirs = rows.seen.rays
+    rz = dirs[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (height_m - c[:, 2]) / rz
+        s = np.where(s > 0, s, np.nan)
+        xy = c[:, :2] + s[:, None] * dirs[:, :2]
+        e = rows.axes  # per row: its camera's e_x, e_y
+        d_plane = s[:, None, None] * (
+            e[:, :, :2] - (e[:, :, 2] / rz[:, None])[:, :, None] * dirs[:, None, :2]
+        ).transpose(0, 2, 1)
+    jac = d_plane @ rows.seen.d_norm_d_px
+    return xy, rows.seen.var_px[:, None, None] * (jac @ jac.transpose(0, 2, 1))

@@ -40,12 +40,39 @@ def tolerance_m(
     pattern: LedPattern, points_xy: np.ndarray, camera_centres_m: Sequence[np.ndarray]
 ) -> float:
     """The largest shift (m) of a fix of `pattern` whose LED points (n, 2) the cameras at
-    `camera_centres_m` saw, from the LED height and lean the pattern's tolerances allow."""
-    t = max((tan_view(c, points_xy, pattern.height_m) for c in camera_centres_m), default=0.0)
-    leds = np.asarray(pattern.leds_m, float)
-    reach = float(np.sqrt((leds * leds).sum(axis=1)).max(initial=0.0))
+    `camera_centres_m` saw, from the LED height and lean the pattern's tolerances allow.
+    `tan_view`'s arithmetic in plain floats (a fix has a few points and cameras)."""
+    pts = np.asarray(points_xy, float).reshape(-1, 2).tolist()
+    views = []
+    for c in camera_centres_m:
+        cx, cy, cz = (float(v) for v in c[:3])
+        far = 0.0  # as numpy's max(initial=0.0): a NaN stays
+        for px, py in pts:
+            dx, dy = px - cx, py - cy
+            h = math.sqrt(dx * dx + dy * dy)
+            if h > far or h != h:
+                far = h
+        views.append(far / max(cz - pattern.height_m, 1e-6))
+    t = max(views, default=0.0)
+    reach = _reach_m(pattern)
     lean = math.sin(pattern.lean_tolerance_rad)
     return pattern.height_tolerance_m * t + pattern.height_m * lean + reach * lean * t
+
+
+_REACH: dict[int, tuple[LedPattern, float]] = {}
+
+
+def _reach_m(pattern: LedPattern) -> float:
+    """The pattern's outermost LED's distance from the robot's centre (m), once per pattern."""
+    hit = _REACH.get(id(pattern))
+    if hit is not None and hit[0] is pattern:
+        return hit[1]
+    leds = np.asarray(pattern.leds_m, float)
+    reach = float(np.sqrt((leds * leds).sum(axis=1)).max(initial=0.0))
+    if len(_REACH) > 64:
+        _REACH.clear()
+    _REACH[id(pattern)] = (pattern, reach)
+    return reach
 
 
 def motion_m(frame_times_s: Sequence[float], speed_m_s: float) -> float:

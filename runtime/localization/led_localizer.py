@@ -57,9 +57,11 @@ from runtime.localization.blob_rays import (
     CameraBlobs,
     camera_rows,
     floor_xy,
-    plane_points,
+    rig_plane_points,
+    rig_rows,
     undistorted_blobs,
 )
+from runtime.localization.blob_rays import plane_points as plane_points  # for this module's users
 from runtime.localization.blobs import DEFAULT_PARAMS, Blob, BlobParams, detect_blobs_in
 from runtime.localization.camera_fusion import fuse_cameras
 from runtime.localization.camera_geometry import geometry
@@ -172,23 +174,20 @@ def localize_frame_set(
     health = CameraHealth() if health is None else health
     table = {cid: _undistorted(cams[cid], _blob_rows(b), params) for cid, b in blobs.items() if b}
     checks, newly, rows = _beacon_checks(rig, cams, blobs, table, health, params)
-    seen = {
-        cid: camera_rows(cams[cid], table[cid], r, params.floor_px)
-        for cid, r in rows.items()
-        if len(r)
-    }
+    leds = {cid: r for cid, r in rows.items() if len(r)}
+    seen = rig_rows(cams, table, leds, params.floor_px) if leds else None
     found = []  # (plane points, match, each camera's own position of the robot)
     refused: list[str] = []
     verdicts: list[PairVerdict] = []
     for h in sorted({p.height_m for p in rig.patterns}):
         patterns = {p.robot_id: p.leds_m for p in rig.patterns if p.height_m == h}
-        per_camera = [
-            (cid, *plane_points(cams[cid], seen[cid], h), seen[cid].cal_scale)
-            + (_cal_rms_m(cams[cid], params),)
-            for cid in seen
-        ]
-        if not per_camera:
+        if seen is None:
             continue
+        xy, cov = rig_plane_points(seen, h)
+        per_camera = [
+            (cid, xy[lo:hi], cov[lo:hi], seen.seen.cal_scale[lo:hi], _cal_rms_m(cams[cid], params))
+            for cid, (lo, hi) in zip(seen.cameras, seen.spans)
+        ]
         # cameras that disagree (their calibration error) need wider merging and association
         cal = max(_cal_rms_m(cams[c[0]], params) for c in per_camera)
         tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
