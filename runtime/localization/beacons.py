@@ -94,15 +94,21 @@ def _similarity_inliers(src: list, dst: list, p: BeaconParams) -> list[int]:
     keep = list(range(len(src)))
     while len(keep) >= 3:
         n = len(keep)
-        sx, sy = sum(src[k][0] for k in keep) / n, sum(src[k][1] for k in keep) / n
-        dx, dy = sum(dst[k][0] for k in keep) / n, sum(dst[k][1] for k in keep) / n
+        # each sum in one pass, added up in order (as sum() does)
+        sx = sy = dx = dy = 0.0
+        for k in keep:
+            (ax, ay), (bx, by) = src[k], dst[k]
+            sx, sy, dx, dy = sx + ax, sy + ay, dx + bx, dy + by
+        sx, sy, dx, dy = sx / n, sy / n, dx / n, dy / n
         s0 = [(src[k][0] - sx, src[k][1] - sy) for k in keep]
         d0 = [(dst[k][0] - dx, dst[k][1] - dy) for k in keep]
-        m00 = sum(a0 * b0 for (a0, _), (b0, _) in zip(s0, d0))
-        m01 = sum(a0 * b1 for (a0, _), (_, b1) in zip(s0, d0))
-        m10 = sum(a1 * b0 for (_, a1), (b0, _) in zip(s0, d0))
-        m11 = sum(a1 * b1 for (_, a1), (_, b1) in zip(s0, d0))
-        norm2 = sum(a0 * a0 + a1 * a1 for a0, a1 in s0)
+        m00 = m01 = m10 = m11 = norm2 = 0.0
+        for (a0, a1), (b0, b1) in zip(s0, d0):
+            m00 += a0 * b0
+            m01 += a0 * b1
+            m10 += a1 * b0
+            m11 += a1 * b1
+            norm2 += a0 * a0 + a1 * a1
         ar, ai = (m00 + m11) / norm2, (m01 - m10) / norm2  # z' - c' = (ar + i ai)(z - c)
         worst, worst_ratio, worst_ok = 0, -math.inf, True
         for i, ((a0, a1), (b0, b1), k) in enumerate(zip(s0, d0, keep)):
@@ -167,7 +173,7 @@ def check_beacons(
     rig's beacons (m, 3; m), the camera's stated calibration rms (m) and `scale(blobs)` its
     corner scale at the blobs of those indices (runtime/localization/calibration_scale.py);
     `to_plane(blobs, z)` where the calibration puts the blobs of those indices on the plane z
-    (m; default calibration.projection.backproject_to_plane). By index: the localizer has
+    ((x, y) per blob, m; default calibration.projection.backproject_to_plane). By index: the localizer has
     undistorted and scaled all of a camera's blobs once, for its LED points too."""
     p = params
     none = BeaconCheck(camera, 0, (), 0.0, 0.0, 0.0, False)
@@ -203,12 +209,11 @@ def check_beacons(
         at = list(range(len(zs))) if z is None else [i for i, q in enumerate(zs) if q == z]
         z_m = zs[0] if z is None else z
         here = blob if z is None else [blob[i] for i in at]
-        floor = (
-            to_plane(here, z_m)
-            if to_plane is not None
-            else backproject_to_plane(cal, blob_px[here], z_m)
-        )
-        for i, (fx, fy) in zip(at, floor.tolist()):
+        if to_plane is not None:
+            floor = to_plane(here, z_m)
+        else:
+            floor = backproject_to_plane(cal, blob_px[here], z_m).tolist()
+        for i, (fx, fy) in zip(at, floor):
             dx, dy = fx - surveyed[i][0], fy - surveyed[i][1]
             offsets[i] = math.sqrt(dx * dx + dy * dy)
     sigma = np.asarray(blob_sigma_px, float)[blob].tolist()

@@ -119,13 +119,19 @@ def plane_points(
     return xy, seen.var_px[:, None, None] * (jac @ jac.transpose(0, 2, 1))
 
 
-def floor_xy(cal: CameraCalibration, blobs: UndistortedBlobs, index, z_m: float) -> np.ndarray:
-    """(n, 2) where the calibration puts the blobs at `index` on the plane z = z_m (m)."""
+def floor_xy(cal: CameraCalibration, blobs: UndistortedBlobs, index, z_m: float) -> list:
+    """Where the calibration puts the blobs at `index` on the plane z = z_m: (x, y) per blob
+    (m). Plain floats: a camera sees a handful of beacons."""
     g = geometry(cal)
-    xy = blobs.norm[index]
-    d = rays(xy[:, 0], xy[:, 1], g.rotation)
-    s = (z_m - g.centre_m[2]) / d[:, 2]
-    return g.centre_m[:2] + s[:, None] * d[:, :2]
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = g.rotation.tolist()
+    cx, cy, cz = g.centre_m.tolist()
+    out = []
+    for x, y in blobs.norm[index].tolist():
+        # the ray R^T (x, y, 1)
+        dx, dy, dz = x * r00 + y * r10 + r20, x * r01 + y * r11 + r21, x * r02 + y * r12 + r22
+        s = (z_m - cz) / dz
+        out.append((cx + s * dx, cy + s * dy))
+    return out
 
 
 @dataclass(frozen=True)
