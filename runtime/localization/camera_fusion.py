@@ -83,17 +83,18 @@ def fuse_cameras(
     # every camera's valid points in one table (numpy's cost is per call, not per point)
     rows = _Rows.of(per_camera)
     whole, eta = rows.whole, rows.eta
-    fused_xy = np.zeros((0, 2))  # per fused point, so far
-    fused_w = np.zeros((0, 2, 2))  # sum of M_c
-    fused_eta = np.zeros((0, 2))  # sum of M_c xy_c
+    # per fused point (the first n of them so far; never more than the rows): position, sum of
+    # M_c, sum of M_c xy_c
+    fused_xy, fused_w, fused_eta = np.empty_like(rows.xy), np.empty_like(whole), np.empty_like(eta)
+    n = 0
     members: list[list[tuple[int, int, int]]] = []  # per fused point: (camera, blob, row)
     for k, (lo, hi) in enumerate(rows.spans):
         if hi == lo:
             continue
         pts = rows.xy[lo:hi]
         new = np.ones(hi - lo, dtype=bool)
-        if len(fused_xy):
-            gap = pts[:, None, :] - fused_xy[None, :, :]
+        if n:
+            gap = pts[:, None, :] - fused_xy[None, :n, :]
             d = np.sqrt((gap * gap).sum(axis=2))  # np.linalg.norm's arithmetic
             pairs = np.argwhere(d < merge_m)
             taken: set[int] = set()
@@ -112,11 +113,13 @@ def fuse_cameras(
         else:
             fresh = lo + new.nonzero()[0]
             fresh_rows = fresh.tolist()
-        fused_xy = np.concatenate([fused_xy, rows.xy[fresh]])
-        fused_w = np.concatenate([fused_w, whole[fresh]])
-        fused_eta = np.concatenate([fused_eta, eta[fresh]])
+        m = len(fresh_rows)
+        fused_xy[n : n + m] = rows.xy[fresh]
+        fused_w[n : n + m] = whole[fresh]
+        fused_eta[n : n + m] = eta[fresh]
+        n += m
         members += [[(k, rows.blob[g], g)] for g in fresh_rows]
-    return _plane_points(cameras, fused_xy, fused_w, members, rows)
+    return _plane_points(cameras, fused_xy[:n], fused_w[:n], members, rows)
 
 
 @dataclass(frozen=True)
