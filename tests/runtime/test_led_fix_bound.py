@@ -13,6 +13,7 @@ import pytest
 from runtime.localization.fix_bound import (
     DEFAULT_BOUND,
     BoundParams,
+    calibration_cov_m2,
     fit_position_cov_m2,
     fix_bound_m,
     gaussian_radius_m,
@@ -154,3 +155,16 @@ def test_the_bound_holds_99_percent_of_fits_of_its_error_model_and_is_not_wastef
     errors, bounds = np.array(errors), np.array(bounds)
     assert np.mean(errors <= bounds) >= 0.99
     assert np.median(bounds) <= 3.0 * np.median(errors)
+
+
+def test_the_calibration_covariance_sums_each_cameras_share_through_the_fit():
+    """cov(e_c) = sum_c A_c A_c^T rho_c^2 / 2 with A_c = sum_i G_i S_ic (written out here with
+    numpy, against the plain-float code the bound runs)."""
+    rng = np.random.default_rng(4)
+    gain = rng.normal(size=(2, 10))
+    shares = rng.normal(size=(5, 2, 2, 2))
+    rms = [0.001, 0.0015]
+    g = gain.reshape(2, 5, 2).transpose(1, 0, 2)
+    a = np.einsum("nij,ncjk->cik", g, shares)
+    expected = sum(a[c] @ a[c].T * rms[c] ** 2 / 2 for c in range(2))
+    assert np.allclose(calibration_cov_m2(gain, shares, rms), expected, rtol=1e-12, atol=0)
