@@ -67,7 +67,18 @@ def camera_rows(
     g = geometry(cal)
     xy = blobs.norm[index]
     x, y = xy[:, 0], xy[:, 1]
-    k1, k2, p1, p2, k3 = g.dist
+    inv_jac = undistortion_jacobian(x, y, *g.dist)
+    return CameraBlobs(
+        rays=rays(x, y, g.rotation),
+        d_norm_d_px=inv_jac @ g.k_inv,
+        var_px=blobs.rows[index, 2] ** 2 + floor_px**2,
+        cal_scale=blobs.cal_scale[index],
+    )
+
+
+def undistortion_jacobian(x, y, k1, k2, p1, p2, k3) -> np.ndarray:
+    """(n, 2, 2) d ideal / d distorted normalized image point at ideal points (x, y) (n,), for
+    OpenCV's 5-coefficient distortion (scalars, or one value per point)."""
     r2 = x * x + y * y
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
@@ -80,12 +91,7 @@ def camera_rows(
     inv_jac[:, 1, 1] = a
     inv_jac[:, 0, 1] = inv_jac[:, 1, 0] = -b
     inv_jac /= (a * d - b * b)[:, None, None]
-    return CameraBlobs(
-        rays=rays(x, y, g.rotation),
-        d_norm_d_px=inv_jac @ g.k_inv,
-        var_px=blobs.rows[index, 2] ** 2 + floor_px**2,
-        cal_scale=blobs.cal_scale[index],
-    )
+    return inv_jac
 
 
 def rays(x: np.ndarray, y: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -161,19 +167,8 @@ def rig_rows(
     ends = np.cumsum([0] + sizes).tolist()
     xy = np.concatenate([blobs[c].norm[index[c]] for c in ids])
     x, y = xy[:, 0], xy[:, 1]
-    k1, k2, p1, p2, k3 = np.repeat(np.array([g.dist for g in geo]), sizes, axis=0).T
-    r2 = x * x + y * y
-    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
-    # d distorted / d ideal (normalized): [[a, b], [b, d]], inverted in closed form
-    a = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
-    b = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
-    d = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
-    inv_jac = np.empty((len(x), 2, 2))
-    inv_jac[:, 0, 0] = d
-    inv_jac[:, 1, 1] = a
-    inv_jac[:, 0, 1] = inv_jac[:, 1, 0] = -b
-    inv_jac /= (a * d - b * b)[:, None, None]
+    dist = np.repeat(np.array([g.dist for g in geo]), sizes, axis=0).T  # per row: its camera's
+    inv_jac = undistortion_jacobian(x, y, *dist)
     k_inv = np.repeat(np.array([g.k_inv for g in geo]), sizes, axis=0)
     seen = CameraBlobs(
         rays=np.concatenate(
