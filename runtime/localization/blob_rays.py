@@ -2,8 +2,8 @@
 
 Every blob of a camera is undistorted (cv2.undistortPoints to convergence) and its calibration
 scale taken (runtime/localization/calibration_scale.py) once per frame: the beacon check
-(runtime/localization/beacons.py) and the LED points (`camera_rows`, `plane_points`) take their
-rows of that. Undistortion is per point, so a row is the same whichever blobs it came with.
+(runtime/localization/beacons.py) and the LED points (`rig_rows`, `rig_plane_points`: all
+cameras as one table; `camera_rows`, `plane_points`: one camera's) take their rows of that. Undistortion is per point, so a row is the same whichever blobs it came with.
 """
 
 from __future__ import annotations
@@ -63,17 +63,8 @@ def camera_rows(
     cal: CameraCalibration, blobs: UndistortedBlobs, index: np.ndarray, floor_px: float
 ) -> CameraBlobs:
     """`CameraBlobs` of the blobs at `index` (into `blobs`); `floor_px` the centroid error
-    floor (px) added in quadrature to each blob's sigma."""
-    g = geometry(cal)
-    xy = blobs.norm[index]
-    x, y = xy[:, 0], xy[:, 1]
-    inv_jac = undistortion_jacobian(x, y, *g.dist)
-    return CameraBlobs(
-        rays=rays(x, y, g.rotation),
-        d_norm_d_px=inv_jac @ g.k_inv,
-        var_px=blobs.rows[index, 2] ** 2 + floor_px**2,
-        cal_scale=blobs.cal_scale[index],
-    )
+    floor (px) added in quadrature to each blob's sigma. One camera's `rig_rows`."""
+    return rig_rows({cal.camera: cal}, {cal.camera: blobs}, {cal.camera: index}, floor_px).seen
 
 
 def undistortion_jacobian(x, y, k1, k2, p1, p2, k3) -> np.ndarray:
@@ -107,22 +98,17 @@ def plane_points(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Blob centroids on the plane z = height_m (n, 2; NaN where a ray misses it) and their
     noise covariance (n, 2, 2) in m^2: the centroid noise through the Jacobian of the pixel ->
-    plane map at each blob (lens distortion and the obliquity of the line of sight included)."""
-    g = geometry(cal)
-    c = g.centre_m
-    dirs = seen.rays
-    rz = dirs[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (height_m - c[2]) / rz
-        s = np.where(s > 0, s, np.nan)
-        xy = c[:2] + s[:, None] * dirs[:, :2]
-        # d plane point / d ideal normalized (x, y): the ray R^T (x, y, 1) moves by R^T e_k
-        e = g.rotation[:2]  # rows e_x, e_y
-        d_plane = s[:, None, None] * (
-            e[None, :, :2] - (e[None, :, 2] / rz[:, None])[:, :, None] * dirs[:, None, :2]
-        ).transpose(0, 2, 1)
-    jac = d_plane @ seen.d_norm_d_px
-    return xy, seen.var_px[:, None, None] * (jac @ jac.transpose(0, 2, 1))
+    plane map at each blob (lens distortion and the obliquity of the line of sight included).
+    One camera's `rig_plane_points`."""
+    g, n = geometry(cal), len(seen.rays)
+    rows = RigBlobs(
+        (cal.camera,),
+        ((0, n),),
+        seen,
+        np.repeat(g.centre_m[None], n, axis=0),
+        np.repeat(g.rotation[None, :2], n, axis=0),
+    )
+    return rig_plane_points(rows, height_m)
 
 
 def floor_xy(cal: CameraCalibration, blobs: UndistortedBlobs, index, z_m: float) -> list:
@@ -159,8 +145,9 @@ def rig_rows(
     index: dict[str, np.ndarray],
     floor_px: float,
 ) -> RigBlobs:
-    """`camera_rows` of the blobs at `index[c]` of each camera c of `index`, in one table (each
-    row's arithmetic that of `camera_rows`: the cameras' numbers repeated per row)."""
+    """`CameraBlobs` of the blobs at `index[c]` (into `blobs[c]`) of each camera c of `index`, in
+    one table (the cameras' numbers repeated per row); `floor_px` the centroid error floor (px)
+    added in quadrature to each blob's sigma."""
     ids = tuple(index)
     geo = [geometry(cals[c]) for c in ids]
     sizes = [len(index[c]) for c in ids]
@@ -184,7 +171,8 @@ def rig_rows(
 
 
 def rig_plane_points(rows: RigBlobs, height_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """`plane_points` of every row of `rows` on the plane z = height_m: (n, 2) m, (n, 2, 2) m^2."""
+    """`plane_points` of every row of `rows` on the plane z = height_m: (n, 2) m, (n, 2, 2) m^2
+    (each row through its own camera's centre and axes)."""
     c = rows.centre_m
     dirs = rows.seen.rays
     rz = dirs[:, 2]
