@@ -31,6 +31,7 @@ import numpy as np
 
 from calibration.camera_file import CameraCalibration
 from calibration.projection import backproject_to_plane, camera_centre_m, project_points
+from runtime.localization.per_object import PerObject
 
 
 @dataclass(frozen=True)
@@ -130,16 +131,19 @@ def _similarity_inliers(src: list, dst: list, p: BeaconParams) -> list[int]:
     ]
 
 
-_EXPECTED: dict[tuple, tuple] = {}
+_EXPECTED: PerObject[tuple] = PerObject()
 
 
 def _expected(cal: CameraCalibration, beacons_xyz: np.ndarray, border_px: float):
     """Where the calibration projects the beacons (px), their depth over the focal length
-    (m per px) and which lie inside the image: the same for every frame of a camera, so computed once per calibration."""
-    key = (id(cal), beacons_xyz.tobytes(), border_px)
-    hit = _EXPECTED.get(key)
-    if hit is not None and hit[0] is cal:
-        return hit[1:]
+    (m per px) and which lie inside the image: the same for every frame of a camera, so
+    computed once per calibration."""
+    return _EXPECTED.get(
+        cal, lambda: _project(cal, beacons_xyz, border_px), beacons_xyz.tobytes(), border_px
+    )
+
+
+def _project(cal: CameraCalibration, beacons_xyz: np.ndarray, border_px: float):
     w, h = cal.image_size
     pred = project_points(cal, beacons_xyz)
     depth = (beacons_xyz - camera_centre_m(cal)) @ cal.rotation[2]
@@ -151,11 +155,8 @@ def _expected(cal: CameraCalibration, beacons_xyz: np.ndarray, border_px: float)
         & (pred[:, 1] >= b)
         & (pred[:, 1] <= h - 1 - b)
     )
-    if len(_EXPECTED) > 64:
-        _EXPECTED.clear()
     m_per_px = depth / (0.5 * float(cal.camera_matrix[0, 0] + cal.camera_matrix[1, 1]))
-    _EXPECTED[key] = (cal, pred, m_per_px, inside.nonzero()[0])
-    return _EXPECTED[key][1:]
+    return pred, m_per_px, inside.nonzero()[0]
 
 
 def check_beacons(

@@ -25,6 +25,7 @@ import numpy as np
 
 from calibration.camera_file import CameraCalibration
 from calibration.plane_error import BORDER_PX, GRID
+from runtime.localization.per_object import PerObject
 
 
 def corner_growth(r: np.ndarray, start: float, slope: float) -> np.ndarray:
@@ -39,26 +40,22 @@ def image_radius(cal: CameraCalibration, px: np.ndarray) -> np.ndarray:
     return np.hypot(px[:, 0] - k[0][2], px[:, 1] - k[1][2]) / (0.5 * cal.image_size[0])
 
 
-_IMAGE_RMS: dict[tuple[int, float, float], tuple[CameraCalibration, float]] = {}
+_IMAGE_RMS: PerObject[float] = PerObject()
 
 
 def image_rms(cal: CameraCalibration, start: float, slope: float) -> float:
     """k's rms over the pixel grid the file's `floor.rms_m` is an rms over (computed once per
     calibration)."""
-    key = (id(cal), float(start), float(slope))
-    hit = _IMAGE_RMS.get(key)
-    if hit is not None and hit[0] is cal:
-        return hit[1]
+    return _IMAGE_RMS.get(cal, lambda: _image_rms(cal, start, slope), float(start), float(slope))
+
+
+def _image_rms(cal: CameraCalibration, start: float, slope: float) -> float:
     w, h = cal.image_size
     u = np.linspace(BORDER_PX, w - BORDER_PX, GRID[0])
     v = np.linspace(BORDER_PX, h - BORDER_PX, GRID[1])
     grid = np.stack(np.meshgrid(u, v), -1).reshape(-1, 2)
     k = corner_growth(image_radius(cal, grid), start, slope)
-    rms = float(np.sqrt(np.mean(k * k)))
-    if len(_IMAGE_RMS) > 64:
-        _IMAGE_RMS.clear()
-    _IMAGE_RMS[key] = (cal, rms)
-    return rms
+    return float(np.sqrt(np.mean(k * k)))
 
 
 def calibration_scale(

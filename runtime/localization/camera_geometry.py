@@ -16,6 +16,7 @@ import numpy as np
 
 from calibration.camera_file import CameraCalibration
 from calibration.projection import camera_centre_m
+from runtime.localization.per_object import PerObject
 
 
 @dataclass(frozen=True)
@@ -33,16 +34,17 @@ class CameraGeometry:
     size: tuple[int, int]  # (width, height) px
 
 
-_GEOMETRY: dict[int, tuple[CameraCalibration, CameraGeometry]] = {}
+_GEOMETRY: PerObject[CameraGeometry] = PerObject()
 
 
 def geometry(cal: CameraCalibration) -> CameraGeometry:
     """The arrays of a calibration with a pose (computed at its first use)."""
-    hit = _GEOMETRY.get(id(cal))
-    if hit is not None and hit[0] is cal:
-        return hit[1]
+    return _GEOMETRY.get(cal, lambda: _geometry(cal))
+
+
+def _geometry(cal: CameraCalibration) -> CameraGeometry:
     k = np.asarray(cal.camera_matrix, dtype=np.float64)
-    g = CameraGeometry(
+    return CameraGeometry(
         k=k,
         k_inv=np.linalg.inv(k[:2, :2]),
         dist=np.asarray(cal.dist_coeffs, dtype=np.float64),
@@ -53,10 +55,6 @@ def geometry(cal: CameraCalibration) -> CameraGeometry:
         tvec=np.asarray(cal.tvec, dtype=float).reshape(3, 1),
         size=(int(cal.image_size[0]), int(cal.image_size[1])),
     )
-    if len(_GEOMETRY) > 64:
-        _GEOMETRY.clear()
-    _GEOMETRY[id(cal)] = (cal, g)
-    return g
 
 
 def project(cal: CameraCalibration, points_world: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from calibration.led_patterns import LedPattern
+from runtime.localization.per_object import PerObject
 
 
 def tan_view(centre_m: np.ndarray, points_xy: np.ndarray, height_m: float) -> float:
@@ -59,20 +60,16 @@ def tolerance_m(
     return pattern.height_tolerance_m * t + pattern.height_m * lean + reach * lean * t
 
 
-_REACH: dict[int, tuple[LedPattern, float]] = {}
+_REACH: PerObject[float] = PerObject()
 
 
 def _reach_m(pattern: LedPattern) -> float:
     """The pattern's outermost LED's distance from the robot's centre (m), once per pattern."""
-    hit = _REACH.get(id(pattern))
-    if hit is not None and hit[0] is pattern:
-        return hit[1]
-    leds = np.asarray(pattern.leds_m, float)
-    reach = float(np.sqrt((leds * leds).sum(axis=1)).max(initial=0.0))
-    if len(_REACH) > 64:
-        _REACH.clear()
-    _REACH[id(pattern)] = (pattern, reach)
-    return reach
+    return _REACH.get(pattern, lambda: _reach_of(np.asarray(pattern.leds_m, float)))
+
+
+def _reach_of(leds: np.ndarray) -> float:
+    return float(np.sqrt((leds * leds).sum(axis=1)).max(initial=0.0))
 
 
 def motion_m(frame_times_s: Sequence[float], speed_m_s: float) -> float:

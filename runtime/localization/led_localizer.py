@@ -87,6 +87,7 @@ from runtime.localization.overlap_check import (
     seen_by_others,
     single_fault_bound_m,
 )
+from runtime.localization.per_object import PerObject
 
 #: a robot's LEDs lie within this of any of its LEDs (m): the lab patterns' 0.32 m across
 _REACH_M = 0.35
@@ -303,18 +304,12 @@ def _beacon_checks(rig, cams, blobs, table, health: CameraHealth, params: Locali
     return checks, newly, rows
 
 
-_BEACONS: dict[int, tuple[object, np.ndarray]] = {}
+_BEACONS: PerObject[np.ndarray] = PerObject(16)
 
 
 def _beacon_array(beacons) -> np.ndarray:
     """`marker_array` of a rig's beacons, once per rig."""
-    hit = _BEACONS.get(id(beacons))
-    if hit is not None and hit[0] is beacons:
-        return hit[1]
-    if len(_BEACONS) > 16:
-        _BEACONS.clear()
-    _BEACONS[id(beacons)] = (beacons, marker_array(beacons))
-    return _BEACONS[id(beacons)][1]
+    return _BEACONS.get(beacons, lambda: marker_array(beacons))
 
 
 def _fixes(rig, frames, cams, found, params: LocalizerParams, refused: list[str]):
