@@ -24,6 +24,7 @@ The matched blobs are beacons and are never taken for robots' LEDs
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -206,10 +207,11 @@ def check_beacons(
     zs = [q[2] for q in surveyed]
     # the arithmetic per beacon in plain floats (a handful), as numpy's elementwise would
     offsets = [0.0] * len(beacon)
-    for z in dict.fromkeys(zs if len(set(zs)) > 1 else [None]):
-        at = list(range(len(zs))) if z is None else [i for i, q in enumerate(zs) if q == z]
-        z_m = zs[0] if z is None else z
-        here = blob if z is None else [blob[i] for i in at]
+    heights: dict[float, list[int]] = {}  # the beacons at each height (usually all on the floor)
+    for i, z in enumerate(zs):
+        heights.setdefault(z, []).append(i)
+    for z_m, at in heights.items():
+        here = [blob[i] for i in at]
         if to_plane is not None:
             floor = to_plane(here, z_m)
         else:
@@ -230,12 +232,9 @@ def check_beacons(
 
 
 def _medians(rows: list[list[float]]) -> list[float]:
-    """np.median of each row (lists of floats; NaN: numpy's own answer)."""
-    out = []
-    for row in rows:
-        if any(map(math.isnan, row)):
-            out.append(float(np.median(row)))
-            continue
-        s, n = sorted(row), len(row)
-        out.append(s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2)
-    return out
+    """The median of each row (lists of floats): statistics.median, the same arithmetic as
+    np.median without its per-call cost; numpy's own answer where a row holds NaN."""
+    return [
+        float(np.median(row)) if any(map(math.isnan, row)) else statistics.median(row)
+        for row in rows
+    ]

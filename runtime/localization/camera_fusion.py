@@ -172,16 +172,14 @@ def _plane_points(cameras, xy, total, members, rows: _Rows) -> PlanePoints:
     single = [(i, mem[0][0], mem[0][2]) for i, mem in enumerate(members) if len(mem) == 1]
     multi = [(i, k, g) for i, mem in enumerate(members) if len(mem) > 1 for k, _, g in mem]
     cov = np.zeros((n, 2, 2))
-    for which in (single, multi):
-        if which:
-            i, k, g = (np.array(c) for c in zip(*which))
-            cal_scale[i, k] = rows.scale[g]
     if single:
         i, k, g = (np.array(c) for c in zip(*single))
+        cal_scale[i, k] = rows.scale[g]
         weight[i, k] = np.eye(2)
         cov[i] = rows.cov[g]
     if multi:
         i, k, g = (np.array(c) for c in zip(*multi))
+        cal_scale[i, k] = rows.scale[g]
         w = inv2(total[i]) @ rows.whole[g]
         weight[i, k] = w
         # in member order, as a sum from zero: each point's terms added one after the other
