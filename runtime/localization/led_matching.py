@@ -103,22 +103,15 @@ def rigid_fit(
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """Weighted least-squares rigid motion (heading, translation) taking `src` onto `dst`
     (2-D Kabsch/Procrustes), and the residual distances (m) after it."""
-    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
-    w = w / w.sum()
-    sc, dc = w @ src, w @ dst
-    a, b = src - sc, dst - dc
-    (m00, m01), (m10, m11) = ((a * w[:, None]).T @ b).tolist()  # sum w a_i b_j
-    theta = math.atan2(m01 - m10, m00 + m11)
-    c, s = math.cos(theta), math.sin(theta)
-    (sx, sy), (dx, dy) = sc.tolist(), dc.tolist()
-    t = np.array([dx - (c * sx - s * sy), dy - (s * sx + c * sy)])
-    r = a @ np.array([[c, s], [-s, c]]) - b  # R a_i - b_i (the centroids map onto each other)
-    return theta, t, np.hypot(r[:, 0], r[:, 1])
+    w = [1.0] * len(src) if weights is None else np.asarray(weights, dtype=np.float64).tolist()
+    src_l = np.asarray(src, dtype=np.float64).tolist()
+    theta, tx, ty, res = _fit_few(src_l, np.asarray(dst, dtype=np.float64).tolist(), w)
+    return theta, np.array([tx, ty]), np.array(res)
 
 
 def _fit_few(src: list, dst: list, w: list) -> tuple[float, float, float, list[float]]:
-    """`rigid_fit` of a few points (lists of (x, y), weights) in plain floats (numpy's cost is
-    per call, and a fit is of 3 to 10 LEDs): heading, translation x, y, residuals (m)."""
+    """`rigid_fit` of points (lists of (x, y), weights) in plain floats (numpy's cost is per
+    call, and a fit is of 3 to 10 LEDs): heading, translation x, y, residuals (m)."""
     total = sum(w)
     w = [v / total for v in w]
     # one pass per sum kind, each added up in order (as sum() does)
@@ -208,14 +201,7 @@ def _point_pairs(points: np.ndarray, reach_m: float):
 
 def _pair_tables(leds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`pair_table` of patterns of as many LEDs each (m, n, 2), one after the other: (pattern,
-    a, b, distance) of every LED pair."""
-    leds = np.ascontiguousarray(leds, dtype=np.float64)
-    return _stacked_pair_tables(leds.tobytes(), leds.shape[0], leds.shape[1])
-
-
-@functools.lru_cache(maxsize=64)
-def _stacked_pair_tables(data: bytes, m: int, n: int):
-    leds = np.frombuffer(data, dtype=np.float64).reshape(m, n, 2)
+    a, b, distance) of every LED pair (made once per set of patterns, `_pattern_set`)."""
     tables = [pair_table(one) for one in leds]
     own = np.concatenate([np.full(len(t[0]), j) for j, t in enumerate(tables)])
     return own, *(np.concatenate([t[k] for t in tables]) for k in range(3))
