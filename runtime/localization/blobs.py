@@ -317,8 +317,12 @@ class _Context:
     p: BlobParams
     keep_rejected: bool
 
+    def wants(self, rejected: str | None) -> bool:
+        """Whether a blob rejected for `rejected` (None: an LED) is returned."""
+        return rejected is None or self.keep_rejected
+
     def keep(self, blob: Blob) -> list[Blob]:
-        return [blob] if blob.rejected is None or self.keep_rejected else []
+        return [blob] if self.wants(blob.rejected) else []
 
     @property
     def shot_var(self) -> float:
@@ -404,7 +408,7 @@ def _measure_windows(items, parts, r: int, results) -> None:
     sig_xy = window_noise(w, v, noise2, shot_var)
     # a clipped core hides the profile: allow for a slightly asymmetric PSF
     sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
-    p, keep_all = per[0].p, per[0].keep_rejected
+    p, wants = per[0].p, per[0].wants
     split = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
     columns = (cx + w.x, cy + w.y, flux, area, nsat, peak, sigma, elong, sig_xy, ratio)
     for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(
@@ -418,7 +422,7 @@ def _measure_windows(items, parts, r: int, results) -> None:
             why = _saturated_problem(p, a, ns, el, sat_px[i])
         else:
             why = _shape_problem(p, a, sg, el, rt)
-        if why is None or keep_all:
+        if wants(why):
             blobs.append(_new_blob(bx, by, f, a, bool(ns), pk, sg, el, False, sxy, why))
 
 
