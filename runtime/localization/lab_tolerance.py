@@ -29,31 +29,27 @@ from calibration.led_patterns import LedPattern
 from runtime.localization.per_object import PerObject
 
 
-def tan_view(centre_m: np.ndarray, points_xy: np.ndarray, height_m: float) -> float:
+def tan_view(centre_m: np.ndarray, points_xy: Sequence[Sequence[float]], height_m: float) -> float:
     """The largest tan of the angle from the vertical at which a camera at `centre_m` (3,)
-    sees points (n, 2) of the plane z = `height_m`."""
-    d = np.asarray(points_xy, float) - centre_m[:2]
-    horiz = np.sqrt((d * d).sum(axis=1))  # np.linalg.norm's arithmetic, without its checks
-    return float(horiz.max(initial=0.0)) / max(float(centre_m[2]) - height_m, 1e-6)
+    sees points (n, 2; a list of (x, y) or an array) of the plane z = `height_m`. Plain floats:
+    a fix has a few points and cameras."""
+    cx, cy, cz = (float(v) for v in centre_m[:3])
+    far = 0.0  # as numpy's max(initial=0.0): a NaN stays
+    for px, py in points_xy:
+        dx, dy = px - cx, py - cy
+        h = math.sqrt(dx * dx + dy * dy)
+        if h > far or h != h:
+            far = h
+    return far / max(cz - height_m, 1e-6)
 
 
 def tolerance_m(
     pattern: LedPattern, points_xy: np.ndarray, camera_centres_m: Sequence[np.ndarray]
 ) -> float:
     """The largest shift (m) of a fix of `pattern` whose LED points (n, 2) the cameras at
-    `camera_centres_m` saw, from the LED height and lean the pattern's tolerances allow.
-    `tan_view`'s arithmetic in plain floats (a fix has a few points and cameras)."""
+    `camera_centres_m` saw, from the LED height and lean the pattern's tolerances allow."""
     pts = np.asarray(points_xy, float).reshape(-1, 2).tolist()
-    views = []
-    for c in camera_centres_m:
-        cx, cy, cz = (float(v) for v in c[:3])
-        far = 0.0  # as numpy's max(initial=0.0): a NaN stays
-        for px, py in pts:
-            dx, dy = px - cx, py - cy
-            h = math.sqrt(dx * dx + dy * dy)
-            if h > far or h != h:
-                far = h
-        views.append(far / max(cz - pattern.height_m, 1e-6))
+    views = [tan_view(c, pts, pattern.height_m) for c in camera_centres_m]
     t = max(views, default=0.0)
     reach = _reach_m(pattern)
     lean = math.sin(pattern.lean_tolerance_rad)
