@@ -32,6 +32,7 @@ import numpy as np
 
 from calibration.camera_file import CameraCalibration
 from calibration.projection import backproject_to_plane, camera_centre_m, project_points
+from runtime.localization.camera_geometry import geometry
 from runtime.localization.per_object import PerObject
 
 
@@ -156,7 +157,7 @@ def _project(cal: CameraCalibration, beacons_xyz: np.ndarray, border_px: float):
         & (pred[:, 1] >= b)
         & (pred[:, 1] <= h - 1 - b)
     )
-    m_per_px = depth / (0.5 * float(cal.camera_matrix[0, 0] + cal.camera_matrix[1, 1]))
+    m_per_px = depth / geometry(cal).f_px
     return pred, m_per_px, inside.nonzero()[0]
 
 
