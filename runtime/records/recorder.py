@@ -50,7 +50,6 @@ mid-run costs the live view only (one warning). Layout: blueprint.py; colours: p
 
 from __future__ import annotations
 
-import gc
 import json
 import math
 import threading
@@ -674,9 +673,8 @@ class Recorder:
             finally:
                 self._rec.disconnect()
                 # rerun frees a stream's threads and buffers once no Python object holds it and
-                # orphans are swept: ours goes first, and the blueprint's (in a reference cycle)
+                # orphans are swept (the layout's own stream: blueprint.send_layout)
                 self._rec = None
-                gc.collect()
                 rerun_bindings.flush_and_cleanup_orphaned_recordings()
 
     def __enter__(self) -> Recorder:
