@@ -1,13 +1,13 @@
 """Few glibc malloc arenas for a long-running controller process.
 
 glibc gives threads their own malloc arena (up to 8 per core) and keeps what those arenas once
-held: a run starts and ends threads (camera readers, the localizer, the views writer, the
-simulator), and over runs in one process the freed memory of ever more arenas stays resident
-(the open plan 8 times in one process, `benchmarks/resources.py memory --plan open --runs 8`:
-+76 MB after the first run with glibc's default, +57 MB with two arenas set at the session's
-start; +19 MB over 6 runs with MALLOC_ARENA_MAX=2 from the process's start). The threads that allocate are few and mostly hold
-the GIL, so two arenas cost no contention worth measuring. Elsewhere (not glibc) nothing is
-done.
+held; a run starts and ends threads (camera readers, the localizer, the views writer, the
+simulator). Capped at two from the session's start, glibc's heap stays flat over runs in one
+process (26 MB in use, 41 MB of arena over the lab plan run 5 times). Most of the growth once
+seen over runs was not glibc's but rerun's (runtime/records/rerun_allocator.py and
+blueprint.send_layout), so this cap is a bound on glibc, not the fix of that growth. The threads
+that allocate are few and mostly hold the GIL, so two arenas cost no contention worth
+measuring. Elsewhere (not glibc) nothing is done.
 """
 
 from __future__ import annotations
