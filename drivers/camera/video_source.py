@@ -15,8 +15,8 @@ doubling up to `REOPEN_MAX_S`, each try bounded by the open timeout) for as long
 is open: meanwhile `read` times out (CameraTimeout, saying the stream is being reopened), and
 once it is open again frames flow as before (`reopened` counts the times).
 
-At interpreter exit every source still open is closed and waited for (an `atexit` hook,
-which runs before the interpreter starts finalizing): a reader thread returning from OpenCV
+At interpreter exit every source still open is closed and waited for (the `atexit` hook of
+drivers/camera/opencv_workers.py, which runs before the interpreter starts finalizing): a reader thread returning from OpenCV
 (`grab`, `retrieve`, `release`) after finalization began would be ended by CPython with
 `pthread_exit`, whose forced unwinding OpenCV's Python binding either catches (`catch (...)`)
 without rethrowing ("FATAL: exception not rethrown") or meets in the destructor that takes the
@@ -34,11 +34,9 @@ Ctrl-C while a source was being closed would thus let the exit hook pass a reade
 
 from __future__ import annotations
 
-import atexit
 import logging
 import os
 import threading
-import weakref
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -46,6 +44,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from drivers.camera import opencv_workers
 from drivers.camera.errors import CameraError, CameraTimeout
 from drivers.camera.frame import Clock, Frame
 
@@ -76,8 +75,6 @@ LATENCY_SETTING = "latency_s"
 #: How long the exit hook waits (beyond the open timeout, which bounds a grab and a reopen try)
 #: for each reader still running to leave OpenCV.
 EXIT_JOIN_MARGIN_S = 1.0
-#: The sources whose reader thread may still run (closed by the exit hook).
-_RUNNING: weakref.WeakSet[VideoSource] = weakref.WeakSet()
 
 # ffmpeg prints every refused connection on stderr; the CameraError says it in one line instead.
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
@@ -153,13 +150,7 @@ class VideoSource:
         #: set by the reader as it ends, its capture released: nothing of OpenCV runs on it after
         self._done = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"camera-{camera_id}", daemon=True)
-        _RUNNING.add(self)  # first: a Ctrl-C in `start` (it waits) leaves it to the exit hook
-        try:
-            self._thread.start()
-        except RuntimeError:  # no thread started (can't start new thread): nothing will run
-            self._done.set()
-            _RUNNING.discard(self)
-            raise
+        opencv_workers.start(self, self._thread, self._done)
 
     @classmethod
     def open(
@@ -333,20 +324,15 @@ class VideoSource:
         with self._cond:
             self._closed = True
             self._cond.notify_all()
-        if threading.current_thread() is not self._thread:
-            self._done.wait(join_timeout_s)
-        if self._done.is_set():
-            _RUNNING.discard(self)
+        own = threading.current_thread() is self._thread
+        opencv_workers.wait(self, self._done, 0.0 if own else join_timeout_s)
+
+    def finish_at_exit(self) -> None:
+        """Close, waiting for the reader to leave OpenCV (drivers/camera/opencv_workers.py)."""
+        self.close(join_timeout_s=self.blocking_s + EXIT_JOIN_MARGIN_S)
 
     def __enter__(self) -> VideoSource:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-@atexit.register
-def _close_running_sources() -> None:
-    """Close every source still open and wait for its reader to leave OpenCV (module doc)."""
-    for source in list(_RUNNING):
-        source.close(join_timeout_s=source.blocking_s + EXIT_JOIN_MARGIN_S)

@@ -23,12 +23,10 @@ the executive's loop never waits for them. `close()` drains the queue.
 
 from __future__ import annotations
 
-import atexit
 import logging
 import queue
 import shutil
 import threading
-import weakref
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -39,6 +37,7 @@ if TYPE_CHECKING:
 import cv2
 import numpy as np
 
+from drivers.camera import opencv_workers
 from drivers.camera.frames_folder import FramesWriter
 from runtime.events import EventStream, FrameSetLocalized, StepStarted
 from runtime.localization.blobs import pixels_read
@@ -142,13 +141,7 @@ class CameraViewLog:
         self._done = threading.Event()  # set by the worker as it ends (not Thread.join: close)
         self._closing = False
         self._thread = threading.Thread(target=self._work, name="camera-views", daemon=True)
-        _OPEN.add(self)  # first: a Ctrl-C in `start` leaves it to the exit hook
-        try:
-            self._thread.start()
-        except RuntimeError:  # no thread started: nothing will run
-            self._done.set()
-            _OPEN.discard(self)
-            raise
+        opencv_workers.start(self, self._thread, self._done)
         self.recorded = 0
         self.dropped = 0
 
@@ -177,11 +170,13 @@ class CameraViewLog:
         if not self._closing:
             self._closing = True
             self._queue.put(None)
-        self._done.wait(timeout_s)
-        if self._done.is_set():
-            _OPEN.discard(self)
-            if self._writer is not None:
-                self._writer.close()
+        if opencv_workers.wait(self, self._done, timeout_s) and self._writer is not None:
+            self._writer.close()
+
+    def finish_at_exit(self) -> None:
+        """Before the interpreter finalizes (a run cut short by Ctrl-C): write what is queued
+        and end outside OpenCV (drivers/camera/opencv_workers.py)."""
+        self.close(timeout_s=EXIT_WAIT_S)
 
     def _work(self) -> None:
         try:
@@ -247,15 +242,5 @@ class CameraViewLog:
         self.recorded += 1
 
 
-#: Camera view logs whose worker has not ended (the exit hook finishes them).
-_OPEN: weakref.WeakSet[CameraViewLog] = weakref.WeakSet()
-#: Longest wait (s) at interpreter exit for a worker to write what is queued.
+#: Longest wait (s) at interpreter exit for the worker to write what is queued.
 EXIT_WAIT_S = 10.0
-
-
-@atexit.register
-def _finish_open_logs() -> None:
-    """Before the interpreter finalizes: every worker still running (a run cut short by
-    Ctrl-C) writes what is queued and ends outside OpenCV."""
-    for views in list(_OPEN):
-        views.close(timeout_s=EXIT_WAIT_S)
