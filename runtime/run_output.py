@@ -43,10 +43,15 @@ def format_summary(outcome: RunOutcome, *, hints: bool = True) -> str:
     if error is not None:
         lines.append(f"simulation: {error}")
     if s["state"] in ("paused", "failed", "canceled"):
-        lines.append(f"resume:     micad run --resume {s['run_dir']}")
+        lines.append(resume_line(s["run_dir"]))
     if hints:
         lines.append(f"review:     micad review {s['rrd']}   (viewer: rerun {s['rrd']})")
     return "\n".join(lines)
+
+
+def resume_line(run_dir) -> str:
+    """The summary's line that says how to go on with a run that stopped short."""
+    return f"resume:     micad run --resume {run_dir}"
 
 
 class ProgressBar:

@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     from runtime.cli import run_status
     from runtime.execution.run_sigint import RunInterrupted
     from runtime.records.web_viewer import live_view
-    from runtime.run_output import ProgressBar, format_summary
+    from runtime.run_output import ProgressBar, format_summary, resume_line
 
     speed = 1.0 if args.speed is None else arguments.speed_factor(args.speed)
     if args.no_guarantee:
@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
                 json.dumps(summary, indent=2)
                 if args.json
                 else f"state:      canceled: {reason}\nrun folder: {exc.run_dir}\n"
-                f"resume:     micad run --resume {exc.run_dir}",
+                + resume_line(exc.run_dir),
                 flush=True,
             )
         raise
