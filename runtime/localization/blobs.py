@@ -324,6 +324,11 @@ class _Context:
     def keep(self, blob: Blob) -> list[Blob]:
         return [blob] if self.wants(blob.rejected) else []
 
+    def reject(self, box: tuple[int, int, int, int], why: str, *args) -> list[Blob]:
+        """A component rejected as a whole (`box`: x, y, w, h; `why.format(*args)` says why),
+        kept only when rejects are asked for: the others are not built at all."""
+        return [_box_blob(*box, why.format(*args))] if self.keep_rejected else []
+
     @property
     def shot_var(self) -> float:
         """Variance (counts^2) per count of signal in this image's counts."""
@@ -410,7 +415,18 @@ def _measure_windows(items, parts, r: int, results) -> None:
     sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
     p, wants = per[0].p, per[0].wants
     split = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
-    columns = (cx + w.x, cy + w.y, flux, area, nsat, peak, sigma, elong, sig_xy, ratio)
+    columns = (
+        cx + w.xy[:, 0],
+        cy + w.xy[:, 1],
+        flux,
+        area,
+        nsat,
+        peak,
+        sigma,
+        elong,
+        sig_xy,
+        ratio,
+    )
     for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(
         zip(*(c.tolist() for c in columns))
     ):
@@ -474,11 +490,11 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     x0, y0, w, h = (int(t) for t in box)
     h_img, w_img = ctx.image.shape
     if w * h > 4 * p.max_area_px:
-        return ctx.keep(_box_blob(x0, y0, w, h, "larger than an LED"))
+        return ctx.reject((x0, y0, w, h), "larger than an LED")
     pad = max(4, int(math.ceil(3 * psf)) + 1, max(w, h) // 2)
     if x0 - pad < 0 or y0 - pad < 0 or x0 + w + pad > w_img or y0 + h + pad > h_img:
         # an LED cut by the image border has a biased centroid; another camera may see it whole
-        return ctx.keep(_box_blob(x0, y0, w, h, "on the image border"))
+        return ctx.reject((x0, y0, w, h), "on the image border")
     ox, oy = x0 - pad, y0 - pad
     win = ctx.image[oy : y0 + h + pad, ox : x0 + w + pad].astype(np.float32)
     v = win - float(_border_median(win[None])[0])
@@ -486,13 +502,13 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     above = v > (ctx.thr - ctx.bg)
     area = int(above.sum())
     if area > p.max_area_px:
-        return ctx.keep(_box_blob(x0, y0, w, h, f"area {area} px > {p.max_area_px}"))
+        return ctx.reject((x0, y0, w, h), "area {} px > {}", area, p.max_area_px)
     n_core = int(core.sum())
     if not n_core and psf_known:
         # a few LED spots give flux / peak up to ~3 x 2 pi psf^2; a glint or streak far more
         width = math.sqrt(max(float(v.sum()), 0.0) / (2 * math.pi * max(float(v.max()), 1e-3)))
         if width > 1.25 * p.max_sigma_ratio * psf:
-            return ctx.keep(_box_blob(x0, y0, w, h, f"spread {width:.1f} px: a glint, not LEDs"))
+            return ctx.reject((x0, y0, w, h), "spread {:.1f} px: a glint, not LEDs", width)
     cores: list[np.ndarray] = []
     free = v
     if n_core:
@@ -505,7 +521,7 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
         free = np.where(near > 0, 0.0, v).astype(np.float32)
     peaks = _separate_peaks(free, ctx.thr - ctx.bg)
     if len(cores) + len(peaks) == 0:
-        return ctx.keep(_box_blob(x0, y0, w, h, "no peak"))
+        return ctx.reject((x0, y0, w, h), "no peak")
     if len(cores) + len(peaks) >= 2:
         glints = broad_glints(free, psf, p.max_sigma_ratio * psf, ctx.thr - ctx.bg)
         lines = streaks(free, psf, ctx.thr - ctx.bg)
@@ -529,7 +545,7 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     # core + wings: every pixel clearly above the noise, weighted by its value
     m = cv2.moments(np.where(v > 3.0 * ctx.noise, v, 0.0).astype(np.float32))
     if m["m00"] <= 0:
-        return ctx.keep(_box_blob(x0, y0, w, h, "no flux"))
+        return ctx.reject((x0, y0, w, h), "no flux")
     mu20, mu02, mu11 = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]
     half_tr = (mu20 + mu02) / 2
     rad = math.sqrt(max((mu20 - mu02) ** 2 / 4 + mu11**2, 0.0))
@@ -542,6 +558,8 @@ def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) ->
     else:
         ratio = flux / max(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
         why = _shape_problem(p, area, sigma, elong, ratio)
+    if not ctx.wants(why):  # measured no further: nothing of it is returned
+        return []
     spread = max(half_tr, 0.25)
     sig_xy = math.sqrt(ctx.noise**2 * max(area, 1) * spread + ctx.shot_var * flux * spread) / flux
     x, y = m["m10"] / m["m00"], m["m01"] / m["m00"]

@@ -68,28 +68,34 @@ def deblend(v: np.ndarray, peaks, psf: float):
 
 @dataclass
 class Windowed:
-    """The Gaussian-windowed moments of a batch of windows (one row per window): the centroid
-    (x, y, px from the window's centre), the offsets of the window's columns and rows from it
-    (dx, dy), the Gaussian window along each (gx, gy), the window-weighted column and row sums
-    times the window (mx, my), the windowed flux fw, the window's variance sw2 (px^2) and the
-    step's scale gain = 1 + (s^2 + 1/12) / sw^2."""
+    """The Gaussian-windowed moments of a batch of windows (one row per window), each pair of
+    arrays as (n, 2, w): x then y. The centroid (`xy`, n x 2, px from the window's centre), the
+    offsets of the window's columns and rows from it (`d`), the Gaussian window along each (`g`),
+    the window-weighted column and row sums times the window (`m`), the windowed flux `fw`, the
+    window's variance `sw2` (px^2) and the step's scale gain = 1 + (s^2 + 1/12) / sw^2."""
 
-    x: np.ndarray
-    y: np.ndarray
-    dx: np.ndarray
-    dy: np.ndarray
-    gx: np.ndarray
-    gy: np.ndarray
-    mx: np.ndarray
-    my: np.ndarray
+    xy: np.ndarray
+    d: np.ndarray
+    g: np.ndarray
+    m: np.ndarray
     fw: np.ndarray
     sw2: np.ndarray
     gain: np.ndarray
 
 
+def _weighted_sums(v, g, out=None) -> np.ndarray:
+    """(n, 2, w) the column sums of windows `v` (n, w, w) weighted by the window along y
+    (g[:, 1]), then their row sums weighted along x (g[:, 0]); x and y as numpy does each."""
+    out = np.empty((len(v), 2, v.shape[2]), v.dtype) if out is None else out
+    np.matmul(g[:, 1:2, :], v, out=out[:, 0:1, :])
+    np.matmul(v, g[:, 0, :, None], out=out[:, 1, :, None])
+    return out
+
+
 def windowed_centroids(v, x, y, total, peak, r: int) -> Windowed:
     """Iterated Gaussian-windowed centroids of background-subtracted windows `v` (n, 2r+1, 2r+1)
-    from (x, y) (n, 1): `_STEPS` steps, then the window's moments at the result."""
+    from (x, y) (n, 1): `_STEPS` steps, then the window's moments at the result. x and y are
+    one (n, 2) array: numpy's cost is per call."""
     # first guess of the spot's width from flux / peak (Gaussian: flux = 2 pi sigma^2 peak; for a
     # saturated spot this is the width of its clipped profile, which is what the window must hold)
     s0 = np.sqrt(
@@ -98,41 +104,36 @@ def windowed_centroids(v, x, y, total, peak, r: int) -> Windowed:
         )
     )
     sw2 = ((1.5 * s0) ** 2)[:, None]  # the window's sigma: robust, yet cutting noise
-    k_exp = -0.5 / sw2
+    k_exp = (-0.5 / sw2)[:, :, None]
     gain = 1.0 + (s0[:, None] ** 2 + PIXEL_VAR) / sw2
     off = np.arange(-r, r + 1, dtype=np.float32)
     lim = r - 1.0
+    xy = np.concatenate([x, y], axis=1)
+    sums = np.empty((len(v), 2, v.shape[2]), v.dtype)
     for it in range(_STEPS + 1):
-        dx = off - x
-        dy = off - y
-        gx = np.exp(dx * dx * k_exp)
-        gy = np.exp(dy * dy * k_exp)
-        cols = np.matmul(gy[:, None, :], v)[:, 0, :]  # window-weighted column sums
-        rows = np.matmul(v, gx[:, :, None])[:, :, 0]
-        mx = cols * gx
-        my = rows * gy
-        fw = np.maximum(mx.sum(axis=1, keepdims=True), 1e-3)
+        d = off - xy[:, :, None]
+        g = np.exp(d * d * k_exp)
+        m = _weighted_sums(v, g, sums) * g
+        fw = np.maximum(np.add.reduce(m[:, 0], axis=1, keepdims=True), 1e-3)
         if it == _STEPS:
             break
-        x = np.clip(x + gain * (mx * dx).sum(axis=1, keepdims=True) / fw, -lim, lim)
-        y = np.clip(y + gain * (my * dy).sum(axis=1, keepdims=True) / fw, -lim, lim)
-    return Windowed(x[:, 0], y[:, 0], dx, dy, gx, gy, mx, my, fw[:, 0], sw2[:, 0], gain[:, 0])
+        xy = np.minimum(np.maximum(xy + gain * np.add.reduce(m * d, axis=2) / fw, -lim), lim)
+    return Windowed(xy, d, g, m, fw[:, 0], sw2[:, 0], gain[:, 0])
 
 
 def window_shapes(w: Windowed, v) -> tuple[np.ndarray, np.ndarray]:
     """(PSF width sigma, elongation) per window from its windowed second moments."""
-    vxx = (w.mx * w.dx * w.dx).sum(axis=1) / w.fw
-    vyy = (w.my * w.dy * w.dy).sum(axis=1) / w.fw
-    vxy = np.matmul((w.gy * w.dy)[:, None, :], np.matmul(v, (w.gx * w.dx)[:, :, None]))[:, 0, 0]
-    vxy = vxy / w.fw
+    fw = w.fw[:, None]
+    var = np.add.reduce(w.m * w.d * w.d, axis=2) / fw  # vxx, vyy
+    gd = w.g * w.d
+    vxy = np.matmul(gd[:, 1:2, :], np.matmul(v, gd[:, 0, :, None]))[:, 0, 0] / w.fw
     # the windowed variance of a Gaussian spot is s^2 sw^2 / (s^2 + sw^2): invert it for s^2
-    sw2 = w.sw2
-    cap = 0.95 * sw2
-    cxx = np.clip(vxx, 1e-3, cap)
-    cyy = np.clip(vyy, 1e-3, cap)
-    axx = cxx * sw2 / (sw2 - cxx)
-    ayy = cyy * sw2 / (sw2 - cyy)
-    axy = vxy * (axx / np.maximum(vxx, 1e-3) + ayy / np.maximum(vyy, 1e-3)) / 2
+    sw2 = w.sw2[:, None]
+    c = np.minimum(np.maximum(var, 1e-3), 0.95 * sw2)
+    a = c * sw2 / (sw2 - c)  # axx, ayy
+    q = a / np.maximum(var, 1e-3)
+    axy = vxy * (q[:, 0] + q[:, 1]) / 2
+    axx, ayy = a[:, 0], a[:, 1]
     half_tr = (axx + ayy) / 2
     rad = np.sqrt(np.maximum((axx - ayy) ** 2 / 4 + axy**2, 0.0))
     elong = np.sqrt((half_tr + rad) / np.maximum(half_tr - rad, 1e-3))
@@ -143,13 +144,11 @@ def window_shapes(w: Windowed, v) -> tuple[np.ndarray, np.ndarray]:
 def window_noise(w: Windowed, v, noise2: np.ndarray, shot_var: np.ndarray) -> np.ndarray:
     """Centroid noise (px, per axis) of the windowed estimate: the image's background noise and
     the spot's own shot noise (variance shot_var per count), linearised: gain^2 sum w^2 d^2 var."""
-    wx2, wy2 = w.gx * w.gx, w.gy * w.gy
-    ax, ay = wx2 * w.dx * w.dx, wy2 * w.dy * w.dy
-    sx, sy = wx2.sum(axis=1), wy2.sum(axis=1)
-    g2 = (ax.sum(axis=1) * sy + ay.sum(axis=1) * sx) / 2
-    vp = np.maximum(v, 0.0)
-    shot = (
-        (np.matmul(wy2[:, None, :], vp)[:, 0, :] * ax).sum(axis=1)
-        + (np.matmul(vp, wx2[:, :, None])[:, :, 0] * ay).sum(axis=1)
-    ) / 2
-    return w.gain * np.sqrt(noise2 * g2 + shot_var * shot) / w.fw
+    g2 = w.g * w.g
+    a = g2 * w.d * w.d
+    s = np.add.reduce(g2, axis=2)
+    sa = np.add.reduce(a, axis=2)
+    lin = (sa[:, 0] * s[:, 1] + sa[:, 1] * s[:, 0]) / 2
+    p = np.add.reduce(_weighted_sums(np.maximum(v, 0.0), g2) * a, axis=2)
+    shot = (p[:, 0] + p[:, 1]) / 2
+    return w.gain * np.sqrt(noise2 * lin + shot_var * shot) / w.fw

@@ -180,8 +180,8 @@ def localize_frame_set(
     found = []  # (plane points, match, each camera's own position of the robot)
     refused: list[str] = []
     verdicts: list[PairVerdict] = []
-    for h in sorted({p.height_m for p in rig.patterns}):
-        patterns = {p.robot_id: p.leds_m for p in rig.patterns if p.height_m == h}
+    planes = _planes(rig)
+    for h, patterns in planes.patterns.items():
         if seen is None:
             continue
         xy, cov = rig_plane_points(seen, h)
@@ -193,7 +193,7 @@ def localize_frame_set(
         cal = max(_cal_rms_m(cams[c[0]], params) for c in per_camera)
         tol = max(params.match.assoc_tol_m, params.cal_tol_factor * cal)
         match = replace(params.match, assoc_tol_m=tol, pair_tol_m=max(params.match.pair_tol_m, tol))
-        positions = _own_positions(rig, cams, frames, per_camera, h, patterns, match, params)
+        positions = _own_positions(rig, cams, frames, per_camera, h, planes, match, params)
         plane_verdicts = compare(positions, params.overlap, params.robot_speed_m_s)
         verdicts += plane_verdicts
         newly.update(health.note_pairs(plane_verdicts))
@@ -204,7 +204,7 @@ def localize_frame_set(
         if len(pts.xy) < params.match.min_leds:
             refused += unclear.values()
             continue
-        res = identify(pts.xy, pts.sigma, patterns, match, mirror_triples(rig.patterns))
+        res = identify(pts.xy, pts.sigma, patterns, match, planes.mirror)
         refused += res.refused + list(unclear.values())
         found += [
             (pts, m, positions.get(m.robot_id, []), plane_verdicts)
@@ -230,7 +230,33 @@ def localize_frame_set(
     )
 
 
-def _own_positions(rig, cams, frames, per_camera, height_m, patterns, match, params):
+@dataclass(frozen=True)
+class _Planes:
+    """A rig's LED patterns as every frame set uses them: per LED plane (height, m, rising)
+    robot id -> LEDs (n, 2; m), and the LED triples a mirrored robot could show
+    (calibration.led_patterns.mirror_triples)."""
+
+    patterns: dict[float, dict[str, np.ndarray]]
+    mirror: dict[str, frozenset]
+
+
+_PLANES: PerObject[_Planes] = PerObject(16)
+
+
+def _planes(rig: Rig) -> _Planes:
+    """`_Planes` of a rig's patterns, once per rig."""
+    return _PLANES.get(rig.patterns, lambda: _planes_of(rig.patterns))
+
+
+def _planes_of(patterns) -> _Planes:
+    by_height = {
+        h: {p.robot_id: p.leds_m for p in patterns if p.height_m == h}
+        for h in sorted({p.height_m for p in patterns})
+    }
+    return _Planes(by_height, mirror_triples(patterns))
+
+
+def _own_positions(rig, cams, frames, per_camera, height_m, planes, match, params):
     """Where each camera alone puts the robots it sees near another camera's image
     (runtime/localization/overlap_check.py `per_camera_positions`), for the overlap verdicts."""
     if len(per_camera) < 2:
@@ -248,10 +274,10 @@ def _own_positions(rig, cams, frames, per_camera, height_m, patterns, match, par
         return {}
     return per_camera_positions(
         own,
-        patterns,
+        planes.patterns[height_m],
         _rms_of(cams, params),
         match,
-        mirror_triples(rig.patterns),
+        planes.mirror,
         lambda c, rid, xy: tolerance_m(rig.pattern(rid), xy, [geometry(cams[c]).centre_m]),
         {cid: frames[cid].t_s for cid in own},
     )
