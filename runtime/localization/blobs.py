@@ -174,21 +174,30 @@ def detect_blobs_in(
     """`detect_blobs` of several images (a frame set), the same blobs: their bright pixels are
     grouped, and the lone spots of all of them measured, in one batch (the per-spot arithmetic
     costs per numpy call, not per spot)."""
-    scans = _scan(images, params, keep_rejected)
-    batch = [
-        (ctx, boxes[np.maximum(boxes[:, 2], boxes[:, 3]) <= _BATCH_BOX_PX])
-        for ctx, boxes in scans
-        if ctx is not None
-    ]
-    measured = iter(_measure_batch(batch, _BATCH_HALF_PX))
-    out: list[list[Blob]] = []
-    for ctx, boxes in scans:
-        if ctx is None:
-            out.append([])
-            continue
-        blobs, rest = next(measured)
-        later = list(boxes[np.maximum(boxes[:, 2], boxes[:, 3]) > _BATCH_BOX_PX]) + list(rest)
-        out.append(_finish(ctx, blobs, later))
+    ctxs, boxes, which = _scan(images, params, keep_rejected)
+    out: list[list[Blob]] = [[] for _ in images]
+    if len(boxes) == 0:
+        return out
+    # a lone spot's window lies in its image: measured in the batch; the rest one by one
+    r = _BATCH_HALF_PX
+    small = np.maximum(boxes[:, 2], boxes[:, 3]) <= _BATCH_BOX_PX
+    cx = boxes[:, 0] + boxes[:, 2] // 2
+    cy = boxes[:, 1] + boxes[:, 3] // 2
+    h, w = np.array([im.shape for im in images]).T[:, which]
+    batch = small & (cy - r >= 0) & (cy + r < h) & (cx - r >= 0) & (cx + r < w)
+    found, split = _measure_batch(images, ctxs, boxes[batch], which[batch], cx[batch], cy[batch])
+    # per image: its larger components, then its lone spots at the border, then the split ones
+    big: list[list] = [[] for _ in images]
+    edge: list[list] = [[] for _ in images]
+    for box, k, is_small, is_batch in zip(
+        boxes.tolist(), which.tolist(), small.tolist(), batch.tolist()
+    ):
+        if not is_small:
+            big[k].append(box)
+        elif not is_batch:
+            edge[k].append(box)
+    for k in sorted(set(which.tolist())):
+        out[k] = _finish(ctxs[k], found[k], big[k] + edge[k] + split[k])
     return out
 
 
@@ -200,10 +209,11 @@ def pixels_read(
     any window's reach; a group too large for an LED only itself). Every other pixel may be
     anything at or below the background: the blobs come out the same."""
     out = []
-    for image, (ctx, boxes) in zip(images, _scan(images, params, True)):
+    _, boxes, which = _scan(images, params, True)
+    for k, image in enumerate(images):
         mask = np.zeros(image.shape, bool)
         mask[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS] = True
-        for x, y, w, h in [] if ctx is None else boxes.tolist():
+        for x, y, w, h in boxes[which == k].tolist():
             m = 0 if w * h > 4 * params.max_area_px else max(16, max(w, h) // 2 + 2)
             mask[max(0, y - m) : y + h + m, max(0, x - m) : x + w + m] = True
         out.append(mask)
@@ -211,8 +221,9 @@ def pixels_read(
 
 
 def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool):
-    """Per image: (context, boxes (k, 4) of the groups of bright pixels), or (None, None) when
-    nothing in it rises above the threshold."""
+    """(per image its context, None where nothing rises above its threshold; the boxes (k, 4:
+    x, y, w, h) of the groups of bright pixels of all the images, image after image, each in
+    the raster order of its first cell; each box's image index (k,))."""
     for image in images:
         if not isinstance(image, np.ndarray) or image.ndim != 2:
             shape = getattr(image, "shape", image)
@@ -242,16 +253,12 @@ def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool)
             xs.append(xy[:, 0])
             ys.append(r[xy[:, 1]] + k * stride)
     if not xs:
-        return [(None, None)] * len(images)
+        return ctxs, np.zeros((0, 4), np.int64), np.zeros(0, np.int64)
     width = max(im.shape[1] for im in images)
     boxes = _bright_groups(np.concatenate(xs).astype(np.int64), np.concatenate(ys), width)
     which = boxes[:, 1] // stride
     boxes[:, 1] -= which * stride
-    out: list = [(None, None)] * len(images)
-    for k in (k for k, c in enumerate(ctxs) if c is not None):
-        mine = boxes[which == k]
-        out[k] = (ctxs[k], mine) if len(mine) else (None, None)
-    return out
+    return ctxs, boxes, which
 
 
 def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blob]:
@@ -330,24 +337,15 @@ class _Context:
         return [_box_blob(*box, why.format(*args))] if self.keep_rejected else []
 
     @property
+    def numbers(self) -> tuple[float, float, float, float]:
+        """What the batch measurement needs of its image: saturation, threshold over the
+        background, noise variance and shot variance (counts)."""
+        return (self.sat, self.thr - self.bg, self.noise**2, self.shot_var)
+
+    @property
     def shot_var(self) -> float:
         """Variance (counts^2) per count of signal in this image's counts."""
         return self.p.shot_var_8bit * (1.0 if self.image.dtype == np.uint8 else 256.0)
-
-
-def _windows(image: np.ndarray, cx: np.ndarray, cy: np.ndarray, r: int):
-    """(k, 2r+1, 2r+1) float32 windows centred on those of (cx, cy) whose window lies in the
-    image, and which those are."""
-    h, w = image.shape
-    n = 2 * r + 1
-    inside = (cy - r >= 0) & (cy + r < h) & (cx - r >= 0) & (cx + r < w)
-    if not inside.any():
-        return np.zeros((0, n, n), np.float32), inside
-    # every window of the image as a view: the fancy index copies only the ones asked for
-    view = np.lib.stride_tricks.as_strided(
-        image, (h - n + 1, w - n + 1, n, n), image.strides * 2, writeable=False
-    )
-    return view[cy[inside] - r, cx[inside] - r].astype(np.float32), inside
 
 
 def _border_median(win: np.ndarray) -> np.ndarray:
@@ -356,46 +354,39 @@ def _border_median(win: np.ndarray) -> np.ndarray:
     return np.partition(border, k, axis=1)[:, k].astype(np.float32)
 
 
-def _measure_batch(
-    items: Sequence[tuple[_Context, np.ndarray]], r: int
-) -> list[tuple[list[Blob], np.ndarray]]:
-    """Lone spots of one or more images, all at once, in (2r+1)^2 windows: iterated
-    Gaussian-windowed centroids. `items`: (image context, boxes (k, 4)) per image.
+def _measure_batch(images, ctxs, boxes, which, cx, cy) -> tuple[list[list[Blob]], list[list]]:
+    """Lone spots of the images of a frame set, all at once, in windows of half-width
+    `_BATCH_HALF_PX` centred on (cx, cy) (inside their image): iterated Gaussian-windowed
+    centroids. `boxes` (k, 4) and their image indices `which` (rising).
 
     A saturated spot is measured the same way: its clipped core and its wings are symmetric
     about its centre, which is still the fixed point of the windowed centroid (only the flux is
-    lost). Returns per item its blobs and the boxes left for one-by-one measurement (near the
-    border, or with more than one peak)."""
-    results: list[tuple[list[Blob], list[np.ndarray]]] = [([], []) for _ in items]
-    parts = []  # per item: (item index, boxes inside, windows)
-    for k, (ctx, boxes) in enumerate(items):
-        if len(boxes) == 0:
-            continue
-        cx = boxes[:, 0] + boxes[:, 2] // 2
-        cy = boxes[:, 1] + boxes[:, 3] // 2
-        win, inside = _windows(ctx.image, cx, cy, r)
-        results[k][1].append(boxes[~inside])
-        if inside.any():
-            parts.append((k, boxes[inside], win))
-    if parts:
-        _measure_windows(items, parts, r, results)
-    empty = np.zeros((0, 4), dtype=np.int64)
-    return [(blobs, np.concatenate(rest) if rest else empty) for blobs, rest in results]
-
-
-def _measure_windows(items, parts, r: int, results) -> None:
-    """The arithmetic of `_measure_batch` on the windows of all its images at once."""
-    counts = [len(b) for _, b, _ in parts]
-    owner = np.repeat([k for k, _, _ in parts], counts).tolist()
-    boxes = np.concatenate([b for _, b, _ in parts])
-    win = np.concatenate([w for _, _, w in parts])
-    per = [items[k][0] for k, _, _ in parts]  # per image (then per window, repeated)
-    sat = np.repeat(np.array([c.sat for c in per], dtype=np.float32), counts)
-    rel_thr = np.repeat(np.array([c.thr - c.bg for c in per], dtype=np.float32), counts)
-    noise2 = np.repeat([c.noise**2 for c in per], counts)
-    shot_var = np.repeat([c.shot_var for c in per], counts)
-    cx = boxes[:, 0] + boxes[:, 2] // 2
-    cy = boxes[:, 1] + boxes[:, 3] // 2
+    lost). Returns per image its blobs and the boxes left for one-by-one measurement (more than
+    one peak)."""
+    found: list[list[Blob]] = [[] for _ in images]
+    split: list[list] = [[] for _ in images]
+    if len(boxes) == 0:
+        return found, split
+    r = _BATCH_HALF_PX
+    n = 2 * r + 1
+    ends = np.searchsorted(which, np.arange(len(images) + 1)).tolist()
+    wins = []
+    for image, lo, hi in zip(images, ends, ends[1:]):
+        if hi > lo:
+            # every window of the image as a view: the fancy index copies only the ones asked for
+            h, w = image.shape
+            view = np.lib.stride_tricks.as_strided(
+                image, (h - n + 1, w - n + 1, n, n), image.strides * 2, writeable=False
+            )
+            wins.append(view[cy[lo:hi] - r, cx[lo:hi] - r].astype(np.float32))
+    win = np.concatenate(wins)
+    owner = which.tolist()
+    # each window's image's numbers
+    ctx = next(c for c in ctxs if c is not None)
+    zero = (0.0,) * 4
+    table = np.array([zero if c is None else c.numbers for c in ctxs])[which]
+    sat, rel_thr = table[:, 0].astype(np.float32), table[:, 1].astype(np.float32)
+    noise2, shot_var = table[:, 2], table[:, 3]
     sat_px = win >= sat[:, None, None]
     nsat = sat_px.sum(axis=(1, 2))
     v = win - _border_median(win)[:, None, None]
@@ -413,8 +404,9 @@ def _measure_windows(items, parts, r: int, results) -> None:
     sig_xy = window_noise(w, v, noise2, shot_var)
     # a clipped core hides the profile: allow for a slightly asymmetric PSF
     sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
-    p, wants = per[0].p, per[0].wants
-    split = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
+    p, wants = ctx.p, ctx.wants
+    splits = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
+    boxes_l = boxes.tolist()
     columns = (
         cx + w.xy[:, 0],
         cy + w.xy[:, 1],
@@ -430,16 +422,16 @@ def _measure_windows(items, parts, r: int, results) -> None:
     for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(
         zip(*(c.tolist() for c in columns))
     ):
-        blobs, rest = results[owner[i]]
-        if split[i]:
-            rest.append(boxes[i][None])
+        if splits[i]:
+            split[owner[i]].append(boxes_l[i])
             continue
         if ns:
             why = _saturated_problem(p, a, ns, el, sat_px[i])
         else:
             why = _shape_problem(p, a, sg, el, rt)
         if wants(why):
-            blobs.append(_new_blob(bx, by, f, a, bool(ns), pk, sg, el, False, sxy, why))
+            found[owner[i]].append(_new_blob(bx, by, f, a, bool(ns), pk, sg, el, False, sxy, why))
+    return found, split
 
 
 #: Blob's fields, in order (`_new_blob`)
