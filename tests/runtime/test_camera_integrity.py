@@ -26,6 +26,7 @@ from plans.scene import load_scene
 from runtime.localization.camera_health import CameraHealth
 from runtime.localization.check_coverage import unchecked_floor
 from runtime.localization.led_localizer import localize_frame_set, no_fix_reason
+from runtime.localization.per_object import PerObject
 
 ROOT = Path(__file__).resolve().parents[2]
 LAB = load_rig(ROOT / "plans" / "rigs" / "lab.yaml")
@@ -221,6 +222,7 @@ def test_mirror_ghosts_of_hidden_robots_give_no_fix(monkeypatch):
     import runtime.localization.led_localizer as localizer
 
     monkeypatch.setattr(localizer, "mirror_triples", lambda patterns: {})
+    monkeypatch.setattr(localizer, "_PLANES", PerObject(16))  # the rig's tables made anew
     ghosts = localize_run(RIG, LabFault(mirror_ghosts=True), FLOOR_POSES + OVERLAP_POSES, 30)
     assert sum(len(r.fixes) for r, _, _ in ghosts) >= 5
     # the ghosts were there: bright points where the robots' mirror images lie
