@@ -101,12 +101,13 @@ def test_the_controllers_readers_get_in_while_a_crowd_holds_every_open_place():
             source = open_camera(server.controller_url("cam-1"), "cam-1", open_timeout_s=10.0)
             try:
                 assert source.read(timeout_s=10.0).image.shape == (1024, 1280)
+                # every place taken, kept ones too: the next keyed reader is refused like any
+                # other (asked while the source holds its place, not after it lets it go)
+                (late,) = crowd.add("cam-1", query=f"key={server.key}")
+                assert crowd.wait(lambda c: late.status is not None, timeout_s=60)
+                assert late.status == 503
             finally:
                 source.close()
-            # every place taken, kept ones too: the next keyed reader is refused like any other
-            (late,) = crowd.add("cam-1", query=f"key={server.key}")
-            assert crowd.wait(lambda c: late.status is not None, timeout_s=60)
-            assert late.status == 503
             assert crowd.wait(lambda c: all(len(r.frames) >= 5 for r in kept), timeout_s=60)
         index = urllib.request.urlopen(f"http://{server.host}:{server.port}/", timeout=10)
         assert server.key not in index.read().decode()  # the key is for the rig file alone
