@@ -340,10 +340,14 @@ def _refine(points, weights, leds_m, pose, p: MatchParams, plain):
     `plain`: the points, their weights and the pattern's LEDs as lists, and `_by_x` of the
     points."""
     pts_l, w_l, leds_l, by_x = plain
+    fitted = None
     for _ in range(2):
         led, pt = _associate_few(leds_l, pts_l, pose, p.assoc_tol_m, by_x)
         if len(led) < p.min_leds:
             return None
+        if fitted is not None and fitted == (led, pt):
+            break  # the same LEDs on the same points: the same fit again
+        fitted = (led, pt)
         pose = _fit_few([leds_l[i] for i in led], [pts_l[i] for i in pt], [w_l[i] for i in pt])
     theta, tx, ty, res = pose
     led, pt = np.array(led), np.array(pt)
@@ -362,12 +366,12 @@ def _refine(points, weights, leds_m, pose, p: MatchParams, plain):
     return theta, tx, ty, led, pt, np.array(res), quality
 
 
-def _candidates(points, pairs, weights, patterns: dict[str, np.ndarray], table, p: MatchParams):
+def _candidates(points, pts_l, pairs, weights, patterns: dict[str, np.ndarray], table, p):
     """robot id -> distinct refined poses of its pattern, best first: (quality, theta, tx, ty,
     led, pt, res). The proposals of patterns of as many LEDs are made and scored together
-    (`table`: the patterns' `_PatternSet`)."""
+    (`table`: the patterns' `_PatternSet`; `pts_l`: the points as a list of (x, y))."""
     out: dict[str, list] = {rid: [] for rid in patterns}
-    pts_l, w_l = points.tolist(), weights.tolist()
+    w_l = weights.tolist()
     by_x = _by_x(pts_l)
     for group in table.groups:
         props, c, s, which = _proposals(pairs, group, p.pair_tol_m)
@@ -401,19 +405,26 @@ def _refined(points, weights, leds_m, poses: list, score: list, p: MatchParams, 
     order.sort(key=score.__getitem__, reverse=True)
     out = []
     tried: list[tuple[float, float, float]] = []
+    near = 2 * p.assoc_tol_m
     for k in order:
-        if score[k] < p.min_leds or len(out) >= p.keep_poses or len(tried) >= 4 * p.keep_poses:
+        if len(out) >= p.keep_poses or len(tried) >= 4 * p.keep_poses:
             break
         theta, tx, ty = poses[k]
-        if any(_same_pose((theta, tx, ty), q, p) for q in tried):
-            continue
-        tried.append((theta, tx, ty))
-        r = _refine(points, weights, leds_m, poses[k], p, plain)
-        if r is None or len(r[3]) < p.min_leds:
-            continue
-        if any(_same_pose(r[:3], q[1:4], p) for q in out):
-            continue
-        out.append((r[6], *r[:6]))
+        # `_same_pose` written out: most proposals repeat a pose already tried
+        for qt, qx, qy in tried:
+            if (
+                math.hypot(tx - qx, ty - qy) < near
+                and abs((theta - qt + math.pi) % (2 * math.pi) - math.pi) < 0.05
+            ):
+                break
+        else:
+            tried.append((theta, tx, ty))
+            r = _refine(points, weights, leds_m, poses[k], p, plain)
+            if r is None or len(r[3]) < p.min_leds:
+                continue
+            if any(_same_pose(r[:3], q[1:4], p) for q in out):
+                continue
+            out.append((r[6], *r[:6]))
     out.sort(key=lambda q: -q[0])
     return out
 
@@ -444,9 +455,10 @@ def identify(
     patterns = {rid: np.asarray(leds, dtype=np.float64) for rid, leds in patterns.items()}
     table = _pattern_set(patterns)
     pairs = _point_pairs(points, table.reach_m + p.pair_tol_m)
+    pts_l = points.tolist()
     cands = [
         (rid, *q)
-        for rid, qs in _candidates(points, pairs, weights, patterns, table, p).items()
+        for rid, qs in _candidates(points, pts_l, pairs, weights, patterns, table, p).items()
         for q in qs
     ]
     cands.sort(key=lambda c: -c[1])
@@ -490,7 +502,7 @@ def identify(
                 "robot (a reflection) could show as well: a fourth LED is needed"
             )
             continue
-        inside = _strays_inside(m, points, table.foot_m[m.robot_id], claimed, p)
+        inside = _strays_inside(m, points, pts_l, table.foot_m[m.robot_id], claimed, p)
         if len(inside) >= max(2, m.n_leds - 1):
             result.refused.append(
                 f"{m.robot_id}: {m.n_leds} LEDs fit, but {len(inside)} other bright points lie "
@@ -501,21 +513,24 @@ def identify(
     return result
 
 
-def _strays_inside(m: PatternMatch, points, foot_m: float, claimed: dict[int, str], p: MatchParams):
+def _strays_inside(m: PatternMatch, points, pts_l: list, foot_m: float, claimed, p: MatchParams):
     """The bright points inside a match's footprint (`foot_m`: its outermost LED's distance
     from its centre) that no LED of it explains (not its own, and not right beside one of its
-    LEDs: that LED again, another camera's view, a reflection)."""
+    LEDs: that LED again, another camera's view, a reflection). `pts_l`: the points as a list."""
     reach = foot_m + p.footprint_margin_m
+    # np.hypot, not math.hypot: they differ in the last bit, and this decides at `reach`
     d = np.hypot(points[:, 0] - m.x_m, points[:, 1] - m.y_m)
-    near = (d <= reach).nonzero()[0]
-    # each point's distance to the nearest matched LED's point
-    gap = points[near, None, :] - points[m.point_index][None, :, :]
-    beside = np.sqrt((gap * gap).sum(axis=2)).min(axis=1, initial=np.inf).tolist()
-    return [
-        i
-        for i, b in zip(near.tolist(), beside)
-        if claimed.get(i) != m.robot_id and b > 2 * p.assoc_tol_m
-    ]
+    own = [pts_l[j] for j in m.point_index.tolist()]
+    far = 2 * p.assoc_tol_m
+    out = []
+    for i in (d <= reach).nonzero()[0].tolist():
+        if claimed.get(i) == m.robot_id:
+            continue
+        # beside a matched LED's point (plain floats: numpy's arithmetic, a few points)
+        x, y = pts_l[i]
+        if all(math.sqrt((x - ox) * (x - ox) + (y - oy) * (y - oy)) > far for ox, oy in own):
+            out.append(i)
+    return out
 
 
 def _wrap(a: float) -> float:
