@@ -95,18 +95,21 @@ def _similarity_inliers(src: list, dst: list, p: BeaconParams) -> list[int]:
     z' = a z + b, in closed form: a from the centred points, b through the centroids). Plain
     floats: a camera sees a handful of beacons."""
     keep = list(range(len(src)))
+    if len(keep) >= 3:  # each match's tolerance: inlier_px, or a quarter of its displacement
+        tols = [
+            max(p.inlier_px, 0.25 * math.hypot(b[0] - a[0], b[1] - a[1])) for a, b in zip(src, dst)
+        ]
     while len(keep) >= 3:
         n = len(keep)
+        pairs = [(src[k], dst[k]) for k in keep]
         # each sum in one pass, added up in order (as sum() does)
         sx = sy = dx = dy = 0.0
-        for k in keep:
-            (ax, ay), (bx, by) = src[k], dst[k]
+        for (ax, ay), (bx, by) in pairs:
             sx, sy, dx, dy = sx + ax, sy + ay, dx + bx, dy + by
         sx, sy, dx, dy = sx / n, sy / n, dx / n, dy / n
-        s0 = [(src[k][0] - sx, src[k][1] - sy) for k in keep]
-        d0 = [(dst[k][0] - dx, dst[k][1] - dy) for k in keep]
+        centred = [(ax - sx, ay - sy, bx - dx, by - dy) for (ax, ay), (bx, by) in pairs]
         m00 = m01 = m10 = m11 = norm2 = 0.0
-        for (a0, a1), (b0, b1) in zip(s0, d0):
+        for a0, a1, b0, b1 in centred:
             m00 += a0 * b0
             m01 += a0 * b1
             m10 += a1 * b0
@@ -114,9 +117,9 @@ def _similarity_inliers(src: list, dst: list, p: BeaconParams) -> list[int]:
             norm2 += a0 * a0 + a1 * a1
         ar, ai = (m00 + m11) / norm2, (m01 - m10) / norm2  # z' - c' = (ar + i ai)(z - c)
         worst, worst_ratio, worst_ok = 0, -math.inf, True
-        for i, ((a0, a1), (b0, b1), k) in enumerate(zip(s0, d0, keep)):
+        for i, ((a0, a1, b0, b1), k) in enumerate(zip(centred, keep)):
             res = math.hypot(a0 * ar - a1 * ai - b0, a0 * ai + a1 * ar - b1)
-            tol = max(p.inlier_px, 0.25 * math.hypot(dst[k][0] - src[k][0], dst[k][1] - src[k][1]))
+            tol = tols[k]
             if res / tol > worst_ratio:
                 worst, worst_ratio, worst_ok = i, res / tol, res <= tol
         if worst_ok:
@@ -137,8 +140,9 @@ _EXPECTED: PerObject[tuple] = PerObject()
 
 
 def _expected(cal: CameraCalibration, beacons_xyz: np.ndarray, border_px: float):
-    """Where the calibration projects the beacons (px), their depth over the focal length
-    (m per px) and which lie inside the image: the same for every frame of a camera, so
+    """Where the calibration projects the beacons inside the image (their x and their y, px;
+    and as a list of (x, y)), which beacons those are, and every beacon's depth over the focal
+    length (m per px) and surveyed position (lists): the same for every frame of a camera, so
     computed once per calibration."""
     return _EXPECTED.get(
         cal, lambda: _project(cal, beacons_xyz, border_px), beacons_xyz.tobytes(), border_px
@@ -158,7 +162,10 @@ def _project(cal: CameraCalibration, beacons_xyz: np.ndarray, border_px: float):
         & (pred[:, 1] <= h - 1 - b)
     )
     m_per_px = depth / geometry(cal).f_px
-    return pred, m_per_px, inside.nonzero()[0]
+    which = inside.nonzero()[0]
+    seen = pred[which]
+    cols = (seen[:, 0].copy(), seen[:, 1].copy())
+    return cols, seen.tolist(), which.tolist(), m_per_px.tolist(), beacons_xyz.tolist()
 
 
 def check_beacons(
@@ -179,38 +186,35 @@ def check_beacons(
     ((x, y) per blob, m; default calibration.projection.backproject_to_plane). By index: the localizer has
     undistorted and scaled all of a camera's blobs once, for its LED points too."""
     p = params
-    none = BeaconCheck(camera, 0, (), 0.0, 0.0, 0.0, False)
     if len(beacons_xyz) == 0:
-        return none
-    pred, m_per_px, which = _expected(cal, beacons_xyz, p.border_px)
+        return BeaconCheck(camera, 0, (), 0.0, 0.0, 0.0, False)
+    pred, pred_l, which, m_per_px, surveyed = _expected(cal, beacons_xyz, p.border_px)
     expected = len(which)
     if expected == 0 or len(blob_px) == 0:
         return BeaconCheck(camera, expected, (), 0.0, 0.0, 0.0, False)
-    gap = pred[which, None, :] - blob_px[None, :, :]
-    d = np.sqrt((gap * gap).sum(axis=2))  # np.linalg.norm's arithmetic
-    nearest = d.argmin(axis=1)
-    dmin = d[np.arange(len(which)), nearest].tolist()
-    nearest, which = nearest.tolist(), which.tolist()
+    # np.linalg.norm's arithmetic, a coordinate at a time (a sum over an axis of 2 costs more)
+    gx = pred[0][:, None] - blob_px[:, 0]
+    gy = pred[1][:, None] - blob_px[:, 1]
+    d = np.sqrt(gx * gx + gy * gy)
+    nearest = d.argmin(axis=1).tolist()
+    dmin = d.min(axis=1).tolist()  # the value argmin points at
     # a blob is one beacon at most: the closer one keeps it (the first of equals)
     claim: dict[int, int] = {}
     for i, (j, dist) in enumerate(zip(nearest, dmin)):
         if dist <= p.search_px and (j not in claim or dist < dmin[claim[j]]):
             claim[j] = i
     ok = sorted(claim.values())
-    pred_l, blob_l = pred.tolist(), blob_px.tolist()
-    inl = _similarity_inliers([pred_l[which[i]] for i in ok], [blob_l[nearest[i]] for i in ok], p)
+    blob_l = blob_px[[nearest[i] for i in ok]].tolist()
+    inl = _similarity_inliers([pred_l[i] for i in ok], blob_l, p)
     beacon = [which[ok[i]] for i in inl]
     blob = [nearest[ok[i]] for i in inl]
     if len(beacon) < p.min_beacons:
         return BeaconCheck(camera, expected, tuple(blob), 0.0, 0.0, 0.0, False)
-    at_z = beacons_xyz[beacon]
-    surveyed = at_z.tolist()
-    zs = [q[2] for q in surveyed]
     # the arithmetic per beacon in plain floats (a handful), as numpy's elementwise would
     offsets = [0.0] * len(beacon)
     heights: dict[float, list[int]] = {}  # the beacons at each height (usually all on the floor)
-    for i, z in enumerate(zs):
-        heights.setdefault(z, []).append(i)
+    for i, b in enumerate(beacon):
+        heights.setdefault(surveyed[b][2], []).append(i)
     for z_m, at in heights.items():
         here = [blob[i] for i in at]
         if to_plane is not None:
@@ -218,12 +222,13 @@ def check_beacons(
         else:
             floor = backproject_to_plane(cal, blob_px[here], z_m).tolist()
         for i, (fx, fy) in zip(at, floor):
-            dx, dy = fx - surveyed[i][0], fy - surveyed[i][1]
+            sx, sy, _ = surveyed[beacon[i]]
+            dx, dy = fx - sx, fy - sy
             offsets[i] = math.sqrt(dx * dx + dy * dy)
     sigma = np.asarray(blob_sigma_px, float)[blob].tolist()
     stated = []
-    for sg, mpp, sc in zip(sigma, m_per_px[beacon].tolist(), scale(blob).tolist()):
-        noise = sg * mpp * math.sqrt(2.0)
+    for sg, b, sc in zip(sigma, beacon, scale(blob).tolist()):
+        noise = sg * m_per_px[b] * math.sqrt(2.0)
         cal_m = stated_rms_m * sc
         stated.append(math.sqrt(cal_m * cal_m + noise * noise + p.floor_m**2))
     ratios = [o / st for o, st in zip(offsets, stated)]
