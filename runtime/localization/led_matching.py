@@ -192,11 +192,12 @@ def _pair_table(data: bytes, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
 def _point_pairs(points: np.ndarray, reach_m: float):
     """Ordered pairs (i, j) of observed points closer than `reach_m`: (distance, direction
     angle, midpoint) of each (computed once for all patterns)."""
-    diff = points[None, :, :] - points[:, None, :]
-    d = np.sqrt((diff**2).sum(axis=2))
+    # point j - point i, a coordinate at a time (a sum over an axis of two costs more)
+    x, y = points[:, 0], points[:, 1]
+    dx, dy = x[None, :] - x[:, None], y[None, :] - y[:, None]
+    d = np.sqrt(dx * dx + dy * dy)
     i, j = np.nonzero((d > 0) & (d <= reach_m))
-    dv = diff[i, j]
-    return d[i, j], np.arctan2(dv[:, 1], dv[:, 0]), (points[i] + points[j]) / 2
+    return d[i, j], np.arctan2(dy[i, j], dx[i, j]), (points[i] + points[j]) / 2
 
 
 def _pair_tables(leds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -209,12 +210,14 @@ def _pair_tables(leds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 
 @dataclass(frozen=True)
 class _PatternGroup:
-    """Patterns of as many LEDs each (`leds`: m, n, 2; m, robot frame) and their LED pairs,
-    one pattern after the other: each pair's pattern `own`, distance `d_led` (m), direction
-    angle from its first LED to its second `ang_led` (rad) and midpoint `mid` (k, 2; m)."""
+    """Patterns of as many LEDs each (their x `led_x` and y `led_y`: n LEDs by m patterns; m,
+    robot frame) and their LED pairs, one pattern after the other: each pair's pattern `own`,
+    distance `d_led` (m), direction angle from its first LED to its second `ang_led` (rad) and
+    midpoint `mid` (k, 2; m)."""
 
     rids: tuple[str, ...]
-    leds: np.ndarray
+    led_x: np.ndarray
+    led_y: np.ndarray
     own: np.ndarray
     d_led: np.ndarray
     ang_led: np.ndarray
@@ -253,7 +256,8 @@ def _pattern_set_of(key) -> _PatternSet:
         own, a, b, d_led = _pair_tables(stack)
         la, lb = stack[own, a], stack[own, b]
         ang = np.arctan2(lb[:, 1] - la[:, 1], lb[:, 0] - la[:, 0])
-        groups.append(_PatternGroup(tuple(rids), stack, own, d_led, ang, (la + lb) / 2))
+        lx, ly = stack[:, :, 0].T.copy(), stack[:, :, 1].T.copy()
+        groups.append(_PatternGroup(tuple(rids), lx, ly, own, d_led, ang, (la + lb) / 2))
     reach = max(float(pair_table(leds)[2].max(initial=0.0)) for leds in patterns.values())
     foot = {rid: float(np.sqrt((leds * leds).sum(axis=1)).max()) for rid, leds in patterns.items()}
     leds = {rid: leds.tolist() for rid, leds in patterns.items()}
@@ -378,13 +382,13 @@ def _candidates(points, pts_l, pairs, weights, patterns: dict[str, np.ndarray], 
         if len(props) == 0:
             continue
         # score every proposal by the LEDs that land on a point, refine only the best few
-        leds = group.leds[which]
-        lx = c[:, None] * leds[:, :, 0] - s[:, None] * leds[:, :, 1] + props[:, 1:2]
-        ly = s[:, None] * leds[:, :, 0] + c[:, None] * leds[:, :, 1] + props[:, 2:3]
-        d2 = (lx[:, :, None] - points[None, None, :, 0]) ** 2 + (
-            ly[:, :, None] - points[None, None, :, 1]
-        ) ** 2
-        score = (d2.min(axis=2) < p.assoc_tol_m**2).sum(axis=1).tolist()
+        # (point, LED, proposal): numpy reduces over the first axis fastest
+        led_x, led_y = group.led_x[:, which], group.led_y[:, which]
+        lx = c * led_x - s * led_y + props[:, 1]
+        ly = s * led_x + c * led_y + props[:, 2]
+        gx = lx[None, :, :] - points[:, 0, None, None]
+        gy = ly[None, :, :] - points[:, 1, None, None]
+        score = ((gx * gx + gy * gy).min(axis=0) < p.assoc_tol_m**2).sum(axis=0).tolist()
         ends = np.searchsorted(which, np.arange(len(group.rids) + 1)).tolist()
         poses = props.tolist()  # plain floats: the loops are Python's
         for j, rid in enumerate(group.rids):
