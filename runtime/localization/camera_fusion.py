@@ -13,7 +13,9 @@ runtime/localization/fix_bound.py) and its noise covariance sum W_c N_c W_c^T.
 
 from __future__ import annotations
 
+import bisect
 import functools
+import itertools
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -29,6 +31,7 @@ def inv2(a: np.ndarray) -> np.ndarray:
 
 
 _ADJ_SIGNS = np.array([[1.0, -1.0], [-1.0, 1.0]])
+_EYE = np.eye(2)
 
 
 def _solve2(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -91,15 +94,19 @@ def fuse_cameras(
     for k, (lo, hi) in enumerate(rows.spans):
         if hi == lo:
             continue
-        pts = rows.xy[lo:hi]
-        new = np.ones(hi - lo, dtype=bool)
+        new = [True] * (hi - lo)
         if n:
-            gap = pts[:, None, :] - fused_xy[None, :n, :]
-            d = np.sqrt((gap * gap).sum(axis=2))  # np.linalg.norm's arithmetic
-            pairs = np.argwhere(d < merge_m)
+            # np.linalg.norm's arithmetic, a coordinate at a time (a sum over an axis of two
+            # costs more)
+            gx = rows.xy[lo:hi, 0, None] - fused_xy[None, :n, 0]
+            gy = rows.xy[lo:hi, 1, None] - fused_xy[None, :n, 1]
+            d = np.sqrt(gx * gx + gy * gy)
+            close_a, close_b = np.nonzero(d < merge_m)
+            order = np.argsort(d[close_a, close_b]).tolist()
+            close_a, close_b = close_a.tolist(), close_b.tolist()
             taken: set[int] = set()
-            for j in np.argsort(d[pairs[:, 0], pairs[:, 1]]).tolist():
-                a, b = pairs[j].tolist()
+            for j in order:
+                a, b = close_a[j], close_b[j]
                 if not new[a] or b in taken or any(c == k for c, _, _ in members[b]):
                     continue
                 new[a] = False
@@ -108,11 +115,11 @@ def fuse_cameras(
                 fused_eta[b] += eta[lo + a]
                 fused_xy[b] = _solve2(fused_w[b], fused_eta[b])
                 members[b].append((k, rows.blob[lo + a], lo + a))
-        if new.all():
+        if all(new):
             fresh, fresh_rows = slice(lo, hi), range(lo, hi)
         else:
-            fresh = lo + new.nonzero()[0]
-            fresh_rows = fresh.tolist()
+            fresh_rows = [lo + a for a, is_new in enumerate(new) if is_new]
+            fresh = np.array(fresh_rows, dtype=np.intp)
         m = len(fresh_rows)
         fused_xy[n : n + m] = rows.xy[fresh]
         fused_w[n : n + m] = whole[fresh]
@@ -144,15 +151,15 @@ class _Rows:
         sizes = [len(c[1]) for c in per_camera]
         rms = np.repeat(np.array([float(c[4]) for c in per_camera]), sizes)
         ok = (np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2))).nonzero()[0]
-        starts = np.cumsum([0] + sizes).tolist()
+        starts = list(itertools.accumulate(sizes, initial=0))
         # each camera's valid rows, and their blob indices within that camera
-        ends = np.searchsorted(ok, starts).tolist()
+        ok_l = ok.tolist()
+        ends = [bisect.bisect_left(ok_l, s) for s in starts]
         spans = list(zip(ends[:-1], ends[1:]))
-        owner = np.repeat(np.array(starts[:-1]), sizes)[ok]
-        blob = (ok - owner).tolist()
+        blob = [g - start for start, (lo, hi) in zip(starts, spans) for g in ok_l[lo:hi]]
         xy, cov, scale, rms = xy[ok], cov[ok], scale[ok], rms[ok]
         cal_var = 0.5 * np.square(rms * scale)
-        whole = inv2(cov + cal_var[:, None, None] * np.eye(2))
+        whole = inv2(cov + cal_var[:, None, None] * _EYE)
         eta = np.einsum("nij,nj->ni", whole, xy)
         return _Rows(spans, blob, xy, whole, eta, cov, scale)
 
@@ -175,7 +182,7 @@ def _plane_points(cameras, xy, total, members, rows: _Rows) -> PlanePoints:
     if single:
         i, k, g = (np.array(c) for c in zip(*single))
         cal_scale[i, k] = rows.scale[g]
-        weight[i, k] = np.eye(2)
+        weight[i, k] = _EYE
         cov[i] = rows.cov[g]
     if multi:
         i, k, g = (np.array(c) for c in zip(*multi))
