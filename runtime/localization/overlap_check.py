@@ -163,30 +163,30 @@ def seen_by_others(
     within `reach_m` of another camera's image (only robots there can be compared: the others'
     points need no identification of their own). Each camera of `cams` projects the points of
     all the others at once."""
-    out = {cid: np.zeros(len(xy), dtype=bool) for cid, xy in points.items()}
-    rows = {cid: np.isfinite(xy).all(axis=1).nonzero()[0] for cid, xy in points.items()}
+    near = {cid: [False] * len(xy) for cid, xy in points.items()}
+    rows: dict[str, list[int]] = {}  # each camera's finite points
+    at = {}  # and those on the plane (x, y, height_m), made once for every other camera
+    for cid, xy in points.items():
+        xy_l = xy.tolist()
+        rows[cid] = [i for i, (x, y) in enumerate(xy_l) if math.isfinite(x) and math.isfinite(y)]
+        at[cid] = np.array([(*xy_l[i], height_m) for i in rows[cid]]).reshape(-1, 3)
     for target, cal in cams.items():
-        sources = [c for c in points if c != target and len(rows[c])]
+        sources = [c for c in points if c != target and rows[c]]
         if not sources:
             continue
-        pts = np.empty((sum(len(rows[c]) for c in sources), 3))
-        pts[:, :2] = np.concatenate([points[c][rows[c]] for c in sources])
-        pts[:, 2] = height_m
+        pts = np.concatenate([at[c] for c in sources])
         g = geometry(cal)
-        px = project(cal, pts)
-        depth = (pts - g.centre_m) @ g.rotation[2]
-        margin = float(g.k[0, 0]) * reach_m / np.maximum(depth, 1e-6)
+        px = project(cal, pts).tolist()
+        depth = ((pts - g.centre_m) @ g.rotation[2]).tolist()
+        reach_px = float(g.k[0, 0]) * reach_m
         w, h = g.size
-        inside = (
-            (depth > 0)
-            & (px[:, 0] > -margin)
-            & (px[:, 0] < w + margin)
-            & (px[:, 1] > -margin)
-            & (px[:, 1] < h + margin)
-        )
-        start = 0
+        # plain floats: numpy's arithmetic and comparisons, for a few dozen points
+        k = 0
         for c in sources:
-            n = len(rows[c])
-            out[c][rows[c][inside[start : start + n]]] = True
-            start += n
-    return out
+            for i in rows[c]:
+                (x, y), z = px[k], depth[k]
+                k += 1
+                margin = reach_px / max(z, 1e-6)
+                if z > 0 and -margin < x < w + margin and -margin < y < h + margin:
+                    near[c][i] = True
+    return {cid: np.array(flags, dtype=bool) for cid, flags in near.items()}
