@@ -506,7 +506,7 @@ def identify(
                 "robot (a reflection) could show as well: a fourth LED is needed"
             )
             continue
-        inside = _strays_inside(m, points, pts_l, table.foot_m[m.robot_id], claimed, p)
+        inside = _strays_inside(m, pts_l, table.foot_m[m.robot_id], claimed, p)
         if len(inside) >= max(2, m.n_leds - 1):
             result.refused.append(
                 f"{m.robot_id}: {m.n_leds} LEDs fit, but {len(inside)} other bright points lie "
@@ -517,21 +517,25 @@ def identify(
     return result
 
 
-def _strays_inside(m: PatternMatch, points, pts_l: list, foot_m: float, claimed, p: MatchParams):
+def _strays_inside(m: PatternMatch, pts_l: list, foot_m: float, claimed, p: MatchParams):
     """The bright points inside a match's footprint (`foot_m`: its outermost LED's distance
     from its centre) that no LED of it explains (not its own, and not right beside one of its
-    LEDs: that LED again, another camera's view, a reflection). `pts_l`: the points as a list."""
+    LEDs: that LED again, another camera's view, a reflection); `pts_l`: the points, (x, y) each."""
     reach = foot_m + p.footprint_margin_m
-    # np.hypot, not math.hypot: they differ in the last bit, and this decides at `reach`
-    d = np.hypot(points[:, 0] - m.x_m, points[:, 1] - m.y_m)
     own = [pts_l[j] for j in m.point_index.tolist()]
     far = 2 * p.assoc_tol_m
     out = []
-    for i in (d <= reach).nonzero()[0].tolist():
+    for i, (x, y) in enumerate(pts_l):
         if claimed.get(i) == m.robot_id:
             continue
-        # beside a matched LED's point (plain floats: numpy's arithmetic, a few points)
-        x, y = pts_l[i]
+        dx, dy = x - m.x_m, y - m.y_m
+        d = math.sqrt(dx * dx + dy * dy)
+        if abs(d - reach) <= 1e-9 * reach:
+            # at the edge: the footprint is numpy's hypot, which may differ in the last bit
+            d = float(np.hypot(dx, dy))
+        if not d <= reach:
+            continue
+        # beside a matched LED's point (numpy's arithmetic, a few points)
         if all(math.sqrt((x - ox) * (x - ox) + (y - oy) * (y - oy)) > far for ox, oy in own):
             out.append(i)
     return out
