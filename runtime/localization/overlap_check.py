@@ -91,11 +91,15 @@ def per_camera_positions(
     tolerance: Callable[[str, str, np.ndarray], float] | None = None,
     times: Mapping[str, float] | None = None,
 ) -> dict[str, list[CameraPosition]]:
-    """robot id -> where each camera alone puts it. `points`: camera -> (xy (n, 2), sigma (n,),
-    calibration scale (n,)) of its LED points on one plane; `tolerance(camera, robot, points)`
-    the shift the lab's tolerances allow (m); `times` each camera's frame time (s)."""
+    """robot id -> where each camera alone puts it, for the robots that two cameras or more
+    found (one camera's position meets no other's: nothing to compare, and no single-fault
+    bound). `points`: camera -> (xy (n, 2), sigma (n,), calibration scale (n,)) of its LED
+    points on one plane; `tolerance(camera, robot, points)` the shift the lab's tolerances
+    allow (m); `times` each camera's frame time (s)."""
     out: dict[str, list[CameraPosition]] = {}
-    for cid, (xy, sigma, scale) in points.items():
+    for k, (cid, (xy, sigma, scale)) in enumerate(points.items()):
+        if k == len(points) - 1 and not out:
+            break  # no other camera found a robot: the last one's would meet none
         ok = np.isfinite(xy).all(axis=1)
         if ok.sum() < match.min_leds:
             continue
@@ -110,7 +114,7 @@ def per_camera_positions(
             rms = math.sqrt(cal**2 + noise2)
             pos = CameraPosition(cid, np.array([m.x_m, m.y_m]), rms, m.n_leds, tol, t_s)
             out.setdefault(m.robot_id, []).append(pos)
-    return out
+    return {rid: seen for rid, seen in out.items() if len(seen) >= 2}
 
 
 def compare(
