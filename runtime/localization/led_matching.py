@@ -265,24 +265,22 @@ def _pattern_set_of(key) -> _PatternSet:
 
 
 def _proposals(pairs, group: _PatternGroup, tol: float):
-    """Poses (heading, tx, ty) proposed by point pairs matching LED pairs in distance, for
-    a group of patterns of as many LEDs each, the cosine and sine of each heading, and the
-    pattern of each pose (in the group's order; each pattern's poses in the order of its own
-    LED pairs)."""
+    """Poses proposed by point pairs matching LED pairs in distance, for a group of patterns
+    of as many LEDs each: heading, translation x and y, the cosine and sine of each heading,
+    and the pattern of each pose (in the group's order; each pattern's poses in the order of
+    its own LED pairs). None when no pair matches."""
     d_pts, ang_pts, mid_pts = pairs
     k_pair, k_pts = np.nonzero(np.abs(group.d_led[:, None] - d_pts[None, :]) < tol)
     if len(k_pair) == 0:
-        return np.zeros((0, 3)), None, None, np.zeros(0, dtype=int)
+        return None
     theta = ang_pts[k_pts] - group.ang_led[k_pair]
     c, s = np.cos(theta), np.sin(theta)
     # translation through the pairs' midpoints (splits the pair's noise evenly)
     ml = group.mid[k_pair]
     mp = mid_pts[k_pts]
-    out = np.empty((len(theta), 3))
-    out[:, 0] = theta
-    out[:, 1] = mp[:, 0] - (c * ml[:, 0] - s * ml[:, 1])
-    out[:, 2] = mp[:, 1] - (s * ml[:, 0] + c * ml[:, 1])
-    return out, c, s, group.own[k_pair]
+    tx = mp[:, 0] - (c * ml[:, 0] - s * ml[:, 1])
+    ty = mp[:, 1] - (s * ml[:, 0] + c * ml[:, 1])
+    return theta, tx, ty, c, s, group.own[k_pair]
 
 
 def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
@@ -378,19 +376,22 @@ def _candidates(points, pts_l, pairs, weights, patterns: dict[str, np.ndarray], 
     w_l = weights.tolist()
     by_x = _by_x(pts_l)
     for group in table.groups:
-        props, c, s, which = _proposals(pairs, group, p.pair_tol_m)
-        if len(props) == 0:
+        props = _proposals(pairs, group, p.pair_tol_m)
+        if props is None:
             continue
+        theta, tx, ty, c, s, which = props
         # score every proposal by the LEDs that land on a point, refine only the best few
         # (point, LED, proposal): numpy reduces over the first axis fastest
         led_x, led_y = group.led_x[:, which], group.led_y[:, which]
-        lx = c * led_x - s * led_y + props[:, 1]
-        ly = s * led_x + c * led_y + props[:, 2]
+        lx = c * led_x - s * led_y + tx
+        ly = s * led_x + c * led_y + ty
         gx = lx[None, :, :] - points[:, 0, None, None]
         gy = ly[None, :, :] - points[:, 1, None, None]
         score = ((gx * gx + gy * gy).min(axis=0) < p.assoc_tol_m**2).sum(axis=0).tolist()
-        ends = np.searchsorted(which, np.arange(len(group.rids) + 1)).tolist()
-        poses = props.tolist()  # plain floats: the loops are Python's
+        which_l = which.tolist()
+        ends = [bisect.bisect_left(which_l, j) for j in range(len(group.rids) + 1)]
+        # plain floats: the loops are Python's
+        poses = list(zip(theta.tolist(), tx.tolist(), ty.tolist()))
         for j, rid in enumerate(group.rids):
             lo, hi = ends[j], ends[j + 1]
             if hi > lo and max(score[lo:hi]) >= p.min_leds:
