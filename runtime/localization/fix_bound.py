@@ -216,10 +216,13 @@ def _fit_plain(leds: list, heading_rad: float, cov_pts: list):
     c, s = math.cos(heading_rad), math.sin(heading_rad)
     w = [2.0 / max(q[0][0] + q[1][1], 1e-18) for q in cov_pts]
     g = [(-s * lx - c * ly, c * lx - s * ly) for lx, ly in leds]
-    a = sum(wi * (gx * gx + gy * gy) for wi, (gx, gy) in zip(w, g))
-    b = sum(wi * gx for wi, (gx, _) in zip(w, g))
-    e = sum(wi * gy for wi, (_, gy) in zip(w, g))
-    sw = sum(w)
+    # the four sums in one pass, each added up in order (as sum() does)
+    a = b = e = sw = 0.0
+    for wi, (gx, gy) in zip(w, g):
+        a += wi * (gx * gx + gy * gy)
+        b += wi * gx
+        e += wi * gy
+        sw += wi
     # the position rows of [[a, b, e], [b, sw, 0], [e, 0, sw]]^-1, by cofactors
     det = a * sw - b * b - e * e
     m0 = (-b / det, (a * sw - e * e) / (sw * det), b * e / (sw * det))
