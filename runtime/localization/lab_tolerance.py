@@ -33,7 +33,7 @@ def tan_view(centre_m: np.ndarray, points_xy: Sequence[Sequence[float]], height_
     """The largest tan of the angle from the vertical at which a camera at `centre_m` (3,)
     sees points (n, 2; a list of (x, y) or an array) of the plane z = `height_m`. Plain floats:
     a fix has a few points and cameras."""
-    cx, cy, cz = (float(v) for v in centre_m[:3])
+    cx, cy, cz = np.asarray(centre_m, dtype=float)[:3].tolist()
     far = 0.0  # as numpy's max(initial=0.0): a NaN stays
     for px, py in points_xy:
         dx, dy = px - cx, py - cy
