@@ -135,29 +135,22 @@ def _fit_few(src: list, dst: list, w: list) -> tuple[float, float, float, list[f
     return theta, dx - (c * sx - s * sy), dy - (s * sx + c * sy), res
 
 
-def rigid_fits(
-    src: np.ndarray, dst: np.ndarray, weights: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`rigid_fit` of the same points under m sets of weights (m, n) at once: headings (m,),
-    translations (m, 2) and every point's residual (m) under each fit (m, n)."""
+def rigid_fit_residuals(src: np.ndarray, dst: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """`rigid_fit` of the same points under m sets of weights (m, n) at once: every point's
+    residual (m) under each fit (m, n)."""
     w = weights / weights.sum(axis=1, keepdims=True)
     sc, dc = w @ src, w @ dst  # (m, 2): each fit's centroids
     a = src[None, :, :] - sc[:, None, :]  # (m fits, n points, 2)
     b = dst[None, :, :] - dc[:, None, :]
+    (a0, a1), (b0, b1) = (a[..., 0], a[..., 1]), (b[..., 0], b[..., 1])
     # sum w (a . b) and sum w (a x b)
-    sxx = np.sum(w * (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]), axis=1)
-    sxy = np.sum(w * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]), axis=1)
+    sxx = np.sum(w * (a0 * b0 + a1 * b1), axis=1)
+    sxy = np.sum(w * (a0 * b1 - a1 * b0), axis=1)
     theta = np.arctan2(sxy, sxx)
-    c, s = np.cos(theta), np.sin(theta)
-    t = np.empty_like(dc)
-    t[:, 0] = dc[:, 0] - (c * sc[:, 0] - s * sc[:, 1])
-    t[:, 1] = dc[:, 1] - (s * sc[:, 0] + c * sc[:, 1])
-    # the residual of point i: R a_i - b_i (the centroids map onto each other)
-    c, s = c[:, None], s[:, None]
-    res = np.hypot(
-        c * a[..., 0] - s * a[..., 1] - b[..., 0], s * a[..., 0] + c * a[..., 1] - b[..., 1]
-    )
-    return theta, t, res
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    # the residual of point i: R a_i - b_i (the centroids map onto each other; the
+    # translations are not needed for it)
+    return np.hypot(c * a0 - s * a1 - b0, s * a0 + c * a1 - b1)
 
 
 def leave_one_out(
@@ -165,11 +158,12 @@ def leave_one_out(
 ) -> tuple[np.ndarray, np.ndarray]:
     """For every point k: its residual (m) under the `rigid_fit` of all the others, and that
     fit's noise estimate (m): the rms of the others' residuals over its 2 (n - 1) - 3 degrees of
-    freedom (plus 1e-9). All n fits at once (`rigid_fits`): fit k has point k's weight zeroed."""
+    freedom (plus 1e-9). All n fits at once (`rigid_fit_residuals`): fit k has point k's weight
+    zeroed."""
     n = len(src)
     w = np.tile(np.asarray(weights, dtype=np.float64), (n, 1))
     np.fill_diagonal(w, 0.0)
-    _, _, res = rigid_fits(src, dst, w)
+    res = rigid_fit_residuals(src, dst, w)
     own = np.diagonal(res).copy()
     others = np.sum(res**2, axis=1) - own**2
     sigma = np.sqrt(np.maximum(others, 0.0) / max(2 * (n - 1) - 3, 1)) + 1e-9
