@@ -135,29 +135,22 @@ def _fit_few(src: list, dst: list, w: list) -> tuple[float, float, float, list[f
     return theta, dx - (c * sx - s * sy), dy - (s * sx + c * sy), res
 
 
-def rigid_fits(
-    src: np.ndarray, dst: np.ndarray, weights: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`rigid_fit` of the same points under m sets of weights (m, n) at once: headings (m,),
-    translations (m, 2) and every point's residual (m) under each fit (m, n)."""
+def rigid_fit_residuals(src: np.ndarray, dst: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """`rigid_fit` of the same points under m sets of weights (m, n) at once: every point's
+    residual (m) under each fit (m, n)."""
     w = weights / weights.sum(axis=1, keepdims=True)
     sc, dc = w @ src, w @ dst  # (m, 2): each fit's centroids
     a = src[None, :, :] - sc[:, None, :]  # (m fits, n points, 2)
     b = dst[None, :, :] - dc[:, None, :]
+    (a0, a1), (b0, b1) = (a[..., 0], a[..., 1]), (b[..., 0], b[..., 1])
     # sum w (a . b) and sum w (a x b)
-    sxx = np.sum(w * (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]), axis=1)
-    sxy = np.sum(w * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]), axis=1)
+    sxx = np.sum(w * (a0 * b0 + a1 * b1), axis=1)
+    sxy = np.sum(w * (a0 * b1 - a1 * b0), axis=1)
     theta = np.arctan2(sxy, sxx)
-    c, s = np.cos(theta), np.sin(theta)
-    t = np.empty_like(dc)
-    t[:, 0] = dc[:, 0] - (c * sc[:, 0] - s * sc[:, 1])
-    t[:, 1] = dc[:, 1] - (s * sc[:, 0] + c * sc[:, 1])
-    # the residual of point i: R a_i - b_i (the centroids map onto each other)
-    c, s = c[:, None], s[:, None]
-    res = np.hypot(
-        c * a[..., 0] - s * a[..., 1] - b[..., 0], s * a[..., 0] + c * a[..., 1] - b[..., 1]
-    )
-    return theta, t, res
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    # the residual of point i: R a_i - b_i (the centroids map onto each other; the
+    # translations are not needed for it)
+    return np.hypot(c * a0 - s * a1 - b0, s * a0 + c * a1 - b1)
 
 
 def leave_one_out(
@@ -165,11 +158,12 @@ def leave_one_out(
 ) -> tuple[np.ndarray, np.ndarray]:
     """For every point k: its residual (m) under the `rigid_fit` of all the others, and that
     fit's noise estimate (m): the rms of the others' residuals over its 2 (n - 1) - 3 degrees of
-    freedom (plus 1e-9). All n fits at once (`rigid_fits`): fit k has point k's weight zeroed."""
+    freedom (plus 1e-9). All n fits at once (`rigid_fit_residuals`): fit k has point k's weight
+    zeroed."""
     n = len(src)
     w = np.tile(np.asarray(weights, dtype=np.float64), (n, 1))
     np.fill_diagonal(w, 0.0)
-    _, _, res = rigid_fits(src, dst, w)
+    res = rigid_fit_residuals(src, dst, w)
     own = np.diagonal(res).copy()
     others = np.sum(res**2, axis=1) - own**2
     sigma = np.sqrt(np.maximum(others, 0.0) / max(2 * (n - 1) - 3, 1)) + 1e-9
@@ -192,11 +186,12 @@ def _pair_table(data: bytes, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
 def _point_pairs(points: np.ndarray, reach_m: float):
     """Ordered pairs (i, j) of observed points closer than `reach_m`: (distance, direction
     angle, midpoint) of each (computed once for all patterns)."""
-    diff = points[None, :, :] - points[:, None, :]
-    d = np.sqrt((diff**2).sum(axis=2))
+    # point j - point i, a coordinate at a time (a sum over an axis of two costs more)
+    x, y = points[:, 0], points[:, 1]
+    dx, dy = x[None, :] - x[:, None], y[None, :] - y[:, None]
+    d = np.sqrt(dx * dx + dy * dy)
     i, j = np.nonzero((d > 0) & (d <= reach_m))
-    dv = diff[i, j]
-    return d[i, j], np.arctan2(dv[:, 1], dv[:, 0]), (points[i] + points[j]) / 2
+    return d[i, j], np.arctan2(dy[i, j], dx[i, j]), (points[i] + points[j]) / 2
 
 
 def _pair_tables(leds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -209,12 +204,14 @@ def _pair_tables(leds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 
 @dataclass(frozen=True)
 class _PatternGroup:
-    """Patterns of as many LEDs each (`leds`: m, n, 2; m, robot frame) and their LED pairs,
-    one pattern after the other: each pair's pattern `own`, distance `d_led` (m), direction
-    angle from its first LED to its second `ang_led` (rad) and midpoint `mid` (k, 2; m)."""
+    """Patterns of as many LEDs each (their x `led_x` and y `led_y`: n LEDs by m patterns; m,
+    robot frame) and their LED pairs, one pattern after the other: each pair's pattern `own`,
+    distance `d_led` (m), direction angle from its first LED to its second `ang_led` (rad) and
+    midpoint `mid` (k, 2; m)."""
 
     rids: tuple[str, ...]
-    leds: np.ndarray
+    led_x: np.ndarray
+    led_y: np.ndarray
     own: np.ndarray
     d_led: np.ndarray
     ang_led: np.ndarray
@@ -253,7 +250,8 @@ def _pattern_set_of(key) -> _PatternSet:
         own, a, b, d_led = _pair_tables(stack)
         la, lb = stack[own, a], stack[own, b]
         ang = np.arctan2(lb[:, 1] - la[:, 1], lb[:, 0] - la[:, 0])
-        groups.append(_PatternGroup(tuple(rids), stack, own, d_led, ang, (la + lb) / 2))
+        lx, ly = stack[:, :, 0].T.copy(), stack[:, :, 1].T.copy()
+        groups.append(_PatternGroup(tuple(rids), lx, ly, own, d_led, ang, (la + lb) / 2))
     reach = max(float(pair_table(leds)[2].max(initial=0.0)) for leds in patterns.values())
     foot = {rid: float(np.sqrt((leds * leds).sum(axis=1)).max()) for rid, leds in patterns.items()}
     leds = {rid: leds.tolist() for rid, leds in patterns.items()}
@@ -261,24 +259,22 @@ def _pattern_set_of(key) -> _PatternSet:
 
 
 def _proposals(pairs, group: _PatternGroup, tol: float):
-    """Poses (heading, tx, ty) proposed by point pairs matching LED pairs in distance, for
-    a group of patterns of as many LEDs each, the cosine and sine of each heading, and the
-    pattern of each pose (in the group's order; each pattern's poses in the order of its own
-    LED pairs)."""
+    """Poses proposed by point pairs matching LED pairs in distance, for a group of patterns
+    of as many LEDs each: heading, translation x and y, the cosine and sine of each heading,
+    and the pattern of each pose (in the group's order; each pattern's poses in the order of
+    its own LED pairs). None when no pair matches."""
     d_pts, ang_pts, mid_pts = pairs
     k_pair, k_pts = np.nonzero(np.abs(group.d_led[:, None] - d_pts[None, :]) < tol)
     if len(k_pair) == 0:
-        return np.zeros((0, 3)), None, None, np.zeros(0, dtype=int)
+        return None
     theta = ang_pts[k_pts] - group.ang_led[k_pair]
     c, s = np.cos(theta), np.sin(theta)
     # translation through the pairs' midpoints (splits the pair's noise evenly)
     ml = group.mid[k_pair]
     mp = mid_pts[k_pts]
-    out = np.empty((len(theta), 3))
-    out[:, 0] = theta
-    out[:, 1] = mp[:, 0] - (c * ml[:, 0] - s * ml[:, 1])
-    out[:, 2] = mp[:, 1] - (s * ml[:, 0] + c * ml[:, 1])
-    return out, c, s, group.own[k_pair]
+    tx = mp[:, 0] - (c * ml[:, 0] - s * ml[:, 1])
+    ty = mp[:, 1] - (s * ml[:, 0] + c * ml[:, 1])
+    return theta, tx, ty, c, s, group.own[k_pair]
 
 
 def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
@@ -340,10 +336,14 @@ def _refine(points, weights, leds_m, pose, p: MatchParams, plain):
     `plain`: the points, their weights and the pattern's LEDs as lists, and `_by_x` of the
     points."""
     pts_l, w_l, leds_l, by_x = plain
+    fitted = None
     for _ in range(2):
         led, pt = _associate_few(leds_l, pts_l, pose, p.assoc_tol_m, by_x)
         if len(led) < p.min_leds:
             return None
+        if fitted is not None and fitted == (led, pt):
+            break  # the same LEDs on the same points: the same fit again
+        fitted = (led, pt)
         pose = _fit_few([leds_l[i] for i in led], [pts_l[i] for i in pt], [w_l[i] for i in pt])
     theta, tx, ty, res = pose
     led, pt = np.array(led), np.array(pt)
@@ -362,27 +362,30 @@ def _refine(points, weights, leds_m, pose, p: MatchParams, plain):
     return theta, tx, ty, led, pt, np.array(res), quality
 
 
-def _candidates(points, pairs, weights, patterns: dict[str, np.ndarray], table, p: MatchParams):
+def _candidates(points, pts_l, pairs, weights, patterns: dict[str, np.ndarray], table, p):
     """robot id -> distinct refined poses of its pattern, best first: (quality, theta, tx, ty,
     led, pt, res). The proposals of patterns of as many LEDs are made and scored together
-    (`table`: the patterns' `_PatternSet`)."""
+    (`table`: the patterns' `_PatternSet`; `pts_l`: the points as a list of (x, y))."""
     out: dict[str, list] = {rid: [] for rid in patterns}
-    pts_l, w_l = points.tolist(), weights.tolist()
+    w_l = weights.tolist()
     by_x = _by_x(pts_l)
     for group in table.groups:
-        props, c, s, which = _proposals(pairs, group, p.pair_tol_m)
-        if len(props) == 0:
+        props = _proposals(pairs, group, p.pair_tol_m)
+        if props is None:
             continue
+        theta, tx, ty, c, s, which = props
         # score every proposal by the LEDs that land on a point, refine only the best few
-        leds = group.leds[which]
-        lx = c[:, None] * leds[:, :, 0] - s[:, None] * leds[:, :, 1] + props[:, 1:2]
-        ly = s[:, None] * leds[:, :, 0] + c[:, None] * leds[:, :, 1] + props[:, 2:3]
-        d2 = (lx[:, :, None] - points[None, None, :, 0]) ** 2 + (
-            ly[:, :, None] - points[None, None, :, 1]
-        ) ** 2
-        score = (d2.min(axis=2) < p.assoc_tol_m**2).sum(axis=1).tolist()
-        ends = np.searchsorted(which, np.arange(len(group.rids) + 1)).tolist()
-        poses = props.tolist()  # plain floats: the loops are Python's
+        # (point, LED, proposal): numpy reduces over the first axis fastest
+        led_x, led_y = group.led_x[:, which], group.led_y[:, which]
+        lx = c * led_x - s * led_y + tx
+        ly = s * led_x + c * led_y + ty
+        gx = lx[None, :, :] - points[:, 0, None, None]
+        gy = ly[None, :, :] - points[:, 1, None, None]
+        score = ((gx * gx + gy * gy).min(axis=0) < p.assoc_tol_m**2).sum(axis=0).tolist()
+        which_l = which.tolist()
+        ends = [bisect.bisect_left(which_l, j) for j in range(len(group.rids) + 1)]
+        # plain floats: the loops are Python's
+        poses = list(zip(theta.tolist(), tx.tolist(), ty.tolist()))
         for j, rid in enumerate(group.rids):
             lo, hi = ends[j], ends[j + 1]
             if hi > lo and max(score[lo:hi]) >= p.min_leds:
@@ -401,19 +404,26 @@ def _refined(points, weights, leds_m, poses: list, score: list, p: MatchParams, 
     order.sort(key=score.__getitem__, reverse=True)
     out = []
     tried: list[tuple[float, float, float]] = []
+    near = 2 * p.assoc_tol_m
     for k in order:
-        if score[k] < p.min_leds or len(out) >= p.keep_poses or len(tried) >= 4 * p.keep_poses:
+        if len(out) >= p.keep_poses or len(tried) >= 4 * p.keep_poses:
             break
         theta, tx, ty = poses[k]
-        if any(_same_pose((theta, tx, ty), q, p) for q in tried):
-            continue
-        tried.append((theta, tx, ty))
-        r = _refine(points, weights, leds_m, poses[k], p, plain)
-        if r is None or len(r[3]) < p.min_leds:
-            continue
-        if any(_same_pose(r[:3], q[1:4], p) for q in out):
-            continue
-        out.append((r[6], *r[:6]))
+        # `_same_pose` written out: most proposals repeat a pose already tried
+        for qt, qx, qy in tried:
+            if (
+                math.hypot(tx - qx, ty - qy) < near
+                and abs((theta - qt + math.pi) % (2 * math.pi) - math.pi) < 0.05
+            ):
+                break
+        else:
+            tried.append((theta, tx, ty))
+            r = _refine(points, weights, leds_m, poses[k], p, plain)
+            if r is None or len(r[3]) < p.min_leds:
+                continue
+            if any(_same_pose(r[:3], q[1:4], p) for q in out):
+                continue
+            out.append((r[6], *r[:6]))
     out.sort(key=lambda q: -q[0])
     return out
 
@@ -444,9 +454,10 @@ def identify(
     patterns = {rid: np.asarray(leds, dtype=np.float64) for rid, leds in patterns.items()}
     table = _pattern_set(patterns)
     pairs = _point_pairs(points, table.reach_m + p.pair_tol_m)
+    pts_l = points.tolist()
     cands = [
         (rid, *q)
-        for rid, qs in _candidates(points, pairs, weights, patterns, table, p).items()
+        for rid, qs in _candidates(points, pts_l, pairs, weights, patterns, table, p).items()
         for q in qs
     ]
     cands.sort(key=lambda c: -c[1])
@@ -490,7 +501,7 @@ def identify(
                 "robot (a reflection) could show as well: a fourth LED is needed"
             )
             continue
-        inside = _strays_inside(m, points, table.foot_m[m.robot_id], claimed, p)
+        inside = _strays_inside(m, pts_l, table.foot_m[m.robot_id], claimed, p)
         if len(inside) >= max(2, m.n_leds - 1):
             result.refused.append(
                 f"{m.robot_id}: {m.n_leds} LEDs fit, but {len(inside)} other bright points lie "
@@ -501,21 +512,28 @@ def identify(
     return result
 
 
-def _strays_inside(m: PatternMatch, points, foot_m: float, claimed: dict[int, str], p: MatchParams):
+def _strays_inside(m: PatternMatch, pts_l: list, foot_m: float, claimed, p: MatchParams):
     """The bright points inside a match's footprint (`foot_m`: its outermost LED's distance
     from its centre) that no LED of it explains (not its own, and not right beside one of its
-    LEDs: that LED again, another camera's view, a reflection)."""
+    LEDs: that LED again, another camera's view, a reflection); `pts_l`: the points, (x, y) each."""
     reach = foot_m + p.footprint_margin_m
-    d = np.hypot(points[:, 0] - m.x_m, points[:, 1] - m.y_m)
-    near = (d <= reach).nonzero()[0]
-    # each point's distance to the nearest matched LED's point
-    gap = points[near, None, :] - points[m.point_index][None, :, :]
-    beside = np.sqrt((gap * gap).sum(axis=2)).min(axis=1, initial=np.inf).tolist()
-    return [
-        i
-        for i, b in zip(near.tolist(), beside)
-        if claimed.get(i) != m.robot_id and b > 2 * p.assoc_tol_m
-    ]
+    own = [pts_l[j] for j in m.point_index.tolist()]
+    far = 2 * p.assoc_tol_m
+    out = []
+    for i, (x, y) in enumerate(pts_l):
+        if claimed.get(i) == m.robot_id:
+            continue
+        dx, dy = x - m.x_m, y - m.y_m
+        d = math.sqrt(dx * dx + dy * dy)
+        if abs(d - reach) <= 1e-9 * reach:
+            # at the edge: the footprint is numpy's hypot, which may differ in the last bit
+            d = float(np.hypot(dx, dy))
+        if not d <= reach:
+            continue
+        # beside a matched LED's point (numpy's arithmetic, a few points)
+        if all(math.sqrt((x - ox) * (x - ox) + (y - oy) * (y - oy)) > far for ox, oy in own):
+            out.append(i)
+    return out
 
 
 def _wrap(a: float) -> float:

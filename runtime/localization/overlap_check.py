@@ -91,11 +91,15 @@ def per_camera_positions(
     tolerance: Callable[[str, str, np.ndarray], float] | None = None,
     times: Mapping[str, float] | None = None,
 ) -> dict[str, list[CameraPosition]]:
-    """robot id -> where each camera alone puts it. `points`: camera -> (xy (n, 2), sigma (n,),
-    calibration scale (n,)) of its LED points on one plane; `tolerance(camera, robot, points)`
-    the shift the lab's tolerances allow (m); `times` each camera's frame time (s)."""
+    """robot id -> where each camera alone puts it, for the robots that two cameras or more
+    found (one camera's position meets no other's: nothing to compare, and no single-fault
+    bound). `points`: camera -> (xy (n, 2), sigma (n,), calibration scale (n,)) of its LED
+    points on one plane; `tolerance(camera, robot, points)` the shift the lab's tolerances
+    allow (m); `times` each camera's frame time (s)."""
     out: dict[str, list[CameraPosition]] = {}
-    for cid, (xy, sigma, scale) in points.items():
+    for k, (cid, (xy, sigma, scale)) in enumerate(points.items()):
+        if k == len(points) - 1 and not out:
+            break  # no other camera found a robot: the last one's would meet none
         ok = np.isfinite(xy).all(axis=1)
         if ok.sum() < match.min_leds:
             continue
@@ -110,7 +114,7 @@ def per_camera_positions(
             rms = math.sqrt(cal**2 + noise2)
             pos = CameraPosition(cid, np.array([m.x_m, m.y_m]), rms, m.n_leds, tol, t_s)
             out.setdefault(m.robot_id, []).append(pos)
-    return out
+    return {rid: seen for rid, seen in out.items() if len(seen) >= 2}
 
 
 def compare(
@@ -163,30 +167,30 @@ def seen_by_others(
     within `reach_m` of another camera's image (only robots there can be compared: the others'
     points need no identification of their own). Each camera of `cams` projects the points of
     all the others at once."""
-    out = {cid: np.zeros(len(xy), dtype=bool) for cid, xy in points.items()}
-    rows = {cid: np.isfinite(xy).all(axis=1).nonzero()[0] for cid, xy in points.items()}
+    near = {cid: [False] * len(xy) for cid, xy in points.items()}
+    rows: dict[str, list[int]] = {}  # each camera's finite points
+    at = {}  # and those on the plane (x, y, height_m), made once for every other camera
+    for cid, xy in points.items():
+        xy_l = xy.tolist()
+        rows[cid] = [i for i, (x, y) in enumerate(xy_l) if math.isfinite(x) and math.isfinite(y)]
+        at[cid] = np.array([(*xy_l[i], height_m) for i in rows[cid]]).reshape(-1, 3)
     for target, cal in cams.items():
-        sources = [c for c in points if c != target and len(rows[c])]
+        sources = [c for c in points if c != target and rows[c]]
         if not sources:
             continue
-        pts = np.empty((sum(len(rows[c]) for c in sources), 3))
-        pts[:, :2] = np.concatenate([points[c][rows[c]] for c in sources])
-        pts[:, 2] = height_m
+        pts = np.concatenate([at[c] for c in sources])
         g = geometry(cal)
-        px = project(cal, pts)
-        depth = (pts - g.centre_m) @ g.rotation[2]
-        margin = float(g.k[0, 0]) * reach_m / np.maximum(depth, 1e-6)
+        px = project(cal, pts).tolist()
+        depth = ((pts - g.centre_m) @ g.rotation[2]).tolist()
+        reach_px = float(g.k[0, 0]) * reach_m
         w, h = g.size
-        inside = (
-            (depth > 0)
-            & (px[:, 0] > -margin)
-            & (px[:, 0] < w + margin)
-            & (px[:, 1] > -margin)
-            & (px[:, 1] < h + margin)
-        )
-        start = 0
+        # plain floats: numpy's arithmetic and comparisons, for a few dozen points
+        k = 0
         for c in sources:
-            n = len(rows[c])
-            out[c][rows[c][inside[start : start + n]]] = True
-            start += n
-    return out
+            for i in rows[c]:
+                (x, y), z = px[k], depth[k]
+                k += 1
+                margin = reach_px / max(z, 1e-6)
+                if z > 0 and -margin < x < w + margin and -margin < y < h + margin:
+                    near[c][i] = True
+    return {cid: np.array(flags, dtype=bool) for cid, flags in near.items()}
