@@ -142,12 +142,18 @@ def _background_levels(images: Sequence[np.ndarray]) -> list[tuple[float, float]
     flat = sample.reshape(len(images), -1)
     half = flat.shape[1] // 2
     bg = np.partition(flat, half, axis=1)[:, half]
-    d = np.diff(sample.astype(np.int64), axis=2).reshape(len(images), -1)
+    # the differences and the sum of their squares in integers (exact, as the float sum was),
+    # the narrowest that hold that sum: fewer bytes to move and compare
+    top = int(np.iinfo(sample.dtype).max)
+    wide = np.int32 if flat.shape[1] * top * top < 2**31 else np.int64
+    d = np.diff(sample.astype(wide), axis=2).reshape(len(images), -1)
     ad = np.abs(d)
     mad = np.partition(ad, ad.shape[1] // 2, axis=1)[:, ad.shape[1] // 2]
-    kept = ad <= (5.0 * 1.4826 * np.maximum(mad, 1.0))[:, None]
-    n_kept = kept.sum(axis=1)
-    sq = np.where(kept, d * d, 0).sum(axis=1)  # integers: exact, as the float sum was
+    # within 5 robust sigmas: the differences are integers, so the bound's floor is the same test
+    ok = ad <= np.floor(5.0 * 1.4826 * np.maximum(mad, 1.0)).astype(wide)[:, None]
+    n_kept = np.count_nonzero(ok, axis=1)
+    kept = np.where(ok, d, 0)
+    sq = np.einsum("ij,ij->i", kept, kept)
     return [
         (float(b), max(math.sqrt(float(q) / (2 * int(n))) if n else 0.0, 0.5))
         for b, q, n in zip(bg, sq, n_kept)
