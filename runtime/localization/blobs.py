@@ -298,26 +298,36 @@ def _bright_groups(x: np.ndarray, y: np.ndarray, width: int) -> np.ndarray:
 
     The bright pixels are few: they are binned into cells of `_CELL_PX`, and touching cells
     (8-connected) joined by OpenCV's connected components on a grid of the occupied cell rows
-    only (an empty row between rows that are not adjacent). A large bright region is one group
-    of its own: it takes in only the spots whose cells touch it."""
+    and columns only (an empty one between rows or columns that are not adjacent). A large
+    bright region is one group of its own: it takes in only the spots whose cells touch it."""
     cx = x // _CELL_PX
-    # in raster order the cell rows never decrease: a grid row per cell row, and an empty one
-    # before a cell row that does not follow on
-    cy = y // _CELL_PX
-    step = np.empty_like(cy)
-    step[0] = 0
-    np.subtract(cy[1:], cy[:-1], out=step[1:])
-    gr = np.cumsum(np.minimum(step, 2))
-    grid = np.zeros((int(gr[-1]) + 1, width // _CELL_PX + 1), np.uint8)
-    grid[gr, cx] = 1
-    labels = cv2.connectedComponents(grid, connectivity=8, ltype=cv2.CV_32S)[1][gr, cx]
+    # in raster order the cell rows never decrease: a grid row per cell row
+    gr = _packed(y // _CELL_PX)
+    used = np.zeros(width // _CELL_PX + 1, np.int64)
+    used[cx] = 1
+    cols = used.nonzero()[0]
+    used[cols] = _packed(cols)
+    gc = used[cx]
+    grid = np.zeros((int(gr[-1]) + 1, int(gc.max()) + 1), np.uint8)
+    grid[gr, gc] = 1
+    labels = cv2.connectedComponents(grid, connectivity=8, ltype=cv2.CV_32S)[1][gr, gc]
     order = np.argsort(labels, kind="stable")
-    g, x, y, first = labels[order], x[order], y[order], (gr * grid.shape[1] + cx)[order]
+    g, x, y, first = labels[order], x[order], y[order], (gr * len(used) + cx)[order]
     starts = np.concatenate(([0], (g[1:] != g[:-1]).nonzero()[0] + 1))
     x0, x1 = np.minimum.reduceat(x, starts), np.maximum.reduceat(x, starts)
     y0, y1 = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
     boxes = np.column_stack([x0, y0, x1 - x0 + 1, y1 - y0 + 1])
     return boxes[np.argsort(np.minimum.reduceat(first, starts))]
+
+
+def _packed(v: np.ndarray) -> np.ndarray:
+    """Non-decreasing cell indices `v` renumbered from 0 with no empty index between
+    neighbours and one between indices that are not adjacent: touching cells still touch, far
+    ones stay apart, on a smaller grid."""
+    step = np.empty_like(v)
+    step[0] = 0
+    np.subtract(v[1:], v[:-1], out=step[1:])
+    return np.cumsum(np.minimum(step, 2))
 
 
 @dataclass
