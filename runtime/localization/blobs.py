@@ -187,11 +187,11 @@ def detect_blobs_in(
     # a lone spot's window lies in its image: measured in the batch; the rest one by one
     r = _BATCH_HALF_PX
     small = np.maximum(boxes[:, 2], boxes[:, 3]) <= _BATCH_BOX_PX
-    cx = boxes[:, 0] + boxes[:, 2] // 2
-    cy = boxes[:, 1] + boxes[:, 3] // 2
-    h, w = np.array([im.shape for im in images]).T[:, which]
-    batch = small & (cy - r >= 0) & (cy + r < h) & (cx - r >= 0) & (cx + r < w)
-    found, split = _measure_batch(images, ctxs, boxes[batch], which[batch], cx[batch], cy[batch])
+    centre = boxes[:, :2] + boxes[:, 2:] // 2  # (x, y) px
+    lo = centre - r >= 0
+    hi = centre + r < np.array([im.shape[::-1] for im in images])[which]
+    batch = small & lo[:, 0] & lo[:, 1] & hi[:, 0] & hi[:, 1]
+    found, split = _measure_batch(images, ctxs, boxes[batch], which[batch], centre[batch])
     # per image: its larger components, then its lone spots at the border, then the split ones
     big: list[list] = [[] for _ in images]
     edge: list[list] = [[] for _ in images]
@@ -370,9 +370,9 @@ def _border_median(win: np.ndarray) -> np.ndarray:
     return np.partition(border, k, axis=1)[:, k].astype(np.float32)
 
 
-def _measure_batch(images, ctxs, boxes, which, cx, cy) -> tuple[list[list[Blob]], list[list]]:
+def _measure_batch(images, ctxs, boxes, which, centre) -> tuple[list[list[Blob]], list[list]]:
     """Lone spots of the images of a frame set, all at once, in windows of half-width
-    `_BATCH_HALF_PX` centred on (cx, cy) (inside their image): iterated Gaussian-windowed
+    `_BATCH_HALF_PX` centred on `centre` ((k, 2) x, y px, inside their image): iterated Gaussian-windowed
     centroids. `boxes` (k, 4) and their image indices `which` (rising).
 
     A saturated spot is measured the same way: its clipped core and its wings are symmetric
@@ -394,7 +394,7 @@ def _measure_batch(images, ctxs, boxes, which, cx, cy) -> tuple[list[list[Blob]]
             view = np.lib.stride_tricks.as_strided(
                 image, (h - n + 1, w - n + 1, n, n), image.strides * 2, writeable=False
             )
-            wins.append(view[cy[lo:hi] - r, cx[lo:hi] - r].astype(np.float32))
+            wins.append(view[centre[lo:hi, 1] - r, centre[lo:hi, 0] - r].astype(np.float32))
     win = np.concatenate(wins)
     owner = which.tolist()
     # each window's image's numbers
@@ -411,21 +411,20 @@ def _measure_batch(images, ctxs, boxes, which, cx, cy) -> tuple[list[list[Blob]]
     area = (flat > rel_thr[:, None]).sum(axis=1)
     total = np.maximum(flat.sum(axis=1), 1e-3)
     # start at the component's box centre (the brightest pixel of the window may be another's)
-    x0 = (boxes[:, 0] + (boxes[:, 2] - 1) / 2 - cx).astype(np.float32)[:, None]
-    y0 = (boxes[:, 1] + (boxes[:, 3] - 1) / 2 - cy).astype(np.float32)[:, None]
-    w = windowed_centroids(v, x0, y0, total, peak, r)
+    xy0 = (boxes[:, :2] + (boxes[:, 2:] - 1) / 2 - centre).astype(np.float32)
+    w = windowed_centroids(v, xy0, total, peak, r)
     sigma, elong = window_shapes(w, v)
-    flux = np.where(nsat > 0, total, w.fw * (1.0 + (sigma**2 + _PIXEL_VAR) / w.sw2))
-    ratio = flux / np.maximum(2 * math.pi * (sigma**2 + _PIXEL_VAR) * peak, 1e-3)
+    s2 = sigma**2 + _PIXEL_VAR
+    flux = np.where(nsat > 0, total, w.fw * (1.0 + s2 / w.sw2))
+    ratio = flux / np.maximum(2 * math.pi * s2 * peak, 1e-3)
     sig_xy = window_noise(w, v, noise2, shot_var)
     # a clipped core hides the profile: allow for a slightly asymmetric PSF
     sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
     p, wants = ctx.p, ctx.wants
     splits = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
     boxes_l = boxes.tolist()
+    at = (centre + w.xy).tolist()
     columns = (
-        cx + w.xy[:, 0],
-        cy + w.xy[:, 1],
         flux,
         area,
         nsat,
@@ -435,8 +434,8 @@ def _measure_batch(images, ctxs, boxes, which, cx, cy) -> tuple[list[list[Blob]]
         sig_xy,
         ratio,
     )
-    for i, (bx, by, f, a, ns, pk, sg, el, sxy, rt) in enumerate(
-        zip(*(c.tolist() for c in columns))
+    for i, ((bx, by), f, a, ns, pk, sg, el, sxy, rt) in enumerate(
+        zip(at, *(c.tolist() for c in columns))
     ):
         if splits[i]:
             split[owner[i]].append(boxes_l[i])

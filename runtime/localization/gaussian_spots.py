@@ -92,10 +92,10 @@ def _weighted_sums(v, g, out=None) -> np.ndarray:
     return out
 
 
-def windowed_centroids(v, x, y, total, peak, r: int) -> Windowed:
+def windowed_centroids(v, xy, total, peak, r: int) -> Windowed:
     """Iterated Gaussian-windowed centroids of background-subtracted windows `v` (n, 2r+1, 2r+1)
-    from (x, y) (n, 1): `_STEPS` steps, then the window's moments at the result. x and y are
-    one (n, 2) array: numpy's cost is per call."""
+    from `xy` (n, 2: x, y px from the window's centre; float32): `_STEPS` steps, then the
+    window's moments at the result. x and y are one array: numpy's cost is per call."""
     # first guess of the spot's width from flux / peak (Gaussian: flux = 2 pi sigma^2 peak; for a
     # saturated spot this is the width of its clipped profile, which is what the window must hold)
     s0 = np.sqrt(
@@ -108,7 +108,6 @@ def windowed_centroids(v, x, y, total, peak, r: int) -> Windowed:
     gain = 1.0 + (s0[:, None] ** 2 + PIXEL_VAR) / sw2
     off = np.arange(-r, r + 1, dtype=np.float32)
     lim = r - 1.0
-    xy = np.concatenate([x, y], axis=1)
     sums = np.empty((len(v), 2, v.shape[2]), v.dtype)
     for it in range(_STEPS + 1):
         d = off - xy[:, :, None]
