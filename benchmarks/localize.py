@@ -33,6 +33,10 @@ set's least time over the rounds (median over the sets: robust to a loaded machi
 its blob detection alone; and the largest difference between the two trees' fixes (position,
 heading, bound; robots fixed by only one of them are counted).
 
+With `--instructions` the speed comparison also counts the instructions (callgrind, valgrind
+on PATH) of one pass of each tree over the same sets, per frame set: a figure a loaded machine
+does not change.
+
 With `--sunlit` the same trees localize the same sets and each set again with a sunlit floor
 patch (240x160 px, drivers/sim/sunlit_patch.py) at a random place in every camera's image; printed:
 the robots each tree finds, and of those whose LEDs all lie 20 px or more from every patch, how
@@ -44,6 +48,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import statistics
 import subprocess
 import sys
@@ -214,6 +219,11 @@ def main() -> None:
     ap.add_argument("--against", default=BASELINE, metavar="REV", help="the older commit")
     ap.add_argument("--rounds", type=int, default=5, help="--speed: rounds per tree")
     ap.add_argument(
+        "--instructions",
+        action="store_true",
+        help="--speed: also the instructions per frame set of each tree (callgrind)",
+    )
+    ap.add_argument(
         "--sunlit",
         action="store_true",
         help="--speed on the sets with and without a sunlit floor patch (240x160 px) in each "
@@ -285,6 +295,14 @@ def speed(rig_file, scene, args) -> None:
             )
             for name, tree in trees.items()
         }
+        counts = (
+            {
+                name: instructions(worker, tree, Path(tmp), seed) / args.sets
+                for name, tree in trees.items()
+            }
+            if args.instructions
+            else {}
+        )
         rounds: dict[str, list[dict]] = {name: [] for name in trees}
         try:
             for r in range(args.rounds):
@@ -301,6 +319,37 @@ def speed(rig_file, scene, args) -> None:
         print_sunlit(rounds, clear, args)
     else:
         print_speed(rounds, args)
+    if counts:
+        (old, n_old), (new, n_new) = counts.items()
+        print(
+            f"  instructions per frame set (callgrind, one pass): {old} {n_old / 1e6:.2f} M, "
+            f"{new} {n_new / 1e6:.2f} M; ratio {n_new / n_old:.3f}"
+        )
+
+
+def instructions(worker: Path, tree: Path, tmp: Path, seed: int) -> int:
+    """Instructions of one pass of `tree`'s localizer over the frame sets in tmp/frames.npz."""
+    if shutil.which("valgrind") is None or shutil.which("callgrind_control") is None:
+        sys.exit("localize.py: --instructions needs valgrind and callgrind_control on PATH")
+    out = tmp / f"callgrind.{tree.name}.out"
+    subprocess.run(
+        [
+            "valgrind",
+            "--tool=callgrind",
+            "--instr-atstart=no",
+            f"--callgrind-out-file={out}",
+            sys.executable,
+            str(worker),
+            str(tree),
+            str(tmp / "frames.npz"),
+            str(seed),
+            "--instructions",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    totals = [line for line in out.read_text().splitlines() if line.startswith("totals:")]
+    return int(totals[0].split()[1])
 
 
 #: the sunlit patch (px) and its level over the floor (8-bit counts: bright, or clipped)

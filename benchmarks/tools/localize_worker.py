@@ -8,6 +8,11 @@ calibration error for SEED), then for every line `round` on stdin localizes ever
 (`REPEAT` times, the least thread CPU time kept) and prints one JSON line: the CPU time per set
 (s), that of its blob detection alone (`detect_blobs_in`, the localizer's first step), and the
 fixes of every set (robot -> x, y, heading, bound). It exits on end of input.
+
+With `--instructions` (run under `valgrind --tool=callgrind --instr-atstart=no`) it localizes
+every set once untimed, then once more with callgrind's instrumentation on (`callgrind_control
+-i on/off`), and exits: callgrind's totals are then the instructions of that one pass, which a
+loaded machine does not change.
 """
 
 from __future__ import annotations
@@ -42,6 +47,8 @@ def main() -> int:
     ids = [c.id for c in rig.cameras]
     n_sets = len(data.files) // len(ids)
     sets = [{cid: Frame(cid, 10.0, data[f"{k}/{cid}"]) for cid in ids} for k in range(n_sets)]
+    if "--instructions" in sys.argv:
+        return count_instructions(rig, sets, localize_frame_set)
     for line in sys.stdin:
         if line.strip() != "round":
             continue
@@ -62,6 +69,27 @@ def main() -> int:
                 {r: [f.x_m, f.y_m, f.heading_rad, f.bound_m] for r, f in result.fixes.items()}
             )
         print(json.dumps({"cpu_s": cpu, "blobs_cpu_s": blob_cpu, "fixes": fixes}), flush=True)
+    return 0
+
+
+def count_instructions(rig, sets, localize_frame_set) -> int:
+    """One instrumented pass over the sets (after an untimed one: caches filled, code compiled)."""
+    import gc
+    import os
+    import subprocess
+
+    for frames in sets:
+        localize_frame_set(rig, frames)
+    gc.collect()
+    gc.disable()  # a collection would count towards whichever set it fell in
+
+    def instrument(state: str) -> None:
+        subprocess.run(["callgrind_control", "-i", state, str(os.getpid())], check=True)
+
+    instrument("on")
+    for frames in sets:
+        localize_frame_set(rig, frames)
+    instrument("off")
     return 0
 
 
