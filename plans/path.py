@@ -50,6 +50,9 @@ INDEX_ABOVE = 32
 CLEARANCE_CAP_M = 1.0
 #: Poses whose capped clearance a FreeSpaceChecker keeps (then it starts afresh).
 CAPPED_KEPT = 1 << 16
+#: How far (m) an obstacle's box may be beyond the clearance found so far and still get its
+#: distance computed: the box test is exact, GEOS's distance rounds by ~1e-15 m.
+_BOX_SLACK_M = 1e-9
 #: The planner may turn the object this far (rad) beyond the start and goal orientations.
 THETA_SLACK_RAD = math.pi
 
@@ -178,8 +181,9 @@ class FreeSpaceChecker:
         # clearance_capped_m by pose: OMPL asks again for tree states (a state's validity, then
         # every motion walked from it), and the answer for the same floats is the same
         self._capped: dict[tuple[float, float, float], float] = {}
-        self._scratch = shapely.polygons(self.ring)  # see _clearance_capped_m
-        self._closed = np.append(np.arange(len(self.ring)), 0)
+        # see _clearance_capped_m: a polygon array whose coordinates are replaced per pose
+        self._scratch = np.array(shapely.polygons(self.ring), dtype=object)
+        self._closed_ring = np.append(self.ring_c, self.ring_c[:1])
 
     def placed(self, pose: Sequence[float]) -> ShapelyPolygon:
         """The modified object at one pose, as a shapely polygon (world frame)."""
@@ -209,11 +213,12 @@ class FreeSpaceChecker:
         return hit
 
     def _clearance_capped_m(self, x: float, y: float, theta: float) -> float:
-        z = self.ring_c * complex(math.cos(theta), math.sin(theta)) + complex(x, y)
-        xy = z.view(np.float64).reshape(-1, 2)  # the same numbers as (z.real, z.imag)
-        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        # the ring closed by its first vertex, placed: what the polygon below is given
+        z = self._closed_ring * complex(math.cos(theta), math.sin(theta)) + complex(x, y)
+        re, im = z.real, z.imag  # four plain reductions cost less than two along an axis
+        lx, hx, ly, hy = float(re.min()), float(re.max()), float(im.min()), float(im.max())
         xmin, ymin, xmax, ymax = self.scene.workspace
-        best = float(min(CLEARANCE_CAP_M, lo[0] - xmin, xmax - hi[0], lo[1] - ymin, ymax - hi[1]))
+        best = float(min(CLEARANCE_CAP_M, lx - xmin, xmax - hx, ly - ymin, ymax - hy))
         if best <= 0.0:
             return best
         shape = None
@@ -227,13 +232,22 @@ class FreeSpaceChecker:
             bx0, by0, bx1, by1 = self.boxes[i]
             dx = max(bx0 - x, x - bx1, 0.0)
             dy = max(by0 - y, y - by1, 0.0)
-            if dx * dx + dy * dy < limit * limit:
-                if shape is None:
-                    # the polygon of these vertices (ring closed by the first), made by giving
-                    # the checker's scratch polygon new coordinates: cheaper than a new one
-                    shape = shapely.set_coordinates(self._scratch, xy[self._closed])
-                best = min(best, float(shapely.distance(self.obstacles[i], shape)))
-                limit = self.reach_m + best
+            if dx * dx + dy * dy >= limit * limit:
+                continue
+            # the object is no nearer the obstacle than its box is to the obstacle's box: an
+            # obstacle whose box is farther than best cannot lower it (_BOX_SLACK_M covers
+            # GEOS's rounding), so its distance is not computed
+            gx = max(bx0 - hx, lx - bx1, 0.0)
+            gy = max(by0 - hy, ly - by1, 0.0)
+            if gx * gx + gy * gy > (best + _BOX_SLACK_M) ** 2:
+                continue
+            if shape is None:
+                # the checker's scratch polygon given these vertices: cheaper than a new one
+                # (shapely.set_coordinates checks and copies first; these are float64 already)
+                shapely.lib.set_coordinates(self._scratch, z.view(np.float64).reshape(-1, 2))
+                shape = self._scratch.item()
+            best = min(best, float(shapely.lib.distance(self.obstacles[i], shape)))
+            limit = self.reach_m + best
         return best
 
     def is_valid(self, pose: Sequence[float]) -> bool:
@@ -248,11 +262,13 @@ class FreeSpaceChecker:
     def motion_is_valid(self, a: Sequence[float], b: Sequence[float]) -> bool:
         """True when every pose on the straight segment a -> b keeps clearance >= margin/2
         (certified by conservative advancement; both ends must have clearance >= margin)."""
-        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        # plain floats: the same operations as numpy's a + f * (b - a), without its per-call cost
+        ax, ay, at = (float(v) for v in a)
+        dx, dy, dt = (float(v) - w for v, w in zip(b, (ax, ay, at)))
         bound = self.sweep_bound_m(a, b)
         f = 0.0
         while True:
-            d = self.clearance_capped_m(a + f * (b - a))
+            d = self.clearance_capped_m((ax + f * dx, ay + f * dy, at + f * dt))
             if d < self.margin_m:
                 return False
             if f >= 1.0 or bound == 0.0:
@@ -406,8 +422,8 @@ def _ompl_rrt_connect(
     from ompl import base as ob
     from ompl import geometric as og
 
-    def to_pose(s) -> np.ndarray:
-        return np.array([s[0], s[1], s[2] / big_r])
+    def to_pose(s) -> tuple[float, float, float]:  # plain floats: the checker wants no more
+        return (s[0], s[1], s[2] / big_r)
 
     class CertifiedMotionValidator(ob.MotionValidator):
         """OMPL's motion check replaced by the certified conservative-advancement walk."""
