@@ -18,7 +18,7 @@ import numpy as np
 from plans.clear import CONTACT_TOL_M, ClearCheck, ObstacleIndex
 from plans.geometry import grown_edges, inward_normals, rotation, to_world
 from plans.micad import Micads
-from plans.path import ObjectPath, PlanningError, place
+from plans.path import ObjectPath, PlanningError, place_xy
 from plans.scene import Scene
 from plans.verify import certificate_slack_m
 
@@ -136,8 +136,10 @@ class Stepper:
         start = t
         while start < 1.0 and hi is None:
             grid = np.minimum(start + h * np.arange(1, SCAN_CHUNK + 1), 1.0)
-            poses = self.path.pose(grid)
-            moved = np.max(np.linalg.norm(place(self.centers, poses) - u0[None], axis=2), axis=1)
+            x, y = place_xy(self.centers, self.path.pose(grid))
+            dx, dy = x - u0[:, 0], y - u0[:, 1]
+            # |u_i(p) - u0_i| as np.linalg.norm computes it (sqrt of the sum of the squares)
+            moved = np.sqrt(dx * dx + dy * dy).max(axis=1)
             bad = np.nonzero(moved > limit - slack)[0]
             if len(bad):
                 lo = start if bad[0] == 0 else grid[bad[0] - 1]
@@ -328,23 +330,27 @@ class _CentreMotion:
 
     def __init__(self, path: ObjectPath, centers: np.ndarray, u0: np.ndarray):
         self.params = path.params.tolist()
-        self.waypoints = path.waypoints.tolist()
-        self.centers = centers.tolist()
-        self.u0 = u0.tolist()
+        w = path.waypoints.tolist()
+        # per segment its start and b - a, the differences p(x) is interpolated with
+        self.starts = w[:-1]
+        self.deltas = [[q - p for p, q in zip(a, b)] for a, b in zip(w[:-1], w[1:])]
+        self.rows = [(cx, cy, ux, uy) for (cx, cy), (ux, uy) in zip(centers.tolist(), u0.tolist())]
 
     def __call__(self, x: float) -> float:
-        params, w = self.params, self.waypoints
+        params = self.params
         tc = min(max(float(x), 0.0), 1.0)
         i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
         span = params[i + 1] - params[i]
         f = (tc - params[i]) / span if span > 0 else 0.0
-        a, b = w[i], w[i + 1]
-        px, py, th = (a[k] + f * (b[k] - a[k]) for k in range(3))
+        (ax, ay, at), (dx, dy, dt) = self.starts[i], self.deltas[i]
+        px, py, th = ax + f * dx, ay + f * dy, at + f * dt
         c, s = math.cos(th), math.sin(th)
-        return max(
-            math.sqrt((cx * c - cy * s + px - ux) ** 2 + (cx * s + cy * c + py - uy) ** 2)
-            for (cx, cy), (ux, uy) in zip(self.centers, self.u0)
-        )
+        out = 0.0
+        for cx, cy, ux, uy in self.rows:
+            d = math.sqrt((cx * c - cy * s + px - ux) ** 2 + (cx * s + cy * c + py - uy) ** 2)
+            if d > out:
+                out = d
+        return out
 
 
 def _closest_points(a, b, normals, line_pts, r: float) -> np.ndarray | None:

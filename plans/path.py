@@ -33,6 +33,7 @@ import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import shapely
@@ -116,6 +117,14 @@ class ObjectPath:
     def end(self) -> np.ndarray:
         return self.waypoints[-1]
 
+    @cached_property
+    def _segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Per segment its start parameter, its span in t and its waypoint difference (each
+        the subtraction pose would make per call), and whether every span is > 0."""
+        p, w = self.params, self.waypoints
+        span = p[1:] - p[:-1]
+        return p[:-1], span, w[1:] - w[:-1], bool(np.all(span > 0))
+
     def pose(self, t: float | np.ndarray) -> np.ndarray:
         """p(t): shape (3,) for a scalar t, (m, 3) for an array of m values, all in [0, 1]."""
         if isinstance(
@@ -128,27 +137,37 @@ class ObjectPath:
             i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
             span = params[i + 1] - params[i]
             f = (tc - params[i]) / span if span > 0 else 0.0
-            return self.waypoints[i] + f * (self.waypoints[i + 1] - self.waypoints[i])
+            return self.waypoints[i] + f * self._segments[2][i]
         ts = np.asarray(t, dtype=float)
-        if not np.all((ts >= -1e-12) & (ts <= 1.0 + 1e-12)):
+        if not ((ts >= -1e-12) & (ts <= 1.0 + 1e-12)).all():
             raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
-        flat = np.clip(ts.reshape(-1), 0.0, 1.0)
+        # np.clip's arithmetic (maximum, then minimum) without its wrapper's cost
+        flat = np.minimum(np.maximum(ts.reshape(-1), 0.0), 1.0)
         # Index of the segment holding t ("right" keeps a repeated parameter on its later segment).
-        i = np.clip(np.searchsorted(self.params, flat, side="right") - 1, 0, len(self.params) - 2)
-        t0, t1 = self.params[i], self.params[i + 1]
-        span = t1 - t0
-        f = np.divide(flat - t0, span, out=np.zeros_like(flat), where=span > 0)
-        out = self.waypoints[i] + f[:, None] * (self.waypoints[i + 1] - self.waypoints[i])
+        i = np.searchsorted(self.params, flat, side="right") - 1
+        i = np.minimum(np.maximum(i, 0), len(self.params) - 2)
+        starts, spans, deltas, all_positive = self._segments
+        t0, span = starts[i], spans[i]
+        if all_positive:
+            f = (flat - t0) / span
+        else:
+            f = np.divide(flat - t0, span, out=np.zeros_like(flat), where=span > 0)
+        out = self.waypoints[i] + f[:, None] * deltas[i]
         return out[0] if ts.ndim == 0 else out.reshape(ts.shape + (3,))
 
 
 def place(coords: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """Object-frame points (k, 2) at poses (m, 3) -> world points (m, k, 2)."""
+    return np.stack(place_xy(coords, poses), axis=-1)
+
+
+def place_xy(coords: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`place`'s world x and y, each (m, k), not stacked."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
     x = coords[None, :, 0] * c - coords[None, :, 1] * s + poses[:, 0, None]
     y = coords[None, :, 0] * s + coords[None, :, 1] * c + poses[:, 1, None]
-    return np.stack([x, y], axis=-1)
+    return x, y
 
 
 class FreeSpaceChecker:
