@@ -190,6 +190,7 @@ def robots_clear(
 
 #: Bit r of corner configuration k: robot r at q_to (set) or q_from (clear), (8, 3).
 _CORNER_BITS = (np.arange(8)[:, None] >> np.arange(3)[None]) & 1
+_CORNER_TO = _CORNER_BITS == 1
 
 
 def corner_configurations(q_from, q_to) -> np.ndarray:
@@ -197,7 +198,7 @@ def corner_configurations(q_from, q_to) -> np.ndarray:
     is clear, at q_to[r] where it is set."""
     a = np.asarray(q_from, dtype=float).reshape(3, 2)
     b = np.asarray(q_to, dtype=float).reshape(3, 2)
-    return np.where(_CORNER_BITS[..., None] == 1, b[None], a[None])
+    return np.where(_CORNER_TO[..., None], b[None], a[None])
 
 
 _SAMPLE_ANGLES = np.arange(8) * (np.pi / 4)
@@ -292,16 +293,21 @@ def _pairs(pc: _Pieces, ci: np.ndarray) -> _Pieces:
 def _speed(pc: _Pieces) -> np.ndarray:
     """(P,) bound on how fast any point of K(theta) moves (m/rad): |W'| <= |z0| + 2 |alpha|, and
     K is the convex hull of the W_k. Unlike |Z|, these do not depend on the world origin."""
-    return np.max(np.abs(pc.z0) + 2 * np.abs(pc.alpha), axis=-1)
+    return _last_axis(np.maximum, np.abs(pc.z0) + 2 * np.abs(pc.alpha))
 
 
-def _gap(m: IcsModel, pc: _Pieces, th: np.ndarray, p1, p2, mn, dd) -> np.ndarray:
+def _placed(pc: _Pieces, th: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """e^{i theta} (P, K, 1) and K(theta)'s vertices W_k (P, K, n), world, at orientations th
+    (P, K)."""
+    e = np.exp(1j * th)[..., None]
+    return e, pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)
+
+
+def _gap(m: IcsModel, e: np.ndarray, w: np.ndarray, p1, p2, mn, dd) -> np.ndarray:
     """Separating-axis gap (P, K) between segment [p1, p2] (P,) (unit normal mn, mn . p1 = dd)
-    and K(theta) at orientations th (P, K): > 0 iff disjoint, and never more than their
-    distance. K lies in n_e . Y >= n_e . Z_e (rotated frame), and on one side of the segment's
-    line iff all its vertices do."""
-    e = np.exp(1j * th)[..., None]  # (P, K, 1)
-    w = pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)  # (P, K, n) world
+    and K(theta) at orientations theta (e, w: `_placed`): > 0 iff disjoint, and never more than
+    their distance. K lies in n_e . Y >= n_e . Z_e (rotated frame), and on one side of the
+    segment's line iff all its vertices do."""
     ce = np.conj(e)
     cn = m.conj_normals
     h = np.real(cn * (w * ce))
@@ -309,10 +315,20 @@ def _gap(m: IcsModel, pc: _Pieces, th: np.ndarray, p1, p2, mn, dd) -> np.ndarray
         np.real(cn * (p1[:, None, None] * ce)),
         np.real(cn * (p2[:, None, None] * ce)),
     )
-    sep_e = np.max(h - reach, axis=-1)
+    sep_e = _last_axis(np.maximum, h - reach)
     side = np.real(np.conj(mn)[:, None, None] * w) - dd[:, None, None]
-    sep_s = np.maximum(side.min(axis=-1), -side.max(axis=-1))
+    sep_s = np.maximum(_last_axis(np.minimum, side), -_last_axis(np.maximum, side))
     return np.maximum(sep_e, sep_s)
+
+
+def _last_axis(op, x: np.ndarray) -> np.ndarray:
+    """op (np.maximum or np.minimum) folded over the last axis of x, slice by slice: the same
+    values as x.max(axis=-1) or x.min(axis=-1) (exact either way), but numpy's reduction over a
+    short last axis with many outputs costs about ten times more."""
+    out = x[..., 0]
+    for k in range(1, x.shape[-1]):
+        out = op(out, x[..., k])
+    return out
 
 
 def _segment_frames(p1, p2):
@@ -322,9 +338,10 @@ def _segment_frames(p1, p2):
     return mn, np.real(np.conj(mn) * p1)
 
 
-def _touching(m: IcsModel, pc: _Pieces, lo, hi, full, p1, p2, theta_ref: float) -> np.ndarray:
-    """(P,) bool, exact: does segment [p1, p2] meet K(theta) for some theta in [lo, hi]?"""
-    mn, dd = _segment_frames(p1, p2)
+def _touching(m: IcsModel, pc: _Pieces, lo, hi, full, seg, theta_ref: float) -> np.ndarray:
+    """(P,) bool, exact: does segment [p1, p2] meet K(theta) for some theta in [lo, hi]? (seg:
+    p1, p2 and their `_segment_frames`)"""
+    p1, p2, mn, dd = seg
     cm = np.conj(mn)[:, None]
     # vertex curves on the segment's line: Re(conj(m) W_k) = d, degree 2 (Appendix IV, Eq. 5)
     g1 = cm * pc.z0
@@ -350,7 +367,7 @@ def _touching(m: IcsModel, pc: _Pieces, lo, hi, full, p1, p2, theta_ref: float) 
     u = lo[:, None] + np.mod(cand - lo[:, None], _TWO_PI)
     inside = u <= hi[:, None] + 1e-12
     th = np.where(full[:, None], cand, np.where(inside, np.minimum(u, hi[:, None]), lo[:, None]))
-    gap = _gap(m, pc, th, p1, p2, mn, dd)
+    gap = _gap(m, *_placed(pc, th), p1, p2, mn, dd)
     return np.any(gap <= _ROUNDING_M, axis=1) | deg_v.any(axis=1) | deg_e[0] | deg_e[1]
 
 
@@ -428,34 +445,35 @@ class ClearCheck:
         a = np.asarray(q_from, dtype=float).reshape(3, 2)
         b = np.asarray(q_tos, dtype=float).reshape(-1, 3, 2)
         out: list[str | None] = [None] * len(b)
-        q = np.where(_CORNER_BITS[None, ..., None] == 1, b[:, None], a[None, None])
+        q = np.where(_CORNER_TO[None, ..., None], b[:, None], a[None, None])
         cor = corner_ics(self.model, as_complex(q.reshape(-1, 3, 2)), theta_ref, self.tol_m)
         ok = cor.ok.reshape(-1, 8)
-        for st in np.flatnonzero(~ok.all(axis=1)):
+        caged = ok.all(axis=1)
+        for st in np.flatnonzero(~caged):
             k = int(np.argmin(ok[st]))
             out[st] = f"corner configuration {k}: {cor.why[8 * st + k]}"
-        live = np.flatnonzero(ok.all(axis=1))
+        live = np.flatnonzero(caged)
         if not len(live):
             return out
-        cor = _rows(cor, (8 * live[:, None] + np.arange(8)).reshape(-1))
+        if len(live) < len(b):
+            cor = _rows(cor, (8 * live[:, None] + np.arange(8)).reshape(-1))
         pc = _pieces(self.model, self.grown, cor.ycos, cor.ysin, self.grown_z0)  # per corner
         # K at SAMPLES orientations: boxes, and a band no point of K leaves between samples
         th = cor.lo[:, None] + (cor.hi - cor.lo)[:, None] * _SAMPLE_FRACTIONS
-        e = np.exp(1j * th)[..., None]
-        w = pc.beta[:, None] + pc.z0 * e + pc.alpha[:, None] * (e * e)  # (8 L, S, n)
+        e, w = _placed(pc, th)  # (8 L, S, n)
         band = _speed(pc) * (cor.hi - cor.lo) / (SAMPLES - 1) / 2 * (1 + 1e-9) + 1e-12
         # the envelope is connected: one point tells inside / outside when no boundary touches it
         inside = self.obstacles.blocked(as_xy(w[:, 0, 0])).reshape(-1, 8)
-        for st, row in zip(live, inside):
-            if np.any(row):
-                out[st] = (
-                    f"corner configuration {int(np.argmax(row))}: the object is inside an "
-                    "obstacle or outside the workspace"
-                )
-        keep = ~inside.any(axis=1)
+        in_obstacle = inside.any(axis=1)
+        for st, row in zip(live[in_obstacle], inside[in_obstacle]):
+            out[st] = (
+                f"corner configuration {int(np.argmax(row))}: the object is inside an "
+                "obstacle or outside the workspace"
+            )
+        keep = ~in_obstacle
         ci, seg = self._segments_near(w, band, np.repeat(keep, 8))
         if len(ci):
-            touch = self._touching_segments(cor, pc, ci, seg, th, band, theta_ref)
+            touch = self._touching_segments(cor, pc, ci, seg, (e, w), band, theta_ref)
             for k in _first_per_step(ci // 8, touch):
                 a, b = seg[k, 0], seg[k, 1]
                 out[live[ci[k] // 8]] = (
@@ -497,25 +515,29 @@ class ClearCheck:
         ci, si = np.nonzero(hit)
         return ci, self.obstacles.complex_segments[idx[si]]
 
-    def _touching_segments(self, cor, pc, ci, seg, th, band, theta_ref: float) -> np.ndarray:
+    def _touching_segments(self, cor, pc, ci, seg, samples, band, theta_ref: float) -> np.ndarray:
         """(P,) bool per (corner ci, segment seg) pair: the object at that corner can touch the
         segment. Coarse first: a gap <= 0 at a sample is a contact, gaps above the band at every
-        sample are clear; only the rest gets the exact test (pc: the corners' pieces). Corners
-        8 k ... 8 k + 7 are one step's: a step with a contact at a sample is decided by it (its
-        other pairs are left at their samples' answer, as `envelope_blocked` alone does)."""
+        sample are clear; only the rest gets the exact test (pc: the corners' pieces, samples:
+        the corners' K at the samples, `_placed`). Corners 8 k ... 8 k + 7 are one step's: a
+        step with a contact at a sample is decided by it (its other pairs are left at their
+        samples' answer, as `envelope_blocked` alone does)."""
         p1, p2 = seg[:, 0], seg[:, 1]
-        pp = _pairs(pc, ci)
-        gap = _gap(self.model, pp, th[ci], p1, p2, *_segment_frames(p1, p2))
-        touch = np.any(gap <= _ROUNDING_M, axis=1)
+        mn, dd = _segment_frames(p1, p2)
+        e, w = samples
+        gap = _gap(self.model, e[ci], w[ci], p1, p2, mn, dd)
+        touch = (gap <= _ROUNDING_M).any(axis=1)
         # a step with a contact at a sample is decided; the others' undecided pairs go on
         step = ci // 8
-        open_ = ~np.isin(step, step[touch])
-        rest = np.nonzero(open_ & ~np.all(gap > band[ci][:, None], axis=1))[0]
+        decided = np.zeros(step[-1] + 1, dtype=bool)
+        decided[step[touch]] = True
+        open_ = ~decided[step]
+        rest = np.flatnonzero(open_ & ~(gap > band[ci][:, None]).all(axis=1))
         if len(rest):
-            sub = _pairs(pp, rest)
             c = ci[rest]
+            frames = (p1[rest], p2[rest], mn[rest], dd[rest])
             touch[rest] = _touching(
-                self.model, sub, cor.lo[c], cor.hi[c], cor.full[c], p1[rest], p2[rest], theta_ref
+                self.model, _pairs(pc, c), cor.lo[c], cor.hi[c], cor.full[c], frames, theta_ref
             )
         return touch
 
@@ -536,8 +558,10 @@ def _rows(cor: CornerIcs, rows: np.ndarray) -> CornerIcs:
 def _first_per_step(step: np.ndarray, flag: np.ndarray) -> list[int]:
     """For each step (ascending `step`, one per pair) with a flagged pair, its first one."""
     hits = np.flatnonzero(flag)
-    _, first = np.unique(step[hits], return_index=True)
-    return [int(hits[f]) for f in first]
+    s = step[hits]
+    first = np.ones(len(hits), dtype=bool)
+    first[1:] = s[1:] != s[:-1]  # `step` ascends: a step's first hit is where the step changes
+    return hits[first].tolist()
 
 
 _NO_INDEX = np.empty(0, dtype=int)

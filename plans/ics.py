@@ -244,9 +244,9 @@ def corner_ics(m: IcsModel, q: np.ndarray, theta_ref: float, tol_m: float) -> Co
     full = C >= amp
     # cos(theta - phi) <= C / amp: an arc centred on phi + pi, unwrapped near theta_ref
     phi = np.arctan2(B, A)
-    half = np.pi - np.arccos(
-        np.clip(np.divide(C, amp, out=np.ones_like(amp), where=amp > 0), -1, 1)
-    )
+    # np.clip's arithmetic (maximum, then minimum) without its wrapper's cost
+    ratio = np.divide(C, amp, out=np.ones_like(amp), where=amp > 0)
+    half = np.pi - np.arccos(np.minimum(np.maximum(ratio, -1.0), 1.0))
     centre = theta_ref + np.mod(phi - theta_ref, _TWO_PI) - np.pi
     lo = np.where(full, theta_ref - np.pi, centre - half)
     hi = np.where(full, theta_ref + np.pi, centre + half)
@@ -261,7 +261,7 @@ def corner_ics(m: IcsModel, q: np.ndarray, theta_ref: float, tol_m: float) -> Co
     sc = np.real(ct * (qr - ycos[:, pr]))
     ss = np.real(ct * (-1j * qr - ysin[:, pr]))
     mn, mx = _sinusoid_range(sc, ss, m.combo_s0, lo[:, None], hi[:, None], full[:, None])
-    enclosed = np.all((mn >= tol_m) & (mx <= m.combo_length - tol_m), axis=1)
+    enclosed = ((mn >= tol_m) & (mx <= m.combo_length - tol_m)).all(axis=1)
     ok = nonempty & enclosed
     why = (
         [None] * len(ok)  # the reasons only when some configuration fails
