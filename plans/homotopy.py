@@ -56,10 +56,11 @@ def solve_all(
     def g(x):
         return (x / scale) ** deg - 1.0
 
+    diag, deg_1 = np.arange(n), deg - 1
+
     def g_jac(x):
         out = np.zeros(x.shape + (n,), dtype=complex)
-        idx = np.arange(n)
-        out[:, idx, idx] = deg * (x / scale) ** (deg - 1) / scale
+        out[:, diag, diag] = deg * (x / scale) ** deg_1 / scale
         return out
 
     def h(x, tau):

@@ -139,17 +139,25 @@ def double_contact_equations(tr: EdgeTriple):
     I, J = np.array(PAIRS).T
     d_dvec = np.einsum("kp,kq->kpq", n[J], grad_a[J]) - np.einsum("kp,kq->kpq", n[I], grad_a[I])
 
-    def dvecs(x):  # (m, 3 pairs, 2): u_i - u_j for each pair, batched over x (m, 3)
-        a = x[:, :2] @ n.T - b + x[:, 2:3]
-        return a[:, J, None] * n[J] - a[:, I, None] * n[I]
+    n_i, n_j = n[I], n[J]
+    # the homotopy asks f and jac in turn at the same array (and never changes one it asked
+    # about): the last x's u_i - u_j and R_ij - 2 r are kept for the second ask
+    last: list = [None, None, None]
+
+    def parts(x):  # (m, 3 pairs, 2): u_i - u_j for each pair, and (m, 3) R_ij - 2 r
+        if last[0] is not x:
+            a = x[:, :2] @ n.T - b + x[:, 2:3]
+            last[:] = x, a[:, J, None] * n_j - a[:, I, None] * n_i, R - 2 * x[:, 2:3]
+        return last[1], last[2]
 
     def f(x):
-        dv = dvecs(x)
-        return np.einsum("mkp,mkp->mk", dv, dv) - (R - 2 * x[:, 2:3]) ** 2
+        dv, gap = parts(x)
+        return np.einsum("mkp,mkp->mk", dv, dv) - gap**2
 
     def jac(x):
-        out = 2 * np.einsum("mkp,kpq->mkq", dvecs(x), d_dvec)
-        out[:, :, 2] += 4 * (R - 2 * x[:, 2:3])
+        dv, gap = parts(x)
+        out = 2 * np.einsum("mkp,kpq->mkq", dv, d_dvec)
+        out[:, :, 2] += 4 * gap
         return out
 
     return f, jac, R
