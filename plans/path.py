@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -49,6 +50,9 @@ DEFAULT_CHECK_MARGIN_M = 0.01
 INDEX_ABOVE = 32
 #: Clearances above this (m) are not computed exactly (see clearance_capped_m).
 CLEARANCE_CAP_M = 1.0
+#: check_path measures the poses its cheap bound does not settle in two threads from this many
+#: on (lab: 726 poses, ~36 -> ~20 ms on an idle second core; corridor's 456 cost more so).
+SPLIT_ABOVE = 512
 #: Poses whose capped clearance a FreeSpaceChecker keeps (then it starts afresh).
 CAPPED_KEPT = 1 << 16
 #: How far (m) an obstacle's box may be beyond the clearance found so far and still get its
@@ -208,9 +212,11 @@ class FreeSpaceChecker:
         """The modified object at one pose, as a shapely polygon (world frame)."""
         return shapely.polygons(place(self.ring, np.asarray(pose, dtype=float))[0])
 
-    def clearance_m(self, poses: np.ndarray) -> np.ndarray:
+    def clearance_m(self, poses: np.ndarray, union=None) -> np.ndarray:
         """Exact distance (m) from the modified object at each pose (m, 3) to the nearest obstacle or
-        wall; 0 when it touches or overlaps an obstacle, negative when it leaves the workspace."""
+        wall; 0 when it touches or overlaps an obstacle, negative when it leaves the workspace.
+        `union`: the obstacles' union to measure against (default the checker's; a prepared
+        geometry is one thread's at a time)."""
         pts = place(self.ring, poses)
         xmin, ymin, xmax, ymax = self.scene.workspace
         wall = np.minimum.reduce(
@@ -218,7 +224,8 @@ class FreeSpaceChecker:
         ).min(axis=1)
         if self.union is None:
             return wall
-        return np.minimum(wall, shapely.distance(self.union, shapely.polygons(pts)))
+        union = self.union if union is None else union
+        return np.minimum(wall, shapely.distance(union, shapely.polygons(pts)))
 
     def clearance_capped_m(self, pose: Sequence[float]) -> float:
         """min(clearance, CLEARANCE_CAP_M) at one pose, fast: only obstacles whose bounding box
@@ -323,6 +330,11 @@ class FreeSpaceChecker:
                 found.append(f"is {d:.4f} m from obstacle {name!r}")
         return "; ".join(found) + f" (the planner keeps {self.margin_m} m from obstacles and walls)"
 
+    def _exact_clearance(self, q: np.ndarray, idx: np.ndarray, union=None) -> np.ndarray:
+        """clearance_m of the poses q[idx], 4096 at a time (the arrays per pose are large)."""
+        parts = [self.clearance_m(q[idx[k : k + 4096]], union) for k in range(0, len(idx), 4096)]
+        return np.concatenate(parts) if parts else np.empty(0)
+
     def check_path(self, path: ObjectPath) -> tuple[bool, float]:
         """Independent check of a whole path at a fixed resolution: poses sampled so that no point
         of the modified object moves more than 0.8 margin between neighbours, each needing a
@@ -348,11 +360,41 @@ class FreeSpaceChecker:
             clear = np.minimum(clear, shapely.distance(self.union, shapely.points(q[:, :2])))
         clear = clear - self.reach_m
         todo = np.flatnonzero(clear < need)
-        for k in range(0, len(todo), 4096):
-            idx = todo[k : k + 4096]
-            clear[idx] = self.clearance_m(q[idx])
+        # GEOS lets go of the GIL: the second half of the poses is measured on another core
+        # against an identical copy of the prepared union (each prepared geometry in one thread)
+        split = self.union is not None and len(todo) >= SPLIT_ABOVE
+        first, second = np.array_split(todo, 2) if split else (todo, todo[:0])
+        if split:
+            copy = shapely.from_wkb(shapely.to_wkb(self.union))
+            shapely.prepare(copy)
+            later = _Background(self._exact_clearance, q, second, copy)
+        clear[first] = self._exact_clearance(q, first)
+        if split:
+            clear[second] = later.result()
         worst = int(np.argmin(clear))
         return bool(clear[worst] >= need), float(t[worst])
+
+
+class _Background:
+    """fn(*args) in a thread started at once; `result()` waits for it and returns its value or
+    raises its exception."""
+
+    def __init__(self, fn, *args):
+        self._value = self._error = None
+        self._thread = threading.Thread(target=self._run, args=(fn, args), daemon=True)
+        self._thread.start()
+
+    def _run(self, fn, args) -> None:
+        try:
+            self._value = fn(*args)
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller by result()
+            self._error = exc
+
+    def result(self):
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
 def plan_object_path(
