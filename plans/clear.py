@@ -521,16 +521,11 @@ class ClearCheck:
         sample are clear; only the rest gets the exact test (pc: the corners' pieces, samples:
         the corners' K at the samples, `_placed`). Corners 8 k ... 8 k + 7 are one step's: a
         step with a contact at a sample is decided by it (its other pairs are left at their
-        samples' answer, as `envelope_blocked` alone does). Each number is computed once for
-        the pairs `_repeats` finds the same (corner 0 of every step is the start itself)."""
+        samples' answer, as `envelope_blocked` alone does)."""
         p1, p2 = seg[:, 0], seg[:, 1]
         mn, dd = _segment_frames(p1, p2)
         e, w = samples
-        src = _repeats(ci, seg)
-        mine = np.flatnonzero(src == np.arange(len(ci)))
-        row = np.cumsum(src == np.arange(len(ci))) - 1  # pair -> its row among `mine`
-        gap = _gap(self.model, e[ci[mine]], w[ci[mine]], p1[mine], p2[mine], mn[mine], dd[mine])
-        gap = gap[row[src]]
+        gap = _gap(self.model, e[ci], w[ci], p1, p2, mn, dd)
         touch = (gap <= _ROUNDING_M).any(axis=1)
         # a step with a contact at a sample is decided; the others' undecided pairs go on
         step = ci // 8
@@ -539,31 +534,12 @@ class ClearCheck:
         open_ = ~decided[step]
         rest = np.flatnonzero(open_ & ~(gap > band[ci][:, None]).all(axis=1))
         if len(rest):
-            asked = np.zeros(len(ci), dtype=bool)
-            asked[src[rest]] = True
-            x = np.flatnonzero(asked)  # the pairs whose exact answer the rest repeat
-            c = ci[x]
-            frames = (p1[x], p2[x], mn[x], dd[x])
-            exact = _touching(
+            c = ci[rest]
+            frames = (p1[rest], p2[rest], mn[rest], dd[rest])
+            touch[rest] = _touching(
                 self.model, _pairs(pc, c), cor.lo[c], cor.hi[c], cor.full[c], frames, theta_ref
             )
-            touch[rest] = exact[(np.cumsum(asked) - 1)[src[rest]]]
         return touch
-
-
-def _repeats(ci: np.ndarray, seg: np.ndarray) -> np.ndarray:
-    """(P,) for each pair the first pair with the same numbers (itself when none): corner 0 of
-    every step has all robots at q_from, so each step's corner-0 pairs repeat the first step's,
-    in the same segment order."""
-    src = np.arange(len(ci))
-    zero = np.flatnonzero(ci % 8 == 0)
-    if len(zero) == 0:
-        return src
-    m = int(np.count_nonzero(ci[zero] == ci[zero[0]]))
-    first = zero[np.arange(len(zero)) % m]
-    if len(zero) % m == 0 and np.array_equal(seg[zero], seg[first]):
-        src[zero] = first
-    return src
 
 
 def _rows(cor: CornerIcs, rows: np.ndarray) -> CornerIcs:
