@@ -27,6 +27,8 @@ from plans.verify import certificate_slack_m
 SCAN_FRACTION = 0.02
 #: Samples per chunk of the MaxDelta scan.
 SCAN_CHUNK = 64
+#: Chunks the MaxDelta scan computes per pass (numpy's cost is per call, not per sample).
+SCAN_BATCH = 4
 #: Bisection rounds for the largest CLEAR step.
 BISECTION_ROUNDS = 14
 #: Rounds of that bisection decided together: CLEAR is asked at once for every midpoint the
@@ -131,20 +133,27 @@ class Stepper:
             return 1.0 - t
         h = SCAN_FRACTION * self.r / self.center_speed
         slack = SCAN_FRACTION * self.r
-        # scan in chunks from t on: the first crossing is usually within a few chunks
+        # scan in chunks from t on, SCAN_BATCH chunks per pass (the first crossing is usually
+        # within a few): chunk c + 1 starts at chunk c's last sample, as a chunk-by-chunk scan
+        # computes it, so the samples and the first crossed one are the same
+        steps = h * np.arange(1, SCAN_CHUNK + 1)
         lo = hi = None
         start = t
         while start < 1.0 and hi is None:
-            grid = np.minimum(start + h * np.arange(1, SCAN_CHUNK + 1), 1.0)
+            starts = []
+            while start < 1.0 and len(starts) < SCAN_BATCH:
+                starts.append(start)
+                start = min(start + float(steps[-1]), 1.0)
+            grid = np.minimum(np.array(starts)[:, None] + steps, 1.0).reshape(-1)
             x, y = place_xy(self.centers, self.path.pose(grid))
             dx, dy = x - u0[:, 0], y - u0[:, 1]
             # |u_i(p) - u0_i| as np.linalg.norm computes it (sqrt of the sum of the squares)
             moved = np.sqrt(dx * dx + dy * dy).max(axis=1)
-            bad = np.nonzero(moved > limit - slack)[0]
+            bad = np.flatnonzero(moved > limit - slack)
             if len(bad):
-                lo = start if bad[0] == 0 else grid[bad[0] - 1]
-                hi = grid[bad[0]]
-            start = grid[-1]
+                first = int(bad[0])
+                lo = grid[first - 1] if first else t
+                hi = grid[first]
         if hi is None:
             return 1.0 - t
 

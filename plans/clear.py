@@ -255,7 +255,8 @@ def _linear_candidates(a, b, c):
     amp = np.hypot(a, b)
     phi = np.arctan2(b, a)
     degenerate = (amp <= 1e-13 * (1.0 + np.abs(c))) & (np.abs(c) <= 1e-13)
-    dev = np.arccos(np.clip(-c / np.where(amp > 0, amp, 1.0), -1.0, 1.0))
+    # np.clip's arithmetic (maximum, then minimum) without its wrapper's cost
+    dev = np.arccos(np.minimum(np.maximum(-c / np.where(amp > 0, amp, 1.0), -1.0), 1.0))
     return np.stack([phi + dev, phi - dev], axis=-1), degenerate
 
 

@@ -219,10 +219,8 @@ def _sinusoid_range(a, b, c, lo, hi, full):
     """min and max of a cos + b sin + c over [lo, hi] (every angle where `full`)."""
     amp = np.hypot(a, b)
     phi = np.arctan2(b, a)
-    ends = np.stack([lo, hi])
-    cos, sin = np.cos(ends), np.sin(ends)
-    f_lo = a * cos[0] + b * sin[0]
-    f_hi = a * cos[1] + b * sin[1]
+    f_lo = a * np.cos(lo) + b * np.sin(lo)
+    f_hi = a * np.cos(hi) + b * np.sin(hi)
     has_max = full | (lo + np.mod(phi - lo, _TWO_PI) <= hi)
     has_min = full | (lo + np.mod(phi + np.pi - lo, _TWO_PI) <= hi)
     mx = np.where(has_max, amp, np.maximum(f_lo, f_hi))

@@ -122,12 +122,13 @@ class ObjectPath:
         return self.waypoints[-1]
 
     @cached_property
-    def _segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    def _segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, list]:
         """Per segment its start parameter, its span in t and its waypoint difference (each
-        the subtraction pose would make per call), and whether every span is > 0."""
+        the subtraction pose would make per call), whether every span is > 0, and the
+        parameters as floats (a scalar t is bisected among them)."""
         p, w = self.params, self.waypoints
         span = p[1:] - p[:-1]
-        return p[:-1], span, w[1:] - w[:-1], bool(np.all(span > 0))
+        return p[:-1], span, w[1:] - w[:-1], bool(np.all(span > 0)), p.tolist()
 
     def pose(self, t: float | np.ndarray) -> np.ndarray:
         """p(t): shape (3,) for a scalar t, (m, 3) for an array of m values, all in [0, 1]."""
@@ -137,11 +138,12 @@ class ObjectPath:
             if not -1e-12 <= t <= 1.0 + 1e-12:
                 raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
             tc = min(max(float(t), 0.0), 1.0)
-            params = self.params
+            segments = self._segments
+            params = segments[4]
             i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
             span = params[i + 1] - params[i]
             f = (tc - params[i]) / span if span > 0 else 0.0
-            return self.waypoints[i] + f * self._segments[2][i]
+            return self.waypoints[i] + f * segments[2][i]
         ts = np.asarray(t, dtype=float)
         if not ((ts >= -1e-12) & (ts <= 1.0 + 1e-12)).all():
             raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
@@ -150,7 +152,7 @@ class ObjectPath:
         # Index of the segment holding t ("right" keeps a repeated parameter on its later segment).
         i = np.searchsorted(self.params, flat, side="right") - 1
         i = np.minimum(np.maximum(i, 0), len(self.params) - 2)
-        starts, spans, deltas, all_positive = self._segments
+        starts, spans, deltas, all_positive, _ = self._segments
         t0, span = starts[i], spans[i]
         if all_positive:
             f = (flat - t0) / span
