@@ -12,7 +12,8 @@ on the lab scene (the plan's own object path, median of 3 passes per process) an
 plans/scenes/lab.yaml -o X` end to end (wall and CPU time of the whole process; and its wall
 with --json; before 7eeac9c the plain command also ran the margin table's three extra
 Algorithm 1 passes and the obstacle-free bound, which are now asked for with --margins), median of
-`--runs` rounds each, the ratio old / new, and whether the plans the two write are identical
+`--runs` rounds each (and the fastest round of each, which other work on a shared machine
+moves least), the ratio old / new, and whether the plans the two write are identical
 (every field but planner.created, planner.timings_s and the hash, which covers those). Both
 trees' bytecode is written first (baseline_code.compile_tree), as installing them does.
 
@@ -168,6 +169,8 @@ def compare(rev: str, runs: int, cli: bool = True) -> None:
     med = {
         k: {f: statistics.median(v or [math.nan]) for f, v in d.items()} for k, d in figures.items()
     }
+    # the fastest round of each: the figure other work on a shared machine moves least
+    best = {k: {f: min(v or [math.nan]) for f, v in d.items()} for k, d in figures.items()}
     same = len(digests["old"]) == 1 and digests["old"] == digests["new"]
     print(f"== lab, old = {rev}, new = working tree, median of {runs} rounds")
     for key, name, unit, goal in (
@@ -179,7 +182,8 @@ def compare(rev: str, runs: int, cli: bool = True) -> None:
     ):
         o, n = med["old"][key], med["new"][key]
         print(
-            f"   {name:<26} old {o:>7.3f} {unit}  new {n:>7.3f} {unit}  ratio {o / n:.2f}x  {goal}"
+            f"   {name:<26} old {o:>7.3f} {unit}  new {n:>7.3f} {unit}  ratio {o / n:.2f}x  "
+            f"(fastest: {best['old'][key]:.3f} / {best['new'][key]:.3f})  {goal}"
         )
     if cli:
         print(
