@@ -219,10 +219,8 @@ def _sinusoid_range(a, b, c, lo, hi, full):
     """min and max of a cos + b sin + c over [lo, hi] (every angle where `full`)."""
     amp = np.hypot(a, b)
     phi = np.arctan2(b, a)
-    ends = np.stack([lo, hi])
-    cos, sin = np.cos(ends), np.sin(ends)
-    f_lo = a * cos[0] + b * sin[0]
-    f_hi = a * cos[1] + b * sin[1]
+    f_lo = a * np.cos(lo) + b * np.sin(lo)
+    f_hi = a * np.cos(hi) + b * np.sin(hi)
     has_max = full | (lo + np.mod(phi - lo, _TWO_PI) <= hi)
     has_min = full | (lo + np.mod(phi + np.pi - lo, _TWO_PI) <= hi)
     mx = np.where(has_max, amp, np.maximum(f_lo, f_hi))
@@ -244,9 +242,9 @@ def corner_ics(m: IcsModel, q: np.ndarray, theta_ref: float, tol_m: float) -> Co
     full = C >= amp
     # cos(theta - phi) <= C / amp: an arc centred on phi + pi, unwrapped near theta_ref
     phi = np.arctan2(B, A)
-    half = np.pi - np.arccos(
-        np.clip(np.divide(C, amp, out=np.ones_like(amp), where=amp > 0), -1, 1)
-    )
+    # np.clip's arithmetic (maximum, then minimum) without its wrapper's cost
+    ratio = np.divide(C, amp, out=np.ones_like(amp), where=amp > 0)
+    half = np.pi - np.arccos(np.minimum(np.maximum(ratio, -1.0), 1.0))
     centre = theta_ref + np.mod(phi - theta_ref, _TWO_PI) - np.pi
     lo = np.where(full, theta_ref - np.pi, centre - half)
     hi = np.where(full, theta_ref + np.pi, centre + half)
@@ -261,7 +259,7 @@ def corner_ics(m: IcsModel, q: np.ndarray, theta_ref: float, tol_m: float) -> Co
     sc = np.real(ct * (qr - ycos[:, pr]))
     ss = np.real(ct * (-1j * qr - ysin[:, pr]))
     mn, mx = _sinusoid_range(sc, ss, m.combo_s0, lo[:, None], hi[:, None], full[:, None])
-    enclosed = np.all((mn >= tol_m) & (mx <= m.combo_length - tol_m), axis=1)
+    enclosed = ((mn >= tol_m) & (mx <= m.combo_length - tol_m)).all(axis=1)
     ok = nonempty & enclosed
     why = (
         [None] * len(ok)  # the reasons only when some configuration fails

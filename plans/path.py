@@ -31,8 +31,10 @@ from __future__ import annotations
 
 import bisect
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import shapely
@@ -48,8 +50,14 @@ DEFAULT_CHECK_MARGIN_M = 0.01
 INDEX_ABOVE = 32
 #: Clearances above this (m) are not computed exactly (see clearance_capped_m).
 CLEARANCE_CAP_M = 1.0
+#: check_path measures the poses its cheap bound does not settle in two threads from this many
+#: on (lab: 726 poses, ~36 -> ~20 ms on an idle second core; corridor's 456 cost more so).
+SPLIT_ABOVE = 512
 #: Poses whose capped clearance a FreeSpaceChecker keeps (then it starts afresh).
 CAPPED_KEPT = 1 << 16
+#: How far (m) an obstacle's box may be beyond the clearance found so far and still get its
+#: distance computed: the box test is exact, GEOS's distance rounds by ~1e-15 m.
+_BOX_SLACK_M = 1e-9
 #: The planner may turn the object this far (rad) beyond the start and goal orientations.
 THETA_SLACK_RAD = math.pi
 
@@ -113,6 +121,15 @@ class ObjectPath:
     def end(self) -> np.ndarray:
         return self.waypoints[-1]
 
+    @cached_property
+    def _segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, list]:
+        """Per segment its start parameter, its span in t and its waypoint difference (each
+        the subtraction pose would make per call), whether every span is > 0, and the
+        parameters as floats (a scalar t is bisected among them)."""
+        p, w = self.params, self.waypoints
+        span = p[1:] - p[:-1]
+        return p[:-1], span, w[1:] - w[:-1], bool(np.all(span > 0)), p.tolist()
+
     def pose(self, t: float | np.ndarray) -> np.ndarray:
         """p(t): shape (3,) for a scalar t, (m, 3) for an array of m values, all in [0, 1]."""
         if isinstance(
@@ -121,31 +138,42 @@ class ObjectPath:
             if not -1e-12 <= t <= 1.0 + 1e-12:
                 raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
             tc = min(max(float(t), 0.0), 1.0)
-            params = self.params
+            segments = self._segments
+            params = segments[4]
             i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
             span = params[i + 1] - params[i]
             f = (tc - params[i]) / span if span > 0 else 0.0
-            return self.waypoints[i] + f * (self.waypoints[i + 1] - self.waypoints[i])
+            return self.waypoints[i] + f * segments[2][i]
         ts = np.asarray(t, dtype=float)
-        if not np.all((ts >= -1e-12) & (ts <= 1.0 + 1e-12)):
+        if not ((ts >= -1e-12) & (ts <= 1.0 + 1e-12)).all():
             raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
-        flat = np.clip(ts.reshape(-1), 0.0, 1.0)
+        # np.clip's arithmetic (maximum, then minimum) without its wrapper's cost
+        flat = np.minimum(np.maximum(ts.reshape(-1), 0.0), 1.0)
         # Index of the segment holding t ("right" keeps a repeated parameter on its later segment).
-        i = np.clip(np.searchsorted(self.params, flat, side="right") - 1, 0, len(self.params) - 2)
-        t0, t1 = self.params[i], self.params[i + 1]
-        span = t1 - t0
-        f = np.divide(flat - t0, span, out=np.zeros_like(flat), where=span > 0)
-        out = self.waypoints[i] + f[:, None] * (self.waypoints[i + 1] - self.waypoints[i])
+        i = np.searchsorted(self.params, flat, side="right") - 1
+        i = np.minimum(np.maximum(i, 0), len(self.params) - 2)
+        starts, spans, deltas, all_positive, _ = self._segments
+        t0, span = starts[i], spans[i]
+        if all_positive:
+            f = (flat - t0) / span
+        else:
+            f = np.divide(flat - t0, span, out=np.zeros_like(flat), where=span > 0)
+        out = self.waypoints[i] + f[:, None] * deltas[i]
         return out[0] if ts.ndim == 0 else out.reshape(ts.shape + (3,))
 
 
 def place(coords: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """Object-frame points (k, 2) at poses (m, 3) -> world points (m, k, 2)."""
+    return np.stack(place_xy(coords, poses), axis=-1)
+
+
+def place_xy(coords: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`place`'s world x and y, each (m, k), not stacked."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
     x = coords[None, :, 0] * c - coords[None, :, 1] * s + poses[:, 0, None]
     y = coords[None, :, 0] * s + coords[None, :, 1] * c + poses[:, 1, None]
-    return np.stack([x, y], axis=-1)
+    return x, y
 
 
 class FreeSpaceChecker:
@@ -178,16 +206,19 @@ class FreeSpaceChecker:
         # clearance_capped_m by pose: OMPL asks again for tree states (a state's validity, then
         # every motion walked from it), and the answer for the same floats is the same
         self._capped: dict[tuple[float, float, float], float] = {}
-        self._scratch = shapely.polygons(self.ring)  # see _clearance_capped_m
-        self._closed = np.append(np.arange(len(self.ring)), 0)
+        # see _clearance_capped_m: a polygon array whose coordinates are replaced per pose
+        self._scratch = np.array(shapely.polygons(self.ring), dtype=object)
+        self._closed_ring = np.append(self.ring_c, self.ring_c[:1])
 
     def placed(self, pose: Sequence[float]) -> ShapelyPolygon:
         """The modified object at one pose, as a shapely polygon (world frame)."""
         return shapely.polygons(place(self.ring, np.asarray(pose, dtype=float))[0])
 
-    def clearance_m(self, poses: np.ndarray) -> np.ndarray:
+    def clearance_m(self, poses: np.ndarray, union=None) -> np.ndarray:
         """Exact distance (m) from the modified object at each pose (m, 3) to the nearest obstacle or
-        wall; 0 when it touches or overlaps an obstacle, negative when it leaves the workspace."""
+        wall; 0 when it touches or overlaps an obstacle, negative when it leaves the workspace.
+        `union`: the obstacles' union to measure against (default the checker's; a prepared
+        geometry is one thread's at a time)."""
         pts = place(self.ring, poses)
         xmin, ymin, xmax, ymax = self.scene.workspace
         wall = np.minimum.reduce(
@@ -195,7 +226,8 @@ class FreeSpaceChecker:
         ).min(axis=1)
         if self.union is None:
             return wall
-        return np.minimum(wall, shapely.distance(self.union, shapely.polygons(pts)))
+        union = self.union if union is None else union
+        return np.minimum(wall, shapely.distance(union, shapely.polygons(pts)))
 
     def clearance_capped_m(self, pose: Sequence[float]) -> float:
         """min(clearance, CLEARANCE_CAP_M) at one pose, fast: only obstacles whose bounding box
@@ -209,11 +241,12 @@ class FreeSpaceChecker:
         return hit
 
     def _clearance_capped_m(self, x: float, y: float, theta: float) -> float:
-        z = self.ring_c * complex(math.cos(theta), math.sin(theta)) + complex(x, y)
-        xy = z.view(np.float64).reshape(-1, 2)  # the same numbers as (z.real, z.imag)
-        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        # the ring closed by its first vertex, placed: what the polygon below is given
+        z = self._closed_ring * complex(math.cos(theta), math.sin(theta)) + complex(x, y)
+        re, im = z.real, z.imag  # four plain reductions cost less than two along an axis
+        lx, hx, ly, hy = float(re.min()), float(re.max()), float(im.min()), float(im.max())
         xmin, ymin, xmax, ymax = self.scene.workspace
-        best = float(min(CLEARANCE_CAP_M, lo[0] - xmin, xmax - hi[0], lo[1] - ymin, ymax - hi[1]))
+        best = float(min(CLEARANCE_CAP_M, lx - xmin, xmax - hx, ly - ymin, ymax - hy))
         if best <= 0.0:
             return best
         shape = None
@@ -227,13 +260,22 @@ class FreeSpaceChecker:
             bx0, by0, bx1, by1 = self.boxes[i]
             dx = max(bx0 - x, x - bx1, 0.0)
             dy = max(by0 - y, y - by1, 0.0)
-            if dx * dx + dy * dy < limit * limit:
-                if shape is None:
-                    # the polygon of these vertices (ring closed by the first), made by giving
-                    # the checker's scratch polygon new coordinates: cheaper than a new one
-                    shape = shapely.set_coordinates(self._scratch, xy[self._closed])
-                best = min(best, float(shapely.distance(self.obstacles[i], shape)))
-                limit = self.reach_m + best
+            if dx * dx + dy * dy >= limit * limit:
+                continue
+            # the object is no nearer the obstacle than its box is to the obstacle's box: an
+            # obstacle whose box is farther than best cannot lower it (_BOX_SLACK_M covers
+            # GEOS's rounding), so its distance is not computed
+            gx = max(bx0 - hx, lx - bx1, 0.0)
+            gy = max(by0 - hy, ly - by1, 0.0)
+            if gx * gx + gy * gy > (best + _BOX_SLACK_M) ** 2:
+                continue
+            if shape is None:
+                # the checker's scratch polygon given these vertices: cheaper than a new one
+                # (shapely.set_coordinates checks and copies first; these are float64 already)
+                shapely.lib.set_coordinates(self._scratch, z.view(np.float64).reshape(-1, 2))
+                shape = self._scratch.item()
+            best = min(best, float(shapely.lib.distance(self.obstacles[i], shape)))
+            limit = self.reach_m + best
         return best
 
     def is_valid(self, pose: Sequence[float]) -> bool:
@@ -248,11 +290,13 @@ class FreeSpaceChecker:
     def motion_is_valid(self, a: Sequence[float], b: Sequence[float]) -> bool:
         """True when every pose on the straight segment a -> b keeps clearance >= margin/2
         (certified by conservative advancement; both ends must have clearance >= margin)."""
-        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        # plain floats: the same operations as numpy's a + f * (b - a), without its per-call cost
+        ax, ay, at = (float(v) for v in a)
+        dx, dy, dt = (float(v) - w for v, w in zip(b, (ax, ay, at)))
         bound = self.sweep_bound_m(a, b)
         f = 0.0
         while True:
-            d = self.clearance_capped_m(a + f * (b - a))
+            d = self.clearance_capped_m((ax + f * dx, ay + f * dy, at + f * dt))
             if d < self.margin_m:
                 return False
             if f >= 1.0 or bound == 0.0:
@@ -288,6 +332,11 @@ class FreeSpaceChecker:
                 found.append(f"is {d:.4f} m from obstacle {name!r}")
         return "; ".join(found) + f" (the planner keeps {self.margin_m} m from obstacles and walls)"
 
+    def _exact_clearance(self, q: np.ndarray, idx: np.ndarray, union=None) -> np.ndarray:
+        """clearance_m of the poses q[idx], 4096 at a time (the arrays per pose are large)."""
+        parts = [self.clearance_m(q[idx[k : k + 4096]], union) for k in range(0, len(idx), 4096)]
+        return np.concatenate(parts) if parts else np.empty(0)
+
     def check_path(self, path: ObjectPath) -> tuple[bool, float]:
         """Independent check of a whole path at a fixed resolution: poses sampled so that no point
         of the modified object moves more than 0.8 margin between neighbours, each needing a
@@ -313,11 +362,41 @@ class FreeSpaceChecker:
             clear = np.minimum(clear, shapely.distance(self.union, shapely.points(q[:, :2])))
         clear = clear - self.reach_m
         todo = np.flatnonzero(clear < need)
-        for k in range(0, len(todo), 4096):
-            idx = todo[k : k + 4096]
-            clear[idx] = self.clearance_m(q[idx])
+        # GEOS lets go of the GIL: the second half of the poses is measured on another core
+        # against an identical copy of the prepared union (each prepared geometry in one thread)
+        split = self.union is not None and len(todo) >= SPLIT_ABOVE
+        first, second = np.array_split(todo, 2) if split else (todo, todo[:0])
+        if split:
+            copy = shapely.from_wkb(shapely.to_wkb(self.union))
+            shapely.prepare(copy)
+            later = _Background(self._exact_clearance, q, second, copy)
+        clear[first] = self._exact_clearance(q, first)
+        if split:
+            clear[second] = later.result()
         worst = int(np.argmin(clear))
         return bool(clear[worst] >= need), float(t[worst])
+
+
+class _Background:
+    """fn(*args) in a thread started at once; `result()` waits for it and returns its value or
+    raises its exception."""
+
+    def __init__(self, fn, *args):
+        self._value = self._error = None
+        self._thread = threading.Thread(target=self._run, args=(fn, args), daemon=True)
+        self._thread.start()
+
+    def _run(self, fn, args) -> None:
+        try:
+            self._value = fn(*args)
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller by result()
+            self._error = exc
+
+    def result(self):
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
 def plan_object_path(
@@ -406,8 +485,8 @@ def _ompl_rrt_connect(
     from ompl import base as ob
     from ompl import geometric as og
 
-    def to_pose(s) -> np.ndarray:
-        return np.array([s[0], s[1], s[2] / big_r])
+    def to_pose(s) -> tuple[float, float, float]:  # plain floats: the checker wants no more
+        return (s[0], s[1], s[2] / big_r)
 
     class CertifiedMotionValidator(ob.MotionValidator):
         """OMPL's motion check replaced by the certified conservative-advancement walk."""
