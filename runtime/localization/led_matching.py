@@ -277,25 +277,10 @@ def _proposals(pairs, group: _PatternGroup, tol: float):
     return theta, tx, ty, c, s, group.own[k_pair]
 
 
-def _associate(posed: np.ndarray, points: np.ndarray, tol: float):
-    """Unique LED -> nearest point pairs within `tol`: (led indices, point indices). A point
-    claimed by two LEDs goes to the closer one."""
-    d = np.sqrt(((posed[:, None, :] - points[None, :, :]) ** 2).sum(axis=2))
-    pt = d.argmin(axis=1)
-    dist = d.min(axis=1)
-    led = (dist < tol).nonzero()[0]
-    pt, dist = pt[led], dist[led]
-    if len(set(pt.tolist())) < len(pt):
-        order = np.argsort(dist)
-        _, first = np.unique(pt[order], return_index=True)
-        keep = np.sort(order[first])
-        led, pt = led[keep], pt[keep]
-    return led, pt
-
-
 def _associate_few(leds: list, points: list, pose, tol: float, by_x) -> tuple[list[int], list[int]]:
-    """`_associate` of a pattern's LEDs (list of (x, y), robot frame) posed at (heading, x, y)
-    with points (list of (x, y)), in plain floats (a few LEDs, a few dozen points). `by_x`:
+    """Unique LED -> nearest point pairs within `tol` (led indices, point indices; a point
+    claimed by two LEDs goes to the closer one) of a pattern's LEDs (list of (x, y), robot
+    frame) posed at (heading, x, y) with points (list of (x, y)), in plain floats (a few LEDs, a few dozen points). `by_x`:
     `_by_x` of the points; only those within 2 `tol` in x of a LED are measured (a point
     farther in x is farther than `tol`, whatever the rounding), and of equally near ones the
     first, as a scan of all would keep."""
