@@ -20,10 +20,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-#: F(X) for a batch X of shape (m, n) -> (m, n), complex.
-System = Callable[[np.ndarray], np.ndarray]
-#: Jacobian of F for a batch -> (m, n, n).
-Jacobian = Callable[[np.ndarray], np.ndarray]
+#: F(X) and its Jacobian for a batch X of shape (m, n) -> (m, n) and (m, n, n), complex. The
+#: solver needs both wherever it needs one, so a system computes what they share once.
+System = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 #: Endpoint norm (in units of `scale`) above which a path counts as going to infinity.
 DIVERGED_NORM = 1e7
@@ -34,8 +33,7 @@ GAMMA_ANGLES = {1: float.fromhex("0x1.9ba1a1c011fe0p+1")}
 
 
 def solve_all(
-    f: System,
-    jac: Jacobian,
+    system: System,
     degrees: tuple[int, ...],
     *,
     scale: float = 1.0,
@@ -43,7 +41,7 @@ def solve_all(
     tol: float = 1e-12,
     max_steps: int = 3000,
 ) -> list[np.ndarray]:
-    """All finite complex roots of f (deduplicated), each polished by Newton.
+    """All finite complex roots of the system F (deduplicated), each polished by Newton.
 
     `scale` is the typical magnitude of a root; `seed` fixes gamma so results repeat."""
     angle = GAMMA_ANGLES.get(seed)
@@ -63,11 +61,14 @@ def solve_all(
         out[:, diag, diag] = deg * (x / scale) ** deg_1 / scale
         return out
 
-    def h(x, tau):
-        return (1 - tau)[:, None] * gamma * g(x) + tau[:, None] * f(x)
+    def h_x(x, tau, jac_x):
+        """dH/dx at (x, tau), F's Jacobian at x being `jac_x`."""
+        return (1 - tau)[:, None, None] * gamma * g_jac(x) + tau[:, None, None] * jac_x
 
-    def h_x(x, tau):
-        return (1 - tau)[:, None, None] * gamma * g_jac(x) + tau[:, None, None] * jac(x)
+    def h(x, tau):
+        """H(x, tau) and dH/dx."""
+        f_x, jac_x = system(x)
+        return (1 - tau)[:, None] * gamma * g(x) + tau[:, None] * f_x, h_x(x, tau, jac_x)
 
     grids = [scale * np.exp(2j * np.pi * np.arange(d) / d) for d in deg]
     x = np.array(np.meshgrid(*grids, indexing="ij")).reshape(n, -1).T.astype(complex)
@@ -83,10 +84,11 @@ def solve_all(
         xs, ts = x[idx], tau[idx]
         step = np.minimum(dt[idx], 1.0 - ts)
         with np.errstate(all="ignore"):
-            velocity = -_solve(h_x(xs, ts), f(xs) - gamma * g(xs))
+            f_x, jac_x = system(xs)
+            velocity = -_solve(h_x(xs, ts, jac_x), f_x - gamma * g(xs))
             guess = xs + step[:, None] * velocity
             t_new = ts + step
-            ok, y = _correct(h, h_x, guess, t_new, np.linalg.norm(xs, axis=1) + scale)
+            ok, y = _correct(h, guess, t_new, np.linalg.norm(xs, axis=1) + scale)
         accept = ok & np.all(np.isfinite(y), axis=1)
         acc, rej = idx[accept], idx[~accept]
         x[acc], tau[acc] = y[accept], t_new[accept]
@@ -97,7 +99,7 @@ def solve_all(
     done = alive & (tau >= 1.0)
     roots: list[np.ndarray] = []
     for r in x[done]:
-        r = _newton(f, jac, r, tol)
+        r = _newton(system, r, tol)
         if not np.all(np.isfinite(r)) or np.linalg.norm(r) > DIVERGED_NORM * scale:
             continue
         if all(np.linalg.norm(r - q) > 1e-8 * max(scale, np.linalg.norm(q)) for q in roots):
@@ -119,12 +121,13 @@ def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return out
 
 
-def _correct(h, h_x, x, tau, size, iters: int = 4):
+def _correct(h, x, tau, size, iters: int = 4):
     """Newton at fixed tau; a path is accepted only when the correction contracts tightly,
     i.e. the predictor stayed in the basin of this path."""
     ok = np.zeros(len(x), dtype=bool)
     for _ in range(iters):
-        step = _solve(h_x(x, tau), h(x, tau))
+        value, derivative = h(x, tau)
+        step = _solve(derivative, value)
         x = x - step
         norm = np.linalg.norm(step, axis=1)
         ok = norm < 1e-10 * size
@@ -134,9 +137,10 @@ def _correct(h, h_x, x, tau, size, iters: int = 4):
     return ok, x
 
 
-def _newton(f: System, jac: Jacobian, x: np.ndarray, tol: float, iters: int = 50) -> np.ndarray:
+def _newton(system: System, x: np.ndarray, tol: float, iters: int = 50) -> np.ndarray:
     for _ in range(iters):
-        step = _solve(jac(x[None]), f(x[None]))[0]
+        f_x, jac_x = system(x[None])
+        step = _solve(jac_x, f_x)[0]
         if not np.all(np.isfinite(step)):
             return x  # singular root: keep the tracked endpoint
         x = x - step

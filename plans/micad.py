@@ -140,27 +140,16 @@ def double_contact_equations(tr: EdgeTriple):
     d_dvec = np.einsum("kp,kq->kpq", n[J], grad_a[J]) - np.einsum("kp,kq->kpq", n[I], grad_a[I])
 
     n_i, n_j = n[I], n[J]
-    # the homotopy asks f and jac in turn at the same array (and never changes one it asked
-    # about): the last x's u_i - u_j and R_ij - 2 r are kept for the second ask
-    last: list = [None, None, None]
 
-    def parts(x):  # (m, 3 pairs, 2): u_i - u_j for each pair, and (m, 3) R_ij - 2 r
-        if last[0] is not x:
-            a = x[:, :2] @ n.T - b + x[:, 2:3]
-            last[:] = x, a[:, J, None] * n_j - a[:, I, None] * n_i, R - 2 * x[:, 2:3]
-        return last[1], last[2]
+    def system(x):  # the three quadratics and their Jacobian, batched over x (m, 3)
+        a = x[:, :2] @ n.T - b + x[:, 2:3]
+        dv = a[:, J, None] * n_j - a[:, I, None] * n_i  # (m, 3 pairs, 2): u_i - u_j
+        gap = R - 2 * x[:, 2:3]  # (m, 3): R_ij - 2 r
+        jac = 2 * np.einsum("mkp,kpq->mkq", dv, d_dvec)
+        jac[:, :, 2] += 4 * gap
+        return np.einsum("mkp,mkp->mk", dv, dv) - gap**2, jac
 
-    def f(x):
-        dv, gap = parts(x)
-        return np.einsum("mkp,mkp->mk", dv, dv) - gap**2
-
-    def jac(x):
-        dv, gap = parts(x)
-        out = 2 * np.einsum("mkp,kpq->mkq", dv, d_dvec)
-        out[:, :, 2] += 4 * gap
-        return out
-
-    return f, jac, R
+    return system, R
 
 
 @dataclass(frozen=True)
@@ -176,9 +165,9 @@ def double_contact(tr: EdgeTriple, scale_m: float = 1.0) -> list[DiscSolution]:
 
     All complex roots come from total-degree homotopy (8 paths); a root is feasible when real,
     r > 0, R_ij - 2r >= 0 for each pair, and the grasp at the contacts is `immobilizing`."""
-    f, jac, R = double_contact_equations(tr)
+    system, R = double_contact_equations(tr)
     out = []
-    for x in solve_all(f, jac, (2, 2, 2), scale=scale_m):
+    for x in solve_all(system, (2, 2, 2), scale=scale_m):
         if np.max(np.abs(x.imag)) > 1e-8 * max(1.0, np.max(np.abs(x.real))):
             continue
         s, t, r = x.real

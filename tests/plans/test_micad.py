@@ -75,7 +75,7 @@ def test_homotopy_finds_every_root_of_a_system_with_eight_known_roots():
         J[:, 2, 2] = 2 * X[:, 2]
         return J
 
-    roots = solve_all(f, jac, (2, 2, 2), scale=3.0)
+    roots = solve_all(lambda X: (f(X), jac(X)), (2, 2, 2), scale=3.0)
     expected = {(x, y, s * np.sqrt(x + y + 10)) for x in (2, -2) for y in (3, -3) for s in (1, -1)}
     assert len(roots) == 8
     for e in expected:
