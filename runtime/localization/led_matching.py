@@ -393,29 +393,34 @@ def _refined(points, weights, leds_m, poses: list, score: list, p: MatchParams, 
     for k in order:
         if len(out) >= p.keep_poses or len(tried) >= 4 * p.keep_poses:
             break
-        theta, tx, ty = poses[k]
-        # `_same_pose` written out: most proposals repeat a pose already tried
-        for qt, qx, qy in tried:
-            if (
-                math.hypot(tx - qx, ty - qy) < near
-                and abs((theta - qt + math.pi) % (2 * math.pi) - math.pi) < 0.05
-            ):
-                break
-        else:
-            tried.append((theta, tx, ty))
-            r = _refine(points, weights, leds_m, poses[k], p, plain)
-            if r is None or len(r[3]) < p.min_leds:
-                continue
-            if any(_same_pose(r[:3], q[1:4], p) for q in out):
-                continue
-            out.append((r[6], *r[:6]))
+        if _near_any(poses[k], tried, near):  # most proposals repeat a pose already tried
+            continue
+        tried.append(poses[k])
+        r = _refine(points, weights, leds_m, poses[k], p, plain)
+        if r is None or len(r[3]) < p.min_leds:
+            continue
+        if _near_any(r[:3], [q[1:4] for q in out], near):
+            continue
+        out.append((r[6], *r[:6]))
     out.sort(key=lambda q: -q[0])
     return out
 
 
 def _same_pose(a, b, p: MatchParams) -> bool:
-    dth = abs((a[0] - b[0] + math.pi) % (2 * math.pi) - math.pi)
-    return math.hypot(a[1] - b[1], a[2] - b[2]) < 2 * p.assoc_tol_m and dth < 0.05
+    return _near_any(a, (b,), 2 * p.assoc_tol_m)
+
+
+def _near_any(pose, poses, near_m: float) -> bool:
+    """Whether `pose` (heading, x, y) is one of `poses` again: within `near_m` and 0.05 rad of
+    one. One call for all of them: most proposals repeat a pose already tried."""
+    theta, tx, ty = pose
+    for qt, qx, qy in poses:
+        if (
+            math.hypot(tx - qx, ty - qy) < near_m
+            and abs((theta - qt + math.pi) % (2 * math.pi) - math.pi) < 0.05
+        ):
+            return True
+    return False
 
 
 def identify(
