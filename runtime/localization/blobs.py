@@ -267,7 +267,7 @@ def _scan(images: Sequence[np.ndarray], params: BlobParams, keep_rejected: bool)
     return ctxs, boxes, which
 
 
-def _finish(ctx: _Context, out: list[Blob], later: list[np.ndarray]) -> list[Blob]:
+def _finish(ctx: _Context, out: list[Blob], later: list[list[int]]) -> list[Blob]:
     """An image's blobs: its batch-measured spots `out`, then the components left for one-by-one
     measurement `later`, and the check of every width against the image's typical spot."""
     params = ctx.p
@@ -372,8 +372,8 @@ def _border_median(win: np.ndarray) -> np.ndarray:
 
 def _measure_batch(images, ctxs, boxes, which, centre) -> tuple[list[list[Blob]], list[list]]:
     """Lone spots of the images of a frame set, all at once, in windows of half-width
-    `_BATCH_HALF_PX` centred on `centre` ((k, 2) x, y px, inside their image): iterated Gaussian-windowed
-    centroids. `boxes` (k, 4) and their image indices `which` (rising).
+    `_BATCH_HALF_PX` centred on `centre` ((k, 2) x, y px, inside their image): iterated
+    Gaussian-windowed centroids. `boxes` (k, 4) and their image indices `which` (rising).
 
     A saturated spot is measured the same way: its clipped core and its wings are symmetric
     about its centre, which is still the fixed point of the windowed centroid (only the flux is
@@ -397,8 +397,8 @@ def _measure_batch(images, ctxs, boxes, which, centre) -> tuple[list[list[Blob]]
             wins.append(view[centre[lo:hi, 1] - r, centre[lo:hi, 0] - r].astype(np.float32))
     win = np.concatenate(wins)
     owner = which.tolist()
+    ctx = next(c for c in ctxs if c is not None)  # the parameters, the same for every image
     # each window's image's numbers
-    ctx = next(c for c in ctxs if c is not None)
     zero = (0.0,) * 4
     table = np.array([zero if c is None else c.numbers for c in ctxs])[which]
     sat, rel_thr = table[:, 0].astype(np.float32), table[:, 1].astype(np.float32)
@@ -491,7 +491,7 @@ def _shape_problem(p: BlobParams, area: int, sigma: float, elong: float, ratio: 
     return None
 
 
-def _measure_one(ctx: _Context, box: np.ndarray, psf: float, psf_known: bool) -> list[Blob]:
+def _measure_one(ctx: _Context, box: Sequence[int], psf: float, psf_known: bool) -> list[Blob]:
     """One component or crowd in a window fitted to it: wide spots, crowded or merged spots."""
     p = ctx.p
     x0, y0, w, h = (int(t) for t in box)

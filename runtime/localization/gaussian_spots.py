@@ -85,7 +85,8 @@ class Windowed:
 
 def _weighted_sums(v, g, out=None) -> np.ndarray:
     """(n, 2, w) the column sums of windows `v` (n, w, w) weighted by the window along y
-    (g[:, 1]), then their row sums weighted along x (g[:, 0]); x and y as numpy does each."""
+    (g[:, 1]), then their row sums weighted along x (g[:, 0]): each by its own matmul, as for
+    separate x and y arrays (the same sums to the bit)."""
     out = np.empty((len(v), 2, v.shape[2]), v.dtype) if out is None else out
     np.matmul(g[:, 1:2, :], v, out=out[:, 0:1, :])
     np.matmul(v, g[:, 0, :, None], out=out[:, 1, :, None])

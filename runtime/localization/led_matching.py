@@ -280,10 +280,10 @@ def _proposals(pairs, group: _PatternGroup, tol: float):
 def _associate_few(leds: list, points: list, pose, tol: float, by_x) -> tuple[list[int], list[int]]:
     """Unique LED -> nearest point pairs within `tol` (led indices, point indices; a point
     claimed by two LEDs goes to the closer one) of a pattern's LEDs (list of (x, y), robot
-    frame) posed at (heading, x, y) with points (list of (x, y)), in plain floats (a few LEDs, a few dozen points). `by_x`:
-    `_by_x` of the points; only those within 2 `tol` in x of a LED are measured (a point
-    farther in x is farther than `tol`, whatever the rounding), and of equally near ones the
-    first, as a scan of all would keep."""
+    frame) posed at (heading, x, y) with points (list of (x, y)), in plain floats (a few LEDs,
+    a few dozen points). `by_x`: `_by_x` of the points; only those within 2 `tol` in x of a
+    LED are measured (a point farther in x is farther than `tol`, whatever the rounding), and
+    of equally near ones the first, as a scan of all would keep."""
     xs, order = by_x
     reach = 2 * tol
     c, s = math.cos(pose[0]), math.sin(pose[0])
@@ -505,7 +505,8 @@ def identify(
 def _strays_inside(m: PatternMatch, pts_l: list, foot_m: float, claimed, p: MatchParams):
     """The bright points inside a match's footprint (`foot_m`: its outermost LED's distance
     from its centre) that no LED of it explains (not its own, and not right beside one of its
-    LEDs: that LED again, another camera's view, a reflection); `pts_l`: the points, (x, y) each."""
+    LEDs: that LED again, another camera's view, a reflection); `pts_l`: the points, (x, y)
+    each."""
     reach = foot_m + p.footprint_margin_m
     own = [pts_l[j] for j in m.point_index.tolist()]
     far = 2 * p.assoc_tol_m
