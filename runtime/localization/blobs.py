@@ -139,18 +139,18 @@ def _background_levels(images: Sequence[np.ndarray]) -> list[tuple[float, float]
     (the counts are integers, so every sum is exact and the figures are each image's own)."""
     # a few whole rows, sampled along them: few cache lines for many pixels
     sample = np.stack([im[_SAMPLE_ROWS // 2 :: _SAMPLE_ROWS, ::_SAMPLE_COLS] for im in images])
-    flat = sample.reshape(len(images), -1)
-    half = flat.shape[1] // 2
-    bg = np.partition(flat, half, axis=1)[:, half]
-    # the differences and the sum of their squares in integers (exact, as the float sum was),
-    # the narrowest that hold that sum: fewer bytes to move and compare
+    # the counts, their differences and the sum of their squares in integers (exact, as the
+    # float sum was), the narrowest that hold that sum: fewer bytes to move and compare; and
+    # numpy's partition of int32 is vectorized where that of uint8 is not (a third the time)
     top = int(np.iinfo(sample.dtype).max)
-    wide = np.int32 if flat.shape[1] * top * top < 2**31 else np.int64
-    d = np.diff(sample.astype(wide), axis=2).reshape(len(images), -1)
+    count = sample.shape[1] * sample.shape[2]
+    wide = sample.astype(np.int32 if count * top * top < 2**31 else np.int64)
+    bg = np.partition(wide.reshape(len(images), -1), count // 2, axis=1)[:, count // 2]
+    d = np.diff(wide, axis=2).reshape(len(images), -1)
     ad = np.abs(d)
     mad = np.partition(ad, ad.shape[1] // 2, axis=1)[:, ad.shape[1] // 2]
     # within 5 robust sigmas: the differences are integers, so the bound's floor is the same test
-    ok = ad <= np.floor(5.0 * 1.4826 * np.maximum(mad, 1.0)).astype(wide)[:, None]
+    ok = ad <= np.floor(5.0 * 1.4826 * np.maximum(mad, 1.0)).astype(wide.dtype)[:, None]
     n_kept = np.count_nonzero(ok, axis=1)
     kept = np.where(ok, d, 0)
     sq = np.einsum("ij,ij->i", kept, kept)
