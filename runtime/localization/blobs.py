@@ -422,6 +422,9 @@ def _measure_batch(images, ctxs, boxes, which, centre) -> tuple[list[list[Blob]]
     sig_xy = np.where(nsat > 0, np.maximum(sig_xy, 0.015), sig_xy)
     p, wants = ctx.p, ctx.wants
     splits = (elong > p.max_elongation).tolist()  # two spots in one component? one by one
+    # the unsaturated spots that pass `_shape_problem`, its tests on all at once (in float64,
+    # as Python compares the floats): only the others are asked why
+    fine = _shape_fine(p, area, sigma, elong, ratio).tolist()
     boxes_l = boxes.tolist()
     at = (centre + w.xy).tolist()
     columns = (
@@ -443,7 +446,7 @@ def _measure_batch(images, ctxs, boxes, which, centre) -> tuple[list[list[Blob]]
         if ns:
             why = _saturated_problem(p, a, ns, el, sat_px[i])
         else:
-            why = _shape_problem(p, a, sg, el, rt)
+            why = None if fine[i] else _shape_problem(p, a, sg, el, rt)
         if wants(why):
             found[owner[i]].append(_new_blob(bx, by, f, a, bool(ns), pk, sg, el, False, sxy, why))
     return found, split
@@ -489,6 +492,20 @@ def _shape_problem(p: BlobParams, area: int, sigma: float, elong: float, ratio: 
             f"(expected {p.min_peak_ratio}..{p.max_peak_ratio})"
         )
     return None
+
+
+def _shape_fine(p: BlobParams, area, sigma, elong, ratio) -> np.ndarray:
+    """Per spot, whether `_shape_problem` finds nothing (arrays of the same length)."""
+    sigma, elong, ratio = (np.asarray(a, np.float64) for a in (sigma, elong, ratio))
+    return (
+        (area >= p.min_area_px)
+        & (area <= p.max_area_px)
+        & (elong <= p.max_elongation)
+        & (sigma >= p.min_sigma_px)
+        & (sigma <= p.max_sigma_px)
+        & (ratio >= p.min_peak_ratio)
+        & (ratio <= p.max_peak_ratio)
+    )
 
 
 def _measure_one(ctx: _Context, box: Sequence[int], psf: float, psf_known: bool) -> list[Blob]:

@@ -167,3 +167,44 @@ def test_an_mjpeg_frame_shows_every_led_and_its_noise_is_not_hidden_by_the_smoot
     assert jpeg_noise > 0.7 * raw_noise  # adjacent-pixel differences see a third less
     err, _ = nearest(detect_blobs(jpeg), true_pixels(POSES))
     assert len(err) == len(true_pixels(POSES)) and err.max() < 0.3
+
+
+def test_the_batch_shape_test_passes_exactly_the_spots_the_one_by_one_test_passes():
+    """`_shape_fine` (numpy, all spots at once) against `_shape_problem` (Python floats) on every
+    threshold of the defaults, one float32 step either side of it, and NaN: what it passes has
+    no problem, and it passes all of those unless a value is NaN (such a spot is asked why; an
+    elongation of NaN passes `_shape_problem`'s `>`)."""
+    from runtime.localization.blobs import DEFAULT_PARAMS as P
+    from runtime.localization.blobs import _shape_fine, _shape_problem
+
+    def around(*edges):
+        out = [math.nan, 1.0]
+        for e in edges:
+            e32 = np.float32(e)
+            out += [e, float(e32), float(np.nextafter(e32, np.float32(-np.inf)))]
+            out += [float(np.nextafter(e32, np.float32(np.inf)))]
+        return out
+
+    grid = np.array(
+        np.meshgrid(
+            [0, 1, 2, P.max_area_px, P.max_area_px + 1],
+            around(P.min_sigma_px, P.max_sigma_px),
+            around(P.max_elongation),
+            around(P.min_peak_ratio, P.max_peak_ratio),
+            indexing="ij",
+        )
+    ).reshape(4, -1)
+    area = grid[0].astype(np.int64)
+    for dtype in (np.float32, np.float64):
+        values = [np.asarray(grid[k], dtype) for k in (1, 2, 3)]
+        fine = _shape_fine(P, area, *values).tolist()
+        one_by_one = [
+            _shape_problem(P, a, s, e, r) is None
+            for a, s, e, r in zip(area.tolist(), *(v.tolist() for v in values))
+        ]
+        nan = np.isnan(np.stack(values)).any(axis=0).tolist()
+        assert all(ok for f, ok in zip(fine, one_by_one) if f)
+        assert [f for f, n in zip(fine, nan) if not n] == [
+            ok for ok, n in zip(one_by_one, nan) if not n
+        ]
+        assert 0 < sum(fine) < len(fine) - sum(nan)
