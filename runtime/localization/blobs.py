@@ -370,6 +370,13 @@ def _border_median(win: np.ndarray) -> np.ndarray:
     return np.partition(border, k, axis=1)[:, k].astype(np.float32)
 
 
+def _border_median_of(win: np.ndarray) -> float:
+    """`_border_median` of one window, from its image counts (the same value: counts are
+    exact in float32), without the batch's stacking."""
+    border = np.concatenate((win[0], win[-1], win[1:-1, 0], win[1:-1, -1]))
+    return float(np.partition(border, len(border) // 2)[len(border) // 2])
+
+
 def _measure_batch(images, ctxs, boxes, which, centre) -> tuple[list[list[Blob]], list[list]]:
     """Lone spots of the images of a frame set, all at once, in windows of half-width
     `_BATCH_HALF_PX` centred on `centre` ((k, 2) x, y px, inside their image): iterated
@@ -520,14 +527,14 @@ def _measure_one(ctx: _Context, box: Sequence[int], psf: float, psf_known: bool)
         # an LED cut by the image border has a biased centroid; another camera may see it whole
         return ctx.reject((x0, y0, w, h), "on the image border")
     ox, oy = x0 - pad, y0 - pad
-    win = ctx.image[oy : y0 + h + pad, ox : x0 + w + pad].astype(np.float32)
-    v = win - float(_border_median(win[None])[0])
+    raw = ctx.image[oy : y0 + h + pad, ox : x0 + w + pad]
+    win = raw.astype(np.float32)
+    v = win - _border_median_of(raw)
     core = win >= ctx.sat
-    above = v > (ctx.thr - ctx.bg)
-    area = int(above.sum())
+    area = int(np.count_nonzero(v > (ctx.thr - ctx.bg)))  # a bool sum without its int copy
     if area > p.max_area_px:
         return ctx.reject((x0, y0, w, h), "area {} px > {}", area, p.max_area_px)
-    n_core = int(core.sum())
+    n_core = int(np.count_nonzero(core))
     if not n_core and psf_known:
         # a few LED spots give flux / peak up to ~3 x 2 pi psf^2; a glint or streak far more
         width = math.sqrt(max(float(v.sum()), 0.0) / (2 * math.pi * max(float(v.max()), 1e-3)))
