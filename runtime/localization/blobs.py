@@ -152,8 +152,8 @@ def _background_levels(images: Sequence[np.ndarray]) -> list[tuple[float, float]
     # within 5 robust sigmas: the differences are integers, so the bound's floor is the same test
     ok = ad <= np.floor(5.0 * 1.4826 * np.maximum(mad, 1.0)).astype(wide.dtype)[:, None]
     n_kept = np.count_nonzero(ok, axis=1)
-    kept = np.where(ok, d, 0)
-    sq = np.einsum("ij,ij->i", kept, kept)
+    d *= ok  # the bright ones' differences to 0 (np.where with a scalar takes a slow path)
+    sq = np.einsum("ij,ij->i", d, d)
     return [
         (float(b), max(math.sqrt(float(q) / (2 * int(n))) if n else 0.0, 0.5))
         for b, q, n in zip(bg, sq, n_kept)
