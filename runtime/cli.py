@@ -21,16 +21,16 @@ command line's business.
 from __future__ import annotations
 
 import enum
-import importlib
-import pkgutil
 import sys
-from typing import TYPE_CHECKING, Any
 
 from plans.version import package_version
 from runtime import commands
 
+#: typing.TYPE_CHECKING without importing typing before main: see `command_modules`
+TYPE_CHECKING = False
 if TYPE_CHECKING:  # argparse itself is imported only when a parser is built
     import argparse
+    from typing import Any
 
 
 #: Commands that take SIGINT themselves from their first line, whatever the parent left it
@@ -102,6 +102,9 @@ def run_status(result: Any) -> int:
 
 def command_modules() -> list[str]:
     """The module names in runtime/commands/ (listing files imports none of them)."""
+    import pkgutil  # here, not at the top: the less the CLI imports before main, the shorter
+    # the moment at its start when a Ctrl-C is Python's traceback, not "micad: interrupted"
+
     return sorted(m.name for m in pkgutil.iter_modules(commands.__path__))
 
 
@@ -127,6 +130,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action=Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    import importlib
+
     for name in [only] if only is not None else command_modules():
         module = importlib.import_module(f"runtime.commands.{name}")
         module.register(sub)
@@ -149,29 +154,31 @@ def requested_module(argv: list[str]) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+    """The `micad` command: its exit status. A Ctrl-C from here on (finding the command,
+    importing it, running it) is "micad: interrupted" and `ExitStatus.INTERRUPTED`."""
+    try:
+        return _command(sys.argv[1:] if argv is None else list(argv))
+    except KeyboardInterrupt:
+        print("micad: interrupted", file=sys.stderr)
+        return ExitStatus.INTERRUPTED
+
+
+def _command(argv: list[str]) -> int:
     if argv == ["--version"]:  # nothing to import: answer at once
         print(f"micad {package_version()}")
         return 0
     requested = requested_module(argv)
-    if requested in OWN_SIGINT:
+    if requested in OWN_SIGINT:  # before its module is imported: it may get SIGINT meanwhile
         from runtime.execution.run_sigint import take_sigint
 
         take_sigint()
-    try:  # a command that takes SIGINT (OWN_SIGINT) may get it while its module is imported
-        parser = build_parser(requested)
-        args = parser.parse_args(argv)
-    except KeyboardInterrupt:
-        print("micad: interrupted", file=sys.stderr)
-        return ExitStatus.INTERRUPTED
+    parser = build_parser(requested)
+    args = parser.parse_args(argv)
     if not getattr(args, "handler", None):
         parser.print_help(sys.stderr)
         return ExitStatus.BAD_INPUT
     try:
         return int(args.handler(args) or 0)
-    except KeyboardInterrupt:
-        print("micad: interrupted", file=sys.stderr)
-        return ExitStatus.INTERRUPTED
     except BrokenPipeError:  # output piped into `head` and the like: not an error of ours
         sys.stderr.close()
         return ExitStatus.OK

@@ -109,6 +109,22 @@ def test_only_the_command_asked_for_is_imported():
     assert requested_module(["-h", "run"]) is None  # help for everything
 
 
+@pytest.mark.parametrize("at", ["command_modules", "build_parser"])
+def test_a_ctrl_c_while_the_command_is_found_or_imported_is_one_line_and_status_130(
+    at, monkeypatch, capsys
+):
+    """SIGINT raises KeyboardInterrupt wherever the main thread is; here at the two places the
+    CLI's start spends its time (listing the commands, importing the one asked for)."""
+    import runtime.cli as cli
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, at, interrupted)
+    assert cli.main(["plan", "--help"]) == cli.ExitStatus.INTERRUPTED == 130
+    assert capsys.readouterr().err == "micad: interrupted\n"
+
+
 def test_full_help_still_lists_every_command():
     proc = micad("--help")
     assert proc.returncode == 0
