@@ -102,8 +102,9 @@ def run_status(result: Any) -> int:
 
 def command_modules() -> list[str]:
     """The module names in runtime/commands/ (listing files imports none of them)."""
-    import pkgutil  # here, not at the top: the less the CLI imports before main, the shorter
-    # the moment at its start when a Ctrl-C is Python's traceback, not "micad: interrupted"
+    # imported here, not at the top: the less the CLI imports before main, the shorter the
+    # moment at its start when a Ctrl-C is Python's traceback, not "micad: interrupted"
+    import pkgutil
 
     return sorted(m.name for m in pkgutil.iter_modules(commands.__path__))
 

@@ -365,16 +365,13 @@ class _Context:
 
 
 def _border_median(win: np.ndarray) -> np.ndarray:
-    border = np.concatenate([win[:, 0, :], win[:, -1, :], win[:, 1:-1, 0], win[:, 1:-1, -1]], 1)
-    k = border.shape[1] // 2
-    return np.partition(border, k, axis=1)[:, k].astype(np.float32)
-
-
-def _border_median_of(win: np.ndarray) -> float:
-    """`_border_median` of one window, from its image counts (the same value: counts are
-    exact in float32), without the batch's stacking."""
-    border = np.concatenate((win[0], win[-1], win[1:-1, 0], win[1:-1, -1]))
-    return float(np.partition(border, len(border) // 2)[len(border) // 2])
+    """The median of the border pixels of each window of `win` (..., h, w), in its dtype: a
+    batch of windows, or one window of image counts (exact in float32, so the same value)."""
+    border = np.concatenate(
+        [win[..., 0, :], win[..., -1, :], win[..., 1:-1, 0], win[..., 1:-1, -1]], -1
+    )
+    k = border.shape[-1] // 2
+    return np.partition(border, k, axis=-1)[..., k]
 
 
 def _measure_batch(images, ctxs, boxes, which, centre) -> tuple[list[list[Blob]], list[list]]:
@@ -529,7 +526,7 @@ def _measure_one(ctx: _Context, box: Sequence[int], psf: float, psf_known: bool)
     ox, oy = x0 - pad, y0 - pad
     raw = ctx.image[oy : y0 + h + pad, ox : x0 + w + pad]
     win = raw.astype(np.float32)
-    v = win - _border_median_of(raw)
+    v = win - float(_border_median(raw))
     core = win >= ctx.sat
     area = int(np.count_nonzero(v > (ctx.thr - ctx.bg)))  # a bool sum without its int copy
     if area > p.max_area_px:
