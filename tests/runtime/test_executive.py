@@ -218,10 +218,13 @@ def test_recording_has_plan_beliefs_discs_targets_traffic_states_and_ground_trut
         believed = rows_of(rows, f"world/robots/{rid}/believed")
         assert len(believed) > 3 * len(plan.steps)  # per state update, not only per step
         end = believed[-1].values
-        assert math.hypot(
-            end["x_m"] - plan.steps[last].robots[i][0],
-            end["y_m"] - plan.steps[last].robots[i][1],
-        ) < ARRIVED_WITHIN_M
+        assert (
+            math.hypot(
+                end["x_m"] - plan.steps[last].robots[i][0],
+                end["y_m"] - plan.steps[last].robots[i][1],
+            )
+            < ARRIVED_WITHIN_M
+        )
         commands = [r.values["TextLog:text"] for r in rows_of(rows, f"robots/{rid}/commands")]
         assert any(c.startswith("conf_tm(") for c in commands) and any(
             c.startswith("dp(") for c in commands
