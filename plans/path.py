@@ -35,6 +35,7 @@ import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 import shapely
@@ -69,6 +70,18 @@ class PlanningError(RuntimeError):
 def rotation_radius_m(scene: Scene) -> float:
     """R of the path metric: the object's circumradius about its reference point (m)."""
     return float(np.max(np.hypot(*scene.object.array().T)))
+
+
+class _Segments(NamedTuple):
+    """What `ObjectPath.pose` interpolates with, per segment (each the subtraction it would
+    otherwise make per call): its start parameter, its span in t, its waypoint difference;
+    whether every span is > 0; and the parameters as floats (a scalar t is bisected among them)."""
+
+    starts: np.ndarray
+    spans: np.ndarray
+    deltas: np.ndarray
+    all_positive: bool
+    params: list
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,13 +135,11 @@ class ObjectPath:
         return self.waypoints[-1]
 
     @cached_property
-    def _segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, list]:
-        """Per segment its start parameter, its span in t and its waypoint difference (each
-        the subtraction pose would make per call), whether every span is > 0, and the
-        parameters as floats (a scalar t is bisected among them)."""
+    def _segments(self) -> _Segments:
+        """`_Segments` of this path, made at its first `pose`."""
         p, w = self.params, self.waypoints
         span = p[1:] - p[:-1]
-        return p[:-1], span, w[1:] - w[:-1], bool(np.all(span > 0)), p.tolist()
+        return _Segments(p[:-1], span, w[1:] - w[:-1], bool(np.all(span > 0)), p.tolist())
 
     def pose(self, t: float | np.ndarray) -> np.ndarray:
         """p(t): shape (3,) for a scalar t, (m, 3) for an array of m values, all in [0, 1]."""
@@ -139,11 +150,11 @@ class ObjectPath:
                 raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
             tc = min(max(float(t), 0.0), 1.0)
             segments = self._segments
-            params = segments[4]
+            params = segments.params
             i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
             span = params[i + 1] - params[i]
             f = (tc - params[i]) / span if span > 0 else 0.0
-            return self.waypoints[i] + f * segments[2][i]
+            return self.waypoints[i] + f * segments.deltas[i]
         ts = np.asarray(t, dtype=float)
         if not ((ts >= -1e-12) & (ts <= 1.0 + 1e-12)).all():
             raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
@@ -152,13 +163,13 @@ class ObjectPath:
         # Index of the segment holding t ("right" keeps a repeated parameter on its later segment).
         i = np.searchsorted(self.params, flat, side="right") - 1
         i = np.minimum(np.maximum(i, 0), len(self.params) - 2)
-        starts, spans, deltas, all_positive, _ = self._segments
-        t0, span = starts[i], spans[i]
-        if all_positive:
+        segments = self._segments
+        t0, span = segments.starts[i], segments.spans[i]
+        if segments.all_positive:
             f = (flat - t0) / span
         else:
             f = np.divide(flat - t0, span, out=np.zeros_like(flat), where=span > 0)
-        out = self.waypoints[i] + f[:, None] * deltas[i]
+        out = self.waypoints[i] + f[:, None] * segments.deltas[i]
         return out[0] if ts.ndim == 0 else out.reshape(ts.shape + (3,))
 
 
