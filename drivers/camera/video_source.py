@@ -16,12 +16,12 @@ is open: meanwhile `read` times out (CameraTimeout, saying the stream is being r
 once it is open again frames flow as before (`reopened` counts the times).
 
 At interpreter exit every source still open is closed and waited for (the `atexit` hook of
-drivers/camera/opencv_workers.py, which runs before the interpreter starts finalizing): a reader thread returning from OpenCV
-(`grab`, `retrieve`, `release`) after finalization began would be ended by CPython with
-`pthread_exit`, whose forced unwinding OpenCV's Python binding either catches (`catch (...)`)
-without rethrowing ("FATAL: exception not rethrown") or meets in the destructor that takes the
-GIL back, which may not throw ("terminate called without an active exception"): SIGABRT either
-way. A source left open by a KeyboardInterrupt between being opened and being handed to its
+drivers/camera/opencv_workers.py, which runs before the interpreter starts finalizing): a
+reader thread returning from OpenCV (`grab`, `retrieve`, `release`) after finalization began
+would be ended by CPython with `pthread_exit`, whose forced unwinding OpenCV's Python binding
+either catches (`catch (...)`) without rethrowing ("FATAL: exception not rethrown") or meets in
+the destructor that takes the GIL back, which may not throw ("terminate called without an
+active exception"): SIGABRT either way. A source left open by a KeyboardInterrupt between being opened and being handed to its
 owner is one way to get there; a close whose wait timed out is another.
 
 The wait is on the reader's own `done` event, set once the reader has released its capture,

@@ -3,7 +3,8 @@
 Every blob of a camera is undistorted (cv2.undistortPoints to convergence) and its calibration
 scale taken (runtime/localization/calibration_scale.py) once per frame: the beacon check
 (runtime/localization/beacons.py) and the LED points (`rig_rows`, `rig_plane_points`: all
-cameras as one table; `camera_rows`, `plane_points`: one camera's) take their rows of that. Undistortion is per point, so a row is the same whichever blobs it came with.
+cameras as one table; `camera_rows`, `plane_points`: one camera's) take their rows of that.
+Undistortion is per point, so a row is the same whichever blobs it came with.
 """
 
 from __future__ import annotations

@@ -431,16 +431,7 @@ def _measure_batch(images, ctxs, boxes, which, centre) -> tuple[list[list[Blob]]
     fine = _shape_fine(p, area, sigma, elong, ratio).tolist()
     boxes_l = boxes.tolist()
     at = (centre + w.xy).tolist()
-    columns = (
-        flux,
-        area,
-        nsat,
-        peak,
-        sigma,
-        elong,
-        sig_xy,
-        ratio,
-    )
+    columns = (flux, area, nsat, peak, sigma, elong, sig_xy, ratio)
     for i, ((bx, by), f, a, ns, pk, sg, el, sxy, rt) in enumerate(
         zip(at, *(c.tolist() for c in columns))
     ):
