@@ -9,7 +9,6 @@ target by up to the margin is still inside its true disc; the runtime relies on 
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 
@@ -338,21 +337,11 @@ class _CentreMotion:
     asks it 30 times per step, where numpy's per-call overhead dominated."""
 
     def __init__(self, path: ObjectPath, centers: np.ndarray, u0: np.ndarray):
-        self.params = path.params.tolist()
-        w = path.waypoints.tolist()
-        # per segment its start and b - a, the differences p(x) is interpolated with
-        self.starts = w[:-1]
-        self.deltas = [[q - p for p, q in zip(a, b)] for a, b in zip(w[:-1], w[1:])]
+        self.pose = path.pose_floats
         self.rows = [(cx, cy, ux, uy) for (cx, cy), (ux, uy) in zip(centers.tolist(), u0.tolist())]
 
     def __call__(self, x: float) -> float:
-        params = self.params
-        tc = min(max(float(x), 0.0), 1.0)
-        i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
-        span = params[i + 1] - params[i]
-        f = (tc - params[i]) / span if span > 0 else 0.0
-        (ax, ay, at), (dx, dy, dt) = self.starts[i], self.deltas[i]
-        px, py, th = ax + f * dx, ay + f * dy, at + f * dt
+        px, py, th = self.pose(x)
         c, s = math.cos(th), math.sin(th)
         out = 0.0
         for cx, cy, ux, uy in self.rows:

@@ -75,13 +75,16 @@ def rotation_radius_m(scene: Scene) -> float:
 class _Segments(NamedTuple):
     """What `ObjectPath.pose` interpolates with, per segment (each the subtraction it would
     otherwise make per call): its start parameter, its span in t, its waypoint difference;
-    whether every span is > 0; and the parameters as floats (a scalar t is bisected among them)."""
+    whether every span is > 0; and for one t in plain floats the parameters (bisected), each
+    segment's start waypoint and its difference (lists)."""
 
     starts: np.ndarray
     spans: np.ndarray
     deltas: np.ndarray
     all_positive: bool
     params: list
+    start_poses: list
+    delta_poses: list
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,8 +141,28 @@ class ObjectPath:
     def _segments(self) -> _Segments:
         """`_Segments` of this path, made at its first `pose`."""
         p, w = self.params, self.waypoints
-        span = p[1:] - p[:-1]
-        return _Segments(p[:-1], span, w[1:] - w[:-1], bool(np.all(span > 0)), p.tolist())
+        span, deltas = p[1:] - p[:-1], w[1:] - w[:-1]
+        return _Segments(
+            p[:-1],
+            span,
+            deltas,
+            bool(np.all(span > 0)),
+            p.tolist(),
+            w[:-1].tolist(),
+            deltas.tolist(),
+        )
+
+    def pose_floats(self, t: float) -> tuple[float, float, float]:
+        """p(t) of one t (clamped to [0, 1], not checked) in plain floats: the arithmetic of
+        `pose`, without numpy's cost per call (Algorithm 1 asks thousands of times)."""
+        segments = self._segments
+        params = segments.params
+        tc = min(max(float(t), 0.0), 1.0)
+        i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
+        span = params[i + 1] - params[i]
+        f = (tc - params[i]) / span if span > 0 else 0.0
+        (ax, ay, at), (dx, dy, dt) = segments.start_poses[i], segments.delta_poses[i]
+        return ax + f * dx, ay + f * dy, at + f * dt
 
     def pose(self, t: float | np.ndarray) -> np.ndarray:
         """p(t): shape (3,) for a scalar t, (m, 3) for an array of m values, all in [0, 1]."""
@@ -148,13 +171,7 @@ class ObjectPath:
         ):  # scalar fast path: Algorithm 1 calls this thousands of times
             if not -1e-12 <= t <= 1.0 + 1e-12:
                 raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
-            tc = min(max(float(t), 0.0), 1.0)
-            segments = self._segments
-            params = segments.params
-            i = min(max(bisect.bisect_right(params, tc) - 1, 0), len(params) - 2)
-            span = params[i + 1] - params[i]
-            f = (tc - params[i]) / span if span > 0 else 0.0
-            return self.waypoints[i] + f * segments.deltas[i]
+            return np.array(self.pose_floats(t))
         ts = np.asarray(t, dtype=float)
         if not ((ts >= -1e-12) & (ts <= 1.0 + 1e-12)).all():
             raise ValueError(f"path parameter t must lie in [0, 1], got {t}")
