@@ -215,6 +215,9 @@ class ScoutClient:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._parser = FrameParser()
         self._pending: _Pending | None = None
+        #: the command whose wait for its reply was cancelled (the reply still comes): that
+        #: reply is expected, not "unexpected", until the next request is sent
+        self._owed: str | None = None
         self._lock = asyncio.Lock()
         self._lost: LinkLost | None = None
         self._watchdog_s = 0
@@ -417,6 +420,11 @@ class ScoutClient:
             self._on_protocol_error(exc)
             return
         if pending is None or pending.future.done():
+            if self._owed is not None:  # the reply to a request whose caller gave up
+                log.debug("%s: the reply to %s, whose wait was cancelled", self.name, self._owed)
+                self._emit("rx", f"{self._owed} (cancelled)", reply)
+                self._owed = None
+                return
             log.warning(
                 "%s: unexpected packet of type %d (no request waiting)", self.name, frame.type
             )
@@ -478,6 +486,7 @@ class ScoutClient:
             self._on_readable()  # like Ndirect, drain what arrived unasked before writing
             if self._serial is None:
                 raise self._lost or LinkLost(f"{self.name}: not connected")
+            self._owed = None  # a later one meets this request: its reply, or refused by type
             pending = _Pending(
                 cmd, expected_reply_type(cmd), asyncio.get_running_loop().create_future()
             )
@@ -490,6 +499,10 @@ class ScoutClient:
                     self._link_lost(f"{self.name}: link lost while sending {cmd} ({exc})")
                 try:
                     reply = await asyncio.wait_for(pending.future, timeout_s)
+                except asyncio.CancelledError:
+                    if pending.future.cancelled():  # sent, and its reply not yet here
+                        self._owed = cmd.name
+                    raise
                 except TimeoutError:
                     self._parse(eof=True)  # an incomplete frame now counts as garbage
                     if pending.future.done() and not pending.future.cancelled():
