@@ -21,6 +21,12 @@
 * **Secret.** With `secret` (the contents of the listener's token file), a connection may move
   the robot only after proving it knows the secret in the handshake; a plain client can then
   read and stop only.
+* **A stop holds.** An st from another connection while the robot is held (or reserved for
+  its holder) stops it and keeps it stopped: the holder's motion commands (pr, vm, mv) are
+  then refused (NAK, logged) until a connection takes the robot afresh (a plain take, or a claim
+  without the old token: a new session, `micad run --resume`). A holder that proves its token
+  (its own reconnection) finds it still stopped. Without this an operator's `micad fleet stop`
+  that lands between two motions would be undone by the next one.
 * **Readers are paced**: their reads (not their st, not the holder's requests) get one slot per
   `read_interval_s` among all of them; a connection that piles up more than `MAX_QUEUED` frames
   unanswered is closed.
@@ -42,7 +48,17 @@ from dataclasses import dataclass
 
 from drivers.scout import handshake as hs
 from drivers.scout.errors import ProtocolError
-from drivers.scout.protocol import ST, Frame, FrameParser, Nak, decode_command, frame_bytes
+from drivers.scout.protocol import (
+    MV,
+    PR,
+    ST,
+    VM,
+    Frame,
+    FrameParser,
+    Nak,
+    decode_command,
+    frame_bytes,
+)
 
 log = logging.getLogger("micad.access")
 
@@ -74,6 +90,10 @@ class AccessRules:
     secret: bytes | None = None
 
 
+#: The commands that move the robot: refused to its holder while a stop from outside holds.
+MOTION = frozenset({PR, VM, MV})
+
+
 def anyone_may(frame: Frame) -> bool:
     """True for a read or st (a well-sized frame of a type in `ANYONE`)."""
     try:
@@ -83,7 +103,8 @@ def anyone_may(frame: Frame) -> bool:
 
 
 def refusal(why: str) -> tuple[str, str]:
-    """A refusal's kind (held, reserved, secret) and its sentence ("held by another ...")."""
+    """A refusal's kind (held, reserved, secret, stopped) and its sentence ("held by another
+    ...")."""
     kind, _, rest = why.partition(": ")
     return kind, (rest if kind == "secret" else f"{kind} {rest}")
 
@@ -131,6 +152,9 @@ class RobotAccess:
         self.idle.set()
         self._changed = asyncio.Event()
         self.refused = self.stops = self.rejected = 0
+        #: who stopped the robot while another held it (its peer): the holder may not move it
+        #: until a connection takes it afresh (module docstring, "A stop holds")
+        self.halted_by: str | None = None
 
     def factory(self) -> Connection:
         return Connection(self)
@@ -199,6 +223,7 @@ class RobotAccess:
         why = await self._wait_turn(conn)
         if why is None and conn is not self.holder:
             self._set_holder(conn, None)
+            self.halted_by = None  # a new holder: a stop before it was not its
             log.info("%s: %s took the robot (plain protocol)", self.name, conn.peer)
         return why
 
@@ -228,6 +253,7 @@ class RobotAccess:
         why = await self._wait_turn(conn)
         if why is None:
             self._set_holder(conn, secrets.token_hex(hs.TOKEN_BYTES))
+            self.halted_by = None  # a new session: a stop before it was not its
             log.info("%s: %s claimed the robot", self.name, conn.peer)
         return why
 
@@ -439,13 +465,23 @@ class Connection(asyncio.Protocol):
             return None
         if not anyone_may(frame):
             why = await a.take(self)
+            if why is None and a.halted_by is not None and frame.type in MOTION:
+                why = (
+                    f"stopped: by a stop from {a.halted_by}, which holds until a new session "
+                    "takes the robot"
+                )
             if why is not None:
                 a.refuse(self, _what(frame), why)
                 return NAK_FRAME
-        elif frame.type == ST and a.holder is not None and a.holder is not self:
+        elif frame.type == ST and a.holder is not self and (a.holder or a.reserved_s()):
             a.stops += 1
+            a.halted_by = self.peer
+            held = "its holder's link is down" if a.holder is None else f"{a.holder.peer} holds it"
             log.warning(
-                "%s: stop from %s while %s holds the robot", a.name, self.peer, a.holder.peer
+                "%s: stop from %s while %s: motion refused until a new session takes the robot",
+                a.name,
+                self.peer,
+                held,
             )
         return await a.serve(frame, self)
 

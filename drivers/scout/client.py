@@ -215,9 +215,10 @@ class ScoutClient:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._parser = FrameParser()
         self._pending: _Pending | None = None
-        #: the command whose wait for its reply was cancelled (the reply still comes): that
-        #: reply is expected, not "unexpected", until the next request is sent
-        self._owed: str | None = None
+        #: the request whose wait for its reply was cancelled (a pausing run cancels its polls
+        #: and motions): its reply still comes, maybe while the next request waits, and is
+        #: taken quietly then, not as a stray packet or a wrong reply
+        self._owed: _Pending | None = None
         self._lock = asyncio.Lock()
         self._lost: LinkLost | None = None
         self._watchdog_s = 0
@@ -419,12 +420,20 @@ class ScoutClient:
         except ProtocolError as exc:
             self._on_protocol_error(exc)
             return
-        if pending is None or pending.future.done():
-            if self._owed is not None:  # the reply to a request whose caller gave up
-                log.debug("%s: the reply to %s, whose wait was cancelled", self.name, self._owed)
-                self._emit("rx", f"{self._owed} (cancelled)", reply)
-                self._owed = None
-                return
+        # replies come in order: a frame of the cancelled request's reply type (or a NAK) is
+        # its reply, unless the waiting request expects that type too (then it is taken as the
+        # waiting one's, as before, and the next such frame is the owed one)
+        owed, waiting = self._owed, pending is not None and not pending.future.done()
+        if (
+            owed is not None
+            and (frame.type == owed.expected_type or isinstance(reply, Nak))
+            and not (waiting and frame.type == pending.expected_type)
+        ):
+            log.debug("%s: the reply to %s, whose wait was cancelled", self.name, owed.cmd)
+            self._emit("rx", f"{owed.cmd.name} (cancelled)", reply)
+            self._owed = None
+            return
+        if not waiting:
             log.warning(
                 "%s: unexpected packet of type %d (no request waiting)", self.name, frame.type
             )
@@ -486,7 +495,6 @@ class ScoutClient:
             self._on_readable()  # like Ndirect, drain what arrived unasked before writing
             if self._serial is None:
                 raise self._lost or LinkLost(f"{self.name}: not connected")
-            self._owed = None  # a later one meets this request: its reply, or refused by type
             pending = _Pending(
                 cmd, expected_reply_type(cmd), asyncio.get_running_loop().create_future()
             )
@@ -501,7 +509,7 @@ class ScoutClient:
                     reply = await asyncio.wait_for(pending.future, timeout_s)
                 except asyncio.CancelledError:
                     if pending.future.cancelled():  # sent, and its reply not yet here
-                        self._owed = cmd.name
+                        self._owed = pending
                     raise
                 except TimeoutError:
                     self._parse(eof=True)  # an incomplete frame now counts as garbage

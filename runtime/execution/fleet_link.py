@@ -80,14 +80,16 @@ POLL_ATTEMPTS = 2
 class FaultKind(enum.StrEnum):
     """What made a robot unable to go on (`RobotFault.kind`)."""
 
-    #: lost, silent, garbled or NAKed: the link (a `wait_reconnect_s` run may get it back)
+    #: lost, silent, garbled, or a read or st NAKed: the link (a `wait_reconnect_s` run may get
+    #: it back)
     LINK = "link"
     #: a motion that did not end within its deadline: stalled or blocked
     MOTION = "motion"
     #: a bug of ours while driving the robot (the run stops all the same)
     INTERNAL = "internal"
-    #: a motion that ended short of its goal though nobody here sent st: stopped from outside
-    #: (another terminal's `fleet stop` / `scout stop`, the bridge, a hardware e-stop)
+    #: a motion that ended short of its goal though nobody here sent st, or that the robot's
+    #: listener refused after such a st: stopped from outside (another terminal's
+    #: `fleet stop` / `scout stop`, the bridge, a hardware e-stop)
     STOPPED = "stopped"
 
 
@@ -213,6 +215,15 @@ class RobotLink:
         except MotionTimeout as exc:
             raise RobotFault(self.id, FaultKind.MOTION, str(exc)) from None
         except ScoutError as exc:  # lost, silent, garbled, NAK, or a setting it cannot take
+            if isinstance(exc, CommandRejected) and not shield:
+                # a command of the holder's NAKed: only a listener holding a stop from another
+                # connection does that (drivers/scout/access.py, "A stop holds")
+                raise RobotFault(
+                    self.id,
+                    FaultKind.STOPPED,
+                    f"its {what} was refused: its listener holds a stop from another "
+                    "connection (`fleet stop`/`scout stop` elsewhere)",
+                ) from None
             raise RobotFault(
                 self.id, FaultKind.LINK, f"{what}: {without_robot_prefix(exc, self.id)}", exc
             ) from None

@@ -406,36 +406,40 @@ def test_per_wheel_motion_goes_out_in_the_wheel_order_and_the_next_drive_resends
 def test_the_reply_to_a_cancelled_request_is_expected_and_a_stray_one_is_not(
     make_fleet, aio, caplog
 ):
-    """A caller that gives up on a request (a run pausing cancels its robots' polls) still gets
-    a reply on the wire: the client takes it quietly. A packet nobody asked for is warned of."""
+    """A caller that gives up on a request (a run pausing cancels its robots' polls and
+    motions) still gets a reply on the wire, before or while the next request (here st) waits:
+    the client takes it quietly and st gets its own reply. A packet nobody asked for is warned
+    of."""
     fleet = make_fleet()
     traffic = []
 
     async def go():
-        late = asyncio.Event()
         asking: list[asyncio.Task] = []
 
         def hook(direction, name, value):
             traffic.append((direction, name, value))
             if direction == "tx" and name == "gs" and asking:
-                asking[0].cancel()  # once its gs is on the wire, before the reply is read
-            if direction == "rx" and name == "gs (cancelled)":
-                late.set()
+                asking.pop().cancel()  # once its gs is on the wire, before the reply is read
 
         async with ScoutClient(fleet.urls[0], on_traffic=hook) as scout:
             asking.append(asyncio.ensure_future(scout.state()))
+            cancelled = asking[0]
             with pytest.raises(asyncio.CancelledError):
-                await asking[0]
-            await asyncio.wait_for(late.wait(), 10.0)
-            asking.clear()
-            assert (await scout.state()).moving is False  # the next request has its own reply
-            # the same packet again, asked by nobody
-            scout._on_frame(parse_frame(traffic[1][2].encode()))
+                await cancelled
+            stopped = await scout.stop()  # at once: the gs reply may still be on its way
+            late = next(v for d, n, v in traffic if n == "gs (cancelled)")
+            scout._on_frame(parse_frame(late.encode()))  # the same packet again, asked by nobody
+        return stopped
 
     with caplog.at_level("DEBUG", logger="drivers.scout.client"):
-        aio(go())
+        stopped = aio(go())
+    assert not stopped.moving
     names = [(d, n) for d, n, _ in traffic]
-    assert names[:4] == [("tx", "gs"), ("rx", "gs (cancelled)"), ("tx", "gs"), ("rx", "gs")]
-    assert names[4] == ("rx", "unexpected")
+    assert names[0] == ("tx", "gs") and ("rx", "gs (cancelled)") in names
+    st_reply = names.index(("rx", "st"))
+    assert (
+        names.index(("tx", "st")) < st_reply and type(traffic[st_reply][2]).__name__ == "ScoutState"
+    )
+    assert names[-1] == ("rx", "unexpected")
     warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert len(warned) == 1 and "unexpected packet" in warned[0]

@@ -22,7 +22,14 @@ import pytest
 from drivers.scout import handshake as hs
 from drivers.scout.access import AccessRules
 from drivers.scout.bridge import ScoutBridge
-from drivers.scout.client import AccessRequest, RobotHeld, ScoutClient, SecretRefused, SettingsError
+from drivers.scout.client import (
+    AccessRequest,
+    CommandRejected,
+    RobotHeld,
+    ScoutClient,
+    SecretRefused,
+    SettingsError,
+)
 from drivers.sim.fleet import Serving
 from runtime.config import FleetError, fleet_from_dict, fleet_to_dict
 
@@ -164,6 +171,51 @@ def test_a_takeover_in_the_reconnect_window_is_refused_and_the_holders_reconnect
         r.getMessage() for r in caplog.records if "refused pr(200, 200, 0)" in r.getMessage()
     ]
     assert len(refusals) == 2 and "reserved" in refusals[0] and "held" in refusals[1]
+
+
+def test_a_stop_from_another_connection_holds_until_a_new_session_takes_the_robot(
+    make_fleet, aio, caplog
+):
+    """An operator's st while the holder stands between two motions: the holder's next motion
+    is refused (its reads are not), also after its own reconnection with the claim token; a
+    new session that claims the robot drives it."""
+    fleet = make_fleet(odometry_errors=False)
+    url = fleet.urls[0]
+    caplog.set_level(logging.INFO, logger="micad.access")
+
+    async def go():
+        holder = ScoutClient(url, access_request=AccessRequest(claim=True))
+        await holder.connect()
+        await holder.state()
+        operator = await PlainClient().open(url)
+        stopped = await operator.request(ST)  # the robot is at rest: st changes nothing on it
+        before = fleet.ground_truth()
+        refused = []
+        with pytest.raises(CommandRejected) as first:
+            await holder.drive(0.1)
+        refused.append(str(first.value))
+        read = await holder.state()  # anyone reads, the holder too
+        await holder.reconnect()  # its own link again: the claim token proved
+        with pytest.raises(CommandRejected) as again:
+            await holder.drive(0.1)
+        refused.append(str(again.value))
+        still = fleet.ground_truth()
+        await holder.close()
+        operator.close()
+        async with ScoutClient(url, access_request=AccessRequest(claim=True)) as fresh:
+            await fresh.drive(0.1)  # a new session: the stop was not its
+            await fresh.wait_stopped(10.0)
+        return stopped, before, refused, read, still, fleet.ground_truth()
+
+    stopped, before, refused, read, still, after = aio(go())
+    assert stopped[3] == 9 and not read.moving
+    assert all("NAK to pr(" in r for r in refused)
+    assert moved_m(before, still, 0) < 1e-6  # the refused motions never reached the robot
+    assert moved_m(still, after, 0) == pytest.approx(0.1, abs=0.005)
+    assert fleet._endpoints[0].stops == 1 and fleet._endpoints[0].refused == 2
+    notes = [r.getMessage() for r in caplog.records]
+    assert any("motion refused until a new session takes the robot" in m for m in notes)
+    assert sum("refused pr(" in m and "stopped by a stop from" in m for m in notes) == 2
 
 
 def test_reserve_0_frees_the_robot_at_once_as_before(make_fleet, aio):

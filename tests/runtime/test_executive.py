@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import socket
 import statistics
 import threading
 from pathlib import Path
@@ -445,3 +446,44 @@ def test_fleet_of_socket_urls_is_driven_as_hardware_without_a_simulator_of_its_o
         assert math.hypot(x - tx, y - ty) < 0.02
     entities = {r.entity for r in read_rows(rrd)[0]}
     assert not any(e.startswith("sim/") for e in entities)
+
+
+def _stop_from_another_terminal(url: str) -> bytes:
+    """st on a connection of its own, as `micad fleet stop` sends it: the robot's reply."""
+    from urllib.parse import urlsplit
+
+    from drivers.scout.protocol import ST, frame_bytes
+
+    u = urlsplit(url)
+    with socket.create_connection((u.hostname, u.port), timeout=5.0) as s:
+        s.sendall(frame_bytes(ST))
+        reply = b""
+        while len(reply) < 48:  # the state packet
+            chunk = s.recv(48 - len(reply))
+            assert chunk, "the robot closed the connection"
+            reply += chunk
+    return reply
+
+
+def test_a_stop_from_another_terminal_between_two_steps_pauses_the_run_before_it_moves_again(
+    tmp_path,
+):
+    """The stop lands while every robot stands (right after step 1 is journalled), so it cuts
+    no motion short: the robot's listener refuses the next one, and the run pauses there."""
+    plan = push_plan(tmp_path / "push.yaml")
+    cap = Captured()
+    replies = []
+
+    def after_step(done, steps, first, elapsed_s):
+        if done == 2 and not replies:
+            replies.append(_stop_from_another_terminal(cap.sim.urls[1]))
+
+    outcome = run_uncertified(
+        plan, tmp_path / "runs", speed=20.0, hooks=RunHooks(on_started=cap, on_progress=after_step)
+    )
+    assert len(replies) == 1 and replies[0][3] == 9  # st answered on its own connection
+    assert outcome.summary["state"] == "paused" and outcome.summary["steps_done"] == 2
+    reason = outcome.summary["reason"]
+    assert reason.startswith("scout-2 was stopped from outside at step 2: its ")
+    assert "was refused: its listener holds a stop from another connection" in reason
+    assert run_status(outcome.result) == 1

@@ -120,13 +120,10 @@ def test_fleet_stop_pauses_the_run_another_fleet_is_refused_and_the_resume_compl
         runs = tmp_path / "runs"
         proc = start_run(lab.run_args(PLAN, runs))
         wait_for_step(proc, 3)
-        while True:  # an operator pressing the stop button until the run obeys
-            assert lab.fleet_stop().returncode == 0
-            try:
-                out, err = proc.communicate(timeout=1.0)
-                break
-            except subprocess.TimeoutExpired:
-                continue
+        # one press: mid-motion it cuts the motion short, between motions the robots'
+        # listeners refuse the next one (drivers/scout/access.py, "A stop holds")
+        assert lab.fleet_stop().returncode == 0
+        out, err = proc.communicate(timeout=60)
         assert proc.returncode == 1, err[-2000:]
         state = next(x for x in out.splitlines() if x.startswith("state:"))
         (run_dir,) = runs.iterdir()
