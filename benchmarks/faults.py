@@ -56,7 +56,8 @@ from drivers.sim.fleet import Serving, SimulatedFleet  # noqa: E402
 from drivers.sim.world import WorldParams  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
 from runtime.config import default_fleet  # noqa: E402
-from runtime.execution.fleet_link import MotionTiming, RobotFault, RobotLink, profile_time_s  # noqa: E402
+from runtime.execution.fleet_link import MotionTiming, RobotLink, profile_time_s  # noqa: E402
+from runtime.execution.robot_fault import RobotFault  # noqa: E402
 from tests.tools.admission_race import abortive_cycles  # noqa: E402
 from tests.tools.fault_relay import FaultRelay, Faults, ThreadedRelay  # noqa: E402
 from tests.tools.link_cut import LinkCutProbe, relays_for, socket_fleet  # noqa: E402

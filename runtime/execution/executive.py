@@ -79,19 +79,14 @@ from runtime.events import (
     StepStarted,
     StepStopped,
 )
-from runtime.execution.fleet_link import (
-    FaultKind,
-    MotionTiming,
-    RobotFault,
-    RobotLink,
-    without_robot_prefix,
-)
+from runtime.execution.fleet_link import MotionTiming, RobotLink
 from runtime.execution.gating import Decision, FixStatus, Gate, GateDecision, GateOptions
 from runtime.execution.grasp_geometry import closes_grasp
 from runtime.execution.grasp_settle import settle_grasp
 from runtime.execution.interrupted_step import beliefs_moved, read_after_stop
 from runtime.execution.pause_reasons import outside_stop_reason, uncertified_reason
 from runtime.execution.reconnection import ReconnectFailed, reconnect_lost
+from runtime.execution.robot_fault import FaultKind, RobotFault, without_robot_prefix
 from runtime.execution.robot_worker import RobotWorker, all_at_once, unless_fault
 from runtime.execution.run_start import KnownStart, run_start
 from runtime.execution.run_terms import ExecutiveOptions, RunResult

@@ -32,7 +32,6 @@ stream (runtime/events.py); the recorder keeps them under `robots/<id>/commands`
 from __future__ import annotations
 
 import asyncio
-import enum
 import math
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
@@ -66,6 +65,7 @@ from runtime.execution.motion_thresholds import (
     STALL_PROGRESS_RAD,
     STALL_S,
 )
+from runtime.execution.robot_fault import FaultKind, Halted, RobotFault, without_robot_prefix
 
 T = TypeVar("T")
 
@@ -75,39 +75,6 @@ OUTER_DEADLINE_MARGIN_S = 0.5
 STOP_ATTEMPTS = 3
 #: How many times `poll()` sends gs when the reply is garbled or NAKed.
 POLL_ATTEMPTS = 2
-
-
-class FaultKind(enum.StrEnum):
-    """What made a robot unable to go on (`RobotFault.kind`)."""
-
-    #: lost, silent, garbled, or a read or st NAKed: the link (a `wait_reconnect_s` run may get
-    #: it back)
-    LINK = "link"
-    #: a motion that did not end within its deadline: stalled or blocked
-    MOTION = "motion"
-    #: a bug of ours while driving the robot (the run stops all the same)
-    INTERNAL = "internal"
-    #: a motion that ended short of its goal though nobody here sent st, or that the robot's
-    #: listener refused after such a st: stopped from outside (another terminal's
-    #: `fleet stop` / `scout stop`, the bridge, a hardware e-stop)
-    STOPPED = "stopped"
-
-
-class Halted(Exception):
-    """The link was halted (the executive is stopping every robot): no motion command may go out."""
-
-
-class RobotFault(Exception):
-    """A robot that cannot go on, and why (`kind`, a `FaultKind`). `cause` is the driver error
-    behind a LINK fault (None for the outer deadline)."""
-
-    def __init__(
-        self, robot_id: str, kind: FaultKind, message: str, cause: BaseException | None = None
-    ):
-        super().__init__(f"{robot_id}: {message}")
-        self.robot_id = robot_id
-        self.kind = kind
-        self.cause = cause
 
 
 def profile_time_s(distance: float, speed: float, accel: float) -> float:
@@ -697,9 +664,3 @@ def _moved_on_wire(a: ScoutState, b: ScoutState) -> bool:
 def _elapsed_ms(a: ScoutState, b: ScoutState) -> int:
     """Robot-clock milliseconds from state `a` to state `b` (the clock wraps at 2^32 ms)."""
     return (b.robot_time_ms - a.robot_time_ms) % (1 << 32)
-
-
-def without_robot_prefix(exc: BaseException, robot_id: str) -> str:
-    """The driver's message without its own `robot_id: ` prefix (RobotFault adds it)."""
-    text = str(exc)
-    return text[len(robot_id) + 2 :] if text.startswith(f"{robot_id}: ") else text

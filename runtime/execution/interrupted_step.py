@@ -13,7 +13,8 @@ import asyncio
 import time
 from collections.abc import Sequence
 
-from runtime.execution.fleet_link import RobotFault, RobotLink
+from runtime.execution.fleet_link import RobotLink
+from runtime.execution.robot_fault import RobotFault
 from runtime.execution.uncertainty import Belief
 
 #: Wall seconds a stopped robot may take to report that it stands still (it decelerates).

@@ -16,7 +16,8 @@ import math
 from drivers.scout.client import ScoutState
 from runtime.config import Timeouts
 from runtime.events import EventStream
-from runtime.execution.fleet_link import RobotFault, RobotLink
+from runtime.execution.fleet_link import RobotLink
+from runtime.execution.robot_fault import RobotFault
 
 #: Pause between reconnection attempts (s).
 RECONNECT_RETRY_S = 0.2

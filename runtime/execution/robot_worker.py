@@ -6,7 +6,8 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Callable
 
-from runtime.execution.fleet_link import FaultKind, Halted, RobotFault, RobotLink
+from runtime.execution.fleet_link import RobotLink
+from runtime.execution.robot_fault import FaultKind, Halted, RobotFault
 
 
 class RobotWorker:

@@ -24,14 +24,9 @@ from drivers.sim.fleet import SimulatedFleet  # noqa: E402
 from drivers.sim.world import WorldParams  # noqa: E402
 from plans.scene import load_scene  # noqa: E402
 from runtime.config import default_fleet  # noqa: E402
-from runtime.execution.fleet_link import (  # noqa: E402
-    FaultKind,
-    MotionTiming,
-    RobotFault,
-    RobotLink,
-    profile_time_s,
-)
+from runtime.execution.fleet_link import MotionTiming, RobotLink, profile_time_s  # noqa: E402
 from runtime.execution.motion_thresholds import ARRIVED_M  # noqa: E402
+from runtime.execution.robot_fault import FaultKind, RobotFault  # noqa: E402
 from tests.tools.fault_relay import TO_CONTROLLER, FaultRelay  # noqa: E402
 
 pytestmark = pytest.mark.timeout(60)
