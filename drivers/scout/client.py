@@ -161,6 +161,8 @@ class _Pending:
     expected_type: int
     future: asyncio.Future
     errors: list[ProtocolError] = field(default_factory=list)
+    #: its reply came after its wait was cancelled (taken quietly: ScoutClient._on_frame)
+    late: bool = False
 
 
 class ScoutClient:
@@ -423,15 +425,18 @@ class ScoutClient:
         # replies come in order: a frame of the cancelled request's reply type (or a NAK) is
         # its reply, unless the waiting request expects that type too (then it is taken as the
         # waiting one's, as before, and the next such frame is the owed one)
-        owed, waiting = self._owed, pending is not None and not pending.future.done()
+        waiting = pending is not None and not pending.future.done()
+        # the cancelled request: its wait may still be unwinding (then it is still pending)
+        owed = pending if pending is not None and pending.future.cancelled() else self._owed
         if (
             owed is not None
+            and not owed.late
             and (frame.type == owed.expected_type or isinstance(reply, Nak))
             and not (waiting and frame.type == pending.expected_type)
         ):
             log.debug("%s: the reply to %s, whose wait was cancelled", self.name, owed.cmd)
             self._emit("rx", f"{owed.cmd.name} (cancelled)", reply)
-            self._owed = None
+            owed.late, self._owed = True, None
             return
         if not waiting:
             log.warning(
@@ -508,7 +513,7 @@ class ScoutClient:
                 try:
                     reply = await asyncio.wait_for(pending.future, timeout_s)
                 except asyncio.CancelledError:
-                    if pending.future.cancelled():  # sent, and its reply not yet here
+                    if pending.future.cancelled() and not pending.late:  # its reply to come
                         self._owed = pending
                     raise
                 except TimeoutError:

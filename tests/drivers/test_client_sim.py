@@ -408,8 +408,9 @@ def test_the_reply_to_a_cancelled_request_is_expected_and_a_stray_one_is_not(
 ):
     """A caller that gives up on a request (a run pausing cancels its robots' polls and
     motions) still gets a reply on the wire, before or while the next request (here st) waits:
-    the client takes it quietly and st gets its own reply. A packet nobody asked for is warned
-    of."""
+    the client takes it quietly and st gets its own reply. (When the reply is read before the
+    cancellation lands, the request takes it itself: also quiet.) A packet nobody asked for is
+    warned of."""
     fleet = make_fleet()
     traffic = []
 
@@ -421,25 +422,29 @@ def test_the_reply_to_a_cancelled_request_is_expected_and_a_stray_one_is_not(
             if direction == "tx" and name == "gs" and asking:
                 asking.pop().cancel()  # once its gs is on the wire, before the reply is read
 
-        async with ScoutClient(fleet.urls[0], on_traffic=hook) as scout:
+        # the holder, as a run is: its requests are answered in order (a reader's reads are
+        # paced, its st is not, so a reader's st may overtake its gs)
+        claim = AccessRequest(claim=True)
+        async with ScoutClient(fleet.urls[0], on_traffic=hook, access_request=claim) as scout:
             asking.append(asyncio.ensure_future(scout.state()))
             cancelled = asking[0]
-            with pytest.raises(asyncio.CancelledError):
+            try:
                 await cancelled
+            except asyncio.CancelledError:
+                pass
             stopped = await scout.stop()  # at once: the gs reply may still be on its way
-            late = next(v for d, n, v in traffic if n == "gs (cancelled)")
-            scout._on_frame(parse_frame(late.encode()))  # the same packet again, asked by nobody
-        return stopped
+            scout._on_frame(parse_frame(frame_bytes(7, bytes(42))))  # a gs reply nobody asked for
+        return cancelled, stopped
 
     with caplog.at_level("DEBUG", logger="drivers.scout.client"):
-        stopped = aio(go())
+        cancelled, stopped = aio(go())
     assert not stopped.moving
     names = [(d, n) for d, n, _ in traffic]
-    assert names[0] == ("tx", "gs") and ("rx", "gs (cancelled)") in names
+    gs_replies = [n for d, n in names if d == "rx" and n in ("gs", "gs (cancelled)")]
+    assert gs_replies == (["gs (cancelled)"] if cancelled.cancelled() else ["gs"])
     st_reply = names.index(("rx", "st"))
-    assert (
-        names.index(("tx", "st")) < st_reply and type(traffic[st_reply][2]).__name__ == "ScoutState"
-    )
+    assert names.index(("tx", "st")) < st_reply
+    assert type(traffic[st_reply][2]).__name__ == "ScoutState"
     assert names[-1] == ("rx", "unexpected")
     warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
-    assert len(warned) == 1 and "unexpected packet" in warned[0]
+    assert len(warned) == 1 and "unexpected packet of type 7" in warned[0]
