@@ -29,8 +29,9 @@ Speed against the code before (`--speed [--against REV] [--sets 40] [--rounds 5]
 BASELINE, unpacked by `git archive` into a temporary directory), each in its own worker process
 (benchmarks/tools/localize_worker.py) on one core, rounds alternating between the two. Printed:
 each round's median thread CPU time per frame set, the median over rounds and the ratio; each
-set's least time over the rounds (median over the sets: robust to a loaded machine) and that of
-its blob detection alone; and the largest difference between the two trees' fixes (position,
+set's least time over the rounds (median over the sets: robust to a loaded machine), that of
+its blob detection alone and that of the steps after it (the least time less the least blob
+detection time: what no faster blob detection can take away); and the largest difference between the two trees' fixes (position,
 heading, bound; robots fixed by only one of them are counted).
 
 With `--instructions` the speed comparison also counts the instructions (callgrind, valgrind
@@ -428,6 +429,23 @@ def print_speed(rounds: dict[str, list[dict]], args) -> None:
         "  of which blob detection (detect_blobs_in, the same way): "
         + ", ".join(f"{n} {blobs[n]:.3f} ms" for n in names)
         + f"; ratio {blobs[names[1]] / blobs[names[0]]:.3f}"
+    )
+    # what a faster blob detection cannot take away: the steps after it (matching, beacon and
+    # overlap checks, fusion, fixes)
+    rest = {
+        n: 1e3
+        * statistics.median(
+            min(c) - min(d)
+            for c, d in zip(
+                zip(*(r["cpu_s"] for r in rounds[n])), zip(*(r["blobs_cpu_s"] for r in rounds[n]))
+            )
+        )
+        for n in names
+    }
+    print(
+        "  the steps after it (the same, less blob detection): "
+        + ", ".join(f"{n} {rest[n]:.3f} ms" for n in names)
+        + f"; ratio {rest[names[1]] / rest[names[0]]:.3f}"
     )
     a, b = rounds[names[0]][-1]["fixes"], rounds[names[1]][-1]["fixes"]
     pos = head = bound = 0.0
