@@ -226,6 +226,7 @@ def render_floor_report(
 
     where = {m.id: project_points(cal, np.array([m.xyz_m]))[0] for m in markers}
     used = set(result.spot_of.values())
+    taken: list[tuple[int, int, int, int]] = []  # the labels placed so far (x0, y0, x1, y1)
     for i, sp in enumerate(result.spots):
         if i not in used:
             cv2.drawMarker(img, at((sp.x_px, sp.y_px)), _ORANGE, cv2.MARKER_TILTED_CROSS, 16, 2)
@@ -235,16 +236,14 @@ def render_floor_report(
         cv2.circle(img, a, 11, _GREEN, 2, cv2.LINE_AA)
         tip = at(spot + (where[mid] - spot) * RESIDUAL_SCALE)
         cv2.arrowedLine(img, a, tip, _RED, 2, cv2.LINE_AA, tipLength=0.3)
-        _label(img, f"{mid} {result.residuals_px[mid]:.2f} px", a, _GREEN)
+        _label(img, f"{mid} {result.residuals_px[mid]:.2f} px", a, _GREEN, taken)
     for mid, why in result.outliers.items():
         p = at(where[mid])
         cv2.circle(img, p, 15, _RED, 2, cv2.LINE_AA)
-        _label(img, f"{mid}: {why.split(' within')[0]}", p, _RED)
+        _label(img, f"{mid}: {why.split(' within')[0]}", p, _RED, taken)
     _text(
         img,
-        f"Floor calibration of {cal.camera}: {len(result.markers_used)} markers used, "
-        f"{len(result.outliers)} outlier(s), {result.ignored_spots} other spots; rms "
-        f"{result.rms_px:.3f} px, {1e3 * result.rms_m:.2f} mm",
+        floor_title(result),
         (12, 24),
         0.65,
         thick=2,
@@ -259,11 +258,44 @@ def render_floor_report(
     return img
 
 
-def _label(img, s: str, at: tuple[int, int], color) -> None:
-    """A marker's label beside it: to its right, or to its left near the picture's right edge."""
-    right = at[0] + 150 > img.shape[1]
-    _text(img, s, (at[0] + (-18 if right else 18), at[1] - 9), 0.45, color,
-          anchor="right" if right else "left")  # fmt: skip
+def floor_title(result: FloorResult) -> str:
+    """The floor report's title line. A re-pose from beacons keeps the larger error the file
+    stated before (what the localizer's bound rests on): the title then says both, as the
+    terminal does."""
+    stated = (result.calibration.floor or {}).get("rms_m")
+    kept = f"; the file states {1e3 * stated:.2f} mm" if stated and stated > result.rms_m else ""
+    return (
+        f"Floor calibration of {result.calibration.camera}: {len(result.markers_used)} markers "
+        f"used, {len(result.outliers)} outlier(s), {result.ignored_spots} other spots; rms "
+        f"{result.rms_px:.3f} px, {1e3 * result.rms_m:.2f} mm{kept}"
+    )
+
+
+#: where a marker's label goes, in order of preference: (dx, dy) of its text's anchor from the
+#: marker, and whether it ends there (to the marker's left) or starts there
+_LABEL_PLACES = ((18, -9, False), (-18, -9, True), (18, -27, False), (18, 23, False),
+                 (-18, -27, True), (-18, 23, True))  # fmt: skip
+
+
+def _label(img, s: str, at: tuple[int, int], color, taken: list) -> None:
+    """A marker's label beside it: the first place of `_LABEL_PLACES` inside the picture that
+    overlaps no label already placed (`taken`, which it joins), else the first inside it (two
+    markers side by side must not print their names over each other)."""
+    (w, h), _ = cv2.getTextSize(s, _FONT, 0.45, 1)
+    boxes = []
+    for dx, dy, left in _LABEL_PLACES:
+        x0 = at[0] + dx - (w if left else 0)
+        box = (x0, at[1] + dy - h, x0 + w, at[1] + dy + 3)
+        if box[0] >= 0 and box[2] <= img.shape[1]:
+            boxes.append(box)
+    free = [b for b in boxes if not any(_overlap(b, t) for t in taken)]
+    box = (free or boxes or [(at[0] + 18, at[1] - 9 - h, at[0] + 18 + w, at[1] - 6)])[0]
+    taken.append(box)
+    _text(img, s, (box[0], box[3] - 3), 0.45, color)
+
+
+def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
 
 def save_floor_report(
