@@ -31,8 +31,9 @@ BASELINE, unpacked by `git archive` into a temporary directory), each in its own
 each round's median thread CPU time per frame set, the median over rounds and the ratio; each
 set's least time over the rounds (median over the sets: robust to a loaded machine), that of
 its blob detection alone and that of the steps after it (the least time less the least blob
-detection time: what no faster blob detection can take away); and the largest difference between the two trees' fixes (position,
-heading, bound; robots fixed by only one of them are counted).
+detection time: what no faster blob detection can take away); and the largest difference
+between the two trees' fixes (position, heading, bound; robots fixed by only one of them are
+counted).
 
 With `--instructions` the speed comparison also counts the instructions (callgrind, valgrind
 on PATH) of one pass of each tree over the same sets, per frame set: a figure a loaded machine
