@@ -44,7 +44,7 @@ class RobotBusy(Exception):
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "scout",
-        help="talk to one Scout (real or simulated): ping, state",
+        help="talk to one Scout (real or simulated): ping, state, stop, jog",
         description="Operator commands for one Scout over the Ndirect protocol.",
     )
     sub = p.add_subparsers(dest="scout_command", metavar="ACTION", required=True)
