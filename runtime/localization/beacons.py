@@ -34,6 +34,7 @@ from calibration.camera_file import CameraCalibration
 from calibration.projection import backproject_to_plane, camera_centre_m, project_points
 from runtime.localization.camera_geometry import geometry
 from runtime.localization.per_object import PerObject
+from runtime.localization.point_distances import distance_table
 
 
 @dataclass(frozen=True)
@@ -95,10 +96,8 @@ def _similarity_inliers(src: list, dst: list, p: BeaconParams) -> list[int]:
     z' = a z + b, in closed form: a from the centred points, b through the centroids). Plain
     floats: a camera sees a handful of beacons."""
     keep = list(range(len(src)))
-    if len(keep) >= 3:  # each match's tolerance: inlier_px, or a quarter of its displacement
-        tols = [
-            max(p.inlier_px, 0.25 * math.hypot(b[0] - a[0], b[1] - a[1])) for a, b in zip(src, dst)
-        ]
+    # each match's tolerance: inlier_px, or a quarter of its displacement
+    tols = [max(p.inlier_px, 0.25 * math.hypot(b[0] - a[0], b[1] - a[1])) for a, b in zip(src, dst)]
     while len(keep) >= 3:
         n = len(keep)
         pairs = [(src[k], dst[k]) for k in keep]
@@ -192,10 +191,7 @@ def check_beacons(
     expected = len(which)
     if expected == 0 or len(blob_px) == 0:
         return BeaconCheck(camera, expected, (), 0.0, 0.0, 0.0, False)
-    # np.linalg.norm's arithmetic, a coordinate at a time (a sum over an axis of 2 costs more)
-    gx = pred[0][:, None] - blob_px[:, 0]
-    gy = pred[1][:, None] - blob_px[:, 1]
-    d = np.sqrt(gx * gx + gy * gy)
+    d = distance_table(pred[0], pred[1], blob_px[:, 0], blob_px[:, 1])
     nearest = d.argmin(axis=1).tolist()
     dmin = d.min(axis=1).tolist()  # the value argmin points at
     # a blob is one beacon at most: the closer one keeps it (the first of equals)

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from runtime.localization.point_distances import distance_table
+
 
 def inv2(a: np.ndarray) -> np.ndarray:
     """Inverses of (..., 2, 2) matrices (closed form: many small ones)."""
@@ -96,11 +98,9 @@ def fuse_cameras(
             continue
         new = [True] * (hi - lo)
         if n:
-            # np.linalg.norm's arithmetic, a coordinate at a time (a sum over an axis of two
-            # costs more)
-            gx = rows.xy[lo:hi, 0, None] - fused_xy[None, :n, 0]
-            gy = rows.xy[lo:hi, 1, None] - fused_xy[None, :n, 1]
-            d = np.sqrt(gx * gx + gy * gy)
+            d = distance_table(
+                rows.xy[lo:hi, 0], rows.xy[lo:hi, 1], fused_xy[:n, 0], fused_xy[:n, 1]
+            )
             close_a, close_b = np.nonzero(d < merge_m)
             order = np.argsort(d[close_a, close_b]).tolist()
             close_a, close_b = close_a.tolist(), close_b.tolist()
