@@ -6,7 +6,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import socket
 import statistics
 import threading
 from pathlib import Path
@@ -27,6 +26,7 @@ from runtime.localization.localizer import Fix
 from runtime.records.journal import read_journal
 from runtime.records.review import read_rows, review_recording
 from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
+from tests.tools.raw_request import request_once
 
 ROOT = Path(__file__).resolve().parents[2]
 IDS = ("scout-1", "scout-2", "scout-3")
@@ -450,19 +450,9 @@ def test_fleet_of_socket_urls_is_driven_as_hardware_without_a_simulator_of_its_o
 
 def _stop_from_another_terminal(url: str) -> bytes:
     """st on a connection of its own, as `micad fleet stop` sends it: the robot's reply."""
-    from urllib.parse import urlsplit
-
     from drivers.scout.protocol import ST, frame_bytes
 
-    u = urlsplit(url)
-    with socket.create_connection((u.hostname, u.port), timeout=5.0) as s:
-        s.sendall(frame_bytes(ST))
-        reply = b""
-        while len(reply) < 48:  # the state packet
-            chunk = s.recv(48 - len(reply))
-            assert chunk, "the robot closed the connection"
-            reply += chunk
-    return reply
+    return request_once(url, frame_bytes(ST))
 
 
 def test_a_stop_from_another_terminal_between_two_steps_pauses_the_run_before_it_moves_again(

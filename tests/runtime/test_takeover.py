@@ -17,6 +17,7 @@ from test_executive import push_plan, rows_of
 
 from runtime.records.review import read_rows
 from runtime.session import RunHooks, RunRequest, SimSettings, run_plan
+from tests.tools.raw_request import exchange
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -53,20 +54,10 @@ class Intruder:
     def _intrude(self) -> None:
         u = urlsplit(self.sim.urls[self.robot])
         with socket.create_connection((u.hostname, u.port), timeout=5.0) as s:
-            self.replies.append(_blocking_request(s, GS))
+            self.replies.append(exchange(s, GS))
             self.sim.cut_link(self.robot)  # the run's link drops
-            self.replies.append(_blocking_request(s, pr(400, 400)))
+            self.replies.append(exchange(s, pr(400, 400)))
         self.done.set()
-
-
-def _blocking_request(s: socket.socket, packet: bytes) -> bytes:
-    s.sendall(packet)
-    data = b""
-    while len(data) < 3 or len(data) < (data[1] | data[2] << 8) + 4:
-        chunk = s.recv(64)
-        assert chunk, "connection closed"
-        data += chunk
-    return data
 
 
 def test_a_takeover_during_a_runs_reconnect_is_refused_and_the_run_completes(tmp_path):
