@@ -397,6 +397,11 @@ def print_sunlit(rounds: dict[str, list[dict]], clear: list[set[str]], args) -> 
         )
 
 
+def _least_per_set(rounds: list[dict], key: str) -> list[float]:
+    """Each frame set's least time `key` (s) over the rounds of one tree."""
+    return [min(times) for times in zip(*(r[key] for r in rounds))]
+
+
 def print_speed(rounds: dict[str, list[dict]], args) -> None:
     """Each round's median CPU time per frame set per tree, the medians, and the fix difference."""
     print(
@@ -413,41 +418,22 @@ def print_speed(rounds: dict[str, list[dict]], args) -> None:
     print(f"  {'median':<6}" + "".join(f"{m[n]:14.3f}" for n in names))
     print(f"  this tree / {names[0]}: {m[names[1]] / m[names[0]]:.3f}")
     # a loaded machine slows whole rounds: each set's least time over the rounds is its cost
-    least = {
-        n: 1e3 * statistics.median(min(vals) for vals in zip(*(r["cpu_s"] for r in rounds[n])))
-        for n in names
-    }
-    print(
-        "  each set's least over the rounds, median over the sets: "
-        + ", ".join(f"{n} {least[n]:.3f} ms" for n in names)
-        + f"; ratio {least[names[1]] / least[names[0]]:.3f}"
-    )
-    blobs = {
-        n: 1e3 * statistics.median(min(v) for v in zip(*(r["blobs_cpu_s"] for r in rounds[n])))
-        for n in names
-    }
-    print(
-        "  of which blob detection (detect_blobs_in, the same way): "
-        + ", ".join(f"{n} {blobs[n]:.3f} ms" for n in names)
-        + f"; ratio {blobs[names[1]] / blobs[names[0]]:.3f}"
-    )
+    least = {n: _least_per_set(rounds[n], "cpu_s") for n in names}
+    blobs = {n: _least_per_set(rounds[n], "blobs_cpu_s") for n in names}
     # what a faster blob detection cannot take away: the steps after it (matching, beacon and
     # overlap checks, fusion, fixes)
-    rest = {
-        n: 1e3
-        * statistics.median(
-            min(c) - min(d)
-            for c, d in zip(
-                zip(*(r["cpu_s"] for r in rounds[n])), zip(*(r["blobs_cpu_s"] for r in rounds[n]))
-            )
+    rest = {n: [a - b for a, b in zip(least[n], blobs[n])] for n in names}
+    for label, per_set in (
+        ("each set's least over the rounds, median over the sets", least),
+        ("of which blob detection (detect_blobs_in, the same way)", blobs),
+        ("the steps after it (the same, less blob detection)", rest),
+    ):
+        ms = {n: 1e3 * statistics.median(per_set[n]) for n in names}
+        print(
+            f"  {label}: "
+            + ", ".join(f"{n} {ms[n]:.3f} ms" for n in names)
+            + f"; ratio {ms[names[1]] / ms[names[0]]:.3f}"
         )
-        for n in names
-    }
-    print(
-        "  the steps after it (the same, less blob detection): "
-        + ", ".join(f"{n} {rest[n]:.3f} ms" for n in names)
-        + f"; ratio {rest[names[1]] / rest[names[0]]:.3f}"
-    )
     a, b = rounds[names[0]][-1]["fixes"], rounds[names[1]][-1]["fixes"]
     pos = head = bound = 0.0
     only = n_fix = 0
