@@ -21,8 +21,9 @@ reader thread returning from OpenCV (`grab`, `retrieve`, `release`) after finali
 would be ended by CPython with `pthread_exit`, whose forced unwinding OpenCV's Python binding
 either catches (`catch (...)`) without rethrowing ("FATAL: exception not rethrown") or meets in
 the destructor that takes the GIL back, which may not throw ("terminate called without an
-active exception"): SIGABRT either way. A source left open by a KeyboardInterrupt between being opened and being handed to its
-owner is one way to get there; a close whose wait timed out is another.
+active exception"): SIGABRT either way. A source left open by a KeyboardInterrupt between
+being opened and being handed to its owner is one way to get there; a close whose wait timed
+out is another.
 
 The wait is on the reader's own `done` event, set once the reader has released its capture,
 never on `Thread.join`: in CPython 3.11 a KeyboardInterrupt (a Ctrl-C) that interrupts
