@@ -76,9 +76,16 @@ def path_drawn(rgb: np.ndarray) -> bool:
     return int(_path_pixels(rgb).sum()) > 100
 
 
+#: what joins the pieces of a robot's body that the lines drawn over it leave (`robot_places`)
+_CLOSE_GAPS = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+
+
 def robot_places(rgb: np.ndarray, floor, radius_m: float) -> dict[int, tuple]:
     """Fleet index -> (x_m, y_m) of the largest blob of that robot's colour in the floor map's
-    part of the picture, as big as a body at least, mapped through `floor` (`floor_map`)."""
+    part of the picture, as big as a body at least, mapped through `floor` (`floor_map`). The
+    body's heading line, its label and the rings drawn over it may cut it in pieces a few px
+    apart (a robot at the grasp was found as 341 + 250 px against the 551 px asked): gaps of up
+    to 4 px are closed before the blobs are measured."""
     scale, c0, r0, x0, y0 = floor
     hsv = cv2.cvtColor(np.ascontiguousarray(rgb[:, :, ::-1]), cv2.COLOR_BGR2HSV).astype(int)
     inside = np.zeros(rgb.shape[:2], bool)
@@ -88,7 +95,8 @@ def robot_places(rgb: np.ndarray, floor, radius_m: float) -> dict[int, tuple]:
         hue = int(cv2.cvtColor(np.uint8([[color[::-1]]]), cv2.COLOR_BGR2HSV)[0, 0, 0])
         mask = inside & (np.abs(hsv[:, :, 0] - hue) < 8) & (hsv[:, :, 1] > 100)
         mask &= hsv[:, :, 2] > 60
-        n, _, stats, centres = cv2.connectedComponentsWithStats(mask.astype(np.uint8))
+        body = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, _CLOSE_GAPS)
+        n, _, stats, centres = cv2.connectedComponentsWithStats(body)
         if n < 2:
             continue
         k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
